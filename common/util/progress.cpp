@@ -1,0 +1,62 @@
+#include "common/util/progress.h"
+
+#include <cstdio>
+
+namespace sb::util {
+
+std::string format_duration(double seconds) {
+    char buf[64];
+    if (seconds < 0) seconds = 0;
+    if (seconds < 60) {
+        std::snprintf(buf, sizeof(buf), "%.1fs", seconds);
+    } else if (seconds < 3600) {
+        auto s = static_cast<long>(seconds);
+        std::snprintf(buf, sizeof(buf), "%ldm%02lds", s / 60, s % 60);
+    } else {
+        auto s = static_cast<long>(seconds);
+        std::snprintf(buf, sizeof(buf), "%ldh%02ldm", s / 3600, (s % 3600) / 60);
+    }
+    return buf;
+}
+
+ProgressMeter::ProgressMeter(std::string label, int64_t total, std::string unit,
+                             std::chrono::milliseconds interval)
+    : label_(std::move(label)),
+      total_(total),
+      unit_(std::move(unit)),
+      interval_(interval),
+      start_(std::chrono::steady_clock::now()),
+      last_print_(start_) {}
+
+double ProgressMeter::elapsed_seconds() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+}
+
+void ProgressMeter::update(int64_t done, const std::string& detail, int64_t items,
+                           const std::string& items_unit) {
+    auto now = std::chrono::steady_clock::now();
+    if (start_done_ < 0) start_done_ = done > 0 ? done - 1 : 0;
+    bool last = done >= total_;
+    if (printed_ && !last && now - last_print_ < interval_) return;
+    last_print_ = now;
+    printed_ = true;
+    double elapsed = std::chrono::duration<double>(now - start_).count();
+    double units_done = static_cast<double>(done - start_done_);
+    double rate = elapsed > 0 ? units_done / elapsed : 0.0;
+    double eta = rate > 0 ? static_cast<double>(total_ - done) / rate : 0.0;
+    std::string line = label_ + " " + std::to_string(done) + "/" + std::to_string(total_);
+    if (total_ > 0) line += " (" + std::to_string(done * 100 / total_) + "%)";
+    if (!detail.empty()) line += " " + detail;
+    char buf[96];
+    if (items >= 0 && elapsed > 0) {
+        std::snprintf(buf, sizeof(buf), " | %.1f %s/s", static_cast<double>(items) / elapsed,
+                      items_unit.c_str());
+    } else {
+        std::snprintf(buf, sizeof(buf), " | %.2f %s/s", rate, unit_.c_str());
+    }
+    line += buf;
+    line += last ? " | took " + format_duration(elapsed) : " | ETA " + format_duration(eta);
+    std::fprintf(stderr, "%s\n", line.c_str());
+}
+
+}  // namespace sb::util

@@ -1,0 +1,13 @@
+# sb_coordinator: the coordinator: registry, server, transfers; never reads raw data. main.cpp only dispatches.
+add_library(sb_coordinator STATIC)
+target_link_libraries(sb_coordinator PUBLIC sb_common)
+sb_set_warnings(sb_coordinator)
+target_precompile_headers(sb_coordinator REUSE_FROM sb_common)
+file(GLOB _sb_coord_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+list(REMOVE_ITEM _sb_coord_sources ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
+target_sources(sb_coordinator PRIVATE ${_sb_coord_sources})
+
+add_executable(coordinator main.cpp)
+target_link_libraries(coordinator PRIVATE sb_coordinator)
+sb_set_warnings(coordinator)
+target_precompile_headers(coordinator REUSE_FROM sb_common)

@@ -1,0 +1,18 @@
+#include "site_trainer/commands.h"
+
+#include "common/util/cli.h"
+#include "common/util/log.h"
+
+namespace sb::site {
+
+int main(int argc, char** argv) {
+    util::init_logging();
+    std::vector<cli::Subcommand> subcommands = {
+    };
+    return cli::dispatch("site_trainer",
+                         "Trains a motion style model next to a site's private data and publishes "
+                         "only its weights.",
+                         argc, argv, subcommands);
+}
+
+}  // namespace sb::site

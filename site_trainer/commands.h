@@ -1,0 +1,12 @@
+#pragma once
+
+#include <string>
+#include <vector>
+
+// The site_trainer subcommands. Each takes the words after its name and returns an exit code
+// (0 ok, 1 runtime error, 2 usage error); see sb::cli.
+namespace sb::site {
+
+int main(int argc, char** argv);
+
+}  // namespace sb::site

@@ -1,0 +1,38 @@
+# The test suite: Catch2 v2 executables registered with CTest, one per source folder they test.
+find_package(Catch2 2 REQUIRED)
+include(Catch)
+
+add_library(sb_test_main STATIC test_main.cpp test_support.cpp)
+set_source_files_properties(test_main.cpp test_support.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+target_link_libraries(sb_test_main PUBLIC sb_common Catch2::Catch2)
+target_compile_definitions(sb_test_main PUBLIC
+    SB_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    SB_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    SB_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+sb_set_warnings(sb_test_main)
+target_precompile_headers(sb_test_main REUSE_FROM sb_common)
+
+# sb_add_test(<name> SOURCES a.cpp ... [LIBS sb_site ...] [LABELS unit ...] [DEPENDS target ...])
+# One executable; each TEST_CASE becomes a CTest test carrying LABELS. DEPENDS names the
+# executables a test runs (site_trainer, coordinator, synth_motion), so they are built first.
+function(sb_add_test name)
+    cmake_parse_arguments(T "" "" "SOURCES;LIBS;LABELS;DEPENDS" ${ARGN})
+    add_executable(${name} ${T_SOURCES})
+    target_link_libraries(${name} PRIVATE sb_test_main ${T_LIBS})
+    sb_set_warnings(${name})
+    target_precompile_headers(${name} REUSE_FROM sb_common)
+    if(T_DEPENDS)
+        add_dependencies(${name} ${T_DEPENDS})
+    endif()
+    catch_discover_tests(${name}
+        WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+        PROPERTIES LABELS "${T_LABELS}" TIMEOUT 900
+        DISCOVERY_TIMEOUT 60)
+endfunction()
+
+foreach(dir IN ITEMS common/util common/motion common/model common/diffusion common/metrics
+                     common/bundle common/net common/audit site_trainer coordinator examples)
+    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+        add_subdirectory(${dir})
+    endif()
+endforeach()

@@ -1,0 +1,38 @@
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+// Helpers shared by tests: scratch directories and running the project's executables.
+namespace sb::test {
+
+// A fresh directory under the system temp dir, removed when the object goes away (unless the
+// environment sets SB_KEEP_TEST_DIRS=1, for looking at what a failing test wrote).
+class TempDir {
+public:
+    explicit TempDir(const std::string& prefix = "sbtest");
+    ~TempDir();
+    TempDir(const TempDir&) = delete;
+    TempDir& operator=(const TempDir&) = delete;
+    const std::filesystem::path& path() const { return path_; }
+    std::filesystem::path operator/(const std::string& name) const { return path_ / name; }
+
+private:
+    std::filesystem::path path_;
+};
+
+// Path of an executable built by this project: "site_trainer", "coordinator", "synth_motion".
+std::filesystem::path executable(const std::string& name);
+// Directory of checked-in test data (tests/data).
+std::filesystem::path data_dir();
+
+struct ProcessResult {
+    int exit_code = -1;   // exit status, or 128 + signal number
+    std::string out;      // stdout
+    std::string err;      // stderr
+};
+// Runs `argv` (argv[0] a path) to completion, capturing stdout and stderr.
+ProcessResult run_process(const std::vector<std::string>& argv);
+
+}  // namespace sb::test
