@@ -30,9 +30,13 @@ function(sb_add_test name)
         DISCOVERY_TIMEOUT 60)
 endfunction()
 
-foreach(dir IN ITEMS common/util common/motion common/model common/diffusion common/metrics
-                     common/bundle common/net common/audit site_trainer coordinator examples)
-    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
-        add_subdirectory(${dir})
-    endif()
+# Every folder under tests/ with a CMakeLists.txt is added (tests/ mirrors the source tree). A
+# folder shared by several owners (tests/site_trainer, tests/coordinator) may instead hold one
+# <topic>.cmake fragment per owner; those are included too.
+file(GLOB_RECURSE _sb_test_lists CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*/CMakeLists.txt)
+list(SORT _sb_test_lists)
+foreach(list_file IN LISTS _sb_test_lists)
+    get_filename_component(_dir ${list_file} DIRECTORY)
+    file(RELATIVE_PATH _rel ${CMAKE_CURRENT_SOURCE_DIR} ${_dir})
+    add_subdirectory(${_rel})
 endforeach()
