@@ -20,6 +20,15 @@ if(SB_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
     set(CMAKE_CXX_COMPILER_LAUNCHER ${SB_CCACHE})
 endif()
 
+# ---- fuzz build: only the parsers of untrusted bytes, no LibTorch (see tests/fuzz) -------------
+if(SB_FUZZ)
+    find_package(OpenSSL 3.0 REQUIRED COMPONENTS Crypto)
+    find_package(spdlog REQUIRED)
+    find_package(Threads REQUIRED)
+    add_subdirectory(tests/fuzz)
+    return()
+endif()
+
 # ---- dependencies (all Debian 12 packages; see .ci/install) ----------------------------------
 find_package(Torch REQUIRED)
 find_package(OpenSSL 3.0 REQUIRED COMPONENTS Crypto)

@@ -34,6 +34,7 @@ endfunction()
 # folder shared by several owners (tests/site_trainer, tests/coordinator) may instead hold one
 # <topic>.cmake fragment per owner; those are included too.
 file(GLOB_RECURSE _sb_test_lists CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*/CMakeLists.txt)
+list(FILTER _sb_test_lists EXCLUDE REGEX "/tests/fuzz/")  # the clang fuzz build adds that one
 list(SORT _sb_test_lists)
 foreach(list_file IN LISTS _sb_test_lists)
     get_filename_component(_dir ${list_file} DIRECTORY)
