@@ -1,0 +1,528 @@
+#include "common/net/protocol.h"
+
+#include <cmath>
+
+namespace sb::net {
+
+namespace {
+
+template <class... Ts>
+struct Overloaded : Ts... {
+    using Ts::operator()...;
+};
+template <class... Ts>
+Overloaded(Ts...) -> Overloaded<Ts...>;
+
+Status invalid(std::string message) { return Status::invalid_argument(std::move(message)); }
+
+bool is_hex(std::string_view text, size_t length) {
+    if (text.size() != length) return false;
+    for (char c : text) {
+        if (!((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'))) return false;
+    }
+    return true;
+}
+
+Result<json::Object> parse_header(std::string_view header) {
+    if (header.size() > kMaxHeaderBytes) {
+        return invalid("header of " + std::to_string(header.size()) + " bytes exceeds the limit of " +
+                       std::to_string(kMaxHeaderBytes));
+    }
+    json::ParseOptions options;
+    options.max_bytes = kMaxHeaderBytes;
+    options.max_depth = 4;
+    options.max_members = 4096;
+    Result<json::Value> value = json::parse(header, options);
+    if (!value.ok()) return invalid("header is not valid JSON: " + value.status().message());
+    if (!value->is_object()) return invalid("header must be a JSON object");
+    return std::move(value->as_object());
+}
+
+// Checks "v" and "kind", returns the kind and the id.
+struct Envelope {
+    std::string kind;
+    uint64_t id = 0;
+};
+
+Result<Envelope> parse_envelope(const json::Object& header) {
+    Result<int64_t> version = json::get_int(header, "v", 0, INT32_MAX);
+    if (!version.ok()) return invalid("header: " + version.status().message());
+    if (*version != kProtocolVersion) {
+        return Status(StatusCode::kInvalidArgument,
+                      "protocol version " + std::to_string(*version) +
+                          " is not supported (this side speaks version " +
+                          std::to_string(kProtocolVersion) + "; upgrade the older side)");
+    }
+    Envelope envelope;
+    SB_ASSIGN_OR_RETURN(envelope.kind, json::get_string(header, "kind", 32));
+    SB_ASSIGN_OR_RETURN(int64_t id, json::get_int(header, "id", 0, INT64_MAX));
+    envelope.id = static_cast<uint64_t>(id);
+    return envelope;
+}
+
+Result<std::string> get_name(const json::Object& header, std::string_view key) {
+    SB_ASSIGN_OR_RETURN(std::string name, json::get_string(header, key, kMaxNameLength));
+    if (!is_valid_name(name)) {
+        return invalid("field '" + std::string(key) + "' = " + quote_untrusted(name) +
+                       " is not a valid name (1-64 of a-z 0-9 _ -, starting with a letter or digit)");
+    }
+    return name;
+}
+
+Result<std::string> get_hex(const json::Object& header, std::string_view key, size_t length) {
+    SB_ASSIGN_OR_RETURN(std::string text, json::get_string(header, key, length));
+    if (!is_hex(text, length)) {
+        return invalid("field '" + std::string(key) + "' must be " + std::to_string(length) +
+                       " lower-case hex digits");
+    }
+    return text;
+}
+
+Result<uint64_t> get_u64(const json::Object& header, std::string_view key, uint64_t min,
+                         uint64_t max) {
+    SB_ASSIGN_OR_RETURN(int64_t value, json::get_int(header, key, static_cast<int64_t>(min),
+                                                     static_cast<int64_t>(max)));
+    return static_cast<uint64_t>(value);
+}
+
+Status check_payload(std::span<const std::string_view> frames, bool wanted, std::string_view kind) {
+    if (wanted && frames.size() != 2) {
+        return invalid(std::string(kind) + " needs a payload frame");
+    }
+    if (!wanted && frames.size() != 1) {
+        return invalid(std::string(kind) + " takes no payload frame");
+    }
+    return {};
+}
+
+Status check_frames(std::span<const std::string_view> frames) {
+    if (frames.empty()) return invalid("empty message");
+    if (frames.size() > kMaxFrames) {
+        return invalid("message of " + std::to_string(frames.size()) + " frames; at most " +
+                       std::to_string(kMaxFrames) + " are allowed");
+    }
+    if (frames.size() == 2 && frames[1].size() > kMaxPayloadBytes) {
+        return invalid("payload of " + std::to_string(frames[1].size()) +
+                       " bytes exceeds the limit of " + std::to_string(kMaxPayloadBytes));
+    }
+    return {};
+}
+
+json::Object envelope_object(std::string_view kind, uint64_t id) {
+    json::Object header;
+    header["v"] = kProtocolVersion;
+    header["kind"] = std::string(kind);
+    header["id"] = static_cast<int64_t>(id);
+    return header;
+}
+
+json::Object receipt_object(const ReceiptReply& r) {
+    json::Object o;
+    o["style"] = r.style;
+    o["version"] = r.version;
+    o["site"] = r.site;
+    o["manifest_sha256"] = r.manifest_sha256;
+    o["weights_sha256"] = r.weights_sha256;
+    o["audit_seq"] = r.audit_seq;
+    o["audit_hash"] = r.audit_hash;
+    o["time"] = r.time;
+    return o;
+}
+
+Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Object& h,
+                                        std::span<const std::string_view> frames) {
+    const std::string& kind = envelope.kind;
+    if (kind == "ping" || kind == "list-models") {
+        SB_RETURN_IF_ERROR(json::only_keys(h, {"v", "kind", "id"}, kind));
+        SB_RETURN_IF_ERROR(check_payload(frames, false, kind));
+        if (kind == "ping") return RequestBody(PingRequest{});
+        return RequestBody(ListModelsRequest{});
+    }
+    if (kind == "publish-begin") {
+        SB_RETURN_IF_ERROR(json::only_keys(h,
+                                           {"v", "kind", "id", "style", "manifest_bytes",
+                                            "signature_bytes", "weights_bytes", "sha256"},
+                                           kind));
+        SB_RETURN_IF_ERROR(check_payload(frames, false, kind));
+        PublishBeginRequest r;
+        SB_ASSIGN_OR_RETURN(r.style, get_name(h, "style"));
+        SB_ASSIGN_OR_RETURN(r.manifest_bytes, get_u64(h, "manifest_bytes", 2, kMaxManifestBytes));
+        SB_ASSIGN_OR_RETURN(r.signature_bytes,
+                            get_u64(h, "signature_bytes", kSignatureBytes, kSignatureBytes));
+        SB_ASSIGN_OR_RETURN(r.weights_bytes, get_u64(h, "weights_bytes", 8, kMaxWeightsBytes));
+        SB_ASSIGN_OR_RETURN(r.sha256, get_hex(h, "sha256", 64));
+        return RequestBody(std::move(r));
+    }
+    if (kind == "publish-chunk") {
+        SB_RETURN_IF_ERROR(json::only_keys(h, {"v", "kind", "id", "upload", "offset"}, kind));
+        SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
+        if (frames[1].empty() || frames[1].size() > kChunkBytes) {
+            return invalid("chunk of " + std::to_string(frames[1].size()) +
+                           " bytes; chunks hold 1 to " + std::to_string(kChunkBytes) + " bytes");
+        }
+        PublishChunkRequest r;
+        SB_ASSIGN_OR_RETURN(r.upload, get_hex(h, "upload", 32));
+        SB_ASSIGN_OR_RETURN(r.offset, get_u64(h, "offset", 0,
+                                              kMaxManifestBytes + kSignatureBytes + kMaxWeightsBytes));
+        return RequestBody(std::move(r));
+    }
+    if (kind == "publish-commit") {
+        SB_RETURN_IF_ERROR(json::only_keys(h, {"v", "kind", "id", "upload"}, kind));
+        SB_RETURN_IF_ERROR(check_payload(frames, false, kind));
+        PublishCommitRequest r;
+        SB_ASSIGN_OR_RETURN(r.upload, get_hex(h, "upload", 32));
+        return RequestBody(std::move(r));
+    }
+    if (kind == "transfer") {
+        SB_RETURN_IF_ERROR(json::only_keys(h,
+                                           {"v", "kind", "id", "from", "to", "method", "steps",
+                                            "keyframes", "alpha", "seed"},
+                                           kind));
+        SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
+        if (frames[1].empty()) return invalid("transfer needs a BVH motion as its payload");
+        TransferRequest r;
+        SB_ASSIGN_OR_RETURN(r.from_style, get_name(h, "from"));
+        SB_ASSIGN_OR_RETURN(r.to_style, get_name(h, "to"));
+        SB_ASSIGN_OR_RETURN(r.method, json::get_string(h, "method", 16));
+        if (r.method != "vanilla" && r.method != "kmcg") {
+            return invalid("field 'method' must be \"vanilla\" or \"kmcg\", got " +
+                           quote_untrusted(r.method));
+        }
+        SB_ASSIGN_OR_RETURN(r.steps, json::get_int(h, "steps", 1, 1000));
+        SB_ASSIGN_OR_RETURN(r.keyframes, json::get_int(h, "keyframes", 0, 1000));
+        SB_ASSIGN_OR_RETURN(r.alpha, json::get_double(h, "alpha"));
+        if (!std::isfinite(r.alpha) || r.alpha < 0 || r.alpha > 1000) {
+            return invalid("field 'alpha' must be in [0, 1000]");
+        }
+        SB_ASSIGN_OR_RETURN(r.seed, json::get_int(h, "seed", 0, INT64_MAX));
+        return RequestBody(std::move(r));
+    }
+    return invalid("unknown request kind " + quote_untrusted(kind));
+}
+
+Result<ReplyBody> decode_reply_body(const Envelope& envelope, const json::Object& h,
+                                    std::span<const std::string_view> frames) {
+    const std::string& kind = envelope.kind;
+    if (kind == "pong") {
+        SB_RETURN_IF_ERROR(json::only_keys(h, {"v", "kind", "id", "peer", "role", "server"}, kind));
+        SB_RETURN_IF_ERROR(check_payload(frames, false, kind));
+        PongReply r;
+        SB_ASSIGN_OR_RETURN(r.peer, get_name(h, "peer"));
+        SB_ASSIGN_OR_RETURN(r.role, json::get_string(h, "role", 16));
+        SB_ASSIGN_OR_RETURN(r.server, json::get_string(h, "server", 128));
+        return ReplyBody(std::move(r));
+    }
+    if (kind == "models") {
+        SB_RETURN_IF_ERROR(json::only_keys(h, {"v", "kind", "id", "count"}, kind));
+        SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
+        SB_ASSIGN_OR_RETURN(int64_t count, json::get_int(h, "count", 0, 1 << 20));
+        json::ParseOptions options;
+        options.max_bytes = kMaxPayloadBytes;
+        options.max_depth = 4;
+        Result<json::Value> list = json::parse(frames[1], options);
+        if (!list.ok()) return invalid("models payload: " + list.status().message());
+        if (!list->is_array()) return invalid("models payload must be a JSON array");
+        if (static_cast<int64_t>(list->as_array().size()) != count) {
+            return invalid("models payload holds " + std::to_string(list->as_array().size()) +
+                           " entries, the header says " + std::to_string(count));
+        }
+        ModelsReply r;
+        for (const json::Value& item : list->as_array()) {
+            SB_ASSIGN_OR_RETURN(ModelInfo info, model_info_from_json(item));
+            r.models.push_back(std::move(info));
+        }
+        return ReplyBody(std::move(r));
+    }
+    if (kind == "upload") {
+        SB_RETURN_IF_ERROR(json::only_keys(
+            h, {"v", "kind", "id", "upload", "received", "total", "chunk_bytes"}, kind));
+        SB_RETURN_IF_ERROR(check_payload(frames, false, kind));
+        UploadReply r;
+        uint64_t max_total = kMaxManifestBytes + kSignatureBytes + kMaxWeightsBytes;
+        SB_ASSIGN_OR_RETURN(r.upload, get_hex(h, "upload", 32));
+        SB_ASSIGN_OR_RETURN(r.total, get_u64(h, "total", 0, max_total));
+        SB_ASSIGN_OR_RETURN(r.received, get_u64(h, "received", 0, r.total));
+        SB_ASSIGN_OR_RETURN(r.chunk_bytes, get_u64(h, "chunk_bytes", 1, kChunkBytes));
+        return ReplyBody(std::move(r));
+    }
+    if (kind == "receipt") {
+        SB_RETURN_IF_ERROR(json::only_keys(h,
+                                           {"v", "kind", "id", "style", "version", "site",
+                                            "manifest_sha256", "weights_sha256", "audit_seq",
+                                            "audit_hash", "time", "signature"},
+                                           kind));
+        SB_RETURN_IF_ERROR(check_payload(frames, false, kind));
+        ReceiptReply r;
+        SB_ASSIGN_OR_RETURN(r.style, get_name(h, "style"));
+        SB_ASSIGN_OR_RETURN(r.version, json::get_int(h, "version", 1, INT64_MAX));
+        SB_ASSIGN_OR_RETURN(r.site, get_name(h, "site"));
+        SB_ASSIGN_OR_RETURN(r.manifest_sha256, get_hex(h, "manifest_sha256", 64));
+        SB_ASSIGN_OR_RETURN(r.weights_sha256, get_hex(h, "weights_sha256", 64));
+        SB_ASSIGN_OR_RETURN(r.audit_seq, json::get_int(h, "audit_seq", 1, INT64_MAX));
+        SB_ASSIGN_OR_RETURN(r.audit_hash, get_hex(h, "audit_hash", 64));
+        SB_ASSIGN_OR_RETURN(r.time, json::get_string(h, "time", 32));
+        SB_ASSIGN_OR_RETURN(r.signature, get_hex(h, "signature", 128));
+        return ReplyBody(std::move(r));
+    }
+    if (kind == "transfer-result") {
+        SB_RETURN_IF_ERROR(json::only_keys(
+            h, {"v", "kind", "id", "from_version", "to_version", "audit_seq"}, kind));
+        SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
+        TransferReply r;
+        SB_ASSIGN_OR_RETURN(r.from_version, json::get_int(h, "from_version", 1, INT64_MAX));
+        SB_ASSIGN_OR_RETURN(r.to_version, json::get_int(h, "to_version", 1, INT64_MAX));
+        SB_ASSIGN_OR_RETURN(r.audit_seq, json::get_int(h, "audit_seq", 1, INT64_MAX));
+        return ReplyBody(std::move(r));
+    }
+    if (kind == "error") {
+        SB_RETURN_IF_ERROR(json::only_keys(h, {"v", "kind", "id", "code", "message"}, kind));
+        SB_RETURN_IF_ERROR(check_payload(frames, false, kind));
+        ErrorReply r;
+        SB_ASSIGN_OR_RETURN(r.code, json::get_string(h, "code", 32));
+        SB_ASSIGN_OR_RETURN(r.message, json::get_string(h, "message", kMaxErrorMessage));
+        return ReplyBody(std::move(r));
+    }
+    return invalid("unknown reply kind " + quote_untrusted(kind));
+}
+
+}  // namespace
+
+bool is_valid_name(std::string_view name) {
+    if (name.empty() || name.size() > kMaxNameLength) return false;
+    for (size_t i = 0; i < name.size(); ++i) {
+        char c = name[i];
+        bool alnum = (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9');
+        if (!(alnum || (i > 0 && (c == '_' || c == '-')))) return false;
+    }
+    return true;
+}
+
+std::string quote_untrusted(std::string_view text, size_t max_length) {
+    std::string out = "\"";
+    size_t shown = 0;
+    for (char c : text) {
+        if (shown == max_length) {
+            out += "...";
+            break;
+        }
+        unsigned char u = static_cast<unsigned char>(c);
+        if (u >= 0x20 && u < 0x7f && c != '"' && c != '\\') {
+            out += c;
+        } else {
+            char escaped[8];
+            std::snprintf(escaped, sizeof(escaped), "\\x%02x", u);
+            out += escaped;
+        }
+        ++shown;
+    }
+    out += "\"";
+    return out;
+}
+
+std::string safe_message(std::string_view message, size_t max_length) {
+    std::string out;
+    size_t end = std::min(message.size(), max_length);
+    while (end > 0 && end < message.size() &&
+           (static_cast<unsigned char>(message[end]) & 0xC0) == 0x80) {
+        --end;
+    }
+    out.reserve(end + 3);
+    for (size_t i = 0; i < end; ++i) {
+        unsigned char u = static_cast<unsigned char>(message[i]);
+        out += (u < 0x20 || u == 0x7f) ? '?' : message[i];
+    }
+    if (end < message.size()) out += "...";
+    return out;
+}
+
+std::string_view request_kind(const RequestBody& body) {
+    return std::visit(Overloaded{
+                          [](const PingRequest&) { return std::string_view("ping"); },
+                          [](const ListModelsRequest&) { return std::string_view("list-models"); },
+                          [](const PublishBeginRequest&) { return std::string_view("publish-begin"); },
+                          [](const PublishChunkRequest&) { return std::string_view("publish-chunk"); },
+                          [](const PublishCommitRequest&) { return std::string_view("publish-commit"); },
+                          [](const TransferRequest&) { return std::string_view("transfer"); },
+                      },
+                      body);
+}
+
+std::string_view reply_kind(const ReplyBody& body) {
+    return std::visit(Overloaded{
+                          [](const PongReply&) { return std::string_view("pong"); },
+                          [](const ModelsReply&) { return std::string_view("models"); },
+                          [](const UploadReply&) { return std::string_view("upload"); },
+                          [](const ReceiptReply&) { return std::string_view("receipt"); },
+                          [](const TransferReply&) { return std::string_view("transfer-result"); },
+                          [](const ErrorReply&) { return std::string_view("error"); },
+                      },
+                      body);
+}
+
+std::vector<std::string> encode_request(const Request& request) {
+    json::Object h = envelope_object(request_kind(request.body), request.id);
+    bool payload = false;
+    std::visit(Overloaded{
+                   [](const PingRequest&) {},
+                   [](const ListModelsRequest&) {},
+                   [&](const PublishBeginRequest& r) {
+                       h["style"] = r.style;
+                       h["manifest_bytes"] = static_cast<int64_t>(r.manifest_bytes);
+                       h["signature_bytes"] = static_cast<int64_t>(r.signature_bytes);
+                       h["weights_bytes"] = static_cast<int64_t>(r.weights_bytes);
+                       h["sha256"] = r.sha256;
+                   },
+                   [&](const PublishChunkRequest& r) {
+                       h["upload"] = r.upload;
+                       h["offset"] = static_cast<int64_t>(r.offset);
+                       payload = true;
+                   },
+                   [&](const PublishCommitRequest& r) { h["upload"] = r.upload; },
+                   [&](const TransferRequest& r) {
+                       h["from"] = r.from_style;
+                       h["to"] = r.to_style;
+                       h["method"] = r.method;
+                       h["steps"] = r.steps;
+                       h["keyframes"] = r.keyframes;
+                       h["alpha"] = r.alpha;
+                       h["seed"] = r.seed;
+                       payload = true;
+                   },
+               },
+               request.body);
+    std::vector<std::string> frames{json::dump(h)};
+    if (payload) frames.emplace_back(request.payload);
+    return frames;
+}
+
+std::vector<std::string> encode_reply(const Reply& reply) {
+    json::Object h = envelope_object(reply_kind(reply.body), reply.id);
+    std::optional<std::string> payload;
+    std::visit(Overloaded{
+                   [&](const PongReply& r) {
+                       h["peer"] = r.peer;
+                       h["role"] = r.role;
+                       h["server"] = r.server;
+                   },
+                   [&](const ModelsReply& r) {
+                       json::Array list;
+                       for (const ModelInfo& info : r.models) list.push_back(model_info_to_json(info));
+                       h["count"] = static_cast<int64_t>(list.size());
+                       payload = json::dump(json::Value(std::move(list)));
+                   },
+                   [&](const UploadReply& r) {
+                       h["upload"] = r.upload;
+                       h["received"] = static_cast<int64_t>(r.received);
+                       h["total"] = static_cast<int64_t>(r.total);
+                       h["chunk_bytes"] = static_cast<int64_t>(r.chunk_bytes);
+                   },
+                   [&](const ReceiptReply& r) {
+                       for (auto& [key, value] : receipt_object(r)) h[key] = value;
+                       h["signature"] = r.signature;
+                   },
+                   [&](const TransferReply& r) {
+                       h["from_version"] = r.from_version;
+                       h["to_version"] = r.to_version;
+                       h["audit_seq"] = r.audit_seq;
+                       payload = std::string(reply.payload);
+                   },
+                   [&](const ErrorReply& r) {
+                       h["code"] = r.code;
+                       h["message"] = safe_message(r.message);
+                   },
+               },
+               reply.body);
+    std::vector<std::string> frames{json::dump(h)};
+    if (payload) frames.push_back(std::move(*payload));
+    return frames;
+}
+
+Result<Request> decode_request(std::span<const std::string_view> frames) {
+    SB_RETURN_IF_ERROR(check_frames(frames));
+    SB_ASSIGN_OR_RETURN(json::Object header, parse_header(frames[0]));
+    SB_ASSIGN_OR_RETURN(Envelope envelope, parse_envelope(header));
+    Request request;
+    request.id = envelope.id;
+    SB_ASSIGN_OR_RETURN(request.body, decode_request_body(envelope, header, frames));
+    if (frames.size() == 2) request.payload = frames[1];
+    return request;
+}
+
+Result<Reply> decode_reply(std::span<const std::string_view> frames) {
+    SB_RETURN_IF_ERROR(check_frames(frames));
+    SB_ASSIGN_OR_RETURN(json::Object header, parse_header(frames[0]));
+    SB_ASSIGN_OR_RETURN(Envelope envelope, parse_envelope(header));
+    Reply reply;
+    reply.id = envelope.id;
+    SB_ASSIGN_OR_RETURN(reply.body, decode_reply_body(envelope, header, frames));
+    if (frames.size() == 2) reply.payload = frames[1];
+    return reply;
+}
+
+uint64_t peek_request_id(std::string_view header) {
+    Result<json::Object> object = parse_header(header);
+    if (!object.ok()) return 0;
+    Result<int64_t> id = json::get_int(*object, "id", 0, INT64_MAX);
+    return id.ok() ? static_cast<uint64_t>(*id) : 0;
+}
+
+std::string receipt_signed_bytes(const ReceiptReply& receipt) {
+    json::Object o = receipt_object(receipt);
+    o["format"] = "stylebridge-receipt";
+    o["v"] = kProtocolVersion;
+    return json::dump(o);
+}
+
+std::string error_code_for(const Status& status) {
+    switch (status.code()) {
+        case StatusCode::kInvalidArgument: return "invalid";
+        case StatusCode::kPermissionDenied: return "refused";
+        case StatusCode::kAlreadyExists: return "refused";
+        case StatusCode::kCorrupt: return "refused";
+        case StatusCode::kNotFound: return "not-found";
+        case StatusCode::kUnavailable: return "busy";
+        case StatusCode::kTimeout: return "busy";
+        default: return "internal";
+    }
+}
+
+Status status_from_error(const ErrorReply& error) {
+    std::string message = "coordinator: " + error.message;
+    if (error.code == "invalid") return Status::invalid_argument(message);
+    if (error.code == "refused") return Status::permission_denied(message);
+    if (error.code == "not-found") return Status::not_found(message);
+    if (error.code == "busy") return Status::unavailable(message);
+    return Status::internal(message);
+}
+
+json::Value model_info_to_json(const ModelInfo& info) {
+    json::Object o;
+    o["style"] = info.style;
+    o["version"] = info.version;
+    o["site"] = info.site;
+    o["manifest_sha256"] = info.manifest_sha256;
+    o["weights_sha256"] = info.weights_sha256;
+    o["weights_bytes"] = info.weights_bytes;
+    o["published_at"] = info.published_at;
+    return o;
+}
+
+Result<ModelInfo> model_info_from_json(const json::Value& value) {
+    if (!value.is_object()) return invalid("a model entry must be a JSON object");
+    const json::Object& o = value.as_object();
+    SB_RETURN_IF_ERROR(json::only_keys(o,
+                                       {"style", "version", "site", "manifest_sha256",
+                                        "weights_sha256", "weights_bytes", "published_at"},
+                                       "model entry"));
+    ModelInfo info;
+    SB_ASSIGN_OR_RETURN(info.style, get_name(o, "style"));
+    SB_ASSIGN_OR_RETURN(info.version, json::get_int(o, "version", 1, INT64_MAX));
+    SB_ASSIGN_OR_RETURN(info.site, get_name(o, "site"));
+    SB_ASSIGN_OR_RETURN(info.manifest_sha256, get_hex(o, "manifest_sha256", 64));
+    SB_ASSIGN_OR_RETURN(info.weights_sha256, get_hex(o, "weights_sha256", 64));
+    SB_ASSIGN_OR_RETURN(info.weights_bytes, json::get_int(o, "weights_bytes", 0, INT64_MAX));
+    SB_ASSIGN_OR_RETURN(info.published_at, json::get_int(o, "published_at", 0, INT64_MAX));
+    return info;
+}
+
+}  // namespace sb::net

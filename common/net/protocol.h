@@ -1,0 +1,192 @@
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <variant>
+#include <vector>
+
+#include "common/util/json.h"
+#include "common/util/status.h"
+
+// The StyleBridge wire protocol, all of it, between a peer (site or client, ZeroMQ DEALER) and
+// the coordinator (ZeroMQ ROUTER, CURVE + ZAP allowlist; see common/net/transport.h).
+//
+// A message is one ZeroMQ multipart message of 1 or 2 frames (the ROUTER sees a routing-id
+// frame first; it is not part of the protocol):
+//   frame 0  header: a JSON object of at most kMaxHeaderBytes, parsed strictly (duplicate keys,
+//            unknown fields, wrong types and out-of-range numbers are refused):
+//              {"v": kProtocolVersion, "kind": "<kind>", "id": <uint, echoed in the reply>, ...}
+//   frame 1  payload: raw bytes, at most kMaxPayloadBytes; present only for the kinds marked
+//            [payload] below, and then required.
+// The decoder checks the frame count and every size before it copies anything; network bytes
+// never reach cereal or torch::load.
+//
+// Requests (peer -> coordinator)         | reply
+//   ping                                  | pong {peer, role, server}
+//   list-models                           | models {count} [payload: JSON array of ModelInfo]
+//   publish-begin {style, manifest_bytes, | upload {upload, received, total, chunk_bytes}
+//     signature_bytes, weights_bytes,     |   (also the way to resume: "received" is how many
+//     sha256}                             |   bytes the coordinator already has)
+//   publish-chunk {upload, offset}        | upload {...}
+//     [payload: bytes at offset]          |
+//   publish-commit {upload}               | receipt {style, version, site, manifest_sha256,
+//                                         |   weights_sha256, audit_seq, audit_hash, time,
+//                                         |   signature}
+//   transfer {from, to, method, steps,    | transfer-result {from_version, to_version,
+//     keyframes, alpha, seed}             |   audit_seq} [payload: BVH text]
+//     [payload: BVH text]                 |
+// Any request may instead get: error {code, message}.
+//
+// An upload is the byte stream manifest.json || manifest.sig || weights.safetensors, sent in
+// chunks of at most kChunkBytes at increasing offsets; "sha256" is the SHA-256 of the whole
+// stream. The coordinator stages it on disk and validates the bundle only at commit.
+namespace sb::net {
+
+constexpr int kProtocolVersion = 1;
+
+// ---- limits (each one is checked before anything is allocated) -------------------------------
+constexpr size_t kMaxFrames = 2;                 // header + optional payload
+constexpr size_t kMaxHeaderBytes = 64u << 10;    // frame 0
+constexpr size_t kChunkBytes = 4u << 20;         // largest publish-chunk payload
+constexpr size_t kMaxPayloadBytes = 8u << 20;    // frame 1 (chunks, BVH in and out, listings)
+constexpr size_t kMaxFrameBytes = kMaxPayloadBytes;  // ZMQ_MAXMSGSIZE on every socket
+constexpr size_t kMaxMessageBytes = kMaxHeaderBytes + kMaxPayloadBytes;
+constexpr uint64_t kMaxManifestBytes = 1u << 20;
+constexpr uint64_t kSignatureBytes = 64;         // Ed25519
+constexpr uint64_t kMaxWeightsBytes = 2ull << 30;
+constexpr size_t kMaxNameLength = 64;            // style and site names
+constexpr size_t kMaxErrorMessage = 1024;
+
+// Style and site names: 1..64 of [a-z0-9_-], starting with [a-z0-9]. They become directory names.
+bool is_valid_name(std::string_view name);
+// A bounded, printable rendering of a peer-chosen string for error messages.
+std::string quote_untrusted(std::string_view text, size_t max_length = 64);
+// `message` with control characters replaced by '?' and cut (on a UTF-8 boundary) to
+// `max_length` bytes: what goes into error replies, logs and audit reasons.
+std::string safe_message(std::string_view message, size_t max_length = kMaxErrorMessage);
+
+// ---- requests --------------------------------------------------------------------------------
+struct PingRequest {};
+struct ListModelsRequest {};
+struct PublishBeginRequest {
+    std::string style;
+    uint64_t manifest_bytes = 0;
+    uint64_t signature_bytes = kSignatureBytes;
+    uint64_t weights_bytes = 0;
+    std::string sha256;  // of the whole stream, hex
+    uint64_t total_bytes() const { return manifest_bytes + signature_bytes + weights_bytes; }
+};
+struct PublishChunkRequest {
+    std::string upload;  // 32 hex digits, from the publish-begin reply
+    uint64_t offset = 0;
+};
+struct PublishCommitRequest {
+    std::string upload;
+};
+struct TransferRequest {
+    std::string from_style;
+    std::string to_style;
+    std::string method = "kmcg";  // "vanilla" | "kmcg"
+    int64_t steps = 50;           // DDIM steps, [1, 1000]
+    int64_t keyframes = 5;        // per 150 frames, [0, 1000]
+    double alpha = 1.0;           // KMCG step, [0, 1000]
+    int64_t seed = 0;             // >= 0
+};
+
+using RequestBody = std::variant<PingRequest, ListModelsRequest, PublishBeginRequest,
+                                 PublishChunkRequest, PublishCommitRequest, TransferRequest>;
+
+struct Request {
+    uint64_t id = 0;
+    RequestBody body;
+    std::string_view payload;  // frame 1; refers into the frames given to decode_request
+};
+
+std::string_view request_kind(const RequestBody& body);
+
+// ---- replies ---------------------------------------------------------------------------------
+struct PongReply {
+    std::string peer;    // who the coordinator says we are (the ZAP User-Id)
+    std::string role;    // "site" | "client"
+    std::string server;  // "stylebridge-coordinator <version>"
+};
+struct ModelInfo {
+    std::string style;
+    int64_t version = 0;
+    std::string site;
+    std::string manifest_sha256;
+    std::string weights_sha256;
+    int64_t weights_bytes = 0;
+    int64_t published_at = 0;  // ms since the Unix epoch, from the signed manifest
+};
+struct ModelsReply {
+    std::vector<ModelInfo> models;  // travels as the payload
+};
+struct UploadReply {
+    std::string upload;
+    uint64_t received = 0;  // bytes staged, contiguous from 0: the next chunk's offset
+    uint64_t total = 0;
+    uint64_t chunk_bytes = kChunkBytes;
+};
+// What the coordinator signs (Ed25519, its own key) and a site keeps.
+struct ReceiptReply {
+    std::string style;
+    int64_t version = 0;
+    std::string site;
+    std::string manifest_sha256;
+    std::string weights_sha256;
+    int64_t audit_seq = 0;
+    std::string audit_hash;
+    std::string time;
+    std::string signature;  // hex, over receipt_signed_bytes()
+};
+struct TransferReply {
+    int64_t from_version = 0;
+    int64_t to_version = 0;
+    int64_t audit_seq = 0;  // the record of the request
+    // the BVH travels as the payload
+};
+struct ErrorReply {
+    std::string code;  // "invalid" | "refused" | "not-found" | "busy" | "unsupported" | "internal"
+    std::string message;
+};
+
+using ReplyBody = std::variant<PongReply, ModelsReply, UploadReply, ReceiptReply, TransferReply,
+                               ErrorReply>;
+
+struct Reply {
+    uint64_t id = 0;
+    ReplyBody body;
+    std::string_view payload;  // frame 1 (the BVH of a transfer-result)
+};
+
+std::string_view reply_kind(const ReplyBody& body);
+
+// ---- encoding and decoding -------------------------------------------------------------------
+// Frames of a request or reply, in order. The payload is copied into the last frame.
+std::vector<std::string> encode_request(const Request& request);
+std::vector<std::string> encode_reply(const Reply& reply);
+
+// Strict decoders of bytes from the network: every failure is kInvalidArgument with a message
+// safe to log and to send back (bounded, no raw peer bytes). `frames` excludes the routing id.
+Result<Request> decode_request(std::span<const std::string_view> frames);
+Result<Reply> decode_reply(std::span<const std::string_view> frames);
+
+// The id of a request header even when the rest is malformed (0 when there is none), so an
+// error reply can still be matched by the peer.
+uint64_t peek_request_id(std::string_view header);
+
+// The bytes the coordinator signs in a receipt: canonical JSON of every field but "signature".
+std::string receipt_signed_bytes(const ReceiptReply& receipt);
+
+// Error code <-> Status, so callers see a coordinator's refusal as an ordinary Status.
+std::string error_code_for(const Status& status);
+Status status_from_error(const ErrorReply& error);
+
+json::Value model_info_to_json(const ModelInfo& info);
+Result<ModelInfo> model_info_from_json(const json::Value& value);
+
+}  // namespace sb::net
