@@ -64,6 +64,19 @@ NumberError parse_double(std::string_view text, double& value) {
     return NumberError::kNone;
 }
 
+// "1.5 GiB", "12.0 MiB", "900 bytes".
+std::string size_text(uint64_t bytes) {
+    char buffer[64];
+    if (bytes >= (uint64_t{1} << 30)) {
+        std::snprintf(buffer, sizeof(buffer), "%.1f GiB", static_cast<double>(bytes) / (1 << 30));
+    } else if (bytes >= (uint64_t{1} << 20)) {
+        std::snprintf(buffer, sizeof(buffer), "%.1f MiB", static_cast<double>(bytes) / (1 << 20));
+    } else {
+        std::snprintf(buffer, sizeof(buffer), "%llu bytes", static_cast<unsigned long long>(bytes));
+    }
+    return buffer;
+}
+
 // ---- line sources: the parser reads one line at a time, from memory or streamed from a file --
 
 class LineSource {
@@ -84,11 +97,18 @@ public:
 
 protected:
     virtual bool read_line(std::string_view& line) = 0;
-    Status too_long() const {
-        return Status::invalid_argument("line " + std::to_string(line_number_ + 1) +
-                                        " is longer than " + std::to_string(max_line_bytes_) +
-                                        " bytes (not a BVH file?)");
+    Status too_long() {
+        error_line_ = line_number_ + 1;
+        return Status::invalid_argument("line is longer than " + size_text(max_line_bytes_) +
+                                        " (not a BVH file?)");
     }
+    int64_t error_line_ = 0;
+
+public:
+    // The line an error is about (0 when it is not about a line).
+    int64_t error_line() const { return error_line_; }
+
+protected:
     size_t max_line_bytes_;
     Status error_;
     int64_t line_number_ = 0;
@@ -199,6 +219,7 @@ private:
         if (lines_.error().code() == StatusCode::kIoError) {
             return Status::io_error(name_ + ": " + lines_.error().message());
         }
+        if (lines_.error_line() > 0) return error_at(lines_.error_line(), lines_.error().message());
         return Status::invalid_argument(name_ + ": " + lines_.error().message());
     }
     Status end_of_file(const std::string& what) const {
@@ -774,9 +795,9 @@ EulerOrder completed_order(const std::vector<Axis>& present) {
 Result<Motion> parse_bvh(std::string_view text, std::string_view name_for_errors,
                          const BvhReadOptions& options) {
     if (text.size() > options.max_bytes) {
-        return Status::invalid_argument(std::string(name_for_errors) + ": " +
-                                        std::to_string(text.size()) + " bytes is more than the " +
-                                        std::to_string(options.max_bytes) + "-byte limit for a BVH file");
+        return Status::invalid_argument(std::string(name_for_errors) + ": " + size_text(text.size()) +
+                                        " is more than the " + size_text(options.max_bytes) +
+                                        " limit for a BVH file (split the take into shorter files)");
     }
     TextLines lines(text, options.max_line_bytes);
     Parser parser(lines, name_for_errors, options);
@@ -794,10 +815,9 @@ Result<Motion> read_bvh(const std::filesystem::path& path, const BvhReadOptions&
     uint64_t size = std::filesystem::file_size(path, ec);
     if (ec) return Status::io_error(name + ": cannot read its size: " + ec.message());
     if (size > options.max_bytes) {
-        return Status::invalid_argument(
-            name + ": " + std::to_string(size >> 20) + " MiB is more than the " +
-            std::to_string(options.max_bytes >> 20) +
-            " MiB limit for a BVH file (split the take into shorter files)");
+        return Status::invalid_argument(name + ": " + size_text(size) + " is more than the " +
+                                        size_text(options.max_bytes) +
+                                        " limit for a BVH file (split the take into shorter files)");
     }
     std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"), &std::fclose);
     if (!file) return Status::io_error(name + ": cannot open: " + std::strerror(errno));
@@ -889,7 +909,10 @@ Result<std::string> format_bvh(const Motion& motion) {
                 if (is_position(c)) w.channels.push_back(c);
             }
         }
-        if (!rotations_fit) rotation_axes.assign(euler_axes(w.order).begin(), euler_axes(w.order).end());
+        if (!rotations_fit) {
+            auto axes = euler_axes(w.order);
+            rotation_axes.assign(axes.begin(), axes.end());
+        }
         for (Axis a : rotation_axes) {
             w.channels.push_back(static_cast<Channel>(static_cast<int>(Channel::kXrotation) + static_cast<int>(a)));
         }

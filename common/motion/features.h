@@ -78,11 +78,14 @@ struct FeatureLayout {
 // Empty when a and b describe the same features (same joint names and parents in the same
 // order, compatible rest pose, same contact joints and thresholds, same fps and ranges);
 // otherwise the first difference in words: "joint 7 is 'LeftKnee' in A and 'LeftLeg' in B".
-std::string describe_difference(const FeatureLayout& a, const FeatureLayout& b);
+// `in_a` / `in_b` name the two sides in the message ("model 'walk'", "first.bvh").
+std::string describe_difference(const FeatureLayout& a, const FeatureLayout& b,
+                                const std::string& in_a = "A", const std::string& in_b = "B");
 // Same for skeletons: names and parents must match exactly; offsets may differ as they do
 // between actors (bone lengths within a factor of 1.5, directions within 25 degrees, offsets
 // shorter than 2 cm within 2 cm).
-std::string describe_skeleton_difference(const Skeleton& a, const Skeleton& b);
+std::string describe_skeleton_difference(const Skeleton& a, const Skeleton& b,
+                                        const std::string& in_a = "A", const std::string& in_b = "B");
 
 // How features are made from a skeleton.
 struct FeatureOptions {

@@ -64,13 +64,16 @@ Quat same_hemisphere(const Quat& q, const Quat& reference) {
 
 Quat slerp(const Quat& a, const Quat& b_in, double t) {
     Quat b = same_hemisphere(b_in, a);
-    double d = std::min(1.0, dot(a, b));
-    if (d > 0.9995) {
-        // Nearly parallel: normalized lerp is exact to rounding and avoids dividing by sin(~0).
+    // The angle between a and b as 4D unit vectors, from |a - b| and |a + b|: accurate for
+    // small angles, where acos(dot) would lose half the digits.
+    Quat diff{a.w - b.w, a.x - b.x, a.y - b.y, a.z - b.z};
+    Quat sum{a.w + b.w, a.x + b.x, a.y + b.y, a.z + b.z};
+    double theta = 2 * std::atan2(std::sqrt(dot(diff, diff)), std::sqrt(dot(sum, sum)));
+    if (theta < 1e-6) {
+        // Normalized lerp differs from slerp by O(theta^3): below rounding here.
         return normalized(Quat{a.w + (b.w - a.w) * t, a.x + (b.x - a.x) * t,
                                a.y + (b.y - a.y) * t, a.z + (b.z - a.z) * t});
     }
-    double theta = std::acos(d);
     double sa = std::sin((1 - t) * theta) / std::sin(theta);
     double sb = std::sin(t * theta) / std::sin(theta);
     return normalized(Quat{sa * a.w + sb * b.w, sa * a.x + sb * b.x, sa * a.y + sb * b.y,

@@ -2,7 +2,9 @@
 
 #include <catch2/catch.hpp>
 
+#include <cstdio>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include "tests/test_support.h"
@@ -124,4 +126,191 @@ TEST_CASE("bvh: write -> read round trip of every valid file", "[motion][bvh]") 
         CHECK(max_rotation_error(*motion, *again) < radians(2e-6));
         CHECK(max_position_error(*motion, *again) < 1e-6);
     }
+}
+
+TEST_CASE("bvh: every broken file gives its expected file:line error", "[motion][bvh][bad-input]") {
+    std::filesystem::path dir = sb::test::data_dir() / "bvh" / "broken";
+    std::ifstream list(dir / "expected.txt");
+    REQUIRE(list);
+    std::map<std::string, std::string> expected;
+    std::string line;
+    while (std::getline(list, line)) {
+        if (line.empty() || line[0] == '#') continue;
+        size_t tab = line.find('\t');
+        REQUIRE(tab != std::string::npos);
+        expected[line.substr(0, tab)] = line.substr(tab + 1);
+    }
+    int checked = 0;
+    for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+        if (entry.path().extension() != ".bvh") continue;
+        std::string name = entry.path().filename().string();
+        INFO(name);
+        // A broken file without an expectation is a test that checks nothing.
+        REQUIRE(expected.count(name) == 1);
+        auto motion = read_bvh(entry.path());
+        REQUIRE_FALSE(motion.ok());
+        CHECK(motion.status().code() == sb::StatusCode::kInvalidArgument);
+        const std::string& message = motion.status().message();
+        CHECK_THAT(message, Catch::Contains(expected[name]));
+        // Every error names the file.
+        CHECK_THAT(message, Catch::StartsWith(entry.path().string()));
+        // The in-memory parser says the same.
+        std::ifstream in(entry.path(), std::ios::binary);
+        std::stringstream text;
+        text << in.rdbuf();
+        auto parsed = parse_bvh(text.str(), entry.path().string());
+        REQUIRE_FALSE(parsed.ok());
+        CHECK(parsed.status().message() == message);
+        ++checked;
+    }
+    CHECK(checked == static_cast<int>(expected.size()));
+}
+
+TEST_CASE("bvh: size limits refuse huge input before reading it", "[motion][bvh][bad-input]") {
+    sb::test::TempDir dir;
+    // A sparse 2 GiB file: refused from its size, no time or memory spent on it.
+    auto huge = dir / "huge.bvh";
+    {
+        std::ofstream out(huge, std::ios::binary);
+        out << "HIERARCHY\n";
+    }
+    std::filesystem::resize_file(huge, uint64_t{2} << 30);
+    auto motion = read_bvh(huge);
+    REQUIRE_FALSE(motion.ok());
+    CHECK_THAT(motion.status().message(),
+               Catch::Contains("2.0 GiB is more than the 1.0 GiB limit for a BVH file"));
+
+    // A line without end: refused at the line cap, with the line number.
+    std::string long_line = "HIERARCHY\nROOT " + std::string(size_t{5} << 20, 'x') + "\n";
+    auto parsed = parse_bvh(long_line, "long.bvh");
+    REQUIRE_FALSE(parsed.ok());
+    CHECK_THAT(parsed.status().message(), Catch::Contains("long.bvh:2: line is longer than 4.0 MiB"));
+    std::filesystem::path long_file = dir / "long.bvh";
+    {
+        std::ofstream out(long_file, std::ios::binary);
+        out << long_line;
+    }
+    auto read = read_bvh(long_file);
+    REQUIRE_FALSE(read.ok());
+    CHECK_THAT(read.status().message(), Catch::Contains(":2: line is longer than 4.0 MiB"));
+
+    // Too many joints.
+    std::string many = "HIERARCHY\nROOT j0\n{\nOFFSET 0 0 0\nCHANNELS 0\n";
+    for (int i = 1; i <= 5000; ++i) many += "JOINT j" + std::to_string(i) + "\n{\nOFFSET 0 1 0\nCHANNELS 0\n}\n";
+    many += "}\nMOTION\nFrames: 1\nFrame Time: 0.03\n\n";
+    auto big = parse_bvh(many, "many.bvh");
+    REQUIRE_FALSE(big.ok());
+    CHECK_THAT(big.status().message(), Catch::Contains("more than 4096 joints"));
+
+    // The declared frame count is never trusted for memory: a huge count with one frame line
+    // is a quick truncation error, not an allocation.
+    std::string lying = "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n}\nMOTION\n"
+                        "Frames: 9000000000000000000\nFrame Time: 0.03\n1\n";
+    auto lie = parse_bvh(lying, "lying.bvh");
+    REQUIRE_FALSE(lie.ok());
+    CHECK_THAT(lie.status().message(), Catch::Contains("file ends after 1 of the 9000000000000000000 frames"));
+}
+
+TEST_CASE("bvh: a deep chain of joints parses without recursion", "[motion][bvh][bad-input]") {
+    std::string text = "HIERARCHY\nROOT j0\n{\nOFFSET 0 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n";
+    int depth = 3000;
+    for (int i = 1; i < depth; ++i) {
+        text += "JOINT j" + std::to_string(i) + "\n{\nOFFSET 0 0.001 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n";
+    }
+    for (int i = 0; i < depth; ++i) text += "}\n";
+    text += "MOTION\nFrames: 1\nFrame Time: 0.0333333\n";
+    for (int i = 0; i < depth; ++i) text += "0 1 0 ";
+    text += "\n";
+    auto motion = parse_bvh(text, "deep.bvh");
+    REQUIRE(motion.ok());
+    CHECK(motion->joints() == depth);
+    // 3 m chain: metres.
+    CHECK(motion->skeleton.file_unit_in_metres == 1.0);
+    auto text_out = format_bvh(*motion);
+    REQUIRE(text_out.ok());
+    auto again = parse_bvh(*text_out, "deep-again.bvh");
+    REQUIRE(again.ok());
+    CHECK(max_position_error(*motion, *again) < 1e-5);
+}
+
+TEST_CASE("bvh: units are detected and can be forced", "[motion][bvh]") {
+    auto file = [](double scale) {
+        char buffer[512];
+        std::snprintf(buffer, sizeof(buffer),
+                      "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n"
+                      "JOINT Head\n{\nOFFSET 0 %g 0\nCHANNELS 0\nEnd Site\n{\nOFFSET 0 %g 0\n}\n}\n}\n"
+                      "MOTION\nFrames: 1\nFrame Time: 0.04\n0 %g 0\n",
+                      0.7 * scale, 0.2 * scale, 0.95 * scale);
+        return std::string(buffer);
+    };
+    struct Case {
+        double scale;
+        double unit;
+    };
+    for (Case c : {Case{1, 1.0}, Case{100, 0.01}, Case{1000, 0.001}}) {
+        auto motion = parse_bvh(file(c.scale), "unit.bvh");
+        REQUIRE(motion.ok());
+        CHECK(motion->skeleton.file_unit_in_metres == c.unit);
+        CHECK(motion->root_position[0].y == Approx(0.95));
+        CHECK(motion->skeleton.joints[1].offset.y == Approx(0.7));
+        CHECK(motion->fps == 25);
+    }
+    BvhReadOptions metres;
+    metres.unit = LengthUnit::kMetres;
+    auto forced = parse_bvh(file(100), "unit.bvh", metres);
+    REQUIRE(forced.ok());
+    CHECK(forced->root_position[0].y == Approx(95));
+}
+
+TEST_CASE("bvh: the writer adds channels a motion needs and keeps those it does not", "[motion][bvh]") {
+    // Root without position channels and a knee with only Xrotation.
+    const char* text =
+        "HIERARCHY\nROOT Hips\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n"
+        "JOINT Knee\n{\nOFFSET 0 -0.5 0\nCHANNELS 1 Xrotation\nEnd Site\n{\nOFFSET 0 -0.5 0\n}\n}\n}\n"
+        "MOTION\nFrames: 2\nFrame Time: 0.0333333\n0 0 0 10\n0 0 0 20\n";
+    auto motion = parse_bvh(text, "knee.bvh");
+    REQUIRE(motion.ok());
+    CHECK(motion->root_position[1].y == Approx(1.0));
+    auto kept = format_bvh(*motion);
+    REQUIRE(kept.ok());
+    CHECK_THAT(*kept, Catch::Contains("CHANNELS 1 Xrotation\n"));
+    CHECK_THAT(*kept, Catch::Contains("CHANNELS 3 Zrotation Xrotation Yrotation\n"));
+    // Now the root moves and the knee twists about Y: both need more channels.
+    Motion edited = *motion;
+    edited.root_position[1] = {0.5, 1.1, 0.2};
+    edited.local_rotation[3] = quat_from_euler(EulerOrder::kXYZ, {0.3, 0.2, 0});
+    auto written = format_bvh(edited);
+    REQUIRE(written.ok());
+    CHECK_THAT(*written, Catch::Contains("CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"));
+    CHECK_THAT(*written, Catch::Contains("CHANNELS 3 Xrotation Zrotation Yrotation\n"));
+    auto again = parse_bvh(*written, "edited.bvh");
+    REQUIRE(again.ok());
+    CHECK(max_rotation_error(edited, *again) < radians(2e-6));
+    CHECK(max_position_error(edited, *again) < 1e-6);
+}
+
+TEST_CASE("bvh: written angles are continuous across frames (no 360-degree jumps)", "[motion][bvh]") {
+    auto motion = read_bvh(valid_file("reference_root_wraparound.bvh"));
+    REQUIRE(motion.ok());
+    auto text = format_bvh(*motion);
+    REQUIRE(text.ok());
+    // The Hips Y rotation went 170, 179, -178, -170 in the file: written as 170, 179, 182, 190.
+    std::istringstream lines(*text);
+    std::string line;
+    while (std::getline(lines, line) && line.rfind("Frame Time", 0) != 0) {
+    }
+    std::vector<double> hips_yaw;
+    while (std::getline(lines, line)) {
+        std::istringstream values(line);
+        std::vector<double> v;
+        double x = 0;
+        while (values >> x) v.push_back(x);
+        REQUIRE(v.size() == 21);
+        hips_yaw.push_back(v[11]);  // Reference 6, then Hips X Y Z position, Z X Y rotation
+    }
+    REQUIRE(hips_yaw.size() == 4);
+    CHECK(hips_yaw[0] == Approx(170).margin(1e-5));
+    CHECK(hips_yaw[1] == Approx(179).margin(1e-5));
+    CHECK(hips_yaw[2] == Approx(182).margin(1e-5));
+    CHECK(hips_yaw[3] == Approx(190).margin(1e-5));
 }
