@@ -8,4 +8,6 @@ set(_sb_motion_sources
     rotation.cpp
     skeleton.cpp)
 target_sources(sb_common PRIVATE ${_sb_motion_sources})
-set_source_files_properties(${_sb_motion_sources} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+# TARGET_DIRECTORY: sb_common is defined in common/, and source properties are per directory.
+set_source_files_properties(${_sb_motion_sources} TARGET_DIRECTORY sb_common
+                            PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
