@@ -1,0 +1,364 @@
+#include "common/model/denoiser.h"
+
+#include <torch/torch.h>
+
+#include <cmath>
+
+namespace sb::model {
+
+namespace {
+
+torch::nn::Linear make_linear(torch::nn::Module& parent, const std::string& name, int64_t in,
+                              int64_t out) {
+    return parent.register_module(name, torch::nn::Linear(torch::nn::LinearOptions(in, out)));
+}
+
+torch::nn::LayerNorm make_norm(torch::nn::Module& parent, const std::string& name, int64_t d) {
+    return parent.register_module(
+        name, torch::nn::LayerNorm(torch::nn::LayerNormOptions({d}).eps(1e-5)));
+}
+
+// [B, T, d] -> [B, h, T, hd] (a view).
+at::Tensor split_heads(const at::Tensor& x, int64_t heads) {
+    return x.view({x.size(0), x.size(1), heads, x.size(2) / heads}).transpose(1, 2);
+}
+
+// q: [B, h, Tq, hd] (already scaled), memory keys/values [B, h, Tk, hd] -> [B, Tq, h * hd].
+at::Tensor attend(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v) {
+    at::Tensor scores = at::matmul(q, k.transpose(-2, -1));      // [B, h, Tq, Tk]
+    at::Tensor weights = at::softmax(scores, /*dim=*/-1);
+    at::Tensor mixed = at::matmul(weights, v);                   // [B, h, Tq, hd]
+    return mixed.transpose(1, 2).reshape({q.size(0), q.size(2), q.size(1) * q.size(3)});
+}
+
+}  // namespace
+
+// ---- RotaryEmbedding ---------------------------------------------------------------------
+
+RotaryEmbedding::RotaryEmbedding(int64_t width, int64_t max_positions, double base) {
+    TORCH_CHECK(width > 0 && width % 2 == 0, "rotary width must be even, got ", width);
+    TORCH_CHECK(max_positions > 0, "rotary needs max_positions > 0, got ", max_positions);
+    auto pair = torch::arange(width / 2, torch::kDouble);
+    auto inverse_frequency = torch::pow(base, -2.0 * pair / static_cast<double>(width));
+    auto position = torch::arange(max_positions, torch::kDouble);
+    auto angle = position.unsqueeze(1) * inverse_frequency.unsqueeze(0);  // [P, W/2]
+    cos_ = angle.cos().repeat_interleave(2, /*dim=*/1).to(torch::kFloat);  // [P, W]
+    auto sin = angle.sin();
+    sin_signed_ = torch::stack({-sin, sin}, /*dim=*/-1).view({max_positions, width}).to(torch::kFloat);
+}
+
+at::Tensor RotaryEmbedding::rotate(const at::Tensor& x, int64_t offset, double scale) const {
+    TORCH_CHECK(x.dim() == 3 || x.dim() == 4, "rotary expects [B, T, W] or [B, T, N, W], got ",
+                x.sizes());
+    const int64_t frames = x.size(1);
+    const int64_t width = x.size(-1);
+    TORCH_CHECK(cos_.defined() && width == cos_.size(1), "rotary of width ",
+                cos_.defined() ? cos_.size(1) : 0, " applied to ", x.sizes());
+    TORCH_CHECK(offset >= 0 && offset + frames <= cos_.size(0), "rotary positions ", offset, "..",
+                offset + frames - 1, " exceed the table of ", cos_.size(0));
+    at::Tensor cos = cos_.narrow(0, offset, frames);
+    at::Tensor sin = sin_signed_.narrow(0, offset, frames);
+    if (scale != 1.0) {
+        cos = cos * scale;
+        sin = sin * scale;
+    }
+    if (x.dim() == 4) {
+        cos = cos.unsqueeze(1);  // [T, 1, W]
+        sin = sin.unsqueeze(1);
+    }
+    // (a, b) -> (b, a) within each pair, then x * cos + swapped * (-sin, sin).
+    std::vector<int64_t> pairs(x.sizes().begin(), x.sizes().end());
+    pairs.back() = width / 2;
+    pairs.push_back(2);
+    at::Tensor swapped = x.view(pairs).flip({-1}).view(x.sizes());
+    return at::addcmul(x * cos, swapped, sin);
+}
+
+// ---- attention -----------------------------------------------------------------------------
+
+SelfAttentionImpl::SelfAttentionImpl(const AttentionOptions& options) : options_(options) {
+    qkv = make_linear(*this, "qkv", options.d_model, 3 * options.d_model);
+    out = make_linear(*this, "out", options.d_model, options.d_model);
+}
+
+at::Tensor SelfAttentionImpl::forward(const at::Tensor& x, const RotaryEmbedding& rotary) {
+    TORCH_CHECK(x.dim() == 3 && x.size(2) == options_.d_model, "self-attention expects [B, T, ",
+                options_.d_model, "], got ", x.sizes());
+    const int64_t batch = x.size(0), frames = x.size(1), d = options_.d_model;
+    const int64_t h = options_.heads;
+    const double scale = 1.0 / std::sqrt(static_cast<double>(d / h));
+    at::Tensor projected = qkv(x).view({batch, frames, 3, d});  // [B, T, (q, k, v), d]
+    at::Tensor q = rotary.rotate(projected.select(2, 0), 0, scale);
+    at::Tensor k = rotary.rotate(projected.select(2, 1), 0);
+    at::Tensor v = projected.select(2, 2);
+    at::Tensor mixed = attend(split_heads(q, h), split_heads(k, h), split_heads(v, h));
+    return out(mixed);
+}
+
+CrossAttentionImpl::CrossAttentionImpl(const AttentionOptions& options) : options_(options) {
+    q = make_linear(*this, "q", options.d_model, options.d_model);
+    kv = make_linear(*this, "kv", options.d_model, 2 * options.d_model);
+    out = make_linear(*this, "out", options.d_model, options.d_model);
+}
+
+AttentionMemory CrossAttentionImpl::memory(const at::Tensor& memory_tokens, int64_t offset,
+                                           const RotaryEmbedding& rotary) {
+    TORCH_CHECK(memory_tokens.dim() == 3 && memory_tokens.size(2) == options_.d_model,
+                "cross-attention memory expects [B, Tm, ", options_.d_model, "], got ",
+                memory_tokens.sizes());
+    const int64_t batch = memory_tokens.size(0), frames = memory_tokens.size(1);
+    at::Tensor projected = kv(memory_tokens).view({batch, frames, 2, options_.d_model});
+    at::Tensor k = rotary.rotate(projected.select(2, 0), offset);
+    return {split_heads(k, options_.heads).contiguous(),
+            split_heads(projected.select(2, 1), options_.heads).contiguous()};
+}
+
+at::Tensor CrossAttentionImpl::forward(const at::Tensor& x, const AttentionMemory& first,
+                                       const AttentionMemory& second,
+                                       const RotaryEmbedding& rotary) {
+    TORCH_CHECK(x.dim() == 3 && x.size(2) == options_.d_model, "cross-attention expects [B, T, ",
+                options_.d_model, "], got ", x.sizes());
+    const int64_t batch = x.size(0), h = options_.heads;
+    const double scale = 1.0 / std::sqrt(static_cast<double>(options_.d_model / h));
+    auto batched = [batch](const at::Tensor& t) {
+        TORCH_CHECK(t.size(0) == batch || t.size(0) == 1, "cross-attention memory of batch ",
+                    t.size(0), " for queries of batch ", batch);
+        return t.size(0) == batch ? t : t.expand({batch, t.size(1), t.size(2), t.size(3)});
+    };
+    at::Tensor keys = at::cat({batched(first.keys), batched(second.keys)}, /*dim=*/2);
+    at::Tensor values = at::cat({batched(first.values), batched(second.values)}, /*dim=*/2);
+    at::Tensor query = rotary.rotate(q(x), 0, scale);
+    return out(attend(split_heads(query, h), keys, values));
+}
+
+// ---- feed-forward and layers -----------------------------------------------------------------
+
+FeedForwardImpl::FeedForwardImpl(const FeedForwardOptions& options) : options_(options) {
+    linear1 = make_linear(*this, "linear1", options.d_model, options.ff_dim);
+    linear2 = make_linear(*this, "linear2", options.ff_dim, options.d_model);
+}
+
+at::Tensor FeedForwardImpl::forward(const at::Tensor& x) {
+    at::Tensor hidden = at::gelu(linear1(x));
+    if (options_.dropout > 0) hidden = at::dropout(hidden, options_.dropout, is_training());
+    return linear2(hidden);
+}
+
+EncoderLayerImpl::EncoderLayerImpl(const LayerOptions& options) : options_(options) {
+    norm1 = make_norm(*this, "norm1", options.d_model);
+    self_attn = register_module("self_attn", SelfAttention(AttentionOptions{options.d_model,
+                                                                            options.heads}));
+    norm2 = make_norm(*this, "norm2", options.d_model);
+    ff = register_module("ff", FeedForward(FeedForwardOptions{options.d_model, options.ff_dim,
+                                                              options.dropout}));
+}
+
+at::Tensor EncoderLayerImpl::forward(const at::Tensor& x, const RotaryEmbedding& rotary) {
+    const bool train = is_training() && options_.dropout > 0;
+    at::Tensor a = self_attn(norm1(x), rotary);
+    if (train) a = at::dropout(a, options_.dropout, true);
+    at::Tensor y = x + a;
+    at::Tensor f = ff(norm2(y));
+    if (train) f = at::dropout(f, options_.dropout, true);
+    return y + f;
+}
+
+ConditionSummaryImpl::ConditionSummaryImpl(int64_t d_model) {
+    norm = make_norm(*this, "norm", d_model);
+    linear1 = make_linear(*this, "linear1", d_model, d_model);
+    linear2 = make_linear(*this, "linear2", d_model, d_model);
+}
+
+at::Tensor ConditionSummaryImpl::forward(const at::Tensor& pooled) {
+    return linear2(at::silu(linear1(norm(pooled))));
+}
+
+DecoderLayerImpl::DecoderLayerImpl(const LayerOptions& options) : options_(options) {
+    const int64_t d = options.d_model;
+    norm1 = make_norm(*this, "norm1", d);
+    self_attn = register_module("self_attn", SelfAttention(AttentionOptions{d, options.heads}));
+    film1 = make_linear(*this, "film1", d, 2 * d);
+    norm2 = make_norm(*this, "norm2", d);
+    cross_attn = register_module("cross_attn", CrossAttention(AttentionOptions{d, options.heads}));
+    film2 = make_linear(*this, "film2", d, 2 * d);
+    norm3 = make_norm(*this, "norm3", d);
+    ff = register_module("ff", FeedForward(FeedForwardOptions{d, options.ff_dim, options.dropout}));
+    film3 = make_linear(*this, "film3", d, 2 * d);
+}
+
+LayerFilm DecoderLayerImpl::film(const at::Tensor& film_input) {
+    TORCH_CHECK(film_input.dim() == 2 && film_input.size(1) == options_.d_model,
+                "FiLM input expects [B, ", options_.d_model, "], got ", film_input.sizes());
+    LayerFilm result;
+    torch::nn::Linear* films[3] = {&film1, &film2, &film3};
+    for (int i = 0; i < 3; ++i) {
+        at::Tensor both = (*films[i])(film_input).unsqueeze(1);  // [B, 1, 2d]
+        auto parts = both.chunk(2, /*dim=*/-1);
+        result.scale[i] = parts[0] + 1.0;
+        result.shift[i] = parts[1];
+    }
+    return result;
+}
+
+at::Tensor DecoderLayerImpl::forward(const at::Tensor& x, const AttentionMemory& condition_memory,
+                                     const AttentionMemory& time_memory, const LayerFilm& film,
+                                     const RotaryEmbedding& rotary) {
+    const bool train = is_training() && options_.dropout > 0;
+    auto modulated = [&](const at::Tensor& residual, at::Tensor sublayer, int i) {
+        if (train) sublayer = at::dropout(sublayer, options_.dropout, true);
+        return at::addcmul(residual + film.shift[i], sublayer, film.scale[i]);
+    };
+    at::Tensor y = modulated(x, self_attn(norm1(x), rotary), 0);
+    y = modulated(y, cross_attn(norm2(y), condition_memory, time_memory, rotary), 1);
+    return modulated(y, ff(norm3(y)), 2);
+}
+
+// ---- Denoiser ----------------------------------------------------------------------------
+
+DenoiserImpl::DenoiserImpl(const DenoiserConfig& config) : config_(config) {
+    Status valid = config.validate();
+    TORCH_CHECK(valid.ok(), valid.message());
+    const int64_t d = config.d_model;
+    const LayerOptions layer{d, config.heads, config.ff_dim, config.dropout};
+
+    input_projection = make_linear(*this, "input_projection", config.feature_dim, d);
+    cond_projection = make_linear(*this, "cond_projection", config.condition_dim, d);
+    cond_encoder = register_module("cond_encoder", torch::nn::ModuleList());
+    for (int64_t i = 0; i < config.cond_layers; ++i) {
+        EncoderLayer encoder_layer(layer);
+        cond_encoder->push_back(encoder_layer);
+        encoder_layers_.push_back(encoder_layer);
+    }
+    null_cond_tokens = register_parameter("null_cond_tokens", torch::randn({1, config.frames, d}));
+    null_cond_hidden = register_parameter("null_cond_hidden", torch::randn({1, d}));
+    cond_summary = register_module("cond_summary", ConditionSummary(d));
+    time_mlp = make_linear(*this, "time_mlp", d, 4 * d);
+    time_film = make_linear(*this, "time_film", 4 * d, d);
+    time_tokens = make_linear(*this, "time_tokens", 4 * d, 2 * d);
+    memory_norm = make_norm(*this, "memory_norm", d);
+    decoder = register_module("decoder", torch::nn::ModuleList());
+    for (int64_t i = 0; i < config.layers; ++i) {
+        DecoderLayer decoder_layer(layer);
+        decoder->push_back(decoder_layer);
+        decoder_layers_.push_back(decoder_layer);
+    }
+    output_projection = make_linear(*this, "output_projection", d, config.feature_dim);
+    // Memory positions: condition tokens 0..T-1, then the two time tokens.
+    rotary_ = RotaryEmbedding(d, config.frames + 2);
+}
+
+ConditionState DenoiserImpl::encode_condition(const at::Tensor& cond,
+                                              const at::Tensor& keep_condition) {
+    TORCH_CHECK(cond.dim() == 3 && cond.size(2) == config_.condition_dim, "expected cond [B, T, ",
+                config_.condition_dim, "], got ", cond.sizes());
+    const int64_t batch = cond.size(0), frames = cond.size(1);
+    TORCH_CHECK(frames >= 1 && frames <= config_.frames, "condition of ", frames,
+                " frames; this model takes 1..", config_.frames);
+    at::Tensor tokens = cond_projection(cond);  // [B, T, d]
+    for (auto& layer : encoder_layers_) tokens = layer(tokens, rotary_);
+    at::Tensor summary = cond_summary(tokens.mean(/*dim=*/1));  // [B, d]
+    if (keep_condition.defined()) {
+        TORCH_CHECK(keep_condition.dim() == 1 && keep_condition.size(0) == batch &&
+                        keep_condition.scalar_type() == at::kBool,
+                    "expected keep_condition [", batch, "] bool, got ", keep_condition.sizes(),
+                    " ", keep_condition.scalar_type());
+        tokens = at::where(keep_condition.view({batch, 1, 1}), tokens,
+                           null_cond_tokens.narrow(1, 0, frames));
+        summary = at::where(keep_condition.view({batch, 1}), summary, null_cond_hidden);
+    }
+    ConditionState state;
+    state.frames = frames;
+    state.summary = summary;
+    at::Tensor memory = memory_norm(tokens);
+    for (auto& layer : decoder_layers_) {
+        state.memory.push_back(layer->cross_attn->memory(memory, 0, rotary_));
+    }
+    return state;
+}
+
+TimeState DenoiserImpl::encode_time(const at::Tensor& t, const ConditionState& condition) {
+    TORCH_CHECK(t.dim() == 1 && t.scalar_type() == at::kLong, "expected t [B] int64, got ",
+                t.sizes(), " ", t.scalar_type());
+    TORCH_CHECK(condition.summary.defined(), "encode_time needs an encoded condition");
+    const int64_t d = config_.d_model;
+    at::Tensor hidden = at::mish(time_mlp(timestep_embedding(t, d)));  // [Bt, 4d]
+    at::Tensor film_input = at::mish(time_film(hidden) + condition.summary);  // [B, d]
+    at::Tensor tokens = memory_norm(time_tokens(hidden).view({t.size(0), 2, d}));
+    TimeState state;
+    for (auto& layer : decoder_layers_) {
+        state.film.push_back(layer->film(film_input));
+        state.memory.push_back(layer->cross_attn->memory(tokens, condition.frames, rotary_));
+    }
+    return state;
+}
+
+at::Tensor DenoiserImpl::decode(const at::Tensor& x_t, const ConditionState& condition,
+                                const TimeState& time) {
+    TORCH_CHECK(x_t.dim() == 3 && x_t.size(2) == config_.feature_dim, "expected x_t [B, T, ",
+                config_.feature_dim, "], got ", x_t.sizes());
+    TORCH_CHECK(x_t.size(1) == condition.frames, "x_t has ", x_t.size(1),
+                " frames but the condition has ", condition.frames);
+    TORCH_CHECK(time.film.size() == decoder_layers_.size(), "time state of ", time.film.size(),
+                " layers for a model of ", decoder_layers_.size());
+    at::Tensor x = input_projection(x_t);
+    for (size_t i = 0; i < decoder_layers_.size(); ++i) {
+        x = decoder_layers_[i](x, condition.memory[i], time.memory[i], time.film[i], rotary_);
+    }
+    return output_projection(x);
+}
+
+at::Tensor DenoiserImpl::forward(const at::Tensor& x_t, const at::Tensor& t,
+                                 const at::Tensor& cond, const at::Tensor& keep_condition) {
+    TORCH_CHECK(x_t.dim() == 3 && cond.dim() == 3 && x_t.size(0) == cond.size(0) &&
+                    x_t.size(1) == cond.size(1),
+                "expected x_t [B, T, F] and cond [B, T, C], got ", x_t.sizes(), " and ",
+                cond.sizes());
+    TORCH_CHECK(t.dim() == 1 && t.size(0) == x_t.size(0), "expected t [", x_t.size(0),
+                "], got ", t.sizes());
+    ConditionState condition = encode_condition(cond, keep_condition);
+    return decode(x_t, condition, encode_time(t, condition));
+}
+
+DenoiserCache DenoiserImpl::prepare(const at::Tensor& cond, const std::vector<int64_t>& timesteps,
+                                    const at::Tensor& keep_condition) {
+    DenoiserCache cache;
+    cache.condition = encode_condition(cond, keep_condition);
+    cache.timesteps = timesteps;
+    for (int64_t step : timesteps) {
+        cache.steps.push_back(encode_time(torch::full({1}, step, torch::kLong), cache.condition));
+    }
+    return cache;
+}
+
+at::Tensor DenoiserImpl::forward_cached(const at::Tensor& x_t, size_t step_index,
+                                        const DenoiserCache& cache) {
+    TORCH_CHECK(step_index < cache.steps.size(), "step ", step_index, " outside the cache's ",
+                cache.steps.size(), " steps");
+    return decode(x_t, cache.condition, cache.steps[step_index]);
+}
+
+// ---- helpers -----------------------------------------------------------------------------
+
+at::Tensor timestep_embedding(const at::Tensor& t, int64_t width) {
+    TORCH_CHECK(t.dim() == 1, "expected t [B], got ", t.sizes());
+    TORCH_CHECK(width >= 4 && width % 2 == 0, "timestep embedding width must be even, got ", width);
+    const int64_t half = width / 2;
+    auto frequency = torch::exp(torch::arange(half, torch::kDouble) *
+                                (-std::log(10000.0) / static_cast<double>(half - 1)));
+    auto angle = t.to(torch::kDouble).unsqueeze(1) * frequency.unsqueeze(0);  // [B, half]
+    return torch::cat({angle.sin(), angle.cos()}, /*dim=*/1).to(torch::kFloat);
+}
+
+void freeze(torch::nn::Module& module) {
+    for (auto& p : module.parameters()) p.set_requires_grad(false);
+}
+
+std::map<std::string, std::vector<int64_t>> parameter_shapes(const torch::nn::Module& module) {
+    std::map<std::string, std::vector<int64_t>> shapes;
+    for (const auto& item : module.named_parameters(/*recurse=*/true)) {
+        shapes[item.key()] = item.value().sizes().vec();
+    }
+    return shapes;
+}
+
+}  // namespace sb::model

@@ -1,0 +1,257 @@
+#pragma once
+
+#include <ATen/core/Tensor.h>
+#include <torch/nn/module.h>
+#include <torch/nn/modules/container/modulelist.h>
+#include <torch/nn/modules/linear.h>
+#include <torch/nn/modules/normalization.h>
+#include <torch/nn/pimpl.h>
+
+#include <cstdint>
+#include <vector>
+
+#include "common/model/config.h"
+
+// The per-style denoiser: an x0-predicting transformer decoder after EDGE's DanceDecoder.
+//
+// Ref: Tseng, Castellon, Liu, "EDGE: Editable Dance Generation From Music" (CVPR 2023),
+// github.com/Stanford-TML/EDGE model/model.py (DanceDecoder, FiLMTransformerDecoderLayer).
+// Differences from that code, on purpose:
+//   - rotary embeddings rotate the projected queries and keys (EDGE rotates the layer input
+//     before the projections), so attention scores depend only on position differences;
+//   - dropout acts on sublayer outputs and the feed-forward hidden layer, not on attention
+//     weights;
+//   - attention is written with matmuls, with the query scale folded into the rotary table.
+//
+// Vocabulary: B batch, T frames, F motion features, C condition channels, d = config.d_model,
+// h heads, hd = d / h.
+namespace sb::model {
+
+// Interleaved rotary position embedding over a width W: pair (2i, 2i+1) at position p turns by
+// p * base^(-2i / W). Holds precomputed cos/sin tables for positions [0, max_positions).
+class RotaryEmbedding {
+public:
+    RotaryEmbedding() = default;
+    RotaryEmbedding(int64_t width, int64_t max_positions, double base = 10000.0);
+
+    // x: [B, T, W] or [B, T, N, W] float32 (N vectors per position, e.g. q and k), positions
+    // offset .. offset + T - 1; scale multiplies the result (folds the attention scale in).
+    at::Tensor rotate(const at::Tensor& x, int64_t offset, double scale = 1.0) const;
+    int64_t max_positions() const { return cos_.defined() ? cos_.size(0) : 0; }
+
+private:
+    at::Tensor cos_;          // [P, W]: cos of each pair's angle, repeated for both members
+    at::Tensor sin_signed_;   // [P, W]: (-sin, +sin) per pair
+};
+
+// Keys and values of attention memory, already split into heads and rotated.
+struct AttentionMemory {
+    at::Tensor keys;    // [B, h, Tk, hd] float32
+    at::Tensor values;  // [B, h, Tk, hd] float32
+};
+
+struct AttentionOptions {
+    int64_t d_model = 128;  // d
+    int64_t heads = 4;      // h; d % h == 0
+};
+
+// Multi-head self-attention with rotary queries and keys: one fused q/k/v projection.
+class SelfAttentionImpl : public torch::nn::Module {
+public:
+    explicit SelfAttentionImpl(const AttentionOptions& options);
+    // x: [B, T, d] -> [B, T, d]; positions 0 .. T-1.
+    at::Tensor forward(const at::Tensor& x, const RotaryEmbedding& rotary);
+
+    torch::nn::Linear qkv{nullptr};
+    torch::nn::Linear out{nullptr};
+
+private:
+    AttentionOptions options_;
+};
+TORCH_MODULE(SelfAttention);
+
+// Multi-head cross-attention from the motion tokens to a memory whose keys and values may be
+// computed ahead (memory()) and concatenated from parts (condition tokens, time tokens).
+class CrossAttentionImpl : public torch::nn::Module {
+public:
+    explicit CrossAttentionImpl(const AttentionOptions& options);
+    // memory_tokens: [B, Tm, d] (already normalized) at positions offset .. offset + Tm - 1.
+    AttentionMemory memory(const at::Tensor& memory_tokens, int64_t offset,
+                           const RotaryEmbedding& rotary);
+    // x: [B, T, d] at positions 0 .. T-1 -> [B, T, d]. Memory parts are concatenated in order.
+    at::Tensor forward(const at::Tensor& x, const AttentionMemory& first,
+                       const AttentionMemory& second, const RotaryEmbedding& rotary);
+
+    torch::nn::Linear q{nullptr};
+    torch::nn::Linear kv{nullptr};
+    torch::nn::Linear out{nullptr};
+
+private:
+    AttentionOptions options_;
+};
+TORCH_MODULE(CrossAttention);
+
+struct FeedForwardOptions {
+    int64_t d_model = 128;  // d
+    int64_t ff_dim = 512;   // hidden width
+    double dropout = 0.1;   // on the hidden layer, in training
+};
+
+// linear2(dropout(gelu(linear1(x)))).
+class FeedForwardImpl : public torch::nn::Module {
+public:
+    explicit FeedForwardImpl(const FeedForwardOptions& options);
+    at::Tensor forward(const at::Tensor& x);  // [B, T, d] -> [B, T, d]
+
+    torch::nn::Linear linear1{nullptr};
+    torch::nn::Linear linear2{nullptr};
+
+private:
+    FeedForwardOptions options_;
+};
+TORCH_MODULE(FeedForward);
+
+struct LayerOptions {
+    int64_t d_model = 128;
+    int64_t heads = 4;
+    int64_t ff_dim = 512;
+    double dropout = 0.1;  // on each sublayer output, in training
+};
+
+// Pre-LN transformer encoder layer (self-attention, feed-forward) over the condition tokens.
+class EncoderLayerImpl : public torch::nn::Module {
+public:
+    explicit EncoderLayerImpl(const LayerOptions& options);
+    at::Tensor forward(const at::Tensor& x, const RotaryEmbedding& rotary);  // [B, T, d]
+
+    torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr};
+    SelfAttention self_attn{nullptr};
+    FeedForward ff{nullptr};
+
+private:
+    LayerOptions options_;
+};
+TORCH_MODULE(EncoderLayer);
+
+// The condition tokens' mean, projected into the FiLM input (EDGE's non_attn_cond_projection):
+// linear2(silu(linear1(norm(x)))).
+class ConditionSummaryImpl : public torch::nn::Module {
+public:
+    explicit ConditionSummaryImpl(int64_t d_model);
+    at::Tensor forward(const at::Tensor& pooled);  // [B, d] -> [B, d]
+
+    torch::nn::LayerNorm norm{nullptr};
+    torch::nn::Linear linear1{nullptr}, linear2{nullptr};
+};
+TORCH_MODULE(ConditionSummary);
+
+// FiLM of one decoder layer for one diffusion time: out = x + (1 + s) * sublayer + b.
+struct LayerFilm {
+    at::Tensor scale[3];  // [B, 1, d]: 1 + s for self-attention, cross-attention, feed-forward
+    at::Tensor shift[3];  // [B, 1, d]: b for the same
+};
+
+// Pre-LN decoder layer: self-attention, cross-attention, feed-forward, each output
+// FiLM-modulated before its residual (EDGE's FiLMTransformerDecoderLayer).
+class DecoderLayerImpl : public torch::nn::Module {
+public:
+    explicit DecoderLayerImpl(const LayerOptions& options);
+    // film_input: [B, d], Mish already applied (shared by all layers) -> this layer's FiLM.
+    LayerFilm film(const at::Tensor& film_input);
+    // x: [B, T, d]; memory parts as for CrossAttention.
+    at::Tensor forward(const at::Tensor& x, const AttentionMemory& condition_memory,
+                       const AttentionMemory& time_memory, const LayerFilm& film,
+                       const RotaryEmbedding& rotary);
+
+    torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr}, norm3{nullptr};
+    SelfAttention self_attn{nullptr};
+    CrossAttention cross_attn{nullptr};
+    FeedForward ff{nullptr};
+    torch::nn::Linear film1{nullptr}, film2{nullptr}, film3{nullptr};
+
+private:
+    LayerOptions options_;
+};
+TORCH_MODULE(DecoderLayer);
+
+// Everything that depends only on the condition signal: computed once per training batch, or
+// once per transfer.
+struct ConditionState {
+    int64_t frames = 0;                    // T of the condition
+    at::Tensor summary;                    // [B, d]: pooled condition, part of the FiLM input
+    std::vector<AttentionMemory> memory;   // per decoder layer: condition tokens' keys/values
+};
+
+// Everything that depends on the diffusion time (given a condition): per decoder layer, the
+// FiLM vectors and the keys/values of the two time tokens.
+struct TimeState {
+    std::vector<LayerFilm> film;
+    std::vector<AttentionMemory> memory;
+};
+
+// The step-independent work of one transfer: the condition once, the time for each step of a
+// fixed grid. forward_cached(x, i, cache) equals forward(x, timesteps[i], cond).
+struct DenoiserCache {
+    ConditionState condition;
+    std::vector<int64_t> timesteps;  // the grid
+    std::vector<TimeState> steps;    // one per grid timestep
+};
+
+class DenoiserImpl : public torch::nn::Module {
+public:
+    explicit DenoiserImpl(const DenoiserConfig& config);
+
+    // x_t: [B, T, F] float32 noisy standardized features; t: [B] int64 timesteps in [0, 1000);
+    // cond: [B, T, C] float32 standardized condition; keep_condition: [B] bool (undefined =
+    // keep all): where false, the learned null condition replaces cond (classifier-free
+    // dropout). T <= config.frames. Returns the predicted x0: [B, T, F] float32.
+    at::Tensor forward(const at::Tensor& x_t, const at::Tensor& t, const at::Tensor& cond,
+                       const at::Tensor& keep_condition = {});
+
+    // The pieces of forward(), for callers that reuse work across diffusion steps.
+    ConditionState encode_condition(const at::Tensor& cond, const at::Tensor& keep_condition = {});
+    // t: [B] int64, or [1] to broadcast over the condition's batch.
+    TimeState encode_time(const at::Tensor& t, const ConditionState& condition);
+    at::Tensor decode(const at::Tensor& x_t, const ConditionState& condition,
+                      const TimeState& time);
+
+    // Condition and time states for every timestep of `timesteps` (cond: [B, T, C]).
+    DenoiserCache prepare(const at::Tensor& cond, const std::vector<int64_t>& timesteps,
+                          const at::Tensor& keep_condition = {});
+    // x_t: [B, T, F] with the cache's B (or cache batch 1); step_index into cache.timesteps.
+    at::Tensor forward_cached(const at::Tensor& x_t, size_t step_index, const DenoiserCache& cache);
+
+    const DenoiserConfig& config() const { return config_; }
+
+    torch::nn::Linear input_projection{nullptr};
+    torch::nn::Linear cond_projection{nullptr};
+    torch::nn::ModuleList cond_encoder{nullptr};
+    at::Tensor null_cond_tokens;   // [1, frames, d]
+    at::Tensor null_cond_hidden;   // [1, d]
+    ConditionSummary cond_summary{nullptr};
+    torch::nn::Linear time_mlp{nullptr};
+    torch::nn::Linear time_film{nullptr};
+    torch::nn::Linear time_tokens{nullptr};
+    torch::nn::LayerNorm memory_norm{nullptr};
+    torch::nn::ModuleList decoder{nullptr};
+    torch::nn::Linear output_projection{nullptr};
+
+private:
+    DenoiserConfig config_;
+    RotaryEmbedding rotary_;
+    std::vector<DecoderLayer> decoder_layers_;
+    std::vector<EncoderLayer> encoder_layers_;
+};
+TORCH_MODULE(Denoiser);
+
+// Sinusoidal embedding of integer timesteps: t [B] int64 -> [B, width] float32, (sin, cos).
+at::Tensor timestep_embedding(const at::Tensor& t, int64_t width);
+
+// Sets requires_grad(false) on every parameter: sampling and KMCG need gradients with respect
+// to the motion only.
+void freeze(torch::nn::Module& module);
+
+// Name -> shape of the module's parameters, for comparison with expected_tensors().
+std::map<std::string, std::vector<int64_t>> parameter_shapes(const torch::nn::Module& module);
+
+}  // namespace sb::model

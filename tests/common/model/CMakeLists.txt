@@ -1,0 +1,2 @@
+sb_add_test(test_model SOURCES config_test.cpp denoiser_test.cpp LABELS unit model)
+set_source_files_properties(config_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
