@@ -7,6 +7,7 @@ target_precompile_headers(sb_site REUSE_FROM sb_common)
 file(GLOB _sb_site_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 list(REMOVE_ITEM _sb_site_sources ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
 target_sources(sb_site PRIVATE ${_sb_site_sources})
+set_source_files_properties(inspect_command.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 add_executable(site_trainer main.cpp)
 target_link_libraries(site_trainer PRIVATE sb_site)

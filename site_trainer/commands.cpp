@@ -8,6 +8,7 @@ namespace sb::site {
 int main(int argc, char** argv) {
     util::init_logging();
     std::vector<cli::Subcommand> subcommands = {
+        {"inspect", "validate a directory of BVH files: frames, fps, joints, clips or the exact error", inspect_command},
     };
     return cli::dispatch("site_trainer",
                          "Trains a motion style model next to a site's private data and publishes "

@@ -9,4 +9,7 @@ namespace sb::site {
 
 int main(int argc, char** argv);
 
+// inspect --data DIR [--json] [--reconstruct OUT_DIR]: validates a directory of BVH files.
+int inspect_command(const std::vector<std::string>& args);
+
 }  // namespace sb::site

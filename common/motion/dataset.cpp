@@ -77,34 +77,37 @@ int Dataset::failed_files() const {
                                           [](const FileReport& r) { return !r.status.ok(); }));
 }
 
-Result<PreparedFile> prepare_file(const std::filesystem::path& path, const ClipOptions& options,
-                                  const FeatureLayout* layout, FeatureLayout* layout_out) {
+Result<PreparedFile> prepare_motion(Motion source, const std::string& name,
+                                    const ClipOptions& options, const FeatureLayout* layout) {
     PreparedFile prepared;
-    SB_ASSIGN_OR_RETURN(prepared.source, read_bvh(path, options.bvh));
-    FeatureLayout own;
+    prepared.source = std::move(source);
     if (layout == nullptr) {
         FeatureOptions f = options.features;
         f.fps = options.fps;
         auto made = make_layout(prepared.source.skeleton, f);
-        if (!made.ok()) return made.status().with_prefix(path.string());
-        own = std::move(made).value();
-        layout = &own;
+        if (!made.ok()) return made.status().with_prefix(name);
+        prepared.layout = std::move(made).value();
     } else {
+        prepared.layout = *layout;
         std::string difference = describe_skeleton_difference(layout->skeleton, prepared.source.skeleton,
                                                               "the dataset", "this file");
         if (!difference.empty()) {
-            return Status::invalid_argument(path.string() + ": skeleton differs from the dataset's: " +
-                                            difference);
+            return Status::invalid_argument(name + ": skeleton differs from the dataset's: " + difference);
         }
     }
     auto resampled = resample(prepared.source, options.fps);
-    if (!resampled.ok()) return resampled.status().with_prefix(path.string());
+    if (!resampled.ok()) return resampled.status().with_prefix(name);
     prepared.resampled = std::move(resampled).value();
-    auto encoded = encode_motion(*layout, prepared.resampled);
-    if (!encoded.ok()) return encoded.status().with_prefix(path.string());
+    auto encoded = encode_motion(prepared.layout, prepared.resampled);
+    if (!encoded.ok()) return encoded.status().with_prefix(name);
     prepared.encoded = std::move(encoded).value();
-    if (layout_out != nullptr) *layout_out = *layout;
     return prepared;
+}
+
+Result<PreparedFile> prepare_file(const std::filesystem::path& path, const ClipOptions& options,
+                                  const FeatureLayout* layout) {
+    SB_ASSIGN_OR_RETURN(Motion source, read_bvh(path, options.bvh));
+    return prepare_motion(std::move(source), path.string(), options, layout);
 }
 
 std::vector<Clip> slice_clips(const EncodedMotion& encoded, const FeatureLayout& layout,
@@ -148,8 +151,15 @@ Result<Dataset> scan_clips(const std::filesystem::path& dir, const ClipOptions& 
     for (const std::filesystem::path& path : paths) {
         FileReport report;
         report.path = path;
-        FeatureLayout made;
-        auto prepared = prepare_file(path, options, have_layout ? &dataset.layout : nullptr, &made);
+        auto source = read_bvh(path, options.bvh);
+        if (source.ok()) {
+            report.frames_in = source->frames();
+            report.fps_in = source->fps;
+            report.joints = source->joints();
+        }
+        auto prepared = source.ok() ? prepare_motion(std::move(source).value(), path.string(), options,
+                                                     have_layout ? &dataset.layout : nullptr)
+                                    : Result<PreparedFile>(source.status());
         if (!prepared.ok()) {
             report.status = prepared.status();
             if (have_layout && report.status.message().find("skeleton differs") != std::string::npos) {
@@ -161,14 +171,11 @@ Result<Dataset> scan_clips(const std::filesystem::path& dir, const ClipOptions& 
             continue;
         }
         if (!have_layout) {
-            dataset.layout = std::move(made);
+            dataset.layout = prepared->layout;
             layout_file = path.filename().string();
             have_layout = true;
         }
         const PreparedFile& p = *prepared;
-        report.frames_in = p.source.frames();
-        report.fps_in = p.source.fps;
-        report.joints = p.source.joints();
         report.frames_out = p.resampled.frames();
         std::vector<Clip> clips = slice_clips(p.encoded, dataset.layout, options, path.filename().string());
         report.clips = static_cast<int>(clips.size());

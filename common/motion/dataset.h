@@ -54,9 +54,10 @@ struct Dataset {
 // A file read, resampled and encoded, for callers that want more than clips (inspect
 // --reconstruct).
 struct PreparedFile {
-    Motion source;         // as read
-    Motion resampled;      // at ClipOptions::fps
-    EncodedMotion encoded;
+    Motion source;          // as read
+    Motion resampled;       // at ClipOptions::fps
+    EncodedMotion encoded;  // of `resampled`
+    FeatureLayout layout;   // the features' layout (the dataset's)
 };
 using FileVisitor = std::function<void(const FileReport& report, const PreparedFile* prepared)>;
 
@@ -70,9 +71,13 @@ Result<Dataset> scan_clips(const std::filesystem::path& dir, const ClipOptions& 
 // naming the file and the cause; as does a directory that yields no clip.
 Result<Dataset> load_clips(const std::filesystem::path& dir, const ClipOptions& options = {});
 
-// One file, read + resampled + encoded. `layout` null: made from this file's skeleton.
+// One file, read + resampled + encoded. `layout` null: made from this file's skeleton;
+// otherwise the file's skeleton must be compatible with it (describe_skeleton_difference).
 Result<PreparedFile> prepare_file(const std::filesystem::path& path, const ClipOptions& options,
-                                  const FeatureLayout* layout, FeatureLayout* layout_out = nullptr);
+                                  const FeatureLayout* layout = nullptr);
+// The same for a motion already read; `name` prefixes errors.
+Result<PreparedFile> prepare_motion(Motion source, const std::string& name,
+                                    const ClipOptions& options, const FeatureLayout* layout = nullptr);
 // Clips of an encoded motion: starts 0, stride, 2 stride, ... while a whole clip fits.
 std::vector<Clip> slice_clips(const EncodedMotion& encoded, const FeatureLayout& layout,
                               const ClipOptions& options, const std::string& file);

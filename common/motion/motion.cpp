@@ -1,5 +1,6 @@
 #include "common/motion/motion.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -100,6 +101,37 @@ std::vector<Quat> world_rotations_frame(const Motion& motion, int frame) {
     std::vector<Quat> rotations(positions.size());
     fk_frame(motion, frame, positions.data(), rotations.data());
     return rotations;
+}
+
+Result<MotionError> measure_motion_error(const Motion& a, const Motion& b) {
+    if (a.frames() != b.frames() || a.joints() != b.joints()) {
+        return Status::invalid_argument("cannot compare motions of " + std::to_string(a.frames()) +
+                                        " x " + std::to_string(a.joints()) + " and " +
+                                        std::to_string(b.frames()) + " x " +
+                                        std::to_string(b.joints()) + " frames x joints");
+    }
+    MotionError e;
+    size_t t_count = static_cast<size_t>(a.frames());
+    size_t j_count = static_cast<size_t>(a.joints());
+    if (t_count == 0) return e;
+    auto pa = forward_kinematics(a);
+    auto pb = forward_kinematics(b);
+    double joint_sum = 0, root_sum = 0;
+    for (size_t t = 0; t < t_count; ++t) {
+        double root = 100 * norm(a.root_position[t] - b.root_position[t]);
+        root_sum += root;
+        e.root_max_cm = std::max(e.root_max_cm, root);
+        for (size_t j = 1; j < j_count; ++j) {
+            Vec3 ra = pa[t * j_count + j] - pa[t * j_count];
+            Vec3 rb = pb[t * j_count + j] - pb[t * j_count];
+            double d = 1000 * norm(ra - rb);
+            joint_sum += d;
+            e.joint_max_mm = std::max(e.joint_max_mm, d);
+        }
+    }
+    e.root_mean_cm = root_sum / static_cast<double>(t_count);
+    if (j_count > 1) e.joint_mean_mm = joint_sum / static_cast<double>(t_count * (j_count - 1));
+    return e;
 }
 
 void make_sign_continuous(Motion& motion) {

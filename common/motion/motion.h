@@ -48,6 +48,17 @@ std::vector<Quat> world_rotations_frame(const Motion& motion, int frame);
 // translations linearly. Never goes through Euler angles. InvalidArgument for fps <= 0.
 Result<Motion> resample(const Motion& motion, double fps);
 
+// How far apart two motions on the same skeleton are, frame by frame (for round-trip checks and
+// `inspect --reconstruct`).
+struct MotionError {
+    double joint_mean_mm = 0;  // hip-relative joint positions (joint minus root, world axes)
+    double joint_max_mm = 0;
+    double root_mean_cm = 0;   // root position (the path and the height)
+    double root_max_cm = 0;
+};
+// InvalidArgument unless both have the same frame and joint counts.
+Result<MotionError> measure_motion_error(const Motion& a, const Motion& b);
+
 // Makes every joint's quaternions sign-continuous over time (q_t . q_{t-1} >= 0), in place.
 void make_sign_continuous(Motion& motion);
 

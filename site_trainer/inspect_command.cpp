@@ -1,0 +1,269 @@
+// site_trainer inspect: validates every BVH file a site would train on and says, per file, what
+// training would get from it (frames, source fps, joints, clips) or the exact error. With
+// --reconstruct it also writes each motion decoded back from its features, so a user can see in
+// Blender what the model will learn from, and prints how far that is from the original.
+//
+// --json prints one object on stdout:
+//   {"data": DIR, "fps": 30, "clip_frames": 150, "stride": 8, "reconstruct": OUT_DIR or null,
+//    "files": [{"file": NAME, "path": PATH, "ok": bool, "error": MESSAGE or null,
+//               "frames": N, "fps": F, "joints": J, "frames_resampled": N30, "clips": K,
+//               "note": TEXT or null,
+//               "reconstruction": null or {"output": PATH, "joint_error_mm_mean": x,
+//                  "joint_error_mm_max": x, "root_error_cm_mean": x, "root_error_cm_max": x}}],
+//    "summary": {"files": N, "ok": N, "failed": N, "clips": N, "joints": J or null,
+//                "feature_dim": F or null, "condition_dim": C or null, "contact_joints": [...]}}
+// Exit status: 0 when every file is good, 1 when any failed, 2 on a usage error.
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <optional>
+#include <sstream>
+
+#include "common/motion/bvh.h"
+#include "common/motion/dataset.h"
+#include "common/util/cli.h"
+#include "common/util/fs.h"
+#include "common/util/json.h"
+#include "common/util/progress.h"
+#include "site_trainer/commands.h"
+
+namespace sb::site {
+
+namespace {
+
+struct InspectConfig {
+    std::string data_dir;         // directory of .bvh files
+    bool json = false;            // machine-readable output on stdout
+    std::string reconstruct_dir;  // empty: nothing is written
+    double fps = 30;              // resampling rate of the features, frames per second
+    int frames = 150;             // frames per clip
+    int stride = 8;               // frames between clip starts
+
+    Status validate() const {
+        if (data_dir.empty()) return Status::invalid_argument("--data DIR is required");
+        motion::ClipOptions options = clip_options();
+        return options.validate();
+    }
+    motion::ClipOptions clip_options() const {
+        motion::ClipOptions options;
+        options.fps = fps;
+        options.frames = frames;
+        options.stride = stride;
+        return options;
+    }
+};
+
+struct FileRow {
+    motion::FileReport report;
+    std::optional<motion::MotionError> error;  // reconstruction vs the resampled original
+    std::filesystem::path output;              // reconstruction written here
+};
+
+std::string fixed(double v, int decimals) {
+    char buffer[64];
+    std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, v);
+    return buffer;
+}
+
+std::string pad(std::string s, size_t width, bool right = false) {
+    if (s.size() >= width) return s + " ";
+    std::string fill(width - s.size(), ' ');
+    return (right ? fill + s : s + fill) + " ";
+}
+
+Status check_output_dir(const InspectConfig& config) {
+    std::error_code ec;
+    std::filesystem::path out = config.reconstruct_dir;
+    SB_RETURN_IF_ERROR(util::ensure_directory(out));
+    if (std::filesystem::equivalent(out, config.data_dir, ec)) {
+        return Status::invalid_argument(
+            "--reconstruct " + config.reconstruct_dir +
+            " is the data directory: the reconstructions would overwrite the originals (choose "
+            "another directory)");
+    }
+    return {};
+}
+
+Status run_inspect(const InspectConfig& config) {
+    motion::ClipOptions options = config.clip_options();
+    bool reconstruct = !config.reconstruct_dir.empty();
+    if (reconstruct) SB_RETURN_IF_ERROR(check_output_dir(config));
+
+    int64_t total = 0;
+    {
+        std::error_code ec;
+        for (std::filesystem::directory_iterator it(config.data_dir, ec), end; !ec && it != end;
+             it.increment(ec)) {
+            std::string ext = it->path().extension().string();
+            for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+            if (ext == ".bvh") ++total;
+        }
+    }
+    util::ProgressMeter progress("inspect", std::max<int64_t>(total, 1), "files");
+    std::vector<FileRow> rows;
+    auto visit = [&](const motion::FileReport& report, const motion::PreparedFile* prepared) {
+        FileRow row;
+        row.report = report;
+        if (prepared != nullptr && reconstruct) {
+            auto decoded = motion::decode_motion(prepared->layout, prepared->encoded,
+                                                 prepared->resampled.skeleton);
+            if (!decoded.ok()) {
+                row.report.status = decoded.status().with_prefix(report.path.string());
+            } else {
+                auto error = motion::measure_motion_error(prepared->resampled, *decoded);
+                if (error.ok()) row.error = *error;
+                row.output = std::filesystem::path(config.reconstruct_dir) / report.path.filename();
+                Status written = motion::write_bvh(row.output, *decoded);
+                if (!written.ok()) {
+                    row.report.status = written;
+                    row.output.clear();
+                }
+            }
+        }
+        rows.push_back(std::move(row));
+        progress.update(static_cast<int64_t>(rows.size()));
+    };
+    SB_ASSIGN_OR_RETURN(motion::Dataset dataset, motion::scan_clips(config.data_dir, options, visit));
+
+    int failed = 0, clips = 0;
+    for (const FileRow& r : rows) {
+        if (!r.report.status.ok()) ++failed;
+        else clips += r.report.clips;
+    }
+    int good = static_cast<int>(rows.size()) - failed;
+    bool have_layout = good > 0;
+
+    if (config.json) {
+        json::Array files;
+        for (const FileRow& r : rows) {
+            json::Object f;
+            const motion::FileReport& p = r.report;
+            bool ok = p.status.ok();
+            f["file"] = p.path.filename().string();
+            f["path"] = p.path.string();
+            f["ok"] = ok;
+            f["error"] = ok ? json::Value() : json::Value(p.status.message());
+            f["frames"] = p.frames_in;
+            f["fps"] = p.fps_in;
+            f["joints"] = p.joints;
+            f["frames_resampled"] = p.frames_out;
+            f["clips"] = ok ? p.clips : 0;
+            f["note"] = p.note.empty() ? json::Value() : json::Value(p.note);
+            if (r.error && ok) {
+                json::Object e;
+                e["output"] = r.output.string();
+                e["joint_error_mm_mean"] = r.error->joint_mean_mm;
+                e["joint_error_mm_max"] = r.error->joint_max_mm;
+                e["root_error_cm_mean"] = r.error->root_mean_cm;
+                e["root_error_cm_max"] = r.error->root_max_cm;
+                f["reconstruction"] = std::move(e);
+            } else {
+                f["reconstruction"] = json::Value();
+            }
+            files.emplace_back(std::move(f));
+        }
+        json::Object summary;
+        summary["files"] = static_cast<int64_t>(rows.size());
+        summary["ok"] = good;
+        summary["failed"] = failed;
+        summary["clips"] = clips;
+        summary["joints"] = have_layout ? json::Value(dataset.layout.joints()) : json::Value();
+        summary["feature_dim"] = have_layout ? json::Value(dataset.layout.feature_dim()) : json::Value();
+        summary["condition_dim"] = have_layout ? json::Value(dataset.layout.condition_dim()) : json::Value();
+        json::Array contacts;
+        if (have_layout) {
+            for (const std::string& c : dataset.layout.contact_joints) contacts.emplace_back(c);
+        }
+        summary["contact_joints"] = std::move(contacts);
+        json::Object out;
+        out["data"] = config.data_dir;
+        out["fps"] = config.fps;
+        out["clip_frames"] = config.frames;
+        out["stride"] = config.stride;
+        out["reconstruct"] = reconstruct ? json::Value(config.reconstruct_dir) : json::Value();
+        out["files"] = std::move(files);
+        out["summary"] = std::move(summary);
+        std::cout << json::dump_pretty(out) << "\n";
+    } else {
+        std::ostringstream text;
+        size_t name_width = 4;
+        for (const FileRow& r : rows) name_width = std::max(name_width, r.report.path.filename().string().size());
+        text << pad("FILE", name_width) << pad("FRAMES", 8, true) << pad("FPS", 7, true)
+             << pad("JOINTS", 6, true) << pad("CLIPS", 6, true) << "  RESULT\n";
+        for (const FileRow& r : rows) {
+            const motion::FileReport& p = r.report;
+            text << pad(p.path.filename().string(), name_width);
+            bool read = p.frames_in > 0;  // parsed, even if it failed later (skeleton differs)
+            text << pad(read ? std::to_string(p.frames_in) : "-", 8, true)
+                 << pad(read ? fixed(p.fps_in, p.fps_in == std::floor(p.fps_in) ? 0 : 3) : "-", 7, true)
+                 << pad(read ? std::to_string(p.joints) : "-", 6, true);
+            if (!p.status.ok()) {
+                text << pad("-", 6, true) << "  error: " << p.status.message() << "\n";
+                continue;
+            }
+            text << pad(std::to_string(p.clips), 6, true) << "  ok";
+            if (!p.note.empty()) text << " (" << p.note << ")";
+            if (r.error) {
+                text << "; reconstructed " << r.output.filename().string() << ": joints mean "
+                     << fixed(r.error->joint_mean_mm, 3) << " mm, max " << fixed(r.error->joint_max_mm, 3)
+                     << " mm; root mean " << fixed(r.error->root_mean_cm, 3) << " cm, max "
+                     << fixed(r.error->root_max_cm, 3) << " cm";
+            }
+            text << "\n";
+        }
+        text << "summary: " << rows.size() << " files, " << good << " ok, " << failed << " failed; "
+             << clips << " clips of " << config.frames << " frames at " << fixed(config.fps, 0)
+             << " fps, stride " << config.stride;
+        if (have_layout) {
+            text << "; " << dataset.layout.joints() << " joints, F = " << dataset.layout.feature_dim()
+                 << ", C = " << dataset.layout.condition_dim() << ", contacts:";
+            for (const std::string& c : dataset.layout.contact_joints) text << " " << c;
+        }
+        text << "\n";
+        if (reconstruct) {
+            text << "reconstructions (BVH at " << fixed(config.fps, 0) << " fps) in "
+                 << config.reconstruct_dir << "\n";
+        }
+        std::cout << text.str();
+    }
+    std::cout.flush();
+    if (failed > 0) {
+        std::string first;
+        for (const FileRow& r : rows) {
+            if (!r.report.status.ok()) {
+                first = r.report.path.filename().string();
+                break;
+            }
+        }
+        return Status::invalid_argument(std::to_string(failed) + " of " + std::to_string(rows.size()) +
+                                        " files failed (first: " + first +
+                                        "); fix or remove them, the others were inspected");
+    }
+    return {};
+}
+
+}  // namespace
+
+int inspect_command(const std::vector<std::string>& args) {
+    InspectConfig config;
+    cli::Command command(
+        "site_trainer inspect --data DIR [--json] [--reconstruct OUT_DIR]",
+        "Validates every .bvh file in DIR as training would read it: per file the frames, source "
+        "fps, joints and clips it yields, or the exact error (file:line). Nothing is written "
+        "unless --reconstruct is given. Exit status 1 if any file failed.");
+    command.add_string("--data", "DIR", "directory of .bvh files", &config.data_dir, /*required=*/true)
+        .add_flag("--json", "print a JSON report on stdout (fields in inspect_command.cpp)", &config.json)
+        .add_string("--reconstruct", "OUT_DIR",
+                    "write each motion decoded back from its features (BVH at --fps) to OUT_DIR and "
+                    "print the reconstruction error",
+                    &config.reconstruct_dir)
+        .add_double("--fps", "F", "frame rate of the features (default 30)", &config.fps, 1, 2000)
+        .add_int("--frames", "N", "frames per clip (default 150)", &config.frames, 1, 100000)
+        .add_int("--stride", "N", "frames between clip starts (default 8)", &config.stride, 1, 100000);
+    return cli::run(
+        "site_trainer", command, args, [&] { return config.validate(); },
+        [&] { return run_inspect(config); });
+}
+
+}  // namespace sb::site

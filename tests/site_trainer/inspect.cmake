@@ -1,0 +1,6 @@
+# site_trainer inspect (owner: motion): runs the real executable on BVH files in a TempDir.
+set(_sb_inspect_tests ${CMAKE_CURRENT_LIST_DIR}/inspect_test.cpp
+                      ${PROJECT_SOURCE_DIR}/tests/common/motion/procedural.cpp)
+sb_add_test(test_site_inspect SOURCES ${_sb_inspect_tests} LABELS integration site motion
+            DEPENDS site_trainer)
+set_source_files_properties(${_sb_inspect_tests} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)

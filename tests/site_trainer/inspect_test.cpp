@@ -1,0 +1,137 @@
+#include <catch2/catch.hpp>
+
+#include "common/motion/bvh.h"
+#include "common/util/json.h"
+#include "tests/common/motion/procedural.h"
+#include "tests/test_support.h"
+
+using namespace sb;
+
+namespace {
+
+test::ProcessResult inspect(const std::vector<std::string>& args) {
+    std::vector<std::string> argv = {test::executable("site_trainer").string(), "inspect"};
+    argv.insert(argv.end(), args.begin(), args.end());
+    return test::run_process(argv);
+}
+
+// A site's directory: a 30 fps walk, a 120 fps centimetre file with a Reference root, a file too
+// short for a clip.
+void write_site(const test::TempDir& dir) {
+    test::WalkOptions a;
+    a.frames = 200;
+    REQUIRE(motion::write_bvh(dir / "walk_a.bvh", test::procedural_walk(a)).ok());
+    test::WalkOptions b;
+    b.fps = 120;
+    b.frames = 800;
+    b.turn_rate = 1.2;
+    b.reference_root = true;
+    REQUIRE(motion::write_bvh(dir / "walk_b_120fps.bvh", test::procedural_walk(b)).ok());
+    test::WalkOptions c;
+    c.frames = 90;
+    REQUIRE(motion::write_bvh(dir / "walk_c_short.bvh", test::procedural_walk(c)).ok());
+}
+
+}  // namespace
+
+TEST_CASE("inspect: reports every file and exits 0 when all are good", "[site][inspect]") {
+    test::TempDir dir;
+    write_site(dir);
+    auto r = inspect({"--data", dir.path().string()});
+    INFO(r.out << r.err);
+    CHECK(r.exit_code == 0);
+    CHECK_THAT(r.out, Catch::Contains("walk_a.bvh"));
+    CHECK_THAT(r.out, Catch::Matches("(.|\n)*walk_a.bvh +200 +30 +21 +7 +ok(.|\n)*"));
+    CHECK_THAT(r.out, Catch::Matches("(.|\n)*walk_b_120fps.bvh +800 +120 +21 +7 +ok(.|\n)*"));
+    CHECK_THAT(r.out, Catch::Contains("shorter than one clip (90 < 150 frames at 30 fps)"));
+    CHECK_THAT(r.out, Catch::Contains("summary: 3 files, 3 ok, 0 failed; 14 clips of 150 frames at 30 fps, stride 8"));
+    // Nothing is written without --reconstruct.
+    CHECK(std::distance(std::filesystem::directory_iterator(dir.path()), {}) == 3);
+}
+
+TEST_CASE("inspect: a broken file is reported with file:line, the others still inspected, exit 1",
+          "[site][inspect][bad-input]") {
+    test::TempDir dir;
+    write_site(dir);
+    std::filesystem::copy_file(test::data_dir() / "bvh" / "broken" / "nan_value.bvh", dir / "broken.bvh");
+    auto r = inspect({"--data", dir.path().string()});
+    CHECK(r.exit_code == 1);
+    CHECK_THAT(r.out, Catch::Contains("broken.bvh:39: value 7 ('nan', Zrotation of joint 'LeftLeg') is not a finite number"));
+    CHECK_THAT(r.out, Catch::Matches("(.|\n)*walk_a.bvh +200 +30 +21 +7 +ok(.|\n)*"));
+    CHECK_THAT(r.out, Catch::Contains("4 files, 3 ok, 1 failed; 14 clips"));
+    CHECK_THAT(r.err, Catch::Contains("site_trainer: error: 1 of 4 files failed (first: broken.bvh)"));
+}
+
+TEST_CASE("inspect --json --reconstruct: machine-readable report and decoded BVH files",
+          "[site][inspect]") {
+    test::TempDir dir;
+    write_site(dir);
+    test::TempDir out;
+    auto r = inspect({"--data", dir.path().string(), "--json", "--reconstruct", (out / "recon").string()});
+    INFO(r.err);
+    REQUIRE(r.exit_code == 0);
+    auto report = json::parse(r.out);
+    REQUIRE(report.ok());
+    const json::Object& o = report->as_object();
+    CHECK(o.at("fps").as_double() == 30);
+    CHECK(o.at("clip_frames").as_int() == 150);
+    const json::Array& files = o.at("files").as_array();
+    REQUIRE(files.size() == 3);
+    const json::Object& b = files[1].as_object();
+    CHECK(b.at("file").as_string() == "walk_b_120fps.bvh");
+    CHECK(b.at("ok").as_bool());
+    CHECK(b.at("frames").as_int() == 800);
+    CHECK(b.at("fps").as_double() == 120);
+    CHECK(b.at("frames_resampled").as_int() == 200);
+    CHECK(b.at("clips").as_int() == 7);
+    CHECK(b.at("error").is_null());
+    const json::Object& summary = o.at("summary").as_object();
+    CHECK(summary.at("ok").as_int() == 3);
+    CHECK(summary.at("failed").as_int() == 0);
+    CHECK(summary.at("clips").as_int() == 14);
+    CHECK(summary.at("joints").as_int() == 21);
+    CHECK(summary.at("contact_joints").as_array().size() == 4);
+    for (const json::Value& f : files) {
+        const json::Object& file = f.as_object();
+        INFO(file.at("file").as_string());
+        const json::Object& rec = file.at("reconstruction").as_object();
+        // The Done-when of issue 2: joints within 1 mm, root path within 1 cm.
+        CHECK(rec.at("joint_error_mm_max").as_double() < 1.0);
+        CHECK(rec.at("root_error_cm_max").as_double() < 1.0);
+        // The written file is a 30 fps BVH on the source skeleton that matches the resampled
+        // original as reported.
+        auto decoded = motion::read_bvh(rec.at("output").as_string());
+        REQUIRE(decoded.ok());
+        CHECK(decoded->fps == 30);
+        auto source = motion::read_bvh(file.at("path").as_string());
+        REQUIRE(source.ok());
+        CHECK(decoded->skeleton.static_roots.size() == source->skeleton.static_roots.size());
+        CHECK(decoded->skeleton.file_unit_in_metres == source->skeleton.file_unit_in_metres);
+        auto resampled = motion::resample(*source, 30);
+        REQUIRE(resampled.ok());
+        auto error = motion::measure_motion_error(*resampled, *decoded);
+        REQUIRE(error.ok());
+        CHECK(error->joint_max_mm < 1.0);
+        CHECK(error->root_max_cm < 1.0);
+    }
+}
+
+TEST_CASE("inspect: usage errors exit 2, a missing directory exits 1", "[site][inspect][bad-input]") {
+    auto no_data = inspect({});
+    CHECK(no_data.exit_code == 2);
+    CHECK_THAT(no_data.err, Catch::Contains("missing required option --data"));
+    auto unknown = inspect({"--data", "x", "--frobnicate"});
+    CHECK(unknown.exit_code == 2);
+    auto bad_stride = inspect({"--data", "x", "--stride", "0"});
+    CHECK(bad_stride.exit_code == 2);
+    test::TempDir dir;
+    auto missing = inspect({"--data", (dir / "nope").string()});
+    CHECK(missing.exit_code == 1);
+    CHECK_THAT(missing.err, Catch::Contains("no such directory"));
+    auto help = inspect({"--help"});
+    CHECK(help.exit_code == 0);
+    CHECK_THAT(help.out, Catch::Contains("--reconstruct OUT_DIR"));
+    auto same = inspect({"--data", dir.path().string(), "--reconstruct", dir.path().string()});
+    CHECK(same.exit_code == 1);
+    CHECK_THAT(same.err, Catch::Contains("would overwrite the originals"));
+}
