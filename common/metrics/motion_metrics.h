@@ -1,0 +1,41 @@
+#pragma once
+
+#include <cstddef>
+#include <span>
+#include <vector>
+
+#include "common/util/status.h"
+
+// The evaluation metrics of the paper (Yin et al., AAAI 2024, section "Evaluation") and foot
+// skating, over plain arrays so they do not depend on how a motion is stored:
+//   positions: [T*J*3] double, world joint positions from forward kinematics, metres, Y up,
+//              frame-major (frame t, joint j, axis a at (t*J + j)*3 + a).
+namespace sb::metrics {
+
+// Per-frame dynamics features for FMD: for frames t = 1 .. T-2, the speed |p(t+1) - p(t)| * fps
+// (m/s) of every joint followed by its acceleration magnitude |p(t+1) - 2 p(t) + p(t-1)| * fps^2
+// (m/s^2). Returns [(T-2) * 2J] rows of 2J values; empty when T < 3.
+std::vector<double> dynamics_features(std::span<const double> positions, size_t frames,
+                                      size_t joints, double fps);
+
+// Hip-centred poses for FPD: the positions of every joint minus the root joint's (joint 0) at
+// each frame in `frames_of_interest` (the salient frames, see diffusion::select_keyframes).
+// Returns [K * 3J] rows.
+std::vector<double> hip_centred_poses(std::span<const double> positions, size_t frames,
+                                      size_t joints, std::span<const int> frames_of_interest);
+
+// Mean per-frame L2 distance between two motions in the same standardized feature space:
+// mean over frames t of ||a(t) - b(t)||_2, each [T*F]. The paper's cycle-consistency number is
+// this divided by the clip length T (see CycleConsistency).
+double mean_frame_l2(std::span<const float> a, std::span<const float> b, size_t frames,
+                     size_t features);
+
+// Foot skating: how fast feet slide while they should be planted. For each foot joint and frame,
+// the horizontal speed (m/s, XZ plane) weighted by w = clamp(2 - 2^(h / H), 0, 1), where h is the
+// foot's height above the lowest foot height of the motion and H = `height_threshold`: a foot on
+// the ground counts fully, one at H or above not at all. Returns the mean over feet and
+// frames 0 .. T-2 (m/s); 0 for fewer than 2 frames or no feet.
+double foot_skating(std::span<const double> positions, size_t frames, size_t joints,
+                    std::span<const int> foot_joints, double fps, double height_threshold = 0.05);
+
+}  // namespace sb::metrics

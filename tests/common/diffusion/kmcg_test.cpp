@@ -1,0 +1,148 @@
+#include "common/diffusion/kmcg.h"
+
+#include <catch2/catch.hpp>
+#include <torch/torch.h>
+
+#include <vector>
+
+#include "tests/common/diffusion/test_denoisers.h"
+
+using namespace sb::diffusion;
+
+namespace {
+
+// A small nonlinear x0-predictor mixing features and frames, so its Jacobian is dense:
+// f(x, t) = sqrt(ab) x + (1 - ab) * W2 tanh(W1 x + mean_over_frames(W1 x)).
+class TinyNet : public X0Denoiser {
+public:
+    TinyNet(std::vector<double> alpha_bar, int64_t features, torch::Dtype dtype)
+        : alpha_bar_(std::move(alpha_bar)) {
+        torch::manual_seed(11);
+        in_ = torch::nn::Linear(features, 16);
+        out_ = torch::nn::Linear(16, features);
+        in_->to(dtype);
+        out_->to(dtype);
+        for (auto& p : in_->parameters()) p.requires_grad_(false);
+        for (auto& p : out_->parameters()) p.requires_grad_(false);
+    }
+    at::Tensor predict_x0(const at::Tensor& x_t, int64_t t) override {
+        const double ab = alpha_bar_[static_cast<size_t>(t)];
+        at::Tensor h = in_->forward(x_t);
+        h = torch::tanh(h + h.mean(/*dim=*/1, /*keepdim=*/true));
+        return x_t * std::sqrt(ab) + out_->forward(h) * (1.0 - ab);
+    }
+
+private:
+    std::vector<double> alpha_bar_;
+    torch::nn::Linear in_{nullptr};
+    torch::nn::Linear out_{nullptr};
+};
+
+// Keyframes at frames 3 and 12 of a 20-frame motion, on the first 4 of 6 channels (the last two
+// stand for contact channels, which are never constrained).
+KeyframeMeasurement make_measurement(int64_t batch, torch::Dtype dtype) {
+    torch::manual_seed(5);
+    at::Tensor values = torch::randn({batch, 20, 6}, dtype);
+    at::Tensor mask = torch::zeros({1, 20, 6}, dtype);
+    for (int64_t frame : {3, 12}) mask.index_put_({0, frame, torch::indexing::Slice(0, 4)}, 1.0);
+    return {values, mask};
+}
+
+double keyframe_residual(const at::Tensor& x, const KeyframeMeasurement& m) {
+    return ((x - m.values) * m.mask).norm().item<double>();
+}
+
+}  // namespace
+
+TEST_CASE("kmcg: with alpha = 0 and no projection it equals vanilla DDIM bit for bit",
+          "[diffusion]") {
+    const auto ab = sb::test::cosine_alpha_bar();
+    TinyNet net(ab, 6, torch::kFloat);
+    const DdimGrid grid = make_ddim_grid(ab, 10).value();
+    const auto measurement = make_measurement(2, torch::kFloat);
+    const at::Tensor latent = torch::randn({2, 20, 6});
+    const at::Tensor vanilla = ddim_decode(net, latent, grid);
+    KmcgOptions options{.gradient = true, .project = false, .alpha = 0.0};
+    const at::Tensor guided = kmcg_decode(net, latent, grid, measurement, options);
+    CHECK(torch::equal(vanilla, guided));
+    options.gradient = false;
+    CHECK(torch::equal(vanilla, kmcg_decode(net, latent, grid, measurement, options)));
+}
+
+TEST_CASE("kmcg: after decoding, the keyframe entries equal the measurement exactly",
+          "[diffusion]") {
+    const auto ab = sb::test::cosine_alpha_bar();
+    TinyNet net(ab, 6, torch::kFloat);
+    const DdimGrid grid = make_ddim_grid(ab, 8).value();
+    const auto measurement = make_measurement(3, torch::kFloat);
+    const at::Tensor latent = torch::randn({3, 20, 6});
+    const at::Tensor measured = measurement.mask.expand({3, 20, 6}) > 0;
+    for (auto noise : {MeasurementNoise::kFresh, MeasurementNoise::kPredicted}) {
+        for (bool gradient : {false, true}) {
+            KmcgOptions options{.gradient = gradient, .project = true, .alpha = 1.0, .noise = noise};
+            const at::Tensor x = kmcg_decode(net, latent, grid, measurement, options);
+            CHECK(torch::equal(x.masked_select(measured), measurement.values.masked_select(measured)));
+            // Everything else was generated, not copied.
+            CHECK_FALSE(torch::equal(x.masked_select(~measured),
+                                     measurement.values.masked_select(~measured)));
+        }
+    }
+}
+
+TEST_CASE("kmcg: the autograd gradient matches finite differences in double", "[diffusion]") {
+    const auto ab = sb::test::cosine_alpha_bar();
+    TinyNet net(ab, 6, torch::kDouble);
+    const auto measurement = make_measurement(2, torch::kDouble);
+    const at::Tensor x = torch::randn({2, 20, 6}, torch::kDouble);
+    const int64_t t = 500;
+    const ConstraintGradient g = constraint_gradient(net, x, t, measurement);
+    auto residual_norms = [&](const at::Tensor& at_x) {
+        torch::NoGradGuard no_grad;
+        return ((measurement.values - net.predict_x0(at_x, t)) * measurement.mask)
+            .pow(2)
+            .sum({1, 2})
+            .sqrt();
+    };
+    CHECK(torch::allclose(g.residual_norm, residual_norms(x), /*rtol=*/1e-12, /*atol=*/0.0));
+    torch::manual_seed(3);
+    for (int trial = 0; trial < 3; ++trial) {
+        const at::Tensor direction = torch::randn_like(x);
+        const double h = 1e-6;
+        // Per sample: (phi(x + h v) - phi(x - h v)) / 2h == <grad phi, v>.
+        const at::Tensor numeric =
+            (residual_norms(x + direction * h) - residual_norms(x - direction * h)) / (2.0 * h);
+        const at::Tensor analytic = (g.gradient * direction).sum({1, 2});
+        INFO("numeric " << numeric << " analytic " << analytic);
+        CHECK(torch::allclose(analytic, numeric, /*rtol=*/1e-6, /*atol=*/1e-9));
+    }
+}
+
+TEST_CASE("kmcg: the same seed gives the same output, another seed another", "[diffusion]") {
+    const auto ab = sb::test::cosine_alpha_bar();
+    TinyNet net(ab, 6, torch::kFloat);
+    const DdimGrid grid = make_ddim_grid(ab, 6).value();
+    const auto measurement = make_measurement(1, torch::kFloat);
+    const at::Tensor latent = torch::randn({1, 20, 6});
+    KmcgOptions options{.seed = 42};
+    const at::Tensor a = kmcg_decode(net, latent, grid, measurement, options);
+    const at::Tensor b = kmcg_decode(net, latent, grid, measurement, options);
+    CHECK(torch::equal(a, b));
+    options.seed = 43;
+    CHECK_FALSE(torch::equal(a, kmcg_decode(net, latent, grid, measurement, options)));
+}
+
+TEST_CASE("kmcg: the gradient step alone pulls the decoded keyframes toward the measurement",
+          "[diffusion]") {
+    const auto ab = sb::test::cosine_alpha_bar();
+    TinyNet net(ab, 6, torch::kFloat);
+    const DdimGrid grid = make_ddim_grid(ab, 20).value();
+    const auto measurement = make_measurement(4, torch::kFloat);
+    torch::manual_seed(9);
+    const at::Tensor latent = torch::randn({4, 20, 6});
+    const double vanilla = keyframe_residual(ddim_decode(net, latent, grid), measurement);
+    KmcgOptions options{.gradient = true, .project = false, .alpha = 1.0};
+    const double guided =
+        keyframe_residual(kmcg_decode(net, latent, grid, measurement, options), measurement);
+    INFO("vanilla " << vanilla << " guided " << guided);
+    CHECK(guided < 0.9 * vanilla);
+}

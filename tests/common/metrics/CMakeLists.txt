@@ -1,0 +1,3 @@
+sb_add_test(test_metrics SOURCES frechet_test.cpp motion_metrics_test.cpp LABELS unit metrics)
+set_source_files_properties(frechet_test.cpp motion_metrics_test.cpp
+                            PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
