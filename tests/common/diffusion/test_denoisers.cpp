@@ -2,25 +2,14 @@
 
 #include <torch/torch.h>
 
-#include <algorithm>
+#include "common/diffusion/schedule.h"
 
 namespace sb::test {
 
 std::vector<double> cosine_alpha_bar(int total) {
-    const double s = 0.008;
-    const double pi = 3.14159265358979323846;
-    auto f = [&](double t) {
-        const double c = std::cos((t / total + s) / (1.0 + s) * pi / 2.0);
-        return c * c;
-    };
-    std::vector<double> alpha_bar;
-    double product = 1.0;
-    for (int t = 0; t < total; ++t) {
-        const double beta = std::min(1.0 - f(t + 1) / f(t), 0.999);
-        product *= 1.0 - beta;
-        alpha_bar.push_back(product);
-    }
-    return alpha_bar;
+    diffusion::CosineScheduleOptions options;
+    options.timesteps = total;
+    return diffusion::CosineSchedule(options).alpha_bars();
 }
 
 at::Tensor GaussianDenoiser::predict_x0(const at::Tensor& x_t, int64_t t) {

@@ -10,8 +10,7 @@
 // Small denoisers with known behaviour for the sampler tests.
 namespace sb::test {
 
-// The cosine schedule (Nichol & Dhariwal 2021), T = 1000, s = 0.008, betas clipped at 0.999, in
-// the discrete indexing of improved-diffusion: alpha_bar[t] = prod_{k <= t} (1 - beta_k).
+// alpha_bar of the models' cosine schedule (diffusion/schedule.h) with `total` times.
 std::vector<double> cosine_alpha_bar(int total = 1000);
 
 // Data x0 ~ N(mu, sigma^2) per entry: the exact posterior mean E[x0 | x_t] is linear in x_t, so
