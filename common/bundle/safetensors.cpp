@@ -137,23 +137,43 @@ const TensorInfo* SafetensorsHeader::find(std::string_view name) const {
     return nullptr;
 }
 
-Result<SafetensorsHeader> parse_safetensors(std::string_view file_bytes,
-                                            const SafetensorsLimits& limits) {
-    if (file_bytes.size() < 8) {
-        return corrupt("file of " + std::to_string(file_bytes.size()) +
+Result<uint64_t> safetensors_head_size(std::string_view first_bytes,
+                                       const SafetensorsLimits& limits) {
+    if (first_bytes.size() < 8) {
+        return corrupt("file of " + std::to_string(first_bytes.size()) +
                        " bytes is too short for the 8-byte header length");
     }
     uint64_t header_length = 0;
-    std::memcpy(&header_length, file_bytes.data(), 8);
+    std::memcpy(&header_length, first_bytes.data(), 8);
     if (header_length > limits.max_header_bytes) {
         return corrupt("header length " + std::to_string(header_length) + " exceeds the limit of " +
                        std::to_string(limits.max_header_bytes) + " bytes");
     }
-    if (header_length > file_bytes.size() - 8) {
-        return corrupt("header length " + std::to_string(header_length) + " runs past the end of " +
-                       "the " + std::to_string(file_bytes.size()) + "-byte file (truncated?)");
+    return 8 + header_length;
+}
+
+Result<SafetensorsHeader> parse_safetensors(std::string_view file_bytes,
+                                            const SafetensorsLimits& limits) {
+    return parse_safetensors_header(file_bytes, file_bytes.size(), limits);
+}
+
+Result<SafetensorsHeader> parse_safetensors_header(std::string_view head, uint64_t file_size,
+                                                   const SafetensorsLimits& limits) {
+    if (head.size() > file_size) {
+        return corrupt("the file's first bytes (" + std::to_string(head.size()) +
+                       ") exceed its size (" + std::to_string(file_size) + ")");
     }
-    std::string_view header_text = file_bytes.substr(8, header_length);
+    SB_ASSIGN_OR_RETURN(uint64_t head_size, safetensors_head_size(head, limits));
+    const uint64_t header_length = head_size - 8;
+    if (head_size > file_size) {
+        return corrupt("header length " + std::to_string(header_length) + " runs past the end of " +
+                       "the " + std::to_string(file_size) + "-byte file (truncated?)");
+    }
+    if (head_size > head.size()) {
+        return corrupt("need the first " + std::to_string(head_size) + " bytes of the file, got " +
+                       std::to_string(head.size()));
+    }
+    std::string_view header_text = head.substr(8, header_length);
     if (header_text.empty() || header_text.front() != '{') {
         return corrupt("header must be a JSON object starting with '{'");
     }
@@ -221,7 +241,7 @@ Result<SafetensorsHeader> parse_safetensors(std::string_view file_bytes,
         return corrupt("tensor data of " + std::to_string(position) + " bytes exceeds the limit of " +
                        std::to_string(limits.max_data_bytes));
     }
-    uint64_t data_size = file_bytes.size() - header.data_start;
+    uint64_t data_size = file_size - header.data_start;
     if (position != data_size) {
         return corrupt("tensors cover " + std::to_string(position) + " bytes but the file holds " +
                        std::to_string(data_size) + " bytes of data" +

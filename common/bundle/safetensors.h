@@ -77,6 +77,16 @@ struct SafetensorsLimits {
 Result<SafetensorsHeader> parse_safetensors(std::string_view file_bytes,
                                             const SafetensorsLimits& limits = {});
 
+// The same checks when only the start of the file is at hand (a file on disk, an upload being
+// received): `head` holds at least the first 8 + N bytes (more is ignored) and `file_size` is
+// the size of the whole file. Tensor data is neither read nor needed.
+Result<SafetensorsHeader> parse_safetensors_header(std::string_view head, uint64_t file_size,
+                                                   const SafetensorsLimits& limits = {});
+// 8 + N from the first 8 bytes of a file (N refused above limits.max_header_bytes): how much of
+// the file parse_safetensors_header needs.
+Result<uint64_t> safetensors_head_size(std::string_view first_bytes,
+                                       const SafetensorsLimits& limits = {});
+
 // The bytes of one tensor of a validated file (a view into `file_bytes`).
 std::string_view tensor_bytes(std::string_view file_bytes, const SafetensorsHeader& header,
                               const TensorInfo& tensor);

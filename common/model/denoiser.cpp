@@ -58,6 +58,10 @@ at::Tensor RotaryEmbedding::rotate(const at::Tensor& x, int64_t offset, double s
                 offset + frames - 1, " exceed the table of ", cos_.size(0));
     at::Tensor cos = cos_.narrow(0, offset, frames);
     at::Tensor sin = sin_signed_.narrow(0, offset, frames);
+    if (x.scalar_type() != cos.scalar_type()) {  // a model converted to double (gradient checks)
+        cos = cos.to(x.scalar_type());
+        sin = sin.to(x.scalar_type());
+    }
     if (scale != 1.0) {
         cos = cos * scale;
         sin = sin * scale;
@@ -281,7 +285,8 @@ TimeState DenoiserImpl::encode_time(const at::Tensor& t, const ConditionState& c
                 t.sizes(), " ", t.scalar_type());
     TORCH_CHECK(condition.summary.defined(), "encode_time needs an encoded condition");
     const int64_t d = config_.d_model;
-    at::Tensor hidden = at::mish(time_mlp(timestep_embedding(t, d)));  // [Bt, 4d]
+    at::Tensor embedding = timestep_embedding(t, d).to(time_mlp->weight.scalar_type());
+    at::Tensor hidden = at::mish(time_mlp(embedding));  // [Bt, 4d]
     at::Tensor film_input = at::mish(time_film(hidden) + condition.summary);  // [B, d]
     at::Tensor tokens = memory_norm(time_tokens(hidden).view({t.size(0), 2, d}));
     TimeState state;

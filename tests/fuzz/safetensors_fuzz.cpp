@@ -16,6 +16,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     auto header = sb::bundle::parse_safetensors(file);
     if (!header.ok()) return 0;
 
+    // The header alone (what an upload's first bytes give) says the same.
+    auto head_only = sb::bundle::parse_safetensors_header(file.substr(0, header->data_start), size);
+    if (!head_only.ok() || !(head_only->tensors == header->tensors)) std::abort();
+
     uint64_t position = 0;
     std::map<std::string, sb::bundle::TensorBytes> tensors;
     for (const auto& t : header->tensors) {

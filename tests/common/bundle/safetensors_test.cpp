@@ -220,3 +220,25 @@ TEST_CASE("safetensors: the writer refuses what the reader would refuse", "[bund
         {"a b", {DType::kF32, {2}, data}}};
     CHECK_FALSE(sb::bundle::write_safetensors(bad_name).ok());
 }
+
+TEST_CASE("safetensors: the header validates from the file's first bytes and its size",
+          "[bundle]") {
+    sb::bundle::TensorMap tensors = {{"w", torch::randn({4, 4})}, {"b", torch::randn({4})}};
+    auto bytes = sb::bundle::serialize_tensors(tensors);
+    REQUIRE(bytes.ok());
+    auto head_size = sb::bundle::safetensors_head_size(*bytes);
+    REQUIRE(head_size.ok());
+    std::string_view head = std::string_view(*bytes).substr(0, *head_size);
+    auto header = sb::bundle::parse_safetensors_header(head, bytes->size());
+    REQUIRE(header.ok());
+    bool same_tensors = header->tensors == parse_safetensors(*bytes)->tensors;
+    CHECK(same_tensors);
+    // A wrong file size is a truncated or padded file.
+    CHECK_FALSE(sb::bundle::parse_safetensors_header(head, bytes->size() - 4).ok());
+    CHECK_FALSE(sb::bundle::parse_safetensors_header(head, bytes->size() + 4).ok());
+    // Fewer bytes than the header needs.
+    auto short_head = sb::bundle::parse_safetensors_header(head.substr(0, head.size() - 1),
+                                                           bytes->size());
+    REQUIRE_FALSE(short_head.ok());
+    CHECK_THAT(short_head.status().message(), Catch::Contains("need the first"));
+}

@@ -157,3 +157,19 @@ TEST_CASE("denoiser: frozen parameters still give gradients with respect to the 
     CHECK(grad.sizes() == x.sizes());
     CHECK(grad.abs().sum().item<float>() > 0);
 }
+
+TEST_CASE("denoiser: a model converted to double computes in double", "[model]") {
+    torch::manual_seed(6);
+    auto config = tiny_config();
+    sb::model::Denoiser model(config);
+    model->eval();
+    auto in = random_inputs(config, 1, 20);
+    auto single = model(in.x_t, in.t, in.cond);
+    model->to(torch::kDouble);
+    auto x = in.x_t.to(torch::kDouble).requires_grad_(true);
+    auto out = model(x, in.t, in.cond.to(torch::kDouble));
+    CHECK(out.scalar_type() == torch::kDouble);
+    CHECK(torch::allclose(out.to(torch::kFloat), single, 1e-4, 1e-4));
+    auto grad = torch::autograd::grad({out.sum()}, {x})[0];
+    CHECK(grad.scalar_type() == torch::kDouble);
+}
