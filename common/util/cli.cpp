@@ -22,6 +22,16 @@ Command& Command::add_string(std::string flag, std::string metavar, std::string 
     return *this;
 }
 
+Command& Command::add_string_list(std::string flag, std::string metavar, std::string help,
+                                  std::vector<std::string>* out) {
+    add_option(std::move(flag), std::move(metavar), std::move(help) + " (repeatable)", false,
+               [out](std::string_view text) -> Status {
+                   out->emplace_back(text);
+                   return {};
+               });
+    return *this;
+}
+
 Command& Command::add_flag(std::string flag, std::string help, bool* out) {
     add_option(std::move(flag), "", std::move(help), false, [out](std::string_view) -> Status {
         *out = true;

@@ -30,6 +30,9 @@ public:
     Command& add_string(std::string flag, std::string metavar, std::string help, std::string* out,
                         bool required = false);
     Command& add_flag(std::string flag, std::string help, bool* out);
+    // An option that may be given several times; each value is appended to `out`.
+    Command& add_string_list(std::string flag, std::string metavar, std::string help,
+                             std::vector<std::string>* out);
     Command& add_double(std::string flag, std::string metavar, std::string help, double* out,
                         double min = -std::numeric_limits<double>::infinity(),
                         double max = std::numeric_limits<double>::infinity());

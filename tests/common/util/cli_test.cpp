@@ -21,6 +21,21 @@ TEST_CASE("cli: options parse into config fields and keep defaults", "[util][cli
     CHECK_FALSE(cmd.given("--steps"));
 }
 
+TEST_CASE("cli: a repeatable option collects every value in order", "[util][cli]") {
+    std::vector<std::string> motions;
+    std::string out;
+    sb::cli::Command cmd("t render --motion F ...", "renders");
+    cmd.add_string_list("--motion", "F", "motion", &motions).add_string("--out", "F", "out", &out);
+    REQUIRE(cmd.parse({"--motion", "a.bvh", "--out", "x.png", "--motion=b.bvh"}).ok());
+    CHECK(motions == std::vector<std::string>{"a.bvh", "b.bvh"});
+    CHECK(cmd.help().find("(repeatable)") != std::string::npos);
+    std::vector<std::string> none;
+    sb::cli::Command empty("t", "t");
+    empty.add_string_list("--motion", "F", "motion", &none);
+    REQUIRE(empty.parse({}).ok());
+    CHECK(none.empty());
+}
+
 TEST_CASE("cli: usage errors say what is wrong", "[util][cli]") {
     std::string data;
     int steps = 1;
