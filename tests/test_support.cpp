@@ -36,7 +36,14 @@ TempDir::~TempDir() {
 std::filesystem::path executable(const std::string& name) {
     for (const char* sub : {"site_trainer", "coordinator", "examples"}) {
         std::filesystem::path p = std::filesystem::path(SB_BINARY_DIR) / sub / name;
-        if (std::filesystem::exists(p)) return p;
+        if (std::filesystem::is_regular_file(p)) return p;
+    }
+    // Example programs are built in their own folder: examples/<dir>/<name>.
+    std::error_code ec;
+    std::filesystem::path examples = std::filesystem::path(SB_BINARY_DIR) / "examples";
+    for (const auto& entry : std::filesystem::directory_iterator(examples, ec)) {
+        std::filesystem::path p = entry.path() / name;
+        if (entry.is_directory() && std::filesystem::is_regular_file(p)) return p;
     }
     throw std::runtime_error("executable not built: " + name);
 }

@@ -22,7 +22,8 @@ private:
     std::filesystem::path path_;
 };
 
-// Path of an executable built by this project: "site_trainer", "coordinator", "synth_motion".
+// Path of an executable built by this project: "site_trainer", "coordinator", "synth_motion"
+// (example programs are found in their folder, build/examples/<dir>/<name>).
 std::filesystem::path executable(const std::string& name);
 // Directory of checked-in test data (tests/data).
 std::filesystem::path data_dir();
