@@ -1,0 +1,9 @@
+# sb_render: a small raster (anti-aliased lines, discs, a built-in 5x7 font), PNG through
+# libpng, and the motion pictures (stick-figure strips, root paths). No LibTorch.
+add_library(sb_render STATIC canvas.cpp figure.cpp font.cpp)
+target_link_libraries(sb_render PUBLIC sb_common PNG::PNG)
+sb_set_warnings(sb_render)
+
+add_executable(render main.cpp)
+target_link_libraries(render PRIVATE sb_render)
+sb_set_warnings(render)
