@@ -113,7 +113,7 @@ std::vector<StyleSpec> make_specs() {
         p.speed = 1.5;
         p.cadence = 132;
         p.crouch = 0.05;
-        p.bounce = 0.07;
+        p.bounce = 0.11;  // sinks deep at double support, springs up to a straight leg
         p.sway = 0.02;
         p.trunk_lean = radians(0);
         p.head_pitch = radians(-6);
@@ -132,7 +132,7 @@ std::vector<StyleSpec> make_specs() {
         p.toe_out = radians(4);
         p.foot_clearance = 0.14;
         p.heel_strike = radians(8);
-        p.toe_off = radians(50);
+        p.toe_off = radians(55);
         p.stance_fraction = 0.56;
         specs.push_back({{"happy", "quick bouncy steps, big arm swing with bent elbows, springy "
                                    "push-off"},
@@ -158,7 +158,7 @@ std::vector<StyleSpec> make_specs() {
         p.elbow_swing = radians(0);
         p.step_width = 0.14;
         p.toe_out = radians(0);
-        p.foot_clearance = 0.03;
+        p.foot_clearance = 0.04;
         p.circumduction = 0.05;
         p.heel_strike = radians(3);
         p.toe_off = radians(12);

@@ -15,8 +15,8 @@ namespace sb::synth {
 struct GaitParams {
     double speed = 1.25;            // m/s, typical walking speed of the clip
     double cadence = 108;           // steps per minute at `speed`
-    double crouch = 0.02;           // m, how much lower than standing the pelvis is carried
-    double bounce = 0.035;          // m, wanted peak-to-peak vertical pelvis oscillation
+    double crouch = 0.035;          // m, how much lower than standing the pelvis is carried
+    double bounce = 0.03;           // m, wanted peak-to-peak vertical pelvis oscillation
     double sway = 0.025;            // m, lateral pelvis excursion toward the stance foot
     double trunk_lean = 0.07;       // rad, chest pitched forward (+) or back (-) from vertical
     double head_pitch = 0.05;       // rad, head pitched down (+) from level
