@@ -393,7 +393,7 @@ Result<Canvas> render_paths(const std::vector<LabeledMotion>& motions, const Pat
         canvas.line(x + bar, y - 4, x + bar, y + 4, 2.0, kInk);
         char text[32];
         std::snprintf(text, sizeof(text), "%g m", step);
-        canvas.text(static_cast<int>(x + bar + 8), static_cast<int>(y - 3), text, 1, kInk);
+        canvas.text(static_cast<int>(x + bar + 8), static_cast<int>(y - 6), text, 2, kInk);
     }
 
     for (size_t i = 0; i < motions.size(); ++i) {
