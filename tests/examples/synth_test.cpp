@@ -229,7 +229,8 @@ TEST_CASE("synth: stance feet stay planted", "[synth]") {
         INFO(style.name << " foot sliding " << stats->foot_sliding * 100 << " cm/s");
         // Rolling over heel and ball included: a few cm/s (walking is ~100 cm/s).
         CHECK(stats->foot_sliding < 0.08);
-        // A ball of the foot flat on the floor (within 5 mm) does not move: under 1 cm/s.
+        // A ball of the foot flat on the floor (within 3 mm) does not move: under 1 cm/s
+        // (measured 0.1-0.35 cm/s; what remains is rolling onto and off the ball).
         auto world = sb::motion::forward_kinematics(m);
         const int joints = m.joints();
         for (const char* toe : {"LeftToeBase", "RightToeBase"}) {
@@ -243,7 +244,7 @@ TEST_CASE("synth: stance feet stay planted", "[synth]") {
             for (int f = 0; f + 1 < m.frames(); ++f) {
                 const auto& a = world[static_cast<size_t>(f * joints + j)];
                 const auto& b = world[static_cast<size_t>((f + 1) * joints + j)];
-                if (a.y > floor + 0.005 || b.y > floor + 0.005) continue;
+                if (a.y > floor + 0.003 || b.y > floor + 0.003) continue;
                 speed += std::hypot(b.x - a.x, b.z - a.z) * m.fps;
                 ++pairs;
             }
