@@ -9,4 +9,15 @@ namespace sb::coord {
 
 int main(int argc, char** argv);
 
+// Federation (issue 5).
+int init_command(const std::vector<std::string>& args);
+int sites_add_command(const std::vector<std::string>& args);
+int sites_list_command(const std::vector<std::string>& args);
+int sites_revoke_command(const std::vector<std::string>& args);
+int styles_assign_command(const std::vector<std::string>& args);
+int models_command(const std::vector<std::string>& args);
+int audit_verify_command(const std::vector<std::string>& args);
+int audit_report_command(const std::vector<std::string>& args);
+int audit_repair_command(const std::vector<std::string>& args);
+
 }  // namespace sb::coord

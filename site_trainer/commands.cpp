@@ -9,6 +9,7 @@ int main(int argc, char** argv) {
     util::init_logging();
     std::vector<cli::Subcommand> subcommands = {
         {"inspect", "validate a directory of BVH files: frames, fps, joints, clips or the exact error", inspect_command},
+        {"keygen", "create this site's signing and transport keys", keygen_command},
     };
     return cli::dispatch("site_trainer",
                          "Trains a motion style model next to a site's private data and publishes "

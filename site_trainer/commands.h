@@ -12,4 +12,7 @@ int main(int argc, char** argv);
 // inspect --data DIR [--json] [--reconstruct OUT_DIR]: validates a directory of BVH files.
 int inspect_command(const std::vector<std::string>& args);
 
+// Federation (issue 5).
+int keygen_command(const std::vector<std::string>& args);
+
 }  // namespace sb::site

@@ -52,7 +52,11 @@ constexpr size_t kMaxFrames = 2;                 // header + optional payload
 constexpr size_t kMaxHeaderBytes = 64u << 10;    // frame 0
 constexpr size_t kChunkBytes = 4u << 20;         // largest publish-chunk payload
 constexpr size_t kMaxPayloadBytes = 8u << 20;    // frame 1 (chunks, BVH in and out, listings)
-constexpr size_t kMaxFrameBytes = kMaxPayloadBytes;  // ZMQ_MAXMSGSIZE on every socket
+constexpr size_t kMaxFrameBytes = kMaxPayloadBytes;  // the largest frame we accept
+// ZMQ_MAXMSGSIZE on every socket. libzmq compares it with the frame as it arrives, which under
+// CURVE is the encrypted MESSAGE command (plaintext + a few dozen bytes), so the socket gets a
+// little slack and the decoder enforces kMaxFrameBytes exactly.
+constexpr size_t kSocketMaxMessageSize = kMaxFrameBytes + 4096;
 constexpr size_t kMaxMessageBytes = kMaxHeaderBytes + kMaxPayloadBytes;
 constexpr uint64_t kMaxManifestBytes = 1u << 20;
 constexpr uint64_t kSignatureBytes = 64;         // Ed25519

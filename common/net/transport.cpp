@@ -1,0 +1,384 @@
+#include "common/net/transport.h"
+
+#include <zmq.h>
+
+#include <atomic>
+#include <cstring>
+
+#include <spdlog/spdlog.h>
+
+#include "common/util/digest.h"
+
+namespace sb::net {
+
+namespace {
+
+std::atomic<uint64_t> g_monitor_counter{0};
+
+void apply_common(zmq::socket_t& socket, const SocketOptions& options) {
+    socket.set(zmq::sockopt::linger, options.linger_ms);
+    socket.set(zmq::sockopt::maxmsgsize, static_cast<int64_t>(kSocketMaxMessageSize));
+    socket.set(zmq::sockopt::handshake_ivl, options.handshake_ms);
+    socket.set(zmq::sockopt::sndhwm, options.high_water_mark);
+    socket.set(zmq::sockopt::rcvhwm, options.high_water_mark);
+}
+
+std::string frame_text(const zmq::message_t& message) {
+    return std::string(static_cast<const char*>(message.data()), message.size());
+}
+
+void hash_frame(util::Sha256& hash, std::string_view bytes) {
+    uint8_t length[8];
+    uint64_t n = bytes.size();
+    for (int i = 0; i < 8; ++i) length[i] = static_cast<uint8_t>(n >> (8 * i));
+    hash.update(std::span<const uint8_t>(length, 8));
+    hash.update(bytes);
+}
+
+std::string seconds_text(std::chrono::milliseconds ms) {
+    char text[32];
+    double s = static_cast<double>(ms.count()) / 1000.0;
+    if (ms.count() % 1000 == 0) std::snprintf(text, sizeof(text), "%.0f s", s);
+    else std::snprintf(text, sizeof(text), "%.1f s", s);
+    return text;
+}
+
+}  // namespace
+
+// ---- ZAP -------------------------------------------------------------------------------------
+
+Result<std::unique_ptr<ZapHandler>> ZapHandler::start(zmq::context_t& context, Policy policy) {
+    zmq::socket_t socket(context, zmq::socket_type::rep);
+    socket.set(zmq::sockopt::linger, 0);
+    try {
+        socket.bind(kZapEndpoint);
+    } catch (const zmq::error_t& e) {
+        return Status::unavailable(std::string("cannot bind the ZAP handler on ") + kZapEndpoint +
+                                   ": " + e.what() +
+                                   "; refusing to serve without authentication");
+    }
+    return std::unique_ptr<ZapHandler>(new ZapHandler(std::move(socket), std::move(policy)));
+}
+
+ZapHandler::ZapHandler(zmq::socket_t socket, Policy policy)
+    : socket_(std::move(socket)), policy_(std::move(policy)) {
+    thread_ = std::thread([this] { run(); });
+}
+
+ZapHandler::~ZapHandler() {
+    stop_ = true;
+    if (thread_.joinable()) thread_.join();
+}
+
+void ZapHandler::run() {
+    // The socket moved to this thread at construction (thread start is a full barrier).
+    while (!stop_) {
+        zmq::pollitem_t item{socket_.handle(), 0, ZMQ_POLLIN, 0};
+        try {
+            zmq::poll(&item, 1, std::chrono::milliseconds(100));
+        } catch (const zmq::error_t& e) {
+            if (e.num() == EINTR) continue;
+            if (e.num() == ETERM) return;
+            spdlog::error("ZAP handler: poll failed: {}", e.what());
+            return;
+        }
+        if ((item.revents & ZMQ_POLLIN) == 0) continue;
+        // RFC 27: version, request id, domain, address, identity, mechanism, credentials...
+        std::vector<std::string> frames;
+        try {
+            while (true) {
+                zmq::message_t part;
+                if (!socket_.recv(part, zmq::recv_flags::none)) break;
+                if (frames.size() < 8) frames.push_back(frame_text(part));
+                if (!part.more()) break;
+            }
+        } catch (const zmq::error_t& e) {
+            if (e.num() == ETERM) return;
+            spdlog::error("ZAP handler: receive failed: {}", e.what());
+            continue;
+        }
+        std::string request_id = frames.size() > 1 ? frames[1] : "";
+        ZapDecision decision;
+        if (frames.size() != 7 || frames[0] != "1.0" || frames[5] != "CURVE" ||
+            frames[6].size() != 32) {
+            decision.reason = "not a CURVE ZAP request";
+        } else {
+            ZapRequest request;
+            std::memcpy(request.curve_public.data(), frames[6].data(), 32);
+            request.address = frames[3];
+            try {
+                decision = policy_(request);
+            } catch (const std::exception& e) {
+                decision = ZapDecision{false, "", std::string("policy failed: ") + e.what()};
+            }
+        }
+        bool allow = decision.allow && !decision.user_id.empty();
+        std::vector<std::string> reply = {"1.0",
+                                          request_id,
+                                          allow ? "200" : "400",
+                                          allow ? "OK" : "key not allowed",
+                                          allow ? decision.user_id : "",
+                                          ""};
+        try {
+            for (size_t i = 0; i < reply.size(); ++i) {
+                socket_.send(zmq::buffer(reply[i]),
+                             i + 1 < reply.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
+            }
+        } catch (const zmq::error_t& e) {
+            if (e.num() == ETERM) return;
+            spdlog::error("ZAP handler: reply failed: {}", e.what());
+        }
+    }
+}
+
+// ---- coordinator side ------------------------------------------------------------------------
+
+Result<std::string> bind_router(zmq::socket_t& router, const SecretIdentity& identity,
+                                const std::string& endpoint, const SocketOptions& options) {
+    apply_common(router, options);
+    router.set(zmq::sockopt::curve_server, 1);
+    router.set(zmq::sockopt::curve_secretkey, identity.curve_secret);
+    router.set(zmq::sockopt::zap_domain, kZapDomain);
+    // A peer that reconnects (same routing id is not used: ids are assigned) and a reply to a
+    // peer that is gone is dropped rather than blocking.
+    router.set(zmq::sockopt::router_mandatory, 0);
+    try {
+        router.bind(endpoint);
+    } catch (const zmq::error_t& e) {
+        return Status::unavailable("cannot bind " + endpoint + ": " + e.what() +
+                                   " (port in use? a wrong address?)");
+    }
+    return router.get(zmq::sockopt::last_endpoint);
+}
+
+std::vector<std::string_view> InboundMessage::views() const {
+    std::vector<std::string_view> out;
+    out.reserve(frames.size());
+    for (const zmq::message_t& f : frames) {
+        out.emplace_back(static_cast<const char*>(f.data()), f.size());
+    }
+    return out;
+}
+
+InboundMessage receive_message(zmq::socket_t& router) {
+    InboundMessage message;
+    util::Sha256 hash;
+    bool first = true;
+    uint64_t kept_bytes = 0;
+    while (true) {
+        zmq::message_t part;
+        if (!router.recv(part, zmq::recv_flags::dontwait)) break;
+        bool more = part.more();
+        if (first) {
+            message.routing_id = frame_text(part);
+            first = false;
+        } else {
+            if (message.frame_count == 0) {
+                const char* user_id = zmq_msg_gets(part.handle(), "User-Id");
+                if (user_id != nullptr) message.user_id = std::string(user_id);
+            }
+            ++message.frame_count;
+            message.total_bytes += part.size();
+            hash_frame(hash, std::string_view(static_cast<const char*>(part.data()), part.size()));
+            if (message.frames.size() < kMaxFrames && kept_bytes + part.size() <= kMaxMessageBytes) {
+                kept_bytes += part.size();
+                message.frames.push_back(std::move(part));
+            }
+        }
+        if (!more) break;
+    }
+    message.sha256 = util::to_hex(hash.finish());
+    return message;
+}
+
+void send_to(zmq::socket_t& router, const std::string& routing_id,
+             const std::vector<std::string>& frames) {
+    try {
+        router.send(zmq::buffer(routing_id), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
+        for (size_t i = 0; i < frames.size(); ++i) {
+            auto flags = zmq::send_flags::dontwait;
+            if (i + 1 < frames.size()) flags = flags | zmq::send_flags::sndmore;
+            router.send(zmq::buffer(frames[i]), flags);
+        }
+    } catch (const zmq::error_t& e) {
+        if (e.num() != EHOSTUNREACH && e.num() != EAGAIN) throw;
+        spdlog::warn("reply to a peer that is gone or not reading was dropped: {}", e.what());
+    }
+}
+
+// ---- peer side -------------------------------------------------------------------------------
+
+Client::Client(ClientOptions options) : options_(std::move(options)), context_(1) {}
+
+Client::~Client() {
+    monitor_.reset();
+    dealer_.reset();
+    context_.shutdown();
+}
+
+Status Client::open() {
+    if (dealer_) return {};
+    try {
+        zmq::socket_t dealer(context_, zmq::socket_type::dealer);
+        apply_common(dealer, options_.socket);
+        dealer.set(zmq::sockopt::immediate, 1);
+        dealer.set(zmq::sockopt::reconnect_ivl, options_.socket.reconnect_ms);
+        dealer.set(zmq::sockopt::reconnect_ivl_max, options_.socket.reconnect_max_ms);
+        dealer.set(zmq::sockopt::curve_serverkey, options_.coordinator_curve_public);
+        dealer.set(zmq::sockopt::curve_publickey, options_.identity.public_identity.curve_public);
+        dealer.set(zmq::sockopt::curve_secretkey, options_.identity.curve_secret);
+        std::string monitor_endpoint =
+            "inproc://sb-client-monitor-" + std::to_string(g_monitor_counter++);
+        if (zmq_socket_monitor(dealer.handle(), monitor_endpoint.c_str(),
+                               ZMQ_EVENT_CONNECTED | ZMQ_EVENT_DISCONNECTED |
+                                   ZMQ_EVENT_HANDSHAKE_SUCCEEDED | ZMQ_EVENT_HANDSHAKE_FAILED_AUTH |
+                                   ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL |
+                                   ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL) != 0) {
+            return Status::internal(std::string("cannot monitor the connection: ") +
+                                    zmq_strerror(zmq_errno()));
+        }
+        zmq::socket_t monitor(context_, zmq::socket_type::pair);
+        monitor.set(zmq::sockopt::linger, 0);
+        monitor.connect(monitor_endpoint);
+        dealer.connect(options_.endpoint);
+        dealer_ = std::move(dealer);
+        monitor_ = std::move(monitor);
+    } catch (const zmq::error_t& e) {
+        return Status::invalid_argument("cannot connect to " + options_.endpoint + ": " +
+                                        e.what() + " (expected tcp://HOST:PORT)");
+    }
+    return {};
+}
+
+std::string Client::no_answer_message(std::chrono::milliseconds waited) const {
+    std::string base = "coordinator at " + options_.endpoint + " did not answer within " +
+                       seconds_text(waited);
+    if (handshook_) return base + " (it may be busy or gone; try again, or raise --timeout)";
+    if (tcp_connected_) {
+        return base + " (the port answered but the secure handshake never completed: is "
+                      "--coordinator-key the coordinator's public key?)";
+    }
+    return base + " (is it running? is --coordinator-key the coordinator's public key?)";
+}
+
+Result<ClientReply> Client::call(const RequestBody& body, std::string_view payload,
+                                 std::chrono::milliseconds timeout, bool resend_after_reconnect) {
+    SB_RETURN_IF_ERROR(open());
+    Request request;
+    request.id = next_id_++;
+    request.body = body;
+    request.payload = payload;
+    std::vector<std::string> frames = encode_request(request);
+    std::string kind(request_kind(body));
+
+    auto start = std::chrono::steady_clock::now();
+    auto deadline = start + timeout;
+    bool sent = false;
+    while (true) {
+        if (!sent) {
+            // With ZMQ_IMMEDIATE the first frame is refused (EAGAIN) while no connection is up.
+            try {
+                auto first_flags = zmq::send_flags::dontwait;
+                if (frames.size() > 1) first_flags = first_flags | zmq::send_flags::sndmore;
+                if (dealer_->send(zmq::buffer(frames[0]), first_flags)) {
+                    for (size_t i = 1; i < frames.size(); ++i) {
+                        dealer_->send(zmq::buffer(frames[i]), i + 1 < frames.size()
+                                                                  ? zmq::send_flags::sndmore
+                                                                  : zmq::send_flags::none);
+                    }
+                    sent = true;
+                }
+            } catch (const zmq::error_t& e) {
+                if (e.num() != EINTR) throw;
+            }
+        }
+        auto now = std::chrono::steady_clock::now();
+        if (now >= deadline) {
+            return Status::timeout(no_answer_message(timeout) + " [" + kind + "]");
+        }
+        auto wait = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - now);
+        if (!sent) wait = std::min(wait, std::chrono::milliseconds(50));
+        zmq::pollitem_t items[2] = {{dealer_->handle(), 0, ZMQ_POLLIN, 0},
+                                    {monitor_->handle(), 0, ZMQ_POLLIN, 0}};
+        try {
+            zmq::poll(items, 2, wait);
+        } catch (const zmq::error_t& e) {
+            if (e.num() == EINTR) continue;
+            throw;
+        }
+        if (items[0].revents & ZMQ_POLLIN) {
+            std::vector<zmq::message_t> parts;
+            size_t count = 0;
+            while (true) {
+                zmq::message_t part;
+                if (!dealer_->recv(part, zmq::recv_flags::dontwait)) break;
+                bool more = part.more();
+                if (++count <= kMaxFrames) parts.push_back(std::move(part));
+                if (!more) break;
+            }
+            if (count > kMaxFrames) {
+                return Status::invalid_argument("coordinator sent a reply of " +
+                                                std::to_string(count) + " frames");
+            }
+            std::vector<std::string_view> views;
+            for (const auto& p : parts) views.emplace_back(static_cast<const char*>(p.data()), p.size());
+            Result<Reply> reply = decode_reply(views);
+            if (!reply.ok()) {
+                return reply.status().with_prefix("coordinator sent a malformed reply to " + kind);
+            }
+            if (reply->id != request.id) continue;  // a late reply to an earlier attempt
+            if (const auto* error = std::get_if<ErrorReply>(&reply->body)) {
+                return status_from_error(*error);
+            }
+            return ClientReply{std::move(reply->body), std::string(reply->payload)};
+        }
+        if (items[1].revents & ZMQ_POLLIN) {
+            zmq::message_t event_frame;
+            zmq::message_t address_frame;
+            if (!monitor_->recv(event_frame, zmq::recv_flags::dontwait)) continue;
+            if (event_frame.more()) (void)monitor_->recv(address_frame, zmq::recv_flags::dontwait);
+            if (event_frame.size() < 6) continue;
+            uint16_t event = 0;
+            uint32_t value = 0;
+            std::memcpy(&event, event_frame.data(), 2);
+            std::memcpy(&value, static_cast<const char*>(event_frame.data()) + 2, 4);
+            switch (event) {
+                case ZMQ_EVENT_CONNECTED: tcp_connected_ = true; break;
+                case ZMQ_EVENT_HANDSHAKE_SUCCEEDED:
+                    connected_ = true;
+                    handshook_ = true;
+                    break;
+                case ZMQ_EVENT_HANDSHAKE_FAILED_AUTH:
+                    return Status::permission_denied(
+                        "coordinator at " + options_.endpoint + " refused this key (ZAP status " +
+                        std::to_string(value) +
+                        "): is it registered (`coordinator sites add --pub FILE`) and not revoked?");
+                case ZMQ_EVENT_DISCONNECTED:
+                    if (connected_ && sent) {
+                        if (!resend_after_reconnect) {
+                            return Status::unavailable(
+                                "connection to coordinator at " + options_.endpoint +
+                                " dropped while waiting for the reply to " + kind +
+                                "; it may or may not have been applied");
+                        }
+                        spdlog::warn("connection to {} dropped; will resend {} after reconnecting",
+                                     options_.endpoint, kind);
+                        sent = false;
+                    }
+                    connected_ = false;
+                    break;
+                default: break;
+            }
+        }
+    }
+}
+
+Result<PongReply> Client::ping() {
+    SB_ASSIGN_OR_RETURN(ClientReply reply,
+                        call(PingRequest{}, {}, options_.connect_timeout, /*resend=*/true));
+    if (auto* pong = std::get_if<PongReply>(&reply.body)) return *pong;
+    return Status::invalid_argument("coordinator answered ping with " +
+                                    std::string(reply_kind(reply.body)));
+}
+
+}  // namespace sb::net

@@ -1,0 +1,158 @@
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <thread>
+#include <vector>
+
+#include <zmq.hpp>
+
+#include "common/net/identity.h"
+#include "common/net/protocol.h"
+#include "common/util/status.h"
+
+// ZeroMQ transport for the protocol in protocol.h: the coordinator's ROUTER (CURVE server, ZAP
+// allowlist) and the peers' DEALER (CURVE client pinning the coordinator's key).
+//
+// Facts this code relies on (libzmq 4.3.4 as Debian ships it, no draft API):
+//  - CURVE without a ZAP handler accepts every client key: the handler must be bound on
+//    kZapEndpoint in the same context before the ROUTER binds; ZapHandler::start fails otherwise
+//    and the server refuses to start.
+//  - ZMQ_MAXMSGSIZE bounds each frame, not a message: frame count and total are our own checks
+//    (receive_message), and only authenticated peers get that far.
+//  - ZMQ_LINGER defaults to infinite: every socket here sets a finite linger.
+//  - cppzmq's message_t::gets() throws when "User-Id" is absent: we call zmq_msg_gets().
+namespace sb::net {
+
+constexpr const char* kZapEndpoint = "inproc://zeromq.zap.01";
+constexpr const char* kZapDomain = "stylebridge";
+
+struct SocketOptions {
+    int linger_ms = 200;              // how long close() may wait to flush replies
+    int handshake_ms = 5000;          // a CURVE handshake must finish within this
+    int reconnect_ms = 100;           // first reconnect delay (peers) ...
+    int reconnect_max_ms = 4000;      // ... doubling up to this (exponential backoff)
+    int high_water_mark = 256;        // messages queued per connection each way
+};
+
+// ---- ZAP (RFC 27) ----------------------------------------------------------------------------
+struct ZapRequest {
+    std::array<uint8_t, 32> curve_public{};  // the client's CURVE key, proven by the handshake
+    std::string address;                     // the client's IP address
+};
+struct ZapDecision {
+    bool allow = false;
+    std::string user_id;  // becomes the "User-Id" of every message on that connection
+    std::string reason;   // for logs when refused (the client only sees status 400)
+};
+
+// Answers ZAP requests on kZapEndpoint in its own thread with `policy`, which must be
+// thread-safe (it runs on the ZAP thread). Anything but a well-formed CURVE request is refused.
+class ZapHandler {
+public:
+    using Policy = std::function<ZapDecision(const ZapRequest&)>;
+    // Binds kZapEndpoint before returning; fails (and the caller must not serve) when it cannot.
+    static Result<std::unique_ptr<ZapHandler>> start(zmq::context_t& context, Policy policy);
+    ~ZapHandler();
+    ZapHandler(const ZapHandler&) = delete;
+    ZapHandler& operator=(const ZapHandler&) = delete;
+
+private:
+    ZapHandler(zmq::socket_t socket, Policy policy);
+    void run();
+
+    zmq::socket_t socket_;
+    Policy policy_;
+    std::atomic<bool> stop_{false};
+    std::thread thread_;
+};
+
+// ---- coordinator side ------------------------------------------------------------------------
+// A ROUTER with CURVE server keys, finite linger and frame cap, bound to `endpoint`
+// ("tcp://127.0.0.1:5555" or "tcp://127.0.0.1:*"). Returns the endpoint actually bound.
+Result<std::string> bind_router(zmq::socket_t& router, const SecretIdentity& identity,
+                                const std::string& endpoint, const SocketOptions& options);
+
+// One inbound message from a ROUTER, read frame by frame with our own caps: at most
+// kMaxFrames protocol frames and kMaxMessageBytes in total are kept; the rest is read and dropped
+// (and counted), so a hostile peer cannot make us store more.
+struct InboundMessage {
+    std::string routing_id;
+    std::vector<zmq::message_t> frames;  // protocol frames (routing id excluded), at most kMaxFrames
+    size_t frame_count = 0;              // protocol frames received, kept or not
+    uint64_t total_bytes = 0;            // bytes of all protocol frames received
+    std::string sha256;                  // over the protocol frames, each prefixed by its length
+                                         // (8 bytes little-endian): the audit's payload digest
+    std::optional<std::string> user_id;  // ZAP User-Id of the connection; absent = not ZAP-checked
+    bool truncated() const { return frame_count > frames.size(); }
+    std::vector<std::string_view> views() const;
+};
+// Reads the message that is waiting on `router` (poll first). Throws zmq::error_t only on a
+// socket failure.
+InboundMessage receive_message(zmq::socket_t& router);
+// Sends `frames` to the peer `routing_id`; a peer that is gone is not an error (its reply is lost).
+void send_to(zmq::socket_t& router, const std::string& routing_id,
+             const std::vector<std::string>& frames);
+
+// ---- peer side -------------------------------------------------------------------------------
+struct ClientOptions {
+    std::string endpoint;                   // tcp://HOST:PORT of the coordinator
+    SecretIdentity identity;                // our keys (the CURVE pair is used here)
+    std::string coordinator_curve_public;   // pinned: the handshake fails with any other server
+    std::chrono::milliseconds connect_timeout{10000};  // to get a first answer at all
+    SocketOptions socket;
+};
+
+struct ClientReply {
+    ReplyBody body;
+    std::string payload;
+};
+
+// A DEALER connection to the coordinator. Not thread-safe (one per thread).
+// Reconnects by itself (ZeroMQ, with exponential backoff); ZMQ_IMMEDIATE keeps requests from
+// being queued on a connection that is not up.
+class Client {
+public:
+    explicit Client(ClientOptions options);
+    ~Client();
+    Client(const Client&) = delete;
+    Client& operator=(const Client&) = delete;
+
+    // Sends a request and waits up to `timeout` for its reply. With `resend_after_reconnect` the
+    // request is sent again when the connection drops and comes back (for idempotent requests:
+    // ping, listings, publish-begin and -chunk). Errors:
+    //  - kTimeout: "coordinator at tcp://... did not answer within 10 s (is it running? is
+    //    --coordinator-key the coordinator's public key?)"
+    //  - kPermissionDenied: the coordinator refused our key during the handshake (not registered
+    //    or revoked), or refused the request (ErrorReply "refused")
+    //  - kUnavailable: the connection dropped while a non-idempotent request was in flight
+    //  - the coordinator's ErrorReply as a Status (status_from_error).
+    Result<ClientReply> call(const RequestBody& body, std::string_view payload,
+                             std::chrono::milliseconds timeout, bool resend_after_reconnect);
+    // call() with the connect timeout for the first contact: ping and return the pong.
+    Result<PongReply> ping();
+
+    const std::string& endpoint() const { return options_.endpoint; }
+
+private:
+    Status open();
+    std::string no_answer_message(std::chrono::milliseconds waited) const;
+
+    ClientOptions options_;
+    zmq::context_t context_;
+    std::optional<zmq::socket_t> dealer_;
+    std::optional<zmq::socket_t> monitor_;
+    uint64_t next_id_ = 1;
+    bool connected_ = false;       // a handshake succeeded and no disconnect since
+    bool tcp_connected_ = false;   // reached the port at least once
+    bool handshook_ = false;       // a handshake succeeded at least once
+};
+
+}  // namespace sb::net

@@ -1,0 +1,66 @@
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "common/net/protocol.h"
+#include "common/util/status.h"
+
+// The publishing side of the model registry, store/models/<style>/<version>/ (the read side used
+// by transfers is coordinator/model_store.h).
+//
+// A version directory holds manifest.json, manifest.sig, weights.safetensors and entry.json (what
+// the coordinator checked: site, digests, time). It only ever appears complete: the bundle is
+// staged elsewhere on the same filesystem, every file and the directory are fsynced, then one
+// rename() makes it visible and the parent is fsynced. A crash at any moment leaves the old
+// registry or the new one. Versions of a style are 1, 2, 3, ... in publication order. Entries of
+// models/ and models/<style>/ that are not such names (".staging-*", editor files) are ignored.
+namespace sb::coord {
+
+constexpr int kRegistryEntryVersion = 1;
+
+struct RegistryEntry {
+    std::string style;
+    int64_t version = 0;
+    std::string site;             // the publishing site (ZAP identity = signed manifest field)
+    std::string manifest_sha256;
+    std::string weights_sha256;
+    int64_t weights_bytes = 0;
+    int64_t published_at = 0;     // ms since the epoch, from the signed manifest
+    std::string accepted_at;      // UTC time of the commit
+    std::string upload;           // upload id it came from
+
+    net::ModelInfo info() const;
+};
+
+class Registry {
+public:
+    explicit Registry(std::filesystem::path models_dir) : models_dir_(std::move(models_dir)) {}
+
+    // Every published version, by style then version. A version directory without a valid
+    // entry.json is reported as corrupt (it cannot be produced by publish()).
+    Result<std::vector<RegistryEntry>> scan() const;
+
+    // Makes the bundle in `bundle_dir` (manifest.json, manifest.sig, weights.safetensors) version
+    // latest+1 of entry.style, filling entry.version. `bundle_dir` must be on the same filesystem
+    // (the store's uploads/); it is consumed. Not safe to call concurrently for one store (the
+    // server calls it from a single thread).
+    Result<RegistryEntry> publish(RegistryEntry entry, const std::filesystem::path& bundle_dir);
+
+    std::filesystem::path version_dir(const std::string& style, int64_t version) const;
+    const std::filesystem::path& models_dir() const { return models_dir_; }
+
+private:
+    std::filesystem::path models_dir_;
+};
+
+// "1" -> 1; anything else (leading zeros, signs, ".staging") -> nullopt.
+std::optional<int64_t> parse_version_name(std::string_view name);
+
+std::string entry_to_json(const RegistryEntry& entry);
+Result<RegistryEntry> entry_from_json(std::string_view text);
+
+}  // namespace sb::coord

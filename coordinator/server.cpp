@@ -1,0 +1,852 @@
+#include "coordinator/server.h"
+
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <map>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include <spdlog/spdlog.h>
+
+#include "common/audit/audit_log.h"
+#include "common/util/digest.h"
+#include "common/util/fs.h"
+#include "common/util/json.h"
+#include "coordinator/sites.h"
+#include "coordinator/uploads.h"
+
+namespace sb::coord {
+
+namespace {
+
+constexpr const char* kServerName = "stylebridge-coordinator 0.1.0";
+
+int64_t now_ms() {
+    return std::chrono::duration_cast<std::chrono::milliseconds>(
+               std::chrono::system_clock::now().time_since_epoch())
+        .count();
+}
+
+// A message to send to one peer, built off the loop thread.
+struct Outgoing {
+    std::string routing_id;
+    std::vector<std::string> frames;
+};
+
+struct CommitJob {
+    std::string routing_id;
+    uint64_t request_id = 0;
+    std::string peer;
+    std::string upload;
+    uint64_t message_bytes = 0;
+    std::string message_sha256;
+};
+
+struct TransferJob {
+    std::string routing_id;
+    uint64_t request_id = 0;
+    std::string peer;
+    net::TransferRequest request;
+    std::string bvh;
+    RegistryEntry from;
+    RegistryEntry to;
+    int64_t audit_seq = 0;
+};
+
+std::string role_required(const net::RequestBody& body) {
+    if (std::holds_alternative<net::PublishBeginRequest>(body) ||
+        std::holds_alternative<net::PublishChunkRequest>(body) ||
+        std::holds_alternative<net::PublishCommitRequest>(body)) {
+        return "site";
+    }
+    if (std::holds_alternative<net::TransferRequest>(body)) return "client";
+    return "";
+}
+
+}  // namespace
+
+Status ServerOptions::validate() const {
+    if (bind.rfind("tcp://", 0) != 0) {
+        return Status::invalid_argument("--bind must be tcp://HOST:PORT, got '" + bind + "'");
+    }
+    return config.validate();
+}
+
+struct Server::Impl {
+    ServerOptions options;
+    StorePaths store;
+    BundleValidator validate_bundle;
+    TransferHandler run_transfer;
+    net::SecretIdentity identity;
+    int lock_fd = -1;
+    std::unique_ptr<audit::AuditLog> audit;
+    ReloadingFile<SiteList> sites;
+    ReloadingFile<StyleAssignments> styles;
+    Registry registry;
+    UploadArea uploads;
+    std::string replies_endpoint;
+
+    std::mutex index_mutex;
+    std::vector<RegistryEntry> index;  // guarded by index_mutex
+
+    std::mutex zap_mutex;
+    std::map<std::string, std::pair<std::chrono::steady_clock::time_point, int>> zap_denials;
+
+    std::mutex jobs_mutex;
+    std::condition_variable jobs_cv;
+    std::deque<CommitJob> commit_jobs;
+    std::deque<TransferJob> transfer_jobs;
+    std::set<std::string> committing;  // uploads queued or being committed
+    int transfers_running = 0;
+    bool stopping = false;
+    std::atomic<int> threads_alive{0};
+
+    Impl(const ServerOptions& opts, StorePaths paths)
+        : options(opts),
+          store(std::move(paths)),
+          sites(store.sites(), &read_site_list),
+          styles(store.styles(), &read_style_assignments),
+          registry(store.models()),
+          uploads(store.uploads()) {}
+
+    ~Impl() {
+        if (lock_fd >= 0) ::close(lock_fd);
+    }
+
+    // ---- audit -------------------------------------------------------------------------------
+    Result<audit::Receipt> record(const std::string& peer, std::string kind, uint64_t size,
+                                  std::string sha256, std::string decision, std::string reason,
+                                  json::Object detail = {}) {
+        audit::Entry entry;
+        entry.peer = peer.empty() ? "unauthenticated" : peer;
+        entry.kind = std::move(kind);
+        entry.size = size;
+        entry.sha256 = std::move(sha256);
+        entry.decision = std::move(decision);
+        entry.reason = net::safe_message(reason, audit::kMaxReasonLength);
+        entry.detail = std::move(detail);
+        Result<audit::Receipt> receipt = audit->append(entry);
+        if (!receipt.ok()) spdlog::error("audit: {}", receipt.status().message());
+        return receipt;
+    }
+
+    // ---- registry index ----------------------------------------------------------------------
+    std::optional<RegistryEntry> latest(const std::string& style) {
+        std::lock_guard guard(index_mutex);
+        std::optional<RegistryEntry> best;
+        for (const RegistryEntry& e : index) {
+            if (e.style == style && (!best || e.version > best->version)) best = e;
+        }
+        return best;
+    }
+
+    // The owner of `style` and why, or nothing when the style is free.
+    std::optional<std::pair<std::string, std::string>> owner_of(const std::string& style) {
+        Result<StyleAssignments> assigned = styles.get();
+        if (assigned.ok()) {
+            auto it = assigned->assigned.find(style);
+            if (it != assigned->assigned.end()) {
+                return std::make_pair(it->second, std::string("assigned by the operator"));
+            }
+        }
+        std::lock_guard guard(index_mutex);
+        const RegistryEntry* first = nullptr;
+        for (const RegistryEntry& e : index) {
+            if (e.style == style && (first == nullptr || e.version < first->version)) first = &e;
+        }
+        if (first == nullptr) return std::nullopt;
+        return std::make_pair(first->site, std::string("first published by it"));
+    }
+
+    Status check_owner(const std::string& style, const std::string& peer) {
+        auto owner = owner_of(style);
+        if (owner && owner->first != peer) {
+            return Status::permission_denied("style '" + style + "' belongs to site '" +
+                                             owner->first + "' (" + owner->second +
+                                             "); a site may only publish its own styles");
+        }
+        return {};
+    }
+
+    // ---- ZAP ---------------------------------------------------------------------------------
+    net::ZapDecision admit(const net::ZapRequest& request) {
+        std::string key = net::curve_key_z85(request.curve_public);
+        Result<SiteList> list = sites.get();
+        net::ZapDecision decision;
+        if (!list.ok()) {
+            decision.reason = "allowlist unreadable: " + list.status().message();
+        } else if (const SiteEntry* entry = list->find_curve(key); entry == nullptr) {
+            decision.reason = "key is not registered";
+        } else if (entry->revoked) {
+            decision.reason = "'" + entry->name + "' is revoked (since " + entry->revoked_at + ")";
+        } else {
+            decision.allow = true;
+            decision.user_id = entry->name;
+            return decision;
+        }
+        // Record refusals, at most one per key per minute (a refused peer's libzmq retries).
+        int suppressed = 0;
+        {
+            std::lock_guard guard(zap_mutex);
+            auto now = std::chrono::steady_clock::now();
+            auto& [last, count] = zap_denials[key];
+            if (last.time_since_epoch().count() != 0 && now - last < std::chrono::minutes(1)) {
+                ++count;
+                return decision;
+            }
+            suppressed = count;
+            last = now;
+            count = 0;
+            if (zap_denials.size() > 10000) zap_denials.clear();
+        }
+        json::Object detail;
+        detail["curve_public"] = key;
+        detail["address"] = net::safe_message(request.address, 64);
+        if (suppressed > 0) detail["refused_since_last_record"] = suppressed;
+        (void)record("", "connect", 32, util::sha256_hex(std::string_view(
+                                            reinterpret_cast<const char*>(request.curve_public.data()), 32)),
+                     "refused", decision.reason, std::move(detail));
+        spdlog::warn("refused a connection from {}: {}", request.address, decision.reason);
+        return decision;
+    }
+
+    // ---- replies -----------------------------------------------------------------------------
+    static std::vector<std::string> error_frames(uint64_t id, const Status& status) {
+        net::Reply reply;
+        reply.id = id;
+        reply.body = net::ErrorReply{net::error_code_for(status), net::safe_message(status.message())};
+        return net::encode_reply(reply);
+    }
+
+    static std::vector<std::string> reply_frames(uint64_t id, net::ReplyBody body,
+                                                 std::string_view payload = {}) {
+        net::Reply reply;
+        reply.id = id;
+        reply.body = std::move(body);
+        reply.payload = payload;
+        return net::encode_reply(reply);
+    }
+
+    // ---- the loop thread ---------------------------------------------------------------------
+    void handle(zmq::socket_t& router, const net::InboundMessage& message) {
+        std::vector<std::string_view> views = message.views();
+        uint64_t id = views.empty() ? 0 : net::peek_request_id(views[0]);
+        std::string peer = message.user_id.value_or("");
+        auto refuse = [&](const std::string& kind, const Status& why, json::Object detail = {}) {
+            std::string decision_reason = why.message();
+            (void)record(peer, kind, message.total_bytes, message.sha256, "refused",
+                         decision_reason, std::move(detail));
+            net::send_to(router, message.routing_id, error_frames(id, why));
+        };
+        // Decode first (bounded), so the record names what was asked for.
+        Result<net::Request> request = Status::invalid_argument("");
+        if (message.truncated() || message.total_bytes > net::kMaxMessageBytes) {
+            request = Status::invalid_argument(
+                "message of " + std::to_string(message.frame_count) + " frames and " +
+                std::to_string(message.total_bytes) + " bytes is over the protocol's limits (" +
+                std::to_string(net::kMaxFrames) + " frames, " +
+                std::to_string(net::kMaxMessageBytes) + " bytes)");
+        } else {
+            request = net::decode_request(views);
+        }
+        std::string kind = request.ok() ? std::string(net::request_kind(request->body)) : "malformed";
+        if (peer.empty()) {
+            // Cannot happen with the ZAP handler in place; fail closed if it ever does.
+            refuse(kind, Status::permission_denied("connection has no authenticated identity"));
+            return;
+        }
+        Result<SiteList> list = sites.get();
+        if (!list.ok()) {
+            refuse(kind, Status::internal("the coordinator's allowlist is unreadable"));
+            return;
+        }
+        const SiteEntry* me = list->find_name(peer);
+        if (me == nullptr || me->revoked) {
+            refuse(kind, Status::permission_denied(
+                             "'" + peer + "' is " +
+                             (me == nullptr ? std::string("no longer registered")
+                                            : "revoked (since " + me->revoked_at + ")")));
+            return;
+        }
+        if (!request.ok()) {
+            refuse(kind, request.status());
+            return;
+        }
+        std::string role = role_required(request->body);
+        if (!role.empty() && role != role_name(me->role)) {
+            refuse(kind, Status::permission_denied(
+                             "'" + peer + "' is registered as a " + std::string(role_name(me->role)) +
+                             "; " + kind + " needs the role " + role));
+            return;
+        }
+        std::visit(
+            [&](const auto& body) { handle_request(router, message, *request, peer, kind, refuse, body); },
+            request->body);
+    }
+
+    template <typename Refuse>
+    void handle_request(zmq::socket_t& router, const net::InboundMessage& message,
+                        const net::Request& request, const std::string& peer,
+                        const std::string& kind, Refuse& refuse, const net::PingRequest&) {
+        const SiteEntry* me = nullptr;
+        Result<SiteList> list = sites.get();
+        if (list.ok()) me = list->find_name(peer);
+        std::string role = me ? std::string(role_name(me->role)) : "";
+        (void)record(peer, kind, message.total_bytes, message.sha256, "accepted", "");
+        net::send_to(router, message.routing_id,
+                     reply_frames(request.id, net::PongReply{peer, role, kServerName}));
+        (void)refuse;
+    }
+
+    template <typename Refuse>
+    void handle_request(zmq::socket_t& router, const net::InboundMessage& message,
+                        const net::Request& request, const std::string& peer,
+                        const std::string& kind, Refuse& refuse, const net::ListModelsRequest&) {
+        net::ModelsReply models;
+        {
+            std::lock_guard guard(index_mutex);
+            for (const RegistryEntry& e : index) models.models.push_back(e.info());
+        }
+        json::Object detail;
+        detail["models"] = static_cast<int64_t>(models.models.size());
+        (void)record(peer, kind, message.total_bytes, message.sha256, "accepted", "", detail);
+        net::send_to(router, message.routing_id, reply_frames(request.id, std::move(models)));
+        (void)refuse;
+    }
+
+    template <typename Refuse>
+    void handle_request(zmq::socket_t& router, const net::InboundMessage& message,
+                        const net::Request& request, const std::string& peer,
+                        const std::string& kind, Refuse& refuse,
+                        const net::PublishBeginRequest& begin) {
+        json::Object detail;
+        detail["style"] = begin.style;
+        detail["total_bytes"] = static_cast<int64_t>(begin.total_bytes());
+        detail["sha256"] = begin.sha256;
+        if (Status owned = check_owner(begin.style, peer); !owned.ok()) {
+            refuse(kind, owned, detail);
+            return;
+        }
+        Result<net::UploadReply> reply = uploads.begin(peer, begin);
+        if (!reply.ok()) {
+            refuse(kind, reply.status(), detail);
+            return;
+        }
+        detail["upload"] = reply->upload;
+        detail["received"] = static_cast<int64_t>(reply->received);
+        (void)record(peer, kind, message.total_bytes, message.sha256, "accepted",
+                     reply->received > 0 ? "resuming a staged upload" : "", detail);
+        net::send_to(router, message.routing_id, reply_frames(request.id, *reply));
+    }
+
+    template <typename Refuse>
+    void handle_request(zmq::socket_t& router, const net::InboundMessage& message,
+                        const net::Request& request, const std::string& peer,
+                        const std::string& kind, Refuse& refuse,
+                        const net::PublishChunkRequest& chunk) {
+        json::Object detail;
+        detail["upload"] = chunk.upload;
+        detail["offset"] = static_cast<int64_t>(chunk.offset);
+        detail["bytes"] = static_cast<int64_t>(request.payload.size());
+        {
+            std::lock_guard guard(jobs_mutex);
+            if (committing.count(chunk.upload) != 0) {
+                refuse(kind, Status::invalid_argument("upload " + chunk.upload +
+                                                      " is being committed; no more chunks"),
+                       detail);
+                return;
+            }
+        }
+        Result<net::UploadReply> reply = uploads.write_chunk(peer, chunk, request.payload);
+        if (!reply.ok()) {
+            refuse(kind, reply.status(), detail);
+            return;
+        }
+        (void)record(peer, kind, message.total_bytes, message.sha256, "accepted", "", detail);
+        net::send_to(router, message.routing_id, reply_frames(request.id, *reply));
+    }
+
+    template <typename Refuse>
+    void handle_request(zmq::socket_t&, const net::InboundMessage& message,
+                        const net::Request& request, const std::string& peer,
+                        const std::string& kind, Refuse& refuse,
+                        const net::PublishCommitRequest& commit) {
+        std::lock_guard guard(jobs_mutex);
+        if (stopping) {
+            refuse(kind, Status::unavailable("the coordinator is shutting down; commit again later"));
+            return;
+        }
+        if (!committing.insert(commit.upload).second) {
+            refuse(kind, Status::invalid_argument("upload " + commit.upload +
+                                                  " is already being committed"));
+            return;
+        }
+        commit_jobs.push_back(CommitJob{message.routing_id, request.id, peer, commit.upload,
+                                        message.total_bytes, message.sha256});
+        jobs_cv.notify_all();
+        (void)kind;
+    }
+
+    template <typename Refuse>
+    void handle_request(zmq::socket_t& router, const net::InboundMessage& message,
+                        const net::Request& request, const std::string& peer,
+                        const std::string& kind, Refuse& refuse,
+                        const net::TransferRequest& transfer) {
+        json::Object detail;
+        detail["from"] = transfer.from_style;
+        detail["to"] = transfer.to_style;
+        detail["method"] = transfer.method;
+        detail["steps"] = transfer.steps;
+        detail["motion_bytes"] = static_cast<int64_t>(request.payload.size());
+        std::optional<RegistryEntry> from = latest(transfer.from_style);
+        std::optional<RegistryEntry> to = latest(transfer.to_style);
+        for (const auto& [style, entry] : {std::make_pair(transfer.from_style, from),
+                                           std::make_pair(transfer.to_style, to)}) {
+            if (!entry) {
+                refuse(kind, Status::not_found("no model of style '" + style +
+                                               "' in the registry (see list-models)"),
+                       detail);
+                return;
+            }
+        }
+        detail["from_version"] = from->version;
+        detail["to_version"] = to->version;
+        std::unique_lock guard(jobs_mutex);
+        if (stopping) {
+            guard.unlock();
+            refuse(kind, Status::unavailable("the coordinator is shutting down; try again later"),
+                   detail);
+            return;
+        }
+        int waiting = static_cast<int>(transfer_jobs.size());
+        int free_workers = options.config.workers - transfers_running;
+        if (waiting - free_workers >= options.config.transfer_queue) {
+            guard.unlock();
+            refuse(kind, Status::unavailable("all " + std::to_string(options.config.workers) +
+                                             " transfer workers are busy and " +
+                                             std::to_string(waiting) +
+                                             " transfers wait; try again later"),
+                   detail);
+            return;
+        }
+        Result<audit::Receipt> receipt = record(peer, kind, message.total_bytes, message.sha256,
+                                                "accepted", "", detail);
+        if (!receipt.ok()) {
+            guard.unlock();
+            net::send_to(router, message.routing_id,
+                         error_frames(request.id, Status::internal("audit log unavailable")));
+            return;
+        }
+        transfer_jobs.push_back(TransferJob{message.routing_id, request.id, peer, transfer,
+                                            std::string(request.payload), *from, *to,
+                                            receipt->seq});
+        jobs_cv.notify_all();
+    }
+
+    // ---- the registry thread -----------------------------------------------------------------
+    Outgoing commit(const CommitJob& job) {
+        json::Object detail;
+        detail["upload"] = job.upload;
+        auto refuse = [&](const Status& why) {
+            (void)record(job.peer, "publish-commit", job.message_bytes, job.message_sha256,
+                         "refused", why.message(), detail);
+            return Outgoing{job.routing_id, error_frames(job.request_id, why)};
+        };
+        Result<StagedBundle> staged = uploads.finish(job.peer, job.upload);
+        if (!staged.ok()) return refuse(staged.status());
+        // Nothing a site sends is kept unless it is accepted.
+        auto discard_and_refuse = [&](const Status& why) {
+            uploads.discard(job.upload);
+            return refuse(why);
+        };
+        detail["style"] = staged->plan.declared.style;
+        Result<SiteList> list = sites.get();
+        if (!list.ok()) return discard_and_refuse(Status::internal("allowlist unreadable"));
+        const SiteEntry* me = list->find_name(job.peer);
+        if (me == nullptr || me->revoked) {
+            return discard_and_refuse(Status::permission_denied("'" + job.peer + "' is revoked"));
+        }
+        Result<BundleFacts> facts = validate_bundle(staged->bundle_dir, job.peer, me->keys.signing_key);
+        if (!facts.ok()) return discard_and_refuse(facts.status());
+        detail["style"] = facts->style;
+        detail["manifest_sha256"] = facts->manifest_sha256;
+        detail["weights_sha256"] = facts->weights_sha256;
+        detail["published_at"] = facts->published_at;
+        if (facts->style != staged->plan.declared.style) {
+            return discard_and_refuse(Status::invalid_argument(
+                "the manifest's style '" + facts->style + "' is not the style '" +
+                staged->plan.declared.style + "' declared in publish-begin"));
+        }
+        if (facts->site != job.peer) {
+            return discard_and_refuse(Status::permission_denied(
+                "the manifest names site '" + facts->site + "' but the sender is '" + job.peer + "'"));
+        }
+        if (Status owned = check_owner(facts->style, job.peer); !owned.ok()) {
+            return discard_and_refuse(owned);
+        }
+        {
+            std::lock_guard guard(index_mutex);
+            int64_t last_published = -1;
+            for (const RegistryEntry& e : index) {
+                if (e.manifest_sha256 == facts->manifest_sha256 ||
+                    e.weights_sha256 == facts->weights_sha256) {
+                    return discard_and_refuse(Status::permission_denied(
+                        "replayed bundle: identical to " + e.style + "/" + std::to_string(e.version) +
+                        " already in the registry"));
+                }
+                if (e.site == job.peer) last_published = std::max(last_published, e.published_at);
+            }
+            if (facts->published_at <= last_published) {
+                return discard_and_refuse(Status::permission_denied(
+                    "stale bundle: signed at " + std::to_string(facts->published_at) +
+                    " ms, not after this site's last accepted publication (" +
+                    std::to_string(last_published) + " ms): a replay of an old bundle?"));
+            }
+        }
+        int64_t skew_ms = std::chrono::duration_cast<std::chrono::milliseconds>(
+                              options.max_clock_skew).count();
+        if (facts->published_at > now_ms() + skew_ms) {
+            return discard_and_refuse(Status::invalid_argument(
+                "bundle signed " + std::to_string((facts->published_at - now_ms()) / 1000) +
+                " s in the future: the site's clock is wrong (fix it and publish again)"));
+        }
+        RegistryEntry entry;
+        entry.style = facts->style;
+        entry.site = job.peer;
+        entry.manifest_sha256 = facts->manifest_sha256;
+        entry.weights_sha256 = facts->weights_sha256;
+        entry.weights_bytes = facts->weights_bytes;
+        entry.published_at = facts->published_at;
+        entry.accepted_at = audit::utc_now();
+        entry.upload = job.upload;
+        Result<RegistryEntry> published = registry.publish(entry, staged->bundle_dir);
+        if (!published.ok()) {
+            spdlog::error("registry: {}", published.status().message());
+            return discard_and_refuse(Status::internal("cannot store the bundle: " +
+                                                       published.status().message()));
+        }
+        uploads.discard(job.upload);
+        {
+            std::lock_guard guard(index_mutex);
+            index.push_back(*published);
+        }
+        detail["version"] = published->version;
+        detail["site"] = job.peer;
+        Result<audit::Receipt> receipt = record(job.peer, "publish-commit", job.message_bytes,
+                                                job.message_sha256, "accepted", "", detail);
+        net::ReceiptReply reply{published->style,
+                                published->version,
+                                job.peer,
+                                published->manifest_sha256,
+                                published->weights_sha256,
+                                receipt.ok() ? receipt->seq : 0,
+                                receipt.ok() ? receipt->hash : std::string(64, '0'),
+                                published->accepted_at,
+                                ""};
+        if (!receipt.ok()) {
+            return Outgoing{job.routing_id,
+                            error_frames(job.request_id,
+                                         Status::internal("stored as " + published->style + "/" +
+                                                          std::to_string(published->version) +
+                                                          " but the audit log failed"))};
+        }
+        Result<bundle::Ed25519Signature> signature =
+            bundle::ed25519_sign(identity.signing_secret, net::receipt_signed_bytes(reply));
+        if (signature.ok()) reply.signature = util::to_hex(*signature);
+        spdlog::info("accepted {}/{} from {} (audit record {})", published->style,
+                     published->version, job.peer, reply.audit_seq);
+        return Outgoing{job.routing_id, reply_frames(job.request_id, reply)};
+    }
+
+    Outgoing transfer(const TransferJob& job) {
+        json::Object detail;
+        detail["from"] = job.from.style + "/" + std::to_string(job.from.version);
+        detail["to"] = job.to.style + "/" + std::to_string(job.to.version);
+        detail["request_seq"] = job.audit_seq;
+        Result<std::string> out = Status::internal("transfer did not run");
+        try {
+            out = run_transfer(job.request, job.bvh, job.from, job.to);
+        } catch (const std::exception& e) {
+            out = Status::internal(std::string("transfer failed: ") + e.what());
+        }
+        if (out.ok() && out->size() > net::kMaxPayloadBytes) {
+            out = Status::invalid_argument("the transferred motion is " + std::to_string(out->size()) +
+                                           " bytes, over the reply limit; send a shorter motion");
+        }
+        if (!out.ok()) {
+            (void)record(job.peer, "transfer-reply", 0, "", "failed", out.status().message(), detail);
+            return Outgoing{job.routing_id, error_frames(job.request_id, out.status())};
+        }
+        (void)record(job.peer, "transfer-reply", out->size(), util::sha256_hex(*out), "sent", "",
+                     detail);
+        return Outgoing{job.routing_id,
+                        reply_frames(job.request_id,
+                                     net::TransferReply{job.from.version, job.to.version, job.audit_seq},
+                                     *out)};
+    }
+
+    static void push(zmq::socket_t& socket, const Outgoing& outgoing) {
+        socket.send(zmq::buffer(outgoing.routing_id), zmq::send_flags::sndmore);
+        for (size_t i = 0; i < outgoing.frames.size(); ++i) {
+            socket.send(zmq::buffer(outgoing.frames[i]), i + 1 < outgoing.frames.size()
+                                                             ? zmq::send_flags::sndmore
+                                                             : zmq::send_flags::none);
+        }
+    }
+
+    void registry_thread(zmq::context_t& context) {
+        zmq::socket_t out(context, zmq::socket_type::push);
+        out.set(zmq::sockopt::linger, options.socket.linger_ms);
+        out.connect(replies_endpoint);
+        while (true) {
+            CommitJob job;
+            {
+                std::unique_lock guard(jobs_mutex);
+                jobs_cv.wait(guard, [&] { return stopping || !commit_jobs.empty(); });
+                if (commit_jobs.empty()) break;  // stopping and nothing left
+                job = std::move(commit_jobs.front());
+                commit_jobs.pop_front();
+            }
+            Outgoing reply;
+            try {
+                reply = commit(job);
+            } catch (const std::exception& e) {
+                spdlog::error("commit of {} failed: {}", job.upload, e.what());
+                reply = Outgoing{job.routing_id,
+                                 error_frames(job.request_id, Status::internal(e.what()))};
+            }
+            {
+                std::lock_guard guard(jobs_mutex);
+                committing.erase(job.upload);
+            }
+            push(out, reply);
+        }
+        --threads_alive;
+    }
+
+    void worker_thread(zmq::context_t& context) {
+        zmq::socket_t out(context, zmq::socket_type::push);
+        out.set(zmq::sockopt::linger, options.socket.linger_ms);
+        out.connect(replies_endpoint);
+        while (true) {
+            TransferJob job;
+            {
+                std::unique_lock guard(jobs_mutex);
+                jobs_cv.wait(guard, [&] { return stopping || !transfer_jobs.empty(); });
+                if (stopping) break;  // queued transfers are refused by the loop at shutdown
+                job = std::move(transfer_jobs.front());
+                transfer_jobs.pop_front();
+                ++transfers_running;
+            }
+            Outgoing reply = transfer(job);
+            {
+                std::lock_guard guard(jobs_mutex);
+                --transfers_running;
+            }
+            push(out, reply);
+        }
+        --threads_alive;
+    }
+};
+
+Server::Server(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Server::~Server() = default;
+
+Result<std::unique_ptr<Server>> Server::open(const ServerOptions& options,
+                                             BundleValidator validate_bundle,
+                                             TransferHandler run_transfer) {
+    SB_RETURN_IF_ERROR(options.validate());
+    SB_ASSIGN_OR_RETURN(StorePaths store, open_store(options.store));
+    auto impl = std::make_unique<Impl>(options, store);
+    impl->validate_bundle = std::move(validate_bundle);
+    impl->run_transfer = std::move(run_transfer);
+
+    impl->lock_fd = ::open(store.serve_lock().c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (impl->lock_fd < 0 || ::flock(impl->lock_fd, LOCK_EX | LOCK_NB) != 0) {
+        return Status::unavailable(store.root.string() +
+                                   ": another `coordinator serve` is running on this store (" +
+                                   store.serve_info().string() + " says where)");
+    }
+    SB_ASSIGN_OR_RETURN(impl->identity, net::read_secret_identity(store.secret_key()));
+
+    // The audit log: repair a torn tail (recorded), refuse a broken chain.
+    SB_ASSIGN_OR_RETURN(bool repaired, audit::repair_torn_tail(store.audit_log()));
+    if (repaired) {
+        spdlog::warn("audit log: a torn last record (crash mid-append) was moved aside and the "
+                     "repair recorded; see `coordinator audit report`");
+    }
+    SB_ASSIGN_OR_RETURN(audit::VerifyReport report,
+                        audit::verify_log(store.audit_log(), /*keep_records=*/true));
+    if (!report.ok) {
+        return Status::corrupt(store.audit_log().string() + ": line " +
+                               std::to_string(report.bad_line) + " (seq " +
+                               std::to_string(report.bad_seq) + "): " + report.problem +
+                               "; refusing to extend a broken audit chain (investigate with "
+                               "`coordinator audit verify`)");
+    }
+    SB_ASSIGN_OR_RETURN(impl->audit, audit::AuditLog::open(store.audit_log()));
+
+    SB_ASSIGN_OR_RETURN(impl->index, impl->registry.scan());
+    std::set<std::pair<std::string, int64_t>> recorded;
+    for (const audit::Record& r : report.parsed) {
+        if ((r.entry.kind != "publish-commit" && r.entry.kind != "registry-recovered") ||
+            r.entry.decision != "accepted") {
+            continue;
+        }
+        const json::Value* style = r.entry.detail.find("style") != r.entry.detail.end()
+                                       ? &r.entry.detail.at("style")
+                                       : nullptr;
+        auto version_it = r.entry.detail.find("version");
+        if (style && style->is_string() && version_it != r.entry.detail.end() &&
+            version_it->second.is_int()) {
+            recorded.insert({style->as_string(), version_it->second.as_int()});
+        }
+    }
+    for (const RegistryEntry& e : impl->index) {
+        if (recorded.count({e.style, e.version}) != 0) continue;
+        json::Object detail;
+        detail["style"] = e.style;
+        detail["version"] = e.version;
+        detail["site"] = e.site;
+        detail["manifest_sha256"] = e.manifest_sha256;
+        detail["weights_sha256"] = e.weights_sha256;
+        SB_ASSIGN_OR_RETURN(audit::Receipt receipt,
+                            impl->record("coordinator", "registry-recovered", 0, "", "accepted",
+                                         "model in the registry without a commit record (a crash "
+                                         "between storing it and recording it)",
+                                         detail));
+        spdlog::warn("audit: recorded {}/{} found without a commit record (record {})", e.style,
+                     e.version, receipt.seq);
+    }
+    SB_ASSIGN_OR_RETURN(int removed,
+                        impl->uploads.clean(std::chrono::hours(options.config.upload_max_age_hours)));
+    if (removed > 0) spdlog::info("removed {} stale upload(s)", removed);
+    return std::unique_ptr<Server>(new Server(std::move(impl)));
+}
+
+Status Server::run(const std::function<bool()>& should_stop,
+                   const std::function<void(const std::string&)>& on_listening) {
+    Impl& s = *impl_;
+    zmq::context_t context(1);
+    // Finite linger everywhere; the context is shut down only after every socket closed.
+    SB_ASSIGN_OR_RETURN(std::unique_ptr<net::ZapHandler> zap,
+                        net::ZapHandler::start(context, [&s](const net::ZapRequest& request) {
+                            return s.admit(request);
+                        }));
+    zmq::socket_t router(context, zmq::socket_type::router);
+    SB_ASSIGN_OR_RETURN(std::string endpoint,
+                        net::bind_router(router, s.identity, s.options.bind, s.options.socket));
+    zmq::socket_t replies(context, zmq::socket_type::pull);
+    replies.set(zmq::sockopt::linger, 0);
+    s.replies_endpoint = "inproc://sb-server-replies";
+    replies.bind(s.replies_endpoint);
+
+    std::vector<std::thread> threads;
+    s.threads_alive = 1 + s.options.config.workers;
+    threads.emplace_back([&] { s.registry_thread(context); });
+    for (int i = 0; i < s.options.config.workers; ++i) {
+        threads.emplace_back([&] { s.worker_thread(context); });
+    }
+
+    json::Object info;
+    info["endpoint"] = endpoint;
+    info["pid"] = static_cast<int64_t>(::getpid());
+    info["started"] = audit::utc_now();
+    Status wrote = util::write_file_atomic(s.store.serve_info(), json::dump_pretty(info));
+    if (!wrote.ok()) spdlog::warn("{}", wrote.message());
+    spdlog::info("coordinator: serving {} on {} with {} transfer worker(s)", s.store.root.string(),
+                 endpoint, s.options.config.workers);
+    if (on_listening) on_listening(endpoint);
+
+    auto forward_replies = [&] {
+        while (true) {
+            zmq::message_t routing_id;
+            if (!replies.recv(routing_id, zmq::recv_flags::dontwait)) return;
+            std::vector<std::string> frames;
+            bool more = routing_id.more();
+            while (more) {
+                zmq::message_t part;
+                if (!replies.recv(part, zmq::recv_flags::none)) break;
+                frames.emplace_back(static_cast<const char*>(part.data()), part.size());
+                more = part.more();
+            }
+            net::send_to(router, routing_id.to_string(), frames);
+        }
+    };
+
+    Status result;
+    bool stop_announced = false;
+    while (true) {
+        bool stop = should_stop();
+        if (stop && !stop_announced) {
+            stop_announced = true;
+            spdlog::info("coordinator: stopping; letting running work finish");
+            std::deque<TransferJob> dropped;
+            {
+                std::lock_guard guard(s.jobs_mutex);
+                s.stopping = true;
+                dropped.swap(s.transfer_jobs);
+            }
+            s.jobs_cv.notify_all();
+            for (const TransferJob& job : dropped) {
+                (void)s.record(job.peer, "transfer-reply", 0, "", "failed",
+                               "coordinator shutting down before the transfer started");
+                net::send_to(router, job.routing_id,
+                             Impl::error_frames(job.request_id,
+                                                Status::unavailable("the coordinator is shutting "
+                                                                    "down; try again later")));
+            }
+        }
+        if (stop && s.threads_alive.load() == 0) break;
+        zmq::pollitem_t items[2] = {{router.handle(), 0, ZMQ_POLLIN, 0},
+                                    {replies.handle(), 0, ZMQ_POLLIN, 0}};
+        try {
+            zmq::poll(items, 2, s.options.poll_interval);
+        } catch (const zmq::error_t& e) {
+            if (e.num() == EINTR) continue;
+            result = Status::internal(std::string("poll failed: ") + e.what());
+            break;
+        }
+        try {
+            if (items[1].revents & ZMQ_POLLIN) forward_replies();
+            if (items[0].revents & ZMQ_POLLIN) {
+                // Bounded batch, so replies keep flowing under a flood.
+                for (int i = 0; i < 64; ++i) {
+                    if ((router.get(zmq::sockopt::events) & ZMQ_POLLIN) == 0) break;
+                    net::InboundMessage message = net::receive_message(router);
+                    if (message.frame_count == 0 && message.routing_id.empty()) break;
+                    s.handle(router, message);
+                }
+            }
+        } catch (const zmq::error_t& e) {
+            if (e.num() == EINTR) continue;
+            result = Status::internal(std::string("socket failure: ") + e.what());
+            break;
+        } catch (const std::exception& e) {
+            spdlog::error("while handling a message: {}", e.what());
+        }
+    }
+    {
+        std::lock_guard guard(s.jobs_mutex);
+        s.stopping = true;
+    }
+    s.jobs_cv.notify_all();
+    for (std::thread& t : threads) t.join();
+    forward_replies();
+    std::error_code ec;
+    std::filesystem::remove(s.store.serve_info(), ec);
+    router.close();
+    replies.close();
+    zap.reset();
+    context.shutdown();
+    spdlog::info("coordinator: stopped");
+    return result;
+}
+
+}  // namespace sb::coord

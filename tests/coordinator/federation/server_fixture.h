@@ -1,0 +1,59 @@
+#pragma once
+
+#include <atomic>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "common/net/identity.h"
+#include "common/net/transport.h"
+#include "coordinator/server.h"
+#include "coordinator/sites.h"
+#include "tests/test_support.h"
+
+// An in-process coordinator on 127.0.0.1 (a real store, real keys, real sockets) for tests of the
+// server; tests that need a separate process (kill -9) run `coordinator serve` instead.
+namespace sb::test {
+
+struct Peer {
+    std::string name;
+    net::SecretIdentity identity;
+};
+
+class ServerFixture {
+public:
+    ServerFixture();
+    ~ServerFixture();
+
+    // Registers a new peer key under `name` with `role` and returns it.
+    Peer add_peer(const std::string& name, coord::Role role);
+    // A peer whose key is not on the allowlist.
+    Peer stranger();
+
+    // Starts the server in a thread (bind tcp://127.0.0.1:*), waits until it listens.
+    void start(coord::BundleValidator validator = {}, coord::TransferHandler transfer = {},
+               int workers = 2);
+    // Asks it to stop and joins; returns what run() returned.
+    Status stop();
+
+    net::Client client(const Peer& peer, std::chrono::milliseconds connect_timeout =
+                                             std::chrono::milliseconds(5000)) const;
+
+    const std::filesystem::path& store() const { return store_; }
+    const std::string& endpoint() const { return endpoint_; }
+    const net::PublicIdentity& coordinator_key() const { return coordinator_key_; }
+
+private:
+    TempDir dir_;
+    std::filesystem::path store_;
+    net::PublicIdentity coordinator_key_;
+    std::unique_ptr<coord::Server> server_;
+    std::thread thread_;
+    std::atomic<bool> stop_{false};
+    std::atomic<bool> listening_{false};
+    std::string endpoint_;
+    Status result_;
+};
+
+}  // namespace sb::test
