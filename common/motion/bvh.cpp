@@ -8,6 +8,7 @@
 #include <cstring>
 #include <memory>
 #include <optional>
+#include <unordered_map>
 #include <vector>
 
 #include "common/util/fs.h"
@@ -22,6 +23,9 @@ constexpr double kFpsSnapTolerance = 1e-4;
 // Plausible frame times: 1 to 2000 frames per second.
 constexpr double kMinFrameTime = 1.0 / 2000;
 constexpr double kMaxFrameTime = 1.0;
+// Channel values beyond this magnitude (file units or degrees) are not motion capture: 1e7 cm
+// is 100 km, 1e7 degrees is 27 000 turns.
+constexpr double kMaxChannelValue = 1e7;
 // Joint channels count as constant (for static-root folding) within this many file units or
 // degrees of their first value.
 constexpr double kConstantTolerance = 1e-9;
@@ -249,6 +253,7 @@ private:
     int64_t token_line_ = 0;
 
     std::vector<ParsedJoint> joints_;
+    std::unordered_map<std::string, int64_t> name_lines_;  // joint name -> its line
     std::vector<int> open_;  // stack of joints whose '{' block is open
     bool root_closed_ = false;
 
@@ -303,6 +308,10 @@ Status Parser::parse_offset(Vec3& offset) {
                                       (e == NumberError::kNotFinite ? "not a finite number"
                                                                     : "not a number") +
                                       " (expected OFFSET x y z)");
+        }
+        if (std::fabs(v) > kMaxChannelValue) {
+            return error_at(line, "OFFSET value '" + token.substr(0, 40) +
+                                      "' is implausibly large (more than 1e7 file units)");
         }
         offset[axis] = v;
     }
@@ -373,11 +382,10 @@ Status Parser::parse_joint_header(bool is_root, int64_t line) {
     }
     const char* keyword = is_root ? "ROOT" : "JOINT";
     if (name.empty()) return error_at(line, std::string(keyword) + " without a joint name");
-    for (const ParsedJoint& j : joints_) {
-        if (j.joint.name == name) {
-            return error_at(line, "two joints are named '" + name + "' (the other at line " +
-                                      std::to_string(j.line) + ")");
-        }
+    auto [seen, inserted] = name_lines_.emplace(name, line);
+    if (!inserted) {
+        return error_at(line, "two joints are named '" + name + "' (the other at line " +
+                                  std::to_string(seen->second) + ")");
     }
     std::string token;
     int64_t brace_line = 0;
@@ -520,6 +528,12 @@ Status Parser::parse_frame(std::string_view line) {
                                   "') is " +
                                   (e == NumberError::kNotFinite ? "not a finite number"
                                                                 : "not a number"));
+            }
+            if (std::fabs(values_[v]) > kMaxChannelValue) {
+                return error_here("value " + std::to_string(v + 1) + " ('" +
+                                  std::string(words_[v].substr(0, 40)) + "', " +
+                                  std::string(channel_name(c)) + " of joint '" + j.joint.name +
+                                  "') is implausibly large (more than 1e7 file units or degrees)");
             }
             ++v;
         }
@@ -767,9 +781,11 @@ Result<Motion> Parser::parse() {
 
 void append_number(std::string& out, double value) {
     if (std::fabs(value) < 5e-7) value = 0;  // no "-0.000000"
-    char buffer[64];
+    // %.6f of the largest double is 316 characters; a motion built in code (a decoded model
+    // output) may hold anything finite.
+    char buffer[400];
     int n = std::snprintf(buffer, sizeof(buffer), "%.6f", value);
-    out.append(buffer, static_cast<size_t>(n));
+    if (n > 0) out.append(buffer, std::min(static_cast<size_t>(n), sizeof(buffer) - 1));
 }
 
 // The channels a joint is written with: its own when they can hold its motion, completed

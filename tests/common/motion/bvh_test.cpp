@@ -314,3 +314,75 @@ TEST_CASE("bvh: written angles are continuous across frames (no 360-degree jumps
     CHECK(hips_yaw[2] == Approx(182).margin(1e-5));
     CHECK(hips_yaw[3] == Approx(190).margin(1e-5));
 }
+
+TEST_CASE("bvh: per-frame positions of a non-root joint are kept when they change", "[motion][bvh]") {
+    // A spine that stretches: its position channels go 0.30, 0.35, 0.40 m.
+    const char* text =
+        "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation "
+        "Xrotation Yrotation\nJOINT Chest\n{\nOFFSET 0 0.3 0\nCHANNELS 6 Xposition Yposition "
+        "Zposition Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET 0 0.2 0\n}\n}\n}\nMOTION\n"
+        "Frames: 3\nFrame Time: 0.0333333\n0 1 0 0 0 0 0 0.30 0 0 0 0\n0 1 0 0 0 90 0 0.35 0 0 0 0\n"
+        "0 1 0 0 0 0 0 0.40 0 0 0 0\n";
+    auto motion = parse_bvh(text, "stretch.bvh");
+    REQUIRE(motion.ok());
+    REQUIRE(motion->local_translation.size() == 6);
+    CHECK(motion->skeleton.joints[1].offset.y == Approx(0.30));
+    auto p = forward_kinematics(*motion);
+    CHECK(p[3].y == Approx(1.35));
+    CHECK(p[5].y == Approx(1.40));
+    auto written = format_bvh(*motion);
+    REQUIRE(written.ok());
+    auto again = parse_bvh(*written, "again.bvh");
+    REQUIRE(again.ok());
+    CHECK(max_position_error(*motion, *again) < 1e-6);
+    // Constant position channels (the usual "every joint has 6 channels" export) leave no
+    // per-frame translations behind.
+    auto constant = read_bvh(valid_file("six_channels_zyx_metres.bvh"));
+    REQUIRE(constant.ok());
+    CHECK(constant->local_translation.empty());
+}
+
+TEST_CASE("bvh: the writer refuses a skeleton that is not in depth-first order", "[motion][bvh]") {
+    Motion m;
+    for (auto [name, parent] : {std::pair<const char*, int>{"Hips", -1}, {"LeftUpLeg", 0}, {"RightUpLeg", 0},
+                                {"LeftLeg", 1}}) {
+        Joint j;
+        j.name = name;
+        j.parent = parent;
+        j.offset = {0, -0.4, 0};
+        m.skeleton.joints.push_back(j);
+    }
+    m.root_position = {{0, 1, 0}};
+    m.local_rotation.assign(4, Quat::identity());
+    auto written = format_bvh(m);
+    REQUIRE_FALSE(written.ok());
+    CHECK_THAT(written.status().message(),
+               Catch::Contains("joint 'LeftLeg' is not in depth-first order after its parent 'LeftUpLeg'"));
+}
+
+TEST_CASE("bvh: the writer formats any finite value (found by fuzzing)", "[motion][bvh][bad-input]") {
+    // A motion built in code (say, a diverged model output) may hold huge values; %.6f of them
+    // is hundreds of characters.
+    Motion m;
+    Joint root;
+    root.name = "Hips";
+    root.channels = {Channel::kXposition, Channel::kYposition, Channel::kZposition};
+    m.skeleton.joints.push_back(root);
+    m.root_position = {{1e300, -1e300, 1e100}};
+    m.local_rotation = {Quat::identity()};
+    auto text = format_bvh(m);
+    REQUIRE(text.ok());
+    std::string data = text->substr(text->rfind("Frame Time"));
+    data = data.substr(data.find('\n') + 1);
+    std::istringstream values(data);
+    double x = 0, y = 0, z = 0;
+    values >> x >> y >> z;
+    CHECK(x == Approx(1e300));
+    CHECK(y == Approx(-1e300));
+    CHECK(z == Approx(1e100));
+    // The reader refuses such values in a file.
+    auto back = parse_bvh(*text, "huge.bvh");
+    REQUIRE_FALSE(back.ok());
+    CHECK_THAT(back.status().message(), Catch::Contains("huge.bvh:10: value 1"));
+    CHECK_THAT(back.status().message(), Catch::Contains("is implausibly large"));
+}
