@@ -150,3 +150,24 @@ TEST_CASE("rotation: heading split separates the rotation about +Y from the tilt
     CHECK(wrap_angle(3 * kPi) == Approx(kPi));
     CHECK(wrap_angle(-kPi) == Approx(kPi));
 }
+
+TEST_CASE("rotation: euler_near stays continuous through gimbal lock", "[motion][rotation]") {
+    // The middle angle sweeps through +90 degrees: every frame decodes to its rotation and no
+    // angle jumps by more than the motion itself.
+    for (EulerOrder order : kOrders) {
+        std::array<double, 3> previous{};
+        for (int t = 0; t <= 40; ++t) {
+            std::array<double, 3> truth = {radians(10 + t), radians(70 + t), radians(20 - t)};
+            Quat q = quat_from_euler(order, truth);
+            auto e = t == 0 ? euler_from_quat(order, q) : euler_near(order, q, previous);
+            INFO(euler_order_name(order) << " frame " << t);
+            CHECK(angle_between(quat_from_euler(order, e), q) < 1e-6);
+            if (t > 0) {
+                // Near the lock the split between first and last angle is free; their sum
+                // (or difference) still moves by about a degree per frame.
+                CHECK(std::fabs(e[1] - previous[1]) < radians(5));
+            }
+            previous = e;
+        }
+    }
+}
