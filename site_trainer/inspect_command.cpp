@@ -7,7 +7,8 @@
 //   {"data": DIR, "fps": 30, "clip_frames": 150, "stride": 8, "reconstruct": OUT_DIR or null,
 //    "files": [{"file": NAME, "path": PATH, "ok": bool, "error": MESSAGE or null,
 //               "frames": N, "fps": F, "joints": J, "frames_resampled": N30, "clips": K,
-//               "note": TEXT or null,
+//               "note": TEXT or null, "contact_fraction": {JOINT: share of frames on the
+//               ground, ...} or null,
 //               "reconstruction": null or {"output": PATH, "joint_error_mm_mean": x,
 //                  "joint_error_mm_max": x, "root_error_cm_mean": x, "root_error_cm_max": x}}],
 //    "summary": {"files": N, "ok": N, "failed": N, "clips": N, "joints": J or null,
@@ -56,13 +57,37 @@ struct InspectConfig {
 
 struct FileRow {
     motion::FileReport report;
-    std::optional<motion::MotionError> error;  // reconstruction vs the resampled original
+    std::vector<double> contact_fraction;      // per contact joint: frames flagged on the ground
+    std::optional<motion::MotionError> error;  // written reconstruction vs the resampled original
     std::filesystem::path output;              // reconstruction written here
 };
+
+// Share of frames each contact joint is flagged on the ground: a quick check that the contact
+// thresholds suit the data (a Z-up or a mis-scaled file shows 0% or 100%).
+std::vector<double> contact_fractions(const motion::PreparedFile& prepared) {
+    const motion::ChannelRange* range = prepared.layout.find_range("foot_contact");
+    std::vector<double> out;
+    if (range == nullptr || prepared.encoded.frames == 0) return out;
+    size_t f = static_cast<size_t>(prepared.layout.feature_dim());
+    for (int k = range->begin; k < range->end; ++k) {
+        size_t on = 0;
+        for (size_t t = 0; t < static_cast<size_t>(prepared.encoded.frames); ++t) {
+            on += prepared.encoded.features[t * f + static_cast<size_t>(k)] > 0.5f;
+        }
+        out.push_back(static_cast<double>(on) / prepared.encoded.frames);
+    }
+    return out;
+}
 
 std::string fixed(double v, int decimals) {
     char buffer[64];
     std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, v);
+    return buffer;
+}
+
+std::string general(double v) {
+    char buffer[64];
+    std::snprintf(buffer, sizeof(buffer), "%.2g", v);
     return buffer;
 }
 
@@ -82,6 +107,21 @@ Status check_output_dir(const InspectConfig& config) {
             " is the data directory: the reconstructions would overwrite the originals (choose "
             "another directory)");
     }
+    return {};
+}
+
+// Decodes the file's features, writes the result as BVH and measures what the user will open
+// (the written file, read back) against the resampled original.
+Status reconstruct_file(const InspectConfig& config, const motion::PreparedFile& prepared,
+                        FileRow& row) {
+    const std::string name = row.report.path.string();
+    auto decoded = motion::decode_motion(prepared.layout, prepared.encoded, prepared.resampled.skeleton);
+    if (!decoded.ok()) return decoded.status().with_prefix(name);
+    row.output = std::filesystem::path(config.reconstruct_dir) / row.report.path.filename();
+    SB_RETURN_IF_ERROR(motion::write_bvh(row.output, *decoded));
+    auto written = motion::read_bvh(row.output);
+    if (!written.ok()) return written.status().with_prefix("reading back the reconstruction");
+    SB_ASSIGN_OR_RETURN(row.error, motion::measure_motion_error(prepared.resampled, *written));
     return {};
 }
 
@@ -105,20 +145,12 @@ Status run_inspect(const InspectConfig& config) {
     auto visit = [&](const motion::FileReport& report, const motion::PreparedFile* prepared) {
         FileRow row;
         row.report = report;
+        if (prepared != nullptr) row.contact_fraction = contact_fractions(*prepared);
         if (prepared != nullptr && reconstruct) {
-            auto decoded = motion::decode_motion(prepared->layout, prepared->encoded,
-                                                 prepared->resampled.skeleton);
-            if (!decoded.ok()) {
-                row.report.status = decoded.status().with_prefix(report.path.string());
-            } else {
-                auto error = motion::measure_motion_error(prepared->resampled, *decoded);
-                if (error.ok()) row.error = *error;
-                row.output = std::filesystem::path(config.reconstruct_dir) / report.path.filename();
-                Status written = motion::write_bvh(row.output, *decoded);
-                if (!written.ok()) {
-                    row.report.status = written;
-                    row.output.clear();
-                }
+            Status done = reconstruct_file(config, *prepared, row);
+            if (!done.ok()) {
+                row.report.status = done;
+                row.output.clear();
             }
         }
         rows.push_back(std::move(row));
@@ -150,6 +182,11 @@ Status run_inspect(const InspectConfig& config) {
             f["frames_resampled"] = p.frames_out;
             f["clips"] = ok ? p.clips : 0;
             f["note"] = p.note.empty() ? json::Value() : json::Value(p.note);
+            json::Object contacts;
+            for (size_t k = 0; k < r.contact_fraction.size() && have_layout; ++k) {
+                contacts[dataset.layout.contact_joints[k]] = r.contact_fraction[k];
+            }
+            f["contact_fraction"] = ok ? json::Value(std::move(contacts)) : json::Value();
             if (r.error && ok) {
                 json::Object e;
                 e["output"] = r.output.string();
@@ -204,11 +241,15 @@ Status run_inspect(const InspectConfig& config) {
             }
             text << pad(std::to_string(p.clips), 6, true) << "  ok";
             if (!p.note.empty()) text << " (" << p.note << ")";
+            if (!r.contact_fraction.empty()) {
+                text << "; on ground";
+                for (double c : r.contact_fraction) text << " " << fixed(100 * c, 0) << "%";
+            }
             if (r.error) {
-                text << "; reconstructed " << r.output.filename().string() << ": joints mean "
-                     << fixed(r.error->joint_mean_mm, 3) << " mm, max " << fixed(r.error->joint_max_mm, 3)
-                     << " mm; root mean " << fixed(r.error->root_mean_cm, 3) << " cm, max "
-                     << fixed(r.error->root_max_cm, 3) << " cm";
+                text << "; reconstruction error: joints mean " << general(r.error->joint_mean_mm)
+                     << " mm, max " << general(r.error->joint_max_mm) << " mm; root mean "
+                     << general(r.error->root_mean_cm) << " cm, max "
+                     << general(r.error->root_max_cm) << " cm";
             }
             text << "\n";
         }

@@ -2,5 +2,5 @@
 set(_sb_inspect_tests ${CMAKE_CURRENT_LIST_DIR}/inspect_test.cpp
                       ${PROJECT_SOURCE_DIR}/tests/common/motion/procedural.cpp)
 sb_add_test(test_site_inspect SOURCES ${_sb_inspect_tests} LABELS integration site motion
-            DEPENDS site_trainer)
+            DEPENDS site_trainer synth_motion)
 set_source_files_properties(${_sb_inspect_tests} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)

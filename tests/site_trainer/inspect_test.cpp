@@ -135,3 +135,37 @@ TEST_CASE("inspect: usage errors exit 2, a missing directory exits 1", "[site][i
     CHECK(same.exit_code == 1);
     CHECK_THAT(same.err, Catch::Contains("would overwrite the originals"));
 }
+
+TEST_CASE("inspect --reconstruct round-trips the synthetic data at 30 and 120 fps within 1 mm / 1 cm",
+          "[site][inspect]") {
+    // The Done-when of issue 2, on the embedded synthetic dataset (examples/synth_motion).
+    test::TempDir dir;
+    for (const std::string fps : {"30", "120"}) {
+        INFO(fps << " fps");
+        std::filesystem::path data = dir / ("synth" + fps);
+        auto synth = test::run_process({test::executable("synth_motion").string(), "--out", data.string(),
+                                        "--style", "neutral", "--clips", "2", "--seed", "5", "--fps", fps});
+        REQUIRE(synth.exit_code == 0);
+        auto r = inspect({"--data", data.string(), "--json", "--reconstruct", (dir / ("recon" + fps)).string()});
+        INFO(r.err);
+        REQUIRE(r.exit_code == 0);
+        auto report = json::parse(r.out);
+        REQUIRE(report.ok());
+        const json::Array& files = report->as_object().at("files").as_array();
+        REQUIRE(files.size() == 2);
+        for (const json::Value& f : files) {
+            const json::Object& file = f.as_object();
+            CHECK(file.at("fps").as_double() == std::stod(fps));
+            CHECK(file.at("clips").as_int() > 0);
+            const json::Object& rec = file.at("reconstruction").as_object();
+            CHECK(rec.at("joint_error_mm_max").as_double() < 1.0);
+            CHECK(rec.at("root_error_cm_max").as_double() < 1.0);
+            // Both feet touch the ground part of the time (contact thresholds suit the data).
+            for (const auto& [joint, share] : file.at("contact_fraction").as_object()) {
+                INFO(joint);
+                CHECK(share.as_double() > 0.2);
+                CHECK(share.as_double() < 0.8);
+            }
+        }
+    }
+}
