@@ -671,7 +671,7 @@ Result<std::unique_ptr<Server>> Server::open(const ServerOptions& options,
     if (impl->lock_fd < 0 || ::flock(impl->lock_fd, LOCK_EX | LOCK_NB) != 0) {
         return Status::unavailable(store.root.string() +
                                    ": another `coordinator serve` is running on this store (" +
-                                   store.serve_info().string() + " says where)");
+                                   store.serve_endpoint().string() + " says where)");
     }
     SB_ASSIGN_OR_RETURN(impl->identity, net::read_secret_identity(store.secret_key()));
 
@@ -754,14 +754,10 @@ Status Server::run(const std::function<bool()>& should_stop,
         threads.emplace_back([&] { s.worker_thread(context); });
     }
 
-    json::Object info;
-    info["endpoint"] = endpoint;
-    info["pid"] = static_cast<int64_t>(::getpid());
-    info["started"] = audit::utc_now();
-    Status wrote = util::write_file_atomic(s.store.serve_info(), json::dump_pretty(info));
+    Status wrote = util::write_file_atomic(s.store.serve_endpoint(), endpoint + "\n");
     if (!wrote.ok()) spdlog::warn("{}", wrote.message());
-    spdlog::info("coordinator: serving {} on {} with {} transfer worker(s)", s.store.root.string(),
-                 endpoint, s.options.config.workers);
+    spdlog::info("coordinator: serving {} on {} (pid {}) with {} transfer worker(s)",
+                 s.store.root.string(), endpoint, ::getpid(), s.options.config.workers);
     if (on_listening) on_listening(endpoint);
 
     auto forward_replies = [&] {
@@ -840,7 +836,7 @@ Status Server::run(const std::function<bool()>& should_stop,
     for (std::thread& t : threads) t.join();
     forward_replies();
     std::error_code ec;
-    std::filesystem::remove(s.store.serve_info(), ec);
+    std::filesystem::remove(s.store.serve_endpoint(), ec);
     router.close();
     replies.close();
     zap.reset();

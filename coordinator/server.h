@@ -38,7 +38,7 @@ namespace sb::coord {
 
 struct ServerOptions {
     std::filesystem::path store;               // made by `coordinator init`
-    std::string bind = "tcp://127.0.0.1:5555";  // "tcp://127.0.0.1:*" picks a free port
+    std::string bind = "tcp://127.0.0.1:5555";  // port 0 or * picks a free one (see serve.endpoint)
     StoreConfig config;                        // workers, cache, queue (from coordinator.json)
     net::SocketOptions socket;
     std::chrono::milliseconds poll_interval{100};   // how often the loop checks for a stop
@@ -80,8 +80,8 @@ public:
     Server(const Server&) = delete;
     Server& operator=(const Server&) = delete;
 
-    // Starts ZAP (refusing to go on without it), binds, calls `on_listening` with the bound
-    // endpoint, and serves until `should_stop()` is true; then stops taking work, lets running
+    // Starts ZAP (refusing to go on without it), binds, writes store/serve.endpoint, calls
+    // `on_listening` with the bound endpoint, and serves until `should_stop()` is true; then stops taking work, lets running
     // jobs finish and closes every socket with a finite linger.
     Status run(const std::function<bool()>& should_stop,
                const std::function<void(const std::string& endpoint)>& on_listening);

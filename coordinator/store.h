@@ -17,7 +17,8 @@
 //   models/<style>/<version>/   the registry (coordinator/registry.h)
 //   uploads/<id>/      uploads in progress, never visible as models
 //   serve.lock         held (flock) by the running `coordinator serve`
-//   serve.json         the running server's endpoint and pid (removed at clean shutdown)
+//   serve.endpoint     the running server's endpoint, one line, written once it accepts
+//                      connections (ZAP up, socket bound), removed at clean shutdown
 namespace sb::coord {
 
 constexpr int kStoreFormatVersion = 1;
@@ -34,7 +35,7 @@ struct StorePaths {
     std::filesystem::path models() const { return root / "models"; }
     std::filesystem::path uploads() const { return root / "uploads"; }
     std::filesystem::path serve_lock() const { return root / "serve.lock"; }
-    std::filesystem::path serve_info() const { return root / "serve.json"; }
+    std::filesystem::path serve_endpoint() const { return root / "serve.endpoint"; }
 };
 
 // Defaults for `coordinator serve`, kept in coordinator.json (command-line options override).
