@@ -31,6 +31,12 @@ endif()
 
 # ---- dependencies (all Debian 12 packages; see .ci/install) ----------------------------------
 find_package(Torch REQUIRED)
+# LibTorch's config links libtorch_cpu with --no-as-needed (for CUDA builds whose kernels are
+# only reached through static registration). On this CPU build every program that uses LibTorch
+# references libtorch_cpu directly, so let the linker drop it from programs that do not: they
+# start in milliseconds instead of the ~1.5 s that loading libtorch_cpu takes.
+set_target_properties(torch_cpu_library PROPERTIES INTERFACE_LINK_LIBRARIES
+    "torch_cpu;$<TARGET_PROPERTY:torch_cpu,INTERFACE_LINK_LIBRARIES>")
 find_package(OpenSSL 3.0 REQUIRED COMPONENTS Crypto)
 find_package(cppzmq REQUIRED)
 find_package(spdlog REQUIRED)
@@ -46,6 +52,9 @@ function(sb_set_warnings target)
         set_target_properties(${target} PROPERTIES COMPILE_WARNING_AS_ERROR ON)
     endif()
 endfunction()
+
+# Link only the shared libraries a program really uses (see the LibTorch note above).
+add_link_options(LINKER:--as-needed)
 
 if(SB_SANITIZE)
     string(REPLACE "," ";" _sb_sanitizers "${SB_SANITIZE}")

@@ -24,10 +24,13 @@ function(sb_add_test name)
     if(T_DEPENDS)
         add_dependencies(${name} ${T_DEPENDS})
     endif()
+    # Catch's discovery script flattens lists inside PROPERTIES, so the labels travel as one
+    # comma-joined label; `ctest -L <regex>` still selects by any of them (ctest -L motion).
+    string(REPLACE ";" "," _labels "${T_LABELS}")
     catch_discover_tests(${name}
         WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
-        PROPERTIES LABELS "${T_LABELS}" TIMEOUT 900
-        DISCOVERY_TIMEOUT 60)
+        DISCOVERY_TIMEOUT 60
+        PROPERTIES LABELS "${_labels}" TIMEOUT 900 ENVIRONMENT "OMP_NUM_THREADS=1")
 endfunction()
 
 # Every folder under tests/ with a CMakeLists.txt is added (tests/ mirrors the source tree). A
