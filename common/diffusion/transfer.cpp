@@ -1,0 +1,153 @@
+#include "common/diffusion/transfer.h"
+
+#include <torch/torch.h>
+
+#include <cmath>
+
+#include "common/diffusion/keyframes.h"
+#include "common/diffusion/schedule.h"
+
+namespace sb::diffusion {
+
+std::string_view transfer_method_name(TransferMethod method) {
+    switch (method) {
+        case TransferMethod::kVanilla: return "vanilla";
+        case TransferMethod::kProjection: return "projection";
+        case TransferMethod::kKmcg: return "kmcg";
+    }
+    return "unknown";
+}
+
+Result<TransferMethod> parse_transfer_method(std::string_view name) {
+    for (auto method : {TransferMethod::kVanilla, TransferMethod::kProjection, TransferMethod::kKmcg}) {
+        if (name == transfer_method_name(method)) return method;
+    }
+    return Status::invalid_argument("transfer method '" + std::string(name) +
+                                    "' is not one of vanilla, projection, kmcg");
+}
+
+KmcgOptions kmcg_options(TransferMethod method, double alpha, uint64_t seed) {
+    KmcgOptions options;
+    options.gradient = method == TransferMethod::kKmcg;
+    options.project = method != TransferMethod::kVanilla;
+    options.alpha = alpha;
+    options.seed = seed;
+    return options;
+}
+
+Status TransferOptions::validate() const {
+    if (steps < 1 || steps > 1000) {
+        return Status::invalid_argument("steps " + std::to_string(steps) + " outside [1, 1000]");
+    }
+    if (!(keyframes > 0.0 && keyframes <= 150.0)) {
+        return Status::invalid_argument("keyframes " + std::to_string(keyframes) +
+                                        " per 150 frames outside (0, 150]");
+    }
+    if (min_gap < 1) {
+        return Status::invalid_argument("keyframe gap " + std::to_string(min_gap) + " below 1");
+    }
+    if (!(alpha >= 0.0 && std::isfinite(alpha))) {
+        return Status::invalid_argument("alpha " + std::to_string(alpha) +
+                                        " must be a finite number >= 0");
+    }
+    if (window_overlap < 0) {
+        return Status::invalid_argument("window overlap " + std::to_string(window_overlap) +
+                                        " is negative");
+    }
+    return {};
+}
+
+Status check_bridgeable(const StyleModel& source, const StyleModel& target) {
+    const std::string in_source = "source model '" + source.style + "'";
+    const std::string in_target = "target model '" + target.style + "'";
+    const std::string difference =
+        motion::describe_difference(*source.layout, *target.layout, in_source, in_target);
+    if (!difference.empty()) {
+        return Status::invalid_argument(
+            in_source + " and " + in_target + " cannot be bridged: " + difference +
+            " (both styles must be trained on the same skeleton and features)");
+    }
+    const auto& a = source.denoiser->config();
+    const auto& b = target.denoiser->config();
+    if (a.feature_dim != b.feature_dim || a.condition_dim != b.condition_dim) {
+        return Status::invalid_argument(
+            in_source + " and " + in_target + " cannot be bridged: features x condition " +
+            std::to_string(a.feature_dim) + " x " + std::to_string(a.condition_dim) + " vs " +
+            std::to_string(b.feature_dim) + " x " + std::to_string(b.condition_dim));
+    }
+    return {};
+}
+
+std::vector<int> motion_keyframes(const motion::Motion& motion, double per_150_frames,
+                                  int min_gap) {
+    const std::vector<double> positions = joint_positions(motion);
+    const std::vector<double> saliency = summed_joint_acceleration(
+        positions, static_cast<size_t>(motion.frames()), static_cast<size_t>(motion.joints()),
+        motion.fps);
+    return select_keyframes(saliency, {.per_150_frames = per_150_frames, .min_gap = min_gap});
+}
+
+Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleModel& target,
+                                       const motion::Motion& input,
+                                       const TransferOptions& options,
+                                       const TransferProgress& progress) {
+    SB_RETURN_IF_ERROR(options.validate());
+    SB_RETURN_IF_ERROR(check_bridgeable(source, target));
+    SB_RETURN_IF_ERROR(input.validate().with_prefix("input motion"));
+    const motion::FeatureLayout& layout = *source.layout;
+
+    motion::Motion resampled = input;
+    if (std::abs(input.fps - layout.fps) > 1e-9) {
+        SB_ASSIGN_OR_RETURN(resampled, motion::resample(input, layout.fps));
+    }
+    const int frames = resampled.frames();
+    if (frames < kMinTransferFrames) {
+        return Status::invalid_argument(
+            "input motion has " + std::to_string(frames) + " frames at " +
+            std::to_string(layout.fps) + " fps; transfer needs at least " +
+            std::to_string(kMinTransferFrames) + " (" +
+            std::to_string(kMinTransferFrames / layout.fps) + " s)");
+    }
+    SB_ASSIGN_OR_RETURN(motion::EncodedMotion encoded, motion::encode_motion(layout, resampled));
+
+    const int64_t f = layout.feature_dim();
+    const int64_t c = layout.condition_dim();
+    torch::NoGradGuard no_grad;
+    const at::Tensor features = torch::tensor(encoded.features).view({1, frames, f});
+    const at::Tensor condition = torch::tensor(encoded.condition).view({1, frames, c});
+
+    const CosineSchedule schedule;
+    SB_ASSIGN_OR_RETURN(DdimGrid grid, make_ddim_grid(schedule.alpha_bars(), options.steps));
+    at::Tensor latent;
+    {
+        StyleSampler source_sampler(source, condition, grid, options.window_overlap);
+        latent = source_sampler.invert(features, [&](int level, const at::Tensor&) {
+            if (progress) progress("invert", level, options.steps);
+        });
+    }
+    StyleSampler target_sampler(target, condition, grid, options.window_overlap);
+    const StepObserver decode_observer = [&](int level, const at::Tensor&) {
+        if (progress) progress("decode", options.steps - level, options.steps);
+    };
+    at::Tensor out;
+    if (options.method == TransferMethod::kVanilla) {
+        out = target_sampler.decode(latent, nullptr, {}, decode_observer);
+    } else {
+        const std::vector<int> keyframes =
+            motion_keyframes(resampled, options.keyframes, options.min_gap);
+        const KeyframeMeasurement measurement =
+            keyframe_measurement(target_sampler.standardizer(), layout, features, {keyframes});
+        out = target_sampler.decode(latent, &measurement,
+                                    kmcg_options(options.method, options.alpha, options.seed),
+                                    decode_observer);
+    }
+    if (!torch::isfinite(out).all().item<bool>()) {
+        return Status::internal("transfer produced non-finite features (a broken model?)");
+    }
+    out = out.contiguous();
+    motion::EncodedMotion transferred = encoded;
+    transferred.features.assign(out.data_ptr<float>(), out.data_ptr<float>() + out.numel());
+    return motion::decode_motion(layout, transferred, input.skeleton);
+}
+
+}  // namespace sb::diffusion

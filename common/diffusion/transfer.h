@@ -1,0 +1,67 @@
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "common/diffusion/bridge.h"
+#include "common/motion/motion.h"
+#include "common/util/status.h"
+
+// Style transfer of one motion of any length between two style models: the function both the
+// coordinator's server (remote transfers) and `coordinator transfer --store` (local) call.
+namespace sb::diffusion {
+
+enum class TransferMethod {
+    kVanilla,     // DDIB: invert with the source model, decode with the target model
+    kProjection,  // + keyframe entries replaced by the noised measurement (ablation)
+    kKmcg,        // + the manifold constraint gradient (the paper's method)
+};
+std::string_view transfer_method_name(TransferMethod method);  // "vanilla", "projection", "kmcg"
+Result<TransferMethod> parse_transfer_method(std::string_view name);
+// The sampler switches of a method (alpha and seed from the options).
+KmcgOptions kmcg_options(TransferMethod method, double alpha, uint64_t seed);
+
+// Defaults from SPEC "Transfer defaults".
+struct TransferOptions {
+    TransferMethod method = TransferMethod::kKmcg;
+    int steps = 50;                 // DDIM steps, one grid for inversion and decoding
+    double keyframes = 5.0;         // KMCG keyframes per 150 frames
+    int min_gap = 15;               // minimum frames between two keyframes
+    double alpha = 1.0;             // KMCG gradient step on the normalised residual
+    uint64_t seed = 0;              // of the projection noise; same seed, same output
+    int64_t window_overlap = 0;     // frames shared by neighbouring windows (0: a third of a clip)
+
+    Status validate() const;
+};
+
+// Empty-message ok when the two models can be bridged: identical skeleton (joint names and
+// parents, compatible offsets) and feature layout; otherwise InvalidArgument naming the first
+// difference ("source 'happy' and target 'sad' differ: joint 7 is ...").
+Status check_bridgeable(const StyleModel& source, const StyleModel& target);
+
+// Reports progress: phase "invert" or "decode", steps done of total.
+using TransferProgress = std::function<void(std::string_view phase, int done, int total)>;
+
+// Transfers `motion` from the source model's style to the target model's. The motion must be on
+// a skeleton with the layout's joint names and parents (any offsets, any frame rate: it is
+// resampled to the layout's rate, 30 fps) and at least 8 frames long there. The result is on the
+// motion's own skeleton, at the layout's frame rate, with as many frames as the resampled input,
+// its root path taken from the input (the condition both models see).
+// Errors: InvalidArgument for options, a motion or models that do not fit (naming the cause).
+// Threading: no shared mutable state; concurrent calls on the same models are fine.
+Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleModel& target,
+                                       const motion::Motion& motion,
+                                       const TransferOptions& options,
+                                       const TransferProgress& progress = {});
+
+// The KMCG keyframes of a motion (at its own frame rate): local maxima of summed joint
+// acceleration, `per_150_frames` per 150 frames, `min_gap` apart.
+std::vector<int> motion_keyframes(const motion::Motion& motion, double per_150_frames,
+                                  int min_gap);
+
+constexpr int kMinTransferFrames = 8;
+
+}  // namespace sb::diffusion

@@ -1,0 +1,221 @@
+#include "common/diffusion/bridge.h"
+
+#include <catch2/catch.hpp>
+#include <torch/torch.h>
+
+#include "common/diffusion/schedule.h"
+#include "common/diffusion/transfer.h"
+#include "tests/common/diffusion/bridge_fixture.h"
+
+using namespace sb;
+using namespace sb::diffusion;
+
+namespace {
+
+DdimGrid grid_of(int steps) {
+    const CosineSchedule schedule;
+    return make_ddim_grid(schedule.alpha_bars(), steps).value();
+}
+
+at::Tensor raw_condition(const test::TinyStyle& style, const motion::Motion& m) {
+    auto encoded = motion::encode_motion(style.layout, m).value();
+    return torch::tensor(encoded.condition).view({1, m.frames(), style.layout.condition_dim()});
+}
+
+}  // namespace
+
+TEST_CASE("bridge: the cached, windowed denoiser equals the model's uncached forward",
+          "[diffusion]") {
+    const auto skeleton = test::test_skeleton();
+    const auto style = test::make_tiny_style(skeleton, 1);
+    const DdimGrid grid = grid_of(10);
+    const int64_t f = style.layout.feature_dim();
+    model::Denoiser denoiser = style.denoiser;
+    torch::NoGradGuard no_grad;
+    for (int frames : {60, 45, 150}) {
+        INFO("frames " << frames);
+        const auto walk = test::procedural_walk(skeleton, frames, 30.0);
+        const at::Tensor cond_raw = raw_condition(style, walk);
+        const at::Tensor cond = Standardizer(style.standardization).condition_to_model(cond_raw);
+        const WindowPlan plan = plan_windows(frames, 60, 20);
+        CachedModelDenoiser cached(style.denoiser, split_windows(cond, plan), grid);
+        WindowedDenoiser windowed(cached, plan);
+        const at::Tensor x = torch::randn({1, frames, f});
+        for (int64_t t : {grid.timesteps.front(), grid.timesteps[4], grid.timesteps.back()}) {
+            // Reference: the plain forward on every window, blended.
+            std::vector<at::Tensor> outputs;
+            for (int64_t s : plan.starts) {
+                outputs.push_back(denoiser->forward(x.narrow(1, s, plan.window),
+                                                          torch::full({1}, t, torch::kLong),
+                                                          cond.narrow(1, s, plan.window)));
+            }
+            const at::Tensor expected = blend_windows(torch::cat(outputs, 0), plan);
+            CHECK(torch::allclose(windowed.predict_x0(x, t), expected, /*rtol=*/1e-5,
+                                  /*atol=*/1e-5));
+        }
+        CHECK_THROWS(cached.predict_x0(split_windows(x, plan), 500));  // not on the grid
+    }
+}
+
+TEST_CASE("bridge: the KMCG gradient through the tiny denoiser matches finite differences in "
+          "double",
+          "[diffusion]") {
+    const auto skeleton = test::test_skeleton();
+    auto style = test::make_tiny_style(skeleton, 2);
+    style.denoiser->to(torch::kDouble);
+    const DdimGrid grid = grid_of(10);
+    const int frames = 60;
+    const auto walk = test::procedural_walk(skeleton, frames, 30.0);
+    const at::Tensor cond = Standardizer(style.standardization)
+                                .condition_to_model(raw_condition(style, walk))
+                                .to(torch::kDouble);
+    CachedModelDenoiser cached(style.denoiser, cond, grid);
+    const int64_t f = style.layout.feature_dim();
+    torch::manual_seed(4);
+    const at::Tensor features = torch::randn({1, frames, f}, torch::kDouble);
+    Standardizer identity(style.standardization);
+    identity.feature_mean = torch::zeros({f}, torch::kDouble);
+    identity.feature_std = torch::ones({f}, torch::kDouble);
+    const KeyframeMeasurement m =
+        keyframe_measurement(identity, style.layout, features, {{10, 30, 50}});
+    const at::Tensor x = torch::randn({1, frames, f}, torch::kDouble);
+    const int64_t t = grid.timesteps[5];
+    const ConstraintGradient g = constraint_gradient(cached, x, t, m);
+    auto norm_at = [&](const at::Tensor& at_x) {
+        torch::NoGradGuard no_grad;
+        return ((m.values - cached.predict_x0(at_x, t)) * m.mask).norm().item<double>();
+    };
+    CHECK(g.residual_norm.item<double>() == Approx(norm_at(x)).epsilon(1e-12));
+    for (int trial = 0; trial < 3; ++trial) {
+        const at::Tensor v = torch::randn_like(x);
+        const double h = 1e-6;
+        const double numeric = (norm_at(x + v * h) - norm_at(x - v * h)) / (2.0 * h);
+        const double analytic = (g.gradient * v).sum().item<double>();
+        CHECK(analytic == Approx(numeric).epsilon(1e-6));
+    }
+    // The mask never covers contact channels.
+    const auto contact = style.layout.contact_mask();
+    for (int64_t c = 0; c < f; ++c) {
+        CHECK(m.mask[0][10][c].item<double>() == (contact[static_cast<size_t>(c)] ? 0.0 : 1.0));
+    }
+}
+
+TEST_CASE("transfer: output is on the input's skeleton, at 30 fps, as long, on the same path",
+          "[diffusion]") {
+    const auto skeleton = test::test_skeleton();
+    const auto source = test::make_tiny_style(skeleton, 3);
+    const auto target = test::make_tiny_style(skeleton, 4);
+    TransferOptions options;
+    options.steps = 6;
+    // 60 fps input, long enough for windows (tiny models have 60-frame clips).
+    const auto input = test::procedural_walk(skeleton, 301, 60.0);
+    const auto resampled = motion::resample(input, 30.0).value();
+    for (auto method : {TransferMethod::kVanilla, TransferMethod::kKmcg}) {
+        options.method = method;
+        INFO("method " << transfer_method_name(method));
+        const auto out = transfer_motion(source.view("a"), target.view("b"), input, options);
+        REQUIRE(out.ok());
+        CHECK(out->fps == 30.0);
+        CHECK(out->frames() == resampled.frames());
+        CHECK(out->skeleton == input.skeleton);
+        CHECK(out->validate().ok());
+        double worst = 0.0;
+        for (int t = 0; t < out->frames(); ++t) {
+            const auto& a = out->root_position[static_cast<size_t>(t)];
+            const auto& b = resampled.root_position[static_cast<size_t>(t)];
+            worst = std::max(worst, std::hypot(a.x - b.x, a.z - b.z));
+        }
+        CHECK(worst < 0.01);  // metres: the root path is the source's condition
+    }
+}
+
+TEST_CASE("transfer: KMCG output keeps the source's keyframe poses", "[diffusion]") {
+    const auto skeleton = test::test_skeleton();
+    const auto source = test::make_tiny_style(skeleton, 5);
+    const auto target = test::make_tiny_style(skeleton, 6);
+    const auto input = test::procedural_walk(skeleton, 150, 30.0);
+    TransferOptions options;
+    options.steps = 5;
+    const auto out = transfer_motion(source.view("a"), target.view("b"), input, options).value();
+    const auto keys = motion_keyframes(input, options.keyframes, options.min_gap);
+    REQUIRE(keys.size() == 5);
+    const auto before = motion::encode_motion(source.layout, input).value();
+    const auto after = motion::encode_motion(source.layout, out).value();
+    const auto contact = source.layout.contact_mask();
+    const int64_t f = source.layout.feature_dim();
+    double worst_key = 0.0;
+    double typical_other = 0.0;
+    for (int t = 0; t < input.frames(); ++t) {
+        const bool is_key = std::find(keys.begin(), keys.end(), t) != keys.end();
+        for (int64_t c = 0; c < f; ++c) {
+            if (contact[static_cast<size_t>(c)]) continue;
+            const size_t i = static_cast<size_t>(t * f + c);
+            const double d = std::abs(before.features[i] - after.features[i]);
+            if (is_key) worst_key = std::max(worst_key, d);
+            else typical_other += d;
+        }
+    }
+    typical_other /= static_cast<double>((input.frames() - 5) * f);
+    INFO("keyframes differ by at most " << worst_key << ", other frames by " << typical_other);
+    CHECK(worst_key < 1e-3);  // decode + encode rounding only
+    CHECK(typical_other > 0.01);  // the rest was generated by the (untrained) target model
+}
+
+TEST_CASE("transfer: the same seed gives the same motion", "[diffusion]") {
+    const auto skeleton = test::test_skeleton();
+    const auto source = test::make_tiny_style(skeleton, 7);
+    const auto target = test::make_tiny_style(skeleton, 8);
+    const auto input = test::procedural_walk(skeleton, 80, 30.0);
+    TransferOptions options;
+    options.steps = 4;
+    options.seed = 9;
+    const auto a = transfer_motion(source.view("a"), target.view("b"), input, options).value();
+    const auto b = transfer_motion(source.view("a"), target.view("b"), input, options).value();
+    const bool same = a.local_rotation == b.local_rotation && a.root_position == b.root_position;
+    CHECK(same);
+}
+
+TEST_CASE("transfer: refuses models that cannot be bridged and motions it cannot take",
+          "[diffusion]") {
+    const auto skeleton = test::test_skeleton();
+    const auto source = test::make_tiny_style(skeleton, 10);
+    auto renamed = skeleton;
+    renamed.joints[2].name = "LeftKnee";
+    const auto other = test::make_tiny_style(renamed, 11);
+    const auto input = test::procedural_walk(skeleton, 60, 30.0);
+    TransferOptions options;
+    options.steps = 2;
+
+    auto mismatch = transfer_motion(source.view("happy"), other.view("sad"), input, options);
+    REQUIRE_FALSE(mismatch.ok());
+    INFO(mismatch.status().message());
+    CHECK(mismatch.status().code() == StatusCode::kInvalidArgument);
+    CHECK(mismatch.status().message().find("LeftKnee") != std::string::npos);
+    CHECK(mismatch.status().message().find("'happy'") != std::string::npos);
+
+    auto wrong_skeleton = transfer_motion(source.view("a"), source.view("a"),
+                                          test::procedural_walk(renamed, 60, 30.0), options);
+    REQUIRE_FALSE(wrong_skeleton.ok());
+    CHECK(wrong_skeleton.status().message().find("LeftKnee") != std::string::npos);
+
+    auto short_motion = transfer_motion(source.view("a"), source.view("a"),
+                                        test::procedural_walk(skeleton, 5, 30.0), options);
+    REQUIRE_FALSE(short_motion.ok());
+    CHECK(short_motion.status().message().find("at least 8") != std::string::npos);
+
+    options.steps = 0;
+    CHECK_FALSE(transfer_motion(source.view("a"), source.view("a"), input, options).ok());
+    CHECK_FALSE(parse_transfer_method("ddpm").ok());
+    CHECK(parse_transfer_method("projection").value() == TransferMethod::kProjection);
+}
+
+TEST_CASE("transfer: motions shorter than a clip run at their own length", "[diffusion]") {
+    const auto skeleton = test::test_skeleton();
+    const auto source = test::make_tiny_style(skeleton, 12);
+    const auto input = test::procedural_walk(skeleton, 25, 30.0);
+    TransferOptions options;
+    options.steps = 3;
+    const auto out = transfer_motion(source.view("a"), source.view("a"), input, options);
+    REQUIRE(out.ok());
+    CHECK(out->frames() == 25);
+}
