@@ -1,2 +1,3 @@
-sb_add_test(test_model SOURCES config_test.cpp denoiser_test.cpp LABELS unit model)
+sb_add_test(test_model SOURCES config_test.cpp denoiser_test.cpp manifest_test.cpp
+            model_dir_test.cpp LABELS unit model)
 set_source_files_properties(config_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)

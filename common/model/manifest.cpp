@@ -1,0 +1,259 @@
+#include "common/model/manifest.h"
+
+#include <cmath>
+#include <set>
+
+namespace sb::model {
+
+namespace {
+
+constexpr int64_t kMaxExactInteger = int64_t{1} << 53;  // JSON readers elsewhere use doubles
+constexpr double kMaxLoss = 1e6;
+
+Status invalid(const std::string& message) { return Status::invalid_argument("manifest: " + message); }
+
+bool is_hex_digest(std::string_view s) {
+    if (s.size() != 64) return false;
+    for (char c : s) {
+        if (!((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'))) return false;
+    }
+    return true;
+}
+
+Status check_values(const std::vector<float>& values, size_t expected, bool positive,
+                    const std::string& what) {
+    if (values.size() != expected) {
+        return invalid("standardization " + what + " has " + std::to_string(values.size()) +
+                       " values, the layout needs " + std::to_string(expected));
+    }
+    for (size_t i = 0; i < values.size(); ++i) {
+        if (!std::isfinite(values[i]) || (positive && !(values[i] > 0))) {
+            return invalid("standardization " + what + "[" + std::to_string(i) + "] must be " +
+                           (positive ? "a positive finite number" : "finite"));
+        }
+    }
+    return {};
+}
+
+Status check_loss(double loss, const std::string& what) {
+    if (!std::isfinite(loss) || loss < 0 || loss > kMaxLoss) {
+        return invalid("training." + what + " must be a finite number in [0, 1e6]");
+    }
+    return {};
+}
+
+json::Value summary_to_json(const TrainingSummary& t) {
+    json::Object o;
+    o["preset"] = t.preset;
+    o["steps"] = t.steps;
+    o["batch"] = t.batch;
+    o["seed"] = t.seed;
+    o["clips"] = t.clips;
+    o["first_loss"] = t.first_loss;
+    o["final_loss"] = t.final_loss;
+    return o;
+}
+
+Result<TrainingSummary> summary_from_json(const json::Object& o) {
+    SB_RETURN_IF_ERROR(json::only_keys(
+        o, {"preset", "steps", "batch", "seed", "clips", "first_loss", "final_loss"}, "training"));
+    TrainingSummary t;
+    SB_ASSIGN_OR_RETURN(t.preset, json::get_string(o, "preset", 16));
+    SB_ASSIGN_OR_RETURN(t.steps, json::get_int(o, "steps", 0, 1'000'000'000));
+    SB_ASSIGN_OR_RETURN(t.batch, json::get_int(o, "batch", 1, 4096));
+    SB_ASSIGN_OR_RETURN(t.seed, json::get_int(o, "seed", 0, kMaxExactInteger));
+    SB_ASSIGN_OR_RETURN(t.clips, json::get_int(o, "clips", 1, 1'000'000'000));
+    SB_ASSIGN_OR_RETURN(t.first_loss, json::get_double(o, "first_loss"));
+    SB_ASSIGN_OR_RETURN(t.final_loss, json::get_double(o, "final_loss"));
+    return t;
+}
+
+std::string shape_text(const std::vector<int64_t>& shape) {
+    std::string s = "[";
+    for (size_t i = 0; i < shape.size(); ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
+    return s + "]";
+}
+
+}  // namespace
+
+Status check_name(std::string_view name, std::string_view what) {
+    bool ok = !name.empty() && name.size() <= 64 &&
+              ((name[0] >= 'a' && name[0] <= 'z') || (name[0] >= '0' && name[0] <= '9'));
+    for (char c : name) {
+        ok = ok && ((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' || c == '-');
+    }
+    if (!ok) {
+        return Status::invalid_argument(
+            std::string(what) + " name '" + std::string(name.substr(0, 64)) +
+            "' must be 1 to 64 characters of a-z, 0-9, '_' and '-', starting with a letter or digit");
+    }
+    return {};
+}
+
+Status validate(const Manifest& m) {
+    if (m.format_version != kManifestFormatVersion) {
+        return invalid("format_version " + std::to_string(m.format_version) +
+                       " is not supported (this build reads version " +
+                       std::to_string(kManifestFormatVersion) + ")");
+    }
+    SB_RETURN_IF_ERROR(check_name(m.style, "style"));
+    if (m.site) SB_RETURN_IF_ERROR(check_name(*m.site, "site"));
+    if (m.published_at && (*m.published_at < 0 || *m.published_at > kMaxExactInteger)) {
+        return invalid("published_at must be a time in milliseconds since 1970 (0..2^53)");
+    }
+    SB_RETURN_IF_ERROR(m.architecture.validate().with_prefix("manifest architecture"));
+    const auto features = static_cast<size_t>(m.layout.feature_dim());
+    const auto conditions = static_cast<size_t>(m.layout.condition_dim());
+    if (static_cast<int64_t>(features) != m.architecture.feature_dim ||
+        static_cast<int64_t>(conditions) != m.architecture.condition_dim) {
+        return invalid("architecture takes F = " + std::to_string(m.architecture.feature_dim) +
+                       ", C = " + std::to_string(m.architecture.condition_dim) +
+                       " but the layout has F = " + std::to_string(features) +
+                       ", C = " + std::to_string(conditions));
+    }
+    const motion::Standardization& s = m.standardization;
+    SB_RETURN_IF_ERROR(check_values(s.feature_mean, features, false, "feature_mean"));
+    SB_RETURN_IF_ERROR(check_values(s.feature_std, features, true, "feature_std"));
+    SB_RETURN_IF_ERROR(check_values(s.condition_mean, conditions, false, "condition_mean"));
+    SB_RETURN_IF_ERROR(check_values(s.condition_std, conditions, true, "condition_std"));
+
+    const TrainingSummary& t = m.training;
+    static const std::set<std::string> kPresets = {"tiny", "small", "paper", "custom"};
+    if (!kPresets.count(t.preset)) {
+        return invalid("training.preset must be tiny, small, paper or custom");
+    }
+    if (t.steps < 0 || t.steps > 1'000'000'000 || t.batch < 1 || t.batch > 4096 || t.seed < 0 ||
+        t.seed > kMaxExactInteger || t.clips < 1 || t.clips > 1'000'000'000) {
+        return invalid("training steps, batch, seed or clips out of range");
+    }
+    SB_RETURN_IF_ERROR(check_loss(t.first_loss, "first_loss"));
+    SB_RETURN_IF_ERROR(check_loss(t.final_loss, "final_loss"));
+    if (!is_hex_digest(m.weights_sha256)) {
+        return invalid("weights_sha256 must be 64 lower-case hex digits");
+    }
+    return {};
+}
+
+json::Value to_json(const Manifest& m) {
+    json::Object o;
+    o["format_version"] = m.format_version;
+    o["style"] = m.style;
+    if (m.site) o["site"] = *m.site;
+    if (m.published_at) o["published_at"] = *m.published_at;
+    o["architecture"] = to_json(m.architecture);
+    o["layout"] = m.layout.to_json();
+    o["standardization"] = m.standardization.to_json();
+    o["training"] = summary_to_json(m.training);
+    o["weights_sha256"] = m.weights_sha256;
+    return o;
+}
+
+std::string serialize_manifest(const Manifest& manifest) {
+    return json::dump_pretty(to_json(manifest));
+}
+
+Result<Manifest> manifest_from_json(const json::Value& value) {
+    if (!value.is_object()) return invalid("expected a JSON object");
+    const json::Object& o = value.as_object();
+    auto fail = [](const Status& s) { return s.with_prefix("manifest"); };
+    if (Status s = json::only_keys(o,
+                                   {"format_version", "style", "site", "published_at",
+                                    "architecture", "layout", "standardization", "training",
+                                    "weights_sha256"},
+                                   "manifest");
+        !s.ok()) {
+        return s;
+    }
+    Manifest m;
+    auto version = json::get_int(o, "format_version", 0, 1'000'000);
+    if (!version.ok()) return fail(version.status());
+    m.format_version = *version;
+    if (m.format_version != kManifestFormatVersion) {
+        return invalid("format_version " + std::to_string(m.format_version) +
+                       " is not supported (this build reads version " +
+                       std::to_string(kManifestFormatVersion) + ")");
+    }
+    auto style = json::get_string(o, "style", 64);
+    if (!style.ok()) return fail(style.status());
+    m.style = *style;
+    if (o.count("site")) {
+        auto site = json::get_string(o, "site", 64);
+        if (!site.ok()) return fail(site.status());
+        m.site = *site;
+    }
+    if (o.count("published_at")) {
+        auto published = json::get_int(o, "published_at", 0, kMaxExactInteger);
+        if (!published.ok()) return fail(published.status());
+        m.published_at = *published;
+    }
+    auto architecture = json::member(o, "architecture");
+    if (!architecture.ok()) return fail(architecture.status());
+    auto config = denoiser_config_from_json(**architecture);
+    if (!config.ok()) return fail(config.status());
+    m.architecture = *config;
+
+    auto layout_json = json::member(o, "layout");
+    if (!layout_json.ok()) return fail(layout_json.status());
+    auto layout = motion::FeatureLayout::from_json(**layout_json);
+    if (!layout.ok()) return layout.status().with_prefix("manifest layout");
+    m.layout = std::move(*layout);
+
+    auto standardization_json = json::member(o, "standardization");
+    if (!standardization_json.ok()) return fail(standardization_json.status());
+    auto standardization = motion::Standardization::from_json(**standardization_json);
+    if (!standardization.ok()) return standardization.status().with_prefix("manifest");
+    m.standardization = std::move(*standardization);
+
+    auto training = json::get_object(o, "training");
+    if (!training.ok()) return fail(training.status());
+    auto summary = summary_from_json(**training);
+    if (!summary.ok()) return fail(summary.status());
+    m.training = *summary;
+
+    auto digest = json::get_string(o, "weights_sha256", 64);
+    if (!digest.ok()) return fail(digest.status());
+    m.weights_sha256 = *digest;
+
+    SB_RETURN_IF_ERROR(validate(m));
+    return m;
+}
+
+Result<Manifest> parse_manifest(std::string_view bytes) {
+    json::ParseOptions options;
+    options.max_bytes = kMaxManifestBytes;
+    options.max_depth = 8;
+    options.max_members = 100'000;
+    auto document = json::parse(bytes, options);
+    if (!document.ok()) return document.status().with_prefix("manifest.json");
+    return manifest_from_json(*document);
+}
+
+Status check_weights(const bundle::SafetensorsHeader& weights, const DenoiserConfig& architecture) {
+    const auto expected = expected_tensors(architecture);
+    for (const bundle::TensorInfo& t : weights.tensors) {
+        auto it = expected.find(t.name);
+        if (it == expected.end()) {
+            return Status::invalid_argument("weights: unexpected tensor '" + t.name +
+                                            "' (not part of the manifest's architecture)");
+        }
+        if (t.dtype != bundle::DType::kF32) {
+            return Status::invalid_argument("weights: tensor '" + t.name + "' is " +
+                                            std::string(bundle::dtype_name(t.dtype)) +
+                                            ", expected F32");
+        }
+        if (t.shape != it->second) {
+            return Status::invalid_argument("weights: tensor '" + t.name + "' has shape " +
+                                            shape_text(t.shape) + ", the architecture needs " +
+                                            shape_text(it->second));
+        }
+    }
+    for (const auto& [name, shape] : expected) {
+        if (weights.find(name) == nullptr) {
+            return Status::invalid_argument("weights: missing tensor '" + name + "' of shape " +
+                                            shape_text(shape));
+        }
+    }
+    return {};
+}
+
+}  // namespace sb::model

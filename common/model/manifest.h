@@ -1,0 +1,83 @@
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "common/bundle/safetensors.h"
+#include "common/model/config.h"
+#include "common/motion/dataset.h"
+#include "common/motion/features.h"
+#include "common/util/json.h"
+#include "common/util/status.h"
+
+// manifest.json of a model directory: what a site publishes besides the weights. Torch-free,
+// because the coordinator reads manifests that arrive from peers (and the fuzz build parses it).
+//
+// Format (version 1), one JSON object with exactly these members:
+//   "format_version": 1
+//   "style":          name, [a-z0-9][a-z0-9_-]{0,63}
+//   "site":           name as style                           (optional: filled by publish)
+//   "published_at":   integer, Unix time in ms, UTC            (optional: filled by publish)
+//   "architecture":   DenoiserConfig JSON (config.h)
+//   "layout":         sb::motion::FeatureLayout JSON (skeleton, fps, channels, contacts)
+//   "standardization": sb::motion::Standardization JSON ([F] and [C] arrays)
+//   "training":       {"preset", "steps", "batch", "seed", "clips", "first_loss", "final_loss"}
+//   "weights_sha256": lower-case hex SHA-256 of weights.safetensors
+// Nothing else: in particular no motion data and no free text.
+namespace sb::model {
+
+constexpr int64_t kManifestFormatVersion = 1;
+constexpr size_t kMaxManifestBytes = 1u << 20;  // a 200-joint skeleton needs ~60 KB
+
+// How the weights were trained (summary only: no data).
+struct TrainingSummary {
+    std::string preset;      // "tiny", "small", "paper" or "custom"
+    int64_t steps = 0;       // optimizer steps taken
+    int64_t batch = 0;       // clips per step
+    int64_t seed = 0;        // the run's seed, [0, 2^53]
+    int64_t clips = 0;       // training clips
+    double first_loss = 0;   // mean loss over the first logging window
+    double final_loss = 0;   // mean loss over the last logging window
+
+    bool operator==(const TrainingSummary&) const = default;
+};
+
+struct Manifest {
+    int64_t format_version = kManifestFormatVersion;
+    std::string style;
+    std::optional<std::string> site;          // set by publish
+    std::optional<int64_t> published_at;      // set by publish, ms since the Unix epoch (UTC)
+    DenoiserConfig architecture;
+    motion::FeatureLayout layout;
+    motion::Standardization standardization;
+    TrainingSummary training;
+    std::string weights_sha256;               // 64 lower-case hex digits
+
+    bool operator==(const Manifest&) const = default;
+};
+
+// Style and site names: 1..64 of [a-z0-9_-], starting with [a-z0-9] (they become directory
+// names at the coordinator). `what` names the field in the error ("style").
+Status check_name(std::string_view name, std::string_view what);
+
+// Every cross-field rule: names, architecture == layout's F and C, standardization sizes
+// F and C with finite values and positive stds, bounded finite losses, digest format.
+Status validate(const Manifest& manifest);
+
+json::Value to_json(const Manifest& manifest);
+// The file's bytes: the JSON, indented, keys sorted (deterministic).
+std::string serialize_manifest(const Manifest& manifest);
+
+// Strict readers of untrusted input: unknown or missing fields, wrong types, out-of-range
+// values and inconsistent sizes are refused with the field named. Errors are kInvalidArgument.
+Result<Manifest> manifest_from_json(const json::Value& value);
+Result<Manifest> parse_manifest(std::string_view bytes);
+
+// Whether a weights file's tensors are exactly those the architecture implies: every expected
+// name present as F32 with the expected shape, nothing else. The error names the first
+// extra, missing, mistyped or reshaped tensor.
+Status check_weights(const bundle::SafetensorsHeader& weights, const DenoiserConfig& architecture);
+
+}  // namespace sb::model

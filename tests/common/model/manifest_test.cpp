@@ -1,0 +1,113 @@
+#include "common/model/manifest.h"
+
+#include <catch2/catch.hpp>
+
+#include "tests/common/model/model_fixtures.h"
+
+using sb::model::Manifest;
+
+namespace {
+
+// Serializes, edits the JSON, and returns the reader's error.
+template <typename Edit>
+std::string refusal(Edit edit) {
+    sb::json::Value v = sb::model::to_json(sb::test::legged_manifest());
+    edit(v.as_object());
+    auto parsed = sb::model::parse_manifest(sb::json::dump(v));
+    REQUIRE_FALSE(parsed.ok());
+    CHECK(parsed.status().code() == sb::StatusCode::kInvalidArgument);
+    return parsed.status().message();
+}
+
+}  // namespace
+
+TEST_CASE("manifest: round trip is exact, with and without the publish fields", "[model]") {
+    Manifest m = sb::test::legged_manifest();
+    REQUIRE(sb::model::validate(m).ok());
+    auto back = sb::model::parse_manifest(sb::model::serialize_manifest(m));
+    REQUIRE(back.ok());
+    CHECK(*back == m);
+    CHECK_FALSE(back->site.has_value());
+
+    m.site = "clinic-7";
+    m.published_at = 1'765'500'000'000;
+    auto published = sb::model::parse_manifest(sb::model::serialize_manifest(m));
+    REQUIRE(published.ok());
+    CHECK(*published == m);
+    // Deterministic bytes.
+    CHECK(sb::model::serialize_manifest(*published) == sb::model::serialize_manifest(m));
+}
+
+TEST_CASE("manifest: the strict reader refuses anything outside the format", "[model]") {
+    using sb::json::Object;
+    CHECK_THAT(refusal([](Object& o) { o["notes"] = "raw motion here"; }),
+               Catch::Contains("unexpected field 'notes'"));
+    CHECK_THAT(refusal([](Object& o) { o.erase("weights_sha256"); }),
+               Catch::Contains("weights_sha256"));
+    CHECK_THAT(refusal([](Object& o) { o["format_version"] = 2; }), Catch::Contains("format_version 2"));
+    CHECK_THAT(refusal([](Object& o) { o["style"] = "../etc"; }), Catch::Contains("style name"));
+    CHECK_THAT(refusal([](Object& o) { o["style"] = "Walk"; }), Catch::Contains("style name"));
+    CHECK_THAT(refusal([](Object& o) { o["style"] = std::string(65, 'a'); }),
+               Catch::Contains("style"));
+    CHECK_THAT(refusal([](Object& o) { o["site"] = ""; }), Catch::Contains("site name"));
+    CHECK_THAT(refusal([](Object& o) { o["site"] = 5; }), Catch::Contains("'site' must be"));
+    CHECK_THAT(refusal([](Object& o) { o["published_at"] = -1; }), Catch::Contains("published_at"));
+    CHECK_THAT(refusal([](Object& o) { o["weights_sha256"] = std::string(64, 'G'); }),
+               Catch::Contains("hex"));
+    CHECK_THAT(refusal([](Object& o) { o["architecture"]["layers"] = 1000; }),
+               Catch::Contains("layers"));
+    CHECK_THAT(refusal([](Object& o) { o["architecture"]["feature_dim"] = 12; }),
+               Catch::Contains("layout has F"));
+    Manifest longer = sb::test::legged_manifest();
+    longer.standardization.feature_mean.push_back(0.5f);
+    longer.standardization.feature_std.push_back(0.5f);
+    auto longer_parsed = sb::model::parse_manifest(sb::json::dump(sb::model::to_json(longer)));
+    REQUIRE_FALSE(longer_parsed.ok());
+    CHECK_THAT(longer_parsed.status().message(), Catch::Contains("the layout needs"));
+    CHECK_THAT(refusal([](Object& o) { o["training"]["final_loss"] = -3.0; }),
+               Catch::Contains("final_loss"));
+    CHECK_THAT(refusal([](Object& o) { o["training"]["preset"] = "huge"; }),
+               Catch::Contains("preset"));
+    CHECK_THAT(refusal([](Object& o) { o["training"]["clips_data"] = sb::json::Array{}; }),
+               Catch::Contains("unexpected field"));
+    CHECK_THAT(refusal([](Object& o) { o["layout"]["fps"] = "thirty"; }), Catch::Contains("layout"));
+
+    CHECK_FALSE(sb::model::parse_manifest("[]").ok());
+    CHECK_FALSE(sb::model::parse_manifest("{\"style\": \"a\", \"style\": \"b\"}").ok());
+    CHECK_FALSE(sb::model::parse_manifest(std::string(sb::model::kMaxManifestBytes + 1, ' ')).ok());
+}
+
+TEST_CASE("manifest: weights are checked against the architecture by name, dtype and shape",
+          "[model]") {
+    Manifest m = sb::test::legged_manifest();
+    const auto expected = sb::model::expected_tensors(m.architecture);
+    auto header_of = [](const std::map<std::string, std::vector<int64_t>>& shapes,
+                        sb::bundle::DType dtype = sb::bundle::DType::kF32) {
+        sb::bundle::SafetensorsHeader h;
+        uint64_t position = 0;
+        for (const auto& [name, shape] : shapes) {
+            uint64_t n = 4;
+            for (int64_t s : shape) n *= static_cast<uint64_t>(s);
+            h.tensors.push_back({name, dtype, shape, position, position + n});
+            position += n;
+        }
+        return h;
+    };
+    CHECK(sb::model::check_weights(header_of(expected), m.architecture).ok());
+
+    auto extra = expected;
+    extra["stolen.motion"] = {150, 40};
+    CHECK_THAT(sb::model::check_weights(header_of(extra), m.architecture).message(),
+               Catch::Contains("unexpected tensor 'stolen.motion'"));
+    auto missing = expected;
+    missing.erase("decoder.1.film3.bias");
+    CHECK_THAT(sb::model::check_weights(header_of(missing), m.architecture).message(),
+               Catch::Contains("missing tensor 'decoder.1.film3.bias'"));
+    auto reshaped = expected;
+    reshaped["null_cond_tokens"] = {1, 150, 64};
+    CHECK_THAT(sb::model::check_weights(header_of(reshaped), m.architecture).message(),
+               Catch::Contains("'null_cond_tokens' has shape [1, 150, 64]"));
+    CHECK_THAT(sb::model::check_weights(header_of(expected, sb::bundle::DType::kF64), m.architecture)
+                   .message(),
+               Catch::Contains("expected F32"));
+}
