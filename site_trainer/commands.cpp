@@ -10,6 +10,7 @@ int main(int argc, char** argv) {
     std::vector<cli::Subcommand> subcommands = {
         {"inspect", "validate a directory of BVH files: frames, fps, joints, clips or the exact error", inspect_command},
         {"keygen", "create this site's signing and transport keys", keygen_command},
+        {"train", "train the site's style model on its BVH files (checkpoints, --resume)", train_command},
     };
     return cli::dispatch("site_trainer",
                          "Trains a motion style model next to a site's private data and publishes "

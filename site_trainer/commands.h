@@ -11,6 +11,8 @@ int main(int argc, char** argv);
 
 // inspect --data DIR [--json] [--reconstruct OUT_DIR]: validates a directory of BVH files.
 int inspect_command(const std::vector<std::string>& args);
+// train --data DIR --style NAME --out MODEL_DIR [...]: trains and writes a model directory.
+int train_command(const std::vector<std::string>& args);
 
 // Federation (issue 5).
 int keygen_command(const std::vector<std::string>& args);

@@ -1,0 +1,413 @@
+#include "site_trainer/trainer.h"
+
+#include <ATen/CPUGeneratorImpl.h>
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <cstring>
+#include <cmath>
+#include <mutex>
+#include <numeric>
+#include <random>
+
+#include "common/util/digest.h"
+#include "common/util/fs.h"
+
+namespace sb::site {
+
+namespace {
+
+constexpr int64_t kCheckpointVersion = 1;
+
+// The epoch's data order: a Fisher-Yates shuffle driven by a generator seeded from (seed, epoch),
+// so a resumed run recomputes it from the epoch number alone.
+std::vector<int64_t> epoch_permutation(uint64_t seed, int64_t epoch, int64_t clips) {
+    std::vector<int64_t> order(static_cast<size_t>(clips));
+    std::iota(order.begin(), order.end(), 0);
+    std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + static_cast<uint64_t>(epoch) + 1);
+    for (size_t i = order.size(); i > 1; --i) {
+        std::swap(order[i - 1], order[static_cast<size_t>(rng() % i)]);
+    }
+    return order;
+}
+
+std::string fingerprint_of(const at::Tensor& features, const at::Tensor& condition) {
+    util::Sha256 sha;
+    for (const at::Tensor& t : {features, condition}) {
+        at::Tensor c = t.contiguous();
+        for (int64_t s : c.sizes()) sha.update(std::to_string(s) + ",");
+        sha.update(std::string_view(static_cast<const char*>(c.data_ptr()), c.nbytes()));
+    }
+    auto digest = sha.finish();
+    return util::to_hex(digest);
+}
+
+json::Value options_to_json(const TrainerOptions& o) {
+    json::Object j;
+    j["batch"] = o.batch;
+    j["lr"] = o.lr;
+    j["weight_decay"] = o.weight_decay;
+    j["grad_clip"] = o.grad_clip;
+    j["ema_decay"] = o.ema_decay;
+    j["cond_dropout"] = o.cond_dropout;
+    j["velocity_weight"] = o.velocity_weight;
+    j["seed"] = static_cast<int64_t>(o.seed);
+    j["loss_window"] = o.loss_window;
+    return j;
+}
+
+json::Array doubles_to_json(const auto& values) {
+    json::Array a;
+    for (double v : values) a.emplace_back(v);
+    return a;
+}
+
+Result<std::vector<double>> doubles_from_json(const json::Object& o, std::string_view key,
+                                              size_t max) {
+    SB_ASSIGN_OR_RETURN(const json::Array* a, json::get_array(o, key, max));
+    std::vector<double> values;
+    for (const json::Value& v : *a) {
+        if (!v.is_number()) return Status::corrupt("checkpoint: '" + std::string(key) + "' holds a non-number");
+        values.push_back(v.as_double());
+    }
+    return values;
+}
+
+std::string adam_key(const at::Tensor& p) { return c10::guts::to_string(p.unsafeGetTensorImpl()); }
+
+}  // namespace
+
+Status TrainerOptions::validate() const {
+    if (batch < 1 || batch > 4096) return Status::invalid_argument("--batch must be in [1, 4096]");
+    if (!(lr > 0 && lr < 1)) return Status::invalid_argument("--lr must be in (0, 1)");
+    if (!(weight_decay >= 0 && weight_decay < 1)) {
+        return Status::invalid_argument("weight decay must be in [0, 1)");
+    }
+    if (!(grad_clip > 0)) return Status::invalid_argument("gradient clip must be positive");
+    if (!(ema_decay >= 0 && ema_decay < 1)) return Status::invalid_argument("EMA decay must be in [0, 1)");
+    if (!(cond_dropout >= 0 && cond_dropout <= 1)) {
+        return Status::invalid_argument("condition dropout must be in [0, 1]");
+    }
+    if (!(velocity_weight >= 0)) return Status::invalid_argument("velocity weight must be >= 0");
+    if (loss_window < 1 || loss_window > 1000) return Status::invalid_argument("loss window must be in [1, 1000]");
+    if (seed > (uint64_t{1} << 53)) return Status::invalid_argument("--seed must be at most 2^53");
+    return {};
+}
+
+at::Tensor condition_keep_mask(int64_t batch, double drop_probability) {
+    return torch::rand({batch}) >= drop_probability;
+}
+
+Trainer::Trainer(const model::DenoiserConfig& config, const TrainerOptions& options,
+                 at::Tensor features, at::Tensor condition)
+    : config_(config),
+      options_(options),
+      features_(std::move(features)),
+      condition_(std::move(condition)) {
+    Status valid = options.validate();
+    TORCH_CHECK(valid.ok(), valid.message());
+    TORCH_CHECK(features_.dim() == 3 && features_.size(1) == config.frames &&
+                    features_.size(2) == config.feature_dim && features_.size(0) >= 1,
+                "training features must be [N, ", config.frames, ", ", config.feature_dim,
+                "], got ", features_.sizes());
+    TORCH_CHECK(condition_.dim() == 3 && condition_.size(0) == features_.size(0) &&
+                    condition_.size(1) == config.frames && condition_.size(2) == config.condition_dim,
+                "training condition must be [", features_.size(0), ", ", config.frames, ", ",
+                config.condition_dim, "], got ", condition_.sizes());
+    features_ = features_.to(torch::kFloat).contiguous();
+    condition_ = condition_.to(torch::kFloat).contiguous();
+    fingerprint_ = fingerprint_of(features_, condition_);
+
+    torch::manual_seed(options.seed);
+    model_ = model::Denoiser(config);
+    model_->train();
+    std::vector<at::Tensor> params;
+    for (const auto& item : model_->named_parameters(/*recurse=*/true)) {
+        parameters_.emplace_back(item.key(), item.value());
+    }
+    std::sort(parameters_.begin(), parameters_.end(),
+              [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (const auto& [name, p] : parameters_) {
+        params.push_back(p);
+        ema_.push_back(p.detach().clone());
+    }
+    optimizer_ = std::make_unique<torch::optim::AdamW>(
+        params, torch::optim::AdamWOptions(options.lr).weight_decay(options.weight_decay));
+    permutation_ = epoch_permutation(options.seed, epoch_, features_.size(0));
+}
+
+at::Tensor Trainer::next_batch_indices() {
+    std::vector<int64_t> indices;
+    indices.reserve(static_cast<size_t>(options_.batch));
+    while (static_cast<int64_t>(indices.size()) < options_.batch) {
+        if (position_ == static_cast<int64_t>(permutation_.size())) {
+            ++epoch_;
+            position_ = 0;
+            permutation_ = epoch_permutation(options_.seed, epoch_, features_.size(0));
+        }
+        indices.push_back(permutation_[static_cast<size_t>(position_++)]);
+    }
+    return torch::tensor(indices, torch::kLong);
+}
+
+StepLoss Trainer::step() {
+    at::Tensor indices = next_batch_indices();
+    at::Tensor x0 = features_.index_select(0, indices);       // [B, T, F]
+    at::Tensor cond = condition_.index_select(0, indices);    // [B, T, C]
+    const int64_t batch = x0.size(0);
+    at::Tensor t = torch::randint(0, schedule_.timesteps(), {batch}, torch::kLong);
+    at::Tensor noise = torch::randn_like(x0);
+    at::Tensor x_t = diffusion::q_sample(schedule_, x0, t, noise);
+    at::Tensor keep = condition_keep_mask(batch, options_.cond_dropout);
+
+    at::Tensor predicted = model_(x_t, t, cond, keep);
+    at::Tensor x0_loss = torch::mse_loss(predicted, x0);
+    auto velocity = [](const at::Tensor& x) { return x.slice(1, 1) - x.slice(1, 0, -1); };
+    at::Tensor velocity_loss = torch::mse_loss(velocity(predicted), velocity(x0));
+    at::Tensor loss = x0_loss + options_.velocity_weight * velocity_loss;
+
+    optimizer_->zero_grad();
+    loss.backward();
+    std::vector<at::Tensor> params;
+    params.reserve(parameters_.size());
+    for (const auto& [name, p] : parameters_) params.push_back(p);
+    torch::nn::utils::clip_grad_norm_(params, options_.grad_clip);
+    optimizer_->step();
+    update_ema();
+    ++steps_done_;
+
+    StepLoss result{loss.item<double>(), x0_loss.item<double>(), velocity_loss.item<double>()};
+    if (static_cast<int>(first_losses_.size()) < options_.loss_window) {
+        first_losses_.push_back(result.total);
+    }
+    last_losses_.push_back(result.total);
+    if (static_cast<int>(last_losses_.size()) > options_.loss_window) last_losses_.pop_front();
+    return result;
+}
+
+void Trainer::update_ema() {
+    torch::NoGradGuard no_grad;
+    // Warm-up: early weights are mostly noise, so the average starts short and lengthens.
+    const double step = static_cast<double>(steps_done_);
+    const double decay = std::min(options_.ema_decay, (1.0 + step) / (10.0 + step));
+    for (size_t i = 0; i < ema_.size(); ++i) {
+        ema_[i].mul_(decay).add_(parameters_[i].second.detach(), 1.0 - decay);
+    }
+}
+
+double Trainer::first_loss() const {
+    if (first_losses_.empty()) return 0;
+    return std::accumulate(first_losses_.begin(), first_losses_.end(), 0.0) /
+           static_cast<double>(first_losses_.size());
+}
+
+double Trainer::final_loss() const {
+    if (last_losses_.empty()) return 0;
+    return std::accumulate(last_losses_.begin(), last_losses_.end(), 0.0) /
+           static_cast<double>(last_losses_.size());
+}
+
+bundle::TensorMap Trainer::ema_weights() const {
+    bundle::TensorMap weights;
+    for (size_t i = 0; i < ema_.size(); ++i) weights.emplace(parameters_[i].first, ema_[i]);
+    return weights;
+}
+
+bundle::TensorMap Trainer::checkpoint_tensors() const {
+    bundle::TensorMap tensors;
+    auto& state = const_cast<torch::optim::AdamW&>(*optimizer_).state();
+    for (size_t i = 0; i < parameters_.size(); ++i) {
+        const auto& [name, p] = parameters_[i];
+        tensors.emplace("model." + name, p.detach());
+        tensors.emplace("ema." + name, ema_[i]);
+        auto it = state.find(adam_key(p));
+        if (it != state.end()) {
+            auto& adam = static_cast<torch::optim::AdamWParamState&>(*it->second);
+            tensors.emplace("adam." + name + ".exp_avg", adam.exp_avg());
+            tensors.emplace("adam." + name + ".exp_avg_sq", adam.exp_avg_sq());
+        }
+    }
+    at::Generator generator = at::detail::getDefaultCPUGenerator();
+    std::lock_guard<std::mutex> lock(generator.mutex());
+    tensors.emplace("rng.state", generator.get_state());
+    return tensors;
+}
+
+json::Value Trainer::checkpoint_state() const {
+    json::Object s;
+    s["version"] = kCheckpointVersion;
+    s["architecture"] = model::to_json(config_);
+    s["options"] = options_to_json(options_);
+    s["data_fingerprint"] = fingerprint_;
+    s["clips"] = features_.size(0);
+    s["steps_done"] = steps_done_;
+    s["epoch"] = epoch_;
+    s["position"] = position_;
+    s["first_losses"] = doubles_to_json(first_losses_);
+    s["last_losses"] = doubles_to_json(last_losses_);
+    return s;
+}
+
+Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& state) {
+    if (!state.is_object()) return Status::corrupt("checkpoint: state is not a JSON object");
+    const json::Object& s = state.as_object();
+    SB_RETURN_IF_ERROR(json::only_keys(s,
+                                       {"version", "architecture", "options", "data_fingerprint",
+                                        "clips", "steps_done", "epoch", "position",
+                                        "first_losses", "last_losses"},
+                                       "checkpoint state"));
+    SB_ASSIGN_OR_RETURN(int64_t version, json::get_int(s, "version", 0, 1000));
+    if (version != kCheckpointVersion) {
+        return Status::invalid_argument("checkpoint version " + std::to_string(version) +
+                                        " is not supported (this build writes version " +
+                                        std::to_string(kCheckpointVersion) + ")");
+    }
+    SB_ASSIGN_OR_RETURN(const json::Value* architecture, json::member(s, "architecture"));
+    if (!(*architecture == model::to_json(config_))) {
+        return Status::invalid_argument(
+            "checkpoint was trained with architecture " + json::dump(*architecture) +
+            ", this run asks for " + json::dump(model::to_json(config_)) +
+            " (use the same --preset, or a new --out)");
+    }
+    SB_ASSIGN_OR_RETURN(const json::Value* options, json::member(s, "options"));
+    if (!(*options == options_to_json(options_))) {
+        return Status::invalid_argument("checkpoint was trained with options " +
+                                        json::dump(*options) + ", this run has " +
+                                        json::dump(options_to_json(options_)) +
+                                        " (resume with the same --batch, --seed and --lr)");
+    }
+    SB_ASSIGN_OR_RETURN(std::string fingerprint, json::get_string(s, "data_fingerprint", 64));
+    if (fingerprint != fingerprint_) {
+        return Status::invalid_argument(
+            "the training data differ from the checkpoint's (fingerprint " + fingerprint_ +
+            " vs " + fingerprint + "): resume with the same --data, or start a new --out");
+    }
+    SB_ASSIGN_OR_RETURN(int64_t steps_done, json::get_int(s, "steps_done", 0, int64_t{1} << 40));
+    SB_ASSIGN_OR_RETURN(int64_t epoch, json::get_int(s, "epoch", 0, int64_t{1} << 40));
+    SB_ASSIGN_OR_RETURN(int64_t position, json::get_int(s, "position", 0, features_.size(0)));
+    const auto window = static_cast<size_t>(options_.loss_window);
+    SB_ASSIGN_OR_RETURN(auto first_losses, doubles_from_json(s, "first_losses", window));
+    SB_ASSIGN_OR_RETURN(auto last_losses, doubles_from_json(s, "last_losses", window));
+
+    auto tensor = [&](const std::string& name, at::IntArrayRef shape) -> Result<at::Tensor> {
+        auto it = tensors.find(name);
+        if (it == tensors.end()) return Status::corrupt("checkpoint: missing tensor '" + name + "'");
+        if (it->second.scalar_type() != at::kFloat || it->second.sizes() != shape) {
+            return Status::corrupt("checkpoint: tensor '" + name + "' has the wrong dtype or shape");
+        }
+        return it->second;
+    };
+    auto rng = tensors.find("rng.state");
+    if (rng == tensors.end() || rng->second.scalar_type() != at::kByte) {
+        return Status::corrupt("checkpoint: missing generator state 'rng.state'");
+    }
+
+    // Every tensor must be one of these: model and EMA weights of each parameter, Adam moments
+    // of each parameter the optimizer has stepped, the generator state.
+    size_t recognised = 1;
+    for (const auto& [name, p] : parameters_) {
+        recognised += 2 + 2 * tensors.count("adam." + name + ".exp_avg");
+    }
+    if (recognised != tensors.size()) {
+        return Status::corrupt("checkpoint holds " + std::to_string(tensors.size()) +
+                               " tensors, of which " + std::to_string(recognised) +
+                               " belong to this model");
+    }
+
+    torch::NoGradGuard no_grad;
+    auto& adam_state = optimizer_->state();
+    adam_state.clear();
+    for (size_t i = 0; i < parameters_.size(); ++i) {
+        const auto& [name, p] = parameters_[i];
+        SB_ASSIGN_OR_RETURN(at::Tensor weights, tensor("model." + name, p.sizes()));
+        SB_ASSIGN_OR_RETURN(at::Tensor ema, tensor("ema." + name, p.sizes()));
+        p.copy_(weights);
+        ema_[i].copy_(ema);
+        if (tensors.count("adam." + name + ".exp_avg")) {
+            SB_ASSIGN_OR_RETURN(at::Tensor exp_avg, tensor("adam." + name + ".exp_avg", p.sizes()));
+            SB_ASSIGN_OR_RETURN(at::Tensor exp_avg_sq,
+                                tensor("adam." + name + ".exp_avg_sq", p.sizes()));
+            auto adam = std::make_unique<torch::optim::AdamWParamState>();
+            adam->step(steps_done);
+            adam->exp_avg(exp_avg.clone());
+            adam->exp_avg_sq(exp_avg_sq.clone());
+            adam_state[adam_key(p)] = std::move(adam);
+        }
+    }
+    at::Generator generator = at::detail::getDefaultCPUGenerator();
+    {
+        std::lock_guard<std::mutex> lock(generator.mutex());
+        generator.set_state(rng->second);
+    }
+    steps_done_ = steps_done;
+    epoch_ = epoch;
+    position_ = position;
+    permutation_ = epoch_permutation(options_.seed, epoch_, features_.size(0));
+    first_losses_ = first_losses;
+    last_losses_.assign(last_losses.begin(), last_losses.end());
+    return {};
+}
+
+Status write_checkpoint(const std::filesystem::path& path, const Trainer& trainer) {
+    std::map<std::string, std::string> metadata = {{"state", json::dump(trainer.checkpoint_state())}};
+    return bundle::save_tensors(path, trainer.checkpoint_tensors(), metadata);
+}
+
+Status read_checkpoint(const std::filesystem::path& path, Trainer& trainer) {
+    bundle::SafetensorsLimits limits;
+    limits.max_metadata_value_bytes = 1u << 16;
+    SB_ASSIGN_OR_RETURN(std::string bytes,
+                        util::read_file(path, 8 + limits.max_header_bytes + limits.max_data_bytes));
+    auto header = bundle::parse_safetensors(bytes, limits);
+    if (!header.ok()) return header.status().with_prefix(path.string());
+    auto state_text = header->metadata.find("state");
+    if (state_text == header->metadata.end()) {
+        return Status::corrupt(path.string() + ": not a training checkpoint (no state)");
+    }
+    auto state = json::parse(state_text->second);
+    if (!state.ok()) return state.status().with_prefix(path.string());
+    auto tensors = bundle::deserialize_tensors(bytes, limits);
+    if (!tensors.ok()) return tensors.status().with_prefix(path.string());
+    return trainer.restore(*tensors, *state).with_prefix(path.string());
+}
+
+Result<TrainingSet> make_training_set(const motion::Dataset& dataset) {
+    if (dataset.clips.empty()) return Status::invalid_argument("no training clips");
+    SB_ASSIGN_OR_RETURN(motion::Standardization standardization,
+                        motion::compute_standardization(dataset.clips, dataset.layout));
+    const int64_t clips = static_cast<int64_t>(dataset.clips.size());
+    const int64_t f = dataset.layout.feature_dim(), c = dataset.layout.condition_dim();
+    const int64_t frames = static_cast<int64_t>(dataset.clips[0].features.size()) / f;
+    TrainingSet set;
+    set.features = torch::empty({clips, frames, f}, torch::kFloat);
+    set.condition = torch::empty({clips, frames, c}, torch::kFloat);
+    for (int64_t i = 0; i < clips; ++i) {
+        std::vector<float> features = dataset.clips[static_cast<size_t>(i)].features;
+        std::vector<float> condition = dataset.clips[static_cast<size_t>(i)].condition;
+        if (static_cast<int64_t>(features.size()) != frames * f ||
+            static_cast<int64_t>(condition.size()) != frames * c) {
+            return Status::invalid_argument("clip " + std::to_string(i) + " of " +
+                                            dataset.clips[static_cast<size_t>(i)].file +
+                                            " has an unexpected size");
+        }
+        standardization.standardize_features(features);
+        standardization.standardize_condition(condition);
+        std::memcpy(set.features[i].data_ptr<float>(), features.data(), features.size() * 4);
+        std::memcpy(set.condition[i].data_ptr<float>(), condition.data(), condition.size() * 4);
+    }
+    set.layout = dataset.layout;
+    set.standardization = std::move(standardization);
+    for (const auto& file : dataset.files) set.files += file.clips > 0 ? 1 : 0;
+    return set;
+}
+
+Result<TrainingSet> load_training_set(const std::filesystem::path& data_dir, int64_t frames,
+                                      int64_t stride) {
+    motion::ClipOptions options;
+    options.frames = static_cast<int>(frames);
+    options.stride = static_cast<int>(stride);
+    SB_ASSIGN_OR_RETURN(motion::Dataset dataset, motion::load_clips(data_dir, options));
+    return make_training_set(dataset);
+}
+
+}  // namespace sb::site

@@ -1,0 +1,135 @@
+#pragma once
+
+#include <ATen/core/Tensor.h>
+#include <torch/optim/adamw.h>
+
+#include <cstdint>
+#include <deque>
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include "common/bundle/safetensors_torch.h"
+#include "common/diffusion/schedule.h"
+#include "common/model/config.h"
+#include "common/model/denoiser.h"
+#include "common/motion/dataset.h"
+#include "common/motion/features.h"
+#include "common/util/json.h"
+#include "common/util/status.h"
+
+// Training of one style's denoiser on standardized clips: the loop that `site_trainer train`
+// runs, with exact checkpoints.
+//
+// Loss (per batch): MSE(x0_hat, x0) + velocity_weight * MSE(dx0_hat, dx0), where d is the
+// difference between consecutive frames. The foot-contact flags are feature channels, so the
+// x0 term trains them; EDGE's foot-skating term needs differentiable forward kinematics and is
+// not used here.
+//
+// Randomness: the model's initialization, the timesteps, the noise, the condition dropout mask
+// and dropout all come from LibTorch's default CPU generator, seeded with `seed`; the data order
+// is a seeded permutation per epoch. A checkpoint holds the generator state and the position in
+// the data, so a resumed run continues exactly (bit for bit with one thread).
+namespace sb::site {
+
+struct TrainerOptions {
+    int64_t batch = 32;            // clips per optimizer step
+    double lr = 4e-4;              // AdamW learning rate
+    double weight_decay = 0.02;    // AdamW decoupled weight decay
+    double grad_clip = 1.0;        // max global gradient L2 norm
+    double ema_decay = 0.999;      // EMA of the weights: decay after warm-up
+    double cond_dropout = 0.25;    // probability a clip trains with the null condition
+    double velocity_weight = 1.0;  // weight of the velocity MSE
+    uint64_t seed = 0;             // every random choice of the run
+    int loss_window = 20;          // steps averaged for first_loss / final_loss
+
+    Status validate() const;
+};
+
+struct StepLoss {
+    double total = 0;
+    double x0 = 0;
+    double velocity = 0;
+};
+
+// clips [B] of keep flags: true with probability 1 - p (p = 1 drops every condition).
+at::Tensor condition_keep_mask(int64_t batch, double drop_probability);
+
+class Trainer {
+public:
+    // features: [N, T, F] float32, condition: [N, T, C] float32, both standardized, with
+    // T == config.frames. Seeds the generator and builds the model.
+    Trainer(const model::DenoiserConfig& config, const TrainerOptions& options,
+            at::Tensor features, at::Tensor condition);
+
+    // One optimizer step on the next batch.
+    StepLoss step();
+
+    int64_t steps_done() const { return steps_done_; }
+    const model::DenoiserConfig& config() const { return config_; }
+    const TrainerOptions& options() const { return options_; }
+    model::Denoiser& model() { return model_; }
+    int64_t clip_count() const { return features_.size(0); }
+    // Mean loss of the first `loss_window` steps (fewer if fewer were taken) and of the last.
+    double first_loss() const;
+    double final_loss() const;
+
+    // The EMA weights by parameter name (what the model directory publishes).
+    bundle::TensorMap ema_weights() const;
+
+    // Everything a resumed run needs, as tensors ("model.*", "ema.*", "adam.*", "rng.state")
+    // plus a JSON state (step, data position, loss windows, options and a data fingerprint).
+    bundle::TensorMap checkpoint_tensors() const;
+    json::Value checkpoint_state() const;
+    // Restores a checkpoint taken by a Trainer with the same config, options and data;
+    // refuses (naming the difference) otherwise.
+    Status restore(const bundle::TensorMap& tensors, const json::Value& state);
+
+    // SHA-256 of the training tensors (shape and bytes): resume refuses other data.
+    const std::string& data_fingerprint() const { return fingerprint_; }
+
+private:
+    at::Tensor next_batch_indices();
+    void update_ema();
+
+    model::DenoiserConfig config_;
+    TrainerOptions options_;
+    at::Tensor features_;
+    at::Tensor condition_;
+    std::string fingerprint_;
+    diffusion::CosineSchedule schedule_;
+    model::Denoiser model_{nullptr};
+    std::vector<std::pair<std::string, at::Tensor>> parameters_;  // name order
+    std::vector<at::Tensor> ema_;                                 // same order
+    std::unique_ptr<torch::optim::AdamW> optimizer_;
+    int64_t steps_done_ = 0;
+    int64_t epoch_ = 0;
+    int64_t position_ = 0;             // next index into the epoch's permutation
+    std::vector<int64_t> permutation_; // of epoch_
+    std::vector<double> first_losses_; // up to loss_window
+    std::deque<double> last_losses_;   // the last loss_window
+};
+
+// A site's clips ready for training: standardized tensors plus what the manifest records.
+struct TrainingSet {
+    motion::FeatureLayout layout;
+    motion::Standardization standardization;
+    at::Tensor features;   // [N, T, F] float32, standardized
+    at::Tensor condition;  // [N, T, C] float32, standardized
+    int64_t files = 0;     // BVH files the clips come from
+};
+
+// Loads every BVH of `data_dir` (load_clips: any broken file is an error naming it), cuts clips
+// of `frames` frames every `stride` frames at 30 fps, computes the standardization over them
+// and applies it.
+Result<TrainingSet> load_training_set(const std::filesystem::path& data_dir, int64_t frames,
+                                      int64_t stride);
+// The same from clips already in memory.
+Result<TrainingSet> make_training_set(const motion::Dataset& dataset);
+
+// A checkpoint file: one safetensors file whose "__metadata__" holds {"state": <json>} (see
+// Trainer::checkpoint_state). Local to the site; never sent to anyone.
+Status write_checkpoint(const std::filesystem::path& path, const Trainer& trainer);
+Status read_checkpoint(const std::filesystem::path& path, Trainer& trainer);
+
+}  // namespace sb::site
