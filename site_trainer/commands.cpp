@@ -11,6 +11,8 @@ int main(int argc, char** argv) {
         {"inspect", "validate a directory of BVH files: frames, fps, joints, clips or the exact error", inspect_command},
         {"keygen", "create this site's signing and transport keys", keygen_command},
         {"train", "train the site's style model on its BVH files (checkpoints, --resume)", train_command},
+        {"sample", "generate motions in the model's style as BVH (a local sanity check)", sample_command},
+        {"bench", "training timings of a preset on random data (--json: SPEC.md keys)", bench_command},
     };
     return cli::dispatch("site_trainer",
                          "Trains a motion style model next to a site's private data and publishes "

@@ -13,6 +13,10 @@ int main(int argc, char** argv);
 int inspect_command(const std::vector<std::string>& args);
 // train --data DIR --style NAME --out MODEL_DIR [...]: trains and writes a model directory.
 int train_command(const std::vector<std::string>& args);
+// sample --model MODEL_DIR --out DIR [--count N] [--seed S] [--data DIR]: DDIM samples as BVH.
+int sample_command(const std::vector<std::string>& args);
+// bench [--preset P] [--json] [--threads T]: training timings (SPEC.md benchmark keys).
+int bench_command(const std::vector<std::string>& args);
 
 // Federation (issue 5).
 int keygen_command(const std::vector<std::string>& args);

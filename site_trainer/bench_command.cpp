@@ -1,0 +1,193 @@
+// site_trainer bench: training timings of a preset on random data of its shape (SPEC.md
+// "Benchmark keys"). The transfer keys (encode_ms, decode_vanilla_ms, decode_kmcg_ms) are
+// filled by add_transfer_timings below once the transfer benchmark exists.
+#include <ATen/Parallel.h>
+#include <sys/resource.h>
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+
+#include "common/model/model_dir.h"
+#include "common/motion/features.h"
+#include "common/util/cli.h"
+#include "common/util/json.h"
+#include "site_trainer/commands.h"
+#include "site_trainer/trainer.h"
+
+namespace sb::site {
+
+namespace {
+
+constexpr int kDdimSteps = 50;
+
+struct BenchConfig {
+    std::string preset = "small";
+    int threads = 1;        // LibTorch intra-op threads
+    int64_t batch = 32;     // clips per training step
+    int repeats = 0;        // timed training steps; 0: 20 for tiny, 5 otherwise
+    bool json = false;
+};
+
+// A 22-joint humanoid (F = 7 + 6 * 21 + 4 contacts = 137, C = 3): the benchmark's data shape.
+motion::Skeleton bench_skeleton() {
+    using motion::Channel;
+    motion::Skeleton s;
+    auto add = [&](const std::string& name, const std::string& parent, motion::Vec3 offset) {
+        motion::Joint j;
+        j.name = name;
+        j.parent = parent.empty() ? -1 : s.find(parent);
+        j.offset = offset;
+        j.channels = {Channel::kZrotation, Channel::kXrotation, Channel::kYrotation};
+        s.joints.push_back(j);
+    };
+    add("Hips", "", {0, 0.95, 0});
+    s.joints[0].channels.insert(s.joints[0].channels.begin(),
+                                {Channel::kXposition, Channel::kYposition, Channel::kZposition});
+    add("Spine", "Hips", {0, 0.1, 0});
+    add("Spine1", "Spine", {0, 0.12, 0});
+    add("Spine2", "Spine1", {0, 0.12, 0});
+    add("Neck", "Spine2", {0, 0.12, 0});
+    add("Head", "Neck", {0, 0.1, 0});
+    for (const char* side : {"Left", "Right"}) {
+        const double x = std::string(side) == "Left" ? 1.0 : -1.0;
+        const std::string p(side);
+        add(p + "Shoulder", "Spine2", {0.05 * x, 0.1, 0});
+        add(p + "Arm", p + "Shoulder", {0.12 * x, 0, 0});
+        add(p + "ForeArm", p + "Arm", {0.28 * x, 0, 0});
+        add(p + "Hand", p + "ForeArm", {0.25 * x, 0, 0});
+        add(p + "UpLeg", "Hips", {0.09 * x, -0.05, 0});
+        add(p + "Leg", p + "UpLeg", {0, -0.42, 0});
+        add(p + "Foot", p + "Leg", {0, -0.42, 0});
+        add(p + "ToeBase", p + "Foot", {0, -0.05, 0.13});
+    }
+    return s;
+}
+
+double peak_rss_mb() {
+    rusage usage{};
+    ::getrusage(RUSAGE_SELF, &usage);
+    return static_cast<double>(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
+}
+
+double current_rss_mb() {
+    std::ifstream statm("/proc/self/statm");
+    long pages = 0, resident = 0;
+    statm >> pages >> resident;
+    return static_cast<double>(resident) * static_cast<double>(::sysconf(_SC_PAGESIZE)) / (1 << 20);
+}
+
+// A model of the preset with random weights, as load_model_dir would return it.
+Result<model::LoadedModel> bench_model(const model::DenoiserConfig& config,
+                                       const motion::FeatureLayout& layout) {
+    model::LoadedModel loaded;
+    loaded.layout = layout;
+    const auto f = static_cast<size_t>(layout.feature_dim());
+    const auto c = static_cast<size_t>(layout.condition_dim());
+    loaded.standardization.feature_mean.assign(f, 0.0f);
+    loaded.standardization.feature_std.assign(f, 1.0f);
+    loaded.standardization.condition_mean.assign(c, 0.0f);
+    loaded.standardization.condition_std.assign(c, 1.0f);
+    loaded.manifest.style = "bench";
+    loaded.manifest.architecture = config;
+    loaded.manifest.layout = layout;
+    loaded.manifest.standardization = loaded.standardization;
+    model::Denoiser denoiser(config);
+    SB_ASSIGN_OR_RETURN(loaded.denoiser,
+                        model::make_frozen_denoiser(config, model::parameter_tensors(*denoiser)));
+    return loaded;
+}
+
+// Transfer timings (issue 4): encode_ms (50-step DDIM inversion of one clip), decode_vanilla_ms
+// and decode_kmcg_ms (50-step decodings). Until the transfer benchmark lands they stay null.
+void add_transfer_timings(json::Object& out, const model::LoadedModel& /*model*/) {
+    out["encode_ms"] = nullptr;
+    out["decode_vanilla_ms"] = nullptr;
+    out["decode_kmcg_ms"] = nullptr;
+}
+
+Status run_bench(const BenchConfig& config) {
+    at::set_num_threads(config.threads);
+    SB_ASSIGN_OR_RETURN(motion::FeatureLayout layout, motion::make_layout(bench_skeleton()));
+    SB_ASSIGN_OR_RETURN(model::DenoiserConfig architecture,
+                        model::preset_config(config.preset, layout.feature_dim(),
+                                             layout.condition_dim()));
+    const int repeats = config.repeats > 0 ? config.repeats : (config.preset == "tiny" ? 20 : 5);
+
+    torch::manual_seed(0);
+    const int64_t clips = config.batch * 2;
+    auto features = torch::randn({clips, architecture.frames, architecture.feature_dim});
+    auto condition = torch::randn({clips, architecture.frames, architecture.condition_dim});
+    TrainerOptions options;
+    options.batch = config.batch;
+    Trainer trainer(architecture, options, features, condition);
+    trainer.step();  // warm-up: allocations, OpenBLAS buffers
+    trainer.step();
+    const double rss_after_warmup = current_rss_mb();
+    std::vector<double> step_ms;
+    for (int i = 0; i < repeats; ++i) {
+        auto start = std::chrono::steady_clock::now();
+        trainer.step();
+        step_ms.push_back(
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+    }
+    const double rss_growth = current_rss_mb() - rss_after_warmup;
+    std::sort(step_ms.begin(), step_ms.end());
+    const double median_ms = step_ms[step_ms.size() / 2];
+
+    json::Object out;
+    out["preset"] = config.preset;
+    out["params"] = model::parameter_count(architecture);
+    out["threads"] = config.threads;
+    out["batch"] = config.batch;
+    out["frames"] = architecture.frames;
+    out["feature_dim"] = architecture.feature_dim;
+    out["ddim_steps"] = kDdimSteps;
+    out["train_step_ms"] = median_ms;
+    out["train_step_min_ms"] = step_ms.front();
+    out["clips_per_s"] = static_cast<double>(config.batch) * 1000.0 / median_ms;
+    out["train_rss_growth_mb"] = rss_growth;
+    {
+        SB_ASSIGN_OR_RETURN(model::LoadedModel loaded, bench_model(architecture, layout));
+        add_transfer_timings(out, loaded);
+    }
+    out["peak_rss_mb"] = peak_rss_mb();
+
+    if (config.json) {
+        std::printf("%s\n", json::dump(out).c_str());
+    } else {
+        std::printf("preset %s: %lld parameters, %d thread(s), batch %lld x %lld frames\n",
+                    config.preset.c_str(), static_cast<long long>(out["params"].as_int()),
+                    config.threads, static_cast<long long>(config.batch),
+                    static_cast<long long>(architecture.frames));
+        std::printf("  train step %.1f ms (median of %d; min %.1f), %.1f clips/s, peak RSS %.0f MB\n",
+                    median_ms, repeats, step_ms.front(), out["clips_per_s"].as_double(),
+                    out["peak_rss_mb"].as_double());
+    }
+    return {};
+}
+
+}  // namespace
+
+int bench_command(const std::vector<std::string>& args) {
+    BenchConfig config;
+    cli::Command command("site_trainer bench [--preset P] [--json] [--threads T]",
+                         "Times one training step of a preset (batch 32 by default) on random "
+                         "data of its shape (a 22-joint skeleton: F = 137, C = 3), median of "
+                         "several steps after a warm-up, and reports peak memory.");
+    command.add_string("--preset", "P", "tiny | small | paper (default small)", &config.preset)
+        .add_int("--threads", "T", "LibTorch threads (default 1)", &config.threads, 1, 64)
+        .add_int("--batch", "B", "clips per training step (default 32)", &config.batch,
+                 int64_t{1}, int64_t{4096})
+        .add_int("--repeats", "N", "timed steps (default 20 for tiny, 5 otherwise)",
+                 &config.repeats, 0, 10000)
+        .add_flag("--json", "print the keys of SPEC.md as one JSON object", &config.json);
+    return cli::run(
+        "site_trainer", command, args,
+        [&] { return model::preset_config(config.preset, 1, 1).status(); },
+        [&] { return run_bench(config); });
+}
+
+}  // namespace sb::site
