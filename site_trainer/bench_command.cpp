@@ -1,6 +1,5 @@
-// site_trainer bench: training timings of a preset on random data of its shape (SPEC.md
-// "Benchmark keys"). The transfer keys (encode_ms, decode_vanilla_ms, decode_kmcg_ms) are
-// filled by add_transfer_timings below once the transfer benchmark exists.
+// site_trainer bench: training and transfer timings of a preset on random data of its shape
+// (SPEC.md "Benchmark keys"); the transfer part is common/diffusion/transfer_bench.h.
 #include <ATen/Parallel.h>
 #include <sys/resource.h>
 #include <torch/torch.h>
@@ -10,6 +9,7 @@
 #include <cstdio>
 #include <fstream>
 
+#include "common/diffusion/transfer_bench.h"
 #include "common/model/model_dir.h"
 #include "common/motion/features.h"
 #include "common/util/cli.h"
@@ -79,33 +79,19 @@ double current_rss_mb() {
     return static_cast<double>(resident) * static_cast<double>(::sysconf(_SC_PAGESIZE)) / (1 << 20);
 }
 
-// A model of the preset with random weights, as load_model_dir would return it.
-Result<model::LoadedModel> bench_model(const model::DenoiserConfig& config,
-                                       const motion::FeatureLayout& layout) {
-    model::LoadedModel loaded;
-    loaded.layout = layout;
-    const auto f = static_cast<size_t>(layout.feature_dim());
-    const auto c = static_cast<size_t>(layout.condition_dim());
-    loaded.standardization.feature_mean.assign(f, 0.0f);
-    loaded.standardization.feature_std.assign(f, 1.0f);
-    loaded.standardization.condition_mean.assign(c, 0.0f);
-    loaded.standardization.condition_std.assign(c, 1.0f);
-    loaded.manifest.style = "bench";
-    loaded.manifest.architecture = config;
-    loaded.manifest.layout = layout;
-    loaded.manifest.standardization = loaded.standardization;
-    model::Denoiser denoiser(config);
-    SB_ASSIGN_OR_RETURN(loaded.denoiser,
-                        model::make_frozen_denoiser(config, model::parameter_tensors(*denoiser)));
-    return loaded;
-}
-
-// Transfer timings (issue 4): encode_ms (50-step DDIM inversion of one clip), decode_vanilla_ms
-// and decode_kmcg_ms (50-step decodings). Until the transfer benchmark lands they stay null.
-void add_transfer_timings(json::Object& out, const model::LoadedModel& /*model*/) {
-    out["encode_ms"] = nullptr;
-    out["decode_vanilla_ms"] = nullptr;
-    out["decode_kmcg_ms"] = nullptr;
+// Transfer timings (issue 4, common/diffusion/transfer_bench.h): encode_ms (50-step DDIM
+// inversion of one clip), decode_vanilla_ms and decode_kmcg_ms (50-step decodings), with a
+// frozen eval-mode model of the preset.
+Status add_transfer_timings(json::Object& out, const model::DenoiserConfig& architecture) {
+    model::Denoiser trained(architecture);
+    SB_ASSIGN_OR_RETURN(model::Denoiser frozen,
+                        model::make_frozen_denoiser(architecture, model::parameter_tensors(*trained)));
+    SB_ASSIGN_OR_RETURN(diffusion::TransferBench timings,
+                        diffusion::bench_transfer(frozen, kDdimSteps));
+    out["encode_ms"] = timings.encode_ms;
+    out["decode_vanilla_ms"] = timings.decode_vanilla_ms;
+    out["decode_kmcg_ms"] = timings.decode_kmcg_ms;
+    return {};
 }
 
 Status run_bench(const BenchConfig& config) {
@@ -149,10 +135,7 @@ Status run_bench(const BenchConfig& config) {
     out["train_step_min_ms"] = step_ms.front();
     out["clips_per_s"] = static_cast<double>(config.batch) * 1000.0 / median_ms;
     out["train_rss_growth_mb"] = rss_growth;
-    {
-        SB_ASSIGN_OR_RETURN(model::LoadedModel loaded, bench_model(architecture, layout));
-        add_transfer_timings(out, loaded);
-    }
+    SB_RETURN_IF_ERROR(add_transfer_timings(out, architecture));
     out["peak_rss_mb"] = peak_rss_mb();
 
     if (config.json) {
@@ -176,7 +159,8 @@ int bench_command(const std::vector<std::string>& args) {
     cli::Command command("site_trainer bench [--preset P] [--json] [--threads T]",
                          "Times one training step of a preset (batch 32 by default) on random "
                          "data of its shape (a 22-joint skeleton: F = 137, C = 3), median of "
-                         "several steps after a warm-up, and reports peak memory.");
+                         "several steps after a warm-up; then a 50-step DDIM inversion, vanilla "
+                         "and KMCG decoding of one clip; and reports peak memory.");
     command.add_string("--preset", "P", "tiny | small | paper (default small)", &config.preset)
         .add_int("--threads", "T", "LibTorch threads (default 1)", &config.threads, 1, 64)
         .add_int("--batch", "B", "clips per training step (default 32)", &config.batch,
