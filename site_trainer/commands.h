@@ -20,5 +20,6 @@ int bench_command(const std::vector<std::string>& args);
 
 // Federation (issue 5).
 int keygen_command(const std::vector<std::string>& args);
+int publish_command(const std::vector<std::string>& args);
 
 }  // namespace sb::site
