@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
         {"audit verify", "check the audit log's hash chain", audit_verify_command},
         {"audit report", "summarise what crossed the boundary", audit_report_command},
         {"audit repair", "repair a torn last audit record, recording the repair", audit_repair_command},
+        {"serve", "accept bundles and transfer requests (CURVE + allowlist)", serve_command},
     };
     return cli::dispatch("coordinator",
                          "Stores verified style models and transfers motions between styles; "

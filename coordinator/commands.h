@@ -19,5 +19,6 @@ int models_command(const std::vector<std::string>& args);
 int audit_verify_command(const std::vector<std::string>& args);
 int audit_report_command(const std::vector<std::string>& args);
 int audit_repair_command(const std::vector<std::string>& args);
+int serve_command(const std::vector<std::string>& args);
 
 }  // namespace sb::coord

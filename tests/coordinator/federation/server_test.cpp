@@ -187,7 +187,7 @@ TEST_CASE("server: each role may do only its own requests", "[coordinator][feder
     REQUIRE(server.stop().ok());
 }
 
-TEST_CASE("server: a thousand malformed or oversized messages leave it serving",
+TEST_CASE("server: a burst of malformed or oversized messages leaves it serving",
           "[coordinator][federation][net][fault]") {
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
@@ -206,14 +206,15 @@ TEST_CASE("server: a thousand malformed or oversized messages leave it serving",
         {R"({"v":1,"kind":"publish-commit","id":6,"upload":"0123456789abcdef0123456789abcdef"})"},
         {""},
     };
-    const int total = 1000;
+    // (The end-to-end test sends a thousand to the `serve` process; here 300 cover every shape.)
+    const int total = 300;
     int answered = 0;
     std::vector<std::string> storage;
     for (int i = 0; i < total; ++i) {
         std::vector<std::string> frames = shapes[static_cast<size_t>(i) % shapes.size()];
-        if (i % 100 == 3) {
+        if (i % 150 == 3) {
             frames = {ping, std::string(net::kMaxPayloadBytes, 'p')};  // at the limit, wrong kind
-        } else if (i % 100 == 5) {
+        } else if (i % 150 == 5) {
             frames = {ping, std::string(net::kMaxPayloadBytes + 1, 'p')};  // one byte over
         } else if (i % 7 == 0) {
             // Random bytes in the header.
