@@ -6,6 +6,7 @@ set(_sb_fed_torch_sources ${_sb_fed_dir}/publish_test.cpp)
 # The end-to-end test runs `coordinator serve` and `site_trainer` as processes.
 sb_add_test(test_federation_integration
             SOURCES ${_sb_fed_dir}/integration_test.cpp ${_sb_fed_dir}/process.cpp
+                    ${_sb_fed_dir}/concurrency_test.cpp ${_sb_fed_dir}/server_fixture.cpp
                     ${_sb_fed_dir}/walk_models.cpp
                     ${PROJECT_SOURCE_DIR}/tests/common/diffusion/bridge_fixture.cpp
             LIBS sb_coordinator

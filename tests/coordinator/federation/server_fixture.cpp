@@ -35,11 +35,12 @@ Peer ServerFixture::stranger() {
 }
 
 void ServerFixture::start(coord::BundleValidator validator, coord::TransferHandler transfer,
-                          int workers) {
+                          int workers, int transfer_queue) {
     coord::ServerOptions options;
     options.store = store_;
     options.bind = "tcp://127.0.0.1:*";
     options.config.workers = workers;
+    options.config.transfer_queue = transfer_queue;
     options.poll_interval = std::chrono::milliseconds(20);
     auto server = coord::Server::open(options, std::move(validator), std::move(transfer));
     REQUIRE(server.ok());

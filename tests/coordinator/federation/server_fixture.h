@@ -33,7 +33,7 @@ public:
 
     // Starts the server in a thread (bind tcp://127.0.0.1:*), waits until it listens.
     void start(coord::BundleValidator validator = {}, coord::TransferHandler transfer = {},
-               int workers = 2);
+               int workers = 2, int transfer_queue = 8);
     // Asks it to stop and joins; returns what run() returned.
     Status stop();
 

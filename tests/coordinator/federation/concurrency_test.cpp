@@ -1,0 +1,112 @@
+// The server's threads: a slow transfer on a worker never holds up a publish or a listing, and
+// a bounded queue turns excess transfers away as busy.
+#include <catch2/catch.hpp>
+
+#include <atomic>
+#include <future>
+#include <thread>
+
+#include "common/audit/audit_log.h"
+#include "common/bundle/bundle_check.h"
+#include "common/net/uploader.h"
+#include "common/util/fs.h"
+#include "coordinator/bundle_validation.h"
+#include "coordinator/registry.h"
+#include "coordinator/store.h"
+#include "coordinator/transfer_service.h"
+#include "tests/coordinator/federation/server_fixture.h"
+#include "tests/coordinator/federation/walk_models.h"
+
+using namespace sb;
+using namespace std::chrono_literals;
+
+namespace {
+
+int64_t now_ms() {
+    return std::chrono::duration_cast<std::chrono::milliseconds>(
+               std::chrono::system_clock::now().time_since_epoch())
+        .count();
+}
+
+Result<net::UploadResult> publish_model(test::ServerFixture& server, const test::Peer& peer,
+                                        const std::filesystem::path& model_dir) {
+    auto manifest = util::read_file(model_dir / "manifest.json", 1 << 20);
+    auto weights = util::read_file(model_dir / "weights.safetensors", 1 << 30);
+    REQUIRE(manifest.ok());
+    REQUIRE(weights.ok());
+    auto b = bundle::sign_bundle(*manifest, *weights, peer.identity.signing_secret,
+                                 peer.identity.public_identity.signing_key, peer.name, now_ms());
+    REQUIRE(b.ok());
+    auto client = server.client(peer);
+    return net::upload_bundle(client, b->style, b->manifest, b->signature, b->weights,
+                              server.coordinator_key().signing_key);
+}
+
+}  // namespace
+
+TEST_CASE("server: a slow transfer does not block publishing or listing; excess transfers are busy",
+          "[coordinator][federation][integration]") {
+    test::TempDir dir;
+    test::ServerFixture server;
+    auto a = server.add_peer("clinic-a", coord::Role::kSite);
+    auto b = server.add_peer("clinic-b", coord::Role::kSite);
+    auto viewer = server.add_peer("viewer", coord::Role::kClient);
+    coord::Registry registry(coord::StorePaths{server.store()}.models());
+    coord::TransferService transfers(registry, 4);
+    server.start(coord::make_bundle_validator(),
+                 [&](const net::TransferRequest& request, std::string_view bvh,
+                     const coord::RegistryEntry& from, const coord::RegistryEntry& to) {
+                     return transfers.run(request, bvh, from, to);
+                 },
+                 /*workers=*/1, /*transfer_queue=*/0);
+    test::write_walk_model(dir / "stomp", "stomp", 1);
+    test::write_walk_model(dir / "glide", "glide", 2);
+    REQUIRE(publish_model(server, a, dir / "stomp").ok());
+    REQUIRE(publish_model(server, b, dir / "glide").ok());
+
+    // A long transfer (many KMCG steps over a long motion) on the only worker.
+    std::string motion = test::walk_bvh(300);
+    net::TransferRequest slow;
+    slow.from_style = "stomp";
+    slow.to_style = "glide";
+    slow.method = "kmcg";
+    slow.steps = 150;
+    std::atomic<bool> transfer_done{false};
+    auto pending = std::async(std::launch::async, [&] {
+        auto client = server.client(viewer);
+        auto reply = client.call(slow, motion, 300s, false);
+        transfer_done = true;
+        return reply;
+    });
+    // Wait until the worker has it (its request is in the audit log), then publish and list.
+    auto deadline = std::chrono::steady_clock::now() + 30s;
+    bool queued = false;
+    while (!queued && std::chrono::steady_clock::now() < deadline) {
+        auto report = audit::verify_log(coord::StorePaths{server.store()}.audit_log(), true);
+        REQUIRE(report.ok());
+        for (const auto& r : report->parsed) queued = queued || r.entry.kind == "transfer";
+        std::this_thread::sleep_for(20ms);
+    }
+    REQUIRE(queued);
+    test::write_walk_model(dir / "stomp2", "stomp", 3);
+    auto published = publish_model(server, a, dir / "stomp2");
+    auto listed = server.client(b).call(net::ListModelsRequest{}, {}, 30s, true);
+    bool finished_before = transfer_done.load();
+    REQUIRE(published.ok());
+    CHECK(published->receipt.version == 2);
+    REQUIRE(listed.ok());
+    CHECK(std::get<net::ModelsReply>(listed->body).models.size() == 3);
+    CHECK_FALSE(finished_before);  // both answered while the transfer was still running
+
+    // The only worker is busy and no transfer may wait: the next one is turned away at once.
+    auto second = server.client(viewer).call(slow, motion, 30s, false);
+    CHECK_FALSE(transfer_done.load());
+    REQUIRE_FALSE(second.ok());
+    CHECK(second.status().code() == StatusCode::kUnavailable);
+    CHECK_THAT(second.status().message(), Catch::Contains("busy"));
+
+    auto result = pending.get();
+    REQUIRE(result.ok());
+    CHECK(std::holds_alternative<net::TransferReply>(result->body));
+    REQUIRE(server.stop().ok());
+}
