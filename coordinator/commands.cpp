@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
         {"audit report", "summarise what crossed the boundary", audit_report_command},
         {"audit repair", "repair a torn last audit record, recording the repair", audit_repair_command},
         {"serve", "accept bundles and transfer requests (CURVE + allowlist)", serve_command},
+        {"transfer", "transfer a BVH motion from one style to another", transfer_command},
     };
     return cli::dispatch("coordinator",
                          "Stores verified style models and transfers motions between styles; "

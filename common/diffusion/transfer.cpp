@@ -35,6 +35,10 @@ KmcgOptions kmcg_options(TransferMethod method, double alpha, uint64_t seed) {
     return options;
 }
 
+StyleModel style_model(const model::LoadedModel& loaded) {
+    return {loaded.manifest.style, loaded.denoiser, &loaded.layout, &loaded.standardization};
+}
+
 Status TransferOptions::validate() const {
     if (steps < 1 || steps > 1000) {
         return Status::invalid_argument("steps " + std::to_string(steps) + " outside [1, 1000]");

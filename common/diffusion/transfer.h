@@ -7,6 +7,7 @@
 #include <string_view>
 
 #include "common/diffusion/bridge.h"
+#include "common/model/model_dir.h"
 #include "common/motion/motion.h"
 #include "common/util/status.h"
 
@@ -36,6 +37,9 @@ struct TransferOptions {
 
     Status validate() const;
 };
+
+// The bridge's view of a loaded model directory (which must outlive the view).
+StyleModel style_model(const model::LoadedModel& loaded);
 
 // Empty-message ok when the two models can be bridged: identical skeleton (joint names and
 // parents, compatible offsets) and feature layout; otherwise InvalidArgument naming the first

@@ -1,0 +1,177 @@
+// coordinator transfer: style transfer of one BVH motion between two styles of the model store.
+//
+//   coordinator transfer --store DIR --from A --to B --motion IN.bvh --out OUT.bvh
+//       [--method vanilla|projection|kmcg] [--steps S] [--keyframes K] [--alpha A] [--seed S]
+//       [--version V | --from-version V --to-version V] [--threads T] [--json]
+//
+// Local: the models are read from DIR/models/<style>/<version>/ (coordinator/model_store.h) and
+// the transfer runs in this process (diffusion::transfer_motion, the function the server runs
+// for remote requests). The output is BVH on the input's skeleton at 30 fps, as long as the
+// input. --json prints one object on stdout:
+//   {"from": {"style", "version"}, "to": {"style", "version"}, "method", "steps", "keyframes",
+//    "alpha", "seed", "frames_in", "fps_in", "frames_out", "fps_out", "seconds", "output"}
+#include <ATen/Parallel.h>
+
+#include <chrono>
+#include <iostream>
+#include <optional>
+
+#include "common/diffusion/transfer.h"
+#include "common/model/model_dir.h"
+#include "common/motion/bvh.h"
+#include "common/util/cli.h"
+#include "common/util/json.h"
+#include "common/util/progress.h"
+#include "coordinator/commands.h"
+#include "coordinator/model_store.h"
+
+namespace sb::coord {
+namespace {
+
+struct TransferCommandConfig {
+    std::string store;         // model store root (holds models/)
+    std::string from_style;    // style of the input motion
+    std::string to_style;      // style to transfer to
+    std::string motion_path;   // input BVH
+    std::string out_path;      // output BVH
+    std::string method = "kmcg";
+    int64_t version = 0;       // both models' version; 0 = latest
+    int64_t from_version = 0;  // overrides version for the source model
+    int64_t to_version = 0;    // overrides version for the target model
+    int threads = 1;           // LibTorch intra-op threads
+    bool json = false;
+    diffusion::TransferOptions options;
+
+    Status validate() const {
+        if (store.empty()) return Status::invalid_argument("--store DIR is required");
+        SB_RETURN_IF_ERROR(check_style_name(from_style).with_prefix("--from"));
+        SB_RETURN_IF_ERROR(check_style_name(to_style).with_prefix("--to"));
+        SB_RETURN_IF_ERROR(diffusion::parse_transfer_method(method).status());
+        return options.validate();
+    }
+};
+
+struct LoadedStyle {
+    StoredModel stored;
+    model::LoadedModel model;
+};
+
+Result<LoadedStyle> load_style(const std::string& store, const std::string& style,
+                               int64_t version) {
+    SB_ASSIGN_OR_RETURN(StoredModel stored, find_model(store, style, version));
+    SB_ASSIGN_OR_RETURN(model::LoadedModel loaded, model::load_model_dir(stored.dir));
+    if (loaded.manifest.style != style) {
+        return Status::corrupt(stored.dir.string() + ": manifest says style '" +
+                               loaded.manifest.style + "', but the store files it under '" +
+                               style + "'");
+    }
+    return LoadedStyle{std::move(stored), std::move(loaded)};
+}
+
+json::Value model_json(const StoredModel& m) {
+    json::Object o;
+    o["style"] = m.style;
+    o["version"] = m.version;
+    return o;
+}
+
+Status run_local_transfer(const TransferCommandConfig& config) {
+    at::set_num_threads(config.threads);
+    SB_ASSIGN_OR_RETURN(diffusion::TransferMethod method,
+                        diffusion::parse_transfer_method(config.method));
+    diffusion::TransferOptions options = config.options;
+    options.method = method;
+    const int64_t from_version = config.from_version != 0 ? config.from_version : config.version;
+    const int64_t to_version = config.to_version != 0 ? config.to_version : config.version;
+    SB_ASSIGN_OR_RETURN(LoadedStyle source, load_style(config.store, config.from_style, from_version));
+    SB_ASSIGN_OR_RETURN(LoadedStyle target, load_style(config.store, config.to_style, to_version));
+    SB_ASSIGN_OR_RETURN(motion::Motion input, motion::read_bvh(config.motion_path));
+
+    const auto start = std::chrono::steady_clock::now();
+    std::optional<util::ProgressMeter> meter;
+    std::string phase;
+    auto progress = [&](std::string_view now, int done, int total) {
+        if (phase != now) {
+            phase = std::string(now);
+            meter.emplace(phase, total);
+        }
+        meter->update(done);
+    };
+    SB_ASSIGN_OR_RETURN(
+        motion::Motion output,
+        diffusion::transfer_motion(diffusion::style_model(source.model),
+                                   diffusion::style_model(target.model), input, options, progress));
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    SB_RETURN_IF_ERROR(motion::write_bvh(config.out_path, output));
+
+    if (config.json) {
+        json::Object o;
+        o["from"] = model_json(source.stored);
+        o["to"] = model_json(target.stored);
+        o["method"] = std::string(diffusion::transfer_method_name(method));
+        o["steps"] = options.steps;
+        o["keyframes"] = options.keyframes;
+        o["alpha"] = options.alpha;
+        o["seed"] = static_cast<int64_t>(options.seed);
+        o["frames_in"] = input.frames();
+        o["fps_in"] = input.fps;
+        o["frames_out"] = output.frames();
+        o["fps_out"] = output.fps;
+        o["seconds"] = seconds;
+        o["output"] = config.out_path;
+        std::cout << json::dump(o) << "\n";
+    } else {
+        std::cout << "wrote " << config.out_path << ": " << output.frames() << " frames at "
+                  << output.fps << " fps, " << source.stored.style << " v"
+                  << source.stored.version << " -> " << target.stored.style << " v"
+                  << target.stored.version << ", " << diffusion::transfer_method_name(method)
+                  << ", " << options.steps << " steps, " << util::format_duration(seconds)
+                  << "\n";
+    }
+    return {};
+}
+
+}  // namespace
+
+int transfer_command(const std::vector<std::string>& args) {
+    TransferCommandConfig config;
+    uint64_t seed = 0;
+    cli::Command command(
+        "coordinator transfer --store DIR --from STYLE --to STYLE --motion IN.bvh --out OUT.bvh "
+        "[options]",
+        "Transfers a BVH motion of any length from one style to another with the two styles' "
+        "models: DDIM inversion with the source model, decoding with the target model, keyframes "
+        "kept by KMCG. The output is on the input's skeleton at 30 fps, as long as the input.");
+    command.add_string("--store", "DIR", "model store (DIR/models/<style>/<version>/), required",
+                       &config.store)
+        .add_string("--from", "STYLE", "style of the input motion", &config.from_style, true)
+        .add_string("--to", "STYLE", "style to transfer to", &config.to_style, true)
+        .add_string("--motion", "IN.bvh", "input motion", &config.motion_path, true)
+        .add_string("--out", "OUT.bvh", "output motion (replaced atomically)", &config.out_path, true)
+        .add_string("--method", "M", "vanilla, projection or kmcg (default kmcg)", &config.method)
+        .add_int("--steps", "S", "DDIM steps (default 50)", &config.options.steps, 1, 1000)
+        .add_double("--keyframes", "K", "KMCG keyframes per 150 frames (default 5)",
+                    &config.options.keyframes, 0.01, 150.0)
+        .add_double("--alpha", "A", "KMCG gradient step on the normalised residual (default 1)",
+                    &config.options.alpha, 0.0, 1e6)
+        .add_int("--seed", "S", "seed of the KMCG projection noise (default 0)", &seed)
+        .add_int("--version", "V", "model version of both styles (default: latest)",
+                 &config.version, int64_t{1})
+        .add_int("--from-version", "V", "model version of the source style", &config.from_version,
+                 int64_t{1})
+        .add_int("--to-version", "V", "model version of the target style", &config.to_version,
+                 int64_t{1})
+        .add_int("--threads", "T", "LibTorch threads (default 1: fastest on 2 cores)",
+                 &config.threads, 1, 64)
+        .add_flag("--json", "print the result as one JSON object", &config.json);
+    return cli::run(
+        "coordinator", command, args,
+        [&]() -> Status {
+            config.options.seed = seed;
+            return config.validate();
+        },
+        [&]() -> Status { return run_local_transfer(config); });
+}
+
+}  // namespace sb::coord

@@ -1,0 +1,543 @@
+#include "examples/evaluate/evaluation.h"
+
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <set>
+#include <sstream>
+
+#include "common/diffusion/bridge.h"
+#include "common/diffusion/keyframes.h"
+#include "common/diffusion/schedule.h"
+#include "common/metrics/frechet.h"
+#include "common/metrics/motion_metrics.h"
+#include "common/model/model_dir.h"
+#include "common/motion/dataset.h"
+#include "coordinator/model_store.h"
+
+namespace sb::eval {
+namespace {
+
+using diffusion::TransferMethod;
+
+std::string method_name(TransferMethod m) { return std::string(diffusion::transfer_method_name(m)); }
+
+// Everything the protocol needs of one style: its model and its held-out clips, split into
+// sources and references, with the motions' positions and derived metric rows.
+struct StyleData {
+    coord::StoredModel stored;
+    model::LoadedModel model;
+    int clips_available = 0;
+    at::Tensor features;   // [N, T, F] raw, the sources
+    at::Tensor condition;  // [N, T, C] raw
+    std::vector<std::vector<int>> keyframes;  // KMCG keyframes of each source
+    std::vector<double> source_dynamics;      // FMD rows of the sources
+    std::vector<double> reference_dynamics;   // FMD rows of the references
+    std::vector<double> source_poses;         // FPD rows of the sources
+    double source_skating = 0;
+
+    diffusion::StyleModel view() const {
+        return {stored.style, model.denoiser, &model.layout, &model.standardization};
+    }
+};
+
+// Positions [T*J*3] of motions given as raw features and condition [N, T, F] / [N, T, C].
+Result<std::vector<std::vector<double>>> motion_positions(const motion::FeatureLayout& layout,
+                                                          const at::Tensor& features,
+                                                          const at::Tensor& condition,
+                                                          std::vector<motion::Motion>* motions) {
+    const at::Tensor f = features.contiguous();
+    const at::Tensor c = condition.contiguous();
+    const int64_t n = f.size(0), frames = f.size(1);
+    std::vector<std::vector<double>> out;
+    for (int64_t i = 0; i < n; ++i) {
+        motion::EncodedMotion encoded;
+        encoded.frames = static_cast<int>(frames);
+        const float* fp = f[i].data_ptr<float>();
+        const float* cp = c[i].data_ptr<float>();
+        encoded.features.assign(fp, fp + f[i].numel());
+        encoded.condition.assign(cp, cp + c[i].numel());
+        SB_ASSIGN_OR_RETURN(motion::Motion m, motion::decode_motion(layout, encoded));
+        out.push_back(diffusion::joint_positions(m));
+        if (motions != nullptr) motions->push_back(std::move(m));
+    }
+    return out;
+}
+
+struct MotionRows {
+    std::vector<double> dynamics;
+    std::vector<double> poses;
+    double skating = 0;  // mean over motions
+};
+
+MotionRows metric_rows(const std::vector<std::vector<double>>& positions,
+                       const motion::FeatureLayout& layout, const EvaluationOptions& options) {
+    MotionRows rows;
+    const size_t joints = static_cast<size_t>(layout.joints());
+    const std::vector<int> feet = layout.contact_indices();
+    for (const auto& p : positions) {
+        const size_t frames = p.size() / (joints * 3);
+        const auto dynamics = metrics::dynamics_features(p, frames, joints, layout.fps);
+        rows.dynamics.insert(rows.dynamics.end(), dynamics.begin(), dynamics.end());
+        const auto saliency = diffusion::summed_joint_acceleration(p, frames, joints, layout.fps);
+        const auto salient = diffusion::select_keyframes(
+            saliency, {.per_150_frames = options.fpd_poses, .min_gap = options.transfer.min_gap});
+        const auto poses = metrics::hip_centred_poses(p, frames, joints, salient);
+        rows.poses.insert(rows.poses.end(), poses.begin(), poses.end());
+        rows.skating += metrics::foot_skating(p, frames, joints, feet, layout.fps);
+    }
+    if (!positions.empty()) rows.skating /= static_cast<double>(positions.size());
+    return rows;
+}
+
+std::vector<std::vector<int>> keyframes_of(const std::vector<std::vector<double>>& positions,
+                                           const motion::FeatureLayout& layout,
+                                           const diffusion::TransferOptions& t) {
+    std::vector<std::vector<int>> out;
+    const size_t joints = static_cast<size_t>(layout.joints());
+    for (const auto& p : positions) {
+        const size_t frames = p.size() / (joints * 3);
+        out.push_back(diffusion::select_keyframes(
+            diffusion::summed_joint_acceleration(p, frames, joints, layout.fps),
+            {.per_150_frames = t.keyframes, .min_gap = t.min_gap}));
+    }
+    return out;
+}
+
+at::Tensor stack_clips(const std::vector<motion::Clip>& clips, size_t begin, size_t end,
+                       bool features, int64_t frames, int64_t width) {
+    std::vector<at::Tensor> rows;
+    for (size_t i = begin; i < end; ++i) {
+        const auto& v = features ? clips[i].features : clips[i].condition;
+        rows.push_back(torch::tensor(v).view({frames, width}));
+    }
+    return torch::stack(rows);
+}
+
+Result<StyleData> load_style(const EvaluationOptions& options, const std::string& style) {
+    StyleData data;
+    SB_ASSIGN_OR_RETURN(data.stored, coord::find_model(options.store, style));
+    SB_ASSIGN_OR_RETURN(data.model, model::load_model_dir(data.stored.dir));
+    const motion::FeatureLayout& layout = data.model.layout;
+    const int frames = static_cast<int>(data.model.manifest.architecture.frames);
+    motion::ClipOptions clip_options;
+    clip_options.fps = layout.fps;
+    clip_options.frames = frames;
+    clip_options.stride = frames;  // non-overlapping: samples as independent as the data allow
+    clip_options.features.contact_joints = layout.contact_joints;
+    clip_options.features.contact_speed = layout.contact_speed;
+    clip_options.features.contact_height = layout.contact_height;
+    const std::filesystem::path dir = options.data_root / style;
+    SB_ASSIGN_OR_RETURN(motion::Dataset dataset, motion::load_clips(dir, clip_options));
+    const std::string difference = motion::describe_difference(
+        dataset.layout, layout, "held-out data " + dir.string(), "model '" + style + "'");
+    if (!difference.empty()) return Status::invalid_argument(difference);
+    data.clips_available = static_cast<int>(dataset.clips.size());
+    const size_t wanted = static_cast<size_t>(options.sources + options.references);
+    if (dataset.clips.size() < wanted) {
+        return Status::invalid_argument(
+            dir.string() + ": " + std::to_string(dataset.clips.size()) + " clips of " +
+            std::to_string(frames) + " frames, the protocol needs " + std::to_string(wanted) +
+            " (" + std::to_string(options.sources) + " sources + " +
+            std::to_string(options.references) +
+            " references): generate more held-out motions or lower --sources/--references");
+    }
+    const int64_t f = layout.feature_dim(), c = layout.condition_dim();
+    const size_t s = static_cast<size_t>(options.sources);
+    data.features = stack_clips(dataset.clips, 0, s, true, frames, f);
+    data.condition = stack_clips(dataset.clips, 0, s, false, frames, c);
+    SB_ASSIGN_OR_RETURN(auto source_positions,
+                        motion_positions(layout, data.features, data.condition, nullptr));
+    const at::Tensor ref_features = stack_clips(dataset.clips, s, wanted, true, frames, f);
+    const at::Tensor ref_condition = stack_clips(dataset.clips, s, wanted, false, frames, c);
+    SB_ASSIGN_OR_RETURN(auto reference_positions,
+                        motion_positions(layout, ref_features, ref_condition, nullptr));
+    const MotionRows source_rows = metric_rows(source_positions, layout, options);
+    data.source_dynamics = source_rows.dynamics;
+    data.source_poses = source_rows.poses;
+    data.source_skating = source_rows.skating;
+    data.reference_dynamics = metric_rows(reference_positions, layout, options).dynamics;
+    data.keyframes = keyframes_of(source_positions, layout, options.transfer);
+    return data;
+}
+
+Result<double> frechet(const std::vector<double>& a, const std::vector<double>& b, size_t dim,
+                       const std::string& what) {
+    auto d = metrics::frechet_distance(a, b, dim);
+    if (!d.ok()) return d.status().with_prefix(what);
+    return *d;
+}
+
+// Mean over clips of the per-frame L2 between a and b in `standardizer`'s units.
+double cycle_l2(const diffusion::Standardizer& standardizer, const at::Tensor& a,
+                const at::Tensor& b) {
+    const at::Tensor sa = standardizer.features_to_model(a).contiguous();
+    const at::Tensor sb = standardizer.features_to_model(b).contiguous();
+    const int64_t n = a.size(0), frames = a.size(1), f = a.size(2);
+    double total = 0.0;
+    for (int64_t i = 0; i < n; ++i) {
+        const float* pa = sa[i].data_ptr<float>();
+        const float* pb = sb[i].data_ptr<float>();
+        total += metrics::mean_frame_l2({pa, static_cast<size_t>(frames * f)},
+                                        {pb, static_cast<size_t>(frames * f)},
+                                        static_cast<size_t>(frames), static_cast<size_t>(f));
+    }
+    return total / static_cast<double>(n);
+}
+
+Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusion::DdimGrid& grid,
+                                 const StyleData& a, const StyleData& b,
+                                 const std::function<void(const std::string&)>& log) {
+    const motion::FeatureLayout& layout = a.model.layout;
+    const size_t joints = static_cast<size_t>(layout.joints());
+    PairResult pair;
+    pair.from = a.stored.style;
+    pair.to = b.stored.style;
+    SB_ASSIGN_OR_RETURN(pair.fmd_untransferred,
+                        frechet(a.source_dynamics, b.reference_dynamics, 2 * joints,
+                                "FMD of untransferred sources"));
+    const int64_t n = a.features.size(0);
+    std::map<std::string, std::vector<at::Tensor>> transferred;
+    std::map<std::string, double> cycle_total;
+    std::map<std::string, double> seconds;
+    torch::NoGradGuard no_grad;
+    for (int64_t begin = 0; begin < n; begin += options.batch) {
+        const int64_t count = std::min<int64_t>(options.batch, n - begin);
+        const at::Tensor features = a.features.narrow(0, begin, count);
+        const at::Tensor condition = a.condition.narrow(0, begin, count);
+        const std::vector<std::vector<int>> keys(a.keyframes.begin() + begin,
+                                                 a.keyframes.begin() + begin + count);
+        auto start = std::chrono::steady_clock::now();
+        diffusion::StyleSampler source(a.view(), condition, grid);
+        diffusion::StyleSampler target(b.view(), condition, grid);
+        const at::Tensor latent = source.invert(features);
+        const double shared_inversion =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        for (TransferMethod method : options.methods) {
+            const std::string name = method_name(method);
+            start = std::chrono::steady_clock::now();
+            const auto kmcg = diffusion::kmcg_options(method, options.transfer.alpha,
+                                                      options.transfer.seed);
+            at::Tensor out;
+            if (method == TransferMethod::kVanilla) {
+                out = target.decode(latent);
+            } else {
+                const auto measurement = diffusion::keyframe_measurement(
+                    target.standardizer(), layout, features, keys);
+                out = target.decode(latent, &measurement, kmcg);
+            }
+            transferred[name].push_back(out);
+            if (options.cycle) {
+                SB_ASSIGN_OR_RETURN(auto positions,
+                                    motion_positions(layout, out, condition, nullptr));
+                const at::Tensor back_latent = target.invert(out);
+                at::Tensor back;
+                if (method == TransferMethod::kVanilla) {
+                    back = source.decode(back_latent);
+                } else {
+                    const auto measurement = diffusion::keyframe_measurement(
+                        source.standardizer(), layout, out,
+                        keyframes_of(positions, layout, options.transfer));
+                    back = source.decode(back_latent, &measurement, kmcg);
+                }
+                cycle_total[name] += cycle_l2(source.standardizer(), features, back) *
+                                     static_cast<double>(count);
+            }
+            seconds[name] += shared_inversion +
+                             std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+                                 .count();
+            if (!torch::isfinite(out).all().item<bool>()) {
+                return Status::internal(pair.from + " -> " + pair.to + " (" + name +
+                                        "): non-finite transferred features");
+            }
+        }
+    }
+    for (TransferMethod method : options.methods) {
+        const std::string name = method_name(method);
+        const at::Tensor out = torch::cat(transferred[name]);
+        SB_ASSIGN_OR_RETURN(auto positions, motion_positions(layout, out, a.condition, nullptr));
+        const MotionRows rows = metric_rows(positions, layout, options);
+        MethodMetrics m;
+        SB_ASSIGN_OR_RETURN(m.fmd_target, frechet(rows.dynamics, b.reference_dynamics,
+                                                  2 * joints, "FMD to target"));
+        SB_ASSIGN_OR_RETURN(m.fmd_source, frechet(rows.dynamics, a.reference_dynamics,
+                                                  2 * joints, "FMD to source"));
+        SB_ASSIGN_OR_RETURN(m.fpd, frechet(rows.poses, a.source_poses, 3 * joints, "FPD"));
+        m.cycle_l2 = options.cycle ? cycle_total[name] / static_cast<double>(n) : 0.0;
+        m.foot_skating = rows.skating;
+        m.seconds = seconds[name];
+        pair.methods[name] = m;
+        if (log) {
+            char line[256];
+            std::snprintf(line, sizeof line,
+                          "%s -> %s %-10s FMD->target %.4f FMD->source %.4f FPD %.4f cycle %.4f "
+                          "(%.1f s)",
+                          pair.from.c_str(), pair.to.c_str(), name.c_str(), m.fmd_target,
+                          m.fmd_source, m.fpd, m.cycle_l2, m.seconds);
+            log(line);
+        }
+    }
+    return pair;
+}
+
+}  // namespace
+
+Status EvaluationOptions::validate() const {
+    if (data_root.empty()) return Status::invalid_argument("--data ROOT is required");
+    if (store.empty()) return Status::invalid_argument("--store DIR is required");
+    if (methods.empty()) return Status::invalid_argument("no method to evaluate");
+    if (sources < 2 || references < 2) {
+        return Status::invalid_argument("--sources and --references must be at least 2 (a "
+                                        "covariance needs two samples)");
+    }
+    if (batch < 1) return Status::invalid_argument("--batch must be at least 1");
+    if (!(fpd_poses > 0.0)) return Status::invalid_argument("--fpd-poses must be positive");
+    return transfer.validate();
+}
+
+Result<EvaluationResult> evaluate(const EvaluationOptions& options,
+                                  const std::function<void(const std::string&)>& log) {
+    SB_RETURN_IF_ERROR(options.validate());
+    EvaluationResult result;
+    result.options = options;
+    std::vector<std::string> styles = options.styles;
+    if (styles.empty()) {
+        SB_ASSIGN_OR_RETURN(auto models, coord::list_models(options.store));
+        std::set<std::string> names;
+        for (const auto& m : models) {
+            std::error_code ec;
+            if (std::filesystem::is_directory(options.data_root / m.style, ec)) names.insert(m.style);
+        }
+        styles.assign(names.begin(), names.end());
+    }
+    if (styles.size() < 2) {
+        return Status::invalid_argument(
+            "fewer than 2 styles with both held-out data in " + options.data_root.string() +
+            " and a model in " + options.store.string() + ": nothing to bridge");
+    }
+    std::vector<StyleData> data;
+    for (const std::string& style : styles) {
+        if (log) log("loading " + style);
+        SB_ASSIGN_OR_RETURN(StyleData d, load_style(options, style));
+        data.push_back(std::move(d));
+    }
+    const auto& first = data.front();
+    result.frames = static_cast<int>(first.model.manifest.architecture.frames);
+    result.fps = first.model.layout.fps;
+    const size_t joints = static_cast<size_t>(first.model.layout.joints());
+    for (const StyleData& d : data) {
+        SB_RETURN_IF_ERROR(diffusion::check_bridgeable(first.view(), d.view()));
+        if (d.model.manifest.architecture.frames != result.frames) {
+            return Status::invalid_argument(
+                "models of different clip lengths (" + std::to_string(result.frames) + " and " +
+                std::to_string(d.model.manifest.architecture.frames) +
+                " frames): the protocol compares clips of one length");
+        }
+        StyleSummary s;
+        s.style = d.stored.style;
+        s.version = d.stored.version;
+        s.training_clips = d.model.manifest.training.clips;
+        s.clips = d.clips_available;
+        s.sources = options.sources;
+        s.references = options.references;
+        SB_ASSIGN_OR_RETURN(s.fmd_real, frechet(d.source_dynamics, d.reference_dynamics,
+                                                2 * joints, "FMD real vs real"));
+        s.foot_skating = d.source_skating;
+        result.styles.push_back(s);
+    }
+    const diffusion::CosineSchedule schedule;
+    SB_ASSIGN_OR_RETURN(auto grid,
+                        diffusion::make_ddim_grid(schedule.alpha_bars(), options.transfer.steps));
+    for (const StyleData& a : data) {
+        for (const StyleData& b : data) {
+            if (&a == &b) continue;
+            SB_ASSIGN_OR_RETURN(PairResult pair, evaluate_pair(options, grid, a, b, log));
+            result.pairs.push_back(std::move(pair));
+        }
+    }
+    for (TransferMethod method : options.methods) {
+        const std::string name = method_name(method);
+        MethodMetrics mean;
+        for (const PairResult& p : result.pairs) {
+            const MethodMetrics& m = p.methods.at(name);
+            mean.fmd_target += m.fmd_target;
+            mean.fmd_source += m.fmd_source;
+            mean.fpd += m.fpd;
+            mean.cycle_l2 += m.cycle_l2;
+            mean.foot_skating += m.foot_skating;
+            mean.seconds += m.seconds;
+        }
+        const double k = static_cast<double>(result.pairs.size());
+        mean.fmd_target /= k;
+        mean.fmd_source /= k;
+        mean.fpd /= k;
+        mean.cycle_l2 /= k;
+        mean.foot_skating /= k;
+        result.mean[name] = mean;
+    }
+    return result;
+}
+
+namespace {
+
+json::Value metrics_json(const MethodMetrics& m, int frames) {
+    json::Object o;
+    o["fmd_target"] = m.fmd_target;
+    o["fmd_source"] = m.fmd_source;
+    o["fpd"] = m.fpd;
+    o["cycle_l2"] = m.cycle_l2;
+    o["cycle_l2_per_frame"] = m.cycle_l2 / frames;
+    o["foot_skating_m_per_s"] = m.foot_skating;
+    o["seconds"] = m.seconds;
+    return o;
+}
+
+std::string fixed(double v, int width = 9, int precision = 4) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%*.*f", width, precision, v);
+    return buf;
+}
+
+}  // namespace
+
+json::Value to_json(const EvaluationResult& r) {
+    const EvaluationOptions& o = r.options;
+    json::Object protocol;
+    protocol["data_root"] = o.data_root.string();
+    protocol["store"] = o.store.string();
+    protocol["clip_frames"] = r.frames;
+    protocol["fps"] = r.fps;
+    protocol["clips"] = "non-overlapping, in file order; first `sources` per style are the "
+                        "transfer inputs, the next `references` the style's real reference set";
+    protocol["sources"] = o.sources;
+    protocol["references"] = o.references;
+    protocol["steps"] = o.transfer.steps;
+    protocol["keyframes_per_150_frames"] = o.transfer.keyframes;
+    protocol["keyframe_min_gap"] = o.transfer.min_gap;
+    protocol["alpha"] = o.transfer.alpha;
+    protocol["seed"] = static_cast<int64_t>(o.transfer.seed);
+    protocol["fpd_poses_per_150_frames"] = o.fpd_poses;
+    protocol["cycle"] = o.cycle;
+    protocol["fmd"] = "Frechet distance of per-frame joint speed and acceleration magnitudes "
+                      "(FK, metres, m/s, m/s^2) of transferred motions vs the reference clips of "
+                      "the target (fmd_target) or source (fmd_source) style";
+    protocol["fpd"] = "Frechet distance of hip-centred joint positions at salient frames (local "
+                      "maxima of summed joint acceleration) of transferred motions vs their sources";
+    protocol["cycle_l2"] = "mean per-frame L2 over the source model's standardized features, "
+                           "source -> target -> source with the same method";
+    json::Array styles;
+    for (const auto& s : r.styles) {
+        json::Object so;
+        so["style"] = s.style;
+        so["version"] = s.version;
+        so["training_clips"] = s.training_clips;
+        so["heldout_clips"] = s.clips;
+        so["sources"] = s.sources;
+        so["references"] = s.references;
+        so["fmd_real_sources_vs_references"] = s.fmd_real;
+        so["foot_skating_m_per_s"] = s.foot_skating;
+        styles.push_back(so);
+    }
+    json::Array pairs;
+    for (const auto& p : r.pairs) {
+        json::Object po;
+        po["from"] = p.from;
+        po["to"] = p.to;
+        po["fmd_untransferred"] = p.fmd_untransferred;
+        json::Object methods;
+        for (const auto& [name, m] : p.methods) methods[name] = metrics_json(m, r.frames);
+        po["methods"] = methods;
+        pairs.push_back(po);
+    }
+    json::Object mean;
+    for (const auto& [name, m] : r.mean) mean[name] = metrics_json(m, r.frames);
+    json::Object root;
+    root["protocol"] = protocol;
+    root["styles"] = styles;
+    root["pairs"] = pairs;
+    root["mean"] = mean;
+    return root;
+}
+
+std::string format_report(const EvaluationResult& r) {
+    const EvaluationOptions& o = r.options;
+    std::ostringstream out;
+    out << "Protocol\n"
+        << "  held-out data " << o.data_root.string() << ", models " << o.store.string() << "\n"
+        << "  clips of " << r.frames << " frames at " << r.fps
+        << " fps, non-overlapping, in file order; per style the first " << o.sources
+        << " are transfer sources, the next " << o.references << " the real reference set\n"
+        << "  DDIM " << o.transfer.steps << " steps (one grid both ways); KMCG "
+        << o.transfer.keyframes << " keyframes / 150 frames, gap " << o.transfer.min_gap
+        << ", alpha " << o.transfer.alpha << ", seed " << o.transfer.seed << "\n"
+        << "  FMD: per-frame joint speed + acceleration magnitudes (FK, metres) vs references of "
+           "the target (or source) style\n"
+        << "  FPD: hip-centred poses at " << o.fpd_poses
+        << " salient frames / 150 (acceleration maxima) vs the transfer's own sources\n"
+        << "  cycle: source -> target -> source by the same method, mean per-frame L2 of the "
+           "source model's standardized features"
+        << (o.cycle ? "" : " (not run)") << "\n\n";
+    out << "Styles\n  style        version  train clips  held-out clips  FMD real/real  "
+           "foot skating (m/s)\n";
+    for (const auto& s : r.styles) {
+        char line[200];
+        std::snprintf(line, sizeof line, "  %-12s %7lld  %11lld  %14d  %13.4f  %18.4f\n",
+                      s.style.c_str(), static_cast<long long>(s.version),
+                      static_cast<long long>(s.training_clips), s.clips, s.fmd_real,
+                      s.foot_skating);
+        out << line;
+    }
+    out << "\nTable 1: cycle consistency (mean over " << r.pairs.size() << " ordered pairs)\n"
+        << "  method        cycle L2   L2 / frames\n";
+    for (const auto& [name, m] : r.mean) {
+        out << "  " << name << std::string(12 - std::min<size_t>(12, name.size()), ' ')
+            << fixed(m.cycle_l2, 10) << fixed(m.cycle_l2 / r.frames, 14, 6) << "\n";
+    }
+    out << "\nTable 2: content preservation (FPD) and transfer strength (FMD), mean over pairs\n"
+        << "  method             FPD  FMD->target  FMD->source  foot skating   seconds\n";
+    for (const auto& [name, m] : r.mean) {
+        out << "  " << name << std::string(12 - std::min<size_t>(12, name.size()), ' ')
+            << fixed(m.fpd, 10) << fixed(m.fmd_target, 13) << fixed(m.fmd_source, 13)
+            << fixed(m.foot_skating, 14) << fixed(m.seconds, 10, 1) << "\n";
+    }
+    out << "\nPer pair: FMD of the transferred motions to the TARGET and to the SOURCE style\n"
+        << "  from -> to            untransferred";
+    for (const auto& [name, m] : r.mean) out << "  " << name << ": ->target ->source     FPD";
+    out << "\n";
+    for (const auto& p : r.pairs) {
+        char head[64];
+        std::snprintf(head, sizeof head, "  %-21s", (p.from + " -> " + p.to).c_str());
+        out << head << fixed(p.fmd_untransferred, 14);
+        for (const auto& [name, m] : p.methods) {
+            out << std::string(name.size() + 2, ' ') << fixed(m.fmd_target, 9)
+                << fixed(m.fmd_source, 9) << fixed(m.fpd, 8);
+        }
+        out << "\n";
+    }
+    if (r.mean.count("vanilla") != 0 && r.mean.count("kmcg") != 0) {
+        const MethodMetrics& v = r.mean.at("vanilla");
+        const MethodMetrics& k = r.mean.at("kmcg");
+        auto verdict = [](bool ok) { return ok ? "PASS" : "FAIL"; };
+        int closer_vanilla = 0, closer_kmcg = 0;
+        for (const auto& p : r.pairs) {
+            closer_vanilla += p.methods.at("vanilla").fmd_target < p.methods.at("vanilla").fmd_source;
+            closer_kmcg += p.methods.at("kmcg").fmd_target < p.methods.at("kmcg").fmd_source;
+        }
+        const size_t n = r.pairs.size();
+        out << "\nQuality bar (issue 4)\n"
+            << "  KMCG FPD / vanilla FPD = " << fixed(k.fpd / v.fpd, 0, 3) << " (<= 0.70): "
+            << verdict(k.fpd <= 0.7 * v.fpd) << "\n"
+            << "  KMCG FMD->target / vanilla FMD->target = " << fixed(k.fmd_target / v.fmd_target, 0, 3)
+            << " (<= 1.10): " << verdict(k.fmd_target <= 1.1 * v.fmd_target) << "\n"
+            << "  closer to target than to source (mean): vanilla "
+            << verdict(v.fmd_target < v.fmd_source) << ", kmcg " << verdict(k.fmd_target < k.fmd_source)
+            << "; per pair: vanilla " << closer_vanilla << "/" << n << ", kmcg " << closer_kmcg
+            << "/" << n << "\n";
+    }
+    return out.str();
+}
+
+}  // namespace sb::eval

@@ -1,0 +1,92 @@
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "common/diffusion/transfer.h"
+#include "common/util/json.h"
+#include "common/util/status.h"
+
+// The evaluation protocol of the paper (Yin et al., AAAI 2024, Tables 1 and 2) over a model store
+// and held-out motions: every ordered style pair, every method, the metrics of common/metrics.
+//
+// Per style S (data_root/S/*.bvh, NOT the clips S's model was trained on):
+//   clips of the model's length, non-overlapping, in file order; the first `sources` are the
+//   transfer inputs, the next `references` the real reference set of S.
+// Per ordered pair (A, B) and method m:
+//   transferred = A's sources bridged to B (one DDIM inversion with A, decoding with B by m);
+//   FMD -> target = Fréchet(dynamics(transferred), dynamics(references of B));
+//   FMD -> source = Fréchet(dynamics(transferred), dynamics(references of A));
+//   FPD = Fréchet(salient poses(transferred), salient poses(A's sources));
+//   cycle L2 = mean per-frame L2 in A's standardized units between A's sources and
+//              transferred bridged back to A by the same method (its own keyframes for KMCG).
+// dynamics: per-frame joint speed and acceleration magnitudes (FK, metres, the layout's fps);
+// salient poses: hip-centred joint positions at the keyframes (local maxima of summed joint
+// acceleration, `fpd_poses` per 150 frames, min gap as KMCG's).
+namespace sb::eval {
+
+struct EvaluationOptions {
+    std::filesystem::path data_root;  // one directory of held-out .bvh files per style
+    std::filesystem::path store;      // model store (store/models/<style>/<version>/)
+    std::vector<std::string> styles;  // empty: every style with both data and a model
+    std::vector<diffusion::TransferMethod> methods = {diffusion::TransferMethod::kVanilla,
+                                                      diffusion::TransferMethod::kKmcg};
+    int sources = 32;                 // transfer inputs per style
+    int references = 64;              // real reference clips per style (after the sources)
+    int batch = 32;                   // clips per sampler batch
+    bool cycle = true;                // also bridge back for cycle consistency
+    double fpd_poses = 5.0;           // salient poses per 150 frames for FPD
+    diffusion::TransferOptions transfer;  // steps, keyframes, gap, alpha, seed (method ignored)
+
+    Status validate() const;
+};
+
+struct MethodMetrics {
+    double fmd_target = 0;       // FMD of the transferred motions to the target's references
+    double fmd_source = 0;       // ... to the source's references
+    double fpd = 0;              // FPD of the transferred motions to their sources
+    double cycle_l2 = 0;         // mean per-frame L2, standardized units (0 without cycle)
+    double foot_skating = 0;     // m/s, mean over transferred motions
+    double seconds = 0;          // wall time of this method's transfers (and cycles)
+};
+
+struct PairResult {
+    std::string from;
+    std::string to;
+    double fmd_untransferred = 0;  // FMD of the untouched sources to the target's references
+    std::map<std::string, MethodMetrics> methods;  // by method name
+};
+
+struct StyleSummary {
+    std::string style;
+    int64_t version = 0;
+    int64_t training_clips = 0;   // from the manifest
+    int clips = 0;                // held-out clips available
+    int sources = 0;
+    int references = 0;
+    double fmd_real = 0;          // FMD of the sources to the references (same style, the floor)
+    double foot_skating = 0;      // of the real sources, m/s
+};
+
+struct EvaluationResult {
+    EvaluationOptions options;
+    int frames = 0;               // clip length (the models')
+    double fps = 0;
+    std::vector<StyleSummary> styles;
+    std::vector<PairResult> pairs;
+    std::map<std::string, MethodMetrics> mean;  // over pairs, by method name
+};
+
+// Progress lines ("happy -> sad: kmcg ...") go to `log`.
+Result<EvaluationResult> evaluate(const EvaluationOptions& options,
+                                  const std::function<void(const std::string&)>& log = {});
+
+json::Value to_json(const EvaluationResult& result);
+// The protocol, Table 1, Table 2, the per-pair table and the quality-bar checks, as text.
+std::string format_report(const EvaluationResult& result);
+
+}  // namespace sb::eval

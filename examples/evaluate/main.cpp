@@ -1,0 +1,97 @@
+// evaluate: the paper's evaluation (Tables 1 and 2) of every style pair of a model store on
+// held-out motions. See evaluation.h for the protocol; it is printed with every run.
+//
+//   evaluate --data ROOT --store DIR [--styles a,b,...] [--methods vanilla,kmcg]
+//            [--sources N] [--references M] [--batch B] [--steps S] [--keyframes K]
+//            [--alpha A] [--seed S] [--fpd-poses P] [--no-cycle] [--threads T] [--json]
+#include <ATen/Parallel.h>
+#include <spdlog/spdlog.h>
+
+#include <iostream>
+#include <sstream>
+
+#include "common/util/cli.h"
+#include "common/util/json.h"
+#include "common/util/log.h"
+#include "examples/evaluate/evaluation.h"
+
+namespace {
+
+std::vector<std::string> split_commas(const std::string& text) {
+    std::vector<std::string> out;
+    std::stringstream in(text);
+    std::string item;
+    while (std::getline(in, item, ',')) {
+        if (!item.empty()) out.push_back(item);
+    }
+    return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    sb::util::init_logging();
+    sb::eval::EvaluationOptions options;
+    std::string data_root, store, styles, methods = "vanilla,kmcg";
+    uint64_t seed = 0;
+    int threads = 1;
+    bool no_cycle = false;
+    bool json = false;
+    sb::cli::Command command(
+        "evaluate --data ROOT --store DIR [options]",
+        "Runs every ordered style pair of a model store on held-out motions (ROOT/<style>/*.bvh, "
+        "not the training clips) with each method and prints the paper's Table 1 (cycle "
+        "consistency) and Table 2 (FPD, FMD), FMD to the target and to the source style per "
+        "pair, and the protocol.");
+    command.add_string("--data", "ROOT", "held-out motions, one directory per style", &data_root, true)
+        .add_string("--store", "DIR", "model store (DIR/models/<style>/<version>/)", &store, true)
+        .add_string("--styles", "A,B,...", "styles to evaluate (default: all with data and model)",
+                    &styles)
+        .add_string("--methods", "M,...", "of vanilla, projection, kmcg (default vanilla,kmcg)",
+                    &methods)
+        .add_int("--sources", "N", "transfer inputs per style (default 32)", &options.sources, 2)
+        .add_int("--references", "M", "real reference clips per style (default 64)",
+                 &options.references, 2)
+        .add_int("--batch", "B", "clips per sampler batch (default 32)", &options.batch, 1)
+        .add_int("--steps", "S", "DDIM steps (default 50)", &options.transfer.steps, 1, 1000)
+        .add_double("--keyframes", "K", "KMCG keyframes per 150 frames (default 5)",
+                    &options.transfer.keyframes, 0.01, 150.0)
+        .add_int("--min-gap", "G", "frames between keyframes (default 15)",
+                 &options.transfer.min_gap, 1)
+        .add_double("--alpha", "A", "KMCG step on the normalised residual (default 1)",
+                    &options.transfer.alpha, 0.0, 1e6)
+        .add_int("--seed", "S", "KMCG projection noise seed (default 0)", &seed)
+        .add_double("--fpd-poses", "P", "salient poses per 150 frames for FPD (default 5)",
+                    &options.fpd_poses, 0.01, 150.0)
+        .add_flag("--no-cycle", "skip the cycle-consistency transfers (Table 1)", &no_cycle)
+        .add_int("--threads", "T", "LibTorch threads (default 1)", &threads, 1, 64)
+        .add_flag("--json", "print the numbers as one JSON object instead of tables", &json);
+    std::vector<std::string> args(argv + 1, argv + argc);
+    return sb::cli::run(
+        "evaluate", command, args,
+        [&]() -> sb::Status {
+            options.data_root = data_root;
+            options.store = store;
+            options.styles = split_commas(styles);
+            options.methods.clear();
+            for (const std::string& name : split_commas(methods)) {
+                SB_ASSIGN_OR_RETURN(auto method, sb::diffusion::parse_transfer_method(name));
+                options.methods.push_back(method);
+            }
+            options.transfer.seed = seed;
+            options.cycle = !no_cycle;
+            return options.validate();
+        },
+        [&]() -> sb::Status {
+            at::set_num_threads(threads);
+            SB_ASSIGN_OR_RETURN(auto result, sb::eval::evaluate(options, [](const std::string& line) {
+                                    spdlog::info("{}", line);
+                                }));
+            if (json) {
+                std::cout << sb::json::dump_pretty(sb::eval::to_json(result)) << "\n";
+            } else {
+                std::cout << sb::eval::format_report(result);
+            }
+            return {};
+        });
+}

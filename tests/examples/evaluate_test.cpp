@@ -1,0 +1,100 @@
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <filesystem>
+
+#include "common/util/json.h"
+#include "tests/coordinator/transfer/model_fixture.h"
+#include "tests/test_support.h"
+
+namespace fs = std::filesystem;
+using sb::test::run_process;
+
+namespace {
+
+struct EvaluateFixture {
+    sb::test::TempDir dir{"sbevaluate"};
+    fs::path store = dir / "store";
+    fs::path heldout = dir / "heldout";
+    EvaluateFixture() {
+        const std::vector<std::string> styles = {"happy", "sneaky", "tired"};
+        for (const std::string& style : styles) {
+            const fs::path train = dir / "train" / style;
+            sb::test::write_synth_walks(train, style, 1, 1);
+            sb::test::add_store_model(store, style, 1, train, 5);
+            // Held-out motions come from another seed than the training files: 2 files of 200
+            // frames give 6 non-overlapping clips of 60 frames per style.
+            sb::test::write_synth_walks(heldout / style, style, 2, 99);
+        }
+    }
+    std::vector<std::string> command(const std::string& sources = "3") const {
+        return {sb::test::executable("evaluate").string(), "--data", heldout.string(), "--store",
+                store.string(), "--sources", sources, "--references", "3", "--steps", "3"};
+    }
+};
+
+EvaluateFixture& fixture() {
+    static EvaluateFixture f;
+    return f;
+}
+
+}  // namespace
+
+TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the protocol",
+          "[examples]") {
+    auto args = fixture().command();
+    args.push_back("--json");
+    const auto r = run_process(args);
+    INFO(r.err);
+    REQUIRE(r.exit_code == 0);
+    const auto root = sb::json::parse(r.out).value();
+    const auto& protocol = *root.find("protocol");
+    CHECK(protocol.find("clip_frames")->as_int() == 60);
+    CHECK(protocol.find("sources")->as_int() == 3);
+    CHECK(protocol.find("references")->as_int() == 3);
+    CHECK(protocol.find("steps")->as_int() == 3);
+    REQUIRE(root.find("styles")->as_array().size() == 3);
+    for (const auto& s : root.find("styles")->as_array()) CHECK(s.find("heldout_clips")->as_int() == 6);
+    const auto& pairs = root.find("pairs")->as_array();
+    REQUIRE(pairs.size() == 6);
+    for (const auto& p : pairs) {
+        CHECK(p.find("from")->as_string() != p.find("to")->as_string());
+        for (const char* method : {"vanilla", "kmcg"}) {
+            const auto* m = p.find("methods")->find(method);
+            REQUIRE(m != nullptr);
+            for (const char* key : {"fmd_target", "fmd_source", "fpd", "cycle_l2"}) {
+                const double v = m->find(key)->as_double();
+                CHECK(std::isfinite(v));
+                CHECK(v >= 0.0);
+            }
+            // Untrained target models do not produce the source's motion.
+            CHECK(m->find("fmd_target")->as_double() > 0.0);
+            CHECK(m->find("cycle_l2")->as_double() > 0.0);
+        }
+    }
+    CHECK(root.find("mean")->find("kmcg") != nullptr);
+}
+
+TEST_CASE("evaluate: the text report prints both tables, the pairs and the quality bar",
+          "[examples]") {
+    auto args = fixture().command();
+    args.push_back("--no-cycle");
+    args.push_back("--styles");
+    args.push_back("happy,tired");
+    const auto r = run_process(args);
+    INFO(r.err);
+    REQUIRE(r.exit_code == 0);
+    for (const char* text : {"Protocol", "Table 1", "Table 2", "happy -> tired", "tired -> happy",
+                             "FMD of the transferred motions to the TARGET and to the SOURCE",
+                             "Quality bar", "(not run)"}) {
+        CHECK(r.out.find(text) != std::string::npos);
+    }
+}
+
+TEST_CASE("evaluate: too few held-out clips for the protocol is an error that says so",
+          "[examples]") {
+    // --sources 5 + --references 3 > 6 clips
+    const auto r = run_process(fixture().command("5"));
+    CHECK(r.exit_code == 1);
+    CHECK(r.err.find("the protocol needs 8") != std::string::npos);
+}
