@@ -7,6 +7,9 @@
 //   {"data": DIR, "fps": 30, "clip_frames": 150, "stride": 8, "reconstruct": OUT_DIR or null,
 //    "files": [{"file": NAME, "path": PATH, "ok": bool, "error": MESSAGE or null,
 //               "frames": N, "fps": F, "joints": J, "frames_resampled": N30, "clips": K,
+//               "unit": "cm" (m, cm, mm, in, cmu) or null, "unit_detected": bool,
+//               "up": "Y" (Y, Z, -Y, -Z, X, -X) or null, "up_detected": bool,
+//               "height_m": first frame's figure height (lowest to highest joint) or null,
 //               "note": TEXT or null, "contact_fraction": {JOINT: share of frames on the
 //               ground, ...} or null,
 //               "reconstruction": null or {"output": PATH, "joint_error_mm_mean": x,
@@ -40,23 +43,36 @@ struct InspectConfig {
     double fps = 30;              // resampling rate of the features, frames per second
     int frames = 150;             // frames per clip
     int stride = 8;               // frames between clip starts
+    std::string unit = "auto";    // length unit of the files (motion::parse_length_unit)
+    std::string up = "auto";      // up axis of the files (motion::parse_up_axis)
+    bool mixed = false;           // files may have different skeletons (each on its own)
 
     Status validate() const {
         if (data_dir.empty()) return Status::invalid_argument("--data DIR is required");
+        auto length_unit = motion::parse_length_unit(unit);
+        if (!length_unit.ok()) return length_unit.status().with_prefix("--unit");
+        auto up_axis = motion::parse_up_axis(up);
+        if (!up_axis.ok()) return up_axis.status().with_prefix("--up");
         motion::ClipOptions options = clip_options();
         return options.validate();
     }
+    // Call after validate().
     motion::ClipOptions clip_options() const {
         motion::ClipOptions options;
         options.fps = fps;
         options.frames = frames;
         options.stride = stride;
+        if (auto u = motion::parse_length_unit(unit); u.ok()) options.bvh.unit = *u;
+        if (auto a = motion::parse_up_axis(up); a.ok()) options.bvh.up = *a;
+        options.mixed_skeletons = mixed;
         return options;
     }
 };
 
 struct FileRow {
     motion::FileReport report;
+    std::optional<double> height_m;            // first frame: highest minus lowest joint, metres
+    std::vector<std::string> contact_joints;   // the file's layout's contact joints
     std::vector<double> contact_fraction;      // per contact joint: frames flagged on the ground
     std::optional<motion::MotionError> error;  // written reconstruction vs the resampled original
     std::filesystem::path output;              // reconstruction written here
@@ -77,6 +93,18 @@ std::vector<double> contact_fractions(const motion::PreparedFile& prepared) {
         out.push_back(static_cast<double>(on) / prepared.encoded.frames);
     }
     return out;
+}
+
+// How tall the figure stands in the first frame (Y up): a check of the unit and up axis a
+// person can read at a glance (1.7 m, not 0.017 m or 0.3 m lying flat).
+double first_frame_height(const motion::Motion& motion) {
+    std::vector<motion::Vec3> p = motion::forward_kinematics_frame(motion, 0);
+    double lo = p[0].y, hi = p[0].y;
+    for (const motion::Vec3& v : p) {
+        lo = std::min(lo, v.y);
+        hi = std::max(hi, v.y);
+    }
+    return hi - lo;
 }
 
 std::string fixed(double v, int decimals) {
@@ -119,7 +147,12 @@ Status reconstruct_file(const InspectConfig& config, const motion::PreparedFile&
     if (!decoded.ok()) return decoded.status().with_prefix(name);
     row.output = std::filesystem::path(config.reconstruct_dir) / row.report.path.filename();
     SB_RETURN_IF_ERROR(motion::write_bvh(row.output, *decoded));
-    auto written = motion::read_bvh(row.output);
+    // Read back as the original was read: BVH does not say its unit or up axis, and a forced
+    // one (--unit in, --up y) is not what the guesses would find.
+    motion::BvhReadOptions read_back;
+    read_back.unit = motion::length_unit_from_metres(prepared.source.skeleton.file_unit_in_metres);
+    read_back.up = prepared.source.skeleton.file_up;
+    auto written = motion::read_bvh(row.output, read_back);
     if (!written.ok()) return written.status().with_prefix("reading back the reconstruction");
     SB_ASSIGN_OR_RETURN(row.error, motion::measure_motion_error(prepared.resampled, *written));
     return {};
@@ -145,7 +178,11 @@ Status run_inspect(const InspectConfig& config) {
     auto visit = [&](const motion::FileReport& report, const motion::PreparedFile* prepared) {
         FileRow row;
         row.report = report;
-        if (prepared != nullptr) row.contact_fraction = contact_fractions(*prepared);
+        if (prepared != nullptr) {
+            row.contact_joints = prepared->layout.contact_joints;
+            row.contact_fraction = contact_fractions(*prepared);
+            row.height_m = first_frame_height(prepared->source);
+        }
         if (prepared != nullptr && reconstruct) {
             Status done = reconstruct_file(config, *prepared, row);
             if (!done.ok()) {
@@ -158,11 +195,12 @@ Status run_inspect(const InspectConfig& config) {
     };
     SB_ASSIGN_OR_RETURN(motion::Dataset dataset, motion::scan_clips(config.data_dir, options, visit));
 
-    int failed = 0, clips = 0;
+    int failed = 0;
     for (const FileRow& r : rows) {
         if (!r.report.status.ok()) ++failed;
-        else clips += r.report.clips;
     }
+    // The dataset's clips (with --mixed, files on another skeleton add none).
+    int clips = static_cast<int>(dataset.clips.size());
     int good = static_cast<int>(rows.size()) - failed;
     bool have_layout = good > 0;
 
@@ -181,10 +219,18 @@ Status run_inspect(const InspectConfig& config) {
             f["joints"] = p.joints;
             f["frames_resampled"] = p.frames_out;
             f["clips"] = ok ? p.clips : 0;
+            bool read = p.frames_in > 0;
+            f["unit"] = read ? json::Value(std::string(motion::length_unit_name(p.read.unit)))
+                             : json::Value();
+            f["unit_detected"] = read && p.read.unit_detected;
+            f["up"] =
+                read ? json::Value(std::string(motion::up_axis_name(p.read.up))) : json::Value();
+            f["up_detected"] = read && p.read.up_detected;
+            f["height_m"] = r.height_m ? json::Value(*r.height_m) : json::Value();
             f["note"] = p.note.empty() ? json::Value() : json::Value(p.note);
             json::Object contacts;
-            for (size_t k = 0; k < r.contact_fraction.size() && have_layout; ++k) {
-                contacts[dataset.layout.contact_joints[k]] = r.contact_fraction[k];
+            for (size_t k = 0; k < r.contact_fraction.size() && k < r.contact_joints.size(); ++k) {
+                contacts[r.contact_joints[k]] = r.contact_fraction[k];
             }
             f["contact_fraction"] = ok ? json::Value(std::move(contacts)) : json::Value();
             if (r.error && ok) {
@@ -227,14 +273,19 @@ Status run_inspect(const InspectConfig& config) {
         size_t name_width = 4;
         for (const FileRow& r : rows) name_width = std::max(name_width, r.report.path.filename().string().size());
         text << pad("FILE", name_width) << pad("FRAMES", 8, true) << pad("FPS", 7, true)
-             << pad("JOINTS", 6, true) << pad("CLIPS", 6, true) << "  RESULT\n";
+             << pad("JOINTS", 6, true) << pad("UNIT", 5, true) << pad("UP", 3, true)
+             << pad("HEIGHT", 7, true) << pad("CLIPS", 6, true) << "  RESULT\n";
         for (const FileRow& r : rows) {
             const motion::FileReport& p = r.report;
             text << pad(p.path.filename().string(), name_width);
             bool read = p.frames_in > 0;  // parsed, even if it failed later (skeleton differs)
             text << pad(read ? std::to_string(p.frames_in) : "-", 8, true)
-                 << pad(read ? fixed(p.fps_in, p.fps_in == std::floor(p.fps_in) ? 0 : 3) : "-", 7, true)
-                 << pad(read ? std::to_string(p.joints) : "-", 6, true);
+                 << pad(read ? fixed(p.fps_in, p.fps_in == std::floor(p.fps_in) ? 0 : 3) : "-", 7,
+                        true)
+                 << pad(read ? std::to_string(p.joints) : "-", 6, true)
+                 << pad(read ? std::string(motion::length_unit_name(p.read.unit)) : "-", 5, true)
+                 << pad(read ? std::string(motion::up_axis_name(p.read.up)) : "-", 3, true)
+                 << pad(r.height_m ? fixed(*r.height_m, 2) + "m" : "-", 7, true);
             if (!p.status.ok()) {
                 text << pad("-", 6, true) << "  error: " << p.status.message() << "\n";
                 continue;
@@ -289,19 +340,35 @@ Status run_inspect(const InspectConfig& config) {
 int inspect_command(const std::vector<std::string>& args) {
     InspectConfig config;
     cli::Command command(
-        "site_trainer inspect --data DIR [--json] [--reconstruct OUT_DIR]",
+        "site_trainer inspect --data DIR [--json] [--reconstruct OUT_DIR] [--unit U] [--up A] "
+        "[--mixed]",
         "Validates every .bvh file in DIR as training would read it: per file the frames, source "
         "fps, joints and clips it yields, or the exact error (file:line). Nothing is written "
         "unless --reconstruct is given. Exit status 1 if any file failed.");
-    command.add_string("--data", "DIR", "directory of .bvh files", &config.data_dir, /*required=*/true)
-        .add_flag("--json", "print a JSON report on stdout (fields in inspect_command.cpp)", &config.json)
-        .add_string("--reconstruct", "OUT_DIR",
-                    "write each motion decoded back from its features (BVH at --fps) to OUT_DIR and "
-                    "print the reconstruction error",
-                    &config.reconstruct_dir)
+    command
+        .add_string("--data", "DIR", "directory of .bvh files", &config.data_dir, /*required=*/true)
+        .add_flag("--json", "print a JSON report on stdout (fields in inspect_command.cpp)",
+                  &config.json)
+        .add_string(
+            "--reconstruct", "OUT_DIR",
+            "write each motion decoded back from its features (BVH at --fps) to OUT_DIR and "
+            "print the reconstruction error",
+            &config.reconstruct_dir)
         .add_double("--fps", "F", "frame rate of the features (default 30)", &config.fps, 1, 2000)
         .add_int("--frames", "N", "frames per clip (default 150)", &config.frames, 1, 100000)
-        .add_int("--stride", "N", "frames between clip starts (default 8)", &config.stride, 1, 100000);
+        .add_int("--stride", "N", "frames between clip starts (default 8)", &config.stride, 1,
+                 100000)
+        .add_string("--unit", "UNIT",
+                    "length unit of the files: auto (from the figure's size), m, cm, mm, in, cmu "
+                    "(default auto; inch files need 'in')",
+                    &config.unit)
+        .add_string("--up", "AXIS",
+                    "up axis of the files: auto (feet to head), y, z, -y, -z, x, -x (default auto)",
+                    &config.up)
+        .add_flag("--mixed",
+                  "files may have different skeletons: each is read, encoded and reconstructed on "
+                  "its own (training needs one skeleton; clips count only for the first file's)",
+                  &config.mixed);
     return cli::run(
         "site_trainer", command, args, [&] { return config.validate(); },
         [&] { return run_inspect(config); });

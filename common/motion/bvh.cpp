@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <initializer_list>
 #include <memory>
 #include <optional>
 #include <unordered_map>
@@ -29,6 +30,18 @@ constexpr double kMaxChannelValue = 1e7;
 // Joint channels count as constant (for static-root folding) within this many file units or
 // degrees of their first value.
 constexpr double kConstantTolerance = 1e-9;
+// Unit guess from the rest pose's largest extent in file units (a person's height or arm span):
+// below 6 it is metres; 6..45 is neither a person in metres nor in centimetres, but 0.34..2.5 m
+// in CMU units (cgspeed's CMU conversions: 25-35 units); then centimetres up to 600.
+constexpr double kMaxMetresExtent = 6;
+constexpr double kMaxCmuExtent = 45;
+constexpr double kMaxCentimetresExtent = 600;
+// A figure smaller than this in centimetres may be an adult in inches: the reader says so.
+constexpr double kSmallFigureCentimetres = 110;
+// Up-axis detection: frames sampled, and how closely the mean feet-to-head direction must
+// follow one axis (cosine) to be taken.
+constexpr int kUpSampleFrames = 32;
+constexpr double kUpAxisAgreement = 0.7;
 
 std::string lower(std::string_view s) {
     std::string out(s);
@@ -207,8 +220,12 @@ struct ParsedJoint {
 
 class Parser {
 public:
-    Parser(LineSource& lines, std::string_view name, const BvhReadOptions& options)
-        : lines_(lines), name_(name), options_(options) {}
+    Parser(LineSource& lines, std::string_view name, const BvhReadOptions& options,
+           BvhReadInfo* info)
+        : lines_(lines),
+          name_(name),
+          options_(options),
+          info_(info != nullptr ? info : &own_info_) {}
 
     Result<Motion> parse();
 
@@ -247,6 +264,8 @@ private:
     LineSource& lines_;
     std::string name_;
     BvhReadOptions options_;
+    BvhReadInfo own_info_;
+    BvhReadInfo* info_;  // where the reader's decisions go (own_info_ when the caller passed none)
 
     std::vector<std::string> tokens_;
     size_t token_index_ = 0;
@@ -615,14 +634,11 @@ Status Parser::parse_motion() {
                           " fps, outside the plausible 1..2000 fps (expected seconds per frame, e.g. "
                           "0.0333333 for 30 fps)");
     }
-    // The frames, one per line; blank lines are skipped.
+    // The frames, one per line; blank lines are skipped. Lines beyond the declared count are
+    // read too (Rokoko Studio declares one frame less than it writes); each must be a whole frame.
     int64_t frames = 0;
     while (lines_.next(line)) {
         if (trim(line).empty()) continue;
-        if (frames == frames_declared_) {
-            return error_here("more frame lines than 'Frames: " + std::to_string(frames_declared_) +
-                              "' declares (fix the Frames: count)");
-        }
         SB_RETURN_IF_ERROR(parse_frame(line));
         ++frames;
     }
@@ -630,6 +646,12 @@ Status Parser::parse_motion() {
     if (frames < frames_declared_) {
         return error_here("file ends after " + std::to_string(frames) + " of the " +
                           std::to_string(frames_declared_) + " frames 'Frames:' declares (truncated file?)");
+    }
+    info_->frames_declared = frames_declared_;
+    if (frames > frames_declared_) {
+        info_->notes.push_back(std::to_string(frames) + " frame lines where 'Frames:' declares " +
+                               std::to_string(frames_declared_) + " (all " +
+                               std::to_string(frames) + " read)");
     }
     return {};
 }
@@ -654,6 +676,60 @@ double rest_extent(const std::vector<ParsedJoint>& joints, const std::vector<Vec
     return std::max({hi.x - lo.x, hi.y - lo.y, hi.z - lo.z});
 }
 
+bool name_contains(std::string_view name, std::initializer_list<std::string_view> words) {
+    std::string key = lower(name);
+    return std::any_of(words.begin(), words.end(),
+                       [&](std::string_view w) { return key.find(w) != std::string::npos; });
+}
+
+// The file's up axis: the mean direction from the feet (or the root) to the head (or neck) over
+// a sample of frames, when it clearly follows one axis; Y otherwise (and without such joints).
+UpAxis detect_up_axis(const Motion& motion) {
+    const Skeleton& sk = motion.skeleton;
+    int top = -1;
+    for (std::string_view word : {"head", "neck"}) {
+        for (int i = 0; i < sk.size() && top < 0; ++i) {
+            if (name_contains(sk.joints[static_cast<size_t>(i)].name, {word})) top = i;
+        }
+    }
+    if (top < 0) return UpAxis::kY;
+    std::vector<int> feet;
+    for (int i = 0; i < sk.size(); ++i) {
+        if (i != top &&
+            name_contains(sk.joints[static_cast<size_t>(i)].name, {"foot", "ankle", "toe"})) {
+            feet.push_back(i);
+        }
+    }
+    int frames = motion.frames();
+    int step = std::max(1, frames / kUpSampleFrames);
+    Vec3 sum;
+    int count = 0;
+    for (int t = 0; t < frames; t += step) {
+        std::vector<Vec3> p = forward_kinematics_frame(motion, t);
+        Vec3 bottom = p[0];
+        if (!feet.empty()) {
+            bottom = {};
+            for (int f : feet) bottom += p[static_cast<size_t>(f)];
+            bottom = bottom / static_cast<double>(feet.size());
+        }
+        Vec3 d = p[static_cast<size_t>(top)] - bottom;
+        if (norm(d) < 1e-9) continue;
+        sum += normalized(d);
+        ++count;
+    }
+    if (count == 0) return UpAxis::kY;
+    Vec3 mean = sum / count;
+    int axis = 0;
+    for (int a = 1; a < 3; ++a) {
+        if (std::fabs(mean[a]) > std::fabs(mean[axis])) axis = a;
+    }
+    if (std::fabs(mean[axis]) < kUpAxisAgreement) return UpAxis::kY;
+    bool positive = mean[axis] > 0;
+    if (axis == 0) return positive ? UpAxis::kX : UpAxis::kMinusX;
+    if (axis == 1) return positive ? UpAxis::kY : UpAxis::kMinusY;
+    return positive ? UpAxis::kZ : UpAxis::kMinusZ;
+}
+
 Result<Motion> Parser::build() {
     size_t joint_count = joints_.size();
     size_t frames = root_position_.size();
@@ -662,17 +738,25 @@ Result<Motion> Parser::build() {
     for (size_t i = 0; i < joint_count; ++i) {
         first[i] = non_root_positions_ ? local_translation_[i] : joints_[i].joint.offset;
     }
-    double scale = 1.0;
-    switch (options_.unit) {
-        case LengthUnit::kMetres: scale = 1.0; break;
-        case LengthUnit::kCentimetres: scale = 0.01; break;
-        case LengthUnit::kMillimetres: scale = 0.001; break;
-        case LengthUnit::kAuto: {
-            double extent = rest_extent(joints_, first);
-            scale = extent < 6 ? 1.0 : (extent < 600 ? 0.01 : 0.001);
-            break;
+    LengthUnit unit = options_.unit;
+    if (unit == LengthUnit::kAuto) {
+        double extent = rest_extent(joints_, first);
+        unit = extent < kMaxMetresExtent        ? LengthUnit::kMetres
+               : extent < kMaxCmuExtent         ? LengthUnit::kCmu
+               : extent < kMaxCentimetresExtent ? LengthUnit::kCentimetres
+                                                : LengthUnit::kMillimetres;
+        if (unit == LengthUnit::kCentimetres && extent < kSmallFigureCentimetres) {
+            char buffer[200];
+            std::snprintf(buffer, sizeof(buffer),
+                          "read as centimetres, the figure is %.2f m tall: if the file is in "
+                          "inches (%.2f m), read it with unit 'in'",
+                          extent * 0.01, extent * 0.0254);
+            info_->notes.push_back(buffer);
         }
     }
+    info_->unit = unit;
+    info_->unit_detected = options_.unit == LengthUnit::kAuto;
+    double scale = metres_per_unit(unit);
 
     Motion motion;
     motion.fps = 1 / frame_time_;
@@ -765,6 +849,19 @@ Result<Motion> Parser::build() {
         }
         if (!moving) motion.local_translation.clear();
     }
+    UpAxis up = options_.up == UpAxis::kAuto ? detect_up_axis(motion) : options_.up;
+    info_->up = up;
+    info_->up_detected = options_.up == UpAxis::kAuto;
+    if (up != UpAxis::kY) {
+        // Turn the world: only the root's transform changes (offsets are local to the parents).
+        Quat to_y_up = rotation_to_y_up(up);
+        size_t j = sk.joints.size();
+        for (size_t t = 0; t < frames; ++t) {
+            motion.root_position[t] = rotate(to_y_up, motion.root_position[t]);
+            motion.local_rotation[t * j] = normalized(to_y_up * motion.local_rotation[t * j]);
+        }
+        sk.file_up = up;
+    }
     make_sign_continuous(motion);
     Status valid = motion.validate();
     if (!valid.ok()) return valid.with_prefix(name_);
@@ -808,19 +905,88 @@ EulerOrder completed_order(const std::vector<Axis>& present) {
 
 }  // namespace
 
+double metres_per_unit(LengthUnit unit) {
+    switch (unit) {
+        case LengthUnit::kAuto:
+            return 0;
+        case LengthUnit::kMetres:
+            return 1.0;
+        case LengthUnit::kCentimetres:
+            return 0.01;
+        case LengthUnit::kMillimetres:
+            return 0.001;
+        case LengthUnit::kInches:
+            return 0.0254;
+        case LengthUnit::kCmu:
+            return kCmuUnitInMetres;
+    }
+    return 0;
+}
+
+std::string_view length_unit_name(LengthUnit unit) {
+    switch (unit) {
+        case LengthUnit::kAuto:
+            return "auto";
+        case LengthUnit::kMetres:
+            return "m";
+        case LengthUnit::kCentimetres:
+            return "cm";
+        case LengthUnit::kMillimetres:
+            return "mm";
+        case LengthUnit::kInches:
+            return "in";
+        case LengthUnit::kCmu:
+            return "cmu";
+    }
+    return "?";
+}
+
+LengthUnit length_unit_from_metres(double metres) {
+    for (LengthUnit u : {LengthUnit::kMetres, LengthUnit::kCentimetres, LengthUnit::kMillimetres,
+                         LengthUnit::kInches, LengthUnit::kCmu}) {
+        if (std::fabs(metres - metres_per_unit(u)) <= 1e-9 * metres_per_unit(u)) return u;
+    }
+    return LengthUnit::kAuto;
+}
+
+Result<LengthUnit> parse_length_unit(std::string_view text) {
+    static const std::pair<const char*, LengthUnit> kNames[] = {
+        {"auto", LengthUnit::kAuto},
+        {"m", LengthUnit::kMetres},
+        {"metres", LengthUnit::kMetres},
+        {"meters", LengthUnit::kMetres},
+        {"cm", LengthUnit::kCentimetres},
+        {"centimetres", LengthUnit::kCentimetres},
+        {"centimeters", LengthUnit::kCentimetres},
+        {"mm", LengthUnit::kMillimetres},
+        {"millimetres", LengthUnit::kMillimetres},
+        {"millimeters", LengthUnit::kMillimetres},
+        {"in", LengthUnit::kInches},
+        {"inches", LengthUnit::kInches},
+        {"cmu", LengthUnit::kCmu}};
+    std::string key = lower(text);
+    for (const auto& [name, unit] : kNames) {
+        if (key == name) return unit;
+    }
+    return Status::invalid_argument("length unit '" + std::string(text) +
+                                    "' is not one of auto, m, cm, mm, in, cmu (CMU mocap units, "
+                                    "1/0.45 inch)");
+}
+
 Result<Motion> parse_bvh(std::string_view text, std::string_view name_for_errors,
-                         const BvhReadOptions& options) {
+                         const BvhReadOptions& options, BvhReadInfo* info) {
     if (text.size() > options.max_bytes) {
         return Status::invalid_argument(std::string(name_for_errors) + ": " + size_text(text.size()) +
                                         " is more than the " + size_text(options.max_bytes) +
                                         " limit for a BVH file (split the take into shorter files)");
     }
     TextLines lines(text, options.max_line_bytes);
-    Parser parser(lines, name_for_errors, options);
+    Parser parser(lines, name_for_errors, options, info);
     return parser.parse();
 }
 
-Result<Motion> read_bvh(const std::filesystem::path& path, const BvhReadOptions& options) {
+Result<Motion> read_bvh(const std::filesystem::path& path, const BvhReadOptions& options,
+                        BvhReadInfo* info) {
     std::string name = path.string();
     std::error_code ec;
     auto status = std::filesystem::status(path, ec);
@@ -838,7 +1004,7 @@ Result<Motion> read_bvh(const std::filesystem::path& path, const BvhReadOptions&
     std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"), &std::fclose);
     if (!file) return Status::io_error(name + ": cannot open: " + std::strerror(errno));
     FileLines lines(file.get(), options.max_line_bytes);
-    Parser parser(lines, name, options);
+    Parser parser(lines, name, options, info);
     return parser.parse();
 }
 
@@ -869,11 +1035,14 @@ Result<std::string> format_bvh(const Motion& motion) {
         static_rotation = normalized(static_rotation * s.rotation);
     }
     Quat static_inverse = conjugate(static_rotation);
+    // Back to the file's world (its up axis), then relative to the static roots.
+    Quat to_file = conjugate(rotation_to_y_up(sk.file_up));
     auto root_translation = [&](size_t t) {
-        return rotate(static_inverse, motion.root_position[t] - static_translation);
+        return rotate(static_inverse,
+                      rotate(to_file, motion.root_position[t]) - static_translation);
     };
     auto root_rotation = [&](size_t t) {
-        return normalized(static_inverse * motion.local_rotation[t * j]);
+        return normalized(static_inverse * to_file * motion.local_rotation[t * j]);
     };
     auto translation_of = [&](size_t t, size_t k) {
         return k == 0 ? root_translation(t) : motion.translation(static_cast<int>(t), static_cast<int>(k));

@@ -17,6 +17,10 @@ std::string fps_text(double fps) {
     return buffer;
 }
 
+void add_note(FileReport& report, const std::string& note) {
+    report.note += (report.note.empty() ? "" : "; ") + note;
+}
+
 bool has_bvh_extension(const std::filesystem::path& path) {
     std::string ext = path.extension().string();
     for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -151,15 +155,18 @@ Result<Dataset> scan_clips(const std::filesystem::path& dir, const ClipOptions& 
     for (const std::filesystem::path& path : paths) {
         FileReport report;
         report.path = path;
-        auto source = read_bvh(path, options.bvh);
+        auto source = read_bvh(path, options.bvh, &report.read);
         if (source.ok()) {
             report.frames_in = source->frames();
             report.fps_in = source->fps;
             report.joints = source->joints();
+            for (const std::string& n : report.read.notes) add_note(report, n);
         }
-        auto prepared = source.ok() ? prepare_motion(std::move(source).value(), path.string(), options,
-                                                     have_layout ? &dataset.layout : nullptr)
-                                    : Result<PreparedFile>(source.status());
+        const FeatureLayout* shared =
+            have_layout && !options.mixed_skeletons ? &dataset.layout : nullptr;
+        auto prepared =
+            source.ok() ? prepare_motion(std::move(source).value(), path.string(), options, shared)
+                        : Result<PreparedFile>(source.status());
         if (!prepared.ok()) {
             report.status = prepared.status();
             if (have_layout && report.status.message().find("skeleton differs") != std::string::npos) {
@@ -177,14 +184,21 @@ Result<Dataset> scan_clips(const std::filesystem::path& dir, const ClipOptions& 
         }
         const PreparedFile& p = *prepared;
         report.frames_out = p.resampled.frames();
-        std::vector<Clip> clips = slice_clips(p.encoded, dataset.layout, options, path.filename().string());
+        std::vector<Clip> clips =
+            slice_clips(p.encoded, p.layout, options, path.filename().string());
         report.clips = static_cast<int>(clips.size());
         if (clips.empty()) {
-            report.note = "shorter than one clip (" + std::to_string(report.frames_out) + " < " +
-                          std::to_string(options.frames) + " frames at " + fps_text(options.fps) +
-                          " fps): no clips";
+            add_note(report, "shorter than one clip (" + std::to_string(report.frames_out) + " < " +
+                                 std::to_string(options.frames) + " frames at " +
+                                 fps_text(options.fps) + " fps): no clips");
         }
-        for (Clip& c : clips) dataset.clips.push_back(std::move(c));
+        std::string difference =
+            describe_difference(dataset.layout, p.layout, layout_file, "this file");
+        if (difference.empty()) {
+            for (Clip& c : clips) dataset.clips.push_back(std::move(c));
+        } else {
+            add_note(report, "own skeleton, clips not in the dataset (" + difference + ")");
+        }
         if (visit) visit(report, &p);
         dataset.files.push_back(std::move(report));
     }

@@ -20,7 +20,11 @@ struct ClipOptions {
     int frames = 150;   // frames per clip
     int stride = 8;     // frames between the starts of consecutive clips
     FeatureOptions features;  // contact joints and thresholds (its fps is replaced by `fps`)
-    BvhReadOptions bvh;       // unit, size limits
+    BvhReadOptions bvh;       // unit, up axis, size limits
+    // false: a file whose skeleton differs from the first good file's fails. true: it is read,
+    // encoded and reported on its own skeleton, but its clips are left out of the dataset (for
+    // looking at a folder of mixed rigs: site_trainer inspect --mixed).
+    bool mixed_skeletons = false;
     Status validate() const;
 };
 
@@ -41,7 +45,9 @@ struct FileReport {
     int joints = 0;             // joints after folding static roots
     int frames_out = 0;         // frames after resampling to ClipOptions::fps
     int clips = 0;              // clips it yields
-    std::string note;           // e.g. "shorter than one clip (120 < 150 frames at 30 fps)"
+    BvhReadInfo read;           // the reader's unit, up axis and tolerated irregularities
+    // e.g. "shorter than one clip (120 < 150 frames at 30 fps)"; the reader's notes first
+    std::string note;
 };
 
 struct Dataset {
@@ -62,9 +68,10 @@ struct PreparedFile {
 using FileVisitor = std::function<void(const FileReport& report, const PreparedFile* prepared)>;
 
 // Reads every *.bvh (any case) directly in `dir`, in name order. A broken file, or one whose
-// skeleton differs from the first good file's, gets its error in its report and is skipped; the
-// others are still read. `visit`, when set, sees every file (prepared is null for failures).
-// Fails only when the directory cannot be read, holds no .bvh file or options are invalid.
+// skeleton differs from the first good file's (unless ClipOptions::mixed_skeletons), gets its
+// error in its report and is skipped; the others are still read. `visit`, when set, sees every file
+// (prepared is null for failures). Fails only when the directory cannot be read, holds no .bvh file
+// or options are invalid.
 Result<Dataset> scan_clips(const std::filesystem::path& dir, const ClipOptions& options = {},
                            const FileVisitor& visit = {});
 // scan_clips, but any failed file (parse error, different skeleton) fails the whole call,

@@ -243,6 +243,8 @@ json::Value FeatureLayout::to_json() const {
     json::Object sk;
     sk["joints"] = std::move(joints);
     sk["file_unit_in_metres"] = skeleton.file_unit_in_metres;
+    // Only when the files were not Y up, so the layouts of Y-up data read as they always did.
+    if (skeleton.file_up != UpAxis::kY) sk["file_up"] = std::string(up_axis_name(skeleton.file_up));
     json::Array contacts;
     for (const std::string& c : contact_joints) contacts.emplace_back(c);
     json::Array feature_ranges, condition_ranges;
@@ -286,8 +288,19 @@ Result<FeatureLayout> FeatureLayout::from_json(const json::Value& value) {
     if (up != "Y") return Status::invalid_argument("layout up_axis must be \"Y\", got \"" + up + "\"");
 
     SB_ASSIGN_OR_RETURN(const json::Object* sk, json::get_object(o, "skeleton"));
-    SB_RETURN_IF_ERROR(json::only_keys(*sk, {"joints", "file_unit_in_metres"}, "layout skeleton"));
+    SB_RETURN_IF_ERROR(
+        json::only_keys(*sk, {"joints", "file_unit_in_metres", "file_up"}, "layout skeleton"));
     SB_ASSIGN_OR_RETURN(layout.skeleton.file_unit_in_metres, json::get_double(*sk, "file_unit_in_metres"));
+    if (sk->find("file_up") != sk->end()) {
+        SB_ASSIGN_OR_RETURN(std::string up_text, json::get_string(*sk, "file_up", 4));
+        auto file_up = parse_up_axis(up_text);
+        if (!file_up.ok() || *file_up == UpAxis::kAuto) {
+            return Status::invalid_argument(
+                "layout skeleton file_up must be one of Y, Z, -Y, -Z, X, -X, got \"" + up_text +
+                "\"");
+        }
+        layout.skeleton.file_up = *file_up;
+    }
     SB_ASSIGN_OR_RETURN(const json::Array* joints, json::get_array(*sk, "joints", kMaxJoints));
     for (size_t i = 0; i < joints->size(); ++i) {
         std::string where = "layout joint " + std::to_string(i);
@@ -429,12 +442,24 @@ Status FeatureOptions::validate() const {
 
 Result<std::vector<int>> find_contact_joints(const Skeleton& skeleton) {
     int foot[2] = {-1, -1}, toe[2] = {-1, -1};
+    auto descends_from = [&](int joint, int ancestor) {
+        for (int a = skeleton.joints[static_cast<size_t>(joint)].parent; a >= 0;
+             a = skeleton.joints[static_cast<size_t>(a)].parent) {
+            if (a == ancestor) return true;
+        }
+        return false;
+    };
     for (int i = 0; i < skeleton.size(); ++i) {
         NameClass c = classify(skeleton.joints[static_cast<size_t>(i)].name);
         if (c.side == Side::kNone || c.part == Part::kNone) continue;
         int s = c.side == Side::kLeft ? 0 : 1;
         int* slot = c.part == Part::kFoot ? &foot[s] : &toe[s];
-        if (*slot < 0) *slot = i;
+        if (*slot < 0) {
+            *slot = i;
+        } else if (c.part == Part::kFoot && toe[s] < 0 && descends_from(i, foot[s])) {
+            // A second foot joint below the first is its ball (SMPL: left_ankle -> left_foot).
+            toe[s] = i;
+        }
     }
     if ((foot[0] < 0 && toe[0] < 0) || (foot[1] < 0 && toe[1] < 0)) {
         std::string names;

@@ -98,7 +98,8 @@ struct FeatureOptions {
 
 // Foot joints by name, in any naming convention of real rigs (LeftFoot, l_foot, LeftAnkle,
 // lToe, mixamorig:LeftToeBase, "Bip01 L Foot", foot.L, ...): for each side the first foot/ankle
-// joint and the first toe joint, ordered left foot, left toe, right foot, right toe (missing
+// joint and the first toe joint (or, without a toe, a second foot joint below the first, as
+// SMPL's left_ankle -> left_foot), ordered left foot, left toe, right foot, right toe (missing
 // ones left out). InvalidArgument naming the joints it saw when neither side has a foot; pass
 // FeatureOptions::contact_joints for rigs with other names.
 Result<std::vector<int>> find_contact_joints(const Skeleton& skeleton);

@@ -1,5 +1,6 @@
 #include "common/motion/skeleton.h"
 
+#include <cctype>
 #include <set>
 
 namespace sb::motion {
@@ -31,6 +32,60 @@ Axis channel_axis(Channel channel) {
         case Channel::kZrotation: return Axis::kZ;
     }
     return Axis::kX;
+}
+
+std::string_view up_axis_name(UpAxis up) {
+    switch (up) {
+        case UpAxis::kAuto:
+            return "auto";
+        case UpAxis::kY:
+            return "Y";
+        case UpAxis::kZ:
+            return "Z";
+        case UpAxis::kMinusY:
+            return "-Y";
+        case UpAxis::kMinusZ:
+            return "-Z";
+        case UpAxis::kX:
+            return "X";
+        case UpAxis::kMinusX:
+            return "-X";
+    }
+    return "?";
+}
+
+Result<UpAxis> parse_up_axis(std::string_view text) {
+    std::string key(text);
+    for (char& c : key) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    if (!key.empty() && key[0] == '+') key.erase(0, 1);
+    for (UpAxis up : {UpAxis::kAuto, UpAxis::kY, UpAxis::kZ, UpAxis::kMinusY, UpAxis::kMinusZ,
+                      UpAxis::kX, UpAxis::kMinusX}) {
+        std::string name(up_axis_name(up));
+        for (char& c : name) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+        if (key == name) return up;
+    }
+    return Status::invalid_argument("up axis '" + std::string(text) +
+                                    "' is not one of auto, y, z, -y, -z, x, -x");
+}
+
+Quat rotation_to_y_up(UpAxis up) {
+    constexpr double kQuarter = kPi / 2;
+    switch (up) {
+        case UpAxis::kAuto:
+        case UpAxis::kY:
+            return Quat::identity();
+        case UpAxis::kZ:
+            return quat_from_axis_angle({1, 0, 0}, -kQuarter);
+        case UpAxis::kMinusZ:
+            return quat_from_axis_angle({1, 0, 0}, kQuarter);
+        case UpAxis::kMinusY:
+            return quat_from_axis_angle({1, 0, 0}, kPi);
+        case UpAxis::kX:
+            return quat_from_axis_angle({0, 0, 1}, kQuarter);
+        case UpAxis::kMinusX:
+            return quat_from_axis_angle({0, 0, 1}, -kQuarter);
+    }
+    return Quat::identity();
 }
 
 int Skeleton::find(std::string_view name) const {
@@ -85,6 +140,9 @@ Status Skeleton::validate() const {
     }
     if (!(file_unit_in_metres > 0)) {
         return Status::invalid_argument("skeleton: file unit must be positive");
+    }
+    if (file_up == UpAxis::kAuto) {
+        return Status::invalid_argument("skeleton: file up axis must be a definite axis, not auto");
     }
     return {};
 }

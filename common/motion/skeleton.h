@@ -38,6 +38,17 @@ struct StaticRoot {
     bool operator==(const StaticRoot&) const = default;
 };
 
+// Which world axis points up in a file. Everything in sb::motion is Y up; the reader turns a file
+// whose up axis is another one (Blender exports are Z up, pose estimators write -Y up) into a
+// Y-up motion by rotating the world about the origin, and the writer turns it back.
+enum class UpAxis { kAuto, kY, kZ, kMinusY, kMinusZ, kX, kMinusX };
+std::string_view up_axis_name(UpAxis up);  // "auto", "Y", "Z", "-Y", "-Z", "X", "-X"
+// "auto", "y", "+y", "z", "-z", ... (any case); InvalidArgument naming the accepted values.
+Result<UpAxis> parse_up_axis(std::string_view text);
+// The rotation that takes a world with `up` up to the Y-up world (identity for kY and kAuto).
+// Z up turns by -90 degrees about X, so a figure facing -Y (Blender's front) faces +Z.
+Quat rotation_to_y_up(UpAxis up);
+
 // A joint hierarchy. Invariant (checked by validate): joints[0] is the root, every other joint's
 // parent comes before it, names are unique and non-empty.
 struct Skeleton {
@@ -45,6 +56,8 @@ struct Skeleton {
     // Metres per unit of the file it was read from (1 for metres, 0.01 for centimetres); the
     // writer writes back in that unit.
     double file_unit_in_metres = 1.0;
+    // Up axis of the file it was read from (never kAuto); the writer writes back in that frame.
+    UpAxis file_up = UpAxis::kY;
     // Constant ancestors removed by the reader, outermost first (usually empty).
     std::vector<StaticRoot> static_roots;
 

@@ -1,4 +1,5 @@
 #include <catch2/catch.hpp>
+#include <map>
 
 #include "common/motion/bvh.h"
 #include "common/util/json.h"
@@ -41,8 +42,11 @@ TEST_CASE("inspect: reports every file and exits 0 when all are good", "[site][i
     INFO(r.out << r.err);
     CHECK(r.exit_code == 0);
     CHECK_THAT(r.out, Catch::Contains("walk_a.bvh"));
-    CHECK_THAT(r.out, Catch::Matches("(.|\n)*walk_a.bvh +200 +30 +21 +7 +ok(.|\n)*"));
-    CHECK_THAT(r.out, Catch::Matches("(.|\n)*walk_b_120fps.bvh +800 +120 +21 +7 +ok(.|\n)*"));
+    CHECK_THAT(r.out,
+               Catch::Matches("(.|\n)*walk_a.bvh +200 +30 +21 +cm +Y +1\\.[0-9]+m +7 +ok(.|\n)*"));
+    CHECK_THAT(
+        r.out,
+        Catch::Matches("(.|\n)*walk_b_120fps.bvh +800 +120 +21 +cm +Y +1\\.[0-9]+m +7 +ok(.|\n)*"));
     CHECK_THAT(r.out, Catch::Contains("shorter than one clip (90 < 150 frames at 30 fps)"));
     CHECK_THAT(r.out, Catch::Contains("summary: 3 files, 3 ok, 0 failed; 14 clips of 150 frames at 30 fps, stride 8"));
     // Nothing is written without --reconstruct.
@@ -57,7 +61,8 @@ TEST_CASE("inspect: a broken file is reported with file:line, the others still i
     auto r = inspect({"--data", dir.path().string()});
     CHECK(r.exit_code == 1);
     CHECK_THAT(r.out, Catch::Contains("broken.bvh:39: value 7 ('nan', Zrotation of joint 'LeftLeg') is not a finite number"));
-    CHECK_THAT(r.out, Catch::Matches("(.|\n)*walk_a.bvh +200 +30 +21 +7 +ok(.|\n)*"));
+    CHECK_THAT(r.out,
+               Catch::Matches("(.|\n)*walk_a.bvh +200 +30 +21 +cm +Y +1\\.[0-9]+m +7 +ok(.|\n)*"));
     CHECK_THAT(r.out, Catch::Contains("4 files, 3 ok, 1 failed; 14 clips"));
     CHECK_THAT(r.err, Catch::Contains("site_trainer: error: 1 of 4 files failed (first: broken.bvh)"));
 }
@@ -128,6 +133,15 @@ TEST_CASE("inspect: usage errors exit 2, a missing directory exits 1", "[site][i
     auto missing = inspect({"--data", (dir / "nope").string()});
     CHECK(missing.exit_code == 1);
     CHECK_THAT(missing.err, Catch::Contains("no such directory"));
+    auto bad_unit = inspect({"--data", "x", "--unit", "feet"});
+    CHECK(bad_unit.exit_code == 2);
+    CHECK_THAT(
+        bad_unit.err,
+        Catch::Contains("--unit: length unit 'feet' is not one of auto, m, cm, mm, in, cmu"));
+    auto bad_up = inspect({"--data", "x", "--up", "w"});
+    CHECK(bad_up.exit_code == 2);
+    CHECK_THAT(bad_up.err,
+               Catch::Contains("--up: up axis 'w' is not one of auto, y, z, -y, -z, x, -x"));
     auto help = inspect({"--help"});
     CHECK(help.exit_code == 0);
     CHECK_THAT(help.out, Catch::Contains("--reconstruct OUT_DIR"));
@@ -168,4 +182,81 @@ TEST_CASE("inspect --reconstruct round-trips the synthetic data at 30 and 120 fp
             }
         }
     }
+}
+
+TEST_CASE(
+    "inspect --mixed: the real-like exports each read, encode and reconstruct on their own "
+    "skeleton",
+    "[site][inspect][real]") {
+    test::TempDir out;
+    std::filesystem::path data = test::data_dir() / "bvh" / "real_like";
+    auto r = inspect(
+        {"--data", data.string(), "--mixed", "--json", "--reconstruct", (out / "recon").string()});
+    INFO(r.err);
+    REQUIRE(r.exit_code == 0);
+    auto report = json::parse(r.out);
+    REQUIRE(report.ok());
+    const json::Array& files = report->as_object().at("files").as_array();
+    CHECK(files.size() == 14);
+    std::map<std::string, const json::Object*> by_name;
+    for (const json::Value& f : files) {
+        const json::Object& file = f.as_object();
+        INFO(file.at("file").as_string());
+        by_name[file.at("file").as_string()] = &file;
+        CHECK(file.at("ok").as_bool());
+        const json::Object& rec = file.at("reconstruction").as_object();
+        CHECK(rec.at("joint_error_mm_max").as_double() < 1.0);
+        CHECK(rec.at("root_error_cm_max").as_double() < 1.0);
+        CHECK(file.at("unit_detected").as_bool());
+        CHECK(file.at("up_detected").as_bool());
+    }
+    // What the reader decided, as a user reads it.
+    CHECK(by_name.at("cmu_cgspeed.bvh")->at("unit").as_string() == "cmu");
+    CHECK(by_name.at("blender_zup.bvh")->at("up").as_string() == "Z");
+    CHECK(by_name.at("blender_zup.bvh")->at("height_m").as_double() > 1.0);
+    CHECK(by_name.at("lafan1.bvh")->at("up").as_string() == "Y");
+    CHECK_THAT(by_name.at("rokoko_extra_frame.bvh")->at("note").as_string(),
+               Catch::Contains("61 frame lines where 'Frames:' declares 60 (all 61 read)"));
+    CHECK_THAT(by_name.at("pymo_inches.bvh")->at("note").as_string(),
+               Catch::Contains("read it with unit 'in'"));
+    // Files on other skeletons than the first are reported, but add no clips to the dataset.
+    CHECK_THAT(by_name.at("mixamo.bvh")->at("note").as_string(),
+               Catch::Contains("own skeleton, clips not in the dataset"));
+    CHECK(
+        by_name.at("mixamo.bvh")->at("contact_fraction").as_object().count("mixamorig:LeftFoot") ==
+        1);
+    // A reconstruction is written in the file's own axes: the Z-up one reads back Z up.
+    motion::BvhReadInfo info;
+    auto z_up = motion::read_bvh(
+        by_name.at("blender_zup.bvh")->at("reconstruction").as_object().at("output").as_string(),
+        {}, &info);
+    REQUIRE(z_up.ok());
+    CHECK(info.up == motion::UpAxis::kZ);
+}
+
+TEST_CASE("inspect --unit/--up: a forced unit and up axis are used and reported",
+          "[site][inspect][real]") {
+    test::TempDir dir;
+    std::filesystem::copy_file(test::data_dir() / "bvh" / "real_like" / "pymo_inches.bvh",
+                               dir / "walk.bvh");
+    auto inches = inspect({"--data", dir.path().string(), "--unit", "in", "--json"});
+    INFO(inches.err);
+    REQUIRE(inches.exit_code == 0);
+    auto report = json::parse(inches.out);
+    REQUIRE(report.ok());
+    const json::Object& file = report->as_object().at("files").as_array()[0].as_object();
+    CHECK(file.at("unit").as_string() == "in");
+    CHECK_FALSE(file.at("unit_detected").as_bool());
+    CHECK(file.at("height_m").as_double() > 1.0);
+    // No "is it inches?" note once the unit is given.
+    CHECK_THAT(file.at("note").as_string(), !Catch::Contains("inches"));
+
+    test::TempDir zdir;
+    std::filesystem::copy_file(test::data_dir() / "bvh" / "real_like" / "blender_zup.bvh",
+                               zdir / "walk.bvh");
+    auto lying = inspect({"--data", zdir.path().string(), "--up", "y"});
+    INFO(lying.out);
+    REQUIRE(lying.exit_code == 0);
+    // Forced Y up, the Blender figure lies on the floor: 0.46 m "tall".
+    CHECK_THAT(lying.out, Catch::Matches("(.|\n)*walk.bvh +72 +24 +22 +m +Y +0\\.[0-9]+m(.|\n)*"));
 }

@@ -1,12 +1,12 @@
 #include "common/motion/bvh.h"
 
 #include <catch2/catch.hpp>
-
 #include <cstdio>
 #include <fstream>
 #include <map>
 #include <sstream>
 
+#include "tests/common/motion/procedural.h"
 #include "tests/test_support.h"
 
 using namespace sb::motion;
@@ -260,6 +260,161 @@ TEST_CASE("bvh: units are detected and can be forced", "[motion][bvh]") {
     auto forced = parse_bvh(file(100), "unit.bvh", metres);
     REQUIRE(forced.ok());
     CHECK(forced->root_position[0].y == Approx(95));
+
+    // The CMU database's unit (cgspeed conversions: a person 25-35 units tall) by its size.
+    BvhReadInfo info;
+    auto cmu = parse_bvh(file(1 / kCmuUnitInMetres), "cmu.bvh", {}, &info);
+    REQUIRE(cmu.ok());
+    CHECK(info.unit == LengthUnit::kCmu);
+    CHECK(info.unit_detected);
+    CHECK(cmu->skeleton.file_unit_in_metres == Approx(0.056444).epsilon(1e-5));
+    CHECK(cmu->root_position[0].y == Approx(0.95));
+    // Inches cannot be told from centimetres by size; forced, they read right. (An adult: the
+    // figure above is 0.9 m tall.)
+    const double adult = 1.7 / 0.9;
+    BvhReadOptions inches;
+    inches.unit = LengthUnit::kInches;
+    BvhReadInfo forced_info;
+    auto inch = parse_bvh(file(adult / 0.0254), "inch.bvh", inches, &forced_info);
+    REQUIRE(inch.ok());
+    CHECK(forced_info.unit == LengthUnit::kInches);
+    CHECK_FALSE(forced_info.unit_detected);
+    CHECK(inch->root_position[0].y == Approx(0.95 * adult));
+    CHECK(forced_info.notes.empty());
+    // Unforced, the same file reads as a 0.67 m child in centimetres, and the reader says so.
+    BvhReadInfo guessed;
+    auto child = parse_bvh(file(adult / 0.0254), "inch.bvh", {}, &guessed);
+    REQUIRE(child.ok());
+    CHECK(guessed.unit == LengthUnit::kCentimetres);
+    REQUIRE(guessed.notes.size() == 1);
+    CHECK_THAT(guessed.notes[0],
+               Catch::Contains("read as centimetres, the figure is 0.67 m tall: if "
+                               "the file is in inches (1.70 m), read it with unit 'in'"));
+}
+
+TEST_CASE("bvh: length units and up axes are named for the command line", "[motion][bvh]") {
+    CHECK(parse_length_unit("CM").value() == LengthUnit::kCentimetres);
+    CHECK(parse_length_unit("inches").value() == LengthUnit::kInches);
+    CHECK(parse_length_unit("cmu").value() == LengthUnit::kCmu);
+    CHECK(parse_length_unit("auto").value() == LengthUnit::kAuto);
+    auto bad = parse_length_unit("feet");
+    REQUIRE_FALSE(bad.ok());
+    CHECK_THAT(bad.status().message(),
+               Catch::Contains("'feet' is not one of auto, m, cm, mm, in, cmu"));
+    for (LengthUnit u : {LengthUnit::kMetres, LengthUnit::kCentimetres, LengthUnit::kMillimetres,
+                         LengthUnit::kInches, LengthUnit::kCmu}) {
+        CHECK(parse_length_unit(length_unit_name(u)).value() == u);
+        CHECK(length_unit_from_metres(metres_per_unit(u)) == u);
+    }
+    CHECK(parse_up_axis("z").value() == UpAxis::kZ);
+    CHECK(parse_up_axis("+Y").value() == UpAxis::kY);
+    CHECK(parse_up_axis("-y").value() == UpAxis::kMinusY);
+    auto no_axis = parse_up_axis("w");
+    REQUIRE_FALSE(no_axis.ok());
+    CHECK_THAT(no_axis.status().message(),
+               Catch::Contains("'w' is not one of auto, y, z, -y, -z, x, -x"));
+    // Each rotation takes its axis to +Y.
+    for (UpAxis up :
+         {UpAxis::kY, UpAxis::kZ, UpAxis::kMinusY, UpAxis::kMinusZ, UpAxis::kX, UpAxis::kMinusX}) {
+        INFO(up_axis_name(up));
+        CHECK(parse_up_axis(up_axis_name(up)).value() == up);
+        std::string name(up_axis_name(up));
+        Vec3 axis = axis_vector(name.back() == 'X'   ? Axis::kX
+                                : name.back() == 'Y' ? Axis::kY
+                                                     : Axis::kZ);
+        if (name[0] == '-') axis = -axis;
+        CHECK(norm(rotate(rotation_to_y_up(up), axis) - Vec3{0, 1, 0}) < 1e-12);
+    }
+}
+
+TEST_CASE("bvh: more frame lines than 'Frames:' declares are all read, with a note",
+          "[motion][bvh]") {
+    // Rokoko Studio writes one frame line more than it declares.
+    BvhReadInfo info;
+    auto motion = read_bvh(valid_file("extra_frame_line.bvh"), {}, &info);
+    REQUIRE(motion.ok());
+    CHECK(motion->frames() == 2);
+    CHECK(info.frames_declared == 1);
+    // (The second note: this test figure is 1 m tall, a child or inches.)
+    REQUIRE_FALSE(info.notes.empty());
+    CHECK(info.notes[0] == "2 frame lines where 'Frames:' declares 1 (all 2 read)");
+    // Each extra line is a frame like the others: a short one is still an error.
+    std::ifstream in(valid_file("extra_frame_line.bvh"), std::ios::binary);
+    std::stringstream text;
+    text << in.rdbuf();
+    auto cut = parse_bvh(text.str() + "0 95 0 0 0\n", "extra.bvh");
+    REQUIRE_FALSE(cut.ok());
+    CHECK_THAT(cut.status().message(),
+               Catch::Contains("extra.bvh:40: expected 18 channel values, found 5"));
+}
+
+namespace {
+
+// A walk written in another world: the same motion with the file's up axis `up`.
+std::string walk_with_up(UpAxis up) {
+    Motion walk = sb::test::procedural_walk();
+    walk.skeleton.file_up = up;
+    auto text = format_bvh(walk);
+    REQUIRE(text.ok());
+    return *text;
+}
+
+}  // namespace
+
+TEST_CASE("bvh: Z-up and upside-down files are found and read into a Y-up world", "[motion][bvh]") {
+    Motion walk = sb::test::procedural_walk();
+    std::vector<Vec3> expected = forward_kinematics(walk);
+    for (UpAxis up : {UpAxis::kZ, UpAxis::kMinusY, UpAxis::kX, UpAxis::kY}) {
+        INFO(up_axis_name(up));
+        std::string text = walk_with_up(up);
+        BvhReadInfo info;
+        auto motion = parse_bvh(text, "walk.bvh", {}, &info);
+        REQUIRE(motion.ok());
+        CHECK(info.up == up);
+        CHECK(info.up_detected);
+        CHECK(motion->skeleton.file_up == up);
+        // The same figure in the same Y-up world, whatever the file's axes.
+        std::vector<Vec3> p = forward_kinematics(*motion);
+        double error = 0;
+        for (size_t i = 0; i < p.size(); ++i) error = std::max(error, norm(p[i] - expected[i]));
+        CHECK(error < 1e-5);
+        // Written back in the file's own axes: read again, the same up axis and figure.
+        auto again = format_bvh(*motion);
+        REQUIRE(again.ok());
+        BvhReadInfo again_info;
+        auto reread = parse_bvh(*again, "again.bvh", {}, &again_info);
+        REQUIRE(reread.ok());
+        CHECK(again_info.up == up);
+        std::vector<Vec3> q = forward_kinematics(*reread);
+        double again_error = 0;
+        for (size_t i = 0; i < q.size(); ++i)
+            again_error = std::max(again_error, norm(q[i] - expected[i]));
+        CHECK(again_error < 1e-5);
+    }
+    // Forced, the axis is taken as given: a Z-up file read as Y up lies on its back.
+    BvhReadOptions y_up;
+    y_up.up = UpAxis::kY;
+    auto lying = parse_bvh(walk_with_up(UpAxis::kZ), "walk.bvh", y_up);
+    REQUIRE(lying.ok());
+    std::vector<Vec3> p = forward_kinematics_frame(*lying, 0);
+    Vec3 head = p[static_cast<size_t>(lying->skeleton.find("Head"))] - p[0];
+    CHECK(head.z > 0.5);
+    CHECK(std::fabs(head.y) < 0.2);
+}
+
+TEST_CASE("bvh: without head or feet names the file is taken as Y up", "[motion][bvh]") {
+    // A chain lying along +Z: no joint says where up is, so nothing is turned.
+    const char* text =
+        "HIERARCHY\nROOT base\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation "
+        "Xrotation Yrotation\nJOINT link\n{\nOFFSET 0 0 1\nCHANNELS 3 Zrotation Xrotation "
+        "Yrotation\n"
+        "End Site\n{\nOFFSET 0 0 1\n}\n}\n}\nMOTION\nFrames: 1\nFrame Time: 0.04\n0 0 0 0 0 0 0 0 "
+        "0\n";
+    BvhReadInfo info;
+    auto motion = parse_bvh(text, "arm.bvh", {}, &info);
+    REQUIRE(motion.ok());
+    CHECK(info.up == UpAxis::kY);
+    CHECK(motion->skeleton.file_up == UpAxis::kY);
 }
 
 TEST_CASE("bvh: the writer adds channels a motion needs and keeps those it does not", "[motion][bvh]") {

@@ -103,6 +103,28 @@ TEST_CASE("dataset: a file with another skeleton is refused, naming it and the d
     CHECK_THAT(strict.status().message(), Catch::Contains("b.bvh: skeleton differs"));
 }
 
+TEST_CASE("dataset: with mixed skeletons each file is read on its own, its clips left out",
+          "[motion][dataset]") {
+    sb::test::TempDir dir;
+    write_walk(dir / "a.bvh", 160);
+    Motion other = sb::test::procedural_walk({});
+    other.skeleton.joints[2].name = "LeftKnee";
+    REQUIRE(write_bvh(dir / "b.bvh", other).ok());
+    ClipOptions options;
+    options.mixed_skeletons = true;
+    auto scan = scan_clips(dir.path(), options);
+    REQUIRE(scan.ok());
+    CHECK(scan->failed_files() == 0);
+    CHECK(scan->files[1].clips == 1);
+    CHECK_THAT(
+        scan->files[1].note,
+        Catch::Contains("own skeleton, clips not in the dataset (skeleton: joint 2 is 'LeftLeg' "
+                        "in a.bvh and 'LeftKnee' in this file)"));
+    // The dataset holds a.bvh's clips only: one skeleton, one feature layout.
+    CHECK(scan->clips.size() == static_cast<size_t>(scan->files[0].clips));
+    for (const Clip& c : scan->clips) CHECK(c.file == "a.bvh");
+}
+
 TEST_CASE("dataset: directory problems are clear errors", "[motion][dataset][bad-input]") {
     sb::test::TempDir dir;
     auto missing = load_clips(dir / "nope");

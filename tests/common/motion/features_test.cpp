@@ -73,6 +73,11 @@ TEST_CASE("features: foot joints are found in the naming conventions of real rig
           V{"foot.L", "toe.L", "foot.R", "toe.R"});
     CHECK(contact_names(named({"Hips", "LFoot", "RFoot"})) == V{"LFoot", "RFoot"});
     CHECK(contact_names(named({"hip", "lfoot", "rfoot", "lhand"})) == V{"lfoot", "rfoot"});
+    // SMPL (smpl2bvh, AMASS): the ball of the foot is "left_foot", below "left_ankle".
+    Skeleton smpl = named({"pelvis", "left_hip", "left_knee", "left_ankle", "left_foot",
+                           "right_hip", "right_knee", "right_ankle", "right_foot"});
+    for (int i : {2, 3, 4, 6, 7, 8}) smpl.joints[static_cast<size_t>(i)].parent = i - 1;
+    CHECK(contact_names(smpl) == V{"left_ankle", "left_foot", "right_ankle", "right_foot"});
     // Not feet: forearms, "Root", a "Left" hand.
     auto none = find_contact_joints(named({"Root", "LeftHand", "RightHand", "LeftForeArm"}));
     REQUIRE_FALSE(none.ok());
@@ -231,6 +236,22 @@ TEST_CASE("features: layout JSON round trip, equality and differences in words",
     CHECK(*back == *layout);
     CHECK(sb::json::dump(back->to_json()) == text);
     CHECK(describe_difference(*layout, *back).empty());
+    // Y-up layouts carry no up axis (as before the reader knew others); a Z-up one keeps it.
+    CHECK(text.find("file_up") == std::string::npos);
+    FeatureLayout z_up = *layout;
+    z_up.skeleton.file_up = UpAxis::kZ;
+    auto z_parsed = sb::json::parse(sb::json::dump(z_up.to_json()));
+    REQUIRE(z_parsed.ok());
+    auto z_back = FeatureLayout::from_json(*z_parsed);
+    REQUIRE(z_back.ok());
+    CHECK(z_back->skeleton.file_up == UpAxis::kZ);
+    CHECK(*z_back == z_up);
+    sb::json::Value bad_up = z_up.to_json();
+    bad_up.as_object()["skeleton"].as_object()["file_up"] = std::string("auto");
+    auto refused = FeatureLayout::from_json(bad_up);
+    REQUIRE_FALSE(refused.ok());
+    CHECK_THAT(refused.status().message(),
+               Catch::Contains("file_up must be one of Y, Z, -Y, -Z, X, -X"));
 
     // Another actor of the same rig: bones 10% longer is compatible.
     FeatureLayout taller = *layout;
