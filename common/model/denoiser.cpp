@@ -1,5 +1,7 @@
 #include "common/model/denoiser.h"
 
+#include "common/model/attention.h"
+
 #include <torch/torch.h>
 
 #include <cmath>
@@ -18,17 +20,9 @@ torch::nn::LayerNorm make_norm(torch::nn::Module& parent, const std::string& nam
         name, torch::nn::LayerNorm(torch::nn::LayerNormOptions({d}).eps(1e-5)));
 }
 
-// [B, T, d] -> [B, h, T, hd] (a view).
+// [B, T, d] -> [B, T, h, hd] (a view).
 at::Tensor split_heads(const at::Tensor& x, int64_t heads) {
-    return x.view({x.size(0), x.size(1), heads, x.size(2) / heads}).transpose(1, 2);
-}
-
-// q: [B, h, Tq, hd] (already scaled), memory keys/values [B, h, Tk, hd] -> [B, Tq, h * hd].
-at::Tensor attend(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v) {
-    at::Tensor scores = at::matmul(q, k.transpose(-2, -1));      // [B, h, Tq, Tk]
-    at::Tensor weights = at::softmax(scores, /*dim=*/-1);
-    at::Tensor mixed = at::matmul(weights, v);                   // [B, h, Tq, hd]
-    return mixed.transpose(1, 2).reshape({q.size(0), q.size(2), q.size(1) * q.size(3)});
+    return x.view({x.size(0), x.size(1), heads, x.size(2) / heads});
 }
 
 }  // namespace
@@ -95,8 +89,7 @@ at::Tensor SelfAttentionImpl::forward(const at::Tensor& x, const RotaryEmbedding
     at::Tensor q = rotary.rotate(projected.select(2, 0), 0, scale);
     at::Tensor k = rotary.rotate(projected.select(2, 1), 0);
     at::Tensor v = projected.select(2, 2);
-    at::Tensor mixed = attend(split_heads(q, h), split_heads(k, h), split_heads(v, h));
-    return out(mixed);
+    return out(multi_head_attention(split_heads(q, h), split_heads(k, h), split_heads(v, h)));
 }
 
 CrossAttentionImpl::CrossAttentionImpl(const AttentionOptions& options) : options_(options) {
@@ -113,8 +106,8 @@ AttentionMemory CrossAttentionImpl::memory(const at::Tensor& memory_tokens, int6
     const int64_t batch = memory_tokens.size(0), frames = memory_tokens.size(1);
     at::Tensor projected = kv(memory_tokens).view({batch, frames, 2, options_.d_model});
     at::Tensor k = rotary.rotate(projected.select(2, 0), offset);
-    return {split_heads(k, options_.heads).contiguous(),
-            split_heads(projected.select(2, 1), options_.heads).contiguous()};
+    return {split_heads(k, options_.heads),
+            split_heads(projected.select(2, 1).contiguous(), options_.heads)};
 }
 
 at::Tensor CrossAttentionImpl::forward(const at::Tensor& x, const AttentionMemory& first,
@@ -129,10 +122,10 @@ at::Tensor CrossAttentionImpl::forward(const at::Tensor& x, const AttentionMemor
                     t.size(0), " for queries of batch ", batch);
         return t.size(0) == batch ? t : t.expand({batch, t.size(1), t.size(2), t.size(3)});
     };
-    at::Tensor keys = at::cat({batched(first.keys), batched(second.keys)}, /*dim=*/2);
-    at::Tensor values = at::cat({batched(first.values), batched(second.values)}, /*dim=*/2);
+    at::Tensor keys = at::cat({batched(first.keys), batched(second.keys)}, /*dim=*/1);
+    at::Tensor values = at::cat({batched(first.values), batched(second.values)}, /*dim=*/1);
     at::Tensor query = rotary.rotate(q(x), 0, scale);
-    return out(attend(split_heads(query, h), keys, values));
+    return out(multi_head_attention(split_heads(query, h), keys, values));
 }
 
 // ---- feed-forward and layers -----------------------------------------------------------------
@@ -144,7 +137,7 @@ FeedForwardImpl::FeedForwardImpl(const FeedForwardOptions& options) : options_(o
 
 at::Tensor FeedForwardImpl::forward(const at::Tensor& x) {
     at::Tensor hidden = at::gelu(linear1(x));
-    if (options_.dropout > 0) hidden = at::dropout(hidden, options_.dropout, is_training());
+    hidden = byte_dropout(hidden, options_.dropout, is_training());
     return linear2(hidden);
 }
 
@@ -158,13 +151,8 @@ EncoderLayerImpl::EncoderLayerImpl(const LayerOptions& options) : options_(optio
 }
 
 at::Tensor EncoderLayerImpl::forward(const at::Tensor& x, const RotaryEmbedding& rotary) {
-    const bool train = is_training() && options_.dropout > 0;
-    at::Tensor a = self_attn(norm1(x), rotary);
-    if (train) a = at::dropout(a, options_.dropout, true);
-    at::Tensor y = x + a;
-    at::Tensor f = ff(norm2(y));
-    if (train) f = at::dropout(f, options_.dropout, true);
-    return y + f;
+    at::Tensor y = x + byte_dropout(self_attn(norm1(x), rotary), options_.dropout, is_training());
+    return y + byte_dropout(ff(norm2(y)), options_.dropout, is_training());
 }
 
 ConditionSummaryImpl::ConditionSummaryImpl(int64_t d_model) {
@@ -207,10 +195,9 @@ LayerFilm DecoderLayerImpl::film(const at::Tensor& film_input) {
 at::Tensor DecoderLayerImpl::forward(const at::Tensor& x, const AttentionMemory& condition_memory,
                                      const AttentionMemory& time_memory, const LayerFilm& film,
                                      const RotaryEmbedding& rotary) {
-    const bool train = is_training() && options_.dropout > 0;
-    auto modulated = [&](const at::Tensor& residual, at::Tensor sublayer, int i) {
-        if (train) sublayer = at::dropout(sublayer, options_.dropout, true);
-        return at::addcmul(residual + film.shift[i], sublayer, film.scale[i]);
+    auto modulated = [&](const at::Tensor& residual, const at::Tensor& sublayer, int i) {
+        return at::addcmul(residual + film.shift[i],
+                           byte_dropout(sublayer, options_.dropout, is_training()), film.scale[i]);
     };
     at::Tensor y = modulated(x, self_attn(norm1(x), rotary), 0);
     y = modulated(y, cross_attn(norm2(y), condition_memory, time_memory, rotary), 1);

@@ -20,8 +20,9 @@
 //   - rotary embeddings rotate the projected queries and keys (EDGE rotates the layer input
 //     before the projections), so attention scores depend only on position differences;
 //   - dropout acts on sublayer outputs and the feed-forward hidden layer, not on attention
-//     weights;
-//   - attention is written with matmuls, with the query scale folded into the rotary table.
+//     weights, and draws bytes (attention.h: p to 1/256);
+//   - attention is one GEMM per (batch, head) with its own backward (attention.h), the query
+//     scale folded into the rotation.
 //
 // Vocabulary: B batch, T frames, F motion features, C condition channels, d = config.d_model,
 // h heads, hd = d / h.
@@ -46,8 +47,8 @@ private:
 
 // Keys and values of attention memory, already split into heads and rotated.
 struct AttentionMemory {
-    at::Tensor keys;    // [B, h, Tk, hd] float32
-    at::Tensor values;  // [B, h, Tk, hd] float32
+    at::Tensor keys;    // [B, Tk, h, hd] float32 (a view of [B, Tk, d])
+    at::Tensor values;  // [B, Tk, h, hd] float32
 };
 
 struct AttentionOptions {
