@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <fstream>
 
@@ -72,6 +73,12 @@ double peak_rss_mb() {
     return static_cast<double>(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
 }
 
+double process_cpu_ms() {
+    timespec ts{};
+    ::clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
+}
+
 double current_rss_mb() {
     std::ifstream statm("/proc/self/statm");
     long pages = 0, resident = 0;
@@ -112,15 +119,18 @@ Status run_bench(const BenchConfig& config) {
     trainer.step();  // warm-up: allocations, OpenBLAS buffers
     trainer.step();
     const double rss_after_warmup = current_rss_mb();
-    std::vector<double> step_ms;
+    std::vector<double> step_ms, step_cpu_ms;
     for (int i = 0; i < repeats; ++i) {
+        const double cpu_start = process_cpu_ms();
         auto start = std::chrono::steady_clock::now();
         trainer.step();
         step_ms.push_back(
             std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+        step_cpu_ms.push_back(process_cpu_ms() - cpu_start);
     }
     const double rss_growth = current_rss_mb() - rss_after_warmup;
     std::sort(step_ms.begin(), step_ms.end());
+    std::sort(step_cpu_ms.begin(), step_cpu_ms.end());
     const double median_ms = step_ms[step_ms.size() / 2];
 
     json::Object out;
@@ -133,6 +143,8 @@ Status run_bench(const BenchConfig& config) {
     out["ddim_steps"] = kDdimSteps;
     out["train_step_ms"] = median_ms;
     out["train_step_min_ms"] = step_ms.front();
+    // CPU time of the process (all threads): what the step costs when other work shares the cores.
+    out["train_step_cpu_ms"] = step_cpu_ms[step_cpu_ms.size() / 2];
     out["clips_per_s"] = static_cast<double>(config.batch) * 1000.0 / median_ms;
     out["train_rss_growth_mb"] = rss_growth;
     SB_RETURN_IF_ERROR(add_transfer_timings(out, architecture));
