@@ -9,9 +9,9 @@
 #include <filesystem>
 #include <random>
 
+#include "common/diffusion/bridge.h"
 #include "common/diffusion/ddim.h"
 #include "common/diffusion/schedule.h"
-#include "common/model/cached_denoiser.h"
 #include "common/model/model_dir.h"
 #include "common/motion/bvh.h"
 #include "common/motion/dataset.h"
@@ -90,7 +90,7 @@ Status run_sample(const SampleConfig& config) {
                         diffusion::make_ddim_grid(schedule.alpha_bars(), config.steps));
     torch::manual_seed(config.seed);
     at::Tensor latent = torch::randn({config.count, architecture.frames, architecture.feature_dim});
-    model::CachedDenoiser denoiser(model.denoiser, cond, grid.timesteps);
+    diffusion::CachedModelDenoiser denoiser(model.denoiser, cond, grid);
     at::Tensor samples = diffusion::ddim_decode(denoiser, latent, grid).contiguous();  // [N, T, F]
 
     SB_RETURN_IF_ERROR(util::ensure_directory(config.out_dir));
