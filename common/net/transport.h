@@ -39,7 +39,9 @@ struct SocketOptions {
     int handshake_ms = 5000;          // a CURVE handshake must finish within this
     int reconnect_ms = 100;           // first reconnect delay (peers) ...
     int reconnect_max_ms = 4000;      // ... doubling up to this (exponential backoff)
-    int high_water_mark = 256;        // messages queued per connection each way
+    // Messages queued per connection each way. With frames of up to kMaxFrameBytes this bounds
+    // what one connection can make libzmq buffer before we read it (32 x 8 MiB).
+    int high_water_mark = 32;
 };
 
 // ---- ZAP (RFC 27) ----------------------------------------------------------------------------
