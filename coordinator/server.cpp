@@ -11,6 +11,7 @@
 #include <mutex>
 #include <set>
 #include <thread>
+#include <tuple>
 
 #include <spdlog/spdlog.h>
 
@@ -137,11 +138,13 @@ struct Server::Impl {
     }
 
     // ---- registry index ----------------------------------------------------------------------
-    std::optional<RegistryEntry> latest(const std::string& style) {
+    // `version` of `style`, or its latest version when `version` is 0.
+    std::optional<RegistryEntry> find_entry(const std::string& style, int64_t version = 0) {
         std::lock_guard guard(index_mutex);
         std::optional<RegistryEntry> best;
         for (const RegistryEntry& e : index) {
-            if (e.style == style && (!best || e.version > best->version)) best = e;
+            if (e.style != style) continue;
+            if (version != 0 ? e.version == version : (!best || e.version > best->version)) best = e;
         }
         return best;
     }
@@ -404,16 +407,23 @@ struct Server::Impl {
         detail["method"] = transfer.method;
         detail["steps"] = transfer.steps;
         detail["motion_bytes"] = static_cast<int64_t>(request.payload.size());
-        std::optional<RegistryEntry> from = latest(transfer.from_style);
-        std::optional<RegistryEntry> to = latest(transfer.to_style);
-        for (const auto& [style, entry] : {std::make_pair(transfer.from_style, from),
-                                           std::make_pair(transfer.to_style, to)}) {
-            if (!entry) {
+        std::optional<RegistryEntry> from = find_entry(transfer.from_style, transfer.from_version);
+        std::optional<RegistryEntry> to = find_entry(transfer.to_style, transfer.to_version);
+        for (const auto& [style, version, entry] :
+             {std::make_tuple(transfer.from_style, transfer.from_version, from),
+              std::make_tuple(transfer.to_style, transfer.to_version, to)}) {
+            if (entry) continue;
+            if (version == 0) {
                 refuse(kind, Status::not_found("no model of style '" + style +
                                                "' in the registry (see list-models)"),
                        detail);
-                return;
+            } else {
+                refuse(kind, Status::not_found("no version " + std::to_string(version) +
+                                               " of style '" + style +
+                                               "' in the registry (see list-models)"),
+                       detail);
             }
+            return;
         }
         detail["from_version"] = from->version;
         detail["to_version"] = to->version;

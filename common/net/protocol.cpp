@@ -176,7 +176,8 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
     if (kind == "transfer") {
         SB_RETURN_IF_ERROR(json::only_keys(h,
                                            {"v", "kind", "id", "from", "to", "method", "steps",
-                                            "keyframes", "alpha", "seed"},
+                                            "keyframes", "alpha", "seed", "from_version",
+                                            "to_version"},
                                            kind));
         SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
         if (frames[1].empty()) return invalid("transfer needs a BVH motion as its payload");
@@ -184,17 +185,27 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
         SB_ASSIGN_OR_RETURN(r.from_style, get_name(h, "from"));
         SB_ASSIGN_OR_RETURN(r.to_style, get_name(h, "to"));
         SB_ASSIGN_OR_RETURN(r.method, json::get_string(h, "method", 16));
-        if (r.method != "vanilla" && r.method != "kmcg") {
-            return invalid("field 'method' must be \"vanilla\" or \"kmcg\", got " +
+        if (r.method != "vanilla" && r.method != "projection" && r.method != "kmcg") {
+            return invalid("field 'method' must be \"vanilla\", \"projection\" or \"kmcg\", got " +
                            quote_untrusted(r.method));
         }
         SB_ASSIGN_OR_RETURN(r.steps, json::get_int(h, "steps", 1, 1000));
-        SB_ASSIGN_OR_RETURN(r.keyframes, json::get_int(h, "keyframes", 0, 1000));
+        SB_ASSIGN_OR_RETURN(r.keyframes, json::get_double(h, "keyframes"));
+        if (!std::isfinite(r.keyframes) || r.keyframes < 0 || r.keyframes > 1000) {
+            return invalid("field 'keyframes' must be in [0, 1000]");
+        }
         SB_ASSIGN_OR_RETURN(r.alpha, json::get_double(h, "alpha"));
         if (!std::isfinite(r.alpha) || r.alpha < 0 || r.alpha > 1000) {
             return invalid("field 'alpha' must be in [0, 1000]");
         }
         SB_ASSIGN_OR_RETURN(r.seed, json::get_int(h, "seed", 0, INT64_MAX));
+        // Optional: absent means the latest version.
+        for (auto [key, out] : {std::make_pair("from_version", &r.from_version),
+                                std::make_pair("to_version", &r.to_version)}) {
+            if (h.contains(key)) {
+                SB_ASSIGN_OR_RETURN(*out, json::get_int(h, key, 1, INT64_MAX));
+            }
+        }
         return RequestBody(std::move(r));
     }
     return invalid("unknown request kind " + quote_untrusted(kind));
@@ -386,6 +397,8 @@ std::vector<std::string> encode_request(const Request& request) {
                        h["keyframes"] = r.keyframes;
                        h["alpha"] = r.alpha;
                        h["seed"] = r.seed;
+                       if (r.from_version != 0) h["from_version"] = r.from_version;
+                       if (r.to_version != 0) h["to_version"] = r.to_version;
                        payload = true;
                    },
                },

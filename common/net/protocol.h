@@ -36,7 +36,8 @@
 //                                         |   weights_sha256, audit_seq, audit_hash, time,
 //                                         |   signature}
 //   transfer {from, to, method, steps,    | transfer-result {from_version, to_version,
-//     keyframes, alpha, seed}             |   audit_seq} [payload: BVH text]
+//     keyframes, alpha, seed,             |   audit_seq} [payload: BVH text]
+//     [from_version, to_version]}         |
 //     [payload: BVH text]                 |
 // Any request may instead get: error {code, message}.
 //
@@ -93,11 +94,13 @@ struct PublishCommitRequest {
 struct TransferRequest {
     std::string from_style;
     std::string to_style;
-    std::string method = "kmcg";  // "vanilla" | "kmcg"
+    std::string method = "kmcg";  // "vanilla" | "projection" | "kmcg"
     int64_t steps = 50;           // DDIM steps, [1, 1000]
-    int64_t keyframes = 5;        // per 150 frames, [0, 1000]
+    double keyframes = 5;         // per 150 frames, [0, 1000]
     double alpha = 1.0;           // KMCG step, [0, 1000]
     int64_t seed = 0;             // >= 0
+    int64_t from_version = 0;     // model version of each style; 0 (or absent) = the latest
+    int64_t to_version = 0;
 };
 
 using RequestBody = std::variant<PingRequest, ListModelsRequest, PublishBeginRequest,

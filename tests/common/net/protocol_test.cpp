@@ -59,7 +59,7 @@ TEST_CASE("protocol: every request kind round-trips", "[net][protocol]") {
     transfer.to_style = "proud";
     transfer.method = "vanilla";
     transfer.steps = 20;
-    transfer.keyframes = 3;
+    transfer.keyframes = 2.5;
     transfer.alpha = 0.5;
     transfer.seed = 42;
     auto t = round_trip({10, transfer, "HIERARCHY\n"});
@@ -69,10 +69,42 @@ TEST_CASE("protocol: every request kind round-trips", "[net][protocol]") {
     CHECK(got.to_style == "proud");
     CHECK(got.method == "vanilla");
     CHECK(got.steps == 20);
-    CHECK(got.keyframes == 3);
+    CHECK(got.keyframes == 2.5);
     CHECK(got.alpha == Approx(0.5));
     CHECK(got.seed == 42);
+    CHECK(got.from_version == 0);  // latest
+    CHECK(got.to_version == 0);
     CHECK(t->payload == "HIERARCHY\n");
+
+    // Pinned versions and every transfer method travel too.
+    transfer.from_version = 3;
+    transfer.to_version = 1;
+    for (const char* method : {"vanilla", "projection", "kmcg"}) {
+        transfer.method = method;
+        auto pinned = round_trip({11, transfer, "HIERARCHY\n"});
+        REQUIRE(pinned.ok());
+        const auto& got_pinned = std::get<TransferRequest>(pinned->body);
+        CHECK(got_pinned.method == method);
+        CHECK(got_pinned.from_version == 3);
+        CHECK(got_pinned.to_version == 1);
+    }
+}
+
+TEST_CASE("protocol: transfer options out of range are refused with the field's name",
+          "[net][protocol]") {
+    const std::string prefix = R"({"v":1,"kind":"transfer","id":1,"from":"a","to":"b",)";
+    auto status = [&](const std::string& rest) {
+        return decode_status({prefix + rest, "HIERARCHY\n"});
+    };
+    const std::string ok_rest = R"("method":"kmcg","steps":8,"alpha":1,"seed":0)";
+    CHECK(status(ok_rest + R"(,"keyframes":5})").ok());
+    CHECK_THAT(status(ok_rest + R"(,"keyframes":1001})").message(), Catch::Contains("keyframes"));
+    CHECK_THAT(status(ok_rest + R"(,"keyframes":"5"})").message(), Catch::Contains("keyframes"));
+    CHECK_THAT(status(ok_rest + R"(,"keyframes":5,"from_version":0})").message(),
+               Catch::Contains("from_version"));
+    CHECK_THAT(status(R"("method":"cyclegan","steps":8,"alpha":1,"seed":0,"keyframes":5})")
+                   .message(),
+               Catch::Contains("method"));
 }
 
 TEST_CASE("protocol: every reply kind round-trips", "[net][protocol]") {
