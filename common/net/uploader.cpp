@@ -65,6 +65,7 @@ Result<UploadResult> upload_bundle(Client& client, const std::string& style,
     if (state.received > 0) {
         spdlog::info("resuming the upload at byte {} of {}", state.received, total);
     }
+    if (options.progress) options.progress(state.received, total);
     size_t chunk = std::min<size_t>(options.chunk_bytes, static_cast<size_t>(state.chunk_bytes));
     uint64_t received = state.received;
     int restarts_without_progress = 0;

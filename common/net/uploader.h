@@ -18,7 +18,8 @@ struct UploadOptions {
     std::chrono::milliseconds commit_timeout{300000};  // the coordinator validates the bundle
     size_t chunk_bytes = kChunkBytes;                  // at most the coordinator's chunk size
     int max_restarts = 8;  // publish-begin again after this many refused chunks without progress
-    // Bytes the coordinator holds of the total, after every acknowledged chunk.
+    // Bytes the coordinator holds of the total: once after publish-begin (where the upload
+    // starts or resumes), then after every acknowledged chunk.
     std::function<void(uint64_t received, uint64_t total)> progress;
 };
 

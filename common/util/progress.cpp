@@ -55,7 +55,10 @@ void ProgressMeter::update(int64_t done, const std::string& detail, int64_t item
         std::snprintf(buf, sizeof(buf), " | %.2f %s/s", rate, unit_.c_str());
     }
     line += buf;
-    line += last ? " | took " + format_duration(elapsed) : " | ETA " + format_duration(eta);
+    // Before the first unit is done there is no rate to predict from.
+    line += last          ? " | took " + format_duration(elapsed)
+            : rate > 0    ? " | ETA " + format_duration(eta)
+                          : std::string(" | ETA -");
     std::fprintf(stderr, "%s\n", line.c_str());
 }
 

@@ -65,10 +65,14 @@ void edit_manifest(Bundle& b, const test::Peer& peer,
 }
 
 Result<net::UploadResult> publish(test::ServerFixture& server, const test::Peer& peer,
-                                  const Bundle& b, size_t chunk_bytes = 64 << 10) {
+                                  const Bundle& b, size_t chunk_bytes = 64 << 10,
+                                  std::vector<uint64_t>* progress = nullptr) {
     auto client = server.client(peer);
     net::UploadOptions options;
     options.chunk_bytes = chunk_bytes;
+    if (progress != nullptr) {
+        options.progress = [progress](uint64_t received, uint64_t) { progress->push_back(received); };
+    }
     options.request_timeout = 10s;
     options.commit_timeout = 60s;
     return net::upload_bundle(client, b.style, b.manifest, b.signature, b.weights,
@@ -323,9 +327,15 @@ TEST_CASE("publish: an upload resumes where the staged bytes end after a coordin
     server.start(coord::make_bundle_validator());
     CHECK(model_count(server) == 0);
 
-    auto resumed = publish(server, site, b, chunk);
+    std::vector<uint64_t> progress;
+    auto resumed = publish(server, site, b, chunk, &progress);
     REQUIRE(resumed.ok());
     CHECK(resumed->resumed_from == half);
+    // Progress starts at the resume point (a meter's rate counts only bytes sent now) and
+    // rises chunk by chunk to the whole stream.
+    REQUIRE(progress.size() == 1 + (stream.size() - half + chunk - 1) / chunk);
+    CHECK(progress.front() == half);
+    CHECK(progress.back() == stream.size());
     CHECK(resumed->receipt.version == 1);
     REQUIRE(server.stop().ok());
 }
