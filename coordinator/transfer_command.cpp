@@ -1,16 +1,26 @@
 // coordinator transfer: style transfer of one BVH motion between two styles of the model store.
 //
 //   coordinator transfer --store DIR --from A --to B --motion IN.bvh --out OUT.bvh
+//   coordinator transfer --connect tcp://HOST:PORT --key FILE --coordinator-key FILE
+//       --from A --to B --motion IN.bvh --out OUT.bvh
 //       [--method vanilla|projection|kmcg] [--steps S] [--keyframes K] [--alpha A] [--seed S]
-//       [--version V | --from-version V --to-version V] [--threads T] [--json]
+//       [--version V | --from-version V --to-version V] [--threads T] [--timeout S] [--json]
 //
-// Local: the models are read from DIR/models/<style>/<version>/ (coordinator/model_store.h) and
-// the transfer runs in this process (diffusion::transfer_motion, the function the server runs
-// for remote requests). The output is BVH on the input's skeleton at 30 fps, as long as the
-// input. --json prints one object on stdout:
+// Local (--store): the models are read from DIR/models/<style>/<version>/
+// (coordinator/model_store.h) and the transfer runs in this process (diffusion::transfer_motion,
+// the function the server runs for remote requests).
+// Remote (--connect): the motion goes to a running `coordinator serve` over CURVE with this
+// client's key (registered with --role client), which runs the same function on its registry's
+// models (coordinator/remote_transfer.h); the result is the local transfer's, byte for byte, when
+// both use the same models, options and LibTorch thread count.
+// The output is BVH on the input's skeleton at 30 fps, as long as the input, replaced atomically
+// (a failure leaves an existing OUT.bvh as it was). --json prints one object on stdout:
 //   {"from": {"style", "version"}, "to": {"style", "version"}, "method", "steps", "keyframes",
 //    "alpha", "seed", "frames_in", "fps_in", "frames_out", "fps_out", "seconds", "output"}
+// and, for a remote transfer, "coordinator" (the endpoint) and "audit_seq" (the coordinator's
+// audit record of the request).
 #include <ATen/Parallel.h>
+#include <spdlog/spdlog.h>
 
 #include <chrono>
 #include <iostream>
@@ -19,17 +29,25 @@
 #include "common/diffusion/transfer.h"
 #include "common/model/model_dir.h"
 #include "common/motion/bvh.h"
+#include "common/net/protocol.h"
 #include "common/util/cli.h"
+#include "common/util/fs.h"
 #include "common/util/json.h"
 #include "common/util/progress.h"
 #include "coordinator/commands.h"
 #include "coordinator/model_store.h"
+#include "coordinator/remote_transfer.h"
 
 namespace sb::coord {
 namespace {
 
 struct TransferCommandConfig {
-    std::string store;         // model store root (holds models/)
+    std::string store;            // model store root (holds models/); local transfers
+    std::string connect;          // tcp://HOST:PORT of a coordinator; remote transfers
+    std::string key;              // this client's secret key file (remote)
+    std::string coordinator_key;  // the coordinator's public key file, pinned (remote)
+    int timeout_s = 600;          // how long a remote transfer may take, seconds
+    bool threads_given = false;   // --threads was on the command line
     std::string from_style;    // style of the input motion
     std::string to_style;      // style to transfer to
     std::string motion_path;   // input BVH
@@ -42,8 +60,46 @@ struct TransferCommandConfig {
     bool json = false;
     diffusion::TransferOptions options;
 
+    bool remote() const { return !connect.empty(); }
+
     Status validate() const {
-        if (store.empty()) return Status::invalid_argument("--store DIR is required");
+        if (!store.empty() && remote()) {
+            return Status::invalid_argument(
+                "--store and --connect exclude each other: --store DIR transfers here with the "
+                "store's models, --connect tcp://HOST:PORT asks a running coordinator; give one");
+        }
+        if (store.empty() && !remote()) {
+            return Status::invalid_argument(
+                "give --store DIR (transfer here) or --connect tcp://HOST:PORT --key FILE "
+                "--coordinator-key FILE (ask a running coordinator)");
+        }
+        if (remote()) {
+            if (connect.rfind("tcp://", 0) != 0) {
+                return Status::invalid_argument("--connect must be tcp://HOST:PORT, got '" +
+                                                connect + "'");
+            }
+            if (key.empty() || coordinator_key.empty()) {
+                return Status::invalid_argument(
+                    "--connect needs --key FILE (this client's site.key from site_trainer keygen, "
+                    "registered with sites add --role client) and --coordinator-key FILE (the "
+                    "coordinator's STORE/keys/coordinator.pub)");
+            }
+            if (threads_given) {
+                return Status::invalid_argument(
+                    "--threads applies to local transfers; a coordinator's LibTorch threads are "
+                    "set by `coordinator serve --torch-threads`");
+            }
+            if (options.alpha > 1000) {
+                return Status::invalid_argument("--alpha must be at most 1000 for --connect");
+            }
+            if (options.seed > static_cast<uint64_t>(INT64_MAX)) {
+                return Status::invalid_argument("--seed must be at most " +
+                                                std::to_string(INT64_MAX) + " for --connect");
+            }
+        } else if (!key.empty() || !coordinator_key.empty()) {
+            return Status::invalid_argument(
+                "--key and --coordinator-key are for --connect; a --store transfer needs no keys");
+        }
         SB_RETURN_IF_ERROR(check_style_name(from_style).with_prefix("--from"));
         SB_RETURN_IF_ERROR(check_style_name(to_style).with_prefix("--to"));
         SB_RETURN_IF_ERROR(diffusion::parse_transfer_method(method).status());
@@ -132,23 +188,105 @@ Status run_local_transfer(const TransferCommandConfig& config) {
     return {};
 }
 
+Status run_remote_transfer(const TransferCommandConfig& config) {
+    SB_ASSIGN_OR_RETURN(std::string bvh, util::read_file(config.motion_path, uint64_t{1} << 30));
+    // Checked here so that a bad file is named with its line, before anything is sent.
+    SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, config.motion_path));
+    if (bvh.size() > net::kMaxPayloadBytes) {
+        return Status::invalid_argument(config.motion_path + ": " + std::to_string(bvh.size()) +
+                                        " bytes; a remote transfer takes at most " +
+                                        std::to_string(net::kMaxPayloadBytes) +
+                                        " (split the motion, or transfer locally with --store)");
+    }
+    RemoteTransferOptions remote;
+    remote.endpoint = config.connect;
+    remote.key = config.key;
+    remote.coordinator_key = config.coordinator_key;
+    remote.timeout = std::chrono::seconds(config.timeout_s);
+    net::TransferRequest& request = remote.request;
+    request.from_style = config.from_style;
+    request.to_style = config.to_style;
+    request.method = config.method;
+    request.steps = config.options.steps;
+    request.keyframes = config.options.keyframes;
+    request.alpha = config.options.alpha;
+    request.seed = static_cast<int64_t>(config.options.seed);
+    request.from_version = config.from_version != 0 ? config.from_version : config.version;
+    request.to_version = config.to_version != 0 ? config.to_version : config.version;
+
+    spdlog::info("transfer {} -> {} on {} ({} frames at {} fps)", config.from_style,
+                 config.to_style, config.connect, input.frames(), input.fps);
+    const auto start = std::chrono::steady_clock::now();
+    SB_ASSIGN_OR_RETURN(RemoteTransferResult result, remote_transfer(remote, bvh));
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    // Never write what is not a motion, whoever sent it.
+    SB_ASSIGN_OR_RETURN(motion::Motion output,
+                        motion::parse_bvh(result.bvh, "the coordinator's reply"));
+    SB_RETURN_IF_ERROR(util::write_file_atomic(config.out_path, result.bvh));
+
+    const StoredModel from{config.from_style, result.from_version, {}};
+    const StoredModel to{config.to_style, result.to_version, {}};
+    if (config.json) {
+        json::Object o;
+        o["from"] = model_json(from);
+        o["to"] = model_json(to);
+        o["method"] = config.method;
+        o["steps"] = config.options.steps;
+        o["keyframes"] = config.options.keyframes;
+        o["alpha"] = config.options.alpha;
+        o["seed"] = static_cast<int64_t>(config.options.seed);
+        o["frames_in"] = input.frames();
+        o["fps_in"] = input.fps;
+        o["frames_out"] = output.frames();
+        o["fps_out"] = output.fps;
+        o["seconds"] = seconds;
+        o["output"] = config.out_path;
+        o["coordinator"] = config.connect;
+        o["audit_seq"] = result.audit_seq;
+        std::cout << json::dump(o) << "\n";
+    } else {
+        std::cout << "wrote " << config.out_path << ": " << output.frames() << " frames at "
+                  << output.fps << " fps, " << from.style << " v" << from.version << " -> "
+                  << to.style << " v" << to.version << ", " << config.method << ", "
+                  << config.options.steps << " steps, " << util::format_duration(seconds)
+                  << " (coordinator " << config.connect << ", audit record " << result.audit_seq
+                  << ")\n";
+    }
+    return {};
+}
+
 }  // namespace
 
 int transfer_command(const std::vector<std::string>& args) {
     TransferCommandConfig config;
     uint64_t seed = 0;
     cli::Command command(
-        "coordinator transfer --store DIR --from STYLE --to STYLE --motion IN.bvh --out OUT.bvh "
-        "[options]",
+        "coordinator transfer (--store DIR | --connect tcp://HOST:PORT --key FILE "
+        "--coordinator-key FILE) --from STYLE --to STYLE --motion IN.bvh --out OUT.bvh [options]",
         "Transfers a BVH motion of any length from one style to another with the two styles' "
         "models: DDIM inversion with the source model, decoding with the target model, keyframes "
-        "kept by KMCG. The output is on the input's skeleton at 30 fps, as long as the input.");
-    command.add_string("--store", "DIR", "model store (DIR/models/<style>/<version>/), required",
-                       &config.store)
+        "kept by KMCG. The output is on the input's skeleton at 30 fps, as long as the input. "
+        "With --store the transfer runs here on the store's models; with --connect a running "
+        "coordinator runs it on its registry's models (the motion travels encrypted; the key "
+        "must be registered with --role client).");
+    command
+        .add_string("--store", "DIR", "model store (DIR/models/<style>/<version>/): transfer here",
+                    &config.store)
+        .add_string("--connect", "tcp://HOST:PORT", "a coordinator's endpoint: transfer there",
+                    &config.connect)
+        .add_string("--key", "FILE", "with --connect: this client's site.key (site_trainer keygen)",
+                    &config.key)
+        .add_string("--coordinator-key", "FILE",
+                    "with --connect: the coordinator's public key (STORE/keys/coordinator.pub)",
+                    &config.coordinator_key)
+        .add_int("--timeout", "S", "with --connect: seconds to wait for the result (default 600)",
+                 &config.timeout_s, 1, 86400)
         .add_string("--from", "STYLE", "style of the input motion", &config.from_style, true)
         .add_string("--to", "STYLE", "style to transfer to", &config.to_style, true)
         .add_string("--motion", "IN.bvh", "input motion", &config.motion_path, true)
-        .add_string("--out", "OUT.bvh", "output motion (replaced atomically)", &config.out_path, true)
+        .add_string("--out", "OUT.bvh", "output motion (replaced atomically)", &config.out_path,
+                    true)
         .add_string("--method", "M", "vanilla, projection or kmcg (default kmcg)", &config.method)
         .add_int("--steps", "S", "DDIM steps (default 50)", &config.options.steps, 1, 1000)
         .add_double("--keyframes", "K", "KMCG keyframes per 150 frames (default 5)",
@@ -162,16 +300,20 @@ int transfer_command(const std::vector<std::string>& args) {
                  int64_t{1})
         .add_int("--to-version", "V", "model version of the target style", &config.to_version,
                  int64_t{1})
-        .add_int("--threads", "T", "LibTorch threads (default 1: fastest on 2 cores)",
+        .add_int("--threads", "T",
+                 "LibTorch threads of a local transfer (default 1: fastest on 2 cores)",
                  &config.threads, 1, 64)
         .add_flag("--json", "print the result as one JSON object", &config.json);
     return cli::run(
         "coordinator", command, args,
         [&]() -> Status {
             config.options.seed = seed;
+            config.threads_given = command.given("--threads");
             return config.validate();
         },
-        [&]() -> Status { return run_local_transfer(config); });
+        [&]() -> Status {
+            return config.remote() ? run_remote_transfer(config) : run_local_transfer(config);
+        });
 }
 
 }  // namespace sb::coord

@@ -501,3 +501,131 @@ TEST_CASE("federation: kill -9 of the coordinator during an upload loses nothing
     d.process().signal(SIGTERM);
     CHECK(d.process().wait(20s) == 0);
 }
+
+TEST_CASE("federation: coordinator transfer --connect writes what --store writes, byte for byte",
+          "[coordinator][federation][integration][transfer]") {
+    Deployment d;
+    auto a = d.add("clinic-a", "site");
+    auto b = d.add("clinic-b", "site");
+    auto viewer = d.add("viewer", "client");
+    d.serve();
+    // stomp has two versions (the latest is used unless pinned), glide one.
+    test::write_walk_model(d.dir() / "stomp-1", "stomp", 1);
+    test::write_walk_model(d.dir() / "stomp-2", "stomp", 2);
+    test::write_walk_model(d.dir() / "glide-1", "glide", 3);
+    for (const auto& [model, keys] :
+         {std::make_pair(d.dir() / "stomp-1", a), std::make_pair(d.dir() / "stomp-2", a),
+          std::make_pair(d.dir() / "glide-1", b)}) {
+        auto published = d.publish(model, keys);
+        INFO(published.err);
+        REQUIRE(published.exit_code == 0);
+    }
+    const auto motion_path = d.dir() / "walk.bvh";
+    REQUIRE(util::write_file_atomic(motion_path, test::walk_bvh(90)).ok());
+
+    const std::string pub = coord::StorePaths{d.store()}.public_key().string();
+    auto transfer = [&](const std::filesystem::path& out, std::vector<std::string> where,
+                        std::vector<std::string> extra = {}) {
+        std::vector<std::string> args = {"transfer",
+                                         "--from",
+                                         "stomp",
+                                         "--to",
+                                         "glide",
+                                         "--motion",
+                                         motion_path.string(),
+                                         "--out",
+                                         out.string(),
+                                         "--steps",
+                                         "6",
+                                         "--keyframes",
+                                         "2.5",
+                                         "--seed",
+                                         "3",
+                                         "--json"};
+        args.insert(args.end(), where.begin(), where.end());
+        args.insert(args.end(), extra.begin(), extra.end());
+        return run("coordinator", args);
+    };
+    const std::vector<std::string> remote = {
+        "--connect",         d.endpoint(), "--key", (viewer / "site.key").string(),
+        "--coordinator-key", pub};
+    const std::vector<std::string> local = {"--store", d.store().string()};
+    auto read = [](const std::filesystem::path& p) {
+        auto text = util::read_file(p, 1 << 26);
+        REQUIRE(text.ok());
+        return *text;
+    };
+
+    // Latest versions, KMCG: the remote result is the local one's bytes.
+    auto remote_run = transfer(d.dir() / "remote.bvh", remote);
+    INFO(remote_run.err);
+    REQUIRE(remote_run.exit_code == 0);
+    auto summary = json::parse(remote_run.out);
+    REQUIRE(summary.ok());
+    CHECK(summary->find("from")->find("version")->as_int() == 2);
+    CHECK(summary->find("to")->find("version")->as_int() == 1);
+    CHECK(summary->find("frames_out")->as_int() == 90);
+    CHECK(summary->find("coordinator")->as_string() == d.endpoint());
+    const int64_t audit_seq = summary->find("audit_seq")->as_int();
+    bool recorded = false;
+    for (const auto& r : d.records()) {
+        recorded |= r.seq == audit_seq && r.entry.kind == "transfer" && r.entry.peer == "viewer" &&
+                    r.entry.decision == "accepted";
+    }
+    CHECK(recorded);
+    auto local_run = transfer(d.dir() / "local.bvh", local);
+    INFO(local_run.err);
+    REQUIRE(local_run.exit_code == 0);
+    const std::string remote_bvh = read(d.dir() / "remote.bvh");
+    CHECK(remote_bvh == read(d.dir() / "local.bvh"));
+
+    // A pinned older version and another method travel too, and are honoured.
+    const std::vector<std::string> pinned = {"--from-version", "1", "--method", "vanilla"};
+    auto remote_pinned = transfer(d.dir() / "remote-v1.bvh", remote, pinned);
+    INFO(remote_pinned.err);
+    REQUIRE(remote_pinned.exit_code == 0);
+    CHECK(json::parse(remote_pinned.out)->find("from")->find("version")->as_int() == 1);
+    REQUIRE(transfer(d.dir() / "local-v1.bvh", local, pinned).exit_code == 0);
+    const std::string pinned_bvh = read(d.dir() / "remote-v1.bvh");
+    CHECK(pinned_bvh == read(d.dir() / "local-v1.bvh"));
+    CHECK(pinned_bvh != remote_bvh);
+
+    // Refusals name the cause; an existing output stays as it was.
+    const auto out = d.dir() / "remote.bvh";
+    auto missing_version = transfer(out, remote, {"--from-version", "9"});
+    CHECK(missing_version.exit_code == 1);
+    CHECK_THAT(missing_version.err, Catch::Contains("no version 9 of style 'stomp'"));
+    auto as_site = transfer(out, {"--connect", d.endpoint(), "--key", (a / "site.key").string(),
+                                  "--coordinator-key", pub});
+    CHECK(as_site.exit_code == 1);
+    CHECK_THAT(as_site.err, Catch::Contains("--role client"));
+    const auto garbage = d.dir() / "garbage.bvh";
+    REQUIRE(util::write_file_atomic(garbage, "HIERARCHY\nROOT Hips\n{\n").ok());
+    const size_t records_before = d.records().size();
+    auto bad_motion =
+        run("coordinator", {"transfer", "--from", "stomp", "--to", "glide", "--motion",
+                            garbage.string(), "--out", out.string(), "--connect", d.endpoint(),
+                            "--key", (viewer / "site.key").string(), "--coordinator-key", pub});
+    CHECK(bad_motion.exit_code == 1);
+    CHECK_THAT(bad_motion.err, Catch::Contains("garbage.bvh"));
+    CHECK(d.records().size() == records_before);  // refused before anything was sent
+    CHECK(read(out) == remote_bvh);
+
+    // Usage errors (exit 2): one of --store / --connect, and what --connect needs.
+    auto both = transfer(out, local, remote);
+    CHECK(both.exit_code == 2);
+    CHECK_THAT(both.err, Catch::Contains("--store and --connect exclude each other"));
+    auto neither = transfer(out, {});
+    CHECK(neither.exit_code == 2);
+    CHECK_THAT(neither.err, Catch::Contains("give --store DIR"));
+    auto no_key = transfer(out, {"--connect", d.endpoint(), "--coordinator-key", pub});
+    CHECK(no_key.exit_code == 2);
+    CHECK_THAT(no_key.err, Catch::Contains("--connect needs --key FILE"));
+    auto threads = transfer(out, remote, {"--threads", "2"});
+    CHECK(threads.exit_code == 2);
+    CHECK_THAT(threads.err, Catch::Contains("serve --torch-threads"));
+    CHECK(read(out) == remote_bvh);
+
+    d.process().signal(SIGTERM);
+    CHECK(d.process().wait(20s) == 0);
+}
