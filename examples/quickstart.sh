@@ -1,0 +1,234 @@
+#!/usr/bin/env bash
+# StyleBridge end to end on one machine: three clinics, one coordinator, one client.
+#
+#   examples/quickstart.sh [--quick] [--out DIR] [--no-build] [--build-dir DIR]
+#
+# 1. installs what is missing and builds (unless --no-build);
+# 2. generates private walking data for three clinics, one style each (synthetic, examples/synth_motion),
+#    each clinic in its own directory that the coordinator process is never given;
+# 3. each clinic makes its keys and trains its own style model (tiny preset);
+# 4. starts a coordinator on 127.0.0.1 on a free port, registers the clinics and one client;
+# 5. each clinic publishes its signed weight bundle;
+# 6. the client transfers a held-out motion between styles, vanilla and KMCG, through the coordinator;
+# 7. an evaluator runs the evaluation harness on held-out data against the coordinator's models;
+# 8. renders the transfers to PNG, prints the audit report, stops everything it started.
+#
+# --quick is the shortened pipeline the test suite runs (fewer clips and steps; same steps otherwise).
+set -euo pipefail
+
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+out="$root/out/quickstart"
+build="$root/build"
+do_build=1
+quick=0
+
+usage() { sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --quick) quick=1 ;;
+        --out) out="$2"; shift ;;
+        --no-build) do_build=0 ;;
+        --build-dir) build="$2"; shift ;;
+        -h|--help) usage; exit 0 ;;
+        *) echo "quickstart: unknown option '$1' (see --help)" >&2; exit 2 ;;
+    esac
+    shift
+done
+
+# ---- sizes: the full run takes a few minutes on 2 cores; --quick is for CI ---------------------
+if [ "$quick" -eq 1 ]; then
+    clips=4; train_steps=60; eval_files=1; eval_sources=2; eval_references=4; ddim_steps=10
+else
+    clips=12; train_steps=1000; eval_files=10; eval_sources=16; eval_references=32; ddim_steps=50
+fi
+clinic_names=(riverside hillcrest lakeside)
+clinic_styles=(neutral sneaky happy)
+client=physio-app
+
+# ---- every process we start is stopped on exit, also on failure or Ctrl-C ---------------------
+pids=()
+cleanup() {
+    local status=$?
+    for pid in "${pids[@]}"; do
+        if kill -0 "$pid" 2>/dev/null; then
+            kill -TERM "$pid" 2>/dev/null || true
+            for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+            kill -KILL "$pid" 2>/dev/null || true
+        fi
+        wait "$pid" 2>/dev/null || true
+    done
+    if [ "$status" -ne 0 ]; then
+        echo "quickstart: FAILED (exit $status); logs are in $out/logs" >&2
+    fi
+    exit "$status"
+}
+trap cleanup EXIT
+trap 'exit 130' INT
+trap 'exit 143' TERM
+
+step() { printf '\n==> %s\n' "$*"; }
+t0=$(date +%s)
+
+# ---- 1. install and build ----------------------------------------------------------------------
+if [ "$do_build" -eq 1 ]; then
+    step "installing what is missing and building (Release) in $build"
+    "$root/.ci/install"
+    cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DSB_BUILD_TESTS=OFF >/dev/null
+    cmake --build "$build" --target site_trainer coordinator synth_motion render evaluate
+fi
+site_trainer="$build/site_trainer/site_trainer"
+coordinator="$build/coordinator/coordinator"
+synth_motion="$build/examples/synth_motion/synth_motion"
+render="$build/examples/render/render"
+evaluate="$build/examples/evaluate/evaluate"
+for exe in "$site_trainer" "$coordinator" "$synth_motion" "$render" "$evaluate"; do
+    [ -x "$exe" ] || { echo "quickstart: $exe is not built (run without --no-build)" >&2; exit 1; }
+done
+
+rm -rf "$out"
+mkdir -p "$out/logs"
+logs="$out/logs"
+store="$out/coordinator/store"
+
+# ---- 2. private data, one directory per clinic --------------------------------------------------
+step "generating private data: ${#clinic_names[@]} clinics, $clips walks each"
+for i in "${!clinic_names[@]}"; do
+    name=${clinic_names[$i]}
+    "$synth_motion" --out "$out/clinics/$name/data" --style "${clinic_styles[$i]}" \
+        --clips "$clips" --seed $((100 + i))
+done
+# The client's own motion to restyle (not in any clinic's data), and the evaluator's held-out
+# reference sets (other seeds than the clinics' training data).
+"$synth_motion" --out "$out/client/motions" --style "${clinic_styles[0]}" --clips 1 --seed 9001
+for style in "${clinic_styles[@]}"; do
+    "$synth_motion" --out "$out/evaluation/data/$style" --style "$style" \
+        --clips "$eval_files" --seed 7000
+done
+
+# ---- 3. keys and training at each clinic ---------------------------------------------------------
+# The clinics are separate machines in real life; here they train side by side (one LibTorch
+# thread each), their progress in logs/<clinic>-train.log.
+for i in "${!clinic_names[@]}"; do
+    name=${clinic_names[$i]}
+    dir="$out/clinics/$name"
+    step "clinic $name: keys and a look at its data"
+    "$site_trainer" keygen --out "$dir/keys" | tee "$logs/$name-keygen.txt"
+    "$site_trainer" inspect --data "$dir/data" > "$logs/$name-inspect.txt" 2>&1 ||
+        { tail -n 5 "$logs/$name-inspect.txt" >&2; exit 1; }
+    tail -n 1 "$logs/$name-inspect.txt"
+done
+step "training the clinics' models side by side (tiny preset, $train_steps steps each)"
+train_pids=()
+for i in "${!clinic_names[@]}"; do
+    name=${clinic_names[$i]}
+    dir="$out/clinics/$name"
+    "$site_trainer" train --data "$dir/data" --style "${clinic_styles[$i]}" --out "$dir/model" \
+        --preset tiny --steps "$train_steps" --seed $((1 + i)) --checkpoint-every 0 \
+        > "$logs/$name-summary.txt" 2> "$logs/$name-train.log" &
+    train_pids+=($!)
+    pids+=($!)
+done
+while :; do
+    running=0
+    for pid in "${train_pids[@]}"; do kill -0 "$pid" 2>/dev/null && running=1; done
+    [ "$running" -eq 1 ] || break
+    sleep 10
+    for name in "${clinic_names[@]}"; do
+        printf '  %-10s %s\n' "$name" "$(tail -c 200 "$logs/$name-train.log" | tr '\r' '\n' | grep . | tail -n 1)"
+    done
+done
+for i in "${!train_pids[@]}"; do
+    if ! wait "${train_pids[$i]}"; then
+        echo "quickstart: training at clinic ${clinic_names[$i]} failed:" >&2
+        tail -n 5 "$logs/${clinic_names[$i]}-train.log" >&2
+        exit 1
+    fi
+    tail -n 1 "$logs/${clinic_names[$i]}-summary.txt"
+done
+pids=()
+"$site_trainer" keygen --out "$out/client/keys" > "$logs/client-keygen.txt"
+
+# ---- 4. the coordinator ------------------------------------------------------------------------
+step "coordinator: init, allowlist, serve on 127.0.0.1 (free port)"
+"$coordinator" init --store "$store" | tee "$logs/coordinator-init.txt"
+for name in "${clinic_names[@]}"; do
+    "$coordinator" sites add --store "$store" --name "$name" --pub "$out/clinics/$name/keys/site.pub" \
+        --role site
+done
+"$coordinator" sites add --store "$store" --name "$client" --pub "$out/client/keys/site.pub" --role client
+"$coordinator" serve --store "$store" --bind "tcp://127.0.0.1:0" --workers 2 \
+    > "$logs/coordinator-serve.log" 2>&1 &
+pids+=($!)
+for _ in $(seq 300); do
+    [ -s "$store/serve.endpoint" ] && break
+    kill -0 "${pids[0]}" 2>/dev/null || { cat "$logs/coordinator-serve.log" >&2; exit 1; }
+    sleep 0.1
+done
+[ -s "$store/serve.endpoint" ] || { echo "quickstart: coordinator did not start" >&2; exit 1; }
+endpoint=$(cat "$store/serve.endpoint")
+coordinator_pub="$store/keys/coordinator.pub"
+echo "coordinator listening at $endpoint"
+
+# ---- 5. each clinic publishes its signed bundle (weights only) --------------------------------
+for name in "${clinic_names[@]}"; do
+    step "clinic $name publishes its model"
+    "$site_trainer" publish --model "$out/clinics/$name/model" --key "$out/clinics/$name/keys/site.key" \
+        --coordinator "$endpoint" --coordinator-key "$coordinator_pub" | tee "$logs/$name-receipt.txt"
+done
+"$coordinator" models --store "$store"
+
+# ---- 6. the client restyles its motion through the coordinator --------------------------------
+source_style=${clinic_styles[0]}
+motion=$(ls "$out/client/motions"/*.bvh | head -n 1)
+mkdir -p "$out/client/transfers"
+for target in "${clinic_styles[@]:1}"; do
+    for method in vanilla kmcg; do
+        step "client: $source_style -> $target ($method) through the coordinator"
+        "$coordinator" transfer --connect "$endpoint" --key "$out/client/keys/site.key" \
+            --coordinator-key "$coordinator_pub" --from "$source_style" --to "$target" \
+            --motion "$motion" --out "$out/client/transfers/${source_style}-to-${target}-${method}.bvh" \
+            --method "$method" --steps "$ddim_steps"
+    done
+done
+
+# ---- 7. evaluation harness (held-out data, models from the coordinator's registry) ------------
+step "evaluation harness: every style pair, vanilla and KMCG"
+"$evaluate" --data "$out/evaluation/data" --store "$store" --steps "$ddim_steps" \
+    --sources "$eval_sources" --references "$eval_references" 2> "$logs/evaluate.log" \
+    | tee "$out/evaluation/metrics.txt" || { tail -n 5 "$logs/evaluate.log" >&2; exit 1; }
+
+# ---- 8. pictures --------------------------------------------------------------------------------
+step "rendering the transfers"
+mkdir -p "$out/pictures"
+for target in "${clinic_styles[@]:1}"; do
+    base="$out/client/transfers/${source_style}-to-${target}"
+    "$render" strip --out "$out/pictures/${source_style}-to-${target}.png" \
+        --motion "$motion" --label "source ($source_style)" \
+        --motion "$base-vanilla.bvh" --label "vanilla -> $target" \
+        --motion "$base-kmcg.bvh" --label "KMCG -> $target" --count 8
+    "$render" paths --out "$out/pictures/${source_style}-to-${target}-paths.png" \
+        --motion "$motion" --label source --motion "$base-vanilla.bvh" --label vanilla \
+        --motion "$base-kmcg.bvh" --label KMCG
+done
+
+# ---- 9. what crossed the boundary ---------------------------------------------------------------
+step "audit: verify the hash chain and report what crossed the boundary"
+"$coordinator" audit verify --store "$store"
+"$coordinator" audit report --store "$store" | tee "$out/audit-report.txt"
+"$coordinator" audit report --store "$store" --json > "$out/audit-report.json"
+
+# ---- stop the coordinator cleanly ---------------------------------------------------------------
+kill -TERM "${pids[0]}"
+wait "${pids[0]}"
+pids=()
+
+step "done in $(( $(date +%s) - t0 )) s. Outputs:"
+cat <<EOF
+  clinics' private data and models  $out/clinics/<clinic>/{data,keys,model}
+  coordinator store (registry, audit) $store
+  client's motion and transfers      $out/client/motions, $out/client/transfers/*.bvh
+  metrics (Table 1 and 2)            $out/evaluation/metrics.txt
+  pictures                            $out/pictures/*.png
+  audit report                        $out/audit-report.txt, audit-report.json
+  logs                                $logs
+EOF

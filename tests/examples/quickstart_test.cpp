@@ -1,0 +1,163 @@
+// The README's main job, shortened (--quick): examples/quickstart.sh must run to the end, leave
+// no process behind and write what it says it writes, and its audit report must show that only
+// signed weight bundles came from the clinics.
+#include <catch2/catch.hpp>
+
+#include <fcntl.h>
+#include <sys/file.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "common/motion/bvh.h"
+#include "common/util/fs.h"
+#include "common/util/json.h"
+#include "tests/test_support.h"
+
+namespace fs = std::filesystem;
+using namespace sb;
+
+namespace {
+
+fs::path source_root() { return SB_SOURCE_DIR; }
+fs::path build_root() { return test::executable("site_trainer").parent_path().parent_path(); }
+
+bool is_png(const fs::path& path) {
+    std::ifstream in(path, std::ios::binary);
+    char magic[8] = {};
+    in.read(magic, 8);
+    return in.gcount() == 8 && std::string(magic, 8) == std::string("\x89PNG\r\n\x1a\n", 8);
+}
+
+// True when nobody holds the coordinator's serve lock, i.e. no `coordinator serve` is left.
+bool serve_lock_free(const fs::path& lock) {
+    const int fd = ::open(lock.c_str(), O_RDWR);
+    if (fd < 0) return true;
+    const bool free = ::flock(fd, LOCK_EX | LOCK_NB) == 0;
+    ::close(fd);
+    return free;
+}
+
+}  // namespace
+
+TEST_CASE("quickstart --quick runs three clinics, a coordinator and a client end to end",
+          "[e2e][quickstart]") {
+    test::TempDir dir("sbquick");
+    const fs::path out = dir / "out";
+    const auto run = test::run_process({"/bin/bash", (source_root() / "examples/quickstart.sh").string(),
+                                        "--quick", "--no-build", "--build-dir",
+                                        build_root().string(), "--out", out.string()});
+    INFO(run.out.substr(run.out.size() > 4000 ? run.out.size() - 4000 : 0));
+    INFO(run.err.substr(run.err.size() > 4000 ? run.err.size() - 4000 : 0));
+    REQUIRE(run.exit_code == 0);
+
+    const fs::path store = out / "coordinator/store";
+    CHECK(serve_lock_free(store / "serve.lock"));
+    CHECK_FALSE(fs::exists(store / "serve.endpoint"));
+
+    // Three verified models in the registry, one per clinic's style.
+    for (const char* style : {"neutral", "sneaky", "happy"}) {
+        CHECK(fs::exists(store / "models" / style / "1" / "weights.safetensors"));
+        CHECK(fs::exists(store / "models" / style / "1" / "manifest.sig"));
+    }
+
+    // The client's transfers are BVH of the source's length on the source skeleton.
+    auto source = motion::read_bvh(*fs::directory_iterator(out / "client/motions"));
+    REQUIRE(source.ok());
+    int transfers = 0;
+    for (const auto& entry : fs::directory_iterator(out / "client/transfers")) {
+        auto result = motion::read_bvh(entry.path());
+        REQUIRE(result.ok());
+        CHECK(result.value().frames() == source.value().frames());
+        CHECK(result.value().skeleton.joints.size() == source.value().skeleton.joints.size());
+        ++transfers;
+    }
+    CHECK(transfers == 4);  // neutral -> sneaky, happy; vanilla and KMCG
+
+    int pictures = 0;
+    for (const auto& entry : fs::directory_iterator(out / "pictures")) {
+        CHECK(is_png(entry.path()));
+        ++pictures;
+    }
+    CHECK(pictures == 4);
+
+    auto metrics = util::read_file(out / "evaluation/metrics.txt", 1 << 20);
+    REQUIRE(metrics.ok());
+    CHECK(metrics.value().find("Table 2") != std::string::npos);
+
+    // What crossed the boundary: from each clinic one accepted bundle and nothing else.
+    auto report_text = util::read_file(out / "audit-report.json", 1 << 20);
+    REQUIRE(report_text.ok());
+    auto report = json::parse(report_text.value());
+    REQUIRE(report.ok());
+    const json::Object& r = report.value().as_object();
+    CHECK(r.at("chain_ok").as_bool());
+    const json::Object& sites = r.at("sites").as_object();
+    REQUIRE(sites.size() == 3);
+    for (const char* clinic : {"riverside", "hillcrest", "lakeside"}) {
+        INFO(clinic);
+        REQUIRE(sites.count(clinic) == 1);
+        CHECK(sites.at(clinic).as_object().at("accepted").as_array().size() == 1);
+        CHECK(sites.at(clinic).as_object().at("refused").as_array().empty());
+        // Besides its publish messages, a clinic only says hello (publish pings first).
+        for (const auto& [key, count] : r.at("other").as_object()) {
+            if (key.rfind(std::string(clinic) + " ", 0) == 0) {
+                CHECK(key == std::string(clinic) + " ping accepted");
+            }
+        }
+    }
+    CHECK(r.at("malformed").as_object().empty());
+    CHECK(r.at("refused_connections").as_array().empty());
+    CHECK(r.at("clients").as_object().at("physio-app").as_object().at("transfers_accepted").as_int() ==
+          4);
+}
+
+TEST_CASE("quickstart stops every process it started on Ctrl-C", "[e2e][quickstart]") {
+    test::TempDir dir("sbquickint");
+    const fs::path out = dir / "out";
+    const fs::path log = dir / "quickstart.log";
+    const std::string script = (source_root() / "examples/quickstart.sh").string();
+    const std::string build = build_root().string();
+    const pid_t pid = ::fork();
+    REQUIRE(pid >= 0);
+    if (pid == 0) {
+        // Its own process group, as a terminal's foreground job, with Ctrl-C's default action.
+        ::setpgid(0, 0);
+        ::signal(SIGINT, SIG_DFL);
+        const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+        ::dup2(fd, 1);
+        ::dup2(fd, 2);
+        ::execl("/bin/bash", "bash", script.c_str(), "--quick", "--no-build", "--build-dir",
+                build.c_str(), "--out", out.c_str(), static_cast<char*>(nullptr));
+        ::_exit(127);
+    }
+    ::setpgid(pid, pid);
+
+    // Wait until the coordinator is serving (then publishing starts), and press Ctrl-C.
+    const fs::path endpoint = out / "coordinator/store/serve.endpoint";
+    bool serving = false;
+    for (int i = 0; i < 6000 && !serving; ++i) {
+        serving = fs::exists(endpoint) && fs::file_size(endpoint) > 0;
+        if (!serving) ::usleep(50 * 1000);
+        int status = 0;
+        if (::waitpid(pid, &status, WNOHANG) == pid) FAIL("quickstart ended before serving");
+    }
+    REQUIRE(serving);
+    ::kill(-pid, SIGINT);
+
+    int status = 0;
+    REQUIRE(::waitpid(pid, &status, 0) == pid);
+    auto text = util::read_file(log, 1 << 22);
+    INFO((text.ok() ? text.value() : std::string("(no log)")));
+    REQUIRE(WIFEXITED(status));
+    CHECK(WEXITSTATUS(status) == 130);
+    // The coordinator it started is gone (its lock is free, its endpoint file removed) and no
+    // other process of the group is left.
+    CHECK(serve_lock_free(out / "coordinator/store/serve.lock"));
+    CHECK_FALSE(fs::exists(endpoint));
+    CHECK(::kill(-pid, 0) != 0);
+}
