@@ -3,7 +3,8 @@
 //   coordinator transfer --store DIR --from A --to B --motion IN.bvh --out OUT.bvh
 //   coordinator transfer --connect tcp://HOST:PORT --key FILE --coordinator-key FILE
 //       --from A --to B --motion IN.bvh --out OUT.bvh
-//       [--method vanilla|projection|kmcg] [--steps S] [--keyframes K] [--alpha A] [--seed S]
+//       [--method vanilla|projection|kmcg] [--steps S] [--keyframes K] [--alpha A]
+//       [--blend B (local only)] [--seed S]
 //       [--version V | --from-version V --to-version V] [--threads T] [--timeout S] [--json]
 //
 // Local (--store): the models are read from DIR/models/<style>/<version>/
@@ -16,7 +17,8 @@
 // The output is BVH on the input's skeleton at 30 fps, as long as the input, replaced atomically
 // (a failure leaves an existing OUT.bvh as it was). --json prints one object on stdout:
 //   {"from": {"style", "version"}, "to": {"style", "version"}, "method", "steps", "keyframes",
-//    "alpha", "seed", "frames_in", "fps_in", "frames_out", "fps_out", "seconds", "output"}
+//    "alpha", "blend_frames" (local), "seed", "frames_in", "fps_in", "frames_out", "fps_out",
+//    "seconds", "output"}
 // and, for a remote transfer, "coordinator" (the endpoint) and "audit_seq" (the coordinator's
 // audit record of the request).
 #include <ATen/Parallel.h>
@@ -48,6 +50,7 @@ struct TransferCommandConfig {
     std::string coordinator_key;  // the coordinator's public key file, pinned (remote)
     int timeout_s = 600;          // how long a remote transfer may take, seconds
     bool threads_given = false;   // --threads was on the command line
+    bool blend_given = false;     // --blend was on the command line
     std::string from_style;    // style of the input motion
     std::string to_style;      // style to transfer to
     std::string motion_path;   // input BVH
@@ -88,6 +91,11 @@ struct TransferCommandConfig {
                 return Status::invalid_argument(
                     "--threads applies to local transfers; a coordinator's LibTorch threads are "
                     "set by `coordinator serve --torch-threads`");
+            }
+            if (blend_given) {
+                return Status::invalid_argument(
+                    "--blend applies to local transfers; a coordinator blends with its default (" +
+                    std::to_string(diffusion::TransferOptions{}.blend_frames) + " frames)");
             }
             if (options.alpha > 1000) {
                 return Status::invalid_argument("--alpha must be at most 1000 for --connect");
@@ -169,6 +177,7 @@ Status run_local_transfer(const TransferCommandConfig& config) {
         o["steps"] = options.steps;
         o["keyframes"] = options.keyframes;
         o["alpha"] = options.alpha;
+        o["blend_frames"] = options.blend_frames;
         o["seed"] = static_cast<int64_t>(options.seed);
         o["frames_in"] = input.frames();
         o["fps_in"] = input.fps;
@@ -293,6 +302,9 @@ int transfer_command(const std::vector<std::string>& args) {
                     &config.options.keyframes, 0.01, 150.0)
         .add_double("--alpha", "A", "KMCG gradient step on the normalised residual (default 1)",
                     &config.options.alpha, 0.0, 1e6)
+        .add_int("--blend", "B",
+                 "frames a keyframe's projection fades over, 0 = hard replacement (default 14)",
+                 &config.options.blend_frames, 0, 1000)
         .add_int("--seed", "S", "seed of the KMCG projection noise (default 0)", &seed)
         .add_int("--version", "V", "model version of both styles (default: latest)",
                  &config.version, int64_t{1})
@@ -309,6 +321,7 @@ int transfer_command(const std::vector<std::string>& args) {
         [&]() -> Status {
             config.options.seed = seed;
             config.threads_given = command.given("--threads");
+            config.blend_given = command.given("--blend");
             return config.validate();
         },
         [&]() -> Status {

@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <numbers>
 
 namespace sb::diffusion {
 namespace {
@@ -19,6 +20,25 @@ void check_measurement(const at::Tensor& x, const KeyframeMeasurement& m) {
 
 // Norms below this are treated as a satisfied constraint (no gradient step), avoiding 0/0.
 constexpr double kTinyResidual = 1e-12;
+
+// The projection's displacement M (target - x), spread over `blend` frames on each side of
+// every measured entry by a raised-cosine kernel along T (1 at distance 0), then the measured
+// entries set exactly: x [B, T, F], target [B, T, F], measured [B or 1, T, F] bool.
+at::Tensor blended_projection(const at::Tensor& x, const at::Tensor& target,
+                              const at::Tensor& measured, int blend) {
+    if (blend <= 0) return torch::where(measured, target, x);
+    const int64_t batch = x.size(0), frames = x.size(1), features = x.size(2);
+    const at::Tensor displacement = torch::where(measured, target - x, torch::zeros_like(x));
+    at::Tensor kernel = torch::arange(-blend, blend + 1, x.options());
+    kernel = (1.0 + torch::cos(kernel * (std::numbers::pi / (blend + 1)))) * 0.5;
+    // [B, T, F] -> [B * F, 1, T] for a 1-D convolution along time.
+    const at::Tensor series = displacement.permute({0, 2, 1}).reshape({batch * features, 1, frames});
+    const at::Tensor spread = torch::conv1d(series, kernel.view({1, 1, -1}), /*bias=*/{},
+                                            /*stride=*/1, /*padding=*/blend)
+                                  .view({batch, features, frames})
+                                  .permute({0, 2, 1});
+    return torch::where(measured, target, x + spread);
+}
 
 }  // namespace
 
@@ -44,6 +64,8 @@ at::Tensor kmcg_decode(X0Denoiser& denoiser, const at::Tensor& latent, const Ddi
                        const StepObserver& observer) {
     check_measurement(latent, measurement);
     TORCH_CHECK(options.alpha >= 0.0, "KMCG: alpha must be >= 0, got ", options.alpha);
+    TORCH_CHECK(options.blend_frames >= 0, "KMCG: blend frames must be >= 0, got ",
+                options.blend_frames);
     torch::NoGradGuard no_grad;
     at::Generator generator = at::detail::createCPUGenerator(options.seed);
     const at::Tensor measured = measurement.mask > 0;
@@ -55,7 +77,8 @@ at::Tensor kmcg_decode(X0Denoiser& denoiser, const at::Tensor& latent, const Ddi
         if (options.gradient) {
             ConstraintGradient g = constraint_gradient(denoiser, x, t, measurement);
             x0_hat = g.x0_hat;
-            correction = g.gradient * options.alpha;
+            // (alpha / ||r||) grad ||r||^2 = 2 alpha grad ||r|| (see kmcg.h).
+            correction = g.gradient * (2.0 * options.alpha);
         } else {
             x0_hat = denoiser.predict_x0(x, t);
         }
@@ -77,7 +100,7 @@ at::Tensor kmcg_decode(X0Denoiser& denoiser, const at::Tensor& latent, const Ddi
                 noised_measurement =
                     measurement.values * std::sqrt(ab_prev) + noise * std::sqrt(1.0 - ab_prev);
             }
-            next = torch::where(measured, noised_measurement, next);
+            next = blended_projection(next, noised_measurement, measured, options.blend_frames);
         }
         x = next;
         if (observer) observer(i - 1, x);

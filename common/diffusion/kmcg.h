@@ -15,11 +15,12 @@
 // motion channels of keyframe frames). At decoding step i (level i -> i-1):
 //   x0_hat = f(x_i, tau_i);  r = M (y - x0_hat);  W = I
 //   x'     = DDIM step (eta = 0) from x_i with x0_hat
-//   x''    = x' - alpha * grad_{x_i} ||r||                    (gradient through the network)
+//   x''    = x' - (alpha / ||r||) grad_{x_i} ||r||^2          (gradient through the network)
 //   x_{i-1} = (1 - M) x'' + M y_{i-1},  y_{i-1} = sqrt(ab_{i-1}) y + sqrt(1 - ab_{i-1}) noise
-// ||r|| is the norm, not its square: grad ||r|| = grad ||r||^2 / (2 ||r||), the step normalised
-// by the residual (alpha / ||r||, as DPS). At the last step ab_0 = 1, so the keyframe entries are
-// exactly y. Only the iterate needs a gradient; the model's parameters need none.
+// The step is normalised by the residual as in MCG / DPS (SPEC.md: alpha / ||r||); since
+// grad ||r||^2 = 2 ||r|| grad ||r||, it equals 2 alpha grad ||r||. At the last step ab_0 = 1, so
+// the keyframe entries are exactly y. Only the iterate needs a gradient; the model's parameters
+// need none.
 namespace sb::diffusion {
 
 // What the keyframe entries are noised with when projected to the new level.
@@ -31,7 +32,14 @@ enum class MeasurementNoise {
 struct KmcgOptions {
     bool gradient = true;   // apply the manifold constraint gradient step
     bool project = true;    // replace keyframe entries by the noised measurement
-    double alpha = 1.0;     // gradient step on the normalised residual (>= 0)
+    double alpha = 1.0;     // step (alpha / ||r||) grad ||r||^2 on the residual (>= 0)
+    // Frames on each side of a keyframe over which the projection's displacement is faded out
+    // (0: the hard projection above, only the keyframe entries move). With B > 0 the projection
+    // is x + S M (y_{i-1} - x): the keyframe's displacement also moves its neighbours, weighted
+    // by a raised cosine 0.5 (1 + cos(pi d / (B + 1))) of the distance d <= B, so a keyframe the
+    // model did not follow becomes a smooth bump instead of a one-frame jump (motion warping,
+    // Witkin & Popovic, SIGGRAPH 1995). Keyframe entries still equal y_{i-1} exactly.
+    int blend_frames = 0;
     MeasurementNoise noise = MeasurementNoise::kFresh;
     uint64_t seed = 0;      // of the projection noise (kFresh)
 };

@@ -26,13 +26,14 @@ Result<TransferMethod> parse_transfer_method(std::string_view name) {
                                     "' is not one of vanilla, projection, kmcg");
 }
 
-KmcgOptions kmcg_options(TransferMethod method, double alpha, uint64_t seed) {
-    KmcgOptions options;
-    options.gradient = method == TransferMethod::kKmcg;
-    options.project = method != TransferMethod::kVanilla;
-    options.alpha = alpha;
-    options.seed = seed;
-    return options;
+KmcgOptions kmcg_options(TransferMethod method, const TransferOptions& options) {
+    KmcgOptions kmcg;
+    kmcg.gradient = method == TransferMethod::kKmcg;
+    kmcg.project = method != TransferMethod::kVanilla;
+    kmcg.alpha = options.alpha;
+    kmcg.blend_frames = options.blend_frames;
+    kmcg.seed = options.seed;
+    return kmcg;
 }
 
 StyleModel style_model(const model::LoadedModel& loaded) {
@@ -53,6 +54,10 @@ Status TransferOptions::validate() const {
     if (!(alpha >= 0.0 && std::isfinite(alpha))) {
         return Status::invalid_argument("alpha " + std::to_string(alpha) +
                                         " must be a finite number >= 0");
+    }
+    if (blend_frames < 0 || blend_frames > 1000) {
+        return Status::invalid_argument("blend frames " + std::to_string(blend_frames) +
+                                        " outside [0, 1000]");
     }
     if (window_overlap < 0) {
         return Status::invalid_argument("window overlap " + std::to_string(window_overlap) +
@@ -142,7 +147,7 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
         const KeyframeMeasurement measurement =
             keyframe_measurement(target_sampler.standardizer(), layout, features, {keyframes});
         out = target_sampler.decode(latent, &measurement,
-                                    kmcg_options(options.method, options.alpha, options.seed),
+                                    kmcg_options(options.method, options),
                                     decode_observer);
     }
     if (!torch::isfinite(out).all().item<bool>()) {

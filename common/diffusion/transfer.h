@@ -22,9 +22,6 @@ enum class TransferMethod {
 };
 std::string_view transfer_method_name(TransferMethod method);  // "vanilla", "projection", "kmcg"
 Result<TransferMethod> parse_transfer_method(std::string_view name);
-// The sampler switches of a method (alpha and seed from the options).
-KmcgOptions kmcg_options(TransferMethod method, double alpha, uint64_t seed);
-
 // Defaults from SPEC "Transfer defaults".
 struct TransferOptions {
     TransferMethod method = TransferMethod::kKmcg;
@@ -32,11 +29,16 @@ struct TransferOptions {
     double keyframes = 5.0;         // KMCG keyframes per 150 frames
     int min_gap = 15;               // minimum frames between two keyframes
     double alpha = 1.0;             // KMCG gradient step on the normalised residual
+    int blend_frames = 14;          // frames a keyframe's projection fades over (0: hard)
     uint64_t seed = 0;              // of the projection noise; same seed, same output
     int64_t window_overlap = 0;     // frames shared by neighbouring windows (0: a third of a clip)
 
     Status validate() const;
 };
+
+// The sampler switches of `method` with the step, blend and seed of `options` (whose own
+// method is ignored, so one TransferOptions serves every method of an evaluation).
+KmcgOptions kmcg_options(TransferMethod method, const TransferOptions& options);
 
 // The bridge's view of a loaded model directory (which must outlive the view).
 StyleModel style_model(const model::LoadedModel& loaded);

@@ -37,6 +37,8 @@ struct StyleData {
     std::vector<double> source_dynamics;      // FMD rows of the sources
     std::vector<double> reference_dynamics;   // FMD rows of the references
     std::vector<double> source_poses;         // FPD rows of the sources
+    std::vector<std::vector<int>> unpinned;   // per source: salient frames KMCG does not pin
+    std::vector<double> source_unpinned_poses;  // FPD (unpinned) rows of the sources
     double source_skating = 0;
 
     diffusion::StyleModel view() const {
@@ -107,6 +109,45 @@ std::vector<std::vector<int>> keyframes_of(const std::vector<std::vector<double>
     return out;
 }
 
+// Salient frames of each motion (twice the FPD count, half the gap) that lie more than half a
+// keyframe gap from every one of its KMCG keyframes.
+std::vector<std::vector<int>> unpinned_frames_of(const std::vector<std::vector<double>>& positions,
+                                                 const std::vector<std::vector<int>>& keyframes,
+                                                 const motion::FeatureLayout& layout,
+                                                 const EvaluationOptions& options) {
+    const size_t joints = static_cast<size_t>(layout.joints());
+    const int half_gap = std::max(1, options.transfer.min_gap / 2);
+    std::vector<std::vector<int>> out;
+    for (size_t i = 0; i < positions.size(); ++i) {
+        const size_t frames = positions[i].size() / (joints * 3);
+        const auto salient = diffusion::select_keyframes(
+            diffusion::summed_joint_acceleration(positions[i], frames, joints, layout.fps),
+            {.per_150_frames = 2.0 * options.fpd_poses, .min_gap = half_gap});
+        std::vector<int> kept;
+        for (int f : salient) {
+            const bool near_key = std::any_of(keyframes[i].begin(), keyframes[i].end(),
+                                              [&](int k) { return std::abs(f - k) <= half_gap; });
+            if (!near_key) kept.push_back(f);
+        }
+        out.push_back(std::move(kept));
+    }
+    return out;
+}
+
+std::vector<double> poses_at(const std::vector<std::vector<double>>& positions,
+                             const std::vector<std::vector<int>>& frames_of_interest,
+                             const motion::FeatureLayout& layout) {
+    const size_t joints = static_cast<size_t>(layout.joints());
+    std::vector<double> rows;
+    for (size_t i = 0; i < positions.size(); ++i) {
+        const size_t frames = positions[i].size() / (joints * 3);
+        const auto poses =
+            metrics::hip_centred_poses(positions[i], frames, joints, frames_of_interest[i]);
+        rows.insert(rows.end(), poses.begin(), poses.end());
+    }
+    return rows;
+}
+
 at::Tensor stack_clips(const std::vector<motion::Clip>& clips, size_t begin, size_t end,
                        bool features, int64_t frames, int64_t width) {
     std::vector<at::Tensor> rows;
@@ -161,6 +202,8 @@ Result<StyleData> load_style(const EvaluationOptions& options, const std::string
     data.source_skating = source_rows.skating;
     data.reference_dynamics = metric_rows(reference_positions, layout, options).dynamics;
     data.keyframes = keyframes_of(source_positions, layout, options.transfer);
+    data.unpinned = unpinned_frames_of(source_positions, data.keyframes, layout, options);
+    data.source_unpinned_poses = poses_at(source_positions, data.unpinned, layout);
     return data;
 }
 
@@ -219,8 +262,7 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
         for (TransferMethod method : options.methods) {
             const std::string name = method_name(method);
             start = std::chrono::steady_clock::now();
-            const auto kmcg = diffusion::kmcg_options(method, options.transfer.alpha,
-                                                      options.transfer.seed);
+            const auto kmcg = diffusion::kmcg_options(method, options.transfer);
             at::Tensor out;
             if (method == TransferMethod::kVanilla) {
                 out = target.decode(latent);
@@ -266,6 +308,9 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
         SB_ASSIGN_OR_RETURN(m.fmd_source, frechet(rows.dynamics, a.reference_dynamics,
                                                   2 * joints, "FMD to source"));
         SB_ASSIGN_OR_RETURN(m.fpd, frechet(rows.poses, a.source_poses, 3 * joints, "FPD"));
+        SB_ASSIGN_OR_RETURN(m.fpd_unpinned,
+                            frechet(poses_at(positions, a.unpinned, layout),
+                                    a.source_unpinned_poses, 3 * joints, "FPD (unpinned)"));
         m.cycle_l2 = options.cycle ? cycle_total[name] / static_cast<double>(n) : 0.0;
         m.foot_skating = rows.skating;
         m.seconds = seconds[name];
@@ -366,6 +411,7 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
             mean.fmd_target += m.fmd_target;
             mean.fmd_source += m.fmd_source;
             mean.fpd += m.fpd;
+            mean.fpd_unpinned += m.fpd_unpinned;
             mean.cycle_l2 += m.cycle_l2;
             mean.foot_skating += m.foot_skating;
             mean.seconds += m.seconds;
@@ -374,6 +420,7 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
         mean.fmd_target /= k;
         mean.fmd_source /= k;
         mean.fpd /= k;
+        mean.fpd_unpinned /= k;
         mean.cycle_l2 /= k;
         mean.foot_skating /= k;
         result.mean[name] = mean;
@@ -388,6 +435,7 @@ json::Value metrics_json(const MethodMetrics& m, int frames) {
     o["fmd_target"] = m.fmd_target;
     o["fmd_source"] = m.fmd_source;
     o["fpd"] = m.fpd;
+    o["fpd_unpinned"] = m.fpd_unpinned;
     o["cycle_l2"] = m.cycle_l2;
     o["cycle_l2_per_frame"] = m.cycle_l2 / frames;
     o["foot_skating_m_per_s"] = m.foot_skating;
@@ -418,6 +466,7 @@ json::Value to_json(const EvaluationResult& r) {
     protocol["keyframes_per_150_frames"] = o.transfer.keyframes;
     protocol["keyframe_min_gap"] = o.transfer.min_gap;
     protocol["alpha"] = o.transfer.alpha;
+    protocol["blend_frames"] = o.transfer.blend_frames;
     protocol["seed"] = static_cast<int64_t>(o.transfer.seed);
     protocol["fpd_poses_per_150_frames"] = o.fpd_poses;
     protocol["cycle"] = o.cycle;
@@ -425,7 +474,11 @@ json::Value to_json(const EvaluationResult& r) {
                       "(FK, metres, m/s, m/s^2) of transferred motions vs the reference clips of "
                       "the target (fmd_target) or source (fmd_source) style";
     protocol["fpd"] = "Frechet distance of hip-centred joint positions at salient frames (local "
-                      "maxima of summed joint acceleration) of transferred motions vs their sources";
+                      "maxima of summed joint acceleration, detected on each motion itself) of "
+                      "transferred motions vs their sources; the quality bar uses this FPD";
+    protocol["fpd_unpinned"] = "the same at each source's salient frames (twice as many, half the "
+                               "gap) more than half a keyframe gap from every KMCG keyframe, on "
+                               "both sides: content KMCG did not pin";
     protocol["cycle_l2"] = "mean per-frame L2 over the source model's standardized features, "
                            "source -> target -> source with the same method";
     json::Array styles;
@@ -472,11 +525,14 @@ std::string format_report(const EvaluationResult& r) {
         << " are transfer sources, the next " << o.references << " the real reference set\n"
         << "  DDIM " << o.transfer.steps << " steps (one grid both ways); KMCG "
         << o.transfer.keyframes << " keyframes / 150 frames, gap " << o.transfer.min_gap
-        << ", alpha " << o.transfer.alpha << ", seed " << o.transfer.seed << "\n"
+        << ", alpha " << o.transfer.alpha << ", blend " << o.transfer.blend_frames
+        << " frames, seed " << o.transfer.seed << "\n"
         << "  FMD: per-frame joint speed + acceleration magnitudes (FK, metres) vs references of "
            "the target (or source) style\n"
         << "  FPD: hip-centred poses at " << o.fpd_poses
-        << " salient frames / 150 (acceleration maxima) vs the transfer's own sources\n"
+        << " salient frames / 150 (acceleration maxima, detected on each motion) vs the "
+           "transfer's own sources; FPD unpinned: at the sources' salient frames away from KMCG's "
+           "keyframes (half a gap or more), same frames on both sides\n"
         << "  cycle: source -> target -> source by the same method, mean per-frame L2 of the "
            "source model's standardized features"
         << (o.cycle ? "" : " (not run)") << "\n\n";
@@ -497,25 +553,28 @@ std::string format_report(const EvaluationResult& r) {
             << fixed(m.cycle_l2, 10) << fixed(m.cycle_l2 / r.frames, 14, 6) << "\n";
     }
     out << "\nTable 2: content preservation (FPD) and transfer strength (FMD), mean over pairs\n"
-        << "  method             FPD  FMD->target  FMD->source  foot skating   seconds\n";
+        << "  method             FPD  FPD unpinned   FMD->target   FMD->source  foot skating"
+           "   seconds\n";
     for (const auto& [name, m] : r.mean) {
         out << "  " << name << std::string(12 - std::min<size_t>(12, name.size()), ' ')
-            << fixed(m.fpd, 10) << fixed(m.fmd_target, 13) << fixed(m.fmd_source, 13)
-            << fixed(m.foot_skating, 14) << fixed(m.seconds, 10, 1) << "\n";
+            << fixed(m.fpd, 10) << fixed(m.fpd_unpinned, 14) << fixed(m.fmd_target, 14, 2)
+            << fixed(m.fmd_source, 14, 2) << fixed(m.foot_skating, 14) << fixed(m.seconds, 10, 1)
+            << "\n";
     }
-    out << "\nPer pair: FMD of the transferred motions to the TARGET and to the SOURCE style\n"
-        << "  from -> to            untransferred";
-    for (const auto& [name, m] : r.mean) out << "  " << name << ": ->target ->source     FPD";
-    out << "\n";
+    out << "\nPer pair: FMD of the transferred motions to the TARGET and to the SOURCE style\n";
     for (const auto& p : r.pairs) {
-        char head[64];
-        std::snprintf(head, sizeof head, "  %-21s", (p.from + " -> " + p.to).c_str());
-        out << head << fixed(p.fmd_untransferred, 14);
+        out << "  " << p.from << " -> " << p.to << " (untransferred FMD->target "
+            << fixed(p.fmd_untransferred, 0, 2) << ")\n";
         for (const auto& [name, m] : p.methods) {
-            out << std::string(name.size() + 2, ' ') << fixed(m.fmd_target, 9)
-                << fixed(m.fmd_source, 9) << fixed(m.fpd, 8);
+            char line[200];
+            std::snprintf(line, sizeof line,
+                          "    %-11s FMD->target %12.2f  FMD->source %12.2f  %-6s  FPD %8.4f  "
+                          "FPD unpinned %8.4f\n",
+                          name.c_str(), m.fmd_target, m.fmd_source,
+                          m.fmd_target < m.fmd_source ? "target" : "SOURCE", m.fpd,
+                          m.fpd_unpinned);
+            out << line;
         }
-        out << "\n";
     }
     if (r.mean.count("vanilla") != 0 && r.mean.count("kmcg") != 0) {
         const MethodMetrics& v = r.mean.at("vanilla");
@@ -527,15 +586,18 @@ std::string format_report(const EvaluationResult& r) {
             closer_kmcg += p.methods.at("kmcg").fmd_target < p.methods.at("kmcg").fmd_source;
         }
         const size_t n = r.pairs.size();
-        out << "\nQuality bar (issue 4)\n"
+        out << "\nQuality bar (issue 4; FPD as in SPEC.md, the unpinned FPD for information)\n"
             << "  KMCG FPD / vanilla FPD = " << fixed(k.fpd / v.fpd, 0, 3) << " (<= 0.70): "
-            << verdict(k.fpd <= 0.7 * v.fpd) << "\n"
-            << "  KMCG FMD->target / vanilla FMD->target = " << fixed(k.fmd_target / v.fmd_target, 0, 3)
-            << " (<= 1.10): " << verdict(k.fmd_target <= 1.1 * v.fmd_target) << "\n"
-            << "  closer to target than to source (mean): vanilla "
-            << verdict(v.fmd_target < v.fmd_source) << ", kmcg " << verdict(k.fmd_target < k.fmd_source)
-            << "; per pair: vanilla " << closer_vanilla << "/" << n << ", kmcg " << closer_kmcg
-            << "/" << n << "\n";
+            << verdict(k.fpd <= 0.7 * v.fpd) << "; unpinned "
+            << fixed(k.fpd_unpinned / v.fpd_unpinned, 0, 3) << " ("
+            << (k.fpd_unpinned <= 0.7 * v.fpd_unpinned ? "would pass" : "would fail") << ")\n"
+            << "  KMCG FMD->target / vanilla FMD->target = "
+            << fixed(k.fmd_target / v.fmd_target, 0, 3) << " (<= 1.10): "
+            << verdict(k.fmd_target <= 1.1 * v.fmd_target) << "\n"
+            << "  closer to target than to source (mean over pairs): vanilla "
+            << verdict(v.fmd_target < v.fmd_source) << ", kmcg "
+            << verdict(k.fmd_target < k.fmd_source) << "; pairs closer to target: vanilla "
+            << closer_vanilla << "/" << n << ", kmcg " << closer_kmcg << "/" << n << "\n";
     }
     return out.str();
 }

@@ -26,7 +26,10 @@
 //              transferred bridged back to A by the same method (its own keyframes for KMCG).
 // dynamics: per-frame joint speed and acceleration magnitudes (FK, metres, the layout's fps);
 // salient poses: hip-centred joint positions at the keyframes (local maxima of summed joint
-// acceleration, `fpd_poses` per 150 frames, min gap as KMCG's).
+// acceleration, `fpd_poses` per 150 frames, min gap as KMCG's), detected on each motion itself.
+// FPD (unpinned) = Fréchet(poses of transferred, poses of A's sources) at the same frames of
+//   each source: its salient frames (2 x `fpd_poses` per 150, min gap half KMCG's) that are more
+//   than half a min gap away from every KMCG keyframe, i.e. content that KMCG did not pin.
 namespace sb::eval {
 
 struct EvaluationOptions {
@@ -49,6 +52,7 @@ struct MethodMetrics {
     double fmd_target = 0;       // FMD of the transferred motions to the target's references
     double fmd_source = 0;       // ... to the source's references
     double fpd = 0;              // FPD of the transferred motions to their sources
+    double fpd_unpinned = 0;     // ... at salient source frames away from KMCG's keyframes
     double cycle_l2 = 0;         // mean per-frame L2, standardized units (0 without cycle)
     double foot_skating = 0;     // m/s, mean over transferred motions
     double seconds = 0;          // wall time of this method's transfers (and cycles)

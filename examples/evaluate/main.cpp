@@ -3,7 +3,8 @@
 //
 //   evaluate --data ROOT --store DIR [--styles a,b,...] [--methods vanilla,kmcg]
 //            [--sources N] [--references M] [--batch B] [--steps S] [--keyframes K]
-//            [--alpha A] [--seed S] [--fpd-poses P] [--no-cycle] [--threads T] [--json]
+//            [--alpha A] [--blend B] [--seed S] [--fpd-poses P] [--no-cycle] [--threads T]
+//            [--json | --json-out FILE]
 #include <ATen/Parallel.h>
 #include <spdlog/spdlog.h>
 
@@ -11,6 +12,7 @@
 #include <sstream>
 
 #include "common/util/cli.h"
+#include "common/util/fs.h"
 #include "common/util/json.h"
 #include "common/util/log.h"
 #include "examples/evaluate/evaluation.h"
@@ -32,7 +34,7 @@ std::vector<std::string> split_commas(const std::string& text) {
 int main(int argc, char** argv) {
     sb::util::init_logging();
     sb::eval::EvaluationOptions options;
-    std::string data_root, store, styles, methods = "vanilla,kmcg";
+    std::string data_root, store, styles, methods = "vanilla,kmcg", json_out;
     uint64_t seed = 0;
     int threads = 1;
     bool no_cycle = false;
@@ -60,12 +62,16 @@ int main(int argc, char** argv) {
                  &options.transfer.min_gap, 1)
         .add_double("--alpha", "A", "KMCG step on the normalised residual (default 1)",
                     &options.transfer.alpha, 0.0, 1e6)
+        .add_int("--blend", "B", "frames a keyframe's projection fades over, 0 = hard (default 14)",
+                 &options.transfer.blend_frames, 0, 1000)
         .add_int("--seed", "S", "KMCG projection noise seed (default 0)", &seed)
         .add_double("--fpd-poses", "P", "salient poses per 150 frames for FPD (default 5)",
                     &options.fpd_poses, 0.01, 150.0)
         .add_flag("--no-cycle", "skip the cycle-consistency transfers (Table 1)", &no_cycle)
         .add_int("--threads", "T", "LibTorch threads (default 1)", &threads, 1, 64)
-        .add_flag("--json", "print the numbers as one JSON object instead of tables", &json);
+        .add_flag("--json", "print the numbers as one JSON object instead of tables", &json)
+        .add_string("--json-out", "FILE", "also write the numbers as JSON to FILE (tables on stdout)",
+                    &json_out);
     std::vector<std::string> args(argv + 1, argv + argc);
     return sb::cli::run(
         "evaluate", command, args,
@@ -80,6 +86,10 @@ int main(int argc, char** argv) {
             }
             options.transfer.seed = seed;
             options.cycle = !no_cycle;
+            if (json && !json_out.empty()) {
+                return sb::Status::invalid_argument(
+                    "--json prints the JSON on stdout, --json-out writes it to a file: pass one");
+            }
             return options.validate();
         },
         [&]() -> sb::Status {
@@ -87,10 +97,14 @@ int main(int argc, char** argv) {
             SB_ASSIGN_OR_RETURN(auto result, sb::eval::evaluate(options, [](const std::string& line) {
                                     spdlog::info("{}", line);
                                 }));
+            const std::string numbers = sb::json::dump_pretty(sb::eval::to_json(result)) + "\n";
             if (json) {
-                std::cout << sb::json::dump_pretty(sb::eval::to_json(result)) << "\n";
-            } else {
-                std::cout << sb::eval::format_report(result);
+                std::cout << numbers;
+                return {};
+            }
+            std::cout << sb::eval::format_report(result);
+            if (!json_out.empty()) {
+                SB_RETURN_IF_ERROR(sb::util::write_file_atomic(json_out, numbers));
             }
             return {};
         });

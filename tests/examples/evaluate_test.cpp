@@ -1,8 +1,10 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 
+#include "common/util/fs.h"
 #include "common/util/json.h"
 #include "tests/coordinator/transfer/model_fixture.h"
 #include "tests/test_support.h"
@@ -62,7 +64,7 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
         for (const char* method : {"vanilla", "kmcg"}) {
             const auto* m = p.find("methods")->find(method);
             REQUIRE(m != nullptr);
-            for (const char* key : {"fmd_target", "fmd_source", "fpd", "cycle_l2"}) {
+            for (const char* key : {"fmd_target", "fmd_source", "fpd", "fpd_unpinned", "cycle_l2"}) {
                 const double v = m->find(key)->as_double();
                 CHECK(std::isfinite(v));
                 CHECK(v >= 0.0);
@@ -75,12 +77,13 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
     CHECK(root.find("mean")->find("kmcg") != nullptr);
 }
 
-TEST_CASE("evaluate: the text report prints both tables, the pairs and the quality bar",
+TEST_CASE("evaluate: the text report prints both tables, the pairs and the quality bar; "
+          "--json-out writes the same run's numbers",
           "[examples]") {
+    const fs::path numbers = fixture().dir / "numbers.json";
     auto args = fixture().command();
-    args.push_back("--no-cycle");
-    args.push_back("--styles");
-    args.push_back("happy,tired");
+    for (const char* a : {"--no-cycle", "--styles", "happy,tired", "--json-out"}) args.push_back(a);
+    args.push_back(numbers.string());
     const auto r = run_process(args);
     INFO(r.err);
     REQUIRE(r.exit_code == 0);
@@ -89,6 +92,23 @@ TEST_CASE("evaluate: the text report prints both tables, the pairs and the quali
                              "Quality bar", "(not run)"}) {
         CHECK(r.out.find(text) != std::string::npos);
     }
+    const auto root = sb::json::parse(sb::util::read_file(numbers, 1u << 24).value()).value();
+    CHECK(root.find("protocol")->find("cycle")->as_bool() == false);
+    const auto& pairs = root.find("pairs")->as_array();
+    REQUIRE(pairs.size() == 2);
+    // The file holds the numbers the tables show (4 decimals in the text).
+    char fpd[32];
+    std::snprintf(fpd, sizeof fpd, "%.4f",
+                  pairs[0].find("methods")->find("kmcg")->find("fpd")->as_double());
+    CHECK(r.out.find(fpd) != std::string::npos);
+}
+
+TEST_CASE("evaluate: --json and --json-out together is a usage error", "[examples]") {
+    auto args = fixture().command();
+    for (const char* a : {"--json", "--json-out", "x.json"}) args.push_back(a);
+    const auto r = run_process(args);
+    CHECK(r.exit_code == 2);
+    CHECK(r.err.find("--json-out") != std::string::npos);
 }
 
 TEST_CASE("evaluate: too few held-out clips for the protocol is an error that says so",

@@ -3,6 +3,8 @@
 #include <catch2/catch.hpp>
 #include <torch/torch.h>
 
+#include <cmath>
+#include <numbers>
 #include <vector>
 
 #include "tests/common/diffusion/test_denoisers.h"
@@ -78,15 +80,54 @@ TEST_CASE("kmcg: after decoding, the keyframe entries equal the measurement exac
     const at::Tensor latent = torch::randn({3, 20, 6});
     const at::Tensor measured = measurement.mask.expand({3, 20, 6}) > 0;
     for (auto noise : {MeasurementNoise::kFresh, MeasurementNoise::kPredicted}) {
-        for (bool gradient : {false, true}) {
-            KmcgOptions options{.gradient = gradient, .project = true, .alpha = 1.0, .noise = noise};
+        for (int blend : {0, 3, 12}) {
+          for (bool gradient : {false, true}) {
+            KmcgOptions options{.gradient = gradient, .project = true, .alpha = 1.0,
+                                .blend_frames = blend, .noise = noise};
             const at::Tensor x = kmcg_decode(net, latent, grid, measurement, options);
             CHECK(torch::equal(x.masked_select(measured), measurement.values.masked_select(measured)));
             // Everything else was generated, not copied.
             CHECK_FALSE(torch::equal(x.masked_select(~measured),
                                      measurement.values.masked_select(~measured)));
+          }
         }
     }
+}
+
+TEST_CASE("kmcg: a blended projection fades a keyframe into its neighbours instead of a "
+          "one-frame jump",
+          "[diffusion]") {
+    // A model that predicts 0 whatever its input (the worst case: it never follows a keyframe).
+    // The last step's x0 is then 0 + the projection's displacement y spread by the kernel, so
+    // the output is known in closed form.
+    FunctionDenoiser blind([](const at::Tensor& x, int64_t) { return torch::zeros_like(x); });
+    const auto ab = sb::test::cosine_alpha_bar();
+    const DdimGrid grid = make_ddim_grid(ab, 5).value();
+    const auto measurement = make_measurement(1, torch::kDouble);  // keyframes 3 and 12
+    const at::Tensor latent = torch::randn({1, 20, 6}, torch::kDouble);
+    const int blend = 3;
+    auto decode = [&](int b) {
+        KmcgOptions options{.gradient = false, .project = true, .blend_frames = b};
+        return kmcg_decode(blind, latent, grid, measurement, options);
+    };
+    const at::Tensor hard = decode(0);
+    const at::Tensor soft = decode(blend);
+    for (int64_t key : {3, 12}) {
+        for (int64_t d = -blend - 1; d <= blend + 1; ++d) {
+            const double w =
+                std::abs(d) > blend ? 0.0 : 0.5 * (1.0 + std::cos(std::numbers::pi * d / (blend + 1.0)));
+            for (int64_t c = 0; c < 6; ++c) {
+                const double measured = c < 4 ? measurement.values[0][key][c].item<double>() : 0.0;
+                CHECK(soft[0][key + d][c].item<double>() == Approx(w * measured).margin(1e-12));
+                CHECK(hard[0][key + d][c].item<double>() == (d == 0 ? measured : 0.0));
+            }
+        }
+    }
+    // The largest frame-to-frame second difference drops (raised cosine over 2 * 3 + 1 frames).
+    auto jerkiness = [](const at::Tensor& x) {
+        return (x.narrow(1, 2, 18) - 2 * x.narrow(1, 1, 18) + x.narrow(1, 0, 18)).abs().max().item<double>();
+    };
+    CHECK(jerkiness(soft) < 0.4 * jerkiness(hard));
 }
 
 TEST_CASE("kmcg: the autograd gradient matches finite differences in double", "[diffusion]") {
