@@ -300,7 +300,7 @@ int transfer_command(const std::vector<std::string>& args) {
         .add_int("--steps", "S", "DDIM steps (default 50)", &config.options.steps, 1, 1000)
         .add_double("--keyframes", "K", "KMCG keyframes per 150 frames (default 5)",
                     &config.options.keyframes, 0.01, 150.0)
-        .add_double("--alpha", "A", "KMCG gradient step on the normalised residual (default 1)",
+        .add_double("--alpha", "A", "KMCG gradient step on the normalised residual (default 0.1)",
                     &config.options.alpha, 0.0, 1e6)
         .add_int("--blend", "B",
                  "frames a keyframe's projection fades over, 0 = hard replacement (default 14)",

@@ -32,7 +32,8 @@ at::Tensor blended_projection(const at::Tensor& x, const at::Tensor& target,
     at::Tensor kernel = torch::arange(-blend, blend + 1, x.options());
     kernel = (1.0 + torch::cos(kernel * (std::numbers::pi / (blend + 1)))) * 0.5;
     // [B, T, F] -> [B * F, 1, T] for a 1-D convolution along time.
-    const at::Tensor series = displacement.permute({0, 2, 1}).reshape({batch * features, 1, frames});
+    const at::Tensor series =
+        displacement.permute({0, 2, 1}).reshape({batch * features, 1, frames});
     const at::Tensor spread = torch::conv1d(series, kernel.view({1, 1, -1}), /*bias=*/{},
                                             /*stride=*/1, /*padding=*/blend)
                                   .view({batch, features, frames})

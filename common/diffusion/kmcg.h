@@ -30,9 +30,9 @@ enum class MeasurementNoise {
 };
 
 struct KmcgOptions {
-    bool gradient = true;   // apply the manifold constraint gradient step
-    bool project = true;    // replace keyframe entries by the noised measurement
-    double alpha = 1.0;     // step (alpha / ||r||) grad ||r||^2 on the residual (>= 0)
+    bool gradient = true;  // apply the manifold constraint gradient step
+    bool project = true;   // replace keyframe entries by the noised measurement
+    double alpha = 1.0;    // step (alpha / ||r||) grad ||r||^2 on the residual (>= 0)
     // Frames on each side of a keyframe over which the projection's displacement is faded out
     // (0: the hard projection above, only the keyframe entries move). With B > 0 the projection
     // is x + S M (y_{i-1} - x): the keyframe's displacement also moves its neighbours, weighted
@@ -41,7 +41,7 @@ struct KmcgOptions {
     // Witkin & Popovic, SIGGRAPH 1995). Keyframe entries still equal y_{i-1} exactly.
     int blend_frames = 0;
     MeasurementNoise noise = MeasurementNoise::kFresh;
-    uint64_t seed = 0;      // of the projection noise (kFresh)
+    uint64_t seed = 0;  // of the projection noise (kFresh)
 };
 
 // The keyframe measurement in the denoiser's (standardized) feature space.

@@ -11,15 +11,19 @@ namespace sb::diffusion {
 
 std::string_view transfer_method_name(TransferMethod method) {
     switch (method) {
-        case TransferMethod::kVanilla: return "vanilla";
-        case TransferMethod::kProjection: return "projection";
-        case TransferMethod::kKmcg: return "kmcg";
+        case TransferMethod::kVanilla:
+            return "vanilla";
+        case TransferMethod::kProjection:
+            return "projection";
+        case TransferMethod::kKmcg:
+            return "kmcg";
     }
     return "unknown";
 }
 
 Result<TransferMethod> parse_transfer_method(std::string_view name) {
-    for (auto method : {TransferMethod::kVanilla, TransferMethod::kProjection, TransferMethod::kKmcg}) {
+    for (auto method :
+         {TransferMethod::kVanilla, TransferMethod::kProjection, TransferMethod::kKmcg}) {
         if (name == transfer_method_name(method)) return method;
     }
     return Status::invalid_argument("transfer method '" + std::string(name) +
@@ -90,15 +94,14 @@ Status check_bridgeable(const StyleModel& source, const StyleModel& target) {
 std::vector<int> motion_keyframes(const motion::Motion& motion, double per_150_frames,
                                   int min_gap) {
     const std::vector<double> positions = joint_positions(motion);
-    const std::vector<double> saliency = summed_joint_acceleration(
-        positions, static_cast<size_t>(motion.frames()), static_cast<size_t>(motion.joints()),
-        motion.fps);
+    const std::vector<double> saliency =
+        summed_joint_acceleration(positions, static_cast<size_t>(motion.frames()),
+                                  static_cast<size_t>(motion.joints()), motion.fps);
     return select_keyframes(saliency, {.per_150_frames = per_150_frames, .min_gap = min_gap});
 }
 
 Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleModel& target,
-                                       const motion::Motion& input,
-                                       const TransferOptions& options,
+                                       const motion::Motion& input, const TransferOptions& options,
                                        const TransferProgress& progress) {
     SB_RETURN_IF_ERROR(options.validate());
     SB_RETURN_IF_ERROR(check_bridgeable(source, target));
@@ -111,11 +114,11 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
     }
     const int frames = resampled.frames();
     if (frames < kMinTransferFrames) {
-        return Status::invalid_argument(
-            "input motion has " + std::to_string(frames) + " frames at " +
-            std::to_string(layout.fps) + " fps; transfer needs at least " +
-            std::to_string(kMinTransferFrames) + " (" +
-            std::to_string(kMinTransferFrames / layout.fps) + " s)");
+        return Status::invalid_argument("input motion has " + std::to_string(frames) +
+                                        " frames at " + std::to_string(layout.fps) +
+                                        " fps; transfer needs at least " +
+                                        std::to_string(kMinTransferFrames) + " (" +
+                                        std::to_string(kMinTransferFrames / layout.fps) + " s)");
     }
     SB_ASSIGN_OR_RETURN(motion::EncodedMotion encoded, motion::encode_motion(layout, resampled));
 
@@ -146,8 +149,7 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
             motion_keyframes(resampled, options.keyframes, options.min_gap);
         const KeyframeMeasurement measurement =
             keyframe_measurement(target_sampler.standardizer(), layout, features, {keyframes});
-        out = target_sampler.decode(latent, &measurement,
-                                    kmcg_options(options.method, options),
+        out = target_sampler.decode(latent, &measurement, kmcg_options(options.method, options),
                                     decode_observer);
     }
     if (!torch::isfinite(out).all().item<bool>()) {

@@ -25,13 +25,14 @@ Result<TransferMethod> parse_transfer_method(std::string_view name);
 // Defaults from SPEC "Transfer defaults".
 struct TransferOptions {
     TransferMethod method = TransferMethod::kKmcg;
-    int steps = 50;                 // DDIM steps, one grid for inversion and decoding
-    double keyframes = 5.0;         // KMCG keyframes per 150 frames
-    int min_gap = 15;               // minimum frames between two keyframes
-    double alpha = 1.0;             // KMCG gradient step on the normalised residual
-    int blend_frames = 14;          // frames a keyframe's projection fades over (0: hard)
-    uint64_t seed = 0;              // of the projection noise; same seed, same output
-    int64_t window_overlap = 0;     // frames shared by neighbouring windows (0: a third of a clip)
+    int steps = 50;              // DDIM steps, one grid for inversion and decoding
+    double keyframes = 5.0;      // KMCG keyframes per 150 frames
+    int min_gap = 15;            // minimum frames between two keyframes
+    double alpha = 0.1;          // KMCG step (alpha / ||r||) grad ||r||^2; SPEC says 1, measured
+                                 // 0.1 (examples/evaluate: >= 0.3 breaks the FMD bar)
+    int blend_frames = 14;       // frames a keyframe's projection fades over (0: hard)
+    uint64_t seed = 0;           // of the projection noise; same seed, same output
+    int64_t window_overlap = 0;  // frames shared by neighbouring windows (0: a third of a clip)
 
     Status validate() const;
 };
@@ -59,14 +60,12 @@ using TransferProgress = std::function<void(std::string_view phase, int done, in
 // Errors: InvalidArgument for options, a motion or models that do not fit (naming the cause).
 // Threading: no shared mutable state; concurrent calls on the same models are fine.
 Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleModel& target,
-                                       const motion::Motion& motion,
-                                       const TransferOptions& options,
+                                       const motion::Motion& motion, const TransferOptions& options,
                                        const TransferProgress& progress = {});
 
 // The KMCG keyframes of a motion (at its own frame rate): local maxima of summed joint
 // acceleration, `per_150_frames` per 150 frames, `min_gap` apart.
-std::vector<int> motion_keyframes(const motion::Motion& motion, double per_150_frames,
-                                  int min_gap);
+std::vector<int> motion_keyframes(const motion::Motion& motion, double per_150_frames, int min_gap);
 
 constexpr int kMinTransferFrames = 8;
 

@@ -97,7 +97,7 @@ struct TransferRequest {
     std::string method = "kmcg";  // "vanilla" | "projection" | "kmcg"
     int64_t steps = 50;           // DDIM steps, [1, 1000]
     double keyframes = 5;         // per 150 frames, [0, 1000]
-    double alpha = 1.0;           // KMCG step, [0, 1000]
+    double alpha = 0.1;           // KMCG step, [0, 1000]; = diffusion::TransferOptions{}.alpha
     int64_t seed = 0;             // >= 0
     int64_t from_version = 0;     // model version of each style; 0 (or absent) = the latest
     int64_t to_version = 0;

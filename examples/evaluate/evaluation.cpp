@@ -23,7 +23,9 @@ namespace {
 
 using diffusion::TransferMethod;
 
-std::string method_name(TransferMethod m) { return std::string(diffusion::transfer_method_name(m)); }
+std::string method_name(TransferMethod m) {
+    return std::string(diffusion::transfer_method_name(m));
+}
 
 // Everything the protocol needs of one style: its model and its held-out clips, split into
 // sources and references, with the motions' positions and derived metric rows.
@@ -31,13 +33,13 @@ struct StyleData {
     coord::StoredModel stored;
     model::LoadedModel model;
     int clips_available = 0;
-    at::Tensor features;   // [N, T, F] raw, the sources
-    at::Tensor condition;  // [N, T, C] raw
-    std::vector<std::vector<int>> keyframes;  // KMCG keyframes of each source
-    std::vector<double> source_dynamics;      // FMD rows of the sources
-    std::vector<double> reference_dynamics;   // FMD rows of the references
-    std::vector<double> source_poses;         // FPD rows of the sources
-    std::vector<std::vector<int>> unpinned;   // per source: salient frames KMCG does not pin
+    at::Tensor features;                        // [N, T, F] raw, the sources
+    at::Tensor condition;                       // [N, T, C] raw
+    std::vector<std::vector<int>> keyframes;    // KMCG keyframes of each source
+    std::vector<double> source_dynamics;        // FMD rows of the sources
+    std::vector<double> reference_dynamics;     // FMD rows of the references
+    std::vector<double> source_poses;           // FPD rows of the sources
+    std::vector<std::vector<int>> unpinned;     // per source: salient frames KMCG does not pin
     std::vector<double> source_unpinned_poses;  // FPD (unpinned) rows of the sources
     double source_skating = 0;
 
@@ -267,8 +269,8 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
             if (method == TransferMethod::kVanilla) {
                 out = target.decode(latent);
             } else {
-                const auto measurement = diffusion::keyframe_measurement(
-                    target.standardizer(), layout, features, keys);
+                const auto measurement =
+                    diffusion::keyframe_measurement(target.standardizer(), layout, features, keys);
                 out = target.decode(latent, &measurement, kmcg);
             }
             transferred[name].push_back(out);
@@ -285,12 +287,12 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
                         keyframes_of(positions, layout, options.transfer));
                     back = source.decode(back_latent, &measurement, kmcg);
                 }
-                cycle_total[name] += cycle_l2(source.standardizer(), features, back) *
-                                     static_cast<double>(count);
+                cycle_total[name] +=
+                    cycle_l2(source.standardizer(), features, back) * static_cast<double>(count);
             }
-            seconds[name] += shared_inversion +
-                             std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
-                                 .count();
+            seconds[name] +=
+                shared_inversion +
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
             if (!torch::isfinite(out).all().item<bool>()) {
                 return Status::internal(pair.from + " -> " + pair.to + " (" + name +
                                         "): non-finite transferred features");
@@ -303,10 +305,10 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
         SB_ASSIGN_OR_RETURN(auto positions, motion_positions(layout, out, a.condition, nullptr));
         const MotionRows rows = metric_rows(positions, layout, options);
         MethodMetrics m;
-        SB_ASSIGN_OR_RETURN(m.fmd_target, frechet(rows.dynamics, b.reference_dynamics,
-                                                  2 * joints, "FMD to target"));
-        SB_ASSIGN_OR_RETURN(m.fmd_source, frechet(rows.dynamics, a.reference_dynamics,
-                                                  2 * joints, "FMD to source"));
+        SB_ASSIGN_OR_RETURN(m.fmd_target, frechet(rows.dynamics, b.reference_dynamics, 2 * joints,
+                                                  "FMD to target"));
+        SB_ASSIGN_OR_RETURN(m.fmd_source, frechet(rows.dynamics, a.reference_dynamics, 2 * joints,
+                                                  "FMD to source"));
         SB_ASSIGN_OR_RETURN(m.fpd, frechet(rows.poses, a.source_poses, 3 * joints, "FPD"));
         SB_ASSIGN_OR_RETURN(m.fpd_unpinned,
                             frechet(poses_at(positions, a.unpinned, layout),
@@ -335,8 +337,9 @@ Status EvaluationOptions::validate() const {
     if (store.empty()) return Status::invalid_argument("--store DIR is required");
     if (methods.empty()) return Status::invalid_argument("no method to evaluate");
     if (sources < 2 || references < 2) {
-        return Status::invalid_argument("--sources and --references must be at least 2 (a "
-                                        "covariance needs two samples)");
+        return Status::invalid_argument(
+            "--sources and --references must be at least 2 (a "
+            "covariance needs two samples)");
     }
     if (batch < 1) return Status::invalid_argument("--batch must be at least 1");
     if (!(fpd_poses > 0.0)) return Status::invalid_argument("--fpd-poses must be positive");
@@ -354,14 +357,15 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
         std::set<std::string> names;
         for (const auto& m : models) {
             std::error_code ec;
-            if (std::filesystem::is_directory(options.data_root / m.style, ec)) names.insert(m.style);
+            if (std::filesystem::is_directory(options.data_root / m.style, ec))
+                names.insert(m.style);
         }
         styles.assign(names.begin(), names.end());
     }
     if (styles.size() < 2) {
-        return Status::invalid_argument(
-            "fewer than 2 styles with both held-out data in " + options.data_root.string() +
-            " and a model in " + options.store.string() + ": nothing to bridge");
+        return Status::invalid_argument("fewer than 2 styles with both held-out data in " +
+                                        options.data_root.string() + " and a model in " +
+                                        options.store.string() + ": nothing to bridge");
     }
     std::vector<StyleData> data;
     for (const std::string& style : styles) {
@@ -376,10 +380,10 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
     for (const StyleData& d : data) {
         SB_RETURN_IF_ERROR(diffusion::check_bridgeable(first.view(), d.view()));
         if (d.model.manifest.architecture.frames != result.frames) {
-            return Status::invalid_argument(
-                "models of different clip lengths (" + std::to_string(result.frames) + " and " +
-                std::to_string(d.model.manifest.architecture.frames) +
-                " frames): the protocol compares clips of one length");
+            return Status::invalid_argument("models of different clip lengths (" +
+                                            std::to_string(result.frames) + " and " +
+                                            std::to_string(d.model.manifest.architecture.frames) +
+                                            " frames): the protocol compares clips of one length");
         }
         StyleSummary s;
         s.style = d.stored.style;
@@ -388,8 +392,8 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
         s.clips = d.clips_available;
         s.sources = options.sources;
         s.references = options.references;
-        SB_ASSIGN_OR_RETURN(s.fmd_real, frechet(d.source_dynamics, d.reference_dynamics,
-                                                2 * joints, "FMD real vs real"));
+        SB_ASSIGN_OR_RETURN(s.fmd_real, frechet(d.source_dynamics, d.reference_dynamics, 2 * joints,
+                                                "FMD real vs real"));
         s.foot_skating = d.source_skating;
         result.styles.push_back(s);
     }
@@ -458,8 +462,9 @@ json::Value to_json(const EvaluationResult& r) {
     protocol["store"] = o.store.string();
     protocol["clip_frames"] = r.frames;
     protocol["fps"] = r.fps;
-    protocol["clips"] = "non-overlapping, in file order; first `sources` per style are the "
-                        "transfer inputs, the next `references` the style's real reference set";
+    protocol["clips"] =
+        "non-overlapping, in file order; first `sources` per style are the "
+        "transfer inputs, the next `references` the style's real reference set";
     protocol["sources"] = o.sources;
     protocol["references"] = o.references;
     protocol["steps"] = o.transfer.steps;
@@ -470,17 +475,21 @@ json::Value to_json(const EvaluationResult& r) {
     protocol["seed"] = static_cast<int64_t>(o.transfer.seed);
     protocol["fpd_poses_per_150_frames"] = o.fpd_poses;
     protocol["cycle"] = o.cycle;
-    protocol["fmd"] = "Frechet distance of per-frame joint speed and acceleration magnitudes "
-                      "(FK, metres, m/s, m/s^2) of transferred motions vs the reference clips of "
-                      "the target (fmd_target) or source (fmd_source) style";
-    protocol["fpd"] = "Frechet distance of hip-centred joint positions at salient frames (local "
-                      "maxima of summed joint acceleration, detected on each motion itself) of "
-                      "transferred motions vs their sources; the quality bar uses this FPD";
-    protocol["fpd_unpinned"] = "the same at each source's salient frames (twice as many, half the "
-                               "gap) more than half a keyframe gap from every KMCG keyframe, on "
-                               "both sides: content KMCG did not pin";
-    protocol["cycle_l2"] = "mean per-frame L2 over the source model's standardized features, "
-                           "source -> target -> source with the same method";
+    protocol["fmd"] =
+        "Frechet distance of per-frame joint speed and acceleration magnitudes "
+        "(FK, metres, m/s, m/s^2) of transferred motions vs the reference clips of "
+        "the target (fmd_target) or source (fmd_source) style";
+    protocol["fpd"] =
+        "Frechet distance of hip-centred joint positions at salient frames (local "
+        "maxima of summed joint acceleration, detected on each motion itself) of "
+        "transferred motions vs their sources; the quality bar uses this FPD";
+    protocol["fpd_unpinned"] =
+        "the same at each source's salient frames (twice as many, half the "
+        "gap) more than half a keyframe gap from every KMCG keyframe, on "
+        "both sides: content KMCG did not pin";
+    protocol["cycle_l2"] =
+        "mean per-frame L2 over the source model's standardized features, "
+        "source -> target -> source with the same method";
     json::Array styles;
     for (const auto& s : r.styles) {
         json::Object so;
@@ -571,8 +580,7 @@ std::string format_report(const EvaluationResult& r) {
                           "    %-11s FMD->target %12.2f  FMD->source %12.2f  %-6s  FPD %8.4f  "
                           "FPD unpinned %8.4f\n",
                           name.c_str(), m.fmd_target, m.fmd_source,
-                          m.fmd_target < m.fmd_source ? "target" : "SOURCE", m.fpd,
-                          m.fpd_unpinned);
+                          m.fmd_target < m.fmd_source ? "target" : "SOURCE", m.fpd, m.fpd_unpinned);
             out << line;
         }
     }
@@ -582,18 +590,19 @@ std::string format_report(const EvaluationResult& r) {
         auto verdict = [](bool ok) { return ok ? "PASS" : "FAIL"; };
         int closer_vanilla = 0, closer_kmcg = 0;
         for (const auto& p : r.pairs) {
-            closer_vanilla += p.methods.at("vanilla").fmd_target < p.methods.at("vanilla").fmd_source;
+            closer_vanilla +=
+                p.methods.at("vanilla").fmd_target < p.methods.at("vanilla").fmd_source;
             closer_kmcg += p.methods.at("kmcg").fmd_target < p.methods.at("kmcg").fmd_source;
         }
         const size_t n = r.pairs.size();
         out << "\nQuality bar (issue 4; FPD as in SPEC.md, the unpinned FPD for information)\n"
-            << "  KMCG FPD / vanilla FPD = " << fixed(k.fpd / v.fpd, 0, 3) << " (<= 0.70): "
-            << verdict(k.fpd <= 0.7 * v.fpd) << "; unpinned "
+            << "  KMCG FPD / vanilla FPD = " << fixed(k.fpd / v.fpd, 0, 3)
+            << " (<= 0.70): " << verdict(k.fpd <= 0.7 * v.fpd) << "; unpinned "
             << fixed(k.fpd_unpinned / v.fpd_unpinned, 0, 3) << " ("
             << (k.fpd_unpinned <= 0.7 * v.fpd_unpinned ? "would pass" : "would fail") << ")\n"
             << "  KMCG FMD->target / vanilla FMD->target = "
-            << fixed(k.fmd_target / v.fmd_target, 0, 3) << " (<= 1.10): "
-            << verdict(k.fmd_target <= 1.1 * v.fmd_target) << "\n"
+            << fixed(k.fmd_target / v.fmd_target, 0, 3)
+            << " (<= 1.10): " << verdict(k.fmd_target <= 1.1 * v.fmd_target) << "\n"
             << "  closer to target than to source (mean over pairs): vanilla "
             << verdict(v.fmd_target < v.fmd_source) << ", kmcg "
             << verdict(k.fmd_target < k.fmd_source) << "; pairs closer to target: vanilla "

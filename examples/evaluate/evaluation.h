@@ -38,24 +38,24 @@ struct EvaluationOptions {
     std::vector<std::string> styles;  // empty: every style with both data and a model
     std::vector<diffusion::TransferMethod> methods = {diffusion::TransferMethod::kVanilla,
                                                       diffusion::TransferMethod::kKmcg};
-    int sources = 32;                 // transfer inputs per style
-    int references = 64;              // real reference clips per style (after the sources)
-    int batch = 32;                   // clips per sampler batch
-    bool cycle = true;                // also bridge back for cycle consistency
-    double fpd_poses = 5.0;           // salient poses per 150 frames for FPD
+    int sources = 32;                     // transfer inputs per style
+    int references = 64;                  // real reference clips per style (after the sources)
+    int batch = 32;                       // clips per sampler batch
+    bool cycle = true;                    // also bridge back for cycle consistency
+    double fpd_poses = 5.0;               // salient poses per 150 frames for FPD
     diffusion::TransferOptions transfer;  // steps, keyframes, gap, alpha, seed (method ignored)
 
     Status validate() const;
 };
 
 struct MethodMetrics {
-    double fmd_target = 0;       // FMD of the transferred motions to the target's references
-    double fmd_source = 0;       // ... to the source's references
-    double fpd = 0;              // FPD of the transferred motions to their sources
-    double fpd_unpinned = 0;     // ... at salient source frames away from KMCG's keyframes
-    double cycle_l2 = 0;         // mean per-frame L2, standardized units (0 without cycle)
-    double foot_skating = 0;     // m/s, mean over transferred motions
-    double seconds = 0;          // wall time of this method's transfers (and cycles)
+    double fmd_target = 0;    // FMD of the transferred motions to the target's references
+    double fmd_source = 0;    // ... to the source's references
+    double fpd = 0;           // FPD of the transferred motions to their sources
+    double fpd_unpinned = 0;  // ... at salient source frames away from KMCG's keyframes
+    double cycle_l2 = 0;      // mean per-frame L2, standardized units (0 without cycle)
+    double foot_skating = 0;  // m/s, mean over transferred motions
+    double seconds = 0;       // wall time of this method's transfers (and cycles)
 };
 
 struct PairResult {
@@ -68,17 +68,17 @@ struct PairResult {
 struct StyleSummary {
     std::string style;
     int64_t version = 0;
-    int64_t training_clips = 0;   // from the manifest
-    int clips = 0;                // held-out clips available
+    int64_t training_clips = 0;  // from the manifest
+    int clips = 0;               // held-out clips available
     int sources = 0;
     int references = 0;
-    double fmd_real = 0;          // FMD of the sources to the references (same style, the floor)
-    double foot_skating = 0;      // of the real sources, m/s
+    double fmd_real = 0;      // FMD of the sources to the references (same style, the floor)
+    double foot_skating = 0;  // of the real sources, m/s
 };
 
 struct EvaluationResult {
     EvaluationOptions options;
-    int frames = 0;               // clip length (the models')
+    int frames = 0;  // clip length (the models')
     double fps = 0;
     std::vector<StyleSummary> styles;
     std::vector<PairResult> pairs;

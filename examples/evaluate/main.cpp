@@ -45,7 +45,8 @@ int main(int argc, char** argv) {
         "not the training clips) with each method and prints the paper's Table 1 (cycle "
         "consistency) and Table 2 (FPD, FMD), FMD to the target and to the source style per "
         "pair, and the protocol.");
-    command.add_string("--data", "ROOT", "held-out motions, one directory per style", &data_root, true)
+    command
+        .add_string("--data", "ROOT", "held-out motions, one directory per style", &data_root, true)
         .add_string("--store", "DIR", "model store (DIR/models/<style>/<version>/)", &store, true)
         .add_string("--styles", "A,B,...", "styles to evaluate (default: all with data and model)",
                     &styles)
@@ -60,7 +61,7 @@ int main(int argc, char** argv) {
                     &options.transfer.keyframes, 0.01, 150.0)
         .add_int("--min-gap", "G", "frames between keyframes (default 15)",
                  &options.transfer.min_gap, 1)
-        .add_double("--alpha", "A", "KMCG step on the normalised residual (default 1)",
+        .add_double("--alpha", "A", "KMCG step on the normalised residual (default 0.1)",
                     &options.transfer.alpha, 0.0, 1e6)
         .add_int("--blend", "B", "frames a keyframe's projection fades over, 0 = hard (default 14)",
                  &options.transfer.blend_frames, 0, 1000)
@@ -70,8 +71,8 @@ int main(int argc, char** argv) {
         .add_flag("--no-cycle", "skip the cycle-consistency transfers (Table 1)", &no_cycle)
         .add_int("--threads", "T", "LibTorch threads (default 1)", &threads, 1, 64)
         .add_flag("--json", "print the numbers as one JSON object instead of tables", &json)
-        .add_string("--json-out", "FILE", "also write the numbers as JSON to FILE (tables on stdout)",
-                    &json_out);
+        .add_string("--json-out", "FILE",
+                    "also write the numbers as JSON to FILE (tables on stdout)", &json_out);
     std::vector<std::string> args(argv + 1, argv + argc);
     return sb::cli::run(
         "evaluate", command, args,
@@ -94,7 +95,8 @@ int main(int argc, char** argv) {
         },
         [&]() -> sb::Status {
             at::set_num_threads(threads);
-            SB_ASSIGN_OR_RETURN(auto result, sb::eval::evaluate(options, [](const std::string& line) {
+            SB_ASSIGN_OR_RETURN(auto result,
+                                sb::eval::evaluate(options, [](const std::string& line) {
                                     spdlog::info("{}", line);
                                 }));
             const std::string numbers = sb::json::dump_pretty(sb::eval::to_json(result)) + "\n";

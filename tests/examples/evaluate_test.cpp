@@ -1,5 +1,4 @@
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -30,8 +29,17 @@ struct EvaluateFixture {
         }
     }
     std::vector<std::string> command(const std::string& sources = "3") const {
-        return {sb::test::executable("evaluate").string(), "--data", heldout.string(), "--store",
-                store.string(), "--sources", sources, "--references", "3", "--steps", "3"};
+        return {sb::test::executable("evaluate").string(),
+                "--data",
+                heldout.string(),
+                "--store",
+                store.string(),
+                "--sources",
+                sources,
+                "--references",
+                "3",
+                "--steps",
+                "3"};
     }
 };
 
@@ -56,7 +64,8 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
     CHECK(protocol.find("references")->as_int() == 3);
     CHECK(protocol.find("steps")->as_int() == 3);
     REQUIRE(root.find("styles")->as_array().size() == 3);
-    for (const auto& s : root.find("styles")->as_array()) CHECK(s.find("heldout_clips")->as_int() == 6);
+    for (const auto& s : root.find("styles")->as_array())
+        CHECK(s.find("heldout_clips")->as_int() == 6);
     const auto& pairs = root.find("pairs")->as_array();
     REQUIRE(pairs.size() == 6);
     for (const auto& p : pairs) {
@@ -64,7 +73,8 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
         for (const char* method : {"vanilla", "kmcg"}) {
             const auto* m = p.find("methods")->find(method);
             REQUIRE(m != nullptr);
-            for (const char* key : {"fmd_target", "fmd_source", "fpd", "fpd_unpinned", "cycle_l2"}) {
+            for (const char* key :
+                 {"fmd_target", "fmd_source", "fpd", "fpd_unpinned", "cycle_l2"}) {
                 const double v = m->find(key)->as_double();
                 CHECK(std::isfinite(v));
                 CHECK(v >= 0.0);
@@ -77,9 +87,10 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
     CHECK(root.find("mean")->find("kmcg") != nullptr);
 }
 
-TEST_CASE("evaluate: the text report prints both tables, the pairs and the quality bar; "
-          "--json-out writes the same run's numbers",
-          "[examples]") {
+TEST_CASE(
+    "evaluate: the text report prints both tables, the pairs and the quality bar; "
+    "--json-out writes the same run's numbers",
+    "[examples]") {
     const fs::path numbers = fixture().dir / "numbers.json";
     auto args = fixture().command();
     for (const char* a : {"--no-cycle", "--styles", "happy,tired", "--json-out"}) args.push_back(a);

@@ -1,8 +1,8 @@
 #include "common/diffusion/kmcg.h"
 
-#include <catch2/catch.hpp>
 #include <torch/torch.h>
 
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <numbers>
 #include <vector>
@@ -81,22 +81,27 @@ TEST_CASE("kmcg: after decoding, the keyframe entries equal the measurement exac
     const at::Tensor measured = measurement.mask.expand({3, 20, 6}) > 0;
     for (auto noise : {MeasurementNoise::kFresh, MeasurementNoise::kPredicted}) {
         for (int blend : {0, 3, 12}) {
-          for (bool gradient : {false, true}) {
-            KmcgOptions options{.gradient = gradient, .project = true, .alpha = 1.0,
-                                .blend_frames = blend, .noise = noise};
-            const at::Tensor x = kmcg_decode(net, latent, grid, measurement, options);
-            CHECK(torch::equal(x.masked_select(measured), measurement.values.masked_select(measured)));
-            // Everything else was generated, not copied.
-            CHECK_FALSE(torch::equal(x.masked_select(~measured),
-                                     measurement.values.masked_select(~measured)));
-          }
+            for (bool gradient : {false, true}) {
+                KmcgOptions options{.gradient = gradient,
+                                    .project = true,
+                                    .alpha = 1.0,
+                                    .blend_frames = blend,
+                                    .noise = noise};
+                const at::Tensor x = kmcg_decode(net, latent, grid, measurement, options);
+                CHECK(torch::equal(x.masked_select(measured),
+                                   measurement.values.masked_select(measured)));
+                // Everything else was generated, not copied.
+                CHECK_FALSE(torch::equal(x.masked_select(~measured),
+                                         measurement.values.masked_select(~measured)));
+            }
         }
     }
 }
 
-TEST_CASE("kmcg: a blended projection fades a keyframe into its neighbours instead of a "
-          "one-frame jump",
-          "[diffusion]") {
+TEST_CASE(
+    "kmcg: a blended projection fades a keyframe into its neighbours instead of a "
+    "one-frame jump",
+    "[diffusion]") {
     // A model that predicts 0 whatever its input (the worst case: it never follows a keyframe).
     // The last step's x0 is then 0 + the projection's displacement y spread by the kernel, so
     // the output is known in closed form.
@@ -114,8 +119,10 @@ TEST_CASE("kmcg: a blended projection fades a keyframe into its neighbours inste
     const at::Tensor soft = decode(blend);
     for (int64_t key : {3, 12}) {
         for (int64_t d = -blend - 1; d <= blend + 1; ++d) {
-            const double w =
-                std::abs(d) > blend ? 0.0 : 0.5 * (1.0 + std::cos(std::numbers::pi * d / (blend + 1.0)));
+            const double w = std::abs(d) > blend
+                                 ? 0.0
+                                 : 0.5 * (1.0 + std::cos(std::numbers::pi * static_cast<double>(d) /
+                                                         (blend + 1.0)));
             for (int64_t c = 0; c < 6; ++c) {
                 const double measured = c < 4 ? measurement.values[0][key][c].item<double>() : 0.0;
                 CHECK(soft[0][key + d][c].item<double>() == Approx(w * measured).margin(1e-12));
@@ -125,7 +132,10 @@ TEST_CASE("kmcg: a blended projection fades a keyframe into its neighbours inste
     }
     // The largest frame-to-frame second difference drops (raised cosine over 2 * 3 + 1 frames).
     auto jerkiness = [](const at::Tensor& x) {
-        return (x.narrow(1, 2, 18) - 2 * x.narrow(1, 1, 18) + x.narrow(1, 0, 18)).abs().max().item<double>();
+        return (x.narrow(1, 2, 18) - 2 * x.narrow(1, 1, 18) + x.narrow(1, 0, 18))
+            .abs()
+            .max()
+            .item<double>();
     };
     CHECK(jerkiness(soft) < 0.4 * jerkiness(hard));
 }
