@@ -12,11 +12,13 @@ target_compile_definitions(sb_test_main PUBLIC
 sb_set_warnings(sb_test_main)
 target_precompile_headers(sb_test_main REUSE_FROM sb_common)
 
-# sb_add_test(<name> SOURCES a.cpp ... [LIBS sb_site ...] [LABELS unit ...] [DEPENDS target ...])
+# sb_add_test(<name> SOURCES a.cpp ... [LIBS sb_site ...] [LABELS unit ...] [DEPENDS target ...]
+#             [RUN_SERIAL])
 # One executable; each TEST_CASE becomes a CTest test carrying LABELS. DEPENDS names the
 # executables a test runs (site_trainer, coordinator, synth_motion), so they are built first.
+# RUN_SERIAL: its tests run with nothing else beside them (timing-sensitive process tests).
 function(sb_add_test name)
-    cmake_parse_arguments(T "" "" "SOURCES;LIBS;LABELS;DEPENDS" ${ARGN})
+    cmake_parse_arguments(T "RUN_SERIAL" "" "SOURCES;LIBS;LABELS;DEPENDS" ${ARGN})
     add_executable(${name} ${T_SOURCES})
     target_link_libraries(${name} PRIVATE sb_test_main ${T_LIBS})
     sb_set_warnings(${name})
@@ -30,7 +32,8 @@ function(sb_add_test name)
     catch_discover_tests(${name}
         WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
         DISCOVERY_TIMEOUT 60
-        PROPERTIES LABELS "${_labels}" TIMEOUT 900 ENVIRONMENT "OMP_NUM_THREADS=1")
+        PROPERTIES LABELS "${_labels}" TIMEOUT 900 ENVIRONMENT "OMP_NUM_THREADS=1"
+                   RUN_SERIAL ${T_RUN_SERIAL})
 endfunction()
 
 # Every folder under tests/ with a CMakeLists.txt is added (tests/ mirrors the source tree). A
