@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <csignal>
 #include <cstdlib>
 #include <fstream>
 #include <random>
@@ -59,13 +60,15 @@ std::string slurp(const std::filesystem::path& p) {
 }
 }  // namespace
 
-ProcessResult run_process(const std::vector<std::string>& argv) {
-    TempDir scratch("sbproc");
-    std::filesystem::path out_path = scratch / "stdout";
-    std::filesystem::path err_path = scratch / "stderr";
-    pid_t pid = ::fork();
+pid_t spawn_process(const std::vector<std::string>& argv, const std::filesystem::path& out_path,
+                    const std::filesystem::path& err_path, bool own_group) {
+    const pid_t pid = ::fork();
     if (pid < 0) throw std::runtime_error("fork failed");
     if (pid == 0) {
+        if (own_group) {
+            ::setpgid(0, 0);
+            ::signal(SIGINT, SIG_DFL);
+        }
         int out_fd = ::open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
         int err_fd = ::open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
         ::dup2(out_fd, 1);
@@ -76,6 +79,15 @@ ProcessResult run_process(const std::vector<std::string>& argv) {
         ::execv(args[0], args.data());
         ::_exit(127);
     }
+    if (own_group) ::setpgid(pid, pid);  // also here, so the group exists before we signal it
+    return pid;
+}
+
+ProcessResult run_process(const std::vector<std::string>& argv) {
+    TempDir scratch("sbproc");
+    std::filesystem::path out_path = scratch / "stdout";
+    std::filesystem::path err_path = scratch / "stderr";
+    const pid_t pid = spawn_process(argv, out_path, err_path);
     int status = 0;
     while (::waitpid(pid, &status, 0) < 0) {
     }

@@ -1,5 +1,7 @@
 #pragma once
 
+#include <sys/types.h>
+
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -33,6 +35,11 @@ struct ProcessResult {
     std::string out;      // stdout
     std::string err;      // stderr
 };
+// Starts `argv` (argv[0] a path) with stdout and stderr written to the two files; returns its pid.
+// `own_group`: the child leads a new process group (signal it as a terminal job with kill(-pid))
+// and has SIGINT's default action, as a foreground job in a terminal would.
+pid_t spawn_process(const std::vector<std::string>& argv, const std::filesystem::path& out_path,
+                    const std::filesystem::path& err_path, bool own_group = false);
 // Runs `argv` (argv[0] a path) to completion, capturing stdout and stderr.
 ProcessResult run_process(const std::vector<std::string>& argv);
 

@@ -119,23 +119,14 @@ TEST_CASE("quickstart --quick runs three clinics, a coordinator and a client end
 TEST_CASE("quickstart stops every process it started on Ctrl-C", "[e2e][quickstart]") {
     test::TempDir dir("sbquickint");
     const fs::path out = dir / "out";
-    const fs::path log = dir / "quickstart.log";
+    const fs::path out_log = dir / "quickstart.out";
+    const fs::path err_log = dir / "quickstart.err";
     const std::string script = (source_root() / "examples/quickstart.sh").string();
     const std::string build = build_root().string();
-    const pid_t pid = ::fork();
-    REQUIRE(pid >= 0);
-    if (pid == 0) {
-        // Its own process group, as a terminal's foreground job, with Ctrl-C's default action.
-        ::setpgid(0, 0);
-        ::signal(SIGINT, SIG_DFL);
-        const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-        ::dup2(fd, 1);
-        ::dup2(fd, 2);
-        ::execl("/bin/bash", "bash", script.c_str(), "--quick", "--no-build", "--build-dir",
-                build.c_str(), "--out", out.c_str(), static_cast<char*>(nullptr));
-        ::_exit(127);
-    }
-    ::setpgid(pid, pid);
+    // Its own process group with Ctrl-C's default action, as a terminal's foreground job.
+    const pid_t pid = test::spawn_process({"/bin/bash", script, "--quick", "--no-build", "--build-dir",
+                                           build, "--out", out.string()},
+                                          out_log, err_log, /*own_group=*/true);
 
     // Wait until the coordinator is serving (then publishing starts), and press Ctrl-C.
     const fs::path endpoint = out / "coordinator/store/serve.endpoint";
@@ -151,8 +142,10 @@ TEST_CASE("quickstart stops every process it started on Ctrl-C", "[e2e][quicksta
 
     int status = 0;
     REQUIRE(::waitpid(pid, &status, 0) == pid);
-    auto text = util::read_file(log, 1 << 22);
-    INFO((text.ok() ? text.value() : std::string("(no log)")));
+    auto out_text = util::read_file(out_log, 1 << 22);
+    auto err_text = util::read_file(err_log, 1 << 22);
+    INFO((out_text.ok() ? out_text.value() : std::string("(no stdout)")));
+    INFO((err_text.ok() ? err_text.value() : std::string("(no stderr)")));
     REQUIRE(WIFEXITED(status));
     CHECK(WEXITSTATUS(status) == 130);
     // The coordinator it started is gone (its lock is free, its endpoint file removed) and no

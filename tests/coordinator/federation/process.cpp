@@ -1,5 +1,7 @@
 #include "tests/coordinator/federation/process.h"
 
+#include "tests/test_support.h"
+
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -31,19 +33,7 @@ BackgroundProcess::BackgroundProcess(const std::vector<std::string>& argv,
     int n = g_counter++;
     out_path_ = log_dir / ("process-" + std::to_string(n) + ".out");
     err_path_ = log_dir / ("process-" + std::to_string(n) + ".err");
-    pid_ = ::fork();
-    if (pid_ < 0) throw std::runtime_error("fork failed");
-    if (pid_ == 0) {
-        int out_fd = ::open(out_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-        int err_fd = ::open(err_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-        ::dup2(out_fd, 1);
-        ::dup2(err_fd, 2);
-        std::vector<char*> args;
-        for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-        args.push_back(nullptr);
-        ::execv(args[0], args.data());
-        ::_exit(127);
-    }
+    pid_ = spawn_process(argv, out_path_, err_path_);
 }
 
 BackgroundProcess::~BackgroundProcess() {
