@@ -223,9 +223,10 @@ TEST_CASE("server: a burst of malformed or oversized messages leaves it serving"
             frames = {junk};
         }
         raw.send(frames);
-        // Keep at most 32 replies outstanding: a peer that does not read its replies loses them
+        // Keep at most 16 replies outstanding (half the high-water mark of 32): a peer that does
+        // not read its replies loses them
         // (the server never blocks on a slow reader).
-        while (raw.receive(storage, i - answered >= 32 ? 2000ms : 0ms)) ++answered;
+        while (raw.receive(storage, i - answered >= 16 ? 2000ms : 0ms)) ++answered;
     }
     // Every malformed message gets an error reply.
     auto deadline = std::chrono::steady_clock::now() + 20s;
