@@ -21,24 +21,32 @@ void check_measurement(const at::Tensor& x, const KeyframeMeasurement& m) {
 // Norms below this are treated as a satisfied constraint (no gradient step), avoiding 0/0.
 constexpr double kTinyResidual = 1e-12;
 
-// The projection's displacement M (target - x), spread over `blend` frames on each side of
-// every measured entry by a raised-cosine kernel along T (1 at distance 0), then the measured
-// entries set exactly: x [B, T, F], target [B, T, F], measured [B or 1, T, F] bool.
-at::Tensor blended_projection(const at::Tensor& x, const at::Tensor& target,
+// The blended projection: the displacement `projected - x` at the measured entries, spread along
+// T over `blend` frames on each side by a raised-cosine kernel (1 at distance 0) and normalised
+// where the kernels of several keyframes overlap (a weighted mean of their displacements, never
+// their sum, which overshot both keyframes by up to 2x), moves the neighbours; then the measured
+// entries are set to `projected` exactly. The neighbours move by the whole displacement, noise
+// included: spreading only its signal part (the model's own noise estimate in place of the
+// projection's fresh noise) left the noise of a keyframe inconsistent with its neighbours' and
+// the tiny models answered with 17 cm root jumps at the keyframes (measured 2026-12-13).
+// x, projected [B, T, F]; measured [B or 1, T, F] bool.
+at::Tensor blended_projection(const at::Tensor& x, const at::Tensor& projected,
                               const at::Tensor& measured, int blend) {
-    if (blend <= 0) return torch::where(measured, target, x);
+    if (blend <= 0) return torch::where(measured, projected, x);
     const int64_t batch = x.size(0), frames = x.size(1), features = x.size(2);
-    const at::Tensor displacement = torch::where(measured, target - x, torch::zeros_like(x));
     at::Tensor kernel = torch::arange(-blend, blend + 1, x.options());
-    kernel = (1.0 + torch::cos(kernel * (std::numbers::pi / (blend + 1)))) * 0.5;
-    // [B, T, F] -> [B * F, 1, T] for a 1-D convolution along time.
-    const at::Tensor series =
-        displacement.permute({0, 2, 1}).reshape({batch * features, 1, frames});
-    const at::Tensor spread = torch::conv1d(series, kernel.view({1, 1, -1}), /*bias=*/{},
-                                            /*stride=*/1, /*padding=*/blend)
-                                  .view({batch, features, frames})
-                                  .permute({0, 2, 1});
-    return torch::where(measured, target, x + spread);
+    kernel = ((1.0 + torch::cos(kernel * (std::numbers::pi / (blend + 1)))) * 0.5).view({1, 1, -1});
+    // [B, T, F] -> [B * F, 1, T] for a 1-D convolution along time, and back.
+    auto spread = [&](const at::Tensor& v) {
+        const at::Tensor series = v.permute({0, 2, 1}).reshape({-1, 1, frames});
+        return torch::conv1d(series, kernel, /*bias=*/{}, /*stride=*/1, /*padding=*/blend)
+            .view({batch, features, frames})
+            .permute({0, 2, 1});
+    };
+    const at::Tensor indicator = measured.to(x.scalar_type()).expand_as(x).contiguous();
+    const at::Tensor displacement = torch::where(measured, projected - x, torch::zeros_like(x));
+    const at::Tensor coverage = spread(indicator).clamp_min(1.0);
+    return torch::where(measured, projected, x + spread(displacement) / coverage);
 }
 
 }  // namespace
@@ -86,9 +94,9 @@ at::Tensor kmcg_decode(X0Denoiser& denoiser, const at::Tensor& latent, const Ddi
         at::Tensor next = ddim_decode_step(x, x0_hat, grid, i);
         if (correction.defined()) next = next - correction;
         if (options.project) {
-            at::Tensor noised_measurement;
+            at::Tensor projected;
             if (i == 1) {
-                noised_measurement = measurement.values;
+                projected = measurement.values;
             } else {
                 const double ab_prev = grid.alpha_bar[static_cast<size_t>(i - 1)];
                 at::Tensor noise;
@@ -98,10 +106,10 @@ at::Tensor kmcg_decode(X0Denoiser& denoiser, const at::Tensor& latent, const Ddi
                     const double ab = grid.alpha_bar[static_cast<size_t>(i)];
                     noise = (x - x0_hat * std::sqrt(ab)) / std::sqrt(1.0 - ab);
                 }
-                noised_measurement =
+                projected =
                     measurement.values * std::sqrt(ab_prev) + noise * std::sqrt(1.0 - ab_prev);
             }
-            next = blended_projection(next, noised_measurement, measured, options.blend_frames);
+            next = blended_projection(next, projected, measured, options.blend_frames);
         }
         x = next;
         if (observer) observer(i - 1, x);

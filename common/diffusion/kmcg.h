@@ -38,7 +38,9 @@ struct KmcgOptions {
     // is x + S M (y_{i-1} - x): the keyframe's displacement also moves its neighbours, weighted
     // by a raised cosine 0.5 (1 + cos(pi d / (B + 1))) of the distance d <= B, so a keyframe the
     // model did not follow becomes a smooth bump instead of a one-frame jump (motion warping,
-    // Witkin & Popovic, SIGGRAPH 1995). Keyframe entries still equal y_{i-1} exactly.
+    // Witkin & Popovic, SIGGRAPH 1995). Where the kernels of keyframes closer than 2B + 1
+    // overlap, their weights are normalised to sum to at most 1 (a weighted mean of the
+    // displacements, not their sum). Keyframe entries still equal y_{i-1} exactly.
     int blend_frames = 0;
     MeasurementNoise noise = MeasurementNoise::kFresh;
     uint64_t seed = 0;  // of the projection noise (kFresh)

@@ -2,6 +2,7 @@
 
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <numbers>
@@ -138,6 +139,34 @@ TEST_CASE(
             .item<double>();
     };
     CHECK(jerkiness(soft) < 0.4 * jerkiness(hard));
+}
+
+TEST_CASE("kmcg: overlapping blends average their keyframes' displacements, never add them",
+          "[diffusion]") {
+    // Keyframes 3 and 12 with a blend of 12 frames: frames 0 .. 15 lie under both kernels. The
+    // blind model's output is the spread displacement itself, so every generated entry must lie
+    // between 0 and the measured values of its channel (a sum would overshoot both).
+    FunctionDenoiser blind([](const at::Tensor& x, int64_t) { return torch::zeros_like(x); });
+    const auto ab = sb::test::cosine_alpha_bar();
+    const DdimGrid grid = make_ddim_grid(ab, 5).value();
+    auto measurement = make_measurement(1, torch::kDouble);
+    // The same value at both keyframes of a channel: without normalisation frame 7 or 8 would
+    // get about 1.47 times it.
+    for (int64_t c = 0; c < 4; ++c) measurement.values[0][12][c] = measurement.values[0][3][c];
+    const at::Tensor latent = torch::randn({1, 20, 6}, torch::kDouble);
+    KmcgOptions options{.gradient = false, .project = true, .blend_frames = 12};
+    const at::Tensor x = kmcg_decode(blind, latent, grid, measurement, options);
+    for (int64_t c = 0; c < 4; ++c) {
+        const double v = measurement.values[0][3][c].item<double>();
+        for (int64_t f = 0; f < 20; ++f) {
+            const double out = x[0][f][c].item<double>();
+            CHECK(out >= std::min(0.0, v) - 1e-12);
+            CHECK(out <= std::max(0.0, v) + 1e-12);
+        }
+        // Between the keyframes both kernels weigh more than 1 in total: the mean is v itself.
+        CHECK(x[0][7][c].item<double>() == Approx(v).margin(1e-12));
+        CHECK(x[0][8][c].item<double>() == Approx(v).margin(1e-12));
+    }
 }
 
 TEST_CASE("kmcg: the autograd gradient matches finite differences in double", "[diffusion]") {
