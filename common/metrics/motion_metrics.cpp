@@ -44,6 +44,32 @@ std::vector<double> dynamics_features(std::span<const double> positions, size_t 
     return rows;
 }
 
+std::vector<double> body_frame_positions(std::span<const double> positions, size_t frames,
+                                         size_t joints, std::span<const double> headings) {
+    check_positions(positions, frames, joints);
+    if (headings.size() != frames) {
+        throw std::invalid_argument("body_frame_positions: expected " + std::to_string(frames) +
+                                    " headings, got " + std::to_string(headings.size()));
+    }
+    std::vector<double> out;
+    if (joints < 2) return out;
+    out.reserve(frames * (joints - 1) * 3);
+    for (size_t t = 0; t < frames; ++t) {
+        // A rotation by theta about +Y maps (x, z) to (x cos + z sin, -x sin + z cos); its
+        // inverse uses -theta.
+        const double c = std::cos(headings[t]), s = std::sin(headings[t]);
+        const double* root = &positions[t * joints * 3];
+        for (size_t j = 1; j < joints; ++j) {
+            const double* p = &positions[(t * joints + j) * 3];
+            const double x = p[0] - root[0], y = p[1] - root[1], z = p[2] - root[2];
+            out.push_back(x * c - z * s);
+            out.push_back(y);
+            out.push_back(x * s + z * c);
+        }
+    }
+    return out;
+}
+
 std::vector<double> hip_centred_poses(std::span<const double> positions, size_t frames,
                                       size_t joints, std::span<const int> frames_of_interest) {
     check_positions(positions, frames, joints);
@@ -57,7 +83,8 @@ std::vector<double> hip_centred_poses(std::span<const double> positions, size_t 
         const size_t t = static_cast<size_t>(frame);
         const double* root = &positions[t * joints * 3];
         for (size_t j = 0; j < joints; ++j) {
-            for (size_t a = 0; a < 3; ++a) rows.push_back(positions[(t * joints + j) * 3 + a] - root[a]);
+            for (size_t a = 0; a < 3; ++a)
+                rows.push_back(positions[(t * joints + j) * 3 + a] - root[a]);
         }
     }
     return rows;

@@ -18,6 +18,14 @@ namespace sb::metrics {
 std::vector<double> dynamics_features(std::span<const double> positions, size_t frames,
                                       size_t joints, double fps);
 
+// Body-frame positions for the body FMD: every non-root joint minus the root joint (joint 0) at
+// the same frame, rotated by -heading[t] about +Y, so that where the motion goes and how fast
+// (the path, which the transfer keeps from its source through the condition signal) drop out
+// and how the body moves stays. `headings` [T] radians about +Y (the root's, see
+// motion::split_heading). Returns [T * (J-1) * 3], frame-major like `positions`.
+std::vector<double> body_frame_positions(std::span<const double> positions, size_t frames,
+                                         size_t joints, std::span<const double> headings);
+
 // Hip-centred poses for FPD: the positions of every joint minus the root joint's (joint 0) at
 // each frame in `frames_of_interest` (the salient frames, see diffusion::select_keyframes).
 // Returns [K * 3J] rows.

@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <set>
 #include <sstream>
+#include <tuple>
+#include <utility>
 
 #include "common/diffusion/bridge.h"
 #include "common/diffusion/keyframes.h"
@@ -16,6 +18,7 @@
 #include "common/metrics/motion_metrics.h"
 #include "common/model/model_dir.h"
 #include "common/motion/dataset.h"
+#include "common/motion/rotation.h"
 #include "coordinator/model_store.h"
 
 namespace sb::eval {
@@ -38,6 +41,8 @@ struct StyleData {
     std::vector<std::vector<int>> keyframes;    // KMCG keyframes of each source
     std::vector<double> source_dynamics;        // FMD rows of the sources
     std::vector<double> reference_dynamics;     // FMD rows of the references
+    std::vector<double> source_body;            // body FMD rows of the sources
+    std::vector<double> reference_body;         // body FMD rows of the references
     std::vector<double> source_poses;           // FPD rows of the sources
     std::vector<std::vector<int>> unpinned;     // per source: salient frames KMCG does not pin
     std::vector<double> source_unpinned_poses;  // FPD (unpinned) rows of the sources
@@ -48,15 +53,18 @@ struct StyleData {
     }
 };
 
-// Positions [T*J*3] of motions given as raw features and condition [N, T, F] / [N, T, C].
-Result<std::vector<std::vector<double>>> motion_positions(const motion::FeatureLayout& layout,
-                                                          const at::Tensor& features,
-                                                          const at::Tensor& condition,
-                                                          std::vector<motion::Motion>* motions) {
+// World joint positions of motions given as raw features and condition [N, T, F] / [N, T, C].
+struct Posed {
+    std::vector<std::vector<double>> positions;  // per motion [T*J*3], metres
+    std::vector<std::vector<double>> headings;   // per motion [T], the root's, radians about +Y
+};
+
+Result<Posed> motion_positions(const motion::FeatureLayout& layout, const at::Tensor& features,
+                               const at::Tensor& condition) {
     const at::Tensor f = features.contiguous();
     const at::Tensor c = condition.contiguous();
     const int64_t n = f.size(0), frames = f.size(1);
-    std::vector<std::vector<double>> out;
+    Posed out;
     for (int64_t i = 0; i < n; ++i) {
         motion::EncodedMotion encoded;
         encoded.frames = static_cast<int>(frames);
@@ -65,27 +73,53 @@ Result<std::vector<std::vector<double>>> motion_positions(const motion::FeatureL
         encoded.features.assign(fp, fp + f[i].numel());
         encoded.condition.assign(cp, cp + c[i].numel());
         SB_ASSIGN_OR_RETURN(motion::Motion m, motion::decode_motion(layout, encoded));
-        out.push_back(diffusion::joint_positions(m));
-        if (motions != nullptr) motions->push_back(std::move(m));
+        out.positions.push_back(diffusion::joint_positions(m));
+        std::vector<double> headings;
+        for (int t = 0; t < m.frames(); ++t)
+            headings.push_back(motion::split_heading(m.rotation(t, 0)).heading);
+        out.headings.push_back(std::move(headings));
     }
     return out;
 }
 
 struct MotionRows {
-    std::vector<double> dynamics;
+    std::vector<double> dynamics;  // world frame, 2J per row
+    std::vector<double> body;      // body frame (body_frame_positions), 2(J-1) per row
     std::vector<double> poses;
     double skating = 0;  // mean over motions
 };
 
-MotionRows metric_rows(const std::vector<std::vector<double>>& positions,
-                       const motion::FeatureLayout& layout, const EvaluationOptions& options) {
+// Mean joint speed and acceleration magnitude over FMD rows of 2J values (J speeds, J
+// accelerations): what tells a motion that is too slow from one that jitters.
+std::pair<double, double> mean_dynamics(const std::vector<double>& rows, size_t joints) {
+    const size_t width = 2 * joints;
+    if (rows.size() < width) return {0.0, 0.0};
+    double speed = 0.0, accel = 0.0;
+    for (size_t r = 0; r + width <= rows.size(); r += width) {
+        for (size_t j = 0; j < joints; ++j) {
+            speed += rows[r + j];
+            accel += rows[r + joints + j];
+        }
+    }
+    const double count = static_cast<double>(rows.size() / 2);
+    return {speed / count, accel / count};
+}
+
+MotionRows metric_rows(const Posed& posed, const motion::FeatureLayout& layout,
+                       const EvaluationOptions& options) {
     MotionRows rows;
+    const auto& positions = posed.positions;
     const size_t joints = static_cast<size_t>(layout.joints());
     const std::vector<int> feet = layout.contact_indices();
-    for (const auto& p : positions) {
+    for (size_t i = 0; i < positions.size(); ++i) {
+        const auto& p = positions[i];
         const size_t frames = p.size() / (joints * 3);
         const auto dynamics = metrics::dynamics_features(p, frames, joints, layout.fps);
         rows.dynamics.insert(rows.dynamics.end(), dynamics.begin(), dynamics.end());
+        const auto body = metrics::dynamics_features(
+            metrics::body_frame_positions(p, frames, joints, posed.headings[i]), frames, joints - 1,
+            layout.fps);
+        rows.body.insert(rows.body.end(), body.begin(), body.end());
         const auto saliency = diffusion::summed_joint_acceleration(p, frames, joints, layout.fps);
         const auto salient = diffusion::select_keyframes(
             saliency, {.per_150_frames = options.fpd_poses, .min_gap = options.transfer.min_gap});
@@ -192,17 +226,21 @@ Result<StyleData> load_style(const EvaluationOptions& options, const std::string
     const size_t s = static_cast<size_t>(options.sources);
     data.features = stack_clips(dataset.clips, 0, s, true, frames, f);
     data.condition = stack_clips(dataset.clips, 0, s, false, frames, c);
-    SB_ASSIGN_OR_RETURN(auto source_positions,
-                        motion_positions(layout, data.features, data.condition, nullptr));
+    SB_ASSIGN_OR_RETURN(const Posed source_posed,
+                        motion_positions(layout, data.features, data.condition));
+    const auto& source_positions = source_posed.positions;
     const at::Tensor ref_features = stack_clips(dataset.clips, s, wanted, true, frames, f);
     const at::Tensor ref_condition = stack_clips(dataset.clips, s, wanted, false, frames, c);
-    SB_ASSIGN_OR_RETURN(auto reference_positions,
-                        motion_positions(layout, ref_features, ref_condition, nullptr));
-    const MotionRows source_rows = metric_rows(source_positions, layout, options);
+    SB_ASSIGN_OR_RETURN(const Posed reference_posed,
+                        motion_positions(layout, ref_features, ref_condition));
+    const MotionRows source_rows = metric_rows(source_posed, layout, options);
+    const MotionRows reference_rows = metric_rows(reference_posed, layout, options);
     data.source_dynamics = source_rows.dynamics;
+    data.source_body = source_rows.body;
     data.source_poses = source_rows.poses;
     data.source_skating = source_rows.skating;
-    data.reference_dynamics = metric_rows(reference_positions, layout, options).dynamics;
+    data.reference_dynamics = reference_rows.dynamics;
+    data.reference_body = reference_rows.body;
     data.keyframes = keyframes_of(source_positions, layout, options.transfer);
     data.unpinned = unpinned_frames_of(source_positions, data.keyframes, layout, options);
     data.source_unpinned_poses = poses_at(source_positions, data.unpinned, layout);
@@ -244,6 +282,9 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
     SB_ASSIGN_OR_RETURN(pair.fmd_untransferred,
                         frechet(a.source_dynamics, b.reference_dynamics, 2 * joints,
                                 "FMD of untransferred sources"));
+    SB_ASSIGN_OR_RETURN(pair.fmd_body_untransferred,
+                        frechet(a.source_body, b.reference_body, 2 * (joints - 1),
+                                "body FMD of untransferred sources"));
     const int64_t n = a.features.size(0);
     std::map<std::string, std::vector<at::Tensor>> transferred;
     std::map<std::string, double> cycle_total;
@@ -275,8 +316,8 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
             }
             transferred[name].push_back(out);
             if (options.cycle) {
-                SB_ASSIGN_OR_RETURN(auto positions,
-                                    motion_positions(layout, out, condition, nullptr));
+                SB_ASSIGN_OR_RETURN(const Posed posed, motion_positions(layout, out, condition));
+                const auto& positions = posed.positions;
                 const at::Tensor back_latent = target.invert(out);
                 at::Tensor back;
                 if (method == TransferMethod::kVanilla) {
@@ -302,19 +343,25 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
     for (TransferMethod method : options.methods) {
         const std::string name = method_name(method);
         const at::Tensor out = torch::cat(transferred[name]);
-        SB_ASSIGN_OR_RETURN(auto positions, motion_positions(layout, out, a.condition, nullptr));
-        const MotionRows rows = metric_rows(positions, layout, options);
+        SB_ASSIGN_OR_RETURN(const Posed posed, motion_positions(layout, out, a.condition));
+        const auto& positions = posed.positions;
+        const MotionRows rows = metric_rows(posed, layout, options);
         MethodMetrics m;
         SB_ASSIGN_OR_RETURN(m.fmd_target, frechet(rows.dynamics, b.reference_dynamics, 2 * joints,
                                                   "FMD to target"));
         SB_ASSIGN_OR_RETURN(m.fmd_source, frechet(rows.dynamics, a.reference_dynamics, 2 * joints,
                                                   "FMD to source"));
+        SB_ASSIGN_OR_RETURN(m.fmd_body_target, frechet(rows.body, b.reference_body,
+                                                       2 * (joints - 1), "body FMD to target"));
+        SB_ASSIGN_OR_RETURN(m.fmd_body_source, frechet(rows.body, a.reference_body,
+                                                       2 * (joints - 1), "body FMD to source"));
         SB_ASSIGN_OR_RETURN(m.fpd, frechet(rows.poses, a.source_poses, 3 * joints, "FPD"));
         SB_ASSIGN_OR_RETURN(m.fpd_unpinned,
                             frechet(poses_at(positions, a.unpinned, layout),
                                     a.source_unpinned_poses, 3 * joints, "FPD (unpinned)"));
         m.cycle_l2 = options.cycle ? cycle_total[name] / static_cast<double>(n) : 0.0;
         m.foot_skating = rows.skating;
+        std::tie(m.mean_speed, m.mean_accel) = mean_dynamics(rows.dynamics, joints);
         m.seconds = seconds[name];
         pair.methods[name] = m;
         if (log) {
@@ -394,7 +441,10 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
         s.references = options.references;
         SB_ASSIGN_OR_RETURN(s.fmd_real, frechet(d.source_dynamics, d.reference_dynamics, 2 * joints,
                                                 "FMD real vs real"));
+        SB_ASSIGN_OR_RETURN(s.fmd_body_real, frechet(d.source_body, d.reference_body,
+                                                     2 * (joints - 1), "body FMD real vs real"));
         s.foot_skating = d.source_skating;
+        std::tie(s.mean_speed, s.mean_accel) = mean_dynamics(d.reference_dynamics, joints);
         result.styles.push_back(s);
     }
     const diffusion::CosineSchedule schedule;
@@ -414,19 +464,28 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
             const MethodMetrics& m = p.methods.at(name);
             mean.fmd_target += m.fmd_target;
             mean.fmd_source += m.fmd_source;
+            mean.fmd_body_target += m.fmd_body_target;
+            mean.fmd_body_source += m.fmd_body_source;
             mean.fpd += m.fpd;
             mean.fpd_unpinned += m.fpd_unpinned;
             mean.cycle_l2 += m.cycle_l2;
             mean.foot_skating += m.foot_skating;
+            mean.mean_speed += m.mean_speed;
+            mean.mean_accel += m.mean_accel;
             mean.seconds += m.seconds;
         }
         const double k = static_cast<double>(result.pairs.size());
         mean.fmd_target /= k;
         mean.fmd_source /= k;
+        mean.fmd_body_target /= k;
+        mean.fmd_body_source /= k;
         mean.fpd /= k;
         mean.fpd_unpinned /= k;
         mean.cycle_l2 /= k;
         mean.foot_skating /= k;
+        mean.mean_speed /= k;
+        mean.mean_accel /= k;
+        mean.seconds /= k;
         result.mean[name] = mean;
     }
     return result;
@@ -438,11 +497,15 @@ json::Value metrics_json(const MethodMetrics& m, int frames) {
     json::Object o;
     o["fmd_target"] = m.fmd_target;
     o["fmd_source"] = m.fmd_source;
+    o["fmd_body_target"] = m.fmd_body_target;
+    o["fmd_body_source"] = m.fmd_body_source;
     o["fpd"] = m.fpd;
     o["fpd_unpinned"] = m.fpd_unpinned;
     o["cycle_l2"] = m.cycle_l2;
     o["cycle_l2_per_frame"] = m.cycle_l2 / frames;
     o["foot_skating_m_per_s"] = m.foot_skating;
+    o["mean_joint_speed_m_per_s"] = m.mean_speed;
+    o["mean_joint_accel_m_per_s2"] = m.mean_accel;
     o["seconds"] = m.seconds;
     return o;
 }
@@ -500,7 +563,10 @@ json::Value to_json(const EvaluationResult& r) {
         so["sources"] = s.sources;
         so["references"] = s.references;
         so["fmd_real_sources_vs_references"] = s.fmd_real;
+        so["fmd_body_real_sources_vs_references"] = s.fmd_body_real;
         so["foot_skating_m_per_s"] = s.foot_skating;
+        so["mean_joint_speed_m_per_s"] = s.mean_speed;
+        so["mean_joint_accel_m_per_s2"] = s.mean_accel;
         styles.push_back(so);
     }
     json::Array pairs;
@@ -509,6 +575,7 @@ json::Value to_json(const EvaluationResult& r) {
         po["from"] = p.from;
         po["to"] = p.to;
         po["fmd_untransferred"] = p.fmd_untransferred;
+        po["fmd_body_untransferred"] = p.fmd_body_untransferred;
         json::Object methods;
         for (const auto& [name, m] : p.methods) methods[name] = metrics_json(m, r.frames);
         po["methods"] = methods;
@@ -538,6 +605,8 @@ std::string format_report(const EvaluationResult& r) {
         << " frames, seed " << o.transfer.seed << "\n"
         << "  FMD: per-frame joint speed + acceleration magnitudes (FK, metres) vs references of "
            "the target (or source) style\n"
+        << "  body FMD: the same on body-frame positions (joints minus the root, heading removed): "
+           "without the path, whose speed and turns the transfer keeps from its source\n"
         << "  FPD: hip-centred poses at " << o.fpd_poses
         << " salient frames / 150 (acceleration maxima, detected on each motion) vs the "
            "transfer's own sources; FPD unpinned: at the sources' salient frames away from KMCG's "
@@ -545,14 +614,16 @@ std::string format_report(const EvaluationResult& r) {
         << "  cycle: source -> target -> source by the same method, mean per-frame L2 of the "
            "source model's standardized features"
         << (o.cycle ? "" : " (not run)") << "\n\n";
-    out << "Styles\n  style        version  train clips  held-out clips  FMD real/real  "
-           "foot skating (m/s)\n";
+    out << "Styles (speed, accel: mean joint speed and acceleration of the references)\n"
+           "  style        version  train clips  held-out clips  FMD real/real  body FMD  "
+           "foot skating (m/s)  speed (m/s)  accel (m/s^2)\n";
     for (const auto& s : r.styles) {
-        char line[200];
-        std::snprintf(line, sizeof line, "  %-12s %7lld  %11lld  %14d  %13.4f  %18.4f\n",
+        char line[240];
+        std::snprintf(line, sizeof line,
+                      "  %-12s %7lld  %11lld  %14d  %13.4f  %8.4f  %18.4f  %11.3f  %13.3f\n",
                       s.style.c_str(), static_cast<long long>(s.version),
                       static_cast<long long>(s.training_clips), s.clips, s.fmd_real,
-                      s.foot_skating);
+                      s.fmd_body_real, s.foot_skating, s.mean_speed, s.mean_accel);
         out << line;
     }
     out << "\nTable 1: cycle consistency (mean over " << r.pairs.size() << " ordered pairs)\n"
@@ -562,25 +633,31 @@ std::string format_report(const EvaluationResult& r) {
             << fixed(m.cycle_l2, 10) << fixed(m.cycle_l2 / r.frames, 14, 6) << "\n";
     }
     out << "\nTable 2: content preservation (FPD) and transfer strength (FMD), mean over pairs\n"
-        << "  method             FPD  FPD unpinned   FMD->target   FMD->source  foot skating"
-           "   seconds\n";
+        << "  method             FPD  FPD unpinned   FMD->target   FMD->source  body->target"
+           "  body->source  foot skating  s/pair\n";
     for (const auto& [name, m] : r.mean) {
         out << "  " << name << std::string(12 - std::min<size_t>(12, name.size()), ' ')
             << fixed(m.fpd, 10) << fixed(m.fpd_unpinned, 14) << fixed(m.fmd_target, 14, 2)
-            << fixed(m.fmd_source, 14, 2) << fixed(m.foot_skating, 14) << fixed(m.seconds, 10, 1)
-            << "\n";
+            << fixed(m.fmd_source, 14, 2) << fixed(m.fmd_body_target, 14, 2)
+            << fixed(m.fmd_body_source, 14, 2) << fixed(m.foot_skating, 14)
+            << fixed(m.seconds, 8, 1) << "\n";
     }
-    out << "\nPer pair: FMD of the transferred motions to the TARGET and to the SOURCE style\n";
+    out << "\nPer pair: FMD (world, body) of the transferred motions to the TARGET and to the "
+           "SOURCE style; mean joint speed (m/s) and acceleration (m/s^2)\n";
     for (const auto& p : r.pairs) {
         out << "  " << p.from << " -> " << p.to << " (untransferred FMD->target "
-            << fixed(p.fmd_untransferred, 0, 2) << ")\n";
+            << fixed(p.fmd_untransferred, 0, 2) << ", body "
+            << fixed(p.fmd_body_untransferred, 0, 2) << ")\n";
         for (const auto& [name, m] : p.methods) {
-            char line[200];
+            auto closer = [](double t, double s) { return t < s ? "target" : "SOURCE"; };
+            char line[320];
             std::snprintf(line, sizeof line,
-                          "    %-11s FMD->target %12.2f  FMD->source %12.2f  %-6s  FPD %8.4f  "
-                          "FPD unpinned %8.4f\n",
+                          "    %-8s FMD %9.2f / %9.2f %s  body %8.2f / %8.2f %s  FPD %6.4f  "
+                          "unpinned %6.4f  speed %5.3f  accel %6.3f\n",
                           name.c_str(), m.fmd_target, m.fmd_source,
-                          m.fmd_target < m.fmd_source ? "target" : "SOURCE", m.fpd, m.fpd_unpinned);
+                          closer(m.fmd_target, m.fmd_source), m.fmd_body_target, m.fmd_body_source,
+                          closer(m.fmd_body_target, m.fmd_body_source), m.fpd, m.fpd_unpinned,
+                          m.mean_speed, m.mean_accel);
             out << line;
         }
     }
@@ -588,25 +665,35 @@ std::string format_report(const EvaluationResult& r) {
         const MethodMetrics& v = r.mean.at("vanilla");
         const MethodMetrics& k = r.mean.at("kmcg");
         auto verdict = [](bool ok) { return ok ? "PASS" : "FAIL"; };
-        int closer_vanilla = 0, closer_kmcg = 0;
-        for (const auto& p : r.pairs) {
-            closer_vanilla +=
-                p.methods.at("vanilla").fmd_target < p.methods.at("vanilla").fmd_source;
-            closer_kmcg += p.methods.at("kmcg").fmd_target < p.methods.at("kmcg").fmd_source;
-        }
         const size_t n = r.pairs.size();
         out << "\nQuality bar (issue 4; FPD as in SPEC.md, the unpinned FPD for information)\n"
             << "  KMCG FPD / vanilla FPD = " << fixed(k.fpd / v.fpd, 0, 3)
             << " (<= 0.70): " << verdict(k.fpd <= 0.7 * v.fpd) << "; unpinned "
             << fixed(k.fpd_unpinned / v.fpd_unpinned, 0, 3) << " ("
-            << (k.fpd_unpinned <= 0.7 * v.fpd_unpinned ? "would pass" : "would fail") << ")\n"
-            << "  KMCG FMD->target / vanilla FMD->target = "
-            << fixed(k.fmd_target / v.fmd_target, 0, 3)
-            << " (<= 1.10): " << verdict(k.fmd_target <= 1.1 * v.fmd_target) << "\n"
-            << "  closer to target than to source (mean over pairs): vanilla "
-            << verdict(v.fmd_target < v.fmd_source) << ", kmcg "
-            << verdict(k.fmd_target < k.fmd_source) << "; pairs closer to target: vanilla "
-            << closer_vanilla << "/" << n << ", kmcg " << closer_kmcg << "/" << n << "\n";
+            << (k.fpd_unpinned <= 0.7 * v.fpd_unpinned ? "would pass" : "would fail") << ")\n";
+        // The FMD checks once on SPEC.md's world-frame FMD and once on the body FMD.
+        auto fmd_checks = [&](const char* label, auto target, auto source) {
+            int closer_vanilla = 0, closer_kmcg = 0;
+            for (const auto& p : r.pairs) {
+                const MethodMetrics& pv = p.methods.at("vanilla");
+                const MethodMetrics& pk = p.methods.at("kmcg");
+                closer_vanilla += target(pv) < source(pv);
+                closer_kmcg += target(pk) < source(pk);
+            }
+            out << "  " << label << ": KMCG FMD->target / vanilla FMD->target = "
+                << fixed(target(k) / target(v), 0, 3)
+                << " (<= 1.10): " << verdict(target(k) <= 1.1 * target(v)) << "\n"
+                << "  " << label << ": closer to target than to source (mean over pairs): vanilla "
+                << verdict(target(v) < source(v)) << ", kmcg " << verdict(target(k) < source(k))
+                << "; pairs closer to target: vanilla " << closer_vanilla << "/" << n << ", kmcg "
+                << closer_kmcg << "/" << n << "\n";
+        };
+        fmd_checks(
+            "FMD (world)", [](const MethodMetrics& m) { return m.fmd_target; },
+            [](const MethodMetrics& m) { return m.fmd_source; });
+        fmd_checks(
+            "body FMD", [](const MethodMetrics& m) { return m.fmd_body_target; },
+            [](const MethodMetrics& m) { return m.fmd_body_source; });
     }
     return out.str();
 }

@@ -49,12 +49,16 @@ struct EvaluationOptions {
 };
 
 struct MethodMetrics {
-    double fmd_target = 0;    // FMD of the transferred motions to the target's references
-    double fmd_source = 0;    // ... to the source's references
+    double fmd_target = 0;       // FMD of the transferred motions to the target's references
+    double fmd_source = 0;       // ... to the source's references
+    double fmd_body_target = 0;  // the same on body-frame dynamics (without the path)
+    double fmd_body_source = 0;
     double fpd = 0;           // FPD of the transferred motions to their sources
     double fpd_unpinned = 0;  // ... at salient source frames away from KMCG's keyframes
     double cycle_l2 = 0;      // mean per-frame L2, standardized units (0 without cycle)
     double foot_skating = 0;  // m/s, mean over transferred motions
+    double mean_speed = 0;    // m/s, mean joint speed of the transferred motions (FMD's rows)
+    double mean_accel = 0;    // m/s^2, mean joint acceleration magnitude (FMD's rows)
     double seconds = 0;       // wall time of this method's transfers (and cycles)
 };
 
@@ -62,6 +66,7 @@ struct PairResult {
     std::string from;
     std::string to;
     double fmd_untransferred = 0;  // FMD of the untouched sources to the target's references
+    double fmd_body_untransferred = 0;
     std::map<std::string, MethodMetrics> methods;  // by method name
 };
 
@@ -72,8 +77,11 @@ struct StyleSummary {
     int clips = 0;               // held-out clips available
     int sources = 0;
     int references = 0;
-    double fmd_real = 0;      // FMD of the sources to the references (same style, the floor)
+    double fmd_real = 0;  // FMD of the sources to the references (same style, the floor)
+    double fmd_body_real = 0;
     double foot_skating = 0;  // of the real sources, m/s
+    double mean_speed = 0;    // m/s, mean joint speed of the references
+    double mean_accel = 0;    // m/s^2, mean joint acceleration magnitude of the references
 };
 
 struct EvaluationResult {
