@@ -626,11 +626,15 @@ std::string format_report(const EvaluationResult& r) {
                       s.fmd_body_real, s.foot_skating, s.mean_speed, s.mean_accel);
         out << line;
     }
-    out << "\nTable 1: cycle consistency (mean over " << r.pairs.size() << " ordered pairs)\n"
-        << "  method        cycle L2   L2 / frames\n";
-    for (const auto& [name, m] : r.mean) {
-        out << "  " << name << std::string(12 - std::min<size_t>(12, name.size()), ' ')
-            << fixed(m.cycle_l2, 10) << fixed(m.cycle_l2 / r.frames, 14, 6) << "\n";
+    out << "\nTable 1: cycle consistency (mean over " << r.pairs.size() << " ordered pairs)\n";
+    if (o.cycle) {
+        out << "  method        cycle L2   L2 / frames\n";
+        for (const auto& [name, m] : r.mean) {
+            out << "  " << name << std::string(12 - std::min<size_t>(12, name.size()), ' ')
+                << fixed(m.cycle_l2, 10) << fixed(m.cycle_l2 / r.frames, 14, 6) << "\n";
+        }
+    } else {
+        out << "  not run (--no-cycle)\n";
     }
     out << "\nTable 2: content preservation (FPD) and transfer strength (FMD), mean over pairs\n"
         << "  method             FPD  FPD unpinned   FMD->target   FMD->source  body->target"

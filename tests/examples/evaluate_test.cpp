@@ -73,8 +73,9 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
         for (const char* method : {"vanilla", "kmcg"}) {
             const auto* m = p.find("methods")->find(method);
             REQUIRE(m != nullptr);
-            for (const char* key :
-                 {"fmd_target", "fmd_source", "fpd", "fpd_unpinned", "cycle_l2"}) {
+            for (const char* key : {"fmd_target", "fmd_source", "fmd_body_target",
+                                    "fmd_body_source", "fpd", "fpd_unpinned", "cycle_l2",
+                                    "mean_joint_speed_m_per_s", "mean_joint_accel_m_per_s2"}) {
                 const double v = m->find(key)->as_double();
                 CHECK(std::isfinite(v));
                 CHECK(v >= 0.0);
@@ -82,6 +83,9 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
             // Untrained target models do not produce the source's motion.
             CHECK(m->find("fmd_target")->as_double() > 0.0);
             CHECK(m->find("cycle_l2")->as_double() > 0.0);
+            // The body FMD leaves the path out: still a distance between different motions.
+            CHECK(m->find("fmd_body_target")->as_double() > 0.0);
+            CHECK(m->find("mean_joint_speed_m_per_s")->as_double() > 0.0);
         }
     }
     CHECK(root.find("mean")->find("kmcg") != nullptr);
@@ -99,8 +103,8 @@ TEST_CASE(
     INFO(r.err);
     REQUIRE(r.exit_code == 0);
     for (const char* text : {"Protocol", "Table 1", "Table 2", "happy -> tired", "tired -> happy",
-                             "FMD of the transferred motions to the TARGET and to the SOURCE",
-                             "Quality bar", "(not run)"}) {
+                             "of the transferred motions to the TARGET and to the SOURCE",
+                             "body FMD", "Quality bar", "(not run)", "not run (--no-cycle)"}) {
         CHECK(r.out.find(text) != std::string::npos);
     }
     const auto root = sb::json::parse(sb::util::read_file(numbers, 1u << 24).value()).value();
