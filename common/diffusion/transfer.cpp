@@ -30,12 +30,25 @@ Result<TransferMethod> parse_transfer_method(std::string_view name) {
                                     "' is not one of vanilla, projection, kmcg");
 }
 
+std::string_view measurement_noise_name(MeasurementNoise noise) {
+    return noise == MeasurementNoise::kFresh ? "fresh" : "predicted";
+}
+
+Result<MeasurementNoise> parse_measurement_noise(std::string_view name) {
+    for (auto noise : {MeasurementNoise::kFresh, MeasurementNoise::kPredicted}) {
+        if (name == measurement_noise_name(noise)) return noise;
+    }
+    return Status::invalid_argument("measurement noise '" + std::string(name) +
+                                    "' is not one of fresh, predicted");
+}
+
 KmcgOptions kmcg_options(TransferMethod method, const TransferOptions& options) {
     KmcgOptions kmcg;
     kmcg.gradient = method == TransferMethod::kKmcg;
     kmcg.project = method != TransferMethod::kVanilla;
     kmcg.alpha = options.alpha;
     kmcg.blend_frames = options.blend_frames;
+    kmcg.noise = options.measurement_noise;
     kmcg.seed = options.seed;
     return kmcg;
 }

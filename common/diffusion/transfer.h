@@ -22,15 +22,19 @@ enum class TransferMethod {
 };
 std::string_view transfer_method_name(TransferMethod method);  // "vanilla", "projection", "kmcg"
 Result<TransferMethod> parse_transfer_method(std::string_view name);
+std::string_view measurement_noise_name(MeasurementNoise noise);  // "fresh", "predicted"
+Result<MeasurementNoise> parse_measurement_noise(std::string_view name);
 // Defaults from SPEC "Transfer defaults".
 struct TransferOptions {
     TransferMethod method = TransferMethod::kKmcg;
-    int steps = 50;              // DDIM steps, one grid for inversion and decoding
-    double keyframes = 5.0;      // KMCG keyframes per 150 frames
-    int min_gap = 15;            // minimum frames between two keyframes
-    double alpha = 0.1;          // KMCG step (alpha / ||r||) grad ||r||^2; SPEC says 1, measured
-                                 // 0.1 (examples/evaluate: >= 0.3 breaks the FMD bar)
-    int blend_frames = 14;       // frames a keyframe's projection fades over (0: hard)
+    int steps = 50;          // DDIM steps, one grid for inversion and decoding
+    double keyframes = 5.0;  // KMCG keyframes per 150 frames
+    int min_gap = 15;        // minimum frames between two keyframes
+    double alpha = 0.1;      // KMCG step (alpha / ||r||) grad ||r||^2; SPEC says 1, measured
+                             // 0.1 (examples/evaluate: >= 0.3 breaks the FMD bar)
+    int blend_frames = 14;   // frames a keyframe's projection fades over (0: hard)
+    // What the projected keyframe entries are noised with (kFresh: MCG's fresh noise).
+    MeasurementNoise measurement_noise = MeasurementNoise::kFresh;
     uint64_t seed = 0;           // of the projection noise; same seed, same output
     int64_t window_overlap = 0;  // frames shared by neighbouring windows (0: a third of a clip)
 

@@ -535,6 +535,8 @@ json::Value to_json(const EvaluationResult& r) {
     protocol["keyframe_min_gap"] = o.transfer.min_gap;
     protocol["alpha"] = o.transfer.alpha;
     protocol["blend_frames"] = o.transfer.blend_frames;
+    protocol["measurement_noise"] =
+        std::string(diffusion::measurement_noise_name(o.transfer.measurement_noise));
     protocol["seed"] = static_cast<int64_t>(o.transfer.seed);
     protocol["fpd_poses_per_150_frames"] = o.fpd_poses;
     protocol["cycle"] = o.cycle;
@@ -601,8 +603,9 @@ std::string format_report(const EvaluationResult& r) {
         << " are transfer sources, the next " << o.references << " the real reference set\n"
         << "  DDIM " << o.transfer.steps << " steps (one grid both ways); KMCG "
         << o.transfer.keyframes << " keyframes / 150 frames, gap " << o.transfer.min_gap
-        << ", alpha " << o.transfer.alpha << ", blend " << o.transfer.blend_frames
-        << " frames, seed " << o.transfer.seed << "\n"
+        << ", alpha " << o.transfer.alpha << ", blend " << o.transfer.blend_frames << " frames, "
+        << diffusion::measurement_noise_name(o.transfer.measurement_noise)
+        << " measurement noise, seed " << o.transfer.seed << "\n"
         << "  FMD: per-frame joint speed + acceleration magnitudes (FK, metres) vs references of "
            "the target (or source) style\n"
         << "  body FMD: the same on body-frame positions (joints minus the root, heading removed): "

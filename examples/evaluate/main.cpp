@@ -37,6 +37,7 @@ int main(int argc, char** argv) {
     std::string data_root, store, styles, methods = "vanilla,kmcg", json_out;
     uint64_t seed = 0;
     int threads = 1;
+    std::string noise = "fresh";
     bool no_cycle = false;
     bool json = false;
     sb::cli::Command command(
@@ -65,6 +66,10 @@ int main(int argc, char** argv) {
                     &options.transfer.alpha, 0.0, 1e6)
         .add_int("--blend", "B", "frames a keyframe's projection fades over, 0 = hard (default 14)",
                  &options.transfer.blend_frames, 0, 1000)
+        .add_string("--noise", "N",
+                    "what projected keyframes are noised with: fresh (MCG, default) or "
+                    "predicted (the model's own noise estimate)",
+                    &noise)
         .add_int("--seed", "S", "KMCG projection noise seed (default 0)", &seed)
         .add_double("--fpd-poses", "P", "salient poses per 150 frames for FPD (default 5)",
                     &options.fpd_poses, 0.01, 150.0)
@@ -86,6 +91,8 @@ int main(int argc, char** argv) {
                 options.methods.push_back(method);
             }
             options.transfer.seed = seed;
+            SB_ASSIGN_OR_RETURN(options.transfer.measurement_noise,
+                                sb::diffusion::parse_measurement_noise(noise));
             options.cycle = !no_cycle;
             if (json && !json_out.empty()) {
                 return sb::Status::invalid_argument(

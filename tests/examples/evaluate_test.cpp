@@ -63,6 +63,7 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
     CHECK(protocol.find("sources")->as_int() == 3);
     CHECK(protocol.find("references")->as_int() == 3);
     CHECK(protocol.find("steps")->as_int() == 3);
+    CHECK(protocol.find("measurement_noise")->as_string() == "fresh");
     REQUIRE(root.find("styles")->as_array().size() == 3);
     for (const auto& s : root.find("styles")->as_array())
         CHECK(s.find("heldout_clips")->as_int() == 6);
@@ -132,4 +133,12 @@ TEST_CASE("evaluate: too few held-out clips for the protocol is an error that sa
     const auto r = run_process(fixture().command("5"));
     CHECK(r.exit_code == 1);
     CHECK(r.err.find("the protocol needs 8") != std::string::npos);
+}
+
+TEST_CASE("evaluate: an unknown --noise is an error naming the choices", "[examples]") {
+    auto args = fixture().command();
+    for (const char* a : {"--noise", "sideways"}) args.push_back(a);
+    const auto r = run_process(args);
+    CHECK(r.exit_code != 0);
+    CHECK(r.err.find("fresh, predicted") != std::string::npos);
 }
