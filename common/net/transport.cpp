@@ -261,9 +261,59 @@ std::string Client::no_answer_message(std::chrono::milliseconds waited) const {
     return base + " (is it running? is --coordinator-key the coordinator's public key?)";
 }
 
+void Client::close_socket() {
+    monitor_.reset();
+    dealer_.reset();
+    connected_ = false;
+}
+
+std::optional<Client::LinkChange> Client::read_event(uint32_t& value) {
+    zmq::message_t event_frame;
+    zmq::message_t address_frame;
+    if (!monitor_->recv(event_frame, zmq::recv_flags::dontwait)) return std::nullopt;
+    if (event_frame.more()) (void)monitor_->recv(address_frame, zmq::recv_flags::dontwait);
+    if (event_frame.size() < 6) return LinkChange::kNone;
+    uint16_t event = 0;
+    std::memcpy(&event, event_frame.data(), 2);
+    std::memcpy(&value, static_cast<const char*>(event_frame.data()) + 2, 4);
+    switch (event) {
+        case ZMQ_EVENT_CONNECTED: tcp_connected_ = true; return LinkChange::kNone;
+        case ZMQ_EVENT_HANDSHAKE_SUCCEEDED:
+            connected_ = true;
+            handshook_ = true;
+            return LinkChange::kNone;
+        case ZMQ_EVENT_HANDSHAKE_FAILED_AUTH: return LinkChange::kKeyRefused;
+        case ZMQ_EVENT_DISCONNECTED: {
+            // Only a connection that completed its handshake can have carried a request (with
+            // ZMQ_IMMEDIATE no pipe exists before that); failed handshakes are libzmq's to retry.
+            bool was_up = connected_;
+            connected_ = false;
+            return was_up ? LinkChange::kLost : LinkChange::kNone;
+        }
+        default: return LinkChange::kNone;
+    }
+}
+
+Status Client::key_refused(uint32_t zap_status) const {
+    return Status::permission_denied(
+        "coordinator at " + options_.endpoint + " refused this key (ZAP status " +
+        std::to_string(zap_status) +
+        "): is it registered (`coordinator sites add --pub FILE`) and not revoked?");
+}
+
 Result<ClientReply> Client::call(const RequestBody& body, std::string_view payload,
                                  std::chrono::milliseconds timeout, bool resend_after_reconnect) {
     SB_RETURN_IF_ERROR(open());
+    // A connection that dropped while no call was waiting is dealt with before anything is sent,
+    // so this request does not go into the dead connection's queue.
+    uint32_t value = 0;
+    while (std::optional<LinkChange> change = read_event(value)) {
+        if (*change == LinkChange::kKeyRefused) return key_refused(value);
+        if (*change == LinkChange::kLost) {
+            close_socket();
+            SB_RETURN_IF_ERROR(open());
+        }
+    }
     Request request;
     request.id = next_id_++;
     request.body = body;
@@ -333,41 +383,24 @@ Result<ClientReply> Client::call(const RequestBody& body, std::string_view paylo
             return ClientReply{std::move(reply->body), std::string(reply->payload)};
         }
         if (items[1].revents & ZMQ_POLLIN) {
-            zmq::message_t event_frame;
-            zmq::message_t address_frame;
-            if (!monitor_->recv(event_frame, zmq::recv_flags::dontwait)) continue;
-            if (event_frame.more()) (void)monitor_->recv(address_frame, zmq::recv_flags::dontwait);
-            if (event_frame.size() < 6) continue;
-            uint16_t event = 0;
-            uint32_t value = 0;
-            std::memcpy(&event, event_frame.data(), 2);
-            std::memcpy(&value, static_cast<const char*>(event_frame.data()) + 2, 4);
-            switch (event) {
-                case ZMQ_EVENT_CONNECTED: tcp_connected_ = true; break;
-                case ZMQ_EVENT_HANDSHAKE_SUCCEEDED:
-                    connected_ = true;
-                    handshook_ = true;
-                    break;
-                case ZMQ_EVENT_HANDSHAKE_FAILED_AUTH:
-                    return Status::permission_denied(
-                        "coordinator at " + options_.endpoint + " refused this key (ZAP status " +
-                        std::to_string(value) +
-                        "): is it registered (`coordinator sites add --pub FILE`) and not revoked?");
-                case ZMQ_EVENT_DISCONNECTED:
-                    if (connected_ && sent) {
-                        if (!resend_after_reconnect) {
-                            return Status::unavailable(
-                                "connection to coordinator at " + options_.endpoint +
-                                " dropped while waiting for the reply to " + kind +
-                                "; it may or may not have been applied");
-                        }
-                        spdlog::warn("connection to {} dropped; will resend {} after reconnecting",
-                                     options_.endpoint, kind);
-                        sent = false;
-                    }
-                    connected_ = false;
-                    break;
-                default: break;
+            std::optional<LinkChange> change = read_event(value);
+            if (change == LinkChange::kKeyRefused) return key_refused(value);
+            if (change != LinkChange::kLost) continue;
+            // libzmq reports the disconnect before it discards the dead connection's queue, and
+            // a send in between is accepted into that queue and lost without a trace. A new
+            // socket has no such queue: a send it accepts goes to a connection that is up. (Also
+            // when this call gives up: the next one must not send into the old socket either.)
+            close_socket();
+            SB_RETURN_IF_ERROR(open());
+            if (sent) {
+                if (!resend_after_reconnect) {
+                    return Status::unavailable("connection to coordinator at " + options_.endpoint +
+                                               " dropped while waiting for the reply to " + kind +
+                                               "; it may or may not have been applied");
+                }
+                spdlog::warn("connection to {} dropped; will resend {} after reconnecting",
+                             options_.endpoint, kind);
+                sent = false;
             }
         }
     }

@@ -118,8 +118,12 @@ struct ClientReply {
 };
 
 // A DEALER connection to the coordinator. Not thread-safe (one per thread).
-// Reconnects by itself (ZeroMQ, with exponential backoff); ZMQ_IMMEDIATE keeps requests from
-// being queued on a connection that is not up.
+// Reconnects by itself (ZeroMQ, with exponential backoff from reconnect_ms to reconnect_max_ms);
+// ZMQ_IMMEDIATE keeps requests from being queued on a connection that is not up. When a
+// connection that was up drops (a coordinator restart), the DEALER is replaced by a new one:
+// libzmq reports the disconnect before it discards the dead connection's queue, and a request
+// sent in between would be accepted and lost silently, leaving the call waiting for a reply that
+// cannot come.
 class Client {
 public:
     explicit Client(ClientOptions options);
@@ -144,7 +148,15 @@ public:
     const std::string& endpoint() const { return options_.endpoint; }
 
 private:
+    // What a monitor event means for the call that reads it.
+    enum class LinkChange { kNone, kLost, kKeyRefused };
+
     Status open();
+    void close_socket();
+    // The next event of the connection's monitor (nullopt when none is waiting); updates the
+    // connection flags; `value` gets the event's value (the ZAP status of a refusal).
+    std::optional<LinkChange> read_event(uint32_t& value);
+    Status key_refused(uint32_t zap_status) const;
     std::string no_answer_message(std::chrono::milliseconds waited) const;
 
     ClientOptions options_;
@@ -152,7 +164,7 @@ private:
     std::optional<zmq::socket_t> dealer_;
     std::optional<zmq::socket_t> monitor_;
     uint64_t next_id_ = 1;
-    bool connected_ = false;       // a handshake succeeded and no disconnect since
+    bool connected_ = false;       // this socket's handshake succeeded, no disconnect since
     bool tcp_connected_ = false;   // reached the port at least once
     bool handshook_ = false;       // a handshake succeeded at least once
 };

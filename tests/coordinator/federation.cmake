@@ -10,8 +10,7 @@ sb_add_test(test_federation_integration
                     ${_sb_fed_dir}/walk_models.cpp
                     ${PROJECT_SOURCE_DIR}/tests/common/diffusion/bridge_fixture.cpp
             LIBS sb_coordinator
-            LABELS coordinator federation integration DEPENDS coordinator site_trainer
-            RUN_SERIAL)  # kill -9 + restart + resume timed out at load 6-8 beside other tests
+            LABELS coordinator federation integration DEPENDS coordinator site_trainer)
 sb_add_test(test_federation SOURCES ${_sb_fed_sources} ${_sb_fed_torch_sources} LIBS sb_coordinator
             LABELS coordinator federation DEPENDS coordinator site_trainer
             RUN_SERIAL)  # the malformed-burst test lost replies under load beside other tests

@@ -418,12 +418,8 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
     CHECK_FALSE(std::filesystem::exists(coord::StorePaths{d.store()}.serve_endpoint()));
 }
 
-// [!mayfail]: since the transport's high-water mark went from 256 to 32 (1214e45) the resumed upload
-// after the restart sometimes gets no answer within 30 s (the restarted server is serving; seen 4 of 7
-// runs on 2 busy cores, also when run alone). The assertions still run and are reported; fixing the
-// reconnect is open work (issue 5).
 TEST_CASE("federation: kill -9 of the coordinator during an upload loses nothing",
-          "[coordinator][federation][integration][fault][!mayfail]") {
+          "[coordinator][federation][integration][fault]") {
     Deployment d;
     auto a = d.add("clinic-a", "site");
     d.serve();
