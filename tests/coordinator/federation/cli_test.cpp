@@ -107,7 +107,7 @@ TEST_CASE("cli: the allowlist refuses bad names, duplicates and unknown roles",
     CHECK_THAT(not_a_store.err, Catch::Contains("coordinator init"));
 }
 
-TEST_CASE("cli: audit verify names the edited record; audit report lists operator actions",
+TEST_CASE("cli: audit verify names the edited record and audit report lists operator actions",
           "[coordinator][federation][cli][fault]") {
     test::TempDir dir;
     auto store = dir / "store";

@@ -44,7 +44,7 @@ Result<net::UploadResult> publish_model(test::ServerFixture& server, const test:
 
 }  // namespace
 
-TEST_CASE("server: a slow transfer does not block publishing or listing; excess transfers are busy",
+TEST_CASE("server: a slow transfer does not block publishing or listing and excess transfers are busy",
           "[coordinator][federation][integration]") {
     test::TempDir dir;
     test::ServerFixture server;

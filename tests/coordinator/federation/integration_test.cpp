@@ -382,7 +382,11 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
                 raw.send(zmq::buffer(frames[f]),
                          f + 1 < frames.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
             }
-            while (drain(i - answered >= 32 ? 5000ms : 0ms)) {
+            // About 16 replies outstanding at most, as in server_test: the server drops a reply
+            // rather than block on a peer that does not read, and libzmq frees room in a reply
+            // queue only in steps of half the high-water mark of 32 (server_test lost replies
+            // with 32 outstanding).
+            while (drain(i - answered >= 16 ? 5000ms : 0ms)) {
             }
         }
         while (answered < total && drain(5000ms)) {
