@@ -17,6 +17,7 @@ target_precompile_headers(sb_test_main REUSE_FROM sb_common)
 # One executable; each TEST_CASE becomes a CTest test carrying LABELS. DEPENDS names the
 # executables a test runs (site_trainer, coordinator, synth_motion), so they are built first.
 # RUN_SERIAL: its tests run with nothing else beside them (timing-sensitive process tests).
+# TEST_CASE names must not contain ';' (CTest splits them; such a test fails loudly).
 function(sb_add_test name)
     cmake_parse_arguments(T "RUN_SERIAL" "" "SOURCES;LIBS;LABELS;DEPENDS" ${ARGN})
     add_executable(${name} ${T_SOURCES})
@@ -33,7 +34,10 @@ function(sb_add_test name)
         WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
         DISCOVERY_TIMEOUT 60
         PROPERTIES LABELS "${_labels}" TIMEOUT 900 ENVIRONMENT "OMP_NUM_THREADS=1"
-                   RUN_SERIAL ${T_RUN_SERIAL})
+                   RUN_SERIAL ${T_RUN_SERIAL}
+                   # A TEST_CASE name with ';' is split in two by CTest and each half "passes"
+                   # with this message while nothing ran: make that a failure.
+                   FAIL_REGULAR_EXPRESSION "No test cases matched")
 endfunction()
 
 # Every folder under tests/ with a CMakeLists.txt is added (tests/ mirrors the source tree). A

@@ -93,7 +93,7 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
 }
 
 TEST_CASE(
-    "evaluate: the text report prints both tables, the pairs and the quality bar; "
+    "evaluate: the text report prints both tables, the pairs and the quality bar, and "
     "--json-out writes the same run's numbers",
     "[examples]") {
     const fs::path numbers = fixture().dir / "numbers.json";
