@@ -17,7 +17,8 @@ target_precompile_headers(sb_test_main REUSE_FROM sb_common)
 # One executable; each TEST_CASE becomes a CTest test carrying LABELS. DEPENDS names the
 # executables a test runs (site_trainer, coordinator, synth_motion), so they are built first.
 # RUN_SERIAL: its tests run with nothing else beside them (timing-sensitive process tests).
-# TEST_CASE names must not contain ';' (CTest splits them; such a test fails loudly).
+# TEST_CASE names must not contain ";" or an unmatched "[" or "]" (CMake splits or joins them
+# into names that match nothing; such a test fails loudly).
 function(sb_add_test name)
     cmake_parse_arguments(T "RUN_SERIAL" "" "SOURCES;LIBS;LABELS;DEPENDS" ${ARGN})
     add_executable(${name} ${T_SOURCES})

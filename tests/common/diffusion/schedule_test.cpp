@@ -48,7 +48,7 @@ TEST_CASE("schedule: x0 and epsilon conversions invert each other and q_sample",
     CHECK(torch::allclose(back.slice(0, 0, 3), x0.slice(0, 0, 3), 1e-3, 1e-3));
 }
 
-TEST_CASE("schedule: timesteps outside [0, T) are refused", "[diffusion]") {
+TEST_CASE("schedule: timesteps below 0 or at T and above are refused", "[diffusion]") {
     CosineSchedule schedule;
     auto x = torch::zeros({1, 2, 3});
     CHECK_THROWS(sb::diffusion::q_sample(schedule, x, torch::tensor({1000}, torch::kLong), x));
