@@ -89,25 +89,35 @@ at::Tensor attention_forward(const at::Tensor& q, const at::Tensor& k, const at:
     return out;
 }
 
+// Gradients of q, k and v where `needed` says so (undefined elsewhere): a cross-attention
+// memory computed without gradients (sampling, KMCG) costs no GEMMs for its keys and values.
 template <typename T>
 variable_list attention_backward(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v,
-                                 const at::Tensor& weights, const at::Tensor& grad_out) {
+                                 const at::Tensor& weights, const at::Tensor& grad_out,
+                                 const bool (&needed)[3]) {
     const int64_t batch = q.size(0), tq = q.size(1), heads = q.size(2), hd = q.size(3);
     const int64_t tk = k.size(1);
     auto Q = token_major<T>(q), K = token_major<T>(k), V = token_major<T>(v);
     auto P = head_major<T>(weights), dO = token_major<T>(grad_out);
+    at::Tensor grad_q, grad_k, grad_v;
+    if (needed[2]) {
+        grad_v = at::empty({batch, tk, heads, hd}, v.options());
+        gemm_per_head(batch, heads, true, false, tk, hd, tq, P, dO, token_major<T>(grad_v));  // d v = weights^T d out
+    }
+    if (!needed[0] && !needed[1]) return {grad_q, grad_k, grad_v};
     at::Tensor grad_weights = at::empty_like(weights);
-    at::Tensor grad_v = at::empty({batch, tk, heads, hd}, v.options());
-    auto dP = head_major<T>(grad_weights), dV = token_major<T>(grad_v);
-    gemm_per_head(batch, heads, false, true, tq, tk, hd, dO, V, dP);   // d weights = d out v^T
-    gemm_per_head(batch, heads, true, false, tk, hd, tq, P, dO, dV);   // d v = weights^T d out
+    gemm_per_head(batch, heads, false, true, tq, tk, hd, dO, V, head_major<T>(grad_weights));  // d weights = d out v^T
     at::Tensor grad_scores =
         at::_softmax_backward_data(grad_weights, weights, /*dim=*/-1, weights.scalar_type());
-    at::Tensor grad_q = at::empty({batch, tq, heads, hd}, q.options());
-    at::Tensor grad_k = at::empty({batch, tk, heads, hd}, k.options());
-    auto dS = head_major<T>(grad_scores), dQ = token_major<T>(grad_q), dK = token_major<T>(grad_k);
-    gemm_per_head(batch, heads, false, false, tq, hd, tk, dS, K, dQ);  // d q = d scores k
-    gemm_per_head(batch, heads, true, false, tk, hd, tq, dS, Q, dK);   // d k = d scores^T q
+    auto dS = head_major<T>(grad_scores);
+    if (needed[0]) {
+        grad_q = at::empty({batch, tq, heads, hd}, q.options());
+        gemm_per_head(batch, heads, false, false, tq, hd, tk, dS, K, token_major<T>(grad_q));  // d q = d scores k
+    }
+    if (needed[1]) {
+        grad_k = at::empty({batch, tk, heads, hd}, k.options());
+        gemm_per_head(batch, heads, true, false, tk, hd, tq, dS, Q, token_major<T>(grad_k));   // d k = d scores^T q
+    }
     return {grad_q, grad_k, grad_v};
 }
 
@@ -126,9 +136,11 @@ public:
         auto saved = ctx->get_saved_variables();
         const at::Tensor& q = saved[0];
         at::Tensor grad_out = grad_outputs[0].contiguous().view(q.sizes());
+        const bool needed[3] = {ctx->needs_input_grad(0), ctx->needs_input_grad(1),
+                                ctx->needs_input_grad(2)};
         return q.scalar_type() == at::kDouble
-                   ? attention_backward<double>(q, saved[1], saved[2], saved[3], grad_out)
-                   : attention_backward<float>(q, saved[1], saved[2], saved[3], grad_out);
+                   ? attention_backward<double>(q, saved[1], saved[2], saved[3], grad_out, needed)
+                   : attention_backward<float>(q, saved[1], saved[2], saved[3], grad_out, needed);
     }
 };
 

@@ -183,6 +183,31 @@ TEST_CASE("attention: a batch-1 cross-attention memory serves every query of a b
                       Catch::Contains("batch 2") && Catch::Contains("batch 3"));
 }
 
+TEST_CASE("attention: a memory without gradients gives the queries' gradient unchanged",
+          "[model]") {
+    // Sampling and KMCG differentiate only through the queries: the kernel then skips the keys'
+    // and values' GEMMs, which must not change the queries' gradient by a bit.
+    torch::manual_seed(12);
+    auto q = torch::randn({2, 7, 3, 4});
+    auto k = torch::randn({2, 9, 3, 4});
+    auto v = torch::randn({2, 9, 3, 4});
+    auto weight = torch::randn({2, 7, 12});
+    auto q_all = q.clone().requires_grad_(true);
+    auto k_all = k.clone().requires_grad_(true);
+    auto v_all = v.clone().requires_grad_(true);
+    auto all = torch::autograd::grad(
+        {(sb::model::multi_head_attention(q_all, k_all, v_all) * weight).sum()}, {q_all, k_all, v_all});
+    auto q_only = q.clone().requires_grad_(true);
+    auto grad_q = torch::autograd::grad(
+        {(sb::model::multi_head_attention(q_only, k, v) * weight).sum()}, {q_only})[0];
+    CHECK(torch::equal(grad_q, all[0]));
+    // Values alone (queries and keys fixed) also match.
+    auto v_only = v.clone().requires_grad_(true);
+    auto grad_v = torch::autograd::grad(
+        {(sb::model::multi_head_attention(q, k, v_only) * weight).sum()}, {v_only})[0];
+    CHECK(torch::equal(grad_v, all[2]));
+}
+
 TEST_CASE("attention: shapes and dtypes it cannot take are refused", "[model]") {
     auto q = torch::randn({2, 5, 2, 4});
     CHECK_THROWS_WITH(sb::model::multi_head_attention(q.flatten(2), q, q),
