@@ -29,7 +29,9 @@ at::Tensor split_heads(const at::Tensor& x, int64_t heads) {
 
 // ---- RotaryEmbedding ---------------------------------------------------------------------
 
-RotaryEmbedding::RotaryEmbedding(int64_t width, int64_t max_positions, double base) {
+RotaryEmbedding::RotaryEmbedding(int64_t width, int64_t max_positions, double base,
+                                 double query_scale)
+    : query_scale_(query_scale) {
     TORCH_CHECK(width > 0 && width % 2 == 0, "rotary width must be even, got ", width);
     TORCH_CHECK(max_positions > 0, "rotary needs max_positions > 0, got ", max_positions);
     auto pair = torch::arange(width / 2, torch::kDouble);
@@ -39,6 +41,21 @@ RotaryEmbedding::RotaryEmbedding(int64_t width, int64_t max_positions, double ba
     cos_ = angle.cos().repeat_interleave(2, /*dim=*/1).to(torch::kFloat);  // [P, W]
     auto sin = angle.sin();
     sin_signed_ = torch::stack({-sin, sin}, /*dim=*/-1).view({max_positions, width}).to(torch::kFloat);
+    // The same float products rotate() would form per call (table * scale).
+    query_cos_ = cos_ * query_scale;
+    query_sin_ = sin_signed_ * query_scale;
+    pair_cos_ = torch::stack({query_cos_, cos_}, /*dim=*/1);  // [P, 2, W]
+    pair_sin_ = torch::stack({query_sin_, sin_signed_}, /*dim=*/1);
+}
+
+at::Tensor RotaryEmbedding::apply(const at::Tensor& x, const at::Tensor& cos,
+                                  const at::Tensor& sin) {
+    // (a, b) -> (b, a) within each pair, then x * cos + swapped * (-sin, sin).
+    std::vector<int64_t> pairs(x.sizes().begin(), x.sizes().end());
+    pairs.back() = x.size(-1) / 2;
+    pairs.push_back(2);
+    at::Tensor swapped = x.view(pairs).flip({-1}).view(x.sizes());
+    return at::addcmul(x * cos, swapped, sin);
 }
 
 at::Tensor RotaryEmbedding::rotate(const at::Tensor& x, int64_t offset, double scale) const {
@@ -50,26 +67,42 @@ at::Tensor RotaryEmbedding::rotate(const at::Tensor& x, int64_t offset, double s
                 cos_.defined() ? cos_.size(1) : 0, " applied to ", x.sizes());
     TORCH_CHECK(offset >= 0 && offset + frames <= cos_.size(0), "rotary positions ", offset, "..",
                 offset + frames - 1, " exceed the table of ", cos_.size(0));
-    at::Tensor cos = cos_.narrow(0, offset, frames);
-    at::Tensor sin = sin_signed_.narrow(0, offset, frames);
-    if (x.scalar_type() != cos.scalar_type()) {  // a model converted to double (gradient checks)
-        cos = cos.to(x.scalar_type());
-        sin = sin.to(x.scalar_type());
-    }
-    if (scale != 1.0) {
-        cos = cos * scale;
-        sin = sin * scale;
+    at::Tensor cos, sin;
+    if (scale == query_scale_ && x.scalar_type() == cos_.scalar_type()) {
+        cos = query_cos_.narrow(0, offset, frames);
+        sin = query_sin_.narrow(0, offset, frames);
+    } else {
+        cos = cos_.narrow(0, offset, frames);
+        sin = sin_signed_.narrow(0, offset, frames);
+        if (x.scalar_type() != cos.scalar_type()) {  // a model converted to double (gradient checks)
+            cos = cos.to(x.scalar_type());
+            sin = sin.to(x.scalar_type());
+        }
+        if (scale != 1.0) {
+            cos = cos * scale;
+            sin = sin * scale;
+        }
     }
     if (x.dim() == 4) {
         cos = cos.unsqueeze(1);  // [T, 1, W]
         sin = sin.unsqueeze(1);
     }
-    // (a, b) -> (b, a) within each pair, then x * cos + swapped * (-sin, sin).
-    std::vector<int64_t> pairs(x.sizes().begin(), x.sizes().end());
-    pairs.back() = width / 2;
-    pairs.push_back(2);
-    at::Tensor swapped = x.view(pairs).flip({-1}).view(x.sizes());
-    return at::addcmul(x * cos, swapped, sin);
+    return apply(x, cos, sin);
+}
+
+at::Tensor RotaryEmbedding::rotate_queries_keys(const at::Tensor& qk, double scale) const {
+    TORCH_CHECK(qk.dim() == 4 && qk.size(2) == 2, "rotary expects queries and keys [B, T, 2, W], got ",
+                qk.sizes());
+    const int64_t frames = qk.size(1);
+    if (scale != query_scale_ || qk.scalar_type() != cos_.scalar_type() || qk.stride(3) != 1) {
+        return at::stack({rotate(qk.select(2, 0), 0, scale), rotate(qk.select(2, 1), 0)},
+                         /*dim=*/2);
+    }
+    TORCH_CHECK(qk.size(3) == cos_.size(1), "rotary of width ", cos_.size(1), " applied to ",
+                qk.sizes());
+    TORCH_CHECK(frames <= cos_.size(0), "rotary positions 0..", frames - 1,
+                " exceed the table of ", cos_.size(0));
+    return apply(qk, pair_cos_.narrow(0, 0, frames), pair_sin_.narrow(0, 0, frames));
 }
 
 // ---- attention -----------------------------------------------------------------------------
@@ -86,8 +119,9 @@ at::Tensor SelfAttentionImpl::forward(const at::Tensor& x, const RotaryEmbedding
     const int64_t h = options_.heads;
     const double scale = 1.0 / std::sqrt(static_cast<double>(d / h));
     at::Tensor projected = qkv(x).view({batch, frames, 3, d});  // [B, T, (q, k, v), d]
-    at::Tensor q = rotary.rotate(projected.select(2, 0), 0, scale);
-    at::Tensor k = rotary.rotate(projected.select(2, 1), 0);
+    at::Tensor rotated = rotary.rotate_queries_keys(projected.narrow(2, 0, 2), scale);  // [B, T, 2, d]
+    at::Tensor q = rotated.select(2, 0);
+    at::Tensor k = rotated.select(2, 1);
     at::Tensor v = projected.select(2, 2);
     return out(multi_head_attention(split_heads(q, h), split_heads(k, h), split_heads(v, h)));
 }
@@ -234,8 +268,10 @@ DenoiserImpl::DenoiserImpl(const DenoiserConfig& config) : config_(config) {
         decoder_layers_.push_back(decoder_layer);
     }
     output_projection = make_linear(*this, "output_projection", d, config.feature_dim);
-    // Memory positions: condition tokens 0..T-1, then the two time tokens.
-    rotary_ = RotaryEmbedding(d, config.frames + 2);
+    // Memory positions: condition tokens 0..T-1, then the two time tokens. Queries are scaled
+    // by 1 / sqrt(hd) in the rotation (SelfAttention, CrossAttention).
+    rotary_ = RotaryEmbedding(d, config.frames + 2, /*base=*/10000.0,
+                              1.0 / std::sqrt(static_cast<double>(d / config.heads)));
 }
 
 ConditionState DenoiserImpl::encode_condition(const at::Tensor& cond,
@@ -316,8 +352,33 @@ DenoiserCache DenoiserImpl::prepare(const at::Tensor& cond, const std::vector<in
     DenoiserCache cache;
     cache.condition = encode_condition(cond, keep_condition);
     cache.timesteps = timesteps;
-    for (int64_t step : timesteps) {
-        cache.steps.push_back(encode_time(torch::full({1}, step, torch::kLong), cache.condition));
+    if (timesteps.empty()) return cache;
+    // encode_time for every grid time at once (S rows per GEMM instead of S batch-1 passes of
+    // ~20 small ops), then split per step. Equal to encode_time(t_i) up to the GEMMs' rounding.
+    const ConditionState& condition = cache.condition;
+    const int64_t steps = static_cast<int64_t>(timesteps.size());
+    const int64_t batch = condition.summary.size(0), d = config_.d_model;
+    const at::Tensor t = torch::tensor(timesteps, torch::kLong);  // [S]
+    at::Tensor embedding = timestep_embedding(t, d).to(time_mlp->weight.scalar_type());
+    at::Tensor hidden = at::mish(time_mlp(embedding));  // [S, 4d]
+    // [S, 1, d] + [1, B, d] -> [S * B, d], step-major.
+    at::Tensor film_input =
+        at::mish(time_film(hidden).unsqueeze(1) + condition.summary.unsqueeze(0)).view({steps * batch, d});
+    at::Tensor tokens = memory_norm(time_tokens(hidden).view({steps, 2, d}));  // [S, 2, d]
+    cache.steps.resize(timesteps.size());
+    for (auto& layer : decoder_layers_) {
+        const LayerFilm film = layer->film(film_input);                                // [S * B, 1, d]
+        const AttentionMemory memory = layer->cross_attn->memory(tokens, condition.frames, rotary_);  // [S, 2, h, hd]
+        for (int64_t i = 0; i < steps; ++i) {
+            TimeState& state = cache.steps[static_cast<size_t>(i)];
+            LayerFilm step_film;
+            for (int j = 0; j < 3; ++j) {
+                step_film.scale[j] = film.scale[j].narrow(0, i * batch, batch);  // [B, 1, d]
+                step_film.shift[j] = film.shift[j].narrow(0, i * batch, batch);
+            }
+            state.film.push_back(step_film);
+            state.memory.push_back({memory.keys.narrow(0, i, 1), memory.values.narrow(0, i, 1)});
+        }
     }
     return cache;
 }
@@ -326,7 +387,16 @@ at::Tensor DenoiserImpl::forward_cached(const at::Tensor& x_t, size_t step_index
                                         const DenoiserCache& cache) {
     TORCH_CHECK(step_index < cache.steps.size(), "step ", step_index, " outside the cache's ",
                 cache.steps.size(), " steps");
-    return decode(x_t, cache.condition, cache.steps[step_index]);
+    if (at::GradMode::is_enabled()) return decode(x_t, cache.condition, cache.steps[step_index]);
+    // No autograd wanted (DDIM inversion, vanilla decoding): inference mode also skips the
+    // autograd dispatch and version counters (~2 % of a batch-1 step here). The result is
+    // cloned out of it so callers get a normal tensor (in-place updates, requires_grad allowed).
+    at::Tensor x0;
+    {
+        c10::InferenceMode inference;
+        x0 = decode(x_t, cache.condition, cache.steps[step_index]);
+    }
+    return x0.clone();
 }
 
 // ---- helpers -----------------------------------------------------------------------------

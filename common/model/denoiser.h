@@ -29,20 +29,32 @@
 namespace sb::model {
 
 // Interleaved rotary position embedding over a width W: pair (2i, 2i+1) at position p turns by
-// p * base^(-2i / W). Holds precomputed cos/sin tables for positions [0, max_positions).
+// p * base^(-2i / W). Holds precomputed cos/sin tables for positions [0, max_positions), and
+// the same tables times query_scale, so rotating queries costs no per-call table products.
 class RotaryEmbedding {
 public:
     RotaryEmbedding() = default;
-    RotaryEmbedding(int64_t width, int64_t max_positions, double base = 10000.0);
+    RotaryEmbedding(int64_t width, int64_t max_positions, double base = 10000.0,
+                    double query_scale = 1.0);
 
     // x: [B, T, W] or [B, T, N, W] float32 (N vectors per position, e.g. q and k), positions
     // offset .. offset + T - 1; scale multiplies the result (folds the attention scale in).
     at::Tensor rotate(const at::Tensor& x, int64_t offset, double scale = 1.0) const;
+    // qk: [B, T, 2, W] (queries, then keys; the last dim contiguous) at positions 0 .. T-1 ->
+    // [B, T, 2, W] contiguous: queries rotated and times `scale`, keys rotated. Equals
+    // stacking rotate(q, 0, scale) and rotate(k, 0) bit for bit, in one pass.
+    at::Tensor rotate_queries_keys(const at::Tensor& qk, double scale) const;
     int64_t max_positions() const { return cos_.defined() ? cos_.size(0) : 0; }
 
 private:
+    // x * cos + swap_pairs(x) * sin over the last dim; cos and sin broadcast against x.
+    static at::Tensor apply(const at::Tensor& x, const at::Tensor& cos, const at::Tensor& sin);
+
     at::Tensor cos_;          // [P, W]: cos of each pair's angle, repeated for both members
     at::Tensor sin_signed_;   // [P, W]: (-sin, +sin) per pair
+    double query_scale_ = 1.0;
+    at::Tensor query_cos_, query_sin_;  // [P, W]: cos_ and sin_signed_ times query_scale_
+    at::Tensor pair_cos_, pair_sin_;    // [P, 2, W]: (query table, plain table) per position
 };
 
 // Keys and values of attention memory, already split into heads and rotated.
@@ -216,10 +228,13 @@ public:
     at::Tensor decode(const at::Tensor& x_t, const ConditionState& condition,
                       const TimeState& time);
 
-    // Condition and time states for every timestep of `timesteps` (cond: [B, T, C]).
+    // Condition and time states for every timestep of `timesteps` (cond: [B, T, C]); the time
+    // states of all steps are computed in one batch (equal to encode_time per step within
+    // float rounding, ~1e-7 relative).
     DenoiserCache prepare(const at::Tensor& cond, const std::vector<int64_t>& timesteps,
                           const at::Tensor& keep_condition = {});
     // x_t: [B, T, F] with the cache's B (or cache batch 1); step_index into cache.timesteps.
+    // Without grad mode it runs in c10::InferenceMode (the result is a normal tensor).
     at::Tensor forward_cached(const at::Tensor& x_t, size_t step_index, const DenoiserCache& cache);
 
     const DenoiserConfig& config() const { return config_; }

@@ -136,6 +136,53 @@ TEST_CASE("denoiser: rotary attention scores depend only on position differences
     CHECK(torch::allclose(rotary.rotate(q.slice(1, 0, 4), 5), rotary.rotate(q, 0).slice(1, 5, 9)));
 }
 
+TEST_CASE("rotary: queries and keys rotated in one pass equal two rotations bit for bit",
+          "[model]") {
+    const int64_t width = 8, frames = 6;
+    const double scale = 1.0 / std::sqrt(4.0);
+    sb::model::RotaryEmbedding rotary(width, frames + 2, /*base=*/10000.0, scale);
+    torch::manual_seed(5);
+    // q, k and v of one projection: [B, T, 3, W]; queries and keys are a strided view of it.
+    auto projected = torch::randn({2, frames, 3, width});
+    auto q = projected.select(2, 0), k = projected.select(2, 1);
+    auto both = rotary.rotate_queries_keys(projected.narrow(2, 0, 2), scale);
+    REQUIRE(both.sizes() == torch::IntArrayRef({2, frames, 2, width}));
+    CHECK(torch::equal(both.select(2, 0), rotary.rotate(q, 0, scale)));
+    CHECK(torch::equal(both.select(2, 1), rotary.rotate(k, 0)));
+    // The precomputed query tables equal scaling per call (a rotary without them).
+    sb::model::RotaryEmbedding plain(width, frames + 2);
+    CHECK(torch::equal(rotary.rotate(q, 0, scale), plain.rotate(q, 0, scale)));
+    CHECK(torch::equal(both.select(2, 1), plain.rotate(k, 0)));
+    // Another scale or dtype takes the general path and still agrees.
+    CHECK(torch::equal(rotary.rotate_queries_keys(projected.narrow(2, 0, 2), 0.3).select(2, 0),
+                       plain.rotate(q, 0, 0.3)));
+    auto as_double = projected.to(torch::kDouble);
+    CHECK(torch::allclose(rotary.rotate_queries_keys(as_double.narrow(2, 0, 2), scale)
+                              .select(2, 0)
+                              .to(torch::kFloat),
+                          both.select(2, 0), 1e-6, 1e-6));
+}
+
+TEST_CASE("denoiser: the cached forward without gradients returns an ordinary tensor",
+          "[model]") {
+    // It runs in inference mode; callers may still update the result in place or take
+    // gradients through it later.
+    torch::manual_seed(6);
+    auto config = tiny_config();
+    sb::model::Denoiser model(config);
+    model->eval();
+    auto in = random_inputs(config, 1, config.frames);
+    at::Tensor out;
+    {
+        torch::NoGradGuard no_grad;
+        auto cache = model->prepare(in.cond, {10, 500});
+        out = model->forward_cached(in.x_t, 1, cache);
+    }
+    CHECK_FALSE(out.is_inference());
+    out.mul_(2.0);
+    CHECK(out.requires_grad_(true).requires_grad());
+}
+
 TEST_CASE("denoiser: frozen parameters still give gradients with respect to the motion",
           "[model]") {
     torch::manual_seed(5);
