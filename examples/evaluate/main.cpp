@@ -13,6 +13,7 @@
 
 #include "common/util/cli.h"
 #include "common/util/fs.h"
+#include "common/util/heap.h"
 #include "common/util/json.h"
 #include "common/util/log.h"
 #include "examples/evaluate/evaluation.h"
@@ -32,6 +33,7 @@ std::vector<std::string> split_commas(const std::string& text) {
 }  // namespace
 
 int main(int argc, char** argv) {
+    sb::util::configure_heap_for_tensors();  // tensors reuse freed memory (heap.h)
     sb::util::init_logging();
     sb::eval::EvaluationOptions options;
     std::string data_root, store, styles, methods = "vanilla,kmcg", json_out;
