@@ -29,25 +29,43 @@ constexpr double kTinyResidual = 1e-12;
 // included: spreading only its signal part (the model's own noise estimate in place of the
 // projection's fresh noise) left the noise of a keyframe inconsistent with its neighbours' and
 // the tiny models answered with 17 cm root jumps at the keyframes (measured 2026-12-13).
-// x, projected [B, T, F]; measured [B or 1, T, F] bool.
-at::Tensor blended_projection(const at::Tensor& x, const at::Tensor& projected,
-                              const at::Tensor& measured, int blend) {
-    if (blend <= 0) return torch::where(measured, projected, x);
-    const int64_t batch = x.size(0), frames = x.size(1), features = x.size(2);
-    at::Tensor kernel = torch::arange(-blend, blend + 1, x.options());
-    kernel = ((1.0 + torch::cos(kernel * (std::numbers::pi / (blend + 1)))) * 0.5).view({1, 1, -1});
-    // [B, T, F] -> [B * F, 1, T] for a 1-D convolution along time, and back.
-    auto spread = [&](const at::Tensor& v) {
+// The kernel and the coverage depend only on the mask, so they are built once per decoding.
+class BlendedProjection {
+public:
+    // like: [B, T, F] (shape and dtype of the iterates); measured [B or 1, T, F] bool.
+    BlendedProjection(const at::Tensor& like, const at::Tensor& measured, int blend)
+        : measured_(measured), blend_(blend) {
+        if (blend <= 0) return;
+        kernel_ = torch::arange(-blend, blend + 1, like.options());
+        kernel_ =
+            ((1.0 + torch::cos(kernel_ * (std::numbers::pi / (blend + 1)))) * 0.5).view({1, 1, -1});
+        coverage_ =
+            spread(measured.to(like.scalar_type()).expand_as(like).contiguous()).clamp_min(1.0);
+    }
+
+    // x, projected [B, T, F].
+    at::Tensor operator()(const at::Tensor& x, const at::Tensor& projected) const {
+        if (blend_ <= 0) return torch::where(measured_, projected, x);
+        const at::Tensor displacement =
+            torch::where(measured_, projected - x, torch::zeros_like(x));
+        return torch::where(measured_, projected, x + spread(displacement) / coverage_);
+    }
+
+private:
+    // [B, T, F] -> [B * F, 1, T], a 1-D convolution along time, and back.
+    at::Tensor spread(const at::Tensor& v) const {
+        const int64_t batch = v.size(0), frames = v.size(1), features = v.size(2);
         const at::Tensor series = v.permute({0, 2, 1}).reshape({-1, 1, frames});
-        return torch::conv1d(series, kernel, /*bias=*/{}, /*stride=*/1, /*padding=*/blend)
+        return torch::conv1d(series, kernel_, /*bias=*/{}, /*stride=*/1, /*padding=*/blend_)
             .view({batch, features, frames})
             .permute({0, 2, 1});
-    };
-    const at::Tensor indicator = measured.to(x.scalar_type()).expand_as(x).contiguous();
-    const at::Tensor displacement = torch::where(measured, projected - x, torch::zeros_like(x));
-    const at::Tensor coverage = spread(indicator).clamp_min(1.0);
-    return torch::where(measured, projected, x + spread(displacement) / coverage);
-}
+    }
+
+    at::Tensor measured_;
+    int blend_;
+    at::Tensor kernel_;    // [1, 1, 2B + 1] raised cosine
+    at::Tensor coverage_;  // [B, T, F] summed kernel weights, at least 1
+};
 
 }  // namespace
 
@@ -78,6 +96,7 @@ at::Tensor kmcg_decode(X0Denoiser& denoiser, const at::Tensor& latent, const Ddi
     torch::NoGradGuard no_grad;
     at::Generator generator = at::detail::createCPUGenerator(options.seed);
     const at::Tensor measured = measurement.mask > 0;
+    const BlendedProjection project(latent, measured, options.blend_frames);
     at::Tensor x = latent;
     for (int i = grid.steps(); i >= 1; --i) {
         const int64_t t = grid.timesteps[static_cast<size_t>(i - 1)];
@@ -109,7 +128,7 @@ at::Tensor kmcg_decode(X0Denoiser& denoiser, const at::Tensor& latent, const Ddi
                 projected =
                     measurement.values * std::sqrt(ab_prev) + noise * std::sqrt(1.0 - ab_prev);
             }
-            next = blended_projection(next, projected, measured, options.blend_frames);
+            next = project(next, projected);
         }
         x = next;
         if (observer) observer(i - 1, x);
