@@ -30,6 +30,14 @@ std::string method_name(TransferMethod m) {
     return std::string(diffusion::transfer_method_name(m));
 }
 
+// The rows of the tables: each method, then the "generated" reference when asked for.
+std::vector<std::string> row_names(const EvaluationOptions& options) {
+    std::vector<std::string> names;
+    for (TransferMethod method : options.methods) names.push_back(method_name(method));
+    if (options.generated) names.emplace_back(kGeneratedRow);
+    return names;
+}
+
 // Everything the protocol needs of one style: its model and its held-out clips, split into
 // sources and references, with the motions' positions and derived metric rows.
 struct StyleData {
@@ -339,9 +347,20 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
                                         "): non-finite transferred features");
             }
         }
+        if (options.generated) {
+            // B's model sampled from fresh noise on the sources' paths: nothing of the source
+            // motion but its condition. One seeded generator per batch: same seed, same rows.
+            start = std::chrono::steady_clock::now();
+            at::Generator generator =
+                at::detail::createCPUGenerator(options.transfer.seed * 1'000'003ULL +
+                                               static_cast<uint64_t>(begin) + 1);
+            const at::Tensor noise = at::randn(features.sizes(), generator, features.options());
+            transferred[kGeneratedRow].push_back(target.decode(noise));
+            seconds[kGeneratedRow] +=
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        }
     }
-    for (TransferMethod method : options.methods) {
-        const std::string name = method_name(method);
+    for (const std::string& name : row_names(options)) {
         const at::Tensor out = torch::cat(transferred[name]);
         SB_ASSIGN_OR_RETURN(const Posed posed, motion_positions(layout, out, a.condition));
         const auto& positions = posed.positions;
@@ -457,8 +476,7 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
             result.pairs.push_back(std::move(pair));
         }
     }
-    for (TransferMethod method : options.methods) {
-        const std::string name = method_name(method);
+    for (const std::string& name : row_names(options)) {
         MethodMetrics mean;
         for (const PairResult& p : result.pairs) {
             const MethodMetrics& m = p.methods.at(name);
@@ -540,6 +558,7 @@ json::Value to_json(const EvaluationResult& r) {
     protocol["seed"] = static_cast<int64_t>(o.transfer.seed);
     protocol["fpd_poses_per_150_frames"] = o.fpd_poses;
     protocol["cycle"] = o.cycle;
+    protocol["generated"] = o.generated;
     protocol["fmd"] =
         "Frechet distance of per-frame joint speed and acceleration magnitudes "
         "(FK, metres, m/s, m/s^2) of transferred motions vs the reference clips of "
@@ -616,7 +635,11 @@ std::string format_report(const EvaluationResult& r) {
            "keyframes (half a gap or more), same frames on both sides\n"
         << "  cycle: source -> target -> source by the same method, mean per-frame L2 of the "
            "source model's standardized features"
-        << (o.cycle ? "" : " (not run)") << "\n\n";
+        << (o.cycle ? "" : " (not run)") << "\n"
+        << (o.generated ? "  generated: the target model sampled from noise on each source's path "
+                          "(no inversion, no keyframes): what the path alone gives\n"
+                        : "")
+        << "\n";
     out << "Styles (speed, accel: mean joint speed and acceleration of the references)\n"
            "  style        version  train clips  held-out clips  FMD real/real  body FMD  "
            "foot skating (m/s)  speed (m/s)  accel (m/s^2)\n";
@@ -633,6 +656,7 @@ std::string format_report(const EvaluationResult& r) {
     if (o.cycle) {
         out << "  method        cycle L2   L2 / frames\n";
         for (const auto& [name, m] : r.mean) {
+            if (name == kGeneratedRow) continue;  // no transfer to bridge back
             out << "  " << name << std::string(12 - std::min<size_t>(12, name.size()), ' ')
                 << fixed(m.cycle_l2, 10) << fixed(m.cycle_l2 / r.frames, 14, 6) << "\n";
         }

@@ -42,11 +42,17 @@ struct EvaluationOptions {
     int references = 64;                  // real reference clips per style (after the sources)
     int batch = 32;                       // clips per sampler batch
     bool cycle = true;                    // also bridge back for cycle consistency
+    // Also a "generated" row: the target model sampled from noise on each source's path (no
+    // inversion, no keyframes), what the path alone gives: the reference for FMD and FPD.
+    bool generated = false;
     double fpd_poses = 5.0;               // salient poses per 150 frames for FPD
     diffusion::TransferOptions transfer;  // steps, keyframes, gap, alpha, seed (method ignored)
 
     Status validate() const;
 };
+
+// Name of the optional reference row (EvaluationOptions::generated) beside the methods.
+inline constexpr const char* kGeneratedRow = "generated";
 
 struct MethodMetrics {
     double fmd_target = 0;       // FMD of the transferred motions to the target's references

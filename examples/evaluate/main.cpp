@@ -76,6 +76,10 @@ int main(int argc, char** argv) {
         .add_double("--fpd-poses", "P", "salient poses per 150 frames for FPD (default 5)",
                     &options.fpd_poses, 0.01, 150.0)
         .add_flag("--no-cycle", "skip the cycle-consistency transfers (Table 1)", &no_cycle)
+        .add_flag("--generated",
+                  "add a 'generated' row: the target model sampled from noise on each source's "
+                  "path (no inversion, no keyframes), what the path alone gives",
+                  &options.generated)
         .add_int("--threads", "T", "LibTorch threads (default 1)", &threads, 1, 64)
         .add_flag("--json", "print the numbers as one JSON object instead of tables", &json)
         .add_string("--json-out", "FILE",

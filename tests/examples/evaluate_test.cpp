@@ -119,6 +119,55 @@ TEST_CASE(
     CHECK(r.out.find(fpd) != std::string::npos);
 }
 
+TEST_CASE("evaluate: --generated adds the target model's samples on the sources' paths, "
+          "the same for the same seed",
+          "[examples]") {
+    auto args = fixture().command();
+    for (const char* a : {"--generated", "--no-cycle", "--styles", "happy,tired", "--methods",
+                          "vanilla", "--json"}) {
+        args.push_back(a);
+    }
+    const auto first = run_process(args);
+    INFO(first.err);
+    REQUIRE(first.exit_code == 0);
+    const auto root = sb::json::parse(first.out).value();
+    CHECK(root.find("protocol")->find("generated")->as_bool());
+    const auto& pairs = root.find("pairs")->as_array();
+    REQUIRE(pairs.size() == 2);
+    for (const auto& p : pairs) {
+        const auto* generated = p.find("methods")->find("generated");
+        const auto* vanilla = p.find("methods")->find("vanilla");
+        REQUIRE(generated != nullptr);
+        REQUIRE(vanilla != nullptr);
+        for (const char* key : {"fmd_target", "fmd_source", "fpd", "mean_joint_speed_m_per_s"}) {
+            const double v = generated->find(key)->as_double();
+            CHECK(std::isfinite(v));
+            CHECK(v > 0.0);
+        }
+        // Fresh noise, not the sources' inversion: other motions than vanilla's.
+        CHECK(generated->find("fmd_target")->as_double() !=
+              vanilla->find("fmd_target")->as_double());
+    }
+    CHECK(root.find("mean")->find("generated") != nullptr);
+    const auto second = run_process(args);
+    REQUIRE(second.exit_code == 0);
+    const auto again = sb::json::parse(second.out).value();
+    for (size_t i = 0; i < pairs.size(); ++i) {
+        const auto* a = pairs[i].find("methods")->find("generated");
+        const auto* b = again.find("pairs")->as_array()[i].find("methods")->find("generated");
+        for (const char* key : {"fmd_target", "fmd_source", "fpd"}) {
+            CHECK(a->find(key)->as_double() == b->find(key)->as_double());
+        }
+    }
+
+    // The text report names the row and what it is.
+    args.pop_back();
+    const auto text = run_process(args);
+    REQUIRE(text.exit_code == 0);
+    CHECK(text.out.find("generated: the target model sampled from noise") != std::string::npos);
+    CHECK(text.out.find("  generated ") != std::string::npos);
+}
+
 TEST_CASE("evaluate: --json and --json-out together is a usage error", "[examples]") {
     auto args = fixture().command();
     for (const char* a : {"--json", "--json-out", "x.json"}) args.push_back(a);
