@@ -20,13 +20,14 @@ std::string format_duration(double seconds) {
 }
 
 ProgressMeter::ProgressMeter(std::string label, int64_t total, std::string unit,
-                             std::chrono::milliseconds interval)
+                             std::chrono::milliseconds interval, std::FILE* out)
     : label_(std::move(label)),
       total_(total),
       unit_(std::move(unit)),
       interval_(interval),
       start_(std::chrono::steady_clock::now()),
-      last_print_(start_) {}
+      last_print_(start_),
+      out_(out) {}
 
 double ProgressMeter::elapsed_seconds() const {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
@@ -35,7 +36,14 @@ double ProgressMeter::elapsed_seconds() const {
 void ProgressMeter::update(int64_t done, const std::string& detail, int64_t items,
                            const std::string& items_unit) {
     auto now = std::chrono::steady_clock::now();
-    if (start_done_ < 0) start_done_ = done > 0 ? done - 1 : 0;
+    if (start_done_ < 0) {
+        start_done_ = done > 0 ? done - 1 : 0;
+        // A resumed run (done = 1001 after 1000 earlier steps) did only the last unit's items.
+        start_items_ = done > 0 && items > 0 ? static_cast<double>(items) *
+                                                   static_cast<double>(start_done_) /
+                                                   static_cast<double>(done)
+                                             : 0.0;
+    }
     bool last = done >= total_;
     if (printed_ && !last && now - last_print_ < interval_) return;
     last_print_ = now;
@@ -49,8 +57,8 @@ void ProgressMeter::update(int64_t done, const std::string& detail, int64_t item
     if (!detail.empty()) line += " " + detail;
     char buf[96];
     if (items >= 0 && elapsed > 0) {
-        std::snprintf(buf, sizeof(buf), " | %.1f %s/s", static_cast<double>(items) / elapsed,
-                      items_unit.c_str());
+        std::snprintf(buf, sizeof(buf), " | %.1f %s/s",
+                      (static_cast<double>(items) - start_items_) / elapsed, items_unit.c_str());
     } else {
         std::snprintf(buf, sizeof(buf), " | %.2f %s/s", rate, unit_.c_str());
     }
@@ -59,7 +67,8 @@ void ProgressMeter::update(int64_t done, const std::string& detail, int64_t item
     line += last          ? " | took " + format_duration(elapsed)
             : rate > 0    ? " | ETA " + format_duration(eta)
                           : std::string(" | ETA -");
-    std::fprintf(stderr, "%s\n", line.c_str());
+    std::fprintf(out_, "%s\n", line.c_str());
+    std::fflush(out_);
 }
 
 }  // namespace sb::util

@@ -2,19 +2,22 @@
 
 #include <chrono>
 #include <cstdint>
+#include <cstdio>
 #include <string>
 
 namespace sb::util {
 
 // Progress of long work on stderr: "train 120/500 (24%) loss 0.1234 | 45.1 clips/s | ETA 1m20s".
-// Throttled to one line per `interval`, plus the first and the last step.
+// Throttled to one line per `interval`, plus the first and the last step. Rates and the ETA
+// count only the work of this run: a resumed run's first update may start at any `done`.
 class ProgressMeter {
 public:
     ProgressMeter(std::string label, int64_t total, std::string unit = "steps",
-                  std::chrono::milliseconds interval = std::chrono::milliseconds(2000));
+                  std::chrono::milliseconds interval = std::chrono::milliseconds(2000),
+                  std::FILE* out = stderr);
 
     // `done` units finished so far; `detail` is appended ("loss 0.1234"); `items` counts what
-    // the rate is about (clips) when it differs from units.
+    // the rate is about (clips, in total like `done`) when it differs from units.
     void update(int64_t done, const std::string& detail = "", int64_t items = -1,
                 const std::string& items_unit = "");
     // Seconds since construction.
@@ -27,7 +30,9 @@ private:
     std::chrono::milliseconds interval_;
     std::chrono::steady_clock::time_point start_;
     std::chrono::steady_clock::time_point last_print_;
-    int64_t start_done_ = -1;
+    std::FILE* out_;
+    int64_t start_done_ = -1;   // units done before this run's first update's unit
+    double start_items_ = 0;    // items of those units (in proportion to the first update's)
     bool printed_ = false;
 };
 
