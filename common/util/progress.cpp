@@ -36,14 +36,7 @@ double ProgressMeter::elapsed_seconds() const {
 void ProgressMeter::update(int64_t done, const std::string& detail, int64_t items,
                            const std::string& items_unit) {
     auto now = std::chrono::steady_clock::now();
-    if (start_done_ < 0) {
-        start_done_ = done > 0 ? done - 1 : 0;
-        // A resumed run (done = 1001 after 1000 earlier steps) did only the last unit's items.
-        start_items_ = done > 0 && items > 0 ? static_cast<double>(items) *
-                                                   static_cast<double>(start_done_) /
-                                                   static_cast<double>(done)
-                                             : 0.0;
-    }
+    if (start_done_ < 0) start_done_ = done > 0 ? done - 1 : 0;
     bool last = done >= total_;
     if (printed_ && !last && now - last_print_ < interval_) return;
     last_print_ = now;
@@ -57,8 +50,13 @@ void ProgressMeter::update(int64_t done, const std::string& detail, int64_t item
     if (!detail.empty()) line += " " + detail;
     char buf[96];
     if (items >= 0 && elapsed > 0) {
-        std::snprintf(buf, sizeof(buf), " | %.1f %s/s",
-                      (static_cast<double>(items) - start_items_) / elapsed, items_unit.c_str());
+        // `items` counts from 0 like `done`; this run did the share of them that its units are
+        // (a run resumed at 1000 that reached 1003 did 3 units' items, not 1003 units').
+        const double items_this_run =
+            done > 0 ? static_cast<double>(items) * units_done / static_cast<double>(done)
+                     : static_cast<double>(items);
+        std::snprintf(buf, sizeof(buf), " | %.1f %s/s", items_this_run / elapsed,
+                      items_unit.c_str());
     } else {
         std::snprintf(buf, sizeof(buf), " | %.2f %s/s", rate, unit_.c_str());
     }

@@ -31,8 +31,7 @@ private:
     std::chrono::steady_clock::time_point start_;
     std::chrono::steady_clock::time_point last_print_;
     std::FILE* out_;
-    int64_t start_done_ = -1;   // units done before this run's first update's unit
-    double start_items_ = 0;    // items of those units (in proportion to the first update's)
+    int64_t start_done_ = -1;  // units done before this run's first update's unit
     bool printed_ = false;
 };
 
