@@ -4,7 +4,7 @@
 //   coordinator transfer --connect tcp://HOST:PORT --key FILE --coordinator-key FILE
 //       --from A --to B --motion IN.bvh --out OUT.bvh
 //       [--method vanilla|projection|kmcg] [--steps S] [--keyframes K] [--alpha A]
-//       [--blend B (local only)] [--seed S]
+//       [--blend B (local only)] [--keyframe-restyle W (local only)] [--seed S]
 //       [--version V | --from-version V --to-version V] [--threads T] [--timeout S] [--json]
 //
 // Local (--store): the models are read from DIR/models/<style>/<version>/
@@ -17,8 +17,8 @@
 // The output is BVH on the input's skeleton at 30 fps, as long as the input, replaced atomically
 // (a failure leaves an existing OUT.bvh as it was). --json prints one object on stdout:
 //   {"from": {"style", "version"}, "to": {"style", "version"}, "method", "steps", "keyframes",
-//    "alpha", "blend_frames" (local), "seed", "frames_in", "fps_in", "frames_out", "fps_out",
-//    "seconds", "output"}
+//    "alpha", "blend_frames" and "keyframe_restyle" (local), "seed", "frames_in", "fps_in",
+//    "frames_out", "fps_out", "seconds", "output"}
 // and, for a remote transfer, "coordinator" (the endpoint) and "audit_seq" (the coordinator's
 // audit record of the request).
 #include <ATen/Parallel.h>
@@ -51,6 +51,7 @@ struct TransferCommandConfig {
     int timeout_s = 600;          // how long a remote transfer may take, seconds
     bool threads_given = false;   // --threads was on the command line
     bool blend_given = false;     // --blend was on the command line
+    bool restyle_given = false;   // --keyframe-restyle was on the command line
     std::string from_style;    // style of the input motion
     std::string to_style;      // style to transfer to
     std::string motion_path;   // input BVH
@@ -96,6 +97,12 @@ struct TransferCommandConfig {
                 return Status::invalid_argument(
                     "--blend applies to local transfers; a coordinator blends with its default (" +
                     std::to_string(diffusion::TransferOptions{}.blend_frames) + " frames)");
+            }
+            if (restyle_given) {
+                return Status::invalid_argument(
+                    "--keyframe-restyle applies to local transfers; a coordinator restyles "
+                    "keyframes with its default (" +
+                    json::dump(json::Value(diffusion::TransferOptions{}.keyframe_restyle)) + ")");
             }
             if (options.alpha > 1000) {
                 return Status::invalid_argument("--alpha must be at most 1000 for --connect");
@@ -178,6 +185,7 @@ Status run_local_transfer(const TransferCommandConfig& config) {
         o["keyframes"] = options.keyframes;
         o["alpha"] = options.alpha;
         o["blend_frames"] = options.blend_frames;
+        o["keyframe_restyle"] = options.keyframe_restyle;
         o["seed"] = static_cast<int64_t>(options.seed);
         o["frames_in"] = input.frames();
         o["fps_in"] = input.fps;
@@ -305,6 +313,11 @@ int transfer_command(const std::vector<std::string>& args) {
         .add_int("--blend", "B",
                  "frames a keyframe's projection fades over, 0 = hard replacement (default 14)",
                  &config.options.blend_frames, 0, 1000)
+        .add_double("--keyframe-restyle", "W",
+                    "how far keyframe poses move from the source's own towards their offset from the "
+                    "source style's mean re-expressed in the target style's statistics: 0 = the "
+                    "paper's KMCG, 1 = fully (default 0.5)",
+                    &config.options.keyframe_restyle, 0.0, 1.0)
         .add_int("--seed", "S", "seed of the KMCG projection noise (default 0)", &seed)
         .add_int("--version", "V", "model version of both styles (default: latest)",
                  &config.version, int64_t{1})
@@ -322,6 +335,7 @@ int transfer_command(const std::vector<std::string>& args) {
             config.options.seed = seed;
             config.threads_given = command.given("--threads");
             config.blend_given = command.given("--blend");
+            config.restyle_given = command.given("--keyframe-restyle");
             return config.validate();
         },
         [&]() -> Status {

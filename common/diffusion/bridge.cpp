@@ -83,7 +83,12 @@ at::Tensor StyleSampler::decode(const at::Tensor& latent, const KeyframeMeasurem
 KeyframeMeasurement keyframe_measurement(const Standardizer& target,
                                          const motion::FeatureLayout& layout,
                                          const at::Tensor& source_features_raw,
-                                         const std::vector<std::vector<int>>& keyframes) {
+                                         const std::vector<std::vector<int>>& keyframes,
+                                         const Standardizer* source, double restyle) {
+    TORCH_CHECK(restyle >= 0.0 && restyle <= 1.0, "keyframe restyle ", restyle,
+                " outside [0, 1]");
+    TORCH_CHECK(source != nullptr || restyle == 0.0,
+                "a keyframe restyle needs the source model's standardization");
     TORCH_CHECK(source_features_raw.dim() == 3 &&
                     source_features_raw.size(0) == static_cast<int64_t>(keyframes.size()),
                 "expected features [", keyframes.size(), ", T, F], got ",
@@ -105,7 +110,12 @@ KeyframeMeasurement keyframe_measurement(const Standardizer& target,
             mask[b][frame].copy_(motion_channels);
         }
     }
-    return {target.features_to_model(source_features_raw), mask};
+    at::Tensor values = target.features_to_model(source_features_raw);
+    if (restyle > 0.0) {
+        values = values * (1.0 - restyle) +
+                 source->features_to_model(source_features_raw) * restyle;
+    }
+    return {values, mask};
 }
 
 std::vector<double> joint_positions(const motion::Motion& motion) {

@@ -95,10 +95,18 @@ private:
 // The keyframe measurement for decoding with `target`: the motion channels (not the contact
 // flags) of `keyframes[b]` frames of each source motion, in the target model's units.
 //   source_features_raw: [B, T, F] raw; keyframes: B lists of frames in [0, T).
+// With `source` (the source model's standardization) and restyle w in [0, 1], the measured
+// values are (1 - w) T(raw) + w S(raw), where T and S standardize with the target's and the
+// source's statistics: w = 0 keeps the source's poses exactly (the paper's KMCG); w = 1 keeps
+// each keyframe's offset from the source style's mean in units of its spread, re-expressed
+// around the target style's mean, so a style's typical posture (a crouch, a lean) is not pinned
+// onto the other style. Both sets of statistics travel in the published bundles.
 KeyframeMeasurement keyframe_measurement(const Standardizer& target,
                                          const motion::FeatureLayout& layout,
                                          const at::Tensor& source_features_raw,
-                                         const std::vector<std::vector<int>>& keyframes);
+                                         const std::vector<std::vector<int>>& keyframes,
+                                         const Standardizer* source = nullptr,
+                                         double restyle = 0.0);
 
 // [T * J * 3] world joint positions of a motion (forward kinematics), for keyframes and metrics.
 std::vector<double> joint_positions(const motion::Motion& motion);

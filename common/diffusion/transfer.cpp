@@ -76,6 +76,10 @@ Status TransferOptions::validate() const {
         return Status::invalid_argument("blend frames " + std::to_string(blend_frames) +
                                         " outside [0, 1000]");
     }
+    if (!(keyframe_restyle >= 0.0 && keyframe_restyle <= 1.0)) {
+        return Status::invalid_argument("keyframe restyle " + std::to_string(keyframe_restyle) +
+                                        " outside [0, 1]");
+    }
     if (window_overlap < 0) {
         return Status::invalid_argument("window overlap " + std::to_string(window_overlap) +
                                         " is negative");
@@ -151,6 +155,7 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
         });
     }
     StyleSampler target_sampler(target, condition, grid, options.window_overlap);
+    const Standardizer source_standardizer(*source.standardization);
     const StepObserver decode_observer = [&](int level, const at::Tensor&) {
         if (progress) progress("decode", options.steps - level, options.steps);
     };
@@ -161,7 +166,8 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
         const std::vector<int> keyframes =
             motion_keyframes(resampled, options.keyframes, options.min_gap);
         const KeyframeMeasurement measurement =
-            keyframe_measurement(target_sampler.standardizer(), layout, features, {keyframes});
+            keyframe_measurement(target_sampler.standardizer(), layout, features, {keyframes},
+                                 &source_standardizer, options.keyframe_restyle);
         out = target_sampler.decode(latent, &measurement, kmcg_options(options.method, options),
                                     decode_observer);
     }

@@ -33,6 +33,12 @@ struct TransferOptions {
     double alpha = 0.1;      // KMCG step (alpha / ||r||) grad ||r||^2; SPEC says 1, measured
                              // 0.1 (examples/evaluate: >= 0.3 breaks the FMD bar)
     int blend_frames = 14;   // frames a keyframe's projection fades over (0: hard)
+    // How far the keyframe poses move from the source's raw poses towards their offsets from
+    // the source style's statistics re-expressed in the target's (keyframe_measurement): 0 is
+    // the paper's KMCG (the source's poses exactly), 1 the full restyle. SPEC has no such knob;
+    // measured 0.5 (examples/evaluate: at 0 the transfers are closer to the source style than
+    // to the target, above about 0.67 the FPD bar fails).
+    double keyframe_restyle = 0.5;
     // What the projected keyframe entries are noised with (kFresh: MCG's fresh noise).
     MeasurementNoise measurement_noise = MeasurementNoise::kFresh;
     uint64_t seed = 0;           // of the projection noise; same seed, same output

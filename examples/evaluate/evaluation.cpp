@@ -319,7 +319,9 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
                 out = target.decode(latent);
             } else {
                 const auto measurement =
-                    diffusion::keyframe_measurement(target.standardizer(), layout, features, keys);
+                    diffusion::keyframe_measurement(target.standardizer(), layout, features, keys,
+                                                    &source.standardizer(),
+                                                    options.transfer.keyframe_restyle);
                 out = target.decode(latent, &measurement, kmcg);
             }
             transferred[name].push_back(out);
@@ -333,7 +335,8 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
                 } else {
                     const auto measurement = diffusion::keyframe_measurement(
                         source.standardizer(), layout, out,
-                        keyframes_of(positions, layout, options.transfer));
+                        keyframes_of(positions, layout, options.transfer), &target.standardizer(),
+                        options.transfer.keyframe_restyle);
                     back = source.decode(back_latent, &measurement, kmcg);
                 }
                 cycle_total[name] +=
@@ -553,6 +556,7 @@ json::Value to_json(const EvaluationResult& r) {
     protocol["keyframe_min_gap"] = o.transfer.min_gap;
     protocol["alpha"] = o.transfer.alpha;
     protocol["blend_frames"] = o.transfer.blend_frames;
+    protocol["keyframe_restyle"] = o.transfer.keyframe_restyle;
     protocol["measurement_noise"] =
         std::string(diffusion::measurement_noise_name(o.transfer.measurement_noise));
     protocol["seed"] = static_cast<int64_t>(o.transfer.seed);
@@ -623,6 +627,7 @@ std::string format_report(const EvaluationResult& r) {
         << "  DDIM " << o.transfer.steps << " steps (one grid both ways); KMCG "
         << o.transfer.keyframes << " keyframes / 150 frames, gap " << o.transfer.min_gap
         << ", alpha " << o.transfer.alpha << ", blend " << o.transfer.blend_frames << " frames, "
+        << "keyframe restyle " << o.transfer.keyframe_restyle << ", "
         << diffusion::measurement_noise_name(o.transfer.measurement_noise)
         << " measurement noise, seed " << o.transfer.seed << "\n"
         << "  FMD: per-frame joint speed + acceleration magnitudes (FK, metres) vs references of "

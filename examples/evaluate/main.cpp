@@ -3,7 +3,8 @@
 //
 //   evaluate --data ROOT --store DIR [--styles a,b,...] [--methods vanilla,kmcg]
 //            [--sources N] [--references M] [--batch B] [--steps S] [--keyframes K]
-//            [--alpha A] [--blend B] [--seed S] [--fpd-poses P] [--no-cycle] [--threads T]
+//            [--alpha A] [--blend B] [--keyframe-restyle W]
+//            [--seed S] [--fpd-poses P] [--no-cycle] [--threads T]
 //            [--json | --json-out FILE]
 #include <ATen/Parallel.h>
 #include <spdlog/spdlog.h>
@@ -68,6 +69,11 @@ int main(int argc, char** argv) {
                     &options.transfer.alpha, 0.0, 1e6)
         .add_int("--blend", "B", "frames a keyframe's projection fades over, 0 = hard (default 14)",
                  &options.transfer.blend_frames, 0, 1000)
+        .add_double("--keyframe-restyle", "W",
+                    "how far keyframe poses move from the source's own towards their offset from the "
+                    "source style's mean re-expressed in the target style's statistics: 0 = the "
+                    "paper's KMCG, 1 = fully (default 0.5)",
+                    &options.transfer.keyframe_restyle, 0.0, 1.0)
         .add_string("--noise", "N",
                     "what projected keyframes are noised with: fresh (MCG, default) or "
                     "predicted (the model's own noise estimate)",

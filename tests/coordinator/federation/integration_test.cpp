@@ -628,6 +628,12 @@ TEST_CASE("federation: coordinator transfer --connect writes what --store writes
     auto threads = transfer(out, remote, {"--threads", "2"});
     CHECK(threads.exit_code == 2);
     CHECK_THAT(threads.err, Catch::Contains("serve --torch-threads"));
+    auto blend = transfer(out, remote, {"--blend", "3"});
+    CHECK(blend.exit_code == 2);
+    CHECK_THAT(blend.err, Catch::Contains("--blend applies to local transfers"));
+    auto restyle = transfer(out, remote, {"--keyframe-restyle", "0"});
+    CHECK(restyle.exit_code == 2);
+    CHECK_THAT(restyle.err, Catch::Contains("--keyframe-restyle applies to local transfers"));
     CHECK(read(out) == remote_bvh);
 
     d.process().signal(SIGTERM);
