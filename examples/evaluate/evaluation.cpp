@@ -688,7 +688,7 @@ std::string format_report(const EvaluationResult& r) {
             auto closer = [](double t, double s) { return t < s ? "target" : "SOURCE"; };
             char line[320];
             std::snprintf(line, sizeof line,
-                          "    %-8s FMD %9.2f / %9.2f %s  body %8.2f / %8.2f %s  FPD %6.4f  "
+                          "    %-10s FMD %9.2f / %9.2f %s  body %8.2f / %8.2f %s  FPD %6.4f  "
                           "unpinned %6.4f  speed %5.3f  accel %6.3f\n",
                           name.c_str(), m.fmd_target, m.fmd_source,
                           closer(m.fmd_target, m.fmd_source), m.fmd_body_target, m.fmd_body_source,

@@ -64,6 +64,7 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
     CHECK(protocol.find("references")->as_int() == 3);
     CHECK(protocol.find("steps")->as_int() == 3);
     CHECK(protocol.find("measurement_noise")->as_string() == "fresh");
+    CHECK(protocol.find("keyframe_restyle")->as_double() == Approx(0.5));
     REQUIRE(root.find("styles")->as_array().size() == 3);
     for (const auto& s : root.find("styles")->as_array())
         CHECK(s.find("heldout_clips")->as_int() == 6);
@@ -105,7 +106,8 @@ TEST_CASE(
     REQUIRE(r.exit_code == 0);
     for (const char* text : {"Protocol", "Table 1", "Table 2", "happy -> tired", "tired -> happy",
                              "of the transferred motions to the TARGET and to the SOURCE",
-                             "body FMD", "Quality bar", "(not run)", "not run (--no-cycle)"}) {
+                             "body FMD", "Quality bar", "(not run)", "not run (--no-cycle)",
+                             "keyframe restyle 0.5"}) {
         CHECK(r.out.find(text) != std::string::npos);
     }
     const auto root = sb::json::parse(sb::util::read_file(numbers, 1u << 24).value()).value();
