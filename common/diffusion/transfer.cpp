@@ -155,7 +155,6 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
         });
     }
     StyleSampler target_sampler(target, condition, grid, options.window_overlap);
-    const Standardizer source_standardizer(*source.standardization);
     const StepObserver decode_observer = [&](int level, const at::Tensor&) {
         if (progress) progress("decode", options.steps - level, options.steps);
     };
@@ -165,6 +164,7 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
     } else {
         const std::vector<int> keyframes =
             motion_keyframes(resampled, options.keyframes, options.min_gap);
+        const Standardizer source_standardizer(*source.standardization);
         const KeyframeMeasurement measurement =
             keyframe_measurement(target_sampler.standardizer(), layout, features, {keyframes},
                                  &source_standardizer, options.keyframe_restyle);
