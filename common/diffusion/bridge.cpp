@@ -3,6 +3,7 @@
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <cmath>
 
 namespace sb::diffusion {
 namespace {
@@ -70,6 +71,19 @@ StyleSampler::StyleSampler(const StyleModel& model, const at::Tensor& condition_
 
 at::Tensor StyleSampler::invert(const at::Tensor& features_raw, const StepObserver& observer) {
     return ddim_invert(windowed_, standardizer_.features_to_model(features_raw), grid_, observer);
+}
+
+at::Tensor StyleSampler::invert_renoised(const at::Tensor& features_raw, int start_level,
+                                         const at::Tensor& noise, const StepObserver& observer) {
+    TORCH_CHECK(start_level >= 0 && start_level <= grid_.steps(), "renoise level ", start_level,
+                " outside [0, ", grid_.steps(), "]");
+    if (start_level == 0) return invert(features_raw, observer);
+    TORCH_CHECK(noise.sizes() == features_raw.sizes(), "renoise: noise ", noise.sizes(),
+                " does not match the motion ", features_raw.sizes());
+    const double ab = grid_.alpha_bar[static_cast<size_t>(start_level)];
+    const at::Tensor start =
+        standardizer_.features_to_model(features_raw) * std::sqrt(ab) + noise * std::sqrt(1.0 - ab);
+    return ddim_invert_from(windowed_, start, start_level, grid_, observer);
 }
 
 at::Tensor StyleSampler::decode(const at::Tensor& latent, const KeyframeMeasurement* measurement,

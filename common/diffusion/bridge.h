@@ -76,6 +76,11 @@ public:
 
     // features_raw: [B, T, F] -> latent [B, T, F] at the grid's last level.
     at::Tensor invert(const at::Tensor& features_raw, const StepObserver& observer = {});
+    // The same after first noising the motion to grid level `start_level` with `noise`
+    // [B, T, F] (x_k = sqrt(ab_k) x0 + sqrt(1 - ab_k) noise, in this model's units); the
+    // deterministic inversion continues from there. start_level 0 is invert().
+    at::Tensor invert_renoised(const at::Tensor& features_raw, int start_level,
+                               const at::Tensor& noise, const StepObserver& observer = {});
     // latent: [B, T, F] -> features [B, T, F] raw. With `measurement` (in this model's units, see
     // keyframe_measurement) and options, KMCG; without, vanilla DDIM.
     at::Tensor decode(const at::Tensor& latent, const KeyframeMeasurement* measurement = nullptr,

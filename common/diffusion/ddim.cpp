@@ -74,15 +74,30 @@ at::Tensor ddim_invert_step(const at::Tensor& x_prev, const at::Tensor& x0_hat,
 
 at::Tensor ddim_invert(X0Denoiser& denoiser, const at::Tensor& x0, const DdimGrid& grid,
                        const StepObserver& observer) {
-    TORCH_CHECK(x0.dim() == 3, "ddim_invert: expected x0 [B,T,F], got ", x0.sizes());
+    return ddim_invert_from(denoiser, x0, 0, grid, observer);
+}
+
+at::Tensor ddim_invert_from(X0Denoiser& denoiser, const at::Tensor& x_start, int start_level,
+                            const DdimGrid& grid, const StepObserver& observer) {
+    TORCH_CHECK(x_start.dim() == 3, "ddim_invert: expected x [B,T,F], got ", x_start.sizes());
+    TORCH_CHECK(start_level >= 0 && start_level <= grid.steps(), "ddim_invert: start level ",
+                start_level, " outside [0, ", grid.steps(), "]");
     torch::NoGradGuard no_grad;
-    at::Tensor x = x0;
-    for (int i = 1; i <= grid.steps(); ++i) {
+    at::Tensor x = x_start;
+    for (int i = start_level + 1; i <= grid.steps(); ++i) {
         const at::Tensor x0_hat = denoiser.predict_x0(x, grid.timesteps[static_cast<size_t>(i - 1)]);
         x = ddim_invert_step(x, x0_hat, grid, i);
         if (observer) observer(i, x);
     }
     return x;
+}
+
+int grid_level_at_or_below(const DdimGrid& grid, int64_t time) {
+    int level = 0;
+    for (int i = 1; i <= grid.steps(); ++i) {
+        if (grid.timesteps[static_cast<size_t>(i - 1)] <= time) level = i;
+    }
+    return level;
 }
 
 at::Tensor ddim_decode(X0Denoiser& denoiser, const at::Tensor& latent, const DdimGrid& grid,

@@ -75,6 +75,13 @@ using StepObserver = std::function<void(int level, const at::Tensor& x)>;
 // x0: [B, T, F] clean sample -> latent at level S (diffusion time T_train - 1). No gradients.
 at::Tensor ddim_invert(X0Denoiser& denoiser, const at::Tensor& x0, const DdimGrid& grid,
                        const StepObserver& observer = {});
+// The same from a sample already at level `start_level` (0: x_start is the clean sample, as
+// ddim_invert): steps start_level + 1 .. S. x_start: [B, T, F].
+at::Tensor ddim_invert_from(X0Denoiser& denoiser, const at::Tensor& x_start, int start_level,
+                            const DdimGrid& grid, const StepObserver& observer = {});
+// The highest grid level whose diffusion time is at most `time` (0 when even level 1 is above
+// it): where a sample noised to `time` joins the grid.
+int grid_level_at_or_below(const DdimGrid& grid, int64_t time);
 // latent: [B, T, F] at level S -> x0 [B, T, F]. No gradients.
 at::Tensor ddim_decode(X0Denoiser& denoiser, const at::Tensor& latent, const DdimGrid& grid,
                        const StepObserver& observer = {});

@@ -1,5 +1,6 @@
 #include "common/diffusion/transfer.h"
 
+#include <ATen/CPUGeneratorImpl.h>
 #include <torch/torch.h>
 
 #include <cmath>
@@ -53,6 +54,18 @@ KmcgOptions kmcg_options(TransferMethod method, const TransferOptions& options) 
     return kmcg;
 }
 
+at::Tensor source_latent(StyleSampler& source, const at::Tensor& features_raw,
+                         const DdimGrid& grid, const TransferOptions& options, uint64_t stream,
+                         const StepObserver& observer) {
+    const int level =
+        options.renoise_time > 0 ? grid_level_at_or_below(grid, options.renoise_time) : 0;
+    if (level == 0) return source.invert(features_raw, observer);
+    at::Generator generator = at::detail::createCPUGenerator(
+        options.seed * 0x9E3779B97F4A7C15ULL + stream * 2 + 1);
+    const at::Tensor noise = at::randn(features_raw.sizes(), generator, features_raw.options());
+    return source.invert_renoised(features_raw, level, noise, observer);
+}
+
 StyleModel style_model(const model::LoadedModel& loaded) {
     return {loaded.manifest.style, loaded.denoiser, &loaded.layout, &loaded.standardization};
 }
@@ -79,6 +92,10 @@ Status TransferOptions::validate() const {
     if (!(keyframe_restyle >= 0.0 && keyframe_restyle <= 1.0)) {
         return Status::invalid_argument("keyframe restyle " + std::to_string(keyframe_restyle) +
                                         " outside [0, 1]");
+    }
+    if (renoise_time < 0 || renoise_time > 999) {
+        return Status::invalid_argument("renoise time " + std::to_string(renoise_time) +
+                                        " outside [0, 999]");
     }
     if (window_overlap < 0) {
         return Status::invalid_argument("window overlap " + std::to_string(window_overlap) +
@@ -150,9 +167,10 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
     at::Tensor latent;
     {
         StyleSampler source_sampler(source, condition, grid, options.window_overlap);
-        latent = source_sampler.invert(features, [&](int level, const at::Tensor&) {
-            if (progress) progress("invert", level, options.steps);
-        });
+        latent = source_latent(source_sampler, features, grid, options, /*stream=*/0,
+                               [&](int level, const at::Tensor&) {
+                                   if (progress) progress("invert", level, options.steps);
+                               });
     }
     StyleSampler target_sampler(target, condition, grid, options.window_overlap);
     const StepObserver decode_observer = [&](int level, const at::Tensor&) {

@@ -36,12 +36,21 @@ struct TransferOptions {
     // How far the keyframe poses move from the source's raw poses towards their offsets from
     // the source style's statistics re-expressed in the target's (keyframe_measurement): 0 is
     // the paper's KMCG (the source's poses exactly), 1 the full restyle. SPEC has no such knob;
-    // measured 0.5 (examples/evaluate: at 0 the transfers are closer to the source style than
-    // to the target, above about 0.67 the FPD bar fails).
-    double keyframe_restyle = 0.5;
+    // measured on real walks (docs/transfer-quality.md): at 0 and 0.5 the pinned keyframes
+    // carry the source's posture (posture classified as the target in 39 % and 82 % of
+    // transfers), at 0.75 and 1 in 100 %, with FMD and pose error alike.
+    double keyframe_restyle = 0.75;
     // What the projected keyframe entries are noised with (kFresh: MCG's fresh noise).
     MeasurementNoise measurement_noise = MeasurementNoise::kFresh;
-    uint64_t seed = 0;           // of the projection noise; same seed, same output
+    // Diffusion time (0..999) up to which the source motion is noised with seeded fresh noise
+    // before the deterministic DDIM inversion continues from the grid level at or below it.
+    // 0: the paper's DDIB (deterministic from the clean motion). Deterministic inversion from
+    // t = 0 divides each model's error on the clean motion by sqrt(1 - ab) of the first grid
+    // time, so the latent grows with the step count (measured on real walks: per-channel std
+    // 1.3 at 10 steps, 4.6 at 50, 7.8 at 100, lag-1 autocorrelation 0.8) and another model
+    // decodes it into jitter; from t = 200 the latent is near white (std 1.03, lag-1 0.2).
+    int64_t renoise_time = 200;
+    uint64_t seed = 0;           // of the projection and renoise noise; same seed, same output
     int64_t window_overlap = 0;  // frames shared by neighbouring windows (0: a third of a clip)
 
     Status validate() const;
@@ -50,6 +59,13 @@ struct TransferOptions {
 // The sampler switches of `method` with the step, blend and seed of `options` (whose own
 // method is ignored, so one TransferOptions serves every method of an evaluation).
 KmcgOptions kmcg_options(TransferMethod method, const TransferOptions& options);
+
+// The source latent of a transfer: the deterministic DDIM inversion of features_raw [B, T, F]
+// with `source`, after noising to options.renoise_time when it is above 0 (noise from a
+// generator seeded by options.seed and `stream`, so batches of one evaluation differ).
+at::Tensor source_latent(StyleSampler& source, const at::Tensor& features_raw,
+                         const DdimGrid& grid, const TransferOptions& options, uint64_t stream = 0,
+                         const StepObserver& observer = {});
 
 // The bridge's view of a loaded model directory (which must outlive the view).
 StyleModel style_model(const model::LoadedModel& loaded);

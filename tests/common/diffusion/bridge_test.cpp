@@ -294,3 +294,36 @@ TEST_CASE("transfer: motions shorter than a clip run at their own length", "[dif
     REQUIRE(out.ok());
     CHECK(out->frames() == 25);
 }
+
+TEST_CASE("transfer: renoising before the inversion is seeded, bounded, and off at 0",
+          "[diffusion]") {
+    const auto skeleton = test::test_skeleton();
+    const auto source = test::make_tiny_style(skeleton, 7);
+    const auto target = test::make_tiny_style(skeleton, 8);
+    const auto input = test::procedural_walk(skeleton, 80, 30.0);
+    TransferOptions options;
+    options.method = TransferMethod::kVanilla;
+    options.steps = 5;  // times 199, 399, ...
+    options.renoise_time = 0;
+    const auto plain = transfer_motion(source.view("a"), target.view("b"), input, options).value();
+    options.renoise_time = 150;  // below the first grid time: nothing to renoise
+    const auto below = transfer_motion(source.view("a"), target.view("b"), input, options).value();
+    const bool below_is_plain = below.local_rotation == plain.local_rotation;
+    CHECK(below_is_plain);
+    options.renoise_time = 450;
+    options.seed = 1;
+    const auto a = transfer_motion(source.view("a"), target.view("b"), input, options).value();
+    const auto again = transfer_motion(source.view("a"), target.view("b"), input, options).value();
+    const bool same_seed_same = a.local_rotation == again.local_rotation;
+    const bool renoised_differs = a.local_rotation != plain.local_rotation;
+    CHECK(same_seed_same);
+    CHECK(renoised_differs);
+    options.seed = 2;
+    const auto other = transfer_motion(source.view("a"), target.view("b"), input, options).value();
+    const bool seeds_differ = other.local_rotation != a.local_rotation;
+    CHECK(seeds_differ);
+    options.renoise_time = 1000;
+    CHECK_FALSE(options.validate().ok());
+    options.renoise_time = -1;
+    CHECK_FALSE(options.validate().ok());
+}

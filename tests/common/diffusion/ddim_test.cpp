@@ -107,3 +107,42 @@ TEST_CASE("ddim: float32 samples stay float32 and finite through 50 steps", "[di
     CHECK(torch::isfinite(back).all().item<bool>());
     CHECK(max_abs_diff(back, x0) < 0.05);
 }
+
+TEST_CASE("ddim: inversion from a level continues the trajectory inversion from the clean "
+          "sample passes through there",
+          "[diffusion]") {
+    const auto ab = sb::test::cosine_alpha_bar();
+    const DdimGrid grid = make_ddim_grid(ab, 20).value();
+    torch::manual_seed(3);
+    const at::Tensor x0 = torch::randn({2, 16, 4}, torch::kDouble);
+    // A denoiser whose prediction depends on its input and time, so every step matters.
+    FunctionDenoiser shrink([](const at::Tensor& x, int64_t t) {
+        return x * (0.5 + 0.4 * std::cos(static_cast<double>(t) * 0.003));
+    });
+    std::vector<at::Tensor> levels(21);
+    const at::Tensor z = ddim_invert(shrink, x0, grid, [&](int level, const at::Tensor& x) {
+        levels[static_cast<size_t>(level)] = x;
+    });
+    for (int start : {1, 7, 19}) {
+        INFO("start level " << start);
+        CHECK(max_abs_diff(ddim_invert_from(shrink, levels[static_cast<size_t>(start)], start, grid),
+                           z) < 1e-12);
+    }
+    // From level S there is nothing left to do; level 0 is plain inversion.
+    CHECK(max_abs_diff(ddim_invert_from(shrink, z, 20, grid), z) == 0.0);
+    CHECK(max_abs_diff(ddim_invert_from(shrink, x0, 0, grid), z) == 0.0);
+    CHECK_THROWS(ddim_invert_from(shrink, x0, 21, grid));
+    CHECK_THROWS(ddim_invert_from(shrink, x0, -1, grid));
+}
+
+TEST_CASE("ddim: a noise time maps to the highest grid level at or below it", "[diffusion]") {
+    const auto ab = sb::test::cosine_alpha_bar();
+    const DdimGrid g20 = make_ddim_grid(ab, 20).value();  // 49, 99, ..., 999
+    CHECK(grid_level_at_or_below(g20, 0) == 0);
+    CHECK(grid_level_at_or_below(g20, 48) == 0);
+    CHECK(grid_level_at_or_below(g20, 49) == 1);
+    CHECK(grid_level_at_or_below(g20, 150) == 3);
+    CHECK(grid_level_at_or_below(g20, 999) == 20);
+    const DdimGrid g100 = make_ddim_grid(ab, 100).value();  // 9, 19, ..., 999
+    CHECK(grid_level_at_or_below(g100, 150) == 15);
+}
