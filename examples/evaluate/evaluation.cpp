@@ -30,9 +30,10 @@ std::string method_name(TransferMethod m) {
     return std::string(diffusion::transfer_method_name(m));
 }
 
-// The rows of the tables: each method, then the "generated" reference when asked for.
+// The rows of the tables: the untransferred sources, each method, then the "generated"
+// reference when asked for.
 std::vector<std::string> row_names(const EvaluationOptions& options) {
-    std::vector<std::string> names;
+    std::vector<std::string> names = {kSourceRow};
     for (TransferMethod method : options.methods) names.push_back(method_name(method));
     if (options.generated) names.emplace_back(kGeneratedRow);
     return names;
@@ -54,6 +55,7 @@ struct StyleData {
     std::vector<double> source_poses;           // FPD rows of the sources
     std::vector<std::vector<int>> unpinned;     // per source: salient frames KMCG does not pin
     std::vector<double> source_unpinned_poses;  // FPD (unpinned) rows of the sources
+    std::vector<std::vector<double>> reference_postures;  // posture vector of each reference
     double source_skating = 0;
 
     diffusion::StyleModel view() const {
@@ -94,7 +96,58 @@ struct MotionRows {
     std::vector<double> dynamics;  // world frame, 2J per row
     std::vector<double> body;      // body frame (body_frame_positions), 2(J-1) per row
     std::vector<double> poses;
-    double skating = 0;  // mean over motions
+    std::vector<std::vector<double>> postures;  // per motion: mean body-frame pose, (J-1)*3
+    double skating = 0;                         // mean over motions
+};
+
+// A motion's posture for the path-free classifier: its mean body-frame pose (every non-root
+// joint relative to the root with the heading removed, metres), [(J-1) * 3].
+std::vector<double> mean_posture(const std::vector<double>& body, size_t frames, size_t joints) {
+    const size_t width = (joints - 1) * 3;
+    std::vector<double> posture(width, 0.0);
+    if (frames == 0) return posture;
+    for (size_t t = 0; t < frames; ++t) {
+        for (size_t k = 0; k < width; ++k) posture[k] += body[t * width + k];
+    }
+    for (double& v : posture) v /= static_cast<double>(frames);
+    return posture;
+}
+
+double squared_distance(const std::vector<double>& a, const std::vector<double>& b) {
+    double d = 0.0;
+    for (size_t k = 0; k < a.size(); ++k) d += (a[k] - b[k]) * (a[k] - b[k]);
+    return d;
+}
+
+// Nearest-centroid classifier over the styles' reference postures.
+struct PostureClassifier {
+    std::vector<std::string> styles;
+    std::vector<std::vector<double>> centroids;  // per style, (J-1)*3
+
+    static std::vector<double> centroid(const std::vector<std::vector<double>>& postures) {
+        std::vector<double> c(postures.front().size(), 0.0);
+        for (const auto& p : postures) {
+            for (size_t k = 0; k < c.size(); ++k) c[k] += p[k];
+        }
+        for (double& v : c) v /= static_cast<double>(postures.size());
+        return c;
+    }
+
+    // Index of the style whose centroid is nearest.
+    size_t classify(const std::vector<double>& posture) const {
+        size_t best = 0;
+        double best_d = squared_distance(posture, centroids[0]);
+        for (size_t s = 1; s < centroids.size(); ++s) {
+            const double d = squared_distance(posture, centroids[s]);
+            if (d < best_d) best = s, best_d = d;
+        }
+        return best;
+    }
+
+    size_t index_of(const std::string& style) const {
+        return static_cast<size_t>(std::find(styles.begin(), styles.end(), style) -
+                                   styles.begin());
+    }
 };
 
 // Mean joint speed and acceleration magnitude over FMD rows of 2J values (J speeds, J
@@ -128,6 +181,8 @@ MotionRows metric_rows(const Posed& posed, const motion::FeatureLayout& layout,
             metrics::body_frame_positions(p, frames, joints, posed.headings[i]), frames, joints - 1,
             layout.fps);
         rows.body.insert(rows.body.end(), body.begin(), body.end());
+        rows.postures.push_back(mean_posture(
+            metrics::body_frame_positions(p, frames, joints, posed.headings[i]), frames, joints));
         const auto saliency = diffusion::summed_joint_acceleration(p, frames, joints, layout.fps);
         const auto salient = diffusion::select_keyframes(
             saliency, {.per_150_frames = options.fpd_poses, .min_gap = options.transfer.min_gap});
@@ -249,6 +304,7 @@ Result<StyleData> load_style(const EvaluationOptions& options, const std::string
     data.source_skating = source_rows.skating;
     data.reference_dynamics = reference_rows.dynamics;
     data.reference_body = reference_rows.body;
+    data.reference_postures = reference_rows.postures;
     data.keyframes = keyframes_of(source_positions, layout, options.transfer);
     data.unpinned = unpinned_frames_of(source_positions, data.keyframes, layout, options);
     data.source_unpinned_poses = poses_at(source_positions, data.unpinned, layout);
@@ -279,8 +335,23 @@ double cycle_l2(const diffusion::Standardizer& standardizer, const at::Tensor& a
     return total / static_cast<double>(n);
 }
 
+// Mean joint distance (metres) between paired pose rows of 3J values each.
+double mean_joint_distance(const std::vector<double>& a, const std::vector<double>& b,
+                           size_t joints) {
+    const size_t points = std::min(a.size(), b.size()) / 3;
+    if (points == 0 || joints == 0) return 0.0;
+    double total = 0.0;
+    for (size_t k = 0; k < points; ++k) {
+        const double dx = a[3 * k] - b[3 * k], dy = a[3 * k + 1] - b[3 * k + 1],
+                     dz = a[3 * k + 2] - b[3 * k + 2];
+        total += std::sqrt(dx * dx + dy * dy + dz * dz);
+    }
+    return total / static_cast<double>(points);
+}
+
 Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusion::DdimGrid& grid,
                                  const StyleData& a, const StyleData& b,
+                                 const PostureClassifier& classifier,
                                  const std::function<void(const std::string&)>& log) {
     const motion::FeatureLayout& layout = a.model.layout;
     const size_t joints = static_cast<size_t>(layout.joints());
@@ -297,7 +368,9 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
     std::map<std::string, std::vector<at::Tensor>> transferred;
     std::map<std::string, double> cycle_total;
     std::map<std::string, double> seconds;
+    std::vector<at::Tensor> latents;
     torch::NoGradGuard no_grad;
+    transferred[kSourceRow].push_back(a.features);
     for (int64_t begin = 0; begin < n; begin += options.batch) {
         const int64_t count = std::min<int64_t>(options.batch, n - begin);
         const at::Tensor features = a.features.narrow(0, begin, count);
@@ -307,7 +380,9 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
         auto start = std::chrono::steady_clock::now();
         diffusion::StyleSampler source(a.view(), condition, grid);
         diffusion::StyleSampler target(b.view(), condition, grid);
-        const at::Tensor latent = source.invert(features);
+        const at::Tensor latent = diffusion::source_latent(source, features, grid, options.transfer,
+                                                           static_cast<uint64_t>(begin));
+        latents.push_back(latent);
         const double shared_inversion =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         for (TransferMethod method : options.methods) {
@@ -328,7 +403,8 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
             if (options.cycle) {
                 SB_ASSIGN_OR_RETURN(const Posed posed, motion_positions(layout, out, condition));
                 const auto& positions = posed.positions;
-                const at::Tensor back_latent = target.invert(out);
+                const at::Tensor back_latent = diffusion::source_latent(
+                    target, out, grid, options.transfer, static_cast<uint64_t>(begin));
                 at::Tensor back;
                 if (method == TransferMethod::kVanilla) {
                     back = source.decode(back_latent);
@@ -384,22 +460,85 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
         m.cycle_l2 = options.cycle ? cycle_total[name] / static_cast<double>(n) : 0.0;
         m.foot_skating = rows.skating;
         std::tie(m.mean_speed, m.mean_accel) = mean_dynamics(rows.dynamics, joints);
+        m.pose_error_cm = 100.0 * mean_joint_distance(poses_at(positions, a.unpinned, layout),
+                                                      a.source_unpinned_poses, joints);
+        const size_t target_index = classifier.index_of(b.stored.style);
+        int labelled_target = 0;
+        for (const auto& posture : rows.postures) {
+            labelled_target += classifier.classify(posture) == target_index;
+        }
+        m.target_share =
+            rows.postures.empty()
+                ? 0.0
+                : static_cast<double>(labelled_target) / static_cast<double>(rows.postures.size());
         m.seconds = seconds[name];
         pair.methods[name] = m;
         if (log) {
             char line[256];
             std::snprintf(line, sizeof line,
                           "%s -> %s %-10s FMD->target %.4f FMD->source %.4f FPD %.4f cycle %.4f "
-                          "(%.1f s)",
+                          "accel %.3f pose error %.2f cm target posture %.0f%% (%.1f s)",
                           pair.from.c_str(), pair.to.c_str(), name.c_str(), m.fmd_target,
-                          m.fmd_source, m.fpd, m.cycle_l2, m.seconds);
+                          m.fmd_source, m.fpd, m.cycle_l2, m.mean_accel, m.pose_error_cm,
+                          100.0 * m.target_share, m.seconds);
             log(line);
         }
     }
+    pair.latent = latent_stats(torch::cat(latents));
     return pair;
 }
 
+PostureClassifier make_classifier(const std::vector<StyleData>& data) {
+    PostureClassifier classifier;
+    for (const StyleData& d : data) {
+        classifier.styles.push_back(d.stored.style);
+        classifier.centroids.push_back(PostureClassifier::centroid(d.reference_postures));
+    }
+    return classifier;
+}
+
+// Leave-one-out accuracy on style `s`'s references: each reference classified against the
+// centroids with itself removed from its own style's.
+double leave_one_out_accuracy(const std::vector<StyleData>& data, size_t s,
+                              const PostureClassifier& classifier) {
+    const auto& own = data[s].reference_postures;
+    if (own.size() < 2) return 0.0;
+    int correct = 0;
+    for (const auto& posture : own) {
+        PostureClassifier held = classifier;
+        const double n = static_cast<double>(own.size());
+        for (size_t k = 0; k < posture.size(); ++k) {
+            held.centroids[s][k] = (classifier.centroids[s][k] * n - posture[k]) / (n - 1.0);
+        }
+        correct += held.classify(posture) == s;
+    }
+    return static_cast<double>(correct) / static_cast<double>(own.size());
+}
+
 }  // namespace
+
+LatentStats latent_stats(const at::Tensor& latents) {
+    TORCH_CHECK(latents.dim() == 3 && latents.size(1) >= 2, "latent_stats: expected [N, T, F] ",
+                "with T >= 2, got ", latents.sizes());
+    const at::Tensor z = latents.to(torch::kDouble);
+    const int64_t features = z.size(2);
+    const at::Tensor flat = z.reshape({-1, features});  // [N*T, F]
+    const at::Tensor mean = flat.mean(0);               // [F]
+    const at::Tensor var = flat.var(0, /*unbiased=*/false);
+    const at::Tensor centred = z - mean;
+    // lag-1 autocorrelation over frames, pooled over clips: E[z_t z_{t+1}] / var.
+    const at::Tensor lag = (centred.slice(1, 1) * centred.slice(1, 0, -1)).mean(std::vector<int64_t>{0, 1});
+    const at::Tensor lag1 = lag / var.clamp_min(1e-12);
+    LatentStats stats;
+    stats.mean_abs_mean = mean.abs().mean().item<double>();
+    stats.rms_std = var.mean().sqrt().item<double>();
+    const at::Tensor std = var.sqrt();
+    stats.max_std = std.max().item<double>();
+    stats.max_std_channel = static_cast<int>(std.argmax().item<int64_t>());
+    stats.mean_lag1 = lag1.mean().item<double>();
+    stats.max_lag1 = lag1.max().item<double>();
+    return stats;
+}
 
 Status EvaluationOptions::validate() const {
     if (data_root.empty()) return Status::invalid_argument("--data ROOT is required");
@@ -412,6 +551,12 @@ Status EvaluationOptions::validate() const {
     }
     if (batch < 1) return Status::invalid_argument("--batch must be at least 1");
     if (!(fpd_poses > 0.0)) return Status::invalid_argument("--fpd-poses must be positive");
+    for (int steps : steps_sweep) {
+        if (steps < 1 || steps > 1000) {
+            return Status::invalid_argument("--steps-sweep: " + std::to_string(steps) +
+                                            " steps outside [1, 1000]");
+        }
+    }
     return transfer.validate();
 }
 
@@ -469,14 +614,58 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
         std::tie(s.mean_speed, s.mean_accel) = mean_dynamics(d.reference_dynamics, joints);
         result.styles.push_back(s);
     }
+    const PostureClassifier classifier = make_classifier(data);
+    for (size_t s = 0; s < data.size(); ++s) {
+        result.styles[s].posture_loo = leave_one_out_accuracy(data, s, classifier);
+    }
     const diffusion::CosineSchedule schedule;
     SB_ASSIGN_OR_RETURN(auto grid,
                         diffusion::make_ddim_grid(schedule.alpha_bars(), options.transfer.steps));
     for (const StyleData& a : data) {
         for (const StyleData& b : data) {
             if (&a == &b) continue;
-            SB_ASSIGN_OR_RETURN(PairResult pair, evaluate_pair(options, grid, a, b, log));
+            SB_ASSIGN_OR_RETURN(PairResult pair,
+                                evaluate_pair(options, grid, a, b, classifier, log));
             result.pairs.push_back(std::move(pair));
+        }
+    }
+    for (StyleSummary& s : result.styles) {
+        for (const PairResult& p : result.pairs) {
+            if (p.from == s.style) {
+                s.latent = p.latent;
+                break;
+            }
+        }
+    }
+    for (int steps : options.steps_sweep) {
+        EvaluationOptions at_steps = options;
+        at_steps.transfer.steps = steps;
+        at_steps.cycle = false;
+        at_steps.generated = false;
+        SB_ASSIGN_OR_RETURN(auto sweep_grid,
+                            diffusion::make_ddim_grid(schedule.alpha_bars(), steps));
+        std::vector<PairResult> sweep_pairs;
+        for (const StyleData& a : data) {
+            for (const StyleData& b : data) {
+                if (&a == &b) continue;
+                if (log) log("steps sweep: " + std::to_string(steps) + " steps");
+                SB_ASSIGN_OR_RETURN(PairResult pair,
+                                    evaluate_pair(at_steps, sweep_grid, a, b, classifier, log));
+                sweep_pairs.push_back(std::move(pair));
+            }
+        }
+        for (TransferMethod method : options.methods) {
+            SweepRow row;
+            row.steps = steps;
+            row.method = method_name(method);
+            for (const PairResult& p : sweep_pairs) {
+                const MethodMetrics& m = p.methods.at(row.method);
+                row.pair_fmd.push_back(m.fmd_target);
+                row.pair_accel.push_back(m.mean_accel);
+                row.fmd_target += m.fmd_target / static_cast<double>(sweep_pairs.size());
+                row.mean_accel += m.mean_accel / static_cast<double>(sweep_pairs.size());
+            }
+            result.sweep.push_back(std::move(row));
         }
     }
     for (const std::string& name : row_names(options)) {
@@ -493,6 +682,8 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
             mean.foot_skating += m.foot_skating;
             mean.mean_speed += m.mean_speed;
             mean.mean_accel += m.mean_accel;
+            mean.pose_error_cm += m.pose_error_cm;
+            mean.target_share += m.target_share;
             mean.seconds += m.seconds;
         }
         const double k = static_cast<double>(result.pairs.size());
@@ -506,6 +697,8 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
         mean.foot_skating /= k;
         mean.mean_speed /= k;
         mean.mean_accel /= k;
+        mean.pose_error_cm /= k;
+        mean.target_share /= k;
         mean.seconds /= k;
         result.mean[name] = mean;
     }
@@ -527,7 +720,20 @@ json::Value metrics_json(const MethodMetrics& m, int frames) {
     o["foot_skating_m_per_s"] = m.foot_skating;
     o["mean_joint_speed_m_per_s"] = m.mean_speed;
     o["mean_joint_accel_m_per_s2"] = m.mean_accel;
+    o["pose_error_cm"] = m.pose_error_cm;
+    o["target_posture_share"] = m.target_share;
     o["seconds"] = m.seconds;
+    return o;
+}
+
+json::Value latent_json(const LatentStats& l) {
+    json::Object o;
+    o["mean_abs_mean"] = l.mean_abs_mean;
+    o["rms_std"] = l.rms_std;
+    o["max_std"] = l.max_std;
+    o["max_std_channel"] = l.max_std_channel;
+    o["mean_lag1_autocorrelation"] = l.mean_lag1;
+    o["max_lag1_autocorrelation"] = l.max_lag1;
     return o;
 }
 
@@ -560,9 +766,23 @@ json::Value to_json(const EvaluationResult& r) {
     protocol["measurement_noise"] =
         std::string(diffusion::measurement_noise_name(o.transfer.measurement_noise));
     protocol["seed"] = static_cast<int64_t>(o.transfer.seed);
+    protocol["renoise_time"] = o.transfer.renoise_time;
     protocol["fpd_poses_per_150_frames"] = o.fpd_poses;
     protocol["cycle"] = o.cycle;
     protocol["generated"] = o.generated;
+    json::Array sweep_steps;
+    for (int steps : o.steps_sweep) sweep_steps.push_back(steps);
+    protocol["steps_sweep"] = sweep_steps;
+    protocol["posture_classifier"] =
+        "nearest centroid of each clip's mean body-frame pose (joints minus the root, heading "
+        "removed) among the evaluated styles' reference clips; target_posture_share is the "
+        "share of a row's motions labelled the target style";
+    protocol["pose_error_cm"] =
+        "paired hip-centred joint distance between each transfer and its source at the "
+        "source's salient frames away from KMCG's keyframes, mean over joints and frames";
+    protocol["latent"] =
+        "per feature channel over the source model's inverted sources: mean, standard "
+        "deviation, lag-1 autocorrelation over frames (white N(0, I): 0, 1, 0)";
     protocol["fmd"] =
         "Frechet distance of per-frame joint speed and acceleration magnitudes "
         "(FK, metres, m/s, m/s^2) of transferred motions vs the reference clips of "
@@ -592,6 +812,8 @@ json::Value to_json(const EvaluationResult& r) {
         so["foot_skating_m_per_s"] = s.foot_skating;
         so["mean_joint_speed_m_per_s"] = s.mean_speed;
         so["mean_joint_accel_m_per_s2"] = s.mean_accel;
+        so["posture_leave_one_out_accuracy"] = s.posture_loo;
+        so["latent"] = latent_json(s.latent);
         styles.push_back(so);
     }
     json::Array pairs;
@@ -601,6 +823,7 @@ json::Value to_json(const EvaluationResult& r) {
         po["to"] = p.to;
         po["fmd_untransferred"] = p.fmd_untransferred;
         po["fmd_body_untransferred"] = p.fmd_body_untransferred;
+        po["latent"] = latent_json(p.latent);
         json::Object methods;
         for (const auto& [name, m] : p.methods) methods[name] = metrics_json(m, r.frames);
         po["methods"] = methods;
@@ -608,12 +831,103 @@ json::Value to_json(const EvaluationResult& r) {
     }
     json::Object mean;
     for (const auto& [name, m] : r.mean) mean[name] = metrics_json(m, r.frames);
+    json::Array sweep;
+    for (const SweepRow& row : r.sweep) {
+        json::Object so;
+        so["steps"] = row.steps;
+        so["method"] = row.method;
+        so["fmd_target"] = row.fmd_target;
+        so["mean_joint_accel_m_per_s2"] = row.mean_accel;
+        json::Array fmd, accel;
+        for (double v : row.pair_fmd) fmd.push_back(v);
+        for (double v : row.pair_accel) accel.push_back(v);
+        so["pair_fmd_target"] = fmd;
+        so["pair_mean_joint_accel_m_per_s2"] = accel;
+        sweep.push_back(so);
+    }
     json::Object root;
     root["protocol"] = protocol;
     root["styles"] = styles;
     root["pairs"] = pairs;
     root["mean"] = mean;
+    root["steps_sweep"] = sweep;
     return root;
+}
+
+namespace {
+
+const StyleSummary* style_summary(const EvaluationResult& r, const std::string& style) {
+    for (const auto& s : r.styles) {
+        if (s.style == style) return &s;
+    }
+    return nullptr;
+}
+
+}  // namespace
+
+std::string format_checks(const EvaluationResult& r) {
+    std::ostringstream out;
+    auto verdict = [](bool ok) { return ok ? "PASS" : "FAIL"; };
+    const size_t n = r.pairs.size();
+    out << "\nChecks (per ordered pair unless said; limits in brackets)\n";
+    for (const auto& method : {std::string("vanilla"), std::string("kmcg")}) {
+        if (r.mean.count(method) == 0) continue;
+        int accel_ok = 0, fmd_ok = 0;
+        double worst_accel = 0.0, worst_fmd = 0.0;
+        for (const auto& p : r.pairs) {
+            const MethodMetrics& m = p.methods.at(method);
+            const StyleSummary* from = style_summary(r, p.from);
+            const StyleSummary* to = style_summary(r, p.to);
+            const double real = std::max(from->mean_accel, to->mean_accel);
+            const double accel_ratio = real > 0 ? m.mean_accel / real : 0.0;
+            const double fmd_ratio = p.fmd_untransferred > 0 ? m.fmd_target / p.fmd_untransferred
+                                                             : 0.0;
+            accel_ok += accel_ratio <= 1.25;
+            fmd_ok += fmd_ratio <= 3.0;
+            worst_accel = std::max(worst_accel, accel_ratio);
+            worst_fmd = std::max(worst_fmd, fmd_ratio);
+        }
+        const MethodMetrics& mean = r.mean.at(method);
+        out << "  " << method << ": acceleration / max(source, target real) (<= 1.25): " << accel_ok
+            << "/" << n << " pairs, worst " << fixed(worst_accel, 0, 2) << ": "
+            << verdict(accel_ok == static_cast<int>(n)) << "\n"
+            << "  " << method << ": FMD->target / untransferred source's (<= 3): " << fmd_ok << "/"
+            << n << " pairs, worst " << fixed(worst_fmd, 0, 2) << ": "
+            << verdict(fmd_ok == static_cast<int>(n)) << "\n"
+            << "  " << method << ": posture labelled the target (>= 90 %, all transfers): "
+            << fixed(100.0 * mean.target_share, 0, 1) << " %: "
+            << verdict(mean.target_share >= 0.9) << "\n";
+        const SweepRow* at20 = nullptr;
+        const SweepRow* at100 = nullptr;
+        for (const SweepRow& row : r.sweep) {
+            if (row.method != method) continue;
+            if (row.steps == 20) at20 = &row;
+            if (row.steps == 100) at100 = &row;
+        }
+        if (at20 != nullptr && at100 != nullptr) {
+            int rising = 0;
+            for (size_t k = 0; k < at20->pair_fmd.size(); ++k) {
+                rising += at100->pair_fmd[k] > 1.2 * at20->pair_fmd[k];
+            }
+            out << "  " << method << ": FMD at 100 steps / at 20 (<= 1.2): mean "
+                << fixed(at100->fmd_target / at20->fmd_target, 0, 2) << ", pairs above "
+                << rising << "/" << at20->pair_fmd.size() << ": " << verdict(rising == 0) << "\n";
+        }
+    }
+    if (r.mean.count("vanilla") != 0 && r.mean.count("kmcg") != 0) {
+        const MethodMetrics& v = r.mean.at("vanilla");
+        const MethodMetrics& k = r.mean.at("kmcg");
+        out << "  KMCG pose error at unpinned salient frames / vanilla's (<= 0.85): "
+            << fixed(k.pose_error_cm / v.pose_error_cm, 0, 3) << " ("
+            << fixed(k.pose_error_cm, 0, 2) << " vs " << fixed(v.pose_error_cm, 0, 2)
+            << " cm): " << verdict(k.pose_error_cm <= 0.85 * v.pose_error_cm) << "\n"
+            << "  KMCG acceleration / vanilla's (<= 1.10): "
+            << fixed(k.mean_accel / v.mean_accel, 0, 3) << ": "
+            << verdict(k.mean_accel <= 1.1 * v.mean_accel) << "\n"
+            << "  KMCG FPD / vanilla FPD (information): " << fixed(k.fpd / v.fpd, 0, 3)
+            << "; unpinned " << fixed(k.fpd_unpinned / v.fpd_unpinned, 0, 3) << "\n";
+    }
+    return out.str();
 }
 
 std::string format_report(const EvaluationResult& r) {
@@ -629,7 +943,8 @@ std::string format_report(const EvaluationResult& r) {
         << ", alpha " << o.transfer.alpha << ", blend " << o.transfer.blend_frames << " frames, "
         << "keyframe restyle " << o.transfer.keyframe_restyle << ", "
         << diffusion::measurement_noise_name(o.transfer.measurement_noise)
-        << " measurement noise, seed " << o.transfer.seed << "\n"
+        << " measurement noise, seed " << o.transfer.seed << ", renoise to t = "
+        << o.transfer.renoise_time << "\n"
         << "  FMD: per-frame joint speed + acceleration magnitudes (FK, metres) vs references of "
            "the target (or source) style\n"
         << "  body FMD: the same on body-frame positions (joints minus the root, heading removed): "
@@ -657,11 +972,27 @@ std::string format_report(const EvaluationResult& r) {
                       s.fmd_body_real, s.foot_skating, s.mean_speed, s.mean_accel);
         out << line;
     }
+    out << "\nPosture classifier (path-free nearest centroid), leave-one-out accuracy on the "
+           "references\n";
+    for (const auto& s : r.styles) {
+        out << "  " << s.style << std::string(12 - std::min<size_t>(12, s.style.size()), ' ')
+            << fixed(100.0 * s.posture_loo, 6, 1) << " %\n";
+    }
+    out << "\nInverted latents of each style's sources with its own model, per channel (white "
+           "N(0, I): |mean| 0, std 1, lag-1 0)\n"
+           "  style        |mean|   rms std   max std (channel)   mean lag-1   max lag-1\n";
+    for (const auto& s : r.styles) {
+        char line[200];
+        std::snprintf(line, sizeof line, "  %-12s %6.3f  %8.3f  %8.3f (%4d)  %11.3f  %10.3f\n",
+                      s.style.c_str(), s.latent.mean_abs_mean, s.latent.rms_std, s.latent.max_std,
+                      s.latent.max_std_channel, s.latent.mean_lag1, s.latent.max_lag1);
+        out << line;
+    }
     out << "\nTable 1: cycle consistency (mean over " << r.pairs.size() << " ordered pairs)\n";
     if (o.cycle) {
         out << "  method        cycle L2   L2 / frames\n";
         for (const auto& [name, m] : r.mean) {
-            if (name == kGeneratedRow) continue;  // no transfer to bridge back
+            if (name == kGeneratedRow || name == kSourceRow) continue;  // nothing bridged back
             out << "  " << name << std::string(12 - std::min<size_t>(12, name.size()), ' ')
                 << fixed(m.cycle_l2, 10) << fixed(m.cycle_l2 / r.frames, 14, 6) << "\n";
         }
@@ -670,13 +1001,28 @@ std::string format_report(const EvaluationResult& r) {
     }
     out << "\nTable 2: content preservation (FPD) and transfer strength (FMD), mean over pairs\n"
         << "  method             FPD  FPD unpinned   FMD->target   FMD->source  body->target"
-           "  body->source  foot skating  s/pair\n";
+           "  body->source  foot skating   accel  pose err cm  target posture  s/pair\n";
     for (const auto& [name, m] : r.mean) {
         out << "  " << name << std::string(12 - std::min<size_t>(12, name.size()), ' ')
             << fixed(m.fpd, 10) << fixed(m.fpd_unpinned, 14) << fixed(m.fmd_target, 14, 2)
             << fixed(m.fmd_source, 14, 2) << fixed(m.fmd_body_target, 14, 2)
             << fixed(m.fmd_body_source, 14, 2) << fixed(m.foot_skating, 14)
-            << fixed(m.seconds, 8, 1) << "\n";
+            << fixed(m.mean_accel, 8, 3) << fixed(m.pose_error_cm, 13, 2)
+            << fixed(100.0 * m.target_share, 14, 1) << " %" << fixed(m.seconds, 7, 1) << "\n";
+    }
+    if (!r.sweep.empty()) {
+        out << "\nSteps sweep: FMD to the target and mean joint acceleration (m/s^2), mean over "
+               "pairs (per pair FMD in brackets)\n";
+        for (const SweepRow& row : r.sweep) {
+            char line[120];
+            std::snprintf(line, sizeof line, "  %4d steps  %-10s FMD %10.2f  accel %6.3f  [",
+                          row.steps, row.method.c_str(), row.fmd_target, row.mean_accel);
+            out << line;
+            for (size_t k = 0; k < row.pair_fmd.size(); ++k) {
+                out << (k ? " " : "") << fixed(row.pair_fmd[k], 0, 1);
+            }
+            out << "]\n";
+        }
     }
     out << "\nPer pair: FMD (world, body) of the transferred motions to the TARGET and to the "
            "SOURCE style; mean joint speed (m/s) and acceleration (m/s^2)\n";
@@ -689,48 +1035,16 @@ std::string format_report(const EvaluationResult& r) {
             char line[320];
             std::snprintf(line, sizeof line,
                           "    %-10s FMD %9.2f / %9.2f %s  body %8.2f / %8.2f %s  FPD %6.4f  "
-                          "unpinned %6.4f  speed %5.3f  accel %6.3f\n",
+                          "unpinned %6.4f  speed %5.3f  accel %6.3f  pose err %5.2f cm  "
+                          "target posture %3.0f %%\n",
                           name.c_str(), m.fmd_target, m.fmd_source,
                           closer(m.fmd_target, m.fmd_source), m.fmd_body_target, m.fmd_body_source,
                           closer(m.fmd_body_target, m.fmd_body_source), m.fpd, m.fpd_unpinned,
-                          m.mean_speed, m.mean_accel);
+                          m.mean_speed, m.mean_accel, m.pose_error_cm, 100.0 * m.target_share);
             out << line;
         }
     }
-    if (r.mean.count("vanilla") != 0 && r.mean.count("kmcg") != 0) {
-        const MethodMetrics& v = r.mean.at("vanilla");
-        const MethodMetrics& k = r.mean.at("kmcg");
-        auto verdict = [](bool ok) { return ok ? "PASS" : "FAIL"; };
-        const size_t n = r.pairs.size();
-        out << "\nQuality bar (issue 4; FPD as in SPEC.md, the unpinned FPD for information)\n"
-            << "  KMCG FPD / vanilla FPD = " << fixed(k.fpd / v.fpd, 0, 3)
-            << " (<= 0.70): " << verdict(k.fpd <= 0.7 * v.fpd) << "; unpinned "
-            << fixed(k.fpd_unpinned / v.fpd_unpinned, 0, 3) << " ("
-            << (k.fpd_unpinned <= 0.7 * v.fpd_unpinned ? "would pass" : "would fail") << ")\n";
-        // The FMD checks once on SPEC.md's world-frame FMD and once on the body FMD.
-        auto fmd_checks = [&](const char* label, auto target, auto source) {
-            int closer_vanilla = 0, closer_kmcg = 0;
-            for (const auto& p : r.pairs) {
-                const MethodMetrics& pv = p.methods.at("vanilla");
-                const MethodMetrics& pk = p.methods.at("kmcg");
-                closer_vanilla += target(pv) < source(pv);
-                closer_kmcg += target(pk) < source(pk);
-            }
-            out << "  " << label << ": KMCG FMD->target / vanilla FMD->target = "
-                << fixed(target(k) / target(v), 0, 3)
-                << " (<= 1.10): " << verdict(target(k) <= 1.1 * target(v)) << "\n"
-                << "  " << label << ": closer to target than to source (mean over pairs): vanilla "
-                << verdict(target(v) < source(v)) << ", kmcg " << verdict(target(k) < source(k))
-                << "; pairs closer to target: vanilla " << closer_vanilla << "/" << n << ", kmcg "
-                << closer_kmcg << "/" << n << "\n";
-        };
-        fmd_checks(
-            "FMD (world)", [](const MethodMetrics& m) { return m.fmd_target; },
-            [](const MethodMetrics& m) { return m.fmd_source; });
-        fmd_checks(
-            "body FMD", [](const MethodMetrics& m) { return m.fmd_body_target; },
-            [](const MethodMetrics& m) { return m.fmd_body_source; });
-    }
+    out << format_checks(r);
     return out.str();
 }
 

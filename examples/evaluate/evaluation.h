@@ -1,5 +1,7 @@
 #pragma once
 
+#include <ATen/core/Tensor.h>
+
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -27,6 +29,9 @@
 // dynamics: per-frame joint speed and acceleration magnitudes (FK, metres, the layout's fps);
 // salient poses: hip-centred joint positions at the keyframes (local maxima of summed joint
 // acceleration, `fpd_poses` per 150 frames, min gap as KMCG's), detected on each motion itself.
+// posture classifier (path-free): each clip's mean body-frame pose (joints minus the root,
+//   heading removed, metres), labelled with the style of the nearest centroid of the styles'
+//   reference clips; its leave-one-out accuracy on the references is printed beside it.
 // FPD (unpinned) = Fréchet(poses of transferred, poses of A's sources) at the same frames of
 //   each source: its salient frames (2 x `fpd_poses` per 150, min gap half KMCG's) that are more
 //   than half a min gap away from every KMCG keyframe, i.e. content that KMCG did not pin.
@@ -47,12 +52,33 @@ struct EvaluationOptions {
     bool generated = false;
     double fpd_poses = 5.0;               // salient poses per 150 frames for FPD
     diffusion::TransferOptions transfer;  // steps, keyframes, gap, alpha, seed (method ignored)
+    // Also rerun every pair (no cycle, no generated row) at each of these DDIM step counts and
+    // report FMD to the target and the mean joint acceleration per count: a sound bridge does
+    // not get worse with finer solving. Empty: no sweep.
+    std::vector<int> steps_sweep;
 
     Status validate() const;
 };
 
 // Name of the optional reference row (EvaluationOptions::generated) beside the methods.
 inline constexpr const char* kGeneratedRow = "generated";
+// Name of the row of the untransferred sources themselves: the floor every transfer is judged
+// against (its FMD to the target is how far the input already was).
+inline constexpr const char* kSourceRow = "source";
+
+// Per-channel statistics of the latents a model's DDIM inversion gives for its style's
+// sources, summarized over the feature channels. A latent that another model can decode looks
+// like white N(0, I) noise: mean 0, standard deviation 1, lag-1 autocorrelation 0.
+struct LatentStats {
+    double mean_abs_mean = 0;  // mean over channels of |mean over clips and frames|
+    double rms_std = 0;        // square root of the mean over channels of the variance
+    double max_std = 0;        // the largest channel standard deviation
+    int max_std_channel = -1;  // its feature index
+    double mean_lag1 = 0;      // mean over channels of the lag-1 autocorrelation over frames
+    double max_lag1 = 0;       // the largest channel lag-1 autocorrelation
+};
+// latents: [N, T, F]. Throws on fewer than 2 frames.
+LatentStats latent_stats(const at::Tensor& latents);
 
 struct MethodMetrics {
     double fmd_target = 0;       // FMD of the transferred motions to the target's references
@@ -65,6 +91,10 @@ struct MethodMetrics {
     double foot_skating = 0;  // m/s, mean over transferred motions
     double mean_speed = 0;    // m/s, mean joint speed of the transferred motions (FMD's rows)
     double mean_accel = 0;    // m/s^2, mean joint acceleration magnitude (FMD's rows)
+    // Paired hip-centred pose error (cm): mean joint distance between each transfer and its
+    // source at the source's salient frames away from KMCG's keyframes (content not pinned).
+    double pose_error_cm = 0;
+    double target_share = 0;  // share of the motions the posture classifier labels the target
     double seconds = 0;       // wall time of this method's transfers (and cycles)
 };
 
@@ -73,7 +103,8 @@ struct PairResult {
     std::string to;
     double fmd_untransferred = 0;  // FMD of the untouched sources to the target's references
     double fmd_body_untransferred = 0;
-    std::map<std::string, MethodMetrics> methods;  // by method name
+    LatentStats latent;                            // of the source model's inversion
+    std::map<std::string, MethodMetrics> methods;  // by row name (methods, source, generated)
 };
 
 struct StyleSummary {
@@ -88,6 +119,19 @@ struct StyleSummary {
     double foot_skating = 0;  // of the real sources, m/s
     double mean_speed = 0;    // m/s, mean joint speed of the references
     double mean_accel = 0;    // m/s^2, mean joint acceleration magnitude of the references
+    // Leave-one-out accuracy of the posture classifier on this style's references.
+    double posture_loo = 0;
+    LatentStats latent;  // of this style's model inverting this style's sources
+};
+
+// One row of the step sweep: a method at a step count, over every pair.
+struct SweepRow {
+    int steps = 0;
+    std::string method;
+    double fmd_target = 0;            // mean over pairs
+    double mean_accel = 0;            // m/s^2, mean over pairs
+    std::vector<double> pair_fmd;     // per pair, in EvaluationResult::pairs order
+    std::vector<double> pair_accel;   // per pair
 };
 
 struct EvaluationResult {
@@ -97,6 +141,7 @@ struct EvaluationResult {
     std::vector<StyleSummary> styles;
     std::vector<PairResult> pairs;
     std::map<std::string, MethodMetrics> mean;  // over pairs, by method name
+    std::vector<SweepRow> sweep;                // EvaluationOptions::steps_sweep
 };
 
 // Progress lines ("happy -> sad: kmcg ...") go to `log`.
@@ -104,7 +149,11 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
                                   const std::function<void(const std::string&)>& log = {});
 
 json::Value to_json(const EvaluationResult& result);
-// The protocol, Table 1, Table 2, the per-pair table and the quality-bar checks, as text.
+// The protocol, Table 1, Table 2, the per-pair table and the checks, as text.
 std::string format_report(const EvaluationResult& result);
+// The checks alone: per method, joint acceleration against the real styles', FMD against the
+// untransferred sources', the posture classifier's share, FMD not rising from 20 to 100 steps
+// (when swept); KMCG's pose error and acceleration against vanilla's.
+std::string format_checks(const EvaluationResult& result);
 
 }  // namespace sb::eval

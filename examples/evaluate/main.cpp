@@ -4,11 +4,13 @@
 //   evaluate --data ROOT --store DIR [--styles a,b,...] [--methods vanilla,kmcg]
 //            [--sources N] [--references M] [--batch B] [--steps S] [--keyframes K]
 //            [--alpha A] [--blend B] [--keyframe-restyle W]
-//            [--seed S] [--fpd-poses P] [--no-cycle] [--threads T]
+//            [--seed S] [--fpd-poses P] [--no-cycle] [--generated] [--steps-sweep S,...]
+//            [--threads T]
 //            [--json | --json-out FILE]
 #include <ATen/Parallel.h>
 #include <spdlog/spdlog.h>
 
+#include <cstdlib>
 #include <iostream>
 #include <sstream>
 
@@ -37,7 +39,7 @@ int main(int argc, char** argv) {
     sb::util::configure_heap_for_tensors();  // tensors reuse freed memory (heap.h)
     sb::util::init_logging();
     sb::eval::EvaluationOptions options;
-    std::string data_root, store, styles, methods = "vanilla,kmcg", json_out;
+    std::string data_root, store, styles, methods = "vanilla,kmcg", json_out, steps_sweep;
     uint64_t seed = 0;
     int threads = 1;
     std::string noise = "fresh";
@@ -72,13 +74,19 @@ int main(int argc, char** argv) {
         .add_double("--keyframe-restyle", "W",
                     "how far keyframe poses move from the source's own towards their offset from the "
                     "source style's mean re-expressed in the target style's statistics: 0 = the "
-                    "paper's KMCG, 1 = fully (default 0.5)",
+                    "paper's KMCG, 1 = fully (default " +
+                        sb::json::dump(sb::json::Value(sb::diffusion::TransferOptions{}.keyframe_restyle)) + ")",
                     &options.transfer.keyframe_restyle, 0.0, 1.0)
         .add_string("--noise", "N",
                     "what projected keyframes are noised with: fresh (MCG, default) or "
                     "predicted (the model's own noise estimate)",
                     &noise)
-        .add_int("--seed", "S", "KMCG projection noise seed (default 0)", &seed)
+        .add_int("--seed", "S", "KMCG projection and renoise noise seed (default 0)", &seed)
+        .add_int("--renoise", "T",
+                 "noise each source to diffusion time T before the deterministic inversion "
+                 "(0 = DDIB from the clean motion, default " +
+                     std::to_string(sb::diffusion::TransferOptions{}.renoise_time) + ")",
+                 &options.transfer.renoise_time, int64_t{0}, int64_t{999})
         .add_double("--fpd-poses", "P", "salient poses per 150 frames for FPD (default 5)",
                     &options.fpd_poses, 0.01, 150.0)
         .add_flag("--no-cycle", "skip the cycle-consistency transfers (Table 1)", &no_cycle)
@@ -86,6 +94,10 @@ int main(int argc, char** argv) {
                   "add a 'generated' row: the target model sampled from noise on each source's "
                   "path (no inversion, no keyframes), what the path alone gives",
                   &options.generated)
+        .add_string("--steps-sweep", "S,...",
+                    "also rerun every pair at these DDIM step counts (e.g. 10,20,50,100) and "
+                    "print FMD to the target and joint acceleration per count",
+                    &steps_sweep)
         .add_int("--threads", "T", "LibTorch threads (default 1)", &threads, 1, 64)
         .add_flag("--json", "print the numbers as one JSON object instead of tables", &json)
         .add_string("--json-out", "FILE",
@@ -106,6 +118,16 @@ int main(int argc, char** argv) {
             SB_ASSIGN_OR_RETURN(options.transfer.measurement_noise,
                                 sb::diffusion::parse_measurement_noise(noise));
             options.cycle = !no_cycle;
+            for (const std::string& item : split_commas(steps_sweep)) {
+                char* end = nullptr;
+                const long steps = std::strtol(item.c_str(), &end, 10);
+                if (end == item.c_str() || *end != '\0') {
+                    return sb::Status::invalid_argument("--steps-sweep: '" + item +
+                                                        "' is not a whole number of steps "
+                                                        "(give a list like 10,20,50,100)");
+                }
+                options.steps_sweep.push_back(static_cast<int>(steps));
+            }
             if (json && !json_out.empty()) {
                 return sb::Status::invalid_argument(
                     "--json prints the JSON on stdout, --json-out writes it to a file: pass one");

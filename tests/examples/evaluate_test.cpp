@@ -64,7 +64,8 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
     CHECK(protocol.find("references")->as_int() == 3);
     CHECK(protocol.find("steps")->as_int() == 3);
     CHECK(protocol.find("measurement_noise")->as_string() == "fresh");
-    CHECK(protocol.find("keyframe_restyle")->as_double() == Approx(0.5));
+    CHECK(protocol.find("keyframe_restyle")->as_double() == Approx(0.75));
+    CHECK(protocol.find("renoise_time")->as_int() == 200);
     REQUIRE(root.find("styles")->as_array().size() == 3);
     for (const auto& s : root.find("styles")->as_array())
         CHECK(s.find("heldout_clips")->as_int() == 6);
@@ -94,7 +95,7 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
 }
 
 TEST_CASE(
-    "evaluate: the text report prints both tables, the pairs and the quality bar, and "
+    "evaluate: the text report prints both tables, the pairs and the checks, and "
     "--json-out writes the same run's numbers",
     "[examples]") {
     const fs::path numbers = fixture().dir / "numbers.json";
@@ -106,8 +107,9 @@ TEST_CASE(
     REQUIRE(r.exit_code == 0);
     for (const char* text : {"Protocol", "Table 1", "Table 2", "happy -> tired", "tired -> happy",
                              "of the transferred motions to the TARGET and to the SOURCE",
-                             "body FMD", "Quality bar", "(not run)", "not run (--no-cycle)",
-                             "keyframe restyle 0.5"}) {
+                             "body FMD", "Checks", "(not run)", "not run (--no-cycle)",
+                             "Posture classifier", "Inverted latents",
+                             "keyframe restyle 0.75", "renoise to t = 200"}) {
         CHECK(r.out.find(text) != std::string::npos);
     }
     const auto root = sb::json::parse(sb::util::read_file(numbers, 1u << 24).value()).value();
@@ -168,6 +170,70 @@ TEST_CASE("evaluate: --generated adds the target model's samples on the sources'
     REQUIRE(text.exit_code == 0);
     CHECK(text.out.find("generated: the target model sampled from noise") != std::string::npos);
     CHECK(text.out.find("  generated ") != std::string::npos);
+}
+
+TEST_CASE("evaluate: the untransferred sources are a row of their own, with posture, pose error "
+          "and latent statistics beside every method",
+          "[examples]") {
+    auto args = fixture().command();
+    for (const char* a : {"--no-cycle", "--styles", "happy,tired", "--json"}) args.push_back(a);
+    const auto r = run_process(args);
+    INFO(r.err);
+    REQUIRE(r.exit_code == 0);
+    const auto root = sb::json::parse(r.out).value();
+    for (const auto& s : root.find("styles")->as_array()) {
+        const double loo = s.find("posture_leave_one_out_accuracy")->as_double();
+        CHECK(loo >= 0.0);
+        CHECK(loo <= 1.0);
+        // Untrained models invert to something, but not to white noise of unit spread exactly.
+        const auto* latent = s.find("latent");
+        REQUIRE(latent != nullptr);
+        CHECK(latent->find("rms_std")->as_double() > 0.0);
+        CHECK(std::isfinite(latent->find("mean_lag1_autocorrelation")->as_double()));
+    }
+    for (const auto& p : root.find("pairs")->as_array()) {
+        const auto* source = p.find("methods")->find("source");
+        REQUIRE(source != nullptr);
+        // The untransferred row is the sources themselves: its FMD to the target is the
+        // pair's untransferred FMD, and it has no pose error against itself.
+        CHECK(source->find("fmd_target")->as_double() ==
+              Approx(p.find("fmd_untransferred")->as_double()).epsilon(1e-9));
+        CHECK(source->find("pose_error_cm")->as_double() == Approx(0.0).margin(1e-9));
+        const auto* vanilla = p.find("methods")->find("vanilla");
+        CHECK(vanilla->find("pose_error_cm")->as_double() > 0.1);  // untrained: not the source
+        const double share = vanilla->find("target_posture_share")->as_double();
+        CHECK(share >= 0.0);
+        CHECK(share <= 1.0);
+    }
+}
+
+TEST_CASE("evaluate: --steps-sweep reruns every pair at each step count", "[examples]") {
+    auto args = fixture().command();
+    for (const char* a : {"--no-cycle", "--styles", "happy,tired", "--methods", "vanilla",
+                          "--steps-sweep", "2,4", "--json"}) {
+        args.push_back(a);
+    }
+    const auto r = run_process(args);
+    INFO(r.err);
+    REQUIRE(r.exit_code == 0);
+    const auto root = sb::json::parse(r.out).value();
+    const auto& sweep = root.find("steps_sweep")->as_array();
+    REQUIRE(sweep.size() == 2);
+    CHECK(sweep[0].find("steps")->as_int() == 2);
+    CHECK(sweep[1].find("steps")->as_int() == 4);
+    for (const auto& row : sweep) {
+        CHECK(row.find("method")->as_string() == "vanilla");
+        REQUIRE(row.find("pair_fmd_target")->as_array().size() == 2);
+        CHECK(row.find("fmd_target")->as_double() > 0.0);
+    }
+    // Different step counts are different transfers.
+    CHECK(sweep[0].find("fmd_target")->as_double() != sweep[1].find("fmd_target")->as_double());
+
+    auto bad = fixture().command();
+    for (const char* a : {"--steps-sweep", "10,x"}) bad.push_back(a);
+    const auto refused = run_process(bad);
+    CHECK(refused.exit_code == 2);
+    CHECK(refused.err.find("--steps-sweep") != std::string::npos);
 }
 
 TEST_CASE("evaluate: --json and --json-out together is a usage error", "[examples]") {
