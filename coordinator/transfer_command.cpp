@@ -4,7 +4,7 @@
 //   coordinator transfer --connect tcp://HOST:PORT --key FILE --coordinator-key FILE
 //       --from A --to B --motion IN.bvh --out OUT.bvh
 //       [--method vanilla|projection|kmcg] [--steps S] [--keyframes K] [--alpha A]
-//       [--blend B (local only)] [--keyframe-restyle W (local only)] [--seed S]
+//       [--blend B] [--keyframe-restyle W] [--renoise T] [--seed S]
 //       [--version V | --from-version V --to-version V] [--threads T] [--timeout S] [--json]
 //
 // Local (--store): the models are read from DIR/models/<style>/<version>/
@@ -50,8 +50,9 @@ struct TransferCommandConfig {
     std::string coordinator_key;  // the coordinator's public key file, pinned (remote)
     int timeout_s = 600;          // how long a remote transfer may take, seconds
     bool threads_given = false;   // --threads was on the command line
-    bool blend_given = false;     // --blend was on the command line
+    bool blend_given = false;     // --blend was on the command line (sent only then)
     bool restyle_given = false;   // --keyframe-restyle was on the command line
+    bool renoise_given = false;   // --renoise was on the command line
     std::string from_style;    // style of the input motion
     std::string to_style;      // style to transfer to
     std::string motion_path;   // input BVH
@@ -92,17 +93,6 @@ struct TransferCommandConfig {
                 return Status::invalid_argument(
                     "--threads applies to local transfers; a coordinator's LibTorch threads are "
                     "set by `coordinator serve --torch-threads`");
-            }
-            if (blend_given) {
-                return Status::invalid_argument(
-                    "--blend applies to local transfers; a coordinator blends with its default (" +
-                    std::to_string(diffusion::TransferOptions{}.blend_frames) + " frames)");
-            }
-            if (restyle_given) {
-                return Status::invalid_argument(
-                    "--keyframe-restyle applies to local transfers; a coordinator restyles "
-                    "keyframes with its default (" +
-                    json::dump(json::Value(diffusion::TransferOptions{}.keyframe_restyle)) + ")");
             }
             if (options.alpha > 1000) {
                 return Status::invalid_argument("--alpha must be at most 1000 for --connect");
@@ -186,6 +176,7 @@ Status run_local_transfer(const TransferCommandConfig& config) {
         o["alpha"] = options.alpha;
         o["blend_frames"] = options.blend_frames;
         o["keyframe_restyle"] = options.keyframe_restyle;
+        o["renoise_time"] = options.renoise_time;
         o["seed"] = static_cast<int64_t>(options.seed);
         o["frames_in"] = input.frames();
         o["fps_in"] = input.fps;
@@ -230,6 +221,10 @@ Status run_remote_transfer(const TransferCommandConfig& config) {
     request.seed = static_cast<int64_t>(config.options.seed);
     request.from_version = config.from_version != 0 ? config.from_version : config.version;
     request.to_version = config.to_version != 0 ? config.to_version : config.version;
+    // Sent only when given, so that otherwise the coordinator's defaults apply.
+    if (config.blend_given) request.blend_frames = config.options.blend_frames;
+    if (config.restyle_given) request.keyframe_restyle = config.options.keyframe_restyle;
+    if (config.renoise_given) request.renoise_time = config.options.renoise_time;
 
     spdlog::info("transfer {} -> {} on {} ({} frames at {} fps)", config.from_style,
                  config.to_style, config.connect, input.frames(), input.fps);
@@ -316,9 +311,16 @@ int transfer_command(const std::vector<std::string>& args) {
         .add_double("--keyframe-restyle", "W",
                     "how far keyframe poses move from the source's own towards their offset from the "
                     "source style's mean re-expressed in the target style's statistics: 0 = the "
-                    "paper's KMCG, 1 = fully (default 0.5)",
+                    "paper's KMCG, 1 = fully (default " +
+                        sb::json::dump(sb::json::Value(sb::diffusion::TransferOptions{}.keyframe_restyle)) + ")",
                     &config.options.keyframe_restyle, 0.0, 1.0)
-        .add_int("--seed", "S", "seed of the KMCG projection noise (default 0)", &seed)
+        .add_int("--renoise", "T",
+                 "noise the motion to diffusion time T before the deterministic inversion, "
+                 "0 = from the clean motion (default " +
+                     std::to_string(diffusion::TransferOptions{}.renoise_time) + ")",
+                 &config.options.renoise_time, int64_t{0}, int64_t{999})
+        .add_int("--seed", "S", "seed of the KMCG projection and renoise noise (default 0)",
+                 &seed)
         .add_int("--version", "V", "model version of both styles (default: latest)",
                  &config.version, int64_t{1})
         .add_int("--from-version", "V", "model version of the source style", &config.from_version,
@@ -336,6 +338,7 @@ int transfer_command(const std::vector<std::string>& args) {
             config.threads_given = command.given("--threads");
             config.blend_given = command.given("--blend");
             config.restyle_given = command.given("--keyframe-restyle");
+            config.renoise_given = command.given("--renoise");
             return config.validate();
         },
         [&]() -> Status {

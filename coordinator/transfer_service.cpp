@@ -58,6 +58,9 @@ Result<std::string> TransferService::run(const net::TransferRequest& request, st
     options.keyframes = static_cast<double>(request.keyframes);
     options.alpha = request.alpha;
     options.seed = static_cast<uint64_t>(request.seed);
+    if (request.blend_frames) options.blend_frames = static_cast<int>(*request.blend_frames);
+    if (request.keyframe_restyle) options.keyframe_restyle = *request.keyframe_restyle;
+    if (request.renoise_time) options.renoise_time = *request.renoise_time;
     SB_RETURN_IF_ERROR(options.validate());
 
     SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, "the motion sent"));

@@ -177,7 +177,8 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
         SB_RETURN_IF_ERROR(json::only_keys(h,
                                            {"v", "kind", "id", "from", "to", "method", "steps",
                                             "keyframes", "alpha", "seed", "from_version",
-                                            "to_version"},
+                                            "to_version", "blend_frames", "keyframe_restyle",
+                                            "renoise_time"},
                                            kind));
         SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
         if (frames[1].empty()) return invalid("transfer needs a BVH motion as its payload");
@@ -205,6 +206,19 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
             if (h.contains(key)) {
                 SB_ASSIGN_OR_RETURN(*out, json::get_int(h, key, 1, INT64_MAX));
             }
+        }
+        if (h.contains("blend_frames")) {
+            SB_ASSIGN_OR_RETURN(r.blend_frames, json::get_int(h, "blend_frames", 0, 1000));
+        }
+        if (h.contains("keyframe_restyle")) {
+            SB_ASSIGN_OR_RETURN(const double w, json::get_double(h, "keyframe_restyle"));
+            if (!std::isfinite(w) || w < 0 || w > 1) {
+                return invalid("field 'keyframe_restyle' must be in [0, 1]");
+            }
+            r.keyframe_restyle = w;
+        }
+        if (h.contains("renoise_time")) {
+            SB_ASSIGN_OR_RETURN(r.renoise_time, json::get_int(h, "renoise_time", 0, 999));
         }
         return RequestBody(std::move(r));
     }
@@ -399,6 +413,9 @@ std::vector<std::string> encode_request(const Request& request) {
                        h["seed"] = r.seed;
                        if (r.from_version != 0) h["from_version"] = r.from_version;
                        if (r.to_version != 0) h["to_version"] = r.to_version;
+                       if (r.blend_frames) h["blend_frames"] = *r.blend_frames;
+                       if (r.keyframe_restyle) h["keyframe_restyle"] = *r.keyframe_restyle;
+                       if (r.renoise_time) h["renoise_time"] = *r.renoise_time;
                        payload = true;
                    },
                },

@@ -101,6 +101,12 @@ struct TransferRequest {
     int64_t seed = 0;             // >= 0
     int64_t from_version = 0;     // model version of each style; 0 (or absent) = the latest
     int64_t to_version = 0;
+    // Optional on the wire (absent: the coordinator's defaults, diffusion::TransferOptions{}),
+    // so a remote transfer takes every option a local one does; the coordinator checks them
+    // with TransferOptions::validate.
+    std::optional<int64_t> blend_frames;        // [0, 1000]
+    std::optional<double> keyframe_restyle;     // [0, 1]
+    std::optional<int64_t> renoise_time;        // [0, 999]
 };
 
 using RequestBody = std::variant<PingRequest, ListModelsRequest, PublishBeginRequest,

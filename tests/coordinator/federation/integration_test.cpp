@@ -628,12 +628,21 @@ TEST_CASE("federation: coordinator transfer --connect writes what --store writes
     auto threads = transfer(out, remote, {"--threads", "2"});
     CHECK(threads.exit_code == 2);
     CHECK_THAT(threads.err, Catch::Contains("serve --torch-threads"));
-    auto blend = transfer(out, remote, {"--blend", "3"});
-    CHECK(blend.exit_code == 2);
-    CHECK_THAT(blend.err, Catch::Contains("--blend applies to local transfers"));
-    auto restyle = transfer(out, remote, {"--keyframe-restyle", "0"});
-    CHECK(restyle.exit_code == 2);
-    CHECK_THAT(restyle.err, Catch::Contains("--keyframe-restyle applies to local transfers"));
+    CHECK(read(out) == remote_bvh);
+
+    // Every option of a local transfer travels: the remote bytes equal the local ones.
+    const std::vector<std::string> tuned = {"--blend", "3", "--keyframe-restyle", "0",
+                                            "--renoise", "400"};
+    auto remote_tuned = transfer(d.dir() / "remote-tuned.bvh", remote, tuned);
+    INFO(remote_tuned.err);
+    REQUIRE(remote_tuned.exit_code == 0);
+    REQUIRE(transfer(d.dir() / "local-tuned.bvh", local, tuned).exit_code == 0);
+    const std::string tuned_bvh = read(d.dir() / "remote-tuned.bvh");
+    CHECK(tuned_bvh == read(d.dir() / "local-tuned.bvh"));
+    CHECK(tuned_bvh != remote_bvh);
+    // and the coordinator bounds them like a local transfer does
+    auto out_of_bounds = transfer(out, remote, {"--renoise", "1000"});
+    CHECK(out_of_bounds.exit_code == 2);
     CHECK(read(out) == remote_bvh);
 
     d.process().signal(SIGTERM);
