@@ -54,11 +54,14 @@ KmcgOptions kmcg_options(TransferMethod method, const TransferOptions& options) 
     return kmcg;
 }
 
+int renoise_level(const DdimGrid& grid, const TransferOptions& options) {
+    return options.renoise_time > 0 ? grid_level_at_or_below(grid, options.renoise_time) : 0;
+}
+
 at::Tensor source_latent(StyleSampler& source, const at::Tensor& features_raw,
                          const DdimGrid& grid, const TransferOptions& options, uint64_t stream,
                          const StepObserver& observer) {
-    const int level =
-        options.renoise_time > 0 ? grid_level_at_or_below(grid, options.renoise_time) : 0;
+    const int level = renoise_level(grid, options);
     if (level == 0) return source.invert(features_raw, observer);
     at::Generator generator = at::detail::createCPUGenerator(
         options.seed * 0x9E3779B97F4A7C15ULL + stream * 2 + 1);
@@ -167,6 +170,9 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
     at::Tensor latent;
     {
         StyleSampler source_sampler(source, condition, grid, options.window_overlap);
+        // The levels below the renoise level are not stepped: report them as the start, so a
+        // progress meter's rate counts only the steps that run.
+        if (progress) progress("invert", renoise_level(grid, options), options.steps);
         latent = source_latent(source_sampler, features, grid, options, /*stream=*/0,
                                [&](int level, const at::Tensor&) {
                                    if (progress) progress("invert", level, options.steps);

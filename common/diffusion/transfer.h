@@ -60,6 +60,10 @@ struct TransferOptions {
 // method is ignored, so one TransferOptions serves every method of an evaluation).
 KmcgOptions kmcg_options(TransferMethod method, const TransferOptions& options);
 
+// The grid level a transfer's inversion starts from: the level at or below
+// options.renoise_time, 0 when renoising is off.
+int renoise_level(const DdimGrid& grid, const TransferOptions& options);
+
 // The source latent of a transfer: the deterministic DDIM inversion of features_raw [B, T, F]
 // with `source`, after noising to options.renoise_time when it is above 0 (noise from a
 // generator seeded by options.seed and `stream`, so batches of one evaluation differ).
