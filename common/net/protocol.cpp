@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "common/util/utf8.h"
+
 namespace sb::net {
 
 namespace {
@@ -344,6 +346,7 @@ std::string quote_untrusted(std::string_view text, size_t max_length) {
     return out;
 }
 
+// Also replaces bytes that are not well-formed UTF-8 with '?', so its output is valid UTF-8.
 std::string safe_message(std::string_view message, size_t max_length) {
     std::string out;
     size_t end = std::min(message.size(), max_length);
@@ -352,9 +355,16 @@ std::string safe_message(std::string_view message, size_t max_length) {
         --end;
     }
     out.reserve(end + 3);
-    for (size_t i = 0; i < end; ++i) {
+    for (size_t i = 0; i < end;) {
         unsigned char u = static_cast<unsigned char>(message[i]);
-        out += (u < 0x20 || u == 0x7f) ? '?' : message[i];
+        size_t n = util::utf8_sequence_length(message.substr(0, end), i);
+        if (n == 0 || u < 0x20 || u == 0x7f) {
+            out += '?';
+            ++i;
+        } else {
+            out.append(message.substr(i, n));
+            i += n;
+        }
     }
     if (end < message.size()) out += "...";
     return out;

@@ -4,6 +4,35 @@
 #include <cmath>
 #include <cstring>
 
+#include "common/util/utf8.h"
+
+namespace sb::util {
+
+size_t utf8_sequence_length(std::string_view text, size_t pos) {
+    if (pos >= text.size()) return 0;
+    auto byte = [&](size_t i) { return static_cast<unsigned char>(text[pos + i]); };
+    unsigned char b0 = byte(0);
+    if (b0 < 0x80) return 1;
+    size_t remaining = text.size() - pos;
+    auto cont = [&](size_t i) { return i < remaining && (byte(i) & 0xC0) == 0x80; };
+    if (b0 >= 0xC2 && b0 <= 0xDF) return cont(1) ? 2 : 0;
+    if (b0 >= 0xE0 && b0 <= 0xEF) {
+        if (!cont(1) || !cont(2)) return 0;
+        if (b0 == 0xE0 && byte(1) < 0xA0) return 0;   // overlong
+        if (b0 == 0xED && byte(1) >= 0xA0) return 0;  // surrogate
+        return 3;
+    }
+    if (b0 >= 0xF0 && b0 <= 0xF4) {
+        if (!cont(1) || !cont(2) || !cont(3)) return 0;
+        if (b0 == 0xF0 && byte(1) < 0x90) return 0;   // overlong
+        if (b0 == 0xF4 && byte(1) >= 0x90) return 0;  // above U+10FFFF
+        return 4;
+    }
+    return 0;
+}
+
+}  // namespace sb::util
+
 namespace sb::json {
 
 std::string_view type_name(Type type) {
@@ -225,27 +254,7 @@ private:
         return {};
     }
 
-    // Length of a valid UTF-8 sequence starting at pos_, or 0.
-    size_t utf8_sequence_length() const {
-        auto byte = [&](size_t i) { return static_cast<unsigned char>(text_[pos_ + i]); };
-        unsigned char b0 = byte(0);
-        size_t remaining = text_.size() - pos_;
-        auto cont = [&](size_t i) { return i < remaining && (byte(i) & 0xC0) == 0x80; };
-        if (b0 >= 0xC2 && b0 <= 0xDF) return cont(1) ? 2 : 0;
-        if (b0 >= 0xE0 && b0 <= 0xEF) {
-            if (!cont(1) || !cont(2)) return 0;
-            if (b0 == 0xE0 && byte(1) < 0xA0) return 0;   // overlong
-            if (b0 == 0xED && byte(1) >= 0xA0) return 0;  // surrogate
-            return 3;
-        }
-        if (b0 >= 0xF0 && b0 <= 0xF4) {
-            if (!cont(1) || !cont(2) || !cont(3)) return 0;
-            if (b0 == 0xF0 && byte(1) < 0x90) return 0;   // overlong
-            if (b0 == 0xF4 && byte(1) >= 0x90) return 0;  // above U+10FFFF
-            return 4;
-        }
-        return 0;
-    }
+    size_t utf8_sequence_length() const { return util::utf8_sequence_length(text_, pos_); }
 
     Status parse_string(std::string& out) {
         ++pos_;  // opening quote
@@ -355,10 +364,23 @@ private:
 };
 
 // ---- writing ---------------------------------------------------------------------------------
+// Every byte that is not part of a well-formed UTF-8 sequence is written as U+FFFD, so dump() always
+// writes valid UTF-8 (RFC 8259 section 8.1) whatever bytes a string holds (a peer's, a file's).
 void write_string(std::string& out, const std::string& s) {
     out += '"';
-    for (char c : s) {
+    for (size_t i = 0; i < s.size(); ++i) {
+        char c = s[i];
         auto uc = static_cast<unsigned char>(c);
+        if (uc >= 0x80) {
+            size_t n = util::utf8_sequence_length(s, i);
+            if (n == 0) {
+                out += "\xEF\xBF\xBD";
+            } else {
+                out.append(s, i, n);
+                i += n - 1;
+            }
+            continue;
+        }
         switch (c) {
             case '"': out += "\\\""; break;
             case '\\': out += "\\\\"; break;

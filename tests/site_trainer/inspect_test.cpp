@@ -1,4 +1,5 @@
 #include <catch2/catch.hpp>
+#include <fstream>
 #include <map>
 
 #include "common/motion/bvh.h"
@@ -259,4 +260,30 @@ TEST_CASE("inspect --unit/--up: a forced unit and up axis are used and reported"
     REQUIRE(lying.exit_code == 0);
     // Forced Y up, the Blender figure lies on the floor: 0.46 m "tall".
     CHECK_THAT(lying.out, Catch::Matches("(.|\n)*walk.bvh +72 +24 +22 +m +Y +0\\.[0-9]+m(.|\n)*"));
+}
+
+TEST_CASE("inspect --json on a binary file still prints valid UTF-8 JSON naming the file",
+          "[site][inspect][bad-input]") {
+    test::TempDir dir;
+    write_site(dir);
+    // Bytes that are not UTF-8 where the parser quotes its input (the keyword and a joint name).
+    std::string binary = std::string("HIER\xff\xfe\x80\x01" "ARCHY\nROOT \xc0\xaf\xed\xa0\x80\n");
+    for (int i = 0; i < 256; ++i) binary.push_back(static_cast<char>(255 - i));
+    {
+        std::ofstream out(dir / "binary.bvh", std::ios::binary);
+        out << binary;
+    }
+    auto r = inspect({"--data", dir.path().string(), "--json"});
+    CHECK(r.exit_code == 1);
+    auto report = json::parse(r.out);  // refuses invalid UTF-8
+    REQUIRE(report.ok());
+    bool found = false;
+    for (const json::Value& f : report->as_object().at("files").as_array()) {
+        const json::Object& file = f.as_object();
+        if (file.at("file").as_string().find("binary.bvh") == std::string::npos) continue;
+        found = true;
+        CHECK_FALSE(file.at("ok").as_bool());
+        CHECK(file.at("error").is_string());
+    }
+    CHECK(found);
 }

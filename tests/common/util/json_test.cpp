@@ -1,4 +1,5 @@
 #include "common/util/json.h"
+#include "common/util/utf8.h"
 
 #include <catch2/catch.hpp>
 
@@ -86,4 +87,24 @@ TEST_CASE("json: building values and pretty output", "[util][json]") {
     REQUIRE(back.ok());
     CHECK(*back == v);
     CHECK(pretty.find("\n  \"count\": 3") != std::string::npos);
+}
+
+TEST_CASE("json: dump writes valid UTF-8 whatever bytes a string holds", "[util][json]") {
+    // A stray continuation byte, a cut 3-byte sequence, an overlong '/', a surrogate, 0xff, and
+    // a valid "é" and "€" that must survive untouched.
+    std::string bytes = std::string("a\x80") + "b\xe2\x82" + "c\xc0\xaf" + "d\xed\xa0\x80" +
+                        "e\xff" + "\xc3\xa9\xe2\x82\xac";
+    sb::json::Object o;
+    o["k"] = bytes;
+    std::string text = sb::json::dump(Value(o));
+    auto back = parse(text);  // the parser refuses invalid UTF-8
+    REQUIRE(back.ok());
+    const std::string& s = back->as_object().at("k").as_string();
+    CHECK(s.find("\xc3\xa9\xe2\x82\xac") != std::string::npos);
+    CHECK(s.rfind("a\xef\xbf\xbd" "b", 0) == 0);
+    for (size_t i = 0; i < s.size();) {
+        size_t n = sb::util::utf8_sequence_length(s, i);
+        REQUIRE(n > 0);
+        i += n;
+    }
 }
