@@ -114,9 +114,17 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
             json::Object item;
             item["seq"] = r.seq;
             item["time"] = r.time;
-            item["curve_public"] = detail_string(r, "curve_public");
-            item["address"] = detail_string(r, "address");
             item["reason"] = e.reason;
+            if (e.detail.count("refused") != 0) {
+                // A summary of the handshakes refused in an interval (since issue 15).
+                for (const char* key : {"refused", "addresses", "reasons", "keys", "interval_s"}) {
+                    auto it = e.detail.find(key);
+                    if (it != e.detail.end()) item[key] = it->second;
+                }
+            } else {
+                item["curve_public"] = detail_string(r, "curve_public");
+                item["address"] = detail_string(r, "address");
+            }
             refused_connections.push_back(std::move(item));
         } else if (e.kind == "malformed") {
             json::Value& v = malformed[e.peer];

@@ -130,7 +130,13 @@ Result<RegistryEntry> Registry::publish(RegistryEntry entry, const std::filesyst
         if (auto v = parse_version_name(d.path().filename().string())) latest = std::max(latest, *v);
     }
     if (ec) return Status::io_error(style_dir.string() + ": " + ec.message());
-    entry.version = latest + 1;
+    if (entry.version == 0) entry.version = latest + 1;
+    if (entry.version <= latest) {
+        return Status::already_exists(style_dir.string() + ": version " +
+                                      std::to_string(entry.version) +
+                                      " is not after the latest stored version " +
+                                      std::to_string(latest) + " (version numbers are never reused)");
+    }
 
     for (const char* name : kBundleFiles) SB_RETURN_IF_ERROR(util::fsync_file(bundle_dir / name));
     SB_RETURN_IF_ERROR(util::write_file_atomic(bundle_dir / "entry.json", entry_to_json(entry)));

@@ -45,7 +45,8 @@ public:
     Result<std::vector<RegistryEntry>> scan() const;
 
     // Makes the bundle in `bundle_dir` (manifest.json, manifest.sig, weights.safetensors) version
-    // latest+1 of entry.style, filling entry.version. `bundle_dir` must be on the same filesystem
+    // entry.version of entry.style, or latest+1 when entry.version is 0 (filling it); a version
+    // not after the latest stored one is refused. `bundle_dir` must be on the same filesystem
     // (the store's uploads/); it is consumed. Not safe to call concurrently for one store (the
     // server calls it from a single thread).
     Result<RegistryEntry> publish(RegistryEntry entry, const std::filesystem::path& bundle_dir);

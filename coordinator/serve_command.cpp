@@ -65,8 +65,9 @@ int serve_command(const std::vector<std::string>& args) {
                 std::unique_ptr<Server> server,
                 Server::open(options, make_bundle_validator(),
                              [&transfers](const net::TransferRequest& request, std::string_view bvh,
-                                          const RegistryEntry& from, const RegistryEntry& to) {
-                                 return transfers.run(request, bvh, from, to);
+                                          const RegistryEntry& from, const RegistryEntry& to,
+                                          const TransferControl& control) {
+                                 return transfers.run(request, bvh, from, to, control);
                              }));
             return server->run([] { return util::stop_requested(); },
                                [](const std::string& endpoint) {

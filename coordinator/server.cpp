@@ -4,8 +4,13 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <zmq.h>
+
 #include <atomic>
+#include <cmath>
 #include <condition_variable>
+#include <cstdio>
+#include <cstring>
 #include <deque>
 #include <map>
 #include <mutex>
@@ -19,6 +24,8 @@
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
+#include "coordinator/publication.h"
+#include "coordinator/refusal_tally.h"
 #include "coordinator/sites.h"
 #include "coordinator/uploads.h"
 
@@ -27,6 +34,10 @@ namespace sb::coord {
 namespace {
 
 constexpr const char* kServerName = "stylebridge-coordinator 0.1.0";
+
+// What a request gets when its record cannot be written: nothing is done that the log does not
+// show (the audit log fails closed).
+Status audit_unavailable() { return Status::unavailable("audit log unavailable"); }
 
 int64_t now_ms() {
     return std::chrono::duration_cast<std::chrono::milliseconds>(
@@ -58,6 +69,8 @@ struct TransferJob {
     RegistryEntry from;
     RegistryEntry to;
     int64_t audit_seq = 0;
+    int source_fd = -1;                           // the client's connection
+    std::shared_ptr<std::atomic<bool>> cancelled;  // set when that connection drops
 };
 
 std::string role_required(const net::RequestBody& body) {
@@ -76,6 +89,7 @@ Status ServerOptions::validate() const {
     if (bind.rfind("tcp://", 0) != 0) {
         return Status::invalid_argument("--bind must be tcp://HOST:PORT, got '" + bind + "'");
     }
+    SB_RETURN_IF_ERROR(limits.validate());
     return config.validate();
 }
 
@@ -95,9 +109,19 @@ struct Server::Impl {
 
     std::mutex index_mutex;
     std::vector<RegistryEntry> index;  // guarded by index_mutex
+    // Highest version of each style ever recorded (registry or audit log), so a number is never
+    // given twice, even when a recorded commit never became visible. Guarded by index_mutex.
+    std::map<std::string, int64_t> last_version;
 
-    std::mutex zap_mutex;
-    std::map<std::string, std::pair<std::chrono::steady_clock::time_point, int>> zap_denials;
+    // Connections that sent messages, by descriptor and by key (the loop thread's own).
+    std::map<int, std::string> connection_peer;
+    std::map<std::string, std::set<int>> peer_connections;
+    // Connections to shut down once their refusal had time to go out: fd -> when.
+    std::map<int, std::chrono::steady_clock::time_point> pending_drops;
+    std::chrono::steady_clock::time_point last_revocation_sweep;
+
+    RefusalTally refusals;  // refused handshakes since the last summary record
+    std::chrono::steady_clock::time_point last_refusal_summary = std::chrono::steady_clock::now();
 
     std::mutex jobs_mutex;
     std::condition_variable jobs_cv;
@@ -105,6 +129,9 @@ struct Server::Impl {
     std::deque<TransferJob> transfer_jobs;
     std::set<std::string> committing;  // uploads queued or being committed
     int transfers_running = 0;
+    std::map<std::string, int> client_transfers;  // running or queued, per client
+    // The cancellation flag of every queued or running transfer, by its client's connection.
+    std::multimap<int, std::shared_ptr<std::atomic<bool>>> connection_jobs;
     bool stopping = false;
     std::atomic<int> threads_alive{0};
 
@@ -149,22 +176,19 @@ struct Server::Impl {
         return best;
     }
 
+    std::optional<std::string> assigned_owner(const std::string& style) {
+        Result<StyleAssignments> assigned = styles.get();
+        if (!assigned.ok()) return std::nullopt;
+        auto it = assigned->assigned.find(style);
+        if (it == assigned->assigned.end()) return std::nullopt;
+        return it->second;
+    }
+
     // The owner of `style` and why, or nothing when the style is free.
     std::optional<std::pair<std::string, std::string>> owner_of(const std::string& style) {
-        Result<StyleAssignments> assigned = styles.get();
-        if (assigned.ok()) {
-            auto it = assigned->assigned.find(style);
-            if (it != assigned->assigned.end()) {
-                return std::make_pair(it->second, std::string("assigned by the operator"));
-            }
-        }
+        std::optional<std::string> assigned = assigned_owner(style);
         std::lock_guard guard(index_mutex);
-        const RegistryEntry* first = nullptr;
-        for (const RegistryEntry& e : index) {
-            if (e.style == style && (first == nullptr || e.version < first->version)) first = &e;
-        }
-        if (first == nullptr) return std::nullopt;
-        return std::make_pair(first->site, std::string("first published by it"));
+        return style_owner(style, index, assigned);
     }
 
     Status check_owner(const std::string& style, const std::string& peer) {
@@ -183,40 +207,117 @@ struct Server::Impl {
         Result<SiteList> list = sites.get();
         net::ZapDecision decision;
         if (!list.ok()) {
-            decision.reason = "allowlist unreadable: " + list.status().message();
+            decision.reason = "allowlist unreadable";
         } else if (const SiteEntry* entry = list->find_curve(key); entry == nullptr) {
             decision.reason = "key is not registered";
         } else if (entry->revoked) {
-            decision.reason = "'" + entry->name + "' is revoked (since " + entry->revoked_at + ")";
+            decision.reason = "key is revoked";
         } else {
             decision.allow = true;
             decision.user_id = entry->name;
             return decision;
         }
-        // Record refusals, at most one per key per minute (a refused peer's libzmq retries).
-        int suppressed = 0;
-        {
-            std::lock_guard guard(zap_mutex);
-            auto now = std::chrono::steady_clock::now();
-            auto& [last, count] = zap_denials[key];
-            if (last.time_since_epoch().count() != 0 && now - last < std::chrono::minutes(1)) {
-                ++count;
-                return decision;
-            }
-            suppressed = count;
-            last = now;
-            count = 0;
-            if (zap_denials.size() > 10000) zap_denials.clear();
-        }
-        json::Object detail;
-        detail["curve_public"] = key;
-        detail["address"] = net::safe_message(request.address, 64);
-        if (suppressed > 0) detail["refused_since_last_record"] = suppressed;
-        (void)record("", "connect", 32, util::sha256_hex(std::string_view(
-                                            reinterpret_cast<const char*>(request.curve_public.data()), 32)),
-                     "refused", decision.reason, std::move(detail));
-        spdlog::warn("refused a connection from {}: {}", request.address, decision.reason);
+        // Counted in memory only: a flood of fresh keys must not cost a record (and an fsync on
+        // this thread) per handshake. summarize_refusals() writes one record per interval.
+        refusals.add(request.address, decision.reason, key);
         return decision;
+    }
+
+    // Writes the summary of refused handshakes when the interval has passed (or `final_summary`,
+    // at shutdown) and there were any. Runs on the loop thread.
+    void summarize_refusals(bool final_summary) {
+        auto now = std::chrono::steady_clock::now();
+        if (!final_summary && now - last_refusal_summary < options.limits.refusal_summary_interval) {
+            return;
+        }
+        double seconds = std::chrono::duration<double>(now - last_refusal_summary).count();
+        last_refusal_summary = now;
+        std::optional<RefusalSummary> summary = refusals.take();
+        if (!summary) return;
+        json::Object detail = summary->to_detail();
+        detail["interval_s"] = std::round(seconds * 10.0) / 10.0;
+        std::string reason = std::to_string(summary->total) + " handshake(s) refused from " +
+                             std::to_string(summary->by_address.size() +
+                                            (summary->other_addresses > 0 ? 1 : 0)) +
+                             " address(es) in " + std::to_string(std::lround(seconds)) + " s";
+        (void)record("", "connect", 0, "", "refused", reason, std::move(detail));
+        spdlog::warn("ZAP: {}", reason);
+    }
+
+    // ---- connections (loop thread) ---------------------------------------------------------
+    void schedule_drop(int fd) {
+        if (fd < 0) return;
+        // Long enough for the refusal queued just before to leave, short enough to matter.
+        pending_drops.emplace(fd, std::chrono::steady_clock::now() + std::chrono::milliseconds(200));
+    }
+
+    // Counts `fd` among `peer`'s connections; refuses (and drops) one beyond the limit.
+    Status admit_connection(const std::string& peer, int fd) {
+        if (fd < 0) return {};
+        auto known = connection_peer.find(fd);
+        if (known != connection_peer.end()) {
+            if (known->second == peer) return {};
+            forget_connection(fd);  // a descriptor reused before its disconnect event arrived
+        }
+        std::set<int>& mine = peer_connections[peer];
+        if (static_cast<int>(mine.size()) >= options.limits.max_connections_per_key) {
+            schedule_drop(fd);
+            return Status::unavailable(
+                "'" + peer + "' already has " + std::to_string(mine.size()) +
+                " open connections (max_connections_per_key = " +
+                std::to_string(options.limits.max_connections_per_key) +
+                "); this one is closed: close another and try again");
+        }
+        mine.insert(fd);
+        connection_peer[fd] = peer;
+        return {};
+    }
+
+    void forget_connection(int fd) {
+        auto known = connection_peer.find(fd);
+        if (known == connection_peer.end()) return;
+        auto mine = peer_connections.find(known->second);
+        if (mine != peer_connections.end()) {
+            mine->second.erase(fd);
+            if (mine->second.empty()) peer_connections.erase(mine);
+        }
+        connection_peer.erase(known);
+    }
+
+    // A connection went away: forget it and cancel its client's transfers (a running one stops
+    // at its next diffusion step, a queued one never starts).
+    void connection_closed(int fd) {
+        forget_connection(fd);
+        pending_drops.erase(fd);
+        std::lock_guard guard(jobs_mutex);
+        auto [begin, end] = connection_jobs.equal_range(fd);
+        for (auto it = begin; it != end; ++it) it->second->store(true);
+        connection_jobs.erase(begin, end);
+    }
+
+    // Shuts down connections whose time came, and every connection of a key revoked since.
+    void sweep_connections() {
+        auto now = std::chrono::steady_clock::now();
+        for (auto it = pending_drops.begin(); it != pending_drops.end();) {
+            if (it->second > now) {
+                ++it;
+                continue;
+            }
+            net::drop_connection(it->first);
+            it = pending_drops.erase(it);
+        }
+        if (now - last_revocation_sweep < std::chrono::milliseconds(500)) return;
+        last_revocation_sweep = now;
+        Result<SiteList> list = sites.get();
+        if (!list.ok()) return;
+        for (const auto& [peer, fds] : peer_connections) {
+            const SiteEntry* entry = list->find_name(peer);
+            if (entry != nullptr && !entry->revoked) continue;
+            for (int fd : fds) {
+                spdlog::info("closing a connection of '{}' (revoked)", peer);
+                net::drop_connection(fd);
+            }
+        }
     }
 
     // ---- replies -----------------------------------------------------------------------------
@@ -249,12 +350,15 @@ struct Server::Impl {
         };
         // Decode first (bounded), so the record names what was asked for.
         Result<net::Request> request = Status::invalid_argument("");
-        if (message.truncated() || message.total_bytes > net::kMaxMessageBytes) {
+        if (message.truncated() || message.total_bytes > options.limits.max_message_bytes) {
+            // Its connection goes: a peer that sends this once will again.
+            schedule_drop(message.source_fd);
             request = Status::invalid_argument(
                 "message of " + std::to_string(message.frame_count) + " frames and " +
-                std::to_string(message.total_bytes) + " bytes is over the protocol's limits (" +
-                std::to_string(net::kMaxFrames) + " frames, " +
-                std::to_string(net::kMaxMessageBytes) + " bytes)");
+                std::to_string(message.total_bytes) + " bytes is over the limits (" +
+                std::to_string(net::kMaxFrames) + " frames, max_message_bytes = " +
+                std::to_string(options.limits.max_message_bytes) +
+                " bytes); the connection is closed");
         } else {
             request = net::decode_request(views);
         }
@@ -271,10 +375,15 @@ struct Server::Impl {
         }
         const SiteEntry* me = list->find_name(peer);
         if (me == nullptr || me->revoked) {
+            schedule_drop(message.source_fd);
             refuse(kind, Status::permission_denied(
                              "'" + peer + "' is " +
                              (me == nullptr ? std::string("no longer registered")
                                             : "revoked (since " + me->revoked_at + ")")));
+            return;
+        }
+        if (Status admitted = admit_connection(peer, message.source_fd); !admitted.ok()) {
+            refuse(kind, admitted);
             return;
         }
         if (!request.ok()) {
@@ -301,10 +410,12 @@ struct Server::Impl {
         Result<SiteList> list = sites.get();
         if (list.ok()) me = list->find_name(peer);
         std::string role = me ? std::string(role_name(me->role)) : "";
-        (void)record(peer, kind, message.total_bytes, message.sha256, "accepted", "");
+        if (!record(peer, kind, message.total_bytes, message.sha256, "accepted", "").ok()) {
+            refuse(kind, audit_unavailable());
+            return;
+        }
         net::send_to(router, message.routing_id,
                      reply_frames(request.id, net::PongReply{peer, role, kServerName}));
-        (void)refuse;
     }
 
     template <typename Refuse>
@@ -318,9 +429,11 @@ struct Server::Impl {
         }
         json::Object detail;
         detail["models"] = static_cast<int64_t>(models.models.size());
-        (void)record(peer, kind, message.total_bytes, message.sha256, "accepted", "", detail);
+        if (!record(peer, kind, message.total_bytes, message.sha256, "accepted", "", detail).ok()) {
+            refuse(kind, audit_unavailable());
+            return;
+        }
         net::send_to(router, message.routing_id, reply_frames(request.id, std::move(models)));
-        (void)refuse;
     }
 
     template <typename Refuse>
@@ -343,8 +456,14 @@ struct Server::Impl {
         }
         detail["upload"] = reply->upload;
         detail["received"] = static_cast<int64_t>(reply->received);
-        (void)record(peer, kind, message.total_bytes, message.sha256, "accepted",
-                     reply->received > 0 ? "resuming a staged upload" : "", detail);
+        if (!record(peer, kind, message.total_bytes, message.sha256, "accepted",
+                    reply->received > 0 ? "resuming a staged upload" : "", detail)
+                 .ok()) {
+            // A new staging area the log does not show is removed; a resumed one stays staged.
+            if (reply->received == 0) uploads.discard(reply->upload);
+            refuse(kind, audit_unavailable());
+            return;
+        }
         net::send_to(router, message.routing_id, reply_frames(request.id, *reply));
     }
 
@@ -371,7 +490,12 @@ struct Server::Impl {
             refuse(kind, reply.status(), detail);
             return;
         }
-        (void)record(peer, kind, message.total_bytes, message.sha256, "accepted", "", detail);
+        if (!record(peer, kind, message.total_bytes, message.sha256, "accepted", "", detail).ok()) {
+            // The staged bytes are not visible anywhere; the peer resends after the refusal and
+            // publish-begin tells it where the staged bytes end.
+            refuse(kind, audit_unavailable());
+            return;
+        }
         net::send_to(router, message.routing_id, reply_frames(request.id, *reply));
     }
 
@@ -434,6 +558,17 @@ struct Server::Impl {
                    detail);
             return;
         }
+        int& mine = client_transfers[peer];
+        if (mine >= options.limits.max_transfers_per_client) {
+            guard.unlock();
+            refuse(kind, Status::unavailable(
+                             "'" + peer + "' already has " + std::to_string(mine) +
+                             " transfers running or waiting (max_transfers_per_client = " +
+                             std::to_string(options.limits.max_transfers_per_client) +
+                             "); wait for one to finish"),
+                   detail);
+            return;
+        }
         int waiting = static_cast<int>(transfer_jobs.size());
         int free_workers = options.config.workers - transfers_running;
         if (waiting - free_workers >= options.config.transfer_queue) {
@@ -449,13 +584,15 @@ struct Server::Impl {
                                                 "accepted", "", detail);
         if (!receipt.ok()) {
             guard.unlock();
-            net::send_to(router, message.routing_id,
-                         error_frames(request.id, Status::internal("audit log unavailable")));
+            net::send_to(router, message.routing_id, error_frames(request.id, audit_unavailable()));
             return;
         }
+        auto cancelled = std::make_shared<std::atomic<bool>>(false);
         transfer_jobs.push_back(TransferJob{message.routing_id, request.id, peer, transfer,
                                             std::string(request.payload), *from, *to,
-                                            receipt->seq});
+                                            receipt->seq, message.source_fd, cancelled});
+        if (message.source_fd >= 0) connection_jobs.emplace(message.source_fd, cancelled);
+        ++mine;
         jobs_cv.notify_all();
     }
 
@@ -488,46 +625,32 @@ struct Server::Impl {
         detail["manifest_sha256"] = facts->manifest_sha256;
         detail["weights_sha256"] = facts->weights_sha256;
         detail["published_at"] = facts->published_at;
-        if (facts->style != staged->plan.declared.style) {
-            return discard_and_refuse(Status::invalid_argument(
-                "the manifest's style '" + facts->style + "' is not the style '" +
-                staged->plan.declared.style + "' declared in publish-begin"));
-        }
-        if (facts->site != job.peer) {
-            return discard_and_refuse(Status::permission_denied(
-                "the manifest names site '" + facts->site + "' but the sender is '" + job.peer + "'"));
-        }
-        if (Status owned = check_owner(facts->style, job.peer); !owned.ok()) {
-            return discard_and_refuse(owned);
-        }
+        PublicationCandidate candidate{job.peer,
+                                       staged->plan.declared.style,
+                                       facts->style,
+                                       facts->site,
+                                       facts->manifest_sha256,
+                                       facts->weights_sha256,
+                                       facts->published_at};
+        PublicationContext context;
+        std::vector<RegistryEntry> accepted;
+        context.assigned_owner = assigned_owner(staged->plan.declared.style);
         {
             std::lock_guard guard(index_mutex);
-            int64_t last_published = -1;
-            for (const RegistryEntry& e : index) {
-                if (e.manifest_sha256 == facts->manifest_sha256 ||
-                    e.weights_sha256 == facts->weights_sha256) {
-                    return discard_and_refuse(Status::permission_denied(
-                        "replayed bundle: identical to " + e.style + "/" + std::to_string(e.version) +
-                        " already in the registry"));
-                }
-                if (e.site == job.peer) last_published = std::max(last_published, e.published_at);
-            }
-            if (facts->published_at <= last_published) {
-                return discard_and_refuse(Status::permission_denied(
-                    "stale bundle: signed at " + std::to_string(facts->published_at) +
-                    " ms, not after this site's last accepted publication (" +
-                    std::to_string(last_published) + " ms): a replay of an old bundle?"));
-            }
+            accepted = index;
+            auto last = last_version.find(staged->plan.declared.style);
+            if (last != last_version.end()) context.last_version = last->second;
         }
-        int64_t skew_ms = std::chrono::duration_cast<std::chrono::milliseconds>(
-                              options.max_clock_skew).count();
-        if (facts->published_at > now_ms() + skew_ms) {
-            return discard_and_refuse(Status::invalid_argument(
-                "bundle signed " + std::to_string((facts->published_at - now_ms()) / 1000) +
-                " s in the future: the site's clock is wrong (fix it and publish again)"));
-        }
+        context.registry = &accepted;
+        context.now_ms = now_ms();
+        context.max_clock_skew_ms =
+            std::chrono::duration_cast<std::chrono::milliseconds>(options.max_clock_skew).count();
+        Result<PublicationDecision> decided = decide_publication(candidate, context);
+        if (!decided.ok()) return discard_and_refuse(decided.status());
+
         RegistryEntry entry;
         entry.style = facts->style;
+        entry.version = decided->version;
         entry.site = job.peer;
         entry.manifest_sha256 = facts->manifest_sha256;
         entry.weights_sha256 = facts->weights_sha256;
@@ -535,37 +658,43 @@ struct Server::Impl {
         entry.published_at = facts->published_at;
         entry.accepted_at = audit::utc_now();
         entry.upload = job.upload;
+        detail["version"] = entry.version;
+        detail["site"] = job.peer;
+        // The record precedes visibility: a version the log does not show never appears. A crash
+        // (or a failed rename) after this line leaves a record without a model; its version
+        // number stays used.
+        Result<audit::Receipt> receipt = record(job.peer, "publish-commit", job.message_bytes,
+                                                job.message_sha256, "accepted", "", detail);
+        if (!receipt.ok()) {
+            uploads.discard(job.upload);
+            return Outgoing{job.routing_id, error_frames(job.request_id, audit_unavailable())};
+        }
+        {
+            std::lock_guard guard(index_mutex);
+            int64_t& last = last_version[entry.style];
+            last = std::max(last, entry.version);
+        }
         Result<RegistryEntry> published = registry.publish(entry, staged->bundle_dir);
         if (!published.ok()) {
             spdlog::error("registry: {}", published.status().message());
-            return discard_and_refuse(Status::internal("cannot store the bundle: " +
-                                                       published.status().message()));
+            uploads.discard(job.upload);
+            (void)record(job.peer, "publish-commit", job.message_bytes, job.message_sha256,
+                         "failed", "the accepted bundle could not be stored", detail);
+            return Outgoing{job.routing_id,
+                            error_frames(job.request_id,
+                                         Status::internal("cannot store the bundle: " +
+                                                          published.status().message()))};
         }
         uploads.discard(job.upload);
         {
             std::lock_guard guard(index_mutex);
             index.push_back(*published);
         }
-        detail["version"] = published->version;
-        detail["site"] = job.peer;
-        Result<audit::Receipt> receipt = record(job.peer, "publish-commit", job.message_bytes,
-                                                job.message_sha256, "accepted", "", detail);
-        net::ReceiptReply reply{published->style,
-                                published->version,
-                                job.peer,
-                                published->manifest_sha256,
-                                published->weights_sha256,
-                                receipt.ok() ? receipt->seq : 0,
-                                receipt.ok() ? receipt->hash : std::string(64, '0'),
-                                published->accepted_at,
+        net::ReceiptReply reply{published->style,   published->version,
+                                job.peer,           published->manifest_sha256,
+                                published->weights_sha256, receipt->seq,
+                                receipt->hash,      published->accepted_at,
                                 ""};
-        if (!receipt.ok()) {
-            return Outgoing{job.routing_id,
-                            error_frames(job.request_id,
-                                         Status::internal("stored as " + published->style + "/" +
-                                                          std::to_string(published->version) +
-                                                          " but the audit log failed"))};
-        }
         Result<bundle::Ed25519Signature> signature =
             bundle::ed25519_sign(identity.signing_secret, net::receipt_signed_bytes(reply));
         if (signature.ok()) reply.signature = util::to_hex(*signature);
@@ -580,8 +709,30 @@ struct Server::Impl {
         detail["to"] = job.to.style + "/" + std::to_string(job.to.version);
         detail["request_seq"] = job.audit_seq;
         Result<std::string> out = Status::internal("transfer did not run");
+        auto deadline = std::chrono::steady_clock::now() + options.limits.transfer_deadline;
+        TransferControl control;
+        control.max_motion_seconds = options.limits.max_motion_seconds;
+        control.max_transfer_frames = options.limits.max_transfer_frames;
+        control.interrupted = [&]() -> Status {
+            if (job.cancelled && job.cancelled->load()) {
+                return Status::cancelled("the client disconnected; transfer cancelled");
+            }
+            if (std::chrono::steady_clock::now() > deadline) {
+                char limit[32];
+                std::snprintf(limit, sizeof(limit), "%.1f",
+                              static_cast<double>(options.limits.transfer_deadline.count()) / 1000.0);
+                return Status::timeout("the transfer ran past its deadline (transfer_deadline = " +
+                                       std::string(limit) +
+                                       " s); send a shorter motion or fewer steps");
+            }
+            return {};
+        };
         try {
-            out = run_transfer(job.request, job.bvh, job.from, job.to);
+            if (Status stop = control.interrupted(); !stop.ok()) {
+                out = stop;  // cancelled while it waited
+            } else {
+                out = run_transfer(job.request, job.bvh, job.from, job.to, control);
+            }
         } catch (const std::exception& e) {
             out = Status::internal(std::string("transfer failed: ") + e.what());
         }
@@ -590,11 +741,19 @@ struct Server::Impl {
                                            " bytes, over the reply limit; send a shorter motion");
         }
         if (!out.ok()) {
-            (void)record(job.peer, "transfer-reply", 0, "", "failed", out.status().message(), detail);
+            // The log gets a fixed code, never the message: a parser's message quotes the
+            // client's motion (joint names, values), which must not become permanent.
+            detail["error"] = std::string(status_code_name(out.status().code()));
+            (void)record(job.peer, "transfer-reply", 0, "", "failed",
+                         "transfer failed: " + std::string(status_code_name(out.status().code())),
+                         detail);
             return Outgoing{job.routing_id, error_frames(job.request_id, out.status())};
         }
-        (void)record(job.peer, "transfer-reply", out->size(), util::sha256_hex(*out), "sent", "",
-                     detail);
+        if (!record(job.peer, "transfer-reply", out->size(), util::sha256_hex(*out), "sent", "",
+                    detail)
+                 .ok()) {
+            return Outgoing{job.routing_id, error_frames(job.request_id, audit_unavailable())};
+        }
         return Outgoing{job.routing_id,
                         reply_frames(job.request_id,
                                      net::TransferReply{job.from.version, job.to.version, job.audit_seq},
@@ -640,6 +799,19 @@ struct Server::Impl {
         --threads_alive;
     }
 
+    // The client's share and the cancellation flag of a finished (or dropped) job.
+    void release_transfer_locked(const TransferJob& job) {
+        auto share = client_transfers.find(job.peer);
+        if (share != client_transfers.end() && --share->second <= 0) client_transfers.erase(share);
+        auto [begin, end] = connection_jobs.equal_range(job.source_fd);
+        for (auto it = begin; it != end; ++it) {
+            if (it->second == job.cancelled) {
+                connection_jobs.erase(it);
+                break;
+            }
+        }
+    }
+
     void worker_thread(zmq::context_t& context) {
         zmq::socket_t out(context, zmq::socket_type::push);
         out.set(zmq::sockopt::linger, options.socket.linger_ms);
@@ -658,6 +830,7 @@ struct Server::Impl {
             {
                 std::lock_guard guard(jobs_mutex);
                 --transfers_running;
+                release_transfer_locked(job);
             }
             push(out, reply);
         }
@@ -718,7 +891,13 @@ Result<std::unique_ptr<Server>> Server::open(const ServerOptions& options,
             recorded.insert({style->as_string(), version_it->second.as_int()});
         }
     }
+    for (const auto& [style, version] : recorded) {
+        int64_t& last = impl->last_version[style];
+        last = std::max(last, version);
+    }
     for (const RegistryEntry& e : impl->index) {
+        int64_t& last = impl->last_version[e.style];
+        last = std::max(last, e.version);
         if (recorded.count({e.style, e.version}) != 0) continue;
         json::Object detail;
         detail["style"] = e.style;
@@ -752,6 +931,36 @@ Status Server::run(const std::function<bool()>& should_stop,
     zmq::socket_t router(context, zmq::socket_type::router);
     SB_ASSIGN_OR_RETURN(std::string endpoint,
                         net::bind_router(router, s.identity, s.options.bind, s.options.socket));
+    // Connection events of the router: which descriptor was accepted or went away, so the loop
+    // can count connections per key and cancel the transfers of a client that disconnected.
+    const std::string monitor_endpoint = "inproc://sb-server-router-monitor";
+    if (zmq_socket_monitor(router.handle(), monitor_endpoint.c_str(),
+                           ZMQ_EVENT_ACCEPTED | ZMQ_EVENT_DISCONNECTED) != 0) {
+        return Status::internal(std::string("cannot monitor the router: ") +
+                                zmq_strerror(zmq_errno()));
+    }
+    zmq::socket_t monitor(context, zmq::socket_type::pair);
+    monitor.set(zmq::sockopt::linger, 0);
+    monitor.connect(monitor_endpoint);
+    auto read_monitor = [&] {
+        while (true) {
+            zmq::message_t event_frame;
+            if (!monitor.recv(event_frame, zmq::recv_flags::dontwait)) return;
+            if (event_frame.more()) {
+                zmq::message_t address_frame;
+                (void)monitor.recv(address_frame, zmq::recv_flags::dontwait);
+            }
+            if (event_frame.size() < 6) continue;
+            uint16_t event = 0;
+            uint32_t fd = 0;
+            std::memcpy(&event, event_frame.data(), 2);
+            std::memcpy(&fd, static_cast<const char*>(event_frame.data()) + 2, 4);
+            // An accepted descriptor is new: whatever was known under that number is gone.
+            if (event == ZMQ_EVENT_ACCEPTED || event == ZMQ_EVENT_DISCONNECTED) {
+                s.connection_closed(static_cast<int>(fd));
+            }
+        }
+    };
     zmq::socket_t replies(context, zmq::socket_type::pull);
     replies.set(zmq::sockopt::linger, 0);
     s.replies_endpoint = "inproc://sb-server-replies";
@@ -798,6 +1007,7 @@ Status Server::run(const std::function<bool()>& should_stop,
                 std::lock_guard guard(s.jobs_mutex);
                 s.stopping = true;
                 dropped.swap(s.transfer_jobs);
+                for (const TransferJob& job : dropped) s.release_transfer_locked(job);
             }
             s.jobs_cv.notify_all();
             for (const TransferJob& job : dropped) {
@@ -810,22 +1020,29 @@ Status Server::run(const std::function<bool()>& should_stop,
             }
         }
         if (stop && s.threads_alive.load() == 0) break;
-        zmq::pollitem_t items[2] = {{router.handle(), 0, ZMQ_POLLIN, 0},
-                                    {replies.handle(), 0, ZMQ_POLLIN, 0}};
+        s.summarize_refusals(/*final_summary=*/false);
+        zmq::pollitem_t items[3] = {{router.handle(), 0, ZMQ_POLLIN, 0},
+                                    {replies.handle(), 0, ZMQ_POLLIN, 0},
+                                    {monitor.handle(), 0, ZMQ_POLLIN, 0}};
         try {
-            zmq::poll(items, 2, s.options.poll_interval);
+            zmq::poll(items, 3, s.options.poll_interval);
         } catch (const zmq::error_t& e) {
             if (e.num() == EINTR) continue;
             result = Status::internal(std::string("poll failed: ") + e.what());
             break;
         }
         try {
+            // Connection events first, so a message is judged against what is known of its
+            // connection.
+            if (items[2].revents & ZMQ_POLLIN) read_monitor();
+            s.sweep_connections();
             if (items[1].revents & ZMQ_POLLIN) forward_replies();
             if (items[0].revents & ZMQ_POLLIN) {
                 // Bounded batch, so replies keep flowing under a flood.
                 for (int i = 0; i < 64; ++i) {
                     if ((router.get(zmq::sockopt::events) & ZMQ_POLLIN) == 0) break;
-                    net::InboundMessage message = net::receive_message(router);
+                    net::InboundMessage message =
+                        net::receive_message(router, s.options.limits.max_message_bytes);
                     if (message.frame_count == 0 && message.routing_id.empty()) break;
                     s.handle(router, message);
                 }
@@ -847,9 +1064,12 @@ Status Server::run(const std::function<bool()>& should_stop,
     forward_replies();
     std::error_code ec;
     std::filesystem::remove(s.store.serve_endpoint(), ec);
+    zmq_socket_monitor(router.handle(), nullptr, 0);
+    monitor.close();
     router.close();
     replies.close();
-    zap.reset();
+    zap.reset();  // after the router: no handshake is counted after the last summary
+    s.summarize_refusals(/*final_summary=*/true);
     context.shutdown();
     spdlog::info("coordinator: stopped");
     return result;

@@ -10,6 +10,7 @@
 #include "common/net/protocol.h"
 #include "common/net/transport.h"
 #include "common/util/status.h"
+#include "coordinator/limits.h"
 #include "coordinator/registry.h"
 #include "coordinator/store.h"
 
@@ -31,8 +32,12 @@
 // revocation applies to the next message even on an open connection.
 //
 // Every inbound message gets one audit record (accepted or refused, with the reason); a transfer
-// result that goes out gets a "transfer-reply" record; keys refused by ZAP get "connect" records
-// (at most one per key per minute). The audit payload digest is over the message's frames, each
+// result that goes out gets a "transfer-reply" record; handshakes refused by ZAP are counted in
+// memory and summarized in one "connect" record per limits.refusal_summary_interval (and at
+// shutdown).
+// The audit log fails closed: a request whose record cannot be written is refused as busy
+// ("audit log unavailable") and has no effect; a publish commit is recorded before its version
+// becomes visible. A failed transfer is recorded with a fixed code, never the parser's message. The audit payload digest is over the message's frames, each
 // prefixed by its length as 8 bytes little-endian.
 namespace sb::coord {
 
@@ -43,6 +48,7 @@ struct ServerOptions {
     net::SocketOptions socket;
     std::chrono::milliseconds poll_interval{100};   // how often the loop checks for a stop
     std::chrono::seconds max_clock_skew{600};       // a manifest signed further in the future is refused
+    ServerLimits limits;                            // every bound on what peers send
 
     Status validate() const;
 };
@@ -51,7 +57,7 @@ struct ServerOptions {
 // from several worker threads at once; must be thread-safe.
 using TransferHandler = std::function<Result<std::string>(
     const net::TransferRequest& request, std::string_view bvh, const RegistryEntry& from,
-    const RegistryEntry& to)>;
+    const RegistryEntry& to, const TransferControl& control)>;
 
 // Validates a staged bundle (manifest.json, manifest.sig, weights.safetensors in `bundle_dir`)
 // for `site` with its registered Ed25519 key; returns what the registry records (style, site,

@@ -1,6 +1,8 @@
 #include "coordinator/transfer_service.h"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdio>
 
 #include <spdlog/spdlog.h>
 
@@ -50,8 +52,25 @@ size_t ModelCache::size() const {
     return recent_.size();
 }
 
+namespace {
+
+// Thrown from the progress callback at a diffusion step to leave transfer_motion early; caught in
+// TransferService::run, never beyond it (common/diffusion stays unaware of cancellation).
+struct TransferInterrupted {
+    Status why;
+};
+
+std::string seconds_text(double seconds) {
+    char text[32];
+    std::snprintf(text, sizeof(text), "%.1f", seconds);
+    return text;
+}
+
+}  // namespace
+
 Result<std::string> TransferService::run(const net::TransferRequest& request, std::string_view bvh,
-                                         const RegistryEntry& from, const RegistryEntry& to) {
+                                         const RegistryEntry& from, const RegistryEntry& to,
+                                         const TransferControl& control) {
     diffusion::TransferOptions options;
     SB_ASSIGN_OR_RETURN(options.method, diffusion::parse_transfer_method(request.method));
     options.steps = static_cast<int>(request.steps);
@@ -64,15 +83,43 @@ Result<std::string> TransferService::run(const net::TransferRequest& request, st
     SB_RETURN_IF_ERROR(options.validate());
 
     SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, "the motion sent"));
+    const double seconds = input.fps > 0 ? input.frames() / input.fps : 0.0;
+    if (seconds > control.max_motion_seconds) {
+        return Status::invalid_argument(
+            "the motion sent lasts " + seconds_text(seconds) + " s (" +
+            std::to_string(input.frames()) + " frames at " + seconds_text(input.fps) +
+            " fps), over the coordinator's limit max_motion_seconds = " +
+            seconds_text(control.max_motion_seconds) + " s; send a shorter motion");
+    }
     SB_ASSIGN_OR_RETURN(std::shared_ptr<const model::LoadedModel> source, cache_.get(from));
     SB_ASSIGN_OR_RETURN(std::shared_ptr<const model::LoadedModel> target, cache_.get(to));
+    const double model_fps = source->layout.fps;
+    const double resampled = std::ceil(seconds * model_fps);
+    if (resampled > static_cast<double>(control.max_transfer_frames)) {
+        return Status::invalid_argument(
+            "the motion sent is " + std::to_string(static_cast<int64_t>(resampled)) +
+            " frames at the models' " + seconds_text(model_fps) +
+            " fps, over the coordinator's limit max_transfer_frames = " +
+            std::to_string(control.max_transfer_frames) + "; send a shorter motion");
+    }
     diffusion::StyleModel source_model{from.style, source->denoiser, &source->layout,
                                        &source->standardization};
     diffusion::StyleModel target_model{to.style, target->denoiser, &target->layout,
                                        &target->standardization};
-    SB_ASSIGN_OR_RETURN(motion::Motion output,
-                        diffusion::transfer_motion(source_model, target_model, input, options));
-    return motion::format_bvh(output);
+    diffusion::TransferProgress at_each_step;
+    if (control.interrupted) {
+        at_each_step = [&control](std::string_view, int, int) {
+            if (Status stop = control.interrupted(); !stop.ok()) throw TransferInterrupted{stop};
+        };
+    }
+    Result<motion::Motion> output = Status::internal("transfer did not run");
+    try {
+        output = diffusion::transfer_motion(source_model, target_model, input, options, at_each_step);
+    } catch (const TransferInterrupted& interrupted) {
+        return interrupted.why;
+    }
+    if (!output.ok()) return output.status();
+    return motion::format_bvh(*output);
 }
 
 }  // namespace sb::coord

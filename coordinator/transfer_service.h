@@ -11,6 +11,7 @@
 #include "common/model/model_dir.h"
 #include "common/net/protocol.h"
 #include "common/util/status.h"
+#include "coordinator/limits.h"
 #include "coordinator/registry.h"
 
 // Remote transfers on the coordinator: what `coordinator serve` runs on its worker threads for a
@@ -45,10 +46,14 @@ public:
     TransferService(const Registry& registry, size_t cache_capacity)
         : cache_(registry, cache_capacity) {}
 
-    // The server's TransferHandler: parses the BVH, loads (or reuses) both models, runs
-    // diffusion::transfer_motion and returns the BVH text of the result. Thread-safe.
+    // The server's TransferHandler: parses the BVH, refuses a motion longer than
+    // control.max_motion_seconds, loads (or reuses) both models, refuses one over
+    // control.max_transfer_frames after resampling to the models' rate, then runs
+    // diffusion::transfer_motion, calling control.interrupted at every diffusion step, and
+    // returns the BVH text of the result. Thread-safe.
     Result<std::string> run(const net::TransferRequest& request, std::string_view bvh,
-                            const RegistryEntry& from, const RegistryEntry& to);
+                            const RegistryEntry& from, const RegistryEntry& to,
+                            const TransferControl& control = {});
 
     const ModelCache& cache() const { return cache_; }
 

@@ -1,5 +1,6 @@
 #include "common/net/transport.h"
 
+#include <sys/socket.h>
 #include <zmq.h>
 
 #include <atomic>
@@ -160,11 +161,12 @@ std::vector<std::string_view> InboundMessage::views() const {
     return out;
 }
 
-InboundMessage receive_message(zmq::socket_t& router) {
+InboundMessage receive_message(zmq::socket_t& router, uint64_t max_message_bytes) {
     InboundMessage message;
     util::Sha256 hash;
     bool first = true;
     uint64_t kept_bytes = 0;
+    bool dropping = false;  // once a frame is dropped, so is the rest of the message
     while (true) {
         zmq::message_t part;
         if (!router.recv(part, zmq::recv_flags::dontwait)) break;
@@ -176,19 +178,28 @@ InboundMessage receive_message(zmq::socket_t& router) {
             if (message.frame_count == 0) {
                 const char* user_id = zmq_msg_gets(part.handle(), "User-Id");
                 if (user_id != nullptr) message.user_id = std::string(user_id);
+                message.source_fd = zmq_msg_get(part.handle(), ZMQ_SRCFD);
             }
             ++message.frame_count;
             message.total_bytes += part.size();
-            hash_frame(hash, std::string_view(static_cast<const char*>(part.data()), part.size()));
-            if (message.frames.size() < kMaxFrames && kept_bytes + part.size() <= kMaxMessageBytes) {
+            // Frames past the caps are neither kept nor hashed: the digest is over what was kept.
+            if (!dropping && message.frames.size() < kMaxFrames &&
+                kept_bytes + part.size() <= max_message_bytes) {
+                hash_frame(hash, std::string_view(static_cast<const char*>(part.data()), part.size()));
                 kept_bytes += part.size();
                 message.frames.push_back(std::move(part));
+            } else {
+                dropping = true;
             }
         }
         if (!more) break;
     }
     message.sha256 = util::to_hex(hash.finish());
     return message;
+}
+
+void drop_connection(int fd) {
+    if (fd >= 0) (void)::shutdown(fd, SHUT_RDWR);
 }
 
 void send_to(zmq::socket_t& router, const std::string& routing_id,

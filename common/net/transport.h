@@ -83,22 +83,29 @@ Result<std::string> bind_router(zmq::socket_t& router, const SecretIdentity& ide
                                 const std::string& endpoint, const SocketOptions& options);
 
 // One inbound message from a ROUTER, read frame by frame with our own caps: at most
-// kMaxFrames protocol frames and kMaxMessageBytes in total are kept; the rest is read and dropped
-// (and counted), so a hostile peer cannot make us store more.
+// kMaxFrames protocol frames and `max_message_bytes` in total are kept; the rest is read and
+// dropped (and counted) without being copied, so a hostile peer cannot make us store more.
+// (libzmq itself hands a multipart message over only once its last frame has arrived, so what a
+// connection can make libzmq buffer is bounded by ZMQ_MAXMSGSIZE per frame and the peer's
+// connection is dropped - drop_connection - once it has been seen to exceed the cap.)
 struct InboundMessage {
     std::string routing_id;
     std::vector<zmq::message_t> frames;  // protocol frames (routing id excluded), at most kMaxFrames
     size_t frame_count = 0;              // protocol frames received, kept or not
     uint64_t total_bytes = 0;            // bytes of all protocol frames received
-    std::string sha256;                  // over the protocol frames, each prefixed by its length
+    std::string sha256;                  // over the protocol frames kept, each prefixed by its length
                                          // (8 bytes little-endian): the audit's payload digest
     std::optional<std::string> user_id;  // ZAP User-Id of the connection; absent = not ZAP-checked
+    int source_fd = -1;  // the TCP connection's descriptor (ZMQ_SRCFD), -1 when unknown
     bool truncated() const { return frame_count > frames.size(); }
     std::vector<std::string_view> views() const;
 };
 // Reads the message that is waiting on `router` (poll first). Throws zmq::error_t only on a
 // socket failure.
-InboundMessage receive_message(zmq::socket_t& router);
+InboundMessage receive_message(zmq::socket_t& router, uint64_t max_message_bytes = kMaxMessageBytes);
+// Shuts down the TCP connection `fd` (from InboundMessage::source_fd or a ROUTER monitor event)
+// so libzmq tears it down; the descriptor stays libzmq's to close. No-op for -1.
+void drop_connection(int fd);
 // Sends `frames` to the peer `routing_id`; a peer that is gone is not an error (its reply is lost).
 void send_to(zmq::socket_t& router, const std::string& routing_id,
              const std::vector<std::string>& frames);

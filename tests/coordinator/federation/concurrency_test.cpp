@@ -55,8 +55,9 @@ TEST_CASE("server: a slow transfer does not block publishing or listing and exce
     coord::TransferService transfers(registry, 4);
     server.start(coord::make_bundle_validator(),
                  [&](const net::TransferRequest& request, std::string_view bvh,
-                     const coord::RegistryEntry& from, const coord::RegistryEntry& to) {
-                     return transfers.run(request, bvh, from, to);
+                     const coord::RegistryEntry& from, const coord::RegistryEntry& to,
+                     const coord::TransferControl& control) {
+                     return transfers.run(request, bvh, from, to, control);
                  },
                  /*workers=*/1, /*transfer_queue=*/0);
     test::write_walk_model(dir / "stomp", "stomp", 1);

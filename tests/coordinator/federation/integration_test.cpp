@@ -411,7 +411,6 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
     CHECK(clients.at("viewer").find("transfers_accepted")->as_int() == 2 - 1);
     CHECK(clients.at("viewer").find("motions_sent")->as_int() == 1);
     CHECK(clients.at("viewer").find("transfers_refused")->as_array().size() == 1);
-    CHECK(report->find("refused_connections")->as_array().size() >= 2);
     CHECK(report->find("malformed")->find("clinic-a")->as_int() >= 600);
 
     // SIGTERM: a clean stop, the endpoint file removed.
@@ -420,6 +419,15 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
     REQUIRE(exit_code.has_value());
     CHECK(*exit_code == 0);
     CHECK_FALSE(std::filesystem::exists(coord::StorePaths{d.store()}.serve_endpoint()));
+    // The refused handshakes (a stranger's, a revoked site's) are one summary, written at the
+    // latest at shutdown.
+    auto final_run = run("coordinator", {"audit", "report", "--store", d.store().string(), "--json"});
+    REQUIRE(final_run.exit_code == 0);
+    auto final_report = json::parse(final_run.out);
+    REQUIRE(final_report.ok());
+    const auto& refused_connections = final_report->find("refused_connections")->as_array();
+    REQUIRE(refused_connections.size() == 1);
+    CHECK(refused_connections[0].find("refused")->as_int() >= 2);
 }
 
 TEST_CASE("federation: kill -9 of the coordinator during an upload loses nothing",

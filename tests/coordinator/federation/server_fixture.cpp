@@ -42,6 +42,7 @@ void ServerFixture::start(coord::BundleValidator validator, coord::TransferHandl
     options.config.workers = workers;
     options.config.transfer_queue = transfer_queue;
     options.poll_interval = std::chrono::milliseconds(20);
+    if (start_options) start_options(options);
     auto server = coord::Server::open(options, std::move(validator), std::move(transfer));
     REQUIRE(server.ok());
     server_ = std::move(*server);

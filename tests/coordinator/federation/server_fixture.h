@@ -2,6 +2,7 @@
 
 #include <atomic>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
@@ -39,6 +40,9 @@ public:
 
     net::Client client(const Peer& peer, std::chrono::milliseconds connect_timeout =
                                              std::chrono::milliseconds(5000)) const;
+
+    // Applied to the server's options by start() (limits, intervals a test wants smaller).
+    std::function<void(coord::ServerOptions&)> start_options;
 
     const std::filesystem::path& store() const { return store_; }
     const std::string& endpoint() const { return endpoint_; }

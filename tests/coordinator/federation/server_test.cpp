@@ -116,14 +116,16 @@ TEST_CASE("server: an unregistered key never reaches the application",
             ++connects;
             CHECK(r.entry.decision == "refused");
             CHECK(r.entry.peer == "unauthenticated");
-            CHECK(r.entry.detail.at("curve_public").as_string() == stranger_key);
-            CHECK_THAT(r.entry.reason, Catch::Contains("not registered"));
+            const json::Array& keys = r.entry.detail.at("keys").as_array();
+            REQUIRE(keys.size() == 1);
+            CHECK(keys[0].as_string() == stranger_key);
+            CHECK(r.entry.detail.at("reasons").as_object().at("key is not registered").as_int() >= 1);
+            CHECK(r.entry.detail.at("addresses").as_object().at("127.0.0.1").as_int() >= 1);
         } else {
             CHECK(r.entry.peer != "unauthenticated");
         }
     }
-    CHECK(connects >= 1);
-    CHECK(connects <= 2);  // one per key per minute, however often libzmq retries
+    CHECK(connects == 1);  // one summary per interval (and at shutdown), however often it retried
 }
 
 TEST_CASE("server: a revoked site is refused on its open connection and cannot reconnect",

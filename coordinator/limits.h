@@ -1,0 +1,52 @@
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+
+#include "common/net/protocol.h"
+#include "common/util/status.h"
+
+// Every bound `coordinator serve` enforces on what peers send, in one place, each with its unit
+// and default (the README's security section lists the same). The wire protocol's own limits
+// (header and payload bytes, name lengths) are in common/net/protocol.h; these are the server's.
+// Each limit, when hit, gets a refusal that names it.
+namespace sb::coord {
+
+struct ServerLimits {
+    // ---- connections ----
+    // Bytes of one inbound message (all its frames). libzmq hands a multipart message over only
+    // once its last frame has arrived, so this is checked as the frames are read: frames past it
+    // are dropped without being copied, the message is refused and the sender's TCP connection
+    // is shut down.
+    uint64_t max_message_bytes = net::kMaxMessageBytes;     // bytes
+    // Open connections one key may have that have sent a message; a further connection's
+    // message is refused and that connection shut down.
+    int max_connections_per_key = 4;                        // connections
+    // Handshakes refused by ZAP are counted in memory and written as one audit record per interval.
+    std::chrono::milliseconds refusal_summary_interval{60000};  // ms
+
+    // ---- transfers ----
+    // Length of the motion sent, from its frame count and frame time, checked right after parsing.
+    double max_motion_seconds = 300.0;                      // seconds
+    // Frames after resampling to the models' frame rate, checked before any model runs (an 8 MiB
+    // BVH at 1 fps would otherwise become ~1.8 M frames at 30 fps).
+    int64_t max_transfer_frames = 9000;                     // frames (5 min at 30 fps)
+    // Wall-clock time one transfer may run on a worker; checked at every diffusion step.
+    std::chrono::milliseconds transfer_deadline{120000};    // ms
+    // Transfers of one client running or waiting at once (its share of workers and queue).
+    int max_transfers_per_client = 2;                       // transfers
+
+    Status validate() const;
+};
+
+// What the server asks of a running transfer: the limits to refuse a motion by before any model
+// runs, and `interrupted`, to call at every diffusion step - once it returns an error (the client
+// disconnected: kCancelled; the deadline passed: kTimeout) the transfer stops with that error.
+struct TransferControl {
+    double max_motion_seconds = ServerLimits{}.max_motion_seconds;    // seconds
+    int64_t max_transfer_frames = ServerLimits{}.max_transfer_frames;  // frames after resampling
+    std::function<Status()> interrupted;                              // empty = never
+};
+
+}  // namespace sb::coord

@@ -1,0 +1,578 @@
+// The coordinator under attack, over real CURVE sockets on 127.0.0.1 with a real store, real
+// bundles and the real transfer service: the audit log fails closed, and what the log keeps of a
+// client's failed transfer is a fixed code, never the client's bytes.
+#include <fcntl.h>
+#include <linux/fs.h>
+#include <sys/ioctl.h>
+#include <unistd.h>
+
+#include <zmq.h>
+
+#include <catch2/catch.hpp>
+
+#include <zmq.hpp>
+
+#include <atomic>
+#include <cstring>
+#include <thread>
+
+#include <torch/torch.h>
+
+#include "common/audit/audit_log.h"
+#include "common/bundle/bundle_check.h"
+#include "common/net/uploader.h"
+#include "common/util/digest.h"
+#include "common/util/fs.h"
+#include "coordinator/bundle_validation.h"
+#include "coordinator/registry.h"
+#include "coordinator/sites.h"
+#include "coordinator/store.h"
+#include "coordinator/transfer_service.h"
+#include "tests/common/bundle/bundle_fixtures.h"
+#include "tests/coordinator/federation/server_fixture.h"
+#include "tests/coordinator/federation/walk_models.h"
+
+using namespace sb;
+using namespace std::chrono_literals;
+
+namespace {
+
+struct Bundle {
+    std::string style;
+    std::string manifest;
+    std::string signature;
+    std::string weights;
+};
+
+int64_t g_clock = 1700000000000;  // published_at of the next bundle: strictly increasing
+
+// A fresh random model of `style`, signed by `peer` as `site_trainer publish` would.
+Bundle make_bundle(const test::TempDir& dir, const test::Peer& peer, const std::string& style,
+                   uint64_t seed) {
+    auto model_dir = dir / (style + "-" + std::to_string(seed) + "-" + peer.name);
+    test::write_random_model(model_dir, style, seed);
+    auto manifest = util::read_file(model_dir / "manifest.json", 1 << 20);
+    auto weights = util::read_file(model_dir / "weights.safetensors", 1 << 30);
+    REQUIRE(manifest.ok());
+    REQUIRE(weights.ok());
+    auto signed_bundle = bundle::sign_bundle(*manifest, *weights, peer.identity.signing_secret,
+                                             peer.identity.public_identity.signing_key, peer.name,
+                                             g_clock += 1000);
+    REQUIRE(signed_bundle.ok());
+    return {style, signed_bundle->manifest, signed_bundle->signature, signed_bundle->weights};
+}
+
+Result<net::UploadResult> publish(test::ServerFixture& server, const test::Peer& peer,
+                                  const Bundle& b) {
+    auto client = server.client(peer);
+    net::UploadOptions options;
+    options.request_timeout = 10s;
+    options.commit_timeout = 60s;
+    return net::upload_bundle(client, b.style, b.manifest, b.signature, b.weights,
+                              server.coordinator_key().signing_key, options);
+}
+
+size_t model_count(const test::ServerFixture& server) {
+    auto entries = coord::Registry(coord::StorePaths{server.store()}.models()).scan();
+    REQUIRE(entries.ok());
+    return entries->size();
+}
+
+std::vector<audit::Record> records(const test::ServerFixture& server) {
+    auto report = audit::verify_log(coord::StorePaths{server.store()}.audit_log(), true);
+    REQUIRE(report.ok());
+    REQUIRE(report->ok);
+    return report->parsed;
+}
+
+// Makes a file immutable (chattr +i) while it lives: writes through descriptors already open
+// fail with EPERM, as on a disk that refuses writes. Needs CAP_LINUX_IMMUTABLE (root here).
+class ImmutableFile {
+public:
+    explicit ImmutableFile(const std::filesystem::path& path) : path_(path) { ok_ = set(true); }
+    ~ImmutableFile() { (void)set(false); }
+    bool ok() const { return ok_; }
+
+private:
+    bool set(bool on) {
+        int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
+        if (fd < 0) return false;
+        int flags = 0;
+        bool done = ::ioctl(fd, FS_IOC_GETFLAGS, &flags) == 0;
+        if (done) {
+            flags = on ? (flags | FS_IMMUTABLE_FL) : (flags & ~FS_IMMUTABLE_FL);
+            done = ::ioctl(fd, FS_IOC_SETFLAGS, &flags) == 0;
+        }
+        ::close(fd);
+        return done;
+    }
+    std::filesystem::path path_;
+    bool ok_ = false;
+};
+
+std::string walk_bvh() {
+    auto text = util::read_file(test::data_dir() / "bvh" / "valid" / "six_channels_zyx_metres.bvh", 1 << 24);
+    REQUIRE(text.ok());
+    return *text;
+}
+
+void require_audit_unavailable(const Result<net::ClientReply>& reply, const std::string& what) {
+    INFO(what);
+    REQUIRE_FALSE(reply.ok());
+    CHECK(reply.status().code() == StatusCode::kUnavailable);
+    CHECK_THAT(reply.status().message(), Catch::Contains("audit log unavailable"));
+}
+
+}  // namespace
+
+TEST_CASE("security: with the audit log unwritable, ping, list, publish and transfer are refused",
+          "[coordinator][security][audit][fault]") {
+    test::TempDir dir;
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    auto viewer = server.add_peer("viewer", coord::Role::kClient);
+    coord::Registry registry(coord::StorePaths{server.store()}.models());
+    coord::TransferService transfers(registry, 2);
+    std::atomic<int> transfers_run{0};
+    server.start(coord::make_bundle_validator(),
+                 [&](const net::TransferRequest& request, std::string_view bvh,
+                     const coord::RegistryEntry& from, const coord::RegistryEntry& to,
+                     const coord::TransferControl& control) {
+                     ++transfers_run;
+                     return transfers.run(request, bvh, from, to, control);
+                 });
+    REQUIRE(publish(server, site, make_bundle(dir, site, "stomp", 1)).ok());
+
+    // A second bundle, staged completely but not committed yet.
+    Bundle second = make_bundle(dir, site, "stomp", 2);
+    std::string stream = second.manifest + second.signature + second.weights;
+    auto uploader = server.client(site);
+    net::PublishBeginRequest begin{"stomp", second.manifest.size(), second.signature.size(),
+                                   second.weights.size(), util::sha256_hex(stream)};
+    auto began = uploader.call(begin, {}, 10s, true);
+    REQUIRE(began.ok());
+    const std::string upload = std::get<net::UploadReply>(began->body).upload;
+    for (uint64_t offset = 0; offset < stream.size(); offset += net::kChunkBytes) {
+        std::string_view chunk = std::string_view(stream).substr(offset, net::kChunkBytes);
+        REQUIRE(uploader.call(net::PublishChunkRequest{upload, offset}, chunk, 10s, true).ok());
+    }
+    const auto audit_path = coord::StorePaths{server.store()}.audit_log();
+    const size_t records_before = records(server).size();
+
+    {
+        ImmutableFile frozen(audit_path);
+        REQUIRE(frozen.ok());
+        auto viewer_client = server.client(viewer);
+        require_audit_unavailable(server.client(site).call(net::PingRequest{}, {}, 5s, true), "ping");
+        require_audit_unavailable(viewer_client.call(net::ListModelsRequest{}, {}, 5s, true),
+                                  "list-models");
+        require_audit_unavailable(
+            uploader.call(net::PublishCommitRequest{upload}, {}, 60s, false), "publish-commit");
+        net::TransferRequest transfer;
+        transfer.from_style = "stomp";
+        transfer.to_style = "stomp";
+        transfer.steps = 2;
+        require_audit_unavailable(viewer_client.call(transfer, walk_bvh(), 30s, false), "transfer");
+        require_audit_unavailable(uploader.call(begin, {}, 10s, true), "publish-begin");
+    }
+    // Nothing became visible: the registry holds the first version only, the refused commit's
+    // staging is gone, no transfer ran, and the log holds no record of any of it.
+    CHECK(model_count(server) == 1);
+    CHECK(std::filesystem::is_empty(coord::StorePaths{server.store()}.uploads()));
+    CHECK(transfers_run == 0);
+    CHECK(records(server).size() == records_before);
+
+    // Once the log takes writes again, so does the coordinator, and the chain is intact.
+    auto pong = server.client(site).ping();
+    REQUIRE(pong.ok());
+    auto listed = server.client(viewer).call(net::ListModelsRequest{}, {}, 5s, true);
+    REQUIRE(listed.ok());
+    CHECK(std::get<net::ModelsReply>(listed->body).models.size() == 1);
+    REQUIRE(server.stop().ok());
+    CHECK(records(server).size() == records_before + 2);
+}
+
+TEST_CASE("security: a failed transfer is recorded with a fixed code, not the client's bytes",
+          "[coordinator][security][audit][fault]") {
+    test::TempDir dir;
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    auto viewer = server.add_peer("viewer", coord::Role::kClient);
+    coord::Registry registry(coord::StorePaths{server.store()}.models());
+    coord::TransferService transfers(registry, 2);
+    server.start(coord::make_bundle_validator(),
+                 [&](const net::TransferRequest& request, std::string_view bvh,
+                     const coord::RegistryEntry& from, const coord::RegistryEntry& to,
+                     const coord::TransferControl& control) {
+                     return transfers.run(request, bvh, from, to, control);
+                 });
+    REQUIRE(publish(server, site, make_bundle(dir, site, "stomp", 1)).ok());
+
+    // A motion whose parse error quotes a joint name and a frame value, with bytes that are not
+    // UTF-8 in both.
+    const std::string motion =
+        "HIERARCHY\nROOT Patient_Jane_Doe\xff\n{\n  OFFSET 0 0 0\n"
+        "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+        "  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\nMOTION\nFrames: 1\nFrame Time: 0.0333333\n"
+        "1 2 3 4 5 Diagnosis_\xfe\x80\n";
+    net::TransferRequest transfer;
+    transfer.from_style = "stomp";
+    transfer.to_style = "stomp";
+    transfer.steps = 2;
+    auto reply = server.client(viewer).call(transfer, motion, 30s, false);
+    REQUIRE_FALSE(reply.ok());
+    CHECK(reply.status().code() == StatusCode::kInvalidArgument);
+    // The client hears the parser's message, which quotes its motion; the log must not keep it.
+    CHECK_THAT(reply.status().message(), Catch::Contains("Diagnosis") || Catch::Contains("Patient"));
+    REQUIRE(server.stop().ok());
+
+    auto text = util::read_file(coord::StorePaths{server.store()}.audit_log(), 1 << 24);
+    REQUIRE(text.ok());
+    CHECK(text->find("Patient") == std::string::npos);
+    CHECK(text->find("Diagnosis") == std::string::npos);
+    bool found = false;
+    for (const audit::Record& r : records(server)) {
+        if (r.entry.kind != "transfer-reply") continue;
+        found = true;
+        CHECK(r.entry.decision == "failed");
+        CHECK(r.entry.reason == "transfer failed: invalid_argument");
+        CHECK(r.entry.detail.at("error").as_string() == "invalid_argument");
+    }
+    CHECK(found);
+}
+
+TEST_CASE("security: a flood of unregistered keys costs one audit record while peers keep working",
+          "[coordinator][security][zap]") {
+    test::ServerFixture server;
+    auto viewer = server.add_peer("viewer", coord::Role::kClient);
+    server.start();
+    constexpr int kStrangers = 300;  // examples/federation_bench --attack runs 5000
+    std::atomic<int> refused{0};
+    std::atomic<int> next{0};
+    std::vector<std::thread> flood;
+    for (int t = 0; t < 3; ++t) {
+        flood.emplace_back([&] {
+            while (next++ < kStrangers) {
+                auto stranger = server.stranger();  // a fresh key every time
+                auto pong = server.client(stranger).ping();
+                if (!pong.ok() && pong.status().code() == StatusCode::kPermissionDenied) ++refused;
+            }
+        });
+    }
+    // The registered client keeps being answered while the flood runs.
+    auto client = server.client(viewer);
+    int pings = 0;
+    int answered = 0;
+    while (next.load() < kStrangers) {
+        ++pings;
+        if (client.call(net::PingRequest{}, {}, 5s, true).ok()) ++answered;
+    }
+    for (std::thread& t : flood) t.join();
+    CHECK(refused == kStrangers);
+    CHECK(answered == pings);
+    CHECK(pings >= 1);
+    REQUIRE(server.stop().ok());
+
+    int connect_records = 0;
+    for (const audit::Record& r : records(server)) {
+        if (r.entry.kind != "connect") continue;
+        ++connect_records;
+        CHECK(r.entry.peer == "unauthenticated");
+        CHECK(r.entry.detail.at("refused").as_int() >= kStrangers);
+        CHECK(r.entry.detail.at("addresses").as_object().at("127.0.0.1").as_int() >= kStrangers);
+        CHECK(r.entry.detail.at("keys").as_array().size() <= 8);
+    }
+    CHECK(connect_records == 1);  // the shutdown summary; the interval (60 s) never passed
+}
+
+TEST_CASE("security: refused handshakes are summarized once per interval",
+          "[coordinator][security][zap]") {
+    test::ServerFixture server;
+    server.start_options = [](coord::ServerOptions& options) {
+        options.limits.refusal_summary_interval = std::chrono::milliseconds(200);
+    };
+    server.start();
+    auto stranger = server.stranger();
+    REQUIRE_FALSE(server.client(stranger).ping().ok());
+    // Wait for the summary of that refusal to be written (the loop writes it after 200 ms).
+    auto deadline = std::chrono::steady_clock::now() + 10s;
+    auto connects = [&] {
+        int n = 0;
+        for (const audit::Record& r : records(server)) n += r.entry.kind == "connect" ? 1 : 0;
+        return n;
+    };
+    while (connects() == 0 && std::chrono::steady_clock::now() < deadline) {
+        std::this_thread::sleep_for(50ms);
+    }
+    CHECK(connects() == 1);
+    REQUIRE_FALSE(server.client(server.stranger()).ping().ok());
+    REQUIRE(server.stop().ok());
+    CHECK(connects() >= 2);  // the second refusal: in a later summary or the shutdown one
+}
+
+namespace {
+
+// A raw CURVE DEALER of a registered peer, for messages the protocol encoder would not produce
+// and for watching its connection (a monitor).
+struct RawPeer {
+    zmq::context_t context{1};
+    zmq::socket_t socket{context, zmq::socket_type::dealer};
+    zmq::socket_t monitor{context, zmq::socket_type::pair};
+    RawPeer(const test::Peer& peer, const test::ServerFixture& server) {
+        static std::atomic<int> counter{0};
+        std::string endpoint = "inproc://raw-peer-monitor-" + std::to_string(counter++);
+        socket.set(zmq::sockopt::linger, 0);
+        socket.set(zmq::sockopt::curve_serverkey, server.coordinator_key().curve_public);
+        socket.set(zmq::sockopt::curve_publickey, peer.identity.public_identity.curve_public);
+        socket.set(zmq::sockopt::curve_secretkey, peer.identity.curve_secret);
+        REQUIRE(zmq_socket_monitor(socket.handle(), endpoint.c_str(),
+                                   ZMQ_EVENT_HANDSHAKE_SUCCEEDED | ZMQ_EVENT_DISCONNECTED) == 0);
+        monitor.set(zmq::sockopt::linger, 0);
+        monitor.connect(endpoint);
+        socket.connect(server.endpoint());
+    }
+    void send(const std::vector<std::string>& frames) {
+        for (size_t i = 0; i < frames.size(); ++i) {
+            socket.send(zmq::buffer(frames[i]),
+                        i + 1 < frames.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
+        }
+    }
+    // Waits for the monitor event `wanted` (ZMQ_EVENT_*), up to `timeout`.
+    bool wait_event(uint16_t wanted, std::chrono::milliseconds timeout) {
+        auto deadline = std::chrono::steady_clock::now() + timeout;
+        while (std::chrono::steady_clock::now() < deadline) {
+            zmq::pollitem_t item{monitor.handle(), 0, ZMQ_POLLIN, 0};
+            zmq::poll(&item, 1, 50ms);
+            if ((item.revents & ZMQ_POLLIN) == 0) continue;
+            zmq::message_t event;
+            (void)monitor.recv(event);
+            if (event.more()) {
+                zmq::message_t address;
+                (void)monitor.recv(address);
+            }
+            uint16_t id = 0;
+            std::memcpy(&id, event.data(), 2);
+            if (id == wanted) return true;
+        }
+        return false;
+    }
+    // The next reply, or nothing within `timeout`.
+    std::optional<net::Reply> receive(std::vector<std::string>& storage,
+                                      std::chrono::milliseconds timeout = 10000ms) {
+        zmq::pollitem_t item{socket.handle(), 0, ZMQ_POLLIN, 0};
+        zmq::poll(&item, 1, timeout);
+        if ((item.revents & ZMQ_POLLIN) == 0) return std::nullopt;
+        storage.clear();
+        while (true) {
+            zmq::message_t part;
+            (void)socket.recv(part);
+            storage.push_back(part.to_string());
+            if (!part.more()) break;
+        }
+        std::vector<std::string_view> views(storage.begin(), storage.end());
+        auto reply = net::decode_reply(views);
+        REQUIRE(reply.ok());
+        return *reply;
+    }
+};
+
+Result<net::UploadResult> publish_model(test::ServerFixture& server, const test::Peer& peer,
+                                        const std::filesystem::path& model_dir) {
+    auto manifest = util::read_file(model_dir / "manifest.json", 1 << 20);
+    auto weights = util::read_file(model_dir / "weights.safetensors", 1 << 30);
+    REQUIRE(manifest.ok());
+    REQUIRE(weights.ok());
+    auto b = bundle::sign_bundle(*manifest, *weights, peer.identity.signing_secret,
+                                 peer.identity.public_identity.signing_key, peer.name,
+                                 g_clock += 1000);
+    REQUIRE(b.ok());
+    return publish(server, peer, Bundle{b->style, b->manifest, b->signature, b->weights});
+}
+
+// The transfer-reply records of the log.
+std::vector<audit::Record> transfer_replies(const test::ServerFixture& server) {
+    std::vector<audit::Record> out;
+    for (const audit::Record& r : records(server)) {
+        if (r.entry.kind == "transfer-reply") out.push_back(r);
+    }
+    return out;
+}
+
+// A server with the real transfer service over one walk model "stomp", one worker.
+struct TransferServer {
+    test::TempDir dir;
+    test::ServerFixture server;
+    test::Peer site = server.add_peer("clinic-a", coord::Role::kSite);
+    test::Peer viewer = server.add_peer("viewer", coord::Role::kClient);
+    coord::Registry registry{coord::StorePaths{server.store()}.models()};
+    coord::TransferService transfers{registry, 2};
+
+    explicit TransferServer(std::function<void(coord::ServerOptions&)> limits = {}) {
+        server.start_options = std::move(limits);
+        server.start(coord::make_bundle_validator(),
+                     [this](const net::TransferRequest& request, std::string_view bvh,
+                            const coord::RegistryEntry& from, const coord::RegistryEntry& to,
+                            const coord::TransferControl& control) {
+                         return transfers.run(request, bvh, from, to, control);
+                     },
+                     /*workers=*/1, /*transfer_queue=*/4);
+        test::write_walk_model(dir / "stomp", "stomp", 1);
+        REQUIRE(publish_model(server, site, dir / "stomp").ok());
+    }
+};
+
+net::TransferRequest stomp_to_stomp(int64_t steps) {
+    net::TransferRequest request;
+    request.from_style = "stomp";
+    request.to_style = "stomp";
+    request.method = "vanilla";
+    request.steps = steps;
+    return request;
+}
+
+}  // namespace
+
+TEST_CASE("security: a motion over the frame or duration limit is refused naming the limit",
+          "[coordinator][security][limits]") {
+    TransferServer t([](coord::ServerOptions& options) {
+        options.limits.max_transfer_frames = 200;
+        options.limits.max_motion_seconds = 60;
+    });
+    auto client = t.server.client(t.viewer);
+    auto too_long = client.call(stomp_to_stomp(2), test::walk_bvh(300), 30s, false);
+    REQUIRE_FALSE(too_long.ok());
+    CHECK(too_long.status().code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(too_long.status().message(), Catch::Contains("max_transfer_frames = 200"));
+
+    // 1 fps: 100 frames are 100 s, 3000 frames once resampled to 30 fps.
+    std::string slow = test::walk_bvh(100);
+    auto at = slow.find("Frame Time:");
+    REQUIRE(at != std::string::npos);
+    slow.replace(at, slow.find('\n', at) - at, "Frame Time: 1.0");
+    auto too_slow = client.call(stomp_to_stomp(2), slow, 30s, false);
+    REQUIRE_FALSE(too_slow.ok());
+    CHECK_THAT(too_slow.status().message(), Catch::Contains("max_motion_seconds = 60.0 s"));
+
+    // Within the limits it runs.
+    auto fine = client.call(stomp_to_stomp(2), test::walk_bvh(150), 60s, false);
+    REQUIRE(fine.ok());
+    REQUIRE(t.server.stop().ok());
+    auto replies = transfer_replies(t.server);
+    REQUIRE(replies.size() == 3);
+    CHECK(replies[0].entry.detail.at("error").as_string() == "invalid_argument");
+    CHECK(replies[1].entry.detail.at("error").as_string() == "invalid_argument");
+    CHECK(replies[2].entry.decision == "sent");
+}
+
+TEST_CASE("security: a transfer past its deadline stops with a timeout naming the limit",
+          "[coordinator][security][limits]") {
+    TransferServer t([](coord::ServerOptions& options) {
+        options.limits.transfer_deadline = std::chrono::milliseconds(300);
+    });
+    auto reply = t.server.client(t.viewer).call(stomp_to_stomp(1000), test::walk_bvh(600), 120s,
+                                                false);
+    REQUIRE_FALSE(reply.ok());
+    CHECK(reply.status().code() == StatusCode::kUnavailable);  // "busy": try again smaller
+    CHECK_THAT(reply.status().message(), Catch::Contains("transfer_deadline = 0.3 s"));
+    REQUIRE(t.server.stop().ok());
+    auto replies = transfer_replies(t.server);
+    REQUIRE(replies.size() == 1);
+    CHECK(replies[0].entry.detail.at("error").as_string() == "timeout");
+}
+
+TEST_CASE("security: a client that disconnects mid-transfer frees its worker",
+          "[coordinator][security][limits]") {
+    TransferServer t;
+    {
+        RawPeer gone(t.viewer, t.server);
+        gone.send(net::encode_request({7, stomp_to_stomp(1000), test::walk_bvh(600)}));
+        // Wait until the worker has it (its request is in the log), then hang up.
+        auto deadline = std::chrono::steady_clock::now() + 30s;
+        bool queued = false;
+        while (!queued && std::chrono::steady_clock::now() < deadline) {
+            for (const audit::Record& r : records(t.server)) queued |= r.entry.kind == "transfer";
+            std::this_thread::sleep_for(20ms);
+        }
+        REQUIRE(queued);
+        std::this_thread::sleep_for(200ms);  // let it start diffusing
+    }
+    // The only worker is free again: the next client's transfer runs to the end.
+    auto next = t.server.client(t.viewer).call(stomp_to_stomp(2), test::walk_bvh(150), 120s, false);
+    REQUIRE(next.ok());
+    REQUIRE(t.server.stop().ok());
+    auto replies = transfer_replies(t.server);
+    REQUIRE(replies.size() == 2);
+    CHECK(replies[0].entry.decision == "failed");
+    CHECK(replies[0].entry.detail.at("error").as_string() == "cancelled");
+    CHECK(replies[1].entry.decision == "sent");
+}
+
+TEST_CASE("security: a message over the byte cap is refused and its connection dropped",
+          "[coordinator][security][limits]") {
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    server.start();
+    RawPeer raw(site, server);
+    REQUIRE(raw.wait_event(ZMQ_EVENT_HANDSHAKE_SUCCEEDED, 10s));
+    // 16 frames of 4 MiB (examples/federation_bench --attack sends 64 of 8 MiB).
+    std::vector<std::string> frames = net::encode_request({9, net::PingRequest{}, {}});
+    const std::string big(4u << 20, 'x');
+    for (int i = 0; i < 16; ++i) frames.push_back(big);
+    raw.send(frames);
+    std::vector<std::string> storage;
+    auto reply = raw.receive(storage);
+    REQUIRE(reply.has_value());
+    CHECK(reply->id == 9);
+    const auto* error = std::get_if<net::ErrorReply>(&reply->body);
+    REQUIRE(error != nullptr);
+    CHECK_THAT(error->message, Catch::Contains("max_message_bytes"));
+    CHECK(raw.wait_event(ZMQ_EVENT_DISCONNECTED, 10s));
+    // The peer itself may come back with ordinary messages.
+    REQUIRE(server.client(site).ping().ok());
+    REQUIRE(server.stop().ok());
+}
+
+TEST_CASE("security: connections beyond the per-key limit are refused and closed",
+          "[coordinator][security][limits]") {
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    server.start_options = [](coord::ServerOptions& options) {
+        options.limits.max_connections_per_key = 2;
+    };
+    server.start();
+    std::vector<std::unique_ptr<RawPeer>> peers;
+    std::vector<std::string> storage;
+    for (int i = 0; i < 3; ++i) {
+        peers.push_back(std::make_unique<RawPeer>(site, server));
+        peers.back()->send(net::encode_request({static_cast<uint64_t>(i + 1), net::PingRequest{}, {}}));
+        auto reply = peers.back()->receive(storage);
+        REQUIRE(reply.has_value());
+        if (i < 2) {
+            CHECK(std::holds_alternative<net::PongReply>(reply->body));
+        } else {
+            const auto* error = std::get_if<net::ErrorReply>(&reply->body);
+            REQUIRE(error != nullptr);
+            CHECK_THAT(error->message, Catch::Contains("max_connections_per_key = 2"));
+            CHECK(peers.back()->wait_event(ZMQ_EVENT_DISCONNECTED, 10s));
+        }
+    }
+    // Once one of the two hangs up, another connection is admitted.
+    peers[0].reset();
+    std::this_thread::sleep_for(300ms);  // the server learns of it from its monitor
+    REQUIRE(server.client(site).ping().ok());
+    REQUIRE(server.stop().ok());
+}
+
+TEST_CASE("security: a revoked key's open connection is closed",
+          "[coordinator][security][limits]") {
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    server.start();
+    RawPeer raw(site, server);
+    raw.send(net::encode_request({1, net::PingRequest{}, {}}));
+    std::vector<std::string> storage;
+    REQUIRE(raw.receive(storage).has_value());
+    REQUIRE(coord::revoke_site(coord::StorePaths{server.store()}.sites(), "clinic-a").ok());
+    CHECK(raw.wait_event(ZMQ_EVENT_DISCONNECTED, 10s));
+    REQUIRE(server.stop().ok());
+}
