@@ -12,6 +12,8 @@ target_link_libraries(coordinator PRIVATE sb_coordinator)
 sb_set_warnings(coordinator)
 target_precompile_headers(coordinator REUSE_FROM sb_common)
 # Federation sources that do not touch LibTorch skip the precompiled header (6 s -> <1 s each).
-set_source_files_properties(audit_command.cpp audit_report.cpp bundle_validation.cpp init_command.cpp limits.cpp publication.cpp refusal_tally.cpp registry.cpp server.cpp
+set_source_files_properties(audit_command.cpp audit_report.cpp bundle_validation.cpp init_command.cpp
+                            limits.cpp publication.cpp refusal_tally.cpp registry.cpp server.cpp
+                            withdrawals.cpp
                             remote_transfer.cpp sites.cpp sites_command.cpp store.cpp uploads.cpp
                             PROPERTIES SKIP_PRECOMPILE_HEADERS ON)

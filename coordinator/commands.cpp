@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
         {"sites revoke", "revoke a site or client", sites_revoke_command},
         {"styles assign", "give a style to a site", styles_assign_command},
         {"models", "list the registry: styles, versions, sites, digests", models_command},
+        {"models withdraw", "withdraw a model version (listings, transfers)", models_withdraw_command},
         {"audit verify", "check the audit log's hash chain", audit_verify_command},
         {"audit report", "summarise what crossed the boundary", audit_report_command},
         {"audit repair", "repair a torn last audit record, recording the repair", audit_repair_command},

@@ -16,6 +16,8 @@ int sites_list_command(const std::vector<std::string>& args);
 int sites_revoke_command(const std::vector<std::string>& args);
 int styles_assign_command(const std::vector<std::string>& args);
 int models_command(const std::vector<std::string>& args);
+// Security (issue 15): models withdraw --store DIR --style S --version V --reason TEXT.
+int models_withdraw_command(const std::vector<std::string>& args);
 int audit_verify_command(const std::vector<std::string>& args);
 int audit_report_command(const std::vector<std::string>& args);
 int audit_repair_command(const std::vector<std::string>& args);

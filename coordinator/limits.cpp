@@ -21,6 +21,9 @@ Status ServerLimits::validate() const {
     if (transfer_deadline.count() < 1) {
         return Status::invalid_argument("transfer_deadline must be >= 1 ms");
     }
+    if (upload_sweep_interval.count() < 1) {
+        return Status::invalid_argument("upload_sweep_interval must be >= 1 ms");
+    }
     if (max_transfers_per_client < 1) {
         return Status::invalid_argument("max_transfers_per_client must be >= 1");
     }

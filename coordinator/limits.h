@@ -37,6 +37,11 @@ struct ServerLimits {
     // Transfers of one client running or waiting at once (its share of workers and queue).
     int max_transfers_per_client = 2;                       // transfers
 
+    // ---- staging ----
+    // How often unfinished uploads older than upload_max_age_hours (coordinator.json, default
+    // 168) are removed while serving, besides at start. One unfinished upload per site at a time.
+    std::chrono::milliseconds upload_sweep_interval{600000};  // ms
+
     Status validate() const;
 };
 

@@ -28,6 +28,7 @@
 #include "coordinator/refusal_tally.h"
 #include "coordinator/sites.h"
 #include "coordinator/uploads.h"
+#include "coordinator/withdrawals.h"
 
 namespace sb::coord {
 
@@ -103,6 +104,7 @@ struct Server::Impl {
     std::unique_ptr<audit::AuditLog> audit;
     ReloadingFile<SiteList> sites;
     ReloadingFile<StyleAssignments> styles;
+    ReloadingFile<Withdrawals> withdrawals;
     Registry registry;
     UploadArea uploads;
     std::string replies_endpoint;
@@ -119,6 +121,7 @@ struct Server::Impl {
     // Connections to shut down once their refusal had time to go out: fd -> when.
     std::map<int, std::chrono::steady_clock::time_point> pending_drops;
     std::chrono::steady_clock::time_point last_revocation_sweep;
+    std::chrono::steady_clock::time_point last_upload_sweep = std::chrono::steady_clock::now();
 
     RefusalTally refusals;  // refused handshakes since the last summary record
     std::chrono::steady_clock::time_point last_refusal_summary = std::chrono::steady_clock::now();
@@ -140,6 +143,7 @@ struct Server::Impl {
           store(std::move(paths)),
           sites(store.sites(), &read_site_list),
           styles(store.styles(), &read_style_assignments),
+          withdrawals(withdrawals_path(store), &read_withdrawals),
           registry(store.models()),
           uploads(store.uploads()) {}
 
@@ -165,13 +169,52 @@ struct Server::Impl {
     }
 
     // ---- registry index ----------------------------------------------------------------------
-    // `version` of `style`, or its latest version when `version` is 0.
+    // Why `entry` may not be listed or transferred ("" when it may): the operator withdrew it, or
+    // its site was revoked. Fails closed: an unreadable allowlist or withdrawal list withdraws all.
+    std::string withdrawn_reason(const RegistryEntry& entry) {
+        Result<Withdrawals> withdrawn = withdrawals.get();
+        if (!withdrawn.ok() && withdrawn.status().code() != StatusCode::kNotFound) {
+            return "the coordinator's withdrawal list is unreadable";
+        }
+        const Withdrawal* w = withdrawn.ok() ? withdrawn->find(entry.style, entry.version) : nullptr;
+        if (w != nullptr) return "withdrawn by the operator at " + w->time + ": " + w->reason;
+        Result<SiteList> list = sites.get();
+        if (!list.ok()) return "the coordinator's allowlist is unreadable";
+        const SiteEntry* site = list->find_name(entry.site);
+        if (site == nullptr || site->revoked) {
+            return "withdrawn: its site '" + entry.site + "' was revoked" +
+                   (site != nullptr ? " at " + site->revoked_at : std::string());
+        }
+        return "";
+    }
+
+    // The versions that may be listed and transferred.
+    std::vector<RegistryEntry> available_entries() {
+        std::vector<RegistryEntry> all;
+        {
+            std::lock_guard guard(index_mutex);
+            all = index;
+        }
+        std::vector<RegistryEntry> out;
+        for (RegistryEntry& e : all) {
+            if (withdrawn_reason(e).empty()) out.push_back(std::move(e));
+        }
+        return out;
+    }
+
+    // `version` of `style` (whether withdrawn or not: the caller says why it is refused), or its
+    // latest version that is not withdrawn when `version` is 0.
     std::optional<RegistryEntry> find_entry(const std::string& style, int64_t version = 0) {
-        std::lock_guard guard(index_mutex);
+        if (version != 0) {
+            std::lock_guard guard(index_mutex);
+            for (const RegistryEntry& e : index) {
+                if (e.style == style && e.version == version) return e;
+            }
+            return std::nullopt;
+        }
         std::optional<RegistryEntry> best;
-        for (const RegistryEntry& e : index) {
-            if (e.style != style) continue;
-            if (version != 0 ? e.version == version : (!best || e.version > best->version)) best = e;
+        for (const RegistryEntry& e : available_entries()) {
+            if (e.style == style && (!best || e.version > best->version)) best = e;
         }
         return best;
     }
@@ -320,6 +363,25 @@ struct Server::Impl {
         }
     }
 
+    // Removes abandoned uploads on a timer, not only at start (none while a commit runs: the
+    // registry thread owns an upload being committed).
+    void sweep_uploads() {
+        auto now = std::chrono::steady_clock::now();
+        if (now - last_upload_sweep < options.limits.upload_sweep_interval) return;
+        last_upload_sweep = now;
+        {
+            std::lock_guard guard(jobs_mutex);
+            if (!committing.empty()) return;
+        }
+        Result<int> removed =
+            uploads.clean(std::chrono::hours(options.config.upload_max_age_hours));
+        if (!removed.ok()) {
+            spdlog::warn("uploads: {}", removed.status().message());
+        } else if (*removed > 0) {
+            spdlog::info("removed {} abandoned upload(s)", *removed);
+        }
+    }
+
     // ---- replies -----------------------------------------------------------------------------
     static std::vector<std::string> error_frames(uint64_t id, const Status& status) {
         net::Reply reply;
@@ -351,14 +413,15 @@ struct Server::Impl {
         // Decode first (bounded), so the record names what was asked for.
         Result<net::Request> request = Status::invalid_argument("");
         if (message.truncated() || message.total_bytes > options.limits.max_message_bytes) {
-            // Its connection goes: a peer that sends this once will again.
-            schedule_drop(message.source_fd);
+            // Over the byte cap its connection goes too: libzmq had to buffer all of it.
+            bool too_big = message.total_bytes > options.limits.max_message_bytes;
+            if (too_big) schedule_drop(message.source_fd);
             request = Status::invalid_argument(
                 "message of " + std::to_string(message.frame_count) + " frames and " +
                 std::to_string(message.total_bytes) + " bytes is over the limits (" +
                 std::to_string(net::kMaxFrames) + " frames, max_message_bytes = " +
-                std::to_string(options.limits.max_message_bytes) +
-                " bytes); the connection is closed");
+                std::to_string(options.limits.max_message_bytes) + " bytes)" +
+                (too_big ? "; the connection is closed" : ""));
         } else {
             request = net::decode_request(views);
         }
@@ -423,10 +486,7 @@ struct Server::Impl {
                         const net::Request& request, const std::string& peer,
                         const std::string& kind, Refuse& refuse, const net::ListModelsRequest&) {
         net::ModelsReply models;
-        {
-            std::lock_guard guard(index_mutex);
-            for (const RegistryEntry& e : index) models.models.push_back(e.info());
-        }
+        for (const RegistryEntry& e : available_entries()) models.models.push_back(e.info());
         json::Object detail;
         detail["models"] = static_cast<int64_t>(models.models.size());
         if (!record(peer, kind, message.total_bytes, message.sha256, "accepted", "", detail).ok()) {
@@ -539,7 +599,8 @@ struct Server::Impl {
             if (entry) continue;
             if (version == 0) {
                 refuse(kind, Status::not_found("no model of style '" + style +
-                                               "' in the registry (see list-models)"),
+                                               "' in the registry, or all its versions are "
+                                               "withdrawn (see list-models)"),
                        detail);
             } else {
                 refuse(kind, Status::not_found("no version " + std::to_string(version) +
@@ -551,6 +612,16 @@ struct Server::Impl {
         }
         detail["from_version"] = from->version;
         detail["to_version"] = to->version;
+        for (const RegistryEntry* entry : {&*from, &*to}) {
+            std::string withdrawn = withdrawn_reason(*entry);
+            if (withdrawn.empty()) continue;
+            refuse(kind, Status::not_found("model " + entry->style + "/" +
+                                           std::to_string(entry->version) + " is " +
+                                           (withdrawn.rfind("withdrawn", 0) == 0 ? "" : "unavailable: ") +
+                                           withdrawn),
+                   detail);
+            return;
+        }
         std::unique_lock guard(jobs_mutex);
         if (stopping) {
             guard.unlock();
@@ -1021,6 +1092,7 @@ Status Server::run(const std::function<bool()>& should_stop,
         }
         if (stop && s.threads_alive.load() == 0) break;
         s.summarize_refusals(/*final_summary=*/false);
+        s.sweep_uploads();
         zmq::pollitem_t items[3] = {{router.handle(), 0, ZMQ_POLLIN, 0},
                                     {replies.handle(), 0, ZMQ_POLLIN, 0},
                                     {monitor.handle(), 0, ZMQ_POLLIN, 0}};

@@ -8,6 +8,7 @@
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "coordinator/store.h"
+#include "coordinator/withdrawals.h"
 
 namespace sb::coord {
 
@@ -174,6 +175,7 @@ Status write_style_assignments(const std::filesystem::path& path, const StyleAss
 Result<SiteEntry> add_site(const std::filesystem::path& path, const std::string& name, Role role,
                            const net::PublicIdentity& keys) {
     SB_RETURN_IF_ERROR(check_name(name, "site name"));
+    SB_ASSIGN_OR_RETURN(FileLock lock, FileLock::acquire(path));  // against concurrent commands
     SB_ASSIGN_OR_RETURN(SiteList list, read_site_list(path));
     if (const SiteEntry* existing = list.find_name(name)) {
         return Status::already_exists(
@@ -197,6 +199,7 @@ Result<SiteEntry> add_site(const std::filesystem::path& path, const std::string&
 }
 
 Result<SiteEntry> revoke_site(const std::filesystem::path& path, const std::string& name) {
+    SB_ASSIGN_OR_RETURN(FileLock lock, FileLock::acquire(path));  // against concurrent commands
     SB_ASSIGN_OR_RETURN(SiteList list, read_site_list(path));
     for (SiteEntry& s : list.sites) {
         if (s.name != name) continue;
@@ -234,5 +237,6 @@ Result<T> ReloadingFile<T>::get() {
 
 template class ReloadingFile<SiteList>;
 template class ReloadingFile<StyleAssignments>;
+template class ReloadingFile<Withdrawals>;
 
 }  // namespace sb::coord

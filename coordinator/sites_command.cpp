@@ -8,6 +8,7 @@
 #include "coordinator/registry.h"
 #include "coordinator/sites.h"
 #include "coordinator/store.h"
+#include "coordinator/withdrawals.h"
 
 namespace sb::coord {
 
@@ -105,7 +106,8 @@ int sites_revoke_command(const std::vector<std::string>& args) {
     std::string name;
     cli::Command command("coordinator sites revoke --store DIR --name NAME",
                          "Revokes a site or client: its next message is refused, also on an open "
-                         "connection, and it cannot connect again. Its published models stay.");
+                         "connection, and it cannot connect again. A site's published models are "
+                         "withdrawn from listings and transfers (they stay on disk).");
     command.add_string("--store", "DIR", "coordinator store", &store, true)
         .add_string("--name", "NAME", "the site or client to revoke", &name, true);
     return cli::run("coordinator", command, args, nullptr, [&]() -> Status {
@@ -152,6 +154,7 @@ int styles_assign_command(const std::vector<std::string>& args) {
                                          " with the role site (see `coordinator sites list`)");
             }
             if (entry->revoked) return Status::invalid_argument("'" + site + "' is revoked");
+            SB_ASSIGN_OR_RETURN(FileLock lock, FileLock::acquire(paths.styles()));
             SB_ASSIGN_OR_RETURN(StyleAssignments styles, read_style_assignments(paths.styles()));
             std::string previous = styles.assigned.count(style) ? styles.assigned[style] : "";
             styles.assigned[style] = site;
@@ -197,6 +200,37 @@ int models_command(const std::vector<std::string>& args) {
                       << e.accepted_at << "  weights " << e.weights_bytes << " bytes sha256 "
                       << e.weights_sha256 << "\n";
         }
+        return {};
+    });
+}
+
+}  // namespace sb::coord
+
+namespace sb::coord {
+
+int models_withdraw_command(const std::vector<std::string>& args) {
+    std::string store;
+    std::string style;
+    int64_t version = 0;
+    std::string reason;
+    cli::Command command(
+        "coordinator models withdraw --store DIR --style STYLE --version V --reason TEXT",
+        "Withdraws one model version: it leaves listings, its transfers are refused with the "
+        "reason (also by a running serve, at the next request), and its number is never given "
+        "again. Recorded in the audit log. Revoking a site withdraws all its versions.");
+    command.add_string("--store", "DIR", "coordinator store", &store, true)
+        .add_string("--style", "STYLE", "the model's style", &style, true)
+        .add_int("--version", "V", "the version to withdraw", &version, int64_t{1}, INT64_MAX)
+        .add_string("--reason", "TEXT", "why (shown to clients whose transfers are refused)",
+                    &reason, true);
+    auto check = [&]() -> Status {
+        if (version < 1) return Status::invalid_argument("--version V is required (1, 2, ...)");
+        return {};
+    };
+    return cli::run("coordinator", command, args, check, [&]() -> Status {
+        SB_ASSIGN_OR_RETURN(StorePaths paths, open_store(store));
+        SB_ASSIGN_OR_RETURN(Withdrawal w, withdraw_model(paths, style, version, reason));
+        std::cout << "withdrew " << w.style << "/" << w.version << " at " << w.time << "\n";
         return {};
     });
 }

@@ -28,6 +28,7 @@
 #include "coordinator/sites.h"
 #include "coordinator/store.h"
 #include "coordinator/transfer_service.h"
+#include "coordinator/withdrawals.h"
 #include "tests/common/bundle/bundle_fixtures.h"
 #include "tests/coordinator/federation/server_fixture.h"
 #include "tests/coordinator/federation/walk_models.h"
@@ -574,5 +575,78 @@ TEST_CASE("security: a revoked key's open connection is closed",
     REQUIRE(raw.receive(storage).has_value());
     REQUIRE(coord::revoke_site(coord::StorePaths{server.store()}.sites(), "clinic-a").ok());
     CHECK(raw.wait_event(ZMQ_EVENT_DISCONNECTED, 10s));
+    REQUIRE(server.stop().ok());
+}
+
+TEST_CASE("security: a withdrawn or revoked version leaves listings and its transfers are refused",
+          "[coordinator][security][withdraw]") {
+    TransferServer t;
+    test::write_walk_model(t.dir / "stomp2", "stomp", 2);
+    REQUIRE(publish_model(t.server, t.site, t.dir / "stomp2").ok());
+    auto client = t.server.client(t.viewer);
+    auto listed = [&] {
+        auto reply = client.call(net::ListModelsRequest{}, {}, 10s, true);
+        REQUIRE(reply.ok());
+        std::vector<int64_t> versions;
+        for (const auto& m : std::get<net::ModelsReply>(reply->body).models) {
+            versions.push_back(m.version);
+        }
+        return versions;
+    };
+    REQUIRE(listed() == std::vector<int64_t>{1, 2});
+
+    coord::StorePaths store{t.server.store()};
+    REQUIRE(coord::withdraw_model(store, "stomp", 2, "trained on a consent-withdrawn take").ok());
+    CHECK(listed() == std::vector<int64_t>{1});
+    auto pinned = stomp_to_stomp(2);
+    pinned.to_version = 2;
+    auto refused = client.call(pinned, test::walk_bvh(150), 60s, false);
+    REQUIRE_FALSE(refused.ok());
+    CHECK_THAT(refused.status().message(), Catch::Contains("stomp/2 is withdrawn by the operator"));
+    CHECK_THAT(refused.status().message(), Catch::Contains("consent-withdrawn take"));
+    auto latest = client.call(stomp_to_stomp(2), test::walk_bvh(150), 60s, false);
+    REQUIRE(latest.ok());
+    CHECK(std::get<net::TransferReply>(latest->body).to_version == 1);  // the latest left
+
+    // Revoking the site withdraws all its versions.
+    REQUIRE(coord::revoke_site(store.sites(), "clinic-a").ok());
+    CHECK(listed().empty());
+    auto gone = client.call(stomp_to_stomp(2), test::walk_bvh(150), 60s, false);
+    REQUIRE_FALSE(gone.ok());
+    CHECK_THAT(gone.status().message(), Catch::Contains("all its versions are withdrawn"));
+    pinned.from_version = 1;
+    pinned.to_version = 1;
+    auto pinned_gone = client.call(pinned, test::walk_bvh(150), 60s, false);
+    REQUIRE_FALSE(pinned_gone.ok());
+    CHECK_THAT(pinned_gone.status().message(), Catch::Contains("its site 'clinic-a' was revoked"));
+    REQUIRE(t.server.stop().ok());
+
+    bool recorded = false;
+    for (const audit::Record& r : records(t.server)) {
+        recorded |= r.entry.kind == "models-withdraw" && r.entry.detail.at("version").as_int() == 2;
+    }
+    CHECK(recorded);
+    // Withdrawing again, or what does not exist, is a clear error.
+    auto again = coord::withdraw_model(store, "stomp", 2, "again");
+    REQUIRE_FALSE(again.ok());
+    CHECK_THAT(again.status().message(), Catch::Contains("already withdrawn"));
+    CHECK(coord::withdraw_model(store, "stomp", 9, "x").status().code() == StatusCode::kNotFound);
+}
+
+TEST_CASE("security: a version number recorded in the audit log is never given again",
+          "[coordinator][security][withdraw]") {
+    test::TempDir dir;
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    server.start(coord::make_bundle_validator());
+    REQUIRE(publish(server, site, make_bundle(dir, site, "stomp", 1)).ok());
+    REQUIRE(publish(server, site, make_bundle(dir, site, "stomp", 2)).ok());
+    REQUIRE(server.stop().ok());
+    // An operator deletes version 2 by hand; its commit record stays in the log.
+    std::filesystem::remove_all(coord::StorePaths{server.store()}.models() / "stomp" / "2");
+    server.start(coord::make_bundle_validator());
+    auto third = publish(server, site, make_bundle(dir, site, "stomp", 3));
+    REQUIRE(third.ok());
+    CHECK(third->receipt.version == 3);
     REQUIRE(server.stop().ok());
 }
