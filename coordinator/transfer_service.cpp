@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <optional>
 
 #include <spdlog/spdlog.h>
 
@@ -60,6 +62,28 @@ struct TransferInterrupted {
     Status why;
 };
 
+// The length a BVH text declares ("Frames: N" times "Frame Time: T" after MOTION), read without
+// parsing the rest, so a motion over the limit is refused before its megabytes are parsed.
+// nullopt when the header is not there or not numbers (the parser then says what is wrong).
+std::optional<double> declared_seconds(std::string_view bvh) {
+    size_t motion = bvh.find("MOTION");
+    if (motion == std::string_view::npos) return std::nullopt;
+    std::string_view rest = bvh.substr(motion, 512);
+    auto number_after = [&](std::string_view label) -> std::optional<double> {
+        size_t at = rest.find(label);
+        if (at == std::string_view::npos) return std::nullopt;
+        std::string text(rest.substr(at + label.size(), 32));
+        char* end = nullptr;
+        double value = std::strtod(text.c_str(), &end);
+        if (end == text.c_str() || !std::isfinite(value) || value < 0) return std::nullopt;
+        return value;
+    };
+    std::optional<double> frames = number_after("Frames:");
+    std::optional<double> frame_time = number_after("Frame Time:");
+    if (!frames || !frame_time) return std::nullopt;
+    return *frames * *frame_time;
+}
+
 std::string seconds_text(double seconds) {
     char text[32];
     std::snprintf(text, sizeof(text), "%.1f", seconds);
@@ -82,6 +106,13 @@ Result<std::string> TransferService::run(const net::TransferRequest& request, st
     if (request.renoise_time) options.renoise_time = *request.renoise_time;
     SB_RETURN_IF_ERROR(options.validate());
 
+    if (std::optional<double> declared = declared_seconds(bvh);
+        declared && *declared > control.max_motion_seconds) {
+        return Status::invalid_argument(
+            "the motion sent declares " + seconds_text(*declared) +
+            " s, over the coordinator's limit max_motion_seconds = " +
+            seconds_text(control.max_motion_seconds) + " s; send a shorter motion");
+    }
     SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, "the motion sent"));
     const double seconds = input.fps > 0 ? input.frames() / input.fps : 0.0;
     if (seconds > control.max_motion_seconds) {

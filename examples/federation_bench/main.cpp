@@ -4,8 +4,13 @@
 //     rename);
 //   - transfer latency through the coordinator (a client's remote transfer, cold and warm model
 //     cache) versus the same transfer_motion called locally on the same models.
+//   - with --attack instead (issue 15): the coordinator under attack - a flood of handshakes with
+//     fresh unregistered keys while a registered client pings, one message of 64 frames of 8 MiB
+//     from a registered key, a motion over the length limit, and a client that disconnects
+//     mid-transfer.
 // Usage: federation_bench [--upload-preset paper] [--transfer-preset small] [--steps 50]
 //        [--frames 150] [--repeats 3] [--method kmcg] [--work DIR]
+//        federation_bench --attack [--handshakes 5000]
 // Prints one JSON object. Both sides run in this process and share its cores.
 #include <ATen/Parallel.h>
 #include <torch/torch.h>
@@ -13,9 +18,15 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <fstream>
 #include <iostream>
 #include <thread>
 
+#include <zmq.h>
+
+#include <zmq.hpp>
+
+#include "common/audit/audit_log.h"
 #include "common/bundle/bundle_check.h"
 #include "common/diffusion/transfer.h"
 #include "common/model/denoiser.h"
@@ -58,6 +69,8 @@ struct Config {
     int repeats = 3;
     std::string method = "kmcg";
     std::string work;
+    bool attack = false;     // run the attack measurements instead
+    int handshakes = 5000;   // unregistered handshakes of the flood
 };
 
 // A model directory of `preset` for `style` on the synthetic humanoid: layout and
@@ -114,6 +127,75 @@ Result<bundle::SignedBundle> sign(const std::filesystem::path& dir, const Peer& 
                                peer.identity.public_identity.signing_key, peer.name, now_ms());
 }
 
+// This process's resident set now and at its peak (VmRSS, VmHWM), MiB.
+std::pair<double, double> rss_mib() {
+    std::ifstream file("/proc/self/status");  // size 0 to stat(): read it as a stream
+    std::string status((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
+    auto field = [&](const std::string& name) {
+        auto at = status.find(name + ":");
+        return at == std::string::npos ? 0.0 : std::atof(status.c_str() + at + name.size() + 1) / 1024.0;
+    };
+    return {field("VmRSS"), field("VmHWM")};
+}
+
+int64_t records_of_kind(const coord::StorePaths& store, const std::string& kind,
+                        const std::string& error = "") {
+    Result<audit::VerifyReport> report = audit::verify_log(store.audit_log(), true);
+    if (!report.ok()) return -1;
+    int64_t n = 0;
+    for (const audit::Record& r : report->parsed) {
+        if (r.entry.kind != kind) continue;
+        auto it = r.entry.detail.find("error");
+        if (!error.empty() && (it == r.entry.detail.end() || !it->second.is_string() ||
+                               it->second.as_string() != error)) {
+            continue;
+        }
+        ++n;
+    }
+    return n;
+}
+
+// A raw CURVE DEALER with a monitor, for messages the protocol client would never send.
+struct RawDealer {
+    zmq::context_t context{1};
+    zmq::socket_t socket{context, zmq::socket_type::dealer};
+    zmq::socket_t monitor{context, zmq::socket_type::pair};
+    RawDealer(const net::SecretIdentity& identity, const std::string& server_key,
+              const std::string& endpoint) {
+        socket.set(zmq::sockopt::linger, 0);
+        socket.set(zmq::sockopt::curve_serverkey, server_key);
+        socket.set(zmq::sockopt::curve_publickey, identity.public_identity.curve_public);
+        socket.set(zmq::sockopt::curve_secretkey, identity.curve_secret);
+        zmq_socket_monitor(socket.handle(), "inproc://bench-raw-monitor", ZMQ_EVENT_DISCONNECTED);
+        monitor.set(zmq::sockopt::linger, 0);
+        monitor.connect("inproc://bench-raw-monitor");
+        socket.connect(endpoint);
+    }
+    bool disconnected(std::chrono::milliseconds timeout) {
+        zmq::pollitem_t item{monitor.handle(), 0, ZMQ_POLLIN, 0};
+        zmq::poll(&item, 1, timeout);
+        return (item.revents & ZMQ_POLLIN) != 0;
+    }
+    // The reply's error message ("" for a reply that is not an error), nullopt on timeout.
+    std::optional<std::string> reply_error(std::chrono::milliseconds timeout) {
+        zmq::pollitem_t item{socket.handle(), 0, ZMQ_POLLIN, 0};
+        zmq::poll(&item, 1, timeout);
+        if ((item.revents & ZMQ_POLLIN) == 0) return std::nullopt;
+        std::vector<std::string> frames;
+        while (true) {
+            zmq::message_t part;
+            (void)socket.recv(part);
+            frames.push_back(part.to_string());
+            if (!part.more()) break;
+        }
+        std::vector<std::string_view> views(frames.begin(), frames.end());
+        Result<net::Reply> reply = net::decode_reply(views);
+        if (!reply.ok()) return reply.status().message();
+        if (const auto* error = std::get_if<net::ErrorReply>(&reply->body)) return error->message;
+        return std::string();
+    }
+};
+
 double median(std::vector<double> values) {
     std::sort(values.begin(), values.end());
     return values.empty() ? 0.0 : values[values.size() / 2];
@@ -146,8 +228,9 @@ Status run(const Config& config) {
         std::unique_ptr<coord::Server> server,
         coord::Server::open(options, coord::make_bundle_validator(),
                             [&](const net::TransferRequest& r, std::string_view bvh,
-                                const coord::RegistryEntry& from, const coord::RegistryEntry& to) {
-                                return transfers.run(r, bvh, from, to);
+                                const coord::RegistryEntry& from, const coord::RegistryEntry& to,
+                                const coord::TransferControl& control) {
+                                return transfers.run(r, bvh, from, to, control);
                             }));
     std::atomic<bool> stop{false};
     std::string endpoint;
@@ -171,8 +254,186 @@ Status run(const Config& config) {
     };
 
     json::Object report;
+    if (config.attack) {
+        SB_RETURN_IF_ERROR(write_model(work / "t-source", "neutral", "tiny", 2));
+        SB_RETURN_IF_ERROR(write_model(work / "t-target", "proud", "tiny", 3));
+        for (const auto& [dir, peer] : {std::make_pair(work / "t-source", &site_a),
+                                        std::make_pair(work / "t-target", &site_b)}) {
+            SB_ASSIGN_OR_RETURN(bundle::SignedBundle b, sign(dir, *peer));
+            net::Client client(client_for(*peer));
+            SB_RETURN_IF_ERROR(net::upload_bundle(client, b.style, b.manifest, b.signature,
+                                                  b.weights, coordinator_key.signing_key)
+                                   .status());
+        }
+        // ---- a flood of fresh unregistered keys while a registered client pings ----
+        {
+            std::atomic<int> next{0};
+            std::atomic<int> refused{0};
+            std::atomic<bool> flooding{true};
+            std::vector<double> ping_ms;
+            int ping_failures = 0;
+            auto start = Clock::now();
+            std::thread pings([&] {
+                net::Client pinger(client_for(viewer));
+                while (flooding) {
+                    auto sent = Clock::now();
+                    auto pong = pinger.call(net::PingRequest{}, {}, std::chrono::seconds(5), true);
+                    if (pong.ok()) {
+                        ping_ms.push_back(seconds_since(sent) * 1000.0);
+                    } else {
+                        ++ping_failures;
+                    }
+                    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+                }
+            });
+            std::vector<std::thread> flood;
+            for (int t = 0; t < 4; ++t) {
+                flood.emplace_back([&] {
+                    while (next++ < config.handshakes) {
+                        Result<net::SecretIdentity> stranger = net::generate_identity();
+                        if (!stranger.ok()) continue;
+                        net::ClientOptions stranger_options = client_for(Peer{"stranger", *stranger});
+                        stranger_options.connect_timeout = std::chrono::seconds(10);
+                        net::Client client(stranger_options);
+                        Result<net::PongReply> pong = client.ping();
+                        if (!pong.ok() && pong.status().code() == StatusCode::kPermissionDenied) {
+                            ++refused;
+                        }
+                    }
+                });
+            }
+            for (std::thread& t : flood) t.join();
+            double flood_s = seconds_since(start);
+            flooding = false;
+            pings.join();
+            json::Object o;
+            o["handshakes"] = config.handshakes;
+            o["refused"] = refused.load();
+            o["seconds"] = flood_s;
+            o["handshakes_per_s"] = config.handshakes / flood_s;
+            o["connect_records_while_running"] = records_of_kind(store, "connect");
+            o["registered_pings"] = static_cast<int64_t>(ping_ms.size());
+            o["registered_ping_failures"] = ping_failures;
+            o["registered_ping_median_ms"] = median(ping_ms);
+            o["registered_ping_max_ms"] =
+                ping_ms.empty() ? 0.0 : *std::max_element(ping_ms.begin(), ping_ms.end());
+            report["flood"] = std::move(o);
+        }
+        // ---- one message of 64 frames of 8 MiB from a registered key ----
+        {
+            RawDealer raw(site_a.identity, coordinator_key.curve_public, endpoint);
+            raw.socket.send(zmq::buffer(net::encode_request({1, net::PingRequest{}, {}})[0]));
+            if (!raw.reply_error(std::chrono::seconds(10))) {
+                return Status::timeout("the coordinator did not answer the raw site's ping");
+            }
+            auto [rss_before, peak_before] = rss_mib();
+            // One 8 MiB buffer sent 64 times without copies, so this side adds ~8 MiB.
+            static const std::string kFrame(8u << 20, 'x');
+            std::string header = net::encode_request({2, net::PingRequest{}, {}})[0];
+            raw.socket.send(zmq::buffer(header), zmq::send_flags::sndmore);
+            for (int i = 0; i < 64; ++i) {
+                zmq::message_t frame(const_cast<char*>(kFrame.data()), kFrame.size(), nullptr);
+                raw.socket.send(frame, i + 1 < 64 ? zmq::send_flags::sndmore : zmq::send_flags::none);
+            }
+            auto start = Clock::now();
+            std::optional<std::string> error = raw.reply_error(std::chrono::seconds(120));
+            double reply_s = seconds_since(start);
+            bool dropped = raw.disconnected(std::chrono::seconds(5));
+            auto [rss_after, peak_after] = rss_mib();
+            json::Object o;
+            o["frames"] = 64;
+            o["frame_bytes"] = static_cast<int64_t>(kFrame.size());
+            o["refusal"] = error.value_or("(no reply)");
+            o["reply_after_last_frame_s"] = reply_s;
+            o["connection_dropped"] = dropped;
+            o["process_rss_before_MiB"] = rss_before;
+            o["process_peak_rss_before_MiB"] = peak_before;
+            o["process_peak_rss_after_MiB"] = peak_after;
+            o["process_rss_after_MiB"] = rss_after;
+            report["big_message"] = std::move(o);
+        }
+        net::TransferRequest request;
+        request.from_style = "neutral";
+        request.to_style = "proud";
+        request.method = "vanilla";
+        // ---- a motion over the length limit ----
+        {
+            synth::WalkOptions walk_options;
+            walk_options.seed = 9;
+            walk_options.frames = 9600;  // 320 s at 30 fps
+            SB_ASSIGN_OR_RETURN(synth::Walk walk, synth::generate_walk(walk_options));
+            SB_ASSIGN_OR_RETURN(std::string bvh, motion::format_bvh(walk.motion));
+            net::Client client(client_for(viewer));
+            auto start = Clock::now();
+            auto reply = client.call(request, bvh, std::chrono::seconds(30), false);
+            json::Object o;
+            o["frames"] = walk_options.frames;
+            o["bvh_bytes"] = static_cast<int64_t>(bvh.size());
+            o["refusal"] = reply.ok() ? std::string("(accepted)") : reply.status().message();
+            o["round_trip_ms"] = seconds_since(start) * 1000.0;
+            report["long_motion"] = std::move(o);
+        }
+        // ---- a client that disconnects mid-transfer ----
+        {
+            synth::WalkOptions walk_options;
+            walk_options.seed = 10;
+            walk_options.frames = 600;
+            SB_ASSIGN_OR_RETURN(synth::Walk walk, synth::generate_walk(walk_options));
+            SB_ASSIGN_OR_RETURN(std::string bvh, motion::format_bvh(walk.motion));
+            // One diffusion step of this motion, measured locally: a 2-step transfer is 4 steps.
+            SB_ASSIGN_OR_RETURN(model::LoadedModel source,
+                                model::load_model_dir(store.models() / "neutral" / "1"));
+            SB_ASSIGN_OR_RETURN(model::LoadedModel target,
+                                model::load_model_dir(store.models() / "proud" / "1"));
+            diffusion::TransferOptions local;
+            local.method = diffusion::TransferMethod::kVanilla;
+            local.steps = 10;
+            auto local_start = Clock::now();
+            SB_RETURN_IF_ERROR(diffusion::transfer_motion(diffusion::style_model(source),
+                                                          diffusion::style_model(target),
+                                                          walk.motion, local)
+                                   .status());
+            double step_ms = seconds_since(local_start) * 1000.0 / (2.0 * local.steps);
+
+            request.steps = 1000;
+            int64_t cancelled_before = records_of_kind(store, "transfer-reply", "cancelled");
+            int64_t requests_before = records_of_kind(store, "transfer");
+            auto raw = std::make_unique<RawDealer>(viewer.identity, coordinator_key.curve_public,
+                                                   endpoint);
+            std::vector<std::string> frames = net::encode_request({3, request, bvh});
+            raw->socket.send(zmq::buffer(frames[0]), zmq::send_flags::sndmore);
+            raw->socket.send(zmq::buffer(frames[1]), zmq::send_flags::none);
+            auto wait_until = Clock::now() + std::chrono::seconds(30);
+            while (records_of_kind(store, "transfer") == requests_before && Clock::now() < wait_until) {
+                std::this_thread::sleep_for(std::chrono::milliseconds(10));
+            }
+            std::this_thread::sleep_for(std::chrono::milliseconds(500));  // it is diffusing
+            auto hung_up = Clock::now();
+            raw.reset();
+            // Watch the log's bytes (parsing it on every poll would be slower than a step).
+            auto cancelled_in_log = [&] {
+                std::ifstream log(store.audit_log());
+                std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+                size_t n = 0;
+                for (size_t at = text.find("\"error\":\"cancelled\""); at != std::string::npos;
+                     at = text.find("\"error\":\"cancelled\"", at + 1)) {
+                    ++n;
+                }
+                return static_cast<int64_t>(n);
+            };
+            while (cancelled_in_log() == cancelled_before &&
+                   Clock::now() < hung_up + std::chrono::seconds(60)) {
+                std::this_thread::sleep_for(std::chrono::milliseconds(2));
+            }
+            json::Object o;
+            o["diffusion_step_ms"] = step_ms;
+            o["worker_freed_after_hangup_ms"] = seconds_since(hung_up) * 1000.0;
+            o["cancelled"] = records_of_kind(store, "transfer-reply", "cancelled") > cancelled_before;
+            report["disconnect"] = std::move(o);
+        }
+    }
     // ---- upload throughput ----
-    {
+    if (!config.attack) {
         auto dir = work / ("upload-" + config.upload_preset);
         auto start = Clock::now();
         SB_RETURN_IF_ERROR(write_model(dir, "stomp", config.upload_preset, 1));
@@ -208,7 +469,7 @@ Status run(const Config& config) {
         report["upload"] = std::move(o);
     }
     // ---- transfer latency ----
-    {
+    if (!config.attack) {
         SB_RETURN_IF_ERROR(write_model(work / "t-source", "neutral", config.transfer_preset, 2));
         SB_RETURN_IF_ERROR(write_model(work / "t-target", "proud", config.transfer_preset, 3));
         for (const auto& [dir, peer] : {std::make_pair(work / "t-source", &site_a),
@@ -285,6 +546,10 @@ Status run(const Config& config) {
     stop = true;
     thread.join();
     SB_RETURN_IF_ERROR(served);
+    if (config.attack) {
+        // The flood's summary is written at shutdown (the interval, 60 s, did not pass).
+        report["flood"].as_object()["connect_records_after_stop"] = records_of_kind(store, "connect");
+    }
     std::filesystem::remove_all(work, ec);
     std::cout << json::dump_pretty(report);
     return {};
@@ -311,7 +576,11 @@ int main(int argc, char** argv) {
         .add_int("--repeats", "N", "timed repeats (default 3)", &config.repeats, 1, 100)
         .add_string("--method", "M", "vanilla or kmcg (default kmcg)", &config.method)
         .add_string("--work", "DIR", "scratch directory (default a fresh one under /tmp)",
-                    &config.work);
+                    &config.work)
+        .add_flag("--attack", "measure the coordinator under attack instead (issue 15)",
+                  &config.attack)
+        .add_int("--handshakes", "N", "unregistered handshakes of --attack's flood (default 5000)",
+                 &config.handshakes, 1, 1000000);
     std::vector<std::string> args(argv + 1, argv + argc);
     return cli::run("federation_bench", command, args, nullptr, [&] { return run(config); });
 }

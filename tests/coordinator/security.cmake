@@ -1,5 +1,5 @@
 # Coordinator security (issue 15): publication rules without sockets, and the server under
-# attack over real CURVE sockets on 127.0.0.1 (fail-closed audit, floods, bounds, receipts).
+# attack over real CURVE sockets on 127.0.0.1 (fail-closed audit, floods, bounds, withdrawal).
 set(_sb_sec_dir ${CMAKE_CURRENT_LIST_DIR}/security)
 sb_add_test(test_coordinator_publication SOURCES ${_sb_sec_dir}/publication_test.cpp
             LIBS sb_coordinator LABELS unit coordinator)
@@ -9,4 +9,5 @@ sb_add_test(test_coordinator_security
                     ${CMAKE_CURRENT_LIST_DIR}/federation/server_fixture.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/walk_models.cpp
                     ${PROJECT_SOURCE_DIR}/tests/common/diffusion/bridge_fixture.cpp
-            LIBS sb_coordinator LABELS coordinator federation security RUN_SERIAL)
+            LIBS sb_coordinator LABELS coordinator federation security DEPENDS coordinator
+            RUN_SERIAL)

@@ -650,3 +650,34 @@ TEST_CASE("security: a version number recorded in the audit log is never given a
     CHECK(third->receipt.version == 3);
     REQUIRE(server.stop().ok());
 }
+
+TEST_CASE("security: coordinator models withdraw takes effect on a running server",
+          "[coordinator][security][withdraw][cli]") {
+    TransferServer t;
+    auto coordinator = [&](std::vector<std::string> args) {
+        args.insert(args.begin(), test::executable("coordinator").string());
+        return test::run_process(args);
+    };
+    const std::string store = t.server.store().string();
+    auto usage = coordinator({"models", "withdraw", "--store", store, "--style", "stomp",
+                              "--reason", "x"});
+    CHECK(usage.exit_code == 2);
+    CHECK_THAT(usage.err, Catch::Contains("--version V is required"));
+    auto missing = coordinator({"models", "withdraw", "--store", store, "--style", "stomp",
+                                "--version", "7", "--reason", "x"});
+    CHECK(missing.exit_code == 1);
+    CHECK_THAT(missing.err, Catch::Contains("no model stomp/7 in the registry"));
+    auto done = coordinator({"models", "withdraw", "--store", store, "--style", "stomp",
+                             "--version", "1", "--reason", "site asked\x01 to withdraw \xff"});
+    REQUIRE(done.exit_code == 0);
+    CHECK_THAT(done.out, Catch::Contains("withdrew stomp/1"));
+    auto listed = t.server.client(t.viewer).call(net::ListModelsRequest{}, {}, 10s, true);
+    REQUIRE(listed.ok());
+    CHECK(std::get<net::ModelsReply>(listed->body).models.empty());
+    REQUIRE(t.server.stop().ok());
+    // The reason was cleaned before it reached the file and the log.
+    auto withdrawn = coord::read_withdrawals(coord::withdrawals_path(coord::StorePaths{store}));
+    REQUIRE(withdrawn.ok());
+    REQUIRE(withdrawn->withdrawn.size() == 1);
+    CHECK(withdrawn->withdrawn[0].reason == "site asked? to withdraw ?");
+}
