@@ -288,10 +288,10 @@ struct Server::Impl {
     }
 
     // ---- connections (loop thread) ---------------------------------------------------------
-    void schedule_drop(int fd) {
+    // `after` is long enough for a refusal queued just before to leave, short enough to matter.
+    void schedule_drop(int fd, std::chrono::milliseconds after = std::chrono::milliseconds(200)) {
         if (fd < 0) return;
-        // Long enough for the refusal queued just before to leave, short enough to matter.
-        pending_drops.emplace(fd, std::chrono::steady_clock::now() + std::chrono::milliseconds(200));
+        pending_drops.emplace(fd, std::chrono::steady_clock::now() + after);
     }
 
     // Counts `fd` among `peer`'s connections; refuses (and drops) one beyond the limit.
@@ -356,10 +356,8 @@ struct Server::Impl {
         for (const auto& [peer, fds] : peer_connections) {
             const SiteEntry* entry = list->find_name(peer);
             if (entry != nullptr && !entry->revoked) continue;
-            for (int fd : fds) {
-                spdlog::info("closing a connection of '{}' (revoked)", peer);
-                net::drop_connection(fd);
-            }
+            // A message it sent before the revocation is still answered (refused) first.
+            for (int fd : fds) schedule_drop(fd, std::chrono::milliseconds(1000));
         }
     }
 
