@@ -36,6 +36,7 @@
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "common/util/progress.h"
+#include "coordinator/bulk_transfer.h"
 #include "coordinator/commands.h"
 #include "coordinator/model_store.h"
 #include "coordinator/remote_transfer.h"
@@ -271,6 +272,7 @@ Status run_remote_transfer(const TransferCommandConfig& config) {
 }  // namespace
 
 int transfer_command(const std::vector<std::string>& args) {
+    if (is_bulk_transfer(args)) return bulk_transfer_command(args);  // --batch MANIFEST.csv
     TransferCommandConfig config;
     uint64_t seed = 0;
     cli::Command command(
@@ -281,7 +283,8 @@ int transfer_command(const std::vector<std::string>& args) {
         "kept by KMCG. The output is on the input's skeleton at 30 fps, as long as the input. "
         "With --store the transfer runs here on the store's models; with --connect a running "
         "coordinator runs it on its registry's models (the motion travels encrypted; the key "
-        "must be registered with --role client).");
+        "must be registered with --role client). With --batch MANIFEST.csv --out DIR it restyles "
+        "a list of motions resumably (see `coordinator transfer --batch --help`).");
     command
         .add_string("--store", "DIR", "model store (DIR/models/<style>/<version>/): transfer here",
                     &config.store)

@@ -1,0 +1,11 @@
+# coordinator transfer --batch (bulk, issue 16): the manifest parser in process, and the real
+# executable over a store, a manifest and 4 shards.
+sb_add_test(test_coordinator_bulk_manifest
+            SOURCES ${CMAKE_CURRENT_LIST_DIR}/bulk/bulk_manifest_test.cpp
+            LIBS sb_coordinator
+            LABELS unit coordinator)
+sb_add_test(test_coordinator_bulk
+            SOURCES ${CMAKE_CURRENT_LIST_DIR}/bulk/bulk_transfer_test.cpp
+                    ${CMAKE_CURRENT_LIST_DIR}/transfer/model_fixture.cpp
+            LABELS integration coordinator
+            DEPENDS coordinator synth_motion)
