@@ -325,6 +325,30 @@ TEST_CASE("bulk transfer: a row that fails is reported and the others still run,
     CHECK(unknown_summary.find("results")->as_array().back().find("reason")->as_string().find(
               "style 'jazz' not in store") != std::string::npos);
 
+    // SIGTERM (Slurm's time limit) stops a shard after the row it is on; the rest is not run.
+    auto shard2 = f.shard_command(2);
+    shard2[shard2.size() - 3] = "2";
+    const Background stopped = f.spawn(shard2, "stopped");
+    const fs::path first_marker = f.out / (f.rows[2].output + ".done");
+    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (!fs::exists(first_marker) && std::chrono::steady_clock::now() < give_up) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    ::kill(stopped.pid, SIGTERM);
+    const auto stopped_result = stopped.wait();
+    INFO(stopped_result.err);
+    CHECK(stopped_result.exit_code == 1);
+    CHECK(stopped_result.err.find("stopped by a signal") != std::string::npos);
+    const auto stopped_summary = parse_summary(stopped_result);
+    CHECK(stopped_summary.find("stopped")->as_bool());
+    const int64_t not_run = count_of(stopped_summary, "not_run");
+    CHECK(not_run >= 1);
+    CHECK(count_of(stopped_summary, "transferred") + not_run == kRows / kShards);
+    for (const auto& row : stopped_summary.find("results")->as_array()) {
+        if (row.find("status")->as_string() != "not_run") continue;
+        CHECK_FALSE(fs::exists(f.out / row.find("output")->as_string()));
+    }
+
     // The rerun transfers nothing again: the good rows are skipped, the bad one fails again.
     const auto rerun = run_process(args);
     CHECK(rerun.exit_code == 1);
