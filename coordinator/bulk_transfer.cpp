@@ -154,6 +154,7 @@ json::Value job_json(const std::string& input_sha256, const ResolvedModel& from,
     o["alpha"] = options.alpha;
     o["blend_frames"] = options.blend_frames;
     o["keyframe_restyle"] = options.keyframe_restyle;
+    o["renoise_time"] = options.renoise_time;
     o["measurement_noise"] =
         std::string(diffusion::measurement_noise_name(options.measurement_noise));
     o["seed"] = static_cast<int64_t>(options.seed);
@@ -563,9 +564,16 @@ int bulk_transfer_command(const std::vector<std::string>& args) {
                  "frames a keyframe's projection fades over, 0 = hard replacement (default 14)",
                  &config.options.blend_frames, 0, 1000)
         .add_double("--keyframe-restyle", "W",
-                    "keyframe restyle, 0 = the paper's KMCG, 1 = fully (default 0.5)",
+                    "keyframe restyle, 0 = the paper's KMCG, 1 = fully (default " +
+                        json::dump(json::Value(diffusion::TransferOptions{}.keyframe_restyle)) +
+                        ")",
                     &config.options.keyframe_restyle, 0.0, 1.0)
-        .add_int("--seed", "S", "seed of the KMCG projection noise (default 0)", &seed)
+        .add_int("--renoise", "T",
+                 "noise each motion to diffusion time T before the deterministic inversion, "
+                 "0 = from the clean motion (default " +
+                     std::to_string(diffusion::TransferOptions{}.renoise_time) + ")",
+                 &config.options.renoise_time, int64_t{0}, int64_t{999})
+        .add_int("--seed", "S", "seed of the KMCG projection and renoise noise (default 0)", &seed)
         .add_int("--version", "V", "model version of both styles (default: latest)",
                  &config.version, int64_t{1})
         .add_int("--from-version", "V", "model version of every row's source style",

@@ -76,7 +76,7 @@ struct BulkRowResult {
     std::string input;     // the manifest's input column
     std::string output;    // output file name in the output directory
     RowOutcome outcome = RowOutcome::kNotRun;
-    std::string reason;    // why it failed (kFailed) or why it was redone ("the options changed")
+    std::string reason;    // why it failed (kFailed)
     double seconds = 0;    // transfer time (kTransferred)
 };
 
