@@ -9,7 +9,7 @@ sb_set_warnings(sb_common)
 target_precompile_headers(sb_common PRIVATE ${PROJECT_SOURCE_DIR}/common/util/torch_pch.h)
 
 add_subdirectory(util)
-foreach(role motion model diffusion metrics bundle net audit)
+foreach(role motion model diffusion metrics bundle net audit privacy)
     if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${role}/CMakeLists.txt)
         add_subdirectory(${role})
     endif()

@@ -1,0 +1,2 @@
+sb_add_test(test_privacy SOURCES rdp_test.cpp LABELS unit privacy)
+set_source_files_properties(rdp_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
