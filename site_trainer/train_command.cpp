@@ -6,8 +6,11 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
+#include <set>
 
 #include "common/model/model_dir.h"
+#include "common/privacy/rdp.h"
 #include "common/util/cli.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
@@ -34,13 +37,85 @@ struct TrainConfig {
     bool resume = false;
     bool json = false;
     TrainerOptions trainer;
+    // DP-SGD (any of these turns it on); the noise comes from --dp-noise or from --dp-epsilon.
+    double dp_epsilon = 0;  // target / budget; 0 = none
+    double dp_noise = 0;    // sigma; 0 = derive from dp_epsilon
+    double dp_delta = 1e-5;
+    double dp_clip = 1.0;
+    std::string dp_unit = "file";  // file | clip
+    int64_t dp_noise_draws = 1;
+    bool dp_requested = false;
 
     Status validate() const {
         SB_RETURN_IF_ERROR(model::check_name(style, "--style"));
         SB_RETURN_IF_ERROR(model::preset_config(preset, 1, 1).status());
-        return trainer.validate();
+        if (dp_requested) {
+            if (dp_unit != "file" && dp_unit != "clip") {
+                return Status::invalid_argument("--dp-unit must be file or clip, got '" + dp_unit +
+                                                "'");
+            }
+            if (dp_epsilon <= 0 && dp_noise <= 0) {
+                return Status::invalid_argument(
+                    "DP-SGD needs --dp-epsilon E (the noise is derived) or --dp-noise SIGMA");
+            }
+        }
+        TrainerOptions checked = trainer;
+        checked.dp.noise_multiplier = 1;  // resolved after the data are read
+        return checked.validate();
     }
 };
+
+// Resolves the DP options once the number of units is known: the sample rate, the noise
+// multiplier for --dp-epsilon, and the checks that refuse a run that cannot keep its budget.
+Status resolve_dp(TrainConfig& config, const TrainingSet& set) {
+    DpOptions& dp = config.trainer.dp;
+    dp.enabled = true;
+    dp.unit_is_file = config.dp_unit == "file";
+    dp.clip_norm = config.dp_clip;
+    dp.delta = config.dp_delta;
+    dp.max_epsilon = config.dp_epsilon;
+    dp.noise_draws = config.dp_noise_draws;
+    std::set<int64_t> files(set.clip_files.begin(), set.clip_files.end());
+    const int64_t units =
+        dp.unit_is_file ? static_cast<int64_t>(files.size()) : set.features.size(0);
+    const double q =
+        std::min(1.0, static_cast<double>(config.trainer.batch) / static_cast<double>(units));
+    if (dp.delta >= 1.0 / static_cast<double>(units)) {
+        return Status::invalid_argument(
+            "--dp-delta " + std::to_string(dp.delta) + " is not below 1 / units = 1 / " +
+            std::to_string(units) + " (" + config.dp_unit +
+            "s): such a delta allows publishing a whole unit; choose a smaller --dp-delta");
+    }
+    // A resumed run continues its steps; the noise it derives must be the checkpoint's, so it
+    // is derived from the same total --steps.
+    if (config.dp_noise > 0) {
+        dp.noise_multiplier = config.dp_noise;
+        if (config.dp_epsilon > 0) {
+            const double planned =
+                privacy::epsilon_for(q, dp.noise_multiplier, config.steps, dp.delta);
+            if (planned > config.dp_epsilon) {
+                char reason[320];
+                std::snprintf(reason, sizeof(reason),
+                              "DP budget: %lld steps at noise %.4g and sample rate %.4g spend "
+                              "epsilon %.4g > --dp-epsilon %.4g (delta %.3g): lower --steps or "
+                              "--batch, raise --dp-noise, or drop --dp-noise to derive it",
+                              static_cast<long long>(config.steps), dp.noise_multiplier, q, planned,
+                              config.dp_epsilon, dp.delta);
+                return Status::invalid_argument(reason);
+            }
+        }
+    } else {
+        auto sigma = privacy::noise_multiplier_for(config.dp_epsilon, dp.delta, q, config.steps);
+        if (!sigma.ok()) return sigma.status().with_prefix("DP budget");
+        dp.noise_multiplier = *sigma;
+    }
+    spdlog::info(
+        "train: DP-SGD per {} ({} units, sample rate {:.4g}), clip {:.4g}, noise "
+        "multiplier {:.4g}, K = {}; {} steps spend epsilon {:.4g} at delta {:.3g}",
+        config.dp_unit, units, q, dp.clip_norm, dp.noise_multiplier, dp.noise_draws, config.steps,
+        privacy::epsilon_for(q, dp.noise_multiplier, config.steps, dp.delta), dp.delta);
+    return {};
+}
 
 Status write_model(const std::filesystem::path& out, const TrainConfig& config,
                    const Trainer& trainer, const TrainingSet& set) {
@@ -56,10 +131,26 @@ Status write_model(const std::filesystem::path& out, const TrainConfig& config,
     manifest.training.clips = trainer.clip_count();
     manifest.training.first_loss = trainer.first_loss();
     manifest.training.final_loss = trainer.final_loss();
+    if (trainer.options().dp.enabled) {
+        // The losses are statistics of the private data without noise: a DP bundle withholds them.
+        manifest.training.first_loss = 0;
+        manifest.training.final_loss = 0;
+        const DpOptions& dp = trainer.options().dp;
+        model::PrivacyRecord record;
+        record.unit = dp.unit_is_file ? "file" : "clip";
+        record.sample_rate = trainer.sample_rate();
+        record.noise_multiplier = dp.noise_multiplier;
+        record.clip_norm = dp.clip_norm;
+        record.steps = trainer.steps_done();
+        record.noise_draws = dp.noise_draws;
+        record.epsilon = trainer.privacy_spent().epsilon;
+        record.delta = dp.delta;
+        manifest.privacy = record;
+    }
     return model::save_model_dir(out, manifest, trainer.ema_weights());
 }
 
-Status run_train(const TrainConfig& config) {
+Status run_train(TrainConfig config) {
     at::set_num_threads(config.threads);
     const std::filesystem::path out(config.out_dir);
     const std::filesystem::path checkpoint = out / kCheckpointFileName;
@@ -87,7 +178,8 @@ Status run_train(const TrainConfig& config) {
                  set.features.size(0), set.files, architecture.feature_dim,
                  architecture.condition_dim, config.preset, model::parameter_count(architecture));
 
-    Trainer trainer(architecture, config.trainer, set.features, set.condition);
+    if (config.dp_requested) SB_RETURN_IF_ERROR(resolve_dp(config, set));
+    Trainer trainer(architecture, config.trainer, set.features, set.condition, set.clip_files);
     SB_RETURN_IF_ERROR(util::ensure_directory(out));
     if (config.resume) {
         SB_RETURN_IF_ERROR(read_checkpoint(checkpoint, trainer));
@@ -97,11 +189,13 @@ Status run_train(const TrainConfig& config) {
     util::install_stop_handlers();
     util::ProgressMeter progress("train", config.steps, "steps");
     bool stopped = false;
+    std::optional<std::string> budget_reason;
     while (trainer.steps_done() < config.steps) {
         if (util::stop_requested()) {
             stopped = true;
             break;
         }
+        if ((budget_reason = trainer.budget_exhausted())) break;
         StepLoss loss = trainer.step();
         if (!std::isfinite(loss.total)) {
             return Status::internal("loss is not finite at step " +
@@ -125,6 +219,11 @@ Status run_train(const TrainConfig& config) {
                                  checkpoint.string() + "; run the same command with --resume to continue");
     }
     SB_RETURN_IF_ERROR(write_model(out, config, trainer, set));
+    if (budget_reason) {
+        return Status::cancelled("DP budget: " + *budget_reason + "; the model of step " +
+                                 std::to_string(trainer.steps_done()) + " is written to " +
+                                 out.string() + " with that epsilon");
+    }
 
     json::Object summary;
     summary["model"] = out.string();
@@ -135,6 +234,12 @@ Status run_train(const TrainConfig& config) {
     summary["first_loss"] = trainer.first_loss();
     summary["final_loss"] = trainer.final_loss();
     summary["seconds"] = progress.elapsed_seconds();
+    if (trainer.options().dp.enabled) {
+        summary["dp_epsilon"] = trainer.privacy_spent().epsilon;
+        summary["dp_delta"] = trainer.options().dp.delta;
+        summary["dp_noise_multiplier"] = trainer.options().dp.noise_multiplier;
+        summary["dp_sample_rate"] = trainer.sample_rate();
+    }
     if (config.json) {
         std::printf("%s\n", json::dump(summary).c_str());
     } else {
@@ -142,6 +247,14 @@ Status run_train(const TrainConfig& config) {
                     config.style.c_str(), static_cast<long long>(trainer.steps_done()),
                     static_cast<long long>(trainer.clip_count()), trainer.first_loss(),
                     trainer.final_loss(), out.string().c_str());
+        if (trainer.options().dp.enabled) {
+            std::printf(
+                "DP-SGD per %s: (epsilon %.4g, delta %.3g) after %lld steps (noise %.4g, "
+                "sample rate %.4g, clip %.4g)\n",
+                config.dp_unit.c_str(), trainer.privacy_spent().epsilon, trainer.options().dp.delta,
+                static_cast<long long>(trainer.steps_done()), trainer.options().dp.noise_multiplier,
+                trainer.sample_rate(), trainer.options().dp.clip_norm);
+        }
     }
     return {};
 }
@@ -156,29 +269,56 @@ int train_command(const std::vector<std::string>& args) {
         "MODEL_DIR/checkpoint.safetensors (every --checkpoint-every steps and on Ctrl-C); "
         "--resume continues exactly where it stopped. Writes MODEL_DIR/manifest.json and "
         "MODEL_DIR/weights.safetensors (EMA weights); no motion data is written there.");
-    command.add_string("--data", "DIR", "directory of the site's .bvh files", &config.data_dir, true)
-        .add_string("--style", "NAME", "style name: a-z, 0-9, '_', '-' (1..64)", &config.style, true)
+    command
+        .add_string("--data", "DIR", "directory of the site's .bvh files", &config.data_dir, true)
+        .add_string("--style", "NAME", "style name: a-z, 0-9, '_', '-' (1..64)", &config.style,
+                    true)
         .add_string("--out", "MODEL_DIR", "model directory to write", &config.out_dir, true)
         .add_string("--preset", "P", "tiny | small | paper (default small)", &config.preset)
         .add_int("--steps", "N", "optimizer steps in total (default 2000)", &config.steps,
                  int64_t{1}, int64_t{1'000'000'000})
-        .add_int("--batch", "B", "clips per step (default 32)", &config.trainer.batch,
-                 int64_t{1}, int64_t{4096})
+        .add_int("--batch", "B", "clips per step (default 32)", &config.trainer.batch, int64_t{1},
+                 int64_t{4096})
         .add_int("--seed", "S", "seed of every random choice (default 0)", &config.trainer.seed,
                  uint64_t{0}, uint64_t{1} << 53)
         .add_int("--threads", "T", "LibTorch threads (default 1: fastest on 2 cores)",
                  &config.threads, 1, 64)
         .add_flag("--resume", "continue from MODEL_DIR/checkpoint.safetensors", &config.resume)
-        .add_int("--checkpoint-every", "N", "steps between checkpoints, 0 = only at the end (default 500)",
+        .add_int("--checkpoint-every", "N",
+                 "steps between checkpoints, 0 = only at the end (default 500)",
                  &config.checkpoint_every, int64_t{0}, int64_t{1'000'000'000})
         .add_int("--stride", "N", "frames between clip starts (default 8)", &config.stride,
                  int64_t{1}, int64_t{10'000})
-        .add_double("--lr", "X", "AdamW learning rate (default 4e-4)", &config.trainer.lr, 1e-8, 1.0)
+        .add_double("--lr", "X", "AdamW learning rate (default 4e-4)", &config.trainer.lr, 1e-8,
+                    1.0)
         .add_double("--cond-dropout", "P", "condition dropout probability (default 0.25)",
                     &config.trainer.cond_dropout, 0.0, 1.0)
+        .add_double("--dp-epsilon", "E",
+                    "DP-SGD: the (epsilon, delta) budget; without --dp-noise the noise is derived "
+                    "to spend it over --steps",
+                    &config.dp_epsilon, 1e-3, 1e4)
+        .add_double("--dp-delta", "D", "DP-SGD: delta (default 1e-5; below 1 / units)",
+                    &config.dp_delta, 1e-15, 0.5)
+        .add_double("--dp-noise", "SIGMA", "DP-SGD: noise multiplier (noise std / clip norm)",
+                    &config.dp_noise, 1e-3, 1e4)
+        .add_double("--dp-clip", "C", "DP-SGD: per-unit gradient L2 bound (default 1)",
+                    &config.dp_clip, 1e-6, 1e6)
+        .add_string("--dp-unit", "U",
+                    "DP-SGD privacy unit: file (a recording session: one patient visit; default) "
+                    "or clip",
+                    &config.dp_unit)
+        .add_int("--dp-noise-draws", "K",
+                 "DP-SGD: diffusion times per unit, averaged before clipping (default 1)",
+                 &config.dp_noise_draws, int64_t{1}, int64_t{64})
         .add_flag("--json", "print the summary as JSON", &config.json);
     return cli::run(
-        "site_trainer", command, args, [&] { return config.validate(); },
+        "site_trainer", command, args,
+        [&] {
+            config.dp_requested = config.dp_epsilon > 0 || config.dp_noise > 0 ||
+                                  command.given("--dp-clip") || command.given("--dp-unit") ||
+                                  command.given("--dp-delta") || command.given("--dp-noise-draws");
+            return config.validate();
+        },
         [&] { return run_train(config); });
 }
 

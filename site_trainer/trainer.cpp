@@ -4,14 +4,17 @@
 #include <torch/torch.h>
 
 #include <algorithm>
-#include <cstring>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <map>
 #include <mutex>
 #include <numeric>
 #include <random>
 
 #include "common/util/digest.h"
 #include "common/util/fs.h"
+#include "site_trainer/dp_sgd.h"
 
 namespace sb::site {
 
@@ -53,6 +56,16 @@ json::Value options_to_json(const TrainerOptions& o) {
     j["velocity_weight"] = o.velocity_weight;
     j["seed"] = static_cast<int64_t>(o.seed);
     j["loss_window"] = o.loss_window;
+    if (o.dp.enabled) {
+        json::Object dp;
+        dp["noise_multiplier"] = o.dp.noise_multiplier;
+        dp["clip_norm"] = o.dp.clip_norm;
+        dp["delta"] = o.dp.delta;
+        dp["max_epsilon"] = o.dp.max_epsilon;
+        dp["unit"] = std::string(o.dp.unit_is_file ? "file" : "clip");
+        dp["noise_draws"] = o.dp.noise_draws;
+        j["dp"] = dp;
+    }
     return j;
 }
 
@@ -75,7 +88,54 @@ Result<std::vector<double>> doubles_from_json(const json::Object& o, std::string
 
 std::string adam_key(const at::Tensor& p) { return c10::guts::to_string(p.unsafeGetTensorImpl()); }
 
+// A uniform double in [0, 1) from 53 random bits.
+double uniform01(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+
+json::Value history_to_json(const privacy::RdpAccountant& accountant) {
+    json::Array phases;
+    for (const privacy::AccountedPhase& phase : accountant.history()) {
+        json::Object o;
+        o["sample_rate"] = phase.sample_rate;
+        o["noise_multiplier"] = phase.noise_multiplier;
+        o["steps"] = phase.steps;
+        phases.emplace_back(o);
+    }
+    return phases;
+}
+
+Result<std::vector<privacy::AccountedPhase>> history_from_json(const json::Object& s) {
+    SB_ASSIGN_OR_RETURN(const json::Array* phases, json::get_array(s, "privacy", 1000));
+    std::vector<privacy::AccountedPhase> history;
+    for (const json::Value& v : *phases) {
+        if (!v.is_object()) return Status::corrupt("checkpoint: a privacy phase is not an object");
+        const json::Object& o = v.as_object();
+        SB_RETURN_IF_ERROR(json::only_keys(o, {"sample_rate", "noise_multiplier", "steps"},
+                                           "checkpoint privacy phase"));
+        privacy::AccountedPhase phase;
+        SB_ASSIGN_OR_RETURN(phase.sample_rate, json::get_double(o, "sample_rate"));
+        SB_ASSIGN_OR_RETURN(phase.noise_multiplier, json::get_double(o, "noise_multiplier"));
+        SB_ASSIGN_OR_RETURN(phase.steps, json::get_int(o, "steps", 0, int64_t{1} << 40));
+        history.push_back(phase);
+    }
+    return history;
+}
+
 }  // namespace
+
+Status DpOptions::validate() const {
+    if (!enabled) return {};
+    if (!(noise_multiplier > 0 && noise_multiplier <= 1e4)) {
+        return Status::invalid_argument(
+            "DP noise multiplier must be in (0, 1e4] (give --dp-noise or --dp-epsilon)");
+    }
+    if (!(clip_norm > 0 && clip_norm <= 1e6))
+        return Status::invalid_argument("--dp-clip must be in (0, 1e6]");
+    if (!(delta > 0 && delta < 1)) return Status::invalid_argument("--dp-delta must be in (0, 1)");
+    if (!(max_epsilon >= 0)) return Status::invalid_argument("--dp-epsilon must be positive");
+    if (noise_draws < 1 || noise_draws > 64)
+        return Status::invalid_argument("--dp-noise-draws must be in [1, 64]");
+    return {};
+}
 
 Status TrainerOptions::validate() const {
     if (batch < 1 || batch > 4096) return Status::invalid_argument("--batch must be in [1, 4096]");
@@ -91,7 +151,7 @@ Status TrainerOptions::validate() const {
     if (!(velocity_weight >= 0)) return Status::invalid_argument("velocity weight must be >= 0");
     if (loss_window < 1 || loss_window > 1000) return Status::invalid_argument("loss window must be in [1, 1000]");
     if (seed > (uint64_t{1} << 53)) return Status::invalid_argument("--seed must be at most 2^53");
-    return {};
+    return dp.validate();
 }
 
 at::Tensor condition_keep_mask(int64_t batch, double drop_probability) {
@@ -99,7 +159,7 @@ at::Tensor condition_keep_mask(int64_t batch, double drop_probability) {
 }
 
 Trainer::Trainer(const model::DenoiserConfig& config, const TrainerOptions& options,
-                 at::Tensor features, at::Tensor condition)
+                 at::Tensor features, at::Tensor condition, std::vector<int64_t> clip_units)
     : config_(config),
       options_(options),
       features_(std::move(features)),
@@ -134,6 +194,36 @@ Trainer::Trainer(const model::DenoiserConfig& config, const TrainerOptions& opti
     optimizer_ = std::make_unique<torch::optim::AdamW>(
         params, torch::optim::AdamWOptions(options.lr).weight_decay(options.weight_decay));
     permutation_ = epoch_permutation(options.seed, epoch_, features_.size(0));
+
+    if (options.dp.enabled) {
+        const int64_t clips = features_.size(0);
+        TORCH_CHECK(clip_units.empty() || static_cast<int64_t>(clip_units.size()) == clips,
+                    "clip_units holds ", clip_units.size(), " entries for ", clips, " clips");
+        std::map<int64_t, std::vector<int64_t>> units;
+        for (int64_t i = 0; i < clips; ++i) {
+            const bool by_file = options.dp.unit_is_file && !clip_units.empty();
+            units[by_file ? clip_units[static_cast<size_t>(i)] : i].push_back(i);
+        }
+        for (auto& [unit, members] : units) unit_clips_.push_back(std::move(members));
+        sample_rate_ = std::min(
+            1.0, static_cast<double>(options.batch) / static_cast<double>(unit_clips_.size()));
+    }
+}
+
+std::optional<std::string> Trainer::budget_exhausted() const {
+    if (!options_.dp.enabled || options_.dp.max_epsilon <= 0) return std::nullopt;
+    const double next =
+        accountant_.spent_after(sample_rate_, options_.dp.noise_multiplier, 1, options_.dp.delta)
+            .epsilon;
+    if (next <= options_.dp.max_epsilon) return std::nullopt;
+    char reason[256];
+    std::snprintf(
+        reason, sizeof(reason),
+        "step %lld would spend epsilon %.4g > the budget %.4g (delta %.3g): the run stops "
+        "at epsilon %.4g",
+        static_cast<long long>(steps_done_ + 1), next, options_.dp.max_epsilon, options_.dp.delta,
+        privacy_spent().epsilon);
+    return std::string(reason);
 }
 
 at::Tensor Trainer::next_batch_indices() {
@@ -151,6 +241,7 @@ at::Tensor Trainer::next_batch_indices() {
 }
 
 StepLoss Trainer::step() {
+    if (options_.dp.enabled) return dp_step();
     at::Tensor indices = next_batch_indices();
     at::Tensor x0 = features_.index_select(0, indices);       // [B, T, F]
     at::Tensor cond = condition_.index_select(0, indices);    // [B, T, C]
@@ -177,11 +268,84 @@ StepLoss Trainer::step() {
     ++steps_done_;
 
     StepLoss result{loss.item<double>(), x0_loss.item<double>(), velocity_loss.item<double>()};
+    record_loss(result);
+    return result;
+}
+
+void Trainer::record_loss(const StepLoss& result) {
     if (static_cast<int>(first_losses_.size()) < options_.loss_window) {
         first_losses_.push_back(result.total);
     }
     last_losses_.push_back(result.total);
     if (static_cast<int>(last_losses_.size()) > options_.loss_window) last_losses_.pop_front();
+}
+
+StepLoss Trainer::dp_step() {
+    const DpOptions& dp = options_.dp;
+    // Poisson sampling of the units, then one clip per unit, from a generator of (seed, step).
+    std::mt19937_64 rng(options_.seed * 0xD1B54A32D192ED03ull + static_cast<uint64_t>(steps_done_) +
+                        1);
+    std::vector<int64_t> chosen;
+    for (const std::vector<int64_t>& clips : unit_clips_) {
+        const bool joins = uniform01(rng) < sample_rate_;
+        const int64_t pick = clips[static_cast<size_t>(rng() % clips.size())];
+        if (joins) chosen.push_back(pick);
+    }
+    const int64_t units = static_cast<int64_t>(chosen.size());
+    const int64_t draws = dp.noise_draws;
+
+    optimizer_->zero_grad();
+    StepLoss result;
+    std::vector<at::Tensor> params;
+    params.reserve(parameters_.size());
+    for (const auto& [name, p] : parameters_) params.push_back(p);
+    if (units > 0) {
+        // Rows: each chosen clip K times, unit-major ([U * K, T, F]).
+        at::Tensor indices = torch::tensor(chosen, torch::kLong).repeat_interleave(draws);
+        at::Tensor x0 = features_.index_select(0, indices);
+        at::Tensor cond = condition_.index_select(0, indices);
+        const int64_t rows = x0.size(0);
+        at::Tensor t = torch::randint(0, schedule_.timesteps(), {rows}, torch::kLong);
+        at::Tensor noise = torch::randn_like(x0);
+        at::Tensor x_t = diffusion::q_sample(schedule_, x0, t, noise);
+        at::Tensor keep = condition_keep_mask(rows, options_.cond_dropout);
+
+        model::ActivationCapture capture;
+        at::Tensor predicted;
+        {
+            model::CaptureScope scope(capture);
+            predicted = model_(x_t, t, cond, keep);
+        }
+        auto velocity = [](const at::Tensor& x) { return x.slice(1, 1) - x.slice(1, 0, -1); };
+        at::Tensor x0_rows = (predicted - x0).pow(2).mean(std::vector<int64_t>{1, 2});  // [rows]
+        at::Tensor velocity_rows =
+            (velocity(predicted) - velocity(x0)).pow(2).mean(std::vector<int64_t>{1, 2});  // [rows]
+        at::Tensor unit_loss = (x0_rows + options_.velocity_weight * velocity_rows)
+                                   .view({units, draws})
+                                   .mean(1);  // [U]
+        PerUnitGradients gradients(capture, unit_loss.sum(), units);
+        TORCH_CHECK(gradients.parameters().size() == parameters_.size(),
+                    "DP-SGD: the capture covers ", gradients.parameters().size(),
+                    " of the model's ", parameters_.size(),
+                    " parameters (a layer bypasses common/model/capture.h)");
+        gradients.write_weighted_sum(clip_factors(gradients.norms(), dp.clip_norm));
+        result = {unit_loss.mean().item<double>(), x0_rows.mean().item<double>(),
+                  velocity_rows.mean().item<double>()};
+    }
+    {
+        torch::NoGradGuard no_grad;
+        const double expected_batch = sample_rate_ * static_cast<double>(unit_clips_.size());
+        for (at::Tensor& p : params) {
+            at::Tensor sum = p.grad().defined() ? p.grad() : torch::zeros_like(p);
+            at::Tensor noisy = sum + torch::randn_like(p) * (dp.noise_multiplier * dp.clip_norm);
+            p.mutable_grad() = noisy / expected_batch;
+        }
+    }
+    optimizer_->step();
+    accountant_.step(sample_rate_, dp.noise_multiplier);
+    update_ema();
+    ++steps_done_;
+    record_loss(result);
     return result;
 }
 
@@ -245,17 +409,18 @@ json::Value Trainer::checkpoint_state() const {
     s["position"] = position_;
     s["first_losses"] = doubles_to_json(first_losses_);
     s["last_losses"] = doubles_to_json(last_losses_);
+    if (options_.dp.enabled) s["privacy"] = history_to_json(accountant_);
     return s;
 }
 
 Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& state) {
     if (!state.is_object()) return Status::corrupt("checkpoint: state is not a JSON object");
     const json::Object& s = state.as_object();
-    SB_RETURN_IF_ERROR(json::only_keys(s,
-                                       {"version", "architecture", "options", "data_fingerprint",
-                                        "clips", "steps_done", "epoch", "position",
-                                        "first_losses", "last_losses"},
-                                       "checkpoint state"));
+    SB_RETURN_IF_ERROR(json::only_keys(
+        s,
+        {"version", "architecture", "options", "data_fingerprint", "clips", "steps_done", "epoch",
+         "position", "first_losses", "last_losses", "privacy"},
+        "checkpoint state"));
     SB_ASSIGN_OR_RETURN(int64_t version, json::get_int(s, "version", 0, 1000));
     if (version != kCheckpointVersion) {
         return Status::invalid_argument("checkpoint version " + std::to_string(version) +
@@ -288,6 +453,16 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
     const auto window = static_cast<size_t>(options_.loss_window);
     SB_ASSIGN_OR_RETURN(auto first_losses, doubles_from_json(s, "first_losses", window));
     SB_ASSIGN_OR_RETURN(auto last_losses, doubles_from_json(s, "last_losses", window));
+    privacy::RdpAccountant accountant;
+    if (options_.dp.enabled) {
+        SB_ASSIGN_OR_RETURN(auto history, history_from_json(s));
+        SB_RETURN_IF_ERROR(accountant.set_history(std::move(history)));
+        if (accountant.steps() != steps_done) {
+            return Status::corrupt("checkpoint: the privacy accountant holds " +
+                                   std::to_string(accountant.steps()) + " steps, the run " +
+                                   std::to_string(steps_done));
+        }
+    }
 
     auto tensor = [&](const std::string& name, at::IntArrayRef shape) -> Result<at::Tensor> {
         auto it = tensors.find(name);
@@ -345,6 +520,7 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
     permutation_ = epoch_permutation(options_.seed, epoch_, features_.size(0));
     first_losses_ = first_losses;
     last_losses_.assign(last_losses.begin(), last_losses.end());
+    accountant_ = accountant;
     return {};
 }
 
@@ -398,6 +574,11 @@ Result<TrainingSet> make_training_set(const motion::Dataset& dataset) {
     set.layout = dataset.layout;
     set.standardization = std::move(standardization);
     for (const auto& file : dataset.files) set.files += file.clips > 0 ? 1 : 0;
+    std::map<std::string, int64_t> file_index;
+    for (const motion::Clip& clip : dataset.clips) {
+        auto [it, added] = file_index.emplace(clip.file, static_cast<int64_t>(file_index.size()));
+        set.clip_files.push_back(it->second);
+    }
     return set;
 }
 

@@ -7,6 +7,7 @@
 #include <deque>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "common/bundle/safetensors_torch.h"
@@ -15,6 +16,7 @@
 #include "common/model/denoiser.h"
 #include "common/motion/dataset.h"
 #include "common/motion/features.h"
+#include "common/privacy/rdp.h"
 #include "common/util/json.h"
 #include "common/util/status.h"
 
@@ -32,6 +34,26 @@
 // the data, so a resumed run continues exactly (bit for bit with one thread).
 namespace sb::site {
 
+// DP-SGD (Abadi et al. 2016) with Poisson sampling of the privacy unit: each step, every unit
+// joins the batch with probability q = batch / units; each joining unit contributes one clip
+// (a random clip of its file, for unit "file") with `noise_draws` diffusion times and noises,
+// whose losses are averaged before the unit's gradient is clipped to `clip_norm`; Gaussian
+// noise of standard deviation noise_multiplier * clip_norm is added to the sum, which is divided
+// by the expected batch q * units. The per-unit clip replaces the global gradient clip.
+// Accounting: privacy/rdp.h. The unit's sampling, its clip and nothing else depend on a seeded
+// std::mt19937_64 per step (recomputed on resume); times and noises on LibTorch's generator.
+struct DpOptions {
+    bool enabled = false;
+    double noise_multiplier = 0;  // sigma: noise std over clip_norm
+    double clip_norm = 1.0;       // C: per-unit gradient L2 bound
+    double delta = 1e-5;          // the delta epsilon is reported at
+    double max_epsilon = 0;       // > 0: no step may take the run's epsilon above it
+    bool unit_is_file = true;     // the privacy unit: a file (recording session) or a clip
+    int64_t noise_draws = 1;      // K: diffusion times and noises per unit, averaged (DPDM)
+
+    Status validate() const;
+};
+
 struct TrainerOptions {
     int64_t batch = 32;            // clips per optimizer step
     double lr = 4e-4;              // AdamW learning rate
@@ -42,6 +64,7 @@ struct TrainerOptions {
     double velocity_weight = 1.0;  // weight of the velocity MSE
     uint64_t seed = 0;             // every random choice of the run
     int loss_window = 20;          // steps averaged for first_loss / final_loss
+    DpOptions dp;                  // DP-SGD; off by default
 
     Status validate() const;
 };
@@ -59,11 +82,21 @@ class Trainer {
 public:
     // features: [N, T, F] float32, condition: [N, T, C] float32, both standardized, with
     // T == config.frames. Seeds the generator and builds the model.
-    Trainer(const model::DenoiserConfig& config, const TrainerOptions& options,
-            at::Tensor features, at::Tensor condition);
+    // clip_units: [N] the privacy unit (file index) of each clip, for options.dp with unit
+    // "file"; empty: every clip is its own unit.
+    Trainer(const model::DenoiserConfig& config, const TrainerOptions& options, at::Tensor features,
+            at::Tensor condition, std::vector<int64_t> clip_units = {});
 
-    // One optimizer step on the next batch.
+    // One optimizer step on the next batch (a DP-SGD step with options.dp).
     StepLoss step();
+
+    // DP-SGD: the privacy spent so far and the sampling rate q; the reason the next step may
+    // not be taken (it would pass dp.max_epsilon), or nullopt.
+    privacy::PrivacySpent privacy_spent() const { return accountant_.spent(options_.dp.delta); }
+    double sample_rate() const { return sample_rate_; }
+    int64_t privacy_units() const { return static_cast<int64_t>(unit_clips_.size()); }
+    const privacy::RdpAccountant& accountant() const { return accountant_; }
+    std::optional<std::string> budget_exhausted() const;
 
     int64_t steps_done() const { return steps_done_; }
     const model::DenoiserConfig& config() const { return config_; }
@@ -90,6 +123,8 @@ public:
 
 private:
     at::Tensor next_batch_indices();
+    StepLoss dp_step();
+    void record_loss(const StepLoss& loss);
     void update_ema();
 
     model::DenoiserConfig config_;
@@ -108,6 +143,9 @@ private:
     std::vector<int64_t> permutation_; // of epoch_
     std::vector<double> first_losses_; // up to loss_window
     std::deque<double> last_losses_;   // the last loss_window
+    std::vector<std::vector<int64_t>> unit_clips_;  // DP: the clips of each privacy unit
+    double sample_rate_ = 0;                        // DP: q
+    privacy::RdpAccountant accountant_;             // DP: the steps taken, composed
 };
 
 // A site's clips ready for training: standardized tensors plus what the manifest records.
@@ -117,6 +155,7 @@ struct TrainingSet {
     at::Tensor features;   // [N, T, F] float32, standardized
     at::Tensor condition;  // [N, T, C] float32, standardized
     int64_t files = 0;     // BVH files the clips come from
+    std::vector<int64_t> clip_files;  // [N]: index of the file each clip comes from
 };
 
 // Loads every BVH of `data_dir` (load_clips: any broken file is an error naming it), cuts clips

@@ -5,6 +5,7 @@ set(_sb_model_torch_free_sources
     manifest.cpp)
 target_sources(sb_common PRIVATE ${_sb_model_torch_free_sources}
     attention.cpp
+    capture.cpp
     denoiser.cpp
     model_dir.cpp)
 set_source_files_properties(${_sb_model_torch_free_sources} TARGET_DIRECTORY sb_common

@@ -1,10 +1,11 @@
 #include "common/model/denoiser.h"
 
-#include "common/model/attention.h"
-
 #include <torch/torch.h>
 
 #include <cmath>
+
+#include "common/model/attention.h"
+#include "common/model/capture.h"
 
 namespace sb::model {
 
@@ -118,12 +119,14 @@ at::Tensor SelfAttentionImpl::forward(const at::Tensor& x, const RotaryEmbedding
     const int64_t batch = x.size(0), frames = x.size(1), d = options_.d_model;
     const int64_t h = options_.heads;
     const double scale = 1.0 / std::sqrt(static_cast<double>(d / h));
-    at::Tensor projected = qkv(x).view({batch, frames, 3, d});  // [B, T, (q, k, v), d]
+    at::Tensor projected =
+        apply_linear(*qkv, x).view({batch, frames, 3, d});  // [B, T, (q, k, v), d]
     at::Tensor rotated = rotary.rotate_queries_keys(projected.narrow(2, 0, 2), scale);  // [B, T, 2, d]
     at::Tensor q = rotated.select(2, 0);
     at::Tensor k = rotated.select(2, 1);
     at::Tensor v = projected.select(2, 2);
-    return out(multi_head_attention(split_heads(q, h), split_heads(k, h), split_heads(v, h)));
+    return apply_linear(
+        *out, multi_head_attention(split_heads(q, h), split_heads(k, h), split_heads(v, h)));
 }
 
 CrossAttentionImpl::CrossAttentionImpl(const AttentionOptions& options) : options_(options) {
@@ -138,7 +141,8 @@ AttentionMemory CrossAttentionImpl::memory(const at::Tensor& memory_tokens, int6
                 "cross-attention memory expects [B, Tm, ", options_.d_model, "], got ",
                 memory_tokens.sizes());
     const int64_t batch = memory_tokens.size(0), frames = memory_tokens.size(1);
-    at::Tensor projected = kv(memory_tokens).view({batch, frames, 2, options_.d_model});
+    at::Tensor projected =
+        apply_linear(*kv, memory_tokens).view({batch, frames, 2, options_.d_model});
     at::Tensor k = rotary.rotate(projected.select(2, 0), offset);
     return {split_heads(k, options_.heads),
             split_heads(projected.select(2, 1).contiguous(), options_.heads)};
@@ -158,8 +162,8 @@ at::Tensor CrossAttentionImpl::forward(const at::Tensor& x, const AttentionMemor
     };
     at::Tensor keys = at::cat({batched(first.keys), batched(second.keys)}, /*dim=*/1);
     at::Tensor values = at::cat({batched(first.values), batched(second.values)}, /*dim=*/1);
-    at::Tensor query = rotary.rotate(q(x), 0, scale);
-    return out(multi_head_attention(split_heads(query, h), keys, values));
+    at::Tensor query = rotary.rotate(apply_linear(*q, x), 0, scale);
+    return apply_linear(*out, multi_head_attention(split_heads(query, h), keys, values));
 }
 
 // ---- feed-forward and layers -----------------------------------------------------------------
@@ -170,9 +174,9 @@ FeedForwardImpl::FeedForwardImpl(const FeedForwardOptions& options) : options_(o
 }
 
 at::Tensor FeedForwardImpl::forward(const at::Tensor& x) {
-    at::Tensor hidden = at::gelu(linear1(x));
+    at::Tensor hidden = at::gelu(apply_linear(*linear1, x));
     hidden = byte_dropout(hidden, options_.dropout, is_training());
-    return linear2(hidden);
+    return apply_linear(*linear2, hidden);
 }
 
 EncoderLayerImpl::EncoderLayerImpl(const LayerOptions& options) : options_(options) {
@@ -185,8 +189,9 @@ EncoderLayerImpl::EncoderLayerImpl(const LayerOptions& options) : options_(optio
 }
 
 at::Tensor EncoderLayerImpl::forward(const at::Tensor& x, const RotaryEmbedding& rotary) {
-    at::Tensor y = x + byte_dropout(self_attn(norm1(x), rotary), options_.dropout, is_training());
-    return y + byte_dropout(ff(norm2(y)), options_.dropout, is_training());
+    at::Tensor y =
+        x + byte_dropout(self_attn(apply_norm(*norm1, x), rotary), options_.dropout, is_training());
+    return y + byte_dropout(ff(apply_norm(*norm2, y)), options_.dropout, is_training());
 }
 
 ConditionSummaryImpl::ConditionSummaryImpl(int64_t d_model) {
@@ -196,7 +201,7 @@ ConditionSummaryImpl::ConditionSummaryImpl(int64_t d_model) {
 }
 
 at::Tensor ConditionSummaryImpl::forward(const at::Tensor& pooled) {
-    return linear2(at::silu(linear1(norm(pooled))));
+    return apply_linear(*linear2, at::silu(apply_linear(*linear1, apply_norm(*norm, pooled))));
 }
 
 DecoderLayerImpl::DecoderLayerImpl(const LayerOptions& options) : options_(options) {
@@ -218,7 +223,7 @@ LayerFilm DecoderLayerImpl::film(const at::Tensor& film_input) {
     LayerFilm result;
     torch::nn::Linear* films[3] = {&film1, &film2, &film3};
     for (int i = 0; i < 3; ++i) {
-        at::Tensor both = (*films[i])(film_input).unsqueeze(1);  // [B, 1, 2d]
+        at::Tensor both = apply_linear(**films[i], film_input).unsqueeze(1);  // [B, 1, 2d]
         auto parts = both.chunk(2, /*dim=*/-1);
         result.scale[i] = parts[0] + 1.0;
         result.shift[i] = parts[1];
@@ -233,9 +238,9 @@ at::Tensor DecoderLayerImpl::forward(const at::Tensor& x, const AttentionMemory&
         return at::addcmul(residual + film.shift[i],
                            byte_dropout(sublayer, options_.dropout, is_training()), film.scale[i]);
     };
-    at::Tensor y = modulated(x, self_attn(norm1(x), rotary), 0);
-    y = modulated(y, cross_attn(norm2(y), condition_memory, time_memory, rotary), 1);
-    return modulated(y, ff(norm3(y)), 2);
+    at::Tensor y = modulated(x, self_attn(apply_norm(*norm1, x), rotary), 0);
+    y = modulated(y, cross_attn(apply_norm(*norm2, y), condition_memory, time_memory, rotary), 1);
+    return modulated(y, ff(apply_norm(*norm3, y)), 2);
 }
 
 // ---- Denoiser ----------------------------------------------------------------------------
@@ -281,7 +286,7 @@ ConditionState DenoiserImpl::encode_condition(const at::Tensor& cond,
     const int64_t batch = cond.size(0), frames = cond.size(1);
     TORCH_CHECK(frames >= 1 && frames <= config_.frames, "condition of ", frames,
                 " frames; this model takes 1..", config_.frames);
-    at::Tensor tokens = cond_projection(cond);  // [B, T, d]
+    at::Tensor tokens = apply_linear(*cond_projection, cond);  // [B, T, d]
     for (auto& layer : encoder_layers_) tokens = layer(tokens, rotary_);
     at::Tensor summary = cond_summary(tokens.mean(/*dim=*/1));  // [B, d]
     if (keep_condition.defined()) {
@@ -289,14 +294,13 @@ ConditionState DenoiserImpl::encode_condition(const at::Tensor& cond,
                         keep_condition.scalar_type() == at::kBool,
                     "expected keep_condition [", batch, "] bool, got ", keep_condition.sizes(),
                     " ", keep_condition.scalar_type());
-        tokens = at::where(keep_condition.view({batch, 1, 1}), tokens,
-                           null_cond_tokens.narrow(1, 0, frames));
-        summary = at::where(keep_condition.view({batch, 1}), summary, null_cond_hidden);
+        tokens = select_parameter(keep_condition, tokens, null_cond_tokens);
+        summary = select_parameter(keep_condition, summary, null_cond_hidden);
     }
     ConditionState state;
     state.frames = frames;
     state.summary = summary;
-    at::Tensor memory = memory_norm(tokens);
+    at::Tensor memory = apply_norm(*memory_norm, tokens);
     for (auto& layer : decoder_layers_) {
         state.memory.push_back(layer->cross_attn->memory(memory, 0, rotary_));
     }
@@ -309,9 +313,11 @@ TimeState DenoiserImpl::encode_time(const at::Tensor& t, const ConditionState& c
     TORCH_CHECK(condition.summary.defined(), "encode_time needs an encoded condition");
     const int64_t d = config_.d_model;
     at::Tensor embedding = timestep_embedding(t, d).to(time_mlp->weight.scalar_type());
-    at::Tensor hidden = at::mish(time_mlp(embedding));  // [Bt, 4d]
-    at::Tensor film_input = at::mish(time_film(hidden) + condition.summary);  // [B, d]
-    at::Tensor tokens = memory_norm(time_tokens(hidden).view({t.size(0), 2, d}));
+    at::Tensor hidden = at::mish(apply_linear(*time_mlp, embedding));  // [Bt, 4d]
+    at::Tensor film_input =
+        at::mish(apply_linear(*time_film, hidden) + condition.summary);  // [B, d]
+    at::Tensor tokens =
+        apply_norm(*memory_norm, apply_linear(*time_tokens, hidden).view({t.size(0), 2, d}));
     TimeState state;
     for (auto& layer : decoder_layers_) {
         state.film.push_back(layer->film(film_input));
@@ -328,11 +334,11 @@ at::Tensor DenoiserImpl::decode(const at::Tensor& x_t, const ConditionState& con
                 " frames but the condition has ", condition.frames);
     TORCH_CHECK(time.film.size() == decoder_layers_.size(), "time state of ", time.film.size(),
                 " layers for a model of ", decoder_layers_.size());
-    at::Tensor x = input_projection(x_t);
+    at::Tensor x = apply_linear(*input_projection, x_t);
     for (size_t i = 0; i < decoder_layers_.size(); ++i) {
         x = decoder_layers_[i](x, condition.memory[i], time.memory[i], time.film[i], rotary_);
     }
-    return output_projection(x);
+    return apply_linear(*output_projection, x);
 }
 
 at::Tensor DenoiserImpl::forward(const at::Tensor& x_t, const at::Tensor& t,

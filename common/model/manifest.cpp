@@ -68,6 +68,16 @@ Result<TrainingSummary> summary_from_json(const json::Object& o) {
     return t;
 }
 
+Status check_version(int64_t version) {
+    if (version < kOldestManifestFormatVersion || version > kManifestFormatVersion) {
+        return invalid("format_version " + std::to_string(version) +
+                       " is not supported (this build reads versions " +
+                       std::to_string(kOldestManifestFormatVersion) + " to " +
+                       std::to_string(kManifestFormatVersion) + ")");
+    }
+    return {};
+}
+
 std::string shape_text(const std::vector<int64_t>& shape) {
     std::string s = "[";
     for (size_t i = 0; i < shape.size(); ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
@@ -90,11 +100,66 @@ Status check_name(std::string_view name, std::string_view what) {
     return {};
 }
 
+Status validate(const PrivacyRecord& r) {
+    auto bad = [](const std::string& what) { return invalid("privacy." + what); };
+    if (r.unit != "file" && r.unit != "clip") return bad("unit must be file or clip");
+    if (r.mechanism != "sampled_gaussian") return bad("mechanism must be sampled_gaussian");
+    if (r.accountant != "rdp") return bad("accountant must be rdp");
+    if (!(r.sample_rate > 0 && r.sample_rate <= 1)) return bad("sample_rate must be in (0, 1]");
+    if (!(r.noise_multiplier > 0 && r.noise_multiplier <= 1e4)) {
+        return bad("noise_multiplier must be in (0, 1e4]");
+    }
+    if (!(r.clip_norm > 0 && r.clip_norm <= 1e6)) return bad("clip_norm must be in (0, 1e6]");
+    if (r.steps < 0 || r.steps > 1'000'000'000) return bad("steps out of range");
+    if (r.noise_draws < 1 || r.noise_draws > 64) return bad("noise_draws must be in [1, 64]");
+    if (!(r.epsilon >= 0 && r.epsilon <= 1e6)) return bad("epsilon must be a number in [0, 1e6]");
+    if (!(r.delta > 0 && r.delta < 1)) return bad("delta must be in (0, 1)");
+    return {};
+}
+
+json::Value to_json(const PrivacyRecord& r) {
+    json::Object o;
+    o["unit"] = r.unit;
+    o["mechanism"] = r.mechanism;
+    o["accountant"] = r.accountant;
+    o["sample_rate"] = r.sample_rate;
+    o["noise_multiplier"] = r.noise_multiplier;
+    o["clip_norm"] = r.clip_norm;
+    o["steps"] = r.steps;
+    o["noise_draws"] = r.noise_draws;
+    o["epsilon"] = r.epsilon;
+    o["delta"] = r.delta;
+    return o;
+}
+
+Result<PrivacyRecord> privacy_record_from_json(const json::Value& value) {
+    if (!value.is_object()) return invalid("privacy must be an object");
+    const json::Object& o = value.as_object();
+    SB_RETURN_IF_ERROR(
+        json::only_keys(o,
+                        {"unit", "mechanism", "accountant", "sample_rate", "noise_multiplier",
+                         "clip_norm", "steps", "noise_draws", "epsilon", "delta"},
+                        "privacy"));
+    PrivacyRecord r;
+    SB_ASSIGN_OR_RETURN(r.unit, json::get_string(o, "unit", 16));
+    SB_ASSIGN_OR_RETURN(r.mechanism, json::get_string(o, "mechanism", 32));
+    SB_ASSIGN_OR_RETURN(r.accountant, json::get_string(o, "accountant", 16));
+    SB_ASSIGN_OR_RETURN(r.sample_rate, json::get_double(o, "sample_rate"));
+    SB_ASSIGN_OR_RETURN(r.noise_multiplier, json::get_double(o, "noise_multiplier"));
+    SB_ASSIGN_OR_RETURN(r.clip_norm, json::get_double(o, "clip_norm"));
+    SB_ASSIGN_OR_RETURN(r.steps, json::get_int(o, "steps", 0, 1'000'000'000));
+    SB_ASSIGN_OR_RETURN(r.noise_draws, json::get_int(o, "noise_draws", 1, 64));
+    SB_ASSIGN_OR_RETURN(r.epsilon, json::get_double(o, "epsilon"));
+    SB_ASSIGN_OR_RETURN(r.delta, json::get_double(o, "delta"));
+    SB_RETURN_IF_ERROR(validate(r));
+    return r;
+}
+
 Status validate(const Manifest& m) {
-    if (m.format_version != kManifestFormatVersion) {
-        return invalid("format_version " + std::to_string(m.format_version) +
-                       " is not supported (this build reads version " +
-                       std::to_string(kManifestFormatVersion) + ")");
+    SB_RETURN_IF_ERROR(check_version(m.format_version));
+    if (m.privacy) {
+        if (m.format_version < 2) return invalid("privacy needs format_version 2");
+        SB_RETURN_IF_ERROR(validate(*m.privacy));
     }
     SB_RETURN_IF_ERROR(check_name(m.style, "style"));
     if (m.site) SB_RETURN_IF_ERROR(check_name(*m.site, "site"));
@@ -145,6 +210,7 @@ json::Value to_json(const Manifest& m) {
     o["standardization"] = m.standardization.to_json();
     o["training"] = summary_to_json(m.training);
     o["weights_sha256"] = m.weights_sha256;
+    if (m.privacy) o["privacy"] = to_json(*m.privacy);
     return o;
 }
 
@@ -156,11 +222,11 @@ Result<Manifest> manifest_from_json(const json::Value& value) {
     if (!value.is_object()) return invalid("expected a JSON object");
     const json::Object& o = value.as_object();
     auto fail = [](const Status& s) { return s.with_prefix("manifest"); };
-    if (Status s = json::only_keys(o,
-                                   {"format_version", "style", "site", "published_at",
-                                    "architecture", "layout", "standardization", "training",
-                                    "weights_sha256"},
-                                   "manifest");
+    if (Status s =
+            json::only_keys(o,
+                            {"format_version", "style", "site", "published_at", "architecture",
+                             "layout", "standardization", "training", "weights_sha256", "privacy"},
+                            "manifest");
         !s.ok()) {
         return s;
     }
@@ -168,11 +234,7 @@ Result<Manifest> manifest_from_json(const json::Value& value) {
     auto version = json::get_int(o, "format_version", 0, 1'000'000);
     if (!version.ok()) return fail(version.status());
     m.format_version = *version;
-    if (m.format_version != kManifestFormatVersion) {
-        return invalid("format_version " + std::to_string(m.format_version) +
-                       " is not supported (this build reads version " +
-                       std::to_string(kManifestFormatVersion) + ")");
-    }
+    SB_RETURN_IF_ERROR(check_version(m.format_version));
     auto style = json::get_string(o, "style", 64);
     if (!style.ok()) return fail(style.status());
     m.style = *style;
@@ -214,6 +276,11 @@ Result<Manifest> manifest_from_json(const json::Value& value) {
     if (!digest.ok()) return fail(digest.status());
     m.weights_sha256 = *digest;
 
+    if (o.count("privacy")) {
+        auto record = privacy_record_from_json(o.at("privacy"));
+        if (!record.ok()) return record.status();
+        m.privacy = std::move(*record);
+    }
     SB_RETURN_IF_ERROR(validate(m));
     return m;
 }

@@ -15,8 +15,9 @@
 // manifest.json of a model directory: what a site publishes besides the weights. Torch-free,
 // because the coordinator reads manifests that arrive from peers (and the fuzz build parses it).
 //
-// Format (version 1), one JSON object with exactly these members:
-//   "format_version": 1
+// Format (version 2; version 1 is read too: it is version 2 without "privacy"), one JSON object
+// with exactly these members:
+//   "format_version": 2
 //   "style":          name, [a-z0-9][a-z0-9_-]{0,63}
 //   "site":           name as style                           (optional: filled by publish)
 //   "published_at":   integer, Unix time in ms, UTC            (optional: filled by publish)
@@ -25,10 +26,12 @@
 //   "standardization": sb::motion::Standardization JSON ([F] and [C] arrays)
 //   "training":       {"preset", "steps", "batch", "seed", "clips", "first_loss", "final_loss"}
 //   "weights_sha256": lower-case hex SHA-256 of weights.safetensors
+//   "privacy":        PrivacyRecord JSON (optional: only a DP-SGD model has one; absent = no DP)
 // Nothing else: in particular no motion data and no free text.
 namespace sb::model {
 
-constexpr int64_t kManifestFormatVersion = 1;
+constexpr int64_t kManifestFormatVersion = 2;        // what this build writes
+constexpr int64_t kOldestManifestFormatVersion = 1;  // the oldest it reads
 constexpr size_t kMaxManifestBytes = 1u << 20;  // a 200-joint skeleton needs ~60 KB
 
 // How the weights were trained (summary only: no data).
@@ -44,6 +47,29 @@ struct TrainingSummary {
     bool operator==(const TrainingSummary&) const = default;
 };
 
+// The differential-privacy guarantee of DP-SGD weights (site_trainer/trainer.h): enough to
+// recompute epsilon with the same accountant (common/privacy/rdp.h). Signed with the manifest.
+// It covers the weights only: the standardization statistics and the training summary are
+// computed from the data without noise (README, privacy model).
+struct PrivacyRecord {
+    std::string unit;                            // "file" (a recording session) or "clip"
+    std::string mechanism = "sampled_gaussian";  // DP-SGD, Poisson sampling, Gaussian noise
+    std::string accountant = "rdp";              // RDP of the sampled Gaussian mechanism
+    double sample_rate = 0;                      // q: probability a unit is in a step's batch
+    double noise_multiplier = 0;                 // sigma: noise std over the clip norm
+    double clip_norm = 0;                        // C: per-unit gradient L2 bound
+    int64_t steps = 0;                           // DP-SGD steps taken
+    int64_t noise_draws = 1;                     // K: diffusion times per unit and step
+    double epsilon = 0;                          // spent, per unit, at delta
+    double delta = 0;
+
+    bool operator==(const PrivacyRecord&) const = default;
+};
+
+Status validate(const PrivacyRecord& record);
+json::Value to_json(const PrivacyRecord& record);
+Result<PrivacyRecord> privacy_record_from_json(const json::Value& value);
+
 struct Manifest {
     int64_t format_version = kManifestFormatVersion;
     std::string style;
@@ -54,6 +80,7 @@ struct Manifest {
     motion::Standardization standardization;
     TrainingSummary training;
     std::string weights_sha256;               // 64 lower-case hex digits
+    std::optional<PrivacyRecord> privacy;     // DP-SGD models only (format version >= 2)
 
     bool operator==(const Manifest&) const = default;
 };

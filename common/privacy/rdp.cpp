@@ -39,16 +39,18 @@ double log_erfc(double x) {
     return -x * x - std::log(x) - 0.5 * std::log(M_PI) + std::log(series);
 }
 
-// log A_alpha for an integer order: sum_i C(alpha, i) q^i (1 - q)^(alpha - i) exp((i^2 - i) / 2s^2).
+// log A_alpha for an integer order: sum_i C(alpha, i) q^i (1 - q)^(alpha - i) exp((i^2 - i) /
+// 2s^2).
 double log_a_integer(double q, double sigma, int64_t alpha) {
     double log_a = -kInf;
     const double log_q = std::log(q), log_1q = std::log1p(-q);
     const double a = static_cast<double>(alpha);
     for (int64_t k = 0; k <= alpha; ++k) {
         const double i = static_cast<double>(k);
-        const double log_binomial = std::lgamma(a + 1) - std::lgamma(i + 1) - std::lgamma(a - i + 1);
-        const double term = log_binomial + i * log_q + (a - i) * log_1q +
-                            (i * i - i) / (2 * sigma * sigma);
+        const double log_binomial =
+            std::lgamma(a + 1) - std::lgamma(i + 1) - std::lgamma(a - i + 1);
+        const double term =
+            log_binomial + i * log_q + (a - i) * log_1q + (i * i - i) / (2 * sigma * sigma);
         log_a = log_add(log_a, term);
     }
     return log_a;
@@ -62,8 +64,9 @@ double log_a_fractional(double q, double sigma, double alpha) {
     const double z0 = sigma * sigma * std::log(1 / q - 1) + 0.5;
     const double log_q = std::log(q), log_1q = std::log1p(-q);
     const double root2_sigma = std::sqrt(2.0) * sigma;
-    double log_abs_binomial = 0;  // log |C(alpha, i)|, updated by C(a, i+1) = C(a, i) (a - i) / (i + 1)
-    bool positive = true;         // sign of C(alpha, i)
+    double log_abs_binomial =
+        0;                 // log |C(alpha, i)|, updated by C(a, i+1) = C(a, i) (a - i) / (i + 1)
+    bool positive = true;  // sign of C(alpha, i)
     for (int64_t k = 0;; ++k) {
         const double i = static_cast<double>(k);
         const double j = alpha - i;
@@ -154,7 +157,8 @@ PrivacySpent RdpAccountant::spent_after(double sample_rate, double noise_multipl
             rdp[i] += static_cast<double>(steps) * sampled_gaussian_rdp(q, sigma, orders_[i]);
         }
     };
-    for (const AccountedPhase& phase : history_) add(phase.sample_rate, phase.noise_multiplier, phase.steps);
+    for (const AccountedPhase& phase : history_)
+        add(phase.sample_rate, phase.noise_multiplier, phase.steps);
     add(sample_rate, noise_multiplier, more);
     if (steps() + std::max<int64_t>(more, 0) == 0) return {0, 0};
     return rdp_to_epsilon(orders_, rdp, delta);
@@ -165,8 +169,9 @@ Status RdpAccountant::set_history(std::vector<AccountedPhase> history) {
         if (!(phase.sample_rate >= 0 && phase.sample_rate <= 1) ||
             !(phase.noise_multiplier >= 0 && std::isfinite(phase.noise_multiplier)) ||
             phase.steps < 0) {
-            return Status::corrupt("privacy accountant: a phase has sample rate, noise or steps "
-                                   "out of range");
+            return Status::corrupt(
+                "privacy accountant: a phase has sample rate, noise or steps "
+                "out of range");
         }
     }
     history_ = std::move(history);
@@ -193,8 +198,8 @@ Result<double> noise_multiplier_for(double target_epsilon, double delta, double 
             << " steps at sample rate " << sample_rate;
         return out.str();
     };
-    if (!(target_epsilon > 0) || !(delta > 0 && delta < 1) || !(sample_rate > 0 && sample_rate <= 1) ||
-        steps < 1) {
+    if (!(target_epsilon > 0) || !(delta > 0 && delta < 1) ||
+        !(sample_rate > 0 && sample_rate <= 1) || steps < 1) {
         return Status::invalid_argument("cannot search a noise multiplier for " + describe() +
                                         ": epsilon, delta, sample rate and steps must be positive");
     }

@@ -44,7 +44,8 @@ TEST_CASE("manifest: the strict reader refuses anything outside the format", "[m
                Catch::Contains("unexpected field 'notes'"));
     CHECK_THAT(refusal([](Object& o) { o.erase("weights_sha256"); }),
                Catch::Contains("weights_sha256"));
-    CHECK_THAT(refusal([](Object& o) { o["format_version"] = 2; }), Catch::Contains("format_version 2"));
+    CHECK_THAT(refusal([](Object& o) { o["format_version"] = 3; }),
+               Catch::Contains("format_version 3"));
     CHECK_THAT(refusal([](Object& o) { o["style"] = "../etc"; }), Catch::Contains("style name"));
     CHECK_THAT(refusal([](Object& o) { o["style"] = "Walk"; }), Catch::Contains("style name"));
     CHECK_THAT(refusal([](Object& o) { o["style"] = std::string(65, 'a'); }),
@@ -110,4 +111,64 @@ TEST_CASE("manifest: weights are checked against the architecture by name, dtype
     CHECK_THAT(sb::model::check_weights(header_of(expected, sb::bundle::DType::kF64), m.architecture)
                    .message(),
                Catch::Contains("expected F32"));
+}
+
+namespace {
+
+sb::model::PrivacyRecord dp_record() {
+    sb::model::PrivacyRecord r;
+    r.unit = "file";
+    r.sample_rate = 0.25;
+    r.noise_multiplier = 1.3;
+    r.clip_norm = 1.0;
+    r.steps = 800;
+    r.noise_draws = 2;
+    r.epsilon = 9.5;
+    r.delta = 1e-5;
+    return r;
+}
+
+}  // namespace
+
+TEST_CASE("manifest: the DP record round-trips, and an old version-1 manifest loads as no DP",
+          "[model]") {
+    Manifest m = sb::test::legged_manifest();
+    m.privacy = dp_record();
+    auto back = sb::model::parse_manifest(sb::model::serialize_manifest(m));
+    REQUIRE(back.ok());
+    CHECK(*back == m);
+    REQUIRE(back->privacy.has_value());
+    CHECK(back->privacy->epsilon == 9.5);
+
+    // A version-1 manifest, as bundles published before the DP record were written.
+    sb::json::Value old = sb::model::to_json(sb::test::legged_manifest());
+    old.as_object()["format_version"] = 1;
+    auto legacy = sb::model::parse_manifest(sb::json::dump(old));
+    REQUIRE(legacy.ok());
+    CHECK(legacy->format_version == 1);
+    CHECK_FALSE(legacy->privacy.has_value());
+}
+
+TEST_CASE("manifest: a DP record outside its format is refused with the field named", "[model]") {
+    using sb::json::Object;
+    auto with_record = [](auto edit) {
+        return refusal([&](Object& o) {
+            o["privacy"] = sb::model::to_json(dp_record());
+            edit(o);
+        });
+    };
+    CHECK_THAT(with_record([](Object& o) { o["format_version"] = 1; }),
+               Catch::Contains("format_version 2"));
+    CHECK_THAT(with_record([](Object& o) { o["privacy"]["unit"] = "patient"; }),
+               Catch::Contains("privacy.unit"));
+    CHECK_THAT(with_record([](Object& o) { o["privacy"]["epsilon"] = -1.0; }),
+               Catch::Contains("privacy.epsilon"));
+    CHECK_THAT(with_record([](Object& o) { o["privacy"]["delta"] = 0.0; }),
+               Catch::Contains("privacy.delta"));
+    CHECK_THAT(with_record([](Object& o) { o["privacy"]["sample_rate"] = 1.5; }),
+               Catch::Contains("privacy.sample_rate"));
+    CHECK_THAT(with_record([](Object& o) { o["privacy"]["notes"] = "x"; }),
+               Catch::Contains("notes"));
+    CHECK_THAT(with_record([](Object& o) { o["privacy"].as_object().erase("noise_multiplier"); }),
+               Catch::Contains("noise_multiplier"));
 }

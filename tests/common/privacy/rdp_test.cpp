@@ -1,7 +1,6 @@
 #include "common/privacy/rdp.h"
 
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <vector>
 
@@ -16,7 +15,8 @@ TEST_CASE("rdp: epsilon of q = 0.04, sigma = 1.5, 2250 steps matches Opacus", "[
     CHECK(epsilon_for(0.04, 1.5, 2250, 1e-5) == Approx(7.32911117143).epsilon(0.01));
 }
 
-TEST_CASE("rdp: the composed example of Opacus' documentation gives 0.336 at order 23", "[privacy]") {
+TEST_CASE("rdp: the composed example of Opacus' documentation gives 0.336 at order 23",
+          "[privacy]") {
     std::vector<double> orders;
     for (int a = 2; a <= 32; ++a) orders.push_back(a);
     privacy::RdpAccountant accountant(orders);
@@ -75,7 +75,8 @@ TEST_CASE("rdp: full batches give the Gaussian mechanism's alpha / 2 sigma^2", "
     CHECK(privacy::sampled_gaussian_rdp(0.0, 2.0, 5.0) == 0.0);
     CHECK(std::isinf(privacy::sampled_gaussian_rdp(0.1, 0.0, 5.0)));
     // Subsampling only helps.
-    CHECK(privacy::sampled_gaussian_rdp(0.1, 2.0, 5.0) < privacy::sampled_gaussian_rdp(1.0, 2.0, 5.0));
+    CHECK(privacy::sampled_gaussian_rdp(0.1, 2.0, 5.0) <
+          privacy::sampled_gaussian_rdp(1.0, 2.0, 5.0));
 }
 
 TEST_CASE("rdp: the accountant merges equal phases and restores its history", "[privacy]") {
