@@ -69,6 +69,8 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
             if (e.decision == "accepted") {
                 item["version"] = detail_string(r, "version");
                 item["weights_sha256"] = detail_string(r, "weights_sha256");
+                const std::string epsilon = detail_string(r, "dp_epsilon");
+                item["dp_epsilon"] = epsilon.empty() ? std::string("none") : epsilon;
                 s["accepted"].as_array().push_back(std::move(item));
             } else {
                 item["reason"] = e.reason;
@@ -174,9 +176,11 @@ std::string audit_report_text(const json::Value& report) {
             << " upload bytes in " << s.at("messages").as_int() << " publish messages\n";
         for (const json::Value& a : s.at("accepted").as_array()) {
             const json::Object& o = a.as_object();
-            out << "    accepted " << o.at("style").as_string() << "/" << o.at("version").as_string()
-                << " (record " << o.at("seq").as_int() << ", " << o.at("time").as_string()
-                << ", weights " << o.at("weights_sha256").as_string().substr(0, 16) << "...)\n";
+            out << "    accepted " << o.at("style").as_string() << "/"
+                << o.at("version").as_string() << " (record " << o.at("seq").as_int() << ", "
+                << o.at("time").as_string() << ", weights "
+                << o.at("weights_sha256").as_string().substr(0, 16) << "..., DP epsilon "
+                << o.at("dp_epsilon").as_string() << ")\n";
         }
         for (const json::Value& a : s.at("refused").as_array()) {
             const json::Object& o = a.as_object();

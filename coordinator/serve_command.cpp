@@ -63,7 +63,7 @@ int serve_command(const std::vector<std::string>& args) {
             TransferService transfers(registry, static_cast<size_t>(options.config.model_cache));
             SB_ASSIGN_OR_RETURN(
                 std::unique_ptr<Server> server,
-                Server::open(options, make_bundle_validator(),
+                Server::open(options, make_bundle_validator(options.config.publish),
                              [&transfers](const net::TransferRequest& request, std::string_view bvh,
                                           const RegistryEntry& from, const RegistryEntry& to,
                                           const TransferControl& control) {

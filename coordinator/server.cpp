@@ -694,6 +694,7 @@ struct Server::Impl {
         detail["manifest_sha256"] = facts->manifest_sha256;
         detail["weights_sha256"] = facts->weights_sha256;
         detail["published_at"] = facts->published_at;
+        detail["dp_epsilon"] = facts->privacy.empty() ? std::string("none") : facts->privacy;
         PublicationCandidate candidate{job.peer,
                                        staged->plan.declared.style,
                                        facts->style,

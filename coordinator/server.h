@@ -69,6 +69,7 @@ struct BundleFacts {
     std::string manifest_sha256;
     std::string weights_sha256;
     int64_t weights_bytes = 0;
+    std::string privacy;  // the DP guarantee as publish_policy.h describes it ("none": no DP)
 };
 using BundleValidator = std::function<Result<BundleFacts>(
     const std::filesystem::path& bundle_dir, const std::string& site,

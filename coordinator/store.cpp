@@ -20,6 +20,8 @@ json::Value config_to_json(const StoreConfig& config) {
     o["transfer_queue"] = config.transfer_queue;
     o["upload_max_age_hours"] = config.upload_max_age_hours;
     o["torch_threads"] = config.torch_threads;
+    o["max_epsilon"] = config.publish.max_epsilon;
+    o["require_dp"] = config.publish.require_dp;
     return o;
 }
 
@@ -37,10 +39,12 @@ Status StoreConfig::validate() const {
     if (torch_threads < 1 || torch_threads > 64) {
         return Status::invalid_argument("torch_threads must be in [1, 64]");
     }
-    return {};
+    return publish.validate();
 }
 
-Result<net::PublicIdentity> init_store(const std::filesystem::path& root) {
+Result<net::PublicIdentity> init_store(const std::filesystem::path& root,
+                                       const StoreConfig& config) {
+    SB_RETURN_IF_ERROR(config.validate());
     StorePaths store{root};
     if (std::filesystem::exists(store.config())) {
         return Status::already_exists(root.string() +
@@ -57,8 +61,8 @@ Result<net::PublicIdentity> init_store(const std::filesystem::path& root) {
     SB_RETURN_IF_ERROR(write_style_assignments(store.styles(), StyleAssignments{}));
     SB_RETURN_IF_ERROR(audit::create_log(store.audit_log()));
     // The config is written last: its presence marks a complete store.
-    SB_RETURN_IF_ERROR(util::write_file_atomic(store.config(),
-                                               json::dump_pretty(config_to_json(StoreConfig{}))));
+    SB_RETURN_IF_ERROR(
+        util::write_file_atomic(store.config(), json::dump_pretty(config_to_json(config))));
     SB_RETURN_IF_ERROR(util::fsync_directory(root));
     return identity.public_identity;
 }
@@ -82,10 +86,11 @@ Result<StoreConfig> read_config(const StorePaths& store) {
     }
     const json::Object& o = value->as_object();
     auto prefixed = [&](Status s) { return s.with_prefix(store.config().string()); };
-    Status keys = json::only_keys(o,
-                                  {"format", "version", "workers", "model_cache", "transfer_queue",
-                                   "upload_max_age_hours", "torch_threads"},
-                                  "config");
+    Status keys =
+        json::only_keys(o,
+                        {"format", "version", "workers", "model_cache", "transfer_queue",
+                         "upload_max_age_hours", "torch_threads", "max_epsilon", "require_dp"},
+                        "config");
     if (!keys.ok()) return prefixed(keys);
     Result<std::string> format = json::get_string(o, "format", 64);
     if (!format.ok() || *format != kConfigFormat) {
@@ -108,6 +113,17 @@ Result<StoreConfig> read_config(const StorePaths& store) {
         Result<int64_t> v = json::get_int(o, f.key, 0, 1 << 20);
         if (!v.ok()) return prefixed(v.status());
         *f.out = static_cast<int>(*v);
+    }
+    if (o.find("max_epsilon") != o.end()) {
+        Result<double> v = json::get_double(o, "max_epsilon");
+        if (!v.ok()) return prefixed(v.status());
+        config.publish.max_epsilon = *v;
+    }
+    if (o.find("require_dp") != o.end()) {
+        if (!o.at("require_dp").is_bool()) {
+            return prefixed(Status::invalid_argument("'require_dp' must be true or false"));
+        }
+        config.publish.require_dp = o.at("require_dp").as_bool();
     }
     Status valid = config.validate();
     if (!valid.ok()) return prefixed(valid);

@@ -6,6 +6,7 @@
 #include "common/net/identity.h"
 #include "common/util/json.h"
 #include "common/util/status.h"
+#include "coordinator/publish_policy.h"
 
 // The coordinator's store: one directory holding everything the coordinator keeps.
 //   coordinator.json   config (format, version, defaults for serve)
@@ -45,6 +46,7 @@ struct StoreConfig {
     int transfer_queue = 8;              // transfers waiting for a worker before "busy"
     int upload_max_age_hours = 168;      // unfinished uploads older than this are removed at start
     int torch_threads = 1;               // LibTorch intra-op threads per worker
+    PublishPolicy publish;               // privacy a bundle must have ("max_epsilon", "require_dp")
 
     Status validate() const;
 };
@@ -52,7 +54,8 @@ struct StoreConfig {
 // Creates a store in `root` (which may exist but must not hold a store): keys (0600 secret),
 // empty allowlist, empty style assignments, empty audit log, config, models/ and uploads/.
 // Returns the coordinator's public identity (its key file is what peers pin).
-Result<net::PublicIdentity> init_store(const std::filesystem::path& root);
+Result<net::PublicIdentity> init_store(const std::filesystem::path& root,
+                                       const StoreConfig& config = {});
 
 // Checks that `root` is a store made by init_store (a clear error otherwise).
 Result<StorePaths> open_store(const std::filesystem::path& root);

@@ -1,0 +1,31 @@
+#pragma once
+
+#include <string>
+
+#include "common/model/manifest.h"
+#include "common/util/status.h"
+
+// What a coordinator requires of a bundle's privacy before it accepts it (coordinator.json:
+// "max_epsilon", "require_dp"; set by `coordinator init`). Checked once per publication, after
+// the bundle's signature and format (bundle_validation.cpp).
+namespace sb::coord {
+
+struct PublishPolicy {
+    double max_epsilon = 0;   // > 0: refuse bundles whose DP epsilon exceeds it (or that have none)
+    bool require_dp = false;  // refuse bundles without a DP record
+
+    Status validate() const;
+};
+
+// Ok, or why the manifest's bundle is refused (kPermissionDenied, naming the limit and the
+// bundle's value). The epsilon compared is the larger of the record's and the one its
+// parameters give under this build's accountant, so a record cannot understate it.
+Status check_publish_policy(const PublishPolicy& policy, const model::Manifest& manifest);
+
+// The epsilon the record's own parameters give (common/privacy/rdp.h).
+double recomputed_epsilon(const model::PrivacyRecord& record);
+
+// "none" for a bundle without DP, else "<epsilon> per <unit> (delta <delta>)".
+std::string describe_privacy(const model::Manifest& manifest);
+
+}  // namespace sb::coord

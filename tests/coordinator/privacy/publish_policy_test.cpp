@@ -1,0 +1,171 @@
+// The publish policy through a real coordinator on 127.0.0.1: what max_epsilon and require_dp
+// refuse (reason in the reply and in the audit log, nothing stored), what they accept, and the
+// epsilon `audit report` lists for each accepted bundle.
+#include <torch/torch.h>
+
+#include <catch2/catch.hpp>
+
+#include "common/audit/audit_log.h"
+#include "common/bundle/bundle_check.h"
+#include "common/net/uploader.h"
+#include "common/privacy/rdp.h"
+#include "common/util/fs.h"
+#include "coordinator/audit_report.h"
+#include "coordinator/bundle_validation.h"
+#include "coordinator/registry.h"
+#include "coordinator/store.h"
+#include "tests/common/bundle/bundle_fixtures.h"
+#include "tests/coordinator/federation/server_fixture.h"
+
+using namespace sb;
+using namespace std::chrono_literals;
+
+namespace {
+
+struct Bundle {
+    std::string style, manifest, signature, weights;
+};
+
+int64_t g_clock = 1710000000000;
+
+// A random model of `style` signed by `peer`; `privacy` (if any) goes into its manifest.
+Bundle make_bundle(const test::TempDir& dir, const test::Peer& peer, const std::string& style,
+                   uint64_t seed, const std::optional<model::PrivacyRecord>& privacy) {
+    auto model_dir = dir / (style + "-" + std::to_string(seed));
+    test::write_random_model(model_dir, style, seed);
+    auto manifest_text = util::read_file(model_dir / "manifest.json", 1 << 20);
+    auto weights = util::read_file(model_dir / "weights.safetensors", 1 << 30);
+    REQUIRE(manifest_text.ok());
+    REQUIRE(weights.ok());
+    auto manifest = model::parse_manifest(*manifest_text);
+    REQUIRE(manifest.ok());
+    manifest->privacy = privacy;
+    auto signed_bundle = bundle::sign_bundle(
+        model::serialize_manifest(*manifest), *weights, peer.identity.signing_secret,
+        peer.identity.public_identity.signing_key, peer.name, g_clock += 1000);
+    REQUIRE(signed_bundle.ok());
+    return {style, signed_bundle->manifest, signed_bundle->signature, signed_bundle->weights};
+}
+
+// A record whose epsilon is what its parameters give (or `claimed`, to understate it).
+model::PrivacyRecord record(double sigma, int64_t steps, std::optional<double> claimed = {}) {
+    model::PrivacyRecord r;
+    r.unit = "file";
+    r.sample_rate = 0.05;
+    r.noise_multiplier = sigma;
+    r.clip_norm = 1.0;
+    r.steps = steps;
+    r.delta = 1e-5;
+    r.epsilon = claimed ? *claimed : privacy::epsilon_for(r.sample_rate, sigma, steps, r.delta);
+    return r;
+}
+
+Result<net::UploadResult> publish(test::ServerFixture& server, const test::Peer& peer,
+                                  const Bundle& b) {
+    auto client = server.client(peer);
+    net::UploadOptions options;
+    options.request_timeout = 10s;
+    options.commit_timeout = 60s;
+    return net::upload_bundle(client, b.style, b.manifest, b.signature, b.weights,
+                              server.coordinator_key().signing_key, options);
+}
+
+std::vector<audit::Record> records(const test::ServerFixture& server) {
+    auto report = audit::verify_log(coord::StorePaths{server.store()}.audit_log(), true);
+    REQUIRE(report.ok());
+    REQUIRE(report->ok);
+    return report->parsed;
+}
+
+size_t model_count(const test::ServerFixture& server) {
+    auto entries = coord::Registry(coord::StorePaths{server.store()}.models()).scan();
+    REQUIRE(entries.ok());
+    return entries->size();
+}
+
+void require_refused(test::ServerFixture& server, const Result<net::UploadResult>& result,
+                     const std::string& reason, size_t models_before) {
+    REQUIRE_FALSE(result.ok());
+    CHECK_THAT(result.status().message(), Catch::Contains(reason));
+    bool logged = false;
+    for (const auto& r : records(server)) {
+        logged |= r.entry.decision == "refused" && r.entry.reason.find(reason) != std::string::npos;
+    }
+    CHECK(logged);
+    CHECK(model_count(server) == models_before);
+}
+
+}  // namespace
+
+TEST_CASE("publish policy: bundles above max_epsilon or without DP are refused and logged",
+          "[coordinator][privacy]") {
+    test::TempDir dir;
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    coord::PublishPolicy policy;
+    policy.max_epsilon = 5;
+    server.start(coord::make_bundle_validator(policy));
+
+    const model::PrivacyRecord within = record(/*sigma=*/1.5, /*steps=*/200);
+    const model::PrivacyRecord above = record(/*sigma=*/0.8, /*steps=*/2000);
+    REQUIRE(within.epsilon < 5);
+    REQUIRE(above.epsilon > 5);
+
+    require_refused(server, publish(server, site, make_bundle(dir, site, "stomp", 1, std::nullopt)),
+                    "no differential-privacy record", 0);
+    require_refused(server, publish(server, site, make_bundle(dir, site, "stomp", 2, above)),
+                    "exceeds this coordinator's max_epsilon 5", 0);
+    // A record that understates its epsilon is judged by what its parameters give.
+    require_refused(
+        server, publish(server, site, make_bundle(dir, site, "stomp", 3, record(0.8, 2000, 1.0))),
+        "exceeds this coordinator's max_epsilon 5", 0);
+
+    auto accepted = publish(server, site, make_bundle(dir, site, "stomp", 4, within));
+    INFO((accepted.ok() ? "" : accepted.status().message()));
+    REQUIRE(accepted.ok());
+    CHECK(model_count(server) == 1);
+
+    // audit report lists the accepted bundle's epsilon.
+    json::Value report = coord::audit_report(records(server));
+    const json::Array& list = report.as_object()
+                                  .at("sites")
+                                  .as_object()
+                                  .at("clinic-a")
+                                  .as_object()
+                                  .at("accepted")
+                                  .as_array();
+    REQUIRE(list.size() == 1);
+    const std::string listed = list[0].as_object().at("dp_epsilon").as_string();
+    char expected[32];
+    std::snprintf(expected, sizeof(expected), "%.4g per file", within.epsilon);
+    CHECK_THAT(listed, Catch::StartsWith(expected));
+}
+
+TEST_CASE("publish policy: require_dp refuses a bundle without DP and accepts one with it",
+          "[coordinator][privacy]") {
+    test::TempDir dir;
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-b", coord::Role::kSite);
+    coord::PublishPolicy policy;
+    policy.require_dp = true;
+    server.start(coord::make_bundle_validator(policy));
+    require_refused(server, publish(server, site, make_bundle(dir, site, "sway", 1, std::nullopt)),
+                    "requires DP", 0);
+    REQUIRE(publish(server, site, make_bundle(dir, site, "sway", 2, record(0.8, 2000))).ok());
+    CHECK(model_count(server) == 1);
+}
+
+TEST_CASE("publish policy: coordinator.json keeps max_epsilon and require_dp from init",
+          "[coordinator][privacy]") {
+    test::TempDir dir;
+    coord::StoreConfig config;
+    config.publish.max_epsilon = 8;
+    config.publish.require_dp = true;
+    REQUIRE(coord::init_store(dir / "store", config).ok());
+    auto read = coord::read_config(coord::StorePaths{dir / "store"});
+    REQUIRE(read.ok());
+    CHECK(read->publish.max_epsilon == 8);
+    CHECK(read->publish.require_dp);
+    config.publish.max_epsilon = -1;
+    CHECK_FALSE(coord::init_store(dir / "other", config).ok());
+}
