@@ -29,6 +29,7 @@ struct BenchConfig {
     int threads = 1;        // LibTorch intra-op threads
     int64_t batch = 32;     // clips per training step
     int repeats = 0;        // timed training steps; 0: 20 for tiny, 5 otherwise
+    bool dp = false;        // also time a DP-SGD step of the same preset and batch
     bool json = false;
 };
 
@@ -129,6 +130,31 @@ Status run_bench(const BenchConfig& config) {
         step_cpu_ms.push_back(process_cpu_ms() - cpu_start);
     }
     const double rss_growth = current_rss_mb() - rss_after_warmup;
+
+    // DP-SGD on exactly `batch` units (sample rate 1, so every step holds all of them; the
+    // accounting does not matter here): per-unit norms, clipping, noise.
+    std::vector<double> dp_ms, dp_cpu_ms;
+    if (config.dp) {
+        TrainerOptions dp_options = options;
+        dp_options.dp.enabled = true;
+        dp_options.dp.noise_multiplier = 1.0;
+        dp_options.dp.unit_is_file = false;
+        Trainer dp_trainer(architecture, dp_options, features.narrow(0, 0, config.batch),
+                           condition.narrow(0, 0, config.batch));
+        dp_trainer.step();
+        dp_trainer.step();
+        for (int i = 0; i < repeats; ++i) {
+            const double cpu_start = process_cpu_ms();
+            auto start = std::chrono::steady_clock::now();
+            dp_trainer.step();
+            dp_ms.push_back(
+                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                    .count());
+            dp_cpu_ms.push_back(process_cpu_ms() - cpu_start);
+        }
+        std::sort(dp_ms.begin(), dp_ms.end());
+        std::sort(dp_cpu_ms.begin(), dp_cpu_ms.end());
+    }
     std::sort(step_ms.begin(), step_ms.end());
     std::sort(step_cpu_ms.begin(), step_cpu_ms.end());
     const double median_ms = step_ms[step_ms.size() / 2];
@@ -147,6 +173,12 @@ Status run_bench(const BenchConfig& config) {
     out["train_step_cpu_ms"] = step_cpu_ms[step_cpu_ms.size() / 2];
     out["clips_per_s"] = static_cast<double>(config.batch) * 1000.0 / median_ms;
     out["train_rss_growth_mb"] = rss_growth;
+    if (config.dp) {
+        out["dp_train_step_ms"] = dp_ms[dp_ms.size() / 2];
+        out["dp_train_step_cpu_ms"] = dp_cpu_ms[dp_cpu_ms.size() / 2];
+        out["dp_over_plain_cpu"] =
+            dp_cpu_ms[dp_cpu_ms.size() / 2] / step_cpu_ms[step_cpu_ms.size() / 2];
+    }
     SB_RETURN_IF_ERROR(add_transfer_timings(out, architecture));
     out["peak_rss_mb"] = peak_rss_mb();
 
@@ -160,6 +192,12 @@ Status run_bench(const BenchConfig& config) {
         std::printf("  train step %.1f ms (median of %d; min %.1f), %.1f clips/s, peak RSS %.0f MB\n",
                     median_ms, repeats, step_ms.front(), out["clips_per_s"].as_double(),
                     out["peak_rss_mb"].as_double());
+        if (config.dp) {
+            std::printf(
+                "  DP-SGD step %.1f ms (median of %d; CPU %.1f ms vs %.1f ms plain: %.2fx)\n",
+                dp_ms[dp_ms.size() / 2], repeats, dp_cpu_ms[dp_cpu_ms.size() / 2],
+                step_cpu_ms[step_cpu_ms.size() / 2], out["dp_over_plain_cpu"].as_double());
+        }
     }
     return {};
 }
@@ -175,10 +213,13 @@ int bench_command(const std::vector<std::string>& args) {
                          "and KMCG decoding of one clip; and reports peak memory.");
     command.add_string("--preset", "P", "tiny | small | paper (default small)", &config.preset)
         .add_int("--threads", "T", "LibTorch threads (default 1)", &config.threads, 1, 64)
-        .add_int("--batch", "B", "clips per training step (default 32)", &config.batch,
-                 int64_t{1}, int64_t{4096})
+        .add_int("--batch", "B", "clips per training step (default 32)", &config.batch, int64_t{1},
+                 int64_t{4096})
         .add_int("--repeats", "N", "timed steps (default 20 for tiny, 5 otherwise)",
                  &config.repeats, 0, 10000)
+        .add_flag("--dp",
+                  "also time a DP-SGD step (per-unit clipping and noise) beside the plain one",
+                  &config.dp)
         .add_flag("--json", "print the keys of SPEC.md as one JSON object", &config.json);
     return cli::run(
         "site_trainer", command, args,
