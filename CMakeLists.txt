@@ -20,11 +20,58 @@ if(SB_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
     set(CMAKE_CXX_COMPILER_LAUNCHER ${SB_CCACHE})
 endif()
 
-# ---- fuzz build: only the parsers of untrusted bytes, no LibTorch (see tests/fuzz) -------------
+# One place that decides how strict the compiler is with our own code.
+function(sb_set_warnings target)
+    target_compile_options(${target} PRIVATE
+        -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wnon-virtual-dtor -Woverloaded-virtual)
+    if(SB_WARNINGS_AS_ERRORS)
+        set_target_properties(${target} PROPERTIES COMPILE_WARNING_AS_ERROR ON)
+    endif()
+endfunction()
+
+# sb_expose_headers(<target> <folder> [<header> ...]): the include root of <target>. Sources
+# include project headers by their path from the repository root ("common/util/status.h"), but
+# no target has the repository root on its include path: each exposes only <folder> (or only the
+# listed headers of it) through symbolic links under build/include/<target>/, and sees what its
+# PUBLIC dependencies expose. So a header a target may not use is not found at compile time:
+# common/util including "common/model/manifest.h" fails with "No such file or directory"
+# (tests/layering checks this).
+function(sb_expose_headers target folder)
+    set(_root ${PROJECT_BINARY_DIR}/include/${target})
+    file(REMOVE_RECURSE ${_root})  # removes the links only, never what they point to
+    if(ARGN)
+        file(MAKE_DIRECTORY ${_root}/${folder})
+        foreach(_header IN LISTS ARGN)
+            file(CREATE_LINK ${PROJECT_SOURCE_DIR}/${folder}/${_header} ${_root}/${folder}/${_header}
+                 SYMBOLIC)
+        endforeach()
+    else()
+        get_filename_component(_parent ${_root}/${folder} DIRECTORY)
+        file(MAKE_DIRECTORY ${_parent})
+        file(CREATE_LINK ${PROJECT_SOURCE_DIR}/${folder} ${_root}/${folder} SYMBOLIC)
+    endif()
+    target_include_directories(${target} PUBLIC ${_root})
+endfunction()
+
+# The precompiled <torch/torch.h> of sb_torch_pch (common/CMakeLists.txt), for a target that
+# uses LibTorch. Torch-free targets do not take it.
+function(sb_use_torch_pch target)
+    target_precompile_headers(${target} REUSE_FROM sb_torch_pch)
+endfunction()
+
+# ---- fuzz build: only the parsers of untrusted bytes and the torch-free libraries they link ----
 if(SB_FUZZ)
+    if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+        message(FATAL_ERROR "SB_FUZZ needs clang: -DCMAKE_CXX_COMPILER=clang++")
+    endif()
     find_package(OpenSSL 3.0 REQUIRED COMPONENTS Crypto)
+    find_package(cppzmq REQUIRED)
     find_package(spdlog REQUIRED)
     find_package(Threads REQUIRED)
+    # Coverage and sanitizers on the libraries too, not only on the harnesses.
+    add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -g -O1)
+    add_link_options(-fsanitize=address,undefined)
+    add_subdirectory(common)  # torch-free libraries only (SB_FUZZ)
     add_subdirectory(tests/fuzz)
     return()
 endif()
@@ -43,15 +90,6 @@ find_package(spdlog REQUIRED)
 find_package(cereal REQUIRED)
 find_package(PNG REQUIRED)
 find_package(Threads REQUIRED)
-
-# One place that decides how strict the compiler is with our own code.
-function(sb_set_warnings target)
-    target_compile_options(${target} PRIVATE
-        -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wnon-virtual-dtor -Woverloaded-virtual)
-    if(SB_WARNINGS_AS_ERRORS)
-        set_target_properties(${target} PROPERTIES COMPILE_WARNING_AS_ERROR ON)
-    endif()
-endfunction()
 
 # Link only the shared libraries a program really uses (see the LibTorch note above).
 add_link_options(LINKER:--as-needed)

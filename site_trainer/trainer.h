@@ -9,7 +9,7 @@
 #include <memory>
 #include <string>
 
-#include "common/bundle/safetensors_torch.h"
+#include "common/io/safetensors_torch.h"
 #include "common/diffusion/schedule.h"
 #include "common/model/config.h"
 #include "common/model/denoiser.h"

@@ -4,27 +4,33 @@ include(Catch)
 
 add_library(sb_test_main STATIC test_main.cpp test_support.cpp)
 set_source_files_properties(test_main.cpp test_support.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
-target_link_libraries(sb_test_main PUBLIC sb_common Catch2::Catch2)
+# Torch-free: a test program of a torch-free library links only that library (TORCH_FREE below).
+target_link_libraries(sb_test_main PUBLIC Catch2::Catch2 spdlog::spdlog Threads::Threads)
+sb_expose_headers(sb_test_main tests)
 target_compile_definitions(sb_test_main PUBLIC
     SB_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     SB_BINARY_DIR="${PROJECT_BINARY_DIR}"
     SB_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 sb_set_warnings(sb_test_main)
-target_precompile_headers(sb_test_main REUSE_FROM sb_common)
 
 # sb_add_test(<name> SOURCES a.cpp ... [LIBS sb_site ...] [LABELS unit ...] [DEPENDS target ...]
-#             [RUN_SERIAL])
-# One executable; each TEST_CASE becomes a CTest test carrying LABELS. DEPENDS names the
+#             [RUN_SERIAL] [TORCH_FREE])
+# One executable; each TEST_CASE becomes a CTest test carrying LABELS. It links sb_common (every
+# library of common/) and LIBS, with the precompiled torch header; TORCH_FREE: only LIBS (say
+# sb_util), without LibTorch, so it compiles against those libraries' headers alone. DEPENDS names the
 # executables a test runs (site_trainer, coordinator, synth_motion), so they are built first.
 # RUN_SERIAL: its tests run with nothing else beside them (timing-sensitive process tests).
 # TEST_CASE names must not contain ";" or an unmatched "[" or "]" (CMake splits or joins them
 # into names that match nothing; such a test fails loudly).
 function(sb_add_test name)
-    cmake_parse_arguments(T "RUN_SERIAL" "" "SOURCES;LIBS;LABELS;DEPENDS" ${ARGN})
+    cmake_parse_arguments(T "RUN_SERIAL;TORCH_FREE" "" "SOURCES;LIBS;LABELS;DEPENDS" ${ARGN})
     add_executable(${name} ${T_SOURCES})
     target_link_libraries(${name} PRIVATE sb_test_main ${T_LIBS})
     sb_set_warnings(${name})
-    target_precompile_headers(${name} REUSE_FROM sb_common)
+    if(NOT T_TORCH_FREE)
+        target_link_libraries(${name} PRIVATE sb_common)
+        sb_use_torch_pch(${name})
+    endif()
     if(T_DEPENDS)
         add_dependencies(${name} ${T_DEPENDS})
     endif()

@@ -3,7 +3,7 @@
 #include <cmath>
 #include <cstring>
 
-#include "common/bundle/safetensors.h"
+#include "common/io/safetensors.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 

@@ -5,7 +5,7 @@
 #include <string>
 #include <string_view>
 
-#include "common/bundle/ed25519.h"
+#include "common/crypto/ed25519.h"
 #include "common/model/manifest.h"
 #include "common/util/status.h"
 

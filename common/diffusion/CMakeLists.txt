@@ -1,13 +1,10 @@
-# Noise schedule (model role); DDIM, the bridge and KMCG (transfer role).
-target_sources(sb_common PRIVATE
-    bridge.cpp
-    ddim.cpp
-    keyframes.cpp
-    kmcg.cpp
-    schedule.cpp
-    transfer.cpp
-    transfer_bench.cpp
-    windows.cpp)
+# Noise schedule, DDIM, windows, the bridge, KMCG and the transfer (LibTorch).
+if(SB_FUZZ)
+    return()
+endif()
+sb_add_library(sb_diffusion
+    SOURCES bridge.cpp ddim.cpp keyframes.cpp kmcg.cpp schedule.cpp transfer.cpp transfer_bench.cpp
+            windows.cpp
+    PUBLIC sb_model sb_motion TORCH)
 # keyframes.cpp is plain C++ (no LibTorch): skip the precompiled header.
-set_source_files_properties(keyframes.cpp TARGET_DIRECTORY sb_common
-                            PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+set_source_files_properties(keyframes.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)

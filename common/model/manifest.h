@@ -5,7 +5,7 @@
 #include <string>
 #include <string_view>
 
-#include "common/bundle/safetensors.h"
+#include "common/io/safetensors.h"
 #include "common/model/config.h"
 #include "common/motion/dataset.h"
 #include "common/motion/features.h"

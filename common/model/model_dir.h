@@ -3,7 +3,7 @@
 #include <filesystem>
 #include <string>
 
-#include "common/bundle/safetensors_torch.h"
+#include "common/io/safetensors_torch.h"
 #include "common/model/denoiser.h"
 #include "common/model/manifest.h"
 #include "common/motion/dataset.h"

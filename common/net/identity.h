@@ -6,7 +6,7 @@
 #include <string>
 #include <string_view>
 
-#include "common/bundle/ed25519.h"
+#include "common/crypto/ed25519.h"
 #include "common/util/status.h"
 
 // Identities of sites, clients and the coordinator: an Ed25519 key that signs (bundles,

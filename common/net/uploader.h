@@ -5,7 +5,7 @@
 #include <functional>
 #include <string>
 
-#include "common/bundle/ed25519.h"
+#include "common/crypto/ed25519.h"
 #include "common/net/protocol.h"
 #include "common/net/transport.h"
 #include "common/util/status.h"

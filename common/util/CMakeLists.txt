@@ -1,16 +1,6 @@
-target_sources(sb_common PRIVATE
-    cli.cpp
-    digest.cpp
-    fs.cpp
-    heap.cpp
-    json.cpp
-    log.cpp
-    progress.cpp
-    signals.cpp
-    status.cpp)
-# Nothing here uses LibTorch: skip the 600 MB precompiled header (6 s -> <1 s per file).
-# Source properties are per directory: TARGET_DIRECTORY makes them apply to sb_common, which
-# common/CMakeLists.txt defines (without it the PCH was still forced onto these files).
-set_source_files_properties(cli.cpp digest.cpp fs.cpp heap.cpp json.cpp log.cpp progress.cpp signals.cpp
-                            status.cpp TARGET_DIRECTORY sb_common
-                            PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+# sb::util: Status/Result, JSON, files, digests, command lines, logging, progress, signals.
+# The bottom layer: it includes nothing else of the project.
+sb_add_library(sb_util
+    SOURCES cli.cpp digest.cpp fs.cpp heap.cpp json.cpp log.cpp progress.cpp signals.cpp status.cpp
+    PUBLIC Threads::Threads
+    PRIVATE OpenSSL::Crypto spdlog::spdlog)

@@ -1,10 +1,11 @@
 # evaluate: the evaluation harness (Tables 1 and 2 of the paper) over a model store.
 add_library(sb_evaluate STATIC evaluation.cpp)
 target_link_libraries(sb_evaluate PUBLIC sb_coordinator)
+sb_expose_headers(sb_evaluate examples/evaluate)
 sb_set_warnings(sb_evaluate)
-target_precompile_headers(sb_evaluate REUSE_FROM sb_common)
+sb_use_torch_pch(sb_evaluate)
 
 add_executable(evaluate main.cpp)
 target_link_libraries(evaluate PRIVATE sb_evaluate)
 sb_set_warnings(evaluate)
-target_precompile_headers(evaluate REUSE_FROM sb_common)
+sb_use_torch_pch(evaluate)

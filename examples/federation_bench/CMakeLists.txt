@@ -3,4 +3,4 @@
 add_executable(federation_bench main.cpp)
 target_link_libraries(federation_bench PRIVATE sb_coordinator sb_synth)
 sb_set_warnings(federation_bench)
-target_precompile_headers(federation_bench REUSE_FROM sb_common)
+sb_use_torch_pch(federation_bench)

@@ -1,26 +1,15 @@
 # libFuzzer harnesses for the parsers of untrusted bytes (BVH, JSON/manifest, safetensors,
-# protocol). Built only in a separate clang build with -DSB_FUZZ=ON (see .ci/fuzz): that build
-# compiles just the parsers, which never include LibTorch, with coverage and ASan/UBSan.
+# protocol, bundles, audit log). Built only in a separate clang build with -DSB_FUZZ=ON (see
+# .ci/fuzz): that build compiles only the torch-free libraries of common/ (with coverage and
+# ASan/UBSan, set in the top-level CMakeLists.txt), which the harnesses link.
 #
-# sb_add_fuzzer(<name> SOURCES harness.cpp ${PROJECT_SOURCE_DIR}/common/<role>/x.cpp ...)
-# The harness defines LLVMFuzzerTestOneInput; list every project source it needs.
+# sb_add_fuzzer(<name> SOURCES harness.cpp LIBS sb_<role> ...)
+# The harness defines LLVMFuzzerTestOneInput; LIBS are the libraries whose parsers it calls.
 # A seed corpus for fuzz_<name> lives in tests/fuzz/corpus/<name>/ (optional).
-if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
-    message(FATAL_ERROR "SB_FUZZ needs clang: -DCMAKE_CXX_COMPILER=clang++")
-endif()
-
-set(_sb_fuzz_flags -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -g -O1)
-file(GLOB _sb_util_sources ${PROJECT_SOURCE_DIR}/common/util/*.cpp)
-add_library(sb_fuzz_util STATIC ${_sb_util_sources})
-target_include_directories(sb_fuzz_util PUBLIC ${PROJECT_SOURCE_DIR})
-target_compile_options(sb_fuzz_util PUBLIC ${_sb_fuzz_flags})
-target_link_libraries(sb_fuzz_util PUBLIC OpenSSL::Crypto spdlog::spdlog Threads::Threads)
-target_link_options(sb_fuzz_util PUBLIC -fsanitize=address,undefined)
-
 function(sb_add_fuzzer name)
     cmake_parse_arguments(F "" "" "SOURCES;LIBS" ${ARGN})
     add_executable(${name} ${F_SOURCES})
-    target_link_libraries(${name} PRIVATE sb_fuzz_util ${F_LIBS})
+    target_link_libraries(${name} PRIVATE ${F_LIBS})
     target_link_options(${name} PRIVATE -fsanitize=fuzzer)
 endfunction()
 

@@ -14,7 +14,7 @@
 #include <string_view>
 
 #include "common/bundle/bundle_check.h"
-#include "common/bundle/safetensors.h"
+#include "common/io/safetensors.h"
 #include "common/model/config.h"
 #include "common/model/manifest.h"
 #include "common/util/digest.h"

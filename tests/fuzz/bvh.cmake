@@ -1,7 +1,3 @@
 # The BVH reader (owner: motion): any bytes must give a motion or a clear error, never a crash,
 # a hang or unbounded memory; whatever it accepts must write and read back.
-sb_add_fuzzer(fuzz_bvh SOURCES ${CMAKE_CURRENT_LIST_DIR}/bvh_fuzz.cpp
-              ${PROJECT_SOURCE_DIR}/common/motion/bvh.cpp
-              ${PROJECT_SOURCE_DIR}/common/motion/motion.cpp
-              ${PROJECT_SOURCE_DIR}/common/motion/rotation.cpp
-              ${PROJECT_SOURCE_DIR}/common/motion/skeleton.cpp)
+sb_add_fuzzer(fuzz_bvh SOURCES ${CMAKE_CURRENT_LIST_DIR}/bvh_fuzz.cpp LIBS sb_motion)

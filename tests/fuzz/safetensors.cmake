@@ -1,2 +1,1 @@
-sb_add_fuzzer(fuzz_safetensors SOURCES ${CMAKE_CURRENT_LIST_DIR}/safetensors_fuzz.cpp
-              ${PROJECT_SOURCE_DIR}/common/bundle/safetensors.cpp)
+sb_add_fuzzer(fuzz_safetensors SOURCES ${CMAKE_CURRENT_LIST_DIR}/safetensors_fuzz.cpp LIBS sb_io)

@@ -9,7 +9,7 @@
 #include <string>
 #include <string_view>
 
-#include "common/bundle/safetensors.h"
+#include "common/io/safetensors.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     std::string_view file(reinterpret_cast<const char*>(data), size);

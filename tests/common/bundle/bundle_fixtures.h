@@ -5,7 +5,7 @@
 #include <filesystem>
 #include <string>
 
-#include "common/bundle/safetensors_torch.h"
+#include "common/io/safetensors_torch.h"
 #include "common/model/config.h"
 #include "common/model/model_dir.h"
 #include "tests/common/model/model_fixtures.h"

@@ -1,4 +1,4 @@
-#include "common/bundle/ed25519.h"
+#include "common/crypto/ed25519.h"
 
 #include <catch2/catch.hpp>
 

@@ -1,11 +1,11 @@
-#include "common/bundle/safetensors.h"
+#include "common/io/safetensors.h"
 
 #include <catch2/catch.hpp>
 
 #include <cstring>
 #include <string>
 
-#include "common/bundle/safetensors_torch.h"
+#include "common/io/safetensors_torch.h"
 #include "tests/test_support.h"
 
 #include <torch/torch.h>

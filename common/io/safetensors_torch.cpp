@@ -1,4 +1,4 @@
-#include "common/bundle/safetensors_torch.h"
+#include "common/io/safetensors_torch.h"
 
 #include <torch/torch.h>
 

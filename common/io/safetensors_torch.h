@@ -7,7 +7,7 @@
 #include <string>
 #include <string_view>
 
-#include "common/bundle/safetensors.h"
+#include "common/io/safetensors.h"
 #include "common/util/status.h"
 
 // LibTorch side of the safetensors format: tensors <-> bytes. The parsing and every check of

@@ -1,4 +1,4 @@
-#include "common/bundle/safetensors.h"
+#include "common/io/safetensors.h"
 
 #include <algorithm>
 #include <array>
