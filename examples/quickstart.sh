@@ -35,6 +35,8 @@ while [ $# -gt 0 ]; do
     shift
 done
 
+build=$(realpath -m "$build")  # .ci/build runs from the repository root
+
 # ---- sizes: the full run takes a few minutes on 2 cores; --quick is for CI ---------------------
 if [ "$quick" -eq 1 ]; then
     clips=4; train_steps=60; eval_files=1; eval_sources=2; eval_references=4; ddim_steps=10
@@ -73,8 +75,9 @@ t0=$(date +%s)
 if [ "$do_build" -eq 1 ]; then
     step "installing what is missing and building (Release) in $build"
     "$root/.ci/install"
-    cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DSB_BUILD_TESTS=OFF >/dev/null
-    cmake --build "$build" --target site_trainer coordinator synth_motion render evaluate
+    # The configuration of .ci/build (tests on), so a later .ci/test reuses these objects.
+    SB_BUILD_DIR="$build" SB_BUILD_TARGETS="site_trainer coordinator synth_motion render evaluate" \
+        "$root/.ci/build"
 fi
 site_trainer="$build/site_trainer/site_trainer"
 coordinator="$build/coordinator/coordinator"
