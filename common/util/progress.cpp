@@ -20,22 +20,27 @@ std::string format_duration(double seconds) {
 }
 
 ProgressMeter::ProgressMeter(std::string label, int64_t total, std::string unit,
-                             std::chrono::milliseconds interval, std::FILE* out)
-    : label_(std::move(label)),
+                             std::chrono::milliseconds interval, std::FILE* out, Clock clock)
+    : clock_(std::move(clock)),
+      label_(std::move(label)),
       total_(total),
       unit_(std::move(unit)),
       interval_(interval),
-      start_(std::chrono::steady_clock::now()),
+      start_(read_clock()),
       last_print_(start_),
       out_(out) {}
 
+std::chrono::steady_clock::time_point ProgressMeter::read_clock() const {
+    return clock_ ? clock_() : std::chrono::steady_clock::now();
+}
+
 double ProgressMeter::elapsed_seconds() const {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    return std::chrono::duration<double>(read_clock() - start_).count();
 }
 
 void ProgressMeter::update(int64_t done, const std::string& detail, int64_t items,
                            const std::string& items_unit) {
-    auto now = std::chrono::steady_clock::now();
+    const auto now = read_clock();
     if (start_done_ < 0) start_done_ = done > 0 ? done - 1 : 0;
     bool last = done >= total_;
     if (printed_ && !last && now - last_print_ < interval_) return;

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
+#include <functional>
 #include <string>
 
 namespace sb::util {
@@ -12,9 +13,13 @@ namespace sb::util {
 // count only the work of this run: a resumed run's first update may start at any `done`.
 class ProgressMeter {
 public:
+    // Where the meter reads the time; empty: std::chrono::steady_clock::now (tests inject a
+    // clock they advance themselves, so rates and throttling do not depend on the machine).
+    using Clock = std::function<std::chrono::steady_clock::time_point()>;
+
     ProgressMeter(std::string label, int64_t total, std::string unit = "steps",
                   std::chrono::milliseconds interval = std::chrono::milliseconds(2000),
-                  std::FILE* out = stderr);
+                  std::FILE* out = stderr, Clock clock = {});
 
     // `done` units finished so far; `detail` is appended ("loss 0.1234"); `items` counts what
     // the rate is about (clips, in total like `done`) when it differs from units.
@@ -24,6 +29,9 @@ public:
     double elapsed_seconds() const;
 
 private:
+    std::chrono::steady_clock::time_point read_clock() const;
+
+    Clock clock_;
     std::string label_;
     int64_t total_;
     std::string unit_;

@@ -4,9 +4,8 @@
 
 #include <atomic>
 #include <future>
-#include <thread>
+#include <mutex>
 
-#include "common/audit/audit_log.h"
 #include "common/bundle/bundle_check.h"
 #include "common/net/uploader.h"
 #include "common/util/fs.h"
@@ -27,6 +26,29 @@ int64_t now_ms() {
                std::chrono::system_clock::now().time_since_epoch())
         .count();
 }
+
+// A one-shot latch: wait() returns once open() was called (by any thread, any number of times).
+class Gate {
+public:
+    void open() {
+        std::call_once(once_, [this] { promise_.set_value(); });
+    }
+    void wait() const { opened_.wait(); }
+    bool wait_for(std::chrono::seconds limit) const {
+        return opened_.wait_for(limit) == std::future_status::ready;
+    }
+
+private:
+    std::promise<void> promise_;
+    std::shared_future<void> opened_ = promise_.get_future().share();
+    std::once_flag once_;
+};
+
+// Opens a gate when it goes out of scope.
+struct OpenOnExit {
+    Gate& gate;
+    ~OpenOnExit() { gate.open(); }
+};
 
 Result<net::UploadResult> publish_model(test::ServerFixture& server, const test::Peer& peer,
                                         const std::filesystem::path& model_dir) {
@@ -53,10 +75,16 @@ TEST_CASE("server: a slow transfer does not block publishing or listing and exce
     auto viewer = server.add_peer("viewer", coord::Role::kClient);
     coord::Registry registry(coord::StorePaths{server.store()}.models());
     coord::TransferService transfers(registry, 4);
+    // The transfer is "slow" because its handler holds the only worker until the test lets it
+    // go: what runs beside it is decided by the test, not by how fast the machine is.
+    Gate started;
+    Gate release;
     server.start(coord::make_bundle_validator(),
                  [&](const net::TransferRequest& request, std::string_view bvh,
                      const coord::RegistryEntry& from, const coord::RegistryEntry& to,
                      const coord::TransferControl& control) {
+                     started.open();
+                     release.wait();
                      return transfers.run(request, bvh, from, to, control);
                  },
                  /*workers=*/1, /*transfer_queue=*/0);
@@ -65,13 +93,12 @@ TEST_CASE("server: a slow transfer does not block publishing or listing and exce
     REQUIRE(publish_model(server, a, dir / "stomp").ok());
     REQUIRE(publish_model(server, b, dir / "glide").ok());
 
-    // A long transfer (many KMCG steps over a long motion) on the only worker.
-    std::string motion = test::walk_bvh(300);
+    std::string motion = test::walk_bvh(90);
     net::TransferRequest slow;
     slow.from_style = "stomp";
     slow.to_style = "glide";
     slow.method = "kmcg";
-    slow.steps = 150;
+    slow.steps = 10;
     std::atomic<bool> transfer_done{false};
     auto pending = std::async(std::launch::async, [&] {
         auto client = server.client(viewer);
@@ -79,33 +106,27 @@ TEST_CASE("server: a slow transfer does not block publishing or listing and exce
         transfer_done = true;
         return reply;
     });
-    // Wait until the worker has it (its request is in the audit log), then publish and list.
-    auto deadline = std::chrono::steady_clock::now() + 30s;
-    bool queued = false;
-    while (!queued && std::chrono::steady_clock::now() < deadline) {
-        auto report = audit::verify_log(coord::StorePaths{server.store()}.audit_log(), true);
-        REQUIRE(report.ok());
-        for (const auto& r : report->parsed) queued = queued || r.entry.kind == "transfer";
-        std::this_thread::sleep_for(20ms);
-    }
-    REQUIRE(queued);
+    // Declared after `pending`, so it is destroyed first: a failed REQUIRE below still lets the
+    // transfer finish and the reply arrive instead of hanging the test.
+    OpenOnExit release_on_exit{release};
+    // The worker holds the transfer; publish and list while it does.
+    REQUIRE(started.wait_for(60s));
     test::write_walk_model(dir / "stomp2", "stomp", 3);
     auto published = publish_model(server, a, dir / "stomp2");
     auto listed = server.client(b).call(net::ListModelsRequest{}, {}, 30s, true);
-    bool finished_before = transfer_done.load();
     REQUIRE(published.ok());
     CHECK(published->receipt.version == 2);
     REQUIRE(listed.ok());
     CHECK(std::get<net::ModelsReply>(listed->body).models.size() == 3);
-    CHECK_FALSE(finished_before);  // both answered while the transfer was still running
 
     // The only worker is busy and no transfer may wait: the next one is turned away at once.
     auto second = server.client(viewer).call(slow, motion, 30s, false);
-    CHECK_FALSE(transfer_done.load());
     REQUIRE_FALSE(second.ok());
     CHECK(second.status().code() == StatusCode::kUnavailable);
     CHECK_THAT(second.status().message(), Catch::Contains("busy"));
+    CHECK_FALSE(transfer_done.load());  // all of the above happened while it was held
 
+    release.open();
     auto result = pending.get();
     REQUIRE(result.ok());
     CHECK(std::holds_alternative<net::TransferReply>(result->body));
