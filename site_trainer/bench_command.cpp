@@ -1,5 +1,5 @@
 // site_trainer bench: training and transfer timings of a preset on random data of its shape
-// (SPEC.md "Benchmark keys"); the transfer part is common/diffusion/transfer_bench.h.
+// (docs/benchmarks.md); the transfer part is common/diffusion/transfer_bench.h.
 #include <ATen/Parallel.h>
 #include <sys/resource.h>
 #include <torch/torch.h>
@@ -86,7 +86,7 @@ double current_rss_mb() {
     return static_cast<double>(resident) * static_cast<double>(::sysconf(_SC_PAGESIZE)) / (1 << 20);
 }
 
-// Transfer timings (issue 4, common/diffusion/transfer_bench.h): encode_ms (50-step DDIM
+// Transfer timings (common/diffusion/transfer_bench.h): encode_ms (50-step DDIM
 // inversion of one clip), decode_vanilla_ms and decode_kmcg_ms (50-step decodings), with a
 // frozen eval-mode model of the preset.
 Status add_transfer_timings(json::Object& out, const model::DenoiserConfig& architecture) {
@@ -179,7 +179,7 @@ int bench_command(const std::vector<std::string>& args) {
                  int64_t{1}, int64_t{4096})
         .add_int("--repeats", "N", "timed steps (default 20 for tiny, 5 otherwise)",
                  &config.repeats, 0, 10000)
-        .add_flag("--json", "print the keys of SPEC.md as one JSON object", &config.json);
+        .add_flag("--json", "print the timings as one JSON object", &config.json);
     return cli::run(
         "site_trainer", command, args,
         [&] { return model::preset_config(config.preset, 1, 1).status(); },

@@ -12,7 +12,7 @@ int main(int argc, char** argv) {
         {"keygen", "create this site's signing and transport keys", keygen_command},
         {"train", "train the site's style model on its BVH files (checkpoints, --resume)", train_command},
         {"sample", "generate motions in the model's style as BVH (a local sanity check)", sample_command},
-        {"bench", "training timings of a preset on random data (--json: SPEC.md keys)", bench_command},
+        {"bench", "training timings of a preset on random data (--json: one JSON object)", bench_command},
         {"publish", "sign this site's model and upload it to the coordinator", publish_command},
     };
     return cli::dispatch("site_trainer",

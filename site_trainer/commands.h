@@ -15,10 +15,10 @@ int inspect_command(const std::vector<std::string>& args);
 int train_command(const std::vector<std::string>& args);
 // sample --model MODEL_DIR --out DIR [--count N] [--seed S] [--data DIR]: DDIM samples as BVH.
 int sample_command(const std::vector<std::string>& args);
-// bench [--preset P] [--json] [--threads T]: training timings (SPEC.md benchmark keys).
+// bench [--preset P] [--json] [--threads T]: training and transfer timings (the keys: bench_command.cpp).
 int bench_command(const std::vector<std::string>& args);
 
-// Federation (issue 5).
+// Federation: keys and publishing.
 int keygen_command(const std::vector<std::string>& args);
 int publish_command(const std::vector<std::string>& args);
 

@@ -10,7 +10,8 @@
 #include "common/util/status.h"
 
 // What a site publishes: manifest.json + manifest.sig + weights.safetensors, and the strict
-// checks the coordinator runs before it stores any of it (SPEC "Data isolation rule"). Torch-free
+// checks the coordinator runs before it stores any of it (only a model crosses the boundary: no
+// field, tensor or byte that could carry training data). Torch-free
 // (the fuzz build runs check_bundle_contents).
 //
 // A bundle is accepted only if:

@@ -44,7 +44,7 @@ struct DenoiserConfigLimits {
     static constexpr int64_t kMaxParameters = 200'000'000;
 };
 
-// Preset names: "tiny", "small", "paper" (SPEC.md), with F and C from the data's layout.
+// Preset names: "tiny", "small", "paper" (the paper's size), with F and C from the data's layout.
 std::vector<std::string> preset_names();
 Result<DenoiserConfig> preset_config(std::string_view preset, int64_t feature_dim,
                                      int64_t condition_dim);

@@ -8,7 +8,7 @@
 #include "common/util/json.h"
 #include "common/util/status.h"
 
-// The per-frame motion features x and condition c a style model learns from (SPEC "Motion data").
+// The per-frame motion features x and condition c a style model learns from.
 //
 // Features x, per frame, F = 7 + 6 (J - 1) + K float32 values, in this order:
 //   [0, 1)        root_height        root (joint 0) height above y = 0, metres

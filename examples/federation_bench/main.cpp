@@ -1,4 +1,4 @@
-// federation_bench: measures what issue 5 asks for, end to end over CURVE on 127.0.0.1:
+// federation_bench: the federation's costs, end to end over CURVE on 127.0.0.1:
 //   - upload throughput of a bundle of the given preset with random weights of the right shapes
 //     (paper: ~200 MB), split into signing, the chunked upload and the commit (validation, fsync,
 //     rename);

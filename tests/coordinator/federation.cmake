@@ -1,4 +1,4 @@
-# Federation (issue 5): the coordinator's server, registry, uploads and audit over real sockets.
+# Federation: the coordinator's server, registry, uploads and audit over real sockets.
 set(_sb_fed_dir ${CMAKE_CURRENT_LIST_DIR}/federation)
 set(_sb_fed_sources ${_sb_fed_dir}/server_fixture.cpp ${_sb_fed_dir}/server_test.cpp
     ${_sb_fed_dir}/registry_test.cpp ${_sb_fed_dir}/cli_test.cpp)

@@ -101,7 +101,7 @@ TEST_CASE("inspect --json --reconstruct: machine-readable report and decoded BVH
         const json::Object& file = f.as_object();
         INFO(file.at("file").as_string());
         const json::Object& rec = file.at("reconstruction").as_object();
-        // The Done-when of issue 2: joints within 1 mm, root path within 1 cm.
+        // What `inspect --reconstruct` promises: joints within 1 mm, root path within 1 cm.
         CHECK(rec.at("joint_error_mm_max").as_double() < 1.0);
         CHECK(rec.at("root_error_cm_max").as_double() < 1.0);
         // The written file is a 30 fps BVH on the source skeleton that matches the resampled
@@ -153,7 +153,7 @@ TEST_CASE("inspect: usage errors exit 2, a missing directory exits 1", "[site][i
 
 TEST_CASE("inspect --reconstruct round-trips the synthetic data at 30 and 120 fps within 1 mm / 1 cm",
           "[site][inspect]") {
-    // The Done-when of issue 2, on the embedded synthetic dataset (examples/synth_motion).
+    // The same promise on the embedded synthetic dataset (examples/synth_motion).
     test::TempDir dir;
     for (const std::string fps : {"30", "120"}) {
         INFO(fps << " fps");

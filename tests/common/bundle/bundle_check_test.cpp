@@ -1,5 +1,5 @@
-// The coordinator's acceptance rule for bundles (SPEC "Data isolation rule"), one refusal per
-// way a site could send more (or other) than its model.
+// The coordinator's acceptance rule for bundles (only a model crosses the boundary), one
+// refusal per way a site could send more (or other) than its model.
 #include "common/bundle/bundle_check.h"
 
 #include <catch2/catch.hpp>

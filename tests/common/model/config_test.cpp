@@ -4,7 +4,7 @@
 
 using sb::model::DenoiserConfig;
 
-TEST_CASE("config: presets follow SPEC.md", "[model]") {
+TEST_CASE("config: presets have the documented sizes", "[model]") {
     auto tiny = sb::model::preset_config("tiny", 40, 3);
     REQUIRE(tiny.ok());
     CHECK(tiny->d_model == 64);
