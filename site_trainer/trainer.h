@@ -10,7 +10,7 @@
 #include <optional>
 #include <string>
 
-#include "common/bundle/safetensors_torch.h"
+#include "common/io/safetensors_torch.h"
 #include "common/diffusion/schedule.h"
 #include "common/model/config.h"
 #include "common/model/denoiser.h"

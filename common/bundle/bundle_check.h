@@ -5,12 +5,13 @@
 #include <string>
 #include <string_view>
 
-#include "common/bundle/ed25519.h"
+#include "common/crypto/ed25519.h"
 #include "common/model/manifest.h"
 #include "common/util/status.h"
 
 // What a site publishes: manifest.json + manifest.sig + weights.safetensors, and the strict
-// checks the coordinator runs before it stores any of it (SPEC "Data isolation rule"). Torch-free
+// checks the coordinator runs before it stores any of it (only a model crosses the boundary: no
+// field, tensor or byte that could carry training data). Torch-free
 // (the fuzz build runs check_bundle_contents).
 //
 // A bundle is accepted only if:
