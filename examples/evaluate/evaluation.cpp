@@ -19,7 +19,7 @@
 #include "common/model/model_dir.h"
 #include "common/motion/dataset.h"
 #include "common/motion/rotation.h"
-#include "coordinator/model_store.h"
+#include "coordinator/store/model_store.h"
 
 namespace sb::eval {
 namespace {

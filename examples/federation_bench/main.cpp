@@ -38,12 +38,12 @@
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "common/util/log.h"
-#include "coordinator/bundle_validation.h"
-#include "coordinator/remote_transfer.h"
-#include "coordinator/server.h"
-#include "coordinator/sites.h"
-#include "coordinator/store.h"
-#include "coordinator/transfer_service.h"
+#include "coordinator/server/bundle_validation.h"
+#include "coordinator/client/remote_transfer.h"
+#include "coordinator/server/server.h"
+#include "coordinator/store/sites.h"
+#include "coordinator/store/store.h"
+#include "coordinator/server/transfer_service.h"
 #include "examples/synth_motion/gait.h"
 
 using namespace sb;

@@ -2,7 +2,7 @@
 # executable over a store, a manifest and 4 shards.
 sb_add_test(test_coordinator_bulk_manifest
             SOURCES ${CMAKE_CURRENT_LIST_DIR}/bulk/bulk_manifest_test.cpp
-            LIBS sb_coordinator
+            LIBS sb_coord_commands
             LABELS unit coordinator)
 sb_add_test(test_coordinator_bulk
             SOURCES ${CMAKE_CURRENT_LIST_DIR}/bulk/bulk_transfer_test.cpp

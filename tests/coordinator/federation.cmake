@@ -9,9 +9,9 @@ sb_add_test(test_federation_integration
                     ${_sb_fed_dir}/concurrency_test.cpp ${_sb_fed_dir}/server_fixture.cpp
                     ${_sb_fed_dir}/walk_models.cpp
                     ${PROJECT_SOURCE_DIR}/tests/common/diffusion/bridge_fixture.cpp
-            LIBS sb_coordinator
+            LIBS sb_coord_commands
             LABELS coordinator federation integration DEPENDS coordinator site_trainer)
-sb_add_test(test_federation SOURCES ${_sb_fed_sources} ${_sb_fed_torch_sources} LIBS sb_coordinator
+sb_add_test(test_federation SOURCES ${_sb_fed_sources} ${_sb_fed_torch_sources} LIBS sb_coord_commands
             LABELS coordinator federation DEPENDS coordinator site_trainer
             RUN_SERIAL)  # the malformed-burst test lost replies under load beside other tests
 set_source_files_properties(${_sb_fed_sources} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)

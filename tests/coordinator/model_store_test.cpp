@@ -1,4 +1,4 @@
-#include "coordinator/model_store.h"
+#include "coordinator/store/model_store.h"
 
 #include <catch2/catch.hpp>
 

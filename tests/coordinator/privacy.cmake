@@ -3,4 +3,4 @@
 sb_add_test(test_coordinator_privacy
             SOURCES ${CMAKE_CURRENT_LIST_DIR}/privacy/publish_policy_test.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/server_fixture.cpp
-            LIBS sb_coordinator LABELS coordinator federation privacy DEPENDS coordinator)
+            LIBS sb_coord_commands LABELS coordinator federation privacy DEPENDS coordinator)

@@ -2,12 +2,12 @@
 # attack over real CURVE sockets on 127.0.0.1 (fail-closed audit, floods, bounds, withdrawal).
 set(_sb_sec_dir ${CMAKE_CURRENT_LIST_DIR}/security)
 sb_add_test(test_coordinator_publication SOURCES ${_sb_sec_dir}/publication_test.cpp
-            LIBS sb_coordinator LABELS unit coordinator)
+            LIBS sb_coord_store LABELS unit coordinator)
 set_source_files_properties(${_sb_sec_dir}/publication_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 sb_add_test(test_coordinator_security
             SOURCES ${_sb_sec_dir}/server_security_test.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/server_fixture.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/walk_models.cpp
                     ${PROJECT_SOURCE_DIR}/tests/common/diffusion/bridge_fixture.cpp
-            LIBS sb_coordinator LABELS coordinator federation security DEPENDS coordinator
+            LIBS sb_coord_commands LABELS coordinator federation security DEPENDS coordinator
             RUN_SERIAL)

@@ -52,5 +52,11 @@ sb_layer_check(sb_metrics common/model/denoiser.h FORBIDDEN)
 sb_layer_check(sb_audit common/net/protocol.h FORBIDDEN)
 sb_layer_check(sb_diffusion common/net/transport.h FORBIDDEN)
 # The two programs depend on common, never on each other.
-sb_layer_check(sb_coordinator site_trainer/trainer.h FORBIDDEN)
-sb_layer_check(sb_site coordinator/server.h FORBIDDEN)
+sb_layer_check(sb_coord_commands site_trainer/trainer.h FORBIDDEN)
+sb_layer_check(sb_site coordinator/server/server.h FORBIDDEN)
+# The coordinator's parts: store below server, the client beside them, commands on top.
+sb_layer_check(sb_coord_store coordinator/server/server.h FORBIDDEN)
+sb_layer_check(sb_coord_store common/diffusion/transfer.h FORBIDDEN)
+sb_layer_check(sb_coord_client coordinator/store/store.h FORBIDDEN)
+sb_layer_check(sb_coord_server coordinator/commands/commands.h FORBIDDEN)
+sb_layer_check(sb_coord_server coordinator/store/registry.h ALLOWED)

@@ -1,8 +1,8 @@
-#include "coordinator/bulk_manifest.h"
+#include "coordinator/commands/bulk_manifest.h"
 
 #include <catch2/catch.hpp>
 
-#include "coordinator/bulk_transfer.h"
+#include "coordinator/commands/bulk_transfer.h"
 
 namespace fs = std::filesystem;
 using sb::coord::parse_bulk_manifest;

@@ -6,8 +6,8 @@
 
 #include "common/util/digest.h"
 #include "common/util/fs.h"
-#include "coordinator/registry.h"
-#include "coordinator/uploads.h"
+#include "coordinator/store/registry.h"
+#include "coordinator/store/uploads.h"
 #include "tests/test_support.h"
 
 using namespace sb;

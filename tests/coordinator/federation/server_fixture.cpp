@@ -5,7 +5,7 @@
 #include <chrono>
 #include <stdexcept>
 
-#include "coordinator/store.h"
+#include "coordinator/store/store.h"
 
 namespace sb::test {
 

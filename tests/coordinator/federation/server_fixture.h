@@ -9,8 +9,8 @@
 
 #include "common/net/identity.h"
 #include "common/net/transport.h"
-#include "coordinator/server.h"
-#include "coordinator/sites.h"
+#include "coordinator/server/server.h"
+#include "coordinator/store/sites.h"
 #include "tests/test_support.h"
 
 // An in-process coordinator on 127.0.0.1 (a real store, real keys, real sockets) for tests of the

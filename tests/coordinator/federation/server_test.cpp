@@ -12,8 +12,8 @@
 #include "common/net/protocol.h"
 #include "common/net/transport.h"
 #include "common/util/digest.h"
-#include "coordinator/sites.h"
-#include "coordinator/store.h"
+#include "coordinator/store/sites.h"
+#include "coordinator/store/store.h"
 #include "tests/coordinator/federation/server_fixture.h"
 
 using namespace sb;

@@ -1,6 +1,6 @@
 // The publication rules (coordinator/publication.h) without sockets: ownership, replay, stale
 // and future signatures, and version numbers that are never given twice.
-#include "coordinator/publication.h"
+#include "coordinator/store/publication.h"
 
 #include <catch2/catch.hpp>
 

@@ -1,0 +1,79 @@
+#include <ATen/Parallel.h>
+
+#include <iostream>
+
+#include <spdlog/spdlog.h>
+
+#include "common/util/cli.h"
+#include "common/util/signals.h"
+#include "coordinator/server/bundle_validation.h"
+#include "coordinator/commands/commands.h"
+#include "coordinator/server/server.h"
+#include "coordinator/store/store.h"
+#include "coordinator/server/transfer_service.h"
+
+namespace sb::coord {
+
+int serve_command(const std::vector<std::string>& args) {
+    std::string store;
+    ServerOptions options;
+    int workers = 0;
+    int model_cache = 0;
+    int transfer_queue = -1;
+    int torch_threads = 0;
+    cli::Command command(
+        "coordinator serve --store DIR [--bind tcp://127.0.0.1:5555] [--workers N] "
+        "[--model-cache N] [--transfer-queue N] [--torch-threads T]",
+        "Accepts model bundles from registered sites and transfer requests from registered "
+        "clients over ZeroMQ (CURVE encryption, ZAP allowlist: unregistered or revoked keys never "
+        "reach the application). Writes DIR/serve.endpoint once it accepts. Stops cleanly on "
+        "SIGINT/SIGTERM (running work finishes; a second signal aborts it).");
+    command.add_string("--store", "DIR", "coordinator store (coordinator init)", &store, true)
+        .add_string("--bind", "ENDPOINT", "where to listen; port 0 picks a free one (default "
+                                          "tcp://127.0.0.1:5555)", &options.bind)
+        .add_int("--workers", "N", "transfer worker threads (default from coordinator.json: 2)",
+                 &workers, 1, 64)
+        .add_int("--model-cache", "N", "loaded models kept in memory (default 4)", &model_cache, 1, 256)
+        .add_int("--transfer-queue", "N", "transfers waiting beyond the workers before 'busy' "
+                                          "(default 8)", &transfer_queue, 0, 1024)
+        .add_int("--torch-threads", "T", "LibTorch intra-op threads (default 1: measured faster "
+                                         "than 2 on two cores)", &torch_threads, 1, 64);
+    return cli::run(
+        "coordinator", command, args,
+        [&]() -> Status {
+            if (options.bind.rfind("tcp://", 0) != 0) {
+                return Status::invalid_argument("--bind must be tcp://HOST:PORT, got '" +
+                                                options.bind + "'");
+            }
+            return {};
+        },
+        [&]() -> Status {
+            SB_ASSIGN_OR_RETURN(StorePaths paths, open_store(store));
+            SB_ASSIGN_OR_RETURN(options.config, read_config(paths));
+            if (workers > 0) options.config.workers = workers;
+            if (model_cache > 0) options.config.model_cache = model_cache;
+            if (transfer_queue >= 0) options.config.transfer_queue = transfer_queue;
+            if (torch_threads > 0) options.config.torch_threads = torch_threads;
+            options.store = store;
+            SB_RETURN_IF_ERROR(options.validate());
+            at::set_num_threads(options.config.torch_threads);
+
+            util::install_stop_handlers();
+            Registry registry(paths.models());
+            TransferService transfers(registry, static_cast<size_t>(options.config.model_cache));
+            SB_ASSIGN_OR_RETURN(
+                std::unique_ptr<Server> server,
+                Server::open(options, make_bundle_validator(options.config.publish),
+                             [&transfers](const net::TransferRequest& request, std::string_view bvh,
+                                          const RegistryEntry& from, const RegistryEntry& to,
+                                          const TransferControl& control) {
+                                 return transfers.run(request, bvh, from, to, control);
+                             }));
+            return server->run([] { return util::stop_requested(); },
+                               [](const std::string& endpoint) {
+                                   std::cout << "listening on " << endpoint << std::endl;
+                               });
+        });
+}
+
+}  // namespace sb::coord

@@ -1,0 +1,352 @@
+// coordinator transfer: style transfer of one BVH motion between two styles of the model store.
+//
+//   coordinator transfer --store DIR --from A --to B --motion IN.bvh --out OUT.bvh
+//   coordinator transfer --connect tcp://HOST:PORT --key FILE --coordinator-key FILE
+//       --from A --to B --motion IN.bvh --out OUT.bvh
+//       [--method vanilla|projection|kmcg] [--steps S] [--keyframes K] [--alpha A]
+//       [--blend B] [--keyframe-restyle W] [--renoise T] [--seed S]
+//       [--version V | --from-version V --to-version V] [--threads T] [--timeout S] [--json]
+//
+// Local (--store): the models are read from DIR/models/<style>/<version>/
+// (coordinator/model_store.h) and the transfer runs in this process (diffusion::transfer_motion,
+// the function the server runs for remote requests).
+// Remote (--connect): the motion goes to a running `coordinator serve` over CURVE with this
+// client's key (registered with --role client), which runs the same function on its registry's
+// models (coordinator/remote_transfer.h); the result is the local transfer's, byte for byte, when
+// both use the same models, options and LibTorch thread count.
+// The output is BVH on the input's skeleton at 30 fps, as long as the input, replaced atomically
+// (a failure leaves an existing OUT.bvh as it was). --json prints one object on stdout:
+//   {"from": {"style", "version"}, "to": {"style", "version"}, "method", "steps", "keyframes",
+//    "alpha", "blend_frames" and "keyframe_restyle" (local), "seed", "frames_in", "fps_in",
+//    "frames_out", "fps_out", "seconds", "output"}
+// and, for a remote transfer, "coordinator" (the endpoint) and "audit_seq" (the coordinator's
+// audit record of the request).
+#include <ATen/Parallel.h>
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <iostream>
+#include <optional>
+
+#include "common/diffusion/transfer.h"
+#include "common/model/model_dir.h"
+#include "common/motion/bvh.h"
+#include "common/net/protocol.h"
+#include "common/util/cli.h"
+#include "common/util/fs.h"
+#include "common/util/json.h"
+#include "common/util/progress.h"
+#include "coordinator/commands/bulk_transfer.h"
+#include "coordinator/commands/commands.h"
+#include "coordinator/store/model_store.h"
+#include "coordinator/client/remote_transfer.h"
+
+namespace sb::coord {
+namespace {
+
+struct TransferCommandConfig {
+    std::string store;            // model store root (holds models/); local transfers
+    std::string connect;          // tcp://HOST:PORT of a coordinator; remote transfers
+    std::string key;              // this client's secret key file (remote)
+    std::string coordinator_key;  // the coordinator's public key file, pinned (remote)
+    int timeout_s = 600;          // how long a remote transfer may take, seconds
+    bool threads_given = false;   // --threads was on the command line
+    bool blend_given = false;     // --blend was on the command line (sent only then)
+    bool restyle_given = false;   // --keyframe-restyle was on the command line
+    bool renoise_given = false;   // --renoise was on the command line
+    std::string from_style;    // style of the input motion
+    std::string to_style;      // style to transfer to
+    std::string motion_path;   // input BVH
+    std::string out_path;      // output BVH
+    std::string method = "kmcg";
+    int64_t version = 0;       // both models' version; 0 = latest
+    int64_t from_version = 0;  // overrides version for the source model
+    int64_t to_version = 0;    // overrides version for the target model
+    int threads = 1;           // LibTorch intra-op threads
+    bool json = false;
+    diffusion::TransferOptions options;
+
+    bool remote() const { return !connect.empty(); }
+
+    Status validate() const {
+        if (!store.empty() && remote()) {
+            return Status::invalid_argument(
+                "--store and --connect exclude each other: --store DIR transfers here with the "
+                "store's models, --connect tcp://HOST:PORT asks a running coordinator; give one");
+        }
+        if (store.empty() && !remote()) {
+            return Status::invalid_argument(
+                "give --store DIR (transfer here) or --connect tcp://HOST:PORT --key FILE "
+                "--coordinator-key FILE (ask a running coordinator)");
+        }
+        if (remote()) {
+            if (connect.rfind("tcp://", 0) != 0) {
+                return Status::invalid_argument("--connect must be tcp://HOST:PORT, got '" +
+                                                connect + "'");
+            }
+            if (key.empty() || coordinator_key.empty()) {
+                return Status::invalid_argument(
+                    "--connect needs --key FILE (this client's site.key from site_trainer keygen, "
+                    "registered with sites add --role client) and --coordinator-key FILE (the "
+                    "coordinator's STORE/keys/coordinator.pub)");
+            }
+            if (threads_given) {
+                return Status::invalid_argument(
+                    "--threads applies to local transfers; a coordinator's LibTorch threads are "
+                    "set by `coordinator serve --torch-threads`");
+            }
+            if (options.alpha > 1000) {
+                return Status::invalid_argument("--alpha must be at most 1000 for --connect");
+            }
+            if (options.seed > static_cast<uint64_t>(INT64_MAX)) {
+                return Status::invalid_argument("--seed must be at most " +
+                                                std::to_string(INT64_MAX) + " for --connect");
+            }
+        } else if (!key.empty() || !coordinator_key.empty()) {
+            return Status::invalid_argument(
+                "--key and --coordinator-key are for --connect; a --store transfer needs no keys");
+        }
+        SB_RETURN_IF_ERROR(check_style_name(from_style).with_prefix("--from"));
+        SB_RETURN_IF_ERROR(check_style_name(to_style).with_prefix("--to"));
+        SB_RETURN_IF_ERROR(diffusion::parse_transfer_method(method).status());
+        return options.validate();
+    }
+};
+
+struct LoadedStyle {
+    StoredModel stored;
+    model::LoadedModel model;
+};
+
+Result<LoadedStyle> load_style(const std::string& store, const std::string& style,
+                               int64_t version) {
+    SB_ASSIGN_OR_RETURN(StoredModel stored, find_model(store, style, version));
+    SB_ASSIGN_OR_RETURN(model::LoadedModel loaded, model::load_model_dir(stored.dir));
+    if (loaded.manifest.style != style) {
+        return Status::corrupt(stored.dir.string() + ": manifest says style '" +
+                               loaded.manifest.style + "', but the store files it under '" +
+                               style + "'");
+    }
+    return LoadedStyle{std::move(stored), std::move(loaded)};
+}
+
+json::Value model_json(const StoredModel& m) {
+    json::Object o;
+    o["style"] = m.style;
+    o["version"] = m.version;
+    return o;
+}
+
+Status run_local_transfer(const TransferCommandConfig& config) {
+    at::set_num_threads(config.threads);
+    SB_ASSIGN_OR_RETURN(diffusion::TransferMethod method,
+                        diffusion::parse_transfer_method(config.method));
+    diffusion::TransferOptions options = config.options;
+    options.method = method;
+    const int64_t from_version = config.from_version != 0 ? config.from_version : config.version;
+    const int64_t to_version = config.to_version != 0 ? config.to_version : config.version;
+    SB_ASSIGN_OR_RETURN(LoadedStyle source, load_style(config.store, config.from_style, from_version));
+    SB_ASSIGN_OR_RETURN(LoadedStyle target, load_style(config.store, config.to_style, to_version));
+    SB_ASSIGN_OR_RETURN(motion::Motion input, motion::read_bvh(config.motion_path));
+
+    const auto start = std::chrono::steady_clock::now();
+    std::optional<util::ProgressMeter> meter;
+    std::string phase;
+    auto progress = [&](std::string_view now, int done, int total) {
+        if (phase != now) {
+            phase = std::string(now);
+            meter.emplace(phase, total);
+        }
+        meter->update(done);
+    };
+    SB_ASSIGN_OR_RETURN(
+        motion::Motion output,
+        diffusion::transfer_motion(diffusion::style_model(source.model),
+                                   diffusion::style_model(target.model), input, options, progress));
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    SB_RETURN_IF_ERROR(motion::write_bvh(config.out_path, output));
+
+    if (config.json) {
+        json::Object o;
+        o["from"] = model_json(source.stored);
+        o["to"] = model_json(target.stored);
+        o["method"] = std::string(diffusion::transfer_method_name(method));
+        o["steps"] = options.steps;
+        o["keyframes"] = options.keyframes;
+        o["alpha"] = options.alpha;
+        o["blend_frames"] = options.blend_frames;
+        o["keyframe_restyle"] = options.keyframe_restyle;
+        o["renoise_time"] = options.renoise_time;
+        o["seed"] = static_cast<int64_t>(options.seed);
+        o["frames_in"] = input.frames();
+        o["fps_in"] = input.fps;
+        o["frames_out"] = output.frames();
+        o["fps_out"] = output.fps;
+        o["seconds"] = seconds;
+        o["output"] = config.out_path;
+        std::cout << json::dump(o) << "\n";
+    } else {
+        std::cout << "wrote " << config.out_path << ": " << output.frames() << " frames at "
+                  << output.fps << " fps, " << source.stored.style << " v"
+                  << source.stored.version << " -> " << target.stored.style << " v"
+                  << target.stored.version << ", " << diffusion::transfer_method_name(method)
+                  << ", " << options.steps << " steps, " << util::format_duration(seconds)
+                  << "\n";
+    }
+    return {};
+}
+
+Status run_remote_transfer(const TransferCommandConfig& config) {
+    SB_ASSIGN_OR_RETURN(std::string bvh, util::read_file(config.motion_path, uint64_t{1} << 30));
+    // Checked here so that a bad file is named with its line, before anything is sent.
+    SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, config.motion_path));
+    if (bvh.size() > net::kMaxPayloadBytes) {
+        return Status::invalid_argument(config.motion_path + ": " + std::to_string(bvh.size()) +
+                                        " bytes; a remote transfer takes at most " +
+                                        std::to_string(net::kMaxPayloadBytes) +
+                                        " (split the motion, or transfer locally with --store)");
+    }
+    RemoteTransferOptions remote;
+    remote.endpoint = config.connect;
+    remote.key = config.key;
+    remote.coordinator_key = config.coordinator_key;
+    remote.timeout = std::chrono::seconds(config.timeout_s);
+    net::TransferRequest& request = remote.request;
+    request.from_style = config.from_style;
+    request.to_style = config.to_style;
+    request.method = config.method;
+    request.steps = config.options.steps;
+    request.keyframes = config.options.keyframes;
+    request.alpha = config.options.alpha;
+    request.seed = static_cast<int64_t>(config.options.seed);
+    request.from_version = config.from_version != 0 ? config.from_version : config.version;
+    request.to_version = config.to_version != 0 ? config.to_version : config.version;
+    // Sent only when given, so that otherwise the coordinator's defaults apply.
+    if (config.blend_given) request.blend_frames = config.options.blend_frames;
+    if (config.restyle_given) request.keyframe_restyle = config.options.keyframe_restyle;
+    if (config.renoise_given) request.renoise_time = config.options.renoise_time;
+
+    spdlog::info("transfer {} -> {} on {} ({} frames at {} fps)", config.from_style,
+                 config.to_style, config.connect, input.frames(), input.fps);
+    const auto start = std::chrono::steady_clock::now();
+    SB_ASSIGN_OR_RETURN(RemoteTransferResult result, remote_transfer(remote, bvh));
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    // Never write what is not a motion, whoever sent it.
+    SB_ASSIGN_OR_RETURN(motion::Motion output,
+                        motion::parse_bvh(result.bvh, "the coordinator's reply"));
+    SB_RETURN_IF_ERROR(util::write_file_atomic(config.out_path, result.bvh));
+
+    const StoredModel from{config.from_style, result.from_version, {}};
+    const StoredModel to{config.to_style, result.to_version, {}};
+    if (config.json) {
+        json::Object o;
+        o["from"] = model_json(from);
+        o["to"] = model_json(to);
+        o["method"] = config.method;
+        o["steps"] = config.options.steps;
+        o["keyframes"] = config.options.keyframes;
+        o["alpha"] = config.options.alpha;
+        o["seed"] = static_cast<int64_t>(config.options.seed);
+        o["frames_in"] = input.frames();
+        o["fps_in"] = input.fps;
+        o["frames_out"] = output.frames();
+        o["fps_out"] = output.fps;
+        o["seconds"] = seconds;
+        o["output"] = config.out_path;
+        o["coordinator"] = config.connect;
+        o["audit_seq"] = result.audit_seq;
+        std::cout << json::dump(o) << "\n";
+    } else {
+        std::cout << "wrote " << config.out_path << ": " << output.frames() << " frames at "
+                  << output.fps << " fps, " << from.style << " v" << from.version << " -> "
+                  << to.style << " v" << to.version << ", " << config.method << ", "
+                  << config.options.steps << " steps, " << util::format_duration(seconds)
+                  << " (coordinator " << config.connect << ", audit record " << result.audit_seq
+                  << ")\n";
+    }
+    return {};
+}
+
+}  // namespace
+
+int transfer_command(const std::vector<std::string>& args) {
+    if (is_bulk_transfer(args)) return bulk_transfer_command(args);  // --batch MANIFEST.csv
+    TransferCommandConfig config;
+    uint64_t seed = 0;
+    cli::Command command(
+        "coordinator transfer (--store DIR | --connect tcp://HOST:PORT --key FILE "
+        "--coordinator-key FILE) --from STYLE --to STYLE --motion IN.bvh --out OUT.bvh [options]",
+        "Transfers a BVH motion of any length from one style to another with the two styles' "
+        "models: DDIM inversion with the source model, decoding with the target model, keyframes "
+        "kept by KMCG. The output is on the input's skeleton at 30 fps, as long as the input. "
+        "With --store the transfer runs here on the store's models; with --connect a running "
+        "coordinator runs it on its registry's models (the motion travels encrypted; the key "
+        "must be registered with --role client). With --batch MANIFEST.csv --out DIR it restyles "
+        "a list of motions resumably (see `coordinator transfer --batch --help`).");
+    command
+        .add_string("--store", "DIR", "model store (DIR/models/<style>/<version>/): transfer here",
+                    &config.store)
+        .add_string("--connect", "tcp://HOST:PORT", "a coordinator's endpoint: transfer there",
+                    &config.connect)
+        .add_string("--key", "FILE", "with --connect: this client's site.key (site_trainer keygen)",
+                    &config.key)
+        .add_string("--coordinator-key", "FILE",
+                    "with --connect: the coordinator's public key (STORE/keys/coordinator.pub)",
+                    &config.coordinator_key)
+        .add_int("--timeout", "S", "with --connect: seconds to wait for the result (default 600)",
+                 &config.timeout_s, 1, 86400)
+        .add_string("--from", "STYLE", "style of the input motion", &config.from_style, true)
+        .add_string("--to", "STYLE", "style to transfer to", &config.to_style, true)
+        .add_string("--motion", "IN.bvh", "input motion", &config.motion_path, true)
+        .add_string("--out", "OUT.bvh", "output motion (replaced atomically)", &config.out_path,
+                    true)
+        .add_string("--method", "M", "vanilla, projection or kmcg (default kmcg)", &config.method)
+        .add_int("--steps", "S", "DDIM steps (default 50)", &config.options.steps, 1, 1000)
+        .add_double("--keyframes", "K", "KMCG keyframes per 150 frames (default 5)",
+                    &config.options.keyframes, 0.01, 150.0)
+        .add_double("--alpha", "A", "KMCG gradient step on the normalised residual (default 0.1)",
+                    &config.options.alpha, 0.0, 1e6)
+        .add_int("--blend", "B",
+                 "frames a keyframe's projection fades over, 0 = hard replacement (default 14)",
+                 &config.options.blend_frames, 0, 1000)
+        .add_double("--keyframe-restyle", "W",
+                    "how far keyframe poses move from the source's own towards their offset from the "
+                    "source style's mean re-expressed in the target style's statistics: 0 = the "
+                    "paper's KMCG, 1 = fully (default " +
+                        sb::json::dump(sb::json::Value(sb::diffusion::TransferOptions{}.keyframe_restyle)) + ")",
+                    &config.options.keyframe_restyle, 0.0, 1.0)
+        .add_int("--renoise", "T",
+                 "noise the motion to diffusion time T before the deterministic inversion, "
+                 "0 = from the clean motion (default " +
+                     std::to_string(diffusion::TransferOptions{}.renoise_time) + ")",
+                 &config.options.renoise_time, int64_t{0}, int64_t{999})
+        .add_int("--seed", "S", "seed of the KMCG projection and renoise noise (default 0)",
+                 &seed)
+        .add_int("--version", "V", "model version of both styles (default: latest)",
+                 &config.version, int64_t{1})
+        .add_int("--from-version", "V", "model version of the source style", &config.from_version,
+                 int64_t{1})
+        .add_int("--to-version", "V", "model version of the target style", &config.to_version,
+                 int64_t{1})
+        .add_int("--threads", "T",
+                 "LibTorch threads of a local transfer (default 1: fastest on 2 cores)",
+                 &config.threads, 1, 64)
+        .add_flag("--json", "print the result as one JSON object", &config.json);
+    return cli::run(
+        "coordinator", command, args,
+        [&]() -> Status {
+            config.options.seed = seed;
+            config.threads_given = command.given("--threads");
+            config.blend_given = command.given("--blend");
+            config.restyle_given = command.given("--keyframe-restyle");
+            config.renoise_given = command.given("--renoise");
+            return config.validate();
+        },
+        [&]() -> Status {
+            return config.remote() ? run_remote_transfer(config) : run_local_transfer(config);
+        });
+}
+
+}  // namespace sb::coord

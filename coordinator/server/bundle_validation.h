@@ -1,0 +1,14 @@
+#pragma once
+
+#include "coordinator/store/publish_policy.h"
+#include "coordinator/server/server.h"
+
+namespace sb::coord {
+
+// The server's BundleValidator: bundle::check_bundle_dir on the staged files (signature by the
+// site's registered key, strict manifest, canonical bytes, weights digest, tensors exactly as the
+// architecture implies, no free text, finite values), then the privacy policy
+// (publish_policy.h): a bundle outside it is refused with the reason.
+BundleValidator make_bundle_validator(PublishPolicy policy = {});
+
+}  // namespace sb::coord

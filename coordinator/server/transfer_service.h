@@ -1,0 +1,64 @@
+#pragma once
+
+#include <cstdint>
+#include <list>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <utility>
+
+#include "common/model/model_dir.h"
+#include "common/net/protocol.h"
+#include "common/util/status.h"
+#include "coordinator/server/limits.h"
+#include "coordinator/store/registry.h"
+
+// Remote transfers on the coordinator: what `coordinator serve` runs on its worker threads for a
+// client's transfer request, over a bounded cache of loaded models.
+namespace sb::coord {
+
+// Loaded models by (style, version), least recently used evicted beyond `capacity`. A model being
+// loaded by one thread is waited for, not loaded twice. Thread-safe.
+class ModelCache {
+public:
+    ModelCache(const Registry& registry, size_t capacity) : registry_(registry), capacity_(capacity) {}
+
+    Result<std::shared_ptr<const model::LoadedModel>> get(const RegistryEntry& entry);
+    size_t size() const;
+
+private:
+    using Key = std::pair<std::string, int64_t>;
+    struct Slot {
+        std::shared_ptr<const model::LoadedModel> model;  // null while loading
+        bool loading = false;
+    };
+    const Registry& registry_;
+    size_t capacity_;
+    mutable std::mutex mutex_;
+    std::condition_variable loaded_;
+    std::map<Key, Slot> slots_;
+    std::list<Key> recent_;  // most recent first
+};
+
+class TransferService {
+public:
+    TransferService(const Registry& registry, size_t cache_capacity)
+        : cache_(registry, cache_capacity) {}
+
+    // The server's TransferHandler: parses the BVH, refuses a motion longer than
+    // control.max_motion_seconds, loads (or reuses) both models, refuses one over
+    // control.max_transfer_frames after resampling to the models' rate, then runs
+    // diffusion::transfer_motion, calling control.interrupted at every diffusion step, and
+    // returns the BVH text of the result. Thread-safe.
+    Result<std::string> run(const net::TransferRequest& request, std::string_view bvh,
+                            const RegistryEntry& from, const RegistryEntry& to,
+                            const TransferControl& control = {});
+
+    const ModelCache& cache() const { return cache_; }
+
+private:
+    ModelCache cache_;
+};
+
+}  // namespace sb::coord

@@ -1,0 +1,156 @@
+#include "coordinator/store/registry.h"
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+
+#include <algorithm>
+
+#include "common/util/fs.h"
+#include "common/util/json.h"
+
+namespace sb::coord {
+
+namespace {
+
+constexpr std::string_view kEntryFormat = "stylebridge-registry-entry";
+constexpr const char* kBundleFiles[] = {"manifest.json", "manifest.sig", "weights.safetensors"};
+
+}  // namespace
+
+net::ModelInfo RegistryEntry::info() const {
+    return net::ModelInfo{style,          version,       site,        manifest_sha256,
+                          weights_sha256, weights_bytes, published_at};
+}
+
+std::optional<int64_t> parse_version_name(std::string_view name) {
+    if (name.empty() || name.size() > 18 || name[0] == '0') return std::nullopt;
+    int64_t value = 0;
+    for (char c : name) {
+        if (c < '0' || c > '9') return std::nullopt;
+        value = value * 10 + (c - '0');
+    }
+    return value;
+}
+
+std::string entry_to_json(const RegistryEntry& e) {
+    json::Object o;
+    o["format"] = std::string(kEntryFormat);
+    o["v"] = kRegistryEntryVersion;
+    o["style"] = e.style;
+    o["version"] = e.version;
+    o["site"] = e.site;
+    o["manifest_sha256"] = e.manifest_sha256;
+    o["weights_sha256"] = e.weights_sha256;
+    o["weights_bytes"] = e.weights_bytes;
+    o["published_at"] = e.published_at;
+    o["accepted_at"] = e.accepted_at;
+    o["upload"] = e.upload;
+    return json::dump_pretty(o);
+}
+
+Result<RegistryEntry> entry_from_json(std::string_view text) {
+    SB_ASSIGN_OR_RETURN(json::Value value, json::parse(text));
+    if (!value.is_object()) return Status::corrupt("entry.json must be a JSON object");
+    const json::Object& o = value.as_object();
+    SB_RETURN_IF_ERROR(json::only_keys(o,
+                                       {"format", "v", "style", "version", "site", "manifest_sha256",
+                                        "weights_sha256", "weights_bytes", "published_at",
+                                        "accepted_at", "upload"},
+                                       "entry.json"));
+    SB_ASSIGN_OR_RETURN(std::string format, json::get_string(o, "format", 64));
+    if (format != kEntryFormat) return Status::corrupt("entry.json: wrong format");
+    SB_ASSIGN_OR_RETURN(int64_t v, json::get_int(o, "v", 1, 1 << 20));
+    if (v != kRegistryEntryVersion) return Status::corrupt("entry.json: unsupported version");
+    RegistryEntry e;
+    SB_ASSIGN_OR_RETURN(e.style, json::get_string(o, "style", net::kMaxNameLength));
+    SB_ASSIGN_OR_RETURN(e.version, json::get_int(o, "version", 1, INT64_MAX));
+    SB_ASSIGN_OR_RETURN(e.site, json::get_string(o, "site", net::kMaxNameLength));
+    SB_ASSIGN_OR_RETURN(e.manifest_sha256, json::get_string(o, "manifest_sha256", 64));
+    SB_ASSIGN_OR_RETURN(e.weights_sha256, json::get_string(o, "weights_sha256", 64));
+    SB_ASSIGN_OR_RETURN(e.weights_bytes, json::get_int(o, "weights_bytes", 0, INT64_MAX));
+    SB_ASSIGN_OR_RETURN(e.published_at, json::get_int(o, "published_at", 0, INT64_MAX));
+    SB_ASSIGN_OR_RETURN(e.accepted_at, json::get_string(o, "accepted_at", 32));
+    SB_ASSIGN_OR_RETURN(e.upload, json::get_string(o, "upload", 64));
+    return e;
+}
+
+std::filesystem::path Registry::version_dir(const std::string& style, int64_t version) const {
+    return models_dir_ / style / std::to_string(version);
+}
+
+Result<std::vector<RegistryEntry>> Registry::scan() const {
+    std::vector<RegistryEntry> entries;
+    std::error_code ec;
+    if (!std::filesystem::is_directory(models_dir_, ec)) {
+        return Status::not_found(models_dir_.string() + ": no registry directory");
+    }
+    for (const auto& style_dir : std::filesystem::directory_iterator(models_dir_, ec)) {
+        std::string style = style_dir.path().filename().string();
+        if (!net::is_valid_name(style) || !style_dir.is_directory()) continue;
+        for (const auto& version_dir : std::filesystem::directory_iterator(style_dir.path(), ec)) {
+            std::optional<int64_t> version = parse_version_name(version_dir.path().filename().string());
+            if (!version || !version_dir.is_directory()) continue;
+            auto entry_path = version_dir.path() / "entry.json";
+            Result<std::string> text = util::read_file(entry_path, 1 << 16);
+            if (!text.ok()) {
+                return Status::corrupt(entry_path.string() + ": " + text.status().message() +
+                                       " (a version directory not made by the coordinator?)");
+            }
+            Result<RegistryEntry> entry = entry_from_json(*text);
+            if (!entry.ok()) return entry.status().with_prefix(entry_path.string());
+            if (entry->style != style || entry->version != *version) {
+                return Status::corrupt(entry_path.string() + ": says " + entry->style + "/" +
+                                       std::to_string(entry->version) + " (moved by hand?)");
+            }
+            entries.push_back(std::move(*entry));
+        }
+        if (ec) return Status::io_error(style_dir.path().string() + ": " + ec.message());
+    }
+    if (ec) return Status::io_error(models_dir_.string() + ": " + ec.message());
+    std::sort(entries.begin(), entries.end(), [](const RegistryEntry& a, const RegistryEntry& b) {
+        return a.style != b.style ? a.style < b.style : a.version < b.version;
+    });
+    return entries;
+}
+
+Result<RegistryEntry> Registry::publish(RegistryEntry entry, const std::filesystem::path& bundle_dir) {
+    if (!net::is_valid_name(entry.style)) {
+        return Status::invalid_argument("style " + net::quote_untrusted(entry.style) +
+                                        " is not a valid name");
+    }
+    std::filesystem::path style_dir = models_dir_ / entry.style;
+    if (!std::filesystem::exists(style_dir)) {
+        SB_RETURN_IF_ERROR(util::ensure_directory(style_dir));
+        SB_RETURN_IF_ERROR(util::fsync_directory(models_dir_));
+    }
+    int64_t latest = 0;
+    std::error_code ec;
+    for (const auto& d : std::filesystem::directory_iterator(style_dir, ec)) {
+        if (auto v = parse_version_name(d.path().filename().string())) latest = std::max(latest, *v);
+    }
+    if (ec) return Status::io_error(style_dir.string() + ": " + ec.message());
+    if (entry.version == 0) entry.version = latest + 1;
+    if (entry.version <= latest) {
+        return Status::already_exists(style_dir.string() + ": version " +
+                                      std::to_string(entry.version) +
+                                      " is not after the latest stored version " +
+                                      std::to_string(latest) + " (version numbers are never reused)");
+    }
+
+    for (const char* name : kBundleFiles) SB_RETURN_IF_ERROR(util::fsync_file(bundle_dir / name));
+    SB_RETURN_IF_ERROR(util::write_file_atomic(bundle_dir / "entry.json", entry_to_json(entry)));
+    SB_RETURN_IF_ERROR(util::fsync_directory(bundle_dir));
+
+    std::filesystem::path target = version_dir(entry.style, entry.version);
+    // rename(2) of a directory onto a missing path is atomic; onto an existing one it fails.
+    if (std::rename(bundle_dir.c_str(), target.c_str()) != 0) {
+        return Status::io_error("cannot move the bundle to " + target.string() + ": " +
+                                std::strerror(errno));
+    }
+    SB_RETURN_IF_ERROR(util::fsync_directory(style_dir));
+    SB_RETURN_IF_ERROR(util::fsync_directory(bundle_dir.parent_path()));
+    return entry;
+}
+
+}  // namespace sb::coord

@@ -1,0 +1,148 @@
+#include "coordinator/store/withdrawals.h"
+
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+
+#include "common/audit/audit_log.h"
+#include "common/net/protocol.h"
+#include "common/util/fs.h"
+#include "common/util/json.h"
+#include "coordinator/store/registry.h"
+
+namespace sb::coord {
+
+namespace {
+
+constexpr std::string_view kWithdrawalsFormat = "stylebridge-withdrawals";
+
+}  // namespace
+
+const Withdrawal* Withdrawals::find(const std::string& style, int64_t version) const {
+    for (const Withdrawal& w : withdrawn) {
+        if (w.style == style && w.version == version) return &w;
+    }
+    return nullptr;
+}
+
+std::filesystem::path withdrawals_path(const StorePaths& store) {
+    return store.root / "withdrawn.json";
+}
+
+Result<Withdrawals> read_withdrawals(const std::filesystem::path& path) {
+    std::error_code ec;
+    if (!std::filesystem::exists(path, ec)) return Withdrawals{};
+    SB_ASSIGN_OR_RETURN(std::string text, util::read_file(path, 16u << 20));
+    Result<json::Value> value = json::parse(text);
+    if (!value.ok()) return value.status().with_prefix(path.string());
+    if (!value->is_object()) return Status::corrupt(path.string() + ": must be a JSON object");
+    const json::Object& o = value->as_object();
+    SB_RETURN_IF_ERROR(json::only_keys(o, {"format", "version", "withdrawn"}, path.string()));
+    Result<std::string> format = json::get_string(o, "format", 64);
+    if (!format.ok() || *format != kWithdrawalsFormat) {
+        return Status::corrupt(path.string() + ": not a stylebridge-withdrawals file");
+    }
+    Result<int64_t> version = json::get_int(o, "version", 0, 1 << 20);
+    if (!version.ok() || *version != kStoreFormatVersion) {
+        return Status::corrupt(path.string() + ": unsupported version (this build reads 1)");
+    }
+    SB_ASSIGN_OR_RETURN(const json::Array* items, json::get_array(o, "withdrawn", 1 << 20));
+    Withdrawals out;
+    for (size_t i = 0; i < items->size(); ++i) {
+        const std::string where = path.string() + ": withdrawn[" + std::to_string(i) + "]";
+        const json::Value& item = (*items)[i];
+        if (!item.is_object()) return Status::corrupt(where + ": must be an object");
+        const json::Object& e = item.as_object();
+        Status keys = json::only_keys(e, {"style", "version", "reason", "time"}, "entry");
+        if (!keys.ok()) return Status::corrupt(where + ": " + keys.message());
+        Withdrawal w;
+        Result<std::string> style = json::get_string(e, "style", net::kMaxNameLength);
+        Result<int64_t> number = json::get_int(e, "version", 1, INT64_MAX);
+        Result<std::string> reason = json::get_string(e, "reason", kMaxWithdrawReason);
+        Result<std::string> time = json::get_string(e, "time", 32);
+        for (const Status& s : {style.status(), number.status(), reason.status(), time.status()}) {
+            if (!s.ok()) return Status::corrupt(where + ": " + s.message());
+        }
+        w.style = *style;
+        w.version = *number;
+        w.reason = *reason;
+        w.time = *time;
+        out.withdrawn.push_back(std::move(w));
+    }
+    return out;
+}
+
+Status write_withdrawals(const std::filesystem::path& path, const Withdrawals& withdrawals) {
+    json::Array items;
+    for (const Withdrawal& w : withdrawals.withdrawn) {
+        json::Object e;
+        e["style"] = w.style;
+        e["version"] = w.version;
+        e["reason"] = w.reason;
+        e["time"] = w.time;
+        items.emplace_back(std::move(e));
+    }
+    json::Object o;
+    o["format"] = std::string(kWithdrawalsFormat);
+    o["version"] = kStoreFormatVersion;
+    o["withdrawn"] = std::move(items);
+    return util::write_file_atomic(path, json::dump_pretty(o));
+}
+
+Result<Withdrawal> withdraw_model(const StorePaths& store, const std::string& style,
+                                  int64_t version, const std::string& reason) {
+    if (!net::is_valid_name(style)) {
+        return Status::invalid_argument("--style " + net::quote_untrusted(style) +
+                                        ": use 1-64 of a-z 0-9 _ -");
+    }
+    std::string why = net::safe_message(reason, kMaxWithdrawReason);
+    if (why.empty()) return Status::invalid_argument("--reason must say why (it is shown to clients)");
+    const std::filesystem::path path = withdrawals_path(store);
+    SB_ASSIGN_OR_RETURN(FileLock lock, FileLock::acquire(path));
+    SB_ASSIGN_OR_RETURN(std::vector<RegistryEntry> entries, Registry(store.models()).scan());
+    bool exists = false;
+    for (const RegistryEntry& e : entries) exists = exists || (e.style == style && e.version == version);
+    if (!exists) {
+        return Status::not_found("no model " + style + "/" + std::to_string(version) +
+                                 " in the registry (see `coordinator models`)");
+    }
+    SB_ASSIGN_OR_RETURN(Withdrawals withdrawals, read_withdrawals(path));
+    if (const Withdrawal* done = withdrawals.find(style, version)) {
+        return Status::already_exists(style + "/" + std::to_string(version) +
+                                      " was already withdrawn at " + done->time + ": " +
+                                      done->reason);
+    }
+    Withdrawal w{style, version, why, audit::utc_now()};
+    json::Object detail;
+    detail["style"] = style;
+    detail["version"] = version;
+    // Recorded first: a withdrawal the log does not show does not happen.
+    SB_RETURN_IF_ERROR(record_operator_action(store, "models-withdraw", why, detail));
+    withdrawals.withdrawn.push_back(w);
+    SB_RETURN_IF_ERROR(write_withdrawals(path, withdrawals));
+    return w;
+}
+
+Result<FileLock> FileLock::acquire(const std::filesystem::path& path) {
+    const std::string lock_path = path.string() + ".lock";
+    int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (fd < 0) {
+        return Status::io_error(lock_path + ": cannot open: " + std::strerror(errno));
+    }
+    while (::flock(fd, LOCK_EX) != 0) {
+        if (errno == EINTR) continue;
+        Status failed = Status::io_error(lock_path + ": cannot lock: " + std::strerror(errno));
+        ::close(fd);
+        return failed;
+    }
+    return FileLock(fd);
+}
+
+FileLock::~FileLock() {
+    if (fd_ >= 0) ::close(fd_);
+}
+
+}  // namespace sb::coord
