@@ -15,11 +15,22 @@ at::Tensor vector_tensor(const std::vector<float>& values) {
 }  // namespace
 
 CachedModelDenoiser::CachedModelDenoiser(model::Denoiser denoiser, const at::Tensor& condition,
-                                         const DdimGrid& grid)
-    : denoiser_(std::move(denoiser)), timesteps_(grid.timesteps) {
+                                         const DdimGrid& grid, double guidance)
+    : denoiser_(std::move(denoiser)), guidance_(guidance), timesteps_(grid.timesteps) {
     TORCH_CHECK(condition.dim() == 3, "expected condition [N, W, C], got ", condition.sizes());
+    TORCH_CHECK(std::isfinite(guidance) && guidance >= 0, "guidance must be finite and >= 0, got ",
+                guidance);
     torch::NoGradGuard no_grad;
-    cache_ = denoiser_->prepare(condition, timesteps_);
+    if (guidance_ == 1.0) {
+        cache_ = denoiser_->prepare(condition, timesteps_);
+        return;
+    }
+    // Guided: one cache over [conditioned rows; null rows], so each step is one forward of 2N
+    // rows rather than two of N (at batch 1 the dispatch overhead would double otherwise).
+    const int64_t n = condition.size(0);
+    const at::Tensor keep =
+        torch::cat({torch::ones({n}, torch::kBool), torch::zeros({n}, torch::kBool)});
+    cache_ = denoiser_->prepare(torch::cat({condition, condition}), timesteps_, keep);
 }
 
 at::Tensor CachedModelDenoiser::predict_x0(const at::Tensor& x_t, int64_t t) {
@@ -27,7 +38,13 @@ at::Tensor CachedModelDenoiser::predict_x0(const at::Tensor& x_t, int64_t t) {
     const auto it = std::lower_bound(timesteps_.begin(), timesteps_.end(), t);
     TORCH_CHECK(it != timesteps_.end() && *it == t, "diffusion time ", t,
                 " is not on the grid this denoiser was prepared for");
-    return denoiser_->forward_cached(x_t, static_cast<size_t>(it - timesteps_.begin()), cache_);
+    const auto step = static_cast<size_t>(it - timesteps_.begin());
+    if (guidance_ == 1.0) return denoiser_->forward_cached(x_t, step, cache_);
+    const int64_t n = x_t.size(0);
+    const at::Tensor both = denoiser_->forward_cached(torch::cat({x_t, x_t}), step, cache_);
+    const at::Tensor conditional = both.narrow(0, 0, n);
+    const at::Tensor null = both.narrow(0, n, n);
+    return null + guidance_ * (conditional - null);
 }
 
 Standardizer::Standardizer(const motion::Standardization& s)
@@ -60,13 +77,13 @@ WindowPlan plan_for(const StyleModel& model, const at::Tensor& condition_raw,
 }  // namespace
 
 StyleSampler::StyleSampler(const StyleModel& model, const at::Tensor& condition_raw,
-                           const DdimGrid& grid, int64_t min_overlap)
+                           const DdimGrid& grid, int64_t min_overlap, double guidance)
     : standardizer_(*model.standardization),
       grid_(grid),
       plan_(plan_for(model, condition_raw, min_overlap)),
       window_denoiser_(model.denoiser,
                        split_windows(standardizer_.condition_to_model(condition_raw), plan_),
-                       grid_),
+                       grid_, guidance),
       windowed_(window_denoiser_, plan_) {}
 
 at::Tensor StyleSampler::invert(const at::Tensor& features_raw, const StepObserver& observer) {

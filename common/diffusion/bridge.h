@@ -40,14 +40,19 @@ struct StyleModel {
 // at every step. predict_x0 accepts only the grid's times.
 class CachedModelDenoiser : public X0Denoiser {
 public:
-    // condition: [N, W, C] float32, standardized in this model's units.
-    CachedModelDenoiser(model::Denoiser denoiser, const at::Tensor& condition, const DdimGrid& grid);
+    // condition: [N, W, C] float32, standardized in this model's units. guidance g != 1 is
+    // classifier-free guidance on the condition: x0 = x0_null + g (x0_cond - x0_null), where
+    // x0_null is the model's prediction with its learned null condition (trained by condition
+    // dropout), from one forward of 2N rows per step; g = 1 is the conditional model alone.
+    CachedModelDenoiser(model::Denoiser denoiser, const at::Tensor& condition, const DdimGrid& grid,
+                        double guidance = 1.0);
     // x_t: [N, W, F] float32 -> x0_hat [N, W, F].
     at::Tensor predict_x0(const at::Tensor& x_t, int64_t t) override;
 
 private:
     model::Denoiser denoiser_;
-    model::DenoiserCache cache_;
+    model::DenoiserCache cache_;  // guided: over [condition; null condition], 2N rows
+    double guidance_ = 1.0;
     std::vector<int64_t> timesteps_;
 };
 
@@ -69,8 +74,9 @@ class StyleSampler {
 public:
     // condition_raw: [B, T, C] float32 raw condition of the motions this sampler serves.
     // min_overlap: frames shared by neighbouring windows (0: a third of the model's frames).
+    // guidance: of the condition, see CachedModelDenoiser (1: none).
     StyleSampler(const StyleModel& model, const at::Tensor& condition_raw, const DdimGrid& grid,
-                 int64_t min_overlap = 0);
+                 int64_t min_overlap = 0, double guidance = 1.0);
     StyleSampler(const StyleSampler&) = delete;  // windowed_ refers to window_denoiser_
     StyleSampler& operator=(const StyleSampler&) = delete;
 

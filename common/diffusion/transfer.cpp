@@ -100,6 +100,10 @@ Status TransferOptions::validate() const {
         return Status::invalid_argument("renoise time " + std::to_string(renoise_time) +
                                         " outside [0, 999]");
     }
+    if (!(path_guidance >= 0.0 && path_guidance <= 4.0)) {
+        return Status::invalid_argument("path guidance " + std::to_string(path_guidance) +
+                                        " outside [0, 4]");
+    }
     if (window_overlap < 0) {
         return Status::invalid_argument("window overlap " + std::to_string(window_overlap) +
                                         " is negative");
@@ -178,7 +182,8 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
                                    if (progress) progress("invert", level, options.steps);
                                });
     }
-    StyleSampler target_sampler(target, condition, grid, options.window_overlap);
+    StyleSampler target_sampler(target, condition, grid, options.window_overlap,
+                                options.path_guidance);
     const StepObserver decode_observer = [&](int level, const at::Tensor&) {
         if (progress) progress("decode", options.steps - level, options.steps);
     };

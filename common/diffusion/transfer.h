@@ -50,6 +50,16 @@ struct TransferOptions {
     // 1.3 at 10 steps, 4.6 at 50, 7.8 at 100, lag-1 autocorrelation 0.8) and another model
     // decodes it into jitter; from t = 200 the latent is near white (std 1.03, lag-1 0.2).
     int64_t renoise_time = 200;
+    // Classifier-free guidance of the target model's decoding on the path (the condition), in
+    // [0, 4]: x0 = x0_null + g (x0_path - x0_null), with the null condition every model learns
+    // by condition dropout. 1: the path-conditioned model alone (the paper). The output's path
+    // is the source's either way (it is the condition, not a feature); g < 1 lets the target
+    // style's own body motion weigh more than what its model learned to do on such a path.
+    // Measured on real walks (docs/transfer-quality.md): a slow style's model on a fast
+    // source's path makes a faster style's posture (the elderly model sampled on normal and
+    // exhausted paths: 11-22 % classified elderly); at 0.75 vanilla's transfers are classified
+    // as the target in 93 % (81 % at 1), KMCG's 100 %, FMD unchanged.
+    double path_guidance = 0.75;
     uint64_t seed = 0;           // of the projection and renoise noise; same seed, same output
     int64_t window_overlap = 0;  // frames shared by neighbouring windows (0: a third of a clip)
 

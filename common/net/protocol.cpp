@@ -180,7 +180,7 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
                                            {"v", "kind", "id", "from", "to", "method", "steps",
                                             "keyframes", "alpha", "seed", "from_version",
                                             "to_version", "blend_frames", "keyframe_restyle",
-                                            "renoise_time"},
+                                            "renoise_time", "path_guidance"},
                                            kind));
         SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
         if (frames[1].empty()) return invalid("transfer needs a BVH motion as its payload");
@@ -221,6 +221,13 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
         }
         if (h.contains("renoise_time")) {
             SB_ASSIGN_OR_RETURN(r.renoise_time, json::get_int(h, "renoise_time", 0, 999));
+        }
+        if (h.contains("path_guidance")) {
+            SB_ASSIGN_OR_RETURN(const double g, json::get_double(h, "path_guidance"));
+            if (!std::isfinite(g) || g < 0 || g > 4) {
+                return invalid("field 'path_guidance' must be in [0, 4]");
+            }
+            r.path_guidance = g;
         }
         return RequestBody(std::move(r));
     }
@@ -425,6 +432,7 @@ std::vector<std::string> encode_request(const Request& request) {
                        if (r.to_version != 0) h["to_version"] = r.to_version;
                        if (r.blend_frames) h["blend_frames"] = *r.blend_frames;
                        if (r.keyframe_restyle) h["keyframe_restyle"] = *r.keyframe_restyle;
+                       if (r.path_guidance) h["path_guidance"] = *r.path_guidance;
                        if (r.renoise_time) h["renoise_time"] = *r.renoise_time;
                        payload = true;
                    },

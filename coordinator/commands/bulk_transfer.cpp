@@ -155,6 +155,7 @@ json::Value job_json(const std::string& input_sha256, const ResolvedModel& from,
     o["blend_frames"] = options.blend_frames;
     o["keyframe_restyle"] = options.keyframe_restyle;
     o["renoise_time"] = options.renoise_time;
+    o["path_guidance"] = options.path_guidance;
     o["measurement_noise"] =
         std::string(diffusion::measurement_noise_name(options.measurement_noise));
     o["seed"] = static_cast<int64_t>(options.seed);
@@ -573,6 +574,10 @@ int bulk_transfer_command(const std::vector<std::string>& args) {
                  "0 = from the clean motion (default " +
                      std::to_string(diffusion::TransferOptions{}.renoise_time) + ")",
                  &config.options.renoise_time, int64_t{0}, int64_t{999})
+        .add_double("--path-guidance", "G",
+                    "guidance of the target model on each motion's path, 1 = none (default " +
+                        json::dump(json::Value(diffusion::TransferOptions{}.path_guidance)) + ")",
+                    &config.options.path_guidance, 0.0, 4.0)
         .add_int("--seed", "S", "seed of the KMCG projection and renoise noise (default 0)", &seed)
         .add_int("--version", "V", "model version of both styles (default: latest)",
                  &config.version, int64_t{1})

@@ -4,7 +4,7 @@
 //   coordinator transfer --connect tcp://HOST:PORT --key FILE --coordinator-key FILE
 //       --from A --to B --motion IN.bvh --out OUT.bvh
 //       [--method vanilla|projection|kmcg] [--steps S] [--keyframes K] [--alpha A]
-//       [--blend B] [--keyframe-restyle W] [--renoise T] [--seed S]
+//       [--blend B] [--keyframe-restyle W] [--renoise T] [--path-guidance G] [--seed S]
 //       [--version V | --from-version V --to-version V] [--threads T] [--timeout S] [--json]
 //
 // Local (--store): the models are read from DIR/models/<style>/<version>/
@@ -17,7 +17,7 @@
 // The output is BVH on the input's skeleton at 30 fps, as long as the input, replaced atomically
 // (a failure leaves an existing OUT.bvh as it was). --json prints one object on stdout:
 //   {"from": {"style", "version"}, "to": {"style", "version"}, "method", "steps", "keyframes",
-//    "alpha", "blend_frames" and "keyframe_restyle" (local), "seed", "frames_in", "fps_in",
+//    "alpha", "blend_frames", "keyframe_restyle", "renoise_time" and "path_guidance" (local), "seed", "frames_in", "fps_in",
 //    "frames_out", "fps_out", "seconds", "output"}
 // and, for a remote transfer, "coordinator" (the endpoint) and "audit_seq" (the coordinator's
 // audit record of the request).
@@ -54,6 +54,7 @@ struct TransferCommandConfig {
     bool blend_given = false;     // --blend was on the command line (sent only then)
     bool restyle_given = false;   // --keyframe-restyle was on the command line
     bool renoise_given = false;   // --renoise was on the command line
+    bool guidance_given = false;  // --path-guidance was on the command line
     std::string from_style;    // style of the input motion
     std::string to_style;      // style to transfer to
     std::string motion_path;   // input BVH
@@ -178,6 +179,7 @@ Status run_local_transfer(const TransferCommandConfig& config) {
         o["blend_frames"] = options.blend_frames;
         o["keyframe_restyle"] = options.keyframe_restyle;
         o["renoise_time"] = options.renoise_time;
+        o["path_guidance"] = options.path_guidance;
         o["seed"] = static_cast<int64_t>(options.seed);
         o["frames_in"] = input.frames();
         o["fps_in"] = input.fps;
@@ -226,6 +228,7 @@ Status run_remote_transfer(const TransferCommandConfig& config) {
     if (config.blend_given) request.blend_frames = config.options.blend_frames;
     if (config.restyle_given) request.keyframe_restyle = config.options.keyframe_restyle;
     if (config.renoise_given) request.renoise_time = config.options.renoise_time;
+    if (config.guidance_given) request.path_guidance = config.options.path_guidance;
 
     spdlog::info("transfer {} -> {} on {} ({} frames at {} fps)", config.from_style,
                  config.to_style, config.connect, input.frames(), input.fps);
@@ -322,6 +325,11 @@ int transfer_command(const std::vector<std::string>& args) {
                  "0 = from the clean motion (default " +
                      std::to_string(diffusion::TransferOptions{}.renoise_time) + ")",
                  &config.options.renoise_time, int64_t{0}, int64_t{999})
+        .add_double("--path-guidance", "G",
+                    "classifier-free guidance of the target model on the motion's path: "
+                    "x0 = null + G (path - null), 1 = the path-conditioned model alone (default " +
+                        sb::json::dump(sb::json::Value(sb::diffusion::TransferOptions{}.path_guidance)) + ")",
+                    &config.options.path_guidance, 0.0, 4.0)
         .add_int("--seed", "S", "seed of the KMCG projection and renoise noise (default 0)",
                  &seed)
         .add_int("--version", "V", "model version of both styles (default: latest)",
@@ -342,6 +350,7 @@ int transfer_command(const std::vector<std::string>& args) {
             config.blend_given = command.given("--blend");
             config.restyle_given = command.given("--keyframe-restyle");
             config.renoise_given = command.given("--renoise");
+            config.guidance_given = command.given("--path-guidance");
             return config.validate();
         },
         [&]() -> Status {

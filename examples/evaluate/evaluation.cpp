@@ -379,7 +379,8 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
                                                  a.keyframes.begin() + begin + count);
         auto start = std::chrono::steady_clock::now();
         diffusion::StyleSampler source(a.view(), condition, grid);
-        diffusion::StyleSampler target(b.view(), condition, grid);
+        diffusion::StyleSampler target(b.view(), condition, grid, 0,
+                                       options.transfer.path_guidance);
         const at::Tensor latent = diffusion::source_latent(source, features, grid, options.transfer,
                                                            static_cast<uint64_t>(begin));
         latents.push_back(latent);
@@ -767,6 +768,7 @@ json::Value to_json(const EvaluationResult& r) {
         std::string(diffusion::measurement_noise_name(o.transfer.measurement_noise));
     protocol["seed"] = static_cast<int64_t>(o.transfer.seed);
     protocol["renoise_time"] = o.transfer.renoise_time;
+    protocol["path_guidance"] = o.transfer.path_guidance;
     protocol["fpd_poses_per_150_frames"] = o.fpd_poses;
     protocol["cycle"] = o.cycle;
     protocol["generated"] = o.generated;
@@ -944,7 +946,7 @@ std::string format_report(const EvaluationResult& r) {
         << "keyframe restyle " << o.transfer.keyframe_restyle << ", "
         << diffusion::measurement_noise_name(o.transfer.measurement_noise)
         << " measurement noise, seed " << o.transfer.seed << ", renoise to t = "
-        << o.transfer.renoise_time << "\n"
+        << o.transfer.renoise_time << ", path guidance " << o.transfer.path_guidance << "\n"
         << "  FMD: per-frame joint speed + acceleration magnitudes (FK, metres) vs references of "
            "the target (or source) style\n"
         << "  body FMD: the same on body-frame positions (joints minus the root, heading removed): "

@@ -87,6 +87,11 @@ int main(int argc, char** argv) {
                  "(0 = DDIB from the clean motion, default " +
                      std::to_string(sb::diffusion::TransferOptions{}.renoise_time) + ")",
                  &options.transfer.renoise_time, int64_t{0}, int64_t{999})
+        .add_double("--path-guidance", "G",
+                    "classifier-free guidance of the target's decoding on the source's path: "
+                    "x0 = null + G (path - null); 1 = none (default " +
+                        sb::json::dump(sb::json::Value(sb::diffusion::TransferOptions{}.path_guidance)) + ")",
+                    &options.transfer.path_guidance, 0.0, 4.0)
         .add_double("--fpd-poses", "P", "salient poses per 150 frames for FPD (default 5)",
                     &options.fpd_poses, 0.01, 150.0)
         .add_flag("--no-cycle", "skip the cycle-consistency transfers (Table 1)", &no_cycle)

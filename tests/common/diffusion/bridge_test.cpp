@@ -295,6 +295,47 @@ TEST_CASE("transfer: motions shorter than a clip run at their own length", "[dif
     CHECK(out->frames() == 25);
 }
 
+TEST_CASE("bridge: path guidance combines the conditioned and the null-condition predictions",
+          "[diffusion]") {
+    const auto skeleton = test::test_skeleton();
+    const auto style = test::make_tiny_style(skeleton, 3);
+    const DdimGrid grid = grid_of(10);
+    const int64_t f = style.layout.feature_dim();
+    model::Denoiser denoiser = style.denoiser;
+    torch::NoGradGuard no_grad;
+    const auto walk = test::procedural_walk(skeleton, 60, 30.0);
+    const at::Tensor cond =
+        Standardizer(style.standardization).condition_to_model(raw_condition(style, walk));
+    const at::Tensor two_cond = torch::cat({cond, cond});
+    const at::Tensor x = torch::randn({2, 60, f});
+    CachedModelDenoiser plain(style.denoiser, two_cond, grid);
+    CachedModelDenoiser unguided(style.denoiser, two_cond, grid, 1.0);
+    for (int64_t t : {grid.timesteps.front(), grid.timesteps.back()}) {
+        const at::Tensor time = torch::full({2}, t, torch::kLong);
+        const at::Tensor with_path = denoiser->forward(x, time, two_cond);
+        const at::Tensor without =
+            denoiser->forward(x, time, two_cond, torch::zeros({2}, torch::kBool));
+        // The learned null condition is not the path: guidance has something to weigh.
+        REQUIRE((with_path - without).abs().max().item<double>() > 1e-3);
+        CHECK(torch::equal(unguided.predict_x0(x, t), plain.predict_x0(x, t)));
+        for (double g : {0.0, 0.75, 2.0}) {
+            INFO("guidance " << g << ", t " << t);
+            CachedModelDenoiser guided(style.denoiser, two_cond, grid, g);
+            const at::Tensor expected = without + g * (with_path - without);
+            CHECK(torch::allclose(guided.predict_x0(x, t), expected, 1e-5, 1e-5));
+        }
+    }
+    CHECK_THROWS(CachedModelDenoiser(style.denoiser, two_cond, grid, -0.5));
+    TransferOptions options;
+    CHECK(options.path_guidance == 0.75);
+    options.path_guidance = 4.5;
+    CHECK_FALSE(options.validate().ok());
+    options.path_guidance = -0.1;
+    CHECK_FALSE(options.validate().ok());
+    options.path_guidance = 0.0;
+    CHECK(options.validate().ok());
+}
+
 TEST_CASE("transfer: renoising before the inversion is seeded, bounded, and off at 0",
           "[diffusion]") {
     const auto skeleton = test::test_skeleton();

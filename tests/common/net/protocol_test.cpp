@@ -74,7 +74,13 @@ TEST_CASE("protocol: every request kind round-trips", "[net][protocol]") {
     CHECK(got.seed == 42);
     CHECK(got.from_version == 0);  // latest
     CHECK(got.to_version == 0);
+    CHECK_FALSE(got.path_guidance.has_value());  // absent: the coordinator's default
     CHECK(t->payload == "HIERARCHY\n");
+    transfer.path_guidance = 1.25;
+    auto guided = round_trip({12, transfer, "HIERARCHY\n"});
+    REQUIRE(guided.ok());
+    CHECK(std::get<TransferRequest>(guided->body).path_guidance == 1.25);
+    transfer.path_guidance.reset();
 
     // Pinned versions and every transfer method travel too.
     transfer.from_version = 3;
@@ -100,6 +106,9 @@ TEST_CASE("protocol: transfer options out of range are refused with the field's 
     CHECK(status(ok_rest + R"(,"keyframes":5})").ok());
     CHECK_THAT(status(ok_rest + R"(,"keyframes":1001})").message(), Catch::Contains("keyframes"));
     CHECK_THAT(status(ok_rest + R"(,"keyframes":"5"})").message(), Catch::Contains("keyframes"));
+    CHECK_THAT(status(ok_rest + R"(,"keyframes":5,"path_guidance":4.5})").message(),
+               Catch::Contains("path_guidance"));
+    CHECK(status(ok_rest + R"(,"keyframes":5,"path_guidance":0})").ok());
     CHECK_THAT(status(ok_rest + R"(,"keyframes":5,"from_version":0})").message(),
                Catch::Contains("from_version"));
     CHECK_THAT(status(R"("method":"cyclegan","steps":8,"alpha":1,"seed":0,"keyframes":5})")
