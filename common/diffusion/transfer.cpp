@@ -47,7 +47,10 @@ KmcgOptions kmcg_options(TransferMethod method, const TransferOptions& options) 
     KmcgOptions kmcg;
     kmcg.gradient = method == TransferMethod::kKmcg;
     kmcg.project = method != TransferMethod::kVanilla;
-    kmcg.alpha = options.alpha;
+    // The gradient step is taken at every decoding step, so a fixed per-step alpha would add up
+    // to twice the correction at 100 steps as at 50 (on real walks it made KMCG's FMD rise with
+    // the step count for one pair): alpha is the step at kAlphaReferenceSteps, scaled per step.
+    kmcg.alpha = options.alpha * kAlphaReferenceSteps / static_cast<double>(options.steps);
     kmcg.blend_frames = options.blend_frames;
     kmcg.noise = options.measurement_noise;
     kmcg.seed = options.seed;

@@ -30,7 +30,8 @@ struct TransferOptions {
     int steps = 50;          // DDIM steps, one grid for inversion and decoding
     double keyframes = 5.0;  // KMCG keyframes per 150 frames
     int min_gap = 15;        // minimum frames between two keyframes
-    double alpha = 0.1;      // KMCG step (alpha / ||r||) grad ||r||^2; SPEC says 1, measured
+    double alpha = 0.1;      // KMCG step (alpha / ||r||) grad ||r||^2 at 50 DDIM steps (scaled
+                             // by 50 / steps, see kmcg_options); SPEC says 1, measured
                              // 0.1 (examples/evaluate: >= 0.3 breaks the FMD bar)
     int blend_frames = 14;   // frames a keyframe's projection fades over (0: hard)
     // How far the keyframe poses move from the source's raw poses towards their offsets from
@@ -65,6 +66,11 @@ struct TransferOptions {
 
     Status validate() const;
 };
+
+// The DDIM step count at which TransferOptions::alpha is the per-step KMCG step; at S steps
+// each step takes alpha * kAlphaReferenceSteps / S, so the total correction does not grow with
+// the step count (the paper's constant per-step alpha is the same at 50 steps).
+inline constexpr double kAlphaReferenceSteps = 50.0;
 
 // The sampler switches of `method` with the step, blend and seed of `options` (whose own
 // method is ignored, so one TransferOptions serves every method of an evaluation).

@@ -336,6 +336,22 @@ TEST_CASE("bridge: path guidance combines the conditioned and the null-condition
     CHECK(options.validate().ok());
 }
 
+TEST_CASE("transfer: the KMCG step is alpha at 50 DDIM steps and shrinks with finer grids",
+          "[diffusion]") {
+    TransferOptions options;
+    options.alpha = 0.2;
+    options.steps = 50;
+    CHECK(kmcg_options(TransferMethod::kKmcg, options).alpha == Approx(0.2));
+    options.steps = 100;
+    CHECK(kmcg_options(TransferMethod::kKmcg, options).alpha == Approx(0.1));
+    options.steps = 10;
+    CHECK(kmcg_options(TransferMethod::kKmcg, options).alpha == Approx(1.0));
+    // The switches follow the method, not options.method.
+    CHECK_FALSE(kmcg_options(TransferMethod::kProjection, options).gradient);
+    CHECK(kmcg_options(TransferMethod::kProjection, options).project);
+    CHECK_FALSE(kmcg_options(TransferMethod::kVanilla, options).project);
+}
+
 TEST_CASE("transfer: renoising before the inversion is seeded, bounded, and off at 0",
           "[diffusion]") {
     const auto skeleton = test::test_skeleton();
