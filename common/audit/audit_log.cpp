@@ -436,7 +436,7 @@ Result<Receipt> AuditLog::append(const Entry& entry) {
     known_size_ += line.size();
     last_seq_ = record.seq;
     last_hash_ = record.hash;
-    return Receipt{record.seq, record.hash};
+    return Receipt{record.seq, record.hash, record.time};
 }
 
 }  // namespace sb::audit

@@ -66,6 +66,7 @@ struct Record {
 struct Receipt {
     int64_t seq = 0;
     std::string hash;
+    std::string time;  // the record's own "time"
 };
 
 struct VerifyReport {

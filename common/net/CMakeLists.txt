@@ -1,3 +1,3 @@
 # Identities, the wire protocol and the ZeroMQ transport. Nothing here uses LibTorch.
-sb_add_library(sb_net SOURCES identity.cpp protocol.cpp transport.cpp uploader.cpp
+sb_add_library(sb_net SOURCES identity.cpp protocol.cpp statements.cpp transport.cpp uploader.cpp
                PUBLIC sb_crypto cppzmq PRIVATE spdlog::spdlog)

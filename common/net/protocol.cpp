@@ -131,13 +131,28 @@ json::Object receipt_object(const ReceiptReply& r) {
     return o;
 }
 
+Result<ReceiptReply> receipt_fields(const json::Object& h) {
+    ReceiptReply r;
+    SB_ASSIGN_OR_RETURN(r.style, get_name(h, "style"));
+    SB_ASSIGN_OR_RETURN(r.version, json::get_int(h, "version", 1, INT64_MAX));
+    SB_ASSIGN_OR_RETURN(r.site, get_name(h, "site"));
+    SB_ASSIGN_OR_RETURN(r.manifest_sha256, get_hex(h, "manifest_sha256", 64));
+    SB_ASSIGN_OR_RETURN(r.weights_sha256, get_hex(h, "weights_sha256", 64));
+    SB_ASSIGN_OR_RETURN(r.audit_seq, json::get_int(h, "audit_seq", 1, INT64_MAX));
+    SB_ASSIGN_OR_RETURN(r.audit_hash, get_hex(h, "audit_hash", 64));
+    SB_ASSIGN_OR_RETURN(r.time, json::get_string(h, "time", 32));
+    SB_ASSIGN_OR_RETURN(r.signature, get_hex(h, "signature", 128));
+    return r;
+}
+
 Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Object& h,
                                         std::span<const std::string_view> frames) {
     const std::string& kind = envelope.kind;
-    if (kind == "ping" || kind == "list-models") {
+    if (kind == "ping" || kind == "list-models" || kind == "audit-head") {
         SB_RETURN_IF_ERROR(json::only_keys(h, {"v", "kind", "id"}, kind));
         SB_RETURN_IF_ERROR(check_payload(frames, false, kind));
         if (kind == "ping") return RequestBody(PingRequest{});
+        if (kind == "audit-head") return RequestBody(AuditHeadRequest{});
         return RequestBody(ListModelsRequest{});
     }
     if (kind == "publish-begin") {
@@ -180,7 +195,7 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
                                            {"v", "kind", "id", "from", "to", "method", "steps",
                                             "keyframes", "alpha", "seed", "from_version",
                                             "to_version", "blend_frames", "keyframe_restyle",
-                                            "renoise_time", "path_guidance"},
+                                            "renoise_time", "path_guidance", "receipt"},
                                            kind));
         SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
         if (frames[1].empty()) return invalid("transfer needs a BVH motion as its payload");
@@ -228,6 +243,9 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
                 return invalid("field 'path_guidance' must be in [0, 4]");
             }
             r.path_guidance = g;
+        }
+        if (h.contains("receipt")) {
+            SB_ASSIGN_OR_RETURN(r.want_receipt, json::get_bool(h, "receipt"));
         }
         return RequestBody(std::move(r));
     }
@@ -286,27 +304,31 @@ Result<ReplyBody> decode_reply_body(const Envelope& envelope, const json::Object
                                             "audit_hash", "time", "signature"},
                                            kind));
         SB_RETURN_IF_ERROR(check_payload(frames, false, kind));
-        ReceiptReply r;
-        SB_ASSIGN_OR_RETURN(r.style, get_name(h, "style"));
-        SB_ASSIGN_OR_RETURN(r.version, json::get_int(h, "version", 1, INT64_MAX));
-        SB_ASSIGN_OR_RETURN(r.site, get_name(h, "site"));
-        SB_ASSIGN_OR_RETURN(r.manifest_sha256, get_hex(h, "manifest_sha256", 64));
-        SB_ASSIGN_OR_RETURN(r.weights_sha256, get_hex(h, "weights_sha256", 64));
-        SB_ASSIGN_OR_RETURN(r.audit_seq, json::get_int(h, "audit_seq", 1, INT64_MAX));
-        SB_ASSIGN_OR_RETURN(r.audit_hash, get_hex(h, "audit_hash", 64));
-        SB_ASSIGN_OR_RETURN(r.time, json::get_string(h, "time", 32));
-        SB_ASSIGN_OR_RETURN(r.signature, get_hex(h, "signature", 128));
+        SB_ASSIGN_OR_RETURN(ReceiptReply r, receipt_fields(h));
         return ReplyBody(std::move(r));
     }
     if (kind == "transfer-result") {
         SB_RETURN_IF_ERROR(json::only_keys(
-            h, {"v", "kind", "id", "from_version", "to_version", "audit_seq"}, kind));
+            h, {"v", "kind", "id", "from_version", "to_version", "audit_seq", "receipt"}, kind));
         SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
         TransferReply r;
         SB_ASSIGN_OR_RETURN(r.from_version, json::get_int(h, "from_version", 1, INT64_MAX));
         SB_ASSIGN_OR_RETURN(r.to_version, json::get_int(h, "to_version", 1, INT64_MAX));
         SB_ASSIGN_OR_RETURN(r.audit_seq, json::get_int(h, "audit_seq", 1, INT64_MAX));
+        if (h.contains("receipt")) {
+            Result<TransferReceipt> receipt = transfer_receipt_from_json(h.at("receipt"));
+            if (!receipt.ok()) return invalid("transfer-result: " + receipt.status().message());
+            r.receipt = std::move(*receipt);
+        }
         return ReplyBody(std::move(r));
+    }
+    if (kind == "audit-head") {
+        SB_RETURN_IF_ERROR(json::only_keys(h, {"v", "kind", "id", "head"}, kind));
+        SB_RETURN_IF_ERROR(check_payload(frames, false, kind));
+        SB_RETURN_IF_ERROR(json::member(h, "head").status());
+        Result<AuditHead> head = audit_head_from_json(h.at("head"));
+        if (!head.ok()) return invalid("audit-head: " + head.status().message());
+        return ReplyBody(AuditHeadReply{std::move(*head)});
     }
     if (kind == "error") {
         SB_RETURN_IF_ERROR(json::only_keys(h, {"v", "kind", "id", "code", "message"}, kind));
@@ -385,6 +407,7 @@ std::string_view request_kind(const RequestBody& body) {
                           [](const PublishChunkRequest&) { return std::string_view("publish-chunk"); },
                           [](const PublishCommitRequest&) { return std::string_view("publish-commit"); },
                           [](const TransferRequest&) { return std::string_view("transfer"); },
+                          [](const AuditHeadRequest&) { return std::string_view("audit-head"); },
                       },
                       body);
 }
@@ -396,6 +419,7 @@ std::string_view reply_kind(const ReplyBody& body) {
                           [](const UploadReply&) { return std::string_view("upload"); },
                           [](const ReceiptReply&) { return std::string_view("receipt"); },
                           [](const TransferReply&) { return std::string_view("transfer-result"); },
+                          [](const AuditHeadReply&) { return std::string_view("audit-head"); },
                           [](const ErrorReply&) { return std::string_view("error"); },
                       },
                       body);
@@ -407,6 +431,7 @@ std::vector<std::string> encode_request(const Request& request) {
     std::visit(Overloaded{
                    [](const PingRequest&) {},
                    [](const ListModelsRequest&) {},
+                   [](const AuditHeadRequest&) {},
                    [&](const PublishBeginRequest& r) {
                        h["style"] = r.style;
                        h["manifest_bytes"] = static_cast<int64_t>(r.manifest_bytes);
@@ -434,6 +459,7 @@ std::vector<std::string> encode_request(const Request& request) {
                        if (r.keyframe_restyle) h["keyframe_restyle"] = *r.keyframe_restyle;
                        if (r.path_guidance) h["path_guidance"] = *r.path_guidance;
                        if (r.renoise_time) h["renoise_time"] = *r.renoise_time;
+                       if (r.want_receipt) h["receipt"] = true;
                        payload = true;
                    },
                },
@@ -472,8 +498,10 @@ std::vector<std::string> encode_reply(const Reply& reply) {
                        h["from_version"] = r.from_version;
                        h["to_version"] = r.to_version;
                        h["audit_seq"] = r.audit_seq;
+                       if (r.receipt) h["receipt"] = transfer_receipt_to_json(*r.receipt);
                        payload = std::string(reply.payload);
                    },
+                   [&](const AuditHeadReply& r) { h["head"] = audit_head_to_json(r.head); },
                    [&](const ErrorReply& r) {
                        h["code"] = r.code;
                        h["message"] = safe_message(r.message);
@@ -519,6 +547,154 @@ std::string receipt_signed_bytes(const ReceiptReply& receipt) {
     o["format"] = "stylebridge-receipt";
     o["v"] = kProtocolVersion;
     return json::dump(o);
+}
+
+namespace {
+
+// The format and version members every statement starts with; refuses another format.
+Status check_statement_format(const json::Object& o, std::string_view format) {
+    SB_ASSIGN_OR_RETURN(std::string found, json::get_string(o, "format", 64));
+    if (found != format) {
+        return invalid("a " + std::string(format) + " was expected, this is " +
+                       quote_untrusted(found));
+    }
+    SB_ASSIGN_OR_RETURN(int64_t version, json::get_int(o, "v", 0, INT32_MAX));
+    if (version != kStatementFormatVersion) {
+        return invalid(std::string(format) + " version " + std::to_string(version) +
+                       " is not supported (this side reads version " +
+                       std::to_string(kStatementFormatVersion) + ")");
+    }
+    return {};
+}
+
+json::Object statement_object(std::string_view format) {
+    json::Object o;
+    o["format"] = std::string(format);
+    o["v"] = kStatementFormatVersion;
+    return o;
+}
+
+json::Object transfer_receipt_unsigned(const TransferReceipt& r) {
+    json::Object o = statement_object(kTransferReceiptFormat);
+    o["coordinator_key"] = r.coordinator_key;
+    o["client"] = r.client;
+    o["from"] = r.from_style;
+    o["from_version"] = r.from_version;
+    o["to"] = r.to_style;
+    o["to_version"] = r.to_version;
+    o["request_seq"] = r.request_seq;
+    o["motion_sha256"] = r.motion_sha256;
+    o["audit_seq"] = r.audit_seq;
+    o["audit_hash"] = r.audit_hash;
+    o["time"] = r.time;
+    o["output_sha256"] = r.output_sha256;
+    o["output_bytes"] = r.output_bytes;
+    return o;
+}
+
+json::Object audit_head_unsigned(const AuditHead& head) {
+    json::Object o = statement_object(kAuditHeadFormat);
+    o["coordinator_key"] = head.coordinator_key;
+    o["seq"] = head.seq;
+    o["hash"] = head.hash;
+    o["time"] = head.time;
+    return o;
+}
+
+}  // namespace
+
+json::Object transfer_receipt_to_json(const TransferReceipt& receipt) {
+    json::Object o = transfer_receipt_unsigned(receipt);
+    o["signature"] = receipt.signature;
+    return o;
+}
+
+Result<TransferReceipt> transfer_receipt_from_json(const json::Value& value) {
+    if (!value.is_object()) return invalid("a transfer receipt must be a JSON object");
+    const json::Object& o = value.as_object();
+    SB_RETURN_IF_ERROR(json::only_keys(o,
+                                       {"format", "v", "coordinator_key", "client", "from",
+                                        "from_version", "to", "to_version", "request_seq",
+                                        "motion_sha256", "audit_seq", "audit_hash", "time",
+                                        "output_sha256", "output_bytes", "signature"},
+                                       "transfer receipt"));
+    SB_RETURN_IF_ERROR(check_statement_format(o, kTransferReceiptFormat));
+    TransferReceipt r;
+    SB_ASSIGN_OR_RETURN(r.coordinator_key, get_hex(o, "coordinator_key", 64));
+    SB_ASSIGN_OR_RETURN(r.client, get_name(o, "client"));
+    SB_ASSIGN_OR_RETURN(r.from_style, get_name(o, "from"));
+    SB_ASSIGN_OR_RETURN(r.from_version, json::get_int(o, "from_version", 1, INT64_MAX));
+    SB_ASSIGN_OR_RETURN(r.to_style, get_name(o, "to"));
+    SB_ASSIGN_OR_RETURN(r.to_version, json::get_int(o, "to_version", 1, INT64_MAX));
+    SB_ASSIGN_OR_RETURN(r.request_seq, json::get_int(o, "request_seq", 1, INT64_MAX));
+    SB_ASSIGN_OR_RETURN(r.motion_sha256, get_hex(o, "motion_sha256", 64));
+    SB_ASSIGN_OR_RETURN(r.audit_seq, json::get_int(o, "audit_seq", 1, INT64_MAX));
+    if (r.audit_seq <= r.request_seq) {
+        return invalid("transfer receipt: its reply record (" + std::to_string(r.audit_seq) +
+                       ") must follow its request record (" + std::to_string(r.request_seq) + ")");
+    }
+    SB_ASSIGN_OR_RETURN(r.audit_hash, get_hex(o, "audit_hash", 64));
+    SB_ASSIGN_OR_RETURN(r.time, json::get_string(o, "time", 32));
+    SB_ASSIGN_OR_RETURN(r.output_sha256, get_hex(o, "output_sha256", 64));
+    SB_ASSIGN_OR_RETURN(r.output_bytes, json::get_int(o, "output_bytes", 1,
+                                                      static_cast<int64_t>(kMaxPayloadBytes)));
+    SB_ASSIGN_OR_RETURN(r.signature, get_hex(o, "signature", 128));
+    return r;
+}
+
+std::string transfer_receipt_signed_bytes(const TransferReceipt& receipt) {
+    return json::dump(transfer_receipt_unsigned(receipt));
+}
+
+json::Object audit_head_to_json(const AuditHead& head) {
+    json::Object o = audit_head_unsigned(head);
+    o["signature"] = head.signature;
+    return o;
+}
+
+Result<AuditHead> audit_head_from_json(const json::Value& value) {
+    if (!value.is_object()) return invalid("an audit head must be a JSON object");
+    const json::Object& o = value.as_object();
+    SB_RETURN_IF_ERROR(json::only_keys(
+        o, {"format", "v", "coordinator_key", "seq", "hash", "time", "signature"}, "audit head"));
+    SB_RETURN_IF_ERROR(check_statement_format(o, kAuditHeadFormat));
+    AuditHead head;
+    SB_ASSIGN_OR_RETURN(head.coordinator_key, get_hex(o, "coordinator_key", 64));
+    SB_ASSIGN_OR_RETURN(head.seq, json::get_int(o, "seq", 1, INT64_MAX));
+    SB_ASSIGN_OR_RETURN(head.hash, get_hex(o, "hash", 64));
+    SB_ASSIGN_OR_RETURN(head.time, json::get_string(o, "time", 32));
+    SB_ASSIGN_OR_RETURN(head.signature, get_hex(o, "signature", 128));
+    return head;
+}
+
+std::string audit_head_signed_bytes(const AuditHead& head) {
+    return json::dump(audit_head_unsigned(head));
+}
+
+Result<json::Object> parse_statement(std::string_view text) {
+    if (text.size() > kMaxStatementBytes) {
+        return invalid("a receipt or head of " + std::to_string(text.size()) +
+                       " bytes; they are at most " + std::to_string(kMaxStatementBytes));
+    }
+    json::ParseOptions options;
+    options.max_bytes = kMaxStatementBytes;
+    options.max_depth = 2;
+    options.max_members = 64;
+    Result<json::Value> value = json::parse(text, options);
+    if (!value.ok()) return invalid("not valid JSON: " + value.status().message());
+    if (!value->is_object()) return invalid("must be a JSON object");
+    return std::move(value->as_object());
+}
+
+Result<ReceiptReply> publish_receipt_from_json(const json::Value& value) {
+    if (!value.is_object()) return invalid("a publish receipt must be a JSON object");
+    const json::Object& o = value.as_object();
+    SB_RETURN_IF_ERROR(json::only_keys(o,
+                                       {"style", "version", "site", "manifest_sha256",
+                                        "weights_sha256", "audit_seq", "audit_hash", "time",
+                                        "signature", "bytes", "resumed_from", "seconds"},
+                                       "publish receipt"));
+    return receipt_fields(o);
 }
 
 std::string error_code_for(const Status& status) {

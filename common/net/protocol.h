@@ -36,9 +36,11 @@
 //                                         |   weights_sha256, audit_seq, audit_hash, time,
 //                                         |   signature}
 //   transfer {from, to, method, steps,    | transfer-result {from_version, to_version,
-//     keyframes, alpha, seed,             |   audit_seq} [payload: BVH text]
-//     [from_version, to_version]}         |
-//     [payload: BVH text]                 |
+//     keyframes, alpha, seed,             |   audit_seq, [receipt]} [payload: BVH text]
+//     [from_version, to_version,          |   (receipt: a TransferReceipt object, sent only
+//      receipt: true]}                    |   when the request asked for one, so clients
+//     [payload: BVH text]                 |   older than receipts never see the field)
+//   audit-head                            | audit-head {head: an AuditHead object}
 // Any request may instead get: error {code, message}.
 //
 // An upload is the byte stream manifest.json || manifest.sig || weights.safetensors, sent in
@@ -91,6 +93,8 @@ struct PublishChunkRequest {
 struct PublishCommitRequest {
     std::string upload;
 };
+// The signed current head of the audit log; any registered peer may ask.
+struct AuditHeadRequest {};
 struct TransferRequest {
     std::string from_style;
     std::string to_style;
@@ -108,10 +112,13 @@ struct TransferRequest {
     std::optional<double> keyframe_restyle;     // [0, 1]
     std::optional<double> path_guidance;        // [0, 4]
     std::optional<int64_t> renoise_time;        // [0, 999]
+    // Ask for a signed TransferReceipt in the reply (optional on the wire, sent only when true).
+    bool want_receipt = false;
 };
 
 using RequestBody = std::variant<PingRequest, ListModelsRequest, PublishBeginRequest,
-                                 PublishChunkRequest, PublishCommitRequest, TransferRequest>;
+                                 PublishChunkRequest, PublishCommitRequest, TransferRequest,
+                                 AuditHeadRequest>;
 
 struct Request {
     uint64_t id = 0;
@@ -157,11 +164,70 @@ struct ReceiptReply {
     std::string time;
     std::string signature;  // hex, over receipt_signed_bytes()
 };
+// ---- signed statements a peer keeps (receipts and heads) -----------------------------------
+// Each is a JSON object that travels inside a reply header and is saved to a file as is:
+// {"format": "...", "v": kStatementFormatVersion, <fields>, "signature": hex}. The coordinator
+// signs (Ed25519, its own key) the canonical JSON (json::dump) of the object without
+// "signature"; "coordinator_key" names that key (hex), so a statement from another coordinator
+// is told apart from a forged one. `coordinator audit verify --expect FILE` checks one against
+// the log: the record at audit_seq must exist with audit_hash (and, for a transfer, the same
+// client and output digest).
+constexpr int kStatementFormatVersion = 1;
+constexpr const char* kTransferReceiptFormat = "stylebridge-transfer-receipt";
+constexpr const char* kAuditHeadFormat = "stylebridge-audit-head";
+constexpr size_t kMaxStatementBytes = 4u << 10;  // a statement file or header object
+
+// A transfer the coordinator answered: what was asked (client, styles and versions, the record
+// of the request and the SHA-256 of the BVH sent) and what it returned (the record of the reply,
+// its hash, and the SHA-256 and length of the BVH returned).
+struct TransferReceipt {
+    std::string coordinator_key;  // hex (64), the Ed25519 public key that signed
+    std::string client;           // the client's registered name
+    std::string from_style;
+    int64_t from_version = 0;
+    std::string to_style;
+    int64_t to_version = 0;
+    int64_t request_seq = 0;      // the audit record of the request
+    std::string motion_sha256;    // SHA-256 of the BVH bytes sent
+    int64_t audit_seq = 0;        // the audit record of the reply ("transfer-reply", "sent")
+    std::string audit_hash;       // that record's hash
+    std::string time;             // that record's time (UTC)
+    std::string output_sha256;    // SHA-256 of the BVH bytes returned
+    int64_t output_bytes = 0;
+    std::string signature;        // hex (128)
+};
+
+// The audit log's last record when the coordinator answered (the record of that audit-head
+// request itself, so the head covers everything before it).
+struct AuditHead {
+    std::string coordinator_key;  // hex (64)
+    int64_t seq = 0;
+    std::string hash;
+    std::string time;
+    std::string signature;        // hex (128)
+};
+
+json::Object transfer_receipt_to_json(const TransferReceipt& receipt);  // with "signature"
+Result<TransferReceipt> transfer_receipt_from_json(const json::Value& value);
+std::string transfer_receipt_signed_bytes(const TransferReceipt& receipt);
+json::Object audit_head_to_json(const AuditHead& head);
+Result<AuditHead> audit_head_from_json(const json::Value& value);
+std::string audit_head_signed_bytes(const AuditHead& head);
+// A publish receipt as `site_trainer publish --json` prints it: the receipt's fields, plus the
+// publisher's own "bytes", "resumed_from" and "seconds" (not signed, ignored).
+Result<ReceiptReply> publish_receipt_from_json(const json::Value& value);
+// Parses a saved statement (at most kMaxStatementBytes of JSON) into an object.
+Result<json::Object> parse_statement(std::string_view text);
+
 struct TransferReply {
     int64_t from_version = 0;
     int64_t to_version = 0;
     int64_t audit_seq = 0;  // the record of the request
+    std::optional<TransferReceipt> receipt{};  // when the request asked for one
     // the BVH travels as the payload
+};
+struct AuditHeadReply {
+    AuditHead head;
 };
 struct ErrorReply {
     std::string code;  // "invalid" | "refused" | "not-found" | "busy" | "unsupported" | "internal"
@@ -169,7 +235,7 @@ struct ErrorReply {
 };
 
 using ReplyBody = std::variant<PongReply, ModelsReply, UploadReply, ReceiptReply, TransferReply,
-                               ErrorReply>;
+                               AuditHeadReply, ErrorReply>;
 
 struct Reply {
     uint64_t id = 0;
