@@ -1,6 +1,7 @@
 #include "coordinator/client/remote_transfer.h"
 
 #include "common/net/identity.h"
+#include "common/net/statements.h"
 #include "common/net/transport.h"
 
 namespace sb::coord {
@@ -28,15 +29,23 @@ Result<RemoteTransferResult> remote_transfer(const RemoteTransferOptions& option
                                          pong.peer + "'; transfers need a key registered with "
                                          "--role client");
     }
+    net::TransferRequest request = options.request;
+    request.want_receipt = true;
     SB_ASSIGN_OR_RETURN(net::ClientReply reply,
-                        client.call(options.request, bvh, options.timeout, /*resend=*/false));
+                        client.call(request, bvh, options.timeout, /*resend=*/false));
     auto* result = std::get_if<net::TransferReply>(&reply.body);
     if (result == nullptr) {
         return Status::invalid_argument("coordinator answered transfer with " +
                                         std::string(net::reply_kind(reply.body)));
     }
+    if (!result->receipt) {
+        return Status::corrupt("the coordinator's transfer result carries no receipt; the output "
+                               "was not written (is the coordinator older than this client?)");
+    }
+    SB_RETURN_IF_ERROR(net::check_transfer_receipt(*result->receipt, coordinator.signing_key, bvh,
+                                                   reply.payload, request, pong.peer));
     return RemoteTransferResult{std::move(reply.payload), result->from_version, result->to_version,
-                                result->audit_seq};
+                                result->audit_seq, std::move(*result->receipt)};
 }
 
 }  // namespace sb::coord

@@ -26,10 +26,14 @@ struct RemoteTransferResult {
     int64_t from_version = 0;  // the model versions the coordinator used
     int64_t to_version = 0;
     int64_t audit_seq = 0;     // the coordinator's audit record of the request
+    net::TransferReceipt receipt;  // signed by the coordinator, checked against `bvh`
 };
 
 // Reads nothing but the two key files; `bvh` is the motion's text. Errors are the coordinator's
 // refusals (not-found style, busy, invalid motion) or transport failures with a clear message.
+// The request asks for a receipt; a reply whose receipt is missing, not signed by the pinned
+// coordinator key, or does not match the motion sent and returned is an error (kCorrupt) and
+// its motion is not returned.
 Result<RemoteTransferResult> remote_transfer(const RemoteTransferOptions& options,
                                              std::string_view bvh);
 

@@ -1,10 +1,15 @@
+#include <filesystem>
 #include <iostream>
+#include <optional>
 
 #include "common/audit/audit_log.h"
+#include "common/util/fs.h"
 #include "common/util/cli.h"
 #include "common/util/json.h"
+#include "coordinator/client/remote_audit.h"
 #include "coordinator/store/audit_report.h"
 #include "coordinator/commands/commands.h"
+#include "coordinator/store/expectation.h"
 #include "coordinator/store/store.h"
 
 namespace sb::coord {
@@ -14,46 +19,41 @@ int audit_verify_command(const std::vector<std::string>& args) {
     std::string expect;
     bool as_json = false;
     cli::Command command(
-        "coordinator audit verify --store DIR [--expect SEQ:HASH] [--json]",
+        "coordinator audit verify --store DIR [--expect SEQ:HASH|FILE] [--json]",
         "Checks the audit log's hash chain and every record's own hash; names the first broken "
-        "record (line, seq, what is wrong). --expect checks a receipt a site kept: record SEQ "
-        "must have hash HASH (this catches a rewritten log, which a chain alone cannot).");
+        "record (line, seq, what is wrong). --expect checks a statement a peer kept: SEQ:HASH "
+        "(record SEQ must have hash HASH), or a file: a publish receipt (`site_trainer publish "
+        "--json`), a transfer receipt (`coordinator transfer --connect ... --receipt FILE`) or an "
+        "audit head (`coordinator audit head`). A file's signature must verify with this store's "
+        "key and its record must say what it says. This catches a rewritten log, which a chain "
+        "alone cannot.");
     command.add_string("--store", "DIR", "coordinator store", &store, true)
-        .add_string("--expect", "SEQ:HASH", "a receipt to check (from `site_trainer publish`)",
+        .add_string("--expect", "SEQ:HASH|FILE", "a receipt or head a site or client kept",
                     &expect)
         .add_flag("--json", "print JSON", &as_json);
     return cli::run("coordinator", command, args, nullptr, [&]() -> Status {
         SB_ASSIGN_OR_RETURN(StorePaths paths, open_store(store));
-        int64_t expect_seq = 0;
-        std::string expect_hash;
+        std::optional<Expectation> expectation;
         if (!expect.empty()) {
-            auto colon = expect.find(':');
-            if (colon == std::string::npos) {
-                return Status::invalid_argument("--expect must be SEQ:HASH, got '" + expect + "'");
+            std::string text = expect;
+            if (std::filesystem::is_regular_file(expect)) {
+                SB_ASSIGN_OR_RETURN(text, util::read_file(expect, net::kMaxStatementBytes));
             }
-            try {
-                expect_seq = std::stoll(expect.substr(0, colon));
-            } catch (const std::exception&) {
-                return Status::invalid_argument("--expect: SEQ must be a number");
-            }
-            expect_hash = expect.substr(colon + 1);
+            Result<Expectation> parsed = parse_expectation(text);
+            if (!parsed.ok()) return parsed.status().with_prefix("--expect " + expect);
+            expectation = std::move(*parsed);
         }
+        SB_ASSIGN_OR_RETURN(net::PublicIdentity coordinator,
+                            net::read_public_identity(paths.public_key()));
         SB_ASSIGN_OR_RETURN(audit::VerifyReport report,
-                            audit::verify_log(paths.audit_log(), !expect.empty()));
-        std::string receipt_problem;
-        if (!expect.empty()) {
-            if (expect_seq < 1 || expect_seq > static_cast<int64_t>(report.parsed.size())) {
-                receipt_problem = "record " + std::to_string(expect_seq) +
-                                  " is not in the verified log (" + std::to_string(report.records) +
-                                  " records): the log was truncated or rewritten";
-            } else if (report.parsed[static_cast<size_t>(expect_seq - 1)].hash != expect_hash) {
-                receipt_problem = "record " + std::to_string(expect_seq) +
-                                  " has a different hash than the receipt: the log was rewritten";
-            }
+                            audit::verify_log(paths.audit_log(), expectation.has_value()));
+        Status receipt;
+        if (expectation) {
+            receipt = check_expectation(*expectation, report.parsed, coordinator.signing_key);
         }
         if (as_json) {
             json::Object o;
-            o["ok"] = report.ok && receipt_problem.empty();
+            o["ok"] = report.ok && receipt.ok();
             o["records"] = report.records;
             o["last_hash"] = report.last_hash;
             if (!report.ok) {
@@ -62,7 +62,7 @@ int audit_verify_command(const std::vector<std::string>& args) {
                 o["problem"] = report.problem;
                 o["torn_tail"] = report.torn_tail;
             }
-            if (!expect.empty()) o["receipt"] = receipt_problem.empty() ? "matches" : receipt_problem;
+            if (expectation) o["receipt"] = receipt.ok() ? "matches" : receipt.message();
             std::cout << json::dump_pretty(o);
         }
         if (!report.ok) {
@@ -70,13 +70,13 @@ int audit_verify_command(const std::vector<std::string>& args) {
                                    std::to_string(report.bad_line) + " (seq " +
                                    std::to_string(report.bad_seq) + "): " + report.problem);
         }
-        if (!receipt_problem.empty()) {
-            return Status::corrupt(paths.audit_log().string() + ": " + receipt_problem);
+        if (!receipt.ok()) {
+            return Status::corrupt(paths.audit_log().string() + ": " + receipt.message());
         }
         if (!as_json) {
             std::cout << "audit log ok: " << report.records << " records, last hash "
                       << report.last_hash << "\n";
-            if (!expect.empty()) std::cout << "receipt " << expect << " matches\n";
+            if (expectation) std::cout << describe_expectation(*expectation) << " matches\n";
         }
         return {};
     });
@@ -129,6 +129,50 @@ int audit_repair_command(const std::vector<std::string>& args) {
                                : "nothing to repair: the audit log verifies\n");
         return {};
     });
+}
+
+int audit_head_command(const std::vector<std::string>& args) {
+    AuditHeadOptions options;
+    std::string key;
+    std::string coordinator_key;
+    std::string out;
+    int timeout_s = 10;
+    cli::Command command(
+        "coordinator audit head --connect tcp://HOST:PORT --key FILE --coordinator-key FILE "
+        "--out FILE",
+        "Asks a running coordinator for the signed head of its audit log (record number, hash, "
+        "time) and saves it after checking the signature against --coordinator-key. An auditor "
+        "checks a saved head later with `coordinator audit verify --expect FILE`.");
+    command.add_string("--connect", "tcp://HOST:PORT", "the coordinator's endpoint",
+                       &options.endpoint, true)
+        .add_string("--key", "FILE", "this site's or client's site.key (site_trainer keygen)", &key,
+                    true)
+        .add_string("--coordinator-key", "FILE", "the coordinator's public key (coordinator.pub)",
+                    &coordinator_key, true)
+        .add_string("--out", "FILE", "where to save the head (JSON, replaced atomically)", &out,
+                    true)
+        .add_int("--timeout", "S", "seconds to wait for the answer (default 10)", &timeout_s, 1,
+                 3600);
+    return cli::run(
+        "coordinator", command, args,
+        [&]() -> Status {
+            if (options.endpoint.rfind("tcp://", 0) != 0) {
+                return Status::invalid_argument("--connect must be tcp://HOST:PORT, got '" +
+                                                options.endpoint + "'");
+            }
+            return {};
+        },
+        [&]() -> Status {
+            options.key = key;
+            options.coordinator_key = coordinator_key;
+            options.timeout = std::chrono::seconds(timeout_s);
+            SB_ASSIGN_OR_RETURN(net::AuditHead head, fetch_audit_head(options));
+            SB_RETURN_IF_ERROR(
+                util::write_file_atomic(out, json::dump_pretty(net::audit_head_to_json(head))));
+            std::cout << "audit head: record " << head.seq << ", hash " << head.hash << ", "
+                      << head.time << " (saved to " << out << ")\n";
+            return {};
+        });
 }
 
 }  // namespace sb::coord

@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
         {"models withdraw", "withdraw a model version (listings, transfers)", models_withdraw_command},
         {"audit verify", "check the audit log's hash chain", audit_verify_command},
         {"audit report", "summarise what crossed the boundary", audit_report_command},
+        {"audit head", "save a running coordinator's signed audit head", audit_head_command},
         {"audit repair", "repair a torn last audit record, recording the repair", audit_repair_command},
         {"serve", "accept bundles and transfer requests (CURVE + allowlist)", serve_command},
         {"transfer", "transfer a BVH motion from one style to another", transfer_command},

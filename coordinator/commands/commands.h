@@ -21,6 +21,8 @@ int models_withdraw_command(const std::vector<std::string>& args);
 int audit_verify_command(const std::vector<std::string>& args);
 int audit_report_command(const std::vector<std::string>& args);
 int audit_repair_command(const std::vector<std::string>& args);
+// audit head --connect ... --key FILE --coordinator-key FILE --out FILE: save the signed head.
+int audit_head_command(const std::vector<std::string>& args);
 int serve_command(const std::vector<std::string>& args);
 // Transfer (issue 4): transfer --store DIR --from A --to B --motion IN --out OUT [...].
 int transfer_command(const std::vector<std::string>& args);

@@ -50,6 +50,7 @@ struct TransferCommandConfig {
     std::string key;              // this client's secret key file (remote)
     std::string coordinator_key;  // the coordinator's public key file, pinned (remote)
     int timeout_s = 600;          // how long a remote transfer may take, seconds
+    std::string receipt_path;     // where to save the coordinator's signed receipt (remote)
     bool threads_given = false;   // --threads was on the command line
     bool blend_given = false;     // --blend was on the command line (sent only then)
     bool restyle_given = false;   // --keyframe-restyle was on the command line
@@ -103,9 +104,10 @@ struct TransferCommandConfig {
                 return Status::invalid_argument("--seed must be at most " +
                                                 std::to_string(INT64_MAX) + " for --connect");
             }
-        } else if (!key.empty() || !coordinator_key.empty()) {
+        } else if (!key.empty() || !coordinator_key.empty() || !receipt_path.empty()) {
             return Status::invalid_argument(
-                "--key and --coordinator-key are for --connect; a --store transfer needs no keys");
+                "--key, --coordinator-key and --receipt are for --connect; a --store transfer "
+                "needs no keys and gets no receipt");
         }
         SB_RETURN_IF_ERROR(check_style_name(from_style).with_prefix("--from"));
         SB_RETURN_IF_ERROR(check_style_name(to_style).with_prefix("--to"));
@@ -240,6 +242,10 @@ Status run_remote_transfer(const TransferCommandConfig& config) {
     SB_ASSIGN_OR_RETURN(motion::Motion output,
                         motion::parse_bvh(result.bvh, "the coordinator's reply"));
     SB_RETURN_IF_ERROR(util::write_file_atomic(config.out_path, result.bvh));
+    if (!config.receipt_path.empty()) {
+        SB_RETURN_IF_ERROR(util::write_file_atomic(
+            config.receipt_path, json::dump_pretty(net::transfer_receipt_to_json(result.receipt))));
+    }
 
     const StoredModel from{config.from_style, result.from_version, {}};
     const StoredModel to{config.to_style, result.to_version, {}};
@@ -300,6 +306,10 @@ int transfer_command(const std::vector<std::string>& args) {
                     &config.coordinator_key)
         .add_int("--timeout", "S", "with --connect: seconds to wait for the result (default 600)",
                  &config.timeout_s, 1, 86400)
+        .add_string("--receipt", "FILE",
+                    "with --connect: save the coordinator's signed receipt (check it later with "
+                    "`coordinator audit verify --expect FILE`)",
+                    &config.receipt_path)
         .add_string("--from", "STYLE", "style of the input motion", &config.from_style, true)
         .add_string("--to", "STYLE", "style to transfer to", &config.to_style, true)
         .add_string("--motion", "IN.bvh", "input motion", &config.motion_path, true)

@@ -24,8 +24,9 @@
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
-#include "coordinator/store/publication.h"
+#include "coordinator/server/receipts.h"
 #include "coordinator/server/refusal_tally.h"
+#include "coordinator/store/publication.h"
 #include "coordinator/store/sites.h"
 #include "coordinator/store/uploads.h"
 #include "coordinator/store/withdrawals.h"
@@ -479,6 +480,26 @@ struct Server::Impl {
                      reply_frames(request.id, net::PongReply{peer, role, kServerName}));
     }
 
+    // The head is the record of this request itself, so it covers everything answered before.
+    template <typename Refuse>
+    void handle_request(zmq::socket_t& router, const net::InboundMessage& message,
+                        const net::Request& request, const std::string& peer,
+                        const std::string& kind, Refuse& refuse, const net::AuditHeadRequest&) {
+        Result<audit::Receipt> recorded =
+            record(peer, kind, message.total_bytes, message.sha256, "accepted", "");
+        if (!recorded.ok()) {
+            refuse(kind, audit_unavailable());
+            return;
+        }
+        Result<net::AuditHead> head = make_audit_head(identity, *recorded);
+        if (!head.ok()) {
+            net::send_to(router, message.routing_id, error_frames(request.id, head.status()));
+            return;
+        }
+        net::send_to(router, message.routing_id,
+                     reply_frames(request.id, net::AuditHeadReply{std::move(*head)}));
+    }
+
     template <typename Refuse>
     void handle_request(zmq::socket_t& router, const net::InboundMessage& message,
                         const net::Request& request, const std::string& peer,
@@ -819,15 +840,21 @@ struct Server::Impl {
                          detail);
             return Outgoing{job.routing_id, error_frames(job.request_id, out.status())};
         }
-        if (!record(job.peer, "transfer-reply", out->size(), util::sha256_hex(*out), "sent", "",
-                    detail)
-                 .ok()) {
+        Result<audit::Receipt> sent = record(job.peer, "transfer-reply", out->size(),
+                                             util::sha256_hex(*out), "sent", "", detail);
+        if (!sent.ok()) {
             return Outgoing{job.routing_id, error_frames(job.request_id, audit_unavailable())};
         }
-        return Outgoing{job.routing_id,
-                        reply_frames(job.request_id,
-                                     net::TransferReply{job.from.version, job.to.version, job.audit_seq},
-                                     *out)};
+        net::TransferReply reply{job.from.version, job.to.version, job.audit_seq, std::nullopt};
+        if (job.request.want_receipt) {
+            Result<net::TransferReceipt> receipt = make_transfer_receipt(
+                identity, job.peer, job.from, job.to, job.audit_seq, job.bvh, *sent, *out);
+            if (!receipt.ok()) {
+                return Outgoing{job.routing_id, error_frames(job.request_id, receipt.status())};
+            }
+            reply.receipt = std::move(*receipt);
+        }
+        return Outgoing{job.routing_id, reply_frames(job.request_id, std::move(reply), *out)};
     }
 
     static void push(zmq::socket_t& socket, const Outgoing& outgoing) {

@@ -18,6 +18,7 @@
 #include "common/motion/bvh.h"
 #include "common/net/identity.h"
 #include "common/net/transport.h"
+#include "common/net/statements.h"
 #include "common/net/uploader.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
@@ -652,6 +653,142 @@ TEST_CASE("federation: coordinator transfer --connect writes what --store writes
     auto out_of_bounds = transfer(out, remote, {"--renoise", "1000"});
     CHECK(out_of_bounds.exit_code == 2);
     CHECK(read(out) == remote_bvh);
+
+    d.process().signal(SIGTERM);
+    CHECK(d.process().wait(20s) == 0);
+}
+
+TEST_CASE("federation: the receipts and heads peers keep verify with audit verify --expect, "
+          "edited or foreign ones are refused",
+          "[coordinator][federation][integration][receipt]") {
+    Deployment d;
+    auto a = d.add("clinic-a", "site");
+    auto viewer = d.add("viewer", "client");
+    d.serve();
+    auto read = [](const std::filesystem::path& p) {
+        auto text = util::read_file(p, 1 << 26);
+        REQUIRE(text.ok());
+        return *text;
+    };
+    auto write = [](const std::filesystem::path& p, const std::string& text) {
+        REQUIRE(util::write_file_atomic(p, text).ok());
+    };
+    const std::string store = d.store().string();
+    const std::string pub = coord::StorePaths{d.store()}.public_key().string();
+
+    // The site keeps what `site_trainer publish --json` prints.
+    test::write_walk_model(d.dir() / "stomp-1", "stomp", 21);
+    auto published = d.publish(d.dir() / "stomp-1", a);
+    INFO(published.err);
+    REQUIRE(published.exit_code == 0);
+    const auto publish_receipt = d.dir() / "publish-receipt.json";
+    write(publish_receipt, published.out);
+
+    // The client keeps its transfer's receipt; it is of the bytes written.
+    const auto motion_path = d.dir() / "walk.bvh";
+    write(motion_path, test::walk_bvh(60));
+    auto transfer = [&](const std::string& coordinator_key, const std::filesystem::path& out,
+                        const std::filesystem::path& receipt) {
+        return run("coordinator",
+                   {"transfer", "--connect", d.endpoint(), "--key", (viewer / "site.key").string(),
+                    "--coordinator-key", coordinator_key, "--from", "stomp", "--to", "stomp",
+                    "--motion", motion_path.string(), "--out", out.string(), "--receipt",
+                    receipt.string(), "--method", "vanilla", "--steps", "2"});
+    };
+    const auto transfer_receipt = d.dir() / "transfer-receipt.json";
+    auto transferred = transfer(pub, d.dir() / "out.bvh", transfer_receipt);
+    INFO(transferred.err);
+    REQUIRE(transferred.exit_code == 0);
+    auto receipt_json = json::parse(read(transfer_receipt));
+    REQUIRE(receipt_json.ok());
+    auto receipt = net::transfer_receipt_from_json(*receipt_json);
+    REQUIRE(receipt.ok());
+    CHECK(receipt->client == "viewer");
+    CHECK(receipt->output_sha256 == util::sha256_hex(read(d.dir() / "out.bvh")));
+    CHECK(receipt->motion_sha256 == util::sha256_hex(read(motion_path)));
+
+    // Any peer keeps the signed head.
+    const auto head = d.dir() / "head.json";
+    auto headed = run("coordinator", {"audit", "head", "--connect", d.endpoint(), "--key",
+                                      (a / "site.key").string(), "--coordinator-key", pub, "--out",
+                                      head.string()});
+    INFO(headed.err);
+    REQUIRE(headed.exit_code == 0);
+
+    auto verify = [&](const std::filesystem::path& file) {
+        return run("coordinator", {"audit", "verify", "--store", store, "--expect", file.string()});
+    };
+    for (const auto& file : {publish_receipt, transfer_receipt, head}) {
+        auto verified = verify(file);
+        INFO(file.string() << ": " << verified.err);
+        CHECK(verified.exit_code == 0);
+        CHECK_THAT(verified.out, Catch::Contains("matches"));
+    }
+
+    // Edited after signing: one digit of the output digest, the version of the publication.
+    auto edited = *receipt_json;
+    std::string digest = edited["output_sha256"].as_string();
+    digest[0] = digest[0] == '0' ? '1' : '0';
+    edited["output_sha256"] = digest;
+    write(d.dir() / "edited.json", json::dump(edited));
+    auto refused = verify(d.dir() / "edited.json");
+    CHECK(refused.exit_code == 1);
+    CHECK_THAT(refused.err, Catch::Contains("edited or forged"));
+    auto publication = json::parse(published.out);
+    REQUIRE(publication.ok());
+    (*publication)["version"] = 2;
+    write(d.dir() / "edited-publish.json", json::dump(*publication));
+    refused = verify(d.dir() / "edited-publish.json");
+    CHECK(refused.exit_code == 1);
+    CHECK_THAT(refused.err, Catch::Contains("signature does not verify"));
+
+    // From another coordinator: the same facts signed with another store's key.
+    const auto other_store = d.dir() / "other-store";
+    REQUIRE(run("coordinator", {"init", "--store", other_store.string()}).exit_code == 0);
+    auto other = net::read_secret_identity(coord::StorePaths{other_store}.secret_key());
+    REQUIRE(other.ok());
+    net::TransferReceipt foreign = *receipt;
+    foreign.coordinator_key = net::signing_key_hex(other->public_identity.signing_key);
+    REQUIRE(net::sign_transfer_receipt(foreign, other->signing_secret).ok());
+    write(d.dir() / "foreign.json", json::dump(net::transfer_receipt_to_json(foreign)));
+    refused = verify(d.dir() / "foreign.json");
+    CHECK(refused.exit_code == 1);
+    CHECK_THAT(refused.err, Catch::Contains("signed by another coordinator"));
+    auto head_json = json::parse(read(head));
+    REQUIRE(head_json.ok());
+    auto foreign_head = net::audit_head_from_json(*head_json);
+    REQUIRE(foreign_head.ok());
+    foreign_head->coordinator_key = foreign.coordinator_key;
+    REQUIRE(net::sign_audit_head(*foreign_head, other->signing_secret).ok());
+    write(d.dir() / "foreign-head.json", json::dump(net::audit_head_to_json(*foreign_head)));
+    refused = verify(d.dir() / "foreign-head.json");
+    CHECK(refused.exit_code == 1);
+    CHECK_THAT(refused.err, Catch::Contains("signed by another coordinator"));
+
+    // A head the log no longer reaches: the log was cut back before the head's record.
+    const auto copy = d.dir() / "copy";
+    std::filesystem::create_directories(copy);
+    std::filesystem::copy(d.store(), copy / "store", std::filesystem::copy_options::recursive);
+    const auto copied_log = coord::StorePaths{copy / "store"}.audit_log();
+    std::string log_text = read(copied_log);
+    log_text.resize(log_text.rfind('\n', log_text.size() - 2) + 1);  // drop the last record
+    write(copied_log, log_text);
+    auto cut = run("coordinator", {"audit", "verify", "--store", (copy / "store").string(),
+                                   "--expect", head.string()});
+    CHECK(cut.exit_code == 1);
+    CHECK_THAT(cut.err, Catch::Contains("truncated or rewritten"));
+
+    // The client checks the receipt before it writes: a pinned key file with the coordinator's
+    // CURVE key but another signing key gets the transfer, refuses its receipt, writes nothing.
+    net::PublicIdentity mixed = d.coordinator_key();
+    mixed.signing_key = other->public_identity.signing_key;
+    write(d.dir() / "mixed.pub", net::public_identity_to_json(mixed));
+    auto unchecked = transfer((d.dir() / "mixed.pub").string(), d.dir() / "never.bvh",
+                              d.dir() / "never.json");
+    CHECK(unchecked.exit_code == 1);
+    CHECK_THAT(unchecked.err, Catch::Contains("receipt"));
+    CHECK_FALSE(std::filesystem::exists(d.dir() / "never.bvh"));
+    CHECK_FALSE(std::filesystem::exists(d.dir() / "never.json"));
 
     d.process().signal(SIGTERM);
     CHECK(d.process().wait(20s) == 0);
