@@ -24,6 +24,7 @@ Status ServerLimits::validate() const {
     if (upload_sweep_interval.count() < 1) {
         return Status::invalid_argument("upload_sweep_interval must be >= 1 ms");
     }
+    if (max_staging_bytes < 1) return Status::invalid_argument("max_staging_bytes must be >= 1");
     if (max_transfers_per_client < 1) {
         return Status::invalid_argument("max_transfers_per_client must be >= 1");
     }

@@ -41,6 +41,9 @@ struct ServerLimits {
     // How often unfinished uploads older than upload_max_age_hours (coordinator.json, default
     // 168) are removed while serving, besides at start. One unfinished upload per site at a time.
     std::chrono::milliseconds upload_sweep_interval{600000};  // ms
+    // Declared bytes of all unfinished uploads together (every site's); a publish-begin that
+    // would pass it is refused as busy until others finish or expire.
+    uint64_t max_staging_bytes = 8ull << 30;                // bytes (8 GiB)
 
     Status validate() const;
 };

@@ -946,6 +946,7 @@ Result<std::unique_ptr<Server>> Server::open(const ServerOptions& options,
     auto impl = std::make_unique<Impl>(options, store);
     impl->validate_bundle = std::move(validate_bundle);
     impl->run_transfer = std::move(run_transfer);
+    impl->uploads.set_max_total_bytes(options.limits.max_staging_bytes);
 
     impl->lock_fd = ::open(store.serve_lock().c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
     if (impl->lock_fd < 0 || ::flock(impl->lock_fd, LOCK_EX | LOCK_NB) != 0) {

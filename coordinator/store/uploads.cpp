@@ -174,6 +174,24 @@ Result<net::UploadReply> UploadArea::begin(const std::string& peer,
             discard(other);
         }
     }
+    // Staging in total: the declared sizes of every other site's unfinished upload.
+    if (max_total_bytes_ != UINT64_MAX) {
+        uint64_t staged = 0;
+        for (const auto& entry : std::filesystem::directory_iterator(dir_, ec)) {
+            Result<std::string> text = util::read_file(entry.path() / "plan.json", 1 << 16);
+            if (!text.ok()) continue;
+            if (Result<UploadPlan> other = plan_from_json(*text); other.ok()) {
+                staged += other->declared.total_bytes();
+            }
+        }
+        if (staged + begin.total_bytes() > max_total_bytes_) {
+            return Status::unavailable(
+                "the coordinator's staging area is full: " + std::to_string(staged) +
+                " bytes of unfinished uploads are staged and this one declares " +
+                std::to_string(begin.total_bytes()) + " (max_staging_bytes = " +
+                std::to_string(max_total_bytes_) + "); try again once they finish or expire");
+        }
+    }
     UploadPlan plan{id, peer, begin, audit::utc_now()};
     auto dir = upload_dir(id);
     SB_RETURN_IF_ERROR(util::ensure_directory(dir / "bundle"));

@@ -18,7 +18,8 @@
 // continue. Chunks are written without fsync: the SHA-256 of the whole stream is checked at
 // commit, and only then are the files fsynced and renamed into the registry. One upload per peer:
 // a publish-begin for a different bundle discards the peer's earlier unfinished upload, which
-// bounds the staging space to one bundle per registered site.
+// bounds the staging space to one bundle per registered site; set_max_total_bytes bounds the
+// total.
 namespace sb::coord {
 
 struct UploadPlan {
@@ -43,6 +44,11 @@ public:
 
     static std::string upload_id(std::string_view peer, const net::PublishBeginRequest& begin);
 
+    // Bounds the staging area in total: a new upload whose declared size would bring the sum of
+    // all unfinished uploads' declared sizes past `bytes` is refused (kUnavailable, naming
+    // max_staging_bytes). Unbounded unless set.
+    void set_max_total_bytes(uint64_t bytes) { max_total_bytes_ = bytes; }
+
     // Starts an upload, or finds the one already staged for the same declaration.
     Result<net::UploadReply> begin(const std::string& peer, const net::PublishBeginRequest& begin);
     // Writes a chunk at `offset`, which must be where the staged bytes end (a repeat of a chunk
@@ -63,6 +69,7 @@ private:
     std::filesystem::path upload_dir(const std::string& upload) const { return dir_ / upload; }
 
     std::filesystem::path dir_;
+    uint64_t max_total_bytes_ = UINT64_MAX;  // bytes declared by all unfinished uploads
 };
 
 }  // namespace sb::coord

@@ -14,6 +14,7 @@
 
 #include <atomic>
 #include <cstring>
+#include <fstream>
 #include <thread>
 
 #include <torch/torch.h>
@@ -247,7 +248,7 @@ TEST_CASE("security: a flood of unregistered keys costs one audit record while p
     test::ServerFixture server;
     auto viewer = server.add_peer("viewer", coord::Role::kClient);
     server.start();
-    constexpr int kStrangers = 300;  // examples/federation_bench --attack runs 5000
+    constexpr int kStrangers = 5000;
     std::atomic<int> refused{0};
     std::atomic<int> next{0};
     std::vector<std::thread> flood;
@@ -275,7 +276,9 @@ TEST_CASE("security: a flood of unregistered keys costs one audit record while p
     REQUIRE(server.stop().ok());
 
     int connect_records = 0;
+    int other_records = 0;  // anything but the registered client's own pings
     for (const audit::Record& r : records(server)) {
+        if (r.entry.peer != "viewer") ++other_records;
         if (r.entry.kind != "connect") continue;
         ++connect_records;
         CHECK(r.entry.peer == "unauthenticated");
@@ -284,6 +287,7 @@ TEST_CASE("security: a flood of unregistered keys costs one audit record while p
         CHECK(r.entry.detail.at("keys").as_array().size() <= 8);
     }
     CHECK(connect_records == 1);  // the shutdown summary; the interval (60 s) never passed
+    CHECK(other_records <= 10);   // 5000 strangers may cost at most 10 records
 }
 
 TEST_CASE("security: refused handshakes are summarized once per interval",
@@ -680,4 +684,112 @@ TEST_CASE("security: coordinator models withdraw takes effect on a running serve
     REQUIRE(withdrawn.ok());
     REQUIRE(withdrawn->withdrawn.size() == 1);
     CHECK(withdrawn->withdrawn[0].reason == "site asked? to withdraw ?");
+}
+
+TEST_CASE("security: staging is bounded in total and abandoned uploads are swept on a timer",
+          "[coordinator][security][limits][staging]") {
+    test::ServerFixture server;
+    auto a = server.add_peer("clinic-a", coord::Role::kSite);
+    auto b = server.add_peer("clinic-b", coord::Role::kSite);
+    server.start_options = [](coord::ServerOptions& options) {
+        options.limits.max_staging_bytes = 3u << 20;
+        options.limits.upload_sweep_interval = std::chrono::milliseconds(100);
+    };
+    server.start();
+    auto begin = [](const std::string& style, uint64_t weights_bytes) {
+        net::PublishBeginRequest r;
+        r.style = style;
+        r.manifest_bytes = 1000;
+        r.weights_bytes = weights_bytes;
+        r.sha256 = util::sha256_hex(style);
+        return r;
+    };
+    auto client_a = server.client(a);
+    auto client_b = server.client(b);
+    REQUIRE(client_a.call(begin("stomp", 2u << 20), {}, 10s, true).ok());
+    // Each site stages one upload; together they may not pass max_staging_bytes.
+    const auto uploads = coord::StorePaths{server.store()}.uploads();
+    auto full = client_b.call(begin("glide", 2u << 20), {}, 10s, true);
+    REQUIRE_FALSE(full.ok());
+    CHECK(full.status().code() == StatusCode::kUnavailable);
+    CHECK_THAT(full.status().message(), Catch::Contains("max_staging_bytes = 3145728"));
+    REQUIRE(client_b.call(begin("glide", 512u << 10), {}, 10s, true).ok());
+
+    // clinic-a abandons its upload: once older than upload_max_age_hours the running server's
+    // sweep removes it, with no restart, and clinic-b's large upload fits.
+    size_t aged = 0;
+    for (const auto& entry : std::filesystem::directory_iterator(uploads)) {
+        auto plan = util::read_file(entry.path() / "plan.json", 1 << 16);
+        REQUIRE(plan.ok());
+        if (plan->find("clinic-a") == std::string::npos) continue;
+        std::filesystem::last_write_time(entry.path() / "plan.json",
+                                         std::filesystem::file_time_type::clock::now() -
+                                             std::chrono::hours(24 * 365));
+        ++aged;
+    }
+    REQUIRE(aged == 1);
+    auto deadline = std::chrono::steady_clock::now() + 20s;
+    auto count = [&] {
+        size_t n = 0;
+        for ([[maybe_unused]] const auto& entry : std::filesystem::directory_iterator(uploads)) ++n;
+        return n;
+    };
+    while (count() != 1 && std::chrono::steady_clock::now() < deadline) {
+        std::this_thread::sleep_for(50ms);
+    }
+    CHECK(count() == 1);  // clinic-b's stays
+    CHECK(client_b.call(begin("glide", 2u << 20), {}, 10s, true).ok());
+    REQUIRE(server.stop().ok());
+}
+
+namespace {
+
+// This process's peak resident set (VmHWM), MiB. Each test case runs as its own process
+// (catch_discover_tests), so this is the peak of this test: server and peer.
+double peak_rss_mib() {
+    std::ifstream file("/proc/self/status");  // procfs files have no size to read ahead of
+    std::string line;
+    while (std::getline(file, line)) {
+        if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
+    }
+    FAIL("no VmHWM in /proc/self/status");
+    return 0;
+}
+
+}  // namespace
+
+TEST_CASE("security: a message of 64 frames of 8 MiB from a registered key is dropped in bounded memory",
+          "[coordinator][security][limits]") {
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    server.start();
+    RawPeer raw(site, server);
+    REQUIRE(raw.wait_event(ZMQ_EVENT_HANDSHAKE_SUCCEEDED, 10s));
+    // One 8 MiB buffer sent 64 times without copies, so the sending side adds ~8 MiB: what the
+    // peak shows beyond that is the server's.
+    static const std::string kFrame(8u << 20, 'x');
+    const std::string header = net::encode_request({9, net::PingRequest{}, {}})[0];
+    raw.socket.send(zmq::buffer(header), zmq::send_flags::sndmore);
+    for (int i = 0; i < 64; ++i) {
+        zmq::message_t frame(const_cast<char*>(kFrame.data()), kFrame.size(), nullptr);
+        raw.socket.send(frame, i + 1 < 64 ? zmq::send_flags::sndmore : zmq::send_flags::none);
+    }
+    std::vector<std::string> storage;
+    auto reply = raw.receive(storage, 120s);
+    REQUIRE(reply.has_value());
+    const auto* error = std::get_if<net::ErrorReply>(&reply->body);
+    REQUIRE(error != nullptr);
+    CHECK_THAT(error->message, Catch::Contains("65 frames"));
+    CHECK_THAT(error->message, Catch::Contains("the connection is closed"));
+    CHECK(raw.wait_event(ZMQ_EVENT_DISCONNECTED, 10s));
+    CHECK(peak_rss_mib() < 1024.0);
+    REQUIRE(server.client(site).ping().ok());
+    REQUIRE(server.stop().ok());
+    // The refusal is on record, without the frames' bytes.
+    bool recorded = false;
+    for (const audit::Record& r : records(server)) {
+        recorded |= r.entry.kind == "malformed" && r.entry.decision == "refused" &&
+                    r.entry.size == 64ull * kFrame.size() + header.size();
+    }
+    CHECK(recorded);
 }
