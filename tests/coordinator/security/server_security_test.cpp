@@ -411,6 +411,10 @@ struct TransferServer {
     test::Peer viewer = server.add_peer("viewer", coord::Role::kClient);
     coord::Registry registry{coord::StorePaths{server.store()}.models()};
     coord::TransferService transfers{registry, 2};
+    // Set by a test when its client hangs up: the diffusion steps that run from then until the
+    // server's cancellation stops the transfer are counted.
+    std::atomic<bool> hung_up{false};
+    std::atomic<int> steps_after_hang_up{0};
 
     explicit TransferServer(std::function<void(coord::ServerOptions&)> limits = {}) {
         server.start_options = std::move(limits);
@@ -418,7 +422,19 @@ struct TransferServer {
                      [this](const net::TransferRequest& request, std::string_view bvh,
                             const coord::RegistryEntry& from, const coord::RegistryEntry& to,
                             const coord::TransferControl& control) {
-                         return transfers.run(request, bvh, from, to, control);
+                         coord::TransferControl counted = control;
+                         counted.interrupted = [this, inner = control.interrupted]() -> Status {
+                             Status stop = inner ? inner() : Status();
+                             if (hung_up.load()) {
+                                 if (stop.ok()) {
+                                     ++steps_after_hang_up;
+                                 } else {
+                                     hung_up = false;
+                                 }
+                             }
+                             return stop;
+                         };
+                         return transfers.run(request, bvh, from, to, counted);
                      },
                      /*workers=*/1, /*transfer_queue=*/4);
         test::write_walk_model(dir / "stomp", "stomp", 1);
@@ -500,6 +516,7 @@ TEST_CASE("security: a client that disconnects mid-transfer frees its worker",
         }
         REQUIRE(queued);
         std::this_thread::sleep_for(200ms);  // let it start diffusing
+        t.hung_up = true;
     }
     // The only worker is free again: the next client's transfer runs to the end.
     auto next = t.server.client(t.viewer).call(stomp_to_stomp(2), test::walk_bvh(150), 120s, false);
@@ -510,6 +527,10 @@ TEST_CASE("security: a client that disconnects mid-transfer frees its worker",
     CHECK(replies[0].entry.decision == "failed");
     CHECK(replies[0].entry.detail.at("error").as_string() == "cancelled");
     CHECK(replies[1].entry.decision == "sent");
+    // Stopped at its next diffusion step: of its 2000, at most the one running when the
+    // connection closed and one more while the close reached the server on a loaded machine.
+    CHECK_FALSE(t.hung_up.load());  // the cancellation was seen
+    CHECK(t.steps_after_hang_up.load() <= 2);
 }
 
 TEST_CASE("security: a message over the byte cap is refused and its connection dropped",
