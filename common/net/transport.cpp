@@ -161,7 +161,8 @@ std::vector<std::string_view> InboundMessage::views() const {
     return out;
 }
 
-InboundMessage receive_message(zmq::socket_t& router, uint64_t max_message_bytes) {
+InboundMessage receive_message(zmq::socket_t& router, uint64_t max_message_bytes,
+                               size_t max_frames) {
     InboundMessage message;
     util::Sha256 hash;
     bool first = true;
@@ -183,7 +184,7 @@ InboundMessage receive_message(zmq::socket_t& router, uint64_t max_message_bytes
             ++message.frame_count;
             message.total_bytes += part.size();
             // Frames past the caps are neither kept nor hashed: the digest is over what was kept.
-            if (!dropping && message.frames.size() < kMaxFrames &&
+            if (!dropping && message.frames.size() < max_frames &&
                 kept_bytes + part.size() <= max_message_bytes) {
                 hash_frame(hash, std::string_view(static_cast<const char*>(part.data()), part.size()));
                 kept_bytes += part.size();
@@ -219,6 +220,16 @@ void send_to(zmq::socket_t& router, const std::string& routing_id,
 
 // ---- peer side -------------------------------------------------------------------------------
 
+void configure_dealer(zmq::socket_t& dealer, const ClientOptions& options) {
+    apply_common(dealer, options.socket);
+    dealer.set(zmq::sockopt::immediate, 1);
+    dealer.set(zmq::sockopt::reconnect_ivl, options.socket.reconnect_ms);
+    dealer.set(zmq::sockopt::reconnect_ivl_max, options.socket.reconnect_max_ms);
+    dealer.set(zmq::sockopt::curve_serverkey, options.coordinator_curve_public);
+    dealer.set(zmq::sockopt::curve_publickey, options.identity.public_identity.curve_public);
+    dealer.set(zmq::sockopt::curve_secretkey, options.identity.curve_secret);
+}
+
 Client::Client(ClientOptions options) : options_(std::move(options)), context_(1) {}
 
 Client::~Client() {
@@ -231,13 +242,7 @@ Status Client::open() {
     if (dealer_) return {};
     try {
         zmq::socket_t dealer(context_, zmq::socket_type::dealer);
-        apply_common(dealer, options_.socket);
-        dealer.set(zmq::sockopt::immediate, 1);
-        dealer.set(zmq::sockopt::reconnect_ivl, options_.socket.reconnect_ms);
-        dealer.set(zmq::sockopt::reconnect_ivl_max, options_.socket.reconnect_max_ms);
-        dealer.set(zmq::sockopt::curve_serverkey, options_.coordinator_curve_public);
-        dealer.set(zmq::sockopt::curve_publickey, options_.identity.public_identity.curve_public);
-        dealer.set(zmq::sockopt::curve_secretkey, options_.identity.curve_secret);
+        configure_dealer(dealer, options_);
         std::string monitor_endpoint =
             "inproc://sb-client-monitor-" + std::to_string(g_monitor_counter++);
         if (zmq_socket_monitor(dealer.handle(), monitor_endpoint.c_str(),

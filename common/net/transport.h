@@ -90,7 +90,7 @@ Result<std::string> bind_router(zmq::socket_t& router, const SecretIdentity& ide
 // connection is dropped - drop_connection - once it has been seen to exceed the cap.)
 struct InboundMessage {
     std::string routing_id;
-    std::vector<zmq::message_t> frames;  // protocol frames (routing id excluded), at most kMaxFrames
+    std::vector<zmq::message_t> frames;  // protocol frames (routing id excluded), at most max_frames
     size_t frame_count = 0;              // protocol frames received, kept or not
     uint64_t total_bytes = 0;            // bytes of all protocol frames received
     std::string sha256;                  // over the protocol frames kept, each prefixed by its length
@@ -102,7 +102,10 @@ struct InboundMessage {
 };
 // Reads the message that is waiting on `router` (poll first). Throws zmq::error_t only on a
 // socket failure.
-InboundMessage receive_message(zmq::socket_t& router, uint64_t max_message_bytes = kMaxMessageBytes);
+// `max_frames` is kMaxFrames for the protocol alone; the coordinator passes mdp::kMaxFrames, so
+// a worker's MDP messages (mdp.h) are kept whole (decode_request still refuses more than kMaxFrames).
+InboundMessage receive_message(zmq::socket_t& router, uint64_t max_message_bytes = kMaxMessageBytes,
+                               size_t max_frames = kMaxFrames);
 // Shuts down the TCP connection `fd` (from InboundMessage::source_fd or a ROUTER monitor event)
 // so libzmq tears it down; the descriptor stays libzmq's to close. No-op for -1.
 void drop_connection(int fd);
@@ -123,6 +126,11 @@ struct ClientReply {
     ReplyBody body;
     std::string payload;
 };
+
+// A DEALER's options for `options`: finite linger, frame cap, queue bounds, no queueing before
+// the connection is up, reconnect backoff, CURVE client pinning the coordinator's key. Client
+// uses it; so does `coordinator worker` (its MDP loop owns its socket).
+void configure_dealer(zmq::socket_t& dealer, const ClientOptions& options);
 
 // A DEALER connection to the coordinator. Not thread-safe (one per thread).
 // Reconnects by itself (ZeroMQ, with exponential backoff from reconnect_ms to reconnect_max_ms);

@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
         {"audit repair", "repair a torn last audit record, recording the repair", audit_repair_command},
         {"serve", "accept bundles and transfer requests (CURVE + allowlist)", serve_command},
         {"transfer", "transfer a BVH motion from one style to another", transfer_command},
+        {"worker", "run transfers for a coordinator (Majordomo worker)", worker_command},
     };
     return cli::dispatch("coordinator",
                          "Stores verified style models and transfers motions between styles; "

@@ -26,5 +26,7 @@ int audit_head_command(const std::vector<std::string>& args);
 int serve_command(const std::vector<std::string>& args);
 // Transfer (issue 4): transfer --store DIR --from A --to B --motion IN --out OUT [...].
 int transfer_command(const std::vector<std::string>& args);
+// Scale-out (issue 16): worker --connect tcp://HOST:PORT --key FILE --coordinator-key FILE.
+int worker_command(const std::vector<std::string>& args);
 
 }  // namespace sb::coord

@@ -21,13 +21,16 @@ int serve_command(const std::vector<std::string>& args) {
     int model_cache = 0;
     int transfer_queue = -1;
     int torch_threads = 0;
+    int heartbeat_ms = static_cast<int>(options.broker.heartbeat_interval.count());
     cli::Command command(
         "coordinator serve --store DIR [--bind tcp://127.0.0.1:5555] [--workers N] "
-        "[--model-cache N] [--transfer-queue N] [--torch-threads T]",
+        "[--model-cache N] [--transfer-queue N] [--torch-threads T] [--heartbeat-ms MS]",
         "Accepts model bundles from registered sites and transfer requests from registered "
         "clients over ZeroMQ (CURVE encryption, ZAP allowlist: unregistered or revoked keys never "
         "reach the application). Writes DIR/serve.endpoint once it accepts. Stops cleanly on "
-        "SIGINT/SIGTERM (running work finishes; a second signal aborts it).");
+        "SIGINT/SIGTERM (running work finishes; a second signal aborts it). Transfer workers "
+        "(`coordinator worker`, keys of role worker) take the transfers while any is connected; "
+        "without one, the coordinator's own threads run them.");
     command.add_string("--store", "DIR", "coordinator store (coordinator init)", &store, true)
         .add_string("--bind", "ENDPOINT", "where to listen; port 0 picks a free one (default "
                                           "tcp://127.0.0.1:5555)", &options.bind)
@@ -37,7 +40,10 @@ int serve_command(const std::vector<std::string>& args) {
         .add_int("--transfer-queue", "N", "transfers waiting beyond the workers before 'busy' "
                                           "(default 8)", &transfer_queue, 0, 1024)
         .add_int("--torch-threads", "T", "LibTorch intra-op threads (default 1: measured faster "
-                                         "than 2 on two cores)", &torch_threads, 1, 64);
+                                         "than 2 on two cores)", &torch_threads, 1, 64)
+        .add_int("--heartbeat-ms", "MS", "heartbeat interval with transfer workers; a worker "
+                                         "silent for 3 is dropped and its job re-queued (default "
+                                         "1000)", &heartbeat_ms, 50, 60000);
     return cli::run(
         "coordinator", command, args,
         [&]() -> Status {
@@ -55,6 +61,7 @@ int serve_command(const std::vector<std::string>& args) {
             if (transfer_queue >= 0) options.config.transfer_queue = transfer_queue;
             if (torch_threads > 0) options.config.torch_threads = torch_threads;
             options.store = store;
+            options.broker.heartbeat_interval = std::chrono::milliseconds(heartbeat_ms);
             SB_RETURN_IF_ERROR(options.validate());
             at::set_num_threads(options.config.torch_threads);
 

@@ -18,15 +18,17 @@ int sites_add_command(const std::vector<std::string>& args) {
     std::string pub;
     std::string role = "site";
     cli::Command command(
-        "coordinator sites add --store DIR --name NAME --pub FILE [--role site|client]",
+        "coordinator sites add --store DIR --name NAME --pub FILE [--role site|client|worker]",
         "Registers a peer's public key. Compare the printed fingerprint with the one the peer's "
         "keygen printed, out of band, before trusting it. A site may publish its own styles; a "
-        "client may request transfers.");
+        "client may request transfers; a worker runs the transfers the coordinator hands it "
+        "(`coordinator worker`).");
     command.add_string("--store", "DIR", "coordinator store", &store, true)
         .add_string("--name", "NAME", "peer name: 1-64 of a-z 0-9 _ - (it names the peer in "
                                       "the audit log and owns its styles)", &name, true)
         .add_string("--pub", "FILE", "the peer's site.pub from `site_trainer keygen`", &pub, true)
-        .add_string("--role", "ROLE", "site (publishes) or client (transfers); default site", &role);
+        .add_string("--role", "ROLE", "site (publishes), client (transfers) or worker (runs "
+                                      "transfers); default site", &role);
     return cli::run(
         "coordinator", command, args,
         [&]() -> Status {

@@ -24,6 +24,7 @@
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
+#include "coordinator/server/broker.h"
 #include "coordinator/server/receipts.h"
 #include "coordinator/server/refusal_tally.h"
 #include "coordinator/store/publication.h"
@@ -60,19 +61,6 @@ struct CommitJob {
     std::string upload;
     uint64_t message_bytes = 0;
     std::string message_sha256;
-};
-
-struct TransferJob {
-    std::string routing_id;
-    uint64_t request_id = 0;
-    std::string peer;
-    net::TransferRequest request;
-    std::string bvh;
-    RegistryEntry from;
-    RegistryEntry to;
-    int64_t audit_seq = 0;
-    int source_fd = -1;                           // the client's connection
-    std::shared_ptr<std::atomic<bool>> cancelled;  // set when that connection drops
 };
 
 std::string role_required(const net::RequestBody& body) {
@@ -138,6 +126,8 @@ struct Server::Impl {
     std::multimap<int, std::shared_ptr<std::atomic<bool>>> connection_jobs;
     bool stopping = false;
     std::atomic<int> threads_alive{0};
+
+    std::unique_ptr<Broker> broker;  // transfer workers (broker.h); the loop thread's own
 
     Impl(const ServerOptions& opts, StorePaths paths)
         : options(opts),
@@ -333,6 +323,7 @@ struct Server::Impl {
     void connection_closed(int fd) {
         forget_connection(fd);
         pending_drops.erase(fd);
+        broker->connection_closed(fd);
         std::lock_guard guard(jobs_mutex);
         auto [begin, end] = connection_jobs.equal_range(fd);
         for (auto it = begin; it != end; ++it) it->second->store(true);
@@ -411,7 +402,8 @@ struct Server::Impl {
         };
         // Decode first (bounded), so the record names what was asked for.
         Result<net::Request> request = Status::invalid_argument("");
-        if (message.truncated() || message.total_bytes > options.limits.max_message_bytes) {
+        if (message.frame_count > net::kMaxFrames ||
+            message.total_bytes > options.limits.max_message_bytes) {
             // Over the byte cap its connection goes too: libzmq had to buffer all of it.
             bool too_big = message.total_bytes > options.limits.max_message_bytes;
             if (too_big) schedule_drop(message.source_fd);
@@ -446,6 +438,10 @@ struct Server::Impl {
         }
         if (Status admitted = admit_connection(peer, message.source_fd); !admitted.ok()) {
             refuse(kind, admitted);
+            return;
+        }
+        if (me->role == Role::kWorker) {
+            broker->on_message(message, peer);  // MDP (common/net/mdp.h), audited there
             return;
         }
         if (!request.ok()) {
@@ -659,8 +655,11 @@ struct Server::Impl {
                    detail);
             return;
         }
-        int waiting = static_cast<int>(transfer_jobs.size());
-        int free_workers = options.config.workers - transfers_running;
+        // With workers connected the broker's queue is the one that counts.
+        const bool remote = broker->has_workers();
+        int waiting = remote ? broker->waiting() : static_cast<int>(transfer_jobs.size());
+        int free_workers =
+            remote ? broker->idle_workers() : options.config.workers - transfers_running;
         if (waiting - free_workers >= options.config.transfer_queue) {
             guard.unlock();
             refuse(kind, Status::unavailable("all " + std::to_string(options.config.workers) +
@@ -678,12 +677,56 @@ struct Server::Impl {
             return;
         }
         auto cancelled = std::make_shared<std::atomic<bool>>(false);
-        transfer_jobs.push_back(TransferJob{message.routing_id, request.id, peer, transfer,
-                                            std::string(request.payload), *from, *to,
-                                            receipt->seq, message.source_fd, cancelled});
+        TransferJob job{message.routing_id, request.id, peer, transfer,
+                        std::string(request.payload), *from, *to,
+                        receipt->seq, message.source_fd, cancelled};
         if (message.source_fd >= 0) connection_jobs.emplace(message.source_fd, cancelled);
         ++mine;
+        if (remote) {
+            guard.unlock();
+            broker->submit(std::move(job));
+            return;
+        }
+        transfer_jobs.push_back(std::move(job));
         jobs_cv.notify_all();
+    }
+
+    // ---- transfer workers (broker.h) ----------------------------------------------------------
+    std::unique_ptr<Broker> make_broker() {
+        BrokerOptions broker_options = options.broker;
+        broker_options.transfer_deadline = options.limits.transfer_deadline;
+        broker_options.max_motion_seconds = options.limits.max_motion_seconds;
+        broker_options.max_transfer_frames = options.limits.max_transfer_frames;
+        Broker::Hooks hooks;
+        hooks.record = [this](const std::string& peer, std::string kind, uint64_t size,
+                              std::string sha256, std::string decision, std::string reason,
+                              json::Object detail) {
+            return record(peer, std::move(kind), size, std::move(sha256), std::move(decision),
+                          std::move(reason), std::move(detail));
+        };
+        hooks.worker_allowed = [this](const std::string& worker) {
+            Result<SiteList> list = sites.get();
+            if (!list.ok()) return false;
+            const SiteEntry* entry = list->find_name(worker);
+            return entry != nullptr && !entry->revoked && entry->role == Role::kWorker;
+        };
+        hooks.run_locally = [this](TransferJob job) {
+            std::lock_guard guard(jobs_mutex);
+            transfer_jobs.push_front(std::move(job));
+            jobs_cv.notify_all();
+        };
+        hooks.finished = [this](const TransferJob& job) {
+            std::lock_guard guard(jobs_mutex);
+            release_transfer_locked(job);
+        };
+        hooks.site_key = [this](const std::string& site) -> std::optional<bundle::Ed25519PublicKey> {
+            Result<SiteList> list = sites.get();
+            if (!list.ok()) return std::nullopt;
+            const SiteEntry* entry = list->find_name(site);
+            if (entry == nullptr || entry->revoked) return std::nullopt;
+            return entry->keys.signing_key;
+        };
+        return std::make_unique<Broker>(broker_options, registry, std::move(hooks));
     }
 
     // ---- the registry thread -----------------------------------------------------------------
@@ -800,7 +843,9 @@ struct Server::Impl {
         detail["to"] = job.to.style + "/" + std::to_string(job.to.version);
         detail["request_seq"] = job.audit_seq;
         Result<std::string> out = Status::internal("transfer did not run");
-        auto deadline = std::chrono::steady_clock::now() + options.limits.transfer_deadline;
+        auto deadline = job.deadline != std::chrono::steady_clock::time_point{}
+                            ? job.deadline
+                            : std::chrono::steady_clock::now() + options.limits.transfer_deadline;
         TransferControl control;
         control.max_motion_seconds = options.limits.max_motion_seconds;
         control.max_transfer_frames = options.limits.max_transfer_frames;
@@ -947,6 +992,7 @@ Result<std::unique_ptr<Server>> Server::open(const ServerOptions& options,
     impl->validate_bundle = std::move(validate_bundle);
     impl->run_transfer = std::move(run_transfer);
     impl->uploads.set_max_total_bytes(options.limits.max_staging_bytes);
+    impl->broker = impl->make_broker();
 
     impl->lock_fd = ::open(store.serve_lock().c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
     if (impl->lock_fd < 0 || ::flock(impl->lock_fd, LOCK_EX | LOCK_NB) != 0) {
@@ -1064,6 +1110,7 @@ Status Server::run(const std::function<bool()>& should_stop,
     s.replies_endpoint = "inproc://sb-server-replies";
     replies.bind(s.replies_endpoint);
 
+    s.broker->attach(&router);
     std::vector<std::thread> threads;
     s.threads_alive = 1 + s.options.config.workers;
     threads.emplace_back([&] { s.registry_thread(context); });
@@ -1108,6 +1155,7 @@ Status Server::run(const std::function<bool()>& should_stop,
                 for (const TransferJob& job : dropped) s.release_transfer_locked(job);
             }
             s.jobs_cv.notify_all();
+            s.broker->shutdown();
             for (const TransferJob& job : dropped) {
                 (void)s.record(job.peer, "transfer-reply", 0, "", "failed",
                                "coordinator shutting down before the transfer started");
@@ -1120,6 +1168,7 @@ Status Server::run(const std::function<bool()>& should_stop,
         if (stop && s.threads_alive.load() == 0) break;
         s.summarize_refusals(/*final_summary=*/false);
         s.sweep_uploads();
+        if (!stop) s.broker->tick();
         zmq::pollitem_t items[3] = {{router.handle(), 0, ZMQ_POLLIN, 0},
                                     {replies.handle(), 0, ZMQ_POLLIN, 0},
                                     {monitor.handle(), 0, ZMQ_POLLIN, 0}};
@@ -1141,7 +1190,8 @@ Status Server::run(const std::function<bool()>& should_stop,
                 for (int i = 0; i < 64; ++i) {
                     if ((router.get(zmq::sockopt::events) & ZMQ_POLLIN) == 0) break;
                     net::InboundMessage message =
-                        net::receive_message(router, s.options.limits.max_message_bytes);
+                        net::receive_message(router, s.options.limits.max_message_bytes,
+                                             net::mdp::kMaxFrames);
                     if (message.frame_count == 0 && message.routing_id.empty()) break;
                     s.handle(router, message);
                 }

@@ -10,6 +10,7 @@
 #include "common/net/protocol.h"
 #include "common/net/transport.h"
 #include "common/util/status.h"
+#include "coordinator/server/broker.h"
 #include "coordinator/server/limits.h"
 #include "coordinator/store/registry.h"
 #include "coordinator/store/store.h"
@@ -49,6 +50,7 @@ struct ServerOptions {
     std::chrono::milliseconds poll_interval{100};   // how often the loop checks for a stop
     std::chrono::seconds max_clock_skew{600};       // a manifest signed further in the future is refused
     ServerLimits limits;                            // every bound on what peers send
+    BrokerOptions broker;                           // transfer workers: heartbeat, liveness
 
     Status validate() const;
 };

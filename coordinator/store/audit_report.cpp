@@ -20,6 +20,8 @@ std::string detail_string(const audit::Record& r, const char* key) {
 json::Value audit_report(const std::vector<audit::Record>& records) {
     json::Object sites;
     json::Object clients;
+    json::Object workers;
+    json::Array transfers;  // who ran each transfer (issue 16)
     json::Array refused_connections;
     json::Object malformed;
     json::Array operator_actions;
@@ -48,6 +50,18 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
             o["motions_sent"] = int64_t{0};
             o["motion_bytes_sent"] = int64_t{0};
             o["transfers_failed"] = int64_t{0};
+            v = std::move(o);
+        }
+        return v.as_object();
+    };
+    auto worker_object = [&](const std::string& name) -> json::Object& {
+        json::Value& v = workers[name];
+        if (!v.is_object()) {
+            json::Object o;
+            for (const char* key : {"ready", "jobs_sent", "replies", "lost", "model_chunks",
+                                    "model_bytes", "refused"}) {
+                o[key] = int64_t{0};
+            }
             v = std::move(o);
         }
         return v.as_object();
@@ -104,7 +118,34 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
                 item["reason"] = e.reason;
                 c["transfers_refused"].as_array().push_back(std::move(item));
             }
+        } else if (e.kind == "worker-ready" || e.kind == "worker-request" ||
+                   e.kind == "worker-reply" || e.kind == "worker-lost" || e.kind == "model-fetch") {
+            json::Object& w = worker_object(e.peer);
+            if (e.decision == "refused") {
+                bump(w, "refused", 1);
+            } else if (e.kind == "worker-ready") {
+                bump(w, "ready", 1);
+            } else if (e.kind == "worker-request") {
+                bump(w, "jobs_sent", 1);
+            } else if (e.kind == "worker-reply") {
+                bump(w, "replies", 1);
+            } else if (e.kind == "worker-lost") {
+                bump(w, "lost", 1);
+            } else {
+                bump(w, "model_chunks", 1);
+                bump(w, "model_bytes", static_cast<int64_t>(e.size));
+            }
         } else if (e.kind == "transfer-reply") {
+            json::Object item;
+            item["seq"] = r.seq;
+            item["client"] = e.peer;
+            item["request_seq"] = detail_string(r, "request_seq");
+            item["from"] = detail_string(r, "from");
+            item["to"] = detail_string(r, "to");
+            item["decision"] = e.decision;
+            const std::string worker = detail_string(r, "worker");
+            item["ran_on"] = worker.empty() ? std::string("coordinator") : "worker " + worker;
+            transfers.push_back(std::move(item));
             json::Object& c = client_object(e.peer);
             if (e.decision == "sent") {
                 bump(c, "motions_sent", 1);
@@ -153,6 +194,8 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
     report["last"] = last_time;
     report["sites"] = std::move(sites);
     report["clients"] = std::move(clients);
+    report["workers"] = std::move(workers);
+    report["transfers"] = std::move(transfers);
     report["refused_connections"] = std::move(refused_connections);
     report["malformed"] = std::move(malformed);
     report["operator"] = std::move(operator_actions);
@@ -202,6 +245,24 @@ std::string audit_report_text(const json::Value& report) {
             out << "    refused " << o.at("from").as_string() << " -> " << o.at("to").as_string()
                 << " (record " << o.at("seq").as_int() << "): " << o.at("reason").as_string() << "\n";
         }
+    }
+    out << "\nworkers (inbound: transferred motions; outbound: motions and models)\n";
+    if (r.at("workers").as_object().empty()) out << "  none\n";
+    for (const auto& [name, value] : r.at("workers").as_object()) {
+        const json::Object& w = value.as_object();
+        out << "  " << name << ": ready " << w.at("ready").as_int() << " time(s), "
+            << w.at("jobs_sent").as_int() << " job(s) sent, " << w.at("replies").as_int()
+            << " repl(ies), lost " << w.at("lost").as_int() << " time(s), "
+            << w.at("model_chunks").as_int() << " model chunk(s) (" << w.at("model_bytes").as_int()
+            << " bytes), " << w.at("refused").as_int() << " refused\n";
+    }
+    out << "\ntransfers (who ran each): " << r.at("transfers").as_array().size() << "\n";
+    for (const json::Value& a : r.at("transfers").as_array()) {
+        const json::Object& o = a.as_object();
+        out << "  record " << o.at("seq").as_int() << " " << o.at("client").as_string() << " "
+            << o.at("from").as_string() << " -> " << o.at("to").as_string() << " (request "
+            << o.at("request_seq").as_string() << "): " << o.at("decision").as_string() << ", ran on "
+            << o.at("ran_on").as_string() << "\n";
     }
     out << "\nrefused connections (keys not on the allowlist or revoked): "
         << r.at("refused_connections").as_array().size() << "\n";

@@ -46,12 +46,20 @@ Status check_name(const std::string& name, std::string_view what) {
 
 }  // namespace
 
-std::string_view role_name(Role role) { return role == Role::kSite ? "site" : "client"; }
+std::string_view role_name(Role role) {
+    switch (role) {
+        case Role::kSite: return "site";
+        case Role::kClient: return "client";
+        case Role::kWorker: return "worker";
+    }
+    return "site";
+}
 
 Result<Role> role_from_name(std::string_view name) {
     if (name == "site") return Role::kSite;
     if (name == "client") return Role::kClient;
-    return Status::invalid_argument("role must be 'site' or 'client', got " +
+    if (name == "worker") return Role::kWorker;
+    return Status::invalid_argument("role must be 'site', 'client' or 'worker', got " +
                                     net::quote_untrusted(name));
 }
 

@@ -14,7 +14,7 @@
 // The allowlist (sites.json) and the operator's style assignments (styles.json).
 //
 // sites.json: {"format": "stylebridge-sites", "version": 1, "sites": [
-//   {"name", "role": "site"|"client", "curve_public", "ed25519_public", "fingerprint",
+//   {"name", "role": "site"|"client"|"worker", "curve_public", "ed25519_public", "fingerprint",
 //    "added": time, "revoked": bool, "revoked_at": time or ""}]}
 // Names are unique forever (a revoked name is not reused; give its styles to a new site with
 // `coordinator styles assign`); a key belongs to at most one entry.
@@ -24,7 +24,8 @@
 // version; a style with neither may be claimed by any site by publishing it.
 namespace sb::coord {
 
-enum class Role { kSite, kClient };
+// A worker runs transfers the coordinator hands it (coordinator worker, common/net/mdp.h).
+enum class Role { kSite, kClient, kWorker };
 std::string_view role_name(Role role);
 Result<Role> role_from_name(std::string_view name);
 

@@ -1,0 +1,59 @@
+#include <ATen/Parallel.h>
+
+#include <iostream>
+
+#include <spdlog/spdlog.h>
+
+#include "common/net/identity.h"
+#include "common/util/cli.h"
+#include "common/util/signals.h"
+#include "coordinator/commands/commands.h"
+#include "coordinator/worker/worker.h"
+
+namespace sb::coord {
+
+int worker_command(const std::vector<std::string>& args) {
+    WorkerOptions options;
+    std::string key;
+    std::string coordinator_key;
+    std::string cache = "worker-cache";
+    int threads = 1;
+    int heartbeat_ms = static_cast<int>(options.heartbeat_interval.count());
+    cli::Command command(
+        "coordinator worker --connect tcp://HOST:PORT --key FILE --coordinator-key FILE "
+        "[--cache DIR] [--threads N] [--heartbeat-ms MS]",
+        "Runs transfers for a coordinator (ZeroMQ Majordomo worker over its CURVE + allowlist "
+        "socket; register the key with `coordinator sites add --role worker`). Fetches models by "
+        "digest, verifies digest and site signature before caching them in --cache, keeps motions "
+        "in memory only. Heartbeats while it works; reconnects with backoff when the coordinator "
+        "goes silent. Stops on SIGINT/SIGTERM (the running job goes back to the coordinator).");
+    command.add_string("--connect", "ENDPOINT", "the coordinator, tcp://HOST:PORT", &options.endpoint, true)
+        .add_string("--key", "FILE", "this worker's secret key (site_trainer keygen)", &key, true)
+        .add_string("--coordinator-key", "FILE", "the coordinator's public key (pinned)",
+                    &coordinator_key, true)
+        .add_string("--cache", "DIR", "verified models, by style and version (default "
+                                      "./worker-cache)", &cache)
+        .add_int("--threads", "N", "LibTorch intra-op threads per transfer (default 1); the worker "
+                                   "runs one transfer at a time: start more workers for more",
+                 &threads, 1, 64)
+        .add_int("--heartbeat-ms", "MS", "heartbeat interval; must match the coordinator's "
+                                         "(default 1000)", &heartbeat_ms, 50, 60000);
+    return cli::run(
+        "coordinator", command, args,
+        [&]() -> Status {
+            options.cache = cache;
+            options.heartbeat_interval = std::chrono::milliseconds(heartbeat_ms);
+            return options.validate();
+        },
+        [&]() -> Status {
+            SB_ASSIGN_OR_RETURN(options.identity, net::read_secret_identity(key));
+            SB_ASSIGN_OR_RETURN(net::PublicIdentity coordinator,
+                                net::read_public_identity(coordinator_key));
+            options.coordinator_curve_public = coordinator.curve_public;
+            at::set_num_threads(threads);
+            util::install_stop_handlers();
+            return run_worker(options, [] { return util::stop_requested(); });
+        });
+}
+
+}  // namespace sb::coord

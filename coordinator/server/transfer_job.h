@@ -1,0 +1,32 @@
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "common/net/protocol.h"
+#include "coordinator/store/registry.h"
+
+namespace sb::coord {
+
+// A transfer the server accepted (and recorded), waiting for or running on one of the
+// coordinator's threads or on a worker (broker.h).
+struct TransferJob {
+    std::string routing_id;
+    uint64_t request_id = 0;
+    std::string peer;
+    net::TransferRequest request;
+    std::string bvh;
+    RegistryEntry from;
+    RegistryEntry to;
+    int64_t audit_seq = 0;
+    int source_fd = -1;                           // the client's connection
+    std::shared_ptr<std::atomic<bool>> cancelled;  // set when that connection drops
+    // When it must be done by; unset: transfer_deadline from when a thread starts it. A job the
+    // broker hands back (its worker died) keeps the deadline it had.
+    std::chrono::steady_clock::time_point deadline{};
+};
+
+}  // namespace sb::coord

@@ -1,0 +1,404 @@
+// Transfer workers (issue 16) on 127.0.0.1: `coordinator serve` and `coordinator worker` as their
+// own processes with real keys. Transfers spread over two workers (the audit says which ran each),
+// `kill -9` of a worker mid-transfer still returns the local transfer's bytes, unregistered and
+// revoked worker keys never get a job, and a model whose digest does not match is refused.
+#include <catch2/catch.hpp>
+
+#include <signal.h>
+
+#include <future>
+#include <thread>
+
+#include "common/audit/audit_log.h"
+#include "common/bundle/bundle_check.h"
+#include "common/net/identity.h"
+#include "common/util/digest.h"
+#include "common/util/fs.h"
+#include "common/util/json.h"
+#include "coordinator/store/store.h"
+#include "coordinator/worker/worker.h"
+#include "tests/coordinator/federation/process.h"
+#include "tests/coordinator/federation/walk_models.h"
+#include "tests/test_support.h"
+
+using namespace sb;
+using namespace std::chrono_literals;
+
+namespace {
+
+constexpr const char* kHeartbeatMs = "200";
+
+test::ProcessResult run(const std::string& program, std::vector<std::string> args) {
+    args.insert(args.begin(), test::executable(program).string());
+    return test::run_process(args);
+}
+
+std::string read_text(const std::filesystem::path& path) {
+    auto text = util::read_file(path, 1 << 26);
+    REQUIRE(text.ok());
+    return *text;
+}
+
+std::string record_detail(const audit::Record& r, const char* key) {
+    auto it = r.entry.detail.find(key);
+    if (it == r.entry.detail.end()) return "";
+    if (it->second.is_string()) return it->second.as_string();
+    if (it->second.is_int()) return std::to_string(it->second.as_int());
+    if (it->second.is_bool()) return it->second.as_bool() ? "true" : "false";
+    return "";
+}
+
+// A store, its peers' keys, `coordinator serve` and its workers, in a scratch directory.
+class Federation {
+public:
+    Federation() : store_(dir_ / "store") {
+        REQUIRE(run("coordinator", {"init", "--store", store_.string()}).exit_code == 0);
+    }
+    ~Federation() {
+        workers_.clear();
+        serve_.reset();
+    }
+
+    std::filesystem::path keys(const std::string& name) {
+        auto dir = dir_ / ("keys-" + name);
+        if (!std::filesystem::exists(dir)) {
+            REQUIRE(run("site_trainer", {"keygen", "--out", dir.string()}).exit_code == 0);
+        }
+        return dir;
+    }
+
+    std::filesystem::path add(const std::string& name, const std::string& role) {
+        auto dir = keys(name);
+        auto added = run("coordinator", {"sites", "add", "--store", store_.string(), "--name", name,
+                                         "--pub", (dir / "site.pub").string(), "--role", role});
+        INFO(added.err);
+        REQUIRE(added.exit_code == 0);
+        return dir;
+    }
+
+    void serve() {
+        serve_ = std::make_unique<test::BackgroundProcess>(
+            std::vector<std::string>{test::executable("coordinator").string(), "serve", "--store",
+                                     store_.string(), "--bind", "tcp://127.0.0.1:0", "--workers",
+                                     "1", "--heartbeat-ms", kHeartbeatMs},
+            dir_.path());
+        auto endpoint = test::wait_for_line(coord::StorePaths{store_}.serve_endpoint(), 60s);
+        INFO(serve_->err());
+        REQUIRE(endpoint.has_value());
+        endpoint_ = *endpoint;
+    }
+
+    // Starts `coordinator worker` with the key of `name` (registered or not).
+    test::BackgroundProcess& start_worker(const std::string& name) {
+        workers_[name] = std::make_unique<test::BackgroundProcess>(
+            std::vector<std::string>{test::executable("coordinator").string(), "worker",
+                                     "--connect", endpoint_, "--key",
+                                     (keys(name) / "site.key").string(), "--coordinator-key",
+                                     pub(), "--cache", cache(name).string(), "--heartbeat-ms",
+                                     kHeartbeatMs},
+            dir_.path());
+        return *workers_[name];
+    }
+    test::BackgroundProcess& worker(const std::string& name) { return *workers_.at(name); }
+    std::filesystem::path cache(const std::string& name) const { return dir_ / ("cache-" + name); }
+
+    void publish(const std::string& style, const std::string& site, uint64_t seed) {
+        auto model = dir_ / ("model-" + style);
+        test::write_walk_model(model, style, seed);
+        auto published = run("site_trainer", {"publish", "--model", model.string(), "--key",
+                                              (keys(site) / "site.key").string(), "--coordinator",
+                                              endpoint_, "--coordinator-key", pub()});
+        INFO(published.err);
+        REQUIRE(published.exit_code == 0);
+    }
+
+    std::vector<std::string> transfer_args(const std::filesystem::path& motion,
+                                           const std::filesystem::path& out, int steps) const {
+        return {"transfer", "--from", "stomp", "--to", "glide", "--motion", motion.string(),
+                "--out", out.string(), "--steps", std::to_string(steps), "--seed", "5"};
+    }
+    test::ProcessResult remote_transfer(const std::string& client, const std::filesystem::path& motion,
+                                        const std::filesystem::path& out, int steps) {
+        auto args = transfer_args(motion, out, steps);
+        for (const std::string& a : {std::string("--connect"), endpoint_, std::string("--key"),
+                                     (keys(client) / "site.key").string(),
+                                     std::string("--coordinator-key"), pub()}) {
+            args.push_back(a);
+        }
+        return run("coordinator", args);
+    }
+    test::ProcessResult local_transfer(const std::filesystem::path& motion,
+                                       const std::filesystem::path& out, int steps) {
+        auto args = transfer_args(motion, out, steps);
+        args.push_back("--store");
+        args.push_back(store_.string());
+        return run("coordinator", args);
+    }
+
+    std::vector<audit::Record> records() const {
+        auto report = audit::verify_log(coord::StorePaths{store_}.audit_log(), true);
+        REQUIRE(report.ok());
+        REQUIRE(report->ok);
+        return report->parsed;
+    }
+    // Waits (up to a minute) until a record satisfies `match`.
+    std::optional<audit::Record> wait_for_record(
+        const std::function<bool(const audit::Record&)>& match) const {
+        for (int i = 0; i < 3000; ++i) {
+            for (const audit::Record& r : records()) {
+                if (match(r)) return r;
+            }
+            std::this_thread::sleep_for(20ms);
+        }
+        return std::nullopt;
+    }
+    void wait_ready(const std::string& worker) const {
+        auto ready = wait_for_record([&](const audit::Record& r) {
+            return r.entry.kind == "worker-ready" && r.entry.peer == worker &&
+                   r.entry.decision == "accepted";
+        });
+        INFO("worker " << worker << " never said READY");
+        REQUIRE(ready.has_value());
+    }
+    json::Value report() const {
+        auto result = run("coordinator", {"audit", "report", "--store", store_.string(), "--json"});
+        REQUIRE(result.exit_code == 0);
+        auto parsed = json::parse(result.out);
+        REQUIRE(parsed.ok());
+        return *parsed;
+    }
+
+    const test::TempDir& dir() const { return dir_; }
+    const std::filesystem::path& store() const { return store_; }
+    std::string pub() const { return coord::StorePaths{store_}.public_key().string(); }
+
+private:
+    test::TempDir dir_{"sbworkers"};
+    std::filesystem::path store_;
+    std::unique_ptr<test::BackgroundProcess> serve_;
+    std::map<std::string, std::unique_ptr<test::BackgroundProcess>> workers_;
+    std::string endpoint_;
+};
+
+// Where each transfer of the audit report ran, by the request's record.
+std::map<std::string, std::string> ran_on(const json::Value& report) {
+    std::map<std::string, std::string> out;
+    for (const json::Value& t : report.find("transfers")->as_array()) {
+        out[t.find("request_seq")->as_string()] = t.find("ran_on")->as_string();
+    }
+    return out;
+}
+
+}  // namespace
+
+TEST_CASE("workers: transfers spread over two workers and kill -9 of one mid-transfer returns "
+          "the local bytes",
+          "[coordinator][workers][integration]") {
+    Federation f;
+    f.add("clinic-a", "site");
+    f.add("clinic-b", "site");
+    f.add("viewer", "client");
+    f.add("w1", "worker");
+    f.add("w2", "worker");
+    f.serve();
+    f.publish("stomp", "clinic-a", 1);
+    f.publish("glide", "clinic-b", 2);
+    const auto motion = f.dir() / "walk.bvh";
+    REQUIRE(util::write_file_atomic(motion, test::walk_bvh(90)).ok());
+    REQUIRE(f.local_transfer(motion, f.dir() / "local.bvh", 4).exit_code == 0);
+    const std::string local = read_text(f.dir() / "local.bvh");
+
+    // No worker yet: the coordinator's own thread runs it.
+    auto own = f.remote_transfer("viewer", motion, f.dir() / "own.bvh", 4);
+    INFO(own.err);
+    REQUIRE(own.exit_code == 0);
+    CHECK(read_text(f.dir() / "own.bvh") == local);
+
+    f.start_worker("w1");
+    f.start_worker("w2");
+    f.wait_ready("w1");
+    f.wait_ready("w2");
+    for (int i = 0; i < 4; ++i) {
+        const auto out = f.dir() / ("remote-" + std::to_string(i) + ".bvh");
+        auto remote = f.remote_transfer("viewer", motion, out, 4);
+        INFO(remote.err);
+        REQUIRE(remote.exit_code == 0);
+        CHECK(read_text(out) == local);
+    }
+    std::map<std::string, int> by_place;
+    for (const auto& [request, place] : ran_on(f.report())) ++by_place[place];
+    CHECK(by_place["coordinator"] == 1);
+    CHECK(by_place["worker w1"] >= 1);
+    CHECK(by_place["worker w2"] >= 1);
+    CHECK(by_place["worker w1"] + by_place["worker w2"] == 4);
+    // Both fetched the models (two styles each, verified and cached).
+    for (const char* w : {"w1", "w2"}) {
+        CHECK(std::filesystem::exists(f.cache(w) / "stomp" / "1" / "weights.safetensors"));
+        CHECK(std::filesystem::exists(f.cache(w) / "glide" / "1" / "manifest.sig"));
+    }
+
+    // A long transfer; the worker that gets it is killed as soon as the job is handed over.
+    const auto long_motion = f.dir() / "long.bvh";
+    REQUIRE(util::write_file_atomic(long_motion, test::walk_bvh(300)).ok());
+    REQUIRE(f.local_transfer(long_motion, f.dir() / "local-long.bvh", 30).exit_code == 0);
+    const size_t records_before = f.records().size();
+    auto pending = std::async(std::launch::async, [&] {
+        return f.remote_transfer("viewer", long_motion, f.dir() / "remote-long.bvh", 30);
+    });
+    auto handed = f.wait_for_record([&](const audit::Record& r) {
+        return static_cast<size_t>(r.seq) > records_before && r.entry.kind == "worker-request";
+    });
+    REQUIRE(handed.has_value());
+    const std::string victim = handed->entry.peer;
+    const std::string survivor = victim == "w1" ? "w2" : "w1";
+    f.worker(victim).signal(SIGKILL);
+    auto remote = pending.get();
+    INFO(remote.err);
+    REQUIRE(remote.exit_code == 0);
+    CHECK(read_text(f.dir() / "remote-long.bvh") == read_text(f.dir() / "local-long.bvh"));
+
+    const std::string request_seq = record_detail(*handed, "request_seq");
+    bool requeued = false;
+    for (const audit::Record& r : f.records()) {
+        requeued |= r.entry.kind == "worker-lost" && r.entry.peer == victim &&
+                    record_detail(r, "request_seq") == request_seq && record_detail(r, "requeued") == "true";
+    }
+    CHECK(requeued);
+    CHECK(ran_on(f.report())[request_seq] == "worker " + survivor);
+}
+
+TEST_CASE("workers: unregistered and revoked worker keys never receive a job",
+          "[coordinator][workers][integration]") {
+    Federation f;
+    f.add("clinic-a", "site");
+    f.add("clinic-b", "site");
+    f.add("viewer", "client");
+    f.add("good", "worker");
+    f.add("fired", "worker");
+    f.keys("stranger");  // never registered
+    f.add("lurker", "client");  // registered, but not as a worker
+    f.serve();
+    f.publish("stomp", "clinic-a", 1);
+    f.publish("glide", "clinic-b", 2);
+    f.start_worker("stranger");
+    f.start_worker("lurker");
+    f.start_worker("fired");
+    f.wait_ready("fired");
+    auto revoked = run("coordinator", {"sites", "revoke", "--store", f.store().string(), "--name",
+                                       "fired"});
+    REQUIRE(revoked.exit_code == 0);
+    auto lost = f.wait_for_record([](const audit::Record& r) {
+        return r.entry.kind == "worker-lost" && r.entry.peer == "fired";
+    });
+    REQUIRE(lost.has_value());
+    f.start_worker("good");
+    f.wait_ready("good");
+
+    const auto motion = f.dir() / "walk.bvh";
+    REQUIRE(util::write_file_atomic(motion, test::walk_bvh(60)).ok());
+    for (int i = 0; i < 3; ++i) {
+        auto remote = f.remote_transfer("viewer", motion, f.dir() / "out.bvh", 3);
+        INFO(remote.err);
+        REQUIRE(remote.exit_code == 0);
+    }
+    int jobs = 0;
+    for (const audit::Record& r : f.records()) {
+        if (r.entry.kind != "worker-request") continue;
+        ++jobs;
+        CHECK(r.entry.peer == "good");
+    }
+    CHECK(jobs == 3);
+    for (const auto& [request, place] : ran_on(f.report())) CHECK(place == "worker good");
+    // The others never got as far as a job, and never fetched a model.
+    for (const char* name : {"stranger", "lurker", "fired"}) {
+        INFO(name);
+        CHECK_THAT(f.worker(name).err(), !Catch::Contains("worker: job"));
+        CHECK_FALSE(std::filesystem::exists(f.cache(name) / "stomp"));
+    }
+}
+
+TEST_CASE("workers: a worker offered a model whose digest does not match refuses it",
+          "[coordinator][workers][integration]") {
+    Federation f;
+    f.add("clinic-a", "site");
+    f.add("clinic-b", "site");
+    f.add("viewer", "client");
+    f.add("w1", "worker");
+    f.serve();
+    f.publish("stomp", "clinic-a", 1);
+    f.publish("glide", "clinic-b", 2);
+    // The store's copy of glide changes after it was accepted (a disk fault, or an intruder):
+    // the job still names the digest the coordinator accepted.
+    const auto manifest = f.store() / "models" / "glide" / "1" / "manifest.json";
+    std::string text = read_text(manifest);
+    text.replace(text.find("glide"), 5, "glid3");
+    REQUIRE(util::write_file_atomic(manifest, text).ok());
+    f.start_worker("w1");
+    f.wait_ready("w1");
+
+    const auto motion = f.dir() / "walk.bvh";
+    REQUIRE(util::write_file_atomic(motion, test::walk_bvh(60)).ok());
+    auto remote = f.remote_transfer("viewer", motion, f.dir() / "out.bvh", 3);
+    CHECK(remote.exit_code == 1);
+    CHECK_THAT(remote.err, Catch::Contains("glide/1") && Catch::Contains("refused"));
+    CHECK_FALSE(std::filesystem::exists(f.dir() / "out.bvh"));
+    CHECK_FALSE(std::filesystem::exists(f.cache("w1") / "glide"));
+    CHECK(std::filesystem::exists(f.cache("w1") / "stomp" / "1" / "manifest.json"));
+    bool recorded = false;
+    for (const audit::Record& r : f.records()) {
+        recorded |= r.entry.kind == "worker-reply" && r.entry.peer == "w1" &&
+                    record_detail(r, "error") == "refused";
+    }
+    CHECK(recorded);
+}
+
+TEST_CASE("workers: the model cache keeps only a bundle whose digest and signature verify",
+          "[coordinator][workers]") {
+    test::TempDir dir;
+    auto site = net::generate_identity();
+    auto other = net::generate_identity();
+    REQUIRE(site.ok());
+    REQUIRE(other.ok());
+    test::write_walk_model(dir / "model", "glide", 3);
+    auto manifest = util::read_file(dir / "model" / "manifest.json", 1 << 20);
+    auto weights = util::read_file(dir / "model" / "weights.safetensors", 1 << 30);
+    REQUIRE(manifest.ok());
+    REQUIRE(weights.ok());
+    auto signed_bundle = bundle::sign_bundle(*manifest, *weights, site->signing_secret,
+                                             site->public_identity.signing_key, "clinic-b", 1000);
+    REQUIRE(signed_bundle.ok());
+    const std::string stream =
+        signed_bundle->manifest + signed_bundle->signature + signed_bundle->weights;
+    net::mdp::ModelRef wanted{"glide", 1, util::sha256_hex(signed_bundle->manifest)};
+    net::mdp::ModelChunk facts;
+    facts.model = wanted;
+    facts.site = "clinic-b";
+    facts.site_key = util::to_hex(site->public_identity.signing_key);
+    facts.manifest_bytes = signed_bundle->manifest.size();
+    facts.signature_bytes = signed_bundle->signature.size();
+    facts.weights_bytes = signed_bundle->weights.size();
+    const auto cache = dir / "cache";
+
+    // Another digest than the job names: refused, nothing written.
+    net::mdp::ModelRef elsewhere = wanted;
+    elsewhere.manifest_sha256 = std::string(64, '0');
+    Status mismatch = coord::store_fetched_model(cache, elsewhere, facts, stream);
+    CHECK(mismatch.code() == StatusCode::kPermissionDenied);
+    CHECK_THAT(mismatch.message(), Catch::Contains("job names"));
+    CHECK_FALSE(std::filesystem::exists(cache / "glide"));
+    // Signed by someone else than the site: refused.
+    net::mdp::ModelChunk forged = facts;
+    forged.site_key = util::to_hex(other->public_identity.signing_key);
+    CHECK_FALSE(coord::store_fetched_model(cache, wanted, forged, stream).ok());
+    CHECK_FALSE(std::filesystem::exists(cache / "glide"));
+    // Weights changed under a valid manifest: refused.
+    std::string flipped = stream;
+    flipped[flipped.size() - 5] ^= 0x40;
+    CHECK_FALSE(coord::store_fetched_model(cache, wanted, facts, flipped).ok());
+    CHECK_FALSE(coord::is_cached(cache, wanted));
+
+    REQUIRE(coord::store_fetched_model(cache, wanted, facts, stream).ok());
+    CHECK(coord::is_cached(cache, wanted));
+    CHECK_FALSE(coord::is_cached(cache, elsewhere));
+    CHECK(read_text(cache / "glide" / "1" / "weights.safetensors") == *weights);
+}
