@@ -200,6 +200,7 @@ std::string encode_job_header(const JobHeader& header) {
     o["deadline_ms"] = header.deadline_ms;
     o["max_motion_seconds"] = header.max_motion_seconds;
     o["max_transfer_frames"] = header.max_transfer_frames;
+    o["request_seq"] = header.request_seq;
     return json::dump(o);
 }
 
@@ -207,7 +208,7 @@ Result<JobHeader> decode_job_header(std::string_view bytes) {
     SB_ASSIGN_OR_RETURN(json::Object o, parse_body_header(bytes, "job header"));
     SB_RETURN_IF_ERROR(json::only_keys(o,
                                        {"v", "from", "to", "deadline_ms", "max_motion_seconds",
-                                        "max_transfer_frames"},
+                                        "max_transfer_frames", "request_seq"},
                                        "job header"));
     JobHeader header;
     SB_ASSIGN_OR_RETURN(header.from, model_ref_from(o, "from"));
@@ -220,6 +221,7 @@ Result<JobHeader> decode_job_header(std::string_view bytes) {
     }
     SB_ASSIGN_OR_RETURN(header.max_transfer_frames,
                         json::get_int(o, "max_transfer_frames", 1, 100'000'000));
+    SB_ASSIGN_OR_RETURN(header.request_seq, json::get_int(o, "request_seq", 1, INT64_MAX));
     return header;
 }
 

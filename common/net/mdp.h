@@ -100,6 +100,8 @@ struct JobHeader {
     int64_t deadline_ms = 0;          // how long the job may still run on the worker, ms
     double max_motion_seconds = 0;    // the coordinator's limits (limits.h), seconds
     int64_t max_transfer_frames = 0;  // frames after resampling
+    int64_t request_seq = 0;          // the audit record of the client's request (the worker's
+                                      // transfer-result echoes it as audit_seq)
 };
 std::string encode_job_header(const JobHeader& header);
 Result<JobHeader> decode_job_header(std::string_view bytes);

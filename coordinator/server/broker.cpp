@@ -155,6 +155,7 @@ void Broker::dispatch() {
             std::chrono::duration_cast<std::chrono::milliseconds>(job.transfer.deadline - now).count();
         header.max_motion_seconds = options_.max_motion_seconds;
         header.max_transfer_frames = options_.max_transfer_frames;
+        header.request_seq = job.transfer.audit_seq;
         net::Request request;
         request.id = job.transfer.request_id;
         request.body = job.transfer.request;

@@ -8,9 +8,14 @@
 //     fresh unregistered keys while a registered client pings, one message of 64 frames of 8 MiB
 //     from a registered key, a motion over the length limit, and a client that disconnects
 //     mid-transfer.
+//   - with --workers W instead (issue 16): transfers per second and p50/p95 latency of C
+//     concurrent clients (--concurrency C) when W `coordinator worker` processes run the transfers
+//     (W = 0: the coordinator's own --threads).
 // Usage: federation_bench [--upload-preset paper] [--transfer-preset small] [--steps 50]
 //        [--frames 150] [--repeats 3] [--method kmcg] [--work DIR]
 //        federation_bench --attack [--handshakes 5000]
+//        federation_bench --workers W --concurrency C [--threads N] [--transfer-preset P]
+//        [--steps S] [--frames T] [--repeats R] [--coordinator PATH]
 // Prints one JSON object. Both sides run in this process and share its cores.
 #include <ATen/Parallel.h>
 #include <torch/torch.h>
@@ -18,9 +23,16 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <thread>
+
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
 
 #include <zmq.h>
 
@@ -71,7 +83,13 @@ struct Config {
     std::string work;
     bool attack = false;     // run the attack measurements instead
     int handshakes = 5000;   // unregistered handshakes of the flood
+    int workers = -1;        // >= 0: the scale-out measurement with this many worker processes
+    int concurrency = 1;     // clients transferring at once (scale-out)
+    int threads = 1;         // the coordinator's own transfer threads (scale-out)
+    std::string coordinator;  // the `coordinator` executable (default: beside this build's)
 };
+
+extern "C" char** environ;
 
 // A model directory of `preset` for `style` on the synthetic humanoid: layout and
 // standardization from generated walks, freshly initialised weights (seeded).
@@ -201,6 +219,172 @@ double median(std::vector<double> values) {
     return values.empty() ? 0.0 : values[values.size() / 2];
 }
 
+double percentile(std::vector<double> values, double p) {
+    if (values.empty()) return 0.0;
+    std::sort(values.begin(), values.end());
+    const size_t rank = static_cast<size_t>(std::ceil(p * static_cast<double>(values.size())));
+    return values[std::min(values.size() - 1, rank == 0 ? 0 : rank - 1)];
+}
+
+// A `coordinator worker` process, stopped (SIGTERM, then waited for) when this goes away.
+class WorkerProcess {
+public:
+    WorkerProcess(const std::vector<std::string>& argv, const std::filesystem::path& log) {
+        std::vector<char*> args;
+        for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+        args.push_back(nullptr);
+        posix_spawn_file_actions_t actions;
+        posix_spawn_file_actions_init(&actions);
+        posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+        posix_spawn_file_actions_adddup2(&actions, 1, 2);
+        if (posix_spawn(&pid_, args[0], &actions, nullptr, args.data(), environ) != 0) pid_ = -1;
+        posix_spawn_file_actions_destroy(&actions);
+    }
+    ~WorkerProcess() {
+        if (pid_ <= 0) return;
+        ::kill(pid_, SIGTERM);
+        int status = 0;
+        ::waitpid(pid_, &status, 0);
+    }
+    WorkerProcess(const WorkerProcess&) = delete;
+    WorkerProcess& operator=(const WorkerProcess&) = delete;
+    bool started() const { return pid_ > 0; }
+
+private:
+    pid_t pid_ = -1;
+};
+
+// Issue 16: throughput and latency of `concurrency` clients with `workers` worker processes.
+template <typename ClientFor>
+Result<json::Value> measure_scale_out(const Config& config, const std::filesystem::path& work,
+                                      const coord::StorePaths& store, const std::string& endpoint,
+                                      const Peer& site_a, const Peer& site_b,
+                                      const net::PublicIdentity& coordinator_key,
+                                      const ClientFor& client_for) {
+    SB_RETURN_IF_ERROR(write_model(work / "t-source", "neutral", config.transfer_preset, 2));
+    SB_RETURN_IF_ERROR(write_model(work / "t-target", "proud", config.transfer_preset, 3));
+    for (const auto& [dir, peer] : {std::make_pair(work / "t-source", &site_a),
+                                    std::make_pair(work / "t-target", &site_b)}) {
+        SB_ASSIGN_OR_RETURN(bundle::SignedBundle b, sign(dir, *peer));
+        net::Client client(client_for(*peer));
+        SB_RETURN_IF_ERROR(net::upload_bundle(client, b.style, b.manifest, b.signature, b.weights,
+                                              coordinator_key.signing_key)
+                               .status());
+    }
+    std::filesystem::path coordinator = config.coordinator;
+    if (coordinator.empty()) {
+        // build/examples/federation_bench/federation_bench -> build/coordinator/coordinator
+        coordinator = std::filesystem::canonical("/proc/self/exe").parent_path().parent_path()
+                          .parent_path() / "coordinator" / "coordinator";
+    }
+    std::vector<std::unique_ptr<WorkerProcess>> workers;
+    for (int w = 0; w < config.workers; ++w) {
+        const std::string name = "worker-" + std::to_string(w);
+        SB_ASSIGN_OR_RETURN(Peer peer, add_peer(store, name, coord::Role::kWorker));
+        SB_RETURN_IF_ERROR(net::write_identity(work, name, peer.identity));
+        workers.push_back(std::make_unique<WorkerProcess>(
+            std::vector<std::string>{coordinator.string(), "worker", "--connect", endpoint, "--key",
+                                     (work / (name + ".key")).string(), "--coordinator-key",
+                                     store.public_key().string(), "--cache",
+                                     (work / ("cache-" + name)).string(), "--threads", "1"},
+            work / (name + ".log")));
+        if (!workers.back()->started()) {
+            return Status::internal("cannot start " + coordinator.string() + " (give --coordinator)");
+        }
+    }
+    for (auto deadline = Clock::now() + std::chrono::seconds(120);
+         records_of_kind(store, "worker-ready") < config.workers;) {
+        if (Clock::now() > deadline) {
+            return Status::timeout("the workers did not say READY within 120 s (see " +
+                                   work.string() + "/worker-*.log)");
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    synth::WalkOptions walk_options;
+    walk_options.seed = 9;
+    walk_options.frames = config.frames;
+    SB_ASSIGN_OR_RETURN(synth::Walk walk, synth::generate_walk(walk_options));
+    SB_ASSIGN_OR_RETURN(std::string bvh, motion::format_bvh(walk.motion));
+    // One client key per concurrent client (a client may have 2 transfers at once).
+    std::vector<coord::RemoteTransferOptions> clients;
+    for (int c = 0; c < config.concurrency; ++c) {
+        const std::string name = "bench-client-" + std::to_string(c);
+        SB_ASSIGN_OR_RETURN(Peer peer, add_peer(store, name, coord::Role::kClient));
+        SB_RETURN_IF_ERROR(net::write_identity(work, name, peer.identity));
+        coord::RemoteTransferOptions remote;
+        remote.endpoint = endpoint;
+        remote.key = work / (name + ".key");
+        remote.coordinator_key = store.public_key();
+        remote.request.from_style = "neutral";
+        remote.request.to_style = "proud";
+        remote.request.method = config.method;
+        remote.request.steps = config.steps;
+        clients.push_back(remote);
+    }
+    // `rounds` transfers per client, all clients at once; latencies of each, wall time of all.
+    auto run_round = [&](int rounds, std::vector<double>& latencies) -> Result<double> {
+        std::vector<std::thread> threads;
+        std::vector<std::vector<double>> per_client(clients.size());
+        std::vector<Status> failures(clients.size());
+        auto start = Clock::now();
+        for (size_t c = 0; c < clients.size(); ++c) {
+            threads.emplace_back([&, c] {
+                for (int i = 0; i < rounds; ++i) {
+                    auto sent = Clock::now();
+                    Result<coord::RemoteTransferResult> result = coord::remote_transfer(clients[c], bvh);
+                    if (!result.ok()) {
+                        failures[c] = result.status();
+                        return;
+                    }
+                    per_client[c].push_back(seconds_since(sent));
+                }
+            });
+        }
+        for (std::thread& t : threads) t.join();
+        const double wall = seconds_since(start);
+        for (const Status& failure : failures) SB_RETURN_IF_ERROR(failure);
+        for (const auto& l : per_client) latencies.insert(latencies.end(), l.begin(), l.end());
+        return wall;
+    };
+    // Warm-up (untimed): every worker fetches and loads both models.
+    std::vector<double> warmup;
+    const int warm_rounds =
+        std::max(1, (2 * std::max(config.workers, 1) + config.concurrency - 1) / config.concurrency);
+    SB_RETURN_IF_ERROR(run_round(warm_rounds, warmup).status());
+    Result<audit::VerifyReport> before = audit::verify_log(store.audit_log(), true);
+    if (!before.ok()) return before.status();
+    const size_t records_before = before->parsed.size();
+    std::vector<double> latencies;
+    SB_ASSIGN_OR_RETURN(double wall, run_round(config.repeats, latencies));
+    Result<audit::VerifyReport> after = audit::verify_log(store.audit_log(), true);
+    if (!after.ok()) return after.status();
+    std::map<std::string, int64_t> ran_on;
+    for (size_t i = records_before; i < after->parsed.size(); ++i) {
+        const audit::Entry& e = after->parsed[i].entry;
+        if (e.kind != "transfer-reply" || e.decision != "sent") continue;
+        auto worker = e.detail.find("worker");
+        ++ran_on[worker == e.detail.end() ? std::string("coordinator")
+                                          : worker->second.as_string()];
+    }
+    json::Object o;
+    o["workers"] = config.workers;
+    o["concurrency"] = config.concurrency;
+    o["coordinator_threads"] = config.threads;
+    o["preset"] = config.transfer_preset;
+    o["method"] = config.method;
+    o["steps"] = config.steps;
+    o["frames"] = config.frames;
+    o["transfers"] = static_cast<int64_t>(latencies.size());
+    o["wall_s"] = wall;
+    o["transfers_per_s"] = static_cast<double>(latencies.size()) / wall;
+    o["latency_p50_s"] = percentile(latencies, 0.50);
+    o["latency_p95_s"] = percentile(latencies, 0.95);
+    json::Object places;
+    for (const auto& [place, count] : ran_on) places[place] = count;
+    o["ran_on"] = std::move(places);
+    return json::Value(std::move(o));
+}
+
 Status run(const Config& config) {
     at::set_num_threads(1);
     std::filesystem::path work = config.work.empty()
@@ -221,7 +405,7 @@ Status run(const Config& config) {
     coord::ServerOptions options;
     options.store = store_dir;
     options.bind = "tcp://127.0.0.1:0";
-    options.config.workers = 1;
+    options.config.workers = config.workers >= 0 ? config.threads : 1;
     coord::Registry registry(store.models());
     coord::TransferService transfers(registry, 4);
     SB_ASSIGN_OR_RETURN(
@@ -432,8 +616,14 @@ Status run(const Config& config) {
             report["disconnect"] = std::move(o);
         }
     }
+    const bool scale_out = config.workers >= 0;
+    if (scale_out) {
+        SB_ASSIGN_OR_RETURN(report["scale_out"],
+                            measure_scale_out(config, work, store, endpoint, site_a, site_b,
+                                              coordinator_key, client_for));
+    }
     // ---- upload throughput ----
-    if (!config.attack) {
+    if (!config.attack && !scale_out) {
         auto dir = work / ("upload-" + config.upload_preset);
         auto start = Clock::now();
         SB_RETURN_IF_ERROR(write_model(dir, "stomp", config.upload_preset, 1));
@@ -469,7 +659,7 @@ Status run(const Config& config) {
         report["upload"] = std::move(o);
     }
     // ---- transfer latency ----
-    if (!config.attack) {
+    if (!config.attack && !scale_out) {
         SB_RETURN_IF_ERROR(write_model(work / "t-source", "neutral", config.transfer_preset, 2));
         SB_RETURN_IF_ERROR(write_model(work / "t-target", "proud", config.transfer_preset, 3));
         for (const auto& [dir, peer] : {std::make_pair(work / "t-source", &site_a),
@@ -580,7 +770,16 @@ int main(int argc, char** argv) {
         .add_flag("--attack", "measure the coordinator under attack instead (issue 15)",
                   &config.attack)
         .add_int("--handshakes", "N", "unregistered handshakes of --attack's flood (default 5000)",
-                 &config.handshakes, 1, 1000000);
+                 &config.handshakes, 1, 1000000)
+        .add_int("--workers", "W", "measure scale-out instead (issue 16): W `coordinator worker` "
+                                   "processes (0: the coordinator's own threads)",
+                 &config.workers, 0, 64)
+        .add_int("--concurrency", "C", "clients transferring at once with --workers (default 1)",
+                 &config.concurrency, 1, 64)
+        .add_int("--threads", "N", "the coordinator's own transfer threads with --workers "
+                                   "(default 1)", &config.threads, 1, 64)
+        .add_string("--coordinator", "PATH", "the coordinator executable for --workers (default: "
+                                             "this build's)", &config.coordinator);
     std::vector<std::string> args(argv + 1, argv + argc);
     return cli::run("federation_bench", command, args, nullptr, [&] { return run(config); });
 }

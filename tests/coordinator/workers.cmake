@@ -4,5 +4,6 @@ sb_add_test(test_coordinator_workers
             SOURCES ${_sb_workers_dir}/workers_test.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/process.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/walk_models.cpp
+                    ${PROJECT_SOURCE_DIR}/tests/common/diffusion/bridge_fixture.cpp
             LIBS sb_coord_commands
             LABELS coordinator workers integration DEPENDS coordinator site_trainer)

@@ -52,9 +52,9 @@ void check_frames(std::string_view rest) {
             std::abort();
         }
     } else {
-        const auto& a = std::get<mdp::ClientMessage>(*decoded);
-        const auto& b = std::get<mdp::ClientMessage>(*again);
-        if (a.service != b.service || a.body != b.body) std::abort();
+        const auto& first = std::get<mdp::ClientMessage>(*decoded);
+        const auto& second = std::get<mdp::ClientMessage>(*again);
+        if (first.service != second.service || first.body != second.body) std::abort();
     }
 }
 

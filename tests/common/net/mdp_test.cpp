@@ -106,6 +106,7 @@ TEST_CASE("mdp: job headers, model fetches and chunks round-trip and are parsed 
     header.deadline_ms = 119000;
     header.max_motion_seconds = 300;
     header.max_transfer_frames = 9000;
+    header.request_seq = 17;
     auto decoded = decode_job_header(encode_job_header(header));
     REQUIRE(decoded.ok());
     CHECK(decoded->from.style == "stomp");
@@ -113,6 +114,7 @@ TEST_CASE("mdp: job headers, model fetches and chunks round-trip and are parsed 
     CHECK(decoded->to.manifest_sha256 == kDigestB);
     CHECK(decoded->deadline_ms == 119000);
     CHECK(decoded->max_transfer_frames == 9000);
+    CHECK(decoded->request_seq == 17);
 
     // Unknown fields, a bad digest, a wrong version and bad limits are refused.
     std::string text = encode_job_header(header);
