@@ -358,12 +358,16 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
         return;
     }
     Result<net::Reply> decoded = net::decode_reply(reply.body);
-    const bool result = decoded.ok() && std::holds_alternative<net::TransferReply>(decoded->body) &&
-                        !decoded->payload.empty();
+    // A result must answer this job: the request's record echoed, the job's model versions.
+    const auto* answer = decoded.ok() ? std::get_if<net::TransferReply>(&decoded->body) : nullptr;
+    const bool result = answer != nullptr && !decoded->payload.empty() &&
+                        answer->audit_seq == job.transfer.audit_seq &&
+                        answer->from_version == job.transfer.from.version &&
+                        answer->to_version == job.transfer.to.version;
     const bool error = decoded.ok() && std::holds_alternative<net::ErrorReply>(decoded->body);
     if (!result && !error) {
         (void)hooks_.record(name, "worker-reply", payload_size, payload_sha, "refused",
-                            decoded.ok() ? "neither a transfer result nor an error"
+                            decoded.ok() ? "neither this job's transfer result nor an error"
                                          : decoded.status().message(),
                             detail);
         fail(job, Status::internal("worker '" + name + "' sent a malformed reply"), name);
