@@ -394,19 +394,33 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
     }
     std::string_view bvh = decoded->payload;
     const std::string sha = util::sha256_hex(bvh);
-    if (!hooks_.record(name, "worker-reply", bvh.size(), sha, "accepted", "", detail).ok() ||
-        !hooks_.record(job.transfer.peer, "transfer-reply", bvh.size(), sha, "sent", "", detail)
-             .ok()) {
+    Result<audit::Receipt> sent = Status::unavailable("audit log unavailable");
+    if (hooks_.record(name, "worker-reply", bvh.size(), sha, "accepted", "", detail).ok()) {
+        sent = hooks_.record(job.transfer.peer, "transfer-reply", bvh.size(), sha, "sent", "",
+                             detail);
+    }
+    if (!sent.ok()) {
         fail(job, Status::unavailable("audit log unavailable"), name);
         forget(*ticket);
         dispatch();
         return;
     }
+    net::TransferReply result_reply{job.transfer.from.version, job.transfer.to.version,
+                                    job.transfer.audit_seq, std::nullopt};
+    if (job.transfer.request.want_receipt) {
+        Result<net::TransferReceipt> receipt = hooks_.receipt(job.transfer, *sent, bvh);
+        if (!receipt.ok()) {
+            fail(job, receipt.status(), name);
+            forget(*ticket);
+            dispatch();
+            return;
+        }
+        result_reply.receipt = std::move(*receipt);
+    }
     job.answered = true;
     net::Reply to_client;
     to_client.id = job.transfer.request_id;
-    to_client.body = net::TransferReply{job.transfer.from.version, job.transfer.to.version,
-                                        job.transfer.audit_seq};
+    to_client.body = std::move(result_reply);
     to_client.payload = bvh;
     send(job.transfer.routing_id, net::encode_reply(to_client));
     hooks_.finished(job.transfer);

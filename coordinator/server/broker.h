@@ -65,6 +65,12 @@ public:
         std::function<void(const TransferJob& job)> finished;
         // The registered Ed25519 key of `site`, to send with its model.
         std::function<std::optional<bundle::Ed25519PublicKey>(const std::string& site)> site_key;
+        // The coordinator's signed receipt of `job`'s result (receipts.h), for a client that
+        // asked for one; `reply_record` is the result's transfer-reply record.
+        std::function<Result<net::TransferReceipt>(const TransferJob& job,
+                                                   const audit::Receipt& reply_record,
+                                                   std::string_view output)>
+            receipt;
     };
 
     Broker(BrokerOptions options, const Registry& registry, Hooks hooks);

@@ -726,6 +726,11 @@ struct Server::Impl {
             if (entry == nullptr || entry->revoked) return std::nullopt;
             return entry->keys.signing_key;
         };
+        hooks.receipt = [this](const TransferJob& job, const audit::Receipt& reply_record,
+                               std::string_view output) {
+            return make_transfer_receipt(identity, job.peer, job.from, job.to, job.audit_seq,
+                                         job.bvh, reply_record, output);
+        };
         return std::make_unique<Broker>(broker_options, registry, std::move(hooks));
     }
 

@@ -391,7 +391,8 @@ private:
                 if (!out.ok()) return reply_error(id, out.status());
                 net::Reply reply;
                 reply.id = id;
-                reply.body = net::TransferReply{from.version, to.version, header.request_seq};
+                reply.body = net::TransferReply{from.version, to.version, header.request_seq,
+                                                     std::nullopt};
                 reply.payload = *out;
                 return net::encode_reply(reply);
             });
