@@ -87,7 +87,7 @@ TEST_CASE("cli: the allowlist refuses bad names, duplicates and unknown roles",
     auto bad_role = coordinator(
         {"sites", "add", "--store", store, "--name", "a", "--pub", pub, "--role", "admin"});
     CHECK(bad_role.exit_code == 2);
-    CHECK_THAT(bad_role.err, Catch::Contains("role must be 'site' or 'client'"));
+    CHECK_THAT(bad_role.err, Catch::Contains("role must be 'site', 'client' or 'worker'"));
 
     REQUIRE(coordinator({"sites", "add", "--store", store, "--name", "a", "--pub", pub}).exit_code == 0);
     auto same_key = coordinator({"sites", "add", "--store", store, "--name", "b", "--pub", pub});
