@@ -7,6 +7,7 @@
 
 #include "common/crypto/ed25519.h"
 #include "common/model/manifest.h"
+#include "common/util/bundle_limits.h"
 #include "common/util/status.h"
 
 // What a site publishes: manifest.json + manifest.sig + weights.safetensors, and the strict
@@ -30,9 +31,10 @@ namespace sb::bundle {
 inline constexpr const char* kManifestFile = "manifest.json";
 inline constexpr const char* kSignatureFile = "manifest.sig";
 inline constexpr const char* kWeightsFile = "weights.safetensors";
-constexpr uint64_t kMaxBundleManifestBytes = model::kMaxManifestBytes;
-constexpr uint64_t kBundleSignatureBytes = 64;
-constexpr uint64_t kMaxBundleWeightsBytes = 2ull << 30;
+// The limits are common/util/bundle_limits.h's.
+constexpr uint64_t kMaxBundleManifestBytes = bundle_limits::kMaxManifestBytes;
+constexpr uint64_t kBundleSignatureBytes = bundle_limits::kSignatureBytes;
+constexpr uint64_t kMaxBundleWeightsBytes = bundle_limits::kMaxWeightsBytes;
 
 struct CheckedBundle {
     model::Manifest manifest;

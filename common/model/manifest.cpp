@@ -86,20 +86,6 @@ std::string shape_text(const std::vector<int64_t>& shape) {
 
 }  // namespace
 
-Status check_name(std::string_view name, std::string_view what) {
-    bool ok = !name.empty() && name.size() <= 64 &&
-              ((name[0] >= 'a' && name[0] <= 'z') || (name[0] >= '0' && name[0] <= '9'));
-    for (char c : name) {
-        ok = ok && ((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' || c == '-');
-    }
-    if (!ok) {
-        return Status::invalid_argument(
-            std::string(what) + " name '" + std::string(name.substr(0, 64)) +
-            "' must be 1 to 64 characters of a-z, 0-9, '_' and '-', starting with a letter or digit");
-    }
-    return {};
-}
-
 Status validate(const PrivacyRecord& r) {
     auto bad = [](const std::string& what) { return invalid("privacy." + what); };
     if (r.unit != "file" && r.unit != "clip") return bad("unit must be file or clip");
@@ -161,8 +147,8 @@ Status validate(const Manifest& m) {
         if (m.format_version < 2) return invalid("privacy needs format_version 2");
         SB_RETURN_IF_ERROR(validate(*m.privacy));
     }
-    SB_RETURN_IF_ERROR(check_name(m.style, "style"));
-    if (m.site) SB_RETURN_IF_ERROR(check_name(*m.site, "site"));
+    SB_RETURN_IF_ERROR(check_name(m.style, "style name"));
+    if (m.site) SB_RETURN_IF_ERROR(check_name(*m.site, "site name"));
     if (m.published_at && (*m.published_at < 0 || *m.published_at > kMaxExactInteger)) {
         return invalid("published_at must be a time in milliseconds since 1970 (0..2^53)");
     }

@@ -9,7 +9,9 @@
 #include "common/model/config.h"
 #include "common/motion/dataset.h"
 #include "common/motion/features.h"
+#include "common/util/bundle_limits.h"
 #include "common/util/json.h"
+#include "common/util/names.h"
 #include "common/util/status.h"
 
 // manifest.json of a model directory: what a site publishes besides the weights. Torch-free,
@@ -32,7 +34,7 @@ namespace sb::model {
 
 constexpr int64_t kManifestFormatVersion = 2;        // what this build writes
 constexpr int64_t kOldestManifestFormatVersion = 1;  // the oldest it reads
-constexpr size_t kMaxManifestBytes = 1u << 20;  // a 200-joint skeleton needs ~60 KB
+constexpr size_t kMaxManifestBytes = bundle_limits::kMaxManifestBytes;  // util/bundle_limits.h
 
 // How the weights were trained (summary only: no data).
 struct TrainingSummary {
@@ -85,9 +87,9 @@ struct Manifest {
     bool operator==(const Manifest&) const = default;
 };
 
-// Style and site names: 1..64 of [a-z0-9_-], starting with [a-z0-9] (they become directory
-// names at the coordinator). `what` names the field in the error ("style").
-Status check_name(std::string_view name, std::string_view what);
+// Style and site names follow the one name rule (common/util/names.h); `what` names the field
+// in the error ("style").
+using util::check_name;
 
 // Every cross-field rule: names, architecture == layout's F and C, standardization sizes
 // F and C with finite values and positive stds, bounded finite losses, digest format.

@@ -64,10 +64,7 @@ Result<Envelope> parse_envelope(const json::Object& header) {
 
 Result<std::string> get_name(const json::Object& header, std::string_view key) {
     SB_ASSIGN_OR_RETURN(std::string name, json::get_string(header, key, kMaxNameLength));
-    if (!is_valid_name(name)) {
-        return invalid("field '" + std::string(key) + "' = " + quote_untrusted(name) +
-                       " is not a valid name (1-64 of a-z 0-9 _ -, starting with a letter or digit)");
-    }
+    SB_RETURN_IF_ERROR(util::check_name(name, "field '" + std::string(key) + "'"));
     return name;
 }
 
@@ -342,38 +339,6 @@ Result<ReplyBody> decode_reply_body(const Envelope& envelope, const json::Object
 }
 
 }  // namespace
-
-bool is_valid_name(std::string_view name) {
-    if (name.empty() || name.size() > kMaxNameLength) return false;
-    for (size_t i = 0; i < name.size(); ++i) {
-        char c = name[i];
-        bool alnum = (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9');
-        if (!(alnum || (i > 0 && (c == '_' || c == '-')))) return false;
-    }
-    return true;
-}
-
-std::string quote_untrusted(std::string_view text, size_t max_length) {
-    std::string out = "\"";
-    size_t shown = 0;
-    for (char c : text) {
-        if (shown == max_length) {
-            out += "...";
-            break;
-        }
-        unsigned char u = static_cast<unsigned char>(c);
-        if (u >= 0x20 && u < 0x7f && c != '"' && c != '\\') {
-            out += c;
-        } else {
-            char escaped[8];
-            std::snprintf(escaped, sizeof(escaped), "\\x%02x", u);
-            out += escaped;
-        }
-        ++shown;
-    }
-    out += "\"";
-    return out;
-}
 
 // Also replaces bytes that are not well-formed UTF-8 with '?', so its output is valid UTF-8.
 std::string safe_message(std::string_view message, size_t max_length) {

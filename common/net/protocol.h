@@ -8,7 +8,9 @@
 #include <variant>
 #include <vector>
 
+#include "common/util/bundle_limits.h"
 #include "common/util/json.h"
+#include "common/util/names.h"
 #include "common/util/status.h"
 
 // The StyleBridge wire protocol, all of it, between a peer (site or client, ZeroMQ DEALER) and
@@ -61,16 +63,16 @@ constexpr size_t kMaxFrameBytes = kMaxPayloadBytes;  // the largest frame we acc
 // little slack and the decoder enforces kMaxFrameBytes exactly.
 constexpr size_t kSocketMaxMessageSize = kMaxFrameBytes + 4096;
 constexpr size_t kMaxMessageBytes = kMaxHeaderBytes + kMaxPayloadBytes;
-constexpr uint64_t kMaxManifestBytes = 1u << 20;
-constexpr uint64_t kSignatureBytes = 64;         // Ed25519
-constexpr uint64_t kMaxWeightsBytes = 2ull << 30;
-constexpr size_t kMaxNameLength = 64;            // style and site names
+// A bundle's parts (common/util/bundle_limits.h).
+constexpr uint64_t kMaxManifestBytes = bundle_limits::kMaxManifestBytes;
+constexpr uint64_t kSignatureBytes = bundle_limits::kSignatureBytes;
+constexpr uint64_t kMaxWeightsBytes = bundle_limits::kMaxWeightsBytes;
+using util::kMaxNameLength;                      // style and site names (util/names.h)
 constexpr size_t kMaxErrorMessage = 1024;
 
-// Style and site names: 1..64 of [a-z0-9_-], starting with [a-z0-9]. They become directory names.
-bool is_valid_name(std::string_view name);
-// A bounded, printable rendering of a peer-chosen string for error messages.
-std::string quote_untrusted(std::string_view text, size_t max_length = 64);
+// The name rule and the rendering of peer-chosen strings (common/util/names.h).
+using util::is_valid_name;
+using util::quote_untrusted;
 // `message` with control characters replaced by '?' and cut (on a UTF-8 boundary) to
 // `max_length` bytes: what goes into error replies, logs and audit reasons.
 std::string safe_message(std::string_view message, size_t max_length = kMaxErrorMessage);

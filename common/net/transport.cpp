@@ -7,6 +7,7 @@
 #include <cstring>
 
 #include <spdlog/spdlog.h>
+#include <zmq_addon.hpp>
 
 #include "common/util/digest.h"
 
@@ -26,6 +27,14 @@ void apply_common(zmq::socket_t& socket, const SocketOptions& options) {
 
 std::string frame_text(const zmq::message_t& message) {
     return std::string(static_cast<const char*>(message.data()), message.size());
+}
+
+// Views of `frames` for zmq::send_multipart (the strings must outlive the send).
+std::vector<zmq::const_buffer> frame_buffers(const std::vector<std::string>& frames) {
+    std::vector<zmq::const_buffer> buffers;
+    buffers.reserve(frames.size() + 1);
+    for (const std::string& frame : frames) buffers.push_back(zmq::buffer(frame));
+    return buffers;
 }
 
 void hash_frame(util::Sha256& hash, std::string_view bytes) {
@@ -121,10 +130,7 @@ void ZapHandler::run() {
                                           allow ? decision.user_id : "",
                                           ""};
         try {
-            for (size_t i = 0; i < reply.size(); ++i) {
-                socket_.send(zmq::buffer(reply[i]),
-                             i + 1 < reply.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
-            }
+            (void)zmq::send_multipart(socket_, frame_buffers(reply));
         } catch (const zmq::error_t& e) {
             if (e.num() == ETERM) return;
             spdlog::error("ZAP handler: reply failed: {}", e.what());
@@ -204,13 +210,10 @@ void drop_connection(int fd) {
 
 void send_to(zmq::socket_t& router, const std::string& routing_id,
              const std::vector<std::string>& frames) {
+    std::vector<zmq::const_buffer> parts = frame_buffers(frames);
+    parts.insert(parts.begin(), zmq::buffer(routing_id));
     try {
-        router.send(zmq::buffer(routing_id), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
-        for (size_t i = 0; i < frames.size(); ++i) {
-            auto flags = zmq::send_flags::dontwait;
-            if (i + 1 < frames.size()) flags = flags | zmq::send_flags::sndmore;
-            router.send(zmq::buffer(frames[i]), flags);
-        }
+        (void)zmq::send_multipart(router, parts, zmq::send_flags::dontwait);
     } catch (const zmq::error_t& e) {
         if (e.num() != EHOSTUNREACH && e.num() != EAGAIN) throw;
         spdlog::warn("reply to a peer that is gone or not reading was dropped: {}", e.what());
@@ -337,18 +340,13 @@ Result<ClientReply> Client::call(const RequestBody& body, std::string_view paylo
     bool sent = false;
     while (true) {
         if (!sent) {
-            // With ZMQ_IMMEDIATE the first frame is refused (EAGAIN) while no connection is up.
+            // With ZMQ_IMMEDIATE the message is refused (EAGAIN, nullopt) while no connection is
+            // up. A message is queued whole or not at all: the high-water mark is checked at its
+            // first frame only.
             try {
-                auto first_flags = zmq::send_flags::dontwait;
-                if (frames.size() > 1) first_flags = first_flags | zmq::send_flags::sndmore;
-                if (dealer_->send(zmq::buffer(frames[0]), first_flags)) {
-                    for (size_t i = 1; i < frames.size(); ++i) {
-                        dealer_->send(zmq::buffer(frames[i]), i + 1 < frames.size()
-                                                                  ? zmq::send_flags::sndmore
-                                                                  : zmq::send_flags::none);
-                    }
-                    sent = true;
-                }
+                sent = zmq::send_multipart(*dealer_, frame_buffers(frames),
+                                           zmq::send_flags::dontwait)
+                           .has_value();
             } catch (const zmq::error_t& e) {
                 if (e.num() != EINTR) throw;
             }

@@ -7,6 +7,7 @@
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
+#include "common/util/names.h"
 #include "coordinator/store/store.h"
 #include "coordinator/store/withdrawals.h"
 
@@ -33,15 +34,6 @@ Result<json::Object> read_object(const std::filesystem::path& path, std::string_
         return Status::corrupt(path.string() + ": unsupported version (this build reads 1)");
     }
     return object;
-}
-
-Status check_name(const std::string& name, std::string_view what) {
-    if (!net::is_valid_name(name)) {
-        return Status::invalid_argument(std::string(what) + " " + net::quote_untrusted(name) +
-                                        " is not a valid name (1-64 of a-z 0-9 _ -, starting "
-                                        "with a letter or digit)");
-    }
-    return {};
 }
 
 }  // namespace
@@ -174,7 +166,7 @@ Status write_style_assignments(const std::filesystem::path& path, const StyleAss
 
 Result<SiteEntry> add_site(const std::filesystem::path& path, const std::string& name, Role role,
                            const net::PublicIdentity& keys) {
-    SB_RETURN_IF_ERROR(check_name(name, "site name"));
+    SB_RETURN_IF_ERROR(util::check_name(name, "site name"));
     SB_ASSIGN_OR_RETURN(FileLock lock, FileLock::acquire(path));  // against concurrent commands
     SB_ASSIGN_OR_RETURN(SiteList list, read_site_list(path));
     if (const SiteEntry* existing = list.find_name(name)) {

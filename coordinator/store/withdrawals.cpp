@@ -11,6 +11,7 @@
 #include "common/net/protocol.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
+#include "common/util/names.h"
 #include "coordinator/store/registry.h"
 
 namespace sb::coord {
@@ -94,10 +95,7 @@ Status write_withdrawals(const std::filesystem::path& path, const Withdrawals& w
 
 Result<Withdrawal> withdraw_model(const StorePaths& store, const std::string& style,
                                   int64_t version, const std::string& reason) {
-    if (!net::is_valid_name(style)) {
-        return Status::invalid_argument("--style " + net::quote_untrusted(style) +
-                                        ": use 1-64 of a-z 0-9 _ -");
-    }
+    SB_RETURN_IF_ERROR(util::check_name(style, "--style"));
     std::string why = net::safe_message(reason, kMaxWithdrawReason);
     if (why.empty()) return Status::invalid_argument("--reason must say why (it is shown to clients)");
     const std::filesystem::path path = withdrawals_path(store);
