@@ -1,46 +1,18 @@
 #include "coordinator/store/model_store.h"
 
 #include <algorithm>
-#include <charconv>
 #include <system_error>
 
-#include "common/net/protocol.h"
+#include "common/util/names.h"
 
 namespace sb::coord {
 namespace fs = std::filesystem;
 namespace {
 
-// A version directory name: positive decimal integer, no sign, no leading zeros.
-bool parse_version(const std::string& name, int64_t* version) {
-    if (name.empty() || name.size() > 18 || name[0] == '0') return false;
-    if (!std::all_of(name.begin(), name.end(), [](char c) { return c >= '0' && c <= '9'; })) {
-        return false;
-    }
-    auto [ptr, ec] = std::from_chars(name.data(), name.data() + name.size(), *version);
-    return ec == std::errc() && ptr == name.data() + name.size();
-}
-
 std::string join(const std::vector<std::string>& items) {
     std::string out;
     for (const auto& item : items) out += (out.empty() ? "" : ", ") + item;
     return out.empty() ? "none" : out;
-}
-
-Result<std::vector<int64_t>> versions_of(const fs::path& style_dir) {
-    std::vector<int64_t> versions;
-    std::error_code ec;
-    for (fs::directory_iterator it(style_dir, ec), end; !ec && it != end; it.increment(ec)) {
-        int64_t version = 0;
-        std::error_code type_ec;
-        if (it->is_directory(type_ec) && parse_version(it->path().filename().string(), &version)) {
-            versions.push_back(version);
-        }
-    }
-    if (ec) {
-        return Status::io_error(style_dir.string() + ": cannot list model versions: " + ec.message());
-    }
-    std::sort(versions.begin(), versions.end());
-    return versions;
 }
 
 Result<std::vector<std::string>> styles_in(const fs::path& store) {
@@ -51,32 +23,57 @@ Result<std::vector<std::string>> styles_in(const fs::path& store) {
                                  ": not a model store (no models/ directory; create one with "
                                  "`coordinator init --store DIR`)");
     }
-    std::vector<std::string> styles;
-    for (fs::directory_iterator it(models, ec), end; !ec && it != end; it.increment(ec)) {
-        const std::string name = it->path().filename().string();
-        std::error_code type_ec;
-        if (it->is_directory(type_ec) && net::is_valid_name(name)) styles.push_back(name);
-    }
-    if (ec) return Status::io_error(models.string() + ": cannot list styles: " + ec.message());
-    std::sort(styles.begin(), styles.end());
-    return styles;
+    return scan_styles(models);
 }
 
 }  // namespace
 
-Status check_style_name(std::string_view style) {
-    if (net::is_valid_name(style)) return {};
-    return Status::invalid_argument("style '" + std::string(style) +
-                                    "' is not a valid name (1 to 64 of a-z, 0-9, '_' and '-', "
-                                    "starting with a letter or digit)");
+std::optional<int64_t> parse_version_name(std::string_view name) {
+    if (name.empty() || name.size() > 18 || name[0] == '0') return std::nullopt;
+    int64_t value = 0;
+    for (char c : name) {
+        if (c < '0' || c > '9') return std::nullopt;
+        value = value * 10 + (c - '0');
+    }
+    return value;
 }
+
+Result<std::vector<std::string>> scan_styles(const fs::path& models_dir) {
+    std::vector<std::string> styles;
+    std::error_code ec;
+    for (fs::directory_iterator it(models_dir, ec), end; !ec && it != end; it.increment(ec)) {
+        std::string name = it->path().filename().string();
+        std::error_code type_ec;
+        if (util::is_valid_name(name) && it->is_directory(type_ec)) styles.push_back(std::move(name));
+    }
+    if (ec) return Status::io_error(models_dir.string() + ": cannot list styles: " + ec.message());
+    std::sort(styles.begin(), styles.end());
+    return styles;
+}
+
+Result<std::vector<int64_t>> scan_versions(const fs::path& style_dir) {
+    std::vector<int64_t> versions;
+    std::error_code ec;
+    for (fs::directory_iterator it(style_dir, ec), end; !ec && it != end; it.increment(ec)) {
+        std::optional<int64_t> version = parse_version_name(it->path().filename().string());
+        std::error_code type_ec;
+        if (version && it->is_directory(type_ec)) versions.push_back(*version);
+    }
+    if (ec) {
+        return Status::io_error(style_dir.string() + ": cannot list model versions: " + ec.message());
+    }
+    std::sort(versions.begin(), versions.end());
+    return versions;
+}
+
+Status check_style_name(std::string_view style) { return util::check_name(style, "style"); }
 
 Result<std::vector<StoredModel>> list_models(const fs::path& store) {
     SB_ASSIGN_OR_RETURN(std::vector<std::string> styles, styles_in(store));
     std::vector<StoredModel> models;
     for (const std::string& style : styles) {
         const fs::path style_dir = store / "models" / style;
-        SB_ASSIGN_OR_RETURN(std::vector<int64_t> versions, versions_of(style_dir));
+        SB_ASSIGN_OR_RETURN(std::vector<int64_t> versions, scan_versions(style_dir));
         for (int64_t v : versions) models.push_back({style, v, style_dir / std::to_string(v)});
     }
     return models;
@@ -95,7 +92,7 @@ Result<StoredModel> find_model(const fs::path& store, std::string_view style, in
                                  " (styles: " + join(styles) + ")");
     }
     const fs::path style_dir = store / "models" / name;
-    SB_ASSIGN_OR_RETURN(std::vector<int64_t> versions, versions_of(style_dir));
+    SB_ASSIGN_OR_RETURN(std::vector<int64_t> versions, scan_versions(style_dir));
     if (versions.empty()) {
         return Status::not_found("style '" + name + "' in store " + store.string() +
                                  " has no published version yet");

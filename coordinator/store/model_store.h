@@ -2,6 +2,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -9,9 +10,9 @@
 #include "common/util/status.h"
 
 // Read-only lookup of trained models in a coordinator store (the publishing side is
-// coordinator/registry.h). Layout:
+// coordinator/store/registry.h). Layout:
 //   <store>/models/<style>/<version>/{manifest.json, weights.safetensors[, manifest.sig]}
-// <style> is a name as net::is_valid_name says; <version> a positive decimal integer without
+// <style> is a name as util::is_valid_name says; <version> a positive decimal integer without
 // leading zeros. Any other entry (".staging-*", "tmp", files) is not a model and is ignored:
 // version directories only appear complete (atomic rename), so a reader never sees half a bundle.
 namespace sb::coord {
@@ -22,7 +23,18 @@ struct StoredModel {
     std::filesystem::path dir;   // the model directory (load_model_dir reads it)
 };
 
-// InvalidArgument unless `style` is 1..64 of [a-z0-9_-] starting with [a-z0-9].
+// The one scan of a models/ directory, for these lookups and for the registry (its listing and
+// its next version number). A style is a subdirectory named by the name rule, a version a
+// subdirectory of a style named by parse_version_name; every other entry is skipped.
+//
+// "1" -> 1; anything else ("0", leading zeros, signs, ".staging-3", more than 18 digits) -> nullopt.
+std::optional<int64_t> parse_version_name(std::string_view name);
+// The styles under `models_dir`, in name order. IoError when it cannot be listed.
+Result<std::vector<std::string>> scan_styles(const std::filesystem::path& models_dir);
+// The versions under `style_dir`, ascending. IoError when it cannot be listed.
+Result<std::vector<int64_t>> scan_versions(const std::filesystem::path& style_dir);
+
+// InvalidArgument unless `style` follows the name rule (common/util/names.h).
 Status check_style_name(std::string_view style);
 
 // Every model in the store: styles in name order, each style's versions ascending. An empty

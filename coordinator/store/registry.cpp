@@ -4,10 +4,10 @@
 #include <cstdio>
 #include <cstring>
 
-#include <algorithm>
-
 #include "common/util/fs.h"
 #include "common/util/json.h"
+#include "common/util/names.h"
+#include "coordinator/store/model_store.h"
 
 namespace sb::coord {
 
@@ -21,16 +21,6 @@ constexpr const char* kBundleFiles[] = {"manifest.json", "manifest.sig", "weight
 net::ModelInfo RegistryEntry::info() const {
     return net::ModelInfo{style,          version,       site,        manifest_sha256,
                           weights_sha256, weights_bytes, published_at};
-}
-
-std::optional<int64_t> parse_version_name(std::string_view name) {
-    if (name.empty() || name.size() > 18 || name[0] == '0') return std::nullopt;
-    int64_t value = 0;
-    for (char c : name) {
-        if (c < '0' || c > '9') return std::nullopt;
-        value = value * 10 + (c - '0');
-    }
-    return value;
 }
 
 std::string entry_to_json(const RegistryEntry& e) {
@@ -80,18 +70,16 @@ std::filesystem::path Registry::version_dir(const std::string& style, int64_t ve
 }
 
 Result<std::vector<RegistryEntry>> Registry::scan() const {
-    std::vector<RegistryEntry> entries;
     std::error_code ec;
     if (!std::filesystem::is_directory(models_dir_, ec)) {
         return Status::not_found(models_dir_.string() + ": no registry directory");
     }
-    for (const auto& style_dir : std::filesystem::directory_iterator(models_dir_, ec)) {
-        std::string style = style_dir.path().filename().string();
-        if (!net::is_valid_name(style) || !style_dir.is_directory()) continue;
-        for (const auto& version_dir : std::filesystem::directory_iterator(style_dir.path(), ec)) {
-            std::optional<int64_t> version = parse_version_name(version_dir.path().filename().string());
-            if (!version || !version_dir.is_directory()) continue;
-            auto entry_path = version_dir.path() / "entry.json";
+    std::vector<RegistryEntry> entries;
+    SB_ASSIGN_OR_RETURN(std::vector<std::string> styles, scan_styles(models_dir_));
+    for (const std::string& style : styles) {
+        SB_ASSIGN_OR_RETURN(std::vector<int64_t> versions, scan_versions(models_dir_ / style));
+        for (int64_t version : versions) {
+            const auto entry_path = version_dir(style, version) / "entry.json";
             Result<std::string> text = util::read_file(entry_path, 1 << 16);
             if (!text.ok()) {
                 return Status::corrupt(entry_path.string() + ": " + text.status().message() +
@@ -99,37 +87,25 @@ Result<std::vector<RegistryEntry>> Registry::scan() const {
             }
             Result<RegistryEntry> entry = entry_from_json(*text);
             if (!entry.ok()) return entry.status().with_prefix(entry_path.string());
-            if (entry->style != style || entry->version != *version) {
+            if (entry->style != style || entry->version != version) {
                 return Status::corrupt(entry_path.string() + ": says " + entry->style + "/" +
                                        std::to_string(entry->version) + " (moved by hand?)");
             }
             entries.push_back(std::move(*entry));
         }
-        if (ec) return Status::io_error(style_dir.path().string() + ": " + ec.message());
     }
-    if (ec) return Status::io_error(models_dir_.string() + ": " + ec.message());
-    std::sort(entries.begin(), entries.end(), [](const RegistryEntry& a, const RegistryEntry& b) {
-        return a.style != b.style ? a.style < b.style : a.version < b.version;
-    });
-    return entries;
+    return entries;  // by style, then version: the scan's order
 }
 
 Result<RegistryEntry> Registry::publish(RegistryEntry entry, const std::filesystem::path& bundle_dir) {
-    if (!net::is_valid_name(entry.style)) {
-        return Status::invalid_argument("style " + net::quote_untrusted(entry.style) +
-                                        " is not a valid name");
-    }
+    SB_RETURN_IF_ERROR(util::check_name(entry.style, "style"));
     std::filesystem::path style_dir = models_dir_ / entry.style;
     if (!std::filesystem::exists(style_dir)) {
         SB_RETURN_IF_ERROR(util::ensure_directory(style_dir));
         SB_RETURN_IF_ERROR(util::fsync_directory(models_dir_));
     }
-    int64_t latest = 0;
-    std::error_code ec;
-    for (const auto& d : std::filesystem::directory_iterator(style_dir, ec)) {
-        if (auto v = parse_version_name(d.path().filename().string())) latest = std::max(latest, *v);
-    }
-    if (ec) return Status::io_error(style_dir.string() + ": " + ec.message());
+    SB_ASSIGN_OR_RETURN(std::vector<int64_t> versions, scan_versions(style_dir));
+    const int64_t latest = versions.empty() ? 0 : versions.back();
     if (entry.version == 0) entry.version = latest + 1;
     if (entry.version <= latest) {
         return Status::already_exists(style_dir.string() + ": version " +

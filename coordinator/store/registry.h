@@ -8,9 +8,10 @@
 
 #include "common/net/protocol.h"
 #include "common/util/status.h"
+#include "coordinator/store/model_store.h"
 
 // The publishing side of the model registry, store/models/<style>/<version>/ (the read side used
-// by transfers is coordinator/model_store.h).
+// by transfers, and the one scan of models/ both use, is coordinator/store/model_store.h).
 //
 // A version directory holds manifest.json, manifest.sig, weights.safetensors and entry.json (what
 // the coordinator checked: site, digests, time). It only ever appears complete: the bundle is
@@ -57,9 +58,6 @@ public:
 private:
     std::filesystem::path models_dir_;
 };
-
-// "1" -> 1; anything else (leading zeros, signs, ".staging") -> nullopt.
-std::optional<int64_t> parse_version_name(std::string_view name);
 
 std::string entry_to_json(const RegistryEntry& entry);
 Result<RegistryEntry> entry_from_json(std::string_view text);
