@@ -118,7 +118,7 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
             item["time"] = r.time;
             item["reason"] = e.reason;
             if (e.detail.count("refused") != 0) {
-                // A summary of the handshakes refused in an interval (since issue 15).
+                // A summary of the handshakes refused in an interval.
                 for (const char* key : {"refused", "addresses", "reasons", "keys", "interval_s"}) {
                     auto it = e.detail.find(key);
                     if (it != e.detail.end()) item[key] = it->second;

@@ -4,7 +4,7 @@
 //     rename);
 //   - transfer latency through the coordinator (a client's remote transfer, cold and warm model
 //     cache) versus the same transfer_motion called locally on the same models.
-//   - with --attack instead (issue 15): the coordinator under attack - a flood of handshakes with
+//   - with --attack instead: the coordinator under attack - a flood of handshakes with
 //     fresh unregistered keys while a registered client pings, one message of 64 frames of 8 MiB
 //     from a registered key, a motion over the length limit, and a client that disconnects
 //     mid-transfer.
@@ -577,7 +577,7 @@ int main(int argc, char** argv) {
         .add_string("--method", "M", "vanilla or kmcg (default kmcg)", &config.method)
         .add_string("--work", "DIR", "scratch directory (default a fresh one under /tmp)",
                     &config.work)
-        .add_flag("--attack", "measure the coordinator under attack instead (issue 15)",
+        .add_flag("--attack", "measure the coordinator under attack instead",
                   &config.attack)
         .add_int("--handshakes", "N", "unregistered handshakes of --attack's flood (default 5000)",
                  &config.handshakes, 1, 1000000);
