@@ -31,52 +31,11 @@
 #include "common/util/json.h"
 #include "common/util/progress.h"
 #include "site_trainer/commands.h"
+#include "site_trainer/inspect_command.h"
 
 namespace sb::site {
 
 namespace {
-
-struct InspectConfig {
-    std::string data_dir;         // directory of .bvh files
-    bool json = false;            // machine-readable output on stdout
-    std::string reconstruct_dir;  // empty: nothing is written
-    double fps = 30;              // resampling rate of the features, frames per second
-    int frames = 150;             // frames per clip
-    int stride = 8;               // frames between clip starts
-    std::string unit = "auto";    // length unit of the files (motion::parse_length_unit)
-    std::string up = "auto";      // up axis of the files (motion::parse_up_axis)
-    bool mixed = false;           // files may have different skeletons (each on its own)
-
-    Status validate() const {
-        if (data_dir.empty()) return Status::invalid_argument("--data DIR is required");
-        auto length_unit = motion::parse_length_unit(unit);
-        if (!length_unit.ok()) return length_unit.status().with_prefix("--unit");
-        auto up_axis = motion::parse_up_axis(up);
-        if (!up_axis.ok()) return up_axis.status().with_prefix("--up");
-        motion::ClipOptions options = clip_options();
-        return options.validate();
-    }
-    // Call after validate().
-    motion::ClipOptions clip_options() const {
-        motion::ClipOptions options;
-        options.fps = fps;
-        options.frames = frames;
-        options.stride = stride;
-        if (auto u = motion::parse_length_unit(unit); u.ok()) options.bvh.unit = *u;
-        if (auto a = motion::parse_up_axis(up); a.ok()) options.bvh.up = *a;
-        options.mixed_skeletons = mixed;
-        return options;
-    }
-};
-
-struct FileRow {
-    motion::FileReport report;
-    std::optional<double> height_m;            // first frame: highest minus lowest joint, metres
-    std::vector<std::string> contact_joints;   // the file's layout's contact joints
-    std::vector<double> contact_fraction;      // per contact joint: frames flagged on the ground
-    std::optional<motion::MotionError> error;  // written reconstruction vs the resampled original
-    std::filesystem::path output;              // reconstruction written here
-};
 
 // Share of frames each contact joint is flagged on the ground: a quick check that the contact
 // thresholds suit the data (a Z-up or a mis-scaled file shows 0% or 100%).
@@ -125,7 +84,7 @@ std::string pad(std::string s, size_t width, bool right = false) {
     return (right ? fill + s : s + fill) + " ";
 }
 
-Status check_output_dir(const InspectConfig& config) {
+Status check_output_dir(const InspectOptions& config) {
     std::error_code ec;
     std::filesystem::path out = config.reconstruct_dir;
     SB_RETURN_IF_ERROR(util::ensure_directory(out));
@@ -140,7 +99,7 @@ Status check_output_dir(const InspectConfig& config) {
 
 // Decodes the file's features, writes the result as BVH and measures what the user will open
 // (the written file, read back) against the resampled original.
-Status reconstruct_file(const InspectConfig& config, const motion::PreparedFile& prepared,
+Status reconstruct_file(const InspectOptions& config, const motion::PreparedFile& prepared,
                         FileRow& row) {
     const std::string name = row.report.path.string();
     auto decoded = motion::decode_motion(prepared.layout, prepared.encoded, prepared.resampled.skeleton);
@@ -158,7 +117,24 @@ Status reconstruct_file(const InspectConfig& config, const motion::PreparedFile&
     return {};
 }
 
-Status run_inspect(const InspectConfig& config) {
+}  // namespace
+
+Status InspectReport::verdict() const {
+    if (failed == 0) return {};
+    std::string first;
+    for (const FileRow& r : rows) {
+        if (!r.report.status.ok()) {
+            first = r.report.path.filename().string();
+            break;
+        }
+    }
+    return Status::invalid_argument(std::to_string(failed) + " of " + std::to_string(rows.size()) +
+                                    " files failed (first: " + first +
+                                    "); fix or remove them, the others were inspected");
+}
+
+Result<InspectReport> run_inspect(const InspectOptions& config) {
+    SB_RETURN_IF_ERROR(config.validate());
     motion::ClipOptions options = config.clip_options();
     bool reconstruct = !config.reconstruct_dir.empty();
     if (reconstruct) SB_RETURN_IF_ERROR(check_output_dir(config));
@@ -174,10 +150,12 @@ Status run_inspect(const InspectConfig& config) {
         }
     }
     util::ProgressMeter progress("inspect", std::max<int64_t>(total, 1), "files");
-    std::vector<FileRow> rows;
-    auto visit = [&](const motion::FileReport& report, const motion::PreparedFile* prepared) {
+    InspectReport report;
+    report.options = config;
+    std::vector<FileRow>& rows = report.rows;
+    auto visit = [&](const motion::FileReport& file, const motion::PreparedFile* prepared) {
         FileRow row;
-        row.report = report;
+        row.report = file;
         if (prepared != nullptr) {
             row.contact_joints = prepared->layout.contact_joints;
             row.contact_fraction = contact_fractions(*prepared);
@@ -195,150 +173,154 @@ Status run_inspect(const InspectConfig& config) {
     };
     SB_ASSIGN_OR_RETURN(motion::Dataset dataset, motion::scan_clips(config.data_dir, options, visit));
 
-    int failed = 0;
     for (const FileRow& r : rows) {
-        if (!r.report.status.ok()) ++failed;
+        if (!r.report.status.ok()) ++report.failed;
     }
     // The dataset's clips (with --mixed, files on another skeleton add none).
-    int clips = static_cast<int>(dataset.clips.size());
-    int good = static_cast<int>(rows.size()) - failed;
-    bool have_layout = good > 0;
+    report.clips = static_cast<int>(dataset.clips.size());
+    report.good = static_cast<int>(rows.size()) - report.failed;
+    if (report.good > 0) report.layout = std::move(dataset.layout);
+    return report;
+}
 
-    if (config.json) {
-        json::Array files;
-        for (const FileRow& r : rows) {
-            json::Object f;
-            const motion::FileReport& p = r.report;
-            bool ok = p.status.ok();
-            f["file"] = p.path.filename().string();
-            f["path"] = p.path.string();
-            f["ok"] = ok;
-            f["error"] = ok ? json::Value() : json::Value(p.status.message());
-            f["frames"] = p.frames_in;
-            f["fps"] = p.fps_in;
-            f["joints"] = p.joints;
-            f["frames_resampled"] = p.frames_out;
-            f["clips"] = ok ? p.clips : 0;
-            bool read = p.frames_in > 0;
-            f["unit"] = read ? json::Value(std::string(motion::length_unit_name(p.read.unit)))
-                             : json::Value();
-            f["unit_detected"] = read && p.read.unit_detected;
-            f["up"] =
-                read ? json::Value(std::string(motion::up_axis_name(p.read.up))) : json::Value();
-            f["up_detected"] = read && p.read.up_detected;
-            f["height_m"] = r.height_m ? json::Value(*r.height_m) : json::Value();
-            f["note"] = p.note.empty() ? json::Value() : json::Value(p.note);
-            json::Object contacts;
-            for (size_t k = 0; k < r.contact_fraction.size() && k < r.contact_joints.size(); ++k) {
-                contacts[r.contact_joints[k]] = r.contact_fraction[k];
-            }
-            f["contact_fraction"] = ok ? json::Value(std::move(contacts)) : json::Value();
-            if (r.error && ok) {
-                json::Object e;
-                e["output"] = r.output.string();
-                e["joint_error_mm_mean"] = r.error->joint_mean_mm;
-                e["joint_error_mm_max"] = r.error->joint_max_mm;
-                e["root_error_cm_mean"] = r.error->root_mean_cm;
-                e["root_error_cm_max"] = r.error->root_max_cm;
-                f["reconstruction"] = std::move(e);
-            } else {
-                f["reconstruction"] = json::Value();
-            }
-            files.emplace_back(std::move(f));
+namespace {
+
+json::Value report_json(const InspectReport& report) {
+    const InspectOptions& config = report.options;
+    json::Array files;
+    for (const FileRow& r : report.rows) {
+        json::Object f;
+        const motion::FileReport& p = r.report;
+        bool ok = p.status.ok();
+        f["file"] = p.path.filename().string();
+        f["path"] = p.path.string();
+        f["ok"] = ok;
+        f["error"] = ok ? json::Value() : json::Value(p.status.message());
+        f["frames"] = p.frames_in;
+        f["fps"] = p.fps_in;
+        f["joints"] = p.joints;
+        f["frames_resampled"] = p.frames_out;
+        f["clips"] = ok ? p.clips : 0;
+        bool read = p.frames_in > 0;
+        f["unit"] = read ? json::Value(std::string(motion::length_unit_name(p.read.unit)))
+                         : json::Value();
+        f["unit_detected"] = read && p.read.unit_detected;
+        f["up"] = read ? json::Value(std::string(motion::up_axis_name(p.read.up))) : json::Value();
+        f["up_detected"] = read && p.read.up_detected;
+        f["height_m"] = r.height_m ? json::Value(*r.height_m) : json::Value();
+        f["note"] = p.note.empty() ? json::Value() : json::Value(p.note);
+        json::Object contacts;
+        for (size_t k = 0; k < r.contact_fraction.size() && k < r.contact_joints.size(); ++k) {
+            contacts[r.contact_joints[k]] = r.contact_fraction[k];
         }
-        json::Object summary;
-        summary["files"] = static_cast<int64_t>(rows.size());
-        summary["ok"] = good;
-        summary["failed"] = failed;
-        summary["clips"] = clips;
-        summary["joints"] = have_layout ? json::Value(dataset.layout.joints()) : json::Value();
-        summary["feature_dim"] = have_layout ? json::Value(dataset.layout.feature_dim()) : json::Value();
-        summary["condition_dim"] = have_layout ? json::Value(dataset.layout.condition_dim()) : json::Value();
-        json::Array contacts;
-        if (have_layout) {
-            for (const std::string& c : dataset.layout.contact_joints) contacts.emplace_back(c);
+        f["contact_fraction"] = ok ? json::Value(std::move(contacts)) : json::Value();
+        if (r.error && ok) {
+            json::Object e;
+            e["output"] = r.output.string();
+            e["joint_error_mm_mean"] = r.error->joint_mean_mm;
+            e["joint_error_mm_max"] = r.error->joint_max_mm;
+            e["root_error_cm_mean"] = r.error->root_mean_cm;
+            e["root_error_cm_max"] = r.error->root_max_cm;
+            f["reconstruction"] = std::move(e);
+        } else {
+            f["reconstruction"] = json::Value();
         }
-        summary["contact_joints"] = std::move(contacts);
-        json::Object out;
-        out["data"] = config.data_dir;
-        out["fps"] = config.fps;
-        out["clip_frames"] = config.frames;
-        out["stride"] = config.stride;
-        out["reconstruct"] = reconstruct ? json::Value(config.reconstruct_dir) : json::Value();
-        out["files"] = std::move(files);
-        out["summary"] = std::move(summary);
-        std::cout << json::dump_pretty(out) << "\n";
-    } else {
-        std::ostringstream text;
-        size_t name_width = 4;
-        for (const FileRow& r : rows) name_width = std::max(name_width, r.report.path.filename().string().size());
-        text << pad("FILE", name_width) << pad("FRAMES", 8, true) << pad("FPS", 7, true)
-             << pad("JOINTS", 6, true) << pad("UNIT", 5, true) << pad("UP", 3, true)
-             << pad("HEIGHT", 7, true) << pad("CLIPS", 6, true) << "  RESULT\n";
-        for (const FileRow& r : rows) {
-            const motion::FileReport& p = r.report;
-            text << pad(p.path.filename().string(), name_width);
-            bool read = p.frames_in > 0;  // parsed, even if it failed later (skeleton differs)
-            text << pad(read ? std::to_string(p.frames_in) : "-", 8, true)
-                 << pad(read ? fixed(p.fps_in, p.fps_in == std::floor(p.fps_in) ? 0 : 3) : "-", 7,
-                        true)
-                 << pad(read ? std::to_string(p.joints) : "-", 6, true)
-                 << pad(read ? std::string(motion::length_unit_name(p.read.unit)) : "-", 5, true)
-                 << pad(read ? std::string(motion::up_axis_name(p.read.up)) : "-", 3, true)
-                 << pad(r.height_m ? fixed(*r.height_m, 2) + "m" : "-", 7, true);
-            if (!p.status.ok()) {
-                text << pad("-", 6, true) << "  error: " << p.status.message() << "\n";
-                continue;
-            }
-            text << pad(std::to_string(p.clips), 6, true) << "  ok";
-            if (!p.note.empty()) text << " (" << p.note << ")";
-            if (!r.contact_fraction.empty()) {
-                text << "; on ground";
-                for (double c : r.contact_fraction) text << " " << fixed(100 * c, 0) << "%";
-            }
-            if (r.error) {
-                text << "; reconstruction error: joints mean " << general(r.error->joint_mean_mm)
-                     << " mm, max " << general(r.error->joint_max_mm) << " mm; root mean "
-                     << general(r.error->root_mean_cm) << " cm, max "
-                     << general(r.error->root_max_cm) << " cm";
-            }
-            text << "\n";
-        }
-        text << "summary: " << rows.size() << " files, " << good << " ok, " << failed << " failed; "
-             << clips << " clips of " << config.frames << " frames at " << fixed(config.fps, 0)
-             << " fps, stride " << config.stride;
-        if (have_layout) {
-            text << "; " << dataset.layout.joints() << " joints, F = " << dataset.layout.feature_dim()
-                 << ", C = " << dataset.layout.condition_dim() << ", contacts:";
-            for (const std::string& c : dataset.layout.contact_joints) text << " " << c;
-        }
-        text << "\n";
-        if (reconstruct) {
-            text << "reconstructions (BVH at " << fixed(config.fps, 0) << " fps) in "
-                 << config.reconstruct_dir << "\n";
-        }
-        std::cout << text.str();
+        files.emplace_back(std::move(f));
     }
-    std::cout.flush();
-    if (failed > 0) {
-        std::string first;
-        for (const FileRow& r : rows) {
-            if (!r.report.status.ok()) {
-                first = r.report.path.filename().string();
-                break;
-            }
-        }
-        return Status::invalid_argument(std::to_string(failed) + " of " + std::to_string(rows.size()) +
-                                        " files failed (first: " + first +
-                                        "); fix or remove them, the others were inspected");
+    const std::optional<motion::FeatureLayout>& layout = report.layout;
+    json::Object summary;
+    summary["files"] = static_cast<int64_t>(report.rows.size());
+    summary["ok"] = report.good;
+    summary["failed"] = report.failed;
+    summary["clips"] = report.clips;
+    summary["joints"] = layout ? json::Value(layout->joints()) : json::Value();
+    summary["feature_dim"] = layout ? json::Value(layout->feature_dim()) : json::Value();
+    summary["condition_dim"] = layout ? json::Value(layout->condition_dim()) : json::Value();
+    json::Array contacts;
+    if (layout) {
+        for (const std::string& c : layout->contact_joints) contacts.emplace_back(c);
     }
-    return {};
+    summary["contact_joints"] = std::move(contacts);
+    json::Object out;
+    out["data"] = config.data_dir;
+    out["fps"] = config.fps;
+    out["clip_frames"] = config.frames;
+    out["stride"] = config.stride;
+    out["reconstruct"] =
+        config.reconstruct_dir.empty() ? json::Value() : json::Value(config.reconstruct_dir);
+    out["files"] = std::move(files);
+    out["summary"] = std::move(summary);
+    return out;
+}
+
+// One row of the text table.
+void print_row(const FileRow& r, size_t name_width, std::ostream& text) {
+    const motion::FileReport& p = r.report;
+    text << pad(p.path.filename().string(), name_width);
+    bool read = p.frames_in > 0;  // parsed, even if it failed later (skeleton differs)
+    text << pad(read ? std::to_string(p.frames_in) : "-", 8, true)
+         << pad(read ? fixed(p.fps_in, p.fps_in == std::floor(p.fps_in) ? 0 : 3) : "-", 7, true)
+         << pad(read ? std::to_string(p.joints) : "-", 6, true)
+         << pad(read ? std::string(motion::length_unit_name(p.read.unit)) : "-", 5, true)
+         << pad(read ? std::string(motion::up_axis_name(p.read.up)) : "-", 3, true)
+         << pad(r.height_m ? fixed(*r.height_m, 2) + "m" : "-", 7, true);
+    if (!p.status.ok()) {
+        text << pad("-", 6, true) << "  error: " << p.status.message() << "\n";
+        return;
+    }
+    text << pad(std::to_string(p.clips), 6, true) << "  ok";
+    if (!p.note.empty()) text << " (" << p.note << ")";
+    if (!r.contact_fraction.empty()) {
+        text << "; on ground";
+        for (double c : r.contact_fraction) text << " " << fixed(100 * c, 0) << "%";
+    }
+    if (r.error) {
+        text << "; reconstruction error: joints mean " << general(r.error->joint_mean_mm)
+             << " mm, max " << general(r.error->joint_max_mm) << " mm; root mean "
+             << general(r.error->root_mean_cm) << " cm, max " << general(r.error->root_max_cm)
+             << " cm";
+    }
+    text << "\n";
 }
 
 }  // namespace
 
+void print(const InspectReport& report, bool json, std::ostream& out) {
+    if (json) {
+        out << json::dump_pretty(report_json(report)) << "\n";
+        out.flush();
+        return;
+    }
+    const InspectOptions& config = report.options;
+    std::ostringstream text;
+    size_t name_width = 4;
+    for (const FileRow& r : report.rows) {
+        name_width = std::max(name_width, r.report.path.filename().string().size());
+    }
+    text << pad("FILE", name_width) << pad("FRAMES", 8, true) << pad("FPS", 7, true)
+         << pad("JOINTS", 6, true) << pad("UNIT", 5, true) << pad("UP", 3, true)
+         << pad("HEIGHT", 7, true) << pad("CLIPS", 6, true) << "  RESULT\n";
+    for (const FileRow& r : report.rows) print_row(r, name_width, text);
+    text << "summary: " << report.rows.size() << " files, " << report.good << " ok, "
+         << report.failed << " failed; " << report.clips << " clips of " << config.frames
+         << " frames at " << fixed(config.fps, 0) << " fps, stride " << config.stride;
+    if (report.layout) {
+        text << "; " << report.layout->joints() << " joints, F = " << report.layout->feature_dim()
+             << ", C = " << report.layout->condition_dim() << ", contacts:";
+        for (const std::string& c : report.layout->contact_joints) text << " " << c;
+    }
+    text << "\n";
+    if (!config.reconstruct_dir.empty()) {
+        text << "reconstructions (BVH at " << fixed(config.fps, 0) << " fps) in "
+             << config.reconstruct_dir << "\n";
+    }
+    out << text.str();
+    out.flush();
+}
+
 int inspect_command(const std::vector<std::string>& args) {
-    InspectConfig config;
+    InspectOptions config;
+    bool json = false;
     cli::Command command(
         "site_trainer inspect --data DIR [--json] [--reconstruct OUT_DIR] [--unit U] [--up A] "
         "[--mixed]",
@@ -348,7 +330,7 @@ int inspect_command(const std::vector<std::string>& args) {
     command
         .add_string("--data", "DIR", "directory of .bvh files", &config.data_dir, /*required=*/true)
         .add_flag("--json", "print a JSON report on stdout (fields in inspect_command.cpp)",
-                  &config.json)
+                  &json)
         .add_string(
             "--reconstruct", "OUT_DIR",
             "write each motion decoded back from its features (BVH at --fps) to OUT_DIR and "
@@ -371,7 +353,11 @@ int inspect_command(const std::vector<std::string>& args) {
                   &config.mixed);
     return cli::run(
         "site_trainer", command, args, [&] { return config.validate(); },
-        [&] { return run_inspect(config); });
+        [&]() -> Status {
+            SB_ASSIGN_OR_RETURN(InspectReport report, run_inspect(config));
+            print(report, json);
+            return report.verdict();
+        });
 }
 
 }  // namespace sb::site

@@ -3,20 +3,84 @@
 #include <optional>
 
 #include "common/audit/audit_log.h"
-#include "common/util/fs.h"
 #include "common/util/cli.h"
+#include "common/util/fs.h"
 #include "common/util/json.h"
 #include "coordinator/client/remote_audit.h"
-#include "coordinator/store/audit_report.h"
 #include "coordinator/commands/commands.h"
+#include "coordinator/store/audit_report.h"
 #include "coordinator/store/expectation.h"
 #include "coordinator/store/store.h"
 
 namespace sb::coord {
 
+// ---- audit verify ----------------------------------------------------------------------------
+
+Status AuditVerifyReport::verdict() const {
+    if (!verified.ok) {
+        return Status::corrupt(log.string() + ": line " + std::to_string(verified.bad_line) +
+                               " (seq " + std::to_string(verified.bad_seq) +
+                               "): " + verified.problem);
+    }
+    if (!receipt_problem.empty()) return Status::corrupt(log.string() + ": " + receipt_problem);
+    return {};
+}
+
+Result<AuditVerifyReport> run_audit_verify(const AuditVerifyOptions& options) {
+    SB_ASSIGN_OR_RETURN(StorePaths paths, open_store(options.store));
+    const std::string& expect = options.expect;
+    AuditVerifyReport report;
+    report.log = paths.audit_log();
+    report.expect = expect;
+    if (!expect.empty()) {
+        std::string text = expect;
+        if (std::filesystem::is_regular_file(expect)) {
+            SB_ASSIGN_OR_RETURN(text, util::read_file(expect, net::kMaxStatementBytes));
+        }
+        Result<Expectation> parsed = parse_expectation(text);
+        if (!parsed.ok()) return parsed.status().with_prefix("--expect " + expect);
+        report.expectation = std::move(*parsed);
+    }
+    SB_ASSIGN_OR_RETURN(net::PublicIdentity coordinator,
+                        net::read_public_identity(paths.public_key()));
+    SB_ASSIGN_OR_RETURN(report.verified,
+                        audit::verify_log(paths.audit_log(), report.expectation.has_value()));
+    if (report.expectation) {
+        Status receipt = check_expectation(*report.expectation, report.verified.parsed,
+                                           coordinator.signing_key);
+        if (!receipt.ok()) report.receipt_problem = receipt.message();
+    }
+    return report;
+}
+
+void print(const AuditVerifyReport& report, bool json, std::ostream& out) {
+    const audit::VerifyReport& verified = report.verified;
+    if (json) {
+        json::Object o;
+        o["ok"] = verified.ok && report.receipt_problem.empty();
+        o["records"] = verified.records;
+        o["last_hash"] = verified.last_hash;
+        if (!verified.ok) {
+            o["bad_line"] = verified.bad_line;
+            o["bad_seq"] = verified.bad_seq;
+            o["problem"] = verified.problem;
+            o["torn_tail"] = verified.torn_tail;
+        }
+        if (report.expectation) {
+            o["receipt"] = report.receipt_problem.empty() ? "matches" : report.receipt_problem;
+        }
+        out << json::dump_pretty(o);
+        return;
+    }
+    if (!report.verdict().ok()) return;  // the command's error line says what is wrong
+    out << "audit log ok: " << verified.records << " records, last hash " << verified.last_hash
+        << "\n";
+    if (report.expectation) out << describe_expectation(*report.expectation) << " matches\n";
+}
+
 int audit_verify_command(const std::vector<std::string>& args) {
     std::string store;
-    std::string expect;
+    AuditVerifyOptions options;
     bool as_json = false;
     cli::Command command(
         "coordinator audit verify --store DIR [--expect SEQ:HASH|FILE] [--json]",
@@ -29,57 +93,44 @@ int audit_verify_command(const std::vector<std::string>& args) {
         "alone cannot.");
     command.add_string("--store", "DIR", "coordinator store", &store, true)
         .add_string("--expect", "SEQ:HASH|FILE", "a receipt or head a site or client kept",
-                    &expect)
+                    &options.expect)
         .add_flag("--json", "print JSON", &as_json);
     return cli::run("coordinator", command, args, nullptr, [&]() -> Status {
-        SB_ASSIGN_OR_RETURN(StorePaths paths, open_store(store));
-        std::optional<Expectation> expectation;
-        if (!expect.empty()) {
-            std::string text = expect;
-            if (std::filesystem::is_regular_file(expect)) {
-                SB_ASSIGN_OR_RETURN(text, util::read_file(expect, net::kMaxStatementBytes));
-            }
-            Result<Expectation> parsed = parse_expectation(text);
-            if (!parsed.ok()) return parsed.status().with_prefix("--expect " + expect);
-            expectation = std::move(*parsed);
-        }
-        SB_ASSIGN_OR_RETURN(net::PublicIdentity coordinator,
-                            net::read_public_identity(paths.public_key()));
-        SB_ASSIGN_OR_RETURN(audit::VerifyReport report,
-                            audit::verify_log(paths.audit_log(), expectation.has_value()));
-        Status receipt;
-        if (expectation) {
-            receipt = check_expectation(*expectation, report.parsed, coordinator.signing_key);
-        }
-        if (as_json) {
-            json::Object o;
-            o["ok"] = report.ok && receipt.ok();
-            o["records"] = report.records;
-            o["last_hash"] = report.last_hash;
-            if (!report.ok) {
-                o["bad_line"] = report.bad_line;
-                o["bad_seq"] = report.bad_seq;
-                o["problem"] = report.problem;
-                o["torn_tail"] = report.torn_tail;
-            }
-            if (expectation) o["receipt"] = receipt.ok() ? "matches" : receipt.message();
-            std::cout << json::dump_pretty(o);
-        }
-        if (!report.ok) {
-            return Status::corrupt(paths.audit_log().string() + ": line " +
-                                   std::to_string(report.bad_line) + " (seq " +
-                                   std::to_string(report.bad_seq) + "): " + report.problem);
-        }
-        if (!receipt.ok()) {
-            return Status::corrupt(paths.audit_log().string() + ": " + receipt.message());
-        }
-        if (!as_json) {
-            std::cout << "audit log ok: " << report.records << " records, last hash "
-                      << report.last_hash << "\n";
-            if (expectation) std::cout << describe_expectation(*expectation) << " matches\n";
-        }
-        return {};
+        options.store = store;
+        SB_ASSIGN_OR_RETURN(AuditVerifyReport report, run_audit_verify(options));
+        print(report, as_json);
+        return report.verdict();
     });
+}
+
+// ---- audit report ----------------------------------------------------------------------------
+
+Result<AuditReportReport> run_audit_report(const AuditReportOptions& options) {
+    SB_ASSIGN_OR_RETURN(StorePaths paths, open_store(options.store));
+    AuditReportReport report;
+    SB_ASSIGN_OR_RETURN(report.verified,
+                        audit::verify_log(paths.audit_log(), /*keep_records=*/true));
+    const audit::VerifyReport& verified = report.verified;
+    report.summary = audit_report(verified.parsed);
+    report.summary["chain_ok"] = verified.ok;
+    if (!verified.ok) {
+        report.summary["chain_problem"] = "line " + std::to_string(verified.bad_line) + " (seq " +
+                                          std::to_string(verified.bad_seq) +
+                                          "): " + verified.problem;
+    }
+    return report;
+}
+
+void print(const AuditReportReport& report, bool json, std::ostream& out) {
+    if (json) {
+        out << json::dump_pretty(report.summary);
+        return;
+    }
+    if (!report.verified.ok) {
+        out << "WARNING: the chain breaks at line " << report.verified.bad_line << ": "
+            << report.verified.problem << "; the report covers the records before it\n\n";
+    }
+    out << audit_report_text(report.summary);
 }
 
 int audit_report_command(const std::vector<std::string>& args) {
@@ -93,26 +144,23 @@ int audit_report_command(const std::vector<std::string>& args) {
     command.add_string("--store", "DIR", "coordinator store", &store, true)
         .add_flag("--json", "print JSON", &as_json);
     return cli::run("coordinator", command, args, nullptr, [&]() -> Status {
-        SB_ASSIGN_OR_RETURN(StorePaths paths, open_store(store));
-        SB_ASSIGN_OR_RETURN(audit::VerifyReport verified,
-                            audit::verify_log(paths.audit_log(), /*keep_records=*/true));
-        json::Value report = audit_report(verified.parsed);
-        report["chain_ok"] = verified.ok;
-        if (!verified.ok) {
-            report["chain_problem"] = "line " + std::to_string(verified.bad_line) + " (seq " +
-                                      std::to_string(verified.bad_seq) + "): " + verified.problem;
-        }
-        if (as_json) {
-            std::cout << json::dump_pretty(report);
-        } else {
-            if (!verified.ok) {
-                std::cout << "WARNING: the chain breaks at line " << verified.bad_line << ": "
-                          << verified.problem << "; the report covers the records before it\n\n";
-            }
-            std::cout << audit_report_text(report);
-        }
+        SB_ASSIGN_OR_RETURN(AuditReportReport report, run_audit_report({store}));
+        print(report, as_json);
         return {};
     });
+}
+
+// ---- audit repair ----------------------------------------------------------------------------
+
+Result<AuditRepairReport> run_audit_repair(const AuditRepairOptions& options) {
+    SB_ASSIGN_OR_RETURN(StorePaths paths, open_store(options.store));
+    SB_ASSIGN_OR_RETURN(bool repaired, audit::repair_torn_tail(paths.audit_log()));
+    return AuditRepairReport{repaired};
+}
+
+void print(const AuditRepairReport& report, std::ostream& out) {
+    out << (report.repaired ? "repaired a torn last record (see `coordinator audit report`)\n"
+                            : "nothing to repair: the audit log verifies\n");
 }
 
 int audit_repair_command(const std::vector<std::string>& args) {
@@ -123,13 +171,13 @@ int audit_repair_command(const std::vector<std::string>& args) {
                          "a chain broken anywhere else. `coordinator serve` does the same at start.");
     command.add_string("--store", "DIR", "coordinator store", &store, true);
     return cli::run("coordinator", command, args, nullptr, [&]() -> Status {
-        SB_ASSIGN_OR_RETURN(StorePaths paths, open_store(store));
-        SB_ASSIGN_OR_RETURN(bool repaired, audit::repair_torn_tail(paths.audit_log()));
-        std::cout << (repaired ? "repaired a torn last record (see `coordinator audit report`)\n"
-                               : "nothing to repair: the audit log verifies\n");
+        SB_ASSIGN_OR_RETURN(AuditRepairReport report, run_audit_repair({store}));
+        print(report);
         return {};
     });
 }
+
+// ---- audit head ------------------------------------------------------------------------------
 
 int audit_head_command(const std::vector<std::string>& args) {
     AuditHeadOptions options;

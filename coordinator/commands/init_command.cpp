@@ -6,9 +6,24 @@
 
 namespace sb::coord {
 
+Result<InitReport> run_init(const InitOptions& options) {
+    SB_ASSIGN_OR_RETURN(net::PublicIdentity identity, init_store(options.store, options.config));
+    return InitReport{options.store, StorePaths{options.store}.public_key(),
+                      net::fingerprint(identity)};
+}
+
+void print(const InitReport& report, std::ostream& out) {
+    const std::string store = report.store.string();
+    out << "created coordinator store " << store << "\n"
+        << "public key for peers: " << report.public_key.string() << "\n"
+        << "fingerprint: " << report.fingerprint << "\n"
+        << "next: `coordinator sites add --store " << store
+        << " --name NAME --pub SITE.pub`, then `coordinator serve --store " << store << "`\n";
+}
+
 int init_command(const std::vector<std::string>& args) {
     std::string store;
-    StoreConfig config;
+    InitOptions options;
     cli::Command command("coordinator init --store DIR",
                          "Creates a coordinator store: the coordinator's keys (CURVE for transport, "
                          "Ed25519 for receipts), an empty allowlist and registry, the audit log "
@@ -20,18 +35,13 @@ int init_command(const std::vector<std::string>& args) {
         .add_double(
             "--max-epsilon", "E",
             "refuse bundles whose DP epsilon exceeds E, or that have no DP (default: no limit)",
-            &config.publish.max_epsilon, 1e-6, 1e6)
+            &options.config.publish.max_epsilon, 1e-6, 1e6)
         .add_flag("--require-dp", "refuse bundles trained without DP-SGD",
-                  &config.publish.require_dp);
+                  &options.config.publish.require_dp);
     return cli::run("coordinator", command, args, nullptr, [&]() -> Status {
-        SB_ASSIGN_OR_RETURN(net::PublicIdentity identity, init_store(store, config));
-        StorePaths paths{store};
-        std::cout << "created coordinator store " << store << "\n"
-                  << "public key for peers: " << paths.public_key().string() << "\n"
-                  << "fingerprint: " << net::fingerprint(identity) << "\n"
-                  << "next: `coordinator sites add --store " << store
-                  << " --name NAME --pub SITE.pub`, then `coordinator serve --store " << store
-                  << "`\n";
+        options.store = store;
+        SB_ASSIGN_OR_RETURN(InitReport report, run_init(options));
+        print(report);
         return {};
     });
 }
