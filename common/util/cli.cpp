@@ -32,6 +32,12 @@ Command& Command::add_string_list(std::string flag, std::string metavar, std::st
     return *this;
 }
 
+Command& Command::add_value(std::string flag, std::string metavar, std::string help,
+                            std::function<Status(std::string_view)> set) {
+    add_option(std::move(flag), std::move(metavar), std::move(help), false, std::move(set));
+    return *this;
+}
+
 Command& Command::add_flag(std::string flag, std::string help, bool* out) {
     add_option(std::move(flag), "", std::move(help), false, [out](std::string_view) -> Status {
         *out = true;

@@ -33,6 +33,9 @@ public:
     // An option that may be given several times; each value is appended to `out`.
     Command& add_string_list(std::string flag, std::string metavar, std::string help,
                              std::vector<std::string>* out);
+    // An option whose value `set` parses and stores (an error from it is a usage error).
+    Command& add_value(std::string flag, std::string metavar, std::string help,
+                       std::function<Status(std::string_view)> set);
     Command& add_double(std::string flag, std::string metavar, std::string help, double* out,
                         double min = -std::numeric_limits<double>::infinity(),
                         double max = std::numeric_limits<double>::infinity());

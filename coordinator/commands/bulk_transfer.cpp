@@ -23,6 +23,7 @@
 #include "common/util/json.h"
 #include "common/util/progress.h"
 #include "common/util/signals.h"
+#include "coordinator/commands/transfer_flags.h"
 #include "coordinator/store/model_store.h"
 
 namespace sb::coord {
@@ -530,7 +531,6 @@ int bulk_transfer_command(const std::vector<std::string>& args) {
     std::string manifest_path;
     std::string shard_text_arg;
     std::string from_style, to_style, motion_path, connect;
-    uint64_t seed = 0;
     bool json_output = false;
     Shard shard;
     cli::Command command(
@@ -555,30 +555,9 @@ int bulk_transfer_command(const std::vector<std::string>& args) {
         .add_string("--motion", "IN.bvh", "(per row: the manifest's input column)", &motion_path)
         .add_string("--connect", "tcp://HOST:PORT", "(not with --batch: bulk runs here)", &connect)
         .add_string("--method", "M", "vanilla, projection or kmcg for rows without a method "
-                    "(default kmcg)", &config.method)
-        .add_int("--steps", "S", "DDIM steps (default 50)", &config.options.steps, 1, 1000)
-        .add_double("--keyframes", "K", "KMCG keyframes per 150 frames (default 5)",
-                    &config.options.keyframes, 0.01, 150.0)
-        .add_double("--alpha", "A", "KMCG gradient step on the normalised residual (default 0.1)",
-                    &config.options.alpha, 0.0, 1e6)
-        .add_int("--blend", "B",
-                 "frames a keyframe's projection fades over, 0 = hard replacement (default 14)",
-                 &config.options.blend_frames, 0, 1000)
-        .add_double("--keyframe-restyle", "W",
-                    "keyframe restyle, 0 = the paper's KMCG, 1 = fully (default " +
-                        json::dump(json::Value(diffusion::TransferOptions{}.keyframe_restyle)) +
-                        ")",
-                    &config.options.keyframe_restyle, 0.0, 1.0)
-        .add_int("--renoise", "T",
-                 "noise each motion to diffusion time T before the deterministic inversion, "
-                 "0 = from the clean motion (default " +
-                     std::to_string(diffusion::TransferOptions{}.renoise_time) + ")",
-                 &config.options.renoise_time, int64_t{0}, int64_t{999})
-        .add_double("--path-guidance", "G",
-                    "guidance of the target model on each motion's path, 1 = none (default " +
-                        json::dump(json::Value(diffusion::TransferOptions{}.path_guidance)) + ")",
-                    &config.options.path_guidance, 0.0, 4.0)
-        .add_int("--seed", "S", "seed of the KMCG projection and renoise noise (default 0)", &seed)
+                    "(default " + config.method + ")", &config.method);
+    add_transfer_flags(command, &config.options);
+    command
         .add_int("--version", "V", "model version of both styles (default: latest)",
                  &config.version, int64_t{1})
         .add_int("--from-version", "V", "model version of every row's source style",
@@ -607,7 +586,6 @@ int bulk_transfer_command(const std::vector<std::string>& args) {
                     "--batch runs the transfers here with --store DIR; it does not take "
                     "--connect (run one shard per machine that holds a copy of the store)");
             }
-            config.options.seed = seed;
             if (command.given("--shard")) {
                 SB_ASSIGN_OR_RETURN(shard, parse_shard(shard_text_arg));
             } else {

@@ -50,7 +50,8 @@ struct BulkTransferConfig {
     std::string store;                // model store root (holds models/)
     std::string out_dir;              // where outputs and done-markers go (created when missing)
     Shard shard;                      // which rows this process runs
-    std::string method = "kmcg";      // method of rows whose manifest gives none
+    // Method of rows whose manifest gives none.
+    std::string method{diffusion::transfer_method_name(diffusion::TransferOptions{}.method)};
     int64_t version = 0;              // both models' version; 0 = latest
     int64_t from_version = 0;         // overrides version for the source model
     int64_t to_version = 0;           // overrides version for the target model

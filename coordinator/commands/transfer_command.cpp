@@ -17,7 +17,8 @@
 // The output is BVH on the input's skeleton at 30 fps, as long as the input, replaced atomically
 // (a failure leaves an existing OUT.bvh as it was). --json prints one object on stdout:
 //   {"from": {"style", "version"}, "to": {"style", "version"}, "method", "steps", "keyframes",
-//    "alpha", "blend_frames", "keyframe_restyle", "renoise_time" and "path_guidance" (local), "seed", "frames_in", "fps_in",
+//    "alpha", "blend_frames", "keyframe_restyle", "renoise_time" and "path_guidance" (local),
+//    "seed", "frames_in", "fps_in",
 //    "frames_out", "fps_out", "seconds", "output"}
 // and, for a remote transfer, "coordinator" (the endpoint) and "audit_seq" (the coordinator's
 // audit record of the request).
@@ -38,83 +39,59 @@
 #include "common/util/progress.h"
 #include "coordinator/commands/bulk_transfer.h"
 #include "coordinator/commands/commands.h"
+#include "coordinator/commands/transfer_command.h"
+#include "coordinator/commands/transfer_flags.h"
 #include "coordinator/store/model_store.h"
 #include "coordinator/client/remote_transfer.h"
 
 namespace sb::coord {
-namespace {
 
-struct TransferCommandConfig {
-    std::string store;            // model store root (holds models/); local transfers
-    std::string connect;          // tcp://HOST:PORT of a coordinator; remote transfers
-    std::string key;              // this client's secret key file (remote)
-    std::string coordinator_key;  // the coordinator's public key file, pinned (remote)
-    int timeout_s = 600;          // how long a remote transfer may take, seconds
-    std::string receipt_path;     // where to save the coordinator's signed receipt (remote)
-    bool threads_given = false;   // --threads was on the command line
-    bool blend_given = false;     // --blend was on the command line (sent only then)
-    bool restyle_given = false;   // --keyframe-restyle was on the command line
-    bool renoise_given = false;   // --renoise was on the command line
-    bool guidance_given = false;  // --path-guidance was on the command line
-    std::string from_style;    // style of the input motion
-    std::string to_style;      // style to transfer to
-    std::string motion_path;   // input BVH
-    std::string out_path;      // output BVH
-    std::string method = "kmcg";
-    int64_t version = 0;       // both models' version; 0 = latest
-    int64_t from_version = 0;  // overrides version for the source model
-    int64_t to_version = 0;    // overrides version for the target model
-    int threads = 1;           // LibTorch intra-op threads
-    bool json = false;
-    diffusion::TransferOptions options;
-
-    bool remote() const { return !connect.empty(); }
-
-    Status validate() const {
-        if (!store.empty() && remote()) {
-            return Status::invalid_argument(
-                "--store and --connect exclude each other: --store DIR transfers here with the "
-                "store's models, --connect tcp://HOST:PORT asks a running coordinator; give one");
-        }
-        if (store.empty() && !remote()) {
-            return Status::invalid_argument(
-                "give --store DIR (transfer here) or --connect tcp://HOST:PORT --key FILE "
-                "--coordinator-key FILE (ask a running coordinator)");
-        }
-        if (remote()) {
-            if (connect.rfind("tcp://", 0) != 0) {
-                return Status::invalid_argument("--connect must be tcp://HOST:PORT, got '" +
-                                                connect + "'");
-            }
-            if (key.empty() || coordinator_key.empty()) {
-                return Status::invalid_argument(
-                    "--connect needs --key FILE (this client's site.key from site_trainer keygen, "
-                    "registered with sites add --role client) and --coordinator-key FILE (the "
-                    "coordinator's STORE/keys/coordinator.pub)");
-            }
-            if (threads_given) {
-                return Status::invalid_argument(
-                    "--threads applies to local transfers; a coordinator's LibTorch threads are "
-                    "set by `coordinator serve --torch-threads`");
-            }
-            if (options.alpha > 1000) {
-                return Status::invalid_argument("--alpha must be at most 1000 for --connect");
-            }
-            if (options.seed > static_cast<uint64_t>(INT64_MAX)) {
-                return Status::invalid_argument("--seed must be at most " +
-                                                std::to_string(INT64_MAX) + " for --connect");
-            }
-        } else if (!key.empty() || !coordinator_key.empty() || !receipt_path.empty()) {
-            return Status::invalid_argument(
-                "--key, --coordinator-key and --receipt are for --connect; a --store transfer "
-                "needs no keys and gets no receipt");
-        }
-        SB_RETURN_IF_ERROR(check_style_name(from_style).with_prefix("--from"));
-        SB_RETURN_IF_ERROR(check_style_name(to_style).with_prefix("--to"));
-        SB_RETURN_IF_ERROR(diffusion::parse_transfer_method(method).status());
-        return options.validate();
+Status TransferCommandOptions::validate() const {
+    if (!store.empty() && remote()) {
+        return Status::invalid_argument(
+            "--store and --connect exclude each other: --store DIR transfers here with the "
+            "store's models, --connect tcp://HOST:PORT asks a running coordinator; give one");
     }
-};
+    if (store.empty() && !remote()) {
+        return Status::invalid_argument(
+            "give --store DIR (transfer here) or --connect tcp://HOST:PORT --key FILE "
+            "--coordinator-key FILE (ask a running coordinator)");
+    }
+    if (remote()) {
+        if (connect.rfind("tcp://", 0) != 0) {
+            return Status::invalid_argument("--connect must be tcp://HOST:PORT, got '" +
+                                            connect + "'");
+        }
+        if (key.empty() || coordinator_key.empty()) {
+            return Status::invalid_argument(
+                "--connect needs --key FILE (this client's site.key from site_trainer keygen, "
+                "registered with sites add --role client) and --coordinator-key FILE (the "
+                "coordinator's STORE/keys/coordinator.pub)");
+        }
+        if (threads_given) {
+            return Status::invalid_argument(
+                "--threads applies to local transfers; a coordinator's LibTorch threads are "
+                "set by `coordinator serve --torch-threads`");
+        }
+        if (options.alpha > 1000) {
+            return Status::invalid_argument("--alpha must be at most 1000 for --connect");
+        }
+        if (options.seed > static_cast<uint64_t>(INT64_MAX)) {
+            return Status::invalid_argument("--seed must be at most " +
+                                            std::to_string(INT64_MAX) + " for --connect");
+        }
+    } else if (!key.empty() || !coordinator_key.empty() || !receipt_path.empty()) {
+        return Status::invalid_argument(
+            "--key, --coordinator-key and --receipt are for --connect; a --store transfer "
+            "needs no keys and gets no receipt");
+    }
+    SB_RETURN_IF_ERROR(check_style_name(from_style).with_prefix("--from"));
+    SB_RETURN_IF_ERROR(check_style_name(to_style).with_prefix("--to"));
+    SB_RETURN_IF_ERROR(diffusion::parse_transfer_method(method).status());
+    return options.validate();
+}
+
+namespace {
 
 struct LoadedStyle {
     StoredModel stored;
@@ -133,14 +110,14 @@ Result<LoadedStyle> load_style(const std::string& store, const std::string& styl
     return LoadedStyle{std::move(stored), std::move(loaded)};
 }
 
-json::Value model_json(const StoredModel& m) {
+json::Value model_json(const std::string& style, int64_t version) {
     json::Object o;
-    o["style"] = m.style;
-    o["version"] = m.version;
+    o["style"] = style;
+    o["version"] = version;
     return o;
 }
 
-Status run_local_transfer(const TransferCommandConfig& config) {
+Result<TransferReport> run_local_transfer(const TransferCommandOptions& config) {
     at::set_num_threads(config.threads);
     SB_ASSIGN_OR_RETURN(diffusion::TransferMethod method,
                         diffusion::parse_transfer_method(config.method));
@@ -170,38 +147,23 @@ Status run_local_transfer(const TransferCommandConfig& config) {
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     SB_RETURN_IF_ERROR(motion::write_bvh(config.out_path, output));
 
-    if (config.json) {
-        json::Object o;
-        o["from"] = model_json(source.stored);
-        o["to"] = model_json(target.stored);
-        o["method"] = std::string(diffusion::transfer_method_name(method));
-        o["steps"] = options.steps;
-        o["keyframes"] = options.keyframes;
-        o["alpha"] = options.alpha;
-        o["blend_frames"] = options.blend_frames;
-        o["keyframe_restyle"] = options.keyframe_restyle;
-        o["renoise_time"] = options.renoise_time;
-        o["path_guidance"] = options.path_guidance;
-        o["seed"] = static_cast<int64_t>(options.seed);
-        o["frames_in"] = input.frames();
-        o["fps_in"] = input.fps;
-        o["frames_out"] = output.frames();
-        o["fps_out"] = output.fps;
-        o["seconds"] = seconds;
-        o["output"] = config.out_path;
-        std::cout << json::dump(o) << "\n";
-    } else {
-        std::cout << "wrote " << config.out_path << ": " << output.frames() << " frames at "
-                  << output.fps << " fps, " << source.stored.style << " v"
-                  << source.stored.version << " -> " << target.stored.style << " v"
-                  << target.stored.version << ", " << diffusion::transfer_method_name(method)
-                  << ", " << options.steps << " steps, " << util::format_duration(seconds)
-                  << "\n";
-    }
-    return {};
+    TransferReport report;
+    report.from_style = source.stored.style;
+    report.from_version = source.stored.version;
+    report.to_style = target.stored.style;
+    report.to_version = target.stored.version;
+    report.method = std::string(diffusion::transfer_method_name(method));
+    report.options = options;
+    report.frames_in = input.frames();
+    report.fps_in = input.fps;
+    report.frames_out = output.frames();
+    report.fps_out = output.fps;
+    report.seconds = seconds;
+    report.output = config.out_path;
+    return report;
 }
 
-Status run_remote_transfer(const TransferCommandConfig& config) {
+Result<TransferReport> run_remote_transfer(const TransferCommandOptions& config) {
     SB_ASSIGN_OR_RETURN(std::string bvh, util::read_file(config.motion_path, uint64_t{1} << 30));
     // Checked here so that a bad file is named with its line, before anything is sent.
     SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, config.motion_path));
@@ -247,43 +209,77 @@ Status run_remote_transfer(const TransferCommandConfig& config) {
             config.receipt_path, json::dump_pretty(net::transfer_receipt_to_json(result.receipt))));
     }
 
-    const StoredModel from{config.from_style, result.from_version, {}};
-    const StoredModel to{config.to_style, result.to_version, {}};
-    if (config.json) {
-        json::Object o;
-        o["from"] = model_json(from);
-        o["to"] = model_json(to);
-        o["method"] = config.method;
-        o["steps"] = config.options.steps;
-        o["keyframes"] = config.options.keyframes;
-        o["alpha"] = config.options.alpha;
-        o["seed"] = static_cast<int64_t>(config.options.seed);
-        o["frames_in"] = input.frames();
-        o["fps_in"] = input.fps;
-        o["frames_out"] = output.frames();
-        o["fps_out"] = output.fps;
-        o["seconds"] = seconds;
-        o["output"] = config.out_path;
-        o["coordinator"] = config.connect;
-        o["audit_seq"] = result.audit_seq;
-        std::cout << json::dump(o) << "\n";
-    } else {
-        std::cout << "wrote " << config.out_path << ": " << output.frames() << " frames at "
-                  << output.fps << " fps, " << from.style << " v" << from.version << " -> "
-                  << to.style << " v" << to.version << ", " << config.method << ", "
-                  << config.options.steps << " steps, " << util::format_duration(seconds)
-                  << " (coordinator " << config.connect << ", audit record " << result.audit_seq
-                  << ")\n";
-    }
-    return {};
+    TransferReport report;
+    report.from_style = config.from_style;
+    report.from_version = result.from_version;
+    report.to_style = config.to_style;
+    report.to_version = result.to_version;
+    report.method = config.method;
+    report.options = config.options;
+    report.frames_in = input.frames();
+    report.fps_in = input.fps;
+    report.frames_out = output.frames();
+    report.fps_out = output.fps;
+    report.seconds = seconds;
+    report.output = config.out_path;
+    report.remote = true;
+    report.coordinator = config.connect;
+    report.audit_seq = result.audit_seq;
+    return report;
 }
 
 }  // namespace
 
+Result<TransferReport> run_transfer(const TransferCommandOptions& options) {
+    SB_RETURN_IF_ERROR(options.validate());
+    return options.remote() ? run_remote_transfer(options) : run_local_transfer(options);
+}
+
+void print(const TransferReport& report, bool json, std::ostream& out) {
+    const diffusion::TransferOptions& options = report.options;
+    if (json) {
+        json::Object o;
+        o["from"] = model_json(report.from_style, report.from_version);
+        o["to"] = model_json(report.to_style, report.to_version);
+        o["method"] = report.method;
+        o["steps"] = options.steps;
+        o["keyframes"] = options.keyframes;
+        o["alpha"] = options.alpha;
+        if (!report.remote) {
+            o["blend_frames"] = options.blend_frames;
+            o["keyframe_restyle"] = options.keyframe_restyle;
+            o["renoise_time"] = options.renoise_time;
+            o["path_guidance"] = options.path_guidance;
+        }
+        o["seed"] = static_cast<int64_t>(options.seed);
+        o["frames_in"] = report.frames_in;
+        o["fps_in"] = report.fps_in;
+        o["frames_out"] = report.frames_out;
+        o["fps_out"] = report.fps_out;
+        o["seconds"] = report.seconds;
+        o["output"] = report.output;
+        if (report.remote) {
+            o["coordinator"] = report.coordinator;
+            o["audit_seq"] = report.audit_seq;
+        }
+        out << json::dump(o) << "\n";
+        return;
+    }
+    out << "wrote " << report.output << ": " << report.frames_out << " frames at " << report.fps_out
+        << " fps, " << report.from_style << " v" << report.from_version << " -> "
+        << report.to_style << " v" << report.to_version << ", " << report.method << ", "
+        << options.steps << " steps, " << util::format_duration(report.seconds);
+    if (report.remote) {
+        out << " (coordinator " << report.coordinator << ", audit record " << report.audit_seq
+            << ")";
+    }
+    out << "\n";
+}
+
 int transfer_command(const std::vector<std::string>& args) {
     if (is_bulk_transfer(args)) return bulk_transfer_command(args);  // --batch MANIFEST.csv
-    TransferCommandConfig config;
-    uint64_t seed = 0;
+    TransferCommandOptions config;
+    bool json = false;
     cli::Command command(
         "coordinator transfer (--store DIR | --connect tcp://HOST:PORT --key FILE "
         "--coordinator-key FILE) --from STYLE --to STYLE --motion IN.bvh --out OUT.bvh [options]",
@@ -304,44 +300,21 @@ int transfer_command(const std::vector<std::string>& args) {
         .add_string("--coordinator-key", "FILE",
                     "with --connect: the coordinator's public key (STORE/keys/coordinator.pub)",
                     &config.coordinator_key)
-        .add_int("--timeout", "S", "with --connect: seconds to wait for the result (default 600)",
-                 &config.timeout_s, 1, 86400)
         .add_string("--receipt", "FILE",
                     "with --connect: save the coordinator's signed receipt (check it later with "
                     "`coordinator audit verify --expect FILE`)",
                     &config.receipt_path)
+        .add_int("--timeout", "S", "with --connect: seconds to wait for the result (default 600)",
+                 &config.timeout_s, 1, 86400)
         .add_string("--from", "STYLE", "style of the input motion", &config.from_style, true)
         .add_string("--to", "STYLE", "style to transfer to", &config.to_style, true)
         .add_string("--motion", "IN.bvh", "input motion", &config.motion_path, true)
         .add_string("--out", "OUT.bvh", "output motion (replaced atomically)", &config.out_path,
                     true)
-        .add_string("--method", "M", "vanilla, projection or kmcg (default kmcg)", &config.method)
-        .add_int("--steps", "S", "DDIM steps (default 50)", &config.options.steps, 1, 1000)
-        .add_double("--keyframes", "K", "KMCG keyframes per 150 frames (default 5)",
-                    &config.options.keyframes, 0.01, 150.0)
-        .add_double("--alpha", "A", "KMCG gradient step on the normalised residual (default 0.1)",
-                    &config.options.alpha, 0.0, 1e6)
-        .add_int("--blend", "B",
-                 "frames a keyframe's projection fades over, 0 = hard replacement (default 14)",
-                 &config.options.blend_frames, 0, 1000)
-        .add_double("--keyframe-restyle", "W",
-                    "how far keyframe poses move from the source's own towards their offset from the "
-                    "source style's mean re-expressed in the target style's statistics: 0 = the "
-                    "paper's KMCG, 1 = fully (default " +
-                        sb::json::dump(sb::json::Value(sb::diffusion::TransferOptions{}.keyframe_restyle)) + ")",
-                    &config.options.keyframe_restyle, 0.0, 1.0)
-        .add_int("--renoise", "T",
-                 "noise the motion to diffusion time T before the deterministic inversion, "
-                 "0 = from the clean motion (default " +
-                     std::to_string(diffusion::TransferOptions{}.renoise_time) + ")",
-                 &config.options.renoise_time, int64_t{0}, int64_t{999})
-        .add_double("--path-guidance", "G",
-                    "classifier-free guidance of the target model on the motion's path: "
-                    "x0 = null + G (path - null), 1 = the path-conditioned model alone (default " +
-                        sb::json::dump(sb::json::Value(sb::diffusion::TransferOptions{}.path_guidance)) + ")",
-                    &config.options.path_guidance, 0.0, 4.0)
-        .add_int("--seed", "S", "seed of the KMCG projection and renoise noise (default 0)",
-                 &seed)
+        .add_string("--method", "M", "vanilla, projection or kmcg (default " + config.method + ")",
+                    &config.method);
+    add_transfer_flags(command, &config.options);
+    command
         .add_int("--version", "V", "model version of both styles (default: latest)",
                  &config.version, int64_t{1})
         .add_int("--from-version", "V", "model version of the source style", &config.from_version,
@@ -351,11 +324,10 @@ int transfer_command(const std::vector<std::string>& args) {
         .add_int("--threads", "T",
                  "LibTorch threads of a local transfer (default 1: fastest on 2 cores)",
                  &config.threads, 1, 64)
-        .add_flag("--json", "print the result as one JSON object", &config.json);
+        .add_flag("--json", "print the result as one JSON object", &json);
     return cli::run(
         "coordinator", command, args,
         [&]() -> Status {
-            config.options.seed = seed;
             config.threads_given = command.given("--threads");
             config.blend_given = command.given("--blend");
             config.restyle_given = command.given("--keyframe-restyle");
@@ -364,7 +336,9 @@ int transfer_command(const std::vector<std::string>& args) {
             return config.validate();
         },
         [&]() -> Status {
-            return config.remote() ? run_remote_transfer(config) : run_local_transfer(config);
+            SB_ASSIGN_OR_RETURN(TransferReport report, run_transfer(config));
+            print(report, json);
+            return {};
         });
 }
 

@@ -6,6 +6,6 @@ sb_set_warnings(sb_evaluate)
 sb_use_torch_pch(sb_evaluate)
 
 add_executable(evaluate main.cpp)
-target_link_libraries(evaluate PRIVATE sb_evaluate)
+target_link_libraries(evaluate PRIVATE sb_evaluate sb_coord_transfer_flags)
 sb_set_warnings(evaluate)
 sb_use_torch_pch(evaluate)

@@ -19,6 +19,7 @@
 #include "common/util/heap.h"
 #include "common/util/json.h"
 #include "common/util/log.h"
+#include "coordinator/commands/transfer_flags.h"
 #include "examples/evaluate/evaluation.h"
 
 namespace {
@@ -40,9 +41,7 @@ int main(int argc, char** argv) {
     sb::util::init_logging();
     sb::eval::EvaluationOptions options;
     std::string data_root, store, styles, methods = "vanilla,kmcg", json_out, steps_sweep;
-    uint64_t seed = 0;
     int threads = 1;
-    std::string noise = "fresh";
     bool no_cycle = false;
     bool json = false;
     sb::cli::Command command(
@@ -61,37 +60,9 @@ int main(int argc, char** argv) {
         .add_int("--sources", "N", "transfer inputs per style (default 32)", &options.sources, 2)
         .add_int("--references", "M", "real reference clips per style (default 64)",
                  &options.references, 2)
-        .add_int("--batch", "B", "clips per sampler batch (default 32)", &options.batch, 1)
-        .add_int("--steps", "S", "DDIM steps (default 50)", &options.transfer.steps, 1, 1000)
-        .add_double("--keyframes", "K", "KMCG keyframes per 150 frames (default 5)",
-                    &options.transfer.keyframes, 0.01, 150.0)
-        .add_int("--min-gap", "G", "frames between keyframes (default 15)",
-                 &options.transfer.min_gap, 1)
-        .add_double("--alpha", "A", "KMCG step on the normalised residual (default 0.1)",
-                    &options.transfer.alpha, 0.0, 1e6)
-        .add_int("--blend", "B", "frames a keyframe's projection fades over, 0 = hard (default 14)",
-                 &options.transfer.blend_frames, 0, 1000)
-        .add_double("--keyframe-restyle", "W",
-                    "how far keyframe poses move from the source's own towards their offset from the "
-                    "source style's mean re-expressed in the target style's statistics: 0 = the "
-                    "paper's KMCG, 1 = fully (default " +
-                        sb::json::dump(sb::json::Value(sb::diffusion::TransferOptions{}.keyframe_restyle)) + ")",
-                    &options.transfer.keyframe_restyle, 0.0, 1.0)
-        .add_string("--noise", "N",
-                    "what projected keyframes are noised with: fresh (MCG, default) or "
-                    "predicted (the model's own noise estimate)",
-                    &noise)
-        .add_int("--seed", "S", "KMCG projection and renoise noise seed (default 0)", &seed)
-        .add_int("--renoise", "T",
-                 "noise each source to diffusion time T before the deterministic inversion "
-                 "(0 = DDIB from the clean motion, default " +
-                     std::to_string(sb::diffusion::TransferOptions{}.renoise_time) + ")",
-                 &options.transfer.renoise_time, int64_t{0}, int64_t{999})
-        .add_double("--path-guidance", "G",
-                    "classifier-free guidance of the target's decoding on the source's path: "
-                    "x0 = null + G (path - null); 1 = none (default " +
-                        sb::json::dump(sb::json::Value(sb::diffusion::TransferOptions{}.path_guidance)) + ")",
-                    &options.transfer.path_guidance, 0.0, 4.0)
+        .add_int("--batch", "B", "clips per sampler batch (default 32)", &options.batch, 1);
+    sb::coord::add_transfer_flags(command, &options.transfer, {.min_gap = true, .noise = true});
+    command
         .add_double("--fpd-poses", "P", "salient poses per 150 frames for FPD (default 5)",
                     &options.fpd_poses, 0.01, 150.0)
         .add_flag("--no-cycle", "skip the cycle-consistency transfers (Table 1)", &no_cycle)
@@ -119,9 +90,6 @@ int main(int argc, char** argv) {
                 SB_ASSIGN_OR_RETURN(auto method, sb::diffusion::parse_transfer_method(name));
                 options.methods.push_back(method);
             }
-            options.transfer.seed = seed;
-            SB_ASSIGN_OR_RETURN(options.transfer.measurement_noise,
-                                sb::diffusion::parse_measurement_noise(noise));
             options.cycle = !no_cycle;
             for (const std::string& item : split_commas(steps_sweep)) {
                 char* end = nullptr;

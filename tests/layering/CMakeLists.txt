@@ -60,3 +60,6 @@ sb_layer_check(sb_coord_store common/diffusion/transfer.h FORBIDDEN)
 sb_layer_check(sb_coord_client coordinator/store/store.h FORBIDDEN)
 sb_layer_check(sb_coord_server coordinator/commands/commands.h FORBIDDEN)
 sb_layer_check(sb_coord_server coordinator/store/registry.h ALLOWED)
+# The shared transfer flags see only the transfer's options, so examples/evaluate can link them.
+sb_layer_check(sb_coord_transfer_flags coordinator/store/store.h FORBIDDEN)
+sb_layer_check(sb_coord_transfer_flags common/diffusion/transfer.h ALLOWED)
