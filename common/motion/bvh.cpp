@@ -903,6 +903,259 @@ EulerOrder completed_order(const std::vector<Axis>& present) {
     return euler_order_from_axes(axes).value();
 }
 
+// The motion as the file holds it: the root in the file's axes (its up axis) and relative to the
+// static roots, every other joint as the motion has it.
+class FileFrames {
+public:
+    explicit FileFrames(const Motion& motion)
+        : motion_(motion), joints_(static_cast<size_t>(motion.skeleton.size())) {
+        // The static roots' combined transform, to express the root relative to them.
+        Quat static_rotation;
+        for (const StaticRoot& s : motion.skeleton.static_roots) {
+            static_translation_ = static_translation_ + rotate(static_rotation, s.translation);
+            static_rotation = normalized(static_rotation * s.rotation);
+        }
+        static_inverse_ = conjugate(static_rotation);
+        to_file_ = conjugate(rotation_to_y_up(motion.skeleton.file_up));
+    }
+
+    Vec3 translation(size_t t, size_t k) const {
+        if (k != 0) return motion_.translation(static_cast<int>(t), static_cast<int>(k));
+        return rotate(static_inverse_,
+                      rotate(to_file_, motion_.root_position[t]) - static_translation_);
+    }
+    Quat rotation(size_t t, size_t k) const {
+        if (k != 0) return motion_.local_rotation[t * joints_ + k];
+        return normalized(static_inverse_ * to_file_ * motion_.local_rotation[t * joints_]);
+    }
+
+private:
+    const Motion& motion_;
+    size_t joints_;
+    Vec3 static_translation_;
+    Quat static_inverse_;
+    Quat to_file_;
+};
+
+// The frame values follow the order joints appear in the hierarchy text: depth first.
+Status check_preorder(const Skeleton& sk) {
+    for (size_t i = 1; i < static_cast<size_t>(sk.size()); ++i) {
+        int p = sk.joints[i].parent;
+        int a = static_cast<int>(i) - 1;
+        while (a >= 0 && a != p) a = sk.joints[static_cast<size_t>(a)].parent;
+        if (a != p) {
+            return Status::invalid_argument("write_bvh: joint '" + sk.joints[i].name +
+                                            "' is not in depth-first order after its parent '" +
+                                            sk.joints[static_cast<size_t>(p)].name + "'");
+        }
+    }
+    return {};
+}
+
+// Joint k's channels: keep the joint's position channels if the other components never leave
+// the offset, else write all three; keep its rotation axes if the missing angles stay zero, else
+// write all three of the completed order.
+WrittenJoint written_joint(const Motion& motion, const FileFrames& file, size_t k) {
+    const Joint& joint = motion.skeleton.joints[k];
+    const size_t frames = static_cast<size_t>(motion.frames());
+    WrittenJoint w;
+    std::array<bool, 3> has_position{false, false, false};
+    std::vector<Axis> rotation_axes;
+    for (Channel c : joint.channels) {
+        if (is_position(c)) has_position[static_cast<size_t>(channel_axis(c))] = true;
+        else rotation_axes.push_back(channel_axis(c));
+    }
+    bool positions_fit = true;
+    for (size_t t = 0; t < frames && positions_fit; ++t) {
+        Vec3 p = file.translation(t, k);
+        for (int a = 0; a < 3; ++a) {
+            if (!has_position[static_cast<size_t>(a)] && std::fabs(p[a] - joint.offset[a]) > 1e-9) {
+                positions_fit = false;
+            }
+        }
+    }
+    w.order = completed_order(rotation_axes);
+    bool rotations_fit = true;
+    if (rotation_axes.size() < 3) {
+        for (size_t t = 0; t < frames && rotations_fit; ++t) {
+            auto angles = euler_from_quat(w.order, file.rotation(t, k));
+            for (size_t a = rotation_axes.size(); a < 3; ++a) {
+                if (std::fabs(angles[a]) > 1e-9) rotations_fit = false;
+            }
+        }
+    }
+    if (positions_fit && rotations_fit) {
+        w.channels = joint.channels;
+        w.rotation_channels = static_cast<int>(rotation_axes.size());
+        return w;
+    }
+    if (!positions_fit) {
+        w.channels = {Channel::kXposition, Channel::kYposition, Channel::kZposition};
+    } else {
+        for (Channel c : joint.channels) {
+            if (is_position(c)) w.channels.push_back(c);
+        }
+    }
+    if (!rotations_fit) {
+        auto axes = euler_axes(w.order);
+        rotation_axes.assign(axes.begin(), axes.end());
+    }
+    for (Axis a : rotation_axes) {
+        w.channels.push_back(static_cast<Channel>(static_cast<int>(Channel::kXrotation) + static_cast<int>(a)));
+    }
+    w.rotation_channels = static_cast<int>(rotation_axes.size());
+    return w;
+}
+
+// Appends the HIERARCHY section: the static roots, then the joints in preorder with the
+// channels they are written with.
+class HierarchyWriter {
+public:
+    HierarchyWriter(std::string& out, double unit) : out_(out), unit_(unit) {}
+
+    void append(const Skeleton& sk, const std::vector<WrittenJoint>& written) {
+        out_ += "HIERARCHY\n";
+        size_t depth = 0;
+        for (const StaticRoot& s : sk.static_roots) {
+            open_joint(depth, depth == 0 ? "ROOT " : "JOINT ", s.joint.name);
+            offset(depth + 1, s.joint.offset);
+            channels(depth + 1, s.joint.channels);
+            ++depth;
+        }
+        // Joints in preorder; close braces when the next joint is not a descendant.
+        std::vector<int> open;
+        for (size_t k = 0; k < static_cast<size_t>(sk.size()); ++k) {
+            const Joint& joint = sk.joints[k];
+            while (!open.empty() && open.back() != joint.parent) {
+                close_joint(depth + open.size() - 1, sk.joints[static_cast<size_t>(open.back())]);
+                open.pop_back();
+            }
+            size_t d = depth + open.size();
+            open_joint(d, k == 0 && depth == 0 ? "ROOT " : "JOINT ", joint.name);
+            offset(d + 1, joint.offset);
+            channels(d + 1, written[k].channels);
+            open.push_back(static_cast<int>(k));
+        }
+        while (!open.empty()) {
+            close_joint(depth + open.size() - 1, sk.joints[static_cast<size_t>(open.back())]);
+            open.pop_back();
+        }
+        while (depth > 0) {
+            --depth;
+            indent(depth);
+            out_ += "}\n";
+        }
+    }
+
+private:
+    void indent(size_t depth) { out_.append(depth, '\t'); }
+    void open_joint(size_t depth, const char* keyword, const std::string& name) {
+        indent(depth);
+        out_ += keyword + name + "\n";
+        indent(depth);
+        out_ += "{\n";
+    }
+    void offset(size_t depth, const Vec3& value) {
+        indent(depth);
+        out_ += "OFFSET";
+        for (int a = 0; a < 3; ++a) {
+            out_ += ' ';
+            append_number(out_, value[a] / unit_);
+        }
+        out_ += '\n';
+    }
+    void channels(size_t depth, const std::vector<Channel>& list) {
+        indent(depth);
+        out_ += "CHANNELS " + std::to_string(list.size());
+        for (Channel c : list) {
+            out_ += ' ';
+            out_ += channel_name(c);
+        }
+        out_ += '\n';
+    }
+    // The closing brace of `joint` at `depth`, after its end site if it has one.
+    void close_joint(size_t depth, const Joint& joint) {
+        if (joint.end_site) {
+            indent(depth + 1);
+            out_ += "End Site\n";
+            indent(depth + 1);
+            out_ += "{\n";
+            offset(depth + 2, *joint.end_site);
+            indent(depth + 1);
+            out_ += "}\n";
+        }
+        indent(depth);
+        out_ += "}\n";
+    }
+
+    std::string& out_;
+    double unit_;  // metres per file unit
+};
+
+// Appends one joint's values of one frame in the order of `channels`.
+void append_joint_values(std::string& out, double unit, const std::vector<Channel>& channels,
+                         const Vec3& translation, const std::array<double, 3>& angles,
+                         EulerOrder order) {
+    auto axes = euler_axes(order);
+    for (Channel c : channels) {
+        if (!out.empty() && out.back() != '\n') out += ' ';
+        if (is_position(c)) {
+            append_number(out, translation[static_cast<int>(channel_axis(c))] / unit);
+        } else {
+            size_t a = static_cast<size_t>(std::find(axes.begin(), axes.end(), channel_axis(c)) - axes.begin());
+            append_number(out, degrees(angles[a]));
+        }
+    }
+}
+
+// Appends the MOTION section. Angles are unwrapped frame to frame, so a joint turning past 180
+// degrees does not jump by 360.
+void append_motion(std::string& out, const Motion& motion, const FileFrames& file,
+                   const std::vector<WrittenJoint>& written) {
+    const Skeleton& sk = motion.skeleton;
+    const size_t j = static_cast<size_t>(sk.size());
+    const size_t frames = static_cast<size_t>(motion.frames());
+    const double unit = sk.file_unit_in_metres;
+    out += "MOTION\nFrames: " + std::to_string(frames) + "\n";
+    char buffer[64];
+    std::snprintf(buffer, sizeof(buffer), "Frame Time: %.10g\n", 1 / motion.fps);
+    out += buffer;
+
+    std::vector<std::array<double, 3>> previous(j);
+    std::vector<EulerOrder> static_orders;
+    for (const StaticRoot& s : sk.static_roots) {
+        std::vector<Axis> axes;
+        for (Channel c : s.joint.channels) {
+            if (!is_position(c)) axes.push_back(channel_axis(c));
+        }
+        static_orders.push_back(completed_order(axes));
+    }
+    for (size_t t = 0; t < frames; ++t) {
+        for (size_t s = 0; s < sk.static_roots.size(); ++s) {
+            const StaticRoot& fixed = sk.static_roots[s];
+            append_joint_values(out, unit, fixed.joint.channels, fixed.translation,
+                                euler_from_quat(static_orders[s], fixed.rotation), static_orders[s]);
+        }
+        for (size_t k = 0; k < j; ++k) {
+            const WrittenJoint& w = written[k];
+            Quat q = file.rotation(t, k);
+            std::array<double, 3> angles;
+            if (t == 0) {
+                angles = euler_from_quat(w.order, q);
+            } else if (w.rotation_channels == 3) {
+                angles = euler_near(w.order, q, previous[k]);
+            } else {
+                // Fewer than three axes: only 2*pi shifts keep the unwritten angles at zero.
+                angles = euler_from_quat(w.order, q);
+                for (size_t a = 0; a < 3; ++a) angles[a] = previous[k][a] + wrap_angle(angles[a] - previous[k][a]);
+            }
+            previous[k] = angles;
+            append_joint_values(out, unit, w.channels, file.translation(t, k), angles, w.order);
+        }
+        out += '\n';
+    }
+}
+
 }  // namespace
 
 double metres_per_unit(LengthUnit unit) {
@@ -1010,232 +1263,16 @@ Result<Motion> read_bvh(const std::filesystem::path& path, const BvhReadOptions&
 
 Result<std::string> format_bvh(const Motion& motion) {
     SB_RETURN_IF_ERROR(motion.validate());
-    const Skeleton& sk = motion.skeleton;
-    size_t j = static_cast<size_t>(sk.size());
-    size_t frames = static_cast<size_t>(motion.frames());
-    if (frames == 0) return Status::invalid_argument("write_bvh: the motion has no frames");
-    // Preorder: the frame values follow the order joints appear in the hierarchy text.
-    for (size_t i = 1; i < j; ++i) {
-        int p = sk.joints[i].parent;
-        int a = static_cast<int>(i) - 1;
-        while (a >= 0 && a != p) a = sk.joints[static_cast<size_t>(a)].parent;
-        if (a != p) {
-            return Status::invalid_argument("write_bvh: joint '" + sk.joints[i].name +
-                                            "' is not in depth-first order after its parent '" +
-                                            sk.joints[static_cast<size_t>(p)].name + "'");
-        }
+    if (motion.frames() == 0) return Status::invalid_argument("write_bvh: the motion has no frames");
+    SB_RETURN_IF_ERROR(check_preorder(motion.skeleton));
+    const FileFrames file(motion);
+    std::vector<WrittenJoint> written;
+    for (size_t k = 0; k < static_cast<size_t>(motion.skeleton.size()); ++k) {
+        written.push_back(written_joint(motion, file, k));
     }
-    double unit = sk.file_unit_in_metres;
-
-    // The static roots' combined transform, to express the root relative to them.
-    Vec3 static_translation;
-    Quat static_rotation;
-    for (const StaticRoot& s : sk.static_roots) {
-        static_translation = static_translation + rotate(static_rotation, s.translation);
-        static_rotation = normalized(static_rotation * s.rotation);
-    }
-    Quat static_inverse = conjugate(static_rotation);
-    // Back to the file's world (its up axis), then relative to the static roots.
-    Quat to_file = conjugate(rotation_to_y_up(sk.file_up));
-    auto root_translation = [&](size_t t) {
-        return rotate(static_inverse,
-                      rotate(to_file, motion.root_position[t]) - static_translation);
-    };
-    auto root_rotation = [&](size_t t) {
-        return normalized(static_inverse * to_file * motion.local_rotation[t * j]);
-    };
-    auto translation_of = [&](size_t t, size_t k) {
-        return k == 0 ? root_translation(t) : motion.translation(static_cast<int>(t), static_cast<int>(k));
-    };
-    auto rotation_of = [&](size_t t, size_t k) {
-        return k == 0 ? root_rotation(t) : motion.local_rotation[t * j + k];
-    };
-
-    std::vector<WrittenJoint> written(j);
-    for (size_t k = 0; k < j; ++k) {
-        const Joint& joint = sk.joints[k];
-        WrittenJoint& w = written[k];
-        // Positions: keep the joint's position channels if the other components never leave
-        // the offset; otherwise write all three.
-        std::array<bool, 3> has_position{false, false, false};
-        std::vector<Axis> rotation_axes;
-        for (Channel c : joint.channels) {
-            if (is_position(c)) has_position[static_cast<size_t>(channel_axis(c))] = true;
-            else rotation_axes.push_back(channel_axis(c));
-        }
-        bool positions_fit = true;
-        for (size_t t = 0; t < frames && positions_fit; ++t) {
-            Vec3 p = translation_of(t, k);
-            for (int a = 0; a < 3; ++a) {
-                if (!has_position[static_cast<size_t>(a)] && std::fabs(p[a] - joint.offset[a]) > 1e-9) {
-                    positions_fit = false;
-                }
-            }
-        }
-        w.order = completed_order(rotation_axes);
-        bool rotations_fit = true;
-        if (rotation_axes.size() < 3) {
-            for (size_t t = 0; t < frames && rotations_fit; ++t) {
-                auto angles = euler_from_quat(w.order, rotation_of(t, k));
-                for (size_t a = rotation_axes.size(); a < 3; ++a) {
-                    if (std::fabs(angles[a]) > 1e-9) rotations_fit = false;
-                }
-            }
-        }
-        if (positions_fit && rotations_fit) {
-            w.channels = joint.channels;
-            w.rotation_channels = static_cast<int>(rotation_axes.size());
-            continue;
-        }
-        if (!positions_fit) {
-            w.channels = {Channel::kXposition, Channel::kYposition, Channel::kZposition};
-        } else {
-            for (Channel c : joint.channels) {
-                if (is_position(c)) w.channels.push_back(c);
-            }
-        }
-        if (!rotations_fit) {
-            auto axes = euler_axes(w.order);
-            rotation_axes.assign(axes.begin(), axes.end());
-        }
-        for (Axis a : rotation_axes) {
-            w.channels.push_back(static_cast<Channel>(static_cast<int>(Channel::kXrotation) + static_cast<int>(a)));
-        }
-        w.rotation_channels = static_cast<int>(rotation_axes.size());
-    }
-
-    std::string out = "HIERARCHY\n";
-    auto indent = [&](size_t depth) { out.append(depth, '\t'); };
-    auto write_offset = [&](size_t depth, const Vec3& offset) {
-        indent(depth);
-        out += "OFFSET";
-        for (int a = 0; a < 3; ++a) {
-            out += ' ';
-            append_number(out, offset[a] / unit);
-        }
-        out += '\n';
-    };
-    auto write_channels = [&](size_t depth, const std::vector<Channel>& channels) {
-        indent(depth);
-        out += "CHANNELS " + std::to_string(channels.size());
-        for (Channel c : channels) {
-            out += ' ';
-            out += channel_name(c);
-        }
-        out += '\n';
-    };
-    size_t depth = 0;
-    for (const StaticRoot& s : sk.static_roots) {
-        indent(depth);
-        out += (depth == 0 ? "ROOT " : "JOINT ") + s.joint.name + "\n";
-        indent(depth);
-        out += "{\n";
-        write_offset(depth + 1, s.joint.offset);
-        write_channels(depth + 1, s.joint.channels);
-        ++depth;
-    }
-    // Joints in preorder; close braces when the next joint is not a descendant.
-    std::vector<int> open;
-    for (size_t k = 0; k < j; ++k) {
-        const Joint& joint = sk.joints[k];
-        while (!open.empty() && open.back() != joint.parent) {
-            const Joint& closing = sk.joints[static_cast<size_t>(open.back())];
-            size_t d = depth + open.size() - 1;
-            if (closing.end_site) {
-                indent(d + 1);
-                out += "End Site\n";
-                indent(d + 1);
-                out += "{\n";
-                write_offset(d + 2, *closing.end_site);
-                indent(d + 1);
-                out += "}\n";
-            }
-            indent(d);
-            out += "}\n";
-            open.pop_back();
-        }
-        size_t d = depth + open.size();
-        indent(d);
-        out += (k == 0 && depth == 0 ? "ROOT " : "JOINT ") + joint.name + "\n";
-        indent(d);
-        out += "{\n";
-        write_offset(d + 1, joint.offset);
-        write_channels(d + 1, written[k].channels);
-        open.push_back(static_cast<int>(k));
-    }
-    while (!open.empty()) {
-        const Joint& closing = sk.joints[static_cast<size_t>(open.back())];
-        size_t d = depth + open.size() - 1;
-        if (closing.end_site) {
-            indent(d + 1);
-            out += "End Site\n";
-            indent(d + 1);
-            out += "{\n";
-            write_offset(d + 2, *closing.end_site);
-            indent(d + 1);
-            out += "}\n";
-        }
-        indent(d);
-        out += "}\n";
-        open.pop_back();
-    }
-    while (depth > 0) {
-        --depth;
-        indent(depth);
-        out += "}\n";
-    }
-
-    out += "MOTION\nFrames: " + std::to_string(frames) + "\n";
-    char buffer[64];
-    std::snprintf(buffer, sizeof(buffer), "Frame Time: %.10g\n", 1 / motion.fps);
-    out += buffer;
-
-    auto write_joint_values = [&](const std::vector<Channel>& channels, const Vec3& translation,
-                                  const std::array<double, 3>& angles, EulerOrder order) {
-        auto axes = euler_axes(order);
-        for (Channel c : channels) {
-            if (!out.empty() && out.back() != '\n') out += ' ';
-            if (is_position(c)) {
-                append_number(out, translation[static_cast<int>(channel_axis(c))] / unit);
-            } else {
-                size_t a = static_cast<size_t>(std::find(axes.begin(), axes.end(), channel_axis(c)) - axes.begin());
-                append_number(out, degrees(angles[a]));
-            }
-        }
-    };
-    std::vector<std::array<double, 3>> previous(j);
-    std::vector<EulerOrder> static_orders;
-    for (const StaticRoot& s : sk.static_roots) {
-        std::vector<Axis> axes;
-        for (Channel c : s.joint.channels) {
-            if (!is_position(c)) axes.push_back(channel_axis(c));
-        }
-        static_orders.push_back(completed_order(axes));
-    }
-    for (size_t t = 0; t < frames; ++t) {
-        for (size_t s = 0; s < sk.static_roots.size(); ++s) {
-            const StaticRoot& fixed = sk.static_roots[s];
-            write_joint_values(fixed.joint.channels, fixed.translation,
-                               euler_from_quat(static_orders[s], fixed.rotation), static_orders[s]);
-        }
-        for (size_t k = 0; k < j; ++k) {
-            const WrittenJoint& w = written[k];
-            Quat q = rotation_of(t, k);
-            std::array<double, 3> angles;
-            if (t == 0) {
-                angles = euler_from_quat(w.order, q);
-            } else if (w.rotation_channels == 3) {
-                angles = euler_near(w.order, q, previous[k]);
-            } else {
-                // Fewer than three axes: only 2*pi shifts keep the unwritten angles at zero.
-                angles = euler_from_quat(w.order, q);
-                for (size_t a = 0; a < 3; ++a) angles[a] = previous[k][a] + wrap_angle(angles[a] - previous[k][a]);
-            }
-            previous[k] = angles;
-            write_joint_values(w.channels, translation_of(t, k), angles, w.order);
-        }
-        out += '\n';
-    }
+    std::string out;
+    HierarchyWriter(out, motion.skeleton.file_unit_in_metres).append(motion.skeleton, written);
+    append_motion(out, motion, file, written);
     return out;
 }
 
