@@ -1,2 +1,3 @@
-# The privacy accountant: plain C++ (no LibTorch), so the coordinator and the fuzz build can use it.
-sb_add_library(sb_privacy SOURCES rdp.cpp PUBLIC sb_util)
+# The privacy accountant and the membership statistics of the audit: plain C++ (no LibTorch), so
+# the coordinator and the fuzz build can use them.
+sb_add_library(sb_privacy SOURCES rdp.cpp membership.cpp PUBLIC sb_util)
