@@ -155,11 +155,126 @@ Result<PrivacyRecord> privacy_record_from_json(const json::Value& value) {
     return r;
 }
 
+std::string audit_verdict(const AuditRecord& r) {
+    const bool flagged_ok = static_cast<double>(r.nn_flagged) <=
+                            r.max_flagged_share * static_cast<double>(r.samples) + 1e-9;
+    return r.auc <= r.max_auc && r.tpr <= r.max_tpr && flagged_ok ? "pass" : "fail";
+}
+
+Status validate(const AuditRecord& r) {
+    auto bad = [](const std::string& what) { return invalid("audit." + what); };
+    if (r.verdict != "pass" && r.verdict != "fail") return bad("verdict must be pass or fail");
+    if (!is_hex_digest(r.weights_sha256)) {
+        return bad("weights_sha256 must be 64 lower-case hex digits");
+    }
+    if (r.seed < 0 || r.seed > kMaxExactInteger) return bad("seed out of range");
+    constexpr int64_t kMaxCount = 1'000'000'000;
+    for (auto [count, name] : {std::pair{r.samples, "samples"}, {r.training_clips, "training_clips"},
+                               {r.training_files, "training_files"},
+                               {r.holdout_clips, "holdout_clips"},
+                               {r.holdout_files, "holdout_files"}}) {
+        if (count < 1 || count > kMaxCount) return bad(std::string(name) + " out of range");
+    }
+    if (r.nn_flagged < 0 || r.nn_flagged > r.samples) return bad("nn_flagged must be in [0, samples]");
+    for (auto [value, name] :
+         {std::pair{r.auc, "auc"}, {r.auc_low, "auc_low"}, {r.auc_high, "auc_high"},
+          {r.fpr, "fpr"}, {r.tpr, "tpr"}, {r.tpr_low, "tpr_low"}, {r.tpr_high, "tpr_high"},
+          {r.max_auc, "max_auc"}, {r.max_tpr, "max_tpr"},
+          {r.max_flagged_share, "max_flagged_share"}}) {
+        if (!(value >= 0 && value <= 1)) return bad(std::string(name) + " must be in [0, 1]");
+    }
+    if (r.auc_low > r.auc_high || r.tpr_low > r.tpr_high) {
+        return bad("interval bounds are reversed");
+    }
+    for (auto [value, name] : {std::pair{r.median_training_cm, "median_training_cm"},
+                               {r.median_holdout_cm, "median_holdout_cm"},
+                               {r.nn_threshold, "nn_threshold"}}) {
+        if (!(value >= 0 && value <= 1e6)) return bad(std::string(name) + " must be in [0, 1e6]");
+    }
+    if (r.verdict != audit_verdict(r)) {
+        return bad("verdict '" + r.verdict + "' contradicts its own numbers and thresholds");
+    }
+    return {};
+}
+
+json::Value to_json(const AuditRecord& r) {
+    json::Object o;
+    o["verdict"] = r.verdict;
+    o["weights_sha256"] = r.weights_sha256;
+    o["seed"] = r.seed;
+    o["samples"] = r.samples;
+    o["training_clips"] = r.training_clips;
+    o["training_files"] = r.training_files;
+    o["holdout_clips"] = r.holdout_clips;
+    o["holdout_files"] = r.holdout_files;
+    o["median_training_cm"] = r.median_training_cm;
+    o["median_holdout_cm"] = r.median_holdout_cm;
+    o["nn_threshold"] = r.nn_threshold;
+    o["nn_flagged"] = r.nn_flagged;
+    o["auc"] = r.auc;
+    o["auc_low"] = r.auc_low;
+    o["auc_high"] = r.auc_high;
+    o["fpr"] = r.fpr;
+    o["tpr"] = r.tpr;
+    o["tpr_low"] = r.tpr_low;
+    o["tpr_high"] = r.tpr_high;
+    o["max_auc"] = r.max_auc;
+    o["max_tpr"] = r.max_tpr;
+    o["max_flagged_share"] = r.max_flagged_share;
+    return o;
+}
+
+Result<AuditRecord> audit_record_from_json(const json::Value& value) {
+    if (!value.is_object()) return invalid("audit must be an object");
+    const json::Object& o = value.as_object();
+    SB_RETURN_IF_ERROR(json::only_keys(
+        o,
+        {"verdict", "weights_sha256", "seed", "samples", "training_clips", "training_files",
+         "holdout_clips", "holdout_files", "median_training_cm", "median_holdout_cm",
+         "nn_threshold", "nn_flagged", "auc", "auc_low", "auc_high", "fpr", "tpr", "tpr_low",
+         "tpr_high", "max_auc", "max_tpr", "max_flagged_share"},
+        "audit"));
+    AuditRecord r;
+    SB_ASSIGN_OR_RETURN(r.verdict, json::get_string(o, "verdict", 8));
+    SB_ASSIGN_OR_RETURN(r.weights_sha256, json::get_string(o, "weights_sha256", 64));
+    SB_ASSIGN_OR_RETURN(r.seed, json::get_int(o, "seed", 0, kMaxExactInteger));
+    constexpr int64_t kMaxCount = 1'000'000'000;
+    SB_ASSIGN_OR_RETURN(r.samples, json::get_int(o, "samples", 1, kMaxCount));
+    SB_ASSIGN_OR_RETURN(r.training_clips, json::get_int(o, "training_clips", 1, kMaxCount));
+    SB_ASSIGN_OR_RETURN(r.training_files, json::get_int(o, "training_files", 1, kMaxCount));
+    SB_ASSIGN_OR_RETURN(r.holdout_clips, json::get_int(o, "holdout_clips", 1, kMaxCount));
+    SB_ASSIGN_OR_RETURN(r.holdout_files, json::get_int(o, "holdout_files", 1, kMaxCount));
+    SB_ASSIGN_OR_RETURN(r.median_training_cm, json::get_double(o, "median_training_cm"));
+    SB_ASSIGN_OR_RETURN(r.median_holdout_cm, json::get_double(o, "median_holdout_cm"));
+    SB_ASSIGN_OR_RETURN(r.nn_threshold, json::get_double(o, "nn_threshold"));
+    SB_ASSIGN_OR_RETURN(r.nn_flagged, json::get_int(o, "nn_flagged", 0, kMaxCount));
+    SB_ASSIGN_OR_RETURN(r.auc, json::get_double(o, "auc"));
+    SB_ASSIGN_OR_RETURN(r.auc_low, json::get_double(o, "auc_low"));
+    SB_ASSIGN_OR_RETURN(r.auc_high, json::get_double(o, "auc_high"));
+    SB_ASSIGN_OR_RETURN(r.fpr, json::get_double(o, "fpr"));
+    SB_ASSIGN_OR_RETURN(r.tpr, json::get_double(o, "tpr"));
+    SB_ASSIGN_OR_RETURN(r.tpr_low, json::get_double(o, "tpr_low"));
+    SB_ASSIGN_OR_RETURN(r.tpr_high, json::get_double(o, "tpr_high"));
+    SB_ASSIGN_OR_RETURN(r.max_auc, json::get_double(o, "max_auc"));
+    SB_ASSIGN_OR_RETURN(r.max_tpr, json::get_double(o, "max_tpr"));
+    SB_ASSIGN_OR_RETURN(r.max_flagged_share, json::get_double(o, "max_flagged_share"));
+    SB_RETURN_IF_ERROR(validate(r));
+    return r;
+}
+
 Status validate(const Manifest& m) {
     SB_RETURN_IF_ERROR(check_version(m.format_version));
     if (m.privacy) {
         if (m.format_version < 2) return invalid("privacy needs format_version 2");
         SB_RETURN_IF_ERROR(validate(*m.privacy));
+    }
+    if (m.audit) {
+        if (m.format_version < 3) return invalid("audit needs format_version 3");
+        SB_RETURN_IF_ERROR(validate(*m.audit));
+        if (m.audit->weights_sha256 != m.weights_sha256) {
+            return invalid("audit.weights_sha256 is not the manifest's weights_sha256: the audit "
+                           "is of other weights (run site_trainer audit on this model)");
+        }
     }
     SB_RETURN_IF_ERROR(check_name(m.style, "style"));
     if (m.site) SB_RETURN_IF_ERROR(check_name(*m.site, "site"));
@@ -211,6 +326,7 @@ json::Value to_json(const Manifest& m) {
     o["training"] = summary_to_json(m.training);
     o["weights_sha256"] = m.weights_sha256;
     if (m.privacy) o["privacy"] = to_json(*m.privacy);
+    if (m.audit) o["audit"] = to_json(*m.audit);
     return o;
 }
 
@@ -225,7 +341,8 @@ Result<Manifest> manifest_from_json(const json::Value& value) {
     if (Status s =
             json::only_keys(o,
                             {"format_version", "style", "site", "published_at", "architecture",
-                             "layout", "standardization", "training", "weights_sha256", "privacy"},
+                             "layout", "standardization", "training", "weights_sha256", "privacy",
+                             "audit"},
                             "manifest");
         !s.ok()) {
         return s;
@@ -280,6 +397,11 @@ Result<Manifest> manifest_from_json(const json::Value& value) {
         auto record = privacy_record_from_json(o.at("privacy"));
         if (!record.ok()) return record.status();
         m.privacy = std::move(*record);
+    }
+    if (o.count("audit")) {
+        auto record = audit_record_from_json(o.at("audit"));
+        if (!record.ok()) return record.status();
+        m.audit = std::move(*record);
     }
     SB_RETURN_IF_ERROR(validate(m));
     return m;

@@ -15,9 +15,9 @@
 // manifest.json of a model directory: what a site publishes besides the weights. Torch-free,
 // because the coordinator reads manifests that arrive from peers (and the fuzz build parses it).
 //
-// Format (version 2; version 1 is read too: it is version 2 without "privacy"), one JSON object
-// with exactly these members:
-//   "format_version": 2
+// Format (version 3; versions 1 and 2 are read too: version 2 is version 3 without "audit",
+// version 1 version 2 without "privacy"), one JSON object with exactly these members:
+//   "format_version": 3
 //   "style":          name, [a-z0-9][a-z0-9_-]{0,63}
 //   "site":           name as style                           (optional: filled by publish)
 //   "published_at":   integer, Unix time in ms, UTC            (optional: filled by publish)
@@ -27,10 +27,11 @@
 //   "training":       {"preset", "steps", "batch", "seed", "clips", "first_loss", "final_loss"}
 //   "weights_sha256": lower-case hex SHA-256 of weights.safetensors
 //   "privacy":        PrivacyRecord JSON (optional: only a DP-SGD model has one; absent = no DP)
+//   "audit":          AuditRecord JSON (optional: attached by `publish --audit`; version >= 3)
 // Nothing else: in particular no motion data and no free text.
 namespace sb::model {
 
-constexpr int64_t kManifestFormatVersion = 2;        // what this build writes
+constexpr int64_t kManifestFormatVersion = 3;        // what this build writes
 constexpr int64_t kOldestManifestFormatVersion = 1;  // the oldest it reads
 constexpr size_t kMaxManifestBytes = 1u << 20;  // a 200-joint skeleton needs ~60 KB
 
@@ -70,6 +71,45 @@ Status validate(const PrivacyRecord& record);
 json::Value to_json(const PrivacyRecord& record);
 Result<PrivacyRecord> privacy_record_from_json(const json::Value& value);
 
+// The summary of a memorization audit of these weights (`site_trainer audit`, site_trainer/
+// audit.h), signed with the manifest when the site attaches it at publish. Numbers only: no
+// motion, no file names. Valid only when its verdict follows from its own numbers and
+// thresholds (pass iff auc <= max_auc, tpr <= max_tpr and nn_flagged <= max_flagged_share *
+// samples) and, in a manifest, its weights_sha256 is the manifest's.
+struct AuditRecord {
+    std::string verdict;          // "pass" or "fail"
+    std::string weights_sha256;   // of the audited weights file
+    int64_t seed = 0;             // of the samples, noises and bootstrap
+    int64_t samples = 0;          // generated motions compared with the data
+    int64_t training_clips = 0;   // members
+    int64_t training_files = 0;
+    int64_t holdout_clips = 0;    // non-members
+    int64_t holdout_files = 0;
+    double median_training_cm = 0;  // median over samples of the distance to the nearest clip
+    double median_holdout_cm = 0;
+    double nn_threshold = 0;      // ratio below which a sample is flagged (held-out calibrated)
+    int64_t nn_flagged = 0;       // samples flagged by the nearest-neighbour ratio test
+    double auc = 0;               // loss-based membership ROC AUC
+    double auc_low = 0;           // its bootstrap interval
+    double auc_high = 0;
+    double fpr = 0.01;            // the false-positive rate tpr is taken at
+    double tpr = 0;               // true-positive rate at fpr
+    double tpr_low = 0;
+    double tpr_high = 0;
+    double max_auc = 0;           // the site's thresholds
+    double max_tpr = 0;
+    double max_flagged_share = 0;
+
+    bool operator==(const AuditRecord&) const = default;
+};
+
+// Ranges, the digest's form, and the verdict against the record's own numbers.
+Status validate(const AuditRecord& record);
+// The verdict the numbers give: "pass" or "fail".
+std::string audit_verdict(const AuditRecord& record);
+json::Value to_json(const AuditRecord& record);
+Result<AuditRecord> audit_record_from_json(const json::Value& value);
+
 struct Manifest {
     int64_t format_version = kManifestFormatVersion;
     std::string style;
@@ -81,6 +121,7 @@ struct Manifest {
     TrainingSummary training;
     std::string weights_sha256;               // 64 lower-case hex digits
     std::optional<PrivacyRecord> privacy;     // DP-SGD models only (format version >= 2)
+    std::optional<AuditRecord> audit;         // attached by publish (format version >= 3)
 
     bool operator==(const Manifest&) const = default;
 };
@@ -90,7 +131,8 @@ struct Manifest {
 Status check_name(std::string_view name, std::string_view what);
 
 // Every cross-field rule: names, architecture == layout's F and C, standardization sizes
-// F and C with finite values and positive stds, bounded finite losses, digest format.
+// F and C with finite values and positive stds, bounded finite losses, digest format, an
+// audit record of these weights.
 Status validate(const Manifest& manifest);
 
 json::Value to_json(const Manifest& manifest);

@@ -44,8 +44,8 @@ TEST_CASE("manifest: the strict reader refuses anything outside the format", "[m
                Catch::Contains("unexpected field 'notes'"));
     CHECK_THAT(refusal([](Object& o) { o.erase("weights_sha256"); }),
                Catch::Contains("weights_sha256"));
-    CHECK_THAT(refusal([](Object& o) { o["format_version"] = 3; }),
-               Catch::Contains("format_version 3"));
+    CHECK_THAT(refusal([](Object& o) { o["format_version"] = 4; }),
+               Catch::Contains("format_version 4"));
     CHECK_THAT(refusal([](Object& o) { o["style"] = "../etc"; }), Catch::Contains("style name"));
     CHECK_THAT(refusal([](Object& o) { o["style"] = "Walk"; }), Catch::Contains("style name"));
     CHECK_THAT(refusal([](Object& o) { o["style"] = std::string(65, 'a'); }),
@@ -128,7 +128,96 @@ sb::model::PrivacyRecord dp_record() {
     return r;
 }
 
+// A passing audit of the legged manifest's weights.
+sb::model::AuditRecord audit_record(const Manifest& m) {
+    sb::model::AuditRecord r;
+    r.weights_sha256 = m.weights_sha256;
+    r.seed = 3;
+    r.samples = 64;
+    r.training_clips = 690;
+    r.training_files = 49;
+    r.holdout_clips = 170;
+    r.holdout_files = 12;
+    r.median_training_cm = 7.25;
+    r.median_holdout_cm = 7.5;
+    r.nn_threshold = 0.41;
+    r.nn_flagged = 3;
+    r.auc = 0.55;
+    r.auc_low = 0.49;
+    r.auc_high = 0.61;
+    r.tpr = 0.02;
+    r.tpr_low = 0.0;
+    r.tpr_high = 0.05;
+    r.max_auc = 0.6;
+    r.max_tpr = 0.1;
+    r.max_flagged_share = 0.05;
+    r.verdict = "pass";
+    return r;
+}
+
 }  // namespace
+
+TEST_CASE("manifest: an audit record round-trips in version 3, and a version-2 manifest loads "
+          "without one",
+          "[model]") {
+    Manifest m = sb::test::legged_manifest();
+    CHECK(m.format_version == 3);
+    m.audit = audit_record(m);
+    REQUIRE(sb::model::validate(m).ok());
+    auto back = sb::model::parse_manifest(sb::model::serialize_manifest(m));
+    REQUIRE(back.ok());
+    CHECK(*back == m);
+    REQUIRE(back->audit.has_value());
+    CHECK(back->audit->auc == 0.55);
+
+    sb::json::Value old = sb::model::to_json(sb::test::legged_manifest());
+    old.as_object()["format_version"] = 2;
+    old.as_object()["privacy"] = sb::model::to_json(dp_record());
+    auto legacy = sb::model::parse_manifest(sb::json::dump(old));
+    REQUIRE(legacy.ok());
+    CHECK(legacy->format_version == 2);
+    CHECK_FALSE(legacy->audit.has_value());
+    CHECK(legacy->privacy.has_value());
+}
+
+TEST_CASE("manifest: an audit record of other weights, in an old version, or whose verdict its "
+          "numbers contradict is refused",
+          "[model]") {
+    using sb::json::Object;
+    const Manifest base = sb::test::legged_manifest();
+    auto with_record = [&](auto edit) {
+        return refusal([&](Object& o) {
+            o["audit"] = sb::model::to_json(audit_record(base));
+            edit(o);
+        });
+    };
+    CHECK_THAT(with_record([](Object& o) { o["format_version"] = 2; }),
+               Catch::Contains("format_version 3"));
+    CHECK_THAT(with_record([](Object& o) { o["audit"]["weights_sha256"] = std::string(64, 'a'); }),
+               Catch::Contains("other weights"));
+    // A site that writes "pass" beside an AUC over its own threshold.
+    CHECK_THAT(with_record([](Object& o) { o["audit"]["auc"] = 0.9; }),
+               Catch::Contains("contradicts"));
+    CHECK_THAT(with_record([](Object& o) { o["audit"]["nn_flagged"] = 10; }),
+               Catch::Contains("contradicts"));
+    CHECK_THAT(with_record([](Object& o) { o["audit"]["nn_flagged"] = 65; }),
+               Catch::Contains("audit.nn_flagged"));
+    CHECK_THAT(with_record([](Object& o) { o["audit"]["verdict"] = "maybe"; }),
+               Catch::Contains("audit.verdict"));
+    CHECK_THAT(with_record([](Object& o) { o["audit"]["auc_low"] = 0.7; }),
+               Catch::Contains("reversed"));
+    CHECK_THAT(with_record([](Object& o) { o["audit"]["tpr"] = 1.5; }),
+               Catch::Contains("audit.tpr"));
+    CHECK_THAT(with_record([](Object& o) { o["audit"]["clip"] = "x"; }), Catch::Contains("clip"));
+    CHECK_THAT(with_record([](Object& o) { o["audit"].as_object().erase("auc"); }),
+               Catch::Contains("auc"));
+    // An honest failure is a valid record (its verdict follows from its numbers).
+    auto failed = audit_record(base);
+    failed.auc = 0.9;
+    failed.verdict = "fail";
+    CHECK(sb::model::validate(failed).ok());
+    CHECK(sb::model::audit_verdict(failed) == "fail");
+}
 
 TEST_CASE("manifest: the DP record round-trips, and an old version-1 manifest loads as no DP",
           "[model]") {
