@@ -15,9 +15,9 @@
 // manifest.json of a model directory: what a site publishes besides the weights. Torch-free,
 // because the coordinator reads manifests that arrive from peers (and the fuzz build parses it).
 //
-// Format (version 3; versions 1 and 2 are read too: version 2 is version 3 without "audit",
-// version 1 version 2 without "privacy"), one JSON object with exactly these members:
-//   "format_version": 3
+// Format (version 3 with an audit record, else version 2; version 1 is read too: it is version 2
+// without "privacy"), one JSON object with exactly these members:
+//   "format_version": 2 or 3
 //   "style":          name, [a-z0-9][a-z0-9_-]{0,63}
 //   "site":           name as style                           (optional: filled by publish)
 //   "published_at":   integer, Unix time in ms, UTC            (optional: filled by publish)
@@ -31,7 +31,10 @@
 // Nothing else: in particular no motion data and no free text.
 namespace sb::model {
 
-constexpr int64_t kManifestFormatVersion = 3;        // what this build writes
+constexpr int64_t kManifestFormatVersion = 3;        // the newest this build reads and writes
+// What a manifest without an audit record is written as, so that coordinators that read only
+// up to version 2 keep accepting it; publish --audit writes kManifestFormatVersion.
+constexpr int64_t kManifestFormatVersionWithoutAudit = 2;
 constexpr int64_t kOldestManifestFormatVersion = 1;  // the oldest it reads
 constexpr size_t kMaxManifestBytes = 1u << 20;  // a 200-joint skeleton needs ~60 KB
 
@@ -111,7 +114,7 @@ json::Value to_json(const AuditRecord& record);
 Result<AuditRecord> audit_record_from_json(const json::Value& value);
 
 struct Manifest {
-    int64_t format_version = kManifestFormatVersion;
+    int64_t format_version = kManifestFormatVersionWithoutAudit;
     std::string style;
     std::optional<std::string> site;          // set by publish
     std::optional<int64_t> published_at;      // set by publish, ms since the Unix epoch (UTC)

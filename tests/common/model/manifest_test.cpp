@@ -161,8 +161,10 @@ TEST_CASE("manifest: an audit record round-trips in version 3, and a version-2 m
           "without one",
           "[model]") {
     Manifest m = sb::test::legged_manifest();
-    CHECK(m.format_version == 3);
+    CHECK(m.format_version == 2);  // without an audit, readable by version-2 coordinators
     m.audit = audit_record(m);
+    CHECK_FALSE(sb::model::validate(m).ok());
+    m.format_version = sb::model::kManifestFormatVersion;
     REQUIRE(sb::model::validate(m).ok());
     auto back = sb::model::parse_manifest(sb::model::serialize_manifest(m));
     REQUIRE(back.ok());
@@ -187,6 +189,7 @@ TEST_CASE("manifest: an audit record of other weights, in an old version, or who
     const Manifest base = sb::test::legged_manifest();
     auto with_record = [&](auto edit) {
         return refusal([&](Object& o) {
+            o["format_version"] = 3;
             o["audit"] = sb::model::to_json(audit_record(base));
             edit(o);
         });
