@@ -18,6 +18,9 @@ int sample_command(const std::vector<std::string>& args);
 // bench [--preset P] [--json] [--threads T]: training and transfer timings (the keys: bench_command.cpp).
 int bench_command(const std::vector<std::string>& args);
 
+// audit --model M --data TRAIN --holdout HELD [...]: the memorization audit (audit.h).
+int audit_command(const std::vector<std::string>& args);
+
 // Federation: keys and publishing.
 int keygen_command(const std::vector<std::string>& args);
 int publish_command(const std::vector<std::string>& args);

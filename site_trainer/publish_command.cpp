@@ -9,6 +9,7 @@
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "common/util/progress.h"
+#include "site_trainer/audit.h"
 #include "site_trainer/commands.h"
 
 namespace sb::site {
@@ -20,6 +21,7 @@ struct PublishConfig {
     std::string key;
     std::string coordinator;
     std::string coordinator_key;
+    std::string audit;   // optional: the summary `site_trainer audit --out` wrote
     int timeout_s = 60;  // per request, reconnects included
     bool json = false;
 };
@@ -36,9 +38,11 @@ int publish_command(const std::vector<std::string>& args) {
     PublishConfig config;
     cli::Command command(
         "site_trainer publish --model MODEL_DIR --key DIR/site.key --coordinator tcp://HOST:PORT "
-        "--coordinator-key FILE [--timeout S] [--json]",
+        "--coordinator-key FILE [--audit FILE] [--timeout S] [--json]",
         "Signs the model's bundle (manifest.json with this site's name and the time, manifest.sig, "
         "weights.safetensors) and uploads it in resumable chunks. Nothing else leaves the site. "
+        "--audit attaches a passed `site_trainer audit --out` summary of these weights to the "
+        "manifest, so it is signed with it. "
         "Prints the coordinator's signed receipt: keep its audit record number and hash.");
     command.add_string("--model", "MODEL_DIR", "model directory written by `site_trainer train`",
                        &config.model_dir, true)
@@ -47,6 +51,9 @@ int publish_command(const std::vector<std::string>& args) {
                     &config.coordinator, true)
         .add_string("--coordinator-key", "FILE", "the coordinator's public key (coordinator.pub)",
                     &config.coordinator_key, true)
+        .add_string("--audit", "FILE",
+                    "attach this audit summary (site_trainer audit --out) to the signed manifest",
+                    &config.audit)
         .add_int("--timeout", "S", "seconds to wait per request, reconnects included (default 60)",
                  &config.timeout_s, 1, 3600)
         .add_flag("--json", "print the receipt as JSON", &config.json);
@@ -70,6 +77,13 @@ int publish_command(const std::vector<std::string>& args) {
             SB_ASSIGN_OR_RETURN(std::string weights,
                                 util::read_file(dir / bundle::kWeightsFile,
                                                 bundle::kMaxBundleWeightsBytes));
+            if (!config.audit.empty()) {
+                SB_ASSIGN_OR_RETURN(std::string summary,
+                                    util::read_file(config.audit, kMaxAuditSummaryBytes));
+                auto attached = attach_audit_summary(manifest, summary);
+                if (!attached.ok()) return attached.status().with_prefix("--audit " + config.audit);
+                manifest = std::move(*attached);
+            }
 
             net::ClientOptions options;
             options.endpoint = config.coordinator;
