@@ -74,17 +74,27 @@ WindowPlan plan_for(const StyleModel& model, const at::Tensor& condition_raw,
     return plan_windows(condition_raw.size(1), model_frames, min_overlap);
 }
 
+std::unique_ptr<X0Denoiser> make_window_denoiser_or_cached(const WindowDenoiserFactory& make,
+                                                           const model::Denoiser& denoiser,
+                                                           const at::Tensor& condition,
+                                                           const DdimGrid& grid, double guidance) {
+    if (make) return make(denoiser, condition, grid, guidance);
+    return std::make_unique<CachedModelDenoiser>(denoiser, condition, grid, guidance);
+}
+
 }  // namespace
 
 StyleSampler::StyleSampler(const StyleModel& model, const at::Tensor& condition_raw,
-                           const DdimGrid& grid, int64_t min_overlap, double guidance)
+                           const DdimGrid& grid, int64_t min_overlap, double guidance,
+                           const WindowDenoiserFactory& make_window_denoiser)
     : standardizer_(*model.standardization),
       grid_(grid),
       plan_(plan_for(model, condition_raw, min_overlap)),
-      window_denoiser_(model.denoiser,
-                       split_windows(standardizer_.condition_to_model(condition_raw), plan_),
-                       grid_, guidance),
-      windowed_(window_denoiser_, plan_) {}
+      window_denoiser_(make_window_denoiser_or_cached(
+          make_window_denoiser, model.denoiser,
+          split_windows(standardizer_.condition_to_model(condition_raw), plan_), grid_,
+          guidance)),
+      windowed_(*window_denoiser_, plan_) {}
 
 at::Tensor StyleSampler::invert(const at::Tensor& features_raw, const StepObserver& observer) {
     return ddim_invert(windowed_, standardizer_.features_to_model(features_raw), grid_, observer);

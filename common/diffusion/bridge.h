@@ -3,6 +3,8 @@
 #include <ATen/core/Tensor.h>
 
 #include <cstdint>
+#include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -56,6 +58,15 @@ private:
     std::vector<int64_t> timesteps_;
 };
 
+// Makes the per-window x0-predictor a StyleSampler steps with, from the model, its windowed
+// condition [N, W, C] (standardized, this model's units), `grid` and the guidance of the
+// condition (as CachedModelDenoiser). Empty: a CachedModelDenoiser. The step batcher
+// (batched_steps.h) passes one whose model calls are stacked with those of other transfers
+// running at the same time.
+using WindowDenoiserFactory = std::function<std::unique_ptr<X0Denoiser>(
+    const model::Denoiser& denoiser, const at::Tensor& condition, const DdimGrid& grid,
+    double guidance)>;
+
 // Standardization as tensors: (x - mean) / std and back, x [..., F] (or [..., C]) float32.
 struct Standardizer {
     at::Tensor feature_mean, feature_std;      // [F]
@@ -75,8 +86,10 @@ public:
     // condition_raw: [B, T, C] float32 raw condition of the motions this sampler serves.
     // min_overlap: frames shared by neighbouring windows (0: a third of the model's frames).
     // guidance: of the condition, see CachedModelDenoiser (1: none).
+    // make_window_denoiser: how the model runs on the windows (empty: CachedModelDenoiser).
     StyleSampler(const StyleModel& model, const at::Tensor& condition_raw, const DdimGrid& grid,
-                 int64_t min_overlap = 0, double guidance = 1.0);
+                 int64_t min_overlap = 0, double guidance = 1.0,
+                 const WindowDenoiserFactory& make_window_denoiser = {});
     StyleSampler(const StyleSampler&) = delete;  // windowed_ refers to window_denoiser_
     StyleSampler& operator=(const StyleSampler&) = delete;
 
@@ -99,7 +112,7 @@ private:
     Standardizer standardizer_;
     DdimGrid grid_;
     WindowPlan plan_;
-    CachedModelDenoiser window_denoiser_;
+    std::unique_ptr<X0Denoiser> window_denoiser_;
     WindowedDenoiser windowed_;
 };
 

@@ -146,7 +146,8 @@ std::vector<int> motion_keyframes(const motion::Motion& motion, double per_150_f
 
 Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleModel& target,
                                        const motion::Motion& input, const TransferOptions& options,
-                                       const TransferProgress& progress) {
+                                       const TransferProgress& progress,
+                                       const WindowDenoiserFactory& window_denoisers) {
     SB_RETURN_IF_ERROR(options.validate());
     SB_RETURN_IF_ERROR(check_bridgeable(source, target));
     SB_RETURN_IF_ERROR(input.validate().with_prefix("input motion"));
@@ -176,7 +177,8 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
     SB_ASSIGN_OR_RETURN(DdimGrid grid, make_ddim_grid(schedule.alpha_bars(), options.steps));
     at::Tensor latent;
     {
-        StyleSampler source_sampler(source, condition, grid, options.window_overlap);
+        StyleSampler source_sampler(source, condition, grid, options.window_overlap,
+                                    /*guidance=*/1.0, window_denoisers);
         // The levels below the renoise level are not stepped: report them as the start, so a
         // progress meter's rate counts only the steps that run.
         if (progress) progress("invert", renoise_level(grid, options), options.steps);
@@ -186,7 +188,7 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
                                });
     }
     StyleSampler target_sampler(target, condition, grid, options.window_overlap,
-                                options.path_guidance);
+                                options.path_guidance, window_denoisers);
     const StepObserver decode_observer = [&](int level, const at::Tensor&) {
         if (progress) progress("decode", options.steps - level, options.steps);
     };

@@ -105,9 +105,12 @@ using TransferProgress = std::function<void(std::string_view phase, int done, in
 // its root path taken from the input (the condition both models see).
 // Errors: InvalidArgument for options, a motion or models that do not fit (naming the cause).
 // Threading: no shared mutable state; concurrent calls on the same models are fine.
+// window_denoisers: how the models run (empty: on this thread; a StepBatcher's, batched_steps.h:
+// stacked with the other transfers that use the same batcher).
 Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleModel& target,
                                        const motion::Motion& motion, const TransferOptions& options,
-                                       const TransferProgress& progress = {});
+                                       const TransferProgress& progress = {},
+                                       const WindowDenoiserFactory& window_denoisers = {});
 
 // The KMCG keyframes of a motion (at its own frame rate): local maxima of summed joint
 // acceleration, `per_150_frames` per 150 frames, `min_gap` apart.

@@ -5,3 +5,5 @@ sb_add_test(test_diffusion_sampling
             LABELS unit diffusion)
 set_source_files_properties(keyframes_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 sb_add_test(test_bridge SOURCES bridge_test.cpp bridge_fixture.cpp LABELS unit diffusion)
+sb_add_test(test_batched_steps SOURCES batched_steps_test.cpp bridge_fixture.cpp
+            LABELS unit diffusion)
