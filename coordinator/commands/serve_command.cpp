@@ -22,9 +22,11 @@ int serve_command(const std::vector<std::string>& args) {
     int transfer_queue = -1;
     int torch_threads = 0;
     int heartbeat_ms = static_cast<int>(options.broker.heartbeat_interval.count());
+    int transfer_batch = 0;
     cli::Command command(
         "coordinator serve --store DIR [--bind tcp://127.0.0.1:5555] [--workers N] "
-        "[--model-cache N] [--transfer-queue N] [--torch-threads T] [--heartbeat-ms MS]",
+        "[--model-cache N] [--transfer-queue N] [--torch-threads T] [--heartbeat-ms MS] "
+        "[--transfer-batch B]",
         "Accepts model bundles from registered sites and transfer requests from registered "
         "clients over ZeroMQ (CURVE encryption, ZAP allowlist: unregistered or revoked keys never "
         "reach the application). Writes DIR/serve.endpoint once it accepts. Stops cleanly on "
@@ -43,7 +45,11 @@ int serve_command(const std::vector<std::string>& args) {
                                          "than 2 on two cores)", &torch_threads, 1, 64)
         .add_int("--heartbeat-ms", "MS", "heartbeat interval with transfer workers; a worker "
                                          "silent for 3 is dropped and its job re-queued (default "
-                                         "1000)", &heartbeat_ms, 50, 60000);
+                                         "1000)", &heartbeat_ms, 50, 60000)
+        .add_int("--transfer-batch", "B", "windows of concurrent transfers stacked into one model "
+                                          "call (default from coordinator.json: 1, off; batches "
+                                          "hold at most --workers transfers)",
+                 &transfer_batch, 1, 256);
     return cli::run(
         "coordinator", command, args,
         [&]() -> Status {
@@ -60,6 +66,7 @@ int serve_command(const std::vector<std::string>& args) {
             if (model_cache > 0) options.config.model_cache = model_cache;
             if (transfer_queue >= 0) options.config.transfer_queue = transfer_queue;
             if (torch_threads > 0) options.config.torch_threads = torch_threads;
+            if (transfer_batch > 0) options.config.transfer_batch = transfer_batch;
             options.store = store;
             options.broker.heartbeat_interval = std::chrono::milliseconds(heartbeat_ms);
             SB_RETURN_IF_ERROR(options.validate());
@@ -67,7 +74,17 @@ int serve_command(const std::vector<std::string>& args) {
 
             util::install_stop_handlers();
             Registry registry(paths.models());
-            TransferService transfers(registry, static_cast<size_t>(options.config.model_cache));
+            std::optional<diffusion::BatchOptions> batching;
+            if (options.config.transfer_batch > 1) {
+                batching = diffusion::BatchOptions{
+                    .max_batch = options.config.transfer_batch,
+                    .queue_delay_ms = static_cast<double>(options.config.transfer_batch_delay_ms),
+                    .torch_threads = options.config.torch_threads};
+                spdlog::info("transfers batched: up to {} windows per model call, {} ms delay",
+                             batching->max_batch, options.config.transfer_batch_delay_ms);
+            }
+            TransferService transfers(registry, static_cast<size_t>(options.config.model_cache),
+                                      batching);
             SB_ASSIGN_OR_RETURN(
                 std::unique_ptr<Server> server,
                 Server::open(options, make_bundle_validator(options.config.publish),

@@ -92,6 +92,17 @@ std::string seconds_text(double seconds) {
 
 }  // namespace
 
+TransferService::TransferService(const Registry& registry, size_t cache_capacity,
+                                 const std::optional<diffusion::BatchOptions>& batching)
+    : cache_(registry, cache_capacity) {
+    if (batching) batcher_ = std::make_unique<diffusion::StepBatcher>(*batching);
+}
+
+std::optional<diffusion::BatchStats> TransferService::batch_stats() const {
+    if (!batcher_) return std::nullopt;
+    return batcher_->stats();
+}
+
 Result<std::string> TransferService::run(const net::TransferRequest& request, std::string_view bvh,
                                          const RegistryEntry& from, const RegistryEntry& to,
                                          const TransferControl& control) {
@@ -146,7 +157,9 @@ Result<std::string> TransferService::run(const net::TransferRequest& request, st
     }
     Result<motion::Motion> output = Status::internal("transfer did not run");
     try {
-        output = diffusion::transfer_motion(source_model, target_model, input, options, at_each_step);
+        output = diffusion::transfer_motion(
+            source_model, target_model, input, options, at_each_step,
+            batcher_ ? batcher_->window_denoisers() : diffusion::WindowDenoiserFactory{});
     } catch (const TransferInterrupted& interrupted) {
         return interrupted.why;
     }

@@ -5,9 +5,11 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <utility>
 
+#include "common/diffusion/batched_steps.h"
 #include "common/model/model_dir.h"
 #include "common/net/protocol.h"
 #include "common/util/status.h"
@@ -43,22 +45,29 @@ private:
 
 class TransferService {
 public:
-    TransferService(const Registry& registry, size_t cache_capacity)
-        : cache_(registry, cache_capacity) {}
+    // batching: when set, the transfers running at the same time (on the callers' threads) step
+    // their models together on one batching thread (diffusion/batched_steps.h); without, each
+    // runs alone on its caller's thread. Outputs agree within float rounding either way.
+    TransferService(const Registry& registry, size_t cache_capacity,
+                    const std::optional<diffusion::BatchOptions>& batching = std::nullopt);
 
     // The server's TransferHandler: parses the BVH, refuses a motion longer than
     // control.max_motion_seconds, loads (or reuses) both models, refuses one over
     // control.max_transfer_frames after resampling to the models' rate, then runs
     // diffusion::transfer_motion, calling control.interrupted at every diffusion step, and
-    // returns the BVH text of the result. Thread-safe.
+    // returns the BVH text of the result. Thread-safe; with batching the calling thread waits
+    // for the batching thread at each model call (so run as many callers as transfers to batch).
     Result<std::string> run(const net::TransferRequest& request, std::string_view bvh,
                             const RegistryEntry& from, const RegistryEntry& to,
                             const TransferControl& control = {});
 
     const ModelCache& cache() const { return cache_; }
+    // The batcher's counts, or nullopt when batching is off.
+    std::optional<diffusion::BatchStats> batch_stats() const;
 
 private:
     ModelCache cache_;
+    std::unique_ptr<diffusion::StepBatcher> batcher_;  // null: batching off
 };
 
 }  // namespace sb::coord

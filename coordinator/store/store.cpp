@@ -20,6 +20,8 @@ json::Value config_to_json(const StoreConfig& config) {
     o["transfer_queue"] = config.transfer_queue;
     o["upload_max_age_hours"] = config.upload_max_age_hours;
     o["torch_threads"] = config.torch_threads;
+    o["transfer_batch"] = config.transfer_batch;
+    o["transfer_batch_delay_ms"] = config.transfer_batch_delay_ms;
     o["max_epsilon"] = config.publish.max_epsilon;
     o["require_dp"] = config.publish.require_dp;
     return o;
@@ -38,6 +40,13 @@ Status StoreConfig::validate() const {
     if (upload_max_age_hours < 1) return Status::invalid_argument("upload_max_age_hours must be >= 1");
     if (torch_threads < 1 || torch_threads > 64) {
         return Status::invalid_argument("torch_threads must be in [1, 64]");
+    }
+    if (transfer_batch < 1 || transfer_batch > 256) {
+        return Status::invalid_argument(
+            "transfer_batch must be in [1, 256] (windows per model call; 1 turns batching off)");
+    }
+    if (transfer_batch_delay_ms < 0 || transfer_batch_delay_ms > 1000) {
+        return Status::invalid_argument("transfer_batch_delay_ms must be in [0, 1000]");
     }
     return publish.validate();
 }
@@ -89,7 +98,8 @@ Result<StoreConfig> read_config(const StorePaths& store) {
     Status keys =
         json::only_keys(o,
                         {"format", "version", "workers", "model_cache", "transfer_queue",
-                         "upload_max_age_hours", "torch_threads", "max_epsilon", "require_dp"},
+                         "upload_max_age_hours", "torch_threads", "transfer_batch",
+                         "transfer_batch_delay_ms", "max_epsilon", "require_dp"},
                         "config");
     if (!keys.ok()) return prefixed(keys);
     Result<std::string> format = json::get_string(o, "format", 64);
@@ -108,7 +118,9 @@ Result<StoreConfig> read_config(const StorePaths& store) {
     for (Field f : {Field{"workers", &config.workers}, Field{"model_cache", &config.model_cache},
                     Field{"transfer_queue", &config.transfer_queue},
                     Field{"upload_max_age_hours", &config.upload_max_age_hours},
-                    Field{"torch_threads", &config.torch_threads}}) {
+                    Field{"torch_threads", &config.torch_threads},
+                    Field{"transfer_batch", &config.transfer_batch},
+                    Field{"transfer_batch_delay_ms", &config.transfer_batch_delay_ms}}) {
         if (o.find(f.key) == o.end()) continue;  // missing: the default
         Result<int64_t> v = json::get_int(o, f.key, 0, 1 << 20);
         if (!v.ok()) return prefixed(v.status());
