@@ -1,18 +1,22 @@
 // site_trainer bench: training and transfer timings of a preset on random data of its shape
-// (docs/benchmarks.md); the transfer part is common/diffusion/transfer_bench.h.
+// (docs/benchmarks.md); the transfer part is common/diffusion/transfer_bench.h, the concurrent
+// transfers of --transfer-batch common/diffusion/batched_bench.h.
 #include <ATen/Parallel.h>
 #include <sys/resource.h>
 #include <torch/torch.h>
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <ctime>
 #include <cstdio>
 #include <fstream>
 
+#include "common/diffusion/batched_bench.h"
 #include "common/diffusion/transfer_bench.h"
 #include "common/model/model_dir.h"
 #include "common/motion/features.h"
+#include "common/motion/rotation.h"
 #include "common/util/cli.h"
 #include "common/util/json.h"
 #include "site_trainer/commands.h"
@@ -31,6 +35,12 @@ struct BenchConfig {
     int repeats = 0;        // timed training steps; 0: 20 for tiny, 5 otherwise
     bool dp = false;        // also time a DP-SGD step of the same preset and batch
     bool json = false;
+    // Instead of the above: this many concurrent transfers, unbatched and step-batched (0: off).
+    int transfer_batch = 0;
+    int transfer_rounds = 2;          // transfers per concurrent thread
+    int transfer_frames = 0;          // frames of each motion (0: the preset's clip length)
+    std::string transfer_method = "kmcg";
+    double transfer_delay_ms = diffusion::BatchOptions{}.queue_delay_ms;  // batch queue delay
 };
 
 // A 22-joint humanoid (F = 7 + 6 * 21 + 4 contacts = 137, C = 3): the benchmark's data shape.
@@ -99,6 +109,124 @@ Status add_transfer_timings(json::Object& out, const model::DenoiserConfig& arch
     out["encode_ms"] = timings.encode_ms;
     out["decode_vanilla_ms"] = timings.decode_vanilla_ms;
     out["decode_kmcg_ms"] = timings.decode_kmcg_ms;
+    return {};
+}
+
+// A walk on the bench skeleton: the root moves forward turning slowly, every joint swings
+// with its own phase (the transfer's cost does not depend on the poses).
+motion::Motion bench_walk(const motion::Skeleton& skeleton, int frames, double phase) {
+    motion::Motion m;
+    m.skeleton = skeleton;
+    m.fps = 30.0;
+    double x = 0.0, z = 0.0;
+    for (int t = 0; t < frames; ++t) {
+        const double time = t / m.fps;
+        const double heading = 0.2 * time + phase;
+        x += std::sin(heading) * 1.2 / m.fps;
+        z += std::cos(heading) * 1.2 / m.fps;
+        m.root_position.push_back({x, 0.95 + 0.02 * std::sin(4.0 * time + phase), z});
+        for (int j = 0; j < skeleton.size(); ++j) {
+            m.local_rotation.push_back(
+                j == 0 ? motion::quat_from_heading(heading)
+                       : motion::quat_from_axis_angle({1, 0, 0},
+                                                      0.4 * std::sin(2.0 * time + 0.7 * j + phase)));
+        }
+    }
+    motion::make_sign_continuous(m);
+    return m;
+}
+
+// --transfer-batch C: C transfers at once between two random models of the preset, each alone
+// on its thread and then step-batched (common/diffusion/batched_bench.h).
+Status run_transfer_batch_bench(const BenchConfig& config) {
+    at::set_num_threads(config.threads);
+    const motion::Skeleton skeleton = bench_skeleton();
+    SB_ASSIGN_OR_RETURN(motion::FeatureLayout layout, motion::make_layout(skeleton));
+    SB_ASSIGN_OR_RETURN(model::DenoiserConfig architecture,
+                        model::preset_config(config.preset, layout.feature_dim(),
+                                             layout.condition_dim()));
+    // Identity standardization: the random models see the raw features as they are.
+    motion::Standardization standardization;
+    standardization.feature_mean.assign(static_cast<size_t>(layout.feature_dim()), 0.0f);
+    standardization.feature_std.assign(static_cast<size_t>(layout.feature_dim()), 1.0f);
+    standardization.condition_mean.assign(static_cast<size_t>(layout.condition_dim()), 0.0f);
+    standardization.condition_std.assign(static_cast<size_t>(layout.condition_dim()), 1.0f);
+    std::vector<model::Denoiser> models;
+    for (uint64_t seed : {1, 2}) {
+        torch::manual_seed(seed);
+        model::Denoiser fresh(architecture);
+        SB_ASSIGN_OR_RETURN(model::Denoiser frozen,
+                            model::make_frozen_denoiser(architecture,
+                                                        model::parameter_tensors(*fresh)));
+        models.push_back(frozen);
+    }
+    const diffusion::StyleModel source{"source", models[0], &layout, &standardization};
+    const diffusion::StyleModel target{"target", models[1], &layout, &standardization};
+    const int frames =
+        config.transfer_frames > 0 ? config.transfer_frames : static_cast<int>(architecture.frames);
+    std::vector<motion::Motion> inputs;
+    for (int i = 0; i < config.transfer_batch; ++i) {
+        inputs.push_back(bench_walk(skeleton, frames, 0.3 * i));
+    }
+    diffusion::TransferOptions options;
+    SB_ASSIGN_OR_RETURN(options.method, diffusion::parse_transfer_method(config.transfer_method));
+    options.steps = kDdimSteps;
+    diffusion::BatchOptions batching;
+    batching.max_batch = config.transfer_batch * static_cast<int>(
+        diffusion::plan_windows(frames, architecture.frames,
+                                std::max<int64_t>(1, architecture.frames / 3)).count());
+    batching.torch_threads = config.threads;
+    batching.queue_delay_ms = config.transfer_delay_ms;
+    SB_ASSIGN_OR_RETURN(diffusion::ConcurrentTransferBench bench,
+                        diffusion::bench_concurrent_transfers(source, target, inputs, options,
+                                                              config.transfer_batch,
+                                                              config.transfer_rounds, batching));
+    auto times = [](const diffusion::ConcurrentTransferTimes& t) {
+        json::Object o;
+        o["wall_s"] = t.wall_s;
+        o["cpu_s"] = t.cpu_s;
+        o["transfers_per_s"] = t.transfers_per_s;
+        o["transfers_per_cpu_s"] = t.transfers_per_cpu_s;
+        o["p50_ms"] = t.p50_ms;
+        o["p95_ms"] = t.p95_ms;
+        return o;
+    };
+    json::Object out;
+    out["preset"] = config.preset;
+    out["threads"] = config.threads;
+    out["frames"] = frames;
+    out["ddim_steps"] = kDdimSteps;
+    out["method"] = config.transfer_method;
+    out["concurrency"] = bench.concurrency;
+    out["transfers"] = bench.transfers;
+    out["max_batch"] = batching.max_batch;
+    out["queue_delay_ms"] = batching.queue_delay_ms;
+    out["unbatched"] = times(bench.unbatched);
+    out["batched"] = times(bench.batched);
+    out["speedup"] = bench.batched.transfers_per_s / bench.unbatched.transfers_per_s;
+    out["cpu_speedup"] = bench.batched.transfers_per_cpu_s / bench.unbatched.transfers_per_cpu_s;
+    out["batched_forward_calls"] = bench.stats.forward_calls;
+    out["batched_model_cpu_s"] = bench.stats.model_cpu_s;
+    out["batched_stack_cpu_s"] = bench.stats.stack_cpu_s;
+    out["batched_rows_per_call"] =
+        static_cast<double>(bench.stats.rows) / static_cast<double>(std::max<int64_t>(1, bench.stats.forward_calls));
+    if (config.json) {
+        std::printf("%s\n", json::dump(out).c_str());
+        return {};
+    }
+    std::printf("preset %s, %d frames, %s, %d steps: %d transfers at once, %d each, %d thread(s)\n",
+                config.preset.c_str(), frames, config.transfer_method.c_str(), kDdimSteps,
+                bench.concurrency, config.transfer_rounds, config.threads);
+    for (auto [name, t] : {std::pair{"unbatched", bench.unbatched}, {"batched", bench.batched}}) {
+        std::printf("  %-9s %.2f transfers/s (%.2f per CPU second), p50 %.0f ms, p95 %.0f ms\n",
+                    name, t.transfers_per_s, t.transfers_per_cpu_s, t.p50_ms, t.p95_ms);
+    }
+    std::printf("  batched / unbatched: %.2fx wall, %.2fx CPU; %.1f windows per model call\n",
+                out["speedup"].as_double(), out["cpu_speedup"].as_double(),
+                out["batched_rows_per_call"].as_double());
+    std::printf("  batched CPU: %.2f s of %.2f s in the batcher's model calls (%.2f s stacking "
+                "rows), the rest on the transfers' own threads\n",
+                bench.stats.model_cpu_s, bench.batched.cpu_s, bench.stats.stack_cpu_s);
     return {};
 }
 
@@ -206,7 +334,9 @@ Status run_bench(const BenchConfig& config) {
 
 int bench_command(const std::vector<std::string>& args) {
     BenchConfig config;
-    cli::Command command("site_trainer bench [--preset P] [--json] [--threads T]",
+    cli::Command command("site_trainer bench [--preset P] [--json] [--threads T] "
+                         "[--transfer-batch C [--transfer-rounds R] [--transfer-frames N] "
+                         "[--transfer-method M] [--transfer-delay MS]]",
                          "Times one training step of a preset (batch 32 by default) on random "
                          "data of its shape (a 22-joint skeleton: F = 137, C = 3), median of "
                          "several steps after a warm-up; then a 50-step DDIM inversion, vanilla "
@@ -220,11 +350,27 @@ int bench_command(const std::vector<std::string>& args) {
         .add_flag("--dp",
                   "also time a DP-SGD step (per-unit clipping and noise) beside the plain one",
                   &config.dp)
-        .add_flag("--json", "print the timings as one JSON object", &config.json);
+        .add_flag("--json", "print the timings as one JSON object", &config.json)
+        .add_int("--transfer-batch", "C",
+                 "instead: C concurrent transfers (50 steps) between two random models of the "
+                 "preset, each alone on its thread, then step-batched; throughput and latency",
+                 &config.transfer_batch, 1, 256)
+        .add_int("--transfer-rounds", "R", "transfers per concurrent thread (default 2)",
+                 &config.transfer_rounds, 1, 1000)
+        .add_int("--transfer-frames", "N", "frames per motion (default: the preset's clip)",
+                 &config.transfer_frames, 8, 9000)
+        .add_string("--transfer-method", "M", "vanilla | projection | kmcg (default kmcg)",
+                    &config.transfer_method)
+        .add_double("--transfer-delay", "MS", "batch queue delay in ms (default 2)",
+                    &config.transfer_delay_ms, 0.0, 1000.0);
     return cli::run(
         "site_trainer", command, args,
-        [&] { return model::preset_config(config.preset, 1, 1).status(); },
-        [&] { return run_bench(config); });
+        [&]() -> Status {
+            SB_RETURN_IF_ERROR(model::preset_config(config.preset, 1, 1).status());
+            return diffusion::parse_transfer_method(config.transfer_method).status();
+        },
+        [&] { return config.transfer_batch > 0 ? run_transfer_batch_bench(config)
+                                               : run_bench(config); });
 }
 
 }  // namespace sb::site
