@@ -172,7 +172,8 @@ Status run_transfer_batch_bench(const BenchConfig& config) {
     SB_ASSIGN_OR_RETURN(options.method, diffusion::parse_transfer_method(config.transfer_method));
     options.steps = kDdimSteps;
     diffusion::BatchOptions batching;
-    batching.max_batch = config.transfer_batch * static_cast<int>(
+    // Every window of every transfer in one call; guided decoding runs 2 rows per window.
+    batching.max_batch = 2 * config.transfer_batch * static_cast<int>(
         diffusion::plan_windows(frames, architecture.frames,
                                 std::max<int64_t>(1, architecture.frames / 3)).count());
     batching.torch_threads = config.threads;

@@ -231,6 +231,7 @@ TEST_CASE("batched steps: no shared call holds more windows than max_batch, a lo
     long_job.input = test::procedural_walk(skeleton, 150, 30.0);
     long_job.options = options_for(TransferMethod::kVanilla, 9);
     long_job.options.steps = 6;
+    long_job.options.path_guidance = 0.75;  // guided: 2 rows per window in decoding
     long_job.reference = transfer_motion(model, model, long_job.input, long_job.options).value();
     jobs.push_back(std::move(long_job));
 
@@ -250,7 +251,8 @@ TEST_CASE("batched steps: no shared call holds more windows than max_batch, a lo
     INFO("forward calls " << stats.forward_calls << ", most rows " << stats.max_rows
                           << ", most rows shared " << stats.max_shared_rows);
     CHECK(stats.max_shared_rows == 3);  // 5 one-window calls queued at once: 3 go first
-    CHECK(stats.max_rows == 4);         // the long motion's windows, alone
+    // The long motion's 4 windows alone, twice over in the guided decoding ([x; x] rows).
+    CHECK(stats.max_rows == 8);
     for (const Job& job : jobs) {
         const Difference d = relative_difference(job.reference, job.batched);
         CHECK(d.rotation <= 1e-5);
