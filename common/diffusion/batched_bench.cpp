@@ -46,8 +46,9 @@ Result<ConcurrentTransferBench> bench_concurrent_transfers(
     const StyleModel& source, const StyleModel& target, const std::vector<motion::Motion>& inputs,
     const TransferOptions& options, int concurrency, int rounds, const BatchOptions& batching) {
     if (concurrency < 1 || rounds < 1 || inputs.empty()) {
-        return Status::invalid_argument("concurrent transfer bench: needs concurrency >= 1, "
-                                        "rounds >= 1 and at least one motion");
+        return Status::invalid_argument(
+            "concurrent transfer bench: needs concurrency >= 1, "
+            "rounds >= 1 and at least one motion");
     }
     SB_RETURN_IF_ERROR(batching.validate());
     SB_RETURN_IF_ERROR(transfer_motion(source, target, inputs.front(), options).status());

@@ -13,17 +13,17 @@
 namespace sb::diffusion {
 
 struct ConcurrentTransferTimes {
-    double wall_s = 0;           // from the first start to the last end
-    double cpu_s = 0;            // CPU time of the process over the same span (all threads)
-    double transfers_per_s = 0;  // transfers / wall_s
+    double wall_s = 0;               // from the first start to the last end
+    double cpu_s = 0;                // CPU time of the process over the same span (all threads)
+    double transfers_per_s = 0;      // transfers / wall_s
     double transfers_per_cpu_s = 0;  // transfers / cpu_s: the one-core rate, whatever else runs
-    double p50_ms = 0;           // latency of one transfer (its own start to end)
+    double p50_ms = 0;               // latency of one transfer (its own start to end)
     double p95_ms = 0;
 };
 
 struct ConcurrentTransferBench {
-    int concurrency = 0;  // transfers running at once (one thread each)
-    int transfers = 0;    // in each mode: concurrency x rounds
+    int concurrency = 0;                // transfers running at once (one thread each)
+    int transfers = 0;                  // in each mode: concurrency x rounds
     ConcurrentTransferTimes unbatched;  // each thread runs its transfers alone
     ConcurrentTransferTimes batched;    // the same transfers through one StepBatcher
     BatchStats stats;                   // of the batched run

@@ -1,6 +1,7 @@
 #include "common/diffusion/batched_steps.h"
 
 #include <ATen/Parallel.h>
+#include <time.h>
 #include <torch/torch.h>
 
 #include <algorithm>
@@ -16,8 +17,6 @@
 #include <thread>
 #include <vector>
 
-#include <time.h>
-
 namespace sb::diffusion {
 
 Status BatchOptions::validate() const {
@@ -27,8 +26,7 @@ Status BatchOptions::validate() const {
     }
     if (!(queue_delay_ms >= 0.0 && queue_delay_ms <= 1000.0)) {
         return Status::invalid_argument("transfer batch queue delay " +
-                                        std::to_string(queue_delay_ms) +
-                                        " ms outside [0, 1000]");
+                                        std::to_string(queue_delay_ms) + " ms outside [0, 1000]");
     }
     if (torch_threads < 1 || torch_threads > 64) {
         return Status::invalid_argument("batch torch threads " + std::to_string(torch_threads) +
@@ -63,18 +61,18 @@ struct Graph {
         bool sent = false;
     };
     std::vector<Member> members;
-    int unsent = 0;         // members that have not sent yet
-    bool done = false;      // the backward ran (or failed)
-    at::Tensor gradient;    // [R, W, F] d(sum of cotangent . output) / d input
+    int unsent = 0;       // members that have not sent yet
+    bool done = false;    // the backward ran (or failed)
+    at::Tensor gradient;  // [R, W, F] d(sum of cotangent . output) / d input
     std::exception_ptr error;
 };
 
 // One model call of one transfer, queued for a batch. Lives on the caller's stack while it waits.
 struct Call {
     BatchedWindowDenoiser* client = nullptr;
-    at::Tensor x;          // [N, W, F]
-    size_t step = 0;       // index into the grid (the client's cache)
-    bool grad = false;     // with gradient: keep the graph for a backward
+    at::Tensor x;       // [N, W, F]
+    size_t step = 0;    // index into the grid (the client's cache)
+    bool grad = false;  // with gradient: keep the graph for a backward
     Clock::time_point queued_at;
     bool done = false;
     at::Tensor x0;                 // [N, W, F] the result
@@ -94,8 +92,8 @@ struct StepBatcher::State {
     std::condition_variable delivered;  // to the clients: results are in
     std::deque<Call*> queue;            // forward calls in arrival order
     std::vector<std::shared_ptr<Graph>> graphs;  // waiting for their members' cotangents
-    int clients = 0;   // window denoisers bound to the batcher
-    int waiting = 0;   // calls and sent cotangents not yet served (one per client at most)
+    int clients = 0;                             // window denoisers bound to the batcher
+    int waiting = 0;  // calls and sent cotangents not yet served (one per client at most)
     bool held = false;
     bool stopping = false;
     BatchStats stats;
@@ -148,8 +146,8 @@ public:
                 cache_ = denoiser_->prepare(condition, timesteps_);
             } else {
                 const int64_t n = condition.size(0);
-                const at::Tensor keep = torch::cat(
-                    {torch::ones({n}, torch::kBool), torch::zeros({n}, torch::kBool)});
+                const at::Tensor keep =
+                    torch::cat({torch::ones({n}, torch::kBool), torch::zeros({n}, torch::kBool)});
                 cache_ = denoiser_->prepare(torch::cat({condition, condition}), timesteps_, keep);
             }
         }
@@ -481,8 +479,8 @@ void StepBatcher::State::run_forward(std::vector<Call*>& calls) {
             torch::AutoGradMode grad_mode(true);
             if (calls.size() == 1) {
                 const model::DenoiserCache& cache = first.client->cache();
-                graph->output = denoiser->decode(graph->input, cache.condition,
-                                                 cache.steps[first.step]);
+                graph->output =
+                    denoiser->decode(graph->input, cache.condition, cache.steps[first.step]);
             } else {
                 model::ConditionState condition;
                 model::TimeState time;
@@ -549,8 +547,7 @@ WindowDenoiserFactory StepBatcher::window_denoisers() {
     State* state = state_.get();
     return [state](const model::Denoiser& denoiser, const at::Tensor& condition,
                    const DdimGrid& grid, double guidance) -> std::unique_ptr<X0Denoiser> {
-        return std::make_unique<BatchedWindowDenoiser>(*state, denoiser, condition, grid,
-                                                       guidance);
+        return std::make_unique<BatchedWindowDenoiser>(*state, denoiser, condition, grid, guidance);
     };
 }
 

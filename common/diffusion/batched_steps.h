@@ -49,16 +49,16 @@ struct BatchOptions {
 
 // Counts of what the batcher ran, for tests, logs and benchmarks.
 struct BatchStats {
-    int64_t forward_calls = 0;   // decoder forwards run
-    int64_t backward_calls = 0;  // KMCG backwards run (one per forward with gradient)
-    int64_t rows = 0;            // windows over all forwards
-    int64_t requests = 0;        // transfer steps served by the forwards
-    int64_t shared_calls = 0;    // forwards that served more than one transfer
-    int64_t max_rows = 0;        // most windows in one forward
-    int64_t max_requests = 0;    // most transfer steps in one forward
-    int64_t max_shared_rows = 0; // most windows in a forward that served several transfers
-    double model_cpu_s = 0;      // CPU time of the batcher's thread in model calls (all of them)
-    double stack_cpu_s = 0;      // of which stacking the rows' states and inputs
+    int64_t forward_calls = 0;    // decoder forwards run
+    int64_t backward_calls = 0;   // KMCG backwards run (one per forward with gradient)
+    int64_t rows = 0;             // windows over all forwards
+    int64_t requests = 0;         // transfer steps served by the forwards
+    int64_t shared_calls = 0;     // forwards that served more than one transfer
+    int64_t max_rows = 0;         // most windows in one forward
+    int64_t max_requests = 0;     // most transfer steps in one forward
+    int64_t max_shared_rows = 0;  // most windows in a forward that served several transfers
+    double model_cpu_s = 0;       // CPU time of the batcher's thread in model calls (all of them)
+    double stack_cpu_s = 0;       // of which stacking the rows' states and inputs
 };
 
 // The batcher: one thread that runs the model calls of every transfer bound to it. Thread-safe.

@@ -1,9 +1,9 @@
 #include "common/diffusion/batched_steps.h"
 
-#include <catch2/catch.hpp>
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <chrono>
 #include <cmath>
 #include <future>
@@ -87,9 +87,10 @@ void run_batched(StepBatcher& batcher, std::vector<Job>& jobs, const StyleModel&
 
 }  // namespace
 
-TEST_CASE("batched steps: concurrent transfers equal their unbatched results (vanilla, KMCG, "
-          "long motions in windows, short ones at their own length)",
-          "[diffusion]") {
+TEST_CASE(
+    "batched steps: concurrent transfers equal their unbatched results (vanilla, KMCG, "
+    "long motions in windows, short ones at their own length)",
+    "[diffusion]") {
     const auto skeleton = test::test_skeleton();
     const auto source_style = test::make_tiny_style(skeleton, 21);
     const auto target_style = test::make_tiny_style(skeleton, 22);
@@ -102,7 +103,9 @@ TEST_CASE("batched steps: concurrent transfers equal their unbatched results (va
     for (int frames : {60, 45, 150, 60}) {
         for (TransferMethod method : {TransferMethod::kVanilla, TransferMethod::kKmcg}) {
             Job job;
-            job.input = test::procedural_walk(skeleton, frames, 30.0, 1.0 + 0.1 * static_cast<double>(seed), 0.2, static_cast<double>(seed));
+            job.input =
+                test::procedural_walk(skeleton, frames, 30.0, 1.0 + 0.1 * static_cast<double>(seed),
+                                      0.2, static_cast<double>(seed));
             job.options = options_for(method, seed);
             // Grids of 10, 12 and 14 steps: rows of one call sit at different diffusion times.
             job.options.steps = 10 + 2 * static_cast<int>(seed % 3);
@@ -145,9 +148,10 @@ TEST_CASE("batched steps: concurrent transfers equal their unbatched results (va
     }
 }
 
-TEST_CASE("batched steps: a transfer joining another mid-run shares its calls at other step "
-          "indices and both equal their unbatched results",
-          "[diffusion]") {
+TEST_CASE(
+    "batched steps: a transfer joining another mid-run shares its calls at other step "
+    "indices and both equal their unbatched results",
+    "[diffusion]") {
     const auto skeleton = test::test_skeleton();
     const auto source_style = test::make_tiny_style(skeleton, 31);
     const auto target_style = test::make_tiny_style(skeleton, 32);
@@ -187,9 +191,9 @@ TEST_CASE("batched steps: a transfer joining another mid-run shares its calls at
     });
     first_at_step_8.get_future().wait();
     std::thread second([&] {
-        second_out = transfer_motion(source, target, second_input, options, {},
-                                     batcher.window_denoisers())
-                         .value();
+        second_out =
+            transfer_motion(source, target, second_input, options, {}, batcher.window_denoisers())
+                .value();
     });
     wait_for([&] { return batcher.clients() == 2; });
     second_joined.set_value();
@@ -212,9 +216,10 @@ TEST_CASE("batched steps: a transfer joining another mid-run shares its calls at
     CHECK(b.rotation <= 1e-5);
 }
 
-TEST_CASE("batched steps: no shared call holds more windows than max_batch, a longer motion "
-          "runs alone",
-          "[diffusion]") {
+TEST_CASE(
+    "batched steps: no shared call holds more windows than max_batch, a longer motion "
+    "runs alone",
+    "[diffusion]") {
     const auto skeleton = test::test_skeleton();
     const auto style = test::make_tiny_style(skeleton, 41);
     const StyleModel model = style.view("a");

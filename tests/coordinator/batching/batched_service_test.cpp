@@ -1,8 +1,7 @@
 // The coordinator's transfers step together when batching is on: what `coordinator serve` runs
 // on its worker threads (TransferService::run) gives the motions an unbatched service gives.
-#include <catch2/catch.hpp>
-
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <latch>
 #include <string>
@@ -36,9 +35,10 @@ double rotation_difference(const motion::Motion& a, const motion::Motion& b) {
 
 }  // namespace
 
-TEST_CASE("transfer service: transfers running at once step together and return the motions "
-          "of an unbatched service",
-          "[coordinator][batching]") {
+TEST_CASE(
+    "transfer service: transfers running at once step together and return the motions "
+    "of an unbatched service",
+    "[coordinator][batching]") {
     test::TempDir dir;
     const auto models = dir / "models";
     test::write_walk_model(models / "stomp" / "1", "stomp", 1);
@@ -76,8 +76,8 @@ TEST_CASE("transfer service: transfers running at once step together and return 
         job.unbatched = *out;
     }
 
-    coord::TransferService batched(
-        registry, 4, diffusion::BatchOptions{.max_batch = 8, .queue_delay_ms = 1000});
+    coord::TransferService batched(registry, 4,
+                                   diffusion::BatchOptions{.max_batch = 8, .queue_delay_ms = 1000});
     // Every transfer waits at its first step until all four have their models bound, so they
     // step together from the first call on (decided by this latch, not by the clock).
     std::latch all_started(static_cast<std::ptrdiff_t>(jobs.size()));
@@ -130,9 +130,9 @@ TEST_CASE("transfer service: coordinator.json keeps the batch settings and refus
     CHECK(read->transfer_batch_delay_ms == 5);
 
     CHECK(coord::StoreConfig{}.transfer_batch == 1);  // off unless asked for
-    for (const char* bad : {R"("transfer_batch": 0)", R"("transfer_batch": 257)",
-                            R"("transfer_batch_delay_ms": -1)",
-                            R"("transfer_batch_delay_ms": 5000)"}) {
+    for (const char* bad :
+         {R"("transfer_batch": 0)", R"("transfer_batch": 257)", R"("transfer_batch_delay_ms": -1)",
+          R"("transfer_batch_delay_ms": 5000)"}) {
         INFO(bad);
         const std::string text =
             std::string(R"({"format": "stylebridge-coordinator", "version": 1, )") + bad + "}";
