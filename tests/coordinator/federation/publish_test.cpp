@@ -16,67 +16,28 @@
 #include "coordinator/store/store.h"
 #include "tests/common/bundle/bundle_fixtures.h"
 #include "tests/coordinator/federation/server_fixture.h"
+#include "tests/coordinator/federation/signed_bundles.h"
 
 using namespace sb;
 using namespace std::chrono_literals;
 
 namespace {
 
-struct Bundle {
-    std::string style;
-    std::string manifest;
-    std::string signature;
-    std::string weights;
-};
-
-int64_t g_clock = 1700000000000;  // published_at of the next bundle: strictly increasing
-
-// A fresh random model of `style`, signed by `peer` as `site_trainer publish` would.
-Bundle make_bundle(const test::TempDir& dir, const test::Peer& peer, const std::string& style,
-                   uint64_t seed) {
-    auto model_dir = dir / (style + "-" + std::to_string(seed) + "-" + peer.name);
-    test::write_random_model(model_dir, style, seed);
-    auto manifest = util::read_file(model_dir / "manifest.json", 1 << 20);
-    auto weights = util::read_file(model_dir / "weights.safetensors", 1 << 30);
-    REQUIRE(manifest.ok());
-    REQUIRE(weights.ok());
-    auto signed_bundle = bundle::sign_bundle(*manifest, *weights, peer.identity.signing_secret,
-                                             peer.identity.public_identity.signing_key, peer.name,
-                                             g_clock += 1000);
-    REQUIRE(signed_bundle.ok());
-    return {style, signed_bundle->manifest, signed_bundle->signature, signed_bundle->weights};
-}
-
 // Re-signs a changed manifest with the peer's key (a site crafting a bundle by hand).
-void resign(Bundle& b, const test::Peer& peer) {
+void resign(test::SignedBundle& b, const test::Peer& peer) {
     auto signature = bundle::ed25519_sign(peer.identity.signing_secret, b.manifest);
     REQUIRE(signature.ok());
     b.signature.assign(reinterpret_cast<const char*>(signature->data()), 64);
 }
 
 // Changes the manifest's fields and re-signs.
-void edit_manifest(Bundle& b, const test::Peer& peer,
+void edit_manifest(test::SignedBundle& b, const test::Peer& peer,
                    const std::function<void(model::Manifest&)>& edit) {
     auto manifest = model::parse_manifest(b.manifest);
     REQUIRE(manifest.ok());
     edit(*manifest);
     b.manifest = model::serialize_manifest(*manifest);
     resign(b, peer);
-}
-
-Result<net::UploadResult> publish(test::ServerFixture& server, const test::Peer& peer,
-                                  const Bundle& b, size_t chunk_bytes = 64 << 10,
-                                  std::vector<uint64_t>* progress = nullptr) {
-    auto client = server.client(peer);
-    net::UploadOptions options;
-    options.chunk_bytes = chunk_bytes;
-    if (progress != nullptr) {
-        options.progress = [progress](uint64_t received, uint64_t) { progress->push_back(received); };
-    }
-    options.request_timeout = 10s;
-    options.commit_timeout = 60s;
-    return net::upload_bundle(client, b.style, b.manifest, b.signature, b.weights,
-                              server.coordinator_key().signing_key, options);
 }
 
 std::vector<audit::Record> records(const test::ServerFixture& server) {
@@ -128,14 +89,14 @@ TEST_CASE("publish: a site's bundle is stored as the next version with a signed 
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start(coord::make_bundle_validator());
 
-    auto first = publish(server, site, make_bundle(dir, site, "stomp", 1));
+    auto first = test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1));
     REQUIRE(first.ok());
     CHECK(first->receipt.style == "stomp");
     CHECK(first->receipt.version == 1);
     CHECK(first->receipt.site == "clinic-a");
     CHECK(net::receipt_signature_valid(first->receipt, server.coordinator_key().signing_key));
 
-    auto second = publish(server, site, make_bundle(dir, site, "stomp", 2));
+    auto second = test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 2));
     REQUIRE(second.ok());
     CHECK(second->receipt.version == 2);
 
@@ -165,34 +126,34 @@ TEST_CASE("publish: tampered bundles are refused with a reason, nothing stored",
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start(coord::make_bundle_validator());
-    REQUIRE(publish(server, site, make_bundle(dir, site, "stomp", 1)).ok());
+    REQUIRE(test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
     const size_t before = model_count(server);
 
     SECTION("a flipped byte in the weights") {
-        auto b = make_bundle(dir, site, "stomp", 2);
+        auto b = test::make_signed_bundle(dir, site, "stomp", 2);
         b.weights[b.weights.size() / 3] ^= 0x04;
-        require_refused(server, publish(server, site, b), "publish-commit",
+        require_refused(server, test::publish_bundle(server, site, b), "publish-commit",
                         "differs from the manifest's weights_sha256", before);
     }
     SECTION("a flipped byte in the manifest") {
-        auto b = make_bundle(dir, site, "stomp", 2);
+        auto b = test::make_signed_bundle(dir, site, "stomp", 2);
         b.manifest[b.manifest.size() / 2] ^= 0x01;
-        require_refused(server, publish(server, site, b), "publish-commit",
+        require_refused(server, test::publish_bundle(server, site, b), "publish-commit",
                         "manifest.sig does not verify", before);
     }
     SECTION("a tensor added") {
-        auto b = make_bundle(dir, site, "stomp", 2);
+        auto b = test::make_signed_bundle(dir, site, "stomp", 2);
         auto manifest = model::parse_manifest(b.manifest);
         REQUIRE(manifest.ok());
         auto weights = test::random_weights(manifest->architecture, 2);
         weights["extra.hidden_data"] = torch::ones({128}, torch::kFloat32);
         b.weights = *bundle::serialize_tensors(weights);
         edit_manifest(b, site, [&](model::Manifest& m) { m.weights_sha256 = util::sha256_hex(b.weights); });
-        require_refused(server, publish(server, site, b), "publish-commit",
+        require_refused(server, test::publish_bundle(server, site, b), "publish-commit",
                         "unexpected tensor 'extra.hidden_data'", before);
     }
     SECTION("a tensor reshaped") {
-        auto b = make_bundle(dir, site, "stomp", 2);
+        auto b = test::make_signed_bundle(dir, site, "stomp", 2);
         auto manifest = model::parse_manifest(b.manifest);
         REQUIRE(manifest.ok());
         auto weights = test::random_weights(manifest->architecture, 2);
@@ -200,30 +161,30 @@ TEST_CASE("publish: tampered bundles are refused with a reason, nothing stored",
         victim = torch::cat({victim.flatten(), torch::zeros({8})}).contiguous();
         b.weights = *bundle::serialize_tensors(weights);
         edit_manifest(b, site, [&](model::Manifest& m) { m.weights_sha256 = util::sha256_hex(b.weights); });
-        require_refused(server, publish(server, site, b), "publish-commit", "has shape", before);
+        require_refused(server, test::publish_bundle(server, site, b), "publish-commit", "has shape", before);
     }
     SECTION("a manifest with extra free-text payload") {
-        auto b = make_bundle(dir, site, "stomp", 2);
+        auto b = test::make_signed_bundle(dir, site, "stomp", 2);
         b.manifest.insert(b.manifest.find('{') + 1, "\n  \"comment\": \"gait of patient 0042\",");
         resign(b, site);
-        require_refused(server, publish(server, site, b), "publish-commit", "comment", before);
+        require_refused(server, test::publish_bundle(server, site, b), "publish-commit", "comment", before);
     }
     SECTION("a manifest padded with whitespace") {
-        auto b = make_bundle(dir, site, "stomp", 2);
+        auto b = test::make_signed_bundle(dir, site, "stomp", 2);
         b.manifest += std::string(300, ' ');
         resign(b, site);
-        require_refused(server, publish(server, site, b), "publish-commit", "canonical", before);
+        require_refused(server, test::publish_bundle(server, site, b), "publish-commit", "canonical", before);
     }
     SECTION("a manifest naming another site") {
-        auto b = make_bundle(dir, site, "stomp", 2);
+        auto b = test::make_signed_bundle(dir, site, "stomp", 2);
         edit_manifest(b, site, [](model::Manifest& m) { m.site = "clinic-b"; });
-        require_refused(server, publish(server, site, b), "publish-commit", "names site 'clinic-b'",
+        require_refused(server, test::publish_bundle(server, site, b), "publish-commit", "names site 'clinic-b'",
                         before);
     }
     SECTION("a style that differs from the declared one") {
-        auto b = make_bundle(dir, site, "other", 2);
+        auto b = test::make_signed_bundle(dir, site, "other", 2);
         b.style = "stomp";
-        require_refused(server, publish(server, site, b), "publish-commit",
+        require_refused(server, test::publish_bundle(server, site, b), "publish-commit",
                         "is not the style 'stomp' declared", before);
     }
     REQUIRE(server.stop().ok());
@@ -235,10 +196,10 @@ TEST_CASE("publish: a site cannot publish another site's style", "[coordinator][
     auto a = server.add_peer("clinic-a", coord::Role::kSite);
     auto b = server.add_peer("clinic-b", coord::Role::kSite);
     server.start(coord::make_bundle_validator());
-    REQUIRE(publish(server, a, make_bundle(dir, a, "stomp", 1)).ok());
+    REQUIRE(test::publish_bundle(server, a, test::make_signed_bundle(dir, a, "stomp", 1)).ok());
 
     // First publisher owns the style.
-    require_refused(server, publish(server, b, make_bundle(dir, b, "stomp", 2)), "publish-begin",
+    require_refused(server, test::publish_bundle(server, b, test::make_signed_bundle(dir, b, "stomp", 2)), "publish-begin",
                     "belongs to site 'clinic-a' (first published by it)", 1);
 
     // An operator assignment wins over being first.
@@ -247,9 +208,9 @@ TEST_CASE("publish: a site cannot publish another site's style", "[coordinator][
     REQUIRE(styles.ok());
     styles->assigned["limp"] = "clinic-b";
     REQUIRE(coord::write_style_assignments(paths.styles(), *styles).ok());
-    require_refused(server, publish(server, a, make_bundle(dir, a, "limp", 3)), "publish-begin",
+    require_refused(server, test::publish_bundle(server, a, test::make_signed_bundle(dir, a, "limp", 3)), "publish-begin",
                     "belongs to site 'clinic-b' (assigned by the operator)", 1);
-    auto assigned = publish(server, b, make_bundle(dir, b, "limp", 4));
+    auto assigned = test::publish_bundle(server, b, test::make_signed_bundle(dir, b, "limp", 4));
     REQUIRE(assigned.ok());
     CHECK(assigned->receipt.version == 1);
     REQUIRE(server.stop().ok());
@@ -260,24 +221,24 @@ TEST_CASE("publish: a replayed or old bundle is refused", "[coordinator][federat
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start(coord::make_bundle_validator());
-    auto old_bundle = make_bundle(dir, site, "stomp", 1);
-    auto newer_bundle = make_bundle(dir, site, "stomp", 2);
-    REQUIRE(publish(server, site, old_bundle).ok());
+    auto old_bundle = test::make_signed_bundle(dir, site, "stomp", 1);
+    auto newer_bundle = test::make_signed_bundle(dir, site, "stomp", 2);
+    REQUIRE(test::publish_bundle(server, site, old_bundle).ok());
 
     // The identical bundle again.
-    require_refused(server, publish(server, site, old_bundle), "publish-commit",
+    require_refused(server, test::publish_bundle(server, site, old_bundle), "publish-commit",
                     "replayed bundle: identical to stomp/1", 1);
 
-    REQUIRE(publish(server, site, newer_bundle).ok());
+    REQUIRE(test::publish_bundle(server, site, newer_bundle).ok());
     // A bundle signed before the last accepted one (new weights, old time).
-    auto stale = make_bundle(dir, site, "stomp", 3);
+    auto stale = test::make_signed_bundle(dir, site, "stomp", 3);
     edit_manifest(stale, site, [&](model::Manifest& m) { m.published_at = 1600000000000; });
-    require_refused(server, publish(server, site, stale), "publish-commit", "stale bundle", 2);
+    require_refused(server, test::publish_bundle(server, site, stale), "publish-commit", "stale bundle", 2);
 
     // A bundle "from the future" (a wrong clock) is refused rather than locking the site out.
-    auto future = make_bundle(dir, site, "stomp", 4);
+    auto future = test::make_signed_bundle(dir, site, "stomp", 4);
     edit_manifest(future, site, [&](model::Manifest& m) { m.published_at = 4102444800000; });
-    require_refused(server, publish(server, site, future), "publish-commit", "in the future", 2);
+    require_refused(server, test::publish_bundle(server, site, future), "publish-commit", "in the future", 2);
     REQUIRE(server.stop().ok());
 }
 
@@ -286,9 +247,9 @@ TEST_CASE("publish: a revoked site's next publish is refused", "[coordinator][fe
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start(coord::make_bundle_validator());
-    REQUIRE(publish(server, site, make_bundle(dir, site, "stomp", 1)).ok());
+    REQUIRE(test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
     REQUIRE(coord::revoke_site(coord::StorePaths{server.store()}.sites(), "clinic-a").ok());
-    auto refused = publish(server, site, make_bundle(dir, site, "stomp", 2));
+    auto refused = test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 2));
     REQUIRE_FALSE(refused.ok());
     CHECK(refused.status().code() == StatusCode::kPermissionDenied);
     CHECK(model_count(server) == 1);
@@ -302,7 +263,7 @@ TEST_CASE("publish: an upload resumes where the staged bytes end after a coordin
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start(coord::make_bundle_validator());
-    auto b = make_bundle(dir, site, "stomp", 1);
+    auto b = test::make_signed_bundle(dir, site, "stomp", 1);
     std::string stream = b.manifest + b.signature + b.weights;
 
     net::PublishBeginRequest begin;
@@ -328,7 +289,7 @@ TEST_CASE("publish: an upload resumes where the staged bytes end after a coordin
     CHECK(model_count(server) == 0);
 
     std::vector<uint64_t> progress;
-    auto resumed = publish(server, site, b, chunk, &progress);
+    auto resumed = test::publish_bundle(server, site, b, chunk, &progress);
     REQUIRE(resumed.ok());
     CHECK(resumed->resumed_from == half);
     // Progress starts at the resume point (a meter's rate counts only bytes sent now) and

@@ -16,35 +16,19 @@
 #include "coordinator/store/store.h"
 #include "tests/common/bundle/bundle_fixtures.h"
 #include "tests/coordinator/federation/server_fixture.h"
+#include "tests/coordinator/federation/signed_bundles.h"
 
 using namespace sb;
 using namespace std::chrono_literals;
 
 namespace {
 
-struct Bundle {
-    std::string style, manifest, signature, weights;
-};
-
-int64_t g_clock = 1710000000000;
-
 // A random model of `style` signed by `peer`; `privacy` (if any) goes into its manifest.
-Bundle make_bundle(const test::TempDir& dir, const test::Peer& peer, const std::string& style,
-                   uint64_t seed, const std::optional<model::PrivacyRecord>& privacy) {
-    auto model_dir = dir / (style + "-" + std::to_string(seed));
-    test::write_random_model(model_dir, style, seed);
-    auto manifest_text = util::read_file(model_dir / "manifest.json", 1 << 20);
-    auto weights = util::read_file(model_dir / "weights.safetensors", 1 << 30);
-    REQUIRE(manifest_text.ok());
-    REQUIRE(weights.ok());
-    auto manifest = model::parse_manifest(*manifest_text);
-    REQUIRE(manifest.ok());
-    manifest->privacy = privacy;
-    auto signed_bundle = bundle::sign_bundle(
-        model::serialize_manifest(*manifest), *weights, peer.identity.signing_secret,
-        peer.identity.public_identity.signing_key, peer.name, g_clock += 1000);
-    REQUIRE(signed_bundle.ok());
-    return {style, signed_bundle->manifest, signed_bundle->signature, signed_bundle->weights};
+test::SignedBundle make_bundle(const test::TempDir& dir, const test::Peer& peer,
+                               const std::string& style, uint64_t seed,
+                               const std::optional<model::PrivacyRecord>& privacy) {
+    return test::make_signed_bundle(dir, peer, style, seed,
+                                    [&](model::Manifest& m) { m.privacy = privacy; });
 }
 
 // A record whose epsilon is what its parameters give (or `claimed`, to understate it).
@@ -60,15 +44,6 @@ model::PrivacyRecord record(double sigma, int64_t steps, std::optional<double> c
     return r;
 }
 
-Result<net::UploadResult> publish(test::ServerFixture& server, const test::Peer& peer,
-                                  const Bundle& b) {
-    auto client = server.client(peer);
-    net::UploadOptions options;
-    options.request_timeout = 10s;
-    options.commit_timeout = 60s;
-    return net::upload_bundle(client, b.style, b.manifest, b.signature, b.weights,
-                              server.coordinator_key().signing_key, options);
-}
 
 std::vector<audit::Record> records(const test::ServerFixture& server) {
     auto report = audit::verify_log(coord::StorePaths{server.store()}.audit_log(), true);
@@ -111,16 +86,16 @@ TEST_CASE("publish policy: bundles above max_epsilon or without DP are refused a
     REQUIRE(within.epsilon < 5);
     REQUIRE(above.epsilon > 5);
 
-    require_refused(server, publish(server, site, make_bundle(dir, site, "stomp", 1, std::nullopt)),
+    require_refused(server, test::publish_bundle(server, site, make_bundle(dir, site, "stomp", 1, std::nullopt)),
                     "no differential-privacy record", 0);
-    require_refused(server, publish(server, site, make_bundle(dir, site, "stomp", 2, above)),
+    require_refused(server, test::publish_bundle(server, site, make_bundle(dir, site, "stomp", 2, above)),
                     "exceeds this coordinator's max_epsilon 5", 0);
     // A record that understates its epsilon is judged by what its parameters give.
     require_refused(
-        server, publish(server, site, make_bundle(dir, site, "stomp", 3, record(0.8, 2000, 1.0))),
+        server, test::publish_bundle(server, site, make_bundle(dir, site, "stomp", 3, record(0.8, 2000, 1.0))),
         "exceeds this coordinator's max_epsilon 5", 0);
 
-    auto accepted = publish(server, site, make_bundle(dir, site, "stomp", 4, within));
+    auto accepted = test::publish_bundle(server, site, make_bundle(dir, site, "stomp", 4, within));
     INFO((accepted.ok() ? "" : accepted.status().message()));
     REQUIRE(accepted.ok());
     CHECK(model_count(server) == 1);
@@ -149,9 +124,9 @@ TEST_CASE("publish policy: require_dp refuses a bundle without DP and accepts on
     coord::PublishPolicy policy;
     policy.require_dp = true;
     server.start(coord::make_bundle_validator(policy));
-    require_refused(server, publish(server, site, make_bundle(dir, site, "sway", 1, std::nullopt)),
+    require_refused(server, test::publish_bundle(server, site, make_bundle(dir, site, "sway", 1, std::nullopt)),
                     "requires DP", 0);
-    REQUIRE(publish(server, site, make_bundle(dir, site, "sway", 2, record(0.8, 2000))).ok());
+    REQUIRE(test::publish_bundle(server, site, make_bundle(dir, site, "sway", 2, record(0.8, 2000))).ok());
     CHECK(model_count(server) == 1);
 }
 

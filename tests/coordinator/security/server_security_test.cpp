@@ -32,47 +32,13 @@
 #include "coordinator/store/withdrawals.h"
 #include "tests/common/bundle/bundle_fixtures.h"
 #include "tests/coordinator/federation/server_fixture.h"
+#include "tests/coordinator/federation/signed_bundles.h"
 #include "tests/coordinator/federation/walk_models.h"
 
 using namespace sb;
 using namespace std::chrono_literals;
 
 namespace {
-
-struct Bundle {
-    std::string style;
-    std::string manifest;
-    std::string signature;
-    std::string weights;
-};
-
-int64_t g_clock = 1700000000000;  // published_at of the next bundle: strictly increasing
-
-// A fresh random model of `style`, signed by `peer` as `site_trainer publish` would.
-Bundle make_bundle(const test::TempDir& dir, const test::Peer& peer, const std::string& style,
-                   uint64_t seed) {
-    auto model_dir = dir / (style + "-" + std::to_string(seed) + "-" + peer.name);
-    test::write_random_model(model_dir, style, seed);
-    auto manifest = util::read_file(model_dir / "manifest.json", 1 << 20);
-    auto weights = util::read_file(model_dir / "weights.safetensors", 1 << 30);
-    REQUIRE(manifest.ok());
-    REQUIRE(weights.ok());
-    auto signed_bundle = bundle::sign_bundle(*manifest, *weights, peer.identity.signing_secret,
-                                             peer.identity.public_identity.signing_key, peer.name,
-                                             g_clock += 1000);
-    REQUIRE(signed_bundle.ok());
-    return {style, signed_bundle->manifest, signed_bundle->signature, signed_bundle->weights};
-}
-
-Result<net::UploadResult> publish(test::ServerFixture& server, const test::Peer& peer,
-                                  const Bundle& b) {
-    auto client = server.client(peer);
-    net::UploadOptions options;
-    options.request_timeout = 10s;
-    options.commit_timeout = 60s;
-    return net::upload_bundle(client, b.style, b.manifest, b.signature, b.weights,
-                              server.coordinator_key().signing_key, options);
-}
 
 size_t model_count(const test::ServerFixture& server) {
     auto entries = coord::Registry(coord::StorePaths{server.store()}.models()).scan();
@@ -143,10 +109,10 @@ TEST_CASE("security: with the audit log unwritable, ping, list, publish and tran
                      ++transfers_run;
                      return transfers.run(request, bvh, from, to, control);
                  });
-    REQUIRE(publish(server, site, make_bundle(dir, site, "stomp", 1)).ok());
+    REQUIRE(test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
 
     // A second bundle, staged completely but not committed yet.
-    Bundle second = make_bundle(dir, site, "stomp", 2);
+    test::SignedBundle second = test::make_signed_bundle(dir, site, "stomp", 2);
     std::string stream = second.manifest + second.signature + second.weights;
     auto uploader = server.client(site);
     net::PublishBeginRequest begin{"stomp", second.manifest.size(), second.signature.size(),
@@ -208,7 +174,7 @@ TEST_CASE("security: a failed transfer is recorded with a fixed code, not the cl
                      const coord::TransferControl& control) {
                      return transfers.run(request, bvh, from, to, control);
                  });
-    REQUIRE(publish(server, site, make_bundle(dir, site, "stomp", 1)).ok());
+    REQUIRE(test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
 
     // A motion whose parse error quotes a joint name and a frame value, with bytes that are not
     // UTF-8 in both.
@@ -389,9 +355,9 @@ Result<net::UploadResult> publish_model(test::ServerFixture& server, const test:
     REQUIRE(weights.ok());
     auto b = bundle::sign_bundle(*manifest, *weights, peer.identity.signing_secret,
                                  peer.identity.public_identity.signing_key, peer.name,
-                                 g_clock += 1000);
+                                 test::g_next_published_at += 1000);
     REQUIRE(b.ok());
-    return publish(server, peer, Bundle{b->style, b->manifest, b->signature, b->weights});
+    return test::publish_bundle(server, peer, test::SignedBundle{b->style, b->manifest, b->signature, b->weights});
 }
 
 // The transfer-reply records of the log.
@@ -664,13 +630,13 @@ TEST_CASE("security: a version number recorded in the audit log is never given a
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start(coord::make_bundle_validator());
-    REQUIRE(publish(server, site, make_bundle(dir, site, "stomp", 1)).ok());
-    REQUIRE(publish(server, site, make_bundle(dir, site, "stomp", 2)).ok());
+    REQUIRE(test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
+    REQUIRE(test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 2)).ok());
     REQUIRE(server.stop().ok());
     // An operator deletes version 2 by hand; its commit record stays in the log.
     std::filesystem::remove_all(coord::StorePaths{server.store()}.models() / "stomp" / "2");
     server.start(coord::make_bundle_validator());
-    auto third = publish(server, site, make_bundle(dir, site, "stomp", 3));
+    auto third = test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 3));
     REQUIRE(third.ok());
     CHECK(third->receipt.version == 3);
     REQUIRE(server.stop().ok());
