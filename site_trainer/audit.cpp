@@ -34,7 +34,8 @@ Status AuditOptions::validate() const {
     }
     for (int64_t t : loss_times) {
         if (t < 0 || t >= 1000) {
-            return bad("--loss-times: " + std::to_string(t) + " is not a diffusion time in [0, 1000)");
+            return bad("--loss-times: " + std::to_string(t) +
+                       " is not a diffusion time in [0, 1000)");
         }
     }
     if (noise_draws < 1 || noise_draws > 256) return bad("--noise-draws must be in [1, 256]");
@@ -43,7 +44,8 @@ Status AuditOptions::validate() const {
     bootstrap_options.resamples = bootstrap;
     SB_RETURN_IF_ERROR(bootstrap_options.validate().with_prefix("--bootstrap"));
     if (batch < 1 || batch > 4096) return bad("--batch must be in [1, 4096]");
-    for (auto [value, name] : {std::pair{max_auc, "--max-auc"}, {max_tpr, "--max-tpr"},
+    for (auto [value, name] : {std::pair{max_auc, "--max-auc"},
+                               {max_tpr, "--max-tpr"},
                                {max_flagged_share, "--max-flagged"}}) {
         if (!(value >= 0 && value <= 1)) return bad(std::string(name) + " must be in [0, 1]");
     }
@@ -87,8 +89,8 @@ double worst_window_part_distance(const std::vector<double>& a, const std::vecto
     const size_t width = a.size() / static_cast<size_t>(frames);  // (J-1) * 3
     const int window = std::min(window_frames, frames);
     // Per part, the running sum over frames of its squared joint distances.
-    std::vector<std::vector<double>> cumulative(parts.size(),
-                                                std::vector<double>(static_cast<size_t>(frames) + 1));
+    std::vector<std::vector<double>> cumulative(
+        parts.size(), std::vector<double>(static_cast<size_t>(frames) + 1));
     for (int t = 0; t < frames; ++t) {
         const double* pa = a.data() + static_cast<size_t>(t) * width;
         const double* pb = b.data() + static_cast<size_t>(t) * width;
@@ -166,7 +168,8 @@ std::string_view feature_bytes(const motion::Clip& clip) {
 Status check_disjoint(const ClipSet& training, const ClipSet& holdout,
                       const AuditOptions& options) {
     std::unordered_map<std::string_view, const motion::Clip*> seen;
-    for (const motion::Clip& clip : training.dataset.clips) seen.emplace(feature_bytes(clip), &clip);
+    for (const motion::Clip& clip : training.dataset.clips)
+        seen.emplace(feature_bytes(clip), &clip);
     for (const motion::Clip& clip : holdout.dataset.clips) {
         auto it = seen.find(feature_bytes(clip));
         if (it != seen.end()) {
@@ -188,8 +191,10 @@ Status check_training_data(const ClipSet& training, const model::LoadedModel& mo
     const int64_t clips = static_cast<int64_t>(training.dataset.clips.size());
     if (!(recomputed == model.standardization)) {
         return Status::invalid_argument(
-            "--data " + options.training_dir.string() + " is not the data the model was trained "
-            "on: its " + std::to_string(clips) + " clips (stride " + std::to_string(options.stride) +
+            "--data " + options.training_dir.string() +
+            " is not the data the model was trained "
+            "on: its " +
+            std::to_string(clips) + " clips (stride " + std::to_string(options.stride) +
             ") give other standardization statistics than the manifest's (" +
             std::to_string(model.manifest.training.clips) +
             " clips): pass the training directory and train's --stride");
@@ -198,14 +203,15 @@ Status check_training_data(const ClipSet& training, const model::LoadedModel& mo
 }
 
 // [N, T, F] / [N, T, C] raw tensors of a clip set.
-std::pair<at::Tensor, at::Tensor> clip_tensors(const ClipSet& set, int64_t frames,
-                                               int64_t features, int64_t conditions) {
+std::pair<at::Tensor, at::Tensor> clip_tensors(const ClipSet& set, int64_t frames, int64_t features,
+                                               int64_t conditions) {
     const auto n = static_cast<int64_t>(set.dataset.clips.size());
     at::Tensor x = torch::empty({n, frames, features});
     at::Tensor c = torch::empty({n, frames, conditions});
     for (int64_t i = 0; i < n; ++i) {
         const motion::Clip& clip = set.dataset.clips[static_cast<size_t>(i)];
-        std::memcpy(x[i].data_ptr<float>(), clip.features.data(), clip.features.size() * sizeof(float));
+        std::memcpy(x[i].data_ptr<float>(), clip.features.data(),
+                    clip.features.size() * sizeof(float));
         std::memcpy(c[i].data_ptr<float>(), clip.condition.data(),
                     clip.condition.size() * sizeof(float));
     }
@@ -271,7 +277,8 @@ at::Tensor generate_samples(const model::LoadedModel& model, const at::Tensor& c
     TORCH_CHECK(grid.ok(), grid.status().message());
     std::mt19937_64 rng(options.seed);
     const auto n_clips = static_cast<uint64_t>(condition_raw.size(0));
-    for (int i = 0; i < options.samples; ++i) path_clips.push_back(static_cast<int64_t>(rng() % n_clips));
+    for (int i = 0; i < options.samples; ++i)
+        path_clips.push_back(static_cast<int64_t>(rng() % n_clips));
     at::Generator generator = at::detail::createCPUGenerator(options.seed * 1'000'003ULL + 7);
     const diffusion::StyleModel view{model.manifest.style, model.denoiser, &model.layout,
                                      &model.standardization};
@@ -378,8 +385,10 @@ Result<AuditReport> run_audit(const AuditOptions& options,
     SB_RETURN_IF_ERROR(options.validate());
     SB_ASSIGN_OR_RETURN(model::LoadedModel model, model::load_model_dir(options.model_dir));
     const auto& architecture = model.manifest.architecture;
-    SB_ASSIGN_OR_RETURN(ClipSet training, read_clips(options.training_dir, model, options, "--data"));
-    SB_ASSIGN_OR_RETURN(ClipSet holdout, read_clips(options.holdout_dir, model, options, "--holdout"));
+    SB_ASSIGN_OR_RETURN(ClipSet training,
+                        read_clips(options.training_dir, model, options, "--data"));
+    SB_ASSIGN_OR_RETURN(ClipSet holdout,
+                        read_clips(options.holdout_dir, model, options, "--holdout"));
     SB_RETURN_IF_ERROR(check_training_data(training, model, options));
     SB_RETURN_IF_ERROR(check_disjoint(training, holdout, options));
 
@@ -395,17 +404,18 @@ Result<AuditReport> run_audit(const AuditOptions& options,
     report.holdout_files = holdout.files;
     const auto parts = body_parts(model.layout.skeleton);
     for (const auto& part : parts) {
-        report.body_parts.push_back(model.layout.skeleton.joints[static_cast<size_t>(part.front())].name);
+        report.body_parts.push_back(
+            model.layout.skeleton.joints[static_cast<size_t>(part.front())].name);
     }
     report.windows = static_cast<int>(window_starts(report.frames, options.window_frames).size());
     say("audit: " + std::to_string(report.training_clips) + " training clips from " +
         std::to_string(report.training_files) + " files, " + std::to_string(report.holdout_clips) +
         " held-out clips from " + std::to_string(report.holdout_files) + " files");
 
-    const auto [train_x, train_c] = clip_tensors(training, architecture.frames,
-                                                 architecture.feature_dim, architecture.condition_dim);
-    const auto [hold_x, hold_c] = clip_tensors(holdout, architecture.frames, architecture.feature_dim,
-                                               architecture.condition_dim);
+    const auto [train_x, train_c] = clip_tensors(
+        training, architecture.frames, architecture.feature_dim, architecture.condition_dim);
+    const auto [hold_x, hold_c] = clip_tensors(
+        holdout, architecture.frames, architecture.feature_dim, architecture.condition_dim);
 
     // 1. Copies: the nearest-neighbour ratio test, calibrated on the held-out clips.
     say("audit: sampling " + std::to_string(options.samples) + " motions (" +
@@ -413,7 +423,8 @@ Result<AuditReport> run_audit(const AuditOptions& options,
     std::vector<int64_t> path_clips;
     const at::Tensor samples = generate_samples(model, train_c, options, path_clips);
     if (!torch::isfinite(samples).all().item<bool>()) {
-        return Status::internal(options.model_dir.string() + ": the model's samples are not finite");
+        return Status::internal(options.model_dir.string() +
+                                ": the model's samples are not finite");
     }
     SB_ASSIGN_OR_RETURN(auto sample_body, body_frames(model, samples));
     SB_ASSIGN_OR_RETURN(auto train_body, body_frames(model, train_x));
@@ -429,10 +440,10 @@ Result<AuditReport> run_audit(const AuditOptions& options,
     report.median_holdout_ratio = median(holdout_ratios);
     int64_t closer = 0;
     for (const auto& sample : sample_body) {
-        const Neighbours to_training = nearest_neighbours(sample, train_body, report.frames, parts,
-                                                          options.window_frames, options.neighbours);
-        const Neighbours to_holdout = nearest_neighbours(sample, hold_body, report.frames, parts,
-                                                         options.window_frames, 2);
+        const Neighbours to_training = nearest_neighbours(
+            sample, train_body, report.frames, parts, options.window_frames, options.neighbours);
+        const Neighbours to_holdout =
+            nearest_neighbours(sample, hold_body, report.frames, parts, options.window_frames, 2);
         report.nearest_training_cm.push_back(100.0 * to_training.nearest);
         report.nearest_holdout_cm.push_back(100.0 * to_holdout.nearest);
         report.ratio.push_back(to_training.ratio);
@@ -469,12 +480,12 @@ Result<AuditReport> run_audit(const AuditOptions& options,
     SB_ASSIGN_OR_RETURN(report.membership,
                         privacy::membership_test(members, non_members, options.fpr, bootstrap));
     for (size_t ti = 0; ti < options.loss_times.size(); ++ti) {
-        report.auc_by_time.push_back(privacy::roc_auc(column(train_scores, static_cast<int64_t>(ti)),
-                                                      column(hold_scores, static_cast<int64_t>(ti))));
+        report.auc_by_time.push_back(
+            privacy::roc_auc(column(train_scores, static_cast<int64_t>(ti)),
+                             column(hold_scores, static_cast<int64_t>(ti))));
     }
-    report.uncalibrated_auc =
-        privacy::roc_auc(column(membership_scores(train_losses, false), -1),
-                         column(membership_scores(hold_losses, false), -1));
+    report.uncalibrated_auc = privacy::roc_auc(column(membership_scores(train_losses, false), -1),
+                                               column(membership_scores(hold_losses, false), -1));
 
     // The summary and the verdict.
     model::AuditRecord& r = report.record;
@@ -511,8 +522,10 @@ Result<AuditReport> run_audit(const AuditOptions& options,
         report.failures.push_back(line);
     }
     const double flagged_share = static_cast<double>(r.nn_flagged) / static_cast<double>(r.samples);
-    if (static_cast<double>(r.nn_flagged) > r.max_flagged_share * static_cast<double>(r.samples) + 1e-9) {
-        std::snprintf(line, sizeof(line), "%lld of %lld samples (%s) flagged as copies > --max-flagged %s",
+    if (static_cast<double>(r.nn_flagged) >
+        r.max_flagged_share * static_cast<double>(r.samples) + 1e-9) {
+        std::snprintf(line, sizeof(line),
+                      "%lld of %lld samples (%s) flagged as copies > --max-flagged %s",
                       static_cast<long long>(r.nn_flagged), static_cast<long long>(r.samples),
                       percent(flagged_share).c_str(), percent(r.max_flagged_share).c_str());
         report.failures.push_back(line);
@@ -596,11 +609,11 @@ json::Value to_json(const AuditReport& report) {
 
     json::Object membership;
     membership["auc"] = report.membership.auc;
-    membership["auc_interval"] = json::Array{report.membership.auc_interval.low,
-                                             report.membership.auc_interval.high};
+    membership["auc_interval"] =
+        json::Array{report.membership.auc_interval.low, report.membership.auc_interval.high};
     membership["tpr"] = report.membership.tpr;
-    membership["tpr_interval"] = json::Array{report.membership.tpr_interval.low,
-                                             report.membership.tpr_interval.high};
+    membership["tpr_interval"] =
+        json::Array{report.membership.tpr_interval.low, report.membership.tpr_interval.high};
     membership["fpr"] = report.membership.fpr;
     membership["auc_by_time"] = array(report.auc_by_time);
     membership["mean_loss_training"] = report.mean_loss_training;
@@ -622,15 +635,17 @@ std::string format_audit_report(const AuditReport& report) {
     };
     add("memorization audit of '%s' (%lld parameters, %s)\n", report.style.c_str(),
         static_cast<long long>(report.parameters),
-        report.privacy ? ("DP-SGD epsilon " + std::to_string(report.privacy->epsilon) + " at delta " +
-                          std::to_string(report.privacy->delta) + " per " + report.privacy->unit)
-                             .c_str()
-                       : "no DP");
-    add("data: %lld training clips from %lld files, %lld held-out clips from %lld files; %d frames, "
+        report.privacy
+            ? ("DP-SGD epsilon " + std::to_string(report.privacy->epsilon) + " at delta " +
+               std::to_string(report.privacy->delta) + " per " + report.privacy->unit)
+                  .c_str()
+            : "no DP");
+    add("data: %lld training clips from %lld files, %lld held-out clips from %lld files; %d "
+        "frames, "
         "stride %d\n",
-        static_cast<long long>(report.training_clips), static_cast<long long>(report.training_files),
-        static_cast<long long>(report.holdout_clips), static_cast<long long>(report.holdout_files),
-        report.frames, o.stride);
+        static_cast<long long>(report.training_clips),
+        static_cast<long long>(report.training_files), static_cast<long long>(report.holdout_clips),
+        static_cast<long long>(report.holdout_files), report.frames, o.stride);
     add("copies: %d samples (DDIM %d steps, paths of random training clips, seed %llu); distance = "
         "RMS joint distance in the root-aligned body frame, worst of %d windows of %d frames x %zu "
         "body parts\n",
@@ -638,12 +653,14 @@ std::string format_audit_report(const AuditReport& report) {
         std::min(o.window_frames, report.frames), report.body_parts.size());
     add("  nearest training clip: median %.2f cm; nearest held-out clip: median %.2f cm; samples "
         "nearer a training clip: %s\n",
-        r.median_training_cm, r.median_holdout_cm, percent(report.closer_to_training_share).c_str());
-    add("  ratio test (nearest / mean of %d nearest training clips): threshold %.3f (%s of held-out "
+        r.median_training_cm, r.median_holdout_cm,
+        percent(report.closer_to_training_share).c_str());
+    add("  ratio test (nearest / mean of %d nearest training clips): threshold %.3f (%s of "
+        "held-out "
         "clips below it; their median %.3f); flagged %lld of %d (%s, max %s)\n",
         static_cast<int>(std::min<int64_t>(o.neighbours, report.training_clips)),
-        report.nn_threshold, percent(o.nn_quantile).c_str(),
-        report.median_holdout_ratio, static_cast<long long>(r.nn_flagged), o.samples,
+        report.nn_threshold, percent(o.nn_quantile).c_str(), report.median_holdout_ratio,
+        static_cast<long long>(r.nn_flagged), o.samples,
         percent(static_cast<double>(r.nn_flagged) / o.samples).c_str(),
         percent(r.max_flagged_share).c_str());
     std::string times;

@@ -47,22 +47,22 @@
 namespace sb::site {
 
 struct AuditOptions {
-    std::filesystem::path model_dir;    // a model directory written by train
-    std::filesystem::path training_dir; // the .bvh files the model was trained on
-    std::filesystem::path holdout_dir;  // .bvh files of the same style it was NOT trained on
-    int stride = 8;                     // frames between clip starts: train's --stride
-    int samples = 64;                   // generated motions
-    int ddim_steps = 50;                // DDIM steps per sample (eta = 0)
-    int window_frames = 30;             // frames per distance window (>= the clip: one window)
-    int neighbours = 50;                // k of the ratio test (at most the training clips)
-    double nn_quantile = 0.01;          // share of held-out clips the threshold flags
+    std::filesystem::path model_dir;     // a model directory written by train
+    std::filesystem::path training_dir;  // the .bvh files the model was trained on
+    std::filesystem::path holdout_dir;   // .bvh files of the same style it was NOT trained on
+    int stride = 8;                      // frames between clip starts: train's --stride
+    int samples = 64;                    // generated motions
+    int ddim_steps = 50;                 // DDIM steps per sample (eta = 0)
+    int window_frames = 30;              // frames per distance window (>= the clip: one window)
+    int neighbours = 50;                 // k of the ratio test (at most the training clips)
+    double nn_quantile = 0.01;           // share of held-out clips the threshold flags
     std::vector<int64_t> loss_times = {20, 100, 250};  // diffusion times of the loss test
-    int noise_draws = 4;                // noises per clip and time
-    double fpr = 0.01;                  // false-positive rate the TPR is read at
-    int bootstrap = 1000;               // bootstrap resamples
-    uint64_t seed = 0;                  // samples, noises, bootstrap
-    int batch = 32;                     // clips per model call
-    double max_auc = 0.6;               // verdict thresholds, set by the site
+    int noise_draws = 4;                               // noises per clip and time
+    double fpr = 0.01;                                 // false-positive rate the TPR is read at
+    int bootstrap = 1000;                              // bootstrap resamples
+    uint64_t seed = 0;                                 // samples, noises, bootstrap
+    int batch = 32;                                    // clips per model call
+    double max_auc = 0.6;                              // verdict thresholds, set by the site
     double max_tpr = 0.1;
     double max_flagged_share = 0.05;
 
@@ -88,12 +88,12 @@ struct AuditReport {
     double median_holdout_ratio = 0;      // of the held-out clips (calibration), for context
 
     privacy::MembershipResult membership;
-    std::vector<double> auc_by_time;      // [loss_times.size()]
+    std::vector<double> auc_by_time;  // [loss_times.size()]
     double mean_loss_training = 0, mean_loss_holdout = 0;
-    double uncalibrated_auc = 0;          // of -loss alone, for comparison
+    double uncalibrated_auc = 0;  // of -loss alone, for comparison
 
-    model::AuditRecord record;         // what publish --audit attaches (verdict included)
-    std::vector<std::string> failures; // why the verdict is fail (empty: pass)
+    model::AuditRecord record;          // what publish --audit attaches (verdict included)
+    std::vector<std::string> failures;  // why the verdict is fail (empty: pass)
 };
 
 // Runs the audit. Errors: a model directory that does not load; data that does not match the

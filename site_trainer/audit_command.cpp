@@ -25,8 +25,10 @@ Result<std::vector<int64_t>> parse_times(const std::string& text) {
         int64_t t = 0;
         auto [ptr, ec] = std::from_chars(item.data(), item.data() + item.size(), t);
         if (item.empty() || ec != std::errc() || ptr != item.data() + item.size()) {
-            return Status::invalid_argument("--loss-times: expected integers separated by commas, "
-                                            "got '" + text + "'");
+            return Status::invalid_argument(
+                "--loss-times: expected integers separated by commas, "
+                "got '" +
+                text + "'");
         }
         times.push_back(t);
     }
@@ -51,9 +53,9 @@ int audit_command(const std::vector<std::string>& args) {
         "intervals over files). Prints a verdict against the thresholds; exit 1 when it fails. "
         "--out writes the summary that `publish --audit` attaches to the signed bundle. HELD_DIR: "
         "recordings of the same style the model was not trained on (by file).");
-    command
-        .add_string("--model", "MODEL_DIR", "model directory written by train", &model_dir, true)
-        .add_string("--data", "TRAIN_DIR", "the .bvh files the model was trained on", &data_dir, true)
+    command.add_string("--model", "MODEL_DIR", "model directory written by train", &model_dir, true)
+        .add_string("--data", "TRAIN_DIR", "the .bvh files the model was trained on", &data_dir,
+                    true)
         .add_string("--holdout", "HELD_DIR", "held-out .bvh files of the same style", &holdout_dir,
                     true)
         .add_int("--stride", "N", "frames between clip starts, as train's --stride (default 8)",
@@ -68,8 +70,8 @@ int audit_command(const std::vector<std::string>& args) {
         .add_double("--nn-quantile", "Q",
                     "share of held-out clips the ratio threshold flags (default 0.01)",
                     &options.nn_quantile, 0.0, 1.0)
-        .add_string("--loss-times", "T,...", "diffusion times of the loss test (default 20,100,250)",
-                    &loss_times)
+        .add_string("--loss-times", "T,...",
+                    "diffusion times of the loss test (default 20,100,250)", &loss_times)
         .add_int("--noise-draws", "K", "noises per clip and time (default 4)", &options.noise_draws,
                  1, 256)
         .add_double("--fpr", "P", "false-positive rate the TPR is read at (default 0.01)",
@@ -101,14 +103,13 @@ int audit_command(const std::vector<std::string>& args) {
         },
         [&]() -> Status {
             at::set_num_threads(threads);
-            SB_ASSIGN_OR_RETURN(AuditReport report,
-                                run_audit(options, [](const std::string& line) {
+            SB_ASSIGN_OR_RETURN(AuditReport report, run_audit(options, [](const std::string& line) {
                                     spdlog::info("{}", line);
                                 }));
             if (!out_file.empty()) {
-                SB_RETURN_IF_ERROR(
-                    util::write_file_atomic(out_file, json::dump_pretty(model::to_json(report.record)))
-                        .with_prefix("--out " + out_file));
+                SB_RETURN_IF_ERROR(util::write_file_atomic(
+                                       out_file, json::dump_pretty(model::to_json(report.record)))
+                                       .with_prefix("--out " + out_file));
             }
             if (json) {
                 std::printf("%s", json::dump_pretty(to_json(report)).c_str());

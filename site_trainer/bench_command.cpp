@@ -8,8 +8,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <ctime>
 #include <cstdio>
+#include <ctime>
 #include <fstream>
 
 #include "common/diffusion/batched_bench.h"
@@ -30,15 +30,15 @@ constexpr int kDdimSteps = 50;
 
 struct BenchConfig {
     std::string preset = "small";
-    int threads = 1;        // LibTorch intra-op threads
-    int64_t batch = 32;     // clips per training step
-    int repeats = 0;        // timed training steps; 0: 20 for tiny, 5 otherwise
-    bool dp = false;        // also time a DP-SGD step of the same preset and batch
+    int threads = 1;     // LibTorch intra-op threads
+    int64_t batch = 32;  // clips per training step
+    int repeats = 0;     // timed training steps; 0: 20 for tiny, 5 otherwise
+    bool dp = false;     // also time a DP-SGD step of the same preset and batch
     bool json = false;
     // Instead of the above: this many concurrent transfers, unbatched and step-batched (0: off).
     int transfer_batch = 0;
-    int transfer_rounds = 2;          // transfers per concurrent thread
-    int transfer_frames = 0;          // frames of each motion (0: the preset's clip length)
+    int transfer_rounds = 2;  // transfers per concurrent thread
+    int transfer_frames = 0;  // frames of each motion (0: the preset's clip length)
     std::string transfer_method = "kmcg";
     double transfer_delay_ms = diffusion::BatchOptions{}.queue_delay_ms;  // batch queue delay
 };
@@ -102,8 +102,9 @@ double current_rss_mb() {
 // frozen eval-mode model of the preset.
 Status add_transfer_timings(json::Object& out, const model::DenoiserConfig& architecture) {
     model::Denoiser trained(architecture);
-    SB_ASSIGN_OR_RETURN(model::Denoiser frozen,
-                        model::make_frozen_denoiser(architecture, model::parameter_tensors(*trained)));
+    SB_ASSIGN_OR_RETURN(
+        model::Denoiser frozen,
+        model::make_frozen_denoiser(architecture, model::parameter_tensors(*trained)));
     SB_ASSIGN_OR_RETURN(diffusion::TransferBench timings,
                         diffusion::bench_transfer(frozen, kDdimSteps));
     out["encode_ms"] = timings.encode_ms;
@@ -128,8 +129,8 @@ motion::Motion bench_walk(const motion::Skeleton& skeleton, int frames, double p
         for (int j = 0; j < skeleton.size(); ++j) {
             m.local_rotation.push_back(
                 j == 0 ? motion::quat_from_heading(heading)
-                       : motion::quat_from_axis_angle({1, 0, 0},
-                                                      0.4 * std::sin(2.0 * time + 0.7 * j + phase)));
+                       : motion::quat_from_axis_angle(
+                             {1, 0, 0}, 0.4 * std::sin(2.0 * time + 0.7 * j + phase)));
         }
     }
     motion::make_sign_continuous(m);
@@ -142,9 +143,9 @@ Status run_transfer_batch_bench(const BenchConfig& config) {
     at::set_num_threads(config.threads);
     const motion::Skeleton skeleton = bench_skeleton();
     SB_ASSIGN_OR_RETURN(motion::FeatureLayout layout, motion::make_layout(skeleton));
-    SB_ASSIGN_OR_RETURN(model::DenoiserConfig architecture,
-                        model::preset_config(config.preset, layout.feature_dim(),
-                                             layout.condition_dim()));
+    SB_ASSIGN_OR_RETURN(
+        model::DenoiserConfig architecture,
+        model::preset_config(config.preset, layout.feature_dim(), layout.condition_dim()));
     // Identity standardization: the random models see the raw features as they are.
     motion::Standardization standardization;
     standardization.feature_mean.assign(static_cast<size_t>(layout.feature_dim()), 0.0f);
@@ -155,9 +156,9 @@ Status run_transfer_batch_bench(const BenchConfig& config) {
     for (uint64_t seed : {1, 2}) {
         torch::manual_seed(seed);
         model::Denoiser fresh(architecture);
-        SB_ASSIGN_OR_RETURN(model::Denoiser frozen,
-                            model::make_frozen_denoiser(architecture,
-                                                        model::parameter_tensors(*fresh)));
+        SB_ASSIGN_OR_RETURN(
+            model::Denoiser frozen,
+            model::make_frozen_denoiser(architecture, model::parameter_tensors(*fresh)));
         models.push_back(frozen);
     }
     const diffusion::StyleModel source{"source", models[0], &layout, &standardization};
@@ -173,9 +174,11 @@ Status run_transfer_batch_bench(const BenchConfig& config) {
     options.steps = kDdimSteps;
     diffusion::BatchOptions batching;
     // Every window of every transfer in one call; guided decoding runs 2 rows per window.
-    batching.max_batch = 2 * config.transfer_batch * static_cast<int>(
-        diffusion::plan_windows(frames, architecture.frames,
-                                std::max<int64_t>(1, architecture.frames / 3)).count());
+    batching.max_batch =
+        2 * config.transfer_batch *
+        static_cast<int>(diffusion::plan_windows(frames, architecture.frames,
+                                                 std::max<int64_t>(1, architecture.frames / 3))
+                             .count());
     batching.torch_threads = config.threads;
     batching.queue_delay_ms = config.transfer_delay_ms;
     SB_ASSIGN_OR_RETURN(diffusion::ConcurrentTransferBench bench,
@@ -210,7 +213,8 @@ Status run_transfer_batch_bench(const BenchConfig& config) {
     out["batched_model_cpu_s"] = bench.stats.model_cpu_s;
     out["batched_stack_cpu_s"] = bench.stats.stack_cpu_s;
     out["batched_rows_per_call"] =
-        static_cast<double>(bench.stats.rows) / static_cast<double>(std::max<int64_t>(1, bench.stats.forward_calls));
+        static_cast<double>(bench.stats.rows) /
+        static_cast<double>(std::max<int64_t>(1, bench.stats.forward_calls));
     if (config.json) {
         std::printf("%s\n", json::dump(out).c_str());
         return {};
@@ -225,18 +229,19 @@ Status run_transfer_batch_bench(const BenchConfig& config) {
     std::printf("  batched / unbatched: %.2fx wall, %.2fx CPU; %.1f windows per model call\n",
                 out["speedup"].as_double(), out["cpu_speedup"].as_double(),
                 out["batched_rows_per_call"].as_double());
-    std::printf("  batched CPU: %.2f s of %.2f s in the batcher's model calls (%.2f s stacking "
-                "rows), the rest on the transfers' own threads\n",
-                bench.stats.model_cpu_s, bench.batched.cpu_s, bench.stats.stack_cpu_s);
+    std::printf(
+        "  batched CPU: %.2f s of %.2f s in the batcher's model calls (%.2f s stacking "
+        "rows), the rest on the transfers' own threads\n",
+        bench.stats.model_cpu_s, bench.batched.cpu_s, bench.stats.stack_cpu_s);
     return {};
 }
 
 Status run_bench(const BenchConfig& config) {
     at::set_num_threads(config.threads);
     SB_ASSIGN_OR_RETURN(motion::FeatureLayout layout, motion::make_layout(bench_skeleton()));
-    SB_ASSIGN_OR_RETURN(model::DenoiserConfig architecture,
-                        model::preset_config(config.preset, layout.feature_dim(),
-                                             layout.condition_dim()));
+    SB_ASSIGN_OR_RETURN(
+        model::DenoiserConfig architecture,
+        model::preset_config(config.preset, layout.feature_dim(), layout.condition_dim()));
     const int repeats = config.repeats > 0 ? config.repeats : (config.preset == "tiny" ? 20 : 5);
 
     torch::manual_seed(0);
@@ -255,7 +260,8 @@ Status run_bench(const BenchConfig& config) {
         auto start = std::chrono::steady_clock::now();
         trainer.step();
         step_ms.push_back(
-            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                .count());
         step_cpu_ms.push_back(process_cpu_ms() - cpu_start);
     }
     const double rss_growth = current_rss_mb() - rss_after_warmup;
@@ -318,9 +324,10 @@ Status run_bench(const BenchConfig& config) {
                     config.preset.c_str(), static_cast<long long>(out["params"].as_int()),
                     config.threads, static_cast<long long>(config.batch),
                     static_cast<long long>(architecture.frames));
-        std::printf("  train step %.1f ms (median of %d; min %.1f), %.1f clips/s, peak RSS %.0f MB\n",
-                    median_ms, repeats, step_ms.front(), out["clips_per_s"].as_double(),
-                    out["peak_rss_mb"].as_double());
+        std::printf(
+            "  train step %.1f ms (median of %d; min %.1f), %.1f clips/s, peak RSS %.0f MB\n",
+            median_ms, repeats, step_ms.front(), out["clips_per_s"].as_double(),
+            out["peak_rss_mb"].as_double());
         if (config.dp) {
             std::printf(
                 "  DP-SGD step %.1f ms (median of %d; CPU %.1f ms vs %.1f ms plain: %.2fx)\n",
@@ -335,13 +342,14 @@ Status run_bench(const BenchConfig& config) {
 
 int bench_command(const std::vector<std::string>& args) {
     BenchConfig config;
-    cli::Command command("site_trainer bench [--preset P] [--json] [--threads T] "
-                         "[--transfer-batch C [--transfer-rounds R] [--transfer-frames N] "
-                         "[--transfer-method M] [--transfer-delay MS]]",
-                         "Times one training step of a preset (batch 32 by default) on random "
-                         "data of its shape (a 22-joint skeleton: F = 137, C = 3), median of "
-                         "several steps after a warm-up; then a 50-step DDIM inversion, vanilla "
-                         "and KMCG decoding of one clip; and reports peak memory.");
+    cli::Command command(
+        "site_trainer bench [--preset P] [--json] [--threads T] "
+        "[--transfer-batch C [--transfer-rounds R] [--transfer-frames N] "
+        "[--transfer-method M] [--transfer-delay MS]]",
+        "Times one training step of a preset (batch 32 by default) on random "
+        "data of its shape (a 22-joint skeleton: F = 137, C = 3), median of "
+        "several steps after a warm-up; then a 50-step DDIM inversion, vanilla "
+        "and KMCG decoding of one clip; and reports peak memory.");
     command.add_string("--preset", "P", "tiny | small | paper (default small)", &config.preset)
         .add_int("--threads", "T", "LibTorch threads (default 1)", &config.threads, 1, 64)
         .add_int("--batch", "B", "clips per training step (default 32)", &config.batch, int64_t{1},
@@ -370,8 +378,9 @@ int bench_command(const std::vector<std::string>& args) {
             SB_RETURN_IF_ERROR(model::preset_config(config.preset, 1, 1).status());
             return diffusion::parse_transfer_method(config.transfer_method).status();
         },
-        [&] { return config.transfer_batch > 0 ? run_transfer_batch_bench(config)
-                                               : run_bench(config); });
+        [&] {
+            return config.transfer_batch > 0 ? run_transfer_batch_bench(config) : run_bench(config);
+        });
 }
 
 }  // namespace sb::site

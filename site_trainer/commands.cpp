@@ -8,12 +8,18 @@ namespace sb::site {
 int main(int argc, char** argv) {
     util::init_logging();
     std::vector<cli::Subcommand> subcommands = {
-        {"inspect", "validate a directory of BVH files: frames, fps, joints, clips or the exact error", inspect_command},
+        {"inspect",
+         "validate a directory of BVH files: frames, fps, joints, clips or the exact error",
+         inspect_command},
         {"keygen", "create this site's signing and transport keys", keygen_command},
-        {"train", "train the site's style model on its BVH files (checkpoints, --resume)", train_command},
-        {"sample", "generate motions in the model's style as BVH (a local sanity check)", sample_command},
-        {"bench", "training timings of a preset on random data (--json: one JSON object)", bench_command},
-        {"audit", "memorization audit before publishing: copies of training clips, membership AUC", audit_command},
+        {"train", "train the site's style model on its BVH files (checkpoints, --resume)",
+         train_command},
+        {"sample", "generate motions in the model's style as BVH (a local sanity check)",
+         sample_command},
+        {"bench", "training timings of a preset on random data (--json: one JSON object)",
+         bench_command},
+        {"audit", "memorization audit before publishing: copies of training clips, membership AUC",
+         audit_command},
         {"publish", "sign this site's model and upload it to the coordinator", publish_command},
     };
     return cli::dispatch("site_trainer",

@@ -15,7 +15,8 @@ int inspect_command(const std::vector<std::string>& args);
 int train_command(const std::vector<std::string>& args);
 // sample --model MODEL_DIR --out DIR [--count N] [--seed S] [--data DIR]: DDIM samples as BVH.
 int sample_command(const std::vector<std::string>& args);
-// bench [--preset P] [--json] [--threads T]: training and transfer timings (the keys: bench_command.cpp).
+// bench [--preset P] [--json] [--threads T]: training and transfer timings (the keys:
+// bench_command.cpp).
 int bench_command(const std::vector<std::string>& args);
 
 // audit --model M --data TRAIN --holdout HELD [...]: the memorization audit (audit.h).

@@ -17,6 +17,8 @@
 //    "summary": {"files": N, "ok": N, "failed": N, "clips": N, "joints": J or null,
 //                "feature_dim": F or null, "condition_dim": C or null, "contact_joints": [...]}}
 // Exit status: 0 when every file is good, 1 when any failed, 2 on a usage error.
+#include "site_trainer/inspect_command.h"
+
 #include <cctype>
 #include <cmath>
 #include <cstdio>
@@ -31,7 +33,6 @@
 #include "common/util/json.h"
 #include "common/util/progress.h"
 #include "site_trainer/commands.h"
-#include "site_trainer/inspect_command.h"
 
 namespace sb::site {
 
@@ -102,7 +103,8 @@ Status check_output_dir(const InspectOptions& config) {
 Status reconstruct_file(const InspectOptions& config, const motion::PreparedFile& prepared,
                         FileRow& row) {
     const std::string name = row.report.path.string();
-    auto decoded = motion::decode_motion(prepared.layout, prepared.encoded, prepared.resampled.skeleton);
+    auto decoded =
+        motion::decode_motion(prepared.layout, prepared.encoded, prepared.resampled.skeleton);
     if (!decoded.ok()) return decoded.status().with_prefix(name);
     row.output = std::filesystem::path(config.reconstruct_dir) / row.report.path.filename();
     SB_RETURN_IF_ERROR(motion::write_bvh(row.output, *decoded));
@@ -171,7 +173,8 @@ Result<InspectReport> run_inspect(const InspectOptions& config) {
         rows.push_back(std::move(row));
         progress.update(static_cast<int64_t>(rows.size()));
     };
-    SB_ASSIGN_OR_RETURN(motion::Dataset dataset, motion::scan_clips(config.data_dir, options, visit));
+    SB_ASSIGN_OR_RETURN(motion::Dataset dataset,
+                        motion::scan_clips(config.data_dir, options, visit));
 
     for (const FileRow& r : rows) {
         if (!r.report.status.ok()) ++report.failed;
@@ -202,8 +205,8 @@ json::Value report_json(const InspectReport& report) {
         f["frames_resampled"] = p.frames_out;
         f["clips"] = ok ? p.clips : 0;
         bool read = p.frames_in > 0;
-        f["unit"] = read ? json::Value(std::string(motion::length_unit_name(p.read.unit)))
-                         : json::Value();
+        f["unit"] =
+            read ? json::Value(std::string(motion::length_unit_name(p.read.unit))) : json::Value();
         f["unit_detected"] = read && p.read.unit_detected;
         f["up"] = read ? json::Value(std::string(motion::up_axis_name(p.read.up))) : json::Value();
         f["up_detected"] = read && p.read.up_detected;
@@ -329,8 +332,7 @@ int inspect_command(const std::vector<std::string>& args) {
         "unless --reconstruct is given. Exit status 1 if any file failed.");
     command
         .add_string("--data", "DIR", "directory of .bvh files", &config.data_dir, /*required=*/true)
-        .add_flag("--json", "print a JSON report on stdout (fields in inspect_command.cpp)",
-                  &json)
+        .add_flag("--json", "print a JSON report on stdout (fields in inspect_command.cpp)", &json)
         .add_string(
             "--reconstruct", "OUT_DIR",
             "write each motion decoded back from its features (BVH at --fps) to OUT_DIR and "

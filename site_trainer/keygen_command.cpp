@@ -15,7 +15,8 @@ int keygen_command(const std::vector<std::string>& args) {
         "bundles and the CURVE key that authenticates the connection) and DIR/site.pub (give it to "
         "the coordinator's operator). Read the printed fingerprint to the operator out of band; "
         "`coordinator sites add` prints the same one. Never overwrites a key.");
-    command.add_string("--out", "DIR", "directory for the key files (created if missing)", &out, true)
+    command
+        .add_string("--out", "DIR", "directory for the key files (created if missing)", &out, true)
         .add_string("--name", "STEM", "file name stem, default 'site' (site.key, site.pub)", &name);
     return cli::run(
         "site_trainer", command, args,

@@ -44,9 +44,11 @@ int publish_command(const std::vector<std::string>& args) {
         "--audit attaches a passed `site_trainer audit --out` summary of these weights to the "
         "manifest, so it is signed with it. "
         "Prints the coordinator's signed receipt: keep its audit record number and hash.");
-    command.add_string("--model", "MODEL_DIR", "model directory written by `site_trainer train`",
-                       &config.model_dir, true)
-        .add_string("--key", "FILE", "this site's secret key (site_trainer keygen)", &config.key, true)
+    command
+        .add_string("--model", "MODEL_DIR", "model directory written by `site_trainer train`",
+                    &config.model_dir, true)
+        .add_string("--key", "FILE", "this site's secret key (site_trainer keygen)", &config.key,
+                    true)
         .add_string("--coordinator", "ENDPOINT", "the coordinator, tcp://HOST:PORT",
                     &config.coordinator, true)
         .add_string("--coordinator-key", "FILE", "the coordinator's public key (coordinator.pub)",
@@ -67,16 +69,17 @@ int publish_command(const std::vector<std::string>& args) {
             return {};
         },
         [&]() -> Status {
-            SB_ASSIGN_OR_RETURN(net::SecretIdentity identity, net::read_secret_identity(config.key));
+            SB_ASSIGN_OR_RETURN(net::SecretIdentity identity,
+                                net::read_secret_identity(config.key));
             SB_ASSIGN_OR_RETURN(net::PublicIdentity coordinator,
                                 net::read_public_identity(config.coordinator_key));
             std::filesystem::path dir(config.model_dir);
-            SB_ASSIGN_OR_RETURN(std::string manifest,
-                                util::read_file(dir / bundle::kManifestFile,
-                                                bundle::kMaxBundleManifestBytes));
-            SB_ASSIGN_OR_RETURN(std::string weights,
-                                util::read_file(dir / bundle::kWeightsFile,
-                                                bundle::kMaxBundleWeightsBytes));
+            SB_ASSIGN_OR_RETURN(
+                std::string manifest,
+                util::read_file(dir / bundle::kManifestFile, bundle::kMaxBundleManifestBytes));
+            SB_ASSIGN_OR_RETURN(
+                std::string weights,
+                util::read_file(dir / bundle::kWeightsFile, bundle::kMaxBundleWeightsBytes));
             if (!config.audit.empty()) {
                 SB_ASSIGN_OR_RETURN(std::string summary,
                                     util::read_file(config.audit, kMaxAuditSummaryBytes));
@@ -102,18 +105,19 @@ int publish_command(const std::vector<std::string>& args) {
                 bundle::SignedBundle bundle,
                 bundle::sign_bundle(manifest, std::move(weights), identity.signing_secret,
                                     identity.public_identity.signing_key, pong.peer, now_ms()));
-            const uint64_t total = bundle.manifest.size() + bundle.signature.size() +
-                                   bundle.weights.size();
-            util::ProgressMeter meter("publish " + bundle.style, static_cast<int64_t>(total), "bytes");
+            const uint64_t total =
+                bundle.manifest.size() + bundle.signature.size() + bundle.weights.size();
+            util::ProgressMeter meter("publish " + bundle.style, static_cast<int64_t>(total),
+                                      "bytes");
             net::UploadOptions upload;
             upload.request_timeout = std::chrono::seconds(config.timeout_s);
             upload.progress = [&](uint64_t received, uint64_t) {
                 meter.update(static_cast<int64_t>(received));
             };
-            SB_ASSIGN_OR_RETURN(net::UploadResult result,
-                                net::upload_bundle(client, bundle.style, bundle.manifest,
-                                                   bundle.signature, bundle.weights,
-                                                   coordinator.signing_key, upload));
+            SB_ASSIGN_OR_RETURN(
+                net::UploadResult result,
+                net::upload_bundle(client, bundle.style, bundle.manifest, bundle.signature,
+                                   bundle.weights, coordinator.signing_key, upload));
             const net::ReceiptReply& r = result.receipt;
             if (config.json) {
                 json::Object o;
@@ -131,8 +135,9 @@ int publish_command(const std::vector<std::string>& args) {
                 o["seconds"] = meter.elapsed_seconds();
                 std::cout << json::dump_pretty(o);
             } else {
-                std::cout << "published " << r.style << " version " << r.version << " as '" << r.site
-                          << "' (" << total << " bytes in " << meter.elapsed_seconds() << " s"
+                std::cout << "published " << r.style << " version " << r.version << " as '"
+                          << r.site << "' (" << total << " bytes in " << meter.elapsed_seconds()
+                          << " s"
                           << (result.resumed_from > 0
                                   ? ", resumed at byte " + std::to_string(result.resumed_from)
                                   : std::string())

@@ -41,7 +41,8 @@ at::Tensor straight_walk_condition(const model::LoadedModel& model, int count) {
     const int64_t frames = model.manifest.architecture.frames;
     const int64_t c = model.manifest.architecture.condition_dim;
     std::vector<float> raw(static_cast<size_t>(c));
-    for (int64_t i = 0; i < c; ++i) raw[static_cast<size_t>(i)] = s.condition_mean[static_cast<size_t>(i)];
+    for (int64_t i = 0; i < c; ++i)
+        raw[static_cast<size_t>(i)] = s.condition_mean[static_cast<size_t>(i)];
     // Channel ranges name the turning channel; no turn means yaw rate 0 (raw units).
     if (const auto* yaw = model.layout.find_range("yaw_rate")) {
         for (int i = yaw->begin; i < yaw->end; ++i) raw[static_cast<size_t>(i)] = 0.0f;
@@ -57,10 +58,11 @@ Result<at::Tensor> data_condition(const model::LoadedModel& model, const std::st
     options.fps = model.layout.fps;
     options.frames = static_cast<int>(model.manifest.architecture.frames);
     SB_ASSIGN_OR_RETURN(motion::Dataset dataset, motion::load_clips(dir, options));
-    std::string difference = motion::describe_difference(model.layout, dataset.layout, "the model",
-                                                         "--data " + dir);
+    std::string difference =
+        motion::describe_difference(model.layout, dataset.layout, "the model", "--data " + dir);
     if (!difference.empty()) {
-        return Status::invalid_argument("--data " + dir + " does not match the model: " + difference);
+        return Status::invalid_argument("--data " + dir +
+                                        " does not match the model: " + difference);
     }
     const int64_t frames = options.frames, c = model.manifest.architecture.condition_dim;
     at::Tensor cond = torch::empty({count, frames, c});
@@ -82,7 +84,8 @@ Status run_sample(const SampleConfig& config) {
     if (config.data_dir.empty()) {
         cond = straight_walk_condition(model, config.count);
     } else {
-        SB_ASSIGN_OR_RETURN(cond, data_condition(model, config.data_dir, config.count, config.seed));
+        SB_ASSIGN_OR_RETURN(cond,
+                            data_condition(model, config.data_dir, config.count, config.seed));
     }
 
     diffusion::CosineSchedule schedule;
@@ -135,13 +138,17 @@ int sample_command(const std::vector<std::string>& args) {
         "Generates motions in the model's style with DDIM (eta = 0) and writes them as BVH "
         "(<style>_sample_<i>.bvh) on the model's reference skeleton. The root path follows a "
         "straight walk at the style's mean speed, or the path of random clips of --data.");
-    command.add_string("--model", "MODEL_DIR", "model directory written by train", &config.model_dir, true)
-        .add_string("--out", "DIR", "directory for the BVH files (created if missing)", &config.out_dir, true)
+    command
+        .add_string("--model", "MODEL_DIR", "model directory written by train", &config.model_dir,
+                    true)
+        .add_string("--out", "DIR", "directory for the BVH files (created if missing)",
+                    &config.out_dir, true)
         .add_int("--count", "N", "motions to generate (default 4)", &config.count, 1, 1000)
         .add_int("--seed", "S", "seed of the noise and of the clip choice (default 0)",
                  &config.seed, uint64_t{0}, uint64_t{1} << 53)
         .add_int("--steps", "S", "DDIM steps (default 50)", &config.steps, 1, 1000)
-        .add_string("--data", "DIR", "take conditions from clips of these BVH files", &config.data_dir)
+        .add_string("--data", "DIR", "take conditions from clips of these BVH files",
+                    &config.data_dir)
         .add_int("--threads", "T", "LibTorch threads (default 1)", &config.threads, 1, 64)
         .add_flag("--json", "print the written files as JSON", &config.json);
     return cli::run(

@@ -160,20 +160,22 @@ Status run_train(TrainConfig config) {
         return Status::not_found(checkpoint.string() +
                                  ": no checkpoint to resume (drop --resume to start a new run)");
     }
-    if (!config.resume && (has_checkpoint || std::filesystem::exists(out / model::kManifestFileName, ec))) {
+    if (!config.resume &&
+        (has_checkpoint || std::filesystem::exists(out / model::kManifestFileName, ec))) {
         return Status::already_exists(out.string() +
                                       " already holds a model or checkpoint: pass --resume to "
                                       "continue it, or choose another --out");
     }
 
-    SB_ASSIGN_OR_RETURN(model::DenoiserConfig shape_only, model::preset_config(config.preset, 1, 1));
+    SB_ASSIGN_OR_RETURN(model::DenoiserConfig shape_only,
+                        model::preset_config(config.preset, 1, 1));
     spdlog::info("train: reading {} (clips of {} frames, stride {})", config.data_dir,
                  shape_only.frames, config.stride);
     SB_ASSIGN_OR_RETURN(TrainingSet set,
                         load_training_set(config.data_dir, shape_only.frames, config.stride));
-    SB_ASSIGN_OR_RETURN(model::DenoiserConfig architecture,
-                        model::preset_config(config.preset, set.layout.feature_dim(),
-                                             set.layout.condition_dim()));
+    SB_ASSIGN_OR_RETURN(
+        model::DenoiserConfig architecture,
+        model::preset_config(config.preset, set.layout.feature_dim(), set.layout.condition_dim()));
     spdlog::info("train: {} clips from {} files; F = {}, C = {}; preset {} ({} parameters)",
                  set.features.size(0), set.files, architecture.feature_dim,
                  architecture.condition_dim, config.preset, model::parameter_count(architecture));
@@ -183,7 +185,8 @@ Status run_train(TrainConfig config) {
     SB_RETURN_IF_ERROR(util::ensure_directory(out));
     if (config.resume) {
         SB_RETURN_IF_ERROR(read_checkpoint(checkpoint, trainer));
-        spdlog::info("train: resumed at step {} from {}", trainer.steps_done(), checkpoint.string());
+        spdlog::info("train: resumed at step {} from {}", trainer.steps_done(),
+                     checkpoint.string());
     }
 
     util::install_stop_handlers();
@@ -215,8 +218,9 @@ Status run_train(TrainConfig config) {
     SB_RETURN_IF_ERROR(write_checkpoint(checkpoint, trainer));
     if (stopped) {
         return Status::cancelled("interrupted at step " + std::to_string(trainer.steps_done()) +
-                                 " of " + std::to_string(config.steps) + "; checkpoint written to " +
-                                 checkpoint.string() + "; run the same command with --resume to continue");
+                                 " of " + std::to_string(config.steps) +
+                                 "; checkpoint written to " + checkpoint.string() +
+                                 "; run the same command with --resume to continue");
     }
     SB_RETURN_IF_ERROR(write_model(out, config, trainer, set));
     if (budget_reason) {
@@ -243,10 +247,11 @@ Status run_train(TrainConfig config) {
     if (config.json) {
         std::printf("%s\n", json::dump(summary).c_str());
     } else {
-        std::printf("trained style '%s' for %lld steps on %lld clips: loss %.4f -> %.4f; model in %s\n",
-                    config.style.c_str(), static_cast<long long>(trainer.steps_done()),
-                    static_cast<long long>(trainer.clip_count()), trainer.first_loss(),
-                    trainer.final_loss(), out.string().c_str());
+        std::printf(
+            "trained style '%s' for %lld steps on %lld clips: loss %.4f -> %.4f; model in %s\n",
+            config.style.c_str(), static_cast<long long>(trainer.steps_done()),
+            static_cast<long long>(trainer.clip_count()), trainer.first_loss(),
+            trainer.final_loss(), out.string().c_str());
         if (trainer.options().dp.enabled) {
             std::printf(
                 "DP-SGD per %s: (epsilon %.4g, delta %.3g) after %lld steps (noise %.4g, "

@@ -80,7 +80,8 @@ Result<std::vector<double>> doubles_from_json(const json::Object& o, std::string
     SB_ASSIGN_OR_RETURN(const json::Array* a, json::get_array(o, key, max));
     std::vector<double> values;
     for (const json::Value& v : *a) {
-        if (!v.is_number()) return Status::corrupt("checkpoint: '" + std::string(key) + "' holds a non-number");
+        if (!v.is_number())
+            return Status::corrupt("checkpoint: '" + std::string(key) + "' holds a non-number");
         values.push_back(v.as_double());
     }
     return values;
@@ -144,12 +145,14 @@ Status TrainerOptions::validate() const {
         return Status::invalid_argument("weight decay must be in [0, 1)");
     }
     if (!(grad_clip > 0)) return Status::invalid_argument("gradient clip must be positive");
-    if (!(ema_decay >= 0 && ema_decay < 1)) return Status::invalid_argument("EMA decay must be in [0, 1)");
+    if (!(ema_decay >= 0 && ema_decay < 1))
+        return Status::invalid_argument("EMA decay must be in [0, 1)");
     if (!(cond_dropout >= 0 && cond_dropout <= 1)) {
         return Status::invalid_argument("condition dropout must be in [0, 1]");
     }
     if (!(velocity_weight >= 0)) return Status::invalid_argument("velocity weight must be >= 0");
-    if (loss_window < 1 || loss_window > 1000) return Status::invalid_argument("loss window must be in [1, 1000]");
+    if (loss_window < 1 || loss_window > 1000)
+        return Status::invalid_argument("loss window must be in [1, 1000]");
     if (seed > (uint64_t{1} << 53)) return Status::invalid_argument("--seed must be at most 2^53");
     return dp.validate();
 }
@@ -171,7 +174,8 @@ Trainer::Trainer(const model::DenoiserConfig& config, const TrainerOptions& opti
                 "training features must be [N, ", config.frames, ", ", config.feature_dim,
                 "], got ", features_.sizes());
     TORCH_CHECK(condition_.dim() == 3 && condition_.size(0) == features_.size(0) &&
-                    condition_.size(1) == config.frames && condition_.size(2) == config.condition_dim,
+                    condition_.size(1) == config.frames &&
+                    condition_.size(2) == config.condition_dim,
                 "training condition must be [", features_.size(0), ", ", config.frames, ", ",
                 config.condition_dim, "], got ", condition_.sizes());
     features_ = features_.to(torch::kFloat).contiguous();
@@ -243,8 +247,8 @@ at::Tensor Trainer::next_batch_indices() {
 StepLoss Trainer::step() {
     if (options_.dp.enabled) return dp_step();
     at::Tensor indices = next_batch_indices();
-    at::Tensor x0 = features_.index_select(0, indices);       // [B, T, F]
-    at::Tensor cond = condition_.index_select(0, indices);    // [B, T, C]
+    at::Tensor x0 = features_.index_select(0, indices);     // [B, T, F]
+    at::Tensor cond = condition_.index_select(0, indices);  // [B, T, C]
     const int64_t batch = x0.size(0);
     at::Tensor t = torch::randint(0, schedule_.timesteps(), {batch}, torch::kLong);
     at::Tensor noise = torch::randn_like(x0);
@@ -429,10 +433,10 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
     }
     SB_ASSIGN_OR_RETURN(const json::Value* architecture, json::member(s, "architecture"));
     if (!(*architecture == model::to_json(config_))) {
-        return Status::invalid_argument(
-            "checkpoint was trained with architecture " + json::dump(*architecture) +
-            ", this run asks for " + json::dump(model::to_json(config_)) +
-            " (use the same --preset, or a new --out)");
+        return Status::invalid_argument("checkpoint was trained with architecture " +
+                                        json::dump(*architecture) + ", this run asks for " +
+                                        json::dump(model::to_json(config_)) +
+                                        " (use the same --preset, or a new --out)");
     }
     SB_ASSIGN_OR_RETURN(const json::Value* options, json::member(s, "options"));
     if (!(*options == options_to_json(options_))) {
@@ -444,8 +448,8 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
     SB_ASSIGN_OR_RETURN(std::string fingerprint, json::get_string(s, "data_fingerprint", 64));
     if (fingerprint != fingerprint_) {
         return Status::invalid_argument(
-            "the training data differ from the checkpoint's (fingerprint " + fingerprint_ +
-            " vs " + fingerprint + "): resume with the same --data, or start a new --out");
+            "the training data differ from the checkpoint's (fingerprint " + fingerprint_ + " vs " +
+            fingerprint + "): resume with the same --data, or start a new --out");
     }
     SB_ASSIGN_OR_RETURN(int64_t steps_done, json::get_int(s, "steps_done", 0, int64_t{1} << 40));
     SB_ASSIGN_OR_RETURN(int64_t epoch, json::get_int(s, "epoch", 0, int64_t{1} << 40));
@@ -466,9 +470,11 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
 
     auto tensor = [&](const std::string& name, at::IntArrayRef shape) -> Result<at::Tensor> {
         auto it = tensors.find(name);
-        if (it == tensors.end()) return Status::corrupt("checkpoint: missing tensor '" + name + "'");
+        if (it == tensors.end())
+            return Status::corrupt("checkpoint: missing tensor '" + name + "'");
         if (it->second.scalar_type() != at::kFloat || it->second.sizes() != shape) {
-            return Status::corrupt("checkpoint: tensor '" + name + "' has the wrong dtype or shape");
+            return Status::corrupt("checkpoint: tensor '" + name +
+                                   "' has the wrong dtype or shape");
         }
         return it->second;
     };
@@ -525,7 +531,8 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
 }
 
 Status write_checkpoint(const std::filesystem::path& path, const Trainer& trainer) {
-    std::map<std::string, std::string> metadata = {{"state", json::dump(trainer.checkpoint_state())}};
+    std::map<std::string, std::string> metadata = {
+        {"state", json::dump(trainer.checkpoint_state())}};
     return bundle::save_tensors(path, trainer.checkpoint_tensors(), metadata);
 }
 

@@ -10,8 +10,8 @@
 #include <optional>
 #include <string>
 
-#include "common/io/safetensors_torch.h"
 #include "common/diffusion/schedule.h"
+#include "common/io/safetensors_torch.h"
 #include "common/model/config.h"
 #include "common/model/denoiser.h"
 #include "common/motion/dataset.h"
@@ -139,10 +139,10 @@ private:
     std::unique_ptr<torch::optim::AdamW> optimizer_;
     int64_t steps_done_ = 0;
     int64_t epoch_ = 0;
-    int64_t position_ = 0;             // next index into the epoch's permutation
-    std::vector<int64_t> permutation_; // of epoch_
-    std::vector<double> first_losses_; // up to loss_window
-    std::deque<double> last_losses_;   // the last loss_window
+    int64_t position_ = 0;                          // next index into the epoch's permutation
+    std::vector<int64_t> permutation_;              // of epoch_
+    std::vector<double> first_losses_;              // up to loss_window
+    std::deque<double> last_losses_;                // the last loss_window
     std::vector<std::vector<int64_t>> unit_clips_;  // DP: the clips of each privacy unit
     double sample_rate_ = 0;                        // DP: q
     privacy::RdpAccountant accountant_;             // DP: the steps taken, composed
@@ -152,9 +152,9 @@ private:
 struct TrainingSet {
     motion::FeatureLayout layout;
     motion::Standardization standardization;
-    at::Tensor features;   // [N, T, F] float32, standardized
-    at::Tensor condition;  // [N, T, C] float32, standardized
-    int64_t files = 0;     // BVH files the clips come from
+    at::Tensor features;              // [N, T, F] float32, standardized
+    at::Tensor condition;             // [N, T, C] float32, standardized
+    int64_t files = 0;                // BVH files the clips come from
     std::vector<int64_t> clip_files;  // [N]: index of the file each clip comes from
 };
 

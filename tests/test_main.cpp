@@ -3,9 +3,9 @@
 // test with OMP_NUM_THREADS=1 (see tests/CMakeLists.txt) so LibTorch results are deterministic
 // and tests do not fight over the two cores.
 #define CATCH_CONFIG_RUNNER
-#include <catch2/catch.hpp>
 #include <spdlog/spdlog.h>
 
+#include <catch2/catch.hpp>
 #include <cstdlib>
 
 int main(int argc, char* argv[]) {

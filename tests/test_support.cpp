@@ -17,8 +17,8 @@ TempDir::TempDir(const std::string& prefix) {
     std::random_device rd;
     std::filesystem::path base = std::filesystem::temp_directory_path();
     for (int attempt = 0; attempt < 100; ++attempt) {
-        std::filesystem::path candidate =
-            base / (prefix + "-" + std::to_string(::getpid()) + "-" + std::to_string(rd() % 1000000));
+        std::filesystem::path candidate = base / (prefix + "-" + std::to_string(::getpid()) + "-" +
+                                                  std::to_string(rd() % 1000000));
         if (std::filesystem::create_directory(candidate)) {
             path_ = candidate;
             return;
@@ -92,8 +92,10 @@ ProcessResult run_process(const std::vector<std::string>& argv) {
     while (::waitpid(pid, &status, 0) < 0) {
     }
     ProcessResult result;
-    if (WIFEXITED(status)) result.exit_code = WEXITSTATUS(status);
-    else if (WIFSIGNALED(status)) result.exit_code = 128 + WTERMSIG(status);
+    if (WIFEXITED(status))
+        result.exit_code = WEXITSTATUS(status);
+    else if (WIFSIGNALED(status))
+        result.exit_code = 128 + WTERMSIG(status);
     result.out = slurp(out_path);
     result.err = slurp(err_path);
     return result;

@@ -31,9 +31,9 @@ std::filesystem::path executable(const std::string& name);
 std::filesystem::path data_dir();
 
 struct ProcessResult {
-    int exit_code = -1;   // exit status, or 128 + signal number
-    std::string out;      // stdout
-    std::string err;      // stderr
+    int exit_code = -1;  // exit status, or 128 + signal number
+    std::string out;     // stdout
+    std::string err;     // stderr
 };
 // Starts `argv` (argv[0] a path) with stdout and stderr written to the two files; returns its pid.
 // `own_group`: the child leads a new process group (signal it as a terminal job with kill(-pid))

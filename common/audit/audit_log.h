@@ -14,7 +14,8 @@
 // (accepted or not), per reply that carries data out, and per operator action.
 //
 // A line is the canonical JSON (common/util/json.h dump) of
-//   {"decision", "detail", "hash", "kind", "peer", "prev", "reason", "seq", "sha256", "size", "time",
+//   {"decision", "detail", "hash", "kind", "peer", "prev", "reason", "seq", "sha256", "size",
+//   "time",
 //    "v"}
 //   v        the record format version (kAuditFormatVersion)
 //   seq      1, 2, 3, ... without gaps
@@ -47,11 +48,11 @@ constexpr size_t kMaxRecordBytes = 16 << 10;  // a line longer than this is refu
 struct Entry {
     std::string peer;
     std::string kind;
-    uint64_t size = 0;          // payload bytes
-    std::string sha256;         // of the payload, hex
-    std::string decision;       // see above
-    std::string reason;         // empty when accepted
-    json::Object detail;        // facts the coordinator checked
+    uint64_t size = 0;     // payload bytes
+    std::string sha256;    // of the payload, hex
+    std::string decision;  // see above
+    std::string reason;    // empty when accepted
+    json::Object detail;   // facts the coordinator checked
 };
 
 struct Record {
@@ -71,14 +72,14 @@ struct Receipt {
 
 struct VerifyReport {
     bool ok = false;
-    int64_t records = 0;        // records that verified
-    std::string last_hash;      // hash of the last good record
+    int64_t records = 0;    // records that verified
+    std::string last_hash;  // hash of the last good record
     // When !ok: the first broken record. line is 1-based; seq is what the chain expected there.
     int64_t bad_line = 0;
     int64_t bad_seq = 0;
     std::string problem;
-    bool torn_tail = false;     // the only problem is an incomplete last line
-    uint64_t good_bytes = 0;    // length of the prefix made of verified lines
+    bool torn_tail = false;   // the only problem is an incomplete last line
+    uint64_t good_bytes = 0;  // length of the prefix made of verified lines
     // Lines parsed (up to the first broken one), for reports.
     std::vector<Record> parsed;
 };

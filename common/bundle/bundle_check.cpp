@@ -20,8 +20,10 @@ Status check_finite(std::string_view weights, const SafetensorsHeader& header) {
             float value = 0;
             std::memcpy(&value, bytes.data() + i, 4);
             if (!std::isfinite(value)) {
-                return refuse("weights: tensor '" + tensor.name + "' holds a non-finite value at "
-                              "element " + std::to_string(i / 4) + " (a diverged training run?)");
+                return refuse("weights: tensor '" + tensor.name +
+                              "' holds a non-finite value at "
+                              "element " +
+                              std::to_string(i / 4) + " (a diverged training run?)");
             }
         }
     }
@@ -43,13 +45,15 @@ Result<CheckedBundle> check_bundle_contents(std::string_view manifest_bytes,
     Result<model::Manifest> manifest = model::parse_manifest(manifest_bytes);
     if (!manifest.ok()) return refuse("manifest: " + manifest.status().message());
     if (model::serialize_manifest(*manifest) != manifest_bytes) {
-        return refuse("manifest: bytes are not the canonical serialization of its content "
-                      "(extra whitespace, reordered keys or reformatted numbers carry data that "
-                      "is not part of the model)");
+        return refuse(
+            "manifest: bytes are not the canonical serialization of its content "
+            "(extra whitespace, reordered keys or reformatted numbers carry data that "
+            "is not part of the model)");
     }
     if (!manifest->site || !manifest->published_at) {
-        return refuse("manifest: 'site' and 'published_at' must be set (site_trainer publish "
-                      "fills and signs them)");
+        return refuse(
+            "manifest: 'site' and 'published_at' must be set (site_trainer publish "
+            "fills and signs them)");
     }
     CheckedBundle checked;
     checked.site = manifest->site.value_or("");
@@ -90,7 +94,8 @@ Result<CheckedBundle> check_bundle(std::string_view manifest_bytes, std::string_
             "manifest.sig does not verify with the Ed25519 key registered for '" +
             std::string(site) + "' (manifest altered after signing, or signed with another key)");
     }
-    SB_ASSIGN_OR_RETURN(CheckedBundle checked, check_bundle_contents(manifest_bytes, weights_bytes));
+    SB_ASSIGN_OR_RETURN(CheckedBundle checked,
+                        check_bundle_contents(manifest_bytes, weights_bytes));
     if (checked.site != site) {
         return Status::permission_denied("the manifest names site '" + checked.site +
                                          "' but it comes from '" + std::string(site) + "'");

@@ -81,7 +81,8 @@ Result<Ed25519Signature> ed25519_sign(const Ed25519SecretKey& secret, std::strin
     Ed25519Signature signature{};
     size_t len = signature.size();
     if (EVP_DigestSign(ctx.get(), signature.data(), &len,
-                       reinterpret_cast<const unsigned char*>(message.data()), message.size()) != 1 ||
+                       reinterpret_cast<const unsigned char*>(message.data()),
+                       message.size()) != 1 ||
         len != signature.size()) {
         return Status::internal(openssl_error("signing failed"));
     }
@@ -101,9 +102,9 @@ bool ed25519_verify(const Ed25519PublicKey& public_key, std::string_view message
         ERR_clear_error();
         return false;
     }
-    int rc = EVP_DigestVerify(ctx.get(), signature.data(), signature.size(),
-                              reinterpret_cast<const unsigned char*>(message.data()),
-                              message.size());
+    int rc =
+        EVP_DigestVerify(ctx.get(), signature.data(), signature.size(),
+                         reinterpret_cast<const unsigned char*>(message.data()), message.size());
     ERR_clear_error();
     return rc == 1;
 }

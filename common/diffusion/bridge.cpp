@@ -65,8 +65,7 @@ at::Tensor Standardizer::condition_to_model(const at::Tensor& raw) const {
 
 namespace {
 
-WindowPlan plan_for(const StyleModel& model, const at::Tensor& condition_raw,
-                    int64_t min_overlap) {
+WindowPlan plan_for(const StyleModel& model, const at::Tensor& condition_raw, int64_t min_overlap) {
     TORCH_CHECK(condition_raw.dim() == 3, "expected condition [B, T, C], got ",
                 condition_raw.sizes());
     const int64_t model_frames = model.denoiser->config().frames;
@@ -92,8 +91,7 @@ StyleSampler::StyleSampler(const StyleModel& model, const at::Tensor& condition_
       plan_(plan_for(model, condition_raw, min_overlap)),
       window_denoiser_(make_window_denoiser_or_cached(
           make_window_denoiser, model.denoiser,
-          split_windows(standardizer_.condition_to_model(condition_raw), plan_), grid_,
-          guidance)),
+          split_windows(standardizer_.condition_to_model(condition_raw), plan_), grid_, guidance)),
       windowed_(*window_denoiser_, plan_) {}
 
 at::Tensor StyleSampler::invert(const at::Tensor& features_raw, const StepObserver& observer) {
@@ -126,8 +124,7 @@ KeyframeMeasurement keyframe_measurement(const Standardizer& target,
                                          const at::Tensor& source_features_raw,
                                          const std::vector<std::vector<int>>& keyframes,
                                          const Standardizer* source, double restyle) {
-    TORCH_CHECK(restyle >= 0.0 && restyle <= 1.0, "keyframe restyle ", restyle,
-                " outside [0, 1]");
+    TORCH_CHECK(restyle >= 0.0 && restyle <= 1.0, "keyframe restyle ", restyle, " outside [0, 1]");
     TORCH_CHECK(source != nullptr || restyle == 0.0,
                 "a keyframe restyle needs the source model's standardization");
     TORCH_CHECK(source_features_raw.dim() == 3 &&
@@ -141,7 +138,8 @@ KeyframeMeasurement keyframe_measurement(const Standardizer& target,
     TORCH_CHECK(static_cast<int64_t>(contact.size()) == features, "layout has ", contact.size(),
                 " features, motion ", features);
     std::vector<float> channel(static_cast<size_t>(features));
-    for (int64_t f = 0; f < features; ++f) channel[static_cast<size_t>(f)] = contact[static_cast<size_t>(f)] ? 0.0f : 1.0f;
+    for (int64_t f = 0; f < features; ++f)
+        channel[static_cast<size_t>(f)] = contact[static_cast<size_t>(f)] ? 0.0f : 1.0f;
     at::Tensor mask = torch::zeros({batch, frames, features});
     const at::Tensor motion_channels = torch::tensor(channel);
     for (int64_t b = 0; b < batch; ++b) {
@@ -153,8 +151,8 @@ KeyframeMeasurement keyframe_measurement(const Standardizer& target,
     }
     at::Tensor values = target.features_to_model(source_features_raw);
     if (restyle > 0.0) {
-        values = values * (1.0 - restyle) +
-                 source->features_to_model(source_features_raw) * restyle;
+        values =
+            values * (1.0 - restyle) + source->features_to_model(source_features_raw) * restyle;
     }
     return {values, mask};
 }

@@ -30,8 +30,8 @@ namespace sb::diffusion {
 
 // What the bridge needs of one style model (a view: the caller keeps them alive).
 struct StyleModel {
-    std::string style;                                       // for messages ("happy")
-    model::Denoiser denoiser;                                // eval mode, parameters frozen
+    std::string style;         // for messages ("happy")
+    model::Denoiser denoiser;  // eval mode, parameters frozen
     const motion::FeatureLayout* layout = nullptr;
     const motion::Standardization* standardization = nullptr;
 };

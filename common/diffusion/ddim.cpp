@@ -10,9 +10,8 @@ namespace sb::diffusion {
 Result<DdimGrid> make_ddim_grid(std::span<const double> schedule_alpha_bar, int steps) {
     const int64_t total = static_cast<int64_t>(schedule_alpha_bar.size());
     if (steps < 1 || steps > total) {
-        return Status::invalid_argument("DDIM steps " + std::to_string(steps) +
-                                        " outside [1, " + std::to_string(total) +
-                                        "] (the model's diffusion times)");
+        return Status::invalid_argument("DDIM steps " + std::to_string(steps) + " outside [1, " +
+                                        std::to_string(total) + "] (the model's diffusion times)");
     }
     for (int64_t t = 0; t < total; ++t) {
         const double ab = schedule_alpha_bar[static_cast<size_t>(t)];
@@ -85,7 +84,8 @@ at::Tensor ddim_invert_from(X0Denoiser& denoiser, const at::Tensor& x_start, int
     torch::NoGradGuard no_grad;
     at::Tensor x = x_start;
     for (int i = start_level + 1; i <= grid.steps(); ++i) {
-        const at::Tensor x0_hat = denoiser.predict_x0(x, grid.timesteps[static_cast<size_t>(i - 1)]);
+        const at::Tensor x0_hat =
+            denoiser.predict_x0(x, grid.timesteps[static_cast<size_t>(i - 1)]);
         x = ddim_invert_step(x, x0_hat, grid, i);
         if (observer) observer(i, x);
     }
@@ -106,7 +106,8 @@ at::Tensor ddim_decode(X0Denoiser& denoiser, const at::Tensor& latent, const Ddi
     torch::NoGradGuard no_grad;
     at::Tensor x = latent;
     for (int i = grid.steps(); i >= 1; --i) {
-        const at::Tensor x0_hat = denoiser.predict_x0(x, grid.timesteps[static_cast<size_t>(i - 1)]);
+        const at::Tensor x0_hat =
+            denoiser.predict_x0(x, grid.timesteps[static_cast<size_t>(i - 1)]);
         x = ddim_decode_step(x, x0_hat, grid, i);
         if (observer) observer(i - 1, x);
     }

@@ -42,7 +42,8 @@ std::vector<double> summed_joint_acceleration(std::span<const double> positions,
     return saliency;
 }
 
-std::vector<int> select_keyframes(std::span<const double> saliency, const KeyframeOptions& options) {
+std::vector<int> select_keyframes(std::span<const double> saliency,
+                                  const KeyframeOptions& options) {
     const int frames = static_cast<int>(saliency.size());
     const int count = keyframe_count(saliency.size(), options);
     const int gap = std::max(options.min_gap, 1);
@@ -54,7 +55,8 @@ std::vector<int> select_keyframes(std::span<const double> saliency, const Keyfra
 
     std::vector<int> candidates;
     for (int t = 1; t + 1 < frames; ++t) {
-        if (saliency[t] > saliency[t - 1] && saliency[t] >= saliency[t + 1]) candidates.push_back(t);
+        if (saliency[t] > saliency[t - 1] && saliency[t] >= saliency[t + 1])
+            candidates.push_back(t);
     }
     std::stable_sort(candidates.begin(), candidates.end(),
                      [&](int a, int b) { return saliency[a] > saliency[b]; });
@@ -67,8 +69,8 @@ std::vector<int> select_keyframes(std::span<const double> saliency, const Keyfra
     for (int block = 0; block < count && static_cast<int>(chosen.size()) < count; ++block) {
         const int begin = block * frames / count;
         const int end = (block + 1) * frames / count;
-        const bool has_keyframe = std::any_of(chosen.begin(), chosen.end(),
-                                              [&](int c) { return c >= begin && c < end; });
+        const bool has_keyframe =
+            std::any_of(chosen.begin(), chosen.end(), [&](int c) { return c >= begin && c < end; });
         if (has_keyframe) continue;
         const double centre = 0.5 * (begin + end - 1);
         int best = -1;

@@ -11,8 +11,9 @@ namespace sb::diffusion {
 CosineSchedule::CosineSchedule(const CosineScheduleOptions& options) {
     if (options.timesteps < 1 || options.offset <= 0 || options.max_beta <= 0 ||
         options.max_beta >= 1) {
-        throw std::invalid_argument("CosineSchedule: need timesteps >= 1, offset > 0 and "
-                                    "0 < max_beta < 1");
+        throw std::invalid_argument(
+            "CosineSchedule: need timesteps >= 1, offset > 0 and "
+            "0 < max_beta < 1");
     }
     const double T = static_cast<double>(options.timesteps);
     const double s = options.offset;
@@ -38,8 +39,8 @@ at::Tensor coefficient(const CosineSchedule& schedule, const at::Tensor& t, cons
                        F a) {
     TORCH_CHECK(t.dim() == 1 && t.scalar_type() == at::kLong,
                 "expected timesteps t of shape [B] int64, got ", t.sizes(), " ", t.scalar_type());
-    TORCH_CHECK(like.dim() >= 1 && like.size(0) == t.size(0), "expected x of shape [B, ...] with B = ",
-                t.size(0), ", got ", like.sizes());
+    TORCH_CHECK(like.dim() >= 1 && like.size(0) == t.size(0),
+                "expected x of shape [B, ...] with B = ", t.size(0), ", got ", like.sizes());
     at::Tensor steps = t.to(at::kCPU).contiguous();
     const int64_t* data = steps.data_ptr<int64_t>();
     std::vector<double> values(static_cast<size_t>(t.size(0)));
@@ -66,10 +67,11 @@ at::Tensor q_sample(const CosineSchedule& schedule, const at::Tensor& x0, const 
 
 at::Tensor eps_from_x0(const CosineSchedule& schedule, const at::Tensor& x_t, const at::Tensor& t,
                        const at::Tensor& x0) {
-    TORCH_CHECK(x_t.sizes() == x0.sizes(), "eps_from_x0: x_t ", x_t.sizes(), " and x0 ",
-                x0.sizes(), " differ in shape");
+    TORCH_CHECK(x_t.sizes() == x0.sizes(), "eps_from_x0: x_t ", x_t.sizes(), " and x0 ", x0.sizes(),
+                " differ in shape");
     auto signal = coefficient(schedule, t, x_t, [](double ab) { return std::sqrt(ab); });
-    auto inv_noise = coefficient(schedule, t, x_t, [](double ab) { return 1.0 / std::sqrt(1.0 - ab); });
+    auto inv_noise =
+        coefficient(schedule, t, x_t, [](double ab) { return 1.0 / std::sqrt(1.0 - ab); });
     return (x_t - signal * x0) * inv_noise;
 }
 

@@ -61,13 +61,13 @@ int renoise_level(const DdimGrid& grid, const TransferOptions& options) {
     return options.renoise_time > 0 ? grid_level_at_or_below(grid, options.renoise_time) : 0;
 }
 
-at::Tensor source_latent(StyleSampler& source, const at::Tensor& features_raw,
-                         const DdimGrid& grid, const TransferOptions& options, uint64_t stream,
+at::Tensor source_latent(StyleSampler& source, const at::Tensor& features_raw, const DdimGrid& grid,
+                         const TransferOptions& options, uint64_t stream,
                          const StepObserver& observer) {
     const int level = renoise_level(grid, options);
     if (level == 0) return source.invert(features_raw, observer);
-    at::Generator generator = at::detail::createCPUGenerator(
-        options.seed * 0x9E3779B97F4A7C15ULL + stream * 2 + 1);
+    at::Generator generator =
+        at::detail::createCPUGenerator(options.seed * 0x9E3779B97F4A7C15ULL + stream * 2 + 1);
     const at::Tensor noise = at::randn(features_raw.sizes(), generator, features_raw.options());
     return source.invert_renoised(features_raw, level, noise, observer);
 }

@@ -83,8 +83,8 @@ int renoise_level(const DdimGrid& grid, const TransferOptions& options);
 // The source latent of a transfer: the deterministic DDIM inversion of features_raw [B, T, F]
 // with `source`, after noising to options.renoise_time when it is above 0 (noise from a
 // generator seeded by options.seed and `stream`, so batches of one evaluation differ).
-at::Tensor source_latent(StyleSampler& source, const at::Tensor& features_raw,
-                         const DdimGrid& grid, const TransferOptions& options, uint64_t stream = 0,
+at::Tensor source_latent(StyleSampler& source, const at::Tensor& features_raw, const DdimGrid& grid,
+                         const TransferOptions& options, uint64_t stream = 0,
                          const StepObserver& observer = {});
 
 // The bridge's view of a loaded model directory (which must outlive the view).

@@ -38,11 +38,13 @@ WindowPlan plan_windows(int64_t frames, int64_t model_frames, int64_t min_overla
         for (int64_t i = 0; i < w; ++i) {
             double weight = 1.0;
             if (k > 0) {
-                const double overlap = static_cast<double>(plan.starts[static_cast<size_t>(k - 1)] + w - s);
+                const double overlap =
+                    static_cast<double>(plan.starts[static_cast<size_t>(k - 1)] + w - s);
                 weight = std::min(weight, (static_cast<double>(i) + 0.5) / overlap);
             }
             if (k + 1 < n) {
-                const double overlap = static_cast<double>(s + w - plan.starts[static_cast<size_t>(k + 1)]);
+                const double overlap =
+                    static_cast<double>(s + w - plan.starts[static_cast<size_t>(k + 1)]);
                 weight = std::min(weight, (static_cast<double>(w - i) - 0.5) / overlap);
             }
             raw[static_cast<size_t>(k * w + i)] = static_cast<float>(weight);
@@ -52,8 +54,8 @@ WindowPlan plan_windows(int64_t frames, int64_t model_frames, int64_t min_overla
     for (int64_t k = 0; k < n; ++k) {
         const int64_t s = plan.starts[static_cast<size_t>(k)];
         for (int64_t i = 0; i < w; ++i) {
-            raw[static_cast<size_t>(k * w + i)] =
-                static_cast<float>(raw[static_cast<size_t>(k * w + i)] / total[static_cast<size_t>(s + i)]);
+            raw[static_cast<size_t>(k * w + i)] = static_cast<float>(
+                raw[static_cast<size_t>(k * w + i)] / total[static_cast<size_t>(s + i)]);
         }
     }
     plan.weights = torch::tensor(raw).view({n, w});
@@ -71,10 +73,10 @@ at::Tensor split_windows(const at::Tensor& x, const WindowPlan& plan) {
 }
 
 at::Tensor blend_windows(const at::Tensor& windows, const WindowPlan& plan) {
-    TORCH_CHECK(windows.dim() == 3 && windows.size(1) == plan.window &&
-                    windows.size(0) % plan.count() == 0,
-                "expected [N * B, ", plan.window, ", D] windows for N = ", plan.count(), ", got ",
-                windows.sizes());
+    TORCH_CHECK(
+        windows.dim() == 3 && windows.size(1) == plan.window && windows.size(0) % plan.count() == 0,
+        "expected [N * B, ", plan.window, ", D] windows for N = ", plan.count(), ", got ",
+        windows.sizes());
     if (plan.count() == 1 && plan.window == plan.frames) return windows;
     const int64_t batch = windows.size(0) / plan.count();
     const at::Tensor weights = plan.weights.to(windows.scalar_type());

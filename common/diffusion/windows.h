@@ -15,11 +15,11 @@
 namespace sb::diffusion {
 
 struct WindowPlan {
-    int64_t frames = 0;            // T of the whole motion
-    int64_t window = 0;            // frames per window: min(T, model frames)
-    std::vector<int64_t> starts;   // first frame of each window, ascending; N = starts.size()
-    at::Tensor weights;            // [N, window] float32 blend weights; over the windows covering
-                                   // a frame they sum to 1
+    int64_t frames = 0;           // T of the whole motion
+    int64_t window = 0;           // frames per window: min(T, model frames)
+    std::vector<int64_t> starts;  // first frame of each window, ascending; N = starts.size()
+    at::Tensor weights;           // [N, window] float32 blend weights; over the windows covering
+                                  // a frame they sum to 1
     int64_t count() const { return static_cast<int64_t>(starts.size()); }
 };
 

@@ -34,9 +34,7 @@ constexpr std::array<DTypeEntry, 10> kDTypes = {{
     {DType::kF64, "F64", 8},
 }};
 
-Status corrupt(const std::string& message) {
-    return Status::corrupt("safetensors: " + message);
-}
+Status corrupt(const std::string& message) { return Status::corrupt("safetensors: " + message); }
 
 bool valid_name(std::string_view name, size_t max_bytes) {
     if (name.empty() || name.size() > max_bytes || name == kMetadataKey) return false;
@@ -184,8 +182,8 @@ Result<SafetensorsHeader> parse_safetensors_header(std::string_view head, uint64
     json::ParseOptions options;
     options.max_bytes = limits.max_header_bytes;
     options.max_depth = 4;
-    options.max_members = (limits.max_tensors + 1) * (3 + limits.max_rank + 2) +
-                          limits.max_metadata_entries;
+    options.max_members =
+        (limits.max_tensors + 1) * (3 + limits.max_rank + 2) + limits.max_metadata_entries;
     auto document = json::parse(header_text, options);
     if (!document.ok()) return corrupt("header: " + document.status().message());
     if (!document->is_object()) return corrupt("header must be a JSON object");
@@ -200,7 +198,8 @@ Result<SafetensorsHeader> parse_safetensors_header(std::string_view head, uint64
                                std::to_string(limits.max_metadata_entries) + " entries");
             }
             for (const auto& [key, value] : entry.as_object()) {
-                if (!value.is_string() || value.as_string().size() > limits.max_metadata_value_bytes ||
+                if (!value.is_string() ||
+                    value.as_string().size() > limits.max_metadata_value_bytes ||
                     key.size() > limits.max_name_bytes) {
                     return corrupt("__metadata__ entry '" + key.substr(0, 64) +
                                    "' must be a string of at most " +
@@ -238,8 +237,8 @@ Result<SafetensorsHeader> parse_safetensors_header(std::string_view head, uint64
         position = t.end;
     }
     if (position > limits.max_data_bytes) {
-        return corrupt("tensor data of " + std::to_string(position) + " bytes exceeds the limit of " +
-                       std::to_string(limits.max_data_bytes));
+        return corrupt("tensor data of " + std::to_string(position) +
+                       " bytes exceeds the limit of " + std::to_string(limits.max_data_bytes));
     }
     uint64_t data_size = file_size - header.data_start;
     if (position != data_size) {

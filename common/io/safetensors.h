@@ -55,11 +55,11 @@ struct SafetensorsHeader {
 // Bounds that hold for every file the reader accepts. The defaults allow the paper preset
 // (~30 M parameters) with room to spare while refusing absurd headers outright.
 struct SafetensorsLimits {
-    uint64_t max_header_bytes = 1u << 20;     // header JSON length N
-    uint64_t max_data_bytes = 1ull << 31;     // sum of all tensors' bytes (2 GiB)
+    uint64_t max_header_bytes = 1u << 20;  // header JSON length N
+    uint64_t max_data_bytes = 1ull << 31;  // sum of all tensors' bytes (2 GiB)
     size_t max_tensors = 4096;
     size_t max_rank = 8;
-    size_t max_name_bytes = 256;              // names are [A-Za-z0-9_.-]+
+    size_t max_name_bytes = 256;  // names are [A-Za-z0-9_.-]+
     size_t max_metadata_entries = 64;
     size_t max_metadata_value_bytes = 4096;
 };

@@ -12,17 +12,28 @@ namespace {
 
 std::optional<DType> from_scalar_type(at::ScalarType type) {
     switch (type) {
-        case at::kBool: return DType::kBool;
-        case at::kByte: return DType::kU8;
-        case at::kChar: return DType::kI8;
-        case at::kShort: return DType::kI16;
-        case at::kInt: return DType::kI32;
-        case at::kLong: return DType::kI64;
-        case at::kHalf: return DType::kF16;
-        case at::kBFloat16: return DType::kBF16;
-        case at::kFloat: return DType::kF32;
-        case at::kDouble: return DType::kF64;
-        default: return std::nullopt;
+        case at::kBool:
+            return DType::kBool;
+        case at::kByte:
+            return DType::kU8;
+        case at::kChar:
+            return DType::kI8;
+        case at::kShort:
+            return DType::kI16;
+        case at::kInt:
+            return DType::kI32;
+        case at::kLong:
+            return DType::kI64;
+        case at::kHalf:
+            return DType::kF16;
+        case at::kBFloat16:
+            return DType::kBF16;
+        case at::kFloat:
+            return DType::kF32;
+        case at::kDouble:
+            return DType::kF64;
+        default:
+            return std::nullopt;
     }
 }
 
@@ -30,16 +41,26 @@ std::optional<DType> from_scalar_type(at::ScalarType type) {
 
 at::ScalarType to_scalar_type(DType dtype) {
     switch (dtype) {
-        case DType::kBool: return at::kBool;
-        case DType::kU8: return at::kByte;
-        case DType::kI8: return at::kChar;
-        case DType::kI16: return at::kShort;
-        case DType::kI32: return at::kInt;
-        case DType::kI64: return at::kLong;
-        case DType::kF16: return at::kHalf;
-        case DType::kBF16: return at::kBFloat16;
-        case DType::kF32: return at::kFloat;
-        case DType::kF64: return at::kDouble;
+        case DType::kBool:
+            return at::kBool;
+        case DType::kU8:
+            return at::kByte;
+        case DType::kI8:
+            return at::kChar;
+        case DType::kI16:
+            return at::kShort;
+        case DType::kI32:
+            return at::kInt;
+        case DType::kI64:
+            return at::kLong;
+        case DType::kF16:
+            return at::kHalf;
+        case DType::kBF16:
+            return at::kBFloat16;
+        case DType::kF32:
+            return at::kFloat;
+        case DType::kF64:
+            return at::kDouble;
     }
     return at::kFloat;
 }
@@ -75,7 +96,8 @@ Result<TensorMap> deserialize_tensors(std::string_view file_bytes,
     SB_ASSIGN_OR_RETURN(SafetensorsHeader header, parse_safetensors(file_bytes, limits));
     TensorMap tensors;
     for (const TensorInfo& info : header.tensors) {
-        at::Tensor t = torch::empty(info.shape, torch::TensorOptions().dtype(to_scalar_type(info.dtype)));
+        at::Tensor t =
+            torch::empty(info.shape, torch::TensorOptions().dtype(to_scalar_type(info.dtype)));
         std::string_view bytes = tensor_bytes(file_bytes, header, info);
         if (!bytes.empty()) std::memcpy(t.data_ptr(), bytes.data(), bytes.size());
         tensors.emplace(info.name, std::move(t));

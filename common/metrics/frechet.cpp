@@ -12,8 +12,8 @@ Result<Gaussian> fit_gaussian(std::span<const double> samples, size_t dim) {
     if (dim == 0) return Status::invalid_argument("fit_gaussian: feature dimension is 0");
     if (samples.size() % dim != 0) {
         return Status::invalid_argument("fit_gaussian: " + std::to_string(samples.size()) +
-                                        " values are not a whole number of " +
-                                        std::to_string(dim) + "-dimensional samples");
+                                        " values are not a whole number of " + std::to_string(dim) +
+                                        "-dimensional samples");
     }
     const size_t count = samples.size() / dim;
     if (count < 2) {
@@ -81,8 +81,8 @@ SymmetricEigen symmetric_eigen(std::span<const double> matrix, size_t n) {
                 const double aqq = a[q * n + q];
                 // The rotation that zeroes a[p][q]: t = tan(theta), the smaller root.
                 const double theta = (aqq - app) / (2.0 * apq);
-                const double t = std::copysign(1.0, theta) /
-                                 (std::abs(theta) + std::sqrt(theta * theta + 1.0));
+                const double t =
+                    std::copysign(1.0, theta) / (std::abs(theta) + std::sqrt(theta * theta + 1.0));
                 const double c = 1.0 / std::sqrt(t * t + 1.0);
                 const double s = t * c;
                 for (size_t k = 0; k < n; ++k) {
@@ -140,9 +140,10 @@ std::vector<double> symmetric_sqrt(std::span<const double> matrix, size_t n) {
 double frechet_distance(const Gaussian& a, const Gaussian& b) {
     if (a.dim != b.dim || a.mean.size() != a.dim || b.mean.size() != b.dim ||
         a.covariance.size() != a.dim * a.dim || b.covariance.size() != b.dim * b.dim) {
-        throw std::invalid_argument("frechet_distance: Gaussians of different or inconsistent "
-                                    "dimensions (" + std::to_string(a.dim) + " vs " +
-                                    std::to_string(b.dim) + ")");
+        throw std::invalid_argument(
+            "frechet_distance: Gaussians of different or inconsistent "
+            "dimensions (" +
+            std::to_string(a.dim) + " vs " + std::to_string(b.dim) + ")");
     }
     const size_t n = a.dim;
     double mean_term = 0.0;

@@ -20,9 +20,9 @@ namespace sb::metrics {
 // Mean and covariance of a set of D-dimensional samples.
 struct Gaussian {
     size_t dim = 0;
-    size_t count = 0;                 // samples the statistics came from
-    std::vector<double> mean;         // [D]
-    std::vector<double> covariance;   // [D*D], row-major, unbiased (divides by count - 1)
+    size_t count = 0;                // samples the statistics came from
+    std::vector<double> mean;        // [D]
+    std::vector<double> covariance;  // [D*D], row-major, unbiased (divides by count - 1)
 };
 
 // Fits a Gaussian to `samples` ([N*D] row-major, one sample per row). Needs N >= 2 and D >= 1.
@@ -47,7 +47,7 @@ double frechet_distance(const Gaussian& a, const Gaussian& b);
 
 // Fits both sets and returns their Fréchet distance. Errors: fewer than 2 samples in a set, or
 // sets of different dimensions.
-Result<double> frechet_distance(std::span<const double> samples_a, std::span<const double> samples_b,
-                                size_t dim);
+Result<double> frechet_distance(std::span<const double> samples_a,
+                                std::span<const double> samples_b, size_t dim);
 
 }  // namespace sb::metrics

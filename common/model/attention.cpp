@@ -22,8 +22,8 @@ void sgemm_(const char* transa, const char* transb, const int* m, const int* n, 
             const float* alpha, const float* a, const int* lda, const float* b, const int* ldb,
             const float* beta, float* c, const int* ldc);
 void dgemm_(const char* transa, const char* transb, const int* m, const int* n, const int* k,
-            const double* alpha, const double* a, const int* lda, const double* b,
-            const int* ldb, const double* beta, double* c, const int* ldc);
+            const double* alpha, const double* a, const int* lda, const double* b, const int* ldb,
+            const double* beta, double* c, const int* ldc);
 }
 
 // Row-major C [m, n] = op(A) op(B): as column-major, C^T = op(B)^T op(A)^T, so the operands
@@ -33,7 +33,8 @@ void gemm(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, const T* 
           const T* b, int64_t ldb, T* c, int64_t ldc) {
     const char ta = trans_b ? 'T' : 'N', tb = trans_a ? 'T' : 'N';
     const int fm = static_cast<int>(n), fn = static_cast<int>(m), fk = static_cast<int>(k);
-    const int flda = static_cast<int>(ldb), fldb = static_cast<int>(lda), fldc = static_cast<int>(ldc);
+    const int flda = static_cast<int>(ldb), fldb = static_cast<int>(lda),
+              fldc = static_cast<int>(ldc);
     const T one = 1, zero = 0;
     if constexpr (std::is_same_v<T, float>) {
         sgemm_(&ta, &tb, &fm, &fn, &fk, &one, b, &flda, a, &fldb, &zero, c, &fldc);
@@ -102,21 +103,25 @@ variable_list attention_backward(const at::Tensor& q, const at::Tensor& k, const
     at::Tensor grad_q, grad_k, grad_v;
     if (needed[2]) {
         grad_v = at::empty({batch, tk, heads, hd}, v.options());
-        gemm_per_head(batch, heads, true, false, tk, hd, tq, P, dO, token_major<T>(grad_v));  // d v = weights^T d out
+        gemm_per_head(batch, heads, true, false, tk, hd, tq, P, dO,
+                      token_major<T>(grad_v));  // d v = weights^T d out
     }
     if (!needed[0] && !needed[1]) return {grad_q, grad_k, grad_v};
     at::Tensor grad_weights = at::empty_like(weights);
-    gemm_per_head(batch, heads, false, true, tq, tk, hd, dO, V, head_major<T>(grad_weights));  // d weights = d out v^T
+    gemm_per_head(batch, heads, false, true, tq, tk, hd, dO, V,
+                  head_major<T>(grad_weights));  // d weights = d out v^T
     at::Tensor grad_scores =
         at::_softmax_backward_data(grad_weights, weights, /*dim=*/-1, weights.scalar_type());
     auto dS = head_major<T>(grad_scores);
     if (needed[0]) {
         grad_q = at::empty({batch, tq, heads, hd}, q.options());
-        gemm_per_head(batch, heads, false, false, tq, hd, tk, dS, K, token_major<T>(grad_q));  // d q = d scores k
+        gemm_per_head(batch, heads, false, false, tq, hd, tk, dS, K,
+                      token_major<T>(grad_q));  // d q = d scores k
     }
     if (needed[1]) {
         grad_k = at::empty({batch, tk, heads, hd}, k.options());
-        gemm_per_head(batch, heads, true, false, tk, hd, tq, dS, Q, token_major<T>(grad_k));   // d k = d scores^T q
+        gemm_per_head(batch, heads, true, false, tk, hd, tq, dS, Q,
+                      token_major<T>(grad_k));  // d k = d scores^T q
     }
     return {grad_q, grad_k, grad_v};
 }
@@ -126,8 +131,9 @@ public:
     static at::Tensor forward(AutogradContext* ctx, const at::Tensor& q, const at::Tensor& k,
                               const at::Tensor& v) {
         at::Tensor weights;
-        at::Tensor out = q.scalar_type() == at::kDouble ? attention_forward<double>(q, k, v, weights)
-                                                        : attention_forward<float>(q, k, v, weights);
+        at::Tensor out = q.scalar_type() == at::kDouble
+                             ? attention_forward<double>(q, k, v, weights)
+                             : attention_forward<float>(q, k, v, weights);
         ctx->save_for_backward({q, k, v, weights});
         return out.view({q.size(0), q.size(1), q.size(2) * q.size(3)});
     }

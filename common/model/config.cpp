@@ -14,8 +14,8 @@ Status check(std::string_view field, int64_t value, int64_t min, int64_t max) {
     return value < min || value > max ? out_of_range(field, value, min, max) : Status{};
 }
 
-void add_linear(std::map<std::string, std::vector<int64_t>>& t, const std::string& name,
-                int64_t in, int64_t out) {
+void add_linear(std::map<std::string, std::vector<int64_t>>& t, const std::string& name, int64_t in,
+                int64_t out) {
     t[name + ".weight"] = {out, in};
     t[name + ".bias"] = {out};
 }
@@ -38,9 +38,9 @@ Status DenoiserConfig::validate() const {
     SB_RETURN_IF_ERROR(check("cond_layers", cond_layers, 0, L::kMaxCondLayers));
     SB_RETURN_IF_ERROR(check("frames", frames, L::kMinFrames, L::kMaxFrames));
     if (d_model % heads != 0 || (d_model / heads) % 2 != 0) {
-        return Status::invalid_argument(
-            "denoiser config: d_model = " + std::to_string(d_model) + " must split into " +
-            std::to_string(heads) + " heads of even width (rotary embeddings rotate pairs)");
+        return Status::invalid_argument("denoiser config: d_model = " + std::to_string(d_model) +
+                                        " must split into " + std::to_string(heads) +
+                                        " heads of even width (rotary embeddings rotate pairs)");
     }
     if (!(dropout >= 0.0 && dropout < 1.0)) {
         return Status::invalid_argument("denoiser config: dropout = " + std::to_string(dropout) +

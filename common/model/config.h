@@ -16,15 +16,15 @@ namespace sb::model {
 // Hyper-parameters of the EDGE-style denoiser (see denoiser.h). Every field is bounded by
 // validate(), so a config read from a peer cannot ask for an absurd model.
 struct DenoiserConfig {
-    int64_t feature_dim = 0;     // F: motion features per frame (from the feature layout)
-    int64_t condition_dim = 0;   // C: condition channels per frame (from the feature layout)
-    int64_t d_model = 128;       // d: token width
-    int64_t ff_dim = 512;        // hidden width of the feed-forward blocks
-    int64_t layers = 4;          // decoder layers
-    int64_t heads = 4;           // attention heads; d_model % heads == 0, head width even
-    int64_t cond_layers = 1;     // encoder layers over the condition tokens
-    int64_t frames = 150;        // clip length T the model is trained on (null condition length)
-    double dropout = 0.1;        // dropout in attention and feed-forward outputs during training
+    int64_t feature_dim = 0;    // F: motion features per frame (from the feature layout)
+    int64_t condition_dim = 0;  // C: condition channels per frame (from the feature layout)
+    int64_t d_model = 128;      // d: token width
+    int64_t ff_dim = 512;       // hidden width of the feed-forward blocks
+    int64_t layers = 4;         // decoder layers
+    int64_t heads = 4;          // attention heads; d_model % heads == 0, head width even
+    int64_t cond_layers = 1;    // encoder layers over the condition tokens
+    int64_t frames = 150;       // clip length T the model is trained on (null condition length)
+    double dropout = 0.1;       // dropout in attention and feed-forward outputs during training
 
     Status validate() const;
     bool operator==(const DenoiserConfig&) const = default;

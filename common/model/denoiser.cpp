@@ -17,8 +17,8 @@ torch::nn::Linear make_linear(torch::nn::Module& parent, const std::string& name
 }
 
 torch::nn::LayerNorm make_norm(torch::nn::Module& parent, const std::string& name, int64_t d) {
-    return parent.register_module(
-        name, torch::nn::LayerNorm(torch::nn::LayerNormOptions({d}).eps(1e-5)));
+    return parent.register_module(name,
+                                  torch::nn::LayerNorm(torch::nn::LayerNormOptions({d}).eps(1e-5)));
 }
 
 // [B, T, d] -> [B, T, h, hd] (a view).
@@ -38,10 +38,11 @@ RotaryEmbedding::RotaryEmbedding(int64_t width, int64_t max_positions, double ba
     auto pair = torch::arange(width / 2, torch::kDouble);
     auto inverse_frequency = torch::pow(base, -2.0 * pair / static_cast<double>(width));
     auto position = torch::arange(max_positions, torch::kDouble);
-    auto angle = position.unsqueeze(1) * inverse_frequency.unsqueeze(0);  // [P, W/2]
+    auto angle = position.unsqueeze(1) * inverse_frequency.unsqueeze(0);   // [P, W/2]
     cos_ = angle.cos().repeat_interleave(2, /*dim=*/1).to(torch::kFloat);  // [P, W]
     auto sin = angle.sin();
-    sin_signed_ = torch::stack({-sin, sin}, /*dim=*/-1).view({max_positions, width}).to(torch::kFloat);
+    sin_signed_ =
+        torch::stack({-sin, sin}, /*dim=*/-1).view({max_positions, width}).to(torch::kFloat);
     // The same float products rotate() would form per call (table * scale).
     query_cos_ = cos_ * query_scale;
     query_sin_ = sin_signed_ * query_scale;
@@ -75,7 +76,8 @@ at::Tensor RotaryEmbedding::rotate(const at::Tensor& x, int64_t offset, double s
     } else {
         cos = cos_.narrow(0, offset, frames);
         sin = sin_signed_.narrow(0, offset, frames);
-        if (x.scalar_type() != cos.scalar_type()) {  // a model converted to double (gradient checks)
+        if (x.scalar_type() !=
+            cos.scalar_type()) {  // a model converted to double (gradient checks)
             cos = cos.to(x.scalar_type());
             sin = sin.to(x.scalar_type());
         }
@@ -92,8 +94,8 @@ at::Tensor RotaryEmbedding::rotate(const at::Tensor& x, int64_t offset, double s
 }
 
 at::Tensor RotaryEmbedding::rotate_queries_keys(const at::Tensor& qk, double scale) const {
-    TORCH_CHECK(qk.dim() == 4 && qk.size(2) == 2, "rotary expects queries and keys [B, T, 2, W], got ",
-                qk.sizes());
+    TORCH_CHECK(qk.dim() == 4 && qk.size(2) == 2,
+                "rotary expects queries and keys [B, T, 2, W], got ", qk.sizes());
     const int64_t frames = qk.size(1);
     if (scale != query_scale_ || qk.scalar_type() != cos_.scalar_type() || qk.stride(3) != 1) {
         return at::stack({rotate(qk.select(2, 0), 0, scale), rotate(qk.select(2, 1), 0)},
@@ -101,8 +103,8 @@ at::Tensor RotaryEmbedding::rotate_queries_keys(const at::Tensor& qk, double sca
     }
     TORCH_CHECK(qk.size(3) == cos_.size(1), "rotary of width ", cos_.size(1), " applied to ",
                 qk.sizes());
-    TORCH_CHECK(frames <= cos_.size(0), "rotary positions 0..", frames - 1,
-                " exceed the table of ", cos_.size(0));
+    TORCH_CHECK(frames <= cos_.size(0), "rotary positions 0..", frames - 1, " exceed the table of ",
+                cos_.size(0));
     return apply(qk, pair_cos_.narrow(0, 0, frames), pair_sin_.narrow(0, 0, frames));
 }
 
@@ -121,7 +123,8 @@ at::Tensor SelfAttentionImpl::forward(const at::Tensor& x, const RotaryEmbedding
     const double scale = 1.0 / std::sqrt(static_cast<double>(d / h));
     at::Tensor projected =
         apply_linear(*qkv, x).view({batch, frames, 3, d});  // [B, T, (q, k, v), d]
-    at::Tensor rotated = rotary.rotate_queries_keys(projected.narrow(2, 0, 2), scale);  // [B, T, 2, d]
+    at::Tensor rotated =
+        rotary.rotate_queries_keys(projected.narrow(2, 0, 2), scale);  // [B, T, 2, d]
     at::Tensor q = rotated.select(2, 0);
     at::Tensor k = rotated.select(2, 1);
     at::Tensor v = projected.select(2, 2);
@@ -181,11 +184,11 @@ at::Tensor FeedForwardImpl::forward(const at::Tensor& x) {
 
 EncoderLayerImpl::EncoderLayerImpl(const LayerOptions& options) : options_(options) {
     norm1 = make_norm(*this, "norm1", options.d_model);
-    self_attn = register_module("self_attn", SelfAttention(AttentionOptions{options.d_model,
-                                                                            options.heads}));
+    self_attn = register_module("self_attn",
+                                SelfAttention(AttentionOptions{options.d_model, options.heads}));
     norm2 = make_norm(*this, "norm2", options.d_model);
-    ff = register_module("ff", FeedForward(FeedForwardOptions{options.d_model, options.ff_dim,
-                                                              options.dropout}));
+    ff = register_module(
+        "ff", FeedForward(FeedForwardOptions{options.d_model, options.ff_dim, options.dropout}));
 }
 
 at::Tensor EncoderLayerImpl::forward(const at::Tensor& x, const RotaryEmbedding& rotary) {
@@ -292,8 +295,8 @@ ConditionState DenoiserImpl::encode_condition(const at::Tensor& cond,
     if (keep_condition.defined()) {
         TORCH_CHECK(keep_condition.dim() == 1 && keep_condition.size(0) == batch &&
                         keep_condition.scalar_type() == at::kBool,
-                    "expected keep_condition [", batch, "] bool, got ", keep_condition.sizes(),
-                    " ", keep_condition.scalar_type());
+                    "expected keep_condition [", batch, "] bool, got ", keep_condition.sizes(), " ",
+                    keep_condition.scalar_type());
         tokens = select_parameter(keep_condition, tokens, null_cond_tokens);
         summary = select_parameter(keep_condition, summary, null_cond_hidden);
     }
@@ -341,14 +344,14 @@ at::Tensor DenoiserImpl::decode(const at::Tensor& x_t, const ConditionState& con
     return apply_linear(*output_projection, x);
 }
 
-at::Tensor DenoiserImpl::forward(const at::Tensor& x_t, const at::Tensor& t,
-                                 const at::Tensor& cond, const at::Tensor& keep_condition) {
+at::Tensor DenoiserImpl::forward(const at::Tensor& x_t, const at::Tensor& t, const at::Tensor& cond,
+                                 const at::Tensor& keep_condition) {
     TORCH_CHECK(x_t.dim() == 3 && cond.dim() == 3 && x_t.size(0) == cond.size(0) &&
                     x_t.size(1) == cond.size(1),
                 "expected x_t [B, T, F] and cond [B, T, C], got ", x_t.sizes(), " and ",
                 cond.sizes());
-    TORCH_CHECK(t.dim() == 1 && t.size(0) == x_t.size(0), "expected t [", x_t.size(0),
-                "], got ", t.sizes());
+    TORCH_CHECK(t.dim() == 1 && t.size(0) == x_t.size(0), "expected t [", x_t.size(0), "], got ",
+                t.sizes());
     ConditionState condition = encode_condition(cond, keep_condition);
     return decode(x_t, condition, encode_time(t, condition));
 }
@@ -369,12 +372,14 @@ DenoiserCache DenoiserImpl::prepare(const at::Tensor& cond, const std::vector<in
     at::Tensor hidden = at::mish(time_mlp(embedding));  // [S, 4d]
     // [S, 1, d] + [1, B, d] -> [S * B, d], step-major.
     at::Tensor film_input =
-        at::mish(time_film(hidden).unsqueeze(1) + condition.summary.unsqueeze(0)).view({steps * batch, d});
+        at::mish(time_film(hidden).unsqueeze(1) + condition.summary.unsqueeze(0))
+            .view({steps * batch, d});
     at::Tensor tokens = memory_norm(time_tokens(hidden).view({steps, 2, d}));  // [S, 2, d]
     cache.steps.resize(timesteps.size());
     for (auto& layer : decoder_layers_) {
-        const LayerFilm film = layer->film(film_input);                                // [S * B, 1, d]
-        const AttentionMemory memory = layer->cross_attn->memory(tokens, condition.frames, rotary_);  // [S, 2, h, hd]
+        const LayerFilm film = layer->film(film_input);  // [S * B, 1, d]
+        const AttentionMemory memory =
+            layer->cross_attn->memory(tokens, condition.frames, rotary_);  // [S, 2, h, hd]
         for (int64_t i = 0; i < steps; ++i) {
             TimeState& state = cache.steps[static_cast<size_t>(i)];
             LayerFilm step_film;

@@ -50,8 +50,8 @@ private:
     // x * cos + swap_pairs(x) * sin over the last dim; cos and sin broadcast against x.
     static at::Tensor apply(const at::Tensor& x, const at::Tensor& cos, const at::Tensor& sin);
 
-    at::Tensor cos_;          // [P, W]: cos of each pair's angle, repeated for both members
-    at::Tensor sin_signed_;   // [P, W]: (-sin, +sin) per pair
+    at::Tensor cos_;         // [P, W]: cos of each pair's angle, repeated for both members
+    at::Tensor sin_signed_;  // [P, W]: (-sin, +sin) per pair
     double query_scale_ = 1.0;
     at::Tensor query_cos_, query_sin_;  // [P, W]: cos_ and sin_signed_ times query_scale_
     at::Tensor pair_cos_, pair_sin_;    // [P, 2, W]: (query table, plain table) per position
@@ -190,9 +190,9 @@ TORCH_MODULE(DecoderLayer);
 // Everything that depends only on the condition signal: computed once per training batch, or
 // once per transfer.
 struct ConditionState {
-    int64_t frames = 0;                    // T of the condition
-    at::Tensor summary;                    // [B, d]: pooled condition, part of the FiLM input
-    std::vector<AttentionMemory> memory;   // per decoder layer: condition tokens' keys/values
+    int64_t frames = 0;                   // T of the condition
+    at::Tensor summary;                   // [B, d]: pooled condition, part of the FiLM input
+    std::vector<AttentionMemory> memory;  // per decoder layer: condition tokens' keys/values
 };
 
 // Everything that depends on the diffusion time (given a condition): per decoder layer, the
@@ -242,8 +242,8 @@ public:
     torch::nn::Linear input_projection{nullptr};
     torch::nn::Linear cond_projection{nullptr};
     torch::nn::ModuleList cond_encoder{nullptr};
-    at::Tensor null_cond_tokens;   // [1, frames, d]
-    at::Tensor null_cond_hidden;   // [1, d]
+    at::Tensor null_cond_tokens;  // [1, frames, d]
+    at::Tensor null_cond_hidden;  // [1, d]
     ConditionSummary cond_summary{nullptr};
     torch::nn::Linear time_mlp{nullptr};
     torch::nn::Linear time_film{nullptr};

@@ -10,7 +10,9 @@ namespace {
 constexpr int64_t kMaxExactInteger = int64_t{1} << 53;  // JSON readers elsewhere use doubles
 constexpr double kMaxLoss = 1e6;
 
-Status invalid(const std::string& message) { return Status::invalid_argument("manifest: " + message); }
+Status invalid(const std::string& message) {
+    return Status::invalid_argument("manifest: " + message);
+}
 
 bool is_hex_digest(std::string_view s) {
     if (s.size() != 64) return false;
@@ -155,18 +157,25 @@ Status validate(const AuditRecord& r) {
     }
     if (r.seed < 0 || r.seed > kMaxExactInteger) return bad("seed out of range");
     constexpr int64_t kMaxCount = 1'000'000'000;
-    for (auto [count, name] : {std::pair{r.samples, "samples"}, {r.training_clips, "training_clips"},
+    for (auto [count, name] : {std::pair{r.samples, "samples"},
+                               {r.training_clips, "training_clips"},
                                {r.training_files, "training_files"},
                                {r.holdout_clips, "holdout_clips"},
                                {r.holdout_files, "holdout_files"}}) {
         if (count < 1 || count > kMaxCount) return bad(std::string(name) + " out of range");
     }
-    if (r.nn_flagged < 0 || r.nn_flagged > r.samples) return bad("nn_flagged must be in [0, samples]");
-    for (auto [value, name] :
-         {std::pair{r.auc, "auc"}, {r.auc_low, "auc_low"}, {r.auc_high, "auc_high"},
-          {r.fpr, "fpr"}, {r.tpr, "tpr"}, {r.tpr_low, "tpr_low"}, {r.tpr_high, "tpr_high"},
-          {r.max_auc, "max_auc"}, {r.max_tpr, "max_tpr"},
-          {r.max_flagged_share, "max_flagged_share"}}) {
+    if (r.nn_flagged < 0 || r.nn_flagged > r.samples)
+        return bad("nn_flagged must be in [0, samples]");
+    for (auto [value, name] : {std::pair{r.auc, "auc"},
+                               {r.auc_low, "auc_low"},
+                               {r.auc_high, "auc_high"},
+                               {r.fpr, "fpr"},
+                               {r.tpr, "tpr"},
+                               {r.tpr_low, "tpr_low"},
+                               {r.tpr_high, "tpr_high"},
+                               {r.max_auc, "max_auc"},
+                               {r.max_tpr, "max_tpr"},
+                               {r.max_flagged_share, "max_flagged_share"}}) {
         if (!(value >= 0 && value <= 1)) return bad(std::string(name) + " must be in [0, 1]");
     }
     if (r.auc_low > r.auc_high || r.tpr_low > r.tpr_high) {
@@ -213,13 +222,30 @@ json::Value to_json(const AuditRecord& r) {
 Result<AuditRecord> audit_record_from_json(const json::Value& value) {
     if (!value.is_object()) return invalid("audit must be an object");
     const json::Object& o = value.as_object();
-    SB_RETURN_IF_ERROR(json::only_keys(
-        o,
-        {"verdict", "weights_sha256", "seed", "samples", "training_clips", "training_files",
-         "holdout_clips", "holdout_files", "median_training_cm", "median_holdout_cm",
-         "nn_threshold", "nn_flagged", "auc", "auc_low", "auc_high", "fpr", "tpr", "tpr_low",
-         "tpr_high", "max_auc", "max_tpr", "max_flagged_share"},
-        "audit"));
+    SB_RETURN_IF_ERROR(json::only_keys(o,
+                                       {"verdict",
+                                        "weights_sha256",
+                                        "seed",
+                                        "samples",
+                                        "training_clips",
+                                        "training_files",
+                                        "holdout_clips",
+                                        "holdout_files",
+                                        "median_training_cm",
+                                        "median_holdout_cm",
+                                        "nn_threshold",
+                                        "nn_flagged",
+                                        "auc",
+                                        "auc_low",
+                                        "auc_high",
+                                        "fpr",
+                                        "tpr",
+                                        "tpr_low",
+                                        "tpr_high",
+                                        "max_auc",
+                                        "max_tpr",
+                                        "max_flagged_share"},
+                                       "audit"));
     AuditRecord r;
     SB_ASSIGN_OR_RETURN(r.verdict, json::get_string(o, "verdict", 8));
     SB_ASSIGN_OR_RETURN(r.weights_sha256, json::get_string(o, "weights_sha256", 64));
@@ -258,8 +284,9 @@ Status validate(const Manifest& m) {
         if (m.format_version < 3) return invalid("audit needs format_version 3");
         SB_RETURN_IF_ERROR(validate(*m.audit));
         if (m.audit->weights_sha256 != m.weights_sha256) {
-            return invalid("audit.weights_sha256 is not the manifest's weights_sha256: the audit "
-                           "is of other weights (run site_trainer audit on this model)");
+            return invalid(
+                "audit.weights_sha256 is not the manifest's weights_sha256: the audit "
+                "is of other weights (run site_trainer audit on this model)");
         }
     }
     SB_RETURN_IF_ERROR(check_name(m.style, "style name"));
@@ -324,12 +351,11 @@ Result<Manifest> manifest_from_json(const json::Value& value) {
     if (!value.is_object()) return invalid("expected a JSON object");
     const json::Object& o = value.as_object();
     auto fail = [](const Status& s) { return s.with_prefix("manifest"); };
-    if (Status s =
-            json::only_keys(o,
-                            {"format_version", "style", "site", "published_at", "architecture",
-                             "layout", "standardization", "training", "weights_sha256", "privacy",
-                             "audit"},
-                            "manifest");
+    if (Status s = json::only_keys(
+            o,
+            {"format_version", "style", "site", "published_at", "architecture", "layout",
+             "standardization", "training", "weights_sha256", "privacy", "audit"},
+            "manifest");
         !s.ok()) {
         return s;
     }

@@ -33,22 +33,22 @@
 // Nothing else: in particular no motion data and no free text.
 namespace sb::model {
 
-constexpr int64_t kManifestFormatVersion = 3;        // the newest this build reads and writes
+constexpr int64_t kManifestFormatVersion = 3;  // the newest this build reads and writes
 // What a manifest without an audit record is written as, so that coordinators that read only
 // up to version 2 keep accepting it; publish --audit writes kManifestFormatVersion.
 constexpr int64_t kManifestFormatVersionWithoutAudit = 2;
-constexpr int64_t kOldestManifestFormatVersion = 1;  // the oldest it reads
+constexpr int64_t kOldestManifestFormatVersion = 1;                     // the oldest it reads
 constexpr size_t kMaxManifestBytes = bundle_limits::kMaxManifestBytes;  // util/bundle_limits.h
 
 // How the weights were trained (summary only: no data).
 struct TrainingSummary {
-    std::string preset;      // "tiny", "small", "paper" or "custom"
-    int64_t steps = 0;       // optimizer steps taken
-    int64_t batch = 0;       // clips per step
-    int64_t seed = 0;        // the run's seed, [0, 2^53]
-    int64_t clips = 0;       // training clips
-    double first_loss = 0;   // mean loss over the first logging window
-    double final_loss = 0;   // mean loss over the last logging window
+    std::string preset;     // "tiny", "small", "paper" or "custom"
+    int64_t steps = 0;      // optimizer steps taken
+    int64_t batch = 0;      // clips per step
+    int64_t seed = 0;       // the run's seed, [0, 2^53]
+    int64_t clips = 0;      // training clips
+    double first_loss = 0;  // mean loss over the first logging window
+    double final_loss = 0;  // mean loss over the last logging window
 
     bool operator==(const TrainingSummary&) const = default;
 };
@@ -82,26 +82,26 @@ Result<PrivacyRecord> privacy_record_from_json(const json::Value& value);
 // thresholds (pass iff auc <= max_auc, tpr <= max_tpr and nn_flagged <= max_flagged_share *
 // samples) and, in a manifest, its weights_sha256 is the manifest's.
 struct AuditRecord {
-    std::string verdict;          // "pass" or "fail"
-    std::string weights_sha256;   // of the audited weights file
-    int64_t seed = 0;             // of the samples, noises and bootstrap
-    int64_t samples = 0;          // generated motions compared with the data
-    int64_t training_clips = 0;   // members
+    std::string verdict;         // "pass" or "fail"
+    std::string weights_sha256;  // of the audited weights file
+    int64_t seed = 0;            // of the samples, noises and bootstrap
+    int64_t samples = 0;         // generated motions compared with the data
+    int64_t training_clips = 0;  // members
     int64_t training_files = 0;
-    int64_t holdout_clips = 0;    // non-members
+    int64_t holdout_clips = 0;  // non-members
     int64_t holdout_files = 0;
     double median_training_cm = 0;  // median over samples of the distance to the nearest clip
     double median_holdout_cm = 0;
-    double nn_threshold = 0;      // ratio below which a sample is flagged (held-out calibrated)
-    int64_t nn_flagged = 0;       // samples flagged by the nearest-neighbour ratio test
-    double auc = 0;               // loss-based membership ROC AUC
-    double auc_low = 0;           // its bootstrap interval
+    double nn_threshold = 0;  // ratio below which a sample is flagged (held-out calibrated)
+    int64_t nn_flagged = 0;   // samples flagged by the nearest-neighbour ratio test
+    double auc = 0;           // loss-based membership ROC AUC
+    double auc_low = 0;       // its bootstrap interval
     double auc_high = 0;
-    double fpr = 0.01;            // the false-positive rate tpr is taken at
-    double tpr = 0;               // true-positive rate at fpr
+    double fpr = 0.01;  // the false-positive rate tpr is taken at
+    double tpr = 0;     // true-positive rate at fpr
     double tpr_low = 0;
     double tpr_high = 0;
-    double max_auc = 0;           // the site's thresholds
+    double max_auc = 0;  // the site's thresholds
     double max_tpr = 0;
     double max_flagged_share = 0;
 
@@ -118,15 +118,15 @@ Result<AuditRecord> audit_record_from_json(const json::Value& value);
 struct Manifest {
     int64_t format_version = kManifestFormatVersionWithoutAudit;
     std::string style;
-    std::optional<std::string> site;          // set by publish
-    std::optional<int64_t> published_at;      // set by publish, ms since the Unix epoch (UTC)
+    std::optional<std::string> site;      // set by publish
+    std::optional<int64_t> published_at;  // set by publish, ms since the Unix epoch (UTC)
     DenoiserConfig architecture;
     motion::FeatureLayout layout;
     motion::Standardization standardization;
     TrainingSummary training;
-    std::string weights_sha256;               // 64 lower-case hex digits
-    std::optional<PrivacyRecord> privacy;     // DP-SGD models only (format version >= 2)
-    std::optional<AuditRecord> audit;         // attached by publish (format version >= 3)
+    std::string weights_sha256;            // 64 lower-case hex digits
+    std::optional<PrivacyRecord> privacy;  // DP-SGD models only (format version >= 2)
+    std::optional<AuditRecord> audit;      // attached by publish (format version >= 3)
 
     bool operator==(const Manifest&) const = default;
 };

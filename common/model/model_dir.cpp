@@ -108,7 +108,8 @@ Status save_model_dir(const std::filesystem::path& dir, Manifest manifest,
                       const bundle::TensorMap& weights) {
     SB_ASSIGN_OR_RETURN(std::string weights_bytes, bundle::serialize_tensors(weights));
     auto header = bundle::parse_safetensors(weights_bytes);
-    if (!header.ok()) return Status::internal("weights we wrote do not parse: " + header.status().message());
+    if (!header.ok())
+        return Status::internal("weights we wrote do not parse: " + header.status().message());
     SB_RETURN_IF_ERROR(check_weights(*header, manifest.architecture));
     manifest.weights_sha256 = util::sha256_hex(weights_bytes);
     SB_RETURN_IF_ERROR(validate(manifest));

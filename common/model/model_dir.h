@@ -22,8 +22,8 @@ inline constexpr const char* kWeightsFileName = "weights.safetensors";
 struct LoadedModel {
     Manifest manifest;
     Denoiser denoiser{nullptr};
-    motion::FeatureLayout layout;              // = manifest.layout
-    motion::Standardization standardization;   // = manifest.standardization
+    motion::FeatureLayout layout;             // = manifest.layout
+    motion::Standardization standardization;  // = manifest.standardization
 };
 
 // Reads and checks a model directory: the manifest strictly (manifest.h), the weights file's

@@ -170,7 +170,8 @@ protected:
                 size_t n = std::fread(buffer_.data(), 1, buffer_.size(), file_);
                 if (n == 0) {
                     if (std::ferror(file_)) {
-                        error_ = Status::io_error(std::string("read failed: ") + std::strerror(errno));
+                        error_ =
+                            Status::io_error(std::string("read failed: ") + std::strerror(errno));
                         return false;
                     }
                     eof_ = true;
@@ -182,8 +183,9 @@ protected:
             any = true;
             const char* start = buffer_.data() + begin_;
             const void* newline = std::memchr(start, '\n', end_ - begin_);
-            size_t take = newline != nullptr ? static_cast<size_t>(static_cast<const char*>(newline) - start)
-                                             : end_ - begin_;
+            size_t take = newline != nullptr
+                              ? static_cast<size_t>(static_cast<const char*>(newline) - start)
+                              : end_ - begin_;
             if (line_.size() + take > max_line_bytes_) {
                 error_ = too_long();
                 return false;
@@ -212,8 +214,8 @@ private:
 // ---- the parser ----------------------------------------------------------------------------
 
 struct ParsedJoint {
-    Joint joint;           // offset and end site still in file units
-    int64_t line = 0;      // where ROOT/JOINT was
+    Joint joint;       // offset and end site still in file units
+    int64_t line = 0;  // where ROOT/JOINT was
     bool has_offset = false;
     std::vector<int> rotation_axes;  // per rotation channel, in order
 };
@@ -280,7 +282,7 @@ private:
     int64_t frames_declared_ = 0;
     double frame_time_ = 0;
     bool non_root_positions_ = false;
-    std::vector<Vec3> root_position_;      // file units
+    std::vector<Vec3> root_position_;  // file units
     std::vector<Quat> local_rotation_;
     std::vector<Vec3> local_translation_;  // file units; only when non_root_positions_
     std::vector<double> first_values_;
@@ -305,7 +307,8 @@ bool Parser::next_token(std::string& token, int64_t& line) {
                 ++i;
             } else {
                 size_t start = i;
-                while (i < text.size() && !is_space(text[i]) && text[i] != '{' && text[i] != '}') ++i;
+                while (i < text.size() && !is_space(text[i]) && text[i] != '{' && text[i] != '}')
+                    ++i;
                 tokens_.emplace_back(text.substr(start, i - start));
             }
         }
@@ -323,10 +326,10 @@ Status Parser::parse_offset(Vec3& offset) {
         double v = 0;
         NumberError e = parse_double(token, v);
         if (e != NumberError::kNone) {
-            return error_at(line, "OFFSET value '" + token + "' is " +
-                                      (e == NumberError::kNotFinite ? "not a finite number"
-                                                                    : "not a number") +
-                                      " (expected OFFSET x y z)");
+            return error_at(
+                line, "OFFSET value '" + token + "' is " +
+                          (e == NumberError::kNotFinite ? "not a finite number" : "not a number") +
+                          " (expected OFFSET x y z)");
         }
         if (std::fabs(v) > kMaxChannelValue) {
             return error_at(line, "OFFSET value '" + token.substr(0, 40) +
@@ -370,7 +373,8 @@ Status Parser::parse_channels(ParsedJoint& joint) {
             return error_at(line, "joint '" + joint.joint.name + "' lists " + token + " twice");
         }
         joint.joint.channels.push_back(*channel);
-        if (!is_position(*channel)) joint.rotation_axes.push_back(static_cast<int>(channel_axis(*channel)));
+        if (!is_position(*channel))
+            joint.rotation_axes.push_back(static_cast<int>(channel_axis(*channel)));
     }
     return {};
 }
@@ -408,7 +412,8 @@ Status Parser::parse_joint_header(bool is_root, int64_t line) {
     }
     std::string token;
     int64_t brace_line = 0;
-    if (!next_token(token, brace_line)) return end_of_file("after " + std::string(keyword) + " " + name);
+    if (!next_token(token, brace_line))
+        return end_of_file("after " + std::string(keyword) + " " + name);
     if (token != "{") {
         return error_at(brace_line, "expected '{' after " + std::string(keyword) + " " + name +
                                         ", found '" + token + "'");
@@ -447,10 +452,12 @@ Status Parser::parse_hierarchy() {
     int64_t line = 0;
     if (!next_token(token, line)) {
         if (!lines_.error().ok()) return source_error();
-        return Status::invalid_argument(name_ + ": the file is empty (expected a BVH file starting with HIERARCHY)");
+        return Status::invalid_argument(
+            name_ + ": the file is empty (expected a BVH file starting with HIERARCHY)");
     }
     if (lower(token) != "hierarchy") {
-        return error_at(line, "expected HIERARCHY, found '" + token.substr(0, 40) + "' (not a BVH file?)");
+        return error_at(
+            line, "expected HIERARCHY, found '" + token.substr(0, 40) + "' (not a BVH file?)");
     }
     while (true) {
         if (!next_token(token, line)) {
@@ -476,7 +483,8 @@ Status Parser::parse_hierarchy() {
         } else if (key == "offset") {
             if (open_.empty()) return error_at(line, "OFFSET outside a joint");
             ParsedJoint& j = joints_[static_cast<size_t>(open_.back())];
-            if (j.has_offset) return error_at(line, "joint '" + j.joint.name + "' has a second OFFSET");
+            if (j.has_offset)
+                return error_at(line, "joint '" + j.joint.name + "' has a second OFFSET");
             SB_RETURN_IF_ERROR(parse_offset(j.joint.offset));
             j.has_offset = true;
         } else if (key == "channels") {
@@ -486,8 +494,8 @@ Status Parser::parse_hierarchy() {
             if (open_.empty()) return error_at(line, "'}' without a matching '{'");
             const ParsedJoint& j = joints_[static_cast<size_t>(open_.back())];
             if (!j.has_offset) {
-                return error_at(line, "joint '" + j.joint.name + "' (line " + std::to_string(j.line) +
-                                          ") has no OFFSET");
+                return error_at(line, "joint '" + j.joint.name + "' (line " +
+                                          std::to_string(j.line) + ") has no OFFSET");
             }
             open_.pop_back();
             if (open_.empty()) root_closed_ = true;
@@ -495,8 +503,9 @@ Status Parser::parse_hierarchy() {
             if (joints_.empty()) return error_at(line, "the hierarchy has no ROOT joint");
             if (!open_.empty()) {
                 const ParsedJoint& j = joints_[static_cast<size_t>(open_.back())];
-                return error_at(line, "MOTION inside joint '" + j.joint.name + "' (opened at line " +
-                                          std::to_string(j.line) + "): missing '}'");
+                return error_at(line, "MOTION inside joint '" + j.joint.name +
+                                          "' (opened at line " + std::to_string(j.line) +
+                                          "): missing '}'");
             }
             tokens_.clear();
             token_index_ = 0;
@@ -541,12 +550,11 @@ Status Parser::parse_frame(std::string_view line) {
         for (Channel c : j.joint.channels) {
             NumberError e = parse_double(words_[v], values_[v]);
             if (e != NumberError::kNone) {
-                return error_here("value " + std::to_string(v + 1) + " ('" +
-                                  std::string(words_[v].substr(0, 40)) + "', " +
-                                  std::string(channel_name(c)) + " of joint '" + j.joint.name +
-                                  "') is " +
-                                  (e == NumberError::kNotFinite ? "not a finite number"
-                                                                : "not a number"));
+                return error_here(
+                    "value " + std::to_string(v + 1) + " ('" +
+                    std::string(words_[v].substr(0, 40)) + "', " + std::string(channel_name(c)) +
+                    " of joint '" + j.joint.name + "') is " +
+                    (e == NumberError::kNotFinite ? "not a finite number" : "not a number"));
             }
             if (std::fabs(values_[v]) > kMaxChannelValue) {
                 return error_here("value " + std::to_string(v + 1) + " ('" +
@@ -563,7 +571,8 @@ Status Parser::parse_frame(std::string_view line) {
         channel_varies_.assign(values_.size(), 0);
     } else {
         for (size_t i = 0; i < values_.size(); ++i) {
-            if (std::fabs(values_[i] - first_values_[i]) > kConstantTolerance) channel_varies_[i] = 1;
+            if (std::fabs(values_[i] - first_values_[i]) > kConstantTolerance)
+                channel_varies_[i] = 1;
         }
     }
     v = 0;
@@ -576,7 +585,8 @@ Status Parser::parse_frame(std::string_view line) {
             if (is_position(c)) {
                 translation[static_cast<int>(channel_axis(c))] = value;
             } else {
-                rotation = rotation * quat_from_axis_angle(axis_vector(channel_axis(c)), radians(value));
+                rotation =
+                    rotation * quat_from_axis_angle(axis_vector(channel_axis(c)), radians(value));
             }
         }
         if (ji == 0) {
@@ -592,7 +602,8 @@ Status Parser::parse_motion() {
     for (const ParsedJoint& j : joints_) {
         channel_count_ += static_cast<int>(j.joint.channels.size());
         if (j.joint.parent >= 0) {
-            for (Channel c : j.joint.channels) non_root_positions_ = non_root_positions_ || is_position(c);
+            for (Channel c : j.joint.channels)
+                non_root_positions_ = non_root_positions_ || is_position(c);
         }
     }
     std::string_view line;
@@ -603,7 +614,8 @@ Status Parser::parse_motion() {
         if (!lines_.next(line)) return end_of_file("after MOTION, before 'Frames:'");
     } while (trim(line).empty());
     if (!split_label(line, label, value) || label != "frames") {
-        return error_here("expected 'Frames: <count>', found '" + std::string(trim(line).substr(0, 40)) + "'");
+        return error_here("expected 'Frames: <count>', found '" +
+                          std::string(trim(line).substr(0, 40)) + "'");
     }
     auto [ptr, ec] = std::from_chars(value.data(), value.data() + value.size(), frames_declared_);
     if (ec != std::errc() || ptr != value.data() + value.size() || frames_declared_ < 0) {
@@ -625,14 +637,15 @@ Status Parser::parse_motion() {
                           (e == NumberError::kNotFinite ? "not a finite number" : "not a number"));
     }
     if (frame_time_ <= 0) {
-        return error_here("'Frame Time: " + std::string(value) +
-                          "' is not a frame rate (expected seconds per frame, e.g. 0.0333333 for 30 fps)");
+        return error_here(
+            "'Frame Time: " + std::string(value) +
+            "' is not a frame rate (expected seconds per frame, e.g. 0.0333333 for 30 fps)");
     }
     if (frame_time_ < kMinFrameTime || frame_time_ > kMaxFrameTime) {
-        return error_here("'Frame Time: " + std::string(value) + "' is " +
-                          std::to_string(1 / frame_time_) +
-                          " fps, outside the plausible 1..2000 fps (expected seconds per frame, e.g. "
-                          "0.0333333 for 30 fps)");
+        return error_here(
+            "'Frame Time: " + std::string(value) + "' is " + std::to_string(1 / frame_time_) +
+            " fps, outside the plausible 1..2000 fps (expected seconds per frame, e.g. "
+            "0.0333333 for 30 fps)");
     }
     // The frames, one per line; blank lines are skipped. Lines beyond the declared count are
     // read too (Rokoko Studio declares one frame less than it writes); each must be a whole frame.
@@ -645,7 +658,8 @@ Status Parser::parse_motion() {
     if (!lines_.error().ok()) return source_error();
     if (frames < frames_declared_) {
         return error_here("file ends after " + std::to_string(frames) + " of the " +
-                          std::to_string(frames_declared_) + " frames 'Frames:' declares (truncated file?)");
+                          std::to_string(frames_declared_) +
+                          " frames 'Frames:' declares (truncated file?)");
     }
     info_->frames_declared = frames_declared_;
     if (frames > frames_declared_) {
@@ -669,7 +683,8 @@ double rest_extent(const std::vector<ParsedJoint>& joints, const std::vector<Vec
     };
     for (size_t i = 0; i < joints.size(); ++i) {
         const Joint& j = joints[i].joint;
-        position[i] = j.parent < 0 ? Vec3{} : position[static_cast<size_t>(j.parent)] + translations[i];
+        position[i] =
+            j.parent < 0 ? Vec3{} : position[static_cast<size_t>(j.parent)] + translations[i];
         grow(position[i]);
         if (j.end_site) grow(position[i] + *j.end_site);
     }
@@ -808,7 +823,8 @@ Result<Motion> Parser::build() {
         fixed.joint = sk.joints[0];
         Vec3 world_translation = motion.root_position[0];
         Quat world_rotation = motion.local_rotation[0];
-        fixed.translation = rotate(conjugate(outer_rotation), world_translation - outer_translation);
+        fixed.translation =
+            rotate(conjugate(outer_rotation), world_translation - outer_translation);
         fixed.rotation = normalized(conjugate(outer_rotation) * world_rotation);
         std::vector<Vec3> root_position(frames);
         std::vector<Quat> rotation;
@@ -828,7 +844,8 @@ Result<Motion> Parser::build() {
         }
         sk.joints.erase(sk.joints.begin());
         for (Joint& joint : sk.joints) joint.parent = joint.parent <= 0 ? -1 : joint.parent - 1;
-        fixed.joint.parent = sk.static_roots.empty() ? -1 : static_cast<int>(sk.static_roots.size()) - 1;
+        fixed.joint.parent =
+            sk.static_roots.empty() ? -1 : static_cast<int>(sk.static_roots.size()) - 1;
         sk.static_roots.push_back(fixed);
         joint_varies.erase(joint_varies.begin());
         motion.root_position = std::move(root_position);
@@ -844,7 +861,8 @@ Result<Motion> Parser::build() {
         for (size_t k = 1; k < j; ++k) sk.joints[k].offset = motion.local_translation[k];
         for (size_t t = 0; t < frames && !moving; ++t) {
             for (size_t k = 1; k < j; ++k) {
-                if (norm(motion.local_translation[t * j + k] - sk.joints[k].offset) > 1e-9) moving = true;
+                if (norm(motion.local_translation[t * j + k] - sk.joints[k].offset) > 1e-9)
+                    moving = true;
             }
         }
         if (!moving) motion.local_translation.clear();
@@ -962,8 +980,10 @@ WrittenJoint written_joint(const Motion& motion, const FileFrames& file, size_t 
     std::array<bool, 3> has_position{false, false, false};
     std::vector<Axis> rotation_axes;
     for (Channel c : joint.channels) {
-        if (is_position(c)) has_position[static_cast<size_t>(channel_axis(c))] = true;
-        else rotation_axes.push_back(channel_axis(c));
+        if (is_position(c))
+            has_position[static_cast<size_t>(channel_axis(c))] = true;
+        else
+            rotation_axes.push_back(channel_axis(c));
     }
     bool positions_fit = true;
     for (size_t t = 0; t < frames && positions_fit; ++t) {
@@ -1001,7 +1021,8 @@ WrittenJoint written_joint(const Motion& motion, const FileFrames& file, size_t 
         rotation_axes.assign(axes.begin(), axes.end());
     }
     for (Axis a : rotation_axes) {
-        w.channels.push_back(static_cast<Channel>(static_cast<int>(Channel::kXrotation) + static_cast<int>(a)));
+        w.channels.push_back(
+            static_cast<Channel>(static_cast<int>(Channel::kXrotation) + static_cast<int>(a)));
     }
     w.rotation_channels = static_cast<int>(rotation_axes.size());
     return w;
@@ -1102,7 +1123,8 @@ void append_joint_values(std::string& out, double unit, const std::vector<Channe
         if (is_position(c)) {
             append_number(out, translation[static_cast<int>(channel_axis(c))] / unit);
         } else {
-            size_t a = static_cast<size_t>(std::find(axes.begin(), axes.end(), channel_axis(c)) - axes.begin());
+            size_t a = static_cast<size_t>(std::find(axes.begin(), axes.end(), channel_axis(c)) -
+                                           axes.begin());
             append_number(out, degrees(angles[a]));
         }
     }
@@ -1134,7 +1156,8 @@ void append_motion(std::string& out, const Motion& motion, const FileFrames& fil
         for (size_t s = 0; s < sk.static_roots.size(); ++s) {
             const StaticRoot& fixed = sk.static_roots[s];
             append_joint_values(out, unit, fixed.joint.channels, fixed.translation,
-                                euler_from_quat(static_orders[s], fixed.rotation), static_orders[s]);
+                                euler_from_quat(static_orders[s], fixed.rotation),
+                                static_orders[s]);
         }
         for (size_t k = 0; k < j; ++k) {
             const WrittenJoint& w = written[k];
@@ -1147,7 +1170,8 @@ void append_motion(std::string& out, const Motion& motion, const FileFrames& fil
             } else {
                 // Fewer than three axes: only 2*pi shifts keep the unwritten angles at zero.
                 angles = euler_from_quat(w.order, q);
-                for (size_t a = 0; a < 3; ++a) angles[a] = previous[k][a] + wrap_angle(angles[a] - previous[k][a]);
+                for (size_t a = 0; a < 3; ++a)
+                    angles[a] = previous[k][a] + wrap_angle(angles[a] - previous[k][a]);
             }
             previous[k] = angles;
             append_joint_values(out, unit, w.channels, file.translation(t, k), angles, w.order);
@@ -1229,9 +1253,10 @@ Result<LengthUnit> parse_length_unit(std::string_view text) {
 Result<Motion> parse_bvh(std::string_view text, std::string_view name_for_errors,
                          const BvhReadOptions& options, BvhReadInfo* info) {
     if (text.size() > options.max_bytes) {
-        return Status::invalid_argument(std::string(name_for_errors) + ": " + size_text(text.size()) +
-                                        " is more than the " + size_text(options.max_bytes) +
-                                        " limit for a BVH file (split the take into shorter files)");
+        return Status::invalid_argument(
+            std::string(name_for_errors) + ": " + size_text(text.size()) + " is more than the " +
+            size_text(options.max_bytes) +
+            " limit for a BVH file (split the take into shorter files)");
     }
     TextLines lines(text, options.max_line_bytes);
     Parser parser(lines, name_for_errors, options, info);
@@ -1250,11 +1275,12 @@ Result<Motion> read_bvh(const std::filesystem::path& path, const BvhReadOptions&
     uint64_t size = std::filesystem::file_size(path, ec);
     if (ec) return Status::io_error(name + ": cannot read its size: " + ec.message());
     if (size > options.max_bytes) {
-        return Status::invalid_argument(name + ": " + size_text(size) + " is more than the " +
-                                        size_text(options.max_bytes) +
-                                        " limit for a BVH file (split the take into shorter files)");
+        return Status::invalid_argument(
+            name + ": " + size_text(size) + " is more than the " + size_text(options.max_bytes) +
+            " limit for a BVH file (split the take into shorter files)");
     }
-    std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"), &std::fclose);
+    std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"),
+                                                         &std::fclose);
     if (!file) return Status::io_error(name + ": cannot open: " + std::strerror(errno));
     FileLines lines(file.get(), options.max_line_bytes);
     Parser parser(lines, name, options, info);
@@ -1263,7 +1289,8 @@ Result<Motion> read_bvh(const std::filesystem::path& path, const BvhReadOptions&
 
 Result<std::string> format_bvh(const Motion& motion) {
     SB_RETURN_IF_ERROR(motion.validate());
-    if (motion.frames() == 0) return Status::invalid_argument("write_bvh: the motion has no frames");
+    if (motion.frames() == 0)
+        return Status::invalid_argument("write_bvh: the motion has no frames");
     SB_RETURN_IF_ERROR(check_preorder(motion.skeleton));
     const FileFrames file(motion);
     std::vector<WrittenJoint> written;

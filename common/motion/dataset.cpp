@@ -41,22 +41,22 @@ Result<std::vector<float>> floats_from_json(const json::Object& object, std::str
     out.reserve(a->size());
     for (const json::Value& v : *a) {
         if (!v.is_number()) {
-            return Status::invalid_argument("standardization '" + std::string(key) + "' must hold numbers");
+            return Status::invalid_argument("standardization '" + std::string(key) +
+                                            "' must hold numbers");
         }
         double d = v.as_double();
         if (!std::isfinite(d) || std::fabs(d) > 3e38 || (positive && !(d > 0))) {
-            return Status::invalid_argument("standardization '" + std::string(key) + "' holds " +
-                                            std::to_string(d) +
-                                            (positive ? " (must be a positive finite number)"
-                                                      : " (must be a finite float)"));
+            return Status::invalid_argument(
+                "standardization '" + std::string(key) + "' holds " + std::to_string(d) +
+                (positive ? " (must be a positive finite number)" : " (must be a finite float)"));
         }
         out.push_back(static_cast<float>(d));
     }
     return out;
 }
 
-void apply(std::vector<float>& values, const std::vector<float>& mean, const std::vector<float>& std,
-           bool forward) {
+void apply(std::vector<float>& values, const std::vector<float>& mean,
+           const std::vector<float>& std, bool forward) {
     size_t n = mean.size();
     if (n == 0) return;
     for (size_t i = 0; i < values.size(); ++i) {
@@ -68,8 +68,10 @@ void apply(std::vector<float>& values, const std::vector<float>& mean, const std
 }  // namespace
 
 Status ClipOptions::validate() const {
-    if (!(fps > 0 && fps <= 2000)) return Status::invalid_argument("clips: fps must be in (0, 2000]");
-    if (frames < 1 || frames > 100000) return Status::invalid_argument("clips: frames must be in 1..100000");
+    if (!(fps > 0 && fps <= 2000))
+        return Status::invalid_argument("clips: fps must be in (0, 2000]");
+    if (frames < 1 || frames > 100000)
+        return Status::invalid_argument("clips: frames must be in 1..100000");
     if (stride < 1) return Status::invalid_argument("clips: stride must be at least 1 frame");
     FeatureOptions f = features;
     f.fps = fps;
@@ -93,10 +95,11 @@ Result<PreparedFile> prepare_motion(Motion source, const std::string& name,
         prepared.layout = std::move(made).value();
     } else {
         prepared.layout = *layout;
-        std::string difference = describe_skeleton_difference(layout->skeleton, prepared.source.skeleton,
-                                                              "the dataset", "this file");
+        std::string difference = describe_skeleton_difference(
+            layout->skeleton, prepared.source.skeleton, "the dataset", "this file");
         if (!difference.empty()) {
-            return Status::invalid_argument(name + ": skeleton differs from the dataset's: " + difference);
+            return Status::invalid_argument(name +
+                                            ": skeleton differs from the dataset's: " + difference);
         }
     }
     auto resampled = resample(prepared.source, options.fps);
@@ -125,10 +128,12 @@ std::vector<Clip> slice_clips(const EncodedMotion& encoded, const FeatureLayout&
         Clip clip;
         clip.file = file;
         clip.start_frame = start;
-        clip.features.assign(encoded.features.begin() + static_cast<std::ptrdiff_t>(s * f_dim),
-                             encoded.features.begin() + static_cast<std::ptrdiff_t>((s + frames) * f_dim));
-        clip.condition.assign(encoded.condition.begin() + static_cast<std::ptrdiff_t>(s * c_dim),
-                              encoded.condition.begin() + static_cast<std::ptrdiff_t>((s + frames) * c_dim));
+        clip.features.assign(
+            encoded.features.begin() + static_cast<std::ptrdiff_t>(s * f_dim),
+            encoded.features.begin() + static_cast<std::ptrdiff_t>((s + frames) * f_dim));
+        clip.condition.assign(
+            encoded.condition.begin() + static_cast<std::ptrdiff_t>(s * c_dim),
+            encoded.condition.begin() + static_cast<std::ptrdiff_t>((s + frames) * c_dim));
         clips.push_back(std::move(clip));
     }
     return clips;
@@ -139,14 +144,16 @@ Result<Dataset> scan_clips(const std::filesystem::path& dir, const ClipOptions& 
     SB_RETURN_IF_ERROR(options.validate());
     std::error_code ec;
     if (!std::filesystem::is_directory(dir, ec)) {
-        return Status::not_found(dir.string() + ": no such directory (expected a directory of .bvh files)");
+        return Status::not_found(dir.string() +
+                                 ": no such directory (expected a directory of .bvh files)");
     }
     std::vector<std::filesystem::path> paths;
     for (std::filesystem::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
         if (has_bvh_extension(it->path()) && it->is_regular_file(ec)) paths.push_back(it->path());
     }
     if (ec) return Status::io_error(dir.string() + ": cannot list: " + ec.message());
-    if (paths.empty()) return Status::invalid_argument(dir.string() + ": no .bvh files in this directory");
+    if (paths.empty())
+        return Status::invalid_argument(dir.string() + ": no .bvh files in this directory");
     std::sort(paths.begin(), paths.end());
 
     Dataset dataset;
@@ -169,9 +176,10 @@ Result<Dataset> scan_clips(const std::filesystem::path& dir, const ClipOptions& 
                         : Result<PreparedFile>(source.status());
         if (!prepared.ok()) {
             report.status = prepared.status();
-            if (have_layout && report.status.message().find("skeleton differs") != std::string::npos) {
-                report.status = Status::invalid_argument(report.status.message() + " (the dataset's is " +
-                                                         layout_file + ")");
+            if (have_layout &&
+                report.status.message().find("skeleton differs") != std::string::npos) {
+                report.status = Status::invalid_argument(report.status.message() +
+                                                         " (the dataset's is " + layout_file + ")");
             }
             if (visit) visit(report, nullptr);
             dataset.files.push_back(std::move(report));
@@ -242,10 +250,12 @@ json::Value Standardization::to_json() const {
 }
 
 Result<Standardization> Standardization::from_json(const json::Value& value) {
-    if (!value.is_object()) return Status::invalid_argument("standardization must be a JSON object");
+    if (!value.is_object())
+        return Status::invalid_argument("standardization must be a JSON object");
     const json::Object& o = value.as_object();
     SB_RETURN_IF_ERROR(json::only_keys(
-        o, {"version", "feature_mean", "feature_std", "condition_mean", "condition_std"}, "standardization"));
+        o, {"version", "feature_mean", "feature_std", "condition_mean", "condition_std"},
+        "standardization"));
     Standardization s;
     SB_ASSIGN_OR_RETURN(int64_t version, json::get_int(o, "version", 1, 1000));
     if (version != kStandardizationVersion) {
@@ -257,7 +267,8 @@ Result<Standardization> Standardization::from_json(const json::Value& value) {
     SB_ASSIGN_OR_RETURN(s.feature_std, floats_from_json(o, "feature_std", true));
     SB_ASSIGN_OR_RETURN(s.condition_mean, floats_from_json(o, "condition_mean", false));
     SB_ASSIGN_OR_RETURN(s.condition_std, floats_from_json(o, "condition_std", true));
-    if (s.feature_mean.size() != s.feature_std.size() || s.condition_mean.size() != s.condition_std.size()) {
+    if (s.feature_mean.size() != s.feature_std.size() ||
+        s.condition_mean.size() != s.condition_std.size()) {
         return Status::invalid_argument("standardization: mean and std sizes differ");
     }
     return s;
@@ -279,7 +290,8 @@ void Standardization::unstandardize_condition(std::vector<float>& values) const 
 Result<Standardization> compute_standardization(const std::vector<Clip>& clips,
                                                 const FeatureLayout& layout, double min_std) {
     if (clips.empty()) return Status::invalid_argument("standardization: no clips");
-    if (!(min_std > 0)) return Status::invalid_argument("standardization: min_std must be positive");
+    if (!(min_std > 0))
+        return Status::invalid_argument("standardization: min_std must be positive");
     size_t f_dim = static_cast<size_t>(layout.feature_dim());
     size_t c_dim = static_cast<size_t>(layout.condition_dim());
     auto stats = [&](auto member, size_t dim, std::vector<float>& mean_out,
@@ -289,15 +301,16 @@ Result<Standardization> compute_standardization(const std::vector<Clip>& clips,
         for (const Clip& clip : clips) {
             const std::vector<float>& v = clip.*member;
             if (dim == 0 || v.size() % dim != 0) {
-                return Status::invalid_argument("standardization: clip from " + clip.file +
-                                                " has " + std::to_string(v.size()) +
-                                                " values, not a multiple of " + std::to_string(dim));
+                return Status::invalid_argument(
+                    "standardization: clip from " + clip.file + " has " + std::to_string(v.size()) +
+                    " values, not a multiple of " + std::to_string(dim));
             }
             rows += v.size() / dim;
             for (size_t i = 0; i < v.size(); ++i) sum[i % dim] += v[i];
         }
         mean_out.resize(dim);
-        for (size_t c = 0; c < dim; ++c) mean_out[c] = static_cast<float>(sum[c] / static_cast<double>(rows));
+        for (size_t c = 0; c < dim; ++c)
+            mean_out[c] = static_cast<float>(sum[c] / static_cast<double>(rows));
         // Second pass around the mean: no cancellation for channels with a large offset.
         for (const Clip& clip : clips) {
             const std::vector<float>& v = clip.*member;

@@ -16,9 +16,9 @@
 namespace sb::motion {
 
 struct ClipOptions {
-    double fps = 30;    // every file is resampled to this rate (slerp), frames per second
-    int frames = 150;   // frames per clip
-    int stride = 8;     // frames between the starts of consecutive clips
+    double fps = 30;          // every file is resampled to this rate (slerp), frames per second
+    int frames = 150;         // frames per clip
+    int stride = 8;           // frames between the starts of consecutive clips
     FeatureOptions features;  // contact joints and thresholds (its fps is replaced by `fps`)
     BvhReadOptions bvh;       // unit, up axis, size limits
     // false: a file whose skeleton differs from the first good file's fails. true: it is read,
@@ -39,19 +39,19 @@ struct Clip {
 // What happened to one file.
 struct FileReport {
     std::filesystem::path path;
-    Status status;              // ok, or the exact error ("walk.bvh:212: ...")
-    int frames_in = 0;          // frames in the file
-    double fps_in = 0;          // the file's frame rate
-    int joints = 0;             // joints after folding static roots
-    int frames_out = 0;         // frames after resampling to ClipOptions::fps
-    int clips = 0;              // clips it yields
-    BvhReadInfo read;           // the reader's unit, up axis and tolerated irregularities
+    Status status;       // ok, or the exact error ("walk.bvh:212: ...")
+    int frames_in = 0;   // frames in the file
+    double fps_in = 0;   // the file's frame rate
+    int joints = 0;      // joints after folding static roots
+    int frames_out = 0;  // frames after resampling to ClipOptions::fps
+    int clips = 0;       // clips it yields
+    BvhReadInfo read;    // the reader's unit, up axis and tolerated irregularities
     // e.g. "shorter than one clip (120 < 150 frames at 30 fps)"; the reader's notes first
     std::string note;
 };
 
 struct Dataset {
-    FeatureLayout layout;           // from the first good file (in name order)
+    FeatureLayout layout;  // from the first good file (in name order)
     std::vector<Clip> clips;
     std::vector<FileReport> files;  // every .bvh in name order
     int failed_files() const;
@@ -84,7 +84,8 @@ Result<PreparedFile> prepare_file(const std::filesystem::path& path, const ClipO
                                   const FeatureLayout* layout = nullptr);
 // The same for a motion already read; `name` prefixes errors.
 Result<PreparedFile> prepare_motion(Motion source, const std::string& name,
-                                    const ClipOptions& options, const FeatureLayout* layout = nullptr);
+                                    const ClipOptions& options,
+                                    const FeatureLayout* layout = nullptr);
 // Clips of an encoded motion: starts 0, stride, 2 stride, ... while a whole clip fits.
 std::vector<Clip> slice_clips(const EncodedMotion& encoded, const FeatureLayout& layout,
                               const ClipOptions& options, const std::string& file);

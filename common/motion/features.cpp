@@ -42,9 +42,11 @@ std::vector<std::string> name_words(std::string_view name) {
         }
         if (std::isupper(c) && !word.empty()) {
             unsigned char prev = static_cast<unsigned char>(name[i - 1]);
-            bool next_lower = i + 1 < name.size() && std::islower(static_cast<unsigned char>(name[i + 1]));
+            bool next_lower =
+                i + 1 < name.size() && std::islower(static_cast<unsigned char>(name[i + 1]));
             // "leftFoot" -> left|Foot; "LFoot" -> L|Foot; "IK" stays together.
-            if (std::islower(prev) || std::isdigit(prev) || (std::isupper(prev) && next_lower)) flush();
+            if (std::islower(prev) || std::isdigit(prev) || (std::isupper(prev) && next_lower))
+                flush();
         }
         word += static_cast<char>(std::tolower(c));
     }
@@ -55,7 +57,9 @@ std::vector<std::string> name_words(std::string_view name) {
 enum class Side { kNone, kLeft, kRight };
 enum class Part { kNone, kFoot, kToe };
 
-bool is_foot_word(std::string_view w) { return w == "foot" || w == "feet" || w.substr(0, 5) == "ankle"; }
+bool is_foot_word(std::string_view w) {
+    return w == "foot" || w == "feet" || w.substr(0, 5) == "ankle";
+}
 bool is_toe_word(std::string_view w) { return w.substr(0, 3) == "toe"; }
 
 struct NameClass {
@@ -73,8 +77,11 @@ NameClass classify(std::string_view name) {
         if (w == "right" || w == "r" || w == "rt" || w == "rgt") side = Side::kRight;
         // Glued side prefixes: "leftfoot", "lfoot", "rtoe".
         for (auto [prefix, s] : {std::pair<std::string_view, Side>{"left", Side::kLeft},
-                                 {"right", Side::kRight}, {"l", Side::kLeft}, {"r", Side::kRight}}) {
-            if (side == Side::kNone && w.size() > prefix.size() && w.substr(0, prefix.size()) == prefix) {
+                                 {"right", Side::kRight},
+                                 {"l", Side::kLeft},
+                                 {"r", Side::kRight}}) {
+            if (side == Side::kNone && w.size() > prefix.size() &&
+                w.substr(0, prefix.size()) == prefix) {
                 std::string_view tail = std::string_view(w).substr(prefix.size());
                 if (is_foot_word(tail) || is_toe_word(tail)) {
                     side = s;
@@ -83,8 +90,10 @@ NameClass classify(std::string_view name) {
             }
         }
         if (side != Side::kNone && out.side == Side::kNone) out.side = side;
-        if (is_toe_word(rest)) toe = true;
-        else if (is_foot_word(rest)) foot = true;
+        if (is_toe_word(rest))
+            toe = true;
+        else if (is_foot_word(rest))
+            foot = true;
     }
     out.part = toe ? Part::kToe : (foot ? Part::kFoot : Part::kNone);
     return out;
@@ -114,13 +123,15 @@ std::string topology_difference(const Skeleton& a, const Skeleton& b, const std:
     if (a.joints.size() != b.joints.size()) {
         const Skeleton& longer = a.joints.size() > b.joints.size() ? a : b;
         return in_a + " has " + std::to_string(a.joints.size()) + " joints and " + in_b + " has " +
-               std::to_string(b.joints.size()) + " (first extra joint: '" + longer.joints[n].name + "')";
+               std::to_string(b.joints.size()) + " (first extra joint: '" + longer.joints[n].name +
+               "')";
     }
     for (size_t i = 0; i < n; ++i) {
         if (a.joints[i].parent != b.joints[i].parent) {
             auto parent_name = [](const Skeleton& s, size_t j) {
                 int p = s.joints[j].parent;
-                return p < 0 ? std::string("none (root)") : "'" + s.joints[static_cast<size_t>(p)].name + "'";
+                return p < 0 ? std::string("none (root)")
+                             : "'" + s.joints[static_cast<size_t>(p)].name + "'";
             };
             return "joint " + std::to_string(i) + " '" + a.joints[i].name + "' has parent " +
                    parent_name(a, i) + " in " + in_a + " and " + parent_name(b, i) + " in " + in_b;
@@ -143,14 +154,17 @@ std::vector<Vec3> joint_positions(const Motion& motion, const std::vector<int>& 
 
 json::Value vec_json(const Vec3& v) { return json::Array{v.x, v.y, v.z}; }
 
-Result<Vec3> vec_from_json(const json::Object& object, std::string_view key, const std::string& where) {
+Result<Vec3> vec_from_json(const json::Object& object, std::string_view key,
+                           const std::string& where) {
     SB_ASSIGN_OR_RETURN(const json::Array* a, json::get_array(object, key, 3));
-    if (a->size() != 3) return Status::invalid_argument(where + ": '" + std::string(key) + "' must hold 3 numbers");
+    if (a->size() != 3)
+        return Status::invalid_argument(where + ": '" + std::string(key) + "' must hold 3 numbers");
     Vec3 v;
     for (int i = 0; i < 3; ++i) {
         const json::Value& x = (*a)[static_cast<size_t>(i)];
         if (!x.is_number() || !std::isfinite(x.as_double())) {
-            return Status::invalid_argument(where + ": '" + std::string(key) + "' must hold 3 finite numbers");
+            return Status::invalid_argument(where + ": '" + std::string(key) +
+                                            "' must hold 3 finite numbers");
         }
         v[i] = x.as_double();
     }
@@ -167,7 +181,8 @@ json::Value range_json(const ChannelRange& r) {
     return o;
 }
 
-Result<std::vector<ChannelRange>> ranges_from_json(const json::Object& object, std::string_view key) {
+Result<std::vector<ChannelRange>> ranges_from_json(const json::Object& object,
+                                                   std::string_view key) {
     SB_ASSIGN_OR_RETURN(const json::Array* a, json::get_array(object, key, 64));
     std::vector<ChannelRange> out;
     for (const json::Value& v : *a) {
@@ -268,11 +283,11 @@ json::Value FeatureLayout::to_json() const {
 Result<FeatureLayout> FeatureLayout::from_json(const json::Value& value) {
     if (!value.is_object()) return Status::invalid_argument("layout must be a JSON object");
     const json::Object& o = value.as_object();
-    SB_RETURN_IF_ERROR(json::only_keys(o,
-                                       {"version", "fps", "up_axis", "skeleton", "contact_joints",
-                                        "contact_speed", "contact_height", "features", "condition",
-                                        "feature_dim", "condition_dim"},
-                                       "layout"));
+    SB_RETURN_IF_ERROR(
+        json::only_keys(o,
+                        {"version", "fps", "up_axis", "skeleton", "contact_joints", "contact_speed",
+                         "contact_height", "features", "condition", "feature_dim", "condition_dim"},
+                        "layout"));
     FeatureLayout layout;
     SB_ASSIGN_OR_RETURN(int64_t version, json::get_int(o, "version", 1, 1000));
     if (version != kFeatureLayoutVersion) {
@@ -285,12 +300,14 @@ Result<FeatureLayout> FeatureLayout::from_json(const json::Value& value) {
         return Status::invalid_argument("layout fps must be in (0, 2000]");
     }
     SB_ASSIGN_OR_RETURN(std::string up, json::get_string(o, "up_axis", 4));
-    if (up != "Y") return Status::invalid_argument("layout up_axis must be \"Y\", got \"" + up + "\"");
+    if (up != "Y")
+        return Status::invalid_argument("layout up_axis must be \"Y\", got \"" + up + "\"");
 
     SB_ASSIGN_OR_RETURN(const json::Object* sk, json::get_object(o, "skeleton"));
     SB_RETURN_IF_ERROR(
         json::only_keys(*sk, {"joints", "file_unit_in_metres", "file_up"}, "layout skeleton"));
-    SB_ASSIGN_OR_RETURN(layout.skeleton.file_unit_in_metres, json::get_double(*sk, "file_unit_in_metres"));
+    SB_ASSIGN_OR_RETURN(layout.skeleton.file_unit_in_metres,
+                        json::get_double(*sk, "file_unit_in_metres"));
     if (sk->find("file_up") != sk->end()) {
         SB_ASSIGN_OR_RETURN(std::string up_text, json::get_string(*sk, "file_up", 4));
         auto file_up = parse_up_axis(up_text);
@@ -307,7 +324,8 @@ Result<FeatureLayout> FeatureLayout::from_json(const json::Value& value) {
         const json::Value& jv = (*joints)[i];
         if (!jv.is_object()) return Status::invalid_argument(where + " must be an object");
         const json::Object& jo = jv.as_object();
-        SB_RETURN_IF_ERROR(json::only_keys(jo, {"name", "parent", "offset", "channels", "end_site"}, where));
+        SB_RETURN_IF_ERROR(
+            json::only_keys(jo, {"name", "parent", "offset", "channels", "end_site"}, where));
         Joint joint;
         SB_ASSIGN_OR_RETURN(joint.name, json::get_string(jo, "name", 256));
         SB_ASSIGN_OR_RETURN(int64_t parent, json::get_int(jo, "parent", -1, kMaxJoints));
@@ -315,7 +333,8 @@ Result<FeatureLayout> FeatureLayout::from_json(const json::Value& value) {
         SB_ASSIGN_OR_RETURN(joint.offset, vec_from_json(jo, "offset", where));
         SB_ASSIGN_OR_RETURN(const json::Array* channels, json::get_array(jo, "channels", 6));
         for (const json::Value& c : *channels) {
-            if (!c.is_string()) return Status::invalid_argument(where + ": channels must be strings");
+            if (!c.is_string())
+                return Status::invalid_argument(where + ": channels must be strings");
             auto channel = channel_from_name(c.as_string());
             if (!channel.ok()) return channel.status().with_prefix(where);
             joint.channels.push_back(*channel);
@@ -330,7 +349,8 @@ Result<FeatureLayout> FeatureLayout::from_json(const json::Value& value) {
 
     SB_ASSIGN_OR_RETURN(const json::Array* contacts, json::get_array(o, "contact_joints", 64));
     for (const json::Value& c : *contacts) {
-        if (!c.is_string()) return Status::invalid_argument("layout contact_joints must be strings");
+        if (!c.is_string())
+            return Status::invalid_argument("layout contact_joints must be strings");
         if (layout.skeleton.find(c.as_string()) < 0) {
             return Status::invalid_argument("layout contact joint '" + c.as_string() +
                                             "' is not a joint of the skeleton");
@@ -347,7 +367,8 @@ Result<FeatureLayout> FeatureLayout::from_json(const json::Value& value) {
     SB_ASSIGN_OR_RETURN(layout.condition, ranges_from_json(o, "condition"));
     // The ranges follow from the skeleton and contacts; anything else is a corrupt layout.
     std::vector<ChannelRange> features, condition;
-    make_ranges(layout.skeleton.size(), static_cast<int>(layout.contact_joints.size()), features, condition);
+    make_ranges(layout.skeleton.size(), static_cast<int>(layout.contact_joints.size()), features,
+                condition);
     if (features != layout.features || condition != layout.condition) {
         return Status::invalid_argument(
             "layout channel ranges do not match its skeleton and contact joints (corrupt or from "
@@ -365,7 +386,7 @@ Result<FeatureLayout> FeatureLayout::from_json(const json::Value& value) {
 }
 
 std::string describe_skeleton_difference(const Skeleton& a, const Skeleton& b,
-                                        const std::string& in_a, const std::string& in_b) {
+                                         const std::string& in_a, const std::string& in_b) {
     std::string topology = topology_difference(a, b, in_a, in_b);
     if (!topology.empty()) return topology;
     for (size_t i = 1; i < a.joints.size(); ++i) {
@@ -386,8 +407,8 @@ std::string describe_skeleton_difference(const Skeleton& a, const Skeleton& b,
         }
         double angle = degrees(std::acos(std::clamp(dot(oa, ob) / (la * lb), -1.0, 1.0)));
         if (angle > kBoneDirectionDegrees) {
-            return "joint '" + name + "' rest direction differs by " + format_double(angle, "%.0f") +
-                   " degrees between " + in_a + " and " + in_b +
+            return "joint '" + name + "' rest direction differs by " +
+                   format_double(angle, "%.0f") + " degrees between " + in_a + " and " + in_b +
                    " (another rest pose, e.g. T-pose vs A-pose?)";
         }
     }
@@ -412,16 +433,18 @@ std::string describe_difference(const FeatureLayout& a, const FeatureLayout& b,
             for (const std::string& n : names) out += (out.empty() ? "'" : ", '") + n + "'";
             return out.empty() ? std::string("none") : out;
         };
-        return "contact joints are " + list(a.contact_joints) + " in " + in_a + " and " + list(b.contact_joints) + " in " + in_b;
+        return "contact joints are " + list(a.contact_joints) + " in " + in_a + " and " +
+               list(b.contact_joints) + " in " + in_b;
     }
     if (a.contact_speed != b.contact_speed || a.contact_height != b.contact_height) {
-        return "contact thresholds differ (" + in_a + ": " + format_double(a.contact_speed) + " m/s, " +
-               format_double(a.contact_height) + " m; " + in_b + ": " + format_double(b.contact_speed) +
-               " m/s, " + format_double(b.contact_height) + " m)";
+        return "contact thresholds differ (" + in_a + ": " + format_double(a.contact_speed) +
+               " m/s, " + format_double(a.contact_height) + " m; " + in_b + ": " +
+               format_double(b.contact_speed) + " m/s, " + format_double(b.contact_height) + " m)";
     }
     if (a.features != b.features || a.condition != b.condition) {
-        return "feature channels differ (F = " + std::to_string(a.feature_dim()) + ", C = " +
-               std::to_string(a.condition_dim()) + " in " + in_a + "; F = " + std::to_string(b.feature_dim()) +
+        return "feature channels differ (F = " + std::to_string(a.feature_dim()) +
+               ", C = " + std::to_string(a.condition_dim()) + " in " + in_a +
+               "; F = " + std::to_string(b.feature_dim()) +
                ", C = " + std::to_string(b.condition_dim()) + " in " + in_b + ")";
     }
     return "";
@@ -430,7 +453,8 @@ std::string describe_difference(const FeatureLayout& a, const FeatureLayout& b,
 // ---- making a layout -----------------------------------------------------------------------
 
 Status FeatureOptions::validate() const {
-    if (!(fps > 0 && fps <= 2000)) return Status::invalid_argument("features: fps must be in (0, 2000]");
+    if (!(fps > 0 && fps <= 2000))
+        return Status::invalid_argument("features: fps must be in (0, 2000]");
     if (!(contact_speed > 0) || !std::isfinite(contact_speed)) {
         return Status::invalid_argument("features: contact speed must be positive (m/s)");
     }
@@ -474,8 +498,8 @@ Result<std::vector<int>> find_contact_joints(const Skeleton& skeleton) {
         return Status::invalid_argument(
             std::string("no ") + missing +
             " foot joint found by name (looked for left/right + foot, ankle or toe, e.g. LeftFoot, "
-            "l_ankle, lToe, mixamorig:RightToeBase); joints: " + names +
-            " (name the contact joints explicitly in the feature options)");
+            "l_ankle, lToe, mixamorig:RightToeBase); joints: " +
+            names + " (name the contact joints explicitly in the feature options)");
     }
     std::vector<int> out;
     for (int s = 0; s < 2; ++s) {
@@ -496,11 +520,13 @@ Result<FeatureLayout> make_layout(const Skeleton& skeleton, const FeatureOptions
     layout.contact_height = options.contact_height;
     if (options.contact_joints.empty()) {
         SB_ASSIGN_OR_RETURN(std::vector<int> contacts, find_contact_joints(skeleton));
-        for (int c : contacts) layout.contact_joints.push_back(skeleton.joints[static_cast<size_t>(c)].name);
+        for (int c : contacts)
+            layout.contact_joints.push_back(skeleton.joints[static_cast<size_t>(c)].name);
     } else {
         for (const std::string& name : options.contact_joints) {
             if (skeleton.find(name) < 0) {
-                return Status::invalid_argument("contact joint '" + name + "' is not in the skeleton");
+                return Status::invalid_argument("contact joint '" + name +
+                                                "' is not in the skeleton");
             }
             layout.contact_joints.push_back(name);
         }
@@ -514,14 +540,16 @@ Result<FeatureLayout> make_layout(const Skeleton& skeleton, const FeatureOptions
 
 Result<EncodedMotion> encode_motion(const FeatureLayout& layout, const Motion& motion) {
     SB_RETURN_IF_ERROR(motion.validate());
-    std::string topology = topology_difference(layout.skeleton, motion.skeleton, "the layout", "the motion");
+    std::string topology =
+        topology_difference(layout.skeleton, motion.skeleton, "the layout", "the motion");
     if (!topology.empty()) {
-        return Status::invalid_argument("the motion's skeleton differs from the feature layout's: " + topology);
+        return Status::invalid_argument(
+            "the motion's skeleton differs from the feature layout's: " + topology);
     }
     if (std::fabs(motion.fps - layout.fps) > 1e-6 * layout.fps) {
-        return Status::invalid_argument("motion is at " + format_double(motion.fps, "%g") +
-                                        " fps but the features are at " + format_double(layout.fps, "%g") +
-                                        " fps (resample it first)");
+        return Status::invalid_argument(
+            "motion is at " + format_double(motion.fps, "%g") + " fps but the features are at " +
+            format_double(layout.fps, "%g") + " fps (resample it first)");
     }
     const size_t t_count = static_cast<size_t>(motion.frames());
     const size_t j_count = static_cast<size_t>(motion.joints());
@@ -557,7 +585,8 @@ Result<EncodedMotion> encode_motion(const FeatureLayout& layout, const Motion& m
         c[2] = static_cast<float>(wrap_angle(heading[t + 1] - heading[t]) * motion.fps);
     }
     if (t_count > 1) {
-        std::copy_n(&out.condition[(t_count - 2) * c_dim], c_dim, &out.condition[(t_count - 1) * c_dim]);
+        std::copy_n(&out.condition[(t_count - 2) * c_dim], c_dim,
+                    &out.condition[(t_count - 1) * c_dim]);
     }
     // Contacts: slow and near the joint's lowest height in this motion.
     std::vector<int> contacts = layout.contact_indices();
@@ -586,26 +615,30 @@ Result<EncodedMotion> encode_motion(const FeatureLayout& layout, const Motion& m
 
 Result<Motion> decode_motion(const FeatureLayout& layout, const EncodedMotion& encoded,
                              const Skeleton& skeleton) {
-    std::string topology = topology_difference(layout.skeleton, skeleton, "the layout", "the skeleton");
+    std::string topology =
+        topology_difference(layout.skeleton, skeleton, "the layout", "the skeleton");
     if (!topology.empty()) {
-        return Status::invalid_argument("decode: the skeleton differs from the feature layout's: " + topology);
+        return Status::invalid_argument("decode: the skeleton differs from the feature layout's: " +
+                                        topology);
     }
     const size_t t_count = static_cast<size_t>(std::max(encoded.frames, 0));
     const size_t j_count = static_cast<size_t>(skeleton.size());
     const size_t f_dim = static_cast<size_t>(layout.feature_dim());
     const size_t c_dim = static_cast<size_t>(layout.condition_dim());
     if (encoded.features.size() != t_count * f_dim || encoded.condition.size() != t_count * c_dim) {
-        return Status::invalid_argument(
-            "decode: " + std::to_string(encoded.features.size()) + " feature and " +
-            std::to_string(encoded.condition.size()) + " condition values for " +
-            std::to_string(t_count) + " frames (expected " + std::to_string(t_count * f_dim) +
-            " and " + std::to_string(t_count * c_dim) + ")");
+        return Status::invalid_argument("decode: " + std::to_string(encoded.features.size()) +
+                                        " feature and " + std::to_string(encoded.condition.size()) +
+                                        " condition values for " + std::to_string(t_count) +
+                                        " frames (expected " + std::to_string(t_count * f_dim) +
+                                        " and " + std::to_string(t_count * c_dim) + ")");
     }
     for (float v : encoded.features) {
-        if (!std::isfinite(v)) return Status::invalid_argument("decode: a feature value is not finite");
+        if (!std::isfinite(v))
+            return Status::invalid_argument("decode: a feature value is not finite");
     }
     for (float v : encoded.condition) {
-        if (!std::isfinite(v)) return Status::invalid_argument("decode: a condition value is not finite");
+        if (!std::isfinite(v))
+            return Status::invalid_argument("decode: a condition value is not finite");
     }
     Motion motion;
     motion.skeleton = skeleton;
@@ -613,13 +646,12 @@ Result<Motion> decode_motion(const FeatureLayout& layout, const EncodedMotion& e
     motion.root_position.reserve(t_count);
     motion.local_rotation.reserve(t_count * j_count);
     double x = encoded.start.x, z = encoded.start.z, heading = encoded.start.heading;
-    auto six_at = [](const float* p) {
-        return Rot6{p[0], p[1], p[2], p[3], p[4], p[5]};
-    };
+    auto six_at = [](const float* p) { return Rot6{p[0], p[1], p[2], p[3], p[4], p[5]}; };
     for (size_t t = 0; t < t_count; ++t) {
         const float* f = &encoded.features[t * f_dim];
         motion.root_position.push_back({x, static_cast<double>(f[0]), z});
-        motion.local_rotation.push_back(normalized(quat_from_heading(heading) * quat_from_rot6(six_at(f + 1))));
+        motion.local_rotation.push_back(
+            normalized(quat_from_heading(heading) * quat_from_rot6(six_at(f + 1))));
         for (size_t j = 1; j < j_count; ++j) {
             motion.local_rotation.push_back(quat_from_rot6(six_at(f + 7 + 6 * (j - 1))));
         }

@@ -35,7 +35,7 @@ constexpr int kConditionDim = 3;
 
 // A named range of channels [begin, end).
 struct ChannelRange {
-    std::string name;   // "root_height", "root_tilt_6d", "joint_rotation_6d", "foot_contact", ...
+    std::string name;  // "root_height", "root_tilt_6d", "joint_rotation_6d", "foot_contact", ...
     int begin = 0;
     int end = 0;
     bool contact = false;  // foot-contact flags (0/1) rather than motion values
@@ -85,7 +85,8 @@ std::string describe_difference(const FeatureLayout& a, const FeatureLayout& b,
 // between actors (bone lengths within a factor of 1.5, directions within 25 degrees, offsets
 // shorter than 2 cm within 2 cm).
 std::string describe_skeleton_difference(const Skeleton& a, const Skeleton& b,
-                                        const std::string& in_a = "A", const std::string& in_b = "B");
+                                         const std::string& in_a = "A",
+                                         const std::string& in_b = "B");
 
 // How features are made from a skeleton.
 struct FeatureOptions {

@@ -50,9 +50,9 @@ Status Motion::validate() const {
     for (size_t i = 0; i < local_translation.size(); ++i) {
         const Vec3& p = local_translation[i];
         if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
-            return Status::invalid_argument("motion: translation of frame " + std::to_string(i / j) +
-                                            ", joint '" + skeleton.joints[i % j].name +
-                                            "' is not finite");
+            return Status::invalid_argument("motion: translation of frame " +
+                                            std::to_string(i / j) + ", joint '" +
+                                            skeleton.joints[i % j].name + "' is not finite");
         }
     }
     return {};
@@ -70,8 +70,8 @@ void fk_frame(const Motion& motion, int frame, Vec3* positions, Quat* rotations)
             rotations[j] = local;
         } else {
             size_t p = static_cast<size_t>(parent);
-            positions[j] = positions[p] +
-                           rotate(rotations[p], motion.translation(frame, static_cast<int>(j)));
+            positions[j] =
+                positions[p] + rotate(rotations[p], motion.translation(frame, static_cast<int>(j)));
             rotations[j] = normalized(rotations[p] * local);
         }
     }
@@ -174,8 +174,8 @@ Result<Motion> resample(const Motion& motion, double fps) {
         size_t ia = static_cast<size_t>(a), ib = static_cast<size_t>(b);
         out.root_position.push_back(lerp(motion.root_position[ia], motion.root_position[ib], u));
         for (size_t q = 0; q < j; ++q) {
-            out.local_rotation.push_back(slerp(motion.local_rotation[ia * j + q],
-                                               motion.local_rotation[ib * j + q], u));
+            out.local_rotation.push_back(
+                slerp(motion.local_rotation[ia * j + q], motion.local_rotation[ib * j + q], u));
             if (translated) {
                 out.local_translation.push_back(lerp(motion.local_translation[ia * j + q],
                                                      motion.local_translation[ib * j + q], u));

@@ -15,9 +15,9 @@ namespace sb::motion {
 // the root's translation is root_position[t] (the BVH position channels replace the offset).
 struct Motion {
     Skeleton skeleton;
-    double fps = 30;                     // frames per second
-    std::vector<Vec3> root_position;     // [T] metres, world
-    std::vector<Quat> local_rotation;    // [T * J] unit quaternions, sign-continuous over time
+    double fps = 30;                   // frames per second
+    std::vector<Vec3> root_position;   // [T] metres, world
+    std::vector<Quat> local_rotation;  // [T * J] unit quaternions, sign-continuous over time
     // [T * J] metres, or empty. Only files with position channels on non-root joints fill it
     // (those channels replace the OFFSET per frame); entry (t, 0) is unused (root_position).
     std::vector<Vec3> local_translation;
@@ -53,7 +53,7 @@ Result<Motion> resample(const Motion& motion, double fps);
 struct MotionError {
     double joint_mean_mm = 0;  // hip-relative joint positions (joint minus root, world axes)
     double joint_max_mm = 0;
-    double root_mean_cm = 0;   // root position (the path and the height)
+    double root_mean_cm = 0;  // root position (the path and the height)
     double root_max_cm = 0;
 };
 // InvalidArgument unless both have the same frame and joint counts.

@@ -71,13 +71,13 @@ Quat slerp(const Quat& a, const Quat& b_in, double t) {
     double theta = 2 * std::atan2(std::sqrt(dot(diff, diff)), std::sqrt(dot(sum, sum)));
     if (theta < 1e-6) {
         // Normalized lerp differs from slerp by O(theta^3): below rounding here.
-        return normalized(Quat{a.w + (b.w - a.w) * t, a.x + (b.x - a.x) * t,
-                               a.y + (b.y - a.y) * t, a.z + (b.z - a.z) * t});
+        return normalized(Quat{a.w + (b.w - a.w) * t, a.x + (b.x - a.x) * t, a.y + (b.y - a.y) * t,
+                               a.z + (b.z - a.z) * t});
     }
     double sa = std::sin((1 - t) * theta) / std::sin(theta);
     double sb = std::sin(t * theta) / std::sin(theta);
-    return normalized(Quat{sa * a.w + sb * b.w, sa * a.x + sb * b.x, sa * a.y + sb * b.y,
-                           sa * a.z + sb * b.z});
+    return normalized(
+        Quat{sa * a.w + sb * b.w, sa * a.x + sb * b.x, sa * a.y + sb * b.y, sa * a.z + sb * b.z});
 }
 
 Mat3 operator*(const Mat3& a, const Mat3& b) {
@@ -137,9 +137,12 @@ Quat quat_from_matrix(const Mat3& r) {
 
 Vec3 axis_vector(Axis axis) {
     switch (axis) {
-        case Axis::kX: return {1, 0, 0};
-        case Axis::kY: return {0, 1, 0};
-        case Axis::kZ: return {0, 0, 1};
+        case Axis::kX:
+            return {1, 0, 0};
+        case Axis::kY:
+            return {0, 1, 0};
+        case Axis::kZ:
+            return {0, 0, 1};
     }
     return {};
 }
@@ -148,31 +151,43 @@ char axis_letter(Axis axis) { return static_cast<char>('X' + static_cast<int>(ax
 
 std::array<Axis, 3> euler_axes(EulerOrder order) {
     switch (order) {
-        case EulerOrder::kXYZ: return {Axis::kX, Axis::kY, Axis::kZ};
-        case EulerOrder::kXZY: return {Axis::kX, Axis::kZ, Axis::kY};
-        case EulerOrder::kYXZ: return {Axis::kY, Axis::kX, Axis::kZ};
-        case EulerOrder::kYZX: return {Axis::kY, Axis::kZ, Axis::kX};
-        case EulerOrder::kZXY: return {Axis::kZ, Axis::kX, Axis::kY};
-        case EulerOrder::kZYX: return {Axis::kZ, Axis::kY, Axis::kX};
+        case EulerOrder::kXYZ:
+            return {Axis::kX, Axis::kY, Axis::kZ};
+        case EulerOrder::kXZY:
+            return {Axis::kX, Axis::kZ, Axis::kY};
+        case EulerOrder::kYXZ:
+            return {Axis::kY, Axis::kX, Axis::kZ};
+        case EulerOrder::kYZX:
+            return {Axis::kY, Axis::kZ, Axis::kX};
+        case EulerOrder::kZXY:
+            return {Axis::kZ, Axis::kX, Axis::kY};
+        case EulerOrder::kZYX:
+            return {Axis::kZ, Axis::kY, Axis::kX};
     }
     return {Axis::kX, Axis::kY, Axis::kZ};
 }
 
 std::string_view euler_order_name(EulerOrder order) {
     switch (order) {
-        case EulerOrder::kXYZ: return "XYZ";
-        case EulerOrder::kXZY: return "XZY";
-        case EulerOrder::kYXZ: return "YXZ";
-        case EulerOrder::kYZX: return "YZX";
-        case EulerOrder::kZXY: return "ZXY";
-        case EulerOrder::kZYX: return "ZYX";
+        case EulerOrder::kXYZ:
+            return "XYZ";
+        case EulerOrder::kXZY:
+            return "XZY";
+        case EulerOrder::kYXZ:
+            return "YXZ";
+        case EulerOrder::kYZX:
+            return "YZX";
+        case EulerOrder::kZXY:
+            return "ZXY";
+        case EulerOrder::kZYX:
+            return "ZYX";
     }
     return "?";
 }
 
 Result<EulerOrder> euler_order_from_axes(const std::array<Axis, 3>& axes) {
-    for (EulerOrder order : {EulerOrder::kXYZ, EulerOrder::kXZY, EulerOrder::kYXZ,
-                             EulerOrder::kYZX, EulerOrder::kZXY, EulerOrder::kZYX}) {
+    for (EulerOrder order : {EulerOrder::kXYZ, EulerOrder::kXZY, EulerOrder::kYXZ, EulerOrder::kYZX,
+                             EulerOrder::kZXY, EulerOrder::kZYX}) {
         if (euler_axes(order) == axes) return order;
     }
     return Status::invalid_argument(std::string("rotation axes ") + axis_letter(axes[0]) +

@@ -7,12 +7,18 @@ namespace sb::motion {
 
 std::string_view channel_name(Channel channel) {
     switch (channel) {
-        case Channel::kXposition: return "Xposition";
-        case Channel::kYposition: return "Yposition";
-        case Channel::kZposition: return "Zposition";
-        case Channel::kXrotation: return "Xrotation";
-        case Channel::kYrotation: return "Yrotation";
-        case Channel::kZrotation: return "Zrotation";
+        case Channel::kXposition:
+            return "Xposition";
+        case Channel::kYposition:
+            return "Yposition";
+        case Channel::kZposition:
+            return "Zposition";
+        case Channel::kXrotation:
+            return "Xrotation";
+        case Channel::kYrotation:
+            return "Yrotation";
+        case Channel::kZrotation:
+            return "Zrotation";
     }
     return "?";
 }
@@ -25,11 +31,14 @@ bool is_position(Channel channel) {
 Axis channel_axis(Channel channel) {
     switch (channel) {
         case Channel::kXposition:
-        case Channel::kXrotation: return Axis::kX;
+        case Channel::kXrotation:
+            return Axis::kX;
         case Channel::kYposition:
-        case Channel::kYrotation: return Axis::kY;
+        case Channel::kYrotation:
+            return Axis::kY;
         case Channel::kZposition:
-        case Channel::kZrotation: return Axis::kZ;
+        case Channel::kZrotation:
+            return Axis::kZ;
     }
     return Axis::kX;
 }
@@ -120,7 +129,8 @@ Status Skeleton::validate() const {
     for (size_t i = 0; i < joints.size(); ++i) {
         const Joint& j = joints[i];
         if (j.name.empty()) {
-            return Status::invalid_argument("skeleton: joint " + std::to_string(i) + " has no name");
+            return Status::invalid_argument("skeleton: joint " + std::to_string(i) +
+                                            " has no name");
         }
         if (!names.insert(j.name).second) {
             return Status::invalid_argument("skeleton: two joints are named '" + j.name + "'");

@@ -19,10 +19,10 @@ Axis channel_axis(Channel channel);
 // One joint of a hierarchy. Offsets are in metres, whatever the unit of the file.
 struct Joint {
     std::string name;
-    int parent = -1;                  // index into Skeleton::joints; -1 for the root
-    Vec3 offset;                      // rest translation relative to the parent, metres
-    std::vector<Channel> channels;    // as in the file (0..6, no channel twice)
-    std::optional<Vec3> end_site;     // BVH "End Site" offset (metres) when the joint has one
+    int parent = -1;                // index into Skeleton::joints; -1 for the root
+    Vec3 offset;                    // rest translation relative to the parent, metres
+    std::vector<Channel> channels;  // as in the file (0..6, no channel twice)
+    std::optional<Vec3> end_site;   // BVH "End Site" offset (metres) when the joint has one
 
     bool operator==(const Joint&) const = default;
 };
@@ -31,9 +31,9 @@ struct Joint {
 // Hips, say). The reader folds it into the root and remembers it here, so that the writer can
 // put it back and the file keeps the hierarchy it came with.
 struct StaticRoot {
-    Joint joint;            // name, offset, channels as in the file (parent -1 for the outermost)
-    Vec3 translation;       // its constant translation (position channels or offset), metres
-    Quat rotation;          // its constant rotation
+    Joint joint;       // name, offset, channels as in the file (parent -1 for the outermost)
+    Vec3 translation;  // its constant translation (position channels or offset), metres
+    Quat rotation;     // its constant rotation
 
     bool operator==(const StaticRoot&) const = default;
 };

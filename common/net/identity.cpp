@@ -139,8 +139,8 @@ std::string secret_identity_to_json(const SecretIdentity& identity) {
 
 Result<PublicIdentity> parse_public_identity(std::string_view text) {
     SB_ASSIGN_OR_RETURN(json::Object object, parse_object(text));
-    SB_RETURN_IF_ERROR(
-        json::only_keys(object, {"curve_public", "ed25519_public", "format", "version"}, "key file"));
+    SB_RETURN_IF_ERROR(json::only_keys(
+        object, {"curve_public", "ed25519_public", "format", "version"}, "key file"));
     SB_RETURN_IF_ERROR(check_header(object, kPublicFormat));
     PublicIdentity identity;
     SB_ASSIGN_OR_RETURN(identity.signing_key, hex32(object, "ed25519_public"));
@@ -150,10 +150,10 @@ Result<PublicIdentity> parse_public_identity(std::string_view text) {
 
 Result<SecretIdentity> parse_secret_identity(std::string_view text) {
     SB_ASSIGN_OR_RETURN(json::Object object, parse_object(text));
-    SB_RETURN_IF_ERROR(json::only_keys(object,
-                                       {"curve_public", "curve_secret", "ed25519_public",
-                                        "ed25519_secret", "format", "version"},
-                                       "key file"));
+    SB_RETURN_IF_ERROR(json::only_keys(
+        object,
+        {"curve_public", "curve_secret", "ed25519_public", "ed25519_secret", "format", "version"},
+        "key file"));
     SB_RETURN_IF_ERROR(check_header(object, kSecretFormat));
     SecretIdentity identity;
     SB_ASSIGN_OR_RETURN(identity.public_identity.signing_key, hex32(object, "ed25519_public"));
@@ -189,7 +189,8 @@ Status write_identity(const std::filesystem::path& dir, std::string_view stem,
     }
     SB_RETURN_IF_ERROR(util::ensure_directory(dir));
     SB_RETURN_IF_ERROR(util::write_file_atomic(key_path, secret_identity_to_json(identity), 0600));
-    return util::write_file_atomic(pub_path, public_identity_to_json(identity.public_identity), 0644);
+    return util::write_file_atomic(pub_path, public_identity_to_json(identity.public_identity),
+                                   0644);
 }
 
 Result<PublicIdentity> read_public_identity(const std::filesystem::path& path) {
@@ -204,8 +205,9 @@ Result<PublicIdentity> read_public_identity(const std::filesystem::path& path) {
 Result<SecretIdentity> read_secret_identity(const std::filesystem::path& path) {
     struct stat info {};
     if (::stat(path.c_str(), &info) != 0) {
-        return Status::not_found(path.string() + ": no such key file (make one with "
-                                                 "`site_trainer keygen --out DIR`)");
+        return Status::not_found(path.string() +
+                                 ": no such key file (make one with "
+                                 "`site_trainer keygen --out DIR`)");
     }
     if ((info.st_mode & 077) != 0) {
         char mode[8];

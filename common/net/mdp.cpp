@@ -9,7 +9,9 @@ namespace sb::net::mdp {
 
 namespace {
 
-Status invalid(std::string message) { return Status::invalid_argument("mdp: " + std::move(message)); }
+Status invalid(std::string message) {
+    return Status::invalid_argument("mdp: " + std::move(message));
+}
 
 bool is_hex(std::string_view text, size_t length) {
     if (text.size() != length) return false;
@@ -98,11 +100,16 @@ constexpr uint64_t kMaxStreamPart = 2ull << 30;  // = bundle_check.h's weights b
 
 std::string_view command_name(Command command) {
     switch (command) {
-        case Command::kReady: return "READY";
-        case Command::kRequest: return "REQUEST";
-        case Command::kReply: return "REPLY";
-        case Command::kHeartbeat: return "HEARTBEAT";
-        case Command::kDisconnect: return "DISCONNECT";
+        case Command::kReady:
+            return "READY";
+        case Command::kRequest:
+            return "REQUEST";
+        case Command::kReply:
+            return "REPLY";
+        case Command::kHeartbeat:
+            return "HEARTBEAT";
+        case Command::kDisconnect:
+            return "DISCONNECT";
     }
     return "?";
 }
@@ -137,7 +144,8 @@ Result<Message> decode(std::span<const std::string_view> frames) {
         message.body.assign(frames.begin() + 3, frames.end());
         return Message(std::move(message));
     }
-    if (frames[1] != kWorkerProtocol) return invalid("unknown protocol (expected MDPW01 or MDPC01)");
+    if (frames[1] != kWorkerProtocol)
+        return invalid("unknown protocol (expected MDPW01 or MDPC01)");
     if (frames[2].size() != 1 || frames[2][0] < 1 || frames[2][0] > 5) {
         return invalid("unknown worker command");
     }

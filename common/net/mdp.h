@@ -49,10 +49,10 @@ constexpr int kBodyVersion = 1;
 
 // ---- limits (checked before anything is copied) ---------------------------------------------
 constexpr size_t kMaxServiceBytes = 64;
-constexpr size_t kMaxJobBytes = 32;             // the job token
-constexpr size_t kMaxBodyFrames = 3;            // REQUEST: job header, transfer header, BVH
+constexpr size_t kMaxJobBytes = 32;   // the job token
+constexpr size_t kMaxBodyFrames = 3;  // REQUEST: job header, transfer header, BVH
 constexpr size_t kMaxFrames = 5 + kMaxBodyFrames;
-constexpr size_t kMaxBodyHeaderBytes = 4096;    // job header, fetch and chunk JSON
+constexpr size_t kMaxBodyHeaderBytes = 4096;     // job header, fetch and chunk JSON
 constexpr size_t kMaxBodyFrameBytes = 8u << 20;  // = protocol.h's kMaxPayloadBytes
 
 enum class Command : uint8_t {
@@ -66,13 +66,13 @@ std::string_view command_name(Command command);
 
 struct WorkerMessage {
     Command command = Command::kHeartbeat;
-    std::string service;                  // READY only
-    std::string job;                      // REQUEST and REPLY only
-    std::vector<std::string_view> body;   // REQUEST and REPLY only; refers into the frames decoded
+    std::string service;                 // READY only
+    std::string job;                     // REQUEST and REPLY only
+    std::vector<std::string_view> body;  // REQUEST and REPLY only; refers into the frames decoded
 };
 struct ClientMessage {
     std::string service;
-    std::vector<std::string_view> body;   // at least one frame
+    std::vector<std::string_view> body;  // at least one frame
 };
 using Message = std::variant<WorkerMessage, ClientMessage>;
 
@@ -116,12 +116,12 @@ Result<ModelFetch> decode_model_fetch(std::string_view bytes);
 // One chunk of the stream; the bytes are the next body frame.
 struct ModelChunk {
     ModelRef model;
-    std::string site;            // the publishing site
-    std::string site_key;        // its registered Ed25519 public key, 64 hex digits
+    std::string site;      // the publishing site
+    std::string site_key;  // its registered Ed25519 public key, 64 hex digits
     uint64_t manifest_bytes = 0;
     uint64_t signature_bytes = 0;
     uint64_t weights_bytes = 0;
-    uint64_t offset = 0;         // of this chunk
+    uint64_t offset = 0;  // of this chunk
     uint64_t total() const { return manifest_bytes + signature_bytes + weights_bytes; }
 };
 std::string encode_model_chunk(const ModelChunk& chunk);

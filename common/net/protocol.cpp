@@ -27,8 +27,8 @@ bool is_hex(std::string_view text, size_t length) {
 
 Result<json::Object> parse_header(std::string_view header) {
     if (header.size() > kMaxHeaderBytes) {
-        return invalid("header of " + std::to_string(header.size()) + " bytes exceeds the limit of " +
-                       std::to_string(kMaxHeaderBytes));
+        return invalid("header of " + std::to_string(header.size()) +
+                       " bytes exceeds the limit of " + std::to_string(kMaxHeaderBytes));
     }
     json::ParseOptions options;
     options.max_bytes = kMaxHeaderBytes;
@@ -176,8 +176,9 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
         }
         PublishChunkRequest r;
         SB_ASSIGN_OR_RETURN(r.upload, get_hex(h, "upload", 32));
-        SB_ASSIGN_OR_RETURN(r.offset, get_u64(h, "offset", 0,
-                                              kMaxManifestBytes + kSignatureBytes + kMaxWeightsBytes));
+        SB_ASSIGN_OR_RETURN(
+            r.offset,
+            get_u64(h, "offset", 0, kMaxManifestBytes + kSignatureBytes + kMaxWeightsBytes));
         return RequestBody(std::move(r));
     }
     if (kind == "publish-commit") {
@@ -188,12 +189,12 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
         return RequestBody(std::move(r));
     }
     if (kind == "transfer") {
-        SB_RETURN_IF_ERROR(json::only_keys(h,
-                                           {"v", "kind", "id", "from", "to", "method", "steps",
-                                            "keyframes", "alpha", "seed", "from_version",
-                                            "to_version", "blend_frames", "keyframe_restyle",
-                                            "renoise_time", "path_guidance", "receipt"},
-                                           kind));
+        SB_RETURN_IF_ERROR(
+            json::only_keys(h,
+                            {"v", "kind", "id", "from", "to", "method", "steps", "keyframes",
+                             "alpha", "seed", "from_version", "to_version", "blend_frames",
+                             "keyframe_restyle", "renoise_time", "path_guidance", "receipt"},
+                            kind));
         SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
         if (frames[1].empty()) return invalid("transfer needs a BVH motion as its payload");
         TransferRequest r;
@@ -295,11 +296,11 @@ Result<ReplyBody> decode_reply_body(const Envelope& envelope, const json::Object
         return ReplyBody(std::move(r));
     }
     if (kind == "receipt") {
-        SB_RETURN_IF_ERROR(json::only_keys(h,
-                                           {"v", "kind", "id", "style", "version", "site",
-                                            "manifest_sha256", "weights_sha256", "audit_seq",
-                                            "audit_hash", "time", "signature"},
-                                           kind));
+        SB_RETURN_IF_ERROR(
+            json::only_keys(h,
+                            {"v", "kind", "id", "style", "version", "site", "manifest_sha256",
+                             "weights_sha256", "audit_seq", "audit_hash", "time", "signature"},
+                            kind));
         SB_RETURN_IF_ERROR(check_payload(frames, false, kind));
         SB_ASSIGN_OR_RETURN(ReceiptReply r, receipt_fields(h));
         return ReplyBody(std::move(r));
@@ -365,16 +366,17 @@ std::string safe_message(std::string_view message, size_t max_length) {
 }
 
 std::string_view request_kind(const RequestBody& body) {
-    return std::visit(Overloaded{
-                          [](const PingRequest&) { return std::string_view("ping"); },
-                          [](const ListModelsRequest&) { return std::string_view("list-models"); },
-                          [](const PublishBeginRequest&) { return std::string_view("publish-begin"); },
-                          [](const PublishChunkRequest&) { return std::string_view("publish-chunk"); },
-                          [](const PublishCommitRequest&) { return std::string_view("publish-commit"); },
-                          [](const TransferRequest&) { return std::string_view("transfer"); },
-                          [](const AuditHeadRequest&) { return std::string_view("audit-head"); },
-                      },
-                      body);
+    return std::visit(
+        Overloaded{
+            [](const PingRequest&) { return std::string_view("ping"); },
+            [](const ListModelsRequest&) { return std::string_view("list-models"); },
+            [](const PublishBeginRequest&) { return std::string_view("publish-begin"); },
+            [](const PublishChunkRequest&) { return std::string_view("publish-chunk"); },
+            [](const PublishCommitRequest&) { return std::string_view("publish-commit"); },
+            [](const TransferRequest&) { return std::string_view("transfer"); },
+            [](const AuditHeadRequest&) { return std::string_view("audit-head"); },
+        },
+        body);
 }
 
 std::string_view reply_kind(const ReplyBody& body) {
@@ -445,7 +447,8 @@ std::vector<std::string> encode_reply(const Reply& reply) {
                    },
                    [&](const ModelsReply& r) {
                        json::Array list;
-                       for (const ModelInfo& info : r.models) list.push_back(model_info_to_json(info));
+                       for (const ModelInfo& info : r.models)
+                           list.push_back(model_info_to_json(info));
                        h["count"] = static_cast<int64_t>(list.size());
                        payload = json::dump(json::Value(std::move(list)));
                    },
@@ -577,12 +580,12 @@ json::Object transfer_receipt_to_json(const TransferReceipt& receipt) {
 Result<TransferReceipt> transfer_receipt_from_json(const json::Value& value) {
     if (!value.is_object()) return invalid("a transfer receipt must be a JSON object");
     const json::Object& o = value.as_object();
-    SB_RETURN_IF_ERROR(json::only_keys(o,
-                                       {"format", "v", "coordinator_key", "client", "from",
-                                        "from_version", "to", "to_version", "request_seq",
-                                        "motion_sha256", "audit_seq", "audit_hash", "time",
-                                        "output_sha256", "output_bytes", "signature"},
-                                       "transfer receipt"));
+    SB_RETURN_IF_ERROR(
+        json::only_keys(o,
+                        {"format", "v", "coordinator_key", "client", "from", "from_version", "to",
+                         "to_version", "request_seq", "motion_sha256", "audit_seq", "audit_hash",
+                         "time", "output_sha256", "output_bytes", "signature"},
+                        "transfer receipt"));
     SB_RETURN_IF_ERROR(check_statement_format(o, kTransferReceiptFormat));
     TransferReceipt r;
     SB_ASSIGN_OR_RETURN(r.coordinator_key, get_hex(o, "coordinator_key", 64));
@@ -654,24 +657,32 @@ Result<json::Object> parse_statement(std::string_view text) {
 Result<ReceiptReply> publish_receipt_from_json(const json::Value& value) {
     if (!value.is_object()) return invalid("a publish receipt must be a JSON object");
     const json::Object& o = value.as_object();
-    SB_RETURN_IF_ERROR(json::only_keys(o,
-                                       {"style", "version", "site", "manifest_sha256",
-                                        "weights_sha256", "audit_seq", "audit_hash", "time",
-                                        "signature", "bytes", "resumed_from", "seconds"},
-                                       "publish receipt"));
+    SB_RETURN_IF_ERROR(json::only_keys(
+        o,
+        {"style", "version", "site", "manifest_sha256", "weights_sha256", "audit_seq", "audit_hash",
+         "time", "signature", "bytes", "resumed_from", "seconds"},
+        "publish receipt"));
     return receipt_fields(o);
 }
 
 std::string error_code_for(const Status& status) {
     switch (status.code()) {
-        case StatusCode::kInvalidArgument: return "invalid";
-        case StatusCode::kPermissionDenied: return "refused";
-        case StatusCode::kAlreadyExists: return "refused";
-        case StatusCode::kCorrupt: return "refused";
-        case StatusCode::kNotFound: return "not-found";
-        case StatusCode::kUnavailable: return "busy";
-        case StatusCode::kTimeout: return "busy";
-        default: return "internal";
+        case StatusCode::kInvalidArgument:
+            return "invalid";
+        case StatusCode::kPermissionDenied:
+            return "refused";
+        case StatusCode::kAlreadyExists:
+            return "refused";
+        case StatusCode::kCorrupt:
+            return "refused";
+        case StatusCode::kNotFound:
+            return "not-found";
+        case StatusCode::kUnavailable:
+            return "busy";
+        case StatusCode::kTimeout:
+            return "busy";
+        default:
+            return "internal";
     }
 }
 

@@ -53,10 +53,10 @@ namespace sb::net {
 constexpr int kProtocolVersion = 1;
 
 // ---- limits (each one is checked before anything is allocated) -------------------------------
-constexpr size_t kMaxFrames = 2;                 // header + optional payload
-constexpr size_t kMaxHeaderBytes = 64u << 10;    // frame 0
-constexpr size_t kChunkBytes = 4u << 20;         // largest publish-chunk payload
-constexpr size_t kMaxPayloadBytes = 8u << 20;    // frame 1 (chunks, BVH in and out, listings)
+constexpr size_t kMaxFrames = 2;                     // header + optional payload
+constexpr size_t kMaxHeaderBytes = 64u << 10;        // frame 0
+constexpr size_t kChunkBytes = 4u << 20;             // largest publish-chunk payload
+constexpr size_t kMaxPayloadBytes = 8u << 20;        // frame 1 (chunks, BVH in and out, listings)
 constexpr size_t kMaxFrameBytes = kMaxPayloadBytes;  // the largest frame we accept
 // ZMQ_MAXMSGSIZE on every socket. libzmq compares it with the frame as it arrives, which under
 // CURVE is the encrypted MESSAGE command (plaintext + a few dozen bytes), so the socket gets a
@@ -67,7 +67,7 @@ constexpr size_t kMaxMessageBytes = kMaxHeaderBytes + kMaxPayloadBytes;
 constexpr uint64_t kMaxManifestBytes = bundle_limits::kMaxManifestBytes;
 constexpr uint64_t kSignatureBytes = bundle_limits::kSignatureBytes;
 constexpr uint64_t kMaxWeightsBytes = bundle_limits::kMaxWeightsBytes;
-using util::kMaxNameLength;                      // style and site names (util/names.h)
+using util::kMaxNameLength;  // style and site names (util/names.h)
 constexpr size_t kMaxErrorMessage = 1024;
 
 // The name rule and the rendering of peer-chosen strings (common/util/names.h).
@@ -110,17 +110,17 @@ struct TransferRequest {
     // Optional on the wire (absent: the coordinator's defaults, diffusion::TransferOptions{}),
     // so a remote transfer takes every option a local one does; the coordinator checks them
     // with TransferOptions::validate.
-    std::optional<int64_t> blend_frames;        // [0, 1000]
-    std::optional<double> keyframe_restyle;     // [0, 1]
-    std::optional<double> path_guidance;        // [0, 4]
-    std::optional<int64_t> renoise_time;        // [0, 999]
+    std::optional<int64_t> blend_frames;     // [0, 1000]
+    std::optional<double> keyframe_restyle;  // [0, 1]
+    std::optional<double> path_guidance;     // [0, 4]
+    std::optional<int64_t> renoise_time;     // [0, 999]
     // Ask for a signed TransferReceipt in the reply (optional on the wire, sent only when true).
     bool want_receipt = false;
 };
 
-using RequestBody = std::variant<PingRequest, ListModelsRequest, PublishBeginRequest,
-                                 PublishChunkRequest, PublishCommitRequest, TransferRequest,
-                                 AuditHeadRequest>;
+using RequestBody =
+    std::variant<PingRequest, ListModelsRequest, PublishBeginRequest, PublishChunkRequest,
+                 PublishCommitRequest, TransferRequest, AuditHeadRequest>;
 
 struct Request {
     uint64_t id = 0;
@@ -189,14 +189,14 @@ struct TransferReceipt {
     int64_t from_version = 0;
     std::string to_style;
     int64_t to_version = 0;
-    int64_t request_seq = 0;      // the audit record of the request
-    std::string motion_sha256;    // SHA-256 of the BVH bytes sent
-    int64_t audit_seq = 0;        // the audit record of the reply ("transfer-reply", "sent")
-    std::string audit_hash;       // that record's hash
-    std::string time;             // that record's time (UTC)
-    std::string output_sha256;    // SHA-256 of the BVH bytes returned
+    int64_t request_seq = 0;    // the audit record of the request
+    std::string motion_sha256;  // SHA-256 of the BVH bytes sent
+    int64_t audit_seq = 0;      // the audit record of the reply ("transfer-reply", "sent")
+    std::string audit_hash;     // that record's hash
+    std::string time;           // that record's time (UTC)
+    std::string output_sha256;  // SHA-256 of the BVH bytes returned
     int64_t output_bytes = 0;
-    std::string signature;        // hex (128)
+    std::string signature;  // hex (128)
 };
 
 // The audit log's last record when the coordinator answered (the record of that audit-head
@@ -206,7 +206,7 @@ struct AuditHead {
     int64_t seq = 0;
     std::string hash;
     std::string time;
-    std::string signature;        // hex (128)
+    std::string signature;  // hex (128)
 };
 
 json::Object transfer_receipt_to_json(const TransferReceipt& receipt);  // with "signature"
@@ -224,7 +224,7 @@ Result<json::Object> parse_statement(std::string_view text);
 struct TransferReply {
     int64_t from_version = 0;
     int64_t to_version = 0;
-    int64_t audit_seq = 0;  // the record of the request
+    int64_t audit_seq = 0;                     // the record of the request
     std::optional<TransferReceipt> receipt{};  // when the request asked for one
     // the BVH travels as the payload
 };

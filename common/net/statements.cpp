@@ -27,7 +27,8 @@ bool signature_valid(std::string_view bytes, const std::string& signature_hex,
 std::string signing_key_hex(const bundle::Ed25519PublicKey& key) { return util::to_hex(key); }
 
 Status sign_transfer_receipt(TransferReceipt& receipt, const bundle::Ed25519SecretKey& secret) {
-    SB_ASSIGN_OR_RETURN(receipt.signature, sign_hex(transfer_receipt_signed_bytes(receipt), secret));
+    SB_ASSIGN_OR_RETURN(receipt.signature,
+                        sign_hex(transfer_receipt_signed_bytes(receipt), secret));
     return {};
 }
 

@@ -1,12 +1,11 @@
 #include "common/net/transport.h"
 
+#include <spdlog/spdlog.h>
 #include <sys/socket.h>
 #include <zmq.h>
 
 #include <atomic>
 #include <cstring>
-
-#include <spdlog/spdlog.h>
 #include <zmq_addon.hpp>
 
 #include "common/util/digest.h"
@@ -48,8 +47,10 @@ void hash_frame(util::Sha256& hash, std::string_view bytes) {
 std::string seconds_text(std::chrono::milliseconds ms) {
     char text[32];
     double s = static_cast<double>(ms.count()) / 1000.0;
-    if (ms.count() % 1000 == 0) std::snprintf(text, sizeof(text), "%.0f s", s);
-    else std::snprintf(text, sizeof(text), "%.1f s", s);
+    if (ms.count() % 1000 == 0)
+        std::snprintf(text, sizeof(text), "%.0f s", s);
+    else
+        std::snprintf(text, sizeof(text), "%.1f s", s);
     return text;
 }
 
@@ -64,8 +65,7 @@ Result<std::unique_ptr<ZapHandler>> ZapHandler::start(zmq::context_t& context, P
         socket.bind(kZapEndpoint);
     } catch (const zmq::error_t& e) {
         return Status::unavailable(std::string("cannot bind the ZAP handler on ") + kZapEndpoint +
-                                   ": " + e.what() +
-                                   "; refusing to serve without authentication");
+                                   ": " + e.what() + "; refusing to serve without authentication");
     }
     return std::unique_ptr<ZapHandler>(new ZapHandler(std::move(socket), std::move(policy)));
 }
@@ -192,7 +192,8 @@ InboundMessage receive_message(zmq::socket_t& router, uint64_t max_message_bytes
             // Frames past the caps are neither kept nor hashed: the digest is over what was kept.
             if (!dropping && message.frames.size() < max_frames &&
                 kept_bytes + part.size() <= max_message_bytes) {
-                hash_frame(hash, std::string_view(static_cast<const char*>(part.data()), part.size()));
+                hash_frame(hash,
+                           std::string_view(static_cast<const char*>(part.data()), part.size()));
                 kept_bytes += part.size();
                 message.frames.push_back(std::move(part));
             } else {
@@ -263,19 +264,20 @@ Status Client::open() {
         dealer_ = std::move(dealer);
         monitor_ = std::move(monitor);
     } catch (const zmq::error_t& e) {
-        return Status::invalid_argument("cannot connect to " + options_.endpoint + ": " +
-                                        e.what() + " (expected tcp://HOST:PORT)");
+        return Status::invalid_argument("cannot connect to " + options_.endpoint + ": " + e.what() +
+                                        " (expected tcp://HOST:PORT)");
     }
     return {};
 }
 
 std::string Client::no_answer_message(std::chrono::milliseconds waited) const {
-    std::string base = "coordinator at " + options_.endpoint + " did not answer within " +
-                       seconds_text(waited);
+    std::string base =
+        "coordinator at " + options_.endpoint + " did not answer within " + seconds_text(waited);
     if (handshook_) return base + " (it may be busy or gone; try again, or raise --timeout)";
     if (tcp_connected_) {
-        return base + " (the port answered but the secure handshake never completed: is "
-                      "--coordinator-key the coordinator's public key?)";
+        return base +
+               " (the port answered but the secure handshake never completed: is "
+               "--coordinator-key the coordinator's public key?)";
     }
     return base + " (is it running? is --coordinator-key the coordinator's public key?)";
 }
@@ -296,12 +298,15 @@ std::optional<Client::LinkChange> Client::read_event(uint32_t& value) {
     std::memcpy(&event, event_frame.data(), 2);
     std::memcpy(&value, static_cast<const char*>(event_frame.data()) + 2, 4);
     switch (event) {
-        case ZMQ_EVENT_CONNECTED: tcp_connected_ = true; return LinkChange::kNone;
+        case ZMQ_EVENT_CONNECTED:
+            tcp_connected_ = true;
+            return LinkChange::kNone;
         case ZMQ_EVENT_HANDSHAKE_SUCCEEDED:
             connected_ = true;
             handshook_ = true;
             return LinkChange::kNone;
-        case ZMQ_EVENT_HANDSHAKE_FAILED_AUTH: return LinkChange::kKeyRefused;
+        case ZMQ_EVENT_HANDSHAKE_FAILED_AUTH:
+            return LinkChange::kKeyRefused;
         case ZMQ_EVENT_DISCONNECTED: {
             // Only a connection that completed its handshake can have carried a request (with
             // ZMQ_IMMEDIATE no pipe exists before that); failed handshakes are libzmq's to retry.
@@ -309,7 +314,8 @@ std::optional<Client::LinkChange> Client::read_event(uint32_t& value) {
             connected_ = false;
             return was_up ? LinkChange::kLost : LinkChange::kNone;
         }
-        default: return LinkChange::kNone;
+        default:
+            return LinkChange::kNone;
     }
 }
 
@@ -349,9 +355,9 @@ Result<ClientReply> Client::call(const RequestBody& body, std::string_view paylo
             // up. A message is queued whole or not at all: the high-water mark is checked at its
             // first frame only.
             try {
-                sent = zmq::send_multipart(*dealer_, frame_buffers(frames),
-                                           zmq::send_flags::dontwait)
-                           .has_value();
+                sent =
+                    zmq::send_multipart(*dealer_, frame_buffers(frames), zmq::send_flags::dontwait)
+                        .has_value();
             } catch (const zmq::error_t& e) {
                 if (e.num() != EINTR) throw;
             }
@@ -385,7 +391,8 @@ Result<ClientReply> Client::call(const RequestBody& body, std::string_view paylo
                                                 std::to_string(count) + " frames");
             }
             std::vector<std::string_view> views;
-            for (const auto& p : parts) views.emplace_back(static_cast<const char*>(p.data()), p.size());
+            for (const auto& p : parts)
+                views.emplace_back(static_cast<const char*>(p.data()), p.size());
             Result<Reply> reply = decode_reply(views);
             if (!reply.ok()) {
                 return reply.status().with_prefix("coordinator sent a malformed reply to " + kind);

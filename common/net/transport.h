@@ -11,7 +11,6 @@
 #include <string_view>
 #include <thread>
 #include <vector>
-
 #include <zmq.hpp>
 
 #include "common/net/identity.h"
@@ -35,10 +34,10 @@ constexpr const char* kZapEndpoint = "inproc://zeromq.zap.01";
 constexpr const char* kZapDomain = "stylebridge";
 
 struct SocketOptions {
-    int linger_ms = 200;              // how long close() may wait to flush replies
-    int handshake_ms = 5000;          // a CURVE handshake must finish within this
-    int reconnect_ms = 100;           // first reconnect delay (peers) ...
-    int reconnect_max_ms = 4000;      // ... doubling up to this (exponential backoff)
+    int linger_ms = 200;          // how long close() may wait to flush replies
+    int handshake_ms = 5000;      // a CURVE handshake must finish within this
+    int reconnect_ms = 100;       // first reconnect delay (peers) ...
+    int reconnect_max_ms = 4000;  // ... doubling up to this (exponential backoff)
     // Messages queued per connection each way. With frames of up to kMaxFrameBytes this bounds
     // what one connection can make libzmq buffer before we read it (32 x 8 MiB).
     int high_water_mark = 32;
@@ -90,11 +89,12 @@ Result<std::string> bind_router(zmq::socket_t& router, const SecretIdentity& ide
 // connection is dropped - drop_connection - once it has been seen to exceed the cap.)
 struct InboundMessage {
     std::string routing_id;
-    std::vector<zmq::message_t> frames;  // protocol frames (routing id excluded), at most max_frames
-    size_t frame_count = 0;              // protocol frames received, kept or not
-    uint64_t total_bytes = 0;            // bytes of all protocol frames received
-    std::string sha256;                  // over the protocol frames kept, each prefixed by its length
-                                         // (8 bytes little-endian): the audit's payload digest
+    std::vector<zmq::message_t>
+        frames;                // protocol frames (routing id excluded), at most max_frames
+    size_t frame_count = 0;    // protocol frames received, kept or not
+    uint64_t total_bytes = 0;  // bytes of all protocol frames received
+    std::string sha256;        // over the protocol frames kept, each prefixed by its length
+                               // (8 bytes little-endian): the audit's payload digest
     std::optional<std::string> user_id;  // ZAP User-Id of the connection; absent = not ZAP-checked
     int source_fd = -1;  // the TCP connection's descriptor (ZMQ_SRCFD), -1 when unknown
     bool truncated() const { return frame_count > frames.size(); }
@@ -103,7 +103,8 @@ struct InboundMessage {
 // Reads the message that is waiting on `router` (poll first). Throws zmq::error_t only on a
 // socket failure.
 // `max_frames` is kMaxFrames for the protocol alone; the coordinator passes mdp::kMaxFrames, so
-// a worker's MDP messages (mdp.h) are kept whole (decode_request still refuses more than kMaxFrames).
+// a worker's MDP messages (mdp.h) are kept whole (decode_request still refuses more than
+// kMaxFrames).
 InboundMessage receive_message(zmq::socket_t& router, uint64_t max_message_bytes = kMaxMessageBytes,
                                size_t max_frames = kMaxFrames);
 // Shuts down the TCP connection `fd` (from InboundMessage::source_fd or a ROUTER monitor event)
@@ -115,9 +116,9 @@ void send_to(zmq::socket_t& router, const std::string& routing_id,
 
 // ---- peer side -------------------------------------------------------------------------------
 struct ClientOptions {
-    std::string endpoint;                   // tcp://HOST:PORT of the coordinator
-    SecretIdentity identity;                // our keys (the CURVE pair is used here)
-    std::string coordinator_curve_public;   // pinned: the handshake fails with any other server
+    std::string endpoint;                  // tcp://HOST:PORT of the coordinator
+    SecretIdentity identity;               // our keys (the CURVE pair is used here)
+    std::string coordinator_curve_public;  // pinned: the handshake fails with any other server
     std::chrono::milliseconds connect_timeout{10000};  // to get a first answer at all
     SocketOptions socket;
 };
@@ -179,9 +180,9 @@ private:
     std::optional<zmq::socket_t> dealer_;
     std::optional<zmq::socket_t> monitor_;
     uint64_t next_id_ = 1;
-    bool connected_ = false;       // this socket's handshake succeeded, no disconnect since
-    bool tcp_connected_ = false;   // reached the port at least once
-    bool handshook_ = false;       // a handshake succeeded at least once
+    bool connected_ = false;      // this socket's handshake succeeded, no disconnect since
+    bool tcp_connected_ = false;  // reached the port at least once
+    bool handshook_ = false;      // a handshake succeeded at least once
 };
 
 }  // namespace sb::net

@@ -1,9 +1,9 @@
 #include "common/net/uploader.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <cstring>
-
-#include <spdlog/spdlog.h>
 
 #include "common/util/digest.h"
 
@@ -91,7 +91,8 @@ Result<UploadResult> upload_bundle(Client& client, const std::string& style,
         }
         if (++restarts_without_progress > options.max_restarts) return reply.status();
         ++result.restarts;
-        spdlog::warn("upload: {}; asking the coordinator where to continue", reply.status().message());
+        spdlog::warn("upload: {}; asking the coordinator where to continue",
+                     reply.status().message());
         SB_ASSIGN_OR_RETURN(state, ask_where());
         received = state.received;
     }
@@ -105,7 +106,8 @@ Result<UploadResult> upload_bundle(Client& client, const std::string& style,
     if (!receipt_signature_valid(*receipt, coordinator_signing_key)) {
         return Status::permission_denied(
             "the coordinator's receipt is not signed by the key in --coordinator-key (" +
-            receipt->style + "/" + std::to_string(receipt->version) + " may still be stored; "
+            receipt->style + "/" + std::to_string(receipt->version) +
+            " may still be stored; "
             "check with the operator)");
     }
     result.receipt = *receipt;

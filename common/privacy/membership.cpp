@@ -57,8 +57,8 @@ double tpr_at_fpr(std::span<const double> members, std::span<const double> non_m
     const auto allowed = static_cast<size_t>(std::floor(fpr * static_cast<double>(sorted.size())));
     if (allowed >= sorted.size()) return 1.0;  // every non-member may pass: so does every member
     const double tau = sorted[allowed];
-    const auto passed = std::count_if(members.begin(), members.end(),
-                                      [tau](double s) { return s > tau; });
+    const auto passed =
+        std::count_if(members.begin(), members.end(), [tau](double s) { return s > tau; });
     return static_cast<double>(passed) / static_cast<double>(members.size());
 }
 
@@ -104,7 +104,8 @@ Status check_side(const ScoredRecords& records, const char* side) {
                                         std::to_string(records.groups.size()) + " group ids");
     }
     if (records.scores.size() < 2) {
-        return Status::invalid_argument(std::string(side) + ": a membership test needs at least 2 "
+        return Status::invalid_argument(std::string(side) +
+                                        ": a membership test needs at least 2 "
                                         "records per side, got " +
                                         std::to_string(records.scores.size()));
     }

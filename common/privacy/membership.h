@@ -24,8 +24,7 @@ double roc_auc(std::span<const double> members, std::span<const double> non_memb
 // The true-positive rate of the threshold test "score > tau" with the smallest tau whose
 // false-positive rate is at most `fpr` in [0, 1]: tau is the (floor(fpr * n) + 1)-th largest
 // non-member score, so at most floor(fpr * n) non-members pass. Throws as roc_auc.
-double tpr_at_fpr(std::span<const double> members, std::span<const double> non_members,
-                  double fpr);
+double tpr_at_fpr(std::span<const double> members, std::span<const double> non_members, double fpr);
 
 // The q-quantile (q in [0, 1]) of `values` with linear interpolation between order statistics
 // (numpy's default). Throws std::invalid_argument on an empty input.
@@ -37,9 +36,9 @@ struct Interval {
 };
 
 struct BootstrapOptions {
-    int resamples = 1000;     // bootstrap replicates
-    double confidence = 0.95; // two-sided percentile interval
-    uint64_t seed = 0;        // of the resampling (std::mt19937_64)
+    int resamples = 1000;      // bootstrap replicates
+    double confidence = 0.95;  // two-sided percentile interval
+    uint64_t seed = 0;         // of the resampling (std::mt19937_64)
 
     Status validate() const;
 };

@@ -8,8 +8,8 @@ namespace sb::cli {
 
 void Command::add_option(std::string flag, std::string metavar, std::string help, bool required,
                          std::function<Status(std::string_view)> set) {
-    options_.push_back(
-        Option{std::move(flag), std::move(metavar), std::move(help), required, false, std::move(set)});
+    options_.push_back(Option{std::move(flag), std::move(metavar), std::move(help), required, false,
+                              std::move(set)});
 }
 
 Command& Command::add_string(std::string flag, std::string metavar, std::string help,
@@ -94,7 +94,8 @@ Status Command::parse(const std::vector<std::string>& args) {
             if (o.flag == name) option = &o;
         }
         if (option == nullptr) {
-            return Status::invalid_argument("unknown option '" + std::string(name) + "' (see --help)");
+            return Status::invalid_argument("unknown option '" + std::string(name) +
+                                            "' (see --help)");
         }
         std::string_view value;
         if (option->metavar.empty()) {
@@ -133,8 +134,10 @@ std::string Command::help() const {
     if (!options_.empty()) out += "\noptions:\n";
     for (const Option& o : options_) {
         std::string left = "  " + o.flag + (o.metavar.empty() ? "" : " " + o.metavar);
-        if (left.size() < 28) left.resize(28, ' ');
-        else left += "  ";
+        if (left.size() < 28)
+            left.resize(28, ' ');
+        else
+            left += "  ";
         out += left + o.help + (o.required ? " (required)" : "") + "\n";
     }
     out += "  --help                    show this help\n";
@@ -179,8 +182,10 @@ int dispatch(std::string_view program, std::string_view about, int argc, char** 
         os << "usage: " << program << " <command> [options]\n\n" << about << "\n\ncommands:\n";
         for (const Subcommand& s : subcommands) {
             std::string left = "  " + s.name;
-            if (left.size() < 20) left.resize(20, ' ');
-            else left += "  ";
+            if (left.size() < 20)
+                left.resize(20, ' ');
+            else
+                left += "  ";
             os << left << s.summary << "\n";
         }
         os << "\nRun '" << program << " <command> --help' for a command's options.\n";
@@ -218,7 +223,8 @@ int dispatch(std::string_view program, std::string_view about, int argc, char** 
                   << " --help)\n";
         return kExitUsageError;
     }
-    std::vector<std::string> rest(words.begin() + static_cast<std::ptrdiff_t>(best_words), words.end());
+    std::vector<std::string> rest(words.begin() + static_cast<std::ptrdiff_t>(best_words),
+                                  words.end());
     return best->run(rest);
 }
 

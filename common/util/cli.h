@@ -41,22 +41,24 @@ public:
                         double max = std::numeric_limits<double>::infinity());
 
     template <typename I>
-        requires std::is_integral_v<I>
-    Command& add_int(std::string flag, std::string metavar, std::string help, I* out,
-                     I min = std::numeric_limits<I>::min(), I max = std::numeric_limits<I>::max()) {
+    requires std::is_integral_v<I> Command& add_int(std::string flag, std::string metavar,
+                                                    std::string help, I* out,
+                                                    I min = std::numeric_limits<I>::min(),
+                                                    I max = std::numeric_limits<I>::max()) {
         std::string name = flag;
         add_option(std::move(flag), std::move(metavar), std::move(help), false,
                    [out, min, max, name](std::string_view text) -> Status {
                        I value{};
-                       auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+                       auto [ptr, ec] =
+                           std::from_chars(text.data(), text.data() + text.size(), value);
                        if (ec != std::errc() || ptr != text.data() + text.size()) {
                            return Status::invalid_argument(name + ": expected an integer, got '" +
                                                            std::string(text) + "'");
                        }
                        if (value < min || value > max) {
-                           return Status::invalid_argument(
-                               name + ": " + std::string(text) + " is outside [" +
-                               std::to_string(min) + ", " + std::to_string(max) + "]");
+                           return Status::invalid_argument(name + ": " + std::string(text) +
+                                                           " is outside [" + std::to_string(min) +
+                                                           ", " + std::to_string(max) + "]");
                        }
                        *out = value;
                        return {};

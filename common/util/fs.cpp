@@ -39,7 +39,8 @@ std::filesystem::path temporary_sibling(const std::filesystem::path& path) {
 
 Status write_file_atomic(const std::filesystem::path& path, std::string_view bytes, unsigned mode) {
     std::filesystem::path tmp = temporary_sibling(path);
-    int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, static_cast<mode_t>(mode));
+    int fd =
+        ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, static_cast<mode_t>(mode));
     if (fd < 0) {
         return Status::io_error(tmp.string() + ": cannot create: " + errno_text() +
                                 " (is the directory writable?)");

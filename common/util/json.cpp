@@ -37,13 +37,20 @@ namespace sb::json {
 
 std::string_view type_name(Type type) {
     switch (type) {
-        case Type::kNull: return "null";
-        case Type::kBool: return "boolean";
-        case Type::kInt: return "integer";
-        case Type::kDouble: return "number";
-        case Type::kString: return "string";
-        case Type::kArray: return "array";
-        case Type::kObject: return "object";
+        case Type::kNull:
+            return "null";
+        case Type::kBool:
+            return "boolean";
+        case Type::kInt:
+            return "integer";
+        case Type::kDouble:
+            return "number";
+        case Type::kString:
+            return "string";
+        case Type::kArray:
+            return "array";
+        case Type::kObject:
+            return "object";
     }
     return "unknown";
 }
@@ -119,18 +126,24 @@ private:
     Status parse_value(Value& out, int depth) {
         if (at_end()) return error("unexpected end of input, expected a value");
         switch (peek()) {
-            case '{': return parse_object(out, depth + 1);
-            case '[': return parse_array(out, depth + 1);
+            case '{':
+                return parse_object(out, depth + 1);
+            case '[':
+                return parse_array(out, depth + 1);
             case '"': {
                 std::string s;
                 SB_RETURN_IF_ERROR(parse_string(s));
                 out = Value(std::move(s));
                 return {};
             }
-            case 't': return parse_literal("true", Value(true), out);
-            case 'f': return parse_literal("false", Value(false), out);
-            case 'n': return parse_literal("null", Value(nullptr), out);
-            default: return parse_number(out);
+            case 't':
+                return parse_literal("true", Value(true), out);
+            case 'f':
+                return parse_literal("false", Value(false), out);
+            case 'n':
+                return parse_literal("null", Value(nullptr), out);
+            default:
+                return parse_number(out);
         }
     }
 
@@ -272,14 +285,30 @@ private:
                 if (at_end()) return error("unterminated escape");
                 char e = text_[pos_++];
                 switch (e) {
-                    case '"': out += '"'; break;
-                    case '\\': out += '\\'; break;
-                    case '/': out += '/'; break;
-                    case 'b': out += '\b'; break;
-                    case 'f': out += '\f'; break;
-                    case 'n': out += '\n'; break;
-                    case 'r': out += '\r'; break;
-                    case 't': out += '\t'; break;
+                    case '"':
+                        out += '"';
+                        break;
+                    case '\\':
+                        out += '\\';
+                        break;
+                    case '/':
+                        out += '/';
+                        break;
+                    case 'b':
+                        out += '\b';
+                        break;
+                    case 'f':
+                        out += '\f';
+                        break;
+                    case 'n':
+                        out += '\n';
+                        break;
+                    case 'r':
+                        out += '\r';
+                        break;
+                    case 't':
+                        out += '\t';
+                        break;
                     case 'u': {
                         uint32_t cp = 0;
                         SB_RETURN_IF_ERROR(parse_hex4(cp));
@@ -296,7 +325,8 @@ private:
                         append_utf8(out, cp);
                         break;
                     }
-                    default: return error("invalid escape");
+                    default:
+                        return error("invalid escape");
                 }
                 continue;
             }
@@ -364,8 +394,9 @@ private:
 };
 
 // ---- writing ---------------------------------------------------------------------------------
-// Every byte that is not part of a well-formed UTF-8 sequence is written as U+FFFD, so dump() always
-// writes valid UTF-8 (RFC 8259 section 8.1) whatever bytes a string holds (a peer's, a file's).
+// Every byte that is not part of a well-formed UTF-8 sequence is written as U+FFFD, so dump()
+// always writes valid UTF-8 (RFC 8259 section 8.1) whatever bytes a string holds (a peer's, a
+// file's).
 void write_string(std::string& out, const std::string& s) {
     out += '"';
     for (size_t i = 0; i < s.size(); ++i) {
@@ -382,13 +413,27 @@ void write_string(std::string& out, const std::string& s) {
             continue;
         }
         switch (c) {
-            case '"': out += "\\\""; break;
-            case '\\': out += "\\\\"; break;
-            case '\n': out += "\\n"; break;
-            case '\r': out += "\\r"; break;
-            case '\t': out += "\\t"; break;
-            case '\b': out += "\\b"; break;
-            case '\f': out += "\\f"; break;
+            case '"':
+                out += "\\\"";
+                break;
+            case '\\':
+                out += "\\\\";
+                break;
+            case '\n':
+                out += "\\n";
+                break;
+            case '\r':
+                out += "\\r";
+                break;
+            case '\t':
+                out += "\\t";
+                break;
+            case '\b':
+                out += "\\b";
+                break;
+            case '\f':
+                out += "\\f";
+                break;
             default:
                 if (uc < 0x20) {
                     static const char* kHex = "0123456789abcdef";
@@ -423,11 +468,21 @@ void write_value(std::string& out, const Value& v, int indent, int level) {
         out.append(static_cast<size_t>(indent * lvl), ' ');
     };
     switch (v.type()) {
-        case Type::kNull: out += "null"; break;
-        case Type::kBool: out += v.as_bool() ? "true" : "false"; break;
-        case Type::kInt: out += std::to_string(v.as_int()); break;
-        case Type::kDouble: write_double(out, v.as_double()); break;
-        case Type::kString: write_string(out, v.as_string()); break;
+        case Type::kNull:
+            out += "null";
+            break;
+        case Type::kBool:
+            out += v.as_bool() ? "true" : "false";
+            break;
+        case Type::kInt:
+            out += std::to_string(v.as_int());
+            break;
+        case Type::kDouble:
+            write_double(out, v.as_double());
+            break;
+        case Type::kString:
+            write_string(out, v.as_string());
+            break;
         case Type::kArray: {
             const Array& a = v.as_array();
             out += '[';

@@ -30,19 +30,19 @@ std::string_view type_name(Type type);
 // (kInt); every other number is a double (kDouble).
 class Value {
 public:
-    Value() = default;                                // null
-    Value(std::nullptr_t) {}                          // NOLINT(google-explicit-constructor)
-    Value(bool b) : data_(b) {}                       // NOLINT(google-explicit-constructor)
+    Value() = default;           // null
+    Value(std::nullptr_t) {}     // NOLINT(google-explicit-constructor)
+    Value(bool b) : data_(b) {}  // NOLINT(google-explicit-constructor)
     // Any integer type; unsigned values above INT64_MAX are not representable and wrap.
     template <typename I>
-        requires(std::is_integral_v<I> && !std::is_same_v<I, bool>)
-    Value(I v) : data_(static_cast<int64_t>(v)) {}  // NOLINT(google-explicit-constructor)
-    Value(double v) : data_(v) {}                     // NOLINT(google-explicit-constructor)
-    Value(const char* s) : data_(std::string(s)) {}   // NOLINT(google-explicit-constructor)
-    Value(std::string s) : data_(std::move(s)) {}     // NOLINT(google-explicit-constructor)
+    requires(std::is_integral_v<I> && !std::is_same_v<I, bool>) Value(I v)
+        : data_(static_cast<int64_t>(v)) {}               // NOLINT(google-explicit-constructor)
+    Value(double v) : data_(v) {}                         // NOLINT(google-explicit-constructor)
+    Value(const char* s) : data_(std::string(s)) {}       // NOLINT(google-explicit-constructor)
+    Value(std::string s) : data_(std::move(s)) {}         // NOLINT(google-explicit-constructor)
     Value(std::string_view s) : data_(std::string(s)) {}  // NOLINT(google-explicit-constructor)
-    Value(Array a) : data_(std::move(a)) {}           // NOLINT(google-explicit-constructor)
-    Value(Object o) : data_(std::move(o)) {}          // NOLINT(google-explicit-constructor)
+    Value(Array a) : data_(std::move(a)) {}               // NOLINT(google-explicit-constructor)
+    Value(Object o) : data_(std::move(o)) {}              // NOLINT(google-explicit-constructor)
 
     Type type() const { return static_cast<Type>(data_.index()); }
     bool is_null() const { return type() == Type::kNull; }
@@ -75,9 +75,9 @@ private:
 };
 
 struct ParseOptions {
-    size_t max_bytes = 16u << 20;  // refuse larger inputs outright
-    int max_depth = 32;            // nesting of arrays and objects
-    size_t max_members = 1u << 20; // total array elements + object members in the document
+    size_t max_bytes = 16u << 20;   // refuse larger inputs outright
+    int max_depth = 32;             // nesting of arrays and objects
+    size_t max_members = 1u << 20;  // total array elements + object members in the document
 };
 
 // Parses exactly one JSON document (surrounding whitespace allowed). Refuses duplicate keys,
@@ -94,7 +94,8 @@ std::string dump_pretty(const Value& value, int indent = 2);
 // Typed member lookups for schema checks. Errors name the field: "field 'steps' must be an
 // integer, got string".
 Result<const Value*> member(const Object& object, std::string_view key);
-Result<std::string> get_string(const Object& object, std::string_view key, size_t max_length = 4096);
+Result<std::string> get_string(const Object& object, std::string_view key,
+                               size_t max_length = 4096);
 Result<int64_t> get_int(const Object& object, std::string_view key, int64_t min, int64_t max);
 Result<double> get_double(const Object& object, std::string_view key);
 Result<bool> get_bool(const Object& object, std::string_view key);

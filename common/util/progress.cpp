@@ -67,9 +67,9 @@ void ProgressMeter::update(int64_t done, const std::string& detail, int64_t item
     }
     line += buf;
     // Before the first unit is done there is no rate to predict from.
-    line += last          ? " | took " + format_duration(elapsed)
-            : rate > 0    ? " | ETA " + format_duration(eta)
-                          : std::string(" | ETA -");
+    line += last       ? " | took " + format_duration(elapsed)
+            : rate > 0 ? " | ETA " + format_duration(eta)
+                       : std::string(" | ETA -");
     std::fprintf(out_, "%s\n", line.c_str());
     std::fflush(out_);
 }

@@ -4,17 +4,28 @@ namespace sb {
 
 std::string_view status_code_name(StatusCode code) {
     switch (code) {
-        case StatusCode::kOk: return "ok";
-        case StatusCode::kInvalidArgument: return "invalid_argument";
-        case StatusCode::kNotFound: return "not_found";
-        case StatusCode::kAlreadyExists: return "already_exists";
-        case StatusCode::kIoError: return "io_error";
-        case StatusCode::kCorrupt: return "corrupt";
-        case StatusCode::kPermissionDenied: return "permission_denied";
-        case StatusCode::kTimeout: return "timeout";
-        case StatusCode::kUnavailable: return "unavailable";
-        case StatusCode::kCancelled: return "cancelled";
-        case StatusCode::kInternal: return "internal";
+        case StatusCode::kOk:
+            return "ok";
+        case StatusCode::kInvalidArgument:
+            return "invalid_argument";
+        case StatusCode::kNotFound:
+            return "not_found";
+        case StatusCode::kAlreadyExists:
+            return "already_exists";
+        case StatusCode::kIoError:
+            return "io_error";
+        case StatusCode::kCorrupt:
+            return "corrupt";
+        case StatusCode::kPermissionDenied:
+            return "permission_denied";
+        case StatusCode::kTimeout:
+            return "timeout";
+        case StatusCode::kUnavailable:
+            return "unavailable";
+        case StatusCode::kCancelled:
+            return "cancelled";
+        case StatusCode::kInternal:
+            return "internal";
     }
     return "unknown";
 }

@@ -34,12 +34,18 @@ public:
     Status(StatusCode code, std::string message) : code_(code), message_(std::move(message)) {}
 
     static Status ok_status() { return {}; }
-    static Status invalid_argument(std::string m) { return {StatusCode::kInvalidArgument, std::move(m)}; }
+    static Status invalid_argument(std::string m) {
+        return {StatusCode::kInvalidArgument, std::move(m)};
+    }
     static Status not_found(std::string m) { return {StatusCode::kNotFound, std::move(m)}; }
-    static Status already_exists(std::string m) { return {StatusCode::kAlreadyExists, std::move(m)}; }
+    static Status already_exists(std::string m) {
+        return {StatusCode::kAlreadyExists, std::move(m)};
+    }
     static Status io_error(std::string m) { return {StatusCode::kIoError, std::move(m)}; }
     static Status corrupt(std::string m) { return {StatusCode::kCorrupt, std::move(m)}; }
-    static Status permission_denied(std::string m) { return {StatusCode::kPermissionDenied, std::move(m)}; }
+    static Status permission_denied(std::string m) {
+        return {StatusCode::kPermissionDenied, std::move(m)};
+    }
     static Status timeout(std::string m) { return {StatusCode::kTimeout, std::move(m)}; }
     static Status unavailable(std::string m) { return {StatusCode::kUnavailable, std::move(m)}; }
     static Status cancelled(std::string m) { return {StatusCode::kCancelled, std::move(m)}; }
@@ -64,7 +70,7 @@ private:
 template <typename T>
 class [[nodiscard]] Result {
 public:
-    Result(T value) : data_(std::move(value)) {}  // NOLINT(google-explicit-constructor)
+    Result(T value) : data_(std::move(value)) {}        // NOLINT(google-explicit-constructor)
     Result(Status status) : data_(std::move(status)) {  // NOLINT(google-explicit-constructor)
         if (std::get<Status>(data_).ok()) {
             data_ = Status::internal("Result constructed from an ok Status without a value");
@@ -103,7 +109,8 @@ private:
     } while (false)
 
 // `SB_ASSIGN_OR_RETURN(auto x, make_x());` binds the value or returns the Status.
-#define SB_ASSIGN_OR_RETURN(lhs, expr) SB_ASSIGN_OR_RETURN_IMPL_(SB_CONCAT_(sb_result_, __LINE__), lhs, expr)
+#define SB_ASSIGN_OR_RETURN(lhs, expr) \
+    SB_ASSIGN_OR_RETURN_IMPL_(SB_CONCAT_(sb_result_, __LINE__), lhs, expr)
 #define SB_ASSIGN_OR_RETURN_IMPL_(tmp, lhs, expr) \
     auto tmp = (expr);                            \
     if (!tmp.ok()) return tmp.status();           \

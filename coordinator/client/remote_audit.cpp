@@ -26,8 +26,9 @@ Result<net::AuditHead> fetch_audit_head(const AuditHeadOptions& options) {
     const net::AuditHead& head = answer->head;
     if (head.coordinator_key != net::signing_key_hex(coordinator.signing_key) ||
         !net::audit_head_signature_valid(head, coordinator.signing_key)) {
-        return Status::corrupt("the coordinator's audit head is not signed by the key in "
-                               "--coordinator-key; nothing was saved (check the key file)");
+        return Status::corrupt(
+            "the coordinator's audit head is not signed by the key in "
+            "--coordinator-key; nothing was saved (check the key file)");
     }
     return head;
 }

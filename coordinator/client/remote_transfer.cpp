@@ -26,7 +26,8 @@ Result<RemoteTransferResult> remote_transfer(const RemoteTransferOptions& option
     SB_ASSIGN_OR_RETURN(net::PongReply pong, client.ping());
     if (pong.role != "client") {
         return Status::permission_denied("the coordinator knows this key as " + pong.role + " '" +
-                                         pong.peer + "'; transfers need a key registered with "
+                                         pong.peer +
+                                         "'; transfers need a key registered with "
                                          "--role client");
     }
     net::TransferRequest request = options.request;
@@ -39,8 +40,9 @@ Result<RemoteTransferResult> remote_transfer(const RemoteTransferOptions& option
                                         std::string(net::reply_kind(reply.body)));
     }
     if (!result->receipt) {
-        return Status::corrupt("the coordinator's transfer result carries no receipt; the output "
-                               "was not written (is the coordinator older than this client?)");
+        return Status::corrupt(
+            "the coordinator's transfer result carries no receipt; the output "
+            "was not written (is the coordinator older than this client?)");
     }
     SB_RETURN_IF_ERROR(net::check_transfer_receipt(*result->receipt, coordinator.signing_key, bvh,
                                                    reply.payload, request, pong.peer));

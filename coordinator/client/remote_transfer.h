@@ -13,10 +13,10 @@
 namespace sb::coord {
 
 struct RemoteTransferOptions {
-    std::string endpoint;                      // tcp://HOST:PORT
-    std::filesystem::path key;                 // this client's secret key file (keygen)
-    std::filesystem::path coordinator_key;     // the coordinator's public key file (pinned)
-    net::TransferRequest request;              // styles, method, steps, keyframes, alpha, seed
+    std::string endpoint;                   // tcp://HOST:PORT
+    std::filesystem::path key;              // this client's secret key file (keygen)
+    std::filesystem::path coordinator_key;  // the coordinator's public key file (pinned)
+    net::TransferRequest request;           // styles, method, steps, keyframes, alpha, seed
     std::chrono::milliseconds connect_timeout{10000};
     std::chrono::milliseconds timeout{600000};  // the transfer itself (long motions take minutes)
 };
@@ -25,7 +25,7 @@ struct RemoteTransferResult {
     std::string bvh;           // the transferred motion
     int64_t from_version = 0;  // the model versions the coordinator used
     int64_t to_version = 0;
-    int64_t audit_seq = 0;     // the coordinator's audit record of the request
+    int64_t audit_seq = 0;         // the coordinator's audit record of the request
     net::TransferReceipt receipt;  // signed by the coordinator, checked against `bvh`
 };
 

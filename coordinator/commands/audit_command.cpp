@@ -46,8 +46,8 @@ Result<AuditVerifyReport> run_audit_verify(const AuditVerifyOptions& options) {
     SB_ASSIGN_OR_RETURN(report.verified,
                         audit::verify_log(paths.audit_log(), report.expectation.has_value()));
     if (report.expectation) {
-        Status receipt = check_expectation(*report.expectation, report.verified.parsed,
-                                           coordinator.signing_key);
+        Status receipt =
+            check_expectation(*report.expectation, report.verified.parsed, coordinator.signing_key);
         if (!receipt.ok()) report.receipt_problem = receipt.message();
     }
     return report;
@@ -165,10 +165,11 @@ void print(const AuditRepairReport& report, std::ostream& out) {
 
 int audit_repair_command(const std::vector<std::string>& args) {
     std::string store;
-    cli::Command command("coordinator audit repair --store DIR",
-                         "Repairs a torn last record (a crash mid-append): its bytes move to "
-                         "audit.log.torn-SEQ and an audit-repair record says so. Refuses to touch "
-                         "a chain broken anywhere else. `coordinator serve` does the same at start.");
+    cli::Command command(
+        "coordinator audit repair --store DIR",
+        "Repairs a torn last record (a crash mid-append): its bytes move to "
+        "audit.log.torn-SEQ and an audit-repair record says so. Refuses to touch "
+        "a chain broken anywhere else. `coordinator serve` does the same at start.");
     command.add_string("--store", "DIR", "coordinator store", &store, true);
     return cli::run("coordinator", command, args, nullptr, [&]() -> Status {
         SB_ASSIGN_OR_RETURN(AuditRepairReport report, run_audit_repair({store}));
@@ -191,8 +192,9 @@ int audit_head_command(const std::vector<std::string>& args) {
         "Asks a running coordinator for the signed head of its audit log (record number, hash, "
         "time) and saves it after checking the signature against --coordinator-key. An auditor "
         "checks a saved head later with `coordinator audit verify --expect FILE`.");
-    command.add_string("--connect", "tcp://HOST:PORT", "the coordinator's endpoint",
-                       &options.endpoint, true)
+    command
+        .add_string("--connect", "tcp://HOST:PORT", "the coordinator's endpoint", &options.endpoint,
+                    true)
         .add_string("--key", "FILE", "this site's or client's site.key (site_trainer keygen)", &key,
                     true)
         .add_string("--coordinator-key", "FILE", "the coordinator's public key (coordinator.pub)",

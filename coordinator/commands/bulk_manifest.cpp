@@ -68,8 +68,7 @@ Result<std::vector<std::string>> split_fields(std::string_view line) {
             while (i < line.size() && is_blank(line[i])) ++i;
             if (i < line.size() && line[i] != ',') {
                 return Status::invalid_argument(
-                    "field " + std::to_string(fields.size() + 1) + ": '" +
-                    std::string(1, line[i]) +
+                    "field " + std::to_string(fields.size() + 1) + ": '" + std::string(1, line[i]) +
                     "' after a closing quote (write \"\" for a quote inside a quoted field)");
             }
         } else {
@@ -130,8 +129,7 @@ Status parse_header(const std::vector<std::string>& fields, ColumnPositions* pos
     }
     for (Column required : {kInput, kFrom, kTo}) {
         if (!(*positions)[required]) {
-            return Status::invalid_argument("header: no '" +
-                                            std::string(kColumnNames[required]) +
+            return Status::invalid_argument("header: no '" + std::string(kColumnNames[required]) +
                                             "' column (columns: " + std::string(kColumnsHelp) +
                                             ")");
         }
@@ -152,8 +150,8 @@ Result<ManifestRow> parse_row(const std::vector<std::string>& fields,
                               const std::vector<std::string>& header,
                               const ColumnPositions& positions, const fs::path& base_dir) {
     if (fields.size() != header.size()) {
-        return Status::invalid_argument("expected " + std::to_string(header.size()) +
-                                        " fields (" + header_text(header) + "), found " +
+        return Status::invalid_argument("expected " + std::to_string(header.size()) + " fields (" +
+                                        header_text(header) + "), found " +
                                         std::to_string(fields.size()));
     }
     auto field = [&](Column column) -> const std::string& {
@@ -185,8 +183,8 @@ Result<ManifestRow> parse_row(const std::vector<std::string>& fields,
 
 std::string default_output_name(const fs::path& input, std::string_view from_style,
                                 std::string_view to_style) {
-    return input.stem().string() + "." + std::string(from_style) + "-to-" +
-           std::string(to_style) + ".bvh";
+    return input.stem().string() + "." + std::string(from_style) + "-to-" + std::string(to_style) +
+           ".bvh";
 }
 
 BulkManifest parse_bulk_manifest(std::string_view text, const std::string& name,
@@ -248,8 +246,8 @@ BulkManifest parse_bulk_manifest(std::string_view text, const std::string& name,
         manifest.rows.push_back(std::move(*row));
     }
     if (header.empty()) {
-        manifest.errors.push_back(name + ": no header line (expected " +
-                                  std::string(kColumnsHelp) + ")");
+        manifest.errors.push_back(name + ": no header line (expected " + std::string(kColumnsHelp) +
+                                  ")");
     } else if (index == 0) {
         manifest.errors.push_back(name + ": no rows after the header (one motion per line: " +
                                   std::string(kColumnsHelp) + ")");
@@ -260,8 +258,10 @@ BulkManifest parse_bulk_manifest(std::string_view text, const std::string& name,
 Result<BulkManifest> read_bulk_manifest(const fs::path& path) {
     std::error_code ec;
     if (!fs::is_regular_file(path, ec)) {
-        return Status::not_found(path.string() + ": no such manifest file (--batch takes a CSV "
-                                                 "file: " + std::string(kColumnsHelp) + ")");
+        return Status::not_found(path.string() +
+                                 ": no such manifest file (--batch takes a CSV "
+                                 "file: " +
+                                 std::string(kColumnsHelp) + ")");
     }
     SB_ASSIGN_OR_RETURN(std::string text, util::read_file(path, kMaxManifestBytes));
     return parse_bulk_manifest(text, path.string(), path.parent_path());

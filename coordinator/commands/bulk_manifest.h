@@ -26,19 +26,19 @@
 namespace sb::coord {
 
 struct ManifestRow {
-    int64_t index = 0;                // 0-based among the data rows
-    int line = 0;                     // 1-based line of the file, for messages
-    std::string input_text;           // the input column as written
-    std::filesystem::path input;      // resolved against the manifest's directory
+    int64_t index = 0;            // 0-based among the data rows
+    int line = 0;                 // 1-based line of the file, for messages
+    std::string input_text;       // the input column as written
+    std::filesystem::path input;  // resolved against the manifest's directory
     std::string from_style;
     std::string to_style;
-    std::string method;               // a valid method name, or empty for the command's default
-    std::string output;               // the output's file name in the output directory
+    std::string method;  // a valid method name, or empty for the command's default
+    std::string output;  // the output's file name in the output directory
 };
 
 struct BulkManifest {
-    std::string name;                 // the manifest, as messages name it
-    std::vector<ManifestRow> rows;    // the well-formed rows
+    std::string name;               // the manifest, as messages name it
+    std::vector<ManifestRow> rows;  // the well-formed rows
     // One "<name>:<line>: <cause>" per malformed line (every one, so that one pass fixes them
     // all); a manifest with errors must not be run.
     std::vector<std::string> errors;

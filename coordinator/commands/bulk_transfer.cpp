@@ -195,7 +195,8 @@ std::optional<std::string> not_done_reason(const fs::path& output, const json::V
     if (ec) return output.string() + ": missing";
     if (static_cast<int64_t>(size) != *bytes) return output.string() + ": size differs from marker";
     const auto actual = util::sha256_file_hex(output);
-    if (!actual.ok() || *actual != *digest) return output.string() + ": SHA-256 differs from marker";
+    if (!actual.ok() || *actual != *digest)
+        return output.string() + ": SHA-256 differs from marker";
     return std::nullopt;
 }
 
@@ -215,8 +216,8 @@ void remove_stale_temporaries(const fs::path& out_dir, const std::set<std::strin
         std::error_code remove_ec;
         fs::remove(it->path(), remove_ec);
         if (remove_ec) {
-            spdlog::warn("{}: cannot remove a killed run's temporary file: {}",
-                         it->path().string(), remove_ec.message());
+            spdlog::warn("{}: cannot remove a killed run's temporary file: {}", it->path().string(),
+                         remove_ec.message());
         } else {
             spdlog::info("removed {} (left by a killed run)", it->path().string());
         }
@@ -240,10 +241,10 @@ Status transfer_row(const PlannedRow& plan, const BulkTransferConfig& config, Mo
     SB_ASSIGN_OR_RETURN(motion::Motion input, motion::read_bvh(plan.row->input));
     diffusion::TransferOptions options = config.options;
     options.method = plan.method;
-    SB_ASSIGN_OR_RETURN(motion::Motion output,
-                        diffusion::transfer_motion(diffusion::style_model(*source),
-                                                   diffusion::style_model(*target), input,
-                                                   options));
+    SB_ASSIGN_OR_RETURN(
+        motion::Motion output,
+        diffusion::transfer_motion(diffusion::style_model(*source), diffusion::style_model(*target),
+                                   input, options));
     const fs::path output_path = out_dir / plan.row->output;
     // The single transfer's writer (motion::write_bvh) is format_bvh + write_file_atomic.
     auto text = motion::format_bvh(output);
@@ -322,8 +323,9 @@ Status BulkTransferConfig::validate() const {
         return Status::invalid_argument("shard " + shard_text(shard) + " is not I/N, 0 <= I < N");
     }
     if (max_models < 2) {
-        return Status::invalid_argument("--max-models must be at least 2 (a row needs its source "
-                                        "and its target model)");
+        return Status::invalid_argument(
+            "--max-models must be at least 2 (a row needs its source "
+            "and its target model)");
     }
     SB_RETURN_IF_ERROR(diffusion::parse_transfer_method(method).status());
     return options.validate();
@@ -331,10 +333,14 @@ Status BulkTransferConfig::validate() const {
 
 std::string_view row_outcome_name(RowOutcome outcome) {
     switch (outcome) {
-        case RowOutcome::kTransferred: return "transferred";
-        case RowOutcome::kSkipped: return "skipped";
-        case RowOutcome::kFailed: return "failed";
-        case RowOutcome::kNotRun: return "not_run";
+        case RowOutcome::kTransferred:
+            return "transferred";
+        case RowOutcome::kSkipped:
+            return "skipped";
+        case RowOutcome::kFailed:
+            return "failed";
+        case RowOutcome::kNotRun:
+            return "not_run";
     }
     return "unknown";
 }
@@ -360,8 +366,9 @@ Result<BulkSummary> run_bulk_transfer(const BulkTransferConfig& config,
     }
     SB_RETURN_IF_ERROR(util::ensure_directory(out_dir));
     if (!fs::is_directory(fs::path(config.store) / "models", ec)) {
-        return Status::not_found(config.store + ": no models/ directory (is --store a coordinator "
-                                                "store or a model store?)");
+        return Status::not_found(config.store +
+                                 ": no models/ directory (is --store a coordinator "
+                                 "store or a model store?)");
     }
 
     BulkSummary summary;
@@ -393,8 +400,8 @@ Result<BulkSummary> run_bulk_transfer(const BulkTransferConfig& config,
             spdlog::warn("{}:{} (row {}, {}): failed: {}", manifest.name, row.line, row.index,
                          row.input_text, status.message());
         };
-        const auto method = diffusion::parse_transfer_method(row.method.empty() ? config.method
-                                                                                : row.method);
+        const auto method =
+            diffusion::parse_transfer_method(row.method.empty() ? config.method : row.method);
         if (!fs::is_regular_file(row.input, ec)) {
             fail(Status::not_found(row.input.string() +
                                    ": no such file (a relative input is relative to the "
@@ -425,11 +432,11 @@ Result<BulkSummary> run_bulk_transfer(const BulkTransferConfig& config,
     remove_stale_temporaries(out_dir, own_names);
 
     const std::string label = "shard " + shard_text(config.shard);
-    spdlog::info("{}: {} of {} rows of {} ({} done before, {} failed before loading, {} to "
-                 "transfer) into {}",
-                 label, own.size(), manifest.rows.size(), manifest.name,
-                 summary.count(RowOutcome::kSkipped), summary.count(RowOutcome::kFailed),
-                 to_run.size(), out_dir.string());
+    spdlog::info(
+        "{}: {} of {} rows of {} ({} done before, {} failed before loading, {} to "
+        "transfer) into {}",
+        label, own.size(), manifest.rows.size(), manifest.name, summary.count(RowOutcome::kSkipped),
+        summary.count(RowOutcome::kFailed), to_run.size(), out_dir.string());
 
     ModelLru models(static_cast<size_t>(config.max_models));
     // "shard 1/4 rows 3/10 (30%) | 0.52 rows/s | ETA 13.4s"
@@ -485,8 +492,8 @@ json::Value summary_json(const BulkSummary& summary, const BulkManifest& manifes
     o["shards"] = summary.shard.count;
     o["rows"] = summary.manifest_rows;
     o["shard_rows"] = static_cast<int64_t>(summary.rows.size());
-    for (RowOutcome outcome : {RowOutcome::kTransferred, RowOutcome::kSkipped,
-                               RowOutcome::kFailed, RowOutcome::kNotRun}) {
+    for (RowOutcome outcome : {RowOutcome::kTransferred, RowOutcome::kSkipped, RowOutcome::kFailed,
+                               RowOutcome::kNotRun}) {
         o[std::string(row_outcome_name(outcome))] = summary.count(outcome);
     }
     o["models_loaded"] = summary.models_loaded;
@@ -510,17 +517,17 @@ json::Value summary_json(const BulkSummary& summary, const BulkManifest& manifes
 
 void print_summary_text(const BulkSummary& summary, const BulkManifest& manifest) {
     std::cout << "shard " << shard_text(summary.shard) << " of " << manifest.name << ": "
-              << summary.rows.size() << " of " << summary.manifest_rows << " rows: "
-              << summary.count(RowOutcome::kTransferred) << " transferred, "
+              << summary.rows.size() << " of " << summary.manifest_rows
+              << " rows: " << summary.count(RowOutcome::kTransferred) << " transferred, "
               << summary.count(RowOutcome::kSkipped) << " skipped (done before), "
               << summary.count(RowOutcome::kFailed) << " failed";
     if (summary.stopped) std::cout << ", " << summary.count(RowOutcome::kNotRun) << " not run";
-    std::cout << " in " << util::format_duration(summary.seconds) << " ("
-              << summary.models_loaded << " models loaded)\n";
+    std::cout << " in " << util::format_duration(summary.seconds) << " (" << summary.models_loaded
+              << " models loaded)\n";
     for (const auto& row : summary.rows) {
         if (row.outcome != RowOutcome::kFailed) continue;
-        std::cout << "failed: " << manifest.name << ":" << row.line << " (row " << row.index
-                  << ", " << row.input << "): " << row.reason << "\n";
+        std::cout << "failed: " << manifest.name << ":" << row.line << " (row " << row.index << ", "
+                  << row.input << "): " << row.reason << "\n";
     }
 }
 
@@ -548,14 +555,19 @@ int bulk_transfer_command(const std::vector<std::string>& args) {
         .add_string("--batch", "MANIFEST.csv", "the rows to transfer", &manifest_path, true)
         .add_string("--out", "DIR", "outputs and done-markers (created when missing)",
                     &config.out_dir, true)
-        .add_string("--shard", "I/N", "run shard I of N, 0-based (default: Slurm's array task, "
-                    "else 0/1)", &shard_text_arg)
+        .add_string("--shard", "I/N",
+                    "run shard I of N, 0-based (default: Slurm's array task, "
+                    "else 0/1)",
+                    &shard_text_arg)
         .add_string("--from", "STYLE", "(per row: the manifest's from column)", &from_style)
         .add_string("--to", "STYLE", "(per row: the manifest's to column)", &to_style)
         .add_string("--motion", "IN.bvh", "(per row: the manifest's input column)", &motion_path)
         .add_string("--connect", "tcp://HOST:PORT", "(not with --batch: bulk runs here)", &connect)
-        .add_string("--method", "M", "vanilla, projection or kmcg for rows without a method "
-                    "(default " + config.method + ")", &config.method);
+        .add_string("--method", "M",
+                    "vanilla, projection or kmcg for rows without a method "
+                    "(default " +
+                        config.method + ")",
+                    &config.method);
     add_transfer_flags(command, &config.options);
     command
         .add_int("--version", "V", "model version of both styles (default: latest)",
@@ -566,8 +578,8 @@ int bulk_transfer_command(const std::vector<std::string>& args) {
                  &config.to_version, int64_t{1})
         .add_int("--threads", "T", "LibTorch threads (default 1: run one shard per core)",
                  &config.threads, 1, 64)
-        .add_int("--max-models", "M", "loaded models kept at once (default 8)",
-                 &config.max_models, 2, 1000)
+        .add_int("--max-models", "M", "loaded models kept at once (default 8)", &config.max_models,
+                 2, 1000)
         .add_flag("--json", "print the shard's summary as one JSON object", &json_output);
     return cli::run(
         "coordinator", command, args,
@@ -576,9 +588,9 @@ int bulk_transfer_command(const std::vector<std::string>& args) {
                 {"--from", "from"}, {"--to", "to"}, {"--motion", "input"}};
             for (const auto& [given, column] : per_row) {
                 if (command.given(given)) {
-                    return Status::invalid_argument(
-                        std::string(given) + " is per row with --batch: the manifest's '" +
-                        column + "' column gives it");
+                    return Status::invalid_argument(std::string(given) +
+                                                    " is per row with --batch: the manifest's '" +
+                                                    column + "' column gives it");
                 }
             }
             if (command.given("--connect")) {
@@ -616,7 +628,8 @@ int bulk_transfer_command(const std::vector<std::string>& args) {
             std::cout.flush();
             const int64_t failed = summary.count(RowOutcome::kFailed);
             if (summary.stopped) {
-                return Status::cancelled("shard " + shard_text(summary.shard) + ": stopped by a "
+                return Status::cancelled("shard " + shard_text(summary.shard) +
+                                         ": stopped by a "
                                          "signal with " +
                                          std::to_string(summary.count(RowOutcome::kNotRun)) +
                                          " rows not run; rerun the shard to finish them");

@@ -47,17 +47,17 @@ Result<Shard> parse_shard(std::string_view text);
 Result<std::optional<Shard>> shard_from_slurm_environment();
 
 struct BulkTransferConfig {
-    std::string store;                // model store root (holds models/)
-    std::string out_dir;              // where outputs and done-markers go (created when missing)
-    Shard shard;                      // which rows this process runs
+    std::string store;    // model store root (holds models/)
+    std::string out_dir;  // where outputs and done-markers go (created when missing)
+    Shard shard;          // which rows this process runs
     // Method of rows whose manifest gives none.
     std::string method{diffusion::transfer_method_name(diffusion::TransferOptions{}.method)};
-    int64_t version = 0;              // both models' version; 0 = latest
-    int64_t from_version = 0;         // overrides version for the source model
-    int64_t to_version = 0;           // overrides version for the target model
-    int threads = 1;                  // LibTorch intra-op threads (part of a row's job: the bytes
-                                      // may depend on it)
-    int max_models = 8;               // loaded models kept at once, >= 2
+    int64_t version = 0;       // both models' version; 0 = latest
+    int64_t from_version = 0;  // overrides version for the source model
+    int64_t to_version = 0;    // overrides version for the target model
+    int threads = 1;           // LibTorch intra-op threads (part of a row's job: the bytes
+                               // may depend on it)
+    int max_models = 8;        // loaded models kept at once, >= 2
     diffusion::TransferOptions options;  // steps, keyframes, alpha, ...; method comes from above
 
     Status validate() const;
@@ -72,22 +72,22 @@ enum class RowOutcome {
 std::string_view row_outcome_name(RowOutcome outcome);  // "transferred", "skipped", ...
 
 struct BulkRowResult {
-    int64_t index = 0;     // row index in the manifest
-    int line = 0;          // manifest line
-    std::string input;     // the manifest's input column
-    std::string output;    // output file name in the output directory
+    int64_t index = 0;   // row index in the manifest
+    int line = 0;        // manifest line
+    std::string input;   // the manifest's input column
+    std::string output;  // output file name in the output directory
     RowOutcome outcome = RowOutcome::kNotRun;
-    std::string reason;    // why it failed (kFailed)
-    double seconds = 0;    // transfer time (kTransferred)
+    std::string reason;  // why it failed (kFailed)
+    double seconds = 0;  // transfer time (kTransferred)
 };
 
 struct BulkSummary {
     Shard shard;
-    int64_t manifest_rows = 0;         // rows of the whole manifest
-    std::vector<BulkRowResult> rows;   // this shard's rows, in manifest order
-    int models_loaded = 0;             // model directories loaded by this run
-    double seconds = 0;                // wall time of the run
-    bool stopped = false;              // a stop signal ended the run early
+    int64_t manifest_rows = 0;        // rows of the whole manifest
+    std::vector<BulkRowResult> rows;  // this shard's rows, in manifest order
+    int models_loaded = 0;            // model directories loaded by this run
+    double seconds = 0;               // wall time of the run
+    bool stopped = false;             // a stop signal ended the run early
 
     int64_t count(RowOutcome outcome) const;
 };

@@ -60,9 +60,9 @@ void print(const InitReport& report, std::ostream& out = std::cout);
 // ---- sites add | list | revoke, styles assign ------------------------------------------------
 struct SitesAddOptions {
     std::filesystem::path store;
-    std::string name;          // the peer's name (the name rule)
-    std::filesystem::path pub; // its site.pub
-    std::string role = "site"; // "site" or "client"
+    std::string name;           // the peer's name (the name rule)
+    std::filesystem::path pub;  // its site.pub
+    std::string role = "site";  // "site" or "client"
 
     Status validate() const;
 };
@@ -113,7 +113,7 @@ struct ModelsOptions {
     std::filesystem::path store;
 };
 struct ModelsReport {
-    std::filesystem::path models_dir;  // STORE/models
+    std::filesystem::path models_dir;    // STORE/models
     std::vector<RegistryEntry> entries;  // by style, then version
 };
 Result<ModelsReport> run_models(const ModelsOptions& options);
@@ -138,9 +138,9 @@ struct AuditVerifyOptions {
 struct AuditVerifyReport {
     std::filesystem::path log;
     audit::VerifyReport verified;
-    std::string expect;                       // the --expect argument, empty if none
-    std::optional<Expectation> expectation;   // what it says (expectation.h)
-    std::string receipt_problem;  // empty when the statement matches (or none was given)
+    std::string expect;                      // the --expect argument, empty if none
+    std::optional<Expectation> expectation;  // what it says (expectation.h)
+    std::string receipt_problem;             // empty when the statement matches (or none was given)
 
     // Ok when the chain verifies and the receipt (if any) matches; else Corrupt naming the first
     // broken record or the receipt's problem.

@@ -24,11 +24,12 @@ void print(const InitReport& report, std::ostream& out) {
 int init_command(const std::vector<std::string>& args) {
     std::string store;
     InitOptions options;
-    cli::Command command("coordinator init --store DIR",
-                         "Creates a coordinator store: the coordinator's keys (CURVE for transport, "
-                         "Ed25519 for receipts), an empty allowlist and registry, the audit log "
-                         "and coordinator.json. Give peers DIR/keys/coordinator.pub and read them "
-                         "its fingerprint.");
+    cli::Command command(
+        "coordinator init --store DIR",
+        "Creates a coordinator store: the coordinator's keys (CURVE for transport, "
+        "Ed25519 for receipts), an empty allowlist and registry, the audit log "
+        "and coordinator.json. Give peers DIR/keys/coordinator.pub and read them "
+        "its fingerprint.");
     command
         .add_string("--store", "DIR", "directory of the store (created if missing)", &store,
                     /*required=*/true)

@@ -1,16 +1,15 @@
 #include <ATen/Parallel.h>
+#include <spdlog/spdlog.h>
 
 #include <iostream>
 
-#include <spdlog/spdlog.h>
-
 #include "common/util/cli.h"
 #include "common/util/signals.h"
-#include "coordinator/server/bundle_validation.h"
 #include "coordinator/commands/commands.h"
+#include "coordinator/server/bundle_validation.h"
 #include "coordinator/server/server.h"
-#include "coordinator/store/store.h"
 #include "coordinator/server/transfer_service.h"
+#include "coordinator/store/store.h"
 
 namespace sb::coord {
 
@@ -34,21 +33,31 @@ int serve_command(const std::vector<std::string>& args) {
         "(`coordinator worker`, keys of role worker) take the transfers while any is connected; "
         "without one, the coordinator's own threads run them.");
     command.add_string("--store", "DIR", "coordinator store (coordinator init)", &store, true)
-        .add_string("--bind", "ENDPOINT", "where to listen; port 0 picks a free one (default "
-                                          "tcp://127.0.0.1:5555)", &options.bind)
+        .add_string("--bind", "ENDPOINT",
+                    "where to listen; port 0 picks a free one (default "
+                    "tcp://127.0.0.1:5555)",
+                    &options.bind)
         .add_int("--workers", "N", "transfer worker threads (default from coordinator.json: 2)",
                  &workers, 1, 64)
-        .add_int("--model-cache", "N", "loaded models kept in memory (default 4)", &model_cache, 1, 256)
-        .add_int("--transfer-queue", "N", "transfers waiting beyond the workers before 'busy' "
-                                          "(default 8)", &transfer_queue, 0, 1024)
-        .add_int("--torch-threads", "T", "LibTorch intra-op threads (default 1: measured faster "
-                                         "than 2 on two cores)", &torch_threads, 1, 64)
-        .add_int("--heartbeat-ms", "MS", "heartbeat interval with transfer workers; a worker "
-                                         "silent for 3 is dropped and its job re-queued (default "
-                                         "1000)", &heartbeat_ms, 50, 60000)
-        .add_int("--transfer-batch", "B", "windows of concurrent transfers stacked into one model "
-                                          "call (default from coordinator.json: 1, off; batches "
-                                          "hold at most --workers transfers)",
+        .add_int("--model-cache", "N", "loaded models kept in memory (default 4)", &model_cache, 1,
+                 256)
+        .add_int("--transfer-queue", "N",
+                 "transfers waiting beyond the workers before 'busy' "
+                 "(default 8)",
+                 &transfer_queue, 0, 1024)
+        .add_int("--torch-threads", "T",
+                 "LibTorch intra-op threads (default 1: measured faster "
+                 "than 2 on two cores)",
+                 &torch_threads, 1, 64)
+        .add_int("--heartbeat-ms", "MS",
+                 "heartbeat interval with transfer workers; a worker "
+                 "silent for 3 is dropped and its job re-queued (default "
+                 "1000)",
+                 &heartbeat_ms, 50, 60000)
+        .add_int("--transfer-batch", "B",
+                 "windows of concurrent transfers stacked into one model "
+                 "call (default from coordinator.json: 1, off; batches "
+                 "hold at most --workers transfers)",
                  &transfer_batch, 1, 256);
     return cli::run(
         "coordinator", command, args,

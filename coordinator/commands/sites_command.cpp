@@ -51,11 +51,15 @@ int sites_add_command(const std::vector<std::string>& args) {
         "client may request transfers; a worker runs the transfers the coordinator hands it "
         "(`coordinator worker`).");
     command.add_string("--store", "DIR", "coordinator store", &store, true)
-        .add_string("--name", "NAME", "peer name: 1-64 of a-z 0-9 _ - (it names the peer in "
-                                      "the audit log and owns its styles)", &options.name, true)
+        .add_string("--name", "NAME",
+                    "peer name: 1-64 of a-z 0-9 _ - (it names the peer in "
+                    "the audit log and owns its styles)",
+                    &options.name, true)
         .add_string("--pub", "FILE", "the peer's site.pub from `site_trainer keygen`", &pub, true)
-        .add_string("--role", "ROLE", "site (publishes), client (transfers) or worker (runs "
-                                      "transfers); default site", &options.role);
+        .add_string("--role", "ROLE",
+                    "site (publishes), client (transfers) or worker (runs "
+                    "transfers); default site",
+                    &options.role);
     return cli::run(
         "coordinator", command, args, [&]() { return options.validate(); },
         [&]() -> Status {
@@ -131,8 +135,8 @@ Result<SitesRevokeReport> run_sites_revoke(const SitesRevokeOptions& options) {
     json::Object detail;
     detail["name"] = options.name;
     detail["fingerprint"] = net::fingerprint(entry.keys);
-    SB_RETURN_IF_ERROR(record_operator_action(paths, "sites-revoke",
-                                              "revoked '" + options.name + "'", detail));
+    SB_RETURN_IF_ERROR(
+        record_operator_action(paths, "sites-revoke", "revoked '" + options.name + "'", detail));
     return SitesRevokeReport{std::move(entry)};
 }
 
@@ -183,9 +187,9 @@ Result<StylesAssignReport> run_styles_assign(const StylesAssignOptions& options)
     detail["style"] = options.style;
     detail["site"] = site;
     detail["previous"] = report.previous;
-    SB_RETURN_IF_ERROR(record_operator_action(
-        paths, "styles-assign", "style '" + options.style + "' assigned to '" + site + "'",
-        detail));
+    SB_RETURN_IF_ERROR(
+        record_operator_action(paths, "styles-assign",
+                               "style '" + options.style + "' assigned to '" + site + "'", detail));
     return report;
 }
 

@@ -22,6 +22,8 @@
 //    "frames_out", "fps_out", "seconds", "output"}
 // and, for a remote transfer, "coordinator" (the endpoint) and "audit_seq" (the coordinator's
 // audit record of the request).
+#include "coordinator/commands/transfer_command.h"
+
 #include <ATen/Parallel.h>
 #include <spdlog/spdlog.h>
 
@@ -37,12 +39,11 @@
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "common/util/progress.h"
+#include "coordinator/client/remote_transfer.h"
 #include "coordinator/commands/bulk_transfer.h"
 #include "coordinator/commands/commands.h"
-#include "coordinator/commands/transfer_command.h"
 #include "coordinator/commands/transfer_flags.h"
 #include "coordinator/store/model_store.h"
-#include "coordinator/client/remote_transfer.h"
 
 namespace sb::coord {
 
@@ -59,8 +60,8 @@ Status TransferCommandOptions::validate() const {
     }
     if (remote()) {
         if (connect.rfind("tcp://", 0) != 0) {
-            return Status::invalid_argument("--connect must be tcp://HOST:PORT, got '" +
-                                            connect + "'");
+            return Status::invalid_argument("--connect must be tcp://HOST:PORT, got '" + connect +
+                                            "'");
         }
         if (key.empty() || coordinator_key.empty()) {
             return Status::invalid_argument(
@@ -77,8 +78,8 @@ Status TransferCommandOptions::validate() const {
             return Status::invalid_argument("--alpha must be at most 1000 for --connect");
         }
         if (options.seed > static_cast<uint64_t>(INT64_MAX)) {
-            return Status::invalid_argument("--seed must be at most " +
-                                            std::to_string(INT64_MAX) + " for --connect");
+            return Status::invalid_argument("--seed must be at most " + std::to_string(INT64_MAX) +
+                                            " for --connect");
         }
     } else if (!key.empty() || !coordinator_key.empty() || !receipt_path.empty()) {
         return Status::invalid_argument(
@@ -104,8 +105,8 @@ Result<LoadedStyle> load_style(const std::string& store, const std::string& styl
     SB_ASSIGN_OR_RETURN(model::LoadedModel loaded, model::load_model_dir(stored.dir));
     if (loaded.manifest.style != style) {
         return Status::corrupt(stored.dir.string() + ": manifest says style '" +
-                               loaded.manifest.style + "', but the store files it under '" +
-                               style + "'");
+                               loaded.manifest.style + "', but the store files it under '" + style +
+                               "'");
     }
     return LoadedStyle{std::move(stored), std::move(loaded)};
 }
@@ -125,7 +126,8 @@ Result<TransferReport> run_local_transfer(const TransferCommandOptions& config) 
     options.method = method;
     const int64_t from_version = config.from_version != 0 ? config.from_version : config.version;
     const int64_t to_version = config.to_version != 0 ? config.to_version : config.version;
-    SB_ASSIGN_OR_RETURN(LoadedStyle source, load_style(config.store, config.from_style, from_version));
+    SB_ASSIGN_OR_RETURN(LoadedStyle source,
+                        load_style(config.store, config.from_style, from_version));
     SB_ASSIGN_OR_RETURN(LoadedStyle target, load_style(config.store, config.to_style, to_version));
     SB_ASSIGN_OR_RETURN(motion::Motion input, motion::read_bvh(config.motion_path));
 
@@ -266,9 +268,9 @@ void print(const TransferReport& report, bool json, std::ostream& out) {
         return;
     }
     out << "wrote " << report.output << ": " << report.frames_out << " frames at " << report.fps_out
-        << " fps, " << report.from_style << " v" << report.from_version << " -> "
-        << report.to_style << " v" << report.to_version << ", " << report.method << ", "
-        << options.steps << " steps, " << util::format_duration(report.seconds);
+        << " fps, " << report.from_style << " v" << report.from_version << " -> " << report.to_style
+        << " v" << report.to_version << ", " << report.method << ", " << options.steps << " steps, "
+        << util::format_duration(report.seconds);
     if (report.remote) {
         out << " (coordinator " << report.coordinator << ", audit record " << report.audit_seq
             << ")";

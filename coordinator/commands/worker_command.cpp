@@ -1,8 +1,7 @@
 #include <ATen/Parallel.h>
+#include <spdlog/spdlog.h>
 
 #include <iostream>
-
-#include <spdlog/spdlog.h>
 
 #include "common/net/identity.h"
 #include "common/util/cli.h"
@@ -27,17 +26,24 @@ int worker_command(const std::vector<std::string>& args) {
         "digest, verifies digest and site signature before caching them in --cache, keeps motions "
         "in memory only. Heartbeats while it works; reconnects with backoff when the coordinator "
         "goes silent. Stops on SIGINT/SIGTERM (the running job goes back to the coordinator).");
-    command.add_string("--connect", "ENDPOINT", "the coordinator, tcp://HOST:PORT", &options.endpoint, true)
+    command
+        .add_string("--connect", "ENDPOINT", "the coordinator, tcp://HOST:PORT", &options.endpoint,
+                    true)
         .add_string("--key", "FILE", "this worker's secret key (site_trainer keygen)", &key, true)
         .add_string("--coordinator-key", "FILE", "the coordinator's public key (pinned)",
                     &coordinator_key, true)
-        .add_string("--cache", "DIR", "verified models, by style and version (default "
-                                      "./worker-cache)", &cache)
-        .add_int("--threads", "N", "LibTorch intra-op threads per transfer (default 1); the worker "
-                                   "runs one transfer at a time: start more workers for more",
+        .add_string("--cache", "DIR",
+                    "verified models, by style and version (default "
+                    "./worker-cache)",
+                    &cache)
+        .add_int("--threads", "N",
+                 "LibTorch intra-op threads per transfer (default 1); the worker "
+                 "runs one transfer at a time: start more workers for more",
                  &threads, 1, 64)
-        .add_int("--heartbeat-ms", "MS", "heartbeat interval; must match the coordinator's "
-                                         "(default 1000)", &heartbeat_ms, 50, 60000);
+        .add_int("--heartbeat-ms", "MS",
+                 "heartbeat interval; must match the coordinator's "
+                 "(default 1000)",
+                 &heartbeat_ms, 50, 60000);
     return cli::run(
         "coordinator", command, args,
         [&]() -> Status {

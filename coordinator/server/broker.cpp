@@ -1,10 +1,10 @@
 #include "coordinator/server/broker.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <fstream>
 #include <vector>
-
-#include <spdlog/spdlog.h>
 
 #include "common/bundle/bundle_check.h"
 #include "common/util/digest.h"
@@ -83,7 +83,8 @@ json::Object Broker::job_detail(const Job& job) const {
 }
 
 void Broker::submit(TransferJob job) {
-    if (job.deadline == Clock::time_point{}) job.deadline = Clock::now() + options_.transfer_deadline;
+    if (job.deadline == Clock::time_point{})
+        job.deadline = Clock::now() + options_.transfer_deadline;
     const uint64_t ticket = next_ticket_++;
     Job queued;
     queued.transfer = std::move(job);
@@ -144,7 +145,8 @@ void Broker::dispatch() {
         if (job.transfer.deadline <= now) {
             queue_.pop_front();
             idle_.push_front(routing_id);
-            fail(job, Status::timeout("the transfer waited past its deadline; try again later"), "");
+            fail(job, Status::timeout("the transfer waited past its deadline; try again later"),
+                 "");
             forget(ticket);
             continue;
         }
@@ -152,7 +154,8 @@ void Broker::dispatch() {
         header.from = model_ref(job.transfer.from);
         header.to = model_ref(job.transfer.to);
         header.deadline_ms =
-            std::chrono::duration_cast<std::chrono::milliseconds>(job.transfer.deadline - now).count();
+            std::chrono::duration_cast<std::chrono::milliseconds>(job.transfer.deadline - now)
+                .count();
         header.max_motion_seconds = options_.max_motion_seconds;
         header.max_transfer_frames = options_.max_transfer_frames;
         header.request_seq = job.transfer.audit_seq;
@@ -162,8 +165,8 @@ void Broker::dispatch() {
         request.payload = job.transfer.bvh;
         std::vector<std::string> inner = net::encode_request(request);
         const std::string header_bytes = mdp::encode_job_header(header);
-        mdp::WorkerMessage message{mdp::Command::kRequest, "", std::to_string(ticket),
-                                   {header_bytes, inner[0], inner[1]}};
+        mdp::WorkerMessage message{
+            mdp::Command::kRequest, "", std::to_string(ticket), {header_bytes, inner[0], inner[1]}};
         json::Object detail = job_detail(job);
         detail["attempt"] = static_cast<int64_t>(job.attempts + 1);
         Result<audit::Receipt> recorded =
@@ -206,9 +209,11 @@ void Broker::worker_lost(const std::string& routing_id, const std::string& why, 
             outcome = "its job was already answered";
             forget(ticket);
         } else if (job.attempts >= options_.max_attempts) {
-            outcome = "its job failed: " + std::to_string(job.attempts) + " workers were lost running it";
-            fail(job, Status::internal("the transfer was handed to " + std::to_string(job.attempts) +
-                                       " workers and each was lost; try again later"),
+            outcome =
+                "its job failed: " + std::to_string(job.attempts) + " workers were lost running it";
+            fail(job,
+                 Status::internal("the transfer was handed to " + std::to_string(job.attempts) +
+                                  " workers and each was lost; try again later"),
                  worker.name);
             forget(ticket);
         } else if (job.transfer.deadline <= Clock::now()) {
@@ -246,7 +251,8 @@ void Broker::on_message(const net::InboundMessage& message, const std::string& p
                Status::invalid_argument("worker message of " + std::to_string(message.frame_count) +
                                         " frames and " + std::to_string(message.total_bytes) +
                                         " bytes is over the limits"));
-        if (known != workers_.end()) worker_lost(message.routing_id, "it sent a message over the limits", true);
+        if (known != workers_.end())
+            worker_lost(message.routing_id, "it sent a message over the limits", true);
         return;
     }
     std::vector<std::string_view> views = message.views();
@@ -285,8 +291,9 @@ void Broker::on_message(const net::InboundMessage& message, const std::string& p
             }
             json::Object detail;
             detail["service"] = command.service;
-            if (!hooks_.record(peer, "worker-ready", message.total_bytes, message.sha256,
-                               "accepted", "", detail)
+            if (!hooks_
+                     .record(peer, "worker-ready", message.total_bytes, message.sha256, "accepted",
+                             "", detail)
                      .ok()) {
                 send_command(message.routing_id, mdp::Command::kDisconnect);
                 return;
@@ -305,7 +312,8 @@ void Broker::on_message(const net::InboundMessage& message, const std::string& p
         }
         case mdp::Command::kHeartbeat:
             // MDP: a worker the broker does not know is told to reconnect (and say READY).
-            if (known == workers_.end()) send_command(message.routing_id, mdp::Command::kDisconnect);
+            if (known == workers_.end())
+                send_command(message.routing_id, mdp::Command::kDisconnect);
             return;
         case mdp::Command::kReply:
             if (known == workers_.end()) {
@@ -317,7 +325,8 @@ void Broker::on_message(const net::InboundMessage& message, const std::string& p
             on_reply(known->second, command);
             return;
         case mdp::Command::kDisconnect:
-            if (known != workers_.end()) worker_lost(message.routing_id, "it said DISCONNECT", false);
+            if (known != workers_.end())
+                worker_lost(message.routing_id, "it said DISCONNECT", false);
             return;
         case mdp::Command::kRequest:
             refuse(message, peer, "malformed",
@@ -396,8 +405,8 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
     const std::string sha = util::sha256_hex(bvh);
     Result<audit::Receipt> sent = Status::unavailable("audit log unavailable");
     if (hooks_.record(name, "worker-reply", bvh.size(), sha, "accepted", "", detail).ok()) {
-        sent = hooks_.record(job.transfer.peer, "transfer-reply", bvh.size(), sha, "sent", "",
-                             detail);
+        sent =
+            hooks_.record(job.transfer.peer, "transfer-reply", bvh.size(), sha, "sent", "", detail);
     }
     if (!sent.ok()) {
         fail(job, Status::unavailable("audit log unavailable"), name);
@@ -443,7 +452,8 @@ void Broker::serve_model(const Worker* worker, const net::InboundMessage& messag
         return;
     }
     if (worker == nullptr) {
-        refuse_fetch(Status::permission_denied("only a ready worker may fetch models (send READY)"));
+        refuse_fetch(
+            Status::permission_denied("only a ready worker may fetch models (send READY)"));
         return;
     }
     if (request.body.size() != 1) {
@@ -463,8 +473,9 @@ void Broker::serve_model(const Worker* worker, const net::InboundMessage& messag
         if (same_model(fetch->model, job.to)) entry = &job.to;
     }
     if (entry == nullptr) {
-        refuse_fetch(Status::permission_denied("a worker may fetch only the models of the job it "
-                                               "holds, by their digest"));
+        refuse_fetch(
+            Status::permission_denied("a worker may fetch only the models of the job it "
+                                      "holds, by their digest"));
         return;
     }
     std::optional<bundle::Ed25519PublicKey> site_key = hooks_.site_key(entry->site);
@@ -505,10 +516,12 @@ void Broker::serve_model(const Worker* worker, const net::InboundMessage& messag
     detail["model"] = model_name(*entry);
     detail["manifest_sha256"] = entry->manifest_sha256;
     detail["offset"] = static_cast<int64_t>(fetch->offset);
-    if (!hooks_.record(peer, "model-fetch", bytes->size(), util::sha256_hex(*bytes), "sent", "",
-                       detail)
+    if (!hooks_
+             .record(peer, "model-fetch", bytes->size(), util::sha256_hex(*bytes), "sent", "",
+                     detail)
              .ok()) {
-        const std::string error = mdp::encode_model_error(Status::unavailable("audit log unavailable"));
+        const std::string error =
+            mdp::encode_model_error(Status::unavailable("audit log unavailable"));
         answer({error});
         return;
     }
@@ -521,8 +534,8 @@ void Broker::tick() {
     std::vector<std::pair<std::string, std::string>> lost;  // routing id, why
     for (auto& [routing_id, worker] : workers_) {
         if (now > worker.expiry) {
-            lost.emplace_back(routing_id, "no heartbeat for " + std::to_string(options_.liveness) +
-                                              " intervals");
+            lost.emplace_back(
+                routing_id, "no heartbeat for " + std::to_string(options_.liveness) + " intervals");
         } else if (now >= worker.heartbeat_at) {
             send_command(routing_id, mdp::Command::kHeartbeat);
             worker.heartbeat_at = now + options_.heartbeat_interval;
@@ -543,13 +556,15 @@ void Broker::tick() {
         if (job.transfer.cancelled && job.transfer.cancelled->load()) {
             fail(job, Status::cancelled("the client disconnected; transfer cancelled"), "");
         } else if (now > job.transfer.deadline) {
-            fail(job, Status::timeout("the transfer ran past its deadline; send a shorter motion "
-                                      "or fewer steps"),
+            fail(job,
+                 Status::timeout("the transfer ran past its deadline; send a shorter motion "
+                                 "or fewer steps"),
                  "");
         } else {
             continue;
         }
-        if (job.worker_routing_id.empty()) done.push_back(ticket);  // a running one waits for its reply
+        if (job.worker_routing_id.empty())
+            done.push_back(ticket);  // a running one waits for its reply
     }
     for (uint64_t ticket : done) forget(ticket);
 }

@@ -7,7 +7,6 @@
 #include <map>
 #include <optional>
 #include <string>
-
 #include <zmq.hpp>
 
 #include "common/audit/audit_log.h"
@@ -42,9 +41,9 @@ struct BrokerOptions {
     std::chrono::milliseconds heartbeat_interval{1000};  // ms between heartbeats each way
     int liveness = 3;                                    // silent intervals before a worker is dead
     std::chrono::milliseconds transfer_deadline{120000};  // ms from acceptance (limits.h)
-    double max_motion_seconds = 300.0;                   // passed on to the worker (limits.h)
+    double max_motion_seconds = 300.0;                    // passed on to the worker (limits.h)
     int64_t max_transfer_frames = 9000;
-    int max_attempts = 3;                                 // workers a job may be handed to
+    int max_attempts = 3;  // workers a job may be handed to
 };
 
 class Broker {
@@ -52,10 +51,9 @@ public:
     // What the broker needs of the server. Each is called on the loop thread.
     struct Hooks {
         // Appends an audit record (the server's `record`).
-        std::function<Result<audit::Receipt>(const std::string& peer, std::string kind,
-                                             uint64_t size, std::string sha256,
-                                             std::string decision, std::string reason,
-                                             json::Object detail)>
+        std::function<Result<audit::Receipt>(
+            const std::string& peer, std::string kind, uint64_t size, std::string sha256,
+            std::string decision, std::string reason, json::Object detail)>
             record;
         // True while `worker` is registered with the role worker and not revoked.
         std::function<bool(const std::string& worker)> worker_allowed;
@@ -67,9 +65,8 @@ public:
         std::function<std::optional<bundle::Ed25519PublicKey>(const std::string& site)> site_key;
         // The coordinator's signed receipt of `job`'s result (receipts.h), for a client that
         // asked for one; `reply_record` is the result's transfer-reply record.
-        std::function<Result<net::TransferReceipt>(const TransferJob& job,
-                                                   const audit::Receipt& reply_record,
-                                                   std::string_view output)>
+        std::function<Result<net::TransferReceipt>(
+            const TransferJob& job, const audit::Receipt& reply_record, std::string_view output)>
             receipt;
     };
 

@@ -1,7 +1,7 @@
 #pragma once
 
-#include "coordinator/store/publish_policy.h"
 #include "coordinator/server/server.h"
+#include "coordinator/store/publish_policy.h"
 
 namespace sb::coord {
 

@@ -16,8 +16,10 @@ Status ServerLimits::validate() const {
     if (refusal_summary_interval.count() < 1) {
         return Status::invalid_argument("refusal_summary_interval must be >= 1 ms");
     }
-    if (!(max_motion_seconds > 0)) return Status::invalid_argument("max_motion_seconds must be > 0");
-    if (max_transfer_frames < 1) return Status::invalid_argument("max_transfer_frames must be >= 1");
+    if (!(max_motion_seconds > 0))
+        return Status::invalid_argument("max_motion_seconds must be > 0");
+    if (max_transfer_frames < 1)
+        return Status::invalid_argument("max_transfer_frames must be >= 1");
     if (transfer_deadline.count() < 1) {
         return Status::invalid_argument("transfer_deadline must be >= 1 ms");
     }

@@ -19,23 +19,23 @@ struct ServerLimits {
     // once its last frame has arrived, so this is checked as the frames are read: frames past it
     // are dropped without being copied, the message is refused and the sender's TCP connection
     // is shut down.
-    uint64_t max_message_bytes = net::kMaxMessageBytes;     // bytes
+    uint64_t max_message_bytes = net::kMaxMessageBytes;  // bytes
     // Open connections one key may have that have sent a message; a further connection's
     // message is refused and that connection shut down.
-    int max_connections_per_key = 4;                        // connections
+    int max_connections_per_key = 4;  // connections
     // Handshakes refused by ZAP are counted in memory and written as one audit record per interval.
     std::chrono::milliseconds refusal_summary_interval{60000};  // ms
 
     // ---- transfers ----
     // Length of the motion sent, from its frame count and frame time, checked right after parsing.
-    double max_motion_seconds = 300.0;                      // seconds
+    double max_motion_seconds = 300.0;  // seconds
     // Frames after resampling to the models' frame rate, checked before any model runs (an 8 MiB
     // BVH at 1 fps would otherwise become ~1.8 M frames at 30 fps).
-    int64_t max_transfer_frames = 9000;                     // frames (5 min at 30 fps)
+    int64_t max_transfer_frames = 9000;  // frames (5 min at 30 fps)
     // Wall-clock time one transfer may run on a worker; checked at every diffusion step.
-    std::chrono::milliseconds transfer_deadline{120000};    // ms
+    std::chrono::milliseconds transfer_deadline{120000};  // ms
     // Transfers of one client running or waiting at once (its share of workers and queue).
-    int max_transfers_per_client = 2;                       // transfers
+    int max_transfers_per_client = 2;  // transfers
 
     // ---- staging ----
     // How often unfinished uploads older than upload_max_age_hours (coordinator.json, default
@@ -43,7 +43,7 @@ struct ServerLimits {
     std::chrono::milliseconds upload_sweep_interval{600000};  // ms
     // Declared bytes of all unfinished uploads together (every site's); a publish-begin that
     // would pass it is refused as busy until others finish or expire.
-    uint64_t max_staging_bytes = 8ull << 30;                // bytes (8 GiB)
+    uint64_t max_staging_bytes = 8ull << 30;  // bytes (8 GiB)
 
     Status validate() const;
 };
@@ -52,9 +52,9 @@ struct ServerLimits {
 // runs, and `interrupted`, to call at every diffusion step - once it returns an error (the client
 // disconnected: kCancelled; the deadline passed: kTimeout) the transfer stops with that error.
 struct TransferControl {
-    double max_motion_seconds = ServerLimits{}.max_motion_seconds;    // seconds
+    double max_motion_seconds = ServerLimits{}.max_motion_seconds;     // seconds
     int64_t max_transfer_frames = ServerLimits{}.max_transfer_frames;  // frames after resampling
-    std::function<Status()> interrupted;                              // empty = never
+    std::function<Status()> interrupted;                               // empty = never
 };
 
 }  // namespace sb::coord

@@ -5,13 +5,10 @@
 
 namespace sb::coord {
 
-Result<net::TransferReceipt> make_transfer_receipt(const net::SecretIdentity& coordinator,
-                                                   const std::string& client,
-                                                   const RegistryEntry& from,
-                                                   const RegistryEntry& to, int64_t request_seq,
-                                                   std::string_view motion,
-                                                   const audit::Receipt& reply_record,
-                                                   std::string_view output) {
+Result<net::TransferReceipt> make_transfer_receipt(
+    const net::SecretIdentity& coordinator, const std::string& client, const RegistryEntry& from,
+    const RegistryEntry& to, int64_t request_seq, std::string_view motion,
+    const audit::Receipt& reply_record, std::string_view output) {
     net::TransferReceipt receipt;
     receipt.coordinator_key = net::signing_key_hex(coordinator.public_identity.signing_key);
     receipt.client = client;

@@ -15,13 +15,10 @@ namespace sb::coord {
 
 // The signed receipt of a transfer: `client` sent `motion` (its request recorded as
 // `request_seq`) and got `output`, whose reply record is `reply_record`.
-Result<net::TransferReceipt> make_transfer_receipt(const net::SecretIdentity& coordinator,
-                                                   const std::string& client,
-                                                   const RegistryEntry& from,
-                                                   const RegistryEntry& to, int64_t request_seq,
-                                                   std::string_view motion,
-                                                   const audit::Receipt& reply_record,
-                                                   std::string_view output);
+Result<net::TransferReceipt> make_transfer_receipt(
+    const net::SecretIdentity& coordinator, const std::string& client, const RegistryEntry& from,
+    const RegistryEntry& to, int64_t request_seq, std::string_view motion,
+    const audit::Receipt& reply_record, std::string_view output);
 
 // The signed head: `record` is the last record of the log (that of the audit-head request).
 Result<net::AuditHead> make_audit_head(const net::SecretIdentity& coordinator,

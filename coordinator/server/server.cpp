@@ -1,9 +1,9 @@
 #include "coordinator/server/server.h"
 
 #include <fcntl.h>
+#include <spdlog/spdlog.h>
 #include <sys/file.h>
 #include <unistd.h>
-
 #include <zmq.h>
 
 #include <atomic>
@@ -17,8 +17,6 @@
 #include <set>
 #include <thread>
 #include <tuple>
-
-#include <spdlog/spdlog.h>
 
 #include "common/audit/audit_log.h"
 #include "common/util/digest.h"
@@ -167,7 +165,8 @@ struct Server::Impl {
         if (!withdrawn.ok() && withdrawn.status().code() != StatusCode::kNotFound) {
             return "the coordinator's withdrawal list is unreadable";
         }
-        const Withdrawal* w = withdrawn.ok() ? withdrawn->find(entry.style, entry.version) : nullptr;
+        const Withdrawal* w =
+            withdrawn.ok() ? withdrawn->find(entry.style, entry.version) : nullptr;
         if (w != nullptr) return "withdrawn by the operator at " + w->time + ": " + w->reason;
         Result<SiteList> list = sites.get();
         if (!list.ok()) return "the coordinator's allowlist is unreadable";
@@ -261,7 +260,8 @@ struct Server::Impl {
     // at shutdown) and there were any. Runs on the loop thread.
     void summarize_refusals(bool final_summary) {
         auto now = std::chrono::steady_clock::now();
-        if (!final_summary && now - last_refusal_summary < options.limits.refusal_summary_interval) {
+        if (!final_summary &&
+            now - last_refusal_summary < options.limits.refusal_summary_interval) {
             return;
         }
         double seconds = std::chrono::duration<double>(now - last_refusal_summary).count();
@@ -270,10 +270,10 @@ struct Server::Impl {
         if (!summary) return;
         json::Object detail = summary->to_detail();
         detail["interval_s"] = std::round(seconds * 10.0) / 10.0;
-        std::string reason = std::to_string(summary->total) + " handshake(s) refused from " +
-                             std::to_string(summary->by_address.size() +
-                                            (summary->other_addresses > 0 ? 1 : 0)) +
-                             " address(es) in " + std::to_string(std::lround(seconds)) + " s";
+        std::string reason =
+            std::to_string(summary->total) + " handshake(s) refused from " +
+            std::to_string(summary->by_address.size() + (summary->other_addresses > 0 ? 1 : 0)) +
+            " address(es) in " + std::to_string(std::lround(seconds)) + " s";
         (void)record("", "connect", 0, "", "refused", reason, std::move(detail));
         spdlog::warn("ZAP: {}", reason);
     }
@@ -296,11 +296,10 @@ struct Server::Impl {
         std::set<int>& mine = peer_connections[peer];
         if (static_cast<int>(mine.size()) >= options.limits.max_connections_per_key) {
             schedule_drop(fd);
-            return Status::unavailable(
-                "'" + peer + "' already has " + std::to_string(mine.size()) +
-                " open connections (max_connections_per_key = " +
-                std::to_string(options.limits.max_connections_per_key) +
-                "); this one is closed: close another and try again");
+            return Status::unavailable("'" + peer + "' already has " + std::to_string(mine.size()) +
+                                       " open connections (max_connections_per_key = " +
+                                       std::to_string(options.limits.max_connections_per_key) +
+                                       "); this one is closed: close another and try again");
         }
         mine.insert(fd);
         connection_peer[fd] = peer;
@@ -376,7 +375,8 @@ struct Server::Impl {
     static std::vector<std::string> error_frames(uint64_t id, const Status& status) {
         net::Reply reply;
         reply.id = id;
-        reply.body = net::ErrorReply{net::error_code_for(status), net::safe_message(status.message())};
+        reply.body =
+            net::ErrorReply{net::error_code_for(status), net::safe_message(status.message())};
         return net::encode_reply(reply);
     }
 
@@ -410,13 +410,14 @@ struct Server::Impl {
             request = Status::invalid_argument(
                 "message of " + std::to_string(message.frame_count) + " frames and " +
                 std::to_string(message.total_bytes) + " bytes is over the limits (" +
-                std::to_string(net::kMaxFrames) + " frames, max_message_bytes = " +
-                std::to_string(options.limits.max_message_bytes) + " bytes)" +
-                (too_big ? "; the connection is closed" : ""));
+                std::to_string(net::kMaxFrames) +
+                " frames, max_message_bytes = " + std::to_string(options.limits.max_message_bytes) +
+                " bytes)" + (too_big ? "; the connection is closed" : ""));
         } else {
             request = net::decode_request(views);
         }
-        std::string kind = request.ok() ? std::string(net::request_kind(request->body)) : "malformed";
+        std::string kind =
+            request.ok() ? std::string(net::request_kind(request->body)) : "malformed";
         if (peer.empty()) {
             // Cannot happen with the ZAP handler in place; fail closed if it ever does.
             refuse(kind, Status::permission_denied("connection has no authenticated identity"));
@@ -450,13 +451,15 @@ struct Server::Impl {
         }
         std::string role = role_required(request->body);
         if (!role.empty() && role != role_name(me->role)) {
-            refuse(kind, Status::permission_denied(
-                             "'" + peer + "' is registered as a " + std::string(role_name(me->role)) +
-                             "; " + kind + " needs the role " + role));
+            refuse(kind, Status::permission_denied("'" + peer + "' is registered as a " +
+                                                   std::string(role_name(me->role)) + "; " + kind +
+                                                   " needs the role " + role));
             return;
         }
         std::visit(
-            [&](const auto& body) { handle_request(router, message, *request, peer, kind, refuse, body); },
+            [&](const auto& body) {
+                handle_request(router, message, *request, peer, kind, refuse, body);
+            },
             request->body);
     }
 
@@ -554,8 +557,9 @@ struct Server::Impl {
         {
             std::lock_guard guard(jobs_mutex);
             if (committing.count(chunk.upload) != 0) {
-                refuse(kind, Status::invalid_argument("upload " + chunk.upload +
-                                                      " is being committed; no more chunks"),
+                refuse(kind,
+                       Status::invalid_argument("upload " + chunk.upload +
+                                                " is being committed; no more chunks"),
                        detail);
                 return;
             }
@@ -581,7 +585,8 @@ struct Server::Impl {
                         const net::PublishCommitRequest& commit) {
         std::lock_guard guard(jobs_mutex);
         if (stopping) {
-            refuse(kind, Status::unavailable("the coordinator is shutting down; commit again later"));
+            refuse(kind,
+                   Status::unavailable("the coordinator is shutting down; commit again later"));
             return;
         }
         if (!committing.insert(commit.upload).second) {
@@ -613,14 +618,15 @@ struct Server::Impl {
               std::make_tuple(transfer.to_style, transfer.to_version, to)}) {
             if (entry) continue;
             if (version == 0) {
-                refuse(kind, Status::not_found("no model of style '" + style +
-                                               "' in the registry, or all its versions are "
-                                               "withdrawn (see list-models)"),
+                refuse(kind,
+                       Status::not_found("no model of style '" + style +
+                                         "' in the registry, or all its versions are "
+                                         "withdrawn (see list-models)"),
                        detail);
             } else {
-                refuse(kind, Status::not_found("no version " + std::to_string(version) +
-                                               " of style '" + style +
-                                               "' in the registry (see list-models)"),
+                refuse(kind,
+                       Status::not_found("no version " + std::to_string(version) + " of style '" +
+                                         style + "' in the registry (see list-models)"),
                        detail);
             }
             return;
@@ -630,10 +636,10 @@ struct Server::Impl {
         for (const RegistryEntry* entry : {&*from, &*to}) {
             std::string withdrawn = withdrawn_reason(*entry);
             if (withdrawn.empty()) continue;
-            refuse(kind, Status::not_found("model " + entry->style + "/" +
-                                           std::to_string(entry->version) + " is " +
-                                           (withdrawn.rfind("withdrawn", 0) == 0 ? "" : "unavailable: ") +
-                                           withdrawn),
+            refuse(kind,
+                   Status::not_found(
+                       "model " + entry->style + "/" + std::to_string(entry->version) + " is " +
+                       (withdrawn.rfind("withdrawn", 0) == 0 ? "" : "unavailable: ") + withdrawn),
                    detail);
             return;
         }
@@ -647,12 +653,13 @@ struct Server::Impl {
         int& mine = client_transfers[peer];
         if (mine >= options.limits.max_transfers_per_client) {
             guard.unlock();
-            refuse(kind, Status::unavailable(
-                             "'" + peer + "' already has " + std::to_string(mine) +
-                             " transfers running or waiting (max_transfers_per_client = " +
-                             std::to_string(options.limits.max_transfers_per_client) +
-                             "); wait for one to finish"),
-                   detail);
+            refuse(
+                kind,
+                Status::unavailable("'" + peer + "' already has " + std::to_string(mine) +
+                                    " transfers running or waiting (max_transfers_per_client = " +
+                                    std::to_string(options.limits.max_transfers_per_client) +
+                                    "); wait for one to finish"),
+                detail);
             return;
         }
         // With workers connected the broker's queue is the one that counts.
@@ -662,24 +669,31 @@ struct Server::Impl {
             remote ? broker->idle_workers() : options.config.workers - transfers_running;
         if (waiting - free_workers >= options.config.transfer_queue) {
             guard.unlock();
-            refuse(kind, Status::unavailable("all " + std::to_string(options.config.workers) +
-                                             " transfer workers are busy and " +
-                                             std::to_string(waiting) +
-                                             " transfers wait; try again later"),
+            refuse(kind,
+                   Status::unavailable("all " + std::to_string(options.config.workers) +
+                                       " transfer workers are busy and " + std::to_string(waiting) +
+                                       " transfers wait; try again later"),
                    detail);
             return;
         }
-        Result<audit::Receipt> receipt = record(peer, kind, message.total_bytes, message.sha256,
-                                                "accepted", "", detail);
+        Result<audit::Receipt> receipt =
+            record(peer, kind, message.total_bytes, message.sha256, "accepted", "", detail);
         if (!receipt.ok()) {
             guard.unlock();
             net::send_to(router, message.routing_id, error_frames(request.id, audit_unavailable()));
             return;
         }
         auto cancelled = std::make_shared<std::atomic<bool>>(false);
-        TransferJob job{message.routing_id, request.id, peer, transfer,
-                        std::string(request.payload), *from, *to,
-                        receipt->seq, message.source_fd, cancelled};
+        TransferJob job{message.routing_id,
+                        request.id,
+                        peer,
+                        transfer,
+                        std::string(request.payload),
+                        *from,
+                        *to,
+                        receipt->seq,
+                        message.source_fd,
+                        cancelled};
         if (message.source_fd >= 0) connection_jobs.emplace(message.source_fd, cancelled);
         ++mine;
         if (remote) {
@@ -719,7 +733,8 @@ struct Server::Impl {
             std::lock_guard guard(jobs_mutex);
             release_transfer_locked(job);
         };
-        hooks.site_key = [this](const std::string& site) -> std::optional<bundle::Ed25519PublicKey> {
+        hooks.site_key =
+            [this](const std::string& site) -> std::optional<bundle::Ed25519PublicKey> {
             Result<SiteList> list = sites.get();
             if (!list.ok()) return std::nullopt;
             const SiteEntry* entry = list->find_name(site);
@@ -757,20 +772,18 @@ struct Server::Impl {
         if (me == nullptr || me->revoked) {
             return discard_and_refuse(Status::permission_denied("'" + job.peer + "' is revoked"));
         }
-        Result<BundleFacts> facts = validate_bundle(staged->bundle_dir, job.peer, me->keys.signing_key);
+        Result<BundleFacts> facts =
+            validate_bundle(staged->bundle_dir, job.peer, me->keys.signing_key);
         if (!facts.ok()) return discard_and_refuse(facts.status());
         detail["style"] = facts->style;
         detail["manifest_sha256"] = facts->manifest_sha256;
         detail["weights_sha256"] = facts->weights_sha256;
         detail["published_at"] = facts->published_at;
         detail["dp_epsilon"] = facts->privacy.empty() ? std::string("none") : facts->privacy;
-        PublicationCandidate candidate{job.peer,
-                                       staged->plan.declared.style,
-                                       facts->style,
-                                       facts->site,
-                                       facts->manifest_sha256,
-                                       facts->weights_sha256,
-                                       facts->published_at};
+        PublicationCandidate candidate{
+            job.peer,           staged->plan.declared.style, facts->style,
+            facts->site,        facts->manifest_sha256,      facts->weights_sha256,
+            facts->published_at};
         PublicationContext context;
         std::vector<RegistryEntry> accepted;
         context.assigned_owner = assigned_owner(staged->plan.declared.style);
@@ -819,20 +832,24 @@ struct Server::Impl {
             uploads.discard(job.upload);
             (void)record(job.peer, "publish-commit", job.message_bytes, job.message_sha256,
                          "failed", "the accepted bundle could not be stored", detail);
-            return Outgoing{job.routing_id,
-                            error_frames(job.request_id,
-                                         Status::internal("cannot store the bundle: " +
-                                                          published.status().message()))};
+            return Outgoing{
+                job.routing_id,
+                error_frames(job.request_id, Status::internal("cannot store the bundle: " +
+                                                              published.status().message()))};
         }
         uploads.discard(job.upload);
         {
             std::lock_guard guard(index_mutex);
             index.push_back(*published);
         }
-        net::ReceiptReply reply{published->style,   published->version,
-                                job.peer,           published->manifest_sha256,
-                                published->weights_sha256, receipt->seq,
-                                receipt->hash,      published->accepted_at,
+        net::ReceiptReply reply{published->style,
+                                published->version,
+                                job.peer,
+                                published->manifest_sha256,
+                                published->weights_sha256,
+                                receipt->seq,
+                                receipt->hash,
+                                published->accepted_at,
                                 ""};
         Result<bundle::Ed25519Signature> signature =
             bundle::ed25519_sign(identity.signing_secret, net::receipt_signed_bytes(reply));
@@ -860,8 +877,9 @@ struct Server::Impl {
             }
             if (std::chrono::steady_clock::now() > deadline) {
                 char limit[32];
-                std::snprintf(limit, sizeof(limit), "%.1f",
-                              static_cast<double>(options.limits.transfer_deadline.count()) / 1000.0);
+                std::snprintf(
+                    limit, sizeof(limit), "%.1f",
+                    static_cast<double>(options.limits.transfer_deadline.count()) / 1000.0);
                 return Status::timeout("the transfer ran past its deadline (transfer_deadline = " +
                                        std::string(limit) +
                                        " s); send a shorter motion or fewer steps");
@@ -878,7 +896,8 @@ struct Server::Impl {
             out = Status::internal(std::string("transfer failed: ") + e.what());
         }
         if (out.ok() && out->size() > net::kMaxPayloadBytes) {
-            out = Status::invalid_argument("the transferred motion is " + std::to_string(out->size()) +
+            out = Status::invalid_argument("the transferred motion is " +
+                                           std::to_string(out->size()) +
                                            " bytes, over the reply limit; send a shorter motion");
         }
         if (!out.ok()) {
@@ -1010,8 +1029,9 @@ Result<std::unique_ptr<Server>> Server::open(const ServerOptions& options,
     // The audit log: repair a torn tail (recorded), refuse a broken chain.
     SB_ASSIGN_OR_RETURN(bool repaired, audit::repair_torn_tail(store.audit_log()));
     if (repaired) {
-        spdlog::warn("audit log: a torn last record (crash mid-append) was moved aside and the "
-                     "repair recorded; see `coordinator audit report`");
+        spdlog::warn(
+            "audit log: a torn last record (crash mid-append) was moved aside and the "
+            "repair recorded; see `coordinator audit report`");
     }
     SB_ASSIGN_OR_RETURN(audit::VerifyReport report,
                         audit::verify_log(store.audit_log(), /*keep_records=*/true));
@@ -1062,8 +1082,8 @@ Result<std::unique_ptr<Server>> Server::open(const ServerOptions& options,
         spdlog::warn("audit: recorded {}/{} found without a commit record (record {})", e.style,
                      e.version, receipt.seq);
     }
-    SB_ASSIGN_OR_RETURN(int removed,
-                        impl->uploads.clean(std::chrono::hours(options.config.upload_max_age_hours)));
+    SB_ASSIGN_OR_RETURN(
+        int removed, impl->uploads.clean(std::chrono::hours(options.config.upload_max_age_hours)));
     if (removed > 0) spdlog::info("removed {} stale upload(s)", removed);
     return std::unique_ptr<Server>(new Server(std::move(impl)));
 }
@@ -1194,9 +1214,8 @@ Status Server::run(const std::function<bool()>& should_stop,
                 // Bounded batch, so replies keep flowing under a flood.
                 for (int i = 0; i < 64; ++i) {
                     if ((router.get(zmq::sockopt::events) & ZMQ_POLLIN) == 0) break;
-                    net::InboundMessage message =
-                        net::receive_message(router, s.options.limits.max_message_bytes,
-                                             net::mdp::kMaxFrames);
+                    net::InboundMessage message = net::receive_message(
+                        router, s.options.limits.max_message_bytes, net::mdp::kMaxFrames);
                     if (message.frame_count == 0 && message.routing_id.empty()) break;
                     s.handle(router, message);
                 }

@@ -38,19 +38,20 @@
 // shutdown).
 // The audit log fails closed: a request whose record cannot be written is refused as busy
 // ("audit log unavailable") and has no effect; a publish commit is recorded before its version
-// becomes visible. A failed transfer is recorded with a fixed code, never the parser's message. The audit payload digest is over the message's frames, each
-// prefixed by its length as 8 bytes little-endian.
+// becomes visible. A failed transfer is recorded with a fixed code, never the parser's message. The
+// audit payload digest is over the message's frames, each prefixed by its length as 8 bytes
+// little-endian.
 namespace sb::coord {
 
 struct ServerOptions {
-    std::filesystem::path store;               // made by `coordinator init`
+    std::filesystem::path store;                // made by `coordinator init`
     std::string bind = "tcp://127.0.0.1:5555";  // port 0 or * picks a free one (see serve.endpoint)
-    StoreConfig config;                        // workers, cache, queue (from coordinator.json)
+    StoreConfig config;                         // workers, cache, queue (from coordinator.json)
     net::SocketOptions socket;
-    std::chrono::milliseconds poll_interval{100};   // how often the loop checks for a stop
-    std::chrono::seconds max_clock_skew{600};       // a manifest signed further in the future is refused
-    ServerLimits limits;                            // every bound on what peers send
-    BrokerOptions broker;                           // transfer workers: heartbeat, liveness
+    std::chrono::milliseconds poll_interval{100};  // how often the loop checks for a stop
+    std::chrono::seconds max_clock_skew{600};  // a manifest signed further in the future is refused
+    ServerLimits limits;                       // every bound on what peers send
+    BrokerOptions broker;                      // transfer workers: heartbeat, liveness
 
     Status validate() const;
 };
@@ -90,8 +91,8 @@ public:
     Server& operator=(const Server&) = delete;
 
     // Starts ZAP (refusing to go on without it), binds, writes store/serve.endpoint, calls
-    // `on_listening` with the bound endpoint, and serves until `should_stop()` is true; then stops taking work, lets running
-    // jobs finish and closes every socket with a finite linger.
+    // `on_listening` with the bound endpoint, and serves until `should_stop()` is true; then stops
+    // taking work, lets running jobs finish and closes every socket with a finite linger.
     Status run(const std::function<bool()>& should_stop,
                const std::function<void(const std::string& endpoint)>& on_listening);
 

@@ -22,7 +22,7 @@ struct TransferJob {
     RegistryEntry from;
     RegistryEntry to;
     int64_t audit_seq = 0;
-    int source_fd = -1;                           // the client's connection
+    int source_fd = -1;                            // the client's connection
     std::shared_ptr<std::atomic<bool>> cancelled;  // set when that connection drops
     // When it must be done by; unset: transfer_deadline from when a thread starts it. A job the
     // broker hands back (its worker died) keeps the deadline it had.

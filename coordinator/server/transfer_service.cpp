@@ -1,12 +1,12 @@
 #include "coordinator/server/transfer_service.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <optional>
-
-#include <spdlog/spdlog.h>
 
 #include "common/diffusion/transfer.h"
 #include "common/motion/bvh.h"
@@ -34,7 +34,8 @@ Result<std::shared_ptr<const model::LoadedModel>> ModelCache::get(const Registry
     if (!loaded.ok()) {
         slots_.erase(key);
         loaded_.notify_all();
-        return loaded.status().with_prefix("model " + entry.style + "/" + std::to_string(entry.version));
+        return loaded.status().with_prefix("model " + entry.style + "/" +
+                                           std::to_string(entry.version));
     }
     auto shared = std::make_shared<const model::LoadedModel>(std::move(*loaded));
     slots_[key] = Slot{shared, false};
@@ -45,7 +46,8 @@ Result<std::shared_ptr<const model::LoadedModel>> ModelCache::get(const Registry
         recent_.pop_back();
     }
     loaded_.notify_all();
-    spdlog::info("model cache: loaded {}/{} ({} cached)", entry.style, entry.version, recent_.size());
+    spdlog::info("model cache: loaded {}/{} ({} cached)", entry.style, entry.version,
+                 recent_.size());
     return shared;
 }
 
@@ -120,10 +122,10 @@ Result<std::string> TransferService::run(const net::TransferRequest& request, st
 
     if (std::optional<double> declared = declared_seconds(bvh);
         declared && *declared > control.max_motion_seconds) {
-        return Status::invalid_argument(
-            "the motion sent declares " + seconds_text(*declared) +
-            " s, over the coordinator's limit max_motion_seconds = " +
-            seconds_text(control.max_motion_seconds) + " s; send a shorter motion");
+        return Status::invalid_argument("the motion sent declares " + seconds_text(*declared) +
+                                        " s, over the coordinator's limit max_motion_seconds = " +
+                                        seconds_text(control.max_motion_seconds) +
+                                        " s; send a shorter motion");
     }
     SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, "the motion sent"));
     const double seconds = input.fps > 0 ? input.frames() / input.fps : 0.0;

@@ -24,7 +24,8 @@ namespace sb::coord {
 // loaded by one thread is waited for, not loaded twice. Thread-safe.
 class ModelCache {
 public:
-    ModelCache(const Registry& registry, size_t capacity) : registry_(registry), capacity_(capacity) {}
+    ModelCache(const Registry& registry, size_t capacity)
+        : registry_(registry), capacity_(capacity) {}
 
     Result<std::shared_ptr<const model::LoadedModel>> get(const RegistryEntry& entry);
     size_t size() const;

@@ -66,9 +66,7 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
         }
         return v.as_object();
     };
-    auto bump = [](json::Object& o, const char* key, int64_t by) {
-        o[key] = o[key].as_int() + by;
-    };
+    auto bump = [](json::Object& o, const char* key, int64_t by) { o[key] = o[key].as_int() + by; };
 
     for (const audit::Record& r : records) {
         if (first_time.empty()) first_time = r.time;
@@ -227,23 +225,26 @@ std::string audit_report_text(const json::Value& report) {
         }
         for (const json::Value& a : s.at("refused").as_array()) {
             const json::Object& o = a.as_object();
-            out << "    refused  " << (o.at("style").as_string().empty() ? "-" : o.at("style").as_string())
-                << " (record " << o.at("seq").as_int() << "): " << o.at("reason").as_string() << "\n";
+            out << "    refused  "
+                << (o.at("style").as_string().empty() ? "-" : o.at("style").as_string())
+                << " (record " << o.at("seq").as_int() << "): " << o.at("reason").as_string()
+                << "\n";
         }
     }
     out << "\nclients (inbound: motions to transfer; outbound: transferred motions)\n";
     if (r.at("clients").as_object().empty()) out << "  none\n";
     for (const auto& [name, value] : r.at("clients").as_object()) {
         const json::Object& c = value.as_object();
-        out << "  " << name << ": " << c.at("transfers_accepted").as_int() << " transfer(s) accepted, "
-            << c.at("transfers_refused").as_array().size() << " refused, "
-            << c.at("motions_sent").as_int() << " motion(s) sent back ("
-            << c.at("motion_bytes_sent").as_int() << " bytes), " << c.at("transfers_failed").as_int()
-            << " failed\n";
+        out << "  " << name << ": " << c.at("transfers_accepted").as_int()
+            << " transfer(s) accepted, " << c.at("transfers_refused").as_array().size()
+            << " refused, " << c.at("motions_sent").as_int() << " motion(s) sent back ("
+            << c.at("motion_bytes_sent").as_int() << " bytes), "
+            << c.at("transfers_failed").as_int() << " failed\n";
         for (const json::Value& a : c.at("transfers_refused").as_array()) {
             const json::Object& o = a.as_object();
             out << "    refused " << o.at("from").as_string() << " -> " << o.at("to").as_string()
-                << " (record " << o.at("seq").as_int() << "): " << o.at("reason").as_string() << "\n";
+                << " (record " << o.at("seq").as_int() << "): " << o.at("reason").as_string()
+                << "\n";
         }
     }
     out << "\nworkers (inbound: transferred motions; outbound: motions and models)\n";
@@ -261,8 +262,8 @@ std::string audit_report_text(const json::Value& report) {
         const json::Object& o = a.as_object();
         out << "  record " << o.at("seq").as_int() << " " << o.at("client").as_string() << " "
             << o.at("from").as_string() << " -> " << o.at("to").as_string() << " (request "
-            << o.at("request_seq").as_string() << "): " << o.at("decision").as_string() << ", ran on "
-            << o.at("ran_on").as_string() << "\n";
+            << o.at("request_seq").as_string() << "): " << o.at("decision").as_string()
+            << ", ran on " << o.at("ran_on").as_string() << "\n";
     }
     out << "\nrefused connections (keys not on the allowlist or revoked): "
         << r.at("refused_connections").as_array().size() << "\n";

@@ -60,8 +60,9 @@ Status check_signer(const Expectation& expectation, const std::string& named,
                                         ", this store's key is " + short_key(ours) + ")");
     }
     if (!signature_valid) {
-        return problem(expectation, "its signature does not verify with this store's key: it "
-                                    "was edited or forged");
+        return problem(expectation,
+                       "its signature does not verify with this store's key: it "
+                       "was edited or forged");
     }
     return {};
 }
@@ -70,12 +71,13 @@ Status check_publish(const net::ReceiptReply& r, const Expectation& e,
                      const std::vector<audit::Record>& records,
                      const bundle::Ed25519PublicKey& key) {
     if (!net::receipt_signature_valid(r, key)) {
-        return problem(e, "its signature does not verify with this store's key "
-                          "(keys/coordinator.pub): it was edited, forged, or is another "
-                          "coordinator's");
+        return problem(e,
+                       "its signature does not verify with this store's key "
+                       "(keys/coordinator.pub): it was edited, forged, or is another "
+                       "coordinator's");
     }
-    SB_ASSIGN_OR_RETURN(const audit::Record* record, chained_record(e, records, r.audit_seq,
-                                                                    r.audit_hash));
+    SB_ASSIGN_OR_RETURN(const audit::Record* record,
+                        chained_record(e, records, r.audit_seq, r.audit_hash));
     if (record->entry.kind != "publish-commit" || record->entry.decision != "accepted" ||
         record->entry.peer != r.site || detail_string(*record, "style") != r.style ||
         detail_int(*record, "version") != r.version ||
@@ -90,10 +92,10 @@ Status check_publish(const net::ReceiptReply& r, const Expectation& e,
 Status check_transfer(const net::TransferReceipt& r, const Expectation& e,
                       const std::vector<audit::Record>& records,
                       const bundle::Ed25519PublicKey& key) {
-    SB_RETURN_IF_ERROR(check_signer(e, r.coordinator_key, key,
-                                    net::transfer_receipt_signature_valid(r, key)));
-    SB_ASSIGN_OR_RETURN(const audit::Record* reply, chained_record(e, records, r.audit_seq,
-                                                                   r.audit_hash));
+    SB_RETURN_IF_ERROR(
+        check_signer(e, r.coordinator_key, key, net::transfer_receipt_signature_valid(r, key)));
+    SB_ASSIGN_OR_RETURN(const audit::Record* reply,
+                        chained_record(e, records, r.audit_seq, r.audit_hash));
     if (reply->entry.kind != "transfer-reply" || reply->entry.decision != "sent" ||
         reply->entry.peer != r.client || reply->entry.sha256 != r.output_sha256 ||
         reply->entry.size != static_cast<uint64_t>(r.output_bytes) || reply->time != r.time ||
@@ -125,7 +127,8 @@ Result<Expectation> parse_expectation(std::string_view text) {
         RecordExpectation record{std::stoll(std::string(text.substr(0, colon))),
                                  std::string(text.substr(colon + 1))};
         for (char c : record.hash) {
-            if (!std::isxdigit(static_cast<unsigned char>(c)) || std::isupper(static_cast<unsigned char>(c))) {
+            if (!std::isxdigit(static_cast<unsigned char>(c)) ||
+                std::isupper(static_cast<unsigned char>(c))) {
                 return Status::invalid_argument("SEQ:HASH: HASH must be 64 lower-case hex digits");
             }
         }
@@ -155,7 +158,9 @@ Result<Expectation> parse_expectation(std::string_view text) {
 std::string describe_expectation(const Expectation& expectation) {
     return std::visit(
         Overloaded{
-            [](const RecordExpectation& r) { return "receipt " + std::to_string(r.seq) + ":" + r.hash; },
+            [](const RecordExpectation& r) {
+                return "receipt " + std::to_string(r.seq) + ":" + r.hash;
+            },
             [](const net::ReceiptReply& r) {
                 return "publish receipt of " + r.style + "/" + std::to_string(r.version) +
                        " (record " + std::to_string(r.audit_seq) + ")";

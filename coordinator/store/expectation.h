@@ -26,8 +26,8 @@ struct RecordExpectation {
     std::string hash;
 };
 
-using Expectation = std::variant<RecordExpectation, net::ReceiptReply, net::TransferReceipt,
-                                 net::AuditHead>;
+using Expectation =
+    std::variant<RecordExpectation, net::ReceiptReply, net::TransferReceipt, net::AuditHead>;
 
 // A statement from its text: "SEQ:HASH", or the JSON of one of the files above (told apart by
 // their "format" member; a publish receipt has none). kInvalidArgument saying what is wrong.

@@ -44,7 +44,8 @@ Result<std::vector<std::string>> scan_styles(const fs::path& models_dir) {
     for (fs::directory_iterator it(models_dir, ec), end; !ec && it != end; it.increment(ec)) {
         std::string name = it->path().filename().string();
         std::error_code type_ec;
-        if (util::is_valid_name(name) && it->is_directory(type_ec)) styles.push_back(std::move(name));
+        if (util::is_valid_name(name) && it->is_directory(type_ec))
+            styles.push_back(std::move(name));
     }
     if (ec) return Status::io_error(models_dir.string() + ": cannot list styles: " + ec.message());
     std::sort(styles.begin(), styles.end());
@@ -60,7 +61,8 @@ Result<std::vector<int64_t>> scan_versions(const fs::path& style_dir) {
         if (version && it->is_directory(type_ec)) versions.push_back(*version);
     }
     if (ec) {
-        return Status::io_error(style_dir.string() + ": cannot list model versions: " + ec.message());
+        return Status::io_error(style_dir.string() +
+                                ": cannot list model versions: " + ec.message());
     }
     std::sort(versions.begin(), versions.end());
     return versions;
@@ -102,8 +104,8 @@ Result<StoredModel> find_model(const fs::path& store, std::string_view style, in
         std::vector<std::string> names;
         for (int64_t v : versions) names.push_back(std::to_string(v));
         return Status::not_found("version " + std::to_string(version) + " of '" + name +
-                                 "' not in store " + store.string() + " (versions: " +
-                                 join(names) + ")");
+                                 "' not in store " + store.string() + " (versions: " + join(names) +
+                                 ")");
     }
     return StoredModel{name, version, style_dir / std::to_string(version)};
 }

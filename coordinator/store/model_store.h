@@ -19,15 +19,16 @@ namespace sb::coord {
 
 struct StoredModel {
     std::string style;
-    int64_t version = 0;         // >= 1
-    std::filesystem::path dir;   // the model directory (load_model_dir reads it)
+    int64_t version = 0;        // >= 1
+    std::filesystem::path dir;  // the model directory (load_model_dir reads it)
 };
 
 // The one scan of a models/ directory, for these lookups and for the registry (its listing and
 // its next version number). A style is a subdirectory named by the name rule, a version a
 // subdirectory of a style named by parse_version_name; every other entry is skipped.
 //
-// "1" -> 1; anything else ("0", leading zeros, signs, ".staging-3", more than 18 digits) -> nullopt.
+// "1" -> 1; anything else ("0", leading zeros, signs, ".staging-3", more than 18 digits) ->
+// nullopt.
 std::optional<int64_t> parse_version_name(std::string_view name);
 // The styles under `models_dir`, in name order. IoError when it cannot be listed.
 Result<std::vector<std::string>> scan_styles(const std::filesystem::path& models_dir);

@@ -9,7 +9,8 @@ namespace sb::coord {
 std::optional<std::pair<std::string, std::string>> style_owner(
     const std::string& style, const std::vector<RegistryEntry>& registry,
     const std::optional<std::string>& assigned_owner) {
-    if (assigned_owner) return std::make_pair(*assigned_owner, std::string("assigned by the operator"));
+    if (assigned_owner)
+        return std::make_pair(*assigned_owner, std::string("assigned by the operator"));
     const RegistryEntry* first = nullptr;
     for (const RegistryEntry& e : registry) {
         if (e.style == style && (first == nullptr || e.version < first->version)) first = &e;

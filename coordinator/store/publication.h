@@ -16,13 +16,13 @@ namespace sb::coord {
 
 // A validated bundle a site asks to publish (the facts come from its signed manifest).
 struct PublicationCandidate {
-    std::string sender;           // the ZAP identity of the connection
-    std::string declared_style;   // what publish-begin declared
-    std::string style;            // the signed manifest's style
-    std::string manifest_site;    // the signed manifest's site
+    std::string sender;          // the ZAP identity of the connection
+    std::string declared_style;  // what publish-begin declared
+    std::string style;           // the signed manifest's style
+    std::string manifest_site;   // the signed manifest's site
     std::string manifest_sha256;
     std::string weights_sha256;
-    int64_t published_at = 0;     // ms since the epoch, signed by the site
+    int64_t published_at = 0;  // ms since the epoch, signed by the site
 };
 
 struct PublicationContext {

@@ -43,11 +43,11 @@ Result<RegistryEntry> entry_from_json(std::string_view text) {
     SB_ASSIGN_OR_RETURN(json::Value value, json::parse(text));
     if (!value.is_object()) return Status::corrupt("entry.json must be a JSON object");
     const json::Object& o = value.as_object();
-    SB_RETURN_IF_ERROR(json::only_keys(o,
-                                       {"format", "v", "style", "version", "site", "manifest_sha256",
-                                        "weights_sha256", "weights_bytes", "published_at",
-                                        "accepted_at", "upload"},
-                                       "entry.json"));
+    SB_RETURN_IF_ERROR(json::only_keys(
+        o,
+        {"format", "v", "style", "version", "site", "manifest_sha256", "weights_sha256",
+         "weights_bytes", "published_at", "accepted_at", "upload"},
+        "entry.json"));
     SB_ASSIGN_OR_RETURN(std::string format, json::get_string(o, "format", 64));
     if (format != kEntryFormat) return Status::corrupt("entry.json: wrong format");
     SB_ASSIGN_OR_RETURN(int64_t v, json::get_int(o, "v", 1, 1 << 20));
@@ -97,7 +97,8 @@ Result<std::vector<RegistryEntry>> Registry::scan() const {
     return entries;  // by style, then version: the scan's order
 }
 
-Result<RegistryEntry> Registry::publish(RegistryEntry entry, const std::filesystem::path& bundle_dir) {
+Result<RegistryEntry> Registry::publish(RegistryEntry entry,
+                                        const std::filesystem::path& bundle_dir) {
     SB_RETURN_IF_ERROR(util::check_name(entry.style, "style"));
     std::filesystem::path style_dir = models_dir_ / entry.style;
     if (!std::filesystem::exists(style_dir)) {
@@ -108,10 +109,10 @@ Result<RegistryEntry> Registry::publish(RegistryEntry entry, const std::filesyst
     const int64_t latest = versions.empty() ? 0 : versions.back();
     if (entry.version == 0) entry.version = latest + 1;
     if (entry.version <= latest) {
-        return Status::already_exists(style_dir.string() + ": version " +
-                                      std::to_string(entry.version) +
-                                      " is not after the latest stored version " +
-                                      std::to_string(latest) + " (version numbers are never reused)");
+        return Status::already_exists(
+            style_dir.string() + ": version " + std::to_string(entry.version) +
+            " is not after the latest stored version " + std::to_string(latest) +
+            " (version numbers are never reused)");
     }
 
     for (const char* name : kBundleFiles) SB_RETURN_IF_ERROR(util::fsync_file(bundle_dir / name));

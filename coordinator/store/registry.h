@@ -26,13 +26,13 @@ constexpr int kRegistryEntryVersion = 1;
 struct RegistryEntry {
     std::string style;
     int64_t version = 0;
-    std::string site;             // the publishing site (ZAP identity = signed manifest field)
+    std::string site;  // the publishing site (ZAP identity = signed manifest field)
     std::string manifest_sha256;
     std::string weights_sha256;
     int64_t weights_bytes = 0;
-    int64_t published_at = 0;     // ms since the epoch, from the signed manifest
-    std::string accepted_at;      // UTC time of the commit
-    std::string upload;           // upload id it came from
+    int64_t published_at = 0;  // ms since the epoch, from the signed manifest
+    std::string accepted_at;   // UTC time of the commit
+    std::string upload;        // upload id it came from
 
     net::ModelInfo info() const;
 };

@@ -40,9 +40,12 @@ Result<json::Object> read_object(const std::filesystem::path& path, std::string_
 
 std::string_view role_name(Role role) {
     switch (role) {
-        case Role::kSite: return "site";
-        case Role::kClient: return "client";
-        case Role::kWorker: return "worker";
+        case Role::kSite:
+            return "site";
+        case Role::kClient:
+            return "client";
+        case Role::kWorker:
+            return "worker";
     }
     return "site";
 }
@@ -153,7 +156,8 @@ Result<StyleAssignments> read_style_assignments(const std::filesystem::path& pat
     SB_ASSIGN_OR_RETURN(const json::Object* assigned, json::get_object(object, "assigned"));
     StyleAssignments styles;
     for (const auto& [style, site] : *assigned) {
-        if (!net::is_valid_name(style) || !site.is_string() || !net::is_valid_name(site.as_string())) {
+        if (!net::is_valid_name(style) || !site.is_string() ||
+            !net::is_valid_name(site.as_string())) {
             return Status::corrupt(path.string() + ": bad assignment for style " +
                                    net::quote_untrusted(style));
         }
@@ -185,8 +189,8 @@ Result<SiteEntry> add_site(const std::filesystem::path& path, const std::string&
                                : "registered (revoke it first to replace its key)"));
     }
     if (const SiteEntry* existing = list.find_curve(keys.curve_public)) {
-        return Status::already_exists("this key is already registered as '" + existing->name +
-                                      "'" + (existing->revoked ? " (revoked)" : ""));
+        return Status::already_exists("this key is already registered as '" + existing->name + "'" +
+                                      (existing->revoked ? " (revoked)" : ""));
     }
     SiteEntry entry;
     entry.name = name;
@@ -223,10 +227,9 @@ Result<T> ReloadingFile<T>::get() {
         if (value_) return *value_;
         return Status::not_found(path_.string() + ": missing");
     }
-    std::array<int64_t, 4> stamp = {static_cast<int64_t>(info.st_ino),
-                                    static_cast<int64_t>(info.st_size),
-                                    static_cast<int64_t>(info.st_mtim.tv_sec),
-                                    static_cast<int64_t>(info.st_mtim.tv_nsec)};
+    std::array<int64_t, 4> stamp = {
+        static_cast<int64_t>(info.st_ino), static_cast<int64_t>(info.st_size),
+        static_cast<int64_t>(info.st_mtim.tv_sec), static_cast<int64_t>(info.st_mtim.tv_nsec)};
     if (value_ && stamp == stamp_) return *value_;
     Result<T> fresh = reader_(path_);
     if (!fresh.ok()) return fresh.status();

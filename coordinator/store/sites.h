@@ -33,7 +33,7 @@ struct SiteEntry {
     std::string name;
     Role role = Role::kSite;
     net::PublicIdentity keys;
-    std::string added;       // UTC time
+    std::string added;  // UTC time
     bool revoked = false;
     std::string revoked_at;  // UTC time, empty unless revoked
 };

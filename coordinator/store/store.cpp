@@ -37,7 +37,8 @@ Status StoreConfig::validate() const {
     if (transfer_queue < 0 || transfer_queue > 1024) {
         return Status::invalid_argument("transfer_queue must be in [0, 1024]");
     }
-    if (upload_max_age_hours < 1) return Status::invalid_argument("upload_max_age_hours must be >= 1");
+    if (upload_max_age_hours < 1)
+        return Status::invalid_argument("upload_max_age_hours must be >= 1");
     if (torch_threads < 1 || torch_threads > 64) {
         return Status::invalid_argument("torch_threads must be in [1, 64]");
     }
@@ -81,7 +82,8 @@ Result<StorePaths> open_store(const std::filesystem::path& root) {
     if (!std::filesystem::exists(store.config())) {
         return Status::not_found(root.string() +
                                  ": not a coordinator store (no coordinator.json); create one "
-                                 "with `coordinator init --store " + root.string() + "`");
+                                 "with `coordinator init --store " +
+                                 root.string() + "`");
     }
     return store;
 }
@@ -95,12 +97,11 @@ Result<StoreConfig> read_config(const StorePaths& store) {
     }
     const json::Object& o = value->as_object();
     auto prefixed = [&](Status s) { return s.with_prefix(store.config().string()); };
-    Status keys =
-        json::only_keys(o,
-                        {"format", "version", "workers", "model_cache", "transfer_queue",
-                         "upload_max_age_hours", "torch_threads", "transfer_batch",
-                         "transfer_batch_delay_ms", "max_epsilon", "require_dp"},
-                        "config");
+    Status keys = json::only_keys(
+        o,
+        {"format", "version", "workers", "model_cache", "transfer_queue", "upload_max_age_hours",
+         "torch_threads", "transfer_batch", "transfer_batch_delay_ms", "max_epsilon", "require_dp"},
+        "config");
     if (!keys.ok()) return prefixed(keys);
     Result<std::string> format = json::get_string(o, "format", 64);
     if (!format.ok() || *format != kConfigFormat) {
@@ -108,7 +109,8 @@ Result<StoreConfig> read_config(const StorePaths& store) {
     }
     Result<int64_t> version = json::get_int(o, "version", 1, 1);
     if (!version.ok()) {
-        return prefixed(Status::invalid_argument("unsupported config version (this build reads 1)"));
+        return prefixed(
+            Status::invalid_argument("unsupported config version (this build reads 1)"));
     }
     StoreConfig config;
     struct Field {
@@ -144,7 +146,8 @@ Result<StoreConfig> read_config(const StorePaths& store) {
 
 Status record_operator_action(const StorePaths& store, const std::string& kind,
                               const std::string& reason, json::Object detail) {
-    SB_ASSIGN_OR_RETURN(std::unique_ptr<audit::AuditLog> log, audit::AuditLog::open(store.audit_log()));
+    SB_ASSIGN_OR_RETURN(std::unique_ptr<audit::AuditLog> log,
+                        audit::AuditLog::open(store.audit_log()));
     audit::Entry entry;
     entry.peer = "operator";
     entry.kind = kind;

@@ -41,16 +41,16 @@ struct StorePaths {
 
 // Defaults for `coordinator serve`, kept in coordinator.json (command-line options override).
 struct StoreConfig {
-    int workers = 2;                     // transfer worker threads
-    int model_cache = 4;                 // loaded models kept in memory
-    int transfer_queue = 8;              // transfers waiting for a worker before "busy"
-    int upload_max_age_hours = 168;      // unfinished uploads older than this are removed at start
-    int torch_threads = 1;               // LibTorch intra-op threads per worker
+    int workers = 2;                 // transfer worker threads
+    int model_cache = 4;             // loaded models kept in memory
+    int transfer_queue = 8;          // transfers waiting for a worker before "busy"
+    int upload_max_age_hours = 168;  // unfinished uploads older than this are removed at start
+    int torch_threads = 1;           // LibTorch intra-op threads per worker
     // Windows of concurrent transfers stacked into one model call (1: each transfer alone on its
     // worker thread; above 1 the workers' transfers step together on one batching thread).
     int transfer_batch = 1;
-    int transfer_batch_delay_ms = 2;     // longest a transfer step waits for others to reach theirs
-    PublishPolicy publish;               // privacy a bundle must have ("max_epsilon", "require_dp")
+    int transfer_batch_delay_ms = 2;  // longest a transfer step waits for others to reach theirs
+    PublishPolicy publish;            // privacy a bundle must have ("max_epsilon", "require_dp")
 
     Status validate() const;
 };

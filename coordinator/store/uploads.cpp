@@ -1,6 +1,7 @@
 #include "coordinator/store/uploads.h"
 
 #include <fcntl.h>
+#include <spdlog/spdlog.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -8,8 +9,6 @@
 #include <cstring>
 #include <fstream>
 #include <vector>
-
-#include <spdlog/spdlog.h>
 
 #include "common/audit/audit_log.h"
 #include "common/util/digest.h"
@@ -106,7 +105,8 @@ std::string UploadArea::upload_id(std::string_view peer, const net::PublishBegin
     hash.update(std::string_view("stylebridge-upload-v1"));
     for (const std::string& part :
          {std::string(peer), begin.style, std::to_string(begin.manifest_bytes),
-          std::to_string(begin.signature_bytes), std::to_string(begin.weights_bytes), begin.sha256}) {
+          std::to_string(begin.signature_bytes), std::to_string(begin.weights_bytes),
+          begin.sha256}) {
         hash.update(std::string_view(part));
         hash.update(std::string_view("\n"));
     }
@@ -136,7 +136,8 @@ Result<int> UploadArea::clean(std::chrono::hours max_age) {
 uint64_t UploadArea::received(const UploadPlan& plan) const {
     uint64_t total = 0;
     for (const Segment& s : segments(plan.declared)) {
-        uint64_t have = std::min(file_size_or_zero(upload_dir(plan.upload) / "bundle" / s.file), s.size);
+        uint64_t have =
+            std::min(file_size_or_zero(upload_dir(plan.upload) / "bundle" / s.file), s.size);
         total += have;
         if (have < s.size) break;
     }
@@ -212,7 +213,8 @@ Result<net::UploadReply> UploadArea::write_chunk(const std::string& peer,
                                         " bytes are staged; continue at " + std::to_string(have));
     }
     if (chunk.offset + bytes.size() > total) {
-        return Status::invalid_argument("chunk ends at " + std::to_string(chunk.offset + bytes.size()) +
+        return Status::invalid_argument("chunk ends at " +
+                                        std::to_string(chunk.offset + bytes.size()) +
                                         ", past the declared " + std::to_string(total) + " bytes");
     }
     for (const Segment& s : segments(plan.declared)) {
@@ -229,8 +231,8 @@ Result<StagedBundle> UploadArea::finish(const std::string& peer, const std::stri
     SB_ASSIGN_OR_RETURN(UploadPlan plan, load_plan(peer, upload));
     uint64_t have = received(plan);
     if (have != plan.declared.total_bytes()) {
-        return Status::invalid_argument("upload " + upload + " is incomplete: " +
-                                        std::to_string(have) + " of " +
+        return Status::invalid_argument("upload " + upload +
+                                        " is incomplete: " + std::to_string(have) + " of " +
                                         std::to_string(plan.declared.total_bytes()) +
                                         " bytes staged; send the rest before committing");
     }
@@ -244,7 +246,8 @@ Result<StagedBundle> UploadArea::finish(const std::string& peer, const std::stri
         while (left > 0) {
             auto n = static_cast<std::streamsize>(std::min<uint64_t>(left, buffer.size()));
             in.read(buffer.data(), n);
-            if (in.gcount() != n) return Status::io_error((bundle_dir / s.file).string() + ": short read");
+            if (in.gcount() != n)
+                return Status::io_error((bundle_dir / s.file).string() + ": short read");
             hash.update(std::string_view(buffer.data(), static_cast<size_t>(n)));
             left -= static_cast<uint64_t>(n);
         }

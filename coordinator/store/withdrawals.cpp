@@ -97,12 +97,14 @@ Result<Withdrawal> withdraw_model(const StorePaths& store, const std::string& st
                                   int64_t version, const std::string& reason) {
     SB_RETURN_IF_ERROR(util::check_name(style, "--style"));
     std::string why = net::safe_message(reason, kMaxWithdrawReason);
-    if (why.empty()) return Status::invalid_argument("--reason must say why (it is shown to clients)");
+    if (why.empty())
+        return Status::invalid_argument("--reason must say why (it is shown to clients)");
     const std::filesystem::path path = withdrawals_path(store);
     SB_ASSIGN_OR_RETURN(FileLock lock, FileLock::acquire(path));
     SB_ASSIGN_OR_RETURN(std::vector<RegistryEntry> entries, Registry(store.models()).scan());
     bool exists = false;
-    for (const RegistryEntry& e : entries) exists = exists || (e.style == style && e.version == version);
+    for (const RegistryEntry& e : entries)
+        exists = exists || (e.style == style && e.version == version);
     if (!exists) {
         return Status::not_found("no model " + style + "/" + std::to_string(version) +
                                  " in the registry (see `coordinator models`)");

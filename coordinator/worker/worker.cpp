@@ -1,5 +1,6 @@
 #include "coordinator/worker/worker.h"
 
+#include <spdlog/spdlog.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -9,8 +10,6 @@
 #include <optional>
 #include <thread>
 #include <vector>
-
-#include <spdlog/spdlog.h>
 
 #include "common/bundle/bundle_check.h"
 #include "common/util/digest.h"
@@ -78,19 +77,23 @@ Status store_fetched_model(const std::filesystem::path& cache, const mdp::ModelR
     SB_RETURN_IF_ERROR(util::write_file_atomic(staging / bundle::kWeightsFile, weights));
     std::filesystem::remove_all(dir, ec);
     std::filesystem::rename(staging, dir, ec);
-    if (ec) return Status::internal("cannot store model " + name + " in " + dir.string() + ": " + ec.message());
+    if (ec)
+        return Status::internal("cannot store model " + name + " in " + dir.string() + ": " +
+                                ec.message());
     return util::fsync_directory(dir.parent_path());
 }
 
 Status WorkerOptions::validate() const {
     if (endpoint.rfind("tcp://", 0) != 0) {
-        return Status::invalid_argument("--connect must be tcp://HOST:PORT, got '" + endpoint + "'");
+        return Status::invalid_argument("--connect must be tcp://HOST:PORT, got '" + endpoint +
+                                        "'");
     }
     if (cache.empty()) return Status::invalid_argument("the worker needs a model cache directory");
     if (heartbeat_interval.count() <= 0 || liveness < 1 || reconnect_initial.count() <= 0 ||
         reconnect_max < reconnect_initial || models_in_memory < 2) {
-        return Status::invalid_argument("worker heartbeat, liveness, reconnect delays and models "
-                                        "in memory must be positive (at least 2 models)");
+        return Status::invalid_argument(
+            "worker heartbeat, liveness, reconnect delays and models "
+            "in memory must be positive (at least 2 models)");
     }
     return {};
 }
@@ -138,9 +141,10 @@ public:
             close_socket();
             if (should_stop_()) break;
             if (heard) delay = options_.reconnect_initial;
-            spdlog::warn("worker: no word from the coordinator at {} for {} heartbeats; "
-                         "reconnecting in {} ms",
-                         options_.endpoint, options_.liveness, delay.count());
+            spdlog::warn(
+                "worker: no word from the coordinator at {} for {} heartbeats; "
+                "reconnecting in {} ms",
+                options_.endpoint, options_.liveness, delay.count());
             for (auto waited = std::chrono::milliseconds(0); waited < delay && !should_stop_();
                  waited += std::chrono::milliseconds(50)) {
                 std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -162,8 +166,8 @@ private:
         // Queue READY until the handshake is done instead of refusing it.
         dealer_->set(zmq::sockopt::immediate, 0);
         dealer_->connect(options_.endpoint);
-        send(mdp::encode(mdp::WorkerMessage{mdp::Command::kReady,
-                                            std::string(mdp::kTransferService), "", {}}));
+        send(mdp::encode(
+            mdp::WorkerMessage{mdp::Command::kReady, std::string(mdp::kTransferService), "", {}}));
         spdlog::info("worker: connecting to {} (ready for {})", options_.endpoint,
                      mdp::kTransferService);
     }
@@ -175,8 +179,8 @@ private:
 
     void send(const std::vector<std::string>& frames) {
         for (size_t i = 0; i < frames.size(); ++i) {
-            dealer_->send(zmq::buffer(frames[i]), i + 1 < frames.size() ? zmq::send_flags::sndmore
-                                                                        : zmq::send_flags::none);
+            dealer_->send(zmq::buffer(frames[i]),
+                          i + 1 < frames.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
         }
         heartbeat_at_ = Clock::now() + options_.heartbeat_interval;
     }
@@ -295,7 +299,8 @@ private:
         if (!request.ok()) return refuse(request.status());
         job->request_id = request->id;
         const auto* transfer = std::get_if<net::TransferRequest>(&request->body);
-        if (transfer == nullptr) return refuse(Status::invalid_argument("a job must be a transfer"));
+        if (transfer == nullptr)
+            return refuse(Status::invalid_argument("a job must be a transfer"));
         job->header = *header;
         job->request = *transfer;
         job->bvh = std::string(request->payload);
@@ -333,15 +338,16 @@ private:
             chunk->offset != job_->stream.size() || message.body.size() != 2 ||
             chunk->offset + message.body[1].size() > chunk->total() ||
             (job_->facts && job_->facts->total() != chunk->total())) {
-            return fail(Status::invalid_argument("the coordinator sent a model chunk that does not "
-                                                 "continue the one asked for"));
+            return fail(
+                Status::invalid_argument("the coordinator sent a model chunk that does not "
+                                         "continue the one asked for"));
         }
         job_->facts = *chunk;
         job_->stream.append(message.body[1]);
         if (job_->stream.size() < chunk->total()) {
-            send(mdp::encode(mdp::ClientMessage{
-                std::string(mdp::kModelService),
-                {mdp::encode_model_fetch({wanted, job_->stream.size()})}}));
+            send(mdp::encode(
+                mdp::ClientMessage{std::string(mdp::kModelService),
+                                   {mdp::encode_model_fetch({wanted, job_->stream.size()})}}));
             return;
         }
         Status stored = store_fetched_model(options_.cache, wanted, *job_->facts, job_->stream);
@@ -376,7 +382,8 @@ private:
                 control.max_motion_seconds = header.max_motion_seconds;
                 control.max_transfer_frames = header.max_transfer_frames;
                 control.interrupted = [&]() -> Status {
-                    if (abandon->load()) return Status::cancelled("the worker lost its coordinator");
+                    if (abandon->load())
+                        return Status::cancelled("the worker lost its coordinator");
                     if (Clock::now() > deadline) {
                         return Status::timeout("the transfer ran past its deadline on the worker");
                     }
@@ -386,13 +393,14 @@ private:
                 try {
                     out = service->run(request, bvh, from, to, control);
                 } catch (const std::exception& e) {
-                    out = Status::internal(std::string("transfer failed on the worker: ") + e.what());
+                    out =
+                        Status::internal(std::string("transfer failed on the worker: ") + e.what());
                 }
                 if (!out.ok()) return reply_error(id, out.status());
                 net::Reply reply;
                 reply.id = id;
-                reply.body = net::TransferReply{from.version, to.version, header.request_seq,
-                                                     std::nullopt};
+                reply.body =
+                    net::TransferReply{from.version, to.version, header.request_seq, std::nullopt};
                 reply.payload = *out;
                 return net::encode_reply(reply);
             });

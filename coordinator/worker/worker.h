@@ -25,13 +25,13 @@
 namespace sb::coord {
 
 struct WorkerOptions {
-    std::string endpoint;                    // tcp://HOST:PORT of the coordinator
-    net::SecretIdentity identity;            // this worker's keys (registered with --role worker)
-    std::string coordinator_curve_public;    // pinned coordinator CURVE key (Z85)
-    std::filesystem::path cache;             // verified models, by style and version
-    size_t models_in_memory = 4;             // loaded models kept (TransferService's cache)
+    std::string endpoint;                  // tcp://HOST:PORT of the coordinator
+    net::SecretIdentity identity;          // this worker's keys (registered with --role worker)
+    std::string coordinator_curve_public;  // pinned coordinator CURVE key (Z85)
+    std::filesystem::path cache;           // verified models, by style and version
+    size_t models_in_memory = 4;           // loaded models kept (TransferService's cache)
     std::chrono::milliseconds heartbeat_interval{1000};  // ms; = the coordinator's (broker.h)
-    int liveness = 3;                         // silent intervals before reconnecting
+    int liveness = 3;                                    // silent intervals before reconnecting
     std::chrono::milliseconds reconnect_initial{1000};   // first reconnect delay, doubling ...
     std::chrono::milliseconds reconnect_max{32000};      // ... up to this
     net::SocketOptions socket;

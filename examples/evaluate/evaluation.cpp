@@ -145,8 +145,7 @@ struct PostureClassifier {
     }
 
     size_t index_of(const std::string& style) const {
-        return static_cast<size_t>(std::find(styles.begin(), styles.end(), style) -
-                                   styles.begin());
+        return static_cast<size_t>(std::find(styles.begin(), styles.end(), style) - styles.begin());
     }
 };
 
@@ -394,10 +393,9 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
             if (method == TransferMethod::kVanilla) {
                 out = target.decode(latent);
             } else {
-                const auto measurement =
-                    diffusion::keyframe_measurement(target.standardizer(), layout, features, keys,
-                                                    &source.standardizer(),
-                                                    options.transfer.keyframe_restyle);
+                const auto measurement = diffusion::keyframe_measurement(
+                    target.standardizer(), layout, features, keys, &source.standardizer(),
+                    options.transfer.keyframe_restyle);
                 out = target.decode(latent, &measurement, kmcg);
             }
             transferred[name].push_back(out);
@@ -431,9 +429,8 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
             // B's model sampled from fresh noise on the sources' paths: nothing of the source
             // motion but its condition. One seeded generator per batch: same seed, same rows.
             start = std::chrono::steady_clock::now();
-            at::Generator generator =
-                at::detail::createCPUGenerator(options.transfer.seed * 1'000'003ULL +
-                                               static_cast<uint64_t>(begin) + 1);
+            at::Generator generator = at::detail::createCPUGenerator(
+                options.transfer.seed * 1'000'003ULL + static_cast<uint64_t>(begin) + 1);
             const at::Tensor noise = at::randn(features.sizes(), generator, features.options());
             transferred[kGeneratedRow].push_back(target.decode(noise));
             seconds[kGeneratedRow] +=
@@ -468,10 +465,9 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
         for (const auto& posture : rows.postures) {
             labelled_target += classifier.classify(posture) == target_index;
         }
-        m.target_share =
-            rows.postures.empty()
-                ? 0.0
-                : static_cast<double>(labelled_target) / static_cast<double>(rows.postures.size());
+        m.target_share = rows.postures.empty() ? 0.0
+                                               : static_cast<double>(labelled_target) /
+                                                     static_cast<double>(rows.postures.size());
         m.seconds = seconds[name];
         pair.methods[name] = m;
         if (log) {
@@ -528,7 +524,8 @@ LatentStats latent_stats(const at::Tensor& latents) {
     const at::Tensor var = flat.var(0, /*unbiased=*/false);
     const at::Tensor centred = z - mean;
     // lag-1 autocorrelation over frames, pooled over clips: E[z_t z_{t+1}] / var.
-    const at::Tensor lag = (centred.slice(1, 1) * centred.slice(1, 0, -1)).mean(std::vector<int64_t>{0, 1});
+    const at::Tensor lag =
+        (centred.slice(1, 1) * centred.slice(1, 0, -1)).mean(std::vector<int64_t>{0, 1});
     const at::Tensor lag1 = lag / var.clamp_min(1e-12);
     LatentStats stats;
     stats.mean_abs_mean = mean.abs().mean().item<double>();
@@ -882,8 +879,8 @@ std::string format_checks(const EvaluationResult& r) {
             const StyleSummary* to = style_summary(r, p.to);
             const double real = std::max(from->mean_accel, to->mean_accel);
             const double accel_ratio = real > 0 ? m.mean_accel / real : 0.0;
-            const double fmd_ratio = p.fmd_untransferred > 0 ? m.fmd_target / p.fmd_untransferred
-                                                             : 0.0;
+            const double fmd_ratio =
+                p.fmd_untransferred > 0 ? m.fmd_target / p.fmd_untransferred : 0.0;
             accel_ok += accel_ratio <= 1.25;
             fmd_ok += fmd_ratio <= 3.0;
             worst_accel = std::max(worst_accel, accel_ratio);
@@ -897,8 +894,8 @@ std::string format_checks(const EvaluationResult& r) {
             << n << " pairs, worst " << fixed(worst_fmd, 0, 2) << ": "
             << verdict(fmd_ok == static_cast<int>(n)) << "\n"
             << "  " << method << ": posture labelled the target (>= 90 %, all transfers): "
-            << fixed(100.0 * mean.target_share, 0, 1) << " %: "
-            << verdict(mean.target_share >= 0.9) << "\n";
+            << fixed(100.0 * mean.target_share, 0, 1) << " %: " << verdict(mean.target_share >= 0.9)
+            << "\n";
         const SweepRow* at20 = nullptr;
         const SweepRow* at100 = nullptr;
         for (const SweepRow& row : r.sweep) {
@@ -912,8 +909,8 @@ std::string format_checks(const EvaluationResult& r) {
                 rising += at100->pair_fmd[k] > 1.2 * at20->pair_fmd[k];
             }
             out << "  " << method << ": FMD at 100 steps / at 20 (<= 1.2): mean "
-                << fixed(at100->fmd_target / at20->fmd_target, 0, 2) << ", pairs above "
-                << rising << "/" << at20->pair_fmd.size() << ": " << verdict(rising == 0) << "\n";
+                << fixed(at100->fmd_target / at20->fmd_target, 0, 2) << ", pairs above " << rising
+                << "/" << at20->pair_fmd.size() << ": " << verdict(rising == 0) << "\n";
         }
     }
     if (r.mean.count("vanilla") != 0 && r.mean.count("kmcg") != 0) {
@@ -945,8 +942,9 @@ std::string format_report(const EvaluationResult& r) {
         << ", alpha " << o.transfer.alpha << ", blend " << o.transfer.blend_frames << " frames, "
         << "keyframe restyle " << o.transfer.keyframe_restyle << ", "
         << diffusion::measurement_noise_name(o.transfer.measurement_noise)
-        << " measurement noise, seed " << o.transfer.seed << ", renoise to t = "
-        << o.transfer.renoise_time << ", path guidance " << o.transfer.path_guidance << "\n"
+        << " measurement noise, seed " << o.transfer.seed
+        << ", renoise to t = " << o.transfer.renoise_time << ", path guidance "
+        << o.transfer.path_guidance << "\n"
         << "  FMD: per-frame joint speed + acceleration magnitudes (FK, metres) vs references of "
            "the target (or source) style\n"
         << "  body FMD: the same on body-frame positions (joints minus the root, heading removed): "

@@ -43,10 +43,10 @@ struct EvaluationOptions {
     std::vector<std::string> styles;  // empty: every style with both data and a model
     std::vector<diffusion::TransferMethod> methods = {diffusion::TransferMethod::kVanilla,
                                                       diffusion::TransferMethod::kKmcg};
-    int sources = 32;                     // transfer inputs per style
-    int references = 64;                  // real reference clips per style (after the sources)
-    int batch = 32;                       // clips per sampler batch
-    bool cycle = true;                    // also bridge back for cycle consistency
+    int sources = 32;     // transfer inputs per style
+    int references = 64;  // real reference clips per style (after the sources)
+    int batch = 32;       // clips per sampler batch
+    bool cycle = true;    // also bridge back for cycle consistency
     // Also a "generated" row: the target model sampled from noise on each source's path (no
     // inversion, no keyframes), what the path alone gives: the reference for FMD and FPD.
     bool generated = false;
@@ -128,10 +128,10 @@ struct StyleSummary {
 struct SweepRow {
     int steps = 0;
     std::string method;
-    double fmd_target = 0;            // mean over pairs
-    double mean_accel = 0;            // m/s^2, mean over pairs
-    std::vector<double> pair_fmd;     // per pair, in EvaluationResult::pairs order
-    std::vector<double> pair_accel;   // per pair
+    double fmd_target = 0;           // mean over pairs
+    double mean_accel = 0;           // m/s^2, mean over pairs
+    std::vector<double> pair_fmd;    // per pair, in EvaluationResult::pairs order
+    std::vector<double> pair_accel;  // per pair
 };
 
 struct EvaluationResult {

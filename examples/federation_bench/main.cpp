@@ -18,7 +18,12 @@
 //        [--steps S] [--frames T] [--repeats R] [--coordinator PATH]
 // Prints one JSON object. Both sides run in this process and share its cores.
 #include <ATen/Parallel.h>
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
 #include <torch/torch.h>
+#include <zmq.h>
 
 #include <algorithm>
 #include <atomic>
@@ -28,14 +33,6 @@
 #include <iostream>
 #include <map>
 #include <thread>
-
-#include <fcntl.h>
-#include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
-
-#include <zmq.h>
-
 #include <zmq.hpp>
 
 #include "common/audit/audit_log.h"
@@ -50,12 +47,12 @@
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "common/util/log.h"
-#include "coordinator/server/bundle_validation.h"
 #include "coordinator/client/remote_transfer.h"
+#include "coordinator/server/bundle_validation.h"
 #include "coordinator/server/server.h"
+#include "coordinator/server/transfer_service.h"
 #include "coordinator/store/sites.h"
 #include "coordinator/store/store.h"
-#include "coordinator/server/transfer_service.h"
 #include "examples/synth_motion/gait.h"
 
 using namespace sb;
@@ -81,11 +78,11 @@ struct Config {
     int repeats = 3;
     std::string method = "kmcg";
     std::string work;
-    bool attack = false;     // run the attack measurements instead
-    int handshakes = 5000;   // unregistered handshakes of the flood
-    int workers = -1;        // >= 0: the scale-out measurement with this many worker processes
-    int concurrency = 1;     // clients transferring at once (scale-out)
-    int threads = 1;         // the coordinator's own transfer threads (scale-out)
+    bool attack = false;      // run the attack measurements instead
+    int handshakes = 5000;    // unregistered handshakes of the flood
+    int workers = -1;         // >= 0: the scale-out measurement with this many worker processes
+    int concurrency = 1;      // clients transferring at once (scale-out)
+    int threads = 1;          // the coordinator's own transfer threads (scale-out)
     std::string coordinator;  // the `coordinator` executable (default: beside this build's)
 };
 
@@ -151,7 +148,8 @@ std::pair<double, double> rss_mib() {
     std::string status((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
     auto field = [&](const std::string& name) {
         auto at = status.find(name + ":");
-        return at == std::string::npos ? 0.0 : std::atof(status.c_str() + at + name.size() + 1) / 1024.0;
+        return at == std::string::npos ? 0.0
+                                       : std::atof(status.c_str() + at + name.size() + 1) / 1024.0;
     };
     return {field("VmRSS"), field("VmHWM")};
 }
@@ -235,7 +233,8 @@ public:
         args.push_back(nullptr);
         posix_spawn_file_actions_t actions;
         posix_spawn_file_actions_init(&actions);
-        posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+        posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
+                                         0644);
         posix_spawn_file_actions_adddup2(&actions, 1, 2);
         if (posix_spawn(&pid_, args[0], &actions, nullptr, args.data(), environ) != 0) pid_ = -1;
         posix_spawn_file_actions_destroy(&actions);
@@ -263,8 +262,8 @@ Result<json::Value> measure_scale_out(const Config& config, const std::filesyste
                                       const ClientFor& client_for) {
     SB_RETURN_IF_ERROR(write_model(work / "t-source", "neutral", config.transfer_preset, 2));
     SB_RETURN_IF_ERROR(write_model(work / "t-target", "proud", config.transfer_preset, 3));
-    for (const auto& [dir, peer] : {std::make_pair(work / "t-source", &site_a),
-                                    std::make_pair(work / "t-target", &site_b)}) {
+    for (const auto& [dir, peer] :
+         {std::make_pair(work / "t-source", &site_a), std::make_pair(work / "t-target", &site_b)}) {
         SB_ASSIGN_OR_RETURN(bundle::SignedBundle b, sign(dir, *peer));
         net::Client client(client_for(*peer));
         SB_RETURN_IF_ERROR(net::upload_bundle(client, b.style, b.manifest, b.signature, b.weights,
@@ -274,8 +273,9 @@ Result<json::Value> measure_scale_out(const Config& config, const std::filesyste
     std::filesystem::path coordinator = config.coordinator;
     if (coordinator.empty()) {
         // build/examples/federation_bench/federation_bench -> build/coordinator/coordinator
-        coordinator = std::filesystem::canonical("/proc/self/exe").parent_path().parent_path()
-                          .parent_path() / "coordinator" / "coordinator";
+        coordinator =
+            std::filesystem::canonical("/proc/self/exe").parent_path().parent_path().parent_path() /
+            "coordinator" / "coordinator";
     }
     std::vector<std::unique_ptr<WorkerProcess>> workers;
     for (int w = 0; w < config.workers; ++w) {
@@ -289,7 +289,8 @@ Result<json::Value> measure_scale_out(const Config& config, const std::filesyste
                                      (work / ("cache-" + name)).string(), "--threads", "1"},
             work / (name + ".log")));
         if (!workers.back()->started()) {
-            return Status::internal("cannot start " + coordinator.string() + " (give --coordinator)");
+            return Status::internal("cannot start " + coordinator.string() +
+                                    " (give --coordinator)");
         }
     }
     for (auto deadline = Clock::now() + std::chrono::seconds(120);
@@ -331,7 +332,8 @@ Result<json::Value> measure_scale_out(const Config& config, const std::filesyste
             threads.emplace_back([&, c] {
                 for (int i = 0; i < rounds; ++i) {
                     auto sent = Clock::now();
-                    Result<coord::RemoteTransferResult> result = coord::remote_transfer(clients[c], bvh);
+                    Result<coord::RemoteTransferResult> result =
+                        coord::remote_transfer(clients[c], bvh);
                     if (!result.ok()) {
                         failures[c] = result.status();
                         return;
@@ -348,8 +350,8 @@ Result<json::Value> measure_scale_out(const Config& config, const std::filesyste
     };
     // Warm-up (untimed): every worker fetches and loads both models.
     std::vector<double> warmup;
-    const int warm_rounds =
-        std::max(1, (2 * std::max(config.workers, 1) + config.concurrency - 1) / config.concurrency);
+    const int warm_rounds = std::max(
+        1, (2 * std::max(config.workers, 1) + config.concurrency - 1) / config.concurrency);
     SB_RETURN_IF_ERROR(run_round(warm_rounds, warmup).status());
     Result<audit::VerifyReport> before = audit::verify_log(store.audit_log(), true);
     if (!before.ok()) return before.status();
@@ -476,7 +478,8 @@ Status run(const Config& config) {
                     while (next++ < config.handshakes) {
                         Result<net::SecretIdentity> stranger = net::generate_identity();
                         if (!stranger.ok()) continue;
-                        net::ClientOptions stranger_options = client_for(Peer{"stranger", *stranger});
+                        net::ClientOptions stranger_options =
+                            client_for(Peer{"stranger", *stranger});
                         stranger_options.connect_timeout = std::chrono::seconds(10);
                         net::Client client(stranger_options);
                         Result<net::PongReply> pong = client.ping();
@@ -517,7 +520,8 @@ Status run(const Config& config) {
             raw.socket.send(zmq::buffer(header), zmq::send_flags::sndmore);
             for (int i = 0; i < 64; ++i) {
                 zmq::message_t frame(const_cast<char*>(kFrame.data()), kFrame.size(), nullptr);
-                raw.socket.send(frame, i + 1 < 64 ? zmq::send_flags::sndmore : zmq::send_flags::none);
+                raw.socket.send(frame,
+                                i + 1 < 64 ? zmq::send_flags::sndmore : zmq::send_flags::none);
             }
             auto start = Clock::now();
             std::optional<std::string> error = raw.reply_error(std::chrono::seconds(120));
@@ -588,7 +592,8 @@ Status run(const Config& config) {
             raw->socket.send(zmq::buffer(frames[0]), zmq::send_flags::sndmore);
             raw->socket.send(zmq::buffer(frames[1]), zmq::send_flags::none);
             auto wait_until = Clock::now() + std::chrono::seconds(30);
-            while (records_of_kind(store, "transfer") == requests_before && Clock::now() < wait_until) {
+            while (records_of_kind(store, "transfer") == requests_before &&
+                   Clock::now() < wait_until) {
                 std::this_thread::sleep_for(std::chrono::milliseconds(10));
             }
             std::this_thread::sleep_for(std::chrono::milliseconds(500));  // it is diffusing
@@ -597,7 +602,8 @@ Status run(const Config& config) {
             // Watch the log's bytes (parsing it on every poll would be slower than a step).
             auto cancelled_in_log = [&] {
                 std::ifstream log(store.audit_log());
-                std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+                std::string text((std::istreambuf_iterator<char>(log)),
+                                 std::istreambuf_iterator<char>());
                 size_t n = 0;
                 for (size_t at = text.find("\"error\":\"cancelled\""); at != std::string::npos;
                      at = text.find("\"error\":\"cancelled\"", at + 1)) {
@@ -612,7 +618,8 @@ Status run(const Config& config) {
             json::Object o;
             o["diffusion_step_ms"] = step_ms;
             o["worker_freed_after_hangup_ms"] = seconds_since(hung_up) * 1000.0;
-            o["cancelled"] = records_of_kind(store, "transfer-reply", "cancelled") > cancelled_before;
+            o["cancelled"] =
+                records_of_kind(store, "transfer-reply", "cancelled") > cancelled_before;
             report["disconnect"] = std::move(o);
         }
     }
@@ -738,7 +745,8 @@ Status run(const Config& config) {
     SB_RETURN_IF_ERROR(served);
     if (config.attack) {
         // The flood's summary is written at shutdown (the interval, 60 s, did not pass).
-        report["flood"].as_object()["connect_records_after_stop"] = records_of_kind(store, "connect");
+        report["flood"].as_object()["connect_records_after_stop"] =
+            records_of_kind(store, "connect");
     }
     std::filesystem::remove_all(work, ec);
     std::cout << json::dump_pretty(report);
@@ -767,19 +775,23 @@ int main(int argc, char** argv) {
         .add_string("--method", "M", "vanilla or kmcg (default kmcg)", &config.method)
         .add_string("--work", "DIR", "scratch directory (default a fresh one under /tmp)",
                     &config.work)
-        .add_flag("--attack", "measure the coordinator under attack instead",
-                  &config.attack)
+        .add_flag("--attack", "measure the coordinator under attack instead", &config.attack)
         .add_int("--handshakes", "N", "unregistered handshakes of --attack's flood (default 5000)",
                  &config.handshakes, 1, 1000000)
-        .add_int("--workers", "W", "measure scale-out instead (issue 16): W `coordinator worker` "
-                                   "processes (0: the coordinator's own threads)",
+        .add_int("--workers", "W",
+                 "measure scale-out instead (issue 16): W `coordinator worker` "
+                 "processes (0: the coordinator's own threads)",
                  &config.workers, 0, 64)
         .add_int("--concurrency", "C", "clients transferring at once with --workers (default 1)",
                  &config.concurrency, 1, 64)
-        .add_int("--threads", "N", "the coordinator's own transfer threads with --workers "
-                                   "(default 1)", &config.threads, 1, 64)
-        .add_string("--coordinator", "PATH", "the coordinator executable for --workers (default: "
-                                             "this build's)", &config.coordinator);
+        .add_int("--threads", "N",
+                 "the coordinator's own transfer threads with --workers "
+                 "(default 1)",
+                 &config.threads, 1, 64)
+        .add_string("--coordinator", "PATH",
+                    "the coordinator executable for --workers (default: "
+                    "this build's)",
+                    &config.coordinator);
     std::vector<std::string> args(argv + 1, argv + argc);
     return cli::run("federation_bench", command, args, nullptr, [&] { return run(config); });
 }

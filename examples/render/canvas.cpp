@@ -83,9 +83,7 @@ void Canvas::line(double x0, double y0, double x1, double y1, double width, Colo
 
 void Canvas::disc(double cx, double cy, double radius, Color color, double alpha) {
     shade(cx - radius - 1, cy - radius - 1, cx + radius + 1, cy + radius + 1, color, alpha,
-          [&](double px, double py) {
-              return radius + 0.5 - std::hypot(px - cx, py - cy);
-          });
+          [&](double px, double py) { return radius + 0.5 - std::hypot(px - cx, py - cy); });
 }
 
 void Canvas::ring(double cx, double cy, double radius, double width, Color color, double alpha) {
@@ -204,7 +202,8 @@ Status write_png(const std::filesystem::path& path, const Canvas& canvas) {
     SB_ASSIGN_OR_RETURN(std::string bytes, encode_png(canvas));
     Status written = util::write_file_atomic(path, bytes);
     if (!written.ok()) {
-        return written.with_prefix(path.string() + ": cannot write the PNG (is the directory there "
+        return written.with_prefix(path.string() +
+                                   ": cannot write the PNG (is the directory there "
                                    "and writable?)");
     }
     return {};

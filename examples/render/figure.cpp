@@ -23,9 +23,9 @@ constexpr Color kKeyframePanel{255, 240, 190};
 constexpr Color kKeyframeMark{215, 150, 0};
 
 const std::vector<Color>& palette() {
-    static const std::vector<Color> kPalette = {
-        {31, 119, 180}, {214, 39, 40},  {44, 160, 44},  {255, 127, 14},
-        {148, 103, 189}, {140, 86, 75}, {227, 119, 194}, {23, 190, 207}};
+    static const std::vector<Color> kPalette = {{31, 119, 180},  {214, 39, 40},   {44, 160, 44},
+                                                {255, 127, 14},  {148, 103, 189}, {140, 86, 75},
+                                                {227, 119, 194}, {23, 190, 207}};
     return kPalette;
 }
 
@@ -125,7 +125,7 @@ void draw_pose(Canvas& canvas, const motion::Motion& m, const Pose& pose, const 
     const double width = std::max(2.0, pixels_per_metre * 0.032);
     double centre_depth = motion::dot(pose.joints[0], toward_viewer);
     for (const Bone& bone : bones) {
-        Color c = bone.side == Side::kLeft ? kLeftLimb
+        Color c = bone.side == Side::kLeft    ? kLeftLimb
                   : bone.side == Side::kRight ? kRightLimb
                                               : kSpineColor;
         double depth = motion::dot((bone.a + bone.b) * 0.5, toward_viewer) - centre_depth;
@@ -190,8 +190,9 @@ Status StripOptions::validate() const {
                                         " frames; at most 64 fit in a strip");
     }
     for (int f : frames) {
-        if (f < 0) return Status::invalid_argument("--frames: frame " + std::to_string(f) +
-                                                   " is negative (frames count from 0)");
+        if (f < 0)
+            return Status::invalid_argument("--frames: frame " + std::to_string(f) +
+                                            " is negative (frames count from 0)");
     }
     if (!(pixels_per_metre >= 20 && pixels_per_metre <= 1000)) {
         return Status::invalid_argument("--scale must be in [20, 1000] pixels per metre");
@@ -207,7 +208,8 @@ Status PathOptions::validate() const {
     return {};
 }
 
-Result<Canvas> render_strip(const std::vector<LabeledMotion>& motions, const StripOptions& options) {
+Result<Canvas> render_strip(const std::vector<LabeledMotion>& motions,
+                            const StripOptions& options) {
     SB_RETURN_IF_ERROR(options.validate());
     if (motions.empty()) return Status::invalid_argument("a strip needs at least one motion");
     int longest = 0;
@@ -220,8 +222,10 @@ Result<Canvas> render_strip(const std::vector<LabeledMotion>& motions, const Str
     bool any = false;
     for (int f : frames) any = any || f < longest;
     if (!any) {
-        return Status::invalid_argument("none of the requested frames exists: the longest motion "
-                                        "has " + std::to_string(longest) + " frames");
+        return Status::invalid_argument(
+            "none of the requested frames exists: the longest motion "
+            "has " +
+            std::to_string(longest) + " frames");
     }
     const std::set<int> keyframes(options.keyframes.begin(), options.keyframes.end());
     const double ppm = options.pixels_per_metre;
@@ -271,18 +275,19 @@ Result<Canvas> render_strip(const std::vector<LabeledMotion>& motions, const Str
     for (const LabeledMotion& lm : motions) {
         label_chars = std::max(label_chars, static_cast<int>(fit_label(lm.label, 18).size()));
     }
-    const int label_w = Canvas::text_width(std::string(static_cast<size_t>(label_chars), 'M'),
-                                           scale_text) + 2 * pad;
-    const int panel_w = std::max(
-        Canvas::text_width(frame_label(longest, lm_fps(motions)), 1) + 12,
-        static_cast<int>(std::ceil(2 * half_width * ppm)) + 12);
+    const int label_w =
+        Canvas::text_width(std::string(static_cast<size_t>(label_chars), 'M'), scale_text) +
+        2 * pad;
+    const int panel_w = std::max(Canvas::text_width(frame_label(longest, lm_fps(motions)), 1) + 12,
+                                 static_cast<int>(std::ceil(2 * half_width * ppm)) + 12);
     const int panel_h = static_cast<int>(std::ceil((top - bottom) * ppm)) + 24;
     const int title_h = options.title.empty() ? 0 : Canvas::text_height(scale_text) + 2 * pad;
     const int header_h = Canvas::text_height(1) + 14;
     const int row_gap = 8;
     const int n = static_cast<int>(frames.size());
     const int width = label_w + n * panel_w + pad;
-    const int height = title_h + header_h + static_cast<int>(rows.size()) * (panel_h + row_gap) + pad;
+    const int height =
+        title_h + header_h + static_cast<int>(rows.size()) * (panel_h + row_gap) + pad;
     Canvas canvas(width, height, kBackground);
     if (!options.title.empty()) canvas.text(pad, pad, options.title, scale_text, kInk);
 
@@ -307,7 +312,8 @@ Result<Canvas> render_strip(const std::vector<LabeledMotion>& motions, const Str
             const int x0 = label_w + i * panel_w;
             const int frame = frames[static_cast<size_t>(i)];
             const bool key = keyframes.count(frame) > 0;
-            canvas.fill_rect(x0 + 1, y0, panel_w - 2, panel_h, key ? kKeyframePanel : Color{243, 243, 238});
+            canvas.fill_rect(x0 + 1, y0, panel_w - 2, panel_h,
+                             key ? kKeyframePanel : Color{243, 243, 238});
             if (key) {
                 canvas.stroke_rect(x0 + 1, y0, panel_w - 2, panel_h, 2, kKeyframeMark);
                 canvas.text(x0 + 6, y0 + 6, "KEY", 1, kKeyframeMark);
@@ -331,7 +337,8 @@ Result<Canvas> render_strip(const std::vector<LabeledMotion>& motions, const Str
             // A soft shadow under the pelvis.
             for (int k = 0; k < 3; ++k) {
                 double w = (0.22 - 0.05 * k) * ppm;
-                canvas.line(centre_x - w, ground + 1, centre_x + w, ground + 1, 3.0, Color{190, 190, 184}, 0.35);
+                canvas.line(centre_x - w, ground + 1, centre_x + w, ground + 1, 3.0,
+                            Color{190, 190, 184}, 0.35);
             }
             draw_pose(canvas, m, pose, row.toward_viewer, ppm, to_screen);
         }
@@ -383,7 +390,8 @@ Result<Canvas> render_paths(const std::vector<LabeledMotion>& motions, const Pat
         (void)x;
         canvas.line(pad, y, pad + plot, y, 1.0, Color{225, 225, 220});
     }
-    canvas.stroke_rect(pad, title_h + pad, static_cast<int>(plot), static_cast<int>(plot), 1, kFaint);
+    canvas.stroke_rect(pad, title_h + pad, static_cast<int>(plot), static_cast<int>(plot), 1,
+                       kFaint);
     {
         // Scale bar.
         double bar = step * ppm;
@@ -426,7 +434,8 @@ Result<Canvas> render_paths(const std::vector<LabeledMotion>& motions, const Pat
         }
         for (int k : options.keyframes) {
             if (k < 0 || k >= m.frames()) continue;
-            auto [kx, ky] = to_screen(path[static_cast<size_t>(k)].x, path[static_cast<size_t>(k)].z);
+            auto [kx, ky] =
+                to_screen(path[static_cast<size_t>(k)].x, path[static_cast<size_t>(k)].z);
             canvas.ring(kx, ky, 4.5, 1.8, kKeyframeMark);
         }
     }

@@ -12,8 +12,8 @@
 namespace sb::render {
 
 struct LabeledMotion {
-    std::string label;              // row or legend label
-    const motion::Motion* motion;   // not owned; all rows are expected at the same fps
+    std::string label;             // row or legend label
+    const motion::Motion* motion;  // not owned; all rows are expected at the same fps
 };
 
 struct StripOptions {
@@ -32,9 +32,9 @@ struct StripOptions {
 Result<Canvas> render_strip(const std::vector<LabeledMotion>& motions, const StripOptions& options);
 
 struct PathOptions {
-    int size = 800;                 // the picture is size x size pixels
-    std::vector<int> keyframes;     // frames marked with a dot on every path
-    std::string title;              // optional line above the plot
+    int size = 800;              // the picture is size x size pixels
+    std::vector<int> keyframes;  // frames marked with a dot on every path
+    std::string title;           // optional line above the plot
 
     Status validate() const;
 };

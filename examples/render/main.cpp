@@ -43,10 +43,12 @@ sb::Result<std::vector<int>> parse_frame_list(const std::string& text, const std
 }
 
 sb::Status check_inputs(const Inputs& in) {
-    if (in.out.empty()) return sb::Status::invalid_argument("missing required option --out FILE.png");
+    if (in.out.empty())
+        return sb::Status::invalid_argument("missing required option --out FILE.png");
     if (in.motion_paths.empty()) {
-        return sb::Status::invalid_argument("missing required option --motion FILE.bvh (give one per "
-                                            "row)");
+        return sb::Status::invalid_argument(
+            "missing required option --motion FILE.bvh (give one per "
+            "row)");
     }
     if (in.labels.size() > in.motion_paths.size()) {
         return sb::Status::invalid_argument(std::to_string(in.labels.size()) + " labels for " +
@@ -84,8 +86,7 @@ std::vector<sb::render::LabeledMotion> label(const Inputs& in,
 void add_common(sb::cli::Command& command, Inputs* in) {
     command.add_string("--out", "FILE.png", "the picture to write", &in->out, /*required=*/true)
         .add_string_list("--motion", "FILE.bvh", "a motion to draw", &in->motion_paths)
-        .add_string_list("--label", "TEXT", "label of the motion of the same position",
-                         &in->labels)
+        .add_string_list("--label", "TEXT", "label of the motion of the same position", &in->labels)
         .add_string("--keyframes", "LIST", "frames to mark as keyframes, e.g. 12,40,77",
                     &in->keyframes)
         .add_string("--title", "TEXT", "a heading above the picture", &in->title);
@@ -115,7 +116,8 @@ int strip_command(const std::vector<std::string>& args) {
                 SB_ASSIGN_OR_RETURN(options.frames, parse_frame_list(frames, "--frames"));
             }
             if (!in.keyframes.empty()) {
-                SB_ASSIGN_OR_RETURN(options.keyframes, parse_frame_list(in.keyframes, "--keyframes"));
+                SB_ASSIGN_OR_RETURN(options.keyframes,
+                                    parse_frame_list(in.keyframes, "--keyframes"));
             }
             options.title = in.title;
             return options.validate();
@@ -145,7 +147,8 @@ int paths_command(const std::vector<std::string>& args) {
         [&]() -> sb::Status {
             SB_RETURN_IF_ERROR(check_inputs(in));
             if (!in.keyframes.empty()) {
-                SB_ASSIGN_OR_RETURN(options.keyframes, parse_frame_list(in.keyframes, "--keyframes"));
+                SB_ASSIGN_OR_RETURN(options.keyframes,
+                                    parse_frame_list(in.keyframes, "--keyframes"));
             }
             options.title = in.title;
             return options.validate();

@@ -49,7 +49,7 @@ enum JointIndex : int {
 // Rest-pose geometry, metres. The feet are flat on the floor in the rest pose.
 constexpr double kThigh = 0.43;
 constexpr double kShin = 0.41;
-constexpr double kHipDrop = 0.06;   // hip joints below the pelvis joint
+constexpr double kHipDrop = 0.06;  // hip joints below the pelvis joint
 constexpr double kHipHalfWidth = 0.09;
 constexpr double kAnkleHeight = 0.07;
 const Vec3 kBallFromAnkle{0, -0.05, 0.13};  // the ToeBase joint, in the foot's frame
@@ -83,9 +83,7 @@ Vec3 hermite(const Vec3& p0, const Vec3& m0, const Vec3& p1, const Vec3& m1, dou
            m1 * (s3 - s2);
 }
 
-double lerp_angle(double a, double b, double t) {
-    return a + motion::wrap_angle(b - a) * t;
-}
+double lerp_angle(double a, double b, double t) { return a + motion::wrap_angle(b - a) * t; }
 
 Vec3 heading_forward(double heading) { return {std::sin(heading), 0, std::cos(heading)}; }
 Vec3 heading_left(double heading) { return {std::cos(heading), 0, -std::sin(heading)}; }
@@ -136,11 +134,14 @@ std::vector<Segment> plan_segments(Rng& rng, double total) {
         if (kind < 0.28) {  // straight
             s = {rng.uniform(1.5, 4.0), rng.uniform(0.85, 1.15), 0.0};
         } else if (kind < 0.58) {  // gentle curve
-            s = {rng.uniform(2.0, 4.0), rng.uniform(0.8, 1.1), rng.sign() * radians(rng.uniform(8, 25))};
+            s = {rng.uniform(2.0, 4.0), rng.uniform(0.8, 1.1),
+                 rng.sign() * radians(rng.uniform(8, 25))};
         } else if (kind < 0.8) {  // sharp curve or turn, slower
-            s = {rng.uniform(1.0, 2.5), rng.uniform(0.6, 0.85), rng.sign() * radians(rng.uniform(45, 90))};
+            s = {rng.uniform(1.0, 2.5), rng.uniform(0.6, 0.85),
+                 rng.sign() * radians(rng.uniform(45, 90))};
         } else {  // speed change, possibly while drifting
-            s = {rng.uniform(1.5, 3.5), rng.sign() > 0 ? rng.uniform(1.15, 1.4) : rng.uniform(0.5, 0.75),
+            s = {rng.uniform(1.5, 3.5),
+                 rng.sign() > 0 ? rng.uniform(1.15, 1.4) : rng.uniform(0.5, 0.75),
                  radians(rng.uniform(-6, 6))};
         }
         segments.push_back(s);
@@ -211,16 +212,16 @@ PathGrid build_path(Rng& rng, const GaitParams& params, double duration) {
 // ---- footsteps ----------------------------------------------------------------------------
 
 struct Footfall {
-    Vec3 ankle;    // ankle position while the foot is flat, metres
-    double yaw;    // foot direction, radians about +Y
+    Vec3 ankle;  // ankle position while the foot is flat, metres
+    double yaw;  // foot direction, radians about +Y
 };
 
 struct FootPose {
     Vec3 ankle;
     double yaw = 0;
-    double pitch = 0;      // + toes down
-    double toe_bend = 0;   // ToeBase rotation about its X axis
-    double swing = -1;     // progress through the swing in [0, 1); -1 in stance
+    double pitch = 0;     // + toes down
+    double toe_bend = 0;  // ToeBase rotation about its X axis
+    double swing = -1;    // progress through the swing in [0, 1); -1 in stance
 };
 
 class GaitPlan {
@@ -294,7 +295,7 @@ private:
     }
 
     FootPose stance_pose(const Footfall& fall, double u) const {
-        const double flat_from = 0.07;                                 // heel rocker until here
+        const double flat_from = 0.07;  // heel rocker until here
         const double heel_off = std::max(stance() - 0.22, flat_from + 0.1);  // then the heel lifts
         FootPose pose;
         pose.yaw = fall.yaw;
@@ -338,8 +339,8 @@ private:
         if (params_.circumduction > 0) {
             Vec3 travel = land.ankle - lift.ankle;
             travel.y = 0;
-            Vec3 outward = motion::normalized(cross({0, 1, 0}, travel)) *
-                           (side == kSideLeft ? 1.0 : -1.0);
+            Vec3 outward =
+                motion::normalized(cross({0, 1, 0}, travel)) * (side == kSideLeft ? 1.0 : -1.0);
             pose.ankle += outward * (params_.circumduction * std::sin(kPi * s));
         }
         double w = smoothstep(s);
@@ -530,8 +531,8 @@ void pose_frame(const GaitPlan& plan, double t, Vec3* root, Quat* local) {
         local[clavicle] = rot_z(mirror * g.shrug);
         Quat clavicle_world = chest_world * local[clavicle];
         double flexion = g.arm_forward + g.arm_swing * swing;
-        Quat arm_world = rot_y(chest_heading) * rot_x(-flexion) *
-                         rot_z(-mirror * (kPi / 2 - g.arm_abduction));
+        Quat arm_world =
+            rot_y(chest_heading) * rot_x(-flexion) * rot_z(-mirror * (kPi / 2 - g.arm_abduction));
         local[clavicle + 1] = motion::conjugate(clavicle_world) * arm_world;
         double elbow = g.elbow_flexion + g.elbow_swing * std::max(0.0, swing);
         local[clavicle + 2] = rot_y(-mirror * elbow);

@@ -18,13 +18,13 @@
 namespace {
 
 struct Config {
-    std::string out;            // directory the BVH files go to (created if missing)
-    std::string style;          // a style name, or "list"
-    int clips = 1;              // number of files
-    uint64_t seed = 1;          // fixes paths and style draws
-    double fps = 30;            // frames per second of the files
-    int frames = 0;             // frames per file; 0 draws 10-15 s per file
-    int first_index = 0;        // index of the first clip (file names and random streams)
+    std::string out;      // directory the BVH files go to (created if missing)
+    std::string style;    // a style name, or "list"
+    int clips = 1;        // number of files
+    uint64_t seed = 1;    // fixes paths and style draws
+    double fps = 30;      // frames per second of the files
+    int frames = 0;       // frames per file; 0 draws 10-15 s per file
+    int first_index = 0;  // index of the first clip (file names and random streams)
 };
 
 sb::Status generate(const Config& config) {
@@ -65,7 +65,8 @@ int main(int argc, char** argv) {
         "path depends only on the seed and the clip index, so styles made with one seed walk\n"
         "comparable routes. '--style list' prints the styles.\n\nstyles:\n" +
             sb::synth::describe_styles());
-    command.add_string("--out", "DIR", "directory for the BVH files (created if missing)", &config.out)
+    command
+        .add_string("--out", "DIR", "directory for the BVH files (created if missing)", &config.out)
         .add_string("--style", "NAME", "walking style, or 'list'", &config.style, /*required=*/true)
         .add_int("--clips", "N", "number of files (default 1)", &config.clips, 1, 100000)
         .add_int("--seed", "S", "random seed (default 1)", &config.seed)

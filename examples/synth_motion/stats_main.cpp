@@ -88,6 +88,5 @@ int main(int argc, char** argv) {
     command.add_string("--data", "PATH", "a .bvh file or a directory of them", &config.data, true)
         .add_flag("--json", "print JSON instead of a table", &config.json);
     std::vector<std::string> args(argv + 1, argv + argc);
-    return sb::cli::run("synth_stats", command, args, nullptr,
-                        [&] { return print_stats(config); });
+    return sb::cli::run("synth_stats", command, args, nullptr, [&] { return print_stats(config); });
 }

@@ -90,9 +90,9 @@ Result<StyleStats> compute_style_stats(const motion::Motion& motion) {
     const int frames = motion.frames();
     const int joints = motion.joints();
     if (motion.duration_s() < 1.0) {
-        return Status::invalid_argument("style statistics need at least one second of motion, got " +
-                                        std::to_string(frames) + " frames at " +
-                                        std::to_string(motion.fps) + " fps");
+        return Status::invalid_argument(
+            "style statistics need at least one second of motion, got " + std::to_string(frames) +
+            " frames at " + std::to_string(motion.fps) + " fps");
     }
     const std::vector<Vec3> world = motion::forward_kinematics(motion);
     auto at = [&](int f, int j) -> const Vec3& {
@@ -152,8 +152,9 @@ Result<StyleStats> compute_style_stats(const motion::Motion& motion) {
     s.trunk_lean = motion::degrees(mean(lean));
     s.head_height = mean(head);
     for (size_t k = 0; k < 2; ++k) {
-        s.arm_swing += motion::degrees(percentile(arm_pitch[k], 0.95) -
-                                       percentile(arm_pitch[k], 0.05)) / 4;  // half range, mean of 2
+        s.arm_swing +=
+            motion::degrees(percentile(arm_pitch[k], 0.95) - percentile(arm_pitch[k], 0.05)) /
+            4;  // half range, mean of 2
         s.foot_lift += (percentile(ankle_height[k], 0.95) - percentile(ankle_height[k], 0.0)) / 2;
     }
     {
@@ -202,7 +203,9 @@ Result<StyleStats> compute_style_stats(const motion::Motion& motion) {
                 floor[i] = percentile(height, 0.02);
             }
             for (int f = 0; f + 1 < frames; ++f) {
-                auto lift = [&](int frame, size_t i) { return at(frame, foot_joints[i]).y - floor[i]; };
+                auto lift = [&](int frame, size_t i) {
+                    return at(frame, foot_joints[i]).y - floor[i];
+                };
                 size_t i = lift(f, 0) <= lift(f, 1) ? 0 : 1;
                 if (lift(f, i) > kContactBand || lift(f + 1, i) > kContactBand) continue;
                 Vec3 d = at(f + 1, foot_joints[i]) - at(f, foot_joints[i]);

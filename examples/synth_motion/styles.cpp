@@ -19,8 +19,8 @@ std::vector<StyleSpec> make_specs() {
     std::vector<StyleSpec> specs;
     {
         GaitParams p;  // the defaults are an ordinary relaxed walk
-        specs.push_back({{"neutral", "ordinary relaxed walk: moderate speed, arm swing and bounce"},
-                         p});
+        specs.push_back(
+            {{"neutral", "ordinary relaxed walk: moderate speed, arm swing and bounce"}, p});
     }
     {
         GaitParams p;
@@ -46,8 +46,8 @@ std::vector<StyleSpec> make_specs() {
         p.foot_clearance = 0.10;
         p.heel_strike = radians(18);
         p.toe_off = radians(45);
-        specs.push_back({{"proud", "upright, chest out and chin up, long strides, wide arm swing"},
-                         p});
+        specs.push_back(
+            {{"proud", "upright, chest out and chin up, long strides, wide arm swing"}, p});
     }
     {
         GaitParams p;
@@ -74,8 +74,9 @@ std::vector<StyleSpec> make_specs() {
         p.heel_strike = radians(4);
         p.toe_off = radians(32);
         p.stance_fraction = 0.68;
-        specs.push_back({{"sneaky", "crouched and leaning forward, bent knees, hands held in "
-                                    "front, slow careful steps"},
+        specs.push_back({{"sneaky",
+                          "crouched and leaning forward, bent knees, hands held in "
+                          "front, slow careful steps"},
                          p});
     }
     {
@@ -104,8 +105,9 @@ std::vector<StyleSpec> make_specs() {
         p.heel_strike = radians(4);
         p.toe_off = radians(20);
         p.stance_fraction = 0.68;
-        specs.push_back({{"tired", "slow shuffle, stooped with the head hanging, arms limp, "
-                                   "feet barely lifted"},
+        specs.push_back({{"tired",
+                          "slow shuffle, stooped with the head hanging, arms limp, "
+                          "feet barely lifted"},
                          p});
     }
     {
@@ -134,8 +136,9 @@ std::vector<StyleSpec> make_specs() {
         p.heel_strike = radians(8);
         p.toe_off = radians(55);
         p.stance_fraction = 0.56;
-        specs.push_back({{"happy", "quick bouncy steps, big arm swing with bent elbows, springy "
-                                   "push-off"},
+        specs.push_back({{"happy",
+                          "quick bouncy steps, big arm swing with bent elbows, springy "
+                          "push-off"},
                          p});
     }
     {
@@ -163,8 +166,9 @@ std::vector<StyleSpec> make_specs() {
         p.heel_strike = radians(3);
         p.toe_off = radians(12);
         p.stance_fraction = 0.54;  // short double support, as in a compass gait
-        specs.push_back({{"stiff", "straight-legged and rigid: knees barely bend, feet swing "
-                                   "outward, arms hang still"},
+        specs.push_back({{"stiff",
+                          "straight-legged and rigid: knees barely bend, feet swing "
+                          "outward, arms hang still"},
                          p});
     }
     return specs;

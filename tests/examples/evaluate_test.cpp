@@ -106,11 +106,11 @@ TEST_CASE(
     const auto r = run_process(args);
     INFO(r.err);
     REQUIRE(r.exit_code == 0);
-    for (const char* text : {"Protocol", "Table 1", "Table 2", "happy -> tired", "tired -> happy",
-                             "of the transferred motions to the TARGET and to the SOURCE",
-                             "body FMD", "Checks", "(not run)", "not run (--no-cycle)",
-                             "Posture classifier", "Inverted latents",
-                             "keyframe restyle 0.75", "renoise to t = 200"}) {
+    for (const char* text :
+         {"Protocol", "Table 1", "Table 2", "happy -> tired", "tired -> happy",
+          "of the transferred motions to the TARGET and to the SOURCE", "body FMD", "Checks",
+          "(not run)", "not run (--no-cycle)", "Posture classifier", "Inverted latents",
+          "keyframe restyle 0.75", "renoise to t = 200"}) {
         CHECK(r.out.find(text) != std::string::npos);
     }
     const auto root = sb::json::parse(sb::util::read_file(numbers, 1u << 24).value()).value();
@@ -124,9 +124,10 @@ TEST_CASE(
     CHECK(r.out.find(fpd) != std::string::npos);
 }
 
-TEST_CASE("evaluate: --generated adds the target model's samples on the sources' paths, "
-          "the same for the same seed",
-          "[examples]") {
+TEST_CASE(
+    "evaluate: --generated adds the target model's samples on the sources' paths, "
+    "the same for the same seed",
+    "[examples]") {
     auto args = fixture().command();
     for (const char* a : {"--generated", "--no-cycle", "--styles", "happy,tired", "--methods",
                           "vanilla", "--json"}) {
@@ -173,9 +174,10 @@ TEST_CASE("evaluate: --generated adds the target model's samples on the sources'
     CHECK(text.out.find("  generated ") != std::string::npos);
 }
 
-TEST_CASE("evaluate: the untransferred sources are a row of their own, with posture, pose error "
-          "and latent statistics beside every method",
-          "[examples]") {
+TEST_CASE(
+    "evaluate: the untransferred sources are a row of their own, with posture, pose error "
+    "and latent statistics beside every method",
+    "[examples]") {
     auto args = fixture().command();
     for (const char* a : {"--no-cycle", "--styles", "happy,tired", "--json"}) args.push_back(a);
     const auto r = run_process(args);

@@ -1,5 +1,6 @@
-#include <catch2/catch.hpp>
 #include <torch/torch.h>
+
+#include <catch2/catch.hpp>
 
 #include "examples/evaluate/evaluation.h"
 
@@ -18,8 +19,8 @@ TEST_CASE("evaluation: latent statistics of white unit noise are mean 0, spread 
 TEST_CASE("evaluation: latent statistics see a shifted, inflated or smooth channel", "[examples]") {
     torch::manual_seed(12);
     at::Tensor z = torch::randn({16, 120, 6});
-    z.select(2, 1).mul_(4.0);   // channel 1: four times the spread
-    z.select(2, 2).add_(3.0);   // channel 2: off-centre
+    z.select(2, 1).mul_(4.0);  // channel 1: four times the spread
+    z.select(2, 2).add_(3.0);  // channel 2: off-centre
     // channel 3: a random walk (each frame close to the last): lag-1 near 1.
     z.select(2, 3).copy_(torch::randn({16, 120}).cumsum(1) * 0.1);
     const auto s = latent_stats(z);

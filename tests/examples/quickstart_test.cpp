@@ -1,13 +1,12 @@
 // The README's main job, shortened (--quick): examples/quickstart.sh must run to the end, leave
 // no process behind and write what it says it writes, and its audit report must show that only
 // signed weight bundles came from the clinics.
-#include <catch2/catch.hpp>
-
 #include <fcntl.h>
 #include <sys/file.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <catch2/catch.hpp>
 #include <csignal>
 #include <filesystem>
 #include <fstream>
@@ -48,9 +47,9 @@ TEST_CASE("quickstart --quick runs three clinics, a coordinator and a client end
           "[e2e][quickstart]") {
     test::TempDir dir("sbquick");
     const fs::path out = dir / "out";
-    const auto run = test::run_process({"/bin/bash", (source_root() / "examples/quickstart.sh").string(),
-                                        "--quick", "--no-build", "--build-dir",
-                                        build_root().string(), "--out", out.string()});
+    const auto run = test::run_process(
+        {"/bin/bash", (source_root() / "examples/quickstart.sh").string(), "--quick", "--no-build",
+         "--build-dir", build_root().string(), "--out", out.string()});
     INFO(run.out.substr(run.out.size() > 4000 ? run.out.size() - 4000 : 0));
     INFO(run.err.substr(run.err.size() > 4000 ? run.err.size() - 4000 : 0));
     REQUIRE(run.exit_code == 0);
@@ -112,8 +111,12 @@ TEST_CASE("quickstart --quick runs three clinics, a coordinator and a client end
     }
     CHECK(r.at("malformed").as_object().empty());
     CHECK(r.at("refused_connections").as_array().empty());
-    CHECK(r.at("clients").as_object().at("physio-app").as_object().at("transfers_accepted").as_int() ==
-          4);
+    CHECK(r.at("clients")
+              .as_object()
+              .at("physio-app")
+              .as_object()
+              .at("transfers_accepted")
+              .as_int() == 4);
 }
 
 TEST_CASE("quickstart stops every process it started on Ctrl-C", "[e2e][quickstart]") {
@@ -124,9 +127,9 @@ TEST_CASE("quickstart stops every process it started on Ctrl-C", "[e2e][quicksta
     const std::string script = (source_root() / "examples/quickstart.sh").string();
     const std::string build = build_root().string();
     // Its own process group with Ctrl-C's default action, as a terminal's foreground job.
-    const pid_t pid = test::spawn_process({"/bin/bash", script, "--quick", "--no-build", "--build-dir",
-                                           build, "--out", out.string()},
-                                          out_log, err_log, /*own_group=*/true);
+    const pid_t pid = test::spawn_process(
+        {"/bin/bash", script, "--quick", "--no-build", "--build-dir", build, "--out", out.string()},
+        out_log, err_log, /*own_group=*/true);
 
     // Wait until the coordinator is serving (then publishing starts), and press Ctrl-C.
     const fs::path endpoint = out / "coordinator/store/serve.endpoint";

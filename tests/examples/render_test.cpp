@@ -1,6 +1,6 @@
-#include <catch2/catch.hpp>
 #include <png.h>
 
+#include <catch2/catch.hpp>
 #include <fstream>
 
 #include "common/motion/bvh.h"
@@ -17,7 +17,8 @@ struct Image {
     int height = 0;
     std::vector<uint8_t> rgb;
     sb::render::Color at(int x, int y) const {
-        size_t i = (static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)) * 3;
+        size_t i =
+            (static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)) * 3;
         return {rgb[i], rgb[i + 1], rgb[i + 2]};
     }
 };
@@ -35,7 +36,9 @@ Image read_png(const std::filesystem::path& path) {
     return out;
 }
 
-bool same(sb::render::Color a, sb::render::Color b) { return a.r == b.r && a.g == b.g && a.b == b.b; }
+bool same(sb::render::Color a, sb::render::Color b) {
+    return a.r == b.r && a.g == b.g && a.b == b.b;
+}
 
 constexpr sb::render::Color kPanel{243, 243, 238};
 constexpr sb::render::Color kKeyPanel{255, 240, 190};
@@ -46,7 +49,8 @@ std::vector<std::pair<int, int>> panels_at(const sb::render::Canvas& c, int y) {
     std::vector<std::pair<int, int>> runs;
     int start = -1;
     for (int x = 0; x <= c.width(); ++x) {
-        bool panel = x < c.width() && (same(c.pixel(x, y), kPanel) || same(c.pixel(x, y), kKeyPanel));
+        bool panel =
+            x < c.width() && (same(c.pixel(x, y), kPanel) || same(c.pixel(x, y), kKeyPanel));
         if (panel && start < 0) start = x;
         if (!panel && start >= 0) {
             if (x - start >= 30) runs.push_back({start, x});
@@ -108,11 +112,11 @@ TEST_CASE("canvas: PNG bytes read back as the same pixels", "[render]") {
     REQUIRE(img.height == 21);
     CHECK(img.rgb == canvas.rgb());
     // The drawing changed pixels where it drew and nowhere else.
-    CHECK(same(img.at(16, 10), {250, 0, 0}));      // on the line
-    CHECK(same(img.at(30, 5), {0, 250, 0}));       // the disc's centre
-    CHECK(same(img.at(35, 19), {10, 20, 30}));     // untouched corner
-    CHECK(same(img.at(1, 12), {10, 20, 30}));      // top-left pixel of 'A' is off...
-    CHECK(same(img.at(2, 12), {255, 255, 255}));   // ...its top bar is on
+    CHECK(same(img.at(16, 10), {250, 0, 0}));     // on the line
+    CHECK(same(img.at(30, 5), {0, 250, 0}));      // the disc's centre
+    CHECK(same(img.at(35, 19), {10, 20, 30}));    // untouched corner
+    CHECK(same(img.at(1, 12), {10, 20, 30}));     // top-left pixel of 'A' is off...
+    CHECK(same(img.at(2, 12), {255, 255, 255}));  // ...its top bar is on
 }
 
 TEST_CASE("canvas: writing into a missing directory is an error naming the file", "[render]") {
@@ -160,7 +164,9 @@ TEST_CASE("render strip: rows and frames set the size, figures are drawn in thei
     // Seen from the right, the left limbs are the far side, drawn paler.
     const sb::render::Color far_left = sb::render::mix(kLeftLimb, {250, 250, 247}, 0.45);
     for (const auto& [x0, x1] : panels) {
-        CHECK(count_near(img, far_left, x0, top, x1, row_h) + count_near(img, kLeftLimb, x0, top, x1, row_h) > 20);
+        CHECK(count_near(img, far_left, x0, top, x1, row_h) +
+                  count_near(img, kLeftLimb, x0, top, x1, row_h) >
+              20);
         CHECK(count_near(img, kRightLimb, x0, top, x1, row_h) > 20);
     }
     CHECK(count_near(img, kRightLimb, panels[1].first, row_h, panels[1].second, img.height) > 20);
@@ -203,8 +209,9 @@ TEST_CASE("render paths: a square plot with every path in its colour", "[render]
     sb::test::TempDir dir;
     REQUIRE(sb::motion::write_bvh(dir / "a.bvh", a).ok());
     REQUIRE(sb::motion::write_bvh(dir / "b.bvh", b).ok());
-    auto r = render({"paths", "--out", (dir / "p.png").string(), "--motion", (dir / "a.bvh").string(),
-                     "--motion", (dir / "b.bvh").string(), "--size", "400", "--keyframes", "50"});
+    auto r =
+        render({"paths", "--out", (dir / "p.png").string(), "--motion", (dir / "a.bvh").string(),
+                "--motion", (dir / "b.bvh").string(), "--size", "400", "--keyframes", "50"});
     INFO(r.err);
     REQUIRE(r.exit_code == 0);
     Image img = read_png(dir / "p.png");
@@ -228,14 +235,19 @@ TEST_CASE("render: bad input exits with a clear error and writes nothing", "[ren
     };
     std::vector<Case> cases = {
         {{"strip", "--out", out, "--motion", motion, "--motion", (dir / "broken.bvh").string()},
-         1, "broken.bvh"},
-        {{"strip", "--out", out, "--motion", motion, "--frames", "0,x"}, 2,
+         1,
+         "broken.bvh"},
+        {{"strip", "--out", out, "--motion", motion, "--frames", "0,x"},
+         2,
          "--frames: 'x' is not a frame number"},
-        {{"strip", "--out", out, "--motion", motion, "--frames", "500"}, 1,
+        {{"strip", "--out", out, "--motion", motion, "--frames", "500"},
+         1,
          "none of the requested frames exists"},
-        {{"paths", "--out", out, "--motion", motion, "--label", "a", "--label", "b"}, 2,
+        {{"paths", "--out", out, "--motion", motion, "--label", "a", "--label", "b"},
+         2,
          "2 labels for 1 motions"},
-        {{"strip", "--out", (dir / "no" / "o.png").string(), "--motion", motion}, 1,
+        {{"strip", "--out", (dir / "no" / "o.png").string(), "--motion", motion},
+         1,
          "cannot write the PNG"},
     };
     for (const Case& c : cases) {

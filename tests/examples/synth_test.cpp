@@ -1,6 +1,5 @@
-#include <catch2/catch.hpp>
-
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -54,8 +53,9 @@ std::vector<StyleStats> stats_of(const std::string& style, uint64_t seed, int cl
 }
 
 std::vector<double> as_vector(const StyleStats& s) {
-    return {s.speed,      s.cadence,      s.knee_flexion, s.knee_peak, s.arm_swing,
-            s.elbow_flexion, s.bounce * 100, s.trunk_lean, s.head_height * 100, s.foot_lift * 100};
+    return {
+        s.speed,         s.cadence,      s.knee_flexion, s.knee_peak,         s.arm_swing,
+        s.elbow_flexion, s.bounce * 100, s.trunk_lean,   s.head_height * 100, s.foot_lift * 100};
 }
 
 }  // namespace
@@ -65,8 +65,8 @@ TEST_CASE("synth_motion: the same seed writes the same bytes, another seed anoth
     sb::test::TempDir dir;
     for (const char* sub : {"a", "b", "c"}) {
         std::string seed = std::string(sub) == "c" ? "8" : "7";
-        auto r = synth({"--out", (dir / sub).string(), "--style", "proud", "--clips", "2",
-                        "--seed", seed, "--frames", "120"});
+        auto r = synth({"--out", (dir / sub).string(), "--style", "proud", "--clips", "2", "--seed",
+                        seed, "--frames", "120"});
         REQUIRE(r.exit_code == 0);
     }
     for (const char* name : {"proud_000.bvh", "proud_001.bvh"}) {
@@ -121,14 +121,16 @@ TEST_CASE("synth: paths vary in speed and turning, so the condition signal varie
         for (int f = second; f + second < m.frames(); f += 5) {
             // Travel direction over +-0.5 s from the root path; yaw rate from its change.
             auto dir = [&](int a, int b) {
-                auto d = m.root_position[static_cast<size_t>(b)] - m.root_position[static_cast<size_t>(a)];
+                auto d = m.root_position[static_cast<size_t>(b)] -
+                         m.root_position[static_cast<size_t>(a)];
                 return std::atan2(d.x, d.z);
             };
             double before = dir(f - 15, f), after = dir(f, f + 15);
             double yaw_rate = sb::motion::wrap_angle(after - before) / 0.5;
             max_left = std::max(max_left, yaw_rate);
             max_right = std::min(max_right, yaw_rate);
-            auto d = m.root_position[static_cast<size_t>(f + 15)] - m.root_position[static_cast<size_t>(f - 15)];
+            auto d = m.root_position[static_cast<size_t>(f + 15)] -
+                     m.root_position[static_cast<size_t>(f - 15)];
             double speed = std::hypot(d.x, d.z);
             min_speed = std::min(min_speed, speed);
             max_speed = std::max(max_speed, speed);
@@ -256,10 +258,12 @@ TEST_CASE("synth: stance feet stay planted", "[synth]") {
 
 TEST_CASE("synth_motion: --fps 120 is the same motion sampled four times as often", "[synth]") {
     sb::test::TempDir dir;
-    REQUIRE(synth({"--out", (dir / "30").string(), "--style", "happy", "--seed", "4", "--frames",
-                   "91"}).exit_code == 0);
+    REQUIRE(
+        synth({"--out", (dir / "30").string(), "--style", "happy", "--seed", "4", "--frames", "91"})
+            .exit_code == 0);
     REQUIRE(synth({"--out", (dir / "120").string(), "--style", "happy", "--seed", "4", "--fps",
-                   "120", "--frames", "361"}).exit_code == 0);
+                   "120", "--frames", "361"})
+                .exit_code == 0);
     auto slow = sb::motion::read_bvh(dir / "30" / "happy_000.bvh");
     auto fast = sb::motion::read_bvh(dir / "120" / "happy_000.bvh");
     REQUIRE(slow.ok());
@@ -320,8 +324,9 @@ TEST_CASE("synth_motion: --style list names every style", "[synth]") {
 
 TEST_CASE("synth_stats: prints per-file and per-style rows, or JSON", "[synth]") {
     sb::test::TempDir dir;
-    REQUIRE(synth({"--out", dir.path().string(), "--style", "sneaky", "--clips", "2", "--frames",
-                   "90"}).exit_code == 0);
+    REQUIRE(
+        synth({"--out", dir.path().string(), "--style", "sneaky", "--clips", "2", "--frames", "90"})
+            .exit_code == 0);
     std::string program = sb::test::executable("synth_stats").string();
     auto table = sb::test::run_process({program, "--data", dir.path().string()});
     REQUIRE(table.exit_code == 0);

@@ -22,7 +22,8 @@ std::vector<std::string_view> split_frames(std::string_view rest) {
             frames.push_back(rest);
             break;
         }
-        size_t length = static_cast<uint8_t>(rest[0]) | (static_cast<size_t>(static_cast<uint8_t>(rest[1])) << 8);
+        size_t length = static_cast<uint8_t>(rest[0]) |
+                        (static_cast<size_t>(static_cast<uint8_t>(rest[1])) << 8);
         rest.remove_prefix(2);
         length = std::min(length, rest.size());
         frames.push_back(rest.substr(0, length));

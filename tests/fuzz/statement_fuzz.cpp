@@ -18,8 +18,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     if (auto receipt = sb::net::transfer_receipt_from_json(value); receipt.ok()) {
         auto again = sb::net::transfer_receipt_from_json(
             sb::json::Value(sb::net::transfer_receipt_to_json(*receipt)));
-        if (!again.ok() || sb::net::transfer_receipt_signed_bytes(*again) !=
-                               sb::net::transfer_receipt_signed_bytes(*receipt) ||
+        if (!again.ok() ||
+            sb::net::transfer_receipt_signed_bytes(*again) !=
+                sb::net::transfer_receipt_signed_bytes(*receipt) ||
             again->signature != receipt->signature) {
             std::abort();
         }

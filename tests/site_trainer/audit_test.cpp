@@ -3,7 +3,6 @@
 #include "site_trainer/audit.h"
 
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -21,10 +20,10 @@ namespace {
 using sb::test::TempDir;
 
 void synthesize(const TempDir& dir, const std::string& name, int files, int first_index) {
-    auto result = sb::test::run_process(
-        {sb::test::executable("synth_motion").string(), "--out", (dir / name).string(), "--style",
-         "tired", "--clips", std::to_string(files), "--seed", "3", "--frames", "150",
-         "--first-index", std::to_string(first_index)});
+    auto result = sb::test::run_process({sb::test::executable("synth_motion").string(), "--out",
+                                         (dir / name).string(), "--style", "tired", "--clips",
+                                         std::to_string(files), "--seed", "3", "--frames", "150",
+                                         "--first-index", std::to_string(first_index)});
     INFO(result.err);
     REQUIRE(result.exit_code == 0);
 }
@@ -32,8 +31,17 @@ void synthesize(const TempDir& dir, const std::string& name, int files, int firs
 void train(const TempDir& dir, const std::string& data, const std::string& out,
            std::vector<std::string> extra) {
     std::vector<std::string> argv = {sb::test::executable("site_trainer").string(),
-                                     "train", "--data", (dir / data).string(), "--style", "tired",
-                                     "--out", (dir / out).string(), "--preset", "tiny", "--seed", "1"};
+                                     "train",
+                                     "--data",
+                                     (dir / data).string(),
+                                     "--style",
+                                     "tired",
+                                     "--out",
+                                     (dir / out).string(),
+                                     "--preset",
+                                     "tiny",
+                                     "--seed",
+                                     "1"};
     argv.insert(argv.end(), extra.begin(), extra.end());
     auto result = sb::test::run_process(argv);
     INFO(result.err);
@@ -71,8 +79,9 @@ TEST_CASE("audit: a model trained to memorize two files fails, a DP-SGD model pa
         std::filesystem::rename(dir / "all" / name, dir / (i % 2 == 0 ? "even" : "odd") / name);
     }
     train(dir, "two", "memorizer", {"--steps", "300", "--batch", "8"});
-    train(dir, "even", "dp", {"--steps", "200", "--batch", "4", "--dp-unit", "file",
-                              "--dp-epsilon", "1", "--dp-delta", "1e-3"});
+    train(dir, "even", "dp",
+          {"--steps", "200", "--batch", "4", "--dp-unit", "file", "--dp-epsilon", "1", "--dp-delta",
+           "1e-3"});
 
     auto memorizer = sb::site::run_audit(quick_options(dir, "memorizer", "two", "odd"));
     REQUIRE(memorizer.ok());
@@ -177,9 +186,10 @@ TEST_CASE("audit: mismatched or hostile inputs are refused with the reason", "[s
     CHECK_FALSE(sb::site::run_audit(options).ok());
 
     const std::string site_trainer = sb::test::executable("site_trainer").string();
-    const std::vector<std::string> base = {site_trainer, "audit", "--model", (dir / "model").string(),
-                                           "--data", (dir / "train").string(), "--holdout",
-                                           (dir / "other").string()};
+    const std::vector<std::string> base = {site_trainer, "audit",
+                                           "--model",    (dir / "model").string(),
+                                           "--data",     (dir / "train").string(),
+                                           "--holdout",  (dir / "other").string()};
     auto with = [&](std::vector<std::string> extra) {
         std::vector<std::string> argv = base;
         argv.insert(argv.end(), extra.begin(), extra.end());

@@ -248,13 +248,13 @@ TEST_CASE("dp: with the file unit each file is one unit, and a DP step changes t
 TEST_CASE("dp: train refuses an epsilon it cannot meet, with the reason", "[site][dp]") {
     TempDir dir;
     auto result = sb::test::run_process({sb::test::executable("synth_motion").string(), "--out",
-                                         (dir / "data").string(), "--style", "tired", "--clips", "2",
-                                         "--seed", "3", "--frames", "150"});
+                                         (dir / "data").string(), "--style", "tired", "--clips",
+                                         "2", "--seed", "3", "--frames", "150"});
     REQUIRE(result.exit_code == 0);
     const std::string site_trainer = sb::test::executable("site_trainer").string();
     const std::vector<std::string> base = {
         site_trainer, "train", "--data",   (dir / "data").string(),
-        "--style",    "tired",  "--preset", "tiny",
+        "--style",    "tired", "--preset", "tiny",
         "--steps",    "20",    "--batch",  "4",
         "--dp-unit",  "clip"};
     auto with = [&](std::vector<std::string> extra, const std::string& out) {

@@ -49,7 +49,9 @@ TEST_CASE("inspect: reports every file and exits 0 when all are good", "[site][i
         r.out,
         Catch::Matches("(.|\n)*walk_b_120fps.bvh +800 +120 +21 +cm +Y +1\\.[0-9]+m +7 +ok(.|\n)*"));
     CHECK_THAT(r.out, Catch::Contains("shorter than one clip (90 < 150 frames at 30 fps)"));
-    CHECK_THAT(r.out, Catch::Contains("summary: 3 files, 3 ok, 0 failed; 14 clips of 150 frames at 30 fps, stride 8"));
+    CHECK_THAT(r.out,
+               Catch::Contains(
+                   "summary: 3 files, 3 ok, 0 failed; 14 clips of 150 frames at 30 fps, stride 8"));
     // Nothing is written without --reconstruct.
     CHECK(std::distance(std::filesystem::directory_iterator(dir.path()), {}) == 3);
 }
@@ -58,14 +60,19 @@ TEST_CASE("inspect: a broken file is reported with file:line, the others still i
           "[site][inspect][bad-input]") {
     test::TempDir dir;
     write_site(dir);
-    std::filesystem::copy_file(test::data_dir() / "bvh" / "broken" / "nan_value.bvh", dir / "broken.bvh");
+    std::filesystem::copy_file(test::data_dir() / "bvh" / "broken" / "nan_value.bvh",
+                               dir / "broken.bvh");
     auto r = inspect({"--data", dir.path().string()});
     CHECK(r.exit_code == 1);
-    CHECK_THAT(r.out, Catch::Contains("broken.bvh:39: value 7 ('nan', Zrotation of joint 'LeftLeg') is not a finite number"));
+    CHECK_THAT(
+        r.out,
+        Catch::Contains(
+            "broken.bvh:39: value 7 ('nan', Zrotation of joint 'LeftLeg') is not a finite number"));
     CHECK_THAT(r.out,
                Catch::Matches("(.|\n)*walk_a.bvh +200 +30 +21 +cm +Y +1\\.[0-9]+m +7 +ok(.|\n)*"));
     CHECK_THAT(r.out, Catch::Contains("4 files, 3 ok, 1 failed; 14 clips"));
-    CHECK_THAT(r.err, Catch::Contains("site_trainer: error: 1 of 4 files failed (first: broken.bvh)"));
+    CHECK_THAT(r.err,
+               Catch::Contains("site_trainer: error: 1 of 4 files failed (first: broken.bvh)"));
 }
 
 TEST_CASE("inspect --json --reconstruct: machine-readable report and decoded BVH files",
@@ -73,7 +80,8 @@ TEST_CASE("inspect --json --reconstruct: machine-readable report and decoded BVH
     test::TempDir dir;
     write_site(dir);
     test::TempDir out;
-    auto r = inspect({"--data", dir.path().string(), "--json", "--reconstruct", (out / "recon").string()});
+    auto r = inspect(
+        {"--data", dir.path().string(), "--json", "--reconstruct", (out / "recon").string()});
     INFO(r.err);
     REQUIRE(r.exit_code == 0);
     auto report = json::parse(r.out);
@@ -122,7 +130,8 @@ TEST_CASE("inspect --json --reconstruct: machine-readable report and decoded BVH
     }
 }
 
-TEST_CASE("inspect: usage errors exit 2, a missing directory exits 1", "[site][inspect][bad-input]") {
+TEST_CASE("inspect: usage errors exit 2, a missing directory exits 1",
+          "[site][inspect][bad-input]") {
     auto no_data = inspect({});
     CHECK(no_data.exit_code == 2);
     CHECK_THAT(no_data.err, Catch::Contains("missing required option --data"));
@@ -151,17 +160,20 @@ TEST_CASE("inspect: usage errors exit 2, a missing directory exits 1", "[site][i
     CHECK_THAT(same.err, Catch::Contains("would overwrite the originals"));
 }
 
-TEST_CASE("inspect --reconstruct round-trips the synthetic data at 30 and 120 fps within 1 mm / 1 cm",
-          "[site][inspect]") {
+TEST_CASE(
+    "inspect --reconstruct round-trips the synthetic data at 30 and 120 fps within 1 mm / 1 cm",
+    "[site][inspect]") {
     // The same promise on the embedded synthetic dataset (examples/synth_motion).
     test::TempDir dir;
     for (const std::string fps : {"30", "120"}) {
         INFO(fps << " fps");
         std::filesystem::path data = dir / ("synth" + fps);
-        auto synth = test::run_process({test::executable("synth_motion").string(), "--out", data.string(),
-                                        "--style", "neutral", "--clips", "2", "--seed", "5", "--fps", fps});
+        auto synth =
+            test::run_process({test::executable("synth_motion").string(), "--out", data.string(),
+                               "--style", "neutral", "--clips", "2", "--seed", "5", "--fps", fps});
         REQUIRE(synth.exit_code == 0);
-        auto r = inspect({"--data", data.string(), "--json", "--reconstruct", (dir / ("recon" + fps)).string()});
+        auto r = inspect(
+            {"--data", data.string(), "--json", "--reconstruct", (dir / ("recon" + fps)).string()});
         INFO(r.err);
         REQUIRE(r.exit_code == 0);
         auto report = json::parse(r.out);
@@ -267,7 +279,9 @@ TEST_CASE("inspect --json on a binary file still prints valid UTF-8 JSON naming 
     test::TempDir dir;
     write_site(dir);
     // Bytes that are not UTF-8 where the parser quotes its input (the keyword and a joint name).
-    std::string binary = std::string("HIER\xff\xfe\x80\x01" "ARCHY\nROOT \xc0\xaf\xed\xa0\x80\n");
+    std::string binary = std::string(
+        "HIER\xff\xfe\x80\x01"
+        "ARCHY\nROOT \xc0\xaf\xed\xa0\x80\n");
     for (int i = 0; i < 256; ++i) binary.push_back(static_cast<char>(255 - i));
     {
         std::ofstream out(dir / "binary.bvh", std::ios::binary);

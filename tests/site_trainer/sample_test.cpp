@@ -1,5 +1,4 @@
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <filesystem>
 
@@ -23,17 +22,20 @@ void train_tiny(const TempDir& dir, const std::string& style) {
                                         "--seed", "4", "--frames", "150"});
     INFO(synth.err);
     REQUIRE(synth.exit_code == 0);
-    auto trained = sb::test::run_process({site_trainer(), "train", "--data", (dir / "data").string(),
-                                          "--style", style, "--out", (dir / "model").string(),
-                                          "--preset", "tiny", "--steps", "3", "--batch", "4"});
+    auto trained = sb::test::run_process(
+        {site_trainer(), "train", "--data", (dir / "data").string(), "--style", style, "--out",
+         (dir / "model").string(), "--preset", "tiny", "--steps", "3", "--batch", "4"});
     INFO(trained.err);
     REQUIRE(trained.exit_code == 0);
 }
 
 sb::test::ProcessResult sample(const TempDir& dir, const std::string& out,
                                std::vector<std::string> extra) {
-    std::vector<std::string> argv = {site_trainer(), "sample", "--model", (dir / "model").string(),
-                                     "--out", (dir / out).string(), "--steps", "10", "--json"};
+    std::vector<std::string> argv = {site_trainer(), "sample",
+                                     "--model",      (dir / "model").string(),
+                                     "--out",        (dir / out).string(),
+                                     "--steps",      "10",
+                                     "--json"};
     argv.insert(argv.end(), extra.begin(), extra.end());
     return sb::test::run_process(argv);
 }
@@ -120,7 +122,8 @@ TEST_CASE("sample: a missing model or bad options are refused with the cause", "
     auto zero = sample(dir, "out", {"--count", "0"});
     CHECK(zero.exit_code == 2);
     CHECK_THAT(zero.err, Catch::Contains("--count"));
-    auto no_model = sb::test::run_process({site_trainer(), "sample", "--out", (dir / "out").string()});
+    auto no_model =
+        sb::test::run_process({site_trainer(), "sample", "--out", (dir / "out").string()});
     CHECK(no_model.exit_code == 2);
     CHECK_THAT(no_model.err, Catch::Contains("--model"));
 }

@@ -1,20 +1,17 @@
-#include "site_trainer/trainer.h"
-
+#include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
+#include <torch/torch.h>
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
-
 #include <chrono>
-#include <fcntl.h>
 #include <regex>
 #include <thread>
 
-#include <torch/torch.h>
-
 #include "common/model/model_dir.h"
 #include "common/util/fs.h"
+#include "site_trainer/trainer.h"
 #include "tests/test_support.h"
 
 namespace {
@@ -38,7 +35,8 @@ sb::site::TrainingSet synthetic_set(const TempDir& dir, const std::string& style
 }
 
 sb::model::DenoiserConfig tiny_for(const sb::site::TrainingSet& set) {
-    auto config = sb::model::preset_config("tiny", set.layout.feature_dim(), set.layout.condition_dim());
+    auto config =
+        sb::model::preset_config("tiny", set.layout.feature_dim(), set.layout.condition_dim());
     REQUIRE(config.ok());
     return *config;
 }
@@ -194,11 +192,26 @@ int wait_exit(pid_t pid) {
     return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
 }
 
-std::vector<std::string> train_args(const std::filesystem::path& data, const std::filesystem::path& out,
-                                    int64_t steps) {
-    return {sb::test::executable("site_trainer").string(), "train", "--data", data.string(),
-            "--style", "happy", "--out", out.string(), "--preset", "tiny", "--batch", "8",
-            "--seed", "2", "--steps", std::to_string(steps), "--checkpoint-every", "3"};
+std::vector<std::string> train_args(const std::filesystem::path& data,
+                                    const std::filesystem::path& out, int64_t steps) {
+    return {sb::test::executable("site_trainer").string(),
+            "train",
+            "--data",
+            data.string(),
+            "--style",
+            "happy",
+            "--out",
+            out.string(),
+            "--preset",
+            "tiny",
+            "--batch",
+            "8",
+            "--seed",
+            "2",
+            "--steps",
+            std::to_string(steps),
+            "--checkpoint-every",
+            "3"};
 }
 
 }  // namespace
@@ -229,8 +242,11 @@ TEST_CASE("train: Ctrl-C checkpoints, and --resume then gives the uninterrupted 
     const int64_t stopped_at = std::stoll(match[1]);
     const int64_t total = stopped_at + 4;
 
-    auto resumed = sb::test::run_process(
-        [&] { auto a = train_args(dir / "data", interrupted, total); a.push_back("--resume"); return a; }());
+    auto resumed = sb::test::run_process([&] {
+        auto a = train_args(dir / "data", interrupted, total);
+        a.push_back("--resume");
+        return a;
+    }());
     INFO(resumed.err);
     REQUIRE(resumed.exit_code == 0);
 
@@ -257,14 +273,15 @@ TEST_CASE("train: bad input is refused with the cause and nothing is lost", "[si
     CHECK(missing.exit_code == 1);
     CHECK_THAT(missing.err, Catch::Contains("nope"));
 
-    auto bad_style = sb::test::run_process({site_trainer, "train", "--data", (dir / "data").string(),
-                                            "--style", "Stiff Walk", "--out", (dir / "m").string()});
+    auto bad_style =
+        sb::test::run_process({site_trainer, "train", "--data", (dir / "data").string(), "--style",
+                               "Stiff Walk", "--out", (dir / "m").string()});
     CHECK(bad_style.exit_code == 2);
     CHECK_THAT(bad_style.err, Catch::Contains("a-z"));
 
-    auto bad_preset = sb::test::run_process({site_trainer, "train", "--data", (dir / "data").string(),
-                                             "--style", "stiff", "--out", (dir / "m").string(),
-                                             "--preset", "huge"});
+    auto bad_preset =
+        sb::test::run_process({site_trainer, "train", "--data", (dir / "data").string(), "--style",
+                               "stiff", "--out", (dir / "m").string(), "--preset", "huge"});
     CHECK(bad_preset.exit_code == 2);
 
     auto no_checkpoint = sb::test::run_process(
@@ -273,22 +290,22 @@ TEST_CASE("train: bad input is refused with the cause and nothing is lost", "[si
     CHECK(no_checkpoint.exit_code == 1);
     CHECK_THAT(no_checkpoint.err, Catch::Contains("no checkpoint"));
 
-    auto trained = sb::test::run_process(
-        {site_trainer, "train", "--data", (dir / "data").string(), "--style", "stiff", "--out",
-         (dir / "m").string(), "--preset", "tiny", "--steps", "2", "--batch", "4"});
+    auto trained = sb::test::run_process({site_trainer, "train", "--data", (dir / "data").string(),
+                                          "--style", "stiff", "--out", (dir / "m").string(),
+                                          "--preset", "tiny", "--steps", "2", "--batch", "4"});
     REQUIRE(trained.exit_code == 0);
     std::string weights = slurp(dir / "m" / "weights.safetensors");
-    auto again = sb::test::run_process(
-        {site_trainer, "train", "--data", (dir / "data").string(), "--style", "stiff", "--out",
-         (dir / "m").string(), "--preset", "tiny", "--steps", "2", "--batch", "4"});
+    auto again = sb::test::run_process({site_trainer, "train", "--data", (dir / "data").string(),
+                                        "--style", "stiff", "--out", (dir / "m").string(),
+                                        "--preset", "tiny", "--steps", "2", "--batch", "4"});
     CHECK(again.exit_code == 1);
     CHECK_THAT(again.err, Catch::Contains("--resume"));
     CHECK(slurp(dir / "m" / "weights.safetensors") == weights);
 
-    auto other_seed = sb::test::run_process(
-        {site_trainer, "train", "--data", (dir / "data").string(), "--style", "stiff", "--out",
-         (dir / "m").string(), "--preset", "tiny", "--steps", "3", "--batch", "4", "--seed", "8",
-         "--resume"});
+    auto other_seed =
+        sb::test::run_process({site_trainer, "train", "--data", (dir / "data").string(), "--style",
+                               "stiff", "--out", (dir / "m").string(), "--preset", "tiny",
+                               "--steps", "3", "--batch", "4", "--seed", "8", "--resume"});
     CHECK(other_seed.exit_code == 1);
     CHECK_THAT(other_seed.err, Catch::Contains("same --batch, --seed"));
     CHECK(slurp(dir / "m" / "weights.safetensors") == weights);

@@ -1,7 +1,6 @@
 #include "common/audit/audit_log.h"
 
 #include <catch2/catch.hpp>
-
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -115,16 +114,18 @@ TEST_CASE("audit: two writers on one log (server and operator) keep one chain", 
 TEST_CASE("audit: editing any line makes verify fail at that record", "[audit]") {
     const int n = 6;
     for (int target = 0; target < n; ++target) {
-        for (std::string field : {"\"size\":42", "\"decision\":\"accepted\"", "\"style\":\"walk\""}) {
+        for (std::string field :
+             {"\"size\":42", "\"decision\":\"accepted\"", "\"style\":\"walk\""}) {
             test::TempDir dir;
             auto path = make_log(dir, n);
             auto lines = read_lines(path);
             REQUIRE(lines.size() == n);
             auto at = lines[target].find(field);
             REQUIRE(at != std::string::npos);
-            std::string replacement = field == "\"size\":42"               ? "\"size\":43"
-                                      : field == "\"decision\":\"accepted\"" ? "\"decision\":\"refused\""
-                                                                             : "\"style\":\"walz\"";
+            std::string replacement = field == "\"size\":42" ? "\"size\":43"
+                                      : field == "\"decision\":\"accepted\""
+                                          ? "\"decision\":\"refused\""
+                                          : "\"style\":\"walz\"";
             lines[target].replace(at, field.size(), replacement);
             write_lines(path, lines);
             auto report = verify_log(path);

@@ -2,9 +2,9 @@
 // refusal per way a site could send more (or other) than its model.
 #include "common/bundle/bundle_check.h"
 
-#include <catch2/catch.hpp>
-
 #include <torch/torch.h>
+
+#include <catch2/catch.hpp>
 
 #include "common/util/digest.h"
 #include "common/util/fs.h"
@@ -41,7 +41,8 @@ ModelFiles model_files(const test::TempDir& dir, const std::string& style = "sto
 }
 
 Result<bundle::CheckedBundle> check(const bundle::SignedBundle& b, const Site& site) {
-    return bundle::check_bundle(b.manifest, b.signature, b.weights, site.keys.public_key, site.name);
+    return bundle::check_bundle(b.manifest, b.signature, b.weights, site.keys.public_key,
+                                site.name);
 }
 
 // Re-signs `manifest` as the site would, bypassing sign_bundle's own check.
@@ -81,7 +82,8 @@ TEST_CASE("bundle: a signed bundle from a model directory is accepted", "[bundle
     CHECK(checked->manifest_sha256 == util::sha256_hex(signed_bundle->manifest));
 }
 
-TEST_CASE("bundle: flipped bytes in the manifest or the weights are refused", "[bundle][federation][fault]") {
+TEST_CASE("bundle: flipped bytes in the manifest or the weights are refused",
+          "[bundle][federation][fault]") {
     test::TempDir dir;
     auto site = make_site();
     auto files = model_files(dir);
@@ -101,7 +103,8 @@ TEST_CASE("bundle: flipped bytes in the manifest or the weights are refused", "[
         weights_flip.weights[at] ^= 0x10;
         auto refused_weights = check(weights_flip, site);
         REQUIRE_FALSE(refused_weights.ok());
-        CHECK_THAT(refused_weights.status().message(), Catch::Contains("differs from the manifest"));
+        CHECK_THAT(refused_weights.status().message(),
+                   Catch::Contains("differs from the manifest"));
     }
 
     auto other = make_site();
@@ -140,10 +143,10 @@ TEST_CASE("bundle: a tensor added, removed or reshaped is refused even when sign
         bundle::TensorMap tensors;
         const char* reason;
     };
-    for (const Case& c : {Case{"added", added, "unexpected tensor 'smuggled.payload'"},
-                          Case{"removed", removed, "missing tensor"},
-                          Case{"reshaped", reshaped, "has shape"},
-                          Case{"dtype", wrong_dtype, "expected F32"}}) {
+    for (const Case& c :
+         {Case{"added", added, "unexpected tensor 'smuggled.payload'"},
+          Case{"removed", removed, "missing tensor"}, Case{"reshaped", reshaped, "has shape"},
+          Case{"dtype", wrong_dtype, "expected F32"}}) {
         INFO(c.what);
         auto bytes = bundle::serialize_tensors(c.tensors);
         REQUIRE(bytes.ok());
@@ -181,18 +184,19 @@ TEST_CASE("bundle: free text in the manifest or the weights header is refused",
     auto with_metadata = bundle::serialize_tensors(test::random_weights(manifest->architecture, 1),
                                                    {{"notes", "free text"}});
     REQUIRE(with_metadata.ok());
-    refused = check(resign(site, manifest_for(files.manifest, *with_metadata), *with_metadata), site);
+    refused =
+        check(resign(site, manifest_for(files.manifest, *with_metadata), *with_metadata), site);
     REQUIRE_FALSE(refused.ok());
     CHECK_THAT(refused.status().message(), Catch::Contains("__metadata__"));
 }
 
-TEST_CASE("bundle: the manifest must name the sender and be published", "[bundle][federation][fault]") {
+TEST_CASE("bundle: the manifest must name the sender and be published",
+          "[bundle][federation][fault]") {
     test::TempDir dir;
     auto site = make_site();
     auto files = model_files(dir);
-    auto other_site = check(resign(site, manifest_for(files.manifest, files.weights, "clinic-b"),
-                                   files.weights),
-                            site);
+    auto other_site = check(
+        resign(site, manifest_for(files.manifest, files.weights, "clinic-b"), files.weights), site);
     REQUIRE_FALSE(other_site.ok());
     CHECK_THAT(other_site.status().message(), Catch::Contains("names site 'clinic-b'"));
 
@@ -217,7 +221,8 @@ TEST_CASE("bundle: non-finite weights are refused", "[bundle][federation][fault]
     CHECK_THAT(refused.status().message(), Catch::Contains("non-finite"));
 }
 
-TEST_CASE("bundle: sign_bundle refuses a model the coordinator would refuse", "[bundle][federation]") {
+TEST_CASE("bundle: sign_bundle refuses a model the coordinator would refuse",
+          "[bundle][federation]") {
     test::TempDir dir;
     auto site = make_site();
     auto files = model_files(dir);

@@ -24,12 +24,14 @@ inline bundle::TensorMap random_weights(const model::DenoiserConfig& config, uin
 }
 
 // Writes manifest.json + weights.safetensors for `style` to `dir`; returns the manifest.
-inline model::Manifest write_random_model(const std::filesystem::path& dir, const std::string& style,
-                                          uint64_t seed = 1, const std::string& preset = "tiny") {
+inline model::Manifest write_random_model(const std::filesystem::path& dir,
+                                          const std::string& style, uint64_t seed = 1,
+                                          const std::string& preset = "tiny") {
     model::Manifest manifest = legged_manifest(preset);
     manifest.style = style;
     manifest.training.seed = static_cast<int64_t>(seed);
-    Status saved = model::save_model_dir(dir, manifest, random_weights(manifest.architecture, seed));
+    Status saved =
+        model::save_model_dir(dir, manifest, random_weights(manifest.architecture, seed));
     if (!saved.ok()) throw std::runtime_error(saved.message());
     return manifest;
 }

@@ -1,7 +1,6 @@
 #include "common/crypto/ed25519.h"
 
 #include <catch2/catch.hpp>
-
 #include <string>
 
 using namespace sb::bundle;
@@ -40,15 +39,17 @@ TEST_CASE("ed25519: RFC 8032 test vector 1 (empty message)", "[bundle][ed25519]"
     auto hex = [](std::string_view text) {
         std::array<uint8_t, 64> out{};
         for (size_t i = 0; i < text.size() / 2; ++i) {
-            out[i] = static_cast<uint8_t>(std::stoi(std::string(text.substr(2 * i, 2)), nullptr, 16));
+            out[i] =
+                static_cast<uint8_t>(std::stoi(std::string(text.substr(2 * i, 2)), nullptr, 16));
         }
         return out;
     };
     auto secret64 = hex("9d61b19deffd5a60ba844af492ec2cc44449c5697b326919703bac031cae7f60");
     auto public64 = hex("d75a980182b10ab7d54bfed3c964073a0ee172f3daa62325af021a68f707511a");
-    auto expected = hex(
-        "e5564300c360ac729086e2cc806e828a84877f1eb8e5d974d873e065224901555fb8821590a33bacc61e39701cf9b46b"
-        "d25bf5f0595bbe24655141438e7a100b");
+    auto expected =
+        hex("e5564300c360ac729086e2cc806e828a84877f1eb8e5d974d873e065224901555fb8821590a33bacc61e39"
+            "701cf9b46b"
+            "d25bf5f0595bbe24655141438e7a100b");
     Ed25519SecretKey secret{};
     Ed25519PublicKey public_key{};
     std::copy_n(secret64.begin(), 32, secret.begin());
@@ -59,7 +60,8 @@ TEST_CASE("ed25519: RFC 8032 test vector 1 (empty message)", "[bundle][ed25519]"
     CHECK(ed25519_verify(public_key, "", expected));
 }
 
-TEST_CASE("ed25519: a malformed public key verifies nothing and does not fail", "[bundle][ed25519]") {
+TEST_CASE("ed25519: a malformed public key verifies nothing and does not fail",
+          "[bundle][ed25519]") {
     Ed25519PublicKey garbage{};
     garbage.fill(0xff);
     Ed25519Signature signature{};

@@ -1,14 +1,13 @@
 #include "common/io/safetensors.h"
 
-#include <catch2/catch.hpp>
+#include <torch/torch.h>
 
+#include <catch2/catch.hpp>
 #include <cstring>
 #include <string>
 
 #include "common/io/safetensors_torch.h"
 #include "tests/test_support.h"
-
-#include <torch/torch.h>
 
 using sb::bundle::DType;
 using sb::bundle::parse_safetensors;
@@ -51,8 +50,8 @@ TEST_CASE("safetensors: a file written by the format's rules parses to its tenso
     std::string header =
         R"({"a":{"dtype":"F32","shape":[1],"data_offsets":[0,4]},)"
         R"("b":{"dtype":"F32","shape":[1,2],"data_offsets":[4,12]},"__metadata__":{"format":"pt"}})";
-    std::string file = make_file(header + std::string((8 - header.size() % 8) % 8, ' '),
-                                 floats({3, 1, 2}));
+    std::string file =
+        make_file(header + std::string((8 - header.size() % 8) % 8, ' '), floats({3, 1, 2}));
     auto parsed = parse_safetensors(file);
     REQUIRE(parsed.ok());
     REQUIRE(parsed->tensors.size() == 2);
@@ -130,7 +129,9 @@ TEST_CASE("safetensors: the reader refuses every lie about sizes and offsets", "
     };
     CHECK(parse_safetensors(make_file(object(entry("a", "F32", "[2]", "[0,8]")), one)).ok());
 
-    SECTION("too short for the length") { CHECK_THAT(error_of("abc"), Catch::Contains("too short")); }
+    SECTION("too short for the length") {
+        CHECK_THAT(error_of("abc"), Catch::Contains("too short"));
+    }
     SECTION("header length beyond the file") {
         std::string file = make_file("{}", "");
         uint64_t n = 1000;
@@ -175,13 +176,13 @@ TEST_CASE("safetensors: the reader refuses every lie about sizes and offsets", "
                    Catch::Contains("trailing bytes"));
     }
     SECTION("overlapping tensors") {
-        std::string h = object(entry("a", "F32", "[2]", "[0,8]") + "," +
-                        entry("b", "F32", "[1]", "[4,8]"));
+        std::string h =
+            object(entry("a", "F32", "[2]", "[0,8]") + "," + entry("b", "F32", "[1]", "[4,8]"));
         CHECK_THAT(error_of(make_file(h, one)), Catch::Contains("overlaps"));
     }
     SECTION("a gap between tensors") {
-        std::string h = object(entry("a", "F32", "[1]", "[0,4]") + "," +
-                        entry("b", "F32", "[1]", "[8,12]"));
+        std::string h =
+            object(entry("a", "F32", "[1]", "[0,4]") + "," + entry("b", "F32", "[1]", "[8,12]"));
         CHECK_THAT(error_of(make_file(h, one + floats({3}))), Catch::Contains("gap"));
     }
     SECTION("data that does not start at offset 0") {
@@ -193,8 +194,8 @@ TEST_CASE("safetensors: the reader refuses every lie about sizes and offsets", "
                    Catch::Contains("begin <= end"));
     }
     SECTION("duplicate tensor names") {
-        std::string h = object(entry("a", "F32", "[1]", "[0,4]") + "," +
-                        entry("a", "F32", "[1]", "[4,8]"));
+        std::string h =
+            object(entry("a", "F32", "[1]", "[0,4]") + "," + entry("a", "F32", "[1]", "[4,8]"));
         CHECK_THAT(error_of(make_file(h, one)), Catch::Contains("duplicate"));
     }
     SECTION("unexpected field in an entry") {
@@ -213,11 +214,9 @@ TEST_CASE("safetensors: the reader refuses every lie about sizes and offsets", "
 
 TEST_CASE("safetensors: the writer refuses what the reader would refuse", "[bundle]") {
     std::string data(8, '\0');
-    std::map<std::string, sb::bundle::TensorBytes> bad_size = {
-        {"a", {DType::kF32, {3}, data}}};
+    std::map<std::string, sb::bundle::TensorBytes> bad_size = {{"a", {DType::kF32, {3}, data}}};
     CHECK_FALSE(sb::bundle::write_safetensors(bad_size).ok());
-    std::map<std::string, sb::bundle::TensorBytes> bad_name = {
-        {"a b", {DType::kF32, {2}, data}}};
+    std::map<std::string, sb::bundle::TensorBytes> bad_name = {{"a b", {DType::kF32, {2}, data}}};
     CHECK_FALSE(sb::bundle::write_safetensors(bad_name).ok());
 }
 
@@ -237,8 +236,8 @@ TEST_CASE("safetensors: the header validates from the file's first bytes and its
     CHECK_FALSE(sb::bundle::parse_safetensors_header(head, bytes->size() - 4).ok());
     CHECK_FALSE(sb::bundle::parse_safetensors_header(head, bytes->size() + 4).ok());
     // Fewer bytes than the header needs.
-    auto short_head = sb::bundle::parse_safetensors_header(head.substr(0, head.size() - 1),
-                                                           bytes->size());
+    auto short_head =
+        sb::bundle::parse_safetensors_header(head.substr(0, head.size() - 1), bytes->size());
     REQUIRE_FALSE(short_head.ok());
     CHECK_THAT(short_head.status().message(), Catch::Contains("need the first"));
 }

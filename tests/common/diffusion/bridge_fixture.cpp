@@ -66,8 +66,8 @@ TinyStyle make_tiny_style(const motion::Skeleton& skeleton, uint64_t seed, int64
     auto stats = motion::compute_standardization(clips, style.layout);
     if (!stats.ok()) throw std::runtime_error(stats.status().to_string());
     style.standardization = *stats;
-    auto config = model::preset_config("tiny", style.layout.feature_dim(),
-                                       style.layout.condition_dim());
+    auto config =
+        model::preset_config("tiny", style.layout.feature_dim(), style.layout.condition_dim());
     if (!config.ok()) throw std::runtime_error(config.status().to_string());
     config->frames = frames;
     torch::manual_seed(seed);

@@ -1,8 +1,8 @@
 #include "common/diffusion/ddim.h"
 
-#include <catch2/catch.hpp>
 #include <torch/torch.h>
 
+#include <catch2/catch.hpp>
 #include <vector>
 
 #include "tests/common/diffusion/test_denoisers.h"
@@ -24,7 +24,8 @@ TEST_CASE("ddim: the grid ends at the last diffusion time and visits every one a
     REQUIRE(g50.steps() == 50);
     CHECK(g50.timesteps.front() == 19);
     CHECK(g50.timesteps.back() == 999);
-    for (size_t i = 1; i < g50.timesteps.size(); ++i) CHECK(g50.timesteps[i] - g50.timesteps[i - 1] == 20);
+    for (size_t i = 1; i < g50.timesteps.size(); ++i)
+        CHECK(g50.timesteps[i] - g50.timesteps[i - 1] == 20);
     REQUIRE(g50.alpha_bar.size() == 51);
     CHECK(g50.alpha_bar[0] == 1.0);
     CHECK(g50.alpha_bar[50] == ab[999]);
@@ -37,9 +38,10 @@ TEST_CASE("ddim: the grid ends at the last diffusion time and visits every one a
     CHECK_FALSE(make_ddim_grid(rising, 1).ok());
 }
 
-TEST_CASE("ddim: encode then decode returns the input for any step count when the denoiser "
-          "ignores its input",
-          "[diffusion]") {
+TEST_CASE(
+    "ddim: encode then decode returns the input for any step count when the denoiser "
+    "ignores its input",
+    "[diffusion]") {
     const auto ab = sb::test::cosine_alpha_bar();
     torch::manual_seed(1);
     const at::Tensor x0 = torch::randn({2, 30, 5}, torch::kDouble);
@@ -91,7 +93,8 @@ TEST_CASE("ddim: with an exact Gaussian denoiser the round-trip error falls as s
         const at::Tensor back = ddim_decode(gaussian, latent, grid);
         errors.push_back((back - x0).abs().mean().item<double>() / sigma);
     }
-    INFO("relative errors " << errors[0] << " " << errors[1] << " " << errors[2] << " " << errors[3]);
+    INFO("relative errors " << errors[0] << " " << errors[1] << " " << errors[2] << " "
+                            << errors[3]);
     for (size_t i = 1; i < errors.size(); ++i) CHECK(errors[i] < 0.7 * errors[i - 1]);
     CHECK(errors.back() < 0.01);
 }
@@ -108,9 +111,10 @@ TEST_CASE("ddim: float32 samples stay float32 and finite through 50 steps", "[di
     CHECK(max_abs_diff(back, x0) < 0.05);
 }
 
-TEST_CASE("ddim: inversion from a level continues the trajectory inversion from the clean "
-          "sample passes through there",
-          "[diffusion]") {
+TEST_CASE(
+    "ddim: inversion from a level continues the trajectory inversion from the clean "
+    "sample passes through there",
+    "[diffusion]") {
     const auto ab = sb::test::cosine_alpha_bar();
     const DdimGrid grid = make_ddim_grid(ab, 20).value();
     torch::manual_seed(3);
@@ -125,8 +129,9 @@ TEST_CASE("ddim: inversion from a level continues the trajectory inversion from 
     });
     for (int start : {1, 7, 19}) {
         INFO("start level " << start);
-        CHECK(max_abs_diff(ddim_invert_from(shrink, levels[static_cast<size_t>(start)], start, grid),
-                           z) < 1e-12);
+        CHECK(max_abs_diff(
+                  ddim_invert_from(shrink, levels[static_cast<size_t>(start)], start, grid), z) <
+              1e-12);
     }
     // From level S there is nothing left to do; level 0 is plain inversion.
     CHECK(max_abs_diff(ddim_invert_from(shrink, z, 20, grid), z) == 0.0);

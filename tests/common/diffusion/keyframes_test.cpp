@@ -1,13 +1,12 @@
 #include "common/diffusion/keyframes.h"
 
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <random>
 #include <vector>
 
-using sb::diffusion::KeyframeOptions;
 using sb::diffusion::keyframe_count;
+using sb::diffusion::KeyframeOptions;
 using sb::diffusion::select_keyframes;
 using sb::diffusion::summed_joint_acceleration;
 

@@ -1,8 +1,8 @@
 #include "common/diffusion/schedule.h"
 
-#include <catch2/catch.hpp>
-
 #include <torch/torch.h>
+
+#include <catch2/catch.hpp>
 
 using sb::diffusion::CosineSchedule;
 

@@ -1,7 +1,8 @@
 #include "common/diffusion/windows.h"
 
-#include <catch2/catch.hpp>
 #include <torch/torch.h>
+
+#include <catch2/catch.hpp>
 
 #include "common/diffusion/schedule.h"
 
@@ -16,9 +17,10 @@ TEST_CASE("windows: a motion that fits is one window of its own length", "[diffu
     }
 }
 
-TEST_CASE("windows: long motions are covered by evenly spaced overlapping windows whose weights "
-          "sum to one",
-          "[diffusion]") {
+TEST_CASE(
+    "windows: long motions are covered by evenly spaced overlapping windows whose weights "
+    "sum to one",
+    "[diffusion]") {
     for (int64_t frames : {61, 100, 151, 260, 1000}) {
         INFO("frames " << frames);
         const WindowPlan plan = plan_windows(frames, 60, 20);
@@ -61,10 +63,8 @@ TEST_CASE("windows: a long motion's windows join without a jump at the seams", "
     const CosineSchedule schedule;
     const DdimGrid grid = make_ddim_grid(schedule.alpha_bars(), 20).value();
     const at::Tensor out = ddim_decode(windowed, torch::randn({batch, frames, 4}), grid);
-    const double largest_step = (out.narrow(1, 1, frames - 1) - out.narrow(1, 0, frames - 1))
-                                    .abs()
-                                    .max()
-                                    .item<double>();
+    const double largest_step =
+        (out.narrow(1, 1, frames - 1) - out.narrow(1, 0, frames - 1)).abs().max().item<double>();
     // The offsets climb from 0 to N - 1 over the motion: smoothly, by at most 1 per overlap.
     CHECK(out.select(1, 0).mean().item<double>() == Approx(0.0).margin(1e-5));
     CHECK(out.select(1, frames - 1).mean().item<double>() ==

@@ -1,7 +1,6 @@
 #include "common/metrics/frechet.h"
 
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <random>
 #include <vector>
@@ -90,7 +89,8 @@ TEST_CASE("frechet: singular covariances give a finite distance", "[metrics]") {
     const auto few = correlated_samples(10, d, 4);
     std::vector<double> line(20 * d);
     for (size_t i = 0; i < 20; ++i) {
-        for (size_t k = 0; k < d; ++k) line[i * d + k] = static_cast<double>(i) * 0.1 * static_cast<double>(k % 3);
+        for (size_t k = 0; k < d; ++k)
+            line[i * d + k] = static_cast<double>(i) * 0.1 * static_cast<double>(k % 3);
     }
     const double dist = frechet_distance(few, line, d).value();
     CHECK(std::isfinite(dist));
@@ -118,7 +118,8 @@ TEST_CASE("frechet: the symmetric eigensolver reconstructs its matrix", "[metric
     for (size_t i = 0; i < n; ++i) {
         for (size_t j = 0; j < n; ++j) {
             double v = 0.0;
-            for (size_t k = 0; k < n; ++k) v += eig.vectors[i * n + k] * eig.values[k] * eig.vectors[j * n + k];
+            for (size_t k = 0; k < n; ++k)
+                v += eig.vectors[i * n + k] * eig.values[k] * eig.vectors[j * n + k];
             CHECK(v == Approx(g.covariance[i * n + j]).margin(1e-10));
         }
     }

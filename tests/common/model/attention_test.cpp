@@ -1,9 +1,8 @@
 #include "common/model/attention.h"
 
-#include <catch2/catch.hpp>
-
 #include <torch/torch.h>
 
+#include <catch2/catch.hpp>
 #include <functional>
 #include <string>
 #include <vector>
@@ -57,10 +56,12 @@ std::vector<Case> strided_cases(torch::Dtype dtype) {
     auto o = torch::TensorOptions().dtype(dtype);
     std::vector<Case> cases;
     // Self-attention as the denoiser calls it: q, k, v are views of one [B, T, 3, d] projection.
-    cases.push_back({"views of a fused projection", {torch::randn({2, 9, 3, 12}, o)},
+    cases.push_back({"views of a fused projection",
+                     {torch::randn({2, 9, 3, 12}, o)},
                      [](const std::vector<at::Tensor>& l) {
                          std::vector<at::Tensor> qkv;
-                         for (int i = 0; i < 3; ++i) qkv.push_back(l[0].select(2, i).view({2, 9, 3, 4}));
+                         for (int i = 0; i < 3; ++i)
+                             qkv.push_back(l[0].select(2, i).view({2, 9, 3, 4}));
                          return qkv;
                      }});
     // Cross-attention: more keys than queries, contiguous tensors.
@@ -149,8 +150,7 @@ TEST_CASE("attention: gradients match central finite differences (double)", "[mo
     }
 }
 
-TEST_CASE("attention: a batch-1 cross-attention memory serves every query of a batch",
-          "[model]") {
+TEST_CASE("attention: a batch-1 cross-attention memory serves every query of a batch", "[model]") {
     torch::manual_seed(10);
     const int64_t d = 16, batch = 3;
     sb::model::CrossAttention cross(sb::model::AttentionOptions{d, 4});
@@ -159,8 +159,8 @@ TEST_CASE("attention: a batch-1 cross-attention memory serves every query of a b
     auto time = torch::randn({1, 2, d}).requires_grad_(true);
     auto x = torch::randn({batch, 8, d});
 
-    auto broadcast = cross(x, cross->memory(condition, 0, rotary), cross->memory(time, 6, rotary),
-                           rotary);
+    auto broadcast =
+        cross(x, cross->memory(condition, 0, rotary), cross->memory(time, 6, rotary), rotary);
     REQUIRE(broadcast.sizes() == x.sizes());
     auto grads = torch::autograd::grad({broadcast.square().sum()}, {condition, time});
 
@@ -196,7 +196,8 @@ TEST_CASE("attention: a memory without gradients gives the queries' gradient unc
     auto k_all = k.clone().requires_grad_(true);
     auto v_all = v.clone().requires_grad_(true);
     auto all = torch::autograd::grad(
-        {(sb::model::multi_head_attention(q_all, k_all, v_all) * weight).sum()}, {q_all, k_all, v_all});
+        {(sb::model::multi_head_attention(q_all, k_all, v_all) * weight).sum()},
+        {q_all, k_all, v_all});
     auto q_only = q.clone().requires_grad_(true);
     auto grad_q = torch::autograd::grad(
         {(sb::model::multi_head_attention(q_only, k, v) * weight).sum()}, {q_only})[0];
@@ -218,8 +219,7 @@ TEST_CASE("attention: shapes and dtypes it cannot take are refused", "[model]") 
                       Catch::Contains("float32 or float64"));
 }
 
-TEST_CASE("attention: byte dropout zeroes about p of the elements and keeps the mean",
-          "[model]") {
+TEST_CASE("attention: byte dropout zeroes about p of the elements and keeps the mean", "[model]") {
     torch::manual_seed(8);
     auto x = torch::ones({400, 1000});
     auto dropped = sb::model::byte_dropout(x, 0.1, /*training=*/true);

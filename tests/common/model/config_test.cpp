@@ -46,8 +46,10 @@ TEST_CASE("config: JSON with unknown, missing, mistyped or unbounded fields is r
         REQUIRE_FALSE(result.ok());
         return result.status().message();
     };
-    CHECK_THAT(mutate([](auto& o) { o["note"] = "hi"; }), Catch::Contains("unexpected field 'note'"));
-    CHECK_THAT(mutate([](auto& o) { o.erase("layers"); }), Catch::Contains("missing field 'layers'"));
+    CHECK_THAT(mutate([](auto& o) { o["note"] = "hi"; }),
+               Catch::Contains("unexpected field 'note'"));
+    CHECK_THAT(mutate([](auto& o) { o.erase("layers"); }),
+               Catch::Contains("missing field 'layers'"));
     CHECK_THAT(mutate([](auto& o) { o["heads"] = "4"; }), Catch::Contains("'heads' must be"));
     CHECK_THAT(mutate([](auto& o) { o["d_model"] = 1 << 20; }), Catch::Contains("d_model"));
     CHECK_THAT(mutate([](auto& o) { o["layers"] = 0; }), Catch::Contains("layers"));

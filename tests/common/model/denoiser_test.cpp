@@ -1,8 +1,8 @@
 #include "common/model/denoiser.h"
 
-#include <catch2/catch.hpp>
-
 #include <torch/torch.h>
+
+#include <catch2/catch.hpp>
 
 using sb::model::DenoiserConfig;
 
@@ -109,8 +109,8 @@ TEST_CASE("denoiser: with the condition dropped the output does not depend on it
     auto keep = torch::ones({2}, torch::kBool);
     CHECK(torch::equal(model(in.x_t, in.t, in.cond, drop), model(in.x_t, in.t, other_cond, drop)));
     // ...while a kept condition matters.
-    CHECK_FALSE(torch::allclose(model(in.x_t, in.t, in.cond, keep),
-                                model(in.x_t, in.t, other_cond, keep)));
+    CHECK_FALSE(
+        torch::allclose(model(in.x_t, in.t, in.cond, keep), model(in.x_t, in.t, other_cond, keep)));
     CHECK(torch::equal(model(in.x_t, in.t, in.cond, keep), model(in.x_t, in.t, in.cond)));
 }
 
@@ -157,14 +157,12 @@ TEST_CASE("rotary: queries and keys rotated in one pass equal two rotations bit 
     CHECK(torch::equal(rotary.rotate_queries_keys(projected.narrow(2, 0, 2), 0.3).select(2, 0),
                        plain.rotate(q, 0, 0.3)));
     auto as_double = projected.to(torch::kDouble);
-    CHECK(torch::allclose(rotary.rotate_queries_keys(as_double.narrow(2, 0, 2), scale)
-                              .select(2, 0)
-                              .to(torch::kFloat),
-                          both.select(2, 0), 1e-6, 1e-6));
+    CHECK(torch::allclose(
+        rotary.rotate_queries_keys(as_double.narrow(2, 0, 2), scale).select(2, 0).to(torch::kFloat),
+        both.select(2, 0), 1e-6, 1e-6));
 }
 
-TEST_CASE("denoiser: the cached forward without gradients returns an ordinary tensor",
-          "[model]") {
+TEST_CASE("denoiser: the cached forward without gradients returns an ordinary tensor", "[model]") {
     // It runs in inference mode; callers may still update the result in place or take
     // gradients through it later.
     torch::manual_seed(6);

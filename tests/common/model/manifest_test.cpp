@@ -71,7 +71,8 @@ TEST_CASE("manifest: the strict reader refuses anything outside the format", "[m
                Catch::Contains("preset"));
     CHECK_THAT(refusal([](Object& o) { o["training"]["clips_data"] = sb::json::Array{}; }),
                Catch::Contains("unexpected field"));
-    CHECK_THAT(refusal([](Object& o) { o["layout"]["fps"] = "thirty"; }), Catch::Contains("layout"));
+    CHECK_THAT(refusal([](Object& o) { o["layout"]["fps"] = "thirty"; }),
+               Catch::Contains("layout"));
 
     CHECK_FALSE(sb::model::parse_manifest("[]").ok());
     CHECK_FALSE(sb::model::parse_manifest("{\"style\": \"a\", \"style\": \"b\"}").ok());
@@ -108,9 +109,10 @@ TEST_CASE("manifest: weights are checked against the architecture by name, dtype
     reshaped["null_cond_tokens"] = {1, 150, 64};
     CHECK_THAT(sb::model::check_weights(header_of(reshaped), m.architecture).message(),
                Catch::Contains("'null_cond_tokens' has shape [1, 150, 64]"));
-    CHECK_THAT(sb::model::check_weights(header_of(expected, sb::bundle::DType::kF64), m.architecture)
-                   .message(),
-               Catch::Contains("expected F32"));
+    CHECK_THAT(
+        sb::model::check_weights(header_of(expected, sb::bundle::DType::kF64), m.architecture)
+            .message(),
+        Catch::Contains("expected F32"));
 }
 
 namespace {
@@ -157,9 +159,10 @@ sb::model::AuditRecord audit_record(const Manifest& m) {
 
 }  // namespace
 
-TEST_CASE("manifest: an audit record round-trips in version 3, and a version-2 manifest loads "
-          "without one",
-          "[model]") {
+TEST_CASE(
+    "manifest: an audit record round-trips in version 3, and a version-2 manifest loads "
+    "without one",
+    "[model]") {
     Manifest m = sb::test::legged_manifest();
     CHECK(m.format_version == 2);  // without an audit, readable by version-2 coordinators
     m.audit = audit_record(m);
@@ -182,9 +185,10 @@ TEST_CASE("manifest: an audit record round-trips in version 3, and a version-2 m
     CHECK(legacy->privacy.has_value());
 }
 
-TEST_CASE("manifest: an audit record of other weights, in an old version, or whose verdict its "
-          "numbers contradict is refused",
-          "[model]") {
+TEST_CASE(
+    "manifest: an audit record of other weights, in an old version, or whose verdict its "
+    "numbers contradict is refused",
+    "[model]") {
     using sb::json::Object;
     const Manifest base = sb::test::legged_manifest();
     auto with_record = [&](auto edit) {

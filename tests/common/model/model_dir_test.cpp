@@ -1,8 +1,8 @@
 #include "common/model/model_dir.h"
 
-#include <catch2/catch.hpp>
-
 #include <torch/torch.h>
+
+#include <catch2/catch.hpp>
 
 #include "common/util/digest.h"
 #include "common/util/fs.h"
@@ -21,9 +21,9 @@ SavedModel save_random_model(const std::filesystem::path& dir) {
     SavedModel saved{sb::test::legged_manifest(), nullptr};
     saved.model = sb::model::Denoiser(saved.manifest.architecture);
     saved.model->eval();
-    REQUIRE(sb::model::save_model_dir(dir, saved.manifest,
-                                      sb::model::parameter_tensors(*saved.model))
-                .ok());
+    REQUIRE(
+        sb::model::save_model_dir(dir, saved.manifest, sb::model::parameter_tensors(*saved.model))
+            .ok());
     return saved;
 }
 

@@ -10,7 +10,8 @@ namespace sb::test {
 
 inline motion::Skeleton legged_skeleton() {
     using motion::Channel;
-    const std::vector<Channel> rot = {Channel::kZrotation, Channel::kXrotation, Channel::kYrotation};
+    const std::vector<Channel> rot = {Channel::kZrotation, Channel::kXrotation,
+                                      Channel::kYrotation};
     motion::Skeleton s;
     auto add = [&](std::string name, int parent, motion::Vec3 offset) {
         motion::Joint j;

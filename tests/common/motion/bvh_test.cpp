@@ -110,7 +110,8 @@ TEST_CASE("bvh: a static Reference root is folded into Hips and Euler wrap-aroun
 
 TEST_CASE("bvh: write -> read round trip of every valid file", "[motion][bvh]") {
     sb::test::TempDir dir;
-    for (const auto& entry : std::filesystem::directory_iterator(sb::test::data_dir() / "bvh" / "valid")) {
+    for (const auto& entry :
+         std::filesystem::directory_iterator(sb::test::data_dir() / "bvh" / "valid")) {
         INFO(entry.path().filename().string());
         auto motion = read_bvh(entry.path());
         REQUIRE(motion.ok());
@@ -184,7 +185,8 @@ TEST_CASE("bvh: size limits refuse huge input before reading it", "[motion][bvh]
     std::string long_line = "HIERARCHY\nROOT " + std::string(size_t{5} << 20, 'x') + "\n";
     auto parsed = parse_bvh(long_line, "long.bvh");
     REQUIRE_FALSE(parsed.ok());
-    CHECK_THAT(parsed.status().message(), Catch::Contains("long.bvh:2: line is longer than 4.0 MiB"));
+    CHECK_THAT(parsed.status().message(),
+               Catch::Contains("long.bvh:2: line is longer than 4.0 MiB"));
     std::filesystem::path long_file = dir / "long.bvh";
     {
         std::ofstream out(long_file, std::ios::binary);
@@ -196,7 +198,8 @@ TEST_CASE("bvh: size limits refuse huge input before reading it", "[motion][bvh]
 
     // Too many joints.
     std::string many = "HIERARCHY\nROOT j0\n{\nOFFSET 0 0 0\nCHANNELS 0\n";
-    for (int i = 1; i <= 5000; ++i) many += "JOINT j" + std::to_string(i) + "\n{\nOFFSET 0 1 0\nCHANNELS 0\n}\n";
+    for (int i = 1; i <= 5000; ++i)
+        many += "JOINT j" + std::to_string(i) + "\n{\nOFFSET 0 1 0\nCHANNELS 0\n}\n";
     many += "}\nMOTION\nFrames: 1\nFrame Time: 0.03\n\n";
     auto big = parse_bvh(many, "many.bvh");
     REQUIRE_FALSE(big.ok());
@@ -204,18 +207,22 @@ TEST_CASE("bvh: size limits refuse huge input before reading it", "[motion][bvh]
 
     // The declared frame count is never trusted for memory: a huge count with one frame line
     // is a quick truncation error, not an allocation.
-    std::string lying = "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n}\nMOTION\n"
-                        "Frames: 9000000000000000000\nFrame Time: 0.03\n1\n";
+    std::string lying =
+        "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n}\nMOTION\n"
+        "Frames: 9000000000000000000\nFrame Time: 0.03\n1\n";
     auto lie = parse_bvh(lying, "lying.bvh");
     REQUIRE_FALSE(lie.ok());
-    CHECK_THAT(lie.status().message(), Catch::Contains("file ends after 1 of the 9000000000000000000 frames"));
+    CHECK_THAT(lie.status().message(),
+               Catch::Contains("file ends after 1 of the 9000000000000000000 frames"));
 }
 
 TEST_CASE("bvh: a deep chain of joints parses without recursion", "[motion][bvh][bad-input]") {
-    std::string text = "HIERARCHY\nROOT j0\n{\nOFFSET 0 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n";
+    std::string text =
+        "HIERARCHY\nROOT j0\n{\nOFFSET 0 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n";
     int depth = 3000;
     for (int i = 1; i < depth; ++i) {
-        text += "JOINT j" + std::to_string(i) + "\n{\nOFFSET 0 0.001 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n";
+        text += "JOINT j" + std::to_string(i) +
+                "\n{\nOFFSET 0 0.001 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n";
     }
     for (int i = 0; i < depth; ++i) text += "}\n";
     text += "MOTION\nFrames: 1\nFrame Time: 0.0333333\n";
@@ -236,11 +243,12 @@ TEST_CASE("bvh: a deep chain of joints parses without recursion", "[motion][bvh]
 TEST_CASE("bvh: units are detected and can be forced", "[motion][bvh]") {
     auto file = [](double scale) {
         char buffer[512];
-        std::snprintf(buffer, sizeof(buffer),
-                      "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n"
-                      "JOINT Head\n{\nOFFSET 0 %g 0\nCHANNELS 0\nEnd Site\n{\nOFFSET 0 %g 0\n}\n}\n}\n"
-                      "MOTION\nFrames: 1\nFrame Time: 0.04\n0 %g 0\n",
-                      0.7 * scale, 0.2 * scale, 0.95 * scale);
+        std::snprintf(
+            buffer, sizeof(buffer),
+            "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n"
+            "JOINT Head\n{\nOFFSET 0 %g 0\nCHANNELS 0\nEnd Site\n{\nOFFSET 0 %g 0\n}\n}\n}\n"
+            "MOTION\nFrames: 1\nFrame Time: 0.04\n0 %g 0\n",
+            0.7 * scale, 0.2 * scale, 0.95 * scale);
         return std::string(buffer);
     };
     struct Case {
@@ -417,11 +425,13 @@ TEST_CASE("bvh: without head or feet names the file is taken as Y up", "[motion]
     CHECK(motion->skeleton.file_up == UpAxis::kY);
 }
 
-TEST_CASE("bvh: the writer adds channels a motion needs and keeps those it does not", "[motion][bvh]") {
+TEST_CASE("bvh: the writer adds channels a motion needs and keeps those it does not",
+          "[motion][bvh]") {
     // Root without position channels and a knee with only Xrotation.
     const char* text =
         "HIERARCHY\nROOT Hips\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n"
-        "JOINT Knee\n{\nOFFSET 0 -0.5 0\nCHANNELS 1 Xrotation\nEnd Site\n{\nOFFSET 0 -0.5 0\n}\n}\n}\n"
+        "JOINT Knee\n{\nOFFSET 0 -0.5 0\nCHANNELS 1 Xrotation\nEnd Site\n{\nOFFSET 0 -0.5 "
+        "0\n}\n}\n}\n"
         "MOTION\nFrames: 2\nFrame Time: 0.0333333\n0 0 0 10\n0 0 0 20\n";
     auto motion = parse_bvh(text, "knee.bvh");
     REQUIRE(motion.ok());
@@ -436,7 +446,9 @@ TEST_CASE("bvh: the writer adds channels a motion needs and keeps those it does 
     edited.local_rotation[3] = quat_from_euler(EulerOrder::kXYZ, {0.3, 0.2, 0});
     auto written = format_bvh(edited);
     REQUIRE(written.ok());
-    CHECK_THAT(*written, Catch::Contains("CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"));
+    CHECK_THAT(*written,
+               Catch::Contains(
+                   "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"));
     CHECK_THAT(*written, Catch::Contains("CHANNELS 3 Xrotation Zrotation Yrotation\n"));
     auto again = parse_bvh(*written, "edited.bvh");
     REQUIRE(again.ok());
@@ -444,7 +456,8 @@ TEST_CASE("bvh: the writer adds channels a motion needs and keeps those it does 
     CHECK(max_position_error(edited, *again) < 1e-6);
 }
 
-TEST_CASE("bvh: written angles are continuous across frames (no 360-degree jumps)", "[motion][bvh]") {
+TEST_CASE("bvh: written angles are continuous across frames (no 360-degree jumps)",
+          "[motion][bvh]") {
     auto motion = read_bvh(valid_file("reference_root_wraparound.bvh"));
     REQUIRE(motion.ok());
     auto text = format_bvh(*motion);
@@ -470,13 +483,15 @@ TEST_CASE("bvh: written angles are continuous across frames (no 360-degree jumps
     CHECK(hips_yaw[3] == Approx(190).margin(1e-5));
 }
 
-TEST_CASE("bvh: per-frame positions of a non-root joint are kept when they change", "[motion][bvh]") {
+TEST_CASE("bvh: per-frame positions of a non-root joint are kept when they change",
+          "[motion][bvh]") {
     // A spine that stretches: its position channels go 0.30, 0.35, 0.40 m.
     const char* text =
         "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation "
         "Xrotation Yrotation\nJOINT Chest\n{\nOFFSET 0 0.3 0\nCHANNELS 6 Xposition Yposition "
         "Zposition Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET 0 0.2 0\n}\n}\n}\nMOTION\n"
-        "Frames: 3\nFrame Time: 0.0333333\n0 1 0 0 0 0 0 0.30 0 0 0 0\n0 1 0 0 0 90 0 0.35 0 0 0 0\n"
+        "Frames: 3\nFrame Time: 0.0333333\n0 1 0 0 0 0 0 0.30 0 0 0 0\n0 1 0 0 0 90 0 0.35 0 0 0 "
+        "0\n"
         "0 1 0 0 0 0 0 0.40 0 0 0 0\n";
     auto motion = parse_bvh(text, "stretch.bvh");
     REQUIRE(motion.ok());
@@ -499,7 +514,9 @@ TEST_CASE("bvh: per-frame positions of a non-root joint are kept when they chang
 
 TEST_CASE("bvh: the writer refuses a skeleton that is not in depth-first order", "[motion][bvh]") {
     Motion m;
-    for (auto [name, parent] : {std::pair<const char*, int>{"Hips", -1}, {"LeftUpLeg", 0}, {"RightUpLeg", 0},
+    for (auto [name, parent] : {std::pair<const char*, int>{"Hips", -1},
+                                {"LeftUpLeg", 0},
+                                {"RightUpLeg", 0},
                                 {"LeftLeg", 1}}) {
         Joint j;
         j.name = name;
@@ -512,10 +529,12 @@ TEST_CASE("bvh: the writer refuses a skeleton that is not in depth-first order",
     auto written = format_bvh(m);
     REQUIRE_FALSE(written.ok());
     CHECK_THAT(written.status().message(),
-               Catch::Contains("joint 'LeftLeg' is not in depth-first order after its parent 'LeftUpLeg'"));
+               Catch::Contains(
+                   "joint 'LeftLeg' is not in depth-first order after its parent 'LeftUpLeg'"));
 }
 
-TEST_CASE("bvh: the writer formats any finite value (found by fuzzing)", "[motion][bvh][bad-input]") {
+TEST_CASE("bvh: the writer formats any finite value (found by fuzzing)",
+          "[motion][bvh][bad-input]") {
     // A motion built in code (say, a diverged model output) may hold huge values; %.6f of them
     // is hundreds of characters.
     Motion m;

@@ -1,7 +1,6 @@
 #include "common/motion/dataset.h"
 
 #include <catch2/catch.hpp>
-
 #include <fstream>
 
 #include "tests/common/motion/procedural.h"
@@ -11,7 +10,8 @@ using namespace sb::motion;
 
 namespace {
 
-void write_walk(const std::filesystem::path& path, int frames, double fps = 30, double speed = 1.2) {
+void write_walk(const std::filesystem::path& path, int frames, double fps = 30,
+                double speed = 1.2) {
     sb::test::WalkOptions o;
     o.frames = frames;
     o.fps = fps;
@@ -23,9 +23,9 @@ void write_walk(const std::filesystem::path& path, int frames, double fps = 30, 
 
 TEST_CASE("dataset: clips of 150 frames with stride 8 from every file", "[motion][dataset]") {
     sb::test::TempDir dir;
-    write_walk(dir / "a.bvh", 200);           // 200 frames: starts 0, 8, ..., 48 -> 7 clips
-    write_walk(dir / "b.BVH", 800, 120);      // 800 at 120 fps -> 200 at 30 fps -> 7 clips
-    write_walk(dir / "short.bvh", 100);       // shorter than a clip: reported, no clips
+    write_walk(dir / "a.bvh", 200);       // 200 frames: starts 0, 8, ..., 48 -> 7 clips
+    write_walk(dir / "b.BVH", 800, 120);  // 800 at 120 fps -> 200 at 30 fps -> 7 clips
+    write_walk(dir / "short.bvh", 100);   // shorter than a clip: reported, no clips
     { std::ofstream(dir / "notes.txt") << "not motion"; }
     auto dataset = load_clips(dir.path());
     REQUIRE(dataset.ok());
@@ -54,7 +54,8 @@ TEST_CASE("dataset: clips of 150 frames with stride 8 from every file", "[motion
     CHECK(dataset->clips[1].start_frame == 8);
     CHECK(dataset->clips[1].file == "a.bvh");
     // A clip is the file's features from its start frame: frame 8 of a.bvh == frame 0 of clip 1.
-    CHECK(std::equal(dataset->clips[1].features.begin(), dataset->clips[1].features.begin() + static_cast<std::ptrdiff_t>(f),
+    CHECK(std::equal(dataset->clips[1].features.begin(),
+                     dataset->clips[1].features.begin() + static_cast<std::ptrdiff_t>(f),
                      dataset->clips[0].features.begin() + static_cast<std::ptrdiff_t>(8 * f)));
 
     ClipOptions options;
@@ -66,7 +67,8 @@ TEST_CASE("dataset: clips of 150 frames with stride 8 from every file", "[motion
     CHECK(small->files[2].clips == 2);  // 100 frames: 0, 30
 }
 
-TEST_CASE("dataset: a broken file is reported and the others still read", "[motion][dataset][bad-input]") {
+TEST_CASE("dataset: a broken file is reported and the others still read",
+          "[motion][dataset][bad-input]") {
     sb::test::TempDir dir;
     write_walk(dir / "good.bvh", 160);
     std::filesystem::copy_file(sb::test::data_dir() / "bvh" / "broken" / "truncated_frame.bvh",
@@ -81,7 +83,8 @@ TEST_CASE("dataset: a broken file is reported and the others still read", "[moti
     CHECK(scan->clips.size() == 2);
     auto strict = load_clips(dir.path());
     REQUIRE_FALSE(strict.ok());
-    CHECK_THAT(strict.status().message(), Catch::Contains("broken.bvh:40: expected 18 channel values"));
+    CHECK_THAT(strict.status().message(),
+               Catch::Contains("broken.bvh:40: expected 18 channel values"));
     CHECK_THAT(strict.status().message(), Catch::Contains("site_trainer inspect"));
 }
 
@@ -95,9 +98,10 @@ TEST_CASE("dataset: a file with another skeleton is refused, naming it and the d
     auto scan = scan_clips(dir.path());
     REQUIRE(scan.ok());
     CHECK(scan->files[0].status.ok());
-    CHECK_THAT(scan->files[1].status.message(),
-               Catch::Contains("b.bvh: skeleton differs from the dataset's: joint 2 is 'LeftLeg' in "
-                               "the dataset and 'LeftKnee' in this file (the dataset's is a.bvh)"));
+    CHECK_THAT(
+        scan->files[1].status.message(),
+        Catch::Contains("b.bvh: skeleton differs from the dataset's: joint 2 is 'LeftLeg' in "
+                        "the dataset and 'LeftKnee' in this file (the dataset's is a.bvh)"));
     auto strict = load_clips(dir.path());
     REQUIRE_FALSE(strict.ok());
     CHECK_THAT(strict.status().message(), Catch::Contains("b.bvh: skeleton differs"));
@@ -136,13 +140,15 @@ TEST_CASE("dataset: directory problems are clear errors", "[motion][dataset][bad
     write_walk(dir / "short.bvh", 40);
     auto too_short = load_clips(dir.path());
     REQUIRE_FALSE(too_short.ok());
-    CHECK_THAT(too_short.status().message(), Catch::Contains("no file is long enough for one clip"));
+    CHECK_THAT(too_short.status().message(),
+               Catch::Contains("no file is long enough for one clip"));
     ClipOptions bad;
     bad.stride = 0;
     CHECK_FALSE(load_clips(dir.path(), bad).ok());
 }
 
-TEST_CASE("dataset: standardization statistics, floored std, JSON round trip", "[motion][dataset]") {
+TEST_CASE("dataset: standardization statistics, floored std, JSON round trip",
+          "[motion][dataset]") {
     FeatureLayout layout = *make_layout(sb::test::humanoid_skeleton());
     size_t f = static_cast<size_t>(layout.feature_dim());
     // Two clips of two frames: channel 0 takes 1, 3, 5, 7 (mean 4, std sqrt(5)); others constant.

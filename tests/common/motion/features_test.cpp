@@ -55,20 +55,24 @@ std::vector<std::string> contact_names(const Skeleton& s) {
 
 }  // namespace
 
-TEST_CASE("features: foot joints are found in the naming conventions of real rigs", "[motion][features]") {
+TEST_CASE("features: foot joints are found in the naming conventions of real rigs",
+          "[motion][features]") {
     using V = std::vector<std::string>;
-    CHECK(contact_names(named({"Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "LeftToe_End",
-                               "RightUpLeg", "RightLeg", "RightFoot", "RightToeBase"})) ==
+    CHECK(contact_names(
+              named({"Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "LeftToe_End",
+                     "RightUpLeg", "RightLeg", "RightFoot", "RightToeBase"})) ==
           V{"LeftFoot", "LeftToeBase", "RightFoot", "RightToeBase"});
     CHECK(contact_names(named({"mixamorig:Hips", "mixamorig:LeftFoot", "mixamorig:LeftToeBase",
                                "mixamorig:RightFoot", "mixamorig:RightToeBase"})) ==
-          V{"mixamorig:LeftFoot", "mixamorig:LeftToeBase", "mixamorig:RightFoot", "mixamorig:RightToeBase"});
+          V{"mixamorig:LeftFoot", "mixamorig:LeftToeBase", "mixamorig:RightFoot",
+            "mixamorig:RightToeBase"});
     CHECK(contact_names(named({"pelvis", "l_hip", "l_knee", "l_ankle", "l_foot", "r_hip", "r_knee",
                                "r_ankle", "r_foot"})) == V{"l_ankle", "r_ankle"});
     CHECK(contact_names(named({"Hips", "LeftAnkle", "lToe", "RightAnkle", "rToe"})) ==
           V{"LeftAnkle", "lToe", "RightAnkle", "rToe"});
-    CHECK(contact_names(named({"Bip01", "Bip01 Pelvis", "Bip01 L Foot", "Bip01 L Toe0", "Bip01 R Foot",
-                               "Bip01 R Toe0"})) == V{"Bip01 L Foot", "Bip01 L Toe0", "Bip01 R Foot", "Bip01 R Toe0"});
+    CHECK(contact_names(named({"Bip01", "Bip01 Pelvis", "Bip01 L Foot", "Bip01 L Toe0",
+                               "Bip01 R Foot", "Bip01 R Toe0"})) ==
+          V{"Bip01 L Foot", "Bip01 L Toe0", "Bip01 R Foot", "Bip01 R Toe0"});
     CHECK(contact_names(named({"root", "foot.L", "toe.L", "foot.R", "toe.R"})) ==
           V{"foot.L", "toe.L", "foot.R", "toe.R"});
     CHECK(contact_names(named({"Hips", "LFoot", "RFoot"})) == V{"LFoot", "RFoot"});
@@ -145,7 +149,8 @@ TEST_CASE("features: encode -> decode reproduces a 120 fps centimetre file resam
     auto decoded = decode_motion(*layout, *encoded, m30->skeleton);
     REQUIRE(decoded.ok());
     RoundTripError e = compare(*m30, *decoded);
-    INFO("joint " << e.joint_mm << " mm, root " << e.root_cm << " cm over " << m30->frames() << " frames");
+    INFO("joint " << e.joint_mm << " mm, root " << e.root_cm << " cm over " << m30->frames()
+                  << " frames");
     CHECK(m30->frames() >= 150);
     CHECK(e.joint_mm < 1.0);
     CHECK(e.root_cm < 1.0);
@@ -181,7 +186,8 @@ TEST_CASE("features: condition is velocity in the heading frame and yaw rate, pe
     CHECK(encoded->start.heading == Approx(1.0).margin(0.1));
 }
 
-TEST_CASE("features: a foot is in contact when slow and near its lowest height", "[motion][features]") {
+TEST_CASE("features: a foot is in contact when slow and near its lowest height",
+          "[motion][features]") {
     // Standing (frames 0-49), gliding at 1.5 m/s (50-99), then standing 20 cm higher (100-149).
     Motion m = sb::test::procedural_walk({});
     size_t j = static_cast<size_t>(m.joints());
@@ -198,7 +204,9 @@ TEST_CASE("features: a foot is in contact when slow and near its lowest height",
     size_t f = static_cast<size_t>(layout->feature_dim());
     for (int k = contacts->begin; k < contacts->end; ++k) {
         INFO("contact channel " << k);
-        auto on = [&](size_t t) { return encoded->features[t * f + static_cast<size_t>(k)] > 0.5f; };
+        auto on = [&](size_t t) {
+            return encoded->features[t * f + static_cast<size_t>(k)] > 0.5f;
+        };
         for (size_t t = 0; t < 50; ++t) CHECK(on(t));
         for (size_t t = 51; t < 100; ++t) CHECK_FALSE(on(t));
         for (size_t t = 101; t < 150; ++t) CHECK_FALSE(on(t));
@@ -225,7 +233,8 @@ TEST_CASE("features: encode refuses motions that do not fit the layout", "[motio
     CHECK_FALSE(decode_motion(*layout, truncated).ok());
 }
 
-TEST_CASE("features: layout JSON round trip, equality and differences in words", "[motion][features]") {
+TEST_CASE("features: layout JSON round trip, equality and differences in words",
+          "[motion][features]") {
     auto layout = make_layout(sb::test::humanoid_skeleton());
     REQUIRE(layout.ok());
     std::string text = sb::json::dump(layout->to_json());
@@ -267,8 +276,9 @@ TEST_CASE("features: layout JSON round trip, equality and differences in words",
           "skeleton: joint 7 is 'RightFoot' in model 'walk' and 'RightKnee' in model 'limp'");
     FeatureLayout reparented = *layout;
     reparented.skeleton.joints[13].parent = 9;
-    CHECK_THAT(describe_difference(*layout, reparented),
-               Catch::Contains("joint 13 'LeftShoulder' has parent 'Spine1' in A and 'Spine' in B"));
+    CHECK_THAT(
+        describe_difference(*layout, reparented),
+        Catch::Contains("joint 13 'LeftShoulder' has parent 'Spine1' in A and 'Spine' in B"));
     FeatureLayout a_pose = *layout;
     a_pose.skeleton.joints[14].offset = {0.09, -0.09, 0};  // LeftArm pointing down 45 degrees
     CHECK_THAT(describe_difference(*layout, a_pose),
@@ -281,7 +291,8 @@ TEST_CASE("features: layout JSON round trip, equality and differences in words",
     CHECK(describe_difference(*layout, other_fps) == "features at 30 fps in A and 60 fps in B");
 
     // The strict reader refuses damaged layouts with the field named.
-    auto refuse = [&](const std::function<void(sb::json::Object&)>& damage, const std::string& expected) {
+    auto refuse = [&](const std::function<void(sb::json::Object&)>& damage,
+                      const std::string& expected) {
         sb::json::Value v = layout->to_json();
         damage(v.as_object());
         auto r = FeatureLayout::from_json(v);
@@ -295,7 +306,10 @@ TEST_CASE("features: layout JSON round trip, equality and differences in words",
            "contact joint 'Tail' is not a joint");
     refuse([](sb::json::Object& o) { o["features"].as_array()[1].as_object()["end"] = 8; },
            "ranges do not match");
-    refuse([](sb::json::Object& o) { o["skeleton"].as_object()["joints"].as_array()[3].as_object()["parent"] = 7; },
-           "parents must come before their children");
+    refuse(
+        [](sb::json::Object& o) {
+            o["skeleton"].as_object()["joints"].as_array()[3].as_object()["parent"] = 7;
+        },
+        "parents must come before their children");
     refuse([](sb::json::Object& o) { o["up_axis"] = "Z"; }, "up_axis");
 }

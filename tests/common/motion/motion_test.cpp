@@ -11,10 +11,12 @@ using namespace sb::motion;
 namespace {
 
 // Largest distance between joint j at frame ta of a and frame tb of b.
-double frame_error(const std::vector<Vec3>& a, int ta, const std::vector<Vec3>& b, int tb, int joints) {
+double frame_error(const std::vector<Vec3>& a, int ta, const std::vector<Vec3>& b, int tb,
+                   int joints) {
     double e = 0;
     for (int j = 0; j < joints; ++j) {
-        e = std::max(e, norm(a[static_cast<size_t>(ta * joints + j)] - b[static_cast<size_t>(tb * joints + j)]));
+        e = std::max(e, norm(a[static_cast<size_t>(ta * joints + j)] -
+                             b[static_cast<size_t>(tb * joints + j)]));
     }
     return e;
 }
@@ -42,7 +44,8 @@ TEST_CASE("motion: 120 -> 30 fps resampling keeps the poses at shared instants a
     auto p30 = forward_kinematics(*m30);
     // Shared instants: 30 fps frame k is 120 fps frame 4k, exactly.
     double shared = 0;
-    for (int k = 0; k < m30->frames(); ++k) shared = std::max(shared, frame_error(p30, k, p120, 4 * k, j));
+    for (int k = 0; k < m30->frames(); ++k)
+        shared = std::max(shared, frame_error(p30, k, p120, 4 * k, j));
     CHECK(shared < 1e-9);
     // Between: back up to 120 fps, slerp between 30 fps frames stays close to the original.
     auto back = resample(*m30, 120);
@@ -50,7 +53,8 @@ TEST_CASE("motion: 120 -> 30 fps resampling keeps the poses at shared instants a
     REQUIRE(back->frames() == read->frames());
     auto pb = forward_kinematics(*back);
     double between = 0;
-    for (int t = 0; t < back->frames(); ++t) between = std::max(between, frame_error(pb, t, p120, t, j));
+    for (int t = 0; t < back->frames(); ++t)
+        between = std::max(between, frame_error(pb, t, p120, t, j));
     INFO("max joint error between 30 fps frames: " << between * 1000 << " mm");
     CHECK(between < 0.01);
     CHECK(between > 0);  // the in-between frames really are interpolated

@@ -72,23 +72,36 @@ motion::Motion procedural_walk(const WalkOptions& o) {
         double phase = 2 * motion::kPi * o.cadence / 2 * time;  // one stride = two steps
         double s = std::sin(phase), c = std::cos(phase);
         m.root_position.push_back({p.x, 0.93 + 0.02 * std::cos(2 * phase), p.z});
-        m.local_rotation.push_back(motion::quat_from_heading(heading) * q(0.03 * s, 0.08, 0.05 * s));
+        m.local_rotation.push_back(motion::quat_from_heading(heading) *
+                                   q(0.03 * s, 0.08, 0.05 * s));
         double swing = 0.45 * s;
         for (int k = 1; k < j; ++k) {
             const std::string& name = m.skeleton.joints[static_cast<size_t>(k)].name;
             Quat r;
-            if (name == "LeftUpLeg") r = q(0.02, -swing, 0);
-            else if (name == "RightUpLeg") r = q(-0.02, swing, 0);
-            else if (name == "LeftLeg") r = q(0, 0.5 * std::max(0.0, c) + 0.1, 0);
-            else if (name == "RightLeg") r = q(0, 0.5 * std::max(0.0, -c) + 0.1, 0);
-            else if (name == "LeftFoot") r = q(0, -0.2 * s, 0.02);
-            else if (name == "RightFoot") r = q(0, 0.2 * s, -0.02);
-            else if (name == "LeftArm") r = q(-1.2, 0.4 * s, 0.1);
-            else if (name == "RightArm") r = q(1.2, -0.4 * s, -0.1);
-            else if (name == "LeftForeArm") r = q(0, 0, 0.3 + 0.1 * c);
-            else if (name == "RightForeArm") r = q(0, 0, -0.3 - 0.1 * c);
-            else if (name == "Spine") r = q(0, 0.05, -0.08 * s);
-            else if (name == "Head") r = q(0.02 * c, -0.05, 0.03 * s);
+            if (name == "LeftUpLeg")
+                r = q(0.02, -swing, 0);
+            else if (name == "RightUpLeg")
+                r = q(-0.02, swing, 0);
+            else if (name == "LeftLeg")
+                r = q(0, 0.5 * std::max(0.0, c) + 0.1, 0);
+            else if (name == "RightLeg")
+                r = q(0, 0.5 * std::max(0.0, -c) + 0.1, 0);
+            else if (name == "LeftFoot")
+                r = q(0, -0.2 * s, 0.02);
+            else if (name == "RightFoot")
+                r = q(0, 0.2 * s, -0.02);
+            else if (name == "LeftArm")
+                r = q(-1.2, 0.4 * s, 0.1);
+            else if (name == "RightArm")
+                r = q(1.2, -0.4 * s, -0.1);
+            else if (name == "LeftForeArm")
+                r = q(0, 0, 0.3 + 0.1 * c);
+            else if (name == "RightForeArm")
+                r = q(0, 0, -0.3 - 0.1 * c);
+            else if (name == "Spine")
+                r = q(0, 0.05, -0.08 * s);
+            else if (name == "Head")
+                r = q(0.02 * c, -0.05, 0.03 * s);
             r = motion::normalized(r);
             m.local_rotation.push_back(r);
         }

@@ -1,7 +1,6 @@
 #include "common/motion/rotation.h"
 
 #include <catch2/catch.hpp>
-
 #include <random>
 
 using namespace sb::motion;
@@ -20,9 +19,15 @@ Mat3 axis_matrix(Axis axis, double a) {
     double c = std::cos(a), s = std::sin(a);
     Mat3 r;
     switch (axis) {
-        case Axis::kX: r.m = {1, 0, 0, 0, c, -s, 0, s, c}; break;
-        case Axis::kY: r.m = {c, 0, s, 0, 1, 0, -s, 0, c}; break;
-        case Axis::kZ: r.m = {c, -s, 0, s, c, 0, 0, 0, 1}; break;
+        case Axis::kX:
+            r.m = {1, 0, 0, 0, c, -s, 0, s, c};
+            break;
+        case Axis::kY:
+            r.m = {c, 0, s, 0, 1, 0, -s, 0, c};
+            break;
+        case Axis::kZ:
+            r.m = {c, -s, 0, s, c, 0, 0, 0, 1};
+            break;
     }
     return r;
 }
@@ -35,7 +40,8 @@ double max_abs_diff(const Mat3& a, const Mat3& b) {
 
 }  // namespace
 
-TEST_CASE("rotation: euler angles compose intrinsically in the listed order", "[motion][rotation]") {
+TEST_CASE("rotation: euler angles compose intrinsically in the listed order",
+          "[motion][rotation]") {
     // BVH "Zrotation Xrotation Yrotation" means R = Rz(a) Rx(b) Ry(c), built here by hand.
     std::array<double, 3> angles = {0.3, -0.7, 1.1};
     for (EulerOrder order : kOrders) {

@@ -1,7 +1,6 @@
 #include "common/net/mdp.h"
 
 #include <catch2/catch.hpp>
-
 #include <string>
 #include <vector>
 
@@ -78,15 +77,16 @@ TEST_CASE("mdp: malformed frames are refused with a bounded message", "[net][mdp
     CHECK(decode_status({"", w}).code() == StatusCode::kInvalidArgument);           // too short
     CHECK(decode_status({"x", w, "\x04"}).code() == StatusCode::kInvalidArgument);  // frame 0
     CHECK(decode_status({"", "MDPW02", "\x04"}).code() == StatusCode::kInvalidArgument);
-    CHECK(decode_status({"", w, "\x09"}).code() == StatusCode::kInvalidArgument);   // command
+    CHECK(decode_status({"", w, "\x09"}).code() == StatusCode::kInvalidArgument);  // command
     CHECK(decode_status({"", w, "\x04", "extra"}).code() == StatusCode::kInvalidArgument);
-    CHECK(decode_status({"", w, "\x01"}).code() == StatusCode::kInvalidArgument);   // no service
+    CHECK(decode_status({"", w, "\x01"}).code() == StatusCode::kInvalidArgument);  // no service
     CHECK(decode_status({"", w, "\x01", std::string(65, 's')}).code() ==
           StatusCode::kInvalidArgument);
     CHECK(decode_status({"", w, "\x01", "has space"}).code() == StatusCode::kInvalidArgument);
     CHECK(decode_status({"", w, "\x03", "7", "not-empty", "b"}).code() ==
           StatusCode::kInvalidArgument);
-    CHECK(decode_status({"", w, "\x03", "7", ""}).code() == StatusCode::kInvalidArgument);  // no body
+    CHECK(decode_status({"", w, "\x03", "7", ""}).code() ==
+          StatusCode::kInvalidArgument);  // no body
     CHECK(decode_status({"", w, "\x03", std::string(33, '7'), "", "b"}).code() ==
           StatusCode::kInvalidArgument);
     std::vector<std::string> many = {"", w, "\x02", "7", "", "a", "b", "c", "d"};
@@ -94,8 +94,9 @@ TEST_CASE("mdp: malformed frames are refused with a bounded message", "[net][mdp
     CHECK(too_many.code() == StatusCode::kInvalidArgument);
     CHECK_THAT(too_many.message(), Catch::Contains("at most 8"));
     CHECK(decode_status({"", "MDPC01", "svc"}).code() == StatusCode::kInvalidArgument);  // no body
-    CHECK(decode_status({"", w, "\x03", "7", "", std::string(kMaxBodyFrameBytes + 1, 'x')})
-              .code() == StatusCode::kInvalidArgument);
+    CHECK(
+        decode_status({"", w, "\x03", "7", "", std::string(kMaxBodyFrameBytes + 1, 'x')}).code() ==
+        StatusCode::kInvalidArgument);
 }
 
 TEST_CASE("mdp: job headers, model fetches and chunks round-trip and are parsed strictly",
@@ -135,9 +136,10 @@ TEST_CASE("mdp: job headers, model fetches and chunks round-trip and are parsed 
     REQUIRE(fetch.ok());
     CHECK(fetch->model.style == "glide");
     CHECK(fetch->offset == 4096);
-    CHECK_FALSE(decode_model_fetch(R"({"v":1,"model":{"style":"../x","version":1,"manifest_sha256":")" +
-                                   kDigestA + R"("},"offset":0})")
-                    .ok());
+    CHECK_FALSE(
+        decode_model_fetch(R"({"v":1,"model":{"style":"../x","version":1,"manifest_sha256":")" +
+                           kDigestA + R"("},"offset":0})")
+            .ok());
 
     ModelChunk chunk;
     chunk.model = {"glide", 1, kDigestB};

@@ -1,7 +1,6 @@
 #include "common/net/protocol.h"
 
 #include <catch2/catch.hpp>
-
 #include <string>
 #include <vector>
 
@@ -111,17 +110,23 @@ TEST_CASE("protocol: transfer options out of range are refused with the field's 
     CHECK(status(ok_rest + R"(,"keyframes":5,"path_guidance":0})").ok());
     CHECK_THAT(status(ok_rest + R"(,"keyframes":5,"from_version":0})").message(),
                Catch::Contains("from_version"));
-    CHECK_THAT(status(R"("method":"cyclegan","steps":8,"alpha":1,"seed":0,"keyframes":5})")
-                   .message(),
-               Catch::Contains("method"));
+    CHECK_THAT(
+        status(R"("method":"cyclegan","steps":8,"alpha":1,"seed":0,"keyframes":5})").message(),
+        Catch::Contains("method"));
 }
 
 TEST_CASE("protocol: every reply kind round-trips", "[net][protocol]") {
     ModelsReply models;
-    models.models.push_back({"walk", 2, "clinic-a", std::string(64, '1'), std::string(64, '2'),
-                             123456, 1700000000000});
-    ReceiptReply receipt{"walk", 2, "clinic-a", std::string(64, '3'), std::string(64, '4'),
-                         17, std::string(64, '5'), "2026-12-12T21:30:00.123Z",
+    models.models.push_back(
+        {"walk", 2, "clinic-a", std::string(64, '1'), std::string(64, '2'), 123456, 1700000000000});
+    ReceiptReply receipt{"walk",
+                         2,
+                         "clinic-a",
+                         std::string(64, '3'),
+                         std::string(64, '4'),
+                         17,
+                         std::string(64, '5'),
+                         "2026-12-12T21:30:00.123Z",
                          std::string(128, '6')};
     std::vector<Reply> replies = {
         {1, PongReply{"clinic-a", "site", "stylebridge-coordinator 0.1.0"}, {}},
@@ -172,10 +177,10 @@ TEST_CASE("protocol: frame count and sizes are bounded before parsing", "[net][p
                Catch::Contains("exceeds the limit"));
     // A chunk bigger than a chunk is refused even when it fits in a frame.
     std::string big_chunk(kChunkBytes + 1, 'x');
-    CHECK_THAT(decode_status(encode_request(
-                                 {1, PublishChunkRequest{std::string(32, 'a'), 0}, big_chunk}))
-                   .message(),
-               Catch::Contains("chunks hold"));
+    CHECK_THAT(
+        decode_status(encode_request({1, PublishChunkRequest{std::string(32, 'a'), 0}, big_chunk}))
+            .message(),
+        Catch::Contains("chunks hold"));
 }
 
 TEST_CASE("protocol: malformed headers are refused with a reason", "[net][protocol]") {
@@ -192,9 +197,9 @@ TEST_CASE("protocol: malformed headers are refused with a reason", "[net][protoc
                Catch::Contains("outside"));
     CHECK_THAT(header_status(R"({"v":1,"kind":"launch","id":1})").message(),
                Catch::Contains("unknown request kind"));
-    CHECK_THAT(header_status(R"({"v":1,"kind":"publish-commit","id":1,"upload":"../../etc"})")
-                   .message(),
-               Catch::Contains("hex digits"));
+    CHECK_THAT(
+        header_status(R"({"v":1,"kind":"publish-commit","id":1,"upload":"../../etc"})").message(),
+        Catch::Contains("hex digits"));
     // A payload where none belongs, and none where one is needed.
     CHECK_THAT(decode_status({R"({"v":1,"kind":"ping","id":1})", "x"}).message(),
                Catch::Contains("takes no payload"));
@@ -206,8 +211,14 @@ TEST_CASE("protocol: malformed headers are refused with a reason", "[net][protoc
 
 TEST_CASE("protocol: names that could escape the registry directory are refused",
           "[net][protocol]") {
-    std::vector<std::string> bad_names = {"..", "../walk", "walk/1", "Walk", "", "-walk",
-                                          std::string(65, 'a'), std::string("wa\0lk", 5)};
+    std::vector<std::string> bad_names = {"..",
+                                          "../walk",
+                                          "walk/1",
+                                          "Walk",
+                                          "",
+                                          "-walk",
+                                          std::string(65, 'a'),
+                                          std::string("wa\0lk", 5)};
     for (const std::string& bad : bad_names) {
         INFO(bad);
         CHECK_FALSE(is_valid_name(bad));

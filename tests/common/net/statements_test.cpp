@@ -3,7 +3,6 @@
 #include "common/net/statements.h"
 
 #include <catch2/catch.hpp>
-
 #include <string>
 #include <vector>
 
@@ -75,7 +74,8 @@ TEST_CASE("statements: a transfer receipt crosses the wire with its signature in
     REQUIRE(decoded.ok());
     const auto& reply = std::get<TransferReply>(decoded->body);
     REQUIRE(reply.receipt.has_value());
-    CHECK(transfer_receipt_signature_valid(*reply.receipt, coordinator->public_identity.signing_key));
+    CHECK(
+        transfer_receipt_signature_valid(*reply.receipt, coordinator->public_identity.signing_key));
     TransferRequest asked;
     asked.from_style = "walk";
     asked.to_style = "stomp";

@@ -1,8 +1,7 @@
 #include "common/net/transport.h"
 
-#include <catch2/catch.hpp>
-
 #include <atomic>
+#include <catch2/catch.hpp>
 #include <set>
 #include <thread>
 
@@ -130,9 +129,10 @@ TEST_CASE("client: a resendable request survives the coordinator restarting unde
     CHECK(server.answered() == calls);
 }
 
-TEST_CASE("client: a request that must not be repeated reports the dropped connection, and the "
-          "next request gets through",
-          "[net][transport][fault]") {
+TEST_CASE(
+    "client: a request that must not be repeated reports the dropped connection, and the "
+    "next request gets through",
+    "[net][transport][fault]") {
     RestartingServer server;
     Client client(server.client_options());
     auto dropped = client.call(PingRequest{}, {}, 10s, /*resend_after_reconnect=*/false);

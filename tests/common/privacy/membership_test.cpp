@@ -2,7 +2,6 @@
 #include "common/privacy/membership.h"
 
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <random>
 #include <stdexcept>
@@ -46,8 +45,7 @@ TEST_CASE("membership: identical distributions give AUC 0.5, ties counted half",
     // One member above all, one tied with the top non-member: (1 + 0.5) / 2 of 2 x 1 pairs.
     CHECK(sb::privacy::roc_auc(std::vector<double>{9, 3}, std::vector<double>{3}) == 0.75);
     // Draws of one distribution: AUC near 0.5 (its standard error here is ~0.009).
-    const double auc =
-        sb::privacy::roc_auc(normal_scores(2000, 0, 1), normal_scores(2000, 0, 2));
+    const double auc = sb::privacy::roc_auc(normal_scores(2000, 0, 1), normal_scores(2000, 0, 2));
     CHECK(auc == Approx(0.5).margin(0.03));
     // A unit shift between the distributions: AUC = Phi(1 / sqrt 2) = 0.760.
     const double shifted =
@@ -77,11 +75,12 @@ TEST_CASE("membership: quantiles interpolate between order statistics", "[privac
     CHECK(sb::privacy::quantile({10, 20}, 0.25) == 12.5);
 }
 
-TEST_CASE("membership: bootstrap intervals are seeded, cover the estimate, and are exact when "
-          "separable",
-          "[privacy]") {
-    auto separable = sb::privacy::membership_test(singletons({5, 6, 7, 8}),
-                                                  singletons({1, 2, 3, 4}), 0.01);
+TEST_CASE(
+    "membership: bootstrap intervals are seeded, cover the estimate, and are exact when "
+    "separable",
+    "[privacy]") {
+    auto separable =
+        sb::privacy::membership_test(singletons({5, 6, 7, 8}), singletons({1, 2, 3, 4}), 0.01);
     REQUIRE(separable.ok());
     CHECK(separable->auc == 1.0);
     CHECK(separable->auc_interval.low == 1.0);
@@ -135,20 +134,22 @@ TEST_CASE("membership: the bootstrap resamples groups, so correlated records wid
 }
 
 TEST_CASE("membership: inputs it cannot judge are refused with the reason", "[privacy]") {
-    auto one_group = sb::privacy::membership_test(ScoredRecords{{1, 2}, {0, 0}}, singletons({1, 2}),
-                                                  0.01);
+    auto one_group =
+        sb::privacy::membership_test(ScoredRecords{{1, 2}, {0, 0}}, singletons({1, 2}), 0.01);
     REQUIRE_FALSE(one_group.ok());
     CHECK_THAT(one_group.status().message(), Catch::Contains("at least 2 groups"));
     auto mismatch =
         sb::privacy::membership_test(ScoredRecords{{1, 2, 3}, {0, 1}}, singletons({1, 2}), 0.01);
     REQUIRE_FALSE(mismatch.ok());
     CHECK_THAT(mismatch.status().message(), Catch::Contains("3 scores but 2 group ids"));
-    auto infinite = sb::privacy::membership_test(singletons({1, INFINITY}), singletons({1, 2}), 0.01);
+    auto infinite =
+        sb::privacy::membership_test(singletons({1, INFINITY}), singletons({1, 2}), 0.01);
     REQUIRE_FALSE(infinite.ok());
     CHECK_THAT(infinite.status().message(), Catch::Contains("not finite"));
     auto bad_fpr = sb::privacy::membership_test(singletons({1, 2}), singletons({1, 2}), 1.5);
     REQUIRE_FALSE(bad_fpr.ok());
     sb::privacy::BootstrapOptions few;
     few.resamples = 2;
-    CHECK_FALSE(sb::privacy::membership_test(singletons({1, 2}), singletons({1, 2}), 0.01, few).ok());
+    CHECK_FALSE(
+        sb::privacy::membership_test(singletons({1, 2}), singletons({1, 2}), 0.01, few).ok());
 }

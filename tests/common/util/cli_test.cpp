@@ -41,13 +41,15 @@ TEST_CASE("cli: usage errors say what is wrong", "[util][cli]") {
     int steps = 1;
     auto make = [&] {
         sb::cli::Command cmd("t", "t");
-        cmd.add_string("--data", "DIR", "data", &data, true).add_int("--steps", "N", "s", &steps, 1, 10);
+        cmd.add_string("--data", "DIR", "data", &data, true)
+            .add_int("--steps", "N", "s", &steps, 1, 10);
         return cmd;
     };
     CHECK(make().parse({}).message() == "missing required option --data DIR");
     CHECK(make().parse({"--data", "x", "--steps", "abc"}).message() ==
           "--steps: expected an integer, got 'abc'");
-    CHECK(make().parse({"--data", "x", "--steps", "11"}).message() == "--steps: 11 is outside [1, 10]");
+    CHECK(make().parse({"--data", "x", "--steps", "11"}).message() ==
+          "--steps: 11 is outside [1, 10]");
     CHECK(make().parse({"--data"}).message() == "--data needs a value DIR");
     CHECK(make().parse({"--bogus"}).message() == "unknown option '--bogus' (see --help)");
     auto help = make();
@@ -64,8 +66,10 @@ TEST_CASE("cli: run maps outcomes to exit codes", "[util][cli]") {
     sb::cli::Command c3("t", "t");
     CHECK(sb::cli::run("t", c3, {"--nope"}, nullptr, [] { return sb::Status(); }) == 2);
     sb::cli::Command c4("t", "t");
-    CHECK(sb::cli::run("t", c4, {}, [] { return sb::Status::invalid_argument("bad"); },
-                       [] { return sb::Status(); }) == 2);
+    CHECK(sb::cli::run(
+              "t", c4, {}, [] { return sb::Status::invalid_argument("bad"); },
+              [] { return sb::Status(); }) == 2);
     sb::cli::Command c5("t", "t");
-    CHECK(sb::cli::run("t", c5, {}, nullptr, []() -> sb::Status { throw std::runtime_error("x"); }) == 1);
+    CHECK(sb::cli::run("t", c5, {}, nullptr,
+                       []() -> sb::Status { throw std::runtime_error("x"); }) == 1);
 }

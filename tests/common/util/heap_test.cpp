@@ -3,7 +3,6 @@
 #include <sys/resource.h>
 
 #include <catch2/catch.hpp>
-
 #include <cstdlib>
 #include <vector>
 
@@ -30,12 +29,13 @@ void allocate_touch_free(int blocks, size_t bytes) {
 
 }  // namespace
 
-TEST_CASE("heap: after configure_heap_for_tensors, freed tensor-sized blocks are reused without "
-          "page faults",
-          "[util]") {
+TEST_CASE(
+    "heap: after configure_heap_for_tensors, freed tensor-sized blocks are reused without "
+    "page faults",
+    "[util]") {
     REQUIRE(sb::util::configure_heap_for_tensors());
     constexpr int kBlocks = 16;
-    constexpr size_t kBytes = 1 << 20;  // 16 x 1 MiB = 4096 pages per round
+    constexpr size_t kBytes = 1 << 20;     // 16 x 1 MiB = 4096 pages per round
     allocate_touch_free(kBlocks, kBytes);  // first round: the heap grows, pages fault in once
     const long before = minor_faults();
     for (int round = 0; round < 4; ++round) allocate_touch_free(kBlocks, kBytes);

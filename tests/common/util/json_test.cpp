@@ -1,9 +1,9 @@
 #include "common/util/json.h"
-#include "common/util/utf8.h"
 
 #include <catch2/catch.hpp>
-
 #include <string>
+
+#include "common/util/utf8.h"
 
 using sb::json::parse;
 using sb::json::Value;
@@ -34,9 +34,26 @@ TEST_CASE("json: integers stay exact, doubles round-trip bit for bit", "[util][j
 
 TEST_CASE("json: refuses malformed and hostile documents with a position", "[util][json]") {
     const char* bad[] = {
-        "",  "{", "[1,]", "{\"a\":1,}", "{\"a\" 1}", "01", "1.", "-", "NaN", "Infinity",
-        "\"abc", "\"\\x\"", "\"\\ud800\"", "\"\x01\"", "[1] 2", "{\"a\":1,\"a\":2}", "tru",
-        "\"\xff\"", "\"\xc0\xaf\"", "1e999",
+        "",
+        "{",
+        "[1,]",
+        "{\"a\":1,}",
+        "{\"a\" 1}",
+        "01",
+        "1.",
+        "-",
+        "NaN",
+        "Infinity",
+        "\"abc",
+        "\"\\x\"",
+        "\"\\ud800\"",
+        "\"\x01\"",
+        "[1] 2",
+        "{\"a\":1,\"a\":2}",
+        "tru",
+        "\"\xff\"",
+        "\"\xc0\xaf\"",
+        "1e999",
     };
     for (const char* text : bad) {
         INFO(text);
@@ -101,7 +118,9 @@ TEST_CASE("json: dump writes valid UTF-8 whatever bytes a string holds", "[util]
     REQUIRE(back.ok());
     const std::string& s = back->as_object().at("k").as_string();
     CHECK(s.find("\xc3\xa9\xe2\x82\xac") != std::string::npos);
-    CHECK(s.rfind("a\xef\xbf\xbd" "b", 0) == 0);
+    CHECK(s.rfind("a\xef\xbf\xbd"
+                  "b",
+                  0) == 0);
     for (size_t i = 0; i < s.size();) {
         size_t n = sb::util::utf8_sequence_length(s, i);
         REQUIRE(n > 0);

@@ -1,7 +1,6 @@
 #include "common/util/progress.h"
 
 #include <catch2/catch.hpp>
-
 #include <chrono>
 #include <cstdio>
 #include <string>

@@ -38,16 +38,16 @@ TEST_CASE("bulk manifest: columns in any order, quoting, comments, defaults", "[
 TEST_CASE("bulk manifest: every malformed line is named with its line", "[coordinator]") {
     const auto m = parse_bulk_manifest(
         "input,from,to,method,output\n"
-        "a.bvh,happy,tired,,\n"             // 2: fine
-        "b.bvh,happy,tired,\n"              // 3: 4 fields
-        "c.bvh,happy,tired,fast,\n"         // 4: unknown method
-        "\"d.bvh,happy,tired,,\n"           // 5: unterminated quote
-        "e.bvh,happy,tired,,../e.bvh\n"     // 6: output with a directory
-        "f.bvh,happy,tired,,f.txt\n"        // 7: output not .bvh
-        "a.bvh,happy,tired,kmcg,\n"         // 8: same output as line 2
-        ",happy,tired,,\n"                  // 9: no input
-        "g.bvh,happy,TIRED,,\n"             // 10: style name
-        "h\"x.bvh,happy,tired,,\n",         // 11: quote in an unquoted field
+        "a.bvh,happy,tired,,\n"          // 2: fine
+        "b.bvh,happy,tired,\n"           // 3: 4 fields
+        "c.bvh,happy,tired,fast,\n"      // 4: unknown method
+        "\"d.bvh,happy,tired,,\n"        // 5: unterminated quote
+        "e.bvh,happy,tired,,../e.bvh\n"  // 6: output with a directory
+        "f.bvh,happy,tired,,f.txt\n"     // 7: output not .bvh
+        "a.bvh,happy,tired,kmcg,\n"      // 8: same output as line 2
+        ",happy,tired,,\n"               // 9: no input
+        "g.bvh,happy,TIRED,,\n"          // 10: style name
+        "h\"x.bvh,happy,tired,,\n",      // 11: quote in an unquoted field
         "m.csv", "");
     REQUIRE(m.errors.size() == 9);
     CHECK(m.errors[0] == "m.csv:3: expected 5 fields (input,from,to,method,output), found 4");

@@ -3,7 +3,6 @@
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
-
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
@@ -64,7 +63,7 @@ struct BulkFixture {
     fs::path manifest = dir / "jobs" / "manifest.csv";
     fs::path out = dir / "out";
     struct Row {
-        std::string input;   // relative to the manifest's directory
+        std::string input;  // relative to the manifest's directory
         std::string from;
         std::string to;
         std::string method;  // empty: the command's default (kmcg)
@@ -376,10 +375,9 @@ TEST_CASE("bulk transfer: a malformed manifest is refused line by line and nothi
                             << "d.bvh,Happy!,tired,\n"
                             << "a.bvh,happy,tired,vanilla\n";
     const fs::path out = dir / "out";
-    const auto result =
-        run_process({executable("coordinator").string(), "transfer", "--store",
-                     (dir / "store").string(), "--batch", manifest.string(), "--out",
-                     out.string()});
+    const auto result = run_process({executable("coordinator").string(), "transfer", "--store",
+                                     (dir / "store").string(), "--batch", manifest.string(),
+                                     "--out", out.string()});
     INFO(result.err);
     CHECK(result.exit_code == 1);
     const std::string m = manifest.string();

@@ -1,8 +1,7 @@
 // The federation commands as a user runs them: keygen, init, sites, styles, models, audit.
-#include <catch2/catch.hpp>
-
 #include <sys/stat.h>
 
+#include <catch2/catch.hpp>
 #include <fstream>
 #include <regex>
 
@@ -82,14 +81,17 @@ TEST_CASE("cli: the allowlist refuses bad names, duplicates and unknown roles",
     REQUIRE(net::write_identity(dir / "a", "site", *identity).ok());
     auto pub = (dir / "a" / "site.pub").string();
 
-    auto bad_name = coordinator({"sites", "add", "--store", store, "--name", "../evil", "--pub", pub});
+    auto bad_name =
+        coordinator({"sites", "add", "--store", store, "--name", "../evil", "--pub", pub});
     CHECK(bad_name.exit_code == 2);
     auto bad_role = coordinator(
         {"sites", "add", "--store", store, "--name", "a", "--pub", pub, "--role", "admin"});
     CHECK(bad_role.exit_code == 2);
     CHECK_THAT(bad_role.err, Catch::Contains("role must be 'site', 'client' or 'worker'"));
 
-    REQUIRE(coordinator({"sites", "add", "--store", store, "--name", "a", "--pub", pub}).exit_code == 0);
+    REQUIRE(
+        coordinator({"sites", "add", "--store", store, "--name", "a", "--pub", pub}).exit_code ==
+        0);
     auto same_key = coordinator({"sites", "add", "--store", store, "--name", "b", "--pub", pub});
     CHECK(same_key.exit_code == 1);
     CHECK_THAT(same_key.err, Catch::Contains("already registered as 'a'"));
@@ -100,7 +102,8 @@ TEST_CASE("cli: the allowlist refuses bad names, duplicates and unknown roles",
     CHECK(unknown.exit_code == 1);
     CHECK_THAT(unknown.err, Catch::Contains("no site or client named"));
 
-    auto assign = coordinator({"styles", "assign", "--store", store, "--style", "walk", "--site", "a"});
+    auto assign =
+        coordinator({"styles", "assign", "--store", store, "--style", "walk", "--site", "a"});
     CHECK(assign.exit_code == 1);  // revoked sites cannot be given styles
     auto not_a_store = coordinator({"models", "--store", (dir / "nowhere").string()});
     CHECK(not_a_store.exit_code == 1);
@@ -127,11 +130,11 @@ TEST_CASE("cli: audit verify names the edited record and audit report lists oper
     CHECK(report->find("records")->as_int() == 3);
     std::string last_hash = report->find("last_hash")->as_string();
 
-    auto receipt = coordinator(
-        {"audit", "verify", "--store", store.string(), "--expect", "3:" + last_hash});
+    auto receipt =
+        coordinator({"audit", "verify", "--store", store.string(), "--expect", "3:" + last_hash});
     CHECK(receipt.exit_code == 0);
-    auto wrong_receipt = coordinator(
-        {"audit", "verify", "--store", store.string(), "--expect", "2:" + last_hash});
+    auto wrong_receipt =
+        coordinator({"audit", "verify", "--store", store.string(), "--expect", "2:" + last_hash});
     CHECK(wrong_receipt.exit_code == 1);
     CHECK_THAT(wrong_receipt.err, Catch::Contains("rewritten"));
 
@@ -159,5 +162,6 @@ TEST_CASE("cli: audit verify names the edited record and audit report lists oper
     }
     auto broken = coordinator({"audit", "verify", "--store", store.string()});
     CHECK(broken.exit_code == 1);
-    CHECK_THAT(broken.err, Catch::Contains("line 2 (seq 2)") && Catch::Contains("hash does not match"));
+    CHECK_THAT(broken.err,
+               Catch::Contains("line 2 (seq 2)") && Catch::Contains("hash does not match"));
 }

@@ -1,8 +1,7 @@
 // The server's threads: a slow transfer on a worker never holds up a publish or a listing, and
 // a bounded queue turns excess transfers away as busy.
-#include <catch2/catch.hpp>
-
 #include <atomic>
+#include <catch2/catch.hpp>
 #include <future>
 #include <mutex>
 
@@ -10,9 +9,9 @@
 #include "common/net/uploader.h"
 #include "common/util/fs.h"
 #include "coordinator/server/bundle_validation.h"
+#include "coordinator/server/transfer_service.h"
 #include "coordinator/store/registry.h"
 #include "coordinator/store/store.h"
-#include "coordinator/server/transfer_service.h"
 #include "tests/coordinator/federation/server_fixture.h"
 #include "tests/coordinator/federation/walk_models.h"
 
@@ -66,8 +65,9 @@ Result<net::UploadResult> publish_model(test::ServerFixture& server, const test:
 
 }  // namespace
 
-TEST_CASE("server: a slow transfer does not block publishing or listing and excess transfers are busy",
-          "[coordinator][federation][integration]") {
+TEST_CASE(
+    "server: a slow transfer does not block publishing or listing and excess transfers are busy",
+    "[coordinator][federation][integration]") {
     test::TempDir dir;
     test::ServerFixture server;
     auto a = server.add_peer("clinic-a", coord::Role::kSite);
@@ -79,15 +79,16 @@ TEST_CASE("server: a slow transfer does not block publishing or listing and exce
     // go: what runs beside it is decided by the test, not by how fast the machine is.
     Gate started;
     Gate release;
-    server.start(coord::make_bundle_validator(),
-                 [&](const net::TransferRequest& request, std::string_view bvh,
-                     const coord::RegistryEntry& from, const coord::RegistryEntry& to,
-                     const coord::TransferControl& control) {
-                     started.open();
-                     release.wait();
-                     return transfers.run(request, bvh, from, to, control);
-                 },
-                 /*workers=*/1, /*transfer_queue=*/0);
+    server.start(
+        coord::make_bundle_validator(),
+        [&](const net::TransferRequest& request, std::string_view bvh,
+            const coord::RegistryEntry& from, const coord::RegistryEntry& to,
+            const coord::TransferControl& control) {
+            started.open();
+            release.wait();
+            return transfers.run(request, bvh, from, to, control);
+        },
+        /*workers=*/1, /*transfer_queue=*/0);
     test::write_walk_model(dir / "stomp", "stomp", 1);
     test::write_walk_model(dir / "glide", "glide", 2);
     REQUIRE(publish_model(server, a, dir / "stomp").ok());

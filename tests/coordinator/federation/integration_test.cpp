@@ -1,12 +1,10 @@
 // End to end on 127.0.0.1: `coordinator serve` as its own process, three sites publishing with
 // `site_trainer publish`, a client transferring remotely, and every fault case against the
 // running server; then `kill -9` during an upload.
-#include <catch2/catch.hpp>
-
 #include <signal.h>
-
 #include <torch/torch.h>
 
+#include <catch2/catch.hpp>
 #include <fstream>
 #include <random>
 #include <thread>
@@ -17,14 +15,14 @@
 #include "common/model/model_dir.h"
 #include "common/motion/bvh.h"
 #include "common/net/identity.h"
-#include "common/net/transport.h"
 #include "common/net/statements.h"
+#include "common/net/transport.h"
 #include "common/net/uploader.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
-#include "coordinator/store/registry.h"
 #include "coordinator/client/remote_transfer.h"
+#include "coordinator/store/registry.h"
 #include "coordinator/store/store.h"
 #include "tests/coordinator/federation/process.h"
 #include "tests/coordinator/federation/walk_models.h"
@@ -88,11 +86,12 @@ public:
         return net::Client(options);
     }
 
-    test::ProcessResult publish(const std::filesystem::path& model, const std::filesystem::path& keys) {
-        return run("site_trainer", {"publish", "--model", model.string(), "--key",
-                                    (keys / "site.key").string(), "--coordinator", endpoint_,
-                                    "--coordinator-key", coord::StorePaths{store_}.public_key().string(),
-                                    "--json"});
+    test::ProcessResult publish(const std::filesystem::path& model,
+                                const std::filesystem::path& keys) {
+        return run("site_trainer",
+                   {"publish", "--model", model.string(), "--key", (keys / "site.key").string(),
+                    "--coordinator", endpoint_, "--coordinator-key",
+                    coord::StorePaths{store_}.public_key().string(), "--json"});
     }
 
     std::vector<coord::RegistryEntry> models() const {
@@ -212,9 +211,10 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
         CHECK(receipt->find("style")->as_string() == s.style);
         CHECK(receipt->find("version")->as_int() == 1);
         CHECK(receipt->find("site")->as_string() == s.site);
-        auto verify = run("coordinator", {"audit", "verify", "--store", d.store().string(), "--expect",
-                                          std::to_string(receipt->find("audit_seq")->as_int()) + ":" +
-                                              receipt->find("audit_hash")->as_string()});
+        auto verify =
+            run("coordinator", {"audit", "verify", "--store", d.store().string(), "--expect",
+                                std::to_string(receipt->find("audit_seq")->as_int()) + ":" +
+                                    receipt->find("audit_hash")->as_string()});
         CHECK(verify.exit_code == 0);
     }
     REQUIRE(d.models().size() == 3);
@@ -247,9 +247,10 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
         options.seed = 3;
         auto input = motion::parse_bvh(motion, "walk");
         REQUIRE(input.ok());
-        auto local = diffusion::transfer_motion({"stomp", source->denoiser, &source->layout, &source->standardization},
-                                                {"glide", target->denoiser, &target->layout, &target->standardization},
-                                                *input, options);
+        auto local = diffusion::transfer_motion(
+            {"stomp", source->denoiser, &source->layout, &source->standardization},
+            {"glide", target->denoiser, &target->layout, &target->standardization}, *input,
+            options);
         REQUIRE(local.ok());
         auto local_text = motion::format_bvh(*local);
         REQUIRE(local_text.ok());
@@ -283,37 +284,44 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
         CHECK(std::filesystem::is_empty(coord::StorePaths{d.store()}.uploads()));
     };
     const auto& stomp = sites[0];
-    refused_with(upload(d, a, crafted(stomp.model, a, "clinic-a", [](Bundle& x) {
-                     x.weights[x.weights.size() / 2] ^= 0x20;
-                 })),
+    refused_with(upload(d, a,
+                        crafted(stomp.model, a, "clinic-a",
+                                [](Bundle& x) { x.weights[x.weights.size() / 2] ^= 0x20; })),
                  "differs from the manifest's weights_sha256");
     {
         auto flipped = crafted(stomp.model, a, "clinic-a");
         flipped.manifest[flipped.manifest.size() / 3] ^= 0x02;  // after signing
         refused_with(upload(d, a, flipped), "manifest.sig does not verify");
     }
-    refused_with(upload(d, a, crafted(stomp.model, a, "clinic-a", [](Bundle& x) {
-                     auto manifest = model::parse_manifest(x.manifest);
-                     REQUIRE(manifest.ok());
-                     auto tensors = bundle::deserialize_tensors(x.weights);
-                     REQUIRE(tensors.ok());
-                     (*tensors)["exfiltrated.clip"] = torch::randn({150, 3});
-                     x.weights = *bundle::serialize_tensors(*tensors);
-                     x.manifest = fix_digest(x.manifest, x.weights);
-                 })),
+    refused_with(upload(d, a,
+                        crafted(stomp.model, a, "clinic-a",
+                                [](Bundle& x) {
+                                    auto manifest = model::parse_manifest(x.manifest);
+                                    REQUIRE(manifest.ok());
+                                    auto tensors = bundle::deserialize_tensors(x.weights);
+                                    REQUIRE(tensors.ok());
+                                    (*tensors)["exfiltrated.clip"] = torch::randn({150, 3});
+                                    x.weights = *bundle::serialize_tensors(*tensors);
+                                    x.manifest = fix_digest(x.manifest, x.weights);
+                                })),
                  "unexpected tensor 'exfiltrated.clip'");
-    refused_with(upload(d, a, crafted(stomp.model, a, "clinic-a", [](Bundle& x) {
-                     auto tensors = bundle::deserialize_tensors(x.weights);
-                     REQUIRE(tensors.ok());
-                     auto& t = tensors->begin()->second;
-                     t = torch::cat({t.flatten(), torch::zeros({4})});
-                     x.weights = *bundle::serialize_tensors(*tensors);
-                     x.manifest = fix_digest(x.manifest, x.weights);
-                 })),
+    refused_with(upload(d, a,
+                        crafted(stomp.model, a, "clinic-a",
+                                [](Bundle& x) {
+                                    auto tensors = bundle::deserialize_tensors(x.weights);
+                                    REQUIRE(tensors.ok());
+                                    auto& t = tensors->begin()->second;
+                                    t = torch::cat({t.flatten(), torch::zeros({4})});
+                                    x.weights = *bundle::serialize_tensors(*tensors);
+                                    x.manifest = fix_digest(x.manifest, x.weights);
+                                })),
                  "has shape");
-    refused_with(upload(d, a, crafted(stomp.model, a, "clinic-a", [](Bundle& x) {
-                     x.manifest.insert(x.manifest.find('{') + 1, "\n  \"free_text\": \"raw frames follow\",");
-                 })),
+    refused_with(upload(d, a,
+                        crafted(stomp.model, a, "clinic-a",
+                                [](Bundle& x) {
+                                    x.manifest.insert(x.manifest.find('{') + 1,
+                                                      "\n  \"free_text\": \"raw frames follow\",");
+                                })),
                  "free_text");
     refused_with(upload(d, b, crafted(stomp.model, b, "clinic-b")), "belongs to site 'clinic-a'");
     {
@@ -338,8 +346,9 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
     }
 
     // A revoked site's next publish is refused.
-    REQUIRE(run("coordinator", {"sites", "revoke", "--store", d.store().string(), "--name", "clinic-c"})
-                .exit_code == 0);
+    REQUIRE(
+        run("coordinator", {"sites", "revoke", "--store", d.store().string(), "--name", "clinic-c"})
+            .exit_code == 0);
     test::write_walk_model(d.dir() / "model-shuffle-2", "shuffle", 99);
     auto revoked = d.publish(d.dir() / "model-shuffle-2", c);
     CHECK(revoked.exit_code == 1);
@@ -373,11 +382,21 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
         for (int i = 0; i < total; ++i) {
             std::vector<std::string> frames;
             switch (i % 5) {
-                case 0: frames = {std::string(1 + rng() % 200, static_cast<char>(rng()))}; break;
-                case 1: frames = {R"({"v":1,"kind":"publish-begin","id":1,"style":"stomp"})"}; break;
-                case 2: frames = {"{}", "a", "b"}; break;
-                case 3: frames = {std::string(net::kMaxHeaderBytes + 1, ' ')}; break;
-                default: frames = {R"({"v":1,"kind":"transfer","id":2})", std::string(1000, 'x')}; break;
+                case 0:
+                    frames = {std::string(1 + rng() % 200, static_cast<char>(rng()))};
+                    break;
+                case 1:
+                    frames = {R"({"v":1,"kind":"publish-begin","id":1,"style":"stomp"})"};
+                    break;
+                case 2:
+                    frames = {"{}", "a", "b"};
+                    break;
+                case 3:
+                    frames = {std::string(net::kMaxHeaderBytes + 1, ' ')};
+                    break;
+                default:
+                    frames = {R"({"v":1,"kind":"transfer","id":2})", std::string(1000, 'x')};
+                    break;
             }
             for (size_t f = 0; f < frames.size(); ++f) {
                 raw.send(zmq::buffer(frames[f]),
@@ -400,7 +419,8 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
 
     // The audit log verifies and says what crossed the boundary.
     REQUIRE(run("coordinator", {"audit", "verify", "--store", d.store().string()}).exit_code == 0);
-    auto report_run = run("coordinator", {"audit", "report", "--store", d.store().string(), "--json"});
+    auto report_run =
+        run("coordinator", {"audit", "report", "--store", d.store().string(), "--json"});
     REQUIRE(report_run.exit_code == 0);
     auto report = json::parse(report_run.out);
     REQUIRE(report.ok());
@@ -422,7 +442,8 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
     CHECK_FALSE(std::filesystem::exists(coord::StorePaths{d.store()}.serve_endpoint()));
     // The refused handshakes (a stranger's, a revoked site's) are one summary, written at the
     // latest at shutdown.
-    auto final_run = run("coordinator", {"audit", "report", "--store", d.store().string(), "--json"});
+    auto final_run =
+        run("coordinator", {"audit", "report", "--store", d.store().string(), "--json"});
     REQUIRE(final_run.exit_code == 0);
     auto final_report = json::parse(final_run.out);
     REQUIRE(final_report.ok());
@@ -458,13 +479,15 @@ TEST_CASE("federation: kill -9 of the coordinator during an upload loses nothing
     upload_thread = std::thread([&] { result = upload(d, a, next, 64 << 10, progress); });
     // Wait for the kill, check the registry while the coordinator is down, restart it.
     auto deadline = std::chrono::steady_clock::now() + 60s;
-    while (!killed && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(10ms);
+    while (!killed && std::chrono::steady_clock::now() < deadline)
+        std::this_thread::sleep_for(10ms);
     REQUIRE(killed);
     REQUIRE(d.process().wait(10s) == 128 + SIGKILL);
     auto during = d.models();
     REQUIRE(during.size() == 1);  // no partial bundle visible
     CHECK(during[0].weights_sha256 == earlier[0].weights_sha256);
-    CHECK_FALSE(std::filesystem::is_empty(coord::StorePaths{d.store()}.uploads()));  // staged bytes kept
+    CHECK_FALSE(
+        std::filesystem::is_empty(coord::StorePaths{d.store()}.uploads()));  // staged bytes kept
     // The crash also left a torn audit record (a power cut mid-append): serve must repair it.
     {
         std::ofstream log(coord::StorePaths{d.store()}.audit_log(), std::ios::app);
@@ -508,7 +531,8 @@ TEST_CASE("federation: kill -9 of the coordinator during an upload loses nothing
             accepted_bytes += static_cast<uint64_t>(r.entry.detail.at("bytes").as_int());
         }
     }
-    const uint64_t stream_bytes = next.manifest.size() + next.signature.size() + next.weights.size();
+    const uint64_t stream_bytes =
+        next.manifest.size() + next.signature.size() + next.weights.size();
     CHECK(accepted_bytes >= stream_bytes);
     CHECK(accepted_bytes <= stream_bytes + 2 * (64 << 10));
     d.process().signal(SIGTERM);
@@ -640,8 +664,8 @@ TEST_CASE("federation: coordinator transfer --connect writes what --store writes
     CHECK(read(out) == remote_bvh);
 
     // Every option of a local transfer travels: the remote bytes equal the local ones.
-    const std::vector<std::string> tuned = {"--blend", "3", "--keyframe-restyle", "0",
-                                            "--renoise", "400", "--path-guidance", "1.5"};
+    const std::vector<std::string> tuned = {"--blend",   "3",   "--keyframe-restyle", "0",
+                                            "--renoise", "400", "--path-guidance",    "1.5"};
     auto remote_tuned = transfer(d.dir() / "remote-tuned.bvh", remote, tuned);
     INFO(remote_tuned.err);
     REQUIRE(remote_tuned.exit_code == 0);
@@ -658,9 +682,10 @@ TEST_CASE("federation: coordinator transfer --connect writes what --store writes
     CHECK(d.process().wait(20s) == 0);
 }
 
-TEST_CASE("federation: the receipts and heads peers keep verify with audit verify --expect, "
-          "edited or foreign ones are refused",
-          "[coordinator][federation][integration][receipt]") {
+TEST_CASE(
+    "federation: the receipts and heads peers keep verify with audit verify --expect, "
+    "edited or foreign ones are refused",
+    "[coordinator][federation][integration][receipt]") {
     Deployment d;
     auto a = d.add("clinic-a", "site");
     auto viewer = d.add("viewer", "client");
@@ -689,11 +714,27 @@ TEST_CASE("federation: the receipts and heads peers keep verify with audit verif
     write(motion_path, test::walk_bvh(60));
     auto transfer = [&](const std::string& coordinator_key, const std::filesystem::path& out,
                         const std::filesystem::path& receipt) {
-        return run("coordinator",
-                   {"transfer", "--connect", d.endpoint(), "--key", (viewer / "site.key").string(),
-                    "--coordinator-key", coordinator_key, "--from", "stomp", "--to", "stomp",
-                    "--motion", motion_path.string(), "--out", out.string(), "--receipt",
-                    receipt.string(), "--method", "vanilla", "--steps", "2"});
+        return run("coordinator", {"transfer",
+                                   "--connect",
+                                   d.endpoint(),
+                                   "--key",
+                                   (viewer / "site.key").string(),
+                                   "--coordinator-key",
+                                   coordinator_key,
+                                   "--from",
+                                   "stomp",
+                                   "--to",
+                                   "stomp",
+                                   "--motion",
+                                   motion_path.string(),
+                                   "--out",
+                                   out.string(),
+                                   "--receipt",
+                                   receipt.string(),
+                                   "--method",
+                                   "vanilla",
+                                   "--steps",
+                                   "2"});
     };
     const auto transfer_receipt = d.dir() / "transfer-receipt.json";
     auto transferred = transfer(pub, d.dir() / "out.bvh", transfer_receipt);
@@ -783,8 +824,8 @@ TEST_CASE("federation: the receipts and heads peers keep verify with audit verif
     net::PublicIdentity mixed = d.coordinator_key();
     mixed.signing_key = other->public_identity.signing_key;
     write(d.dir() / "mixed.pub", net::public_identity_to_json(mixed));
-    auto unchecked = transfer((d.dir() / "mixed.pub").string(), d.dir() / "never.bvh",
-                              d.dir() / "never.json");
+    auto unchecked =
+        transfer((d.dir() / "mixed.pub").string(), d.dir() / "never.bvh", d.dir() / "never.json");
     CHECK(unchecked.exit_code == 1);
     CHECK_THAT(unchecked.err, Catch::Contains("receipt"));
     CHECK_FALSE(std::filesystem::exists(d.dir() / "never.bvh"));

@@ -1,7 +1,5 @@
 #include "tests/coordinator/federation/process.h"
 
-#include "tests/test_support.h"
-
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -12,6 +10,8 @@
 #include <sstream>
 #include <stdexcept>
 #include <thread>
+
+#include "tests/test_support.h"
 
 namespace sb::test {
 

@@ -1,9 +1,9 @@
 // Publishing through a real coordinator on 127.0.0.1: what is accepted, every way a bundle is
 // refused (with the reason in the reply and in the audit log, nothing stored), and resuming an
 // upload across a coordinator restart.
-#include <catch2/catch.hpp>
-
 #include <torch/torch.h>
+
+#include <catch2/catch.hpp>
 
 #include "common/audit/audit_log.h"
 #include "common/bundle/bundle_check.h"
@@ -89,14 +89,16 @@ TEST_CASE("publish: a site's bundle is stored as the next version with a signed 
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start(coord::make_bundle_validator());
 
-    auto first = test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1));
+    auto first =
+        test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1));
     REQUIRE(first.ok());
     CHECK(first->receipt.style == "stomp");
     CHECK(first->receipt.version == 1);
     CHECK(first->receipt.site == "clinic-a");
     CHECK(net::receipt_signature_valid(first->receipt, server.coordinator_key().signing_key));
 
-    auto second = test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 2));
+    auto second =
+        test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 2));
     REQUIRE(second.ok());
     CHECK(second->receipt.version == 2);
 
@@ -126,7 +128,8 @@ TEST_CASE("publish: tampered bundles are refused with a reason, nothing stored",
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start(coord::make_bundle_validator());
-    REQUIRE(test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
+    REQUIRE(
+        test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
     const size_t before = model_count(server);
 
     SECTION("a flipped byte in the weights") {
@@ -148,7 +151,8 @@ TEST_CASE("publish: tampered bundles are refused with a reason, nothing stored",
         auto weights = test::random_weights(manifest->architecture, 2);
         weights["extra.hidden_data"] = torch::ones({128}, torch::kFloat32);
         b.weights = *bundle::serialize_tensors(weights);
-        edit_manifest(b, site, [&](model::Manifest& m) { m.weights_sha256 = util::sha256_hex(b.weights); });
+        edit_manifest(b, site,
+                      [&](model::Manifest& m) { m.weights_sha256 = util::sha256_hex(b.weights); });
         require_refused(server, test::publish_bundle(server, site, b), "publish-commit",
                         "unexpected tensor 'extra.hidden_data'", before);
     }
@@ -160,26 +164,30 @@ TEST_CASE("publish: tampered bundles are refused with a reason, nothing stored",
         auto& victim = weights.begin()->second;
         victim = torch::cat({victim.flatten(), torch::zeros({8})}).contiguous();
         b.weights = *bundle::serialize_tensors(weights);
-        edit_manifest(b, site, [&](model::Manifest& m) { m.weights_sha256 = util::sha256_hex(b.weights); });
-        require_refused(server, test::publish_bundle(server, site, b), "publish-commit", "has shape", before);
+        edit_manifest(b, site,
+                      [&](model::Manifest& m) { m.weights_sha256 = util::sha256_hex(b.weights); });
+        require_refused(server, test::publish_bundle(server, site, b), "publish-commit",
+                        "has shape", before);
     }
     SECTION("a manifest with extra free-text payload") {
         auto b = test::make_signed_bundle(dir, site, "stomp", 2);
         b.manifest.insert(b.manifest.find('{') + 1, "\n  \"comment\": \"gait of patient 0042\",");
         resign(b, site);
-        require_refused(server, test::publish_bundle(server, site, b), "publish-commit", "comment", before);
+        require_refused(server, test::publish_bundle(server, site, b), "publish-commit", "comment",
+                        before);
     }
     SECTION("a manifest padded with whitespace") {
         auto b = test::make_signed_bundle(dir, site, "stomp", 2);
         b.manifest += std::string(300, ' ');
         resign(b, site);
-        require_refused(server, test::publish_bundle(server, site, b), "publish-commit", "canonical", before);
+        require_refused(server, test::publish_bundle(server, site, b), "publish-commit",
+                        "canonical", before);
     }
     SECTION("a manifest naming another site") {
         auto b = test::make_signed_bundle(dir, site, "stomp", 2);
         edit_manifest(b, site, [](model::Manifest& m) { m.site = "clinic-b"; });
-        require_refused(server, test::publish_bundle(server, site, b), "publish-commit", "names site 'clinic-b'",
-                        before);
+        require_refused(server, test::publish_bundle(server, site, b), "publish-commit",
+                        "names site 'clinic-b'", before);
     }
     SECTION("a style that differs from the declared one") {
         auto b = test::make_signed_bundle(dir, site, "other", 2);
@@ -190,7 +198,8 @@ TEST_CASE("publish: tampered bundles are refused with a reason, nothing stored",
     REQUIRE(server.stop().ok());
 }
 
-TEST_CASE("publish: a site cannot publish another site's style", "[coordinator][federation][publish][fault]") {
+TEST_CASE("publish: a site cannot publish another site's style",
+          "[coordinator][federation][publish][fault]") {
     test::TempDir dir;
     test::ServerFixture server;
     auto a = server.add_peer("clinic-a", coord::Role::kSite);
@@ -199,8 +208,9 @@ TEST_CASE("publish: a site cannot publish another site's style", "[coordinator][
     REQUIRE(test::publish_bundle(server, a, test::make_signed_bundle(dir, a, "stomp", 1)).ok());
 
     // First publisher owns the style.
-    require_refused(server, test::publish_bundle(server, b, test::make_signed_bundle(dir, b, "stomp", 2)), "publish-begin",
-                    "belongs to site 'clinic-a' (first published by it)", 1);
+    require_refused(server,
+                    test::publish_bundle(server, b, test::make_signed_bundle(dir, b, "stomp", 2)),
+                    "publish-begin", "belongs to site 'clinic-a' (first published by it)", 1);
 
     // An operator assignment wins over being first.
     coord::StorePaths paths{server.store()};
@@ -208,15 +218,17 @@ TEST_CASE("publish: a site cannot publish another site's style", "[coordinator][
     REQUIRE(styles.ok());
     styles->assigned["limp"] = "clinic-b";
     REQUIRE(coord::write_style_assignments(paths.styles(), *styles).ok());
-    require_refused(server, test::publish_bundle(server, a, test::make_signed_bundle(dir, a, "limp", 3)), "publish-begin",
-                    "belongs to site 'clinic-b' (assigned by the operator)", 1);
+    require_refused(server,
+                    test::publish_bundle(server, a, test::make_signed_bundle(dir, a, "limp", 3)),
+                    "publish-begin", "belongs to site 'clinic-b' (assigned by the operator)", 1);
     auto assigned = test::publish_bundle(server, b, test::make_signed_bundle(dir, b, "limp", 4));
     REQUIRE(assigned.ok());
     CHECK(assigned->receipt.version == 1);
     REQUIRE(server.stop().ok());
 }
 
-TEST_CASE("publish: a replayed or old bundle is refused", "[coordinator][federation][publish][fault]") {
+TEST_CASE("publish: a replayed or old bundle is refused",
+          "[coordinator][federation][publish][fault]") {
     test::TempDir dir;
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
@@ -233,23 +245,28 @@ TEST_CASE("publish: a replayed or old bundle is refused", "[coordinator][federat
     // A bundle signed before the last accepted one (new weights, old time).
     auto stale = test::make_signed_bundle(dir, site, "stomp", 3);
     edit_manifest(stale, site, [&](model::Manifest& m) { m.published_at = 1600000000000; });
-    require_refused(server, test::publish_bundle(server, site, stale), "publish-commit", "stale bundle", 2);
+    require_refused(server, test::publish_bundle(server, site, stale), "publish-commit",
+                    "stale bundle", 2);
 
     // A bundle "from the future" (a wrong clock) is refused rather than locking the site out.
     auto future = test::make_signed_bundle(dir, site, "stomp", 4);
     edit_manifest(future, site, [&](model::Manifest& m) { m.published_at = 4102444800000; });
-    require_refused(server, test::publish_bundle(server, site, future), "publish-commit", "in the future", 2);
+    require_refused(server, test::publish_bundle(server, site, future), "publish-commit",
+                    "in the future", 2);
     REQUIRE(server.stop().ok());
 }
 
-TEST_CASE("publish: a revoked site's next publish is refused", "[coordinator][federation][publish][fault]") {
+TEST_CASE("publish: a revoked site's next publish is refused",
+          "[coordinator][federation][publish][fault]") {
     test::TempDir dir;
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start(coord::make_bundle_validator());
-    REQUIRE(test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
+    REQUIRE(
+        test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
     REQUIRE(coord::revoke_site(coord::StorePaths{server.store()}.sites(), "clinic-a").ok());
-    auto refused = test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 2));
+    auto refused =
+        test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 2));
     REQUIRE_FALSE(refused.ok());
     CHECK(refused.status().code() == StatusCode::kPermissionDenied);
     CHECK(model_count(server) == 1);
@@ -279,8 +296,9 @@ TEST_CASE("publish: an upload resumes where the staged bytes end after a coordin
         REQUIRE(started.ok());
         auto upload = std::get<net::UploadReply>(started->body).upload;
         for (size_t offset = 0; offset < half; offset += chunk) {
-            REQUIRE(client.call(net::PublishChunkRequest{upload, offset},
-                                std::string_view(stream).substr(offset, chunk), 5s, true)
+            REQUIRE(client
+                        .call(net::PublishChunkRequest{upload, offset},
+                              std::string_view(stream).substr(offset, chunk), 5s, true)
                         .ok());
         }
     }

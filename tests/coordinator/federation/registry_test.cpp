@@ -1,12 +1,12 @@
 // The registry's publishing side and the upload staging area, on real files.
-#include <catch2/catch.hpp>
+#include "coordinator/store/registry.h"
 
+#include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
 
 #include "common/util/digest.h"
 #include "common/util/fs.h"
-#include "coordinator/store/registry.h"
 #include "coordinator/store/uploads.h"
 #include "tests/test_support.h"
 
@@ -38,20 +38,24 @@ RegistryEntry entry_for(const std::string& style, const std::string& site) {
 
 }  // namespace
 
-TEST_CASE("registry: versions of a style count up and each appears complete", "[coordinator][registry]") {
+TEST_CASE("registry: versions of a style count up and each appears complete",
+          "[coordinator][registry]") {
     test::TempDir dir;
     auto models = dir / "models";
     REQUIRE(util::ensure_directory(models).ok());
     REQUIRE(util::ensure_directory(dir / "uploads").ok());
     Registry registry(models);
 
-    auto first = registry.publish(entry_for("walk", "clinic-a"), make_bundle_dir(dir / "uploads" / "u1", "one"));
+    auto first = registry.publish(entry_for("walk", "clinic-a"),
+                                  make_bundle_dir(dir / "uploads" / "u1", "one"));
     REQUIRE(first.ok());
     CHECK(first->version == 1);
-    auto second = registry.publish(entry_for("walk", "clinic-a"), make_bundle_dir(dir / "uploads" / "u2", "two"));
+    auto second = registry.publish(entry_for("walk", "clinic-a"),
+                                   make_bundle_dir(dir / "uploads" / "u2", "two"));
     REQUIRE(second.ok());
     CHECK(second->version == 2);
-    auto other = registry.publish(entry_for("run", "clinic-b"), make_bundle_dir(dir / "uploads" / "u3", "three"));
+    auto other = registry.publish(entry_for("run", "clinic-b"),
+                                  make_bundle_dir(dir / "uploads" / "u3", "three"));
     REQUIRE(other.ok());
     CHECK(other->version == 1);
 
@@ -72,7 +76,8 @@ TEST_CASE("registry: versions of a style count up and each appears complete", "[
     CHECK((*scanned)[2].site == "clinic-a");
 }
 
-TEST_CASE("registry: staging leftovers and foreign names are not models", "[coordinator][registry]") {
+TEST_CASE("registry: staging leftovers and foreign names are not models",
+          "[coordinator][registry]") {
     test::TempDir dir;
     auto models = dir / "models";
     REQUIRE(util::ensure_directory(models / "walk" / ".staging-3").ok());
@@ -85,12 +90,14 @@ TEST_CASE("registry: staging leftovers and foreign names are not models", "[coor
     CHECK(scanned->empty());
     // The next version is 1: "01" is not a version.
     REQUIRE(util::ensure_directory(dir / "u").ok());
-    auto published = registry.publish(entry_for("walk", "clinic-a"), make_bundle_dir(dir / "u" / "x", "x"));
+    auto published =
+        registry.publish(entry_for("walk", "clinic-a"), make_bundle_dir(dir / "u" / "x", "x"));
     REQUIRE(published.ok());
     CHECK(published->version == 1);
 }
 
-TEST_CASE("registry: a version directory without a valid entry is reported", "[coordinator][registry]") {
+TEST_CASE("registry: a version directory without a valid entry is reported",
+          "[coordinator][registry]") {
     test::TempDir dir;
     auto models = dir / "models";
     REQUIRE(util::ensure_directory(models / "walk" / "1").ok());
@@ -130,11 +137,13 @@ TEST_CASE("uploads: chunks at the staged end are written, others are refused or 
     CHECK(started->total == stream.size());
 
     // A chunk that straddles the manifest, the signature and the weights.
-    auto first = area.write_chunk("clinic-a", {started->upload, 0}, std::string_view(stream).substr(0, 100));
+    auto first =
+        area.write_chunk("clinic-a", {started->upload, 0}, std::string_view(stream).substr(0, 100));
     REQUIRE(first.ok());
     CHECK(first->received == 100);
     // The same chunk again is acknowledged (a resend after a reconnect).
-    auto again = area.write_chunk("clinic-a", {started->upload, 0}, std::string_view(stream).substr(0, 100));
+    auto again =
+        area.write_chunk("clinic-a", {started->upload, 0}, std::string_view(stream).substr(0, 100));
     REQUIRE(again.ok());
     CHECK(again->received == 100);
     // A gap is refused and names where to continue.
@@ -145,7 +154,8 @@ TEST_CASE("uploads: chunks at the staged end are written, others are refused or 
     auto stolen = area.write_chunk("clinic-b", {started->upload, 100}, "x");
     REQUIRE_FALSE(stolen.ok());
     // Past the declared total is refused.
-    auto past = area.write_chunk("clinic-a", {started->upload, 100}, std::string(stream.size(), 'x'));
+    auto past =
+        area.write_chunk("clinic-a", {started->upload, 100}, std::string(stream.size(), 'x'));
     REQUIRE_FALSE(past.ok());
 
     // Beginning again (a restart) resumes where the bytes end.
@@ -158,7 +168,9 @@ TEST_CASE("uploads: chunks at the staged end are written, others are refused or 
     REQUIRE_FALSE(early.ok());
     CHECK_THAT(early.status().message(), Catch::Contains("incomplete"));
 
-    REQUIRE(area.write_chunk("clinic-a", {started->upload, 100}, std::string_view(stream).substr(100)).ok());
+    REQUIRE(
+        area.write_chunk("clinic-a", {started->upload, 100}, std::string_view(stream).substr(100))
+            .ok());
     auto done = area.finish("clinic-a", started->upload);
     REQUIRE(done.ok());
     CHECK(*util::read_file(done->bundle_dir / "manifest.json", 1000) == manifest);

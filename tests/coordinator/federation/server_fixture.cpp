@@ -1,7 +1,6 @@
 #include "tests/coordinator/federation/server_fixture.h"
 
 #include <catch2/catch.hpp>
-
 #include <chrono>
 #include <stdexcept>
 
@@ -22,8 +21,8 @@ ServerFixture::~ServerFixture() {
 Peer ServerFixture::add_peer(const std::string& name, coord::Role role) {
     auto identity = net::generate_identity();
     REQUIRE(identity.ok());
-    auto added = coord::add_site(coord::StorePaths{store_}.sites(), name, role,
-                                 identity->public_identity);
+    auto added =
+        coord::add_site(coord::StorePaths{store_}.sites(), name, role, identity->public_identity);
     REQUIRE(added.ok());
     return Peer{name, *identity};
 }
@@ -71,7 +70,8 @@ Status ServerFixture::stop() {
     return result_;
 }
 
-net::Client ServerFixture::client(const Peer& peer, std::chrono::milliseconds connect_timeout) const {
+net::Client ServerFixture::client(const Peer& peer,
+                                  std::chrono::milliseconds connect_timeout) const {
     net::ClientOptions options;
     options.endpoint = endpoint_;
     options.identity = peer.identity;

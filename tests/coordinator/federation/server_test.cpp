@@ -1,12 +1,10 @@
 // The coordinator's server over real CURVE sockets on 127.0.0.1: who gets in, what is refused,
 // and that the audit log records every message.
 #include <catch2/catch.hpp>
-
-#include <zmq.hpp>
-
 #include <random>
 #include <string>
 #include <vector>
+#include <zmq.hpp>
 
 #include "common/audit/audit_log.h"
 #include "common/net/protocol.h"
@@ -119,7 +117,8 @@ TEST_CASE("server: an unregistered key never reaches the application",
             const json::Array& keys = r.entry.detail.at("keys").as_array();
             REQUIRE(keys.size() == 1);
             CHECK(keys[0].as_string() == stranger_key);
-            CHECK(r.entry.detail.at("reasons").as_object().at("key is not registered").as_int() >= 1);
+            CHECK(r.entry.detail.at("reasons").as_object().at("key is not registered").as_int() >=
+                  1);
             CHECK(r.entry.detail.at("addresses").as_object().at("127.0.0.1").as_int() >= 1);
         } else {
             CHECK(r.entry.peer != "unauthenticated");
@@ -203,8 +202,8 @@ TEST_CASE("server: a burst of malformed or oversized messages leaves it serving"
         {R"({"v":99,"kind":"ping","id":4})"},
         {R"({"v":1,"kind":"publish-chunk","id":5,"upload":"../../../etc/passwd","offset":0})", "x"},
         {ping, "unexpected payload"},
-        {ping, "a", "b", "c", "d"},                                // too many frames
-        {std::string(net::kMaxHeaderBytes + 10, '{')},             // header too large
+        {ping, "a", "b", "c", "d"},                     // too many frames
+        {std::string(net::kMaxHeaderBytes + 10, '{')},  // header too large
         {R"({"v":1,"kind":"publish-commit","id":6,"upload":"0123456789abcdef0123456789abcdef"})"},
         {""},
     };
@@ -273,7 +272,8 @@ TEST_CASE("server: a frame over ZMQ_MAXMSGSIZE drops only that connection",
     REQUIRE(server.stop().ok());
 }
 
-TEST_CASE("server: the ZAP handler must be in place before serving", "[coordinator][federation][net]") {
+TEST_CASE("server: the ZAP handler must be in place before serving",
+          "[coordinator][federation][net]") {
     zmq::context_t context(1);
     zmq::socket_t squatter(context, zmq::socket_type::rep);
     squatter.set(zmq::sockopt::linger, 0);
@@ -317,7 +317,8 @@ TEST_CASE("server: a client that cannot reach the coordinator gets a clear timeo
                    Catch::Contains("is it running?"));
 }
 
-TEST_CASE("server: a wrong --coordinator-key is named in the timeout", "[coordinator][federation][net]") {
+TEST_CASE("server: a wrong --coordinator-key is named in the timeout",
+          "[coordinator][federation][net]") {
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start();

@@ -4,7 +4,6 @@
 // test server: shared by the federation, security and privacy tests.
 
 #include <catch2/catch.hpp>
-
 #include <chrono>
 #include <cstdint>
 #include <functional>

@@ -31,14 +31,16 @@ model::Manifest write_walk_model(const std::filesystem::path& dir, const std::st
     std::vector<motion::Clip> clips;
     for (int k = 0; k < 3; ++k) {
         const int frames = static_cast<int>(manifest.architecture.frames) + 60;
-        motion::Motion walk = procedural_walk(legged_skeleton(), frames, 30.0, 1.0 + 0.2 * k, 0.1 * k, k);
+        motion::Motion walk =
+            procedural_walk(legged_skeleton(), frames, 30.0, 1.0 + 0.2 * k, 0.1 * k, k);
         auto encoded = value_or_throw(motion::encode_motion(manifest.layout, walk));
         motion::ClipOptions options;
         options.frames = static_cast<int>(manifest.architecture.frames);
         auto sliced = motion::slice_clips(encoded, manifest.layout, options, "walk");
         clips.insert(clips.end(), sliced.begin(), sliced.end());
     }
-    manifest.standardization = value_or_throw(motion::compute_standardization(clips, manifest.layout));
+    manifest.standardization =
+        value_or_throw(motion::compute_standardization(clips, manifest.layout));
     torch::manual_seed(seed);
     model::Denoiser denoiser(manifest.architecture);
     Status saved = model::save_model_dir(dir, manifest, model::parameter_tensors(*denoiser));
@@ -47,7 +49,8 @@ model::Manifest write_walk_model(const std::filesystem::path& dir, const std::st
 }
 
 std::string walk_bvh(int frames, double phase) {
-    return value_or_throw(motion::format_bvh(procedural_walk(legged_skeleton(), frames, 30.0, 1.1, 0.2, phase)));
+    return value_or_throw(
+        motion::format_bvh(procedural_walk(legged_skeleton(), frames, 30.0, 1.1, 0.2, phase)));
 }
 
 }  // namespace sb::test

@@ -10,8 +10,8 @@
 #include "common/net/uploader.h"
 #include "common/privacy/rdp.h"
 #include "common/util/fs.h"
-#include "coordinator/store/audit_report.h"
 #include "coordinator/server/bundle_validation.h"
+#include "coordinator/store/audit_report.h"
 #include "coordinator/store/registry.h"
 #include "coordinator/store/store.h"
 #include "tests/common/bundle/bundle_fixtures.h"
@@ -43,7 +43,6 @@ model::PrivacyRecord record(double sigma, int64_t steps, std::optional<double> c
     r.epsilon = claimed ? *claimed : privacy::epsilon_for(r.sample_rate, sigma, steps, r.delta);
     return r;
 }
-
 
 std::vector<audit::Record> records(const test::ServerFixture& server) {
     auto report = audit::verify_log(coord::StorePaths{server.store()}.audit_log(), true);
@@ -86,14 +85,18 @@ TEST_CASE("publish policy: bundles above max_epsilon or without DP are refused a
     REQUIRE(within.epsilon < 5);
     REQUIRE(above.epsilon > 5);
 
-    require_refused(server, test::publish_bundle(server, site, make_bundle(dir, site, "stomp", 1, std::nullopt)),
-                    "no differential-privacy record", 0);
-    require_refused(server, test::publish_bundle(server, site, make_bundle(dir, site, "stomp", 2, above)),
+    require_refused(
+        server,
+        test::publish_bundle(server, site, make_bundle(dir, site, "stomp", 1, std::nullopt)),
+        "no differential-privacy record", 0);
+    require_refused(server,
+                    test::publish_bundle(server, site, make_bundle(dir, site, "stomp", 2, above)),
                     "exceeds this coordinator's max_epsilon 5", 0);
     // A record that understates its epsilon is judged by what its parameters give.
-    require_refused(
-        server, test::publish_bundle(server, site, make_bundle(dir, site, "stomp", 3, record(0.8, 2000, 1.0))),
-        "exceeds this coordinator's max_epsilon 5", 0);
+    require_refused(server,
+                    test::publish_bundle(
+                        server, site, make_bundle(dir, site, "stomp", 3, record(0.8, 2000, 1.0))),
+                    "exceeds this coordinator's max_epsilon 5", 0);
 
     auto accepted = test::publish_bundle(server, site, make_bundle(dir, site, "stomp", 4, within));
     INFO((accepted.ok() ? "" : accepted.status().message()));
@@ -124,9 +127,11 @@ TEST_CASE("publish policy: require_dp refuses a bundle without DP and accepts on
     coord::PublishPolicy policy;
     policy.require_dp = true;
     server.start(coord::make_bundle_validator(policy));
-    require_refused(server, test::publish_bundle(server, site, make_bundle(dir, site, "sway", 1, std::nullopt)),
-                    "requires DP", 0);
-    REQUIRE(test::publish_bundle(server, site, make_bundle(dir, site, "sway", 2, record(0.8, 2000))).ok());
+    require_refused(
+        server, test::publish_bundle(server, site, make_bundle(dir, site, "sway", 1, std::nullopt)),
+        "requires DP", 0);
+    REQUIRE(test::publish_bundle(server, site, make_bundle(dir, site, "sway", 2, record(0.8, 2000)))
+                .ok());
     CHECK(model_count(server) == 1);
 }
 

@@ -22,13 +22,9 @@ coord::RegistryEntry accepted(const std::string& style, int64_t version, const s
 
 coord::PublicationCandidate candidate(const std::string& site, const std::string& style,
                                       const std::string& digest, int64_t published_at) {
-    return coord::PublicationCandidate{site,
-                                       style,
-                                       style,
-                                       site,
-                                       std::string(64, digest[0]),
-                                       std::string(64, digest[1]),
-                                       published_at};
+    return coord::PublicationCandidate{
+        site,        style, style, site, std::string(64, digest[0]), std::string(64, digest[1]),
+        published_at};
 }
 
 }  // namespace

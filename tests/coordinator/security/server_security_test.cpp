@@ -4,20 +4,16 @@
 #include <fcntl.h>
 #include <linux/fs.h>
 #include <sys/ioctl.h>
+#include <torch/torch.h>
 #include <unistd.h>
-
 #include <zmq.h>
 
-#include <catch2/catch.hpp>
-
-#include <zmq.hpp>
-
 #include <atomic>
+#include <catch2/catch.hpp>
 #include <cstring>
 #include <fstream>
 #include <thread>
-
-#include <torch/torch.h>
+#include <zmq.hpp>
 
 #include "common/audit/audit_log.h"
 #include "common/bundle/bundle_check.h"
@@ -25,10 +21,10 @@
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "coordinator/server/bundle_validation.h"
+#include "coordinator/server/transfer_service.h"
 #include "coordinator/store/registry.h"
 #include "coordinator/store/sites.h"
 #include "coordinator/store/store.h"
-#include "coordinator/server/transfer_service.h"
 #include "coordinator/store/withdrawals.h"
 #include "tests/common/bundle/bundle_fixtures.h"
 #include "tests/coordinator/federation/server_fixture.h"
@@ -79,7 +75,8 @@ private:
 };
 
 std::string walk_bvh() {
-    auto text = util::read_file(test::data_dir() / "bvh" / "valid" / "six_channels_zyx_metres.bvh", 1 << 24);
+    auto text = util::read_file(test::data_dir() / "bvh" / "valid" / "six_channels_zyx_metres.bvh",
+                                1 << 24);
     REQUIRE(text.ok());
     return *text;
 }
@@ -109,7 +106,8 @@ TEST_CASE("security: with the audit log unwritable, ping, list, publish and tran
                      ++transfers_run;
                      return transfers.run(request, bvh, from, to, control);
                  });
-    REQUIRE(test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
+    REQUIRE(
+        test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
 
     // A second bundle, staged completely but not committed yet.
     test::SignedBundle second = test::make_signed_bundle(dir, site, "stomp", 2);
@@ -131,11 +129,12 @@ TEST_CASE("security: with the audit log unwritable, ping, list, publish and tran
         ImmutableFile frozen(audit_path);
         REQUIRE(frozen.ok());
         auto viewer_client = server.client(viewer);
-        require_audit_unavailable(server.client(site).call(net::PingRequest{}, {}, 5s, true), "ping");
+        require_audit_unavailable(server.client(site).call(net::PingRequest{}, {}, 5s, true),
+                                  "ping");
         require_audit_unavailable(viewer_client.call(net::ListModelsRequest{}, {}, 5s, true),
                                   "list-models");
-        require_audit_unavailable(
-            uploader.call(net::PublishCommitRequest{upload}, {}, 60s, false), "publish-commit");
+        require_audit_unavailable(uploader.call(net::PublishCommitRequest{upload}, {}, 60s, false),
+                                  "publish-commit");
         net::TransferRequest transfer;
         transfer.from_style = "stomp";
         transfer.to_style = "stomp";
@@ -174,7 +173,8 @@ TEST_CASE("security: a failed transfer is recorded with a fixed code, not the cl
                      const coord::TransferControl& control) {
                      return transfers.run(request, bvh, from, to, control);
                  });
-    REQUIRE(test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
+    REQUIRE(
+        test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
 
     // A motion whose parse error quotes a joint name and a frame value, with bytes that are not
     // UTF-8 in both.
@@ -191,7 +191,8 @@ TEST_CASE("security: a failed transfer is recorded with a fixed code, not the cl
     REQUIRE_FALSE(reply.ok());
     CHECK(reply.status().code() == StatusCode::kInvalidArgument);
     // The client hears the parser's message, which quotes its motion; the log must not keep it.
-    CHECK_THAT(reply.status().message(), Catch::Contains("Diagnosis") || Catch::Contains("Patient"));
+    CHECK_THAT(reply.status().message(),
+               Catch::Contains("Diagnosis") || Catch::Contains("Patient"));
     REQUIRE(server.stop().ok());
 
     auto text = util::read_file(coord::StorePaths{server.store()}.audit_log(), 1 << 24);
@@ -357,7 +358,8 @@ Result<net::UploadResult> publish_model(test::ServerFixture& server, const test:
                                  peer.identity.public_identity.signing_key, peer.name,
                                  test::g_next_published_at += 1000);
     REQUIRE(b.ok());
-    return test::publish_bundle(server, peer, test::SignedBundle{b->style, b->manifest, b->signature, b->weights});
+    return test::publish_bundle(
+        server, peer, test::SignedBundle{b->style, b->manifest, b->signature, b->weights});
 }
 
 // The transfer-reply records of the log.
@@ -384,25 +386,26 @@ struct TransferServer {
 
     explicit TransferServer(std::function<void(coord::ServerOptions&)> limits = {}) {
         server.start_options = std::move(limits);
-        server.start(coord::make_bundle_validator(),
-                     [this](const net::TransferRequest& request, std::string_view bvh,
-                            const coord::RegistryEntry& from, const coord::RegistryEntry& to,
-                            const coord::TransferControl& control) {
-                         coord::TransferControl counted = control;
-                         counted.interrupted = [this, inner = control.interrupted]() -> Status {
-                             Status stop = inner ? inner() : Status();
-                             if (hung_up.load()) {
-                                 if (stop.ok()) {
-                                     ++steps_after_hang_up;
-                                 } else {
-                                     hung_up = false;
-                                 }
-                             }
-                             return stop;
-                         };
-                         return transfers.run(request, bvh, from, to, counted);
-                     },
-                     /*workers=*/1, /*transfer_queue=*/4);
+        server.start(
+            coord::make_bundle_validator(),
+            [this](const net::TransferRequest& request, std::string_view bvh,
+                   const coord::RegistryEntry& from, const coord::RegistryEntry& to,
+                   const coord::TransferControl& control) {
+                coord::TransferControl counted = control;
+                counted.interrupted = [this, inner = control.interrupted]() -> Status {
+                    Status stop = inner ? inner() : Status();
+                    if (hung_up.load()) {
+                        if (stop.ok()) {
+                            ++steps_after_hang_up;
+                        } else {
+                            hung_up = false;
+                        }
+                    }
+                    return stop;
+                };
+                return transfers.run(request, bvh, from, to, counted);
+            },
+            /*workers=*/1, /*transfer_queue=*/4);
         test::write_walk_model(dir / "stomp", "stomp", 1);
         REQUIRE(publish_model(server, site, dir / "stomp").ok());
     }
@@ -456,8 +459,8 @@ TEST_CASE("security: a transfer past its deadline stops with a timeout naming th
     TransferServer t([](coord::ServerOptions& options) {
         options.limits.transfer_deadline = std::chrono::milliseconds(300);
     });
-    auto reply = t.server.client(t.viewer).call(stomp_to_stomp(1000), test::walk_bvh(600), 120s,
-                                                false);
+    auto reply =
+        t.server.client(t.viewer).call(stomp_to_stomp(1000), test::walk_bvh(600), 120s, false);
     REQUIRE_FALSE(reply.ok());
     CHECK(reply.status().code() == StatusCode::kUnavailable);  // "busy": try again smaller
     CHECK_THAT(reply.status().message(), Catch::Contains("transfer_deadline = 0.3 s"));
@@ -536,7 +539,8 @@ TEST_CASE("security: connections beyond the per-key limit are refused and closed
     std::vector<std::string> storage;
     for (int i = 0; i < 3; ++i) {
         peers.push_back(std::make_unique<RawPeer>(site, server));
-        peers.back()->send(net::encode_request({static_cast<uint64_t>(i + 1), net::PingRequest{}, {}}));
+        peers.back()->send(
+            net::encode_request({static_cast<uint64_t>(i + 1), net::PingRequest{}, {}}));
         auto reply = peers.back()->receive(storage);
         REQUIRE(reply.has_value());
         if (i < 2) {
@@ -630,13 +634,16 @@ TEST_CASE("security: a version number recorded in the audit log is never given a
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start(coord::make_bundle_validator());
-    REQUIRE(test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
-    REQUIRE(test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 2)).ok());
+    REQUIRE(
+        test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
+    REQUIRE(
+        test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 2)).ok());
     REQUIRE(server.stop().ok());
     // An operator deletes version 2 by hand; its commit record stays in the log.
     std::filesystem::remove_all(coord::StorePaths{server.store()}.models() / "stomp" / "2");
     server.start(coord::make_bundle_validator());
-    auto third = test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 3));
+    auto third =
+        test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 3));
     REQUIRE(third.ok());
     CHECK(third->receipt.version == 3);
     REQUIRE(server.stop().ok());
@@ -650,8 +657,8 @@ TEST_CASE("security: coordinator models withdraw takes effect on a running serve
         return test::run_process(args);
     };
     const std::string store = t.server.store().string();
-    auto usage = coordinator({"models", "withdraw", "--store", store, "--style", "stomp",
-                              "--reason", "x"});
+    auto usage =
+        coordinator({"models", "withdraw", "--store", store, "--style", "stomp", "--reason", "x"});
     CHECK(usage.exit_code == 2);
     CHECK_THAT(usage.err, Catch::Contains("--version V is required"));
     auto missing = coordinator({"models", "withdraw", "--store", store, "--style", "stomp",
@@ -709,9 +716,9 @@ TEST_CASE("security: staging is bounded in total and abandoned uploads are swept
         auto plan = util::read_file(entry.path() / "plan.json", 1 << 16);
         REQUIRE(plan.ok());
         if (plan->find("clinic-a") == std::string::npos) continue;
-        std::filesystem::last_write_time(entry.path() / "plan.json",
-                                         std::filesystem::file_time_type::clock::now() -
-                                             std::chrono::hours(24 * 365));
+        std::filesystem::last_write_time(
+            entry.path() / "plan.json",
+            std::filesystem::file_time_type::clock::now() - std::chrono::hours(24 * 365));
         ++aged;
     }
     REQUIRE(aged == 1);
@@ -745,8 +752,9 @@ double peak_rss_mib() {
 
 }  // namespace
 
-TEST_CASE("security: a message of 64 frames of 8 MiB from a registered key is dropped in bounded memory",
-          "[coordinator][security][limits]") {
+TEST_CASE(
+    "security: a message of 64 frames of 8 MiB from a registered key is dropped in bounded memory",
+    "[coordinator][security][limits]") {
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start();

@@ -14,10 +14,10 @@ namespace sb::test {
 
 void write_synth_walks(const std::filesystem::path& dir, const std::string& style, int count,
                        uint64_t seed, int frames, double fps) {
-    const auto result = run_process({executable("synth_motion").string(), "--out", dir.string(),
-                                     "--style", style, "--clips", std::to_string(count), "--seed",
-                                     std::to_string(seed), "--frames", std::to_string(frames),
-                                     "--fps", std::to_string(fps)});
+    const auto result =
+        run_process({executable("synth_motion").string(), "--out", dir.string(), "--style", style,
+                     "--clips", std::to_string(count), "--seed", std::to_string(seed), "--frames",
+                     std::to_string(frames), "--fps", std::to_string(fps)});
     if (result.exit_code != 0) throw std::runtime_error("synth_motion failed: " + result.err);
 }
 

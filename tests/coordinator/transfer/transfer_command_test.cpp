@@ -1,5 +1,4 @@
 #include <catch2/catch.hpp>
-
 #include <filesystem>
 
 #include "common/motion/bvh.h"
@@ -28,9 +27,20 @@ struct TransferFixture {
         sb::test::write_synth_walks(dir / "input", "happy", 1, 7, 100, 60);
     }
     std::vector<std::string> command(const fs::path& out) const {
-        return {sb::test::executable("coordinator").string(), "transfer", "--store",
-                store.string(), "--from", "happy", "--to", "tired", "--motion", input.string(),
-                "--out", out.string(), "--steps", "4"};
+        return {sb::test::executable("coordinator").string(),
+                "transfer",
+                "--store",
+                store.string(),
+                "--from",
+                "happy",
+                "--to",
+                "tired",
+                "--motion",
+                input.string(),
+                "--out",
+                out.string(),
+                "--steps",
+                "4"};
     }
 };
 
@@ -116,7 +126,8 @@ TEST_CASE("coordinator transfer: refuses what it cannot do, naming the cause, wr
     CHECK_FALSE(fs::exists(out));
 }
 
-TEST_CASE("coordinator transfer: refuses two models whose feature layouts differ", "[coordinator]") {
+TEST_CASE("coordinator transfer: refuses two models whose feature layouts differ",
+          "[coordinator]") {
     auto& f = fixture();
     // Same skeleton, but this site's features flag contacts of the left foot only.
     sb::test::add_store_model(f.store, "onefoot", 1, f.dir / "train_tired", 4, {"LeftFoot"});

@@ -2,10 +2,9 @@
 // own processes with real keys. Transfers spread over two workers (the audit says which ran each),
 // `kill -9` of a worker mid-transfer still returns the local transfer's bytes, unregistered and
 // revoked worker keys never get a job, and a model whose digest does not match is refused.
-#include <catch2/catch.hpp>
-
 #include <signal.h>
 
+#include <catch2/catch.hpp>
 #include <future>
 #include <thread>
 
@@ -91,11 +90,10 @@ public:
     // Starts `coordinator worker` with the key of `name` (registered or not).
     test::BackgroundProcess& start_worker(const std::string& name) {
         workers_[name] = std::make_unique<test::BackgroundProcess>(
-            std::vector<std::string>{test::executable("coordinator").string(), "worker",
-                                     "--connect", endpoint_, "--key",
-                                     (keys(name) / "site.key").string(), "--coordinator-key",
-                                     pub(), "--cache", cache(name).string(), "--heartbeat-ms",
-                                     kHeartbeatMs},
+            std::vector<std::string>{
+                test::executable("coordinator").string(), "worker", "--connect", endpoint_, "--key",
+                (keys(name) / "site.key").string(), "--coordinator-key", pub(), "--cache",
+                cache(name).string(), "--heartbeat-ms", kHeartbeatMs},
             dir_.path());
         return *workers_[name];
     }
@@ -114,15 +112,27 @@ public:
 
     std::vector<std::string> transfer_args(const std::filesystem::path& motion,
                                            const std::filesystem::path& out, int steps) const {
-        return {"transfer", "--from", "stomp", "--to", "glide", "--motion", motion.string(),
-                "--out", out.string(), "--steps", std::to_string(steps), "--seed", "5"};
+        return {"transfer",
+                "--from",
+                "stomp",
+                "--to",
+                "glide",
+                "--motion",
+                motion.string(),
+                "--out",
+                out.string(),
+                "--steps",
+                std::to_string(steps),
+                "--seed",
+                "5"};
     }
-    test::ProcessResult remote_transfer(const std::string& client, const std::filesystem::path& motion,
+    test::ProcessResult remote_transfer(const std::string& client,
+                                        const std::filesystem::path& motion,
                                         const std::filesystem::path& out, int steps) {
         auto args = transfer_args(motion, out, steps);
-        for (const std::string& a : {std::string("--connect"), endpoint_, std::string("--key"),
-                                     (keys(client) / "site.key").string(),
-                                     std::string("--coordinator-key"), pub()}) {
+        for (const std::string& a :
+             {std::string("--connect"), endpoint_, std::string("--key"),
+              (keys(client) / "site.key").string(), std::string("--coordinator-key"), pub()}) {
             args.push_back(a);
         }
         return run("coordinator", args);
@@ -191,9 +201,10 @@ std::map<std::string, std::string> ran_on(const json::Value& report) {
 
 }  // namespace
 
-TEST_CASE("workers: transfers spread over two workers and kill -9 of one mid-transfer returns "
-          "the local bytes",
-          "[coordinator][workers][integration]") {
+TEST_CASE(
+    "workers: transfers spread over two workers and kill -9 of one mid-transfer returns "
+    "the local bytes",
+    "[coordinator][workers][integration]") {
     Federation f;
     f.add("clinic-a", "site");
     f.add("clinic-b", "site");
@@ -261,7 +272,8 @@ TEST_CASE("workers: transfers spread over two workers and kill -9 of one mid-tra
     bool requeued = false;
     for (const audit::Record& r : f.records()) {
         requeued |= r.entry.kind == "worker-lost" && r.entry.peer == victim &&
-                    record_detail(r, "request_seq") == request_seq && record_detail(r, "requeued") == "true";
+                    record_detail(r, "request_seq") == request_seq &&
+                    record_detail(r, "requeued") == "true";
     }
     CHECK(requeued);
     CHECK(ran_on(f.report())[request_seq] == "worker " + survivor);
@@ -275,7 +287,7 @@ TEST_CASE("workers: unregistered and revoked worker keys never receive a job",
     f.add("viewer", "client");
     f.add("good", "worker");
     f.add("fired", "worker");
-    f.keys("stranger");  // never registered
+    f.keys("stranger");         // never registered
     f.add("lurker", "client");  // registered, but not as a worker
     f.serve();
     f.publish("stomp", "clinic-a", 1);
@@ -284,8 +296,8 @@ TEST_CASE("workers: unregistered and revoked worker keys never receive a job",
     f.start_worker("lurker");
     f.start_worker("fired");
     f.wait_ready("fired");
-    auto revoked = run("coordinator", {"sites", "revoke", "--store", f.store().string(), "--name",
-                                       "fired"});
+    auto revoked =
+        run("coordinator", {"sites", "revoke", "--store", f.store().string(), "--name", "fired"});
     REQUIRE(revoked.exit_code == 0);
     auto lost = f.wait_for_record([](const audit::Record& r) {
         return r.entry.kind == "worker-lost" && r.entry.peer == "fired";
