@@ -33,6 +33,7 @@ struct TrainConfig {
     int64_t steps = 2000;            // optimizer steps in total (a resumed run counts on)
     int64_t checkpoint_every = 500;  // steps between checkpoints; 0: only at the end / Ctrl-C
     int64_t stride = 8;              // frames between clip starts
+    bool mirror = false;             // also train on each file's left-right mirror image
     int threads = 1;                 // LibTorch intra-op threads
     bool resume = false;
     bool json = false;
@@ -169,10 +170,10 @@ Status run_train(TrainConfig config) {
 
     SB_ASSIGN_OR_RETURN(model::DenoiserConfig shape_only,
                         model::preset_config(config.preset, 1, 1));
-    spdlog::info("train: reading {} (clips of {} frames, stride {})", config.data_dir,
-                 shape_only.frames, config.stride);
-    SB_ASSIGN_OR_RETURN(TrainingSet set,
-                        load_training_set(config.data_dir, shape_only.frames, config.stride));
+    spdlog::info("train: reading {} (clips of {} frames, stride {}{})", config.data_dir,
+                 shape_only.frames, config.stride, config.mirror ? ", with mirror images" : "");
+    SB_ASSIGN_OR_RETURN(TrainingSet set, load_training_set(config.data_dir, shape_only.frames,
+                                                           config.stride, config.mirror));
     SB_ASSIGN_OR_RETURN(
         model::DenoiserConfig architecture,
         model::preset_config(config.preset, set.layout.feature_dim(), set.layout.condition_dim()));
@@ -294,6 +295,10 @@ int train_command(const std::vector<std::string>& args) {
                  &config.checkpoint_every, int64_t{0}, int64_t{1'000'000'000})
         .add_int("--stride", "N", "frames between clip starts (default 8)", &config.stride,
                  int64_t{1}, int64_t{10'000})
+        .add_flag("--mirror",
+                  "also train on each file's left-right mirror image (a symmetric rig with "
+                  "Left/Right or _L/_R joint names; the image is in its file's privacy unit)",
+                  &config.mirror)
         .add_double("--lr", "X", "AdamW learning rate (default 4e-4)", &config.trainer.lr, 1e-8,
                     1.0)
         .add_double("--cond-dropout", "P", "condition dropout probability (default 0.25)",

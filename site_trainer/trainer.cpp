@@ -590,10 +590,11 @@ Result<TrainingSet> make_training_set(const motion::Dataset& dataset) {
 }
 
 Result<TrainingSet> load_training_set(const std::filesystem::path& data_dir, int64_t frames,
-                                      int64_t stride) {
+                                      int64_t stride, bool mirror) {
     motion::ClipOptions options;
     options.frames = static_cast<int>(frames);
     options.stride = static_cast<int>(stride);
+    options.mirror = mirror;
     SB_ASSIGN_OR_RETURN(motion::Dataset dataset, motion::load_clips(data_dir, options));
     return make_training_set(dataset);
 }

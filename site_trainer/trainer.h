@@ -159,10 +159,11 @@ struct TrainingSet {
 };
 
 // Loads every BVH of `data_dir` (load_clips: any broken file is an error naming it), cuts clips
-// of `frames` frames every `stride` frames at 30 fps, computes the standardization over them
+// of `frames` frames every `stride` frames at 30 fps (with `mirror`, also of each file's
+// left-right mirror image, in the file's privacy unit), computes the standardization over them
 // and applies it.
 Result<TrainingSet> load_training_set(const std::filesystem::path& data_dir, int64_t frames,
-                                      int64_t stride);
+                                      int64_t stride, bool mirror = false);
 // The same from clips already in memory.
 Result<TrainingSet> make_training_set(const motion::Dataset& dataset);
 

@@ -4,6 +4,9 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <optional>
+
+#include "common/motion/mirror.h"
 
 namespace sb::motion {
 
@@ -157,6 +160,7 @@ Result<Dataset> scan_clips(const std::filesystem::path& dir, const ClipOptions& 
     std::sort(paths.begin(), paths.end());
 
     Dataset dataset;
+    std::optional<MirrorMap> mirror_map;  // made from the first good file
     bool have_layout = false;
     std::string layout_file;
     for (const std::filesystem::path& path : paths) {
@@ -194,6 +198,21 @@ Result<Dataset> scan_clips(const std::filesystem::path& dir, const ClipOptions& 
         report.frames_out = p.resampled.frames();
         std::vector<Clip> clips =
             slice_clips(p.encoded, p.layout, options, path.filename().string());
+        if (options.mirror && !clips.empty()) {
+            if (!mirror_map) {
+                auto made = make_mirror_map(p.resampled);
+                if (!made.ok()) return made.status().with_prefix(path.string());
+                mirror_map = std::move(made).value();
+            }
+            auto image = mirror_motion(p.resampled, *mirror_map);
+            if (!image.ok()) return image.status().with_prefix(path.string());
+            auto encoded = encode_motion(p.layout, *image);
+            if (!encoded.ok()) return encoded.status().with_prefix(path.string() + " (mirrored)");
+            for (Clip& c : slice_clips(*encoded, p.layout, options, path.filename().string())) {
+                c.mirrored = true;
+                clips.push_back(std::move(c));
+            }
+        }
         report.clips = static_cast<int>(clips.size());
         if (clips.empty()) {
             add_note(report, "shorter than one clip (" + std::to_string(report.frames_out) + " < " +

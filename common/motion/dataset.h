@@ -25,6 +25,10 @@ struct ClipOptions {
     // encoded and reported on its own skeleton, but its clips are left out of the dataset (for
     // looking at a folder of mixed rigs: site_trainer inspect --mixed).
     bool mixed_skeletons = false;
+    // true: each file also yields the clips of its left-right mirror image (mirror.h), under the
+    // file's own name, so a file and its image stay one privacy unit. Fails on a rig without
+    // left/right joint pairs or one that is not symmetric.
+    bool mirror = false;
     Status validate() const;
 };
 
@@ -32,6 +36,7 @@ struct ClipOptions {
 struct Clip {
     std::string file;              // file name the clip comes from
     int start_frame = 0;           // first frame, at ClipOptions::fps
+    bool mirrored = false;         // from the file's mirror image (ClipOptions::mirror)
     std::vector<float> features;   // [frames * F] float32, raw units
     std::vector<float> condition;  // [frames * C] float32, raw units
 };
@@ -44,7 +49,7 @@ struct FileReport {
     double fps_in = 0;   // the file's frame rate
     int joints = 0;      // joints after folding static roots
     int frames_out = 0;  // frames after resampling to ClipOptions::fps
-    int clips = 0;       // clips it yields
+    int clips = 0;       // clips it yields (its mirror image's included)
     BvhReadInfo read;    // the reader's unit, up axis and tolerated irregularities
     // e.g. "shorter than one clip (120 < 150 frames at 30 fps)"; the reader's notes first
     std::string note;
