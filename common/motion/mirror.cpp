@@ -9,15 +9,23 @@
 namespace sb::motion {
 namespace {
 
-// Reflection negating local axis `axis`.
-Mat3 reflection(int axis) {
+// The local reflections a joint may carry: 0, 1, 2 negate that axis; 3 negates all three (the
+// frame a "mirror behaviour" rig gives its right side: the left frame reflected, then turned
+// half a turn about every axis).
+constexpr int kReflections = 4;
+
+Mat3 reflection(int code) {
     Mat3 m;
-    m(axis, axis) = -1;
+    for (int axis = 0; axis < 3; ++axis) {
+        if (code == 3 || code == axis) m(axis, axis) = -1;
+    }
     return m;
 }
 
-Vec3 reflect(int axis, Vec3 v) {
-    v[axis] = -v[axis];
+Vec3 reflect(int code, Vec3 v) {
+    for (int axis = 0; axis < 3; ++axis) {
+        if (code == 3 || code == axis) v[axis] = -v[axis];
+    }
     return v;
 }
 
@@ -170,12 +178,13 @@ Result<MirrorMap> make_mirror_map(const Motion& motion) {
         const double tolerance =
             2e-3 * static_cast<double>(pairs.pairs.size()) + 0.15 * pairs.scale;
         std::vector<int> fitting;
-        for (int axis = 0; axis < 3; ++axis) {
+        for (int axis = 0; axis < kReflections; ++axis) {
             if (misfit(pairs, axis) <= tolerance) fitting.push_back(axis);
         }
         if (fitting.empty()) {
             double best = std::numeric_limits<double>::infinity();
-            for (int axis = 0; axis < 3; ++axis) best = std::min(best, misfit(pairs, axis));
+            for (int axis = 0; axis < kReflections; ++axis)
+                best = std::min(best, misfit(pairs, axis));
             return Status::invalid_argument(
                 "mirror: the offsets below " + skeleton.joints[static_cast<size_t>(j)].name +
                 " are not the mirror image of its partner's along any axis (closest misses by " +
@@ -209,7 +218,8 @@ Result<Motion> mirror_motion(const Motion& motion, const MirrorMap& map) {
                                         " joints, the motion has " + std::to_string(joints));
     }
     for (size_t j = 0; j < count; ++j) {
-        if (map.partner[j] < 0 || map.partner[j] >= joints || map.axis[j] < 0 || map.axis[j] > 2)
+        if (map.partner[j] < 0 || map.partner[j] >= joints || map.axis[j] < 0 ||
+            map.axis[j] >= kReflections)
             return Status::invalid_argument("mirror: the map does not fit this skeleton");
     }
     Motion out = motion;

@@ -14,8 +14,10 @@
 // world joint position of the image is the reflection of the partner's:
 //   P'_j(t) = S P_p(j)(t),  S = diag(-1, 1, 1).
 // A BVH rig's joint frames are arbitrary (a Maya export's rest pose is rarely a standing pose),
-// so each joint j carries its own local reflection M_j, one of the three axis reflections, that
-// maps its partner's child offsets onto its own (M_j o_p(c) = o_c). The image's rotations are then
+// so each joint j carries its own local reflection M_j that maps its partner's child offsets onto
+// its own (M_j o_p(c) = o_c): one of the three axis
+// reflections, or the negation of all three axes (how "mirror behaviour" rigs such as
+// Bandai-Namco's orient their right side). The image's rotations are then
 //   W'_j = S W_p(j) M_j (world),  L'_j = M_parent(j) L_p(j) M_j (local; M_parent(root) = S),
 // proper rotations because each is a rotation between two reflections. When the offsets leave
 // more than one reflection possible (a joint with one central child, a leaf), the one that keeps
@@ -25,7 +27,7 @@ namespace sb::motion {
 
 struct MirrorMap {
     std::vector<int> partner;  // [J]: the joint whose motion joint j takes (itself when central)
-    std::vector<int> axis;     // [J]: 0, 1 or 2, the local axis M_j negates
+    std::vector<int> axis;     // [J]: M_j negates local axis 0, 1 or 2, or (3) all three
     int pairs = 0;             // left/right pairs found
     // Sum over joints of how far the chosen reflections miss the offsets, metres: 0 for an exactly
     // symmetric rig, and a bound on how far any image joint is from its partner's reflection.

@@ -4,6 +4,7 @@
 #include "common/motion/mirror.h"
 
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -30,6 +31,21 @@ double mirror_position_error(const Motion& original, const Motion& image, const 
             expected.x = -expected.x;
             worst = std::max(worst, norm(b[static_cast<size_t>(t) * joints + j] - expected));
         }
+    }
+    return worst;
+}
+
+// Largest over joints of the mean angle, over frames, between the two motions' local rotations of
+// that joint (radians).
+double worst_mean_rotation_change(const Motion& a, const Motion& b) {
+    const size_t joints = static_cast<size_t>(a.joints());
+    double worst = 0;
+    for (size_t j = 0; j < joints; ++j) {
+        double sum = 0;
+        for (int t = 0; t < a.frames(); ++t)
+            sum += angle_between(a.rotation(t, static_cast<int>(j)),
+                                 b.rotation(t, static_cast<int>(j)));
+        worst = std::max(worst, sum / a.frames());
     }
     return worst;
 }
@@ -106,6 +122,10 @@ TEST_CASE("mirror: rigs of real tools mirror, joint frames and all", "[motion][m
         // joint is within the accepted offset misfit of its partner's reflection.
         CHECK(map->misfit_m < 0.05);
         CHECK(mirror_position_error(*motion, *image, *map) <= map->misfit_m + 1e-6);
+        // The image turns each joint the way the rig turns it in real takes: a reflection that
+        // only fits the bones would twist a limb half a turn about itself (mean change ~180
+        // degrees; the right one stays under 46 on these walks).
+        CHECK(worst_mean_rotation_change(*motion, *image) < 60.0 * M_PI / 180.0);
         auto twice = mirror_motion(*image, *map);
         REQUIRE(twice.ok());
         CHECK(rotation_difference(*twice, *motion) < 1e-6);
