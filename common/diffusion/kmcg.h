@@ -17,7 +17,7 @@
 //   x'     = DDIM step (eta = 0) from x_i with x0_hat
 //   x''    = x' - (alpha / ||r||) grad_{x_i} ||r||^2          (gradient through the network)
 //   x_{i-1} = (1 - M) x'' + M y_{i-1},  y_{i-1} = sqrt(ab_{i-1}) y + sqrt(1 - ab_{i-1}) noise
-// The step is normalised by the residual as in MCG / DPS (SPEC.md: alpha / ||r||); since
+// The step is normalised by the residual as in MCG / DPS (alpha / ||r||); since
 // grad ||r||^2 = 2 ||r|| grad ||r||, it equals 2 alpha grad ||r||. At the last step ab_0 = 1, so
 // the keyframe entries are exactly y. Only the iterate needs a gradient; the model's parameters
 // need none.

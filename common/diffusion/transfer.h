@@ -24,20 +24,20 @@ std::string_view transfer_method_name(TransferMethod method);  // "vanilla", "pr
 Result<TransferMethod> parse_transfer_method(std::string_view name);
 std::string_view measurement_noise_name(MeasurementNoise noise);  // "fresh", "predicted"
 Result<MeasurementNoise> parse_measurement_noise(std::string_view name);
-// Defaults from SPEC "Transfer defaults".
+// The defaults of every transfer (the commands' help shows them).
 struct TransferOptions {
     TransferMethod method = TransferMethod::kKmcg;
     int steps = 50;          // DDIM steps, one grid for inversion and decoding
     double keyframes = 5.0;  // KMCG keyframes per 150 frames
     int min_gap = 15;        // minimum frames between two keyframes
     double alpha = 0.1;      // KMCG step (alpha / ||r||) grad ||r||^2 at 50 DDIM steps (scaled
-                             // by 50 / steps, see kmcg_options); SPEC says 1, measured
+                             // by 50 / steps, see kmcg_options); 1 at first, measured
                              // 0.1 (examples/evaluate: >= 0.3 breaks the FMD bar)
     int blend_frames = 14;   // frames a keyframe's projection fades over (0: hard)
     // How far the keyframe poses move from the source's raw poses towards their offsets from
     // the source style's statistics re-expressed in the target's (keyframe_measurement): 0 is
-    // the paper's KMCG (the source's poses exactly), 1 the full restyle. SPEC has no such knob;
-    // measured on real walks (docs/transfer-quality.md): at 0 and 0.5 the pinned keyframes
+    // the paper's KMCG (the source's poses exactly), 1 the full restyle. The paper has no such
+    // knob; measured on real walks (docs/transfer-quality.md): at 0 and 0.5 the pinned keyframes
     // carry the source's posture (posture classified as the target in 39 % and 82 % of
     // transfers), at 0.75 and 1 in 100 %, with FMD and pose error alike.
     double keyframe_restyle = 0.75;

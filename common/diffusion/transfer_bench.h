@@ -5,9 +5,10 @@
 #include "common/model/denoiser.h"
 #include "common/util/status.h"
 
-// Timings of the transfer path for `site_trainer bench` (SPEC "Benchmark keys"): DDIM inversion,
-// vanilla decoding and KMCG decoding of one clip of the model's length, each as a whole transfer
-// would run it (the per-transfer caches included).
+// Timings of the transfer path for `site_trainer bench` (its JSON keys encode_ms,
+// decode_vanilla_ms, decode_kmcg_ms): DDIM inversion, vanilla decoding and KMCG decoding of one
+// clip of the model's length, each as a whole transfer would run it (the per-transfer caches
+// included).
 namespace sb::diffusion {
 
 struct TransferBench {

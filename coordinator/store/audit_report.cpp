@@ -21,7 +21,7 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
     json::Object sites;
     json::Object clients;
     json::Object workers;
-    json::Array transfers;  // who ran each transfer (issue 16)
+    json::Array transfers;  // who ran each transfer: the coordinator or a worker
     json::Array refused_connections;
     json::Object malformed;
     json::Array operator_actions;

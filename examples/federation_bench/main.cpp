@@ -8,7 +8,7 @@
 //     fresh unregistered keys while a registered client pings, one message of 64 frames of 8 MiB
 //     from a registered key, a motion over the length limit, and a client that disconnects
 //     mid-transfer.
-//   - with --workers W instead (issue 16): transfers per second and p50/p95 latency of C
+//   - with --workers W instead: transfers per second and p50/p95 latency of C
 //     concurrent clients (--concurrency C) when W `coordinator worker` processes run the transfers
 //     (W = 0: the coordinator's own --threads).
 // Usage: federation_bench [--upload-preset paper] [--transfer-preset small] [--steps 50]
@@ -253,7 +253,7 @@ private:
     pid_t pid_ = -1;
 };
 
-// Issue 16: throughput and latency of `concurrency` clients with `workers` worker processes.
+// Scale-out: throughput and latency of `concurrency` clients with `workers` worker processes.
 template <typename ClientFor>
 Result<json::Value> measure_scale_out(const Config& config, const std::filesystem::path& work,
                                       const coord::StorePaths& store, const std::string& endpoint,
@@ -779,7 +779,7 @@ int main(int argc, char** argv) {
         .add_int("--handshakes", "N", "unregistered handshakes of --attack's flood (default 5000)",
                  &config.handshakes, 1, 1000000)
         .add_int("--workers", "W",
-                 "measure scale-out instead (issue 16): W `coordinator worker` "
+                 "measure scale-out instead: W `coordinator worker` "
                  "processes (0: the coordinator's own threads)",
                  &config.workers, 0, 64)
         .add_int("--concurrency", "C", "clients transferring at once with --workers (default 1)",

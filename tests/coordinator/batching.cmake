@@ -1,5 +1,5 @@
-# Step batching of concurrent transfers in the coordinator's TransferService (issue 16, item 2)
-# and its coordinator.json keys.
+# Step batching of concurrent transfers in the coordinator's TransferService and its
+# coordinator.json keys.
 sb_add_test(test_coordinator_batching
             SOURCES ${CMAKE_CURRENT_LIST_DIR}/batching/batched_service_test.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/walk_models.cpp

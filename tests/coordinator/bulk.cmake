@@ -1,4 +1,4 @@
-# coordinator transfer --batch (bulk, issue 16): the manifest parser in process, and the real
+# coordinator transfer --batch (bulk transfers): the manifest parser in process, and the real
 # executable over a store, a manifest and 4 shards.
 sb_add_test(test_coordinator_bulk_manifest
             SOURCES ${CMAKE_CURRENT_LIST_DIR}/bulk/bulk_manifest_test.cpp

@@ -1,4 +1,4 @@
-# Coordinator security (issue 15): publication rules without sockets, and the server under
+# Coordinator security: publication rules without sockets, and the server under
 # attack over real CURVE sockets on 127.0.0.1 (fail-closed audit, floods, bounds, withdrawal).
 set(_sb_sec_dir ${CMAKE_CURRENT_LIST_DIR}/security)
 sb_add_test(test_coordinator_publication SOURCES ${_sb_sec_dir}/publication_test.cpp

@@ -1,4 +1,4 @@
-# Transfer workers (issue 16): `coordinator serve` and `coordinator worker` processes on 127.0.0.1.
+# Transfer workers: `coordinator serve` and `coordinator worker` processes on 127.0.0.1.
 set(_sb_workers_dir ${CMAKE_CURRENT_LIST_DIR}/workers)
 sb_add_test(test_coordinator_workers
             SOURCES ${_sb_workers_dir}/workers_test.cpp

@@ -1,4 +1,4 @@
-// Transfer workers (issue 16) on 127.0.0.1: `coordinator serve` and `coordinator worker` as their
+// Transfer workers on 127.0.0.1: `coordinator serve` and `coordinator worker` as their
 // own processes with real keys. Transfers spread over two workers (the audit says which ran each),
 // `kill -9` of a worker mid-transfer still returns the local transfer's bytes, unregistered and
 // revoked worker keys never get a job, and a model whose digest does not match is refused.
