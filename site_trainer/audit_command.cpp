@@ -1,10 +1,11 @@
 // site_trainer audit: the memorization audit of a model before it is published (audit.h); the
 // command parses, runs the library and prints.
+#include "site_trainer/audit_command.h"
+
 #include <ATen/Parallel.h>
 #include <spdlog/spdlog.h>
 
 #include <charconv>
-#include <cstdio>
 #include <sstream>
 
 #include "common/util/cli.h"
@@ -37,10 +38,37 @@ Result<std::vector<int64_t>> parse_times(const std::string& text) {
 
 }  // namespace
 
+Result<AuditReport> run_audit(const AuditCommandOptions& options) {
+    at::set_num_threads(options.threads);
+    SB_ASSIGN_OR_RETURN(AuditReport report, run_audit(options.audit, [](const std::string& line) {
+                            spdlog::info("{}", line);
+                        }));
+    if (!options.summary_path.empty()) {
+        SB_RETURN_IF_ERROR(util::write_file_atomic(options.summary_path,
+                                                   json::dump_pretty(model::to_json(report.record)))
+                               .with_prefix("--out " + options.summary_path));
+    }
+    return report;
+}
+
+void print(const AuditReport& report, bool json, std::ostream& out) {
+    out << (json ? json::dump_pretty(to_json(report)) : format_audit_report(report));
+}
+
+Status audit_verdict(const AuditReport& report) {
+    if (report.record.verdict == "pass") return {};
+    std::string reasons;
+    for (const auto& f : report.failures) reasons += (reasons.empty() ? "" : "; ") + f;
+    return Status::cancelled("audit of " + report.options.model_dir.string() +
+                             " failed: " + reasons +
+                             " (retrain with DP-SGD, --dp-epsilon, or with fewer steps; do not "
+                             "publish this model)");
+}
+
 int audit_command(const std::vector<std::string>& args) {
-    AuditOptions options;
-    std::string model_dir, data_dir, holdout_dir, out_file, loss_times = "20,100,250";
-    int threads = 1;
+    AuditCommandOptions command_options;
+    AuditOptions& options = command_options.audit;
+    std::string model_dir, data_dir, holdout_dir, loss_times = "20,100,250";
     bool json = false;
     const AuditOptions defaults;
     cli::Command command(
@@ -88,9 +116,9 @@ int audit_command(const std::vector<std::string>& args) {
         .add_int("--seed", "S", "seed of the samples, noises and bootstrap (default 0)",
                  &options.seed, uint64_t{0}, uint64_t{1} << 53)
         .add_int("--batch", "B", "clips per model call (default 32)", &options.batch, 1, 4096)
-        .add_int("--threads", "T", "LibTorch threads (default 1)", &threads, 1, 64)
+        .add_int("--threads", "T", "LibTorch threads (default 1)", &command_options.threads, 1, 64)
         .add_string("--out", "FILE", "write the audit summary (publish --audit FILE attaches it)",
-                    &out_file)
+                    &command_options.summary_path)
         .add_flag("--json", "print the report as JSON", &json);
     return cli::run(
         "site_trainer", command, args,
@@ -102,29 +130,10 @@ int audit_command(const std::vector<std::string>& args) {
             return options.validate();
         },
         [&]() -> Status {
-            at::set_num_threads(threads);
-            SB_ASSIGN_OR_RETURN(AuditReport report, run_audit(options, [](const std::string& line) {
-                                    spdlog::info("{}", line);
-                                }));
-            if (!out_file.empty()) {
-                SB_RETURN_IF_ERROR(util::write_file_atomic(
-                                       out_file, json::dump_pretty(model::to_json(report.record)))
-                                       .with_prefix("--out " + out_file));
-            }
-            if (json) {
-                std::printf("%s", json::dump_pretty(to_json(report)).c_str());
-            } else {
-                std::printf("%s", format_audit_report(report).c_str());
-            }
-            std::fflush(stdout);
-            if (report.record.verdict != "pass") {
-                std::string reasons;
-                for (const auto& f : report.failures) reasons += (reasons.empty() ? "" : "; ") + f;
-                return Status::cancelled("audit of " + model_dir + " failed: " + reasons +
-                                         " (retrain with DP-SGD, --dp-epsilon, or with fewer "
-                                         "steps; do not publish this model)");
-            }
-            return {};
+            SB_ASSIGN_OR_RETURN(AuditReport report, run_audit(command_options));
+            print(report, json);
+            std::cout.flush();
+            return audit_verdict(report);
         });
 }
 

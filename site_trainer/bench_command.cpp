@@ -1,6 +1,8 @@
 // site_trainer bench: training and transfer timings of a preset on random data of its shape
 // (docs/benchmarks.md); the transfer part is common/diffusion/transfer_bench.h, the concurrent
 // transfers of --transfer-batch common/diffusion/batched_bench.h.
+#include "site_trainer/bench_command.h"
+
 #include <ATen/Parallel.h>
 #include <sys/resource.h>
 #include <torch/torch.h>
@@ -20,6 +22,7 @@
 #include "common/util/cli.h"
 #include "common/util/json.h"
 #include "site_trainer/commands.h"
+#include "site_trainer/text_format.h"
 #include "site_trainer/trainer.h"
 
 namespace sb::site {
@@ -27,21 +30,6 @@ namespace sb::site {
 namespace {
 
 constexpr int kDdimSteps = 50;
-
-struct BenchConfig {
-    std::string preset = "small";
-    int threads = 1;     // LibTorch intra-op threads
-    int64_t batch = 32;  // clips per training step
-    int repeats = 0;     // timed training steps; 0: 20 for tiny, 5 otherwise
-    bool dp = false;     // also time a DP-SGD step of the same preset and batch
-    bool json = false;
-    // Instead of the above: this many concurrent transfers, unbatched and step-batched (0: off).
-    int transfer_batch = 0;
-    int transfer_rounds = 2;  // transfers per concurrent thread
-    int transfer_frames = 0;  // frames of each motion (0: the preset's clip length)
-    std::string transfer_method = "kmcg";
-    double transfer_delay_ms = diffusion::BatchOptions{}.queue_delay_ms;  // batch queue delay
-};
 
 // A 22-joint humanoid (F = 7 + 6 * 21 + 4 contacts = 137, C = 3): the benchmark's data shape.
 motion::Skeleton bench_skeleton() {
@@ -100,16 +88,16 @@ double current_rss_mb() {
 // Transfer timings (common/diffusion/transfer_bench.h): encode_ms (50-step DDIM
 // inversion of one clip), decode_vanilla_ms and decode_kmcg_ms (50-step decodings), with a
 // frozen eval-mode model of the preset.
-Status add_transfer_timings(json::Object& out, const model::DenoiserConfig& architecture) {
+Status add_transfer_timings(BenchReport& out, const model::DenoiserConfig& architecture) {
     model::Denoiser trained(architecture);
     SB_ASSIGN_OR_RETURN(
         model::Denoiser frozen,
         model::make_frozen_denoiser(architecture, model::parameter_tensors(*trained)));
     SB_ASSIGN_OR_RETURN(diffusion::TransferBench timings,
                         diffusion::bench_transfer(frozen, kDdimSteps));
-    out["encode_ms"] = timings.encode_ms;
-    out["decode_vanilla_ms"] = timings.decode_vanilla_ms;
-    out["decode_kmcg_ms"] = timings.decode_kmcg_ms;
+    out.encode_ms = timings.encode_ms;
+    out.decode_vanilla_ms = timings.decode_vanilla_ms;
+    out.decode_kmcg_ms = timings.decode_kmcg_ms;
     return {};
 }
 
@@ -137,9 +125,17 @@ motion::Motion bench_walk(const motion::Skeleton& skeleton, int frames, double p
     return m;
 }
 
+}  // namespace
+
+Status BenchOptions::validate() const {
+    SB_RETURN_IF_ERROR(model::preset_config(preset, 1, 1).status());
+    return diffusion::parse_transfer_method(transfer_method).status();
+}
+
 // --transfer-batch C: C transfers at once between two random models of the preset, each alone
 // on its thread and then step-batched (common/diffusion/batched_bench.h).
-Status run_transfer_batch_bench(const BenchConfig& config) {
+Result<TransferBatchBenchReport> run_transfer_batch_bench(const BenchOptions& config) {
+    SB_RETURN_IF_ERROR(config.validate());
     at::set_num_threads(config.threads);
     const motion::Skeleton skeleton = bench_skeleton();
     SB_ASSIGN_OR_RETURN(motion::FeatureLayout layout, motion::make_layout(skeleton));
@@ -185,58 +181,21 @@ Status run_transfer_batch_bench(const BenchConfig& config) {
                         diffusion::bench_concurrent_transfers(source, target, inputs, options,
                                                               config.transfer_batch,
                                                               config.transfer_rounds, batching));
-    auto times = [](const diffusion::ConcurrentTransferTimes& t) {
-        json::Object o;
-        o["wall_s"] = t.wall_s;
-        o["cpu_s"] = t.cpu_s;
-        o["transfers_per_s"] = t.transfers_per_s;
-        o["transfers_per_cpu_s"] = t.transfers_per_cpu_s;
-        o["p50_ms"] = t.p50_ms;
-        o["p95_ms"] = t.p95_ms;
-        return o;
-    };
-    json::Object out;
-    out["preset"] = config.preset;
-    out["threads"] = config.threads;
-    out["frames"] = frames;
-    out["ddim_steps"] = kDdimSteps;
-    out["method"] = config.transfer_method;
-    out["concurrency"] = bench.concurrency;
-    out["transfers"] = bench.transfers;
-    out["max_batch"] = batching.max_batch;
-    out["queue_delay_ms"] = batching.queue_delay_ms;
-    out["unbatched"] = times(bench.unbatched);
-    out["batched"] = times(bench.batched);
-    out["speedup"] = bench.batched.transfers_per_s / bench.unbatched.transfers_per_s;
-    out["cpu_speedup"] = bench.batched.transfers_per_cpu_s / bench.unbatched.transfers_per_cpu_s;
-    out["batched_forward_calls"] = bench.stats.forward_calls;
-    out["batched_model_cpu_s"] = bench.stats.model_cpu_s;
-    out["batched_stack_cpu_s"] = bench.stats.stack_cpu_s;
-    out["batched_rows_per_call"] =
-        static_cast<double>(bench.stats.rows) /
-        static_cast<double>(std::max<int64_t>(1, bench.stats.forward_calls));
-    if (config.json) {
-        std::printf("%s\n", json::dump(out).c_str());
-        return {};
-    }
-    std::printf("preset %s, %d frames, %s, %d steps: %d transfers at once, %d each, %d thread(s)\n",
-                config.preset.c_str(), frames, config.transfer_method.c_str(), kDdimSteps,
-                bench.concurrency, config.transfer_rounds, config.threads);
-    for (auto [name, t] : {std::pair{"unbatched", bench.unbatched}, {"batched", bench.batched}}) {
-        std::printf("  %-9s %.2f transfers/s (%.2f per CPU second), p50 %.0f ms, p95 %.0f ms\n",
-                    name, t.transfers_per_s, t.transfers_per_cpu_s, t.p50_ms, t.p95_ms);
-    }
-    std::printf("  batched / unbatched: %.2fx wall, %.2fx CPU; %.1f windows per model call\n",
-                out["speedup"].as_double(), out["cpu_speedup"].as_double(),
-                out["batched_rows_per_call"].as_double());
-    std::printf(
-        "  batched CPU: %.2f s of %.2f s in the batcher's model calls (%.2f s stacking "
-        "rows), the rest on the transfers' own threads\n",
-        bench.stats.model_cpu_s, bench.batched.cpu_s, bench.stats.stack_cpu_s);
-    return {};
+    TransferBatchBenchReport report;
+    report.preset = config.preset;
+    report.threads = config.threads;
+    report.frames = frames;
+    report.ddim_steps = kDdimSteps;
+    report.method = config.transfer_method;
+    report.rounds = config.transfer_rounds;
+    report.max_batch = batching.max_batch;
+    report.queue_delay_ms = batching.queue_delay_ms;
+    report.bench = bench;
+    return report;
 }
 
-Status run_bench(const BenchConfig& config) {
+Result<BenchReport> run_bench(const BenchOptions& config) {
+    SB_RETURN_IF_ERROR(config.validate());
     at::set_num_threads(config.threads);
     SB_ASSIGN_OR_RETURN(motion::FeatureLayout layout, motion::make_layout(bench_skeleton()));
     SB_ASSIGN_OR_RETURN(
@@ -294,54 +253,150 @@ Status run_bench(const BenchConfig& config) {
     std::sort(step_cpu_ms.begin(), step_cpu_ms.end());
     const double median_ms = step_ms[step_ms.size() / 2];
 
-    json::Object out;
-    out["preset"] = config.preset;
-    out["params"] = model::parameter_count(architecture);
-    out["threads"] = config.threads;
-    out["batch"] = config.batch;
-    out["frames"] = architecture.frames;
-    out["feature_dim"] = architecture.feature_dim;
-    out["ddim_steps"] = kDdimSteps;
-    out["train_step_ms"] = median_ms;
-    out["train_step_min_ms"] = step_ms.front();
-    // CPU time of the process (all threads): what the step costs when other work shares the cores.
-    out["train_step_cpu_ms"] = step_cpu_ms[step_cpu_ms.size() / 2];
-    out["clips_per_s"] = static_cast<double>(config.batch) * 1000.0 / median_ms;
-    out["train_rss_growth_mb"] = rss_growth;
+    BenchReport report;
+    report.preset = config.preset;
+    report.params = model::parameter_count(architecture);
+    report.threads = config.threads;
+    report.batch = config.batch;
+    report.frames = architecture.frames;
+    report.feature_dim = architecture.feature_dim;
+    report.ddim_steps = kDdimSteps;
+    report.repeats = repeats;
+    report.train_step_ms = median_ms;
+    report.train_step_min_ms = step_ms.front();
+    report.train_step_cpu_ms = step_cpu_ms[step_cpu_ms.size() / 2];
+    report.clips_per_s = static_cast<double>(config.batch) * 1000.0 / median_ms;
+    report.train_rss_growth_mb = rss_growth;
     if (config.dp) {
-        out["dp_train_step_ms"] = dp_ms[dp_ms.size() / 2];
-        out["dp_train_step_cpu_ms"] = dp_cpu_ms[dp_cpu_ms.size() / 2];
-        out["dp_over_plain_cpu"] =
-            dp_cpu_ms[dp_cpu_ms.size() / 2] / step_cpu_ms[step_cpu_ms.size() / 2];
+        report.dp = BenchReport::DpStep{
+            dp_ms[dp_ms.size() / 2], dp_cpu_ms[dp_cpu_ms.size() / 2],
+            dp_cpu_ms[dp_cpu_ms.size() / 2] / step_cpu_ms[step_cpu_ms.size() / 2]};
     }
-    SB_RETURN_IF_ERROR(add_transfer_timings(out, architecture));
-    out["peak_rss_mb"] = peak_rss_mb();
-
-    if (config.json) {
-        std::printf("%s\n", json::dump(out).c_str());
-    } else {
-        std::printf("preset %s: %lld parameters, %d thread(s), batch %lld x %lld frames\n",
-                    config.preset.c_str(), static_cast<long long>(out["params"].as_int()),
-                    config.threads, static_cast<long long>(config.batch),
-                    static_cast<long long>(architecture.frames));
-        std::printf(
-            "  train step %.1f ms (median of %d; min %.1f), %.1f clips/s, peak RSS %.0f MB\n",
-            median_ms, repeats, step_ms.front(), out["clips_per_s"].as_double(),
-            out["peak_rss_mb"].as_double());
-        if (config.dp) {
-            std::printf(
-                "  DP-SGD step %.1f ms (median of %d; CPU %.1f ms vs %.1f ms plain: %.2fx)\n",
-                dp_ms[dp_ms.size() / 2], repeats, dp_cpu_ms[dp_cpu_ms.size() / 2],
-                step_cpu_ms[step_cpu_ms.size() / 2], out["dp_over_plain_cpu"].as_double());
-        }
-    }
-    return {};
+    SB_RETURN_IF_ERROR(add_transfer_timings(report, architecture));
+    report.peak_rss_mb = peak_rss_mb();
+    return report;
 }
 
-}  // namespace
+double TransferBatchBenchReport::speedup() const {
+    return bench.batched.transfers_per_s / bench.unbatched.transfers_per_s;
+}
+
+double TransferBatchBenchReport::cpu_speedup() const {
+    return bench.batched.transfers_per_cpu_s / bench.unbatched.transfers_per_cpu_s;
+}
+
+double TransferBatchBenchReport::rows_per_call() const {
+    return static_cast<double>(bench.stats.rows) /
+           static_cast<double>(std::max<int64_t>(1, bench.stats.forward_calls));
+}
+
+// JSON keys: preset, params, threads, batch, frames, feature_dim, ddim_steps, train_step_ms,
+// train_step_min_ms, train_step_cpu_ms, clips_per_s, train_rss_growth_mb, (with dp)
+// dp_train_step_ms, dp_train_step_cpu_ms, dp_over_plain_cpu, encode_ms, decode_vanilla_ms,
+// decode_kmcg_ms, peak_rss_mb.
+void print(const BenchReport& report, bool json, std::ostream& out) {
+    if (json) {
+        json::Object o;
+        o["preset"] = report.preset;
+        o["params"] = report.params;
+        o["threads"] = report.threads;
+        o["batch"] = report.batch;
+        o["frames"] = report.frames;
+        o["feature_dim"] = report.feature_dim;
+        o["ddim_steps"] = report.ddim_steps;
+        o["train_step_ms"] = report.train_step_ms;
+        o["train_step_min_ms"] = report.train_step_min_ms;
+        // CPU time of the process (all threads): what the step costs when other work shares the
+        // cores.
+        o["train_step_cpu_ms"] = report.train_step_cpu_ms;
+        o["clips_per_s"] = report.clips_per_s;
+        o["train_rss_growth_mb"] = report.train_rss_growth_mb;
+        if (report.dp) {
+            o["dp_train_step_ms"] = report.dp->step_ms;
+            o["dp_train_step_cpu_ms"] = report.dp->step_cpu_ms;
+            o["dp_over_plain_cpu"] = report.dp->over_plain_cpu;
+        }
+        o["encode_ms"] = report.encode_ms;
+        o["decode_vanilla_ms"] = report.decode_vanilla_ms;
+        o["decode_kmcg_ms"] = report.decode_kmcg_ms;
+        o["peak_rss_mb"] = report.peak_rss_mb;
+        out << json::dump(o) << "\n";
+        return;
+    }
+    out << format_text("preset %s: %lld parameters, %d thread(s), batch %lld x %lld frames\n",
+                       report.preset.c_str(), static_cast<long long>(report.params), report.threads,
+                       static_cast<long long>(report.batch), static_cast<long long>(report.frames));
+    out << format_text(
+        "  train step %.1f ms (median of %d; min %.1f), %.1f clips/s, peak RSS %.0f MB\n",
+        report.train_step_ms, report.repeats, report.train_step_min_ms, report.clips_per_s,
+        report.peak_rss_mb);
+    if (report.dp) {
+        out << format_text(
+            "  DP-SGD step %.1f ms (median of %d; CPU %.1f ms vs %.1f ms plain: %.2fx)\n",
+            report.dp->step_ms, report.repeats, report.dp->step_cpu_ms, report.train_step_cpu_ms,
+            report.dp->over_plain_cpu);
+    }
+}
+
+// JSON keys: preset, threads, frames, ddim_steps, method, concurrency, transfers, max_batch,
+// queue_delay_ms, unbatched and batched ({wall_s, cpu_s, transfers_per_s, transfers_per_cpu_s,
+// p50_ms, p95_ms}), speedup, cpu_speedup, batched_forward_calls, batched_model_cpu_s,
+// batched_stack_cpu_s, batched_rows_per_call.
+void print(const TransferBatchBenchReport& report, bool json, std::ostream& out) {
+    const diffusion::ConcurrentTransferBench& bench = report.bench;
+    if (json) {
+        auto times = [](const diffusion::ConcurrentTransferTimes& t) {
+            json::Object o;
+            o["wall_s"] = t.wall_s;
+            o["cpu_s"] = t.cpu_s;
+            o["transfers_per_s"] = t.transfers_per_s;
+            o["transfers_per_cpu_s"] = t.transfers_per_cpu_s;
+            o["p50_ms"] = t.p50_ms;
+            o["p95_ms"] = t.p95_ms;
+            return o;
+        };
+        json::Object o;
+        o["preset"] = report.preset;
+        o["threads"] = report.threads;
+        o["frames"] = report.frames;
+        o["ddim_steps"] = report.ddim_steps;
+        o["method"] = report.method;
+        o["concurrency"] = bench.concurrency;
+        o["transfers"] = bench.transfers;
+        o["max_batch"] = report.max_batch;
+        o["queue_delay_ms"] = report.queue_delay_ms;
+        o["unbatched"] = times(bench.unbatched);
+        o["batched"] = times(bench.batched);
+        o["speedup"] = report.speedup();
+        o["cpu_speedup"] = report.cpu_speedup();
+        o["batched_forward_calls"] = bench.stats.forward_calls;
+        o["batched_model_cpu_s"] = bench.stats.model_cpu_s;
+        o["batched_stack_cpu_s"] = bench.stats.stack_cpu_s;
+        o["batched_rows_per_call"] = report.rows_per_call();
+        out << json::dump(o) << "\n";
+        return;
+    }
+    out << format_text(
+        "preset %s, %d frames, %s, %d steps: %d transfers at once, %d each, %d thread(s)\n",
+        report.preset.c_str(), report.frames, report.method.c_str(), report.ddim_steps,
+        bench.concurrency, report.rounds, report.threads);
+    for (auto [name, t] : {std::pair{"unbatched", bench.unbatched}, {"batched", bench.batched}}) {
+        out << format_text(
+            "  %-9s %.2f transfers/s (%.2f per CPU second), p50 %.0f ms, p95 %.0f ms\n", name,
+            t.transfers_per_s, t.transfers_per_cpu_s, t.p50_ms, t.p95_ms);
+    }
+    out << format_text(
+        "  batched / unbatched: %.2fx wall, %.2fx CPU; %.1f windows per model call\n",
+        report.speedup(), report.cpu_speedup(), report.rows_per_call());
+    out << format_text(
+        "  batched CPU: %.2f s of %.2f s in the batcher's model calls (%.2f s stacking "
+        "rows), the rest on the transfers' own threads\n",
+        bench.stats.model_cpu_s, bench.batched.cpu_s, bench.stats.stack_cpu_s);
+}
 
 int bench_command(const std::vector<std::string>& args) {
-    BenchConfig config;
+    BenchOptions config;
+    bool json = false;
     cli::Command command(
         "site_trainer bench [--preset P] [--json] [--threads T] "
         "[--transfer-batch C [--transfer-rounds R] [--transfer-frames N] "
@@ -359,7 +414,7 @@ int bench_command(const std::vector<std::string>& args) {
         .add_flag("--dp",
                   "also time a DP-SGD step (per-unit clipping and noise) beside the plain one",
                   &config.dp)
-        .add_flag("--json", "print the timings as one JSON object", &config.json)
+        .add_flag("--json", "print the timings as one JSON object", &json)
         .add_int("--transfer-batch", "C",
                  "instead: C concurrent transfers (50 steps) between two random models of the "
                  "preset, each alone on its thread, then step-batched; throughput and latency",
@@ -373,13 +428,17 @@ int bench_command(const std::vector<std::string>& args) {
         .add_double("--transfer-delay", "MS", "batch queue delay in ms (default 2)",
                     &config.transfer_delay_ms, 0.0, 1000.0);
     return cli::run(
-        "site_trainer", command, args,
+        "site_trainer", command, args, [&]() { return config.validate(); },
         [&]() -> Status {
-            SB_RETURN_IF_ERROR(model::preset_config(config.preset, 1, 1).status());
-            return diffusion::parse_transfer_method(config.transfer_method).status();
-        },
-        [&] {
-            return config.transfer_batch > 0 ? run_transfer_batch_bench(config) : run_bench(config);
+            if (config.transfer_batch > 0) {
+                SB_ASSIGN_OR_RETURN(TransferBatchBenchReport report,
+                                    run_transfer_batch_bench(config));
+                print(report, json);
+            } else {
+                SB_ASSIGN_OR_RETURN(BenchReport report, run_bench(config));
+                print(report, json);
+            }
+            return {};
         });
 }
 

@@ -3,8 +3,11 @@
 #include <string>
 #include <vector>
 
-// The site_trainer subcommands. Each takes the words after its name and returns an exit code
-// (0 ok, 1 runtime error, 2 usage error); see sb::cli.
+// The site_trainer subcommands. Each `x_command` takes the words after its name and returns an
+// exit code (0 ok, 1 runtime error, 2 usage error; see sb::cli): it parses the words into an
+// XOptions, calls run_x (the work, nothing printed on stdout; progress goes to stderr) and prints
+// the XReport with print(). The XOptions, run_x and print() of each are in x_command.h, so tests
+// call run_x in process.
 namespace sb::site {
 
 int main(int argc, char** argv);

@@ -1,3 +1,5 @@
+#include "site_trainer/publish_command.h"
+
 #include <chrono>
 #include <iostream>
 
@@ -16,16 +18,6 @@ namespace sb::site {
 
 namespace {
 
-struct PublishConfig {
-    std::string model_dir;
-    std::string key;
-    std::string coordinator;
-    std::string coordinator_key;
-    std::string audit;   // optional: the summary `site_trainer audit --out` wrote
-    int timeout_s = 60;  // per request, reconnects included
-    bool json = false;
-};
-
 int64_t now_ms() {
     return std::chrono::duration_cast<std::chrono::milliseconds>(
                std::chrono::system_clock::now().time_since_epoch())
@@ -34,8 +26,95 @@ int64_t now_ms() {
 
 }  // namespace
 
+Status PublishOptions::validate() const {
+    if (coordinator.rfind("tcp://", 0) != 0) {
+        return Status::invalid_argument("--coordinator must be tcp://HOST:PORT, got '" +
+                                        coordinator + "'");
+    }
+    return {};
+}
+
+Result<PublishReport> run_publish(const PublishOptions& options) {
+    SB_RETURN_IF_ERROR(options.validate());
+    SB_ASSIGN_OR_RETURN(net::SecretIdentity identity, net::read_secret_identity(options.key));
+    SB_ASSIGN_OR_RETURN(net::PublicIdentity coordinator,
+                        net::read_public_identity(options.coordinator_key));
+    std::filesystem::path dir(options.model_dir);
+    SB_ASSIGN_OR_RETURN(std::string manifest, util::read_file(dir / bundle::kManifestFile,
+                                                              bundle::kMaxBundleManifestBytes));
+    SB_ASSIGN_OR_RETURN(std::string weights, util::read_file(dir / bundle::kWeightsFile,
+                                                             bundle::kMaxBundleWeightsBytes));
+    if (!options.audit.empty()) {
+        SB_ASSIGN_OR_RETURN(std::string summary,
+                            util::read_file(options.audit, kMaxAuditSummaryBytes));
+        auto attached = attach_audit_summary(manifest, summary);
+        if (!attached.ok()) return attached.status().with_prefix("--audit " + options.audit);
+        manifest = std::move(*attached);
+    }
+
+    net::ClientOptions client_options;
+    client_options.endpoint = options.coordinator;
+    client_options.identity = identity;
+    client_options.coordinator_curve_public = coordinator.curve_public;
+    net::Client client(client_options);
+    // The coordinator says which name it knows this key by; the manifest carries it.
+    SB_ASSIGN_OR_RETURN(net::PongReply pong, client.ping());
+    if (pong.role != "site") {
+        return Status::permission_denied("the coordinator knows this key as " + pong.role + " '" +
+                                         pong.peer +
+                                         "'; publishing needs a key registered with "
+                                         "--role site");
+    }
+    SB_ASSIGN_OR_RETURN(
+        bundle::SignedBundle bundle,
+        bundle::sign_bundle(manifest, std::move(weights), identity.signing_secret,
+                            identity.public_identity.signing_key, pong.peer, now_ms()));
+    const uint64_t total = bundle.manifest.size() + bundle.signature.size() + bundle.weights.size();
+    util::ProgressMeter meter("publish " + bundle.style, static_cast<int64_t>(total), "bytes");
+    net::UploadOptions upload;
+    upload.request_timeout = std::chrono::seconds(options.timeout_s);
+    upload.progress = [&](uint64_t received, uint64_t) {
+        meter.update(static_cast<int64_t>(received));
+    };
+    SB_ASSIGN_OR_RETURN(net::UploadResult result,
+                        net::upload_bundle(client, bundle.style, bundle.manifest, bundle.signature,
+                                           bundle.weights, coordinator.signing_key, upload));
+    return PublishReport{result.receipt, total, result.resumed_from, meter.elapsed_seconds()};
+}
+
+void print(const PublishReport& report, bool json, std::ostream& out) {
+    const net::ReceiptReply& r = report.receipt;
+    if (json) {
+        json::Object o;
+        o["style"] = r.style;
+        o["version"] = r.version;
+        o["site"] = r.site;
+        o["manifest_sha256"] = r.manifest_sha256;
+        o["weights_sha256"] = r.weights_sha256;
+        o["audit_seq"] = r.audit_seq;
+        o["audit_hash"] = r.audit_hash;
+        o["time"] = r.time;
+        o["signature"] = r.signature;
+        o["bytes"] = static_cast<int64_t>(report.bytes);
+        o["resumed_from"] = static_cast<int64_t>(report.resumed_from);
+        o["seconds"] = report.seconds;
+        out << json::dump_pretty(o);
+        return;
+    }
+    out << "published " << r.style << " version " << r.version << " as '" << r.site << "' ("
+        << report.bytes << " bytes in " << report.seconds << " s"
+        << (report.resumed_from > 0 ? ", resumed at byte " + std::to_string(report.resumed_from)
+                                    : std::string())
+        << ")\n"
+        << "receipt: audit record " << r.audit_seq << ", hash " << r.audit_hash << "\n"
+        << "         signed by the coordinator: " << r.signature << "\n"
+        << "check it later with `coordinator audit verify --expect " << r.audit_seq << ":"
+        << r.audit_hash << "`\n";
+}
+
 int publish_command(const std::vector<std::string>& args) {
-    PublishConfig config;
+    PublishOptions options;
+    bool json = false;
     cli::Command command(
         "site_trainer publish --model MODEL_DIR --key DIR/site.key --coordinator tcp://HOST:PORT "
         "--coordinator-key FILE [--audit FILE] [--timeout S] [--json]",
@@ -46,108 +125,24 @@ int publish_command(const std::vector<std::string>& args) {
         "Prints the coordinator's signed receipt: keep its audit record number and hash.");
     command
         .add_string("--model", "MODEL_DIR", "model directory written by `site_trainer train`",
-                    &config.model_dir, true)
-        .add_string("--key", "FILE", "this site's secret key (site_trainer keygen)", &config.key,
+                    &options.model_dir, true)
+        .add_string("--key", "FILE", "this site's secret key (site_trainer keygen)", &options.key,
                     true)
         .add_string("--coordinator", "ENDPOINT", "the coordinator, tcp://HOST:PORT",
-                    &config.coordinator, true)
+                    &options.coordinator, true)
         .add_string("--coordinator-key", "FILE", "the coordinator's public key (coordinator.pub)",
-                    &config.coordinator_key, true)
+                    &options.coordinator_key, true)
         .add_string("--audit", "FILE",
                     "attach this audit summary (site_trainer audit --out) to the signed manifest",
-                    &config.audit)
+                    &options.audit)
         .add_int("--timeout", "S", "seconds to wait per request, reconnects included (default 60)",
-                 &config.timeout_s, 1, 3600)
-        .add_flag("--json", "print the receipt as JSON", &config.json);
+                 &options.timeout_s, 1, 3600)
+        .add_flag("--json", "print the receipt as JSON", &json);
     return cli::run(
-        "site_trainer", command, args,
+        "site_trainer", command, args, [&]() { return options.validate(); },
         [&]() -> Status {
-            if (config.coordinator.rfind("tcp://", 0) != 0) {
-                return Status::invalid_argument("--coordinator must be tcp://HOST:PORT, got '" +
-                                                config.coordinator + "'");
-            }
-            return {};
-        },
-        [&]() -> Status {
-            SB_ASSIGN_OR_RETURN(net::SecretIdentity identity,
-                                net::read_secret_identity(config.key));
-            SB_ASSIGN_OR_RETURN(net::PublicIdentity coordinator,
-                                net::read_public_identity(config.coordinator_key));
-            std::filesystem::path dir(config.model_dir);
-            SB_ASSIGN_OR_RETURN(
-                std::string manifest,
-                util::read_file(dir / bundle::kManifestFile, bundle::kMaxBundleManifestBytes));
-            SB_ASSIGN_OR_RETURN(
-                std::string weights,
-                util::read_file(dir / bundle::kWeightsFile, bundle::kMaxBundleWeightsBytes));
-            if (!config.audit.empty()) {
-                SB_ASSIGN_OR_RETURN(std::string summary,
-                                    util::read_file(config.audit, kMaxAuditSummaryBytes));
-                auto attached = attach_audit_summary(manifest, summary);
-                if (!attached.ok()) return attached.status().with_prefix("--audit " + config.audit);
-                manifest = std::move(*attached);
-            }
-
-            net::ClientOptions options;
-            options.endpoint = config.coordinator;
-            options.identity = identity;
-            options.coordinator_curve_public = coordinator.curve_public;
-            net::Client client(options);
-            // The coordinator says which name it knows this key by; the manifest carries it.
-            SB_ASSIGN_OR_RETURN(net::PongReply pong, client.ping());
-            if (pong.role != "site") {
-                return Status::permission_denied("the coordinator knows this key as " + pong.role +
-                                                 " '" + pong.peer +
-                                                 "'; publishing needs a key registered with "
-                                                 "--role site");
-            }
-            SB_ASSIGN_OR_RETURN(
-                bundle::SignedBundle bundle,
-                bundle::sign_bundle(manifest, std::move(weights), identity.signing_secret,
-                                    identity.public_identity.signing_key, pong.peer, now_ms()));
-            const uint64_t total =
-                bundle.manifest.size() + bundle.signature.size() + bundle.weights.size();
-            util::ProgressMeter meter("publish " + bundle.style, static_cast<int64_t>(total),
-                                      "bytes");
-            net::UploadOptions upload;
-            upload.request_timeout = std::chrono::seconds(config.timeout_s);
-            upload.progress = [&](uint64_t received, uint64_t) {
-                meter.update(static_cast<int64_t>(received));
-            };
-            SB_ASSIGN_OR_RETURN(
-                net::UploadResult result,
-                net::upload_bundle(client, bundle.style, bundle.manifest, bundle.signature,
-                                   bundle.weights, coordinator.signing_key, upload));
-            const net::ReceiptReply& r = result.receipt;
-            if (config.json) {
-                json::Object o;
-                o["style"] = r.style;
-                o["version"] = r.version;
-                o["site"] = r.site;
-                o["manifest_sha256"] = r.manifest_sha256;
-                o["weights_sha256"] = r.weights_sha256;
-                o["audit_seq"] = r.audit_seq;
-                o["audit_hash"] = r.audit_hash;
-                o["time"] = r.time;
-                o["signature"] = r.signature;
-                o["bytes"] = static_cast<int64_t>(total);
-                o["resumed_from"] = static_cast<int64_t>(result.resumed_from);
-                o["seconds"] = meter.elapsed_seconds();
-                std::cout << json::dump_pretty(o);
-            } else {
-                std::cout << "published " << r.style << " version " << r.version << " as '"
-                          << r.site << "' (" << total << " bytes in " << meter.elapsed_seconds()
-                          << " s"
-                          << (result.resumed_from > 0
-                                  ? ", resumed at byte " + std::to_string(result.resumed_from)
-                                  : std::string())
-                          << ")\n"
-                          << "receipt: audit record " << r.audit_seq << ", hash " << r.audit_hash
-                          << "\n"
-                          << "         signed by the coordinator: " << r.signature << "\n"
-                          << "check it later with `coordinator audit verify --expect "
-                          << r.audit_seq << ":" << r.audit_hash << "`\n";
-            }
+            SB_ASSIGN_OR_RETURN(PublishReport report, run_publish(options));
+            print(report, json);
             return {};
         });
 }

@@ -2,6 +2,8 @@
 // what the model learned. The condition (root velocity and turning) is taken from the site's
 // own clips (--data), or else a straight walk at the style's mean speed, built from the
 // standardization statistics in the manifest (the model directory holds no motion).
+#include "site_trainer/sample_command.h"
+
 #include <ATen/Parallel.h>
 #include <torch/torch.h>
 
@@ -23,17 +25,6 @@
 namespace sb::site {
 
 namespace {
-
-struct SampleConfig {
-    std::string model_dir;
-    std::string out_dir;
-    std::string data_dir;  // optional: conditions from these clips
-    int count = 4;         // motions to write
-    uint64_t seed = 0;     // noise and clip choice
-    int steps = 50;        // DDIM steps (eta = 0)
-    int threads = 1;
-    bool json = false;
-};
 
 // [count, T, C] standardized conditions: a straight walk at the style's mean velocity, no turn.
 at::Tensor straight_walk_condition(const model::LoadedModel& model, int count) {
@@ -75,7 +66,9 @@ Result<at::Tensor> data_condition(const model::LoadedModel& model, const std::st
     return cond;
 }
 
-Status run_sample(const SampleConfig& config) {
+}  // namespace
+
+Result<SampleReport> run_sample(const SampleOptions& config) {
     at::set_num_threads(config.threads);
     SB_ASSIGN_OR_RETURN(model::LoadedModel model, model::load_model_dir(config.model_dir));
     const auto& architecture = model.manifest.architecture;
@@ -97,7 +90,10 @@ Status run_sample(const SampleConfig& config) {
     at::Tensor samples = diffusion::ddim_decode(denoiser, latent, grid).contiguous();  // [N, T, F]
 
     SB_RETURN_IF_ERROR(util::ensure_directory(config.out_dir));
-    json::Array written;
+    SampleReport report;
+    report.style = model.manifest.style;
+    report.condition = config.data_dir.empty() ? "straight_walk" : "data";
+    report.steps = config.steps;
     const int64_t frames = architecture.frames;
     for (int i = 0; i < config.count; ++i) {
         motion::EncodedMotion encoded;
@@ -114,25 +110,29 @@ Status run_sample(const SampleConfig& config) {
         std::snprintf(name, sizeof(name), "%s_sample_%03d.bvh", model.manifest.style.c_str(), i);
         std::filesystem::path path = std::filesystem::path(config.out_dir) / name;
         SB_RETURN_IF_ERROR(motion::write_bvh(path, motion).with_prefix(path.string()));
-        written.emplace_back(path.string());
+        report.files.push_back(path.string());
     }
-    if (config.json) {
-        json::Object out;
-        out["style"] = model.manifest.style;
-        out["condition"] = config.data_dir.empty() ? "straight_walk" : "data";
-        out["steps"] = config.steps;
-        out["files"] = std::move(written);
-        std::printf("%s\n", json::dump(out).c_str());
-    } else {
-        for (const auto& path : written) std::printf("%s\n", path.as_string().c_str());
-    }
-    return {};
+    return report;
 }
 
-}  // namespace
+void print(const SampleReport& report, bool json, std::ostream& out) {
+    if (json) {
+        json::Object o;
+        o["style"] = report.style;
+        o["condition"] = report.condition;
+        o["steps"] = report.steps;
+        json::Array files;
+        for (const std::string& path : report.files) files.emplace_back(path);
+        o["files"] = std::move(files);
+        out << json::dump(o) << "\n";
+        return;
+    }
+    for (const std::string& path : report.files) out << path << "\n";
+}
 
 int sample_command(const std::vector<std::string>& args) {
-    SampleConfig config;
+    SampleOptions config;
+    bool json = false;
     cli::Command command(
         "site_trainer sample --model MODEL_DIR --out DIR [--count N] [--seed S] [--data DIR]",
         "Generates motions in the model's style with DDIM (eta = 0) and writes them as BVH "
@@ -150,9 +150,14 @@ int sample_command(const std::vector<std::string>& args) {
         .add_string("--data", "DIR", "take conditions from clips of these BVH files",
                     &config.data_dir)
         .add_int("--threads", "T", "LibTorch threads (default 1)", &config.threads, 1, 64)
-        .add_flag("--json", "print the written files as JSON", &config.json);
+        .add_flag("--json", "print the written files as JSON", &json);
     return cli::run(
-        "site_trainer", command, args, [] { return Status{}; }, [&] { return run_sample(config); });
+        "site_trainer", command, args, [] { return Status{}; },
+        [&]() -> Status {
+            SB_ASSIGN_OR_RETURN(SampleReport report, run_sample(config));
+            print(report, json);
+            return {};
+        });
 }
 
 }  // namespace sb::site

@@ -1,5 +1,7 @@
 // site_trainer train: preprocesses a site's BVH files and trains its style model, with exact
 // checkpoints; writes the model directory (manifest.json + weights.safetensors).
+#include "site_trainer/train_command.h"
+
 #include <ATen/Parallel.h>
 #include <spdlog/spdlog.h>
 
@@ -17,6 +19,7 @@
 #include "common/util/progress.h"
 #include "common/util/signals.h"
 #include "site_trainer/commands.h"
+#include "site_trainer/text_format.h"
 #include "site_trainer/trainer.h"
 
 namespace sb::site {
@@ -25,49 +28,9 @@ namespace {
 
 constexpr const char* kCheckpointFileName = "checkpoint.safetensors";
 
-struct TrainConfig {
-    std::string data_dir;
-    std::string style;
-    std::string out_dir;
-    std::string preset = "small";
-    int64_t steps = 2000;            // optimizer steps in total (a resumed run counts on)
-    int64_t checkpoint_every = 500;  // steps between checkpoints; 0: only at the end / Ctrl-C
-    int64_t stride = 8;              // frames between clip starts
-    int threads = 1;                 // LibTorch intra-op threads
-    bool resume = false;
-    bool json = false;
-    TrainerOptions trainer;
-    // DP-SGD (any of these turns it on); the noise comes from --dp-noise or from --dp-epsilon.
-    double dp_epsilon = 0;  // target / budget; 0 = none
-    double dp_noise = 0;    // sigma; 0 = derive from dp_epsilon
-    double dp_delta = 1e-5;
-    double dp_clip = 1.0;
-    std::string dp_unit = "file";  // file | clip
-    int64_t dp_noise_draws = 1;
-    bool dp_requested = false;
-
-    Status validate() const {
-        SB_RETURN_IF_ERROR(model::check_name(style, "--style"));
-        SB_RETURN_IF_ERROR(model::preset_config(preset, 1, 1).status());
-        if (dp_requested) {
-            if (dp_unit != "file" && dp_unit != "clip") {
-                return Status::invalid_argument("--dp-unit must be file or clip, got '" + dp_unit +
-                                                "'");
-            }
-            if (dp_epsilon <= 0 && dp_noise <= 0) {
-                return Status::invalid_argument(
-                    "DP-SGD needs --dp-epsilon E (the noise is derived) or --dp-noise SIGMA");
-            }
-        }
-        TrainerOptions checked = trainer;
-        checked.dp.noise_multiplier = 1;  // resolved after the data are read
-        return checked.validate();
-    }
-};
-
 // Resolves the DP options once the number of units is known: the sample rate, the noise
 // multiplier for --dp-epsilon, and the checks that refuse a run that cannot keep its budget.
-Status resolve_dp(TrainConfig& config, const TrainingSet& set) {
+Status resolve_dp(TrainOptions& config, const TrainingSet& set) {
     DpOptions& dp = config.trainer.dp;
     dp.enabled = true;
     dp.unit_is_file = config.dp_unit == "file";
@@ -117,7 +80,7 @@ Status resolve_dp(TrainConfig& config, const TrainingSet& set) {
     return {};
 }
 
-Status write_model(const std::filesystem::path& out, const TrainConfig& config,
+Status write_model(const std::filesystem::path& out, const TrainOptions& config,
                    const Trainer& trainer, const TrainingSet& set) {
     model::Manifest manifest;
     manifest.style = config.style;
@@ -150,7 +113,29 @@ Status write_model(const std::filesystem::path& out, const TrainConfig& config,
     return model::save_model_dir(out, manifest, trainer.ema_weights());
 }
 
-Status run_train(TrainConfig config) {
+}  // namespace
+
+Status TrainOptions::validate() const {
+    SB_RETURN_IF_ERROR(model::check_name(style, "--style"));
+    SB_RETURN_IF_ERROR(model::preset_config(preset, 1, 1).status());
+    if (dp_requested) {
+        if (dp_unit != "file" && dp_unit != "clip") {
+            return Status::invalid_argument("--dp-unit must be file or clip, got '" + dp_unit +
+                                            "'");
+        }
+        if (dp_epsilon <= 0 && dp_noise <= 0) {
+            return Status::invalid_argument(
+                "DP-SGD needs --dp-epsilon E (the noise is derived) or --dp-noise SIGMA");
+        }
+    }
+    TrainerOptions checked = trainer;
+    checked.dp.noise_multiplier = 1;  // resolved after the data are read
+    return checked.validate();
+}
+
+Result<TrainReport> run_train(const TrainOptions& options) {
+    SB_RETURN_IF_ERROR(options.validate());
+    TrainOptions config = options;  // resolve_dp fills in the DP options
     at::set_num_threads(config.threads);
     const std::filesystem::path out(config.out_dir);
     const std::filesystem::path checkpoint = out / kCheckpointFileName;
@@ -229,45 +214,62 @@ Status run_train(TrainConfig config) {
                                  out.string() + " with that epsilon");
     }
 
-    json::Object summary;
-    summary["model"] = out.string();
-    summary["style"] = config.style;
-    summary["preset"] = config.preset;
-    summary["steps"] = trainer.steps_done();
-    summary["clips"] = trainer.clip_count();
-    summary["first_loss"] = trainer.first_loss();
-    summary["final_loss"] = trainer.final_loss();
-    summary["seconds"] = progress.elapsed_seconds();
+    TrainReport report;
+    report.model = out.string();
+    report.style = config.style;
+    report.preset = config.preset;
+    report.steps = trainer.steps_done();
+    report.clips = trainer.clip_count();
+    report.first_loss = trainer.first_loss();
+    report.final_loss = trainer.final_loss();
+    report.seconds = progress.elapsed_seconds();
     if (trainer.options().dp.enabled) {
-        summary["dp_epsilon"] = trainer.privacy_spent().epsilon;
-        summary["dp_delta"] = trainer.options().dp.delta;
-        summary["dp_noise_multiplier"] = trainer.options().dp.noise_multiplier;
-        summary["dp_sample_rate"] = trainer.sample_rate();
+        const DpOptions& dp = trainer.options().dp;
+        report.privacy =
+            TrainPrivacy{config.dp_unit,      trainer.privacy_spent().epsilon, dp.delta,
+                         dp.noise_multiplier, trainer.sample_rate(),           dp.clip_norm};
     }
-    if (config.json) {
-        std::printf("%s\n", json::dump(summary).c_str());
-    } else {
-        std::printf(
-            "trained style '%s' for %lld steps on %lld clips: loss %.4f -> %.4f; model in %s\n",
-            config.style.c_str(), static_cast<long long>(trainer.steps_done()),
-            static_cast<long long>(trainer.clip_count()), trainer.first_loss(),
-            trainer.final_loss(), out.string().c_str());
-        if (trainer.options().dp.enabled) {
-            std::printf(
-                "DP-SGD per %s: (epsilon %.4g, delta %.3g) after %lld steps (noise %.4g, "
-                "sample rate %.4g, clip %.4g)\n",
-                config.dp_unit.c_str(), trainer.privacy_spent().epsilon, trainer.options().dp.delta,
-                static_cast<long long>(trainer.steps_done()), trainer.options().dp.noise_multiplier,
-                trainer.sample_rate(), trainer.options().dp.clip_norm);
-        }
-    }
-    return {};
+    return report;
 }
 
-}  // namespace
+void print(const TrainReport& report, bool json, std::ostream& out) {
+    if (json) {
+        json::Object summary;
+        summary["model"] = report.model;
+        summary["style"] = report.style;
+        summary["preset"] = report.preset;
+        summary["steps"] = report.steps;
+        summary["clips"] = report.clips;
+        summary["first_loss"] = report.first_loss;
+        summary["final_loss"] = report.final_loss;
+        summary["seconds"] = report.seconds;
+        if (report.privacy) {
+            summary["dp_epsilon"] = report.privacy->epsilon;
+            summary["dp_delta"] = report.privacy->delta;
+            summary["dp_noise_multiplier"] = report.privacy->noise_multiplier;
+            summary["dp_sample_rate"] = report.privacy->sample_rate;
+        }
+        out << json::dump(summary) << "\n";
+        return;
+    }
+    out << format_text(
+        "trained style '%s' for %lld steps on %lld clips: loss %.4f -> %.4f; model in %s\n",
+        report.style.c_str(), static_cast<long long>(report.steps),
+        static_cast<long long>(report.clips), report.first_loss, report.final_loss,
+        report.model.c_str());
+    if (report.privacy) {
+        const TrainPrivacy& dp = *report.privacy;
+        out << format_text(
+            "DP-SGD per %s: (epsilon %.4g, delta %.3g) after %lld steps (noise %.4g, sample rate "
+            "%.4g, clip %.4g)\n",
+            dp.unit.c_str(), dp.epsilon, dp.delta, static_cast<long long>(report.steps),
+            dp.noise_multiplier, dp.sample_rate, dp.clip_norm);
+    }
+}
 
 int train_command(const std::vector<std::string>& args) {
-    TrainConfig config;
+    TrainOptions config;
+    bool json = false;
     cli::Command command(
         "site_trainer train --data DIR --style NAME --out MODEL_DIR [options]",
         "Trains the style model of a directory of BVH files. Checkpoints atomically to "
@@ -315,7 +317,7 @@ int train_command(const std::vector<std::string>& args) {
         .add_int("--dp-noise-draws", "K",
                  "DP-SGD: diffusion times per unit, averaged before clipping (default 1)",
                  &config.dp_noise_draws, int64_t{1}, int64_t{64})
-        .add_flag("--json", "print the summary as JSON", &config.json);
+        .add_flag("--json", "print the summary as JSON", &json);
     return cli::run(
         "site_trainer", command, args,
         [&] {
@@ -324,7 +326,11 @@ int train_command(const std::vector<std::string>& args) {
                                   command.given("--dp-delta") || command.given("--dp-noise-draws");
             return config.validate();
         },
-        [&] { return run_train(config); });
+        [&]() -> Status {
+            SB_ASSIGN_OR_RETURN(TrainReport report, run_train(config));
+            print(report, json);
+            return {};
+        });
 }
 
 }  // namespace sb::site

@@ -1,0 +1,73 @@
+#pragma once
+
+#include <cstdint>
+#include <iostream>
+#include <optional>
+#include <string>
+
+#include "common/util/status.h"
+#include "site_trainer/trainer.h"
+
+// `site_trainer train` as a library call: run_train reads a site's BVH files, trains (progress on
+// stderr, checkpoints in the model directory) and writes the model directory; print() renders
+// the summary as text or one line of JSON.
+namespace sb::site {
+
+struct TrainOptions {
+    std::string data_dir;            // directory of the site's .bvh files
+    std::string style;               // style name (the name rule)
+    std::string out_dir;             // model directory to write (checkpoint, manifest, weights)
+    std::string preset = "small";    // tiny | small | paper
+    int64_t steps = 2000;            // optimizer steps in total (a resumed run counts on)
+    int64_t checkpoint_every = 500;  // steps between checkpoints; 0: only at the end / Ctrl-C
+    int64_t stride = 8;              // frames between clip starts
+    int threads = 1;                 // LibTorch intra-op threads
+    bool resume = false;             // continue from out_dir's checkpoint
+    TrainerOptions trainer;          // batch, seed, learning rate, condition dropout
+    // DP-SGD (any of these turns it on); the noise comes from dp_noise or from dp_epsilon.
+    double dp_epsilon = 0;         // target / budget; 0 = none
+    double dp_noise = 0;           // sigma; 0 = derive from dp_epsilon
+    double dp_delta = 1e-5;        // below 1 / units
+    double dp_clip = 1.0;          // per-unit gradient L2 bound
+    std::string dp_unit = "file";  // privacy unit: file | clip
+    int64_t dp_noise_draws = 1;    // diffusion times per unit, averaged before clipping
+    bool dp_requested = false;     // a DP option was given: train with DP-SGD
+
+    // The usage checks of train (exit 2 there): style name, preset, DP options, trainer options.
+    Status validate() const;
+};
+
+// What DP-SGD spent, for a run with it.
+struct TrainPrivacy {
+    std::string unit;    // "file" or "clip"
+    double epsilon = 0;  // spent after `steps`, at `delta`
+    double delta = 0;
+    double noise_multiplier = 0;
+    double sample_rate = 0;  // q
+    double clip_norm = 0;
+};
+
+struct TrainReport {
+    std::string model;  // the model directory written
+    std::string style;
+    std::string preset;
+    int64_t steps = 0;  // optimizer steps done in total
+    int64_t clips = 0;  // training clips
+    double first_loss = 0;
+    double final_loss = 0;
+    double seconds = 0;                   // wall time of this run's training loop
+    std::optional<TrainPrivacy> privacy;  // DP-SGD runs only
+};
+
+// Validates `options`, trains and writes options.out_dir. Installs the SIGINT/SIGTERM handlers
+// once the data are read: a stop writes the checkpoint and returns Cancelled naming it (run
+// again with resume). Errors: the usage errors of validate(); an out_dir that already holds a
+// model or checkpoint without resume, or no checkpoint with resume; unreadable data; a DP budget
+// the run cannot keep; a non-finite loss; Cancelled when the DP budget ended the run early (the
+// model of the last step is written then).
+Result<TrainReport> run_train(const TrainOptions& options);
+// JSON: one object on one line (model, style, preset, steps, clips, first_loss, final_loss,
+// seconds, and dp_epsilon, dp_delta, dp_noise_multiplier, dp_sample_rate for DP-SGD runs).
+void print(const TrainReport& report, bool json, std::ostream& out = std::cout);
+
+}  // namespace sb::site
