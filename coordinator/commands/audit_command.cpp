@@ -180,8 +180,34 @@ int audit_repair_command(const std::vector<std::string>& args) {
 
 // ---- audit head ------------------------------------------------------------------------------
 
+Status AuditHeadCommandOptions::validate() const {
+    if (endpoint.rfind("tcp://", 0) != 0) {
+        return Status::invalid_argument("--connect must be tcp://HOST:PORT, got '" + endpoint +
+                                        "'");
+    }
+    return {};
+}
+
+Result<AuditHeadReport> run_audit_head(const AuditHeadCommandOptions& options) {
+    SB_RETURN_IF_ERROR(options.validate());
+    AuditHeadOptions fetch;
+    fetch.endpoint = options.endpoint;
+    fetch.key = options.key;
+    fetch.coordinator_key = options.coordinator_key;
+    fetch.timeout = options.timeout;
+    SB_ASSIGN_OR_RETURN(net::AuditHead head, fetch_audit_head(fetch));
+    SB_RETURN_IF_ERROR(
+        util::write_file_atomic(options.out, json::dump_pretty(net::audit_head_to_json(head))));
+    return AuditHeadReport{std::move(head), options.out};
+}
+
+void print(const AuditHeadReport& report, std::ostream& out) {
+    out << "audit head: record " << report.head.seq << ", hash " << report.head.hash << ", "
+        << report.head.time << " (saved to " << report.out.string() << ")\n";
+}
+
 int audit_head_command(const std::vector<std::string>& args) {
-    AuditHeadOptions options;
+    AuditHeadCommandOptions options;
     std::string key;
     std::string coordinator_key;
     std::string out;
@@ -204,23 +230,14 @@ int audit_head_command(const std::vector<std::string>& args) {
         .add_int("--timeout", "S", "seconds to wait for the answer (default 10)", &timeout_s, 1,
                  3600);
     return cli::run(
-        "coordinator", command, args,
-        [&]() -> Status {
-            if (options.endpoint.rfind("tcp://", 0) != 0) {
-                return Status::invalid_argument("--connect must be tcp://HOST:PORT, got '" +
-                                                options.endpoint + "'");
-            }
-            return {};
-        },
+        "coordinator", command, args, [&]() { return options.validate(); },
         [&]() -> Status {
             options.key = key;
             options.coordinator_key = coordinator_key;
+            options.out = out;
             options.timeout = std::chrono::seconds(timeout_s);
-            SB_ASSIGN_OR_RETURN(net::AuditHead head, fetch_audit_head(options));
-            SB_RETURN_IF_ERROR(
-                util::write_file_atomic(out, json::dump_pretty(net::audit_head_to_json(head))));
-            std::cout << "audit head: record " << head.seq << ", hash " << head.hash << ", "
-                      << head.time << " (saved to " << out << ")\n";
+            SB_ASSIGN_OR_RETURN(AuditHeadReport report, run_audit_head(options));
+            print(report);
             return {};
         });
 }

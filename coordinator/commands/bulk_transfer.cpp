@@ -481,61 +481,93 @@ bool is_bulk_transfer(const std::vector<std::string>& args) {
     return false;
 }
 
-namespace {
-
-json::Value summary_json(const BulkSummary& summary, const BulkManifest& manifest,
-                         const BulkTransferConfig& config) {
-    json::Object o;
-    o["manifest"] = manifest.name;
-    o["out"] = config.out_dir;
-    o["shard"] = summary.shard.index;
-    o["shards"] = summary.shard.count;
-    o["rows"] = summary.manifest_rows;
-    o["shard_rows"] = static_cast<int64_t>(summary.rows.size());
-    for (RowOutcome outcome : {RowOutcome::kTransferred, RowOutcome::kSkipped, RowOutcome::kFailed,
-                               RowOutcome::kNotRun}) {
-        o[std::string(row_outcome_name(outcome))] = summary.count(outcome);
-    }
-    o["models_loaded"] = summary.models_loaded;
-    o["seconds"] = summary.seconds;
-    o["stopped"] = summary.stopped;
-    json::Array results;
-    for (const auto& row : summary.rows) {
-        json::Object r;
-        r["row"] = row.index;
-        r["line"] = row.line;
-        r["input"] = row.input;
-        r["output"] = row.output;
-        r["status"] = std::string(row_outcome_name(row.outcome));
-        if (!row.reason.empty()) r["reason"] = row.reason;
-        if (row.outcome == RowOutcome::kTransferred) r["seconds"] = row.seconds;
-        results.push_back(std::move(r));
-    }
-    o["results"] = std::move(results);
-    return o;
+Result<BulkTransferReport> run_bulk_transfer(const BulkTransferOptions& options) {
+    BulkTransferReport report;
+    report.manifest_path = options.manifest_path;
+    report.out_dir = options.config.out_dir;
+    SB_ASSIGN_OR_RETURN(BulkManifest manifest, read_bulk_manifest(options.manifest_path));
+    report.manifest_name = manifest.name;
+    report.manifest_errors = manifest.errors;
+    if (!report.manifest_errors.empty()) return report;
+    SB_ASSIGN_OR_RETURN(report.summary, run_bulk_transfer(options.config, manifest));
+    return report;
 }
 
-void print_summary_text(const BulkSummary& summary, const BulkManifest& manifest) {
-    std::cout << "shard " << shard_text(summary.shard) << " of " << manifest.name << ": "
-              << summary.rows.size() << " of " << summary.manifest_rows
-              << " rows: " << summary.count(RowOutcome::kTransferred) << " transferred, "
-              << summary.count(RowOutcome::kSkipped) << " skipped (done before), "
-              << summary.count(RowOutcome::kFailed) << " failed";
-    if (summary.stopped) std::cout << ", " << summary.count(RowOutcome::kNotRun) << " not run";
-    std::cout << " in " << util::format_duration(summary.seconds) << " (" << summary.models_loaded
-              << " models loaded)\n";
+Status BulkTransferReport::verdict() const {
+    if (!manifest_errors.empty()) {
+        return Status::invalid_argument(manifest_path + ": " +
+                                        std::to_string(manifest_errors.size()) +
+                                        " malformed line(s), listed above; fix them and rerun "
+                                        "(nothing was transferred)");
+    }
+    if (summary.stopped) {
+        return Status::cancelled("shard " + shard_text(summary.shard) +
+                                 ": stopped by a signal with " +
+                                 std::to_string(summary.count(RowOutcome::kNotRun)) +
+                                 " rows not run; rerun the shard to finish them");
+    }
+    const int64_t failed = summary.count(RowOutcome::kFailed);
+    if (failed > 0) {
+        return Status::invalid_argument(
+            "shard " + shard_text(summary.shard) + ": " + std::to_string(failed) + " of " +
+            std::to_string(summary.rows.size()) +
+            " rows failed (see the summary); fix them and rerun the shard: its done rows are "
+            "skipped");
+    }
+    return {};
+}
+
+void print(const BulkTransferReport& report, bool json, std::ostream& out) {
+    const BulkSummary& summary = report.summary;
+    if (json) {
+        json::Object o;
+        o["manifest"] = report.manifest_name;
+        o["out"] = report.out_dir;
+        o["shard"] = summary.shard.index;
+        o["shards"] = summary.shard.count;
+        o["rows"] = summary.manifest_rows;
+        o["shard_rows"] = static_cast<int64_t>(summary.rows.size());
+        for (RowOutcome outcome : {RowOutcome::kTransferred, RowOutcome::kSkipped,
+                                   RowOutcome::kFailed, RowOutcome::kNotRun}) {
+            o[std::string(row_outcome_name(outcome))] = summary.count(outcome);
+        }
+        o["models_loaded"] = summary.models_loaded;
+        o["seconds"] = summary.seconds;
+        o["stopped"] = summary.stopped;
+        json::Array results;
+        for (const auto& row : summary.rows) {
+            json::Object r;
+            r["row"] = row.index;
+            r["line"] = row.line;
+            r["input"] = row.input;
+            r["output"] = row.output;
+            r["status"] = std::string(row_outcome_name(row.outcome));
+            if (!row.reason.empty()) r["reason"] = row.reason;
+            if (row.outcome == RowOutcome::kTransferred) r["seconds"] = row.seconds;
+            results.push_back(std::move(r));
+        }
+        o["results"] = std::move(results);
+        out << json::dump(o) << "\n";
+        return;
+    }
+    out << "shard " << shard_text(summary.shard) << " of " << report.manifest_name << ": "
+        << summary.rows.size() << " of " << summary.manifest_rows
+        << " rows: " << summary.count(RowOutcome::kTransferred) << " transferred, "
+        << summary.count(RowOutcome::kSkipped) << " skipped (done before), "
+        << summary.count(RowOutcome::kFailed) << " failed";
+    if (summary.stopped) out << ", " << summary.count(RowOutcome::kNotRun) << " not run";
+    out << " in " << util::format_duration(summary.seconds) << " (" << summary.models_loaded
+        << " models loaded)\n";
     for (const auto& row : summary.rows) {
         if (row.outcome != RowOutcome::kFailed) continue;
-        std::cout << "failed: " << manifest.name << ":" << row.line << " (row " << row.index << ", "
-                  << row.input << "): " << row.reason << "\n";
+        out << "failed: " << report.manifest_name << ":" << row.line << " (row " << row.index
+            << ", " << row.input << "): " << row.reason << "\n";
     }
 }
 
-}  // namespace
-
 int bulk_transfer_command(const std::vector<std::string>& args) {
-    BulkTransferConfig config;
-    std::string manifest_path;
+    BulkTransferOptions options;
+    BulkTransferConfig& config = options.config;
     std::string shard_text_arg;
     std::string from_style, to_style, motion_path, connect;
     bool json_output = false;
@@ -552,7 +584,7 @@ int bulk_transfer_command(const std::vector<std::string>& args) {
     command
         .add_string("--store", "DIR", "model store (DIR/models/<style>/<version>/)", &config.store,
                     true)
-        .add_string("--batch", "MANIFEST.csv", "the rows to transfer", &manifest_path, true)
+        .add_string("--batch", "MANIFEST.csv", "the rows to transfer", &options.manifest_path, true)
         .add_string("--out", "DIR", "outputs and done-markers (created when missing)",
                     &config.out_dir, true)
         .add_string("--shard", "I/N",
@@ -608,40 +640,14 @@ int bulk_transfer_command(const std::vector<std::string>& args) {
             return config.validate();
         },
         [&]() -> Status {
-            SB_ASSIGN_OR_RETURN(BulkManifest manifest, read_bulk_manifest(manifest_path));
-            if (!manifest.errors.empty()) {
-                for (const auto& error : manifest.errors) {
-                    std::cerr << "coordinator: error: " << error << "\n";
-                }
-                return Status::invalid_argument(
-                    manifest_path + ": " + std::to_string(manifest.errors.size()) +
-                    " malformed line(s), listed above; fix them and rerun (nothing was "
-                    "transferred)");
-            }
             util::install_stop_handlers();
-            SB_ASSIGN_OR_RETURN(BulkSummary summary, run_bulk_transfer(config, manifest));
-            if (json_output) {
-                std::cout << json::dump(summary_json(summary, manifest, config)) << "\n";
-            } else {
-                print_summary_text(summary, manifest);
+            SB_ASSIGN_OR_RETURN(BulkTransferReport report, run_bulk_transfer(options));
+            for (const auto& error : report.manifest_errors) {
+                std::cerr << "coordinator: error: " << error << "\n";
             }
+            if (report.manifest_errors.empty()) print(report, json_output);
             std::cout.flush();
-            const int64_t failed = summary.count(RowOutcome::kFailed);
-            if (summary.stopped) {
-                return Status::cancelled("shard " + shard_text(summary.shard) +
-                                         ": stopped by a "
-                                         "signal with " +
-                                         std::to_string(summary.count(RowOutcome::kNotRun)) +
-                                         " rows not run; rerun the shard to finish them");
-            }
-            if (failed > 0) {
-                return Status::invalid_argument(
-                    "shard " + shard_text(summary.shard) + ": " + std::to_string(failed) + " of " +
-                    std::to_string(summary.rows.size()) +
-                    " rows failed (see the summary); fix them and rerun the shard: its done rows "
-                    "are skipped");
-            }
-            return {};
+            return report.verdict();
         });
 }
 

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <iostream>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -97,6 +98,35 @@ struct BulkSummary {
 // directory as a whole; a row's failure is a kFailed row, not an error.
 Result<BulkSummary> run_bulk_transfer(const BulkTransferConfig& config,
                                       const BulkManifest& manifest);
+
+// `coordinator transfer --batch` as a library call: the manifest file and the run's options.
+struct BulkTransferOptions {
+    std::string manifest_path;  // the CSV manifest (bulk_manifest.h)
+    BulkTransferConfig config;  // store, output directory, shard, transfer options
+};
+
+struct BulkTransferReport {
+    std::string manifest_path;                 // as given
+    std::string out_dir;                       // config.out_dir
+    std::vector<std::string> manifest_errors;  // every malformed line as file:line: reason;
+                                               // when there is one, nothing ran
+    std::string manifest_name;                 // how rows are named (manifest:line)
+    BulkSummary summary;                       // the shard's rows (empty with manifest_errors)
+
+    // Ok when every row of the shard is done; InvalidArgument for malformed manifest lines
+    // ("listed above": the command prints manifest_errors first) or failed rows; Cancelled when
+    // a stop signal ended the run (rerun the shard to finish).
+    Status verdict() const;
+};
+
+// Reads and checks the manifest, then runs this shard's rows (run_bulk_transfer above). Errors:
+// an unreadable manifest; those of run_bulk_transfer. Malformed lines and failed rows are
+// reports (verdict() says so).
+Result<BulkTransferReport> run_bulk_transfer(const BulkTransferOptions& options);
+// The shard's summary: text (counts, then a "failed:" line per failed row) or one JSON object on
+// one line (manifest, out, shard, shards, rows, shard_rows, a count per outcome, models_loaded,
+// seconds, stopped, results: per row its row, line, input, output, status, reason, seconds).
+void print(const BulkTransferReport& report, bool json, std::ostream& out = std::cout);
 
 // Whether `coordinator transfer` arguments ask for a bulk transfer (--batch is among them).
 bool is_bulk_transfer(const std::vector<std::string>& args);

@@ -1,26 +1,32 @@
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "common/audit/audit_log.h"
+#include "common/net/protocol.h"
 #include "common/util/json.h"
 #include "common/util/status.h"
+#include "coordinator/server/server.h"
 #include "coordinator/store/expectation.h"
 #include "coordinator/store/registry.h"
 #include "coordinator/store/sites.h"
 #include "coordinator/store/store.h"
 #include "coordinator/store/withdrawals.h"
+#include "coordinator/worker/worker.h"
 
 // The coordinator subcommands. Each `x_command` takes the words after its name and returns an
 // exit code (0 ok, 1 runtime error, 2 usage error; see sb::cli): it parses the words into an
 // XOptions, calls run_x (the work, no printing) and prints the XReport with print(). Tests call
 // run_x in process. An XOptions' validate() is the command's usage check (exit 2); run_x checks
-// it too, then fails with the runtime error (exit 1) a command would print.
+// it too, then fails with the runtime error (exit 1) a command would print. The daemons (serve,
+// worker) run until a stop is requested and print as they go; their run_x returns when they stop.
 namespace sb::coord {
 
 int main(int argc, char** argv);
@@ -41,7 +47,8 @@ int audit_head_command(const std::vector<std::string>& args);
 int serve_command(const std::vector<std::string>& args);
 // transfer --store DIR --from A --to B --motion IN --out OUT [...] (transfer_command.h).
 int transfer_command(const std::vector<std::string>& args);
-// Scale-out (issue 16): worker --connect tcp://HOST:PORT --key FILE --coordinator-key FILE.
+// worker --connect tcp://HOST:PORT --key FILE --coordinator-key FILE: runs transfers for a
+// coordinator.
 int worker_command(const std::vector<std::string>& args);
 
 // ---- init ------------------------------------------------------------------------------------
@@ -170,5 +177,66 @@ struct AuditRepairReport {
 };
 Result<AuditRepairReport> run_audit_repair(const AuditRepairOptions& options);
 void print(const AuditRepairReport& report, std::ostream& out = std::cout);
+
+// ---- audit head ------------------------------------------------------------------------------
+struct AuditHeadCommandOptions {
+    std::string endpoint;                   // tcp://HOST:PORT of a running coordinator
+    std::filesystem::path key;              // this site's or client's secret key file
+    std::filesystem::path coordinator_key;  // the coordinator's public key file, pinned
+    std::filesystem::path out;              // where the head is saved (JSON, replaced atomically)
+    std::chrono::seconds timeout{10};       // how long to wait for the answer
+
+    // The usage check of audit head: --connect is tcp://HOST:PORT.
+    Status validate() const;
+};
+struct AuditHeadReport {
+    net::AuditHead head;        // signed by the pinned coordinator key (checked)
+    std::filesystem::path out;  // where it was saved
+};
+// Errors: the usage error of validate(); unreadable keys; no answer within the timeout; a head
+// not signed by the pinned key; an unwritable --out.
+Result<AuditHeadReport> run_audit_head(const AuditHeadCommandOptions& options);
+void print(const AuditHeadReport& report, std::ostream& out = std::cout);
+
+// ---- serve -----------------------------------------------------------------------------------
+// What `coordinator serve` takes from its flags; the rest comes from the store's coordinator.json.
+struct ServeOptions {
+    std::filesystem::path store;              // made by `coordinator init`
+    std::string bind = ServerOptions{}.bind;  // where to listen; port 0 picks a free one
+    int workers = 0;                          // transfer threads; 0: coordinator.json's
+    int model_cache = 0;                      // loaded models kept; 0: coordinator.json's
+    int transfer_queue = -1;                  // transfers waiting beyond the workers; -1: json's
+    int torch_threads = 0;                    // LibTorch intra-op threads; 0: json's
+    int transfer_batch = 0;                   // windows per batched model call; 0: json's
+    std::chrono::milliseconds heartbeat_interval =  // with transfer workers
+        BrokerOptions{}.heartbeat_interval;
+
+    // The usage check of serve: --bind is tcp://HOST:PORT.
+    Status validate() const;
+};
+// Opens the store and serves until `stop_requested()` is true; calls `on_listening(endpoint)` once
+// it accepts (the endpoint is also written to STORE/serve.endpoint). Sets LibTorch's thread count.
+// Errors: the usage error of validate(); a missing store or invalid coordinator.json; a bind that
+// fails; a store another serve holds.
+Status run_serve(const ServeOptions& options, const std::function<bool()>& stop_requested,
+                 const std::function<void(const std::string& endpoint)>& on_listening);
+
+// ---- worker ----------------------------------------------------------------------------------
+struct WorkerCommandOptions {
+    std::string endpoint;                           // tcp://HOST:PORT of the coordinator
+    std::filesystem::path key;                      // this worker's secret key file (role worker)
+    std::filesystem::path coordinator_key;          // the coordinator's public key file, pinned
+    std::filesystem::path cache = "worker-cache";   // verified models, by style and version
+    int threads = 1;                                // LibTorch intra-op threads per transfer
+    std::chrono::milliseconds heartbeat_interval =  // must match the coordinator's
+        WorkerOptions{}.heartbeat_interval;
+
+    // The usage checks of worker (WorkerOptions::validate without the keys).
+    Status validate() const;
+};
+// Reads the keys and serves jobs until `should_stop()` is true (worker.h's run_worker). Sets
+// LibTorch's thread count. Errors: the usage errors of validate(); unreadable keys; a cache
+// directory that cannot be made.
+Status run_worker(const WorkerCommandOptions& options, const std::function<bool()>& should_stop);
 
 }  // namespace sb::coord

@@ -13,15 +13,56 @@
 
 namespace sb::coord {
 
+Status ServeOptions::validate() const {
+    if (bind.rfind("tcp://", 0) != 0) {
+        return Status::invalid_argument("--bind must be tcp://HOST:PORT, got '" + bind + "'");
+    }
+    return {};
+}
+
+Status run_serve(const ServeOptions& serve, const std::function<bool()>& stop_requested,
+                 const std::function<void(const std::string& endpoint)>& on_listening) {
+    SB_RETURN_IF_ERROR(serve.validate());
+    SB_ASSIGN_OR_RETURN(StorePaths paths, open_store(serve.store));
+    ServerOptions options;
+    SB_ASSIGN_OR_RETURN(options.config, read_config(paths));
+    if (serve.workers > 0) options.config.workers = serve.workers;
+    if (serve.model_cache > 0) options.config.model_cache = serve.model_cache;
+    if (serve.transfer_queue >= 0) options.config.transfer_queue = serve.transfer_queue;
+    if (serve.torch_threads > 0) options.config.torch_threads = serve.torch_threads;
+    if (serve.transfer_batch > 0) options.config.transfer_batch = serve.transfer_batch;
+    options.store = serve.store;
+    options.bind = serve.bind;
+    options.broker.heartbeat_interval = serve.heartbeat_interval;
+    SB_RETURN_IF_ERROR(options.validate());
+    at::set_num_threads(options.config.torch_threads);
+
+    Registry registry(paths.models());
+    std::optional<diffusion::BatchOptions> batching;
+    if (options.config.transfer_batch > 1) {
+        batching = diffusion::BatchOptions{
+            .max_batch = options.config.transfer_batch,
+            .queue_delay_ms = static_cast<double>(options.config.transfer_batch_delay_ms),
+            .torch_threads = options.config.torch_threads};
+        spdlog::info("transfers batched: up to {} windows per model call, {} ms delay",
+                     batching->max_batch, options.config.transfer_batch_delay_ms);
+    }
+    TransferService transfers(registry, static_cast<size_t>(options.config.model_cache), batching);
+    SB_ASSIGN_OR_RETURN(
+        std::unique_ptr<Server> server,
+        Server::open(options, make_bundle_validator(options.config.publish),
+                     [&transfers](const net::TransferRequest& request, std::string_view bvh,
+                                  const RegistryEntry& from, const RegistryEntry& to,
+                                  const TransferControl& control) {
+                         return transfers.run(request, bvh, from, to, control);
+                     }));
+    return server->run(stop_requested, on_listening);
+}
+
 int serve_command(const std::vector<std::string>& args) {
     std::string store;
-    ServerOptions options;
-    int workers = 0;
-    int model_cache = 0;
-    int transfer_queue = -1;
-    int torch_threads = 0;
-    int heartbeat_ms = static_cast<int>(options.broker.heartbeat_interval.count());
-    int transfer_batch = 0;
+    ServeOptions options;
+    int heartbeat_ms = static_cast<int>(options.heartbeat_interval.count());
     cli::Command command(
         "coordinator serve --store DIR [--bind tcp://127.0.0.1:5555] [--workers N] "
         "[--model-cache N] [--transfer-queue N] [--torch-threads T] [--heartbeat-ms MS] "
@@ -38,17 +79,17 @@ int serve_command(const std::vector<std::string>& args) {
                     "tcp://127.0.0.1:5555)",
                     &options.bind)
         .add_int("--workers", "N", "transfer worker threads (default from coordinator.json: 2)",
-                 &workers, 1, 64)
-        .add_int("--model-cache", "N", "loaded models kept in memory (default 4)", &model_cache, 1,
-                 256)
+                 &options.workers, 1, 64)
+        .add_int("--model-cache", "N", "loaded models kept in memory (default 4)",
+                 &options.model_cache, 1, 256)
         .add_int("--transfer-queue", "N",
                  "transfers waiting beyond the workers before 'busy' "
                  "(default 8)",
-                 &transfer_queue, 0, 1024)
+                 &options.transfer_queue, 0, 1024)
         .add_int("--torch-threads", "T",
                  "LibTorch intra-op threads (default 1: measured faster "
                  "than 2 on two cores)",
-                 &torch_threads, 1, 64)
+                 &options.torch_threads, 1, 64)
         .add_int("--heartbeat-ms", "MS",
                  "heartbeat interval with transfer workers; a worker "
                  "silent for 3 is dropped and its job re-queued (default "
@@ -58,54 +99,18 @@ int serve_command(const std::vector<std::string>& args) {
                  "windows of concurrent transfers stacked into one model "
                  "call (default from coordinator.json: 1, off; batches "
                  "hold at most --workers transfers)",
-                 &transfer_batch, 1, 256);
+                 &options.transfer_batch, 1, 256);
     return cli::run(
-        "coordinator", command, args,
+        "coordinator", command, args, [&]() { return options.validate(); },
         [&]() -> Status {
-            if (options.bind.rfind("tcp://", 0) != 0) {
-                return Status::invalid_argument("--bind must be tcp://HOST:PORT, got '" +
-                                                options.bind + "'");
-            }
-            return {};
-        },
-        [&]() -> Status {
-            SB_ASSIGN_OR_RETURN(StorePaths paths, open_store(store));
-            SB_ASSIGN_OR_RETURN(options.config, read_config(paths));
-            if (workers > 0) options.config.workers = workers;
-            if (model_cache > 0) options.config.model_cache = model_cache;
-            if (transfer_queue >= 0) options.config.transfer_queue = transfer_queue;
-            if (torch_threads > 0) options.config.torch_threads = torch_threads;
-            if (transfer_batch > 0) options.config.transfer_batch = transfer_batch;
             options.store = store;
-            options.broker.heartbeat_interval = std::chrono::milliseconds(heartbeat_ms);
-            SB_RETURN_IF_ERROR(options.validate());
-            at::set_num_threads(options.config.torch_threads);
-
+            options.heartbeat_interval = std::chrono::milliseconds(heartbeat_ms);
             util::install_stop_handlers();
-            Registry registry(paths.models());
-            std::optional<diffusion::BatchOptions> batching;
-            if (options.config.transfer_batch > 1) {
-                batching = diffusion::BatchOptions{
-                    .max_batch = options.config.transfer_batch,
-                    .queue_delay_ms = static_cast<double>(options.config.transfer_batch_delay_ms),
-                    .torch_threads = options.config.torch_threads};
-                spdlog::info("transfers batched: up to {} windows per model call, {} ms delay",
-                             batching->max_batch, options.config.transfer_batch_delay_ms);
-            }
-            TransferService transfers(registry, static_cast<size_t>(options.config.model_cache),
-                                      batching);
-            SB_ASSIGN_OR_RETURN(
-                std::unique_ptr<Server> server,
-                Server::open(options, make_bundle_validator(options.config.publish),
-                             [&transfers](const net::TransferRequest& request, std::string_view bvh,
-                                          const RegistryEntry& from, const RegistryEntry& to,
-                                          const TransferControl& control) {
-                                 return transfers.run(request, bvh, from, to, control);
-                             }));
-            return server->run([] { return util::stop_requested(); },
-                               [](const std::string& endpoint) {
-                                   std::cout << "listening on " << endpoint << std::endl;
-                               });
+            return run_serve(
+                options, [] { return util::stop_requested(); },
+                [](const std::string& endpoint) {
+                    std::cout << "listening on " << endpoint << std::endl;
+                });
         });
 }
 

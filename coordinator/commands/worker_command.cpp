@@ -11,12 +11,33 @@
 
 namespace sb::coord {
 
+Status WorkerCommandOptions::validate() const {
+    WorkerOptions checked;
+    checked.endpoint = endpoint;
+    checked.cache = cache;
+    checked.heartbeat_interval = heartbeat_interval;
+    return checked.validate();
+}
+
+Status run_worker(const WorkerCommandOptions& options, const std::function<bool()>& should_stop) {
+    SB_RETURN_IF_ERROR(options.validate());
+    WorkerOptions worker;
+    worker.endpoint = options.endpoint;
+    worker.cache = options.cache;
+    worker.heartbeat_interval = options.heartbeat_interval;
+    SB_ASSIGN_OR_RETURN(worker.identity, net::read_secret_identity(options.key));
+    SB_ASSIGN_OR_RETURN(net::PublicIdentity coordinator,
+                        net::read_public_identity(options.coordinator_key));
+    worker.coordinator_curve_public = coordinator.curve_public;
+    at::set_num_threads(options.threads);
+    return run_worker(worker, should_stop);
+}
+
 int worker_command(const std::vector<std::string>& args) {
-    WorkerOptions options;
+    WorkerCommandOptions options;
     std::string key;
     std::string coordinator_key;
-    std::string cache = "worker-cache";
-    int threads = 1;
+    std::string cache = options.cache.string();
     int heartbeat_ms = static_cast<int>(options.heartbeat_interval.count());
     cli::Command command(
         "coordinator worker --connect tcp://HOST:PORT --key FILE --coordinator-key FILE "
@@ -39,7 +60,7 @@ int worker_command(const std::vector<std::string>& args) {
         .add_int("--threads", "N",
                  "LibTorch intra-op threads per transfer (default 1); the worker "
                  "runs one transfer at a time: start more workers for more",
-                 &threads, 1, 64)
+                 &options.threads, 1, 64)
         .add_int("--heartbeat-ms", "MS",
                  "heartbeat interval; must match the coordinator's "
                  "(default 1000)",
@@ -52,11 +73,8 @@ int worker_command(const std::vector<std::string>& args) {
             return options.validate();
         },
         [&]() -> Status {
-            SB_ASSIGN_OR_RETURN(options.identity, net::read_secret_identity(key));
-            SB_ASSIGN_OR_RETURN(net::PublicIdentity coordinator,
-                                net::read_public_identity(coordinator_key));
-            options.coordinator_curve_public = coordinator.curve_public;
-            at::set_num_threads(threads);
+            options.key = key;
+            options.coordinator_key = coordinator_key;
             util::install_stop_handlers();
             return run_worker(options, [] { return util::stop_requested(); });
         });
