@@ -120,16 +120,7 @@ int publish_command(const std::vector<std::string>& args) {
                                    bundle.weights, coordinator.signing_key, upload));
             const net::ReceiptReply& r = result.receipt;
             if (config.json) {
-                json::Object o;
-                o["style"] = r.style;
-                o["version"] = r.version;
-                o["site"] = r.site;
-                o["manifest_sha256"] = r.manifest_sha256;
-                o["weights_sha256"] = r.weights_sha256;
-                o["audit_seq"] = r.audit_seq;
-                o["audit_hash"] = r.audit_hash;
-                o["time"] = r.time;
-                o["signature"] = r.signature;
+                json::Object o = net::publish_receipt_to_json(r);
                 o["bytes"] = static_cast<int64_t>(total);
                 o["resumed_from"] = static_cast<int64_t>(result.resumed_from);
                 o["seconds"] = meter.elapsed_seconds();

@@ -654,15 +654,26 @@ Result<json::Object> parse_statement(std::string_view text) {
     return std::move(value->as_object());
 }
 
+json::Object publish_receipt_to_json(const ReceiptReply& receipt) {
+    json::Object o = receipt_object(receipt);
+    o["signature"] = receipt.signature;
+    if (!receipt.coordinator_key.empty()) o["coordinator_key"] = receipt.coordinator_key;
+    return o;
+}
+
 Result<ReceiptReply> publish_receipt_from_json(const json::Value& value) {
     if (!value.is_object()) return invalid("a publish receipt must be a JSON object");
     const json::Object& o = value.as_object();
     SB_RETURN_IF_ERROR(json::only_keys(
         o,
         {"style", "version", "site", "manifest_sha256", "weights_sha256", "audit_seq", "audit_hash",
-         "time", "signature", "bytes", "resumed_from", "seconds"},
+         "time", "signature", "coordinator_key", "bytes", "resumed_from", "seconds"},
         "publish receipt"));
-    return receipt_fields(o);
+    SB_ASSIGN_OR_RETURN(ReceiptReply receipt, receipt_fields(o));
+    if (o.contains("coordinator_key")) {
+        SB_ASSIGN_OR_RETURN(receipt.coordinator_key, get_hex(o, "coordinator_key", 64));
+    }
+    return receipt;
 }
 
 std::string error_code_for(const Status& status) {

@@ -165,6 +165,11 @@ struct ReceiptReply {
     std::string audit_hash;
     std::string time;
     std::string signature;  // hex, over receipt_signed_bytes()
+    // Hex (64) of the coordinator key the site checked `signature` with. Not on the wire and
+    // not signed (sites older than this field verify the same signed bytes): the site adds it
+    // when it keeps the receipt, so `audit verify --expect` tells another coordinator's receipt
+    // from a forged one, as with transfer receipts. Empty in receipts kept before it existed.
+    std::string coordinator_key{};
 };
 // ---- signed statements a peer keeps (receipts and heads) -----------------------------------
 // Each is a JSON object that travels inside a reply header and is saved to a file as is:
@@ -215,8 +220,10 @@ std::string transfer_receipt_signed_bytes(const TransferReceipt& receipt);
 json::Object audit_head_to_json(const AuditHead& head);
 Result<AuditHead> audit_head_from_json(const json::Value& value);
 std::string audit_head_signed_bytes(const AuditHead& head);
-// A publish receipt as `site_trainer publish --json` prints it: the receipt's fields, plus the
-// publisher's own "bytes", "resumed_from" and "seconds" (not signed, ignored).
+// A publish receipt as `site_trainer publish --json` prints it: the receipt's fields, its
+// "signature" and "coordinator_key" (when known), plus the publisher's own "bytes",
+// "resumed_from" and "seconds" (not signed, ignored when read).
+json::Object publish_receipt_to_json(const ReceiptReply& receipt);
 Result<ReceiptReply> publish_receipt_from_json(const json::Value& value);
 // Parses a saved statement (at most kMaxStatementBytes of JSON) into an object.
 Result<json::Object> parse_statement(std::string_view text);

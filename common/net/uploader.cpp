@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cstring>
 
+#include "common/net/statements.h"
 #include "common/util/digest.h"
 
 namespace sb::net {
@@ -111,6 +112,7 @@ Result<UploadResult> upload_bundle(Client& client, const std::string& style,
             "check with the operator)");
     }
     result.receipt = *receipt;
+    result.receipt.coordinator_key = signing_key_hex(coordinator_signing_key);
     return result;
 }
 

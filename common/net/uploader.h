@@ -32,7 +32,7 @@ struct UploadResult {
 // Uploads manifest || signature || weights and commits. A dropped connection or a restarted
 // coordinator is survived: chunks are resent after reconnecting, and publish-begin (idempotent)
 // says where the coordinator's staged bytes end. The receipt's signature is checked against
-// `coordinator_signing_key`.
+// `coordinator_signing_key`, which the result's receipt names (ReceiptReply::coordinator_key).
 Result<UploadResult> upload_bundle(Client& client, const std::string& style,
                                    std::string_view manifest, std::string_view signature,
                                    std::string_view weights,

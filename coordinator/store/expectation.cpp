@@ -70,7 +70,10 @@ Status check_signer(const Expectation& expectation, const std::string& named,
 Status check_publish(const net::ReceiptReply& r, const Expectation& e,
                      const std::vector<audit::Record>& records,
                      const bundle::Ed25519PublicKey& key) {
-    if (!net::receipt_signature_valid(r, key)) {
+    if (!r.coordinator_key.empty()) {
+        SB_RETURN_IF_ERROR(
+            check_signer(e, r.coordinator_key, key, net::receipt_signature_valid(r, key)));
+    } else if (!net::receipt_signature_valid(r, key)) {  // kept before receipts named their key
         return problem(e,
                        "its signature does not verify with this store's key "
                        "(keys/coordinator.pub): it was edited, forged, or is another "

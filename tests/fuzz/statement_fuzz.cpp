@@ -33,6 +33,15 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
             std::abort();
         }
     }
-    (void)sb::net::publish_receipt_from_json(value);
+    if (auto receipt = sb::net::publish_receipt_from_json(value); receipt.ok()) {
+        auto again = sb::net::publish_receipt_from_json(
+            sb::json::Value(sb::net::publish_receipt_to_json(*receipt)));
+        if (!again.ok() ||
+            sb::net::receipt_signed_bytes(*again) != sb::net::receipt_signed_bytes(*receipt) ||
+            again->signature != receipt->signature ||
+            again->coordinator_key != receipt->coordinator_key) {
+            std::abort();
+        }
+    }
     return 0;
 }

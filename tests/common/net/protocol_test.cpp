@@ -4,6 +4,8 @@
 #include <string>
 #include <vector>
 
+#include "common/util/json.h"
+
 using namespace sb;
 using namespace sb::net;
 
@@ -160,6 +162,39 @@ TEST_CASE("protocol: every reply kind round-trips", "[net][protocol]") {
     REQUIRE(decoded.ok());
     const auto& got = std::get<ReceiptReply>(decoded->body);
     CHECK(receipt_signed_bytes(got) == receipt_signed_bytes(receipt));
+}
+
+TEST_CASE("protocol: a kept publish receipt round-trips, naming the key it was checked with",
+          "[net][protocol][receipt]") {
+    ReceiptReply receipt{"walk",
+                         2,
+                         "clinic-a",
+                         std::string(64, '3'),
+                         std::string(64, '4'),
+                         17,
+                         std::string(64, '5'),
+                         "2026-12-12T21:30:00.123Z",
+                         std::string(128, '6')};
+    // Kept before receipts named their key: still read, with no key.
+    auto old = publish_receipt_from_json(json::Value(publish_receipt_to_json(receipt)));
+    REQUIRE(old.ok());
+    CHECK(old->coordinator_key.empty());
+    CHECK(receipt_signed_bytes(*old) == receipt_signed_bytes(receipt));
+
+    receipt.coordinator_key = std::string(64, '7');
+    json::Object kept = publish_receipt_to_json(receipt);
+    kept["bytes"] = int64_t{1000};  // what `site_trainer publish --json` adds
+    auto read = publish_receipt_from_json(json::Value(kept));
+    REQUIRE(read.ok());
+    CHECK(read->coordinator_key == receipt.coordinator_key);
+    CHECK(read->signature == receipt.signature);
+    // The key is not signed (older sites check the same bytes) and never goes on the wire.
+    CHECK(receipt_signed_bytes(*read) == receipt_signed_bytes(*old));
+    auto frames = encode_reply({4, receipt, {}});
+    CHECK(frames[0].find("coordinator_key") == std::string::npos);
+
+    kept["coordinator_key"] = "not hex";
+    CHECK_FALSE(publish_receipt_from_json(json::Value(kept)).ok());
 }
 
 TEST_CASE("protocol: frame count and sizes are bounded before parsing", "[net][protocol]") {
