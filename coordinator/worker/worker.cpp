@@ -10,6 +10,7 @@
 #include <optional>
 #include <thread>
 #include <vector>
+#include <zmq_addon.hpp>
 
 #include "common/bundle/bundle_check.h"
 #include "common/util/digest.h"
@@ -178,10 +179,9 @@ private:
     }
 
     void send(const std::vector<std::string>& frames) {
-        for (size_t i = 0; i < frames.size(); ++i) {
-            dealer_->send(zmq::buffer(frames[i]),
-                          i + 1 < frames.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
-        }
+        std::vector<zmq::const_buffer> parts;
+        for (const std::string& frame : frames) parts.push_back(zmq::buffer(frame));
+        (void)zmq::send_multipart(*dealer_, parts);
         heartbeat_at_ = Clock::now() + options_.heartbeat_interval;
     }
 

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <random>
 #include <thread>
+#include <zmq_addon.hpp>
 
 #include "common/audit/audit_log.h"
 #include "common/bundle/bundle_check.h"
@@ -371,10 +372,8 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
         auto drain = [&](std::chrono::milliseconds wait) {
             zmq::pollitem_t item{raw.handle(), 0, ZMQ_POLLIN, 0};
             if (zmq::poll(&item, 1, wait) <= 0) return false;
-            zmq::message_t part;
-            do {
-                (void)raw.recv(part);
-            } while (part.more());
+            std::vector<zmq::message_t> reply;
+            (void)zmq::recv_multipart(raw, std::back_inserter(reply));
             ++answered;
             return true;
         };
@@ -398,10 +397,9 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
                     frames = {R"({"v":1,"kind":"transfer","id":2})", std::string(1000, 'x')};
                     break;
             }
-            for (size_t f = 0; f < frames.size(); ++f) {
-                raw.send(zmq::buffer(frames[f]),
-                         f + 1 < frames.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
-            }
+            std::vector<zmq::const_buffer> parts;
+            for (const std::string& frame : frames) parts.push_back(zmq::buffer(frame));
+            (void)zmq::send_multipart(raw, parts);
             // About 16 replies outstanding at most, as in server_test: the server drops a reply
             // rather than block on a peer that does not read, and libzmq frees room in a reply
             // queue only in steps of half the high-water mark of 32 (server_test lost replies
@@ -708,6 +706,12 @@ TEST_CASE(
     REQUIRE(published.exit_code == 0);
     const auto publish_receipt = d.dir() / "publish-receipt.json";
     write(publish_receipt, published.out);
+    auto publication = json::parse(published.out);
+    REQUIRE(publication.ok());
+    auto kept = net::publish_receipt_from_json(*publication);
+    REQUIRE(kept.ok());
+    // It names the key the site checked it with, as a transfer receipt does.
+    CHECK(kept->coordinator_key == net::signing_key_hex(d.coordinator_key().signing_key));
 
     // The client keeps its transfer's receipt; it is of the bytes written.
     const auto motion_path = d.dir() / "walk.bvh";
@@ -775,13 +779,18 @@ TEST_CASE(
     auto refused = verify(d.dir() / "edited.json");
     CHECK(refused.exit_code == 1);
     CHECK_THAT(refused.err, Catch::Contains("edited or forged"));
-    auto publication = json::parse(published.out);
-    REQUIRE(publication.ok());
     (*publication)["version"] = 2;
     write(d.dir() / "edited-publish.json", json::dump(*publication));
     refused = verify(d.dir() / "edited-publish.json");
     CHECK(refused.exit_code == 1);
-    CHECK_THAT(refused.err, Catch::Contains("signature does not verify"));
+    CHECK_THAT(refused.err, Catch::Contains("edited or forged"));
+    // Kept before receipts named their key: it still verifies, and an edit still fails.
+    auto unnamed = *kept;
+    unnamed.coordinator_key.clear();
+    write(d.dir() / "unnamed-publish.json", json::dump(net::publish_receipt_to_json(unnamed)));
+    auto verified_unnamed = verify(d.dir() / "unnamed-publish.json");
+    INFO(verified_unnamed.err);
+    CHECK(verified_unnamed.exit_code == 0);
 
     // From another coordinator: the same facts signed with another store's key.
     const auto other_store = d.dir() / "other-store";
@@ -803,6 +812,17 @@ TEST_CASE(
     REQUIRE(net::sign_audit_head(*foreign_head, other->signing_secret).ok());
     write(d.dir() / "foreign-head.json", json::dump(net::audit_head_to_json(*foreign_head)));
     refused = verify(d.dir() / "foreign-head.json");
+    CHECK(refused.exit_code == 1);
+    CHECK_THAT(refused.err, Catch::Contains("signed by another coordinator"));
+    net::ReceiptReply foreign_publication = *kept;
+    foreign_publication.coordinator_key = foreign.coordinator_key;
+    auto foreign_signature =
+        bundle::ed25519_sign(other->signing_secret, net::receipt_signed_bytes(foreign_publication));
+    REQUIRE(foreign_signature.ok());
+    foreign_publication.signature = util::to_hex(*foreign_signature);
+    write(d.dir() / "foreign-publish.json",
+          json::dump(net::publish_receipt_to_json(foreign_publication)));
+    refused = verify(d.dir() / "foreign-publish.json");
     CHECK(refused.exit_code == 1);
     CHECK_THAT(refused.err, Catch::Contains("signed by another coordinator"));
 

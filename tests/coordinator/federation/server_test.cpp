@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 #include <zmq.hpp>
+#include <zmq_addon.hpp>
 
 #include "common/audit/audit_log.h"
 #include "common/net/protocol.h"
@@ -38,10 +39,9 @@ struct RawPeer {
         socket.connect(server.endpoint());
     }
     void send(const std::vector<std::string>& frames) {
-        for (size_t i = 0; i < frames.size(); ++i) {
-            socket.send(zmq::buffer(frames[i]),
-                        i + 1 < frames.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
-        }
+        std::vector<zmq::const_buffer> parts;
+        for (const std::string& frame : frames) parts.push_back(zmq::buffer(frame));
+        (void)zmq::send_multipart(socket, parts);
     }
     // The next reply, or nothing within `timeout`.
     std::optional<net::Reply> receive(std::vector<std::string>& storage,
@@ -49,13 +49,10 @@ struct RawPeer {
         zmq::pollitem_t item{socket.handle(), 0, ZMQ_POLLIN, 0};
         zmq::poll(&item, 1, timeout);
         if ((item.revents & ZMQ_POLLIN) == 0) return std::nullopt;
+        std::vector<zmq::message_t> parts;
+        (void)zmq::recv_multipart(socket, std::back_inserter(parts));
         storage.clear();
-        while (true) {
-            zmq::message_t part;
-            (void)socket.recv(part);
-            storage.push_back(part.to_string());
-            if (!part.more()) break;
-        }
+        for (const zmq::message_t& part : parts) storage.push_back(part.to_string());
         std::vector<std::string_view> views(storage.begin(), storage.end());
         auto reply = net::decode_reply(views);
         REQUIRE(reply.ok());
