@@ -1,10 +1,14 @@
 #include "common/net/transport.h"
 
+// <linux/tcp.h>, not <netinet/tcp.h>: glibc's tcp_info lacks tcpi_bytes_received.
+#include <linux/tcp.h>
+#include <netinet/in.h>
 #include <spdlog/spdlog.h>
 #include <sys/socket.h>
 #include <zmq.h>
 
 #include <atomic>
+#include <cstddef>
 #include <cstring>
 #include <zmq_addon.hpp>
 
@@ -208,6 +212,18 @@ InboundMessage receive_message(zmq::socket_t& router, uint64_t max_message_bytes
 
 void drop_connection(int fd) {
     if (fd >= 0) (void)::shutdown(fd, SHUT_RDWR);
+}
+
+std::optional<uint64_t> tcp_bytes_received(int fd) {
+    if (fd < 0) return std::nullopt;
+    struct tcp_info info {};
+    socklen_t length = sizeof(info);
+    if (::getsockopt(fd, IPPROTO_TCP, TCP_INFO, &info, &length) != 0) return std::nullopt;
+    if (length <
+        offsetof(struct tcp_info, tcpi_bytes_received) + sizeof(info.tcpi_bytes_received)) {
+        return std::nullopt;
+    }
+    return info.tcpi_bytes_received;
 }
 
 void send_to(zmq::socket_t& router, const std::string& routing_id,

@@ -110,6 +110,16 @@ InboundMessage receive_message(zmq::socket_t& router, uint64_t max_message_bytes
 // Shuts down the TCP connection `fd` (from InboundMessage::source_fd or a ROUTER monitor event)
 // so libzmq tears it down; the descriptor stays libzmq's to close. No-op for -1.
 void drop_connection(int fd);
+// Bytes the kernel has received on the TCP connection `fd` so far (Linux TCP_INFO,
+// tcpi_bytes_received), nullopt when it cannot say (not a TCP socket, a kernel before 4.1).
+// With what the ROUTER has handed over from that connection, it tells how much of a message
+// still arriving libzmq holds, which libzmq itself does not expose.
+std::optional<uint64_t> tcp_bytes_received(int fd);
+// Bytes a frame costs on the wire beyond its own under CURVE: the ZMTP frame header (at most 9),
+// the MESSAGE command's name (8), nonce (8), flags (1) and MAC (16).
+constexpr uint64_t kCurveFrameOverhead = 42;
+// Bytes of a connection's CURVE handshake (greeting, HELLO, INITIATE with its metadata), at most.
+constexpr uint64_t kCurveHandshakeBytes = 4096;
 // Sends `frames` to the peer `routing_id`; a peer that is gone is not an error (its reply is lost).
 void send_to(zmq::socket_t& router, const std::string& routing_id,
              const std::vector<std::string>& frames);

@@ -10,6 +10,14 @@ Status ServerLimits::validate() const {
                                         std::to_string(net::kMaxHeaderBytes) + ", " +
                                         std::to_string(net::kMaxMessageBytes) + "]");
     }
+    if (max_unread_bytes < max_message_bytes) {
+        return Status::invalid_argument("max_unread_bytes must be >= max_message_bytes (" +
+                                        std::to_string(max_message_bytes) +
+                                        "): a connection must be able to send one whole message");
+    }
+    if (max_unread_bytes_total < max_unread_bytes) {
+        return Status::invalid_argument("max_unread_bytes_total must be >= max_unread_bytes");
+    }
     if (max_connections_per_key < 1) {
         return Status::invalid_argument("max_connections_per_key must be >= 1");
     }

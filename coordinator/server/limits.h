@@ -20,6 +20,18 @@ struct ServerLimits {
     // are dropped without being copied, the message is refused and the sender's TCP connection
     // is shut down.
     uint64_t max_message_bytes = net::kMaxMessageBytes;  // bytes
+    // Bytes one connection may have sent that libzmq has not handed over as whole messages: a
+    // message still arriving (which libzmq buffers frame by frame, at most ZMQ_MAXMSGSIZE each,
+    // and delivers only once complete) plus whole ones not read yet. Measured from the kernel's
+    // count of bytes received on the connection (TCP_INFO) against the messages delivered, at
+    // every loop turn (every 10 ms while a connection has a message arriving); beyond it the
+    // connection is shut down before the rest of its message arrives. Room for one whole
+    // message being read and one arriving.
+    uint64_t max_unread_bytes = 2 * net::kMaxMessageBytes;  // bytes
+    // The same over all connections together (a key may open connections that have not sent a
+    // whole message yet, which max_connections_per_key cannot count): beyond it the connections
+    // holding the most are shut down until the rest fit.
+    uint64_t max_unread_bytes_total = 256ull << 20;  // bytes (256 MiB)
     // Open connections one key may have that have sent a message; a further connection's
     // message is refused and that connection shut down.
     int max_connections_per_key = 4;  // connections

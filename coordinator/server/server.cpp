@@ -6,17 +6,23 @@
 #include <unistd.h>
 #include <zmq.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <condition_variable>
 #include <cstdio>
 #include <cstring>
 #include <deque>
+#include <iterator>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <thread>
 #include <tuple>
+#include <utility>
+#include <vector>
+#include <zmq_addon.hpp>
 
 #include "common/audit/audit_log.h"
 #include "common/util/digest.h"
@@ -35,6 +41,11 @@ namespace sb::coord {
 namespace {
 
 constexpr const char* kServerName = "stylebridge-coordinator 0.1.0";
+
+// A connection with more than this received and not handed over has a message arriving: the
+// loop then looks every kArrivingPoll instead of every poll_interval (max_unread_bytes).
+constexpr uint64_t kArrivingBytes = 1u << 20;
+constexpr std::chrono::milliseconds kArrivingPoll{10};
 
 // What a request gets when its record cannot be written: nothing is done that the log does not
 // show (the audit log fails closed).
@@ -105,6 +116,12 @@ struct Server::Impl {
     // Connections that sent messages, by descriptor and by key (the loop thread's own).
     std::map<int, std::string> connection_peer;
     std::map<std::string, std::set<int>> peer_connections;
+    // Bytes every accepted connection has had handed over as whole messages (frames and their
+    // CURVE framing), by descriptor, to tell how much of a message still arriving libzmq holds
+    // (ServerLimits::max_unread_bytes). From the ACCEPTED event to the DISCONNECTED one.
+    std::map<int, uint64_t> delivered_bytes;
+    bool message_arriving = false;     // a connection had part of a message buffered at last look
+    bool unread_unmeasurable = false;  // a message without its descriptor: the bound is off
     // Connections to shut down once their refusal had time to go out: fd -> when.
     std::map<int, std::chrono::steady_clock::time_point> pending_drops;
     std::chrono::steady_clock::time_point last_revocation_sweep;
@@ -321,12 +338,77 @@ struct Server::Impl {
     // at its next diffusion step, a queued one never starts).
     void connection_closed(int fd) {
         forget_connection(fd);
+        delivered_bytes.erase(fd);
         pending_drops.erase(fd);
         broker->connection_closed(fd);
         std::lock_guard guard(jobs_mutex);
         auto [begin, end] = connection_jobs.equal_range(fd);
         for (auto it = begin; it != end; ++it) it->second->store(true);
         connection_jobs.erase(begin, end);
+    }
+
+    // A message was handed over on its connection.
+    void count_delivered(const net::InboundMessage& message) {
+        if (message.source_fd < 0) {
+            if (!unread_unmeasurable) {
+                spdlog::warn(
+                    "a message came without its connection's descriptor; the bound "
+                    "max_unread_bytes is not enforced from now on");
+            }
+            unread_unmeasurable = true;
+            return;
+        }
+        auto known = delivered_bytes.find(message.source_fd);
+        if (known == delivered_bytes.end()) return;
+        known->second += message.total_bytes + message.frame_count * net::kCurveFrameOverhead;
+    }
+
+    // Shuts down every connection that has sent more than max_unread_bytes libzmq has not handed
+    // over: a message larger than any we accept, still arriving. libzmq delivers a multipart
+    // message only once complete and bounds only its frames, so without this one message of
+    // many frames is buffered whole before the server sees any of it.
+    void bound_unread() {
+        message_arriving = false;
+        if (unread_unmeasurable) return;
+        std::vector<std::pair<uint64_t, int>> unread_by_fd;  // unread bytes, descriptor
+        uint64_t total = 0;
+        for (const auto& [fd, delivered] : delivered_bytes) {
+            std::optional<uint64_t> received = net::tcp_bytes_received(fd);
+            if (!received) continue;
+            const uint64_t accounted = delivered + net::kCurveHandshakeBytes;
+            const uint64_t unread = *received > accounted ? *received - accounted : 0;
+            if (unread > kArrivingBytes) message_arriving = true;
+            if (unread == 0) continue;
+            unread_by_fd.emplace_back(unread, fd);
+            total += unread;
+        }
+        // The largest first: over the per-connection bound, then while all together are over.
+        std::sort(unread_by_fd.rbegin(), unread_by_fd.rend());
+        for (const auto& [unread, fd] : unread_by_fd) {
+            const bool over_one = unread > options.limits.max_unread_bytes;
+            const bool over_all = total > options.limits.max_unread_bytes_total;
+            if (!over_one && !over_all) break;
+            total -= unread;
+            net::drop_connection(fd);
+            delivered_bytes.erase(fd);  // not looked at again until the descriptor is reused
+            auto peer = connection_peer.find(fd);
+            const std::string reason =
+                std::to_string(unread) + " bytes received that are no whole message, over " +
+                (over_one ? "max_unread_bytes = " + std::to_string(options.limits.max_unread_bytes)
+                          : "max_unread_bytes_total = " +
+                                std::to_string(options.limits.max_unread_bytes_total) +
+                                " with the other connections") +
+                "; the connection is closed before the rest arrives";
+            spdlog::warn("{}: {}",
+                         peer != connection_peer.end() ? "'" + peer->second + "'"
+                                                       : std::string("a connection"),
+                         reason);
+            // Recorded for a registered peer known on this connection; a connection that never
+            // sent a whole message costs no record (it may be anyone who passed the handshake).
+            if (peer != connection_peer.end()) {
+                (void)record(peer->second, "connection", unread, "", "refused", reason);
+            }
+        }
     }
 
     // Shuts down connections whose time came, and every connection of a key revoked since.
@@ -926,13 +1008,11 @@ struct Server::Impl {
         return Outgoing{job.routing_id, reply_frames(job.request_id, std::move(reply), *out)};
     }
 
+    // To the loop thread, which forwards it to the peer (the routing id goes first).
     static void push(zmq::socket_t& socket, const Outgoing& outgoing) {
-        socket.send(zmq::buffer(outgoing.routing_id), zmq::send_flags::sndmore);
-        for (size_t i = 0; i < outgoing.frames.size(); ++i) {
-            socket.send(zmq::buffer(outgoing.frames[i]), i + 1 < outgoing.frames.size()
-                                                             ? zmq::send_flags::sndmore
-                                                             : zmq::send_flags::none);
-        }
+        std::vector<zmq::const_buffer> parts{zmq::buffer(outgoing.routing_id)};
+        for (const std::string& frame : outgoing.frames) parts.push_back(zmq::buffer(frame));
+        (void)zmq::send_multipart(socket, parts);
     }
 
     void registry_thread(zmq::context_t& context) {
@@ -1128,6 +1208,7 @@ Status Server::run(const std::function<bool()>& should_stop,
             if (event == ZMQ_EVENT_ACCEPTED || event == ZMQ_EVENT_DISCONNECTED) {
                 s.connection_closed(static_cast<int>(fd));
             }
+            if (event == ZMQ_EVENT_ACCEPTED) s.delivered_bytes[static_cast<int>(fd)] = 0;
         }
     };
     zmq::socket_t replies(context, zmq::socket_type::pull);
@@ -1151,17 +1232,14 @@ Status Server::run(const std::function<bool()>& should_stop,
 
     auto forward_replies = [&] {
         while (true) {
-            zmq::message_t routing_id;
-            if (!replies.recv(routing_id, zmq::recv_flags::dontwait)) return;
-            std::vector<std::string> frames;
-            bool more = routing_id.more();
-            while (more) {
-                zmq::message_t part;
-                if (!replies.recv(part, zmq::recv_flags::none)) break;
-                frames.emplace_back(static_cast<const char*>(part.data()), part.size());
-                more = part.more();
+            std::vector<zmq::message_t> parts;  // routing id, then the reply's frames
+            if (!zmq::recv_multipart(replies, std::back_inserter(parts),
+                                     zmq::recv_flags::dontwait)) {
+                return;
             }
-            net::send_to(router, routing_id.to_string(), frames);
+            std::vector<std::string> frames;
+            for (size_t i = 1; i < parts.size(); ++i) frames.push_back(parts[i].to_string());
+            net::send_to(router, parts[0].to_string(), frames);
         }
     };
 
@@ -1198,7 +1276,10 @@ Status Server::run(const std::function<bool()>& should_stop,
                                     {replies.handle(), 0, ZMQ_POLLIN, 0},
                                     {monitor.handle(), 0, ZMQ_POLLIN, 0}};
         try {
-            zmq::poll(items, 3, s.options.poll_interval);
+            // While part of a message is buffered, look again soon (max_unread_bytes).
+            zmq::poll(items, 3,
+                      s.message_arriving ? std::min(s.options.poll_interval, kArrivingPoll)
+                                         : s.options.poll_interval);
         } catch (const zmq::error_t& e) {
             if (e.num() == EINTR) continue;
             result = Status::internal(std::string("poll failed: ") + e.what());
@@ -1217,9 +1298,11 @@ Status Server::run(const std::function<bool()>& should_stop,
                     net::InboundMessage message = net::receive_message(
                         router, s.options.limits.max_message_bytes, net::mdp::kMaxFrames);
                     if (message.frame_count == 0 && message.routing_id.empty()) break;
+                    s.count_delivered(message);
                     s.handle(router, message);
                 }
             }
+            s.bound_unread();
         } catch (const zmq::error_t& e) {
             if (e.num() == EINTR) continue;
             result = Status::internal(std::string("socket failure: ") + e.what());

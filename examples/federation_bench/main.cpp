@@ -523,16 +523,25 @@ Status run(const Config& config) {
                 raw.socket.send(frame,
                                 i + 1 < 64 ? zmq::send_flags::sndmore : zmq::send_flags::none);
             }
+            // Cut off while it arrives (max_unread_bytes: no reply, the connection closes) or,
+            // if the server's loop did not look in time, refused once whole (max_message_bytes).
             auto start = Clock::now();
-            std::optional<std::string> error = raw.reply_error(std::chrono::seconds(120));
-            double reply_s = seconds_since(start);
-            bool dropped = raw.disconnected(std::chrono::seconds(5));
+            std::optional<std::string> error;
+            bool dropped = false;
+            while (!dropped && Clock::now() < start + std::chrono::seconds(120)) {
+                if (!error) error = raw.reply_error(std::chrono::milliseconds(10));
+                dropped = raw.disconnected(std::chrono::milliseconds(10));
+            }
+            double dropped_s = seconds_since(start);
+            if (!error) error = raw.reply_error(std::chrono::milliseconds(100));
+            int64_t cut_records = records_of_kind(store, "connection");
             auto [rss_after, peak_after] = rss_mib();
             json::Object o;
             o["frames"] = 64;
             o["frame_bytes"] = static_cast<int64_t>(kFrame.size());
-            o["refusal"] = error.value_or("(no reply)");
-            o["reply_after_last_frame_s"] = reply_s;
+            o["refusal"] = error.value_or("(no reply: cut off while arriving)");
+            o["cut_while_arriving"] = cut_records > 0;
+            o["dropped_after_last_send_s"] = dropped_s;
             o["connection_dropped"] = dropped;
             o["process_rss_before_MiB"] = rss_before;
             o["process_peak_rss_before_MiB"] = peak_before;
