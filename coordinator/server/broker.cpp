@@ -551,10 +551,12 @@ void Broker::tick() {
         worker_lost(routing_id, "its key is no longer registered as a worker (revoked?)", true);
     }
     std::vector<uint64_t> done;
+    std::vector<std::string> stop;  // workers running a job whose client disconnected
     for (auto& [ticket, job] : jobs_) {
         if (job.answered) continue;
         if (job.transfer.cancelled && job.transfer.cancelled->load()) {
             fail(job, Status::cancelled("the client disconnected; transfer cancelled"), "");
+            if (!job.worker_routing_id.empty()) stop.push_back(job.worker_routing_id);
         } else if (now > job.transfer.deadline) {
             fail(job,
                  Status::timeout("the transfer ran past its deadline; send a shorter motion "
@@ -567,6 +569,12 @@ void Broker::tick() {
             done.push_back(ticket);  // a running one waits for its reply
     }
     for (uint64_t ticket : done) forget(ticket);
+    // MDP has no command that cancels a job: DISCONNECT makes the worker abandon it at its next
+    // diffusion step and connect again, so the worker is free then, not when the job would end.
+    // (A job past its deadline stops on the worker by itself: the worker has the deadline.)
+    for (const std::string& routing_id : stop) {
+        worker_lost(routing_id, "its job's client disconnected; told to stop the job", true);
+    }
 }
 
 void Broker::shutdown() {

@@ -32,7 +32,8 @@
 // key is revoked is dropped, and its job goes back to the front of the queue (a transfer is
 // deterministic: a retry gives the same bytes) while the job's deadline, fixed when it was
 // accepted, has not passed. A job past its deadline, or whose client disconnected, is answered
-// (or dropped) at once; a late reply is discarded.
+// (or dropped) at once; a late reply is discarded. The worker of a job whose client disconnected
+// is told DISCONNECT, so it abandons the job at its next diffusion step and connects again.
 //
 // Threading: every method runs on the server's loop thread, the owner of the ROUTER.
 namespace sb::coord {

@@ -179,6 +179,7 @@ public:
     }
 
     const test::TempDir& dir() const { return dir_; }
+    const std::string& endpoint() const { return endpoint_; }
     const std::filesystem::path& store() const { return store_; }
     std::string pub() const { return coord::StorePaths{store_}.public_key().string(); }
 
@@ -277,6 +278,74 @@ TEST_CASE(
     }
     CHECK(requeued);
     CHECK(ran_on(f.report())[request_seq] == "worker " + survivor);
+}
+
+TEST_CASE("workers: a worker whose job's client disconnects abandons the job and is free again",
+          "[coordinator][workers][integration]") {
+    Federation f;
+    f.add("clinic-a", "site");
+    f.add("clinic-b", "site");
+    f.add("viewer", "client");
+    f.add("w1", "worker");
+    f.serve();
+    f.publish("stomp", "clinic-a", 1);
+    f.publish("glide", "clinic-b", 2);
+    f.start_worker("w1");
+    f.wait_ready("w1");
+    const auto motion = f.dir() / "long.bvh";
+    REQUIRE(util::write_file_atomic(motion, test::walk_bvh(300)).ok());
+
+    // A transfer of 1000 steps (minutes of work); its client is killed once w1 has the job.
+    const size_t records_before = f.records().size();
+    auto args = f.transfer_args(motion, f.dir() / "never.bvh", 1000);
+    args.insert(args.begin(), test::executable("coordinator").string());
+    for (const std::string& a :
+         {std::string("--connect"), f.endpoint(), std::string("--key"),
+          (f.keys("viewer") / "site.key").string(), std::string("--coordinator-key"), f.pub()}) {
+        args.push_back(a);
+    }
+    auto client = std::make_unique<test::BackgroundProcess>(args, f.dir().path());
+    auto handed = f.wait_for_record([&](const audit::Record& r) {
+        return static_cast<size_t>(r.seq) > records_before && r.entry.kind == "worker-request";
+    });
+    REQUIRE(handed.has_value());
+    const int64_t handed_seq = handed->seq;
+    const std::string request_seq = record_detail(*handed, "request_seq");
+    client->signal(SIGKILL);
+    client.reset();
+
+    // The coordinator answers it cancelled and tells w1 to stop; w1 abandons the job (it never
+    // replies to it) and says READY again.
+    auto ready_again = f.wait_for_record([&](const audit::Record& r) {
+        return r.seq > handed_seq && r.entry.kind == "worker-ready" && r.entry.peer == "w1";
+    });
+    REQUIRE(ready_again.has_value());
+    bool cancelled = false;
+    bool told_to_stop = false;
+    bool replied = false;
+    for (const audit::Record& r : f.records()) {
+        if (r.seq <= handed_seq) continue;
+        cancelled |= r.entry.kind == "transfer-reply" && r.entry.decision == "failed" &&
+                     record_detail(r, "error") == "cancelled" &&
+                     record_detail(r, "request_seq") == request_seq;
+        told_to_stop |= r.entry.kind == "worker-lost" && r.entry.peer == "w1" &&
+                        r.entry.reason.find("client disconnected") != std::string::npos;
+        replied |= r.entry.kind == "worker-reply" && record_detail(r, "request_seq") == request_seq;
+    }
+    CHECK(cancelled);
+    CHECK(told_to_stop);
+    CHECK_FALSE(replied);
+
+    // And the next transfer runs on it.
+    auto next = f.remote_transfer("viewer", motion, f.dir() / "next.bvh", 2);
+    INFO(next.err);
+    REQUIRE(next.exit_code == 0);
+    bool handed_again = false;
+    for (const audit::Record& r : f.records()) {
+        handed_again |=
+            r.seq > ready_again->seq && r.entry.kind == "worker-request" && r.entry.peer == "w1";
+    }
+    CHECK(handed_again);
 }
 
 TEST_CASE("workers: unregistered and revoked worker keys never receive a job",
