@@ -10,10 +10,14 @@
 
 #include <atomic>
 #include <catch2/catch.hpp>
+#include <condition_variable>
 #include <cstring>
 #include <fstream>
+#include <mutex>
+#include <optional>
 #include <thread>
 #include <zmq.hpp>
+#include <zmq_addon.hpp>
 
 #include "common/audit/audit_log.h"
 #include "common/bundle/bundle_check.h"
@@ -304,10 +308,9 @@ struct RawPeer {
         socket.connect(server.endpoint());
     }
     void send(const std::vector<std::string>& frames) {
-        for (size_t i = 0; i < frames.size(); ++i) {
-            socket.send(zmq::buffer(frames[i]),
-                        i + 1 < frames.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
-        }
+        std::vector<zmq::const_buffer> parts;
+        for (const std::string& frame : frames) parts.push_back(zmq::buffer(frame));
+        (void)zmq::send_multipart(socket, parts);
     }
     // Waits for the monitor event `wanted` (ZMQ_EVENT_*), up to `timeout`.
     bool wait_event(uint16_t wanted, std::chrono::milliseconds timeout) {
@@ -334,13 +337,10 @@ struct RawPeer {
         zmq::pollitem_t item{socket.handle(), 0, ZMQ_POLLIN, 0};
         zmq::poll(&item, 1, timeout);
         if ((item.revents & ZMQ_POLLIN) == 0) return std::nullopt;
+        std::vector<zmq::message_t> parts;
+        (void)zmq::recv_multipart(socket, std::back_inserter(parts));
         storage.clear();
-        while (true) {
-            zmq::message_t part;
-            (void)socket.recv(part);
-            storage.push_back(part.to_string());
-            if (!part.more()) break;
-        }
+        for (const zmq::message_t& part : parts) storage.push_back(part.to_string());
         std::vector<std::string_view> views(storage.begin(), storage.end());
         auto reply = net::decode_reply(views);
         REQUIRE(reply.ok());
@@ -379,10 +379,44 @@ struct TransferServer {
     test::Peer viewer = server.add_peer("viewer", coord::Role::kClient);
     coord::Registry registry{coord::StorePaths{server.store()}.models()};
     coord::TransferService transfers{registry, 2};
-    // Set by a test when its client hangs up: the diffusion steps that run from then until the
-    // server's cancellation stops the transfer are counted.
-    std::atomic<bool> hung_up{false};
-    std::atomic<int> steps_after_hang_up{0};
+    // A latch in the transfer's step check (TransferControl::interrupted runs after every
+    // diffusion step), for a test that hangs up mid-transfer. When the check numbered `pause_at`
+    // comes, the transfer waits there until the server has cancelled it (the client's
+    // disconnect seen), then that check passes anyway: the worst case, a disconnect seen just
+    // after a check, so one more step runs. The checks from then on are counted.
+    std::mutex latch_mutex;
+    std::condition_variable latch_cv;
+    int pause_at = -1;                      // the check to pause at; -1: none
+    bool paused = false;                    // the transfer waits at that check
+    int checks = 0;                         // checks of the paused transfer so far
+    std::optional<StatusCode> cancel_seen;  // what the server's check said while it waited
+    int checks_after_cancel = 0;            // checks after it was cancelled
+    std::optional<StatusCode> stopped_by;   // the first of those that stopped the transfer
+
+    Status step_check(const std::function<Status()>& inner) {
+        std::unique_lock lock(latch_mutex);
+        if (stopped_by || pause_at < 0) return inner ? inner() : Status();
+        if (cancel_seen) {
+            ++checks_after_cancel;
+            Status stop = inner ? inner() : Status();
+            if (!stop.ok()) stopped_by = stop.code();
+            return stop;
+        }
+        if (++checks < pause_at) return inner ? inner() : Status();
+        paused = true;
+        latch_cv.notify_all();
+        // Not a timing decision: only a server that never cancels reaches the guard (and fails).
+        const auto guard = std::chrono::steady_clock::now() + 60s;
+        Status stop;
+        while ((stop = inner ? inner() : Status()).ok() &&
+               std::chrono::steady_clock::now() < guard) {
+            lock.unlock();
+            std::this_thread::sleep_for(5ms);
+            lock.lock();
+        }
+        cancel_seen = stop.ok() ? StatusCode::kOk : stop.code();
+        return {};
+    }
 
     explicit TransferServer(std::function<void(coord::ServerOptions&)> limits = {}) {
         server.start_options = std::move(limits);
@@ -391,19 +425,11 @@ struct TransferServer {
             [this](const net::TransferRequest& request, std::string_view bvh,
                    const coord::RegistryEntry& from, const coord::RegistryEntry& to,
                    const coord::TransferControl& control) {
-                coord::TransferControl counted = control;
-                counted.interrupted = [this, inner = control.interrupted]() -> Status {
-                    Status stop = inner ? inner() : Status();
-                    if (hung_up.load()) {
-                        if (stop.ok()) {
-                            ++steps_after_hang_up;
-                        } else {
-                            hung_up = false;
-                        }
-                    }
-                    return stop;
+                coord::TransferControl latched = control;
+                latched.interrupted = [this, inner = control.interrupted]() {
+                    return step_check(inner);
                 };
-                return transfers.run(request, bvh, from, to, counted);
+                return transfers.run(request, bvh, from, to, latched);
             },
             /*workers=*/1, /*transfer_queue=*/4);
         test::write_walk_model(dir / "stomp", "stomp", 1);
@@ -470,42 +496,51 @@ TEST_CASE("security: a transfer past its deadline stops with a timeout naming th
     CHECK(replies[0].entry.detail.at("error").as_string() == "timeout");
 }
 
-TEST_CASE("security: a client that disconnects mid-transfer frees its worker",
+TEST_CASE("security: a client that disconnects mid-transfer frees its worker within one step",
           "[coordinator][security][limits]") {
     TransferServer t;
     {
-        RawPeer gone(t.viewer, t.server);
-        gone.send(net::encode_request({7, stomp_to_stomp(1000), test::walk_bvh(600)}));
-        // Wait until the worker has it (its request is in the log), then hang up.
-        auto deadline = std::chrono::steady_clock::now() + 30s;
-        bool queued = false;
-        while (!queued && std::chrono::steady_clock::now() < deadline) {
-            for (const audit::Record& r : records(t.server)) queued |= r.entry.kind == "transfer";
-            std::this_thread::sleep_for(20ms);
-        }
-        REQUIRE(queued);
-        std::this_thread::sleep_for(200ms);  // let it start diffusing
-        t.hung_up = true;
+        std::lock_guard lock(t.latch_mutex);
+        t.pause_at = 4;  // the start, then 3 steps of inversion
     }
+    auto gone = std::make_unique<RawPeer>(t.viewer, t.server);
+    gone->send(net::encode_request({7, stomp_to_stomp(1000), test::walk_bvh(600)}));
+    {
+        std::unique_lock lock(t.latch_mutex);
+        REQUIRE(t.latch_cv.wait_for(lock, 60s, [&] { return t.paused; }));
+    }
+    gone.reset();  // the client hangs up while its transfer runs
     // The only worker is free again: the next client's transfer runs to the end.
     auto next = t.server.client(t.viewer).call(stomp_to_stomp(2), test::walk_bvh(150), 120s, false);
     REQUIRE(next.ok());
     REQUIRE(t.server.stop().ok());
+    {
+        std::lock_guard lock(t.latch_mutex);
+        // The server cancelled it for the disconnect (not its deadline) ...
+        REQUIRE(t.cancel_seen.has_value());
+        CHECK(*t.cancel_seen == StatusCode::kCancelled);
+        // ... and, cancelled just after a check, it ran exactly one more diffusion step: the
+        // check after that step stopped it.
+        CHECK(t.checks_after_cancel == 1);
+        REQUIRE(t.stopped_by.has_value());
+        CHECK(*t.stopped_by == StatusCode::kCancelled);
+    }
     auto replies = transfer_replies(t.server);
     REQUIRE(replies.size() == 2);
     CHECK(replies[0].entry.decision == "failed");
     CHECK(replies[0].entry.detail.at("error").as_string() == "cancelled");
     CHECK(replies[1].entry.decision == "sent");
-    // Stopped at its next diffusion step: of its 2000, at most the one running when the
-    // connection closed and one more while the close reached the server on a loaded machine.
-    CHECK_FALSE(t.hung_up.load());  // the cancellation was seen
-    CHECK(t.steps_after_hang_up.load() <= 2);
 }
 
 TEST_CASE("security: a message over the byte cap is refused and its connection dropped",
           "[coordinator][security][limits]") {
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    server.start_options = [](coord::ServerOptions& options) {
+        // The refusal after receipt; the bound on a message still arriving is tested below.
+        options.limits.max_unread_bytes = 1ull << 30;
+        options.limits.max_unread_bytes_total = 1ull << 30;
+    };
     server.start();
     RawPeer raw(site, server);
     REQUIRE(raw.wait_event(ZMQ_EVENT_HANDSHAKE_SUCCEEDED, 10s));
@@ -752,16 +787,11 @@ double peak_rss_mib() {
 
 }  // namespace
 
-TEST_CASE(
-    "security: a message of 64 frames of 8 MiB from a registered key is dropped in bounded memory",
-    "[coordinator][security][limits]") {
-    test::ServerFixture server;
-    auto site = server.add_peer("clinic-a", coord::Role::kSite);
-    server.start();
-    RawPeer raw(site, server);
-    REQUIRE(raw.wait_event(ZMQ_EVENT_HANDSHAKE_SUCCEEDED, 10s));
-    // One 8 MiB buffer sent 64 times without copies, so the sending side adds ~8 MiB: what the
-    // peak shows beyond that is the server's.
+namespace {
+
+// Sends one message of a header and 64 frames of 8 MiB: one 8 MiB buffer sent 64 times without
+// copies, so the sending side adds ~8 MiB and what the peak shows beyond that is the server's.
+const std::string& send_64_frames_of_8_mib(RawPeer& raw) {
     static const std::string kFrame(8u << 20, 'x');
     const std::string header = net::encode_request({9, net::PingRequest{}, {}})[0];
     raw.socket.send(zmq::buffer(header), zmq::send_flags::sndmore);
@@ -769,22 +799,80 @@ TEST_CASE(
         zmq::message_t frame(const_cast<char*>(kFrame.data()), kFrame.size(), nullptr);
         raw.socket.send(frame, i + 1 < 64 ? zmq::send_flags::sndmore : zmq::send_flags::none);
     }
+    return kFrame;
+}
+
+// A ping on `raw`'s connection, so the server knows whose it is.
+void ping_on(RawPeer& raw) {
+    raw.send(net::encode_request({1, net::PingRequest{}, {}}));
     std::vector<std::string> storage;
-    auto reply = raw.receive(storage, 120s);
-    REQUIRE(reply.has_value());
-    const auto* error = std::get_if<net::ErrorReply>(&reply->body);
-    REQUIRE(error != nullptr);
-    CHECK_THAT(error->message, Catch::Contains("65 frames"));
-    CHECK_THAT(error->message, Catch::Contains("the connection is closed"));
-    CHECK(raw.wait_event(ZMQ_EVENT_DISCONNECTED, 10s));
+    auto pong = raw.receive(storage);
+    REQUIRE(pong.has_value());
+    REQUIRE(std::holds_alternative<net::PongReply>(pong->body));
+}
+
+}  // namespace
+
+TEST_CASE(
+    "security: a message of 64 frames of 8 MiB from a registered key is dropped in bounded memory",
+    "[coordinator][security][limits]") {
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    server.start();
+    RawPeer raw(site, server);
+    ping_on(raw);
+    const std::string& frame = send_64_frames_of_8_mib(raw);
+    CHECK(raw.wait_event(ZMQ_EVENT_DISCONNECTED, 120s));
     CHECK(peak_rss_mib() < 1024.0);
     REQUIRE(server.client(site).ping().ok());
     REQUIRE(server.stop().ok());
-    // The refusal is on record, without the frames' bytes.
-    bool recorded = false;
+    // Dropped while it arrived (max_unread_bytes, the default of 2 messages), or - on a loop
+    // that did not get to look in time - refused once whole (max_message_bytes); either is on
+    // record, without the frames' bytes.
+    bool cut = false;
+    bool refused_whole = false;
     for (const audit::Record& r : records(server)) {
-        recorded |= r.entry.kind == "malformed" && r.entry.decision == "refused" &&
-                    r.entry.size == 64ull * kFrame.size() + header.size();
+        cut |= r.entry.kind == "connection" && r.entry.decision == "refused" &&
+               r.entry.peer == "clinic-a" &&
+               r.entry.reason.find("max_unread_bytes") != std::string::npos;
+        refused_whole |= r.entry.kind == "malformed" && r.entry.decision == "refused" &&
+                         r.entry.size > 64ull * frame.size();
     }
-    CHECK(recorded);
+    INFO("cut while arriving: " << cut << ", refused once whole: " << refused_whole);
+    CHECK((cut || refused_whole));
+}
+
+TEST_CASE("security: a message larger than max_unread_bytes is cut off before it has arrived",
+          "[coordinator][security][limits]") {
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    server.start_options = [](coord::ServerOptions& options) {
+        options.limits.max_message_bytes = 1u << 20;
+        options.limits.max_unread_bytes = 1u << 20;
+    };
+    server.start();
+    RawPeer raw(site, server);
+    ping_on(raw);
+    send_64_frames_of_8_mib(raw);
+    CHECK(raw.wait_event(ZMQ_EVENT_DISCONNECTED, 120s));
+    // Whole messages up to the bound still pass on a new connection.
+    auto client = server.client(site);
+    REQUIRE(client.ping().ok());
+    REQUIRE(server.stop().ok());
+    // Cut at 1 MiB and one look of the loop (at most 10 ms while a message arrives): of its
+    // 512 MiB, the server never had the whole (libzmq would have handed it over, refused as
+    // "malformed"). Holds unless the loop thread sat unscheduled while 511 MiB arrived.
+    bool cut = false;
+    bool refused_whole = false;
+    for (const audit::Record& r : records(server)) {
+        if (r.entry.kind == "connection" && r.entry.decision == "refused" &&
+            r.entry.peer == "clinic-a") {
+            cut = true;
+            CHECK_THAT(r.entry.reason, Catch::Contains("max_unread_bytes = 1048576"));
+            CHECK(r.entry.size < (256ull << 20));
+        }
+        refused_whole |= r.entry.kind == "malformed";
+    }
+    CHECK(cut);
+    CHECK_FALSE(refused_whole);
 }
