@@ -72,6 +72,7 @@ if(SB_FUZZ)
     add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -g -O1)
     add_link_options(-fsanitize=address,undefined)
     add_subdirectory(common)  # torch-free libraries only (SB_FUZZ)
+    add_subdirectory(coordinator/store)  # torch-free: what `audit verify --expect` reads
     add_subdirectory(tests/fuzz)
     return()
 endif()
