@@ -218,6 +218,11 @@ TEST_CASE("security: a flood of unregistered keys costs one audit record while p
           "[coordinator][security][zap]") {
     test::ServerFixture server;
     auto viewer = server.add_peer("viewer", coord::Role::kClient);
+    server.start_options = [](coord::ServerOptions& options) {
+        // Only the shutdown summary, however long the flood takes on a loaded machine (it took
+        // 87 s beside four builds on two cores, past the default 60 s interval).
+        options.limits.refusal_summary_interval = std::chrono::hours(24);
+    };
     server.start();
     constexpr int kStrangers = 5000;
     std::atomic<int> refused{0};
@@ -257,7 +262,7 @@ TEST_CASE("security: a flood of unregistered keys costs one audit record while p
         CHECK(r.entry.detail.at("addresses").as_object().at("127.0.0.1").as_int() >= kStrangers);
         CHECK(r.entry.detail.at("keys").as_array().size() <= 8);
     }
-    CHECK(connect_records == 1);  // the shutdown summary; the interval (60 s) never passed
+    CHECK(connect_records == 1);  // the shutdown summary; the interval never passed
     CHECK(other_records <= 10);   // 5000 strangers may cost at most 10 records
 }
 
