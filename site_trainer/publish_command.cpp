@@ -5,6 +5,7 @@
 
 #include "common/bundle/bundle_check.h"
 #include "common/net/identity.h"
+#include "common/net/protocol.h"
 #include "common/net/transport.h"
 #include "common/net/uploader.h"
 #include "common/util/cli.h"
@@ -85,16 +86,7 @@ Result<PublishReport> run_publish(const PublishOptions& options) {
 void print(const PublishReport& report, bool json, std::ostream& out) {
     const net::ReceiptReply& r = report.receipt;
     if (json) {
-        json::Object o;
-        o["style"] = r.style;
-        o["version"] = r.version;
-        o["site"] = r.site;
-        o["manifest_sha256"] = r.manifest_sha256;
-        o["weights_sha256"] = r.weights_sha256;
-        o["audit_seq"] = r.audit_seq;
-        o["audit_hash"] = r.audit_hash;
-        o["time"] = r.time;
-        o["signature"] = r.signature;
+        json::Object o = net::publish_receipt_to_json(r);
         o["bytes"] = static_cast<int64_t>(report.bytes);
         o["resumed_from"] = static_cast<int64_t>(report.resumed_from);
         o["seconds"] = report.seconds;
