@@ -1,5 +1,6 @@
 #include "coordinator/server/transfer_service.h"
 
+#include <ATen/Parallel.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -108,6 +109,10 @@ std::optional<diffusion::BatchStats> TransferService::batch_stats() const {
 Result<std::string> TransferService::run(const net::TransferRequest& request, std::string_view bvh,
                                          const RegistryEntry& from, const RegistryEntry& to,
                                          const TransferControl& control) {
+    // The calling thread (a server worker, a remote worker's job) is not the one that read
+    // --torch-threads: OpenMP gives a new thread its own default team (2 here) until its first
+    // ATen op, and OpenBLAS would use that team for any GEMM before. Take the setting now.
+    at::init_num_threads();
     diffusion::TransferOptions options;
     SB_ASSIGN_OR_RETURN(options.method, diffusion::parse_transfer_method(request.method));
     options.steps = static_cast<int>(request.steps);
