@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <vector>
 
 namespace sb::diffusion {
 namespace {
@@ -36,9 +37,13 @@ public:
     BlendedProjection(const at::Tensor& like, const at::Tensor& measured, int blend)
         : measured_(measured), blend_(blend) {
         if (blend <= 0) return;
-        kernel_ = torch::arange(-blend, blend + 1, like.options());
-        kernel_ =
-            ((1.0 + torch::cos(kernel_ * (std::numbers::pi / (blend + 1)))) * 0.5).view({1, 1, -1});
+        // band_[t][s] = 0.5 (1 + cos(pi (t - s) / (B + 1))) for |t - s| <= B, else 0.
+        const int64_t frames = like.size(1);
+        const at::Tensor position = torch::arange(frames, like.options());
+        const at::Tensor distance = position.unsqueeze(1) - position.unsqueeze(0);  // [T, T]
+        band_ = torch::where(distance.abs() <= blend,
+                             (1.0 + torch::cos(distance * (std::numbers::pi / (blend + 1)))) * 0.5,
+                             torch::zeros_like(distance));
         coverage_ =
             spread(measured.to(like.scalar_type()).expand_as(like).contiguous()).clamp_min(1.0);
     }
@@ -52,18 +57,20 @@ public:
     }
 
 private:
-    // [B, T, F] -> [B * F, 1, T], a 1-D convolution along time, and back.
+    // [B, T, F]: each feature's series along T convolved with the kernel (zero padded), as one
+    // [T, T] x [T, F] GEMM per batch row with the banded matrix. The 1-D convolution this
+    // replaces ([B * F, 1, T] through oneDNN) cost more per KMCG step than the rest of the
+    // transfer's own work (perf, 2026-12-24).
     at::Tensor spread(const at::Tensor& v) const {
-        const int64_t batch = v.size(0), frames = v.size(1), features = v.size(2);
-        const at::Tensor series = v.permute({0, 2, 1}).reshape({-1, 1, frames});
-        return torch::conv1d(series, kernel_, /*bias=*/{}, /*stride=*/1, /*padding=*/blend_)
-            .view({batch, features, frames})
-            .permute({0, 2, 1});
+        if (v.size(0) == 1) return at::mm(band_, v.select(0, 0)).unsqueeze(0);
+        std::vector<at::Tensor> rows;
+        for (int64_t b = 0; b < v.size(0); ++b) rows.push_back(at::mm(band_, v.select(0, b)));
+        return at::stack(rows, /*dim=*/0);
     }
 
     at::Tensor measured_;
     int blend_;
-    at::Tensor kernel_;    // [1, 1, 2B + 1] raised cosine
+    at::Tensor band_;      // [T, T] the raised-cosine kernel of each frame's neighbours
     at::Tensor coverage_;  // [B, T, F] summed kernel weights, at least 1
 };
 
