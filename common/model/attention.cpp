@@ -1,5 +1,6 @@
 #include "common/model/attention.h"
 
+#include <ATen/Parallel.h>
 #include <torch/torch.h>
 
 #include <algorithm>
@@ -159,7 +160,88 @@ at::Tensor blas_ready(const at::Tensor& x) {
     return unit_columns && separate_rows ? x : x.contiguous();
 }
 
+// out[2i] = x[2i] c[2i] + x[2i+1] s[2i], out[2i+1] = x[2i+1] c[2i+1] + x[2i] s[2i+1] (forward);
+// its transpose, grad[2i] = g[2i] c[2i] + g[2i+1] s[2i+1], grad[2i+1] = g[2i+1] c[2i+1] +
+// g[2i] s[2i] (backward). x may be strided over [B, T, N]; out and the tables are contiguous.
+template <typename T, bool kTranspose>
+void rotate_pairs_kernel(const at::Tensor& x, const at::Tensor& cos, const at::Tensor& sin,
+                         at::Tensor& out) {
+    const int64_t batch = x.size(0), frames = x.size(1), vectors = x.size(2), width = x.size(3);
+    const int64_t table_vectors = cos.size(1);
+    const T* x_data = x.data_ptr<T>();
+    const T* cos_data = cos.data_ptr<T>();
+    const T* sin_data = sin.data_ptr<T>();
+    T* out_data = out.data_ptr<T>();
+    const int64_t sb = x.stride(0), st = x.stride(1), sn = x.stride(2);
+    at::parallel_for(0, batch * frames, /*grain_size=*/16, [&](int64_t begin, int64_t end) {
+        for (int64_t bt = begin; bt < end; ++bt) {
+            const int64_t b = bt / frames, t = bt % frames;
+            for (int64_t n = 0; n < vectors; ++n) {
+                const T* in = x_data + b * sb + t * st + n * sn;
+                const int64_t table = (t * table_vectors + (table_vectors == 1 ? 0 : n)) * width;
+                const T* c = cos_data + table;
+                const T* s = sin_data + table;
+                T* o = out_data + ((b * frames + t) * vectors + n) * width;
+                for (int64_t i = 0; i < width; i += 2) {
+                    const T first = in[i], second = in[i + 1];
+                    if constexpr (kTranspose) {
+                        o[i] = first * c[i] + second * s[i + 1];
+                        o[i + 1] = second * c[i + 1] + first * s[i];
+                    } else {
+                        o[i] = first * c[i] + second * s[i];
+                        o[i + 1] = second * c[i + 1] + first * s[i + 1];
+                    }
+                }
+            }
+        }
+    });
+}
+
+template <bool kTranspose>
+at::Tensor rotate_pairs_dispatch(const at::Tensor& x, const at::Tensor& cos,
+                                 const at::Tensor& sin) {
+    at::Tensor out = at::empty(x.sizes(), x.options());
+    if (x.scalar_type() == at::kDouble) {
+        rotate_pairs_kernel<double, kTranspose>(x, cos, sin, out);
+    } else {
+        rotate_pairs_kernel<float, kTranspose>(x, cos, sin, out);
+    }
+    return out;
+}
+
+class RotatePairsFunction : public torch::autograd::Function<RotatePairsFunction> {
+public:
+    static at::Tensor forward(AutogradContext* ctx, const at::Tensor& x, const at::Tensor& cos,
+                              const at::Tensor& sin) {
+        ctx->save_for_backward({cos, sin});
+        return rotate_pairs_dispatch</*kTranspose=*/false>(x, cos, sin);
+    }
+
+    static variable_list backward(AutogradContext* ctx, variable_list grad_outputs) {
+        auto saved = ctx->get_saved_variables();
+        at::Tensor grad = grad_outputs[0];
+        if (grad.stride(3) != 1) grad = grad.contiguous();
+        return {rotate_pairs_dispatch</*kTranspose=*/true>(grad, saved[0], saved[1]), at::Tensor(),
+                at::Tensor()};
+    }
+};
+
 }  // namespace
+
+at::Tensor rotate_pairs(const at::Tensor& x, const at::Tensor& cos, const at::Tensor& sin) {
+    TORCH_CHECK(x.dim() == 4 && x.size(3) % 2 == 0,
+                "rotary expects x of [B, T, N, W], W even, got ", x.sizes());
+    TORCH_CHECK(cos.dim() == 3 && cos.sizes() == sin.sizes() && cos.size(0) == x.size(1) &&
+                    (cos.size(1) == 1 || cos.size(1) == x.size(2)) && cos.size(2) == x.size(3),
+                "rotary tables ", cos.sizes(), " and ", sin.sizes(), " do not fit x ", x.sizes());
+    TORCH_CHECK(x.scalar_type() == cos.scalar_type() && x.scalar_type() == sin.scalar_type() &&
+                    (x.scalar_type() == at::kFloat || x.scalar_type() == at::kDouble),
+                "rotary takes float32 or float64 of one dtype, got ", x.scalar_type(), ", ",
+                cos.scalar_type(), ", ", sin.scalar_type());
+    TORCH_CHECK(x.device().is_cpu(), "rotary runs on the CPU");
+    const at::Tensor input = x.size(3) == 1 || x.stride(3) == 1 ? x : x.contiguous();
+    return RotatePairsFunction::apply(input, cos.contiguous(), sin.contiguous());
+}
 
 at::Tensor multi_head_attention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v) {
     TORCH_CHECK(q.dim() == 4 && k.dim() == 4 && v.dim() == 4,

@@ -17,6 +17,14 @@ namespace sb::model {
 // double backward).
 at::Tensor multi_head_attention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v);
 
+// Rotary turn of interleaved pairs: out = x * cos + swap_pairs(x) * sin over the last dim, where
+// swap_pairs maps (a, b) -> (b, a) within each pair (2i, 2i+1). x: [B, T, N, W] float32 or
+// float64 on the CPU, the last dim contiguous (any other strides); cos and sin: [T, N or 1, W]
+// contiguous, x's dtype (a table per frame, shared by the N vectors when 1). Returns [B, T, N, W]
+// contiguous. One pass over x instead of the four of view / flip / mul / addcmul (a copy for the
+// flip alone); differentiable in x (the tables take no gradient), once.
+at::Tensor rotate_pairs(const at::Tensor& x, const at::Tensor& cos, const at::Tensor& sin);
+
 // Inverted dropout that draws one random byte per element (8 per generator call, from the
 // default CPU generator): an element is zeroed when its byte < round(256 p), the rest are scaled
 // by 256 / (256 - round(256 p)). So p is used to 1/256 (0.1 acts as 0.1016). Measured 9 ms per

@@ -52,12 +52,11 @@ RotaryEmbedding::RotaryEmbedding(int64_t width, int64_t max_positions, double ba
 
 at::Tensor RotaryEmbedding::apply(const at::Tensor& x, const at::Tensor& cos,
                                   const at::Tensor& sin) {
-    // (a, b) -> (b, a) within each pair, then x * cos + swapped * (-sin, sin).
-    std::vector<int64_t> pairs(x.sizes().begin(), x.sizes().end());
-    pairs.back() = x.size(-1) / 2;
-    pairs.push_back(2);
-    at::Tensor swapped = x.view(pairs).flip({-1}).view(x.sizes());
-    return at::addcmul(x * cos, swapped, sin);
+    // x * cos + swap_pairs(x) * (-sin, sin), fused (attention.h).
+    if (x.dim() == 3) {
+        return rotate_pairs(x.unsqueeze(2), cos.unsqueeze(1), sin.unsqueeze(1)).squeeze(2);
+    }
+    return rotate_pairs(x, cos, sin);
 }
 
 at::Tensor RotaryEmbedding::rotate(const at::Tensor& x, int64_t offset, double scale) const {

@@ -247,3 +247,35 @@ TEST_CASE("attention: byte dropout zeroes about p of the elements and keeps the 
     CHECK(((grad == 0) | (grad == 2.0)).all().item<bool>());
     CHECK((grad == 0).to(torch::kDouble).mean().item<double>() == Approx(0.5).margin(0.08));
 }
+
+TEST_CASE("rotary: the fused pair rotation equals x cos + swap(x) sin and its gradient, strided",
+          "[model]") {
+    torch::manual_seed(12);
+    for (auto dtype : {torch::kDouble, torch::kFloat}) {
+        const double tolerance = dtype == torch::kDouble ? 1e-12 : 1e-6;
+        auto o = torch::TensorOptions().dtype(dtype);
+        // x: the first two of three vectors per frame, as a fused projection's view is.
+        const at::Tensor leaf = torch::randn({3, 5, 3, 8}, o).requires_grad_(true);
+        for (int64_t table_vectors : {1, 2}) {
+            const at::Tensor cos = torch::randn({5, table_vectors, 8}, o);
+            const at::Tensor sin = torch::randn({5, table_vectors, 8}, o);
+            const at::Tensor x = leaf.narrow(2, 0, 2);
+            const at::Tensor swapped = x.reshape({3, 5, 2, 4, 2}).flip({-1}).reshape({3, 5, 2, 8});
+            const at::Tensor expected = x * cos + swapped * sin;
+            const at::Tensor fused = sb::model::rotate_pairs(x, cos, sin);
+            INFO("dtype " << dtype << ", table vectors " << table_vectors);
+            CHECK(fused.is_contiguous());
+            CHECK(torch::allclose(fused, expected, tolerance, tolerance));
+            const at::Tensor upstream = torch::randn_like(expected);
+            const at::Tensor grad_expected =
+                torch::autograd::grad({(expected * upstream).sum()}, {leaf})[0];
+            const at::Tensor grad_fused =
+                torch::autograd::grad({(fused * upstream).sum()}, {leaf})[0];
+            CHECK(torch::allclose(grad_fused, grad_expected, tolerance, tolerance));
+            CHECK(grad_fused.narrow(2, 2, 1).abs().max().item<double>() == 0.0);
+        }
+    }
+    CHECK_THROWS_WITH(sb::model::rotate_pairs(torch::zeros({1, 2, 1, 4}), torch::zeros({2, 1, 6}),
+                                              torch::zeros({2, 1, 6})),
+                      Catch::Contains("do not fit"));
+}
