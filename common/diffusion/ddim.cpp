@@ -92,6 +92,15 @@ at::Tensor ddim_invert_from(X0Denoiser& denoiser, const at::Tensor& x_start, int
     return x;
 }
 
+DdimGrid truncated_grid(const DdimGrid& grid, int levels) {
+    TORCH_CHECK(levels >= 1 && levels <= grid.steps(), "truncated grid: ", levels,
+                " levels outside [1, ", grid.steps(), "]");
+    DdimGrid out;
+    out.timesteps.assign(grid.timesteps.begin(), grid.timesteps.begin() + levels);
+    out.alpha_bar.assign(grid.alpha_bar.begin(), grid.alpha_bar.begin() + levels + 1);
+    return out;
+}
+
 int grid_level_at_or_below(const DdimGrid& grid, int64_t time) {
     int level = 0;
     for (int i = 1; i <= grid.steps(); ++i) {

@@ -51,7 +51,7 @@ private:
 };
 
 struct DdimGrid {
-    std::vector<int64_t> timesteps;  // [S] tau_1 < ... < tau_S = T_train - 1
+    std::vector<int64_t> timesteps;  // [S] tau_1 < ... < tau_S (T_train - 1 unless truncated)
     std::vector<double> alpha_bar;   // [S + 1]: 1 at level 0, then schedule(tau_i)
     int steps() const { return static_cast<int>(timesteps.size()); }
 };
@@ -60,6 +60,10 @@ struct DdimGrid {
 // tau_i = floor(i * T_train / S) - 1, so S = T_train visits every time and tau_S = T_train - 1.
 // Errors: steps outside [1, T_train], or a schedule that is not strictly decreasing in (0, 1].
 Result<DdimGrid> make_ddim_grid(std::span<const double> schedule_alpha_bar, int steps);
+
+// The first `levels` levels of `grid` (1 <= levels <= grid.steps()): the same times, the top
+// at tau_levels. Inverting and decoding on it stop and start at that noise level.
+DdimGrid truncated_grid(const DdimGrid& grid, int levels);
 
 // One decoding step from level i to level i-1 given the model's prediction at level i:
 //   x_i, x0_hat: [B, T, F]; returns x_{i-1}. For i = 1 the result is x0_hat itself.

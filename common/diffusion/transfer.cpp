@@ -57,6 +57,10 @@ KmcgOptions kmcg_options(TransferMethod method, const TransferOptions& options) 
     return kmcg;
 }
 
+DdimGrid transfer_grid(const DdimGrid& full, const TransferOptions& options) {
+    return truncated_grid(full, std::max(1, grid_level_at_or_below(full, options.invert_time)));
+}
+
 int renoise_level(const DdimGrid& grid, const TransferOptions& options) {
     return options.renoise_time > 0 ? grid_level_at_or_below(grid, options.renoise_time) : 0;
 }
@@ -102,6 +106,10 @@ Status TransferOptions::validate() const {
     if (renoise_time < 0 || renoise_time > 999) {
         return Status::invalid_argument("renoise time " + std::to_string(renoise_time) +
                                         " outside [0, 999]");
+    }
+    if (invert_time < 1 || invert_time > 999) {
+        return Status::invalid_argument("inversion time " + std::to_string(invert_time) +
+                                        " outside [1, 999]");
     }
     if (!(path_guidance >= 0.0 && path_guidance <= 4.0)) {
         return Status::invalid_argument("path guidance " + std::to_string(path_guidance) +
@@ -174,23 +182,25 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
     const at::Tensor condition = torch::tensor(encoded.condition).view({1, frames, c});
 
     const CosineSchedule schedule;
-    SB_ASSIGN_OR_RETURN(DdimGrid grid, make_ddim_grid(schedule.alpha_bars(), options.steps));
+    SB_ASSIGN_OR_RETURN(const DdimGrid full, make_ddim_grid(schedule.alpha_bars(), options.steps));
+    const DdimGrid grid = transfer_grid(full, options);
+    const int total = grid.steps();
     at::Tensor latent;
     {
         StyleSampler source_sampler(source, condition, grid, options.window_overlap,
                                     /*guidance=*/1.0, window_denoisers);
         // The levels below the renoise level are not stepped: report them as the start, so a
         // progress meter's rate counts only the steps that run.
-        if (progress) progress("invert", renoise_level(grid, options), options.steps);
+        if (progress) progress("invert", renoise_level(grid, options), total);
         latent = source_latent(source_sampler, features, grid, options, /*stream=*/0,
                                [&](int level, const at::Tensor&) {
-                                   if (progress) progress("invert", level, options.steps);
+                                   if (progress) progress("invert", level, total);
                                });
     }
     StyleSampler target_sampler(target, condition, grid, options.window_overlap,
                                 options.path_guidance, window_denoisers);
     const StepObserver decode_observer = [&](int level, const at::Tensor&) {
-        if (progress) progress("decode", options.steps - level, options.steps);
+        if (progress) progress("decode", total - level, total);
     };
     at::Tensor out;
     if (options.method == TransferMethod::kVanilla) {

@@ -61,6 +61,15 @@ struct TransferOptions {
     // exhausted paths: 11-22 % classified elderly); at 0.75 vanilla's transfers are classified
     // as the target in 93 % (81 % at 1), KMCG's 100 %, FMD unchanged.
     double path_guidance = 0.75;
+    // Diffusion time (1..999) the source is inverted to and the target model decodes from: the
+    // grid's levels at or below it (999: the whole grid to pure noise, the paper's DDIB). From
+    // pure noise the target model re-makes what the source's latent no longer pins down; from
+    // t = 400 (noise std 0.6 of the standardized features) its decoding still moves posture and
+    // dynamics to the target style but starts from more of the source. Measured on real walks
+    // (docs/transfer-quality.md, tuning split): FMD to the target 102 / 88 (vanilla / KMCG) at
+    // 999, 74 / 78 at 800, 69 / 72 at 400, posture classified as the target 97 / 100 % alike;
+    // 40 % of the steps run.
+    int64_t invert_time = 400;
     uint64_t seed = 0;           // of the projection and renoise noise; same seed, same output
     int64_t window_overlap = 0;  // frames shared by neighbouring windows (0: a third of a clip)
 
@@ -75,6 +84,10 @@ inline constexpr double kAlphaReferenceSteps = 50.0;
 // The sampler switches of `method` with the step, blend and seed of `options` (whose own
 // method is ignored, so one TransferOptions serves every method of an evaluation).
 KmcgOptions kmcg_options(TransferMethod method, const TransferOptions& options);
+
+// The grid a transfer inverts and decodes on: `full` (the options.steps grid over the whole
+// schedule) up to its level at or below options.invert_time (at least level 1).
+DdimGrid transfer_grid(const DdimGrid& full, const TransferOptions& options);
 
 // The grid level a transfer's inversion starts from: the level at or below
 // options.renoise_time, 0 when renoising is off.

@@ -189,12 +189,12 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
         return RequestBody(std::move(r));
     }
     if (kind == "transfer") {
-        SB_RETURN_IF_ERROR(
-            json::only_keys(h,
-                            {"v", "kind", "id", "from", "to", "method", "steps", "keyframes",
-                             "alpha", "seed", "from_version", "to_version", "blend_frames",
-                             "keyframe_restyle", "renoise_time", "path_guidance", "receipt"},
-                            kind));
+        SB_RETURN_IF_ERROR(json::only_keys(
+            h,
+            {"v", "kind", "id", "from", "to", "method", "steps", "keyframes", "alpha", "seed",
+             "from_version", "to_version", "blend_frames", "keyframe_restyle", "renoise_time",
+             "invert_time", "path_guidance", "receipt"},
+            kind));
         SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
         if (frames[1].empty()) return invalid("transfer needs a BVH motion as its payload");
         TransferRequest r;
@@ -234,6 +234,9 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
         }
         if (h.contains("renoise_time")) {
             SB_ASSIGN_OR_RETURN(r.renoise_time, json::get_int(h, "renoise_time", 0, 999));
+        }
+        if (h.contains("invert_time")) {
+            SB_ASSIGN_OR_RETURN(r.invert_time, json::get_int(h, "invert_time", 1, 999));
         }
         if (h.contains("path_guidance")) {
             SB_ASSIGN_OR_RETURN(const double g, json::get_double(h, "path_guidance"));
@@ -426,6 +429,7 @@ std::vector<std::string> encode_request(const Request& request) {
                        if (r.keyframe_restyle) h["keyframe_restyle"] = *r.keyframe_restyle;
                        if (r.path_guidance) h["path_guidance"] = *r.path_guidance;
                        if (r.renoise_time) h["renoise_time"] = *r.renoise_time;
+                       if (r.invert_time) h["invert_time"] = *r.invert_time;
                        if (r.want_receipt) h["receipt"] = true;
                        payload = true;
                    },

@@ -114,6 +114,7 @@ struct TransferRequest {
     std::optional<double> keyframe_restyle;  // [0, 1]
     std::optional<double> path_guidance;     // [0, 4]
     std::optional<int64_t> renoise_time;     // [0, 999]
+    std::optional<int64_t> invert_time;      // [1, 999]
     // Ask for a signed TransferReceipt in the reply (optional on the wire, sent only when true).
     bool want_receipt = false;
 };

@@ -156,6 +156,7 @@ json::Value job_json(const std::string& input_sha256, const ResolvedModel& from,
     o["blend_frames"] = options.blend_frames;
     o["keyframe_restyle"] = options.keyframe_restyle;
     o["renoise_time"] = options.renoise_time;
+    o["invert_time"] = options.invert_time;
     o["path_guidance"] = options.path_guidance;
     o["measurement_noise"] =
         std::string(diffusion::measurement_noise_name(options.measurement_noise));

@@ -23,6 +23,7 @@ struct TransferCommandOptions {
     bool blend_given = false;     // --blend was on the command line (sent only then)
     bool restyle_given = false;   // --keyframe-restyle was on the command line
     bool renoise_given = false;   // --renoise was on the command line
+    bool invert_given = false;    // --invert-to was on the command line
     bool guidance_given = false;  // --path-guidance was on the command line
     std::string from_style;       // style of the input motion
     std::string to_style;         // style to transfer to

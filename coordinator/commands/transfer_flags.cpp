@@ -49,6 +49,11 @@ void add_transfer_flags(cli::Command& command, diffusion::TransferOptions* optio
                  "DDIB from the clean motion " +
                      default_text(defaults.renoise_time),
                  &options->renoise_time, int64_t{0}, int64_t{999})
+        .add_int("--invert-to", "T",
+                 "diffusion time the source is inverted to and the target decodes from, 999 = "
+                 "pure noise (the paper's DDIB) " +
+                     default_text(defaults.invert_time),
+                 &options->invert_time, int64_t{1}, int64_t{999})
         .add_double("--path-guidance", "G",
                     "classifier-free guidance of the target model on the motion's path: x0 = null "
                     "+ G (path - null), 1 = the path-conditioned model alone " +

@@ -123,6 +123,7 @@ Result<std::string> TransferService::run(const net::TransferRequest& request, st
     if (request.keyframe_restyle) options.keyframe_restyle = *request.keyframe_restyle;
     if (request.path_guidance) options.path_guidance = *request.path_guidance;
     if (request.renoise_time) options.renoise_time = *request.renoise_time;
+    if (request.invert_time) options.invert_time = *request.invert_time;
     SB_RETURN_IF_ERROR(options.validate());
 
     if (std::optional<double> declared = declared_seconds(bvh);

@@ -368,6 +368,9 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
     std::map<std::string, double> cycle_total;
     std::map<std::string, double> seconds;
     std::vector<at::Tensor> latents;
+    // Transfers invert to and decode from options.transfer.invert_time; the generated row
+    // samples from pure noise on the whole grid.
+    const diffusion::DdimGrid bridge = diffusion::transfer_grid(grid, options.transfer);
     torch::NoGradGuard no_grad;
     transferred[kSourceRow].push_back(a.features);
     for (int64_t begin = 0; begin < n; begin += options.batch) {
@@ -377,11 +380,11 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
         const std::vector<std::vector<int>> keys(a.keyframes.begin() + begin,
                                                  a.keyframes.begin() + begin + count);
         auto start = std::chrono::steady_clock::now();
-        diffusion::StyleSampler source(a.view(), condition, grid);
-        diffusion::StyleSampler target(b.view(), condition, grid, 0,
+        diffusion::StyleSampler source(a.view(), condition, bridge);
+        diffusion::StyleSampler target(b.view(), condition, bridge, 0,
                                        options.transfer.path_guidance);
-        const at::Tensor latent = diffusion::source_latent(source, features, grid, options.transfer,
-                                                           static_cast<uint64_t>(begin));
+        const at::Tensor latent = diffusion::source_latent(
+            source, features, bridge, options.transfer, static_cast<uint64_t>(begin));
         latents.push_back(latent);
         const double shared_inversion =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -403,7 +406,7 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
                 SB_ASSIGN_OR_RETURN(const Posed posed, motion_positions(layout, out, condition));
                 const auto& positions = posed.positions;
                 const at::Tensor back_latent = diffusion::source_latent(
-                    target, out, grid, options.transfer, static_cast<uint64_t>(begin));
+                    target, out, bridge, options.transfer, static_cast<uint64_t>(begin));
                 at::Tensor back;
                 if (method == TransferMethod::kVanilla) {
                     back = source.decode(back_latent);
@@ -432,7 +435,9 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
             at::Generator generator = at::detail::createCPUGenerator(
                 options.transfer.seed * 1'000'003ULL + static_cast<uint64_t>(begin) + 1);
             const at::Tensor noise = at::randn(features.sizes(), generator, features.options());
-            transferred[kGeneratedRow].push_back(target.decode(noise));
+            diffusion::StyleSampler from_noise(b.view(), condition, grid, 0,
+                                               options.transfer.path_guidance);
+            transferred[kGeneratedRow].push_back(from_noise.decode(noise));
             seconds[kGeneratedRow] +=
                 std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         }
@@ -765,6 +770,7 @@ json::Value to_json(const EvaluationResult& r) {
         std::string(diffusion::measurement_noise_name(o.transfer.measurement_noise));
     protocol["seed"] = static_cast<int64_t>(o.transfer.seed);
     protocol["renoise_time"] = o.transfer.renoise_time;
+    protocol["invert_time"] = o.transfer.invert_time;
     protocol["path_guidance"] = o.transfer.path_guidance;
     protocol["fpd_poses_per_150_frames"] = o.fpd_poses;
     protocol["cycle"] = o.cycle;
@@ -943,7 +949,8 @@ std::string format_report(const EvaluationResult& r) {
         << "keyframe restyle " << o.transfer.keyframe_restyle << ", "
         << diffusion::measurement_noise_name(o.transfer.measurement_noise)
         << " measurement noise, seed " << o.transfer.seed
-        << ", renoise to t = " << o.transfer.renoise_time << ", path guidance "
+        << ", renoise to t = " << o.transfer.renoise_time
+        << ", inverted to t = " << o.transfer.invert_time << ", path guidance "
         << o.transfer.path_guidance << "\n"
         << "  FMD: per-frame joint speed + acceleration magnitudes (FK, metres) vs references of "
            "the target (or source) style\n"
@@ -978,8 +985,10 @@ std::string format_report(const EvaluationResult& r) {
         out << "  " << s.style << std::string(12 - std::min<size_t>(12, s.style.size()), ' ')
             << fixed(100.0 * s.posture_loo, 6, 1) << " %\n";
     }
-    out << "\nInverted latents of each style's sources with its own model, per channel (white "
-           "N(0, I): |mean| 0, std 1, lag-1 0)\n"
+    out << "\nInverted latents of each style's sources with its own model at t = "
+        << r.options.transfer.invert_time
+        << ", per channel (at t = 999 white N(0, I): |mean| 0, std 1, lag-1 0; below, the "
+           "motion's own share is still in it)\n"
            "  style        |mean|   rms std   max std (channel)   mean lag-1   max lag-1\n";
     for (const auto& s : r.styles) {
         char line[200];

@@ -66,6 +66,7 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
     CHECK(protocol.find("measurement_noise")->as_string() == "fresh");
     CHECK(protocol.find("keyframe_restyle")->as_double() == Approx(0.75));
     CHECK(protocol.find("renoise_time")->as_int() == 200);
+    CHECK(protocol.find("invert_time")->as_int() == 400);
     CHECK(protocol.find("path_guidance")->as_double() == 0.75);
     REQUIRE(root.find("styles")->as_array().size() == 3);
     for (const auto& s : root.find("styles")->as_array())
@@ -110,7 +111,7 @@ TEST_CASE(
          {"Protocol", "Table 1", "Table 2", "happy -> tired", "tired -> happy",
           "of the transferred motions to the TARGET and to the SOURCE", "body FMD", "Checks",
           "(not run)", "not run (--no-cycle)", "Posture classifier", "Inverted latents",
-          "keyframe restyle 0.75", "renoise to t = 200"}) {
+          "keyframe restyle 0.75", "renoise to t = 200", "inverted to t = 400"}) {
         CHECK(r.out.find(text) != std::string::npos);
     }
     const auto root = sb::json::parse(sb::util::read_file(numbers, 1u << 24).value()).value();

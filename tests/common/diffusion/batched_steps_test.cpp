@@ -162,6 +162,7 @@ TEST_CASE(
     TransferOptions options = options_for(TransferMethod::kKmcg, 5);
     options.steps = 20;
     options.renoise_time = 0;  // a full inversion: the first is well ahead when the second joins
+    options.invert_time = 999;
     const motion::Motion first_reference =
         transfer_motion(source, target, first_input, options).value();
     const motion::Motion second_reference =

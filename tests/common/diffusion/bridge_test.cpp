@@ -359,6 +359,56 @@ TEST_CASE("transfer: the KMCG step is alpha at 50 DDIM steps and shrinks with fi
     CHECK_FALSE(kmcg_options(TransferMethod::kVanilla, options).project);
 }
 
+TEST_CASE("transfer: the inversion stops at invert_time and the decoding starts there",
+          "[diffusion]") {
+    const CosineSchedule schedule;
+    const DdimGrid full = make_ddim_grid(schedule.alpha_bars(), 5).value();  // 199, 399, ... 999
+    TransferOptions options;
+    options.invert_time = 999;
+    CHECK(transfer_grid(full, options).timesteps == full.timesteps);
+    options.invert_time = 598;  // between levels: the level below
+    const DdimGrid part = transfer_grid(full, options);
+    CHECK(part.timesteps == std::vector<int64_t>{199, 399});
+    CHECK(part.alpha_bar ==
+          std::vector<double>(full.alpha_bar.begin(), full.alpha_bar.begin() + 3));
+    options.invert_time = 100;  // below the first level: one step still runs
+    CHECK(transfer_grid(full, options).steps() == 1);
+    CHECK_THROWS(truncated_grid(full, 0));
+    CHECK_THROWS(truncated_grid(full, 6));
+
+    const auto skeleton = test::test_skeleton();
+    const auto source = test::make_tiny_style(skeleton, 7);
+    const auto target = test::make_tiny_style(skeleton, 8);
+    const auto input = test::procedural_walk(skeleton, 80, 30.0);
+    options.method = TransferMethod::kKmcg;
+    options.steps = 5;
+    options.renoise_time = 0;
+    auto run = [&](int64_t invert_time, std::vector<std::pair<std::string, int>>* seen) {
+        options.invert_time = invert_time;
+        TransferProgress progress = [&](std::string_view phase, int done, int total) {
+            if (seen) seen->emplace_back(std::string(phase) + " " + std::to_string(done), total);
+        };
+        return transfer_motion(source.view("a"), target.view("b"), input, options, progress)
+            .value();
+    };
+    std::vector<std::pair<std::string, int>> seen;
+    const auto partial = run(599, &seen);
+    // Three levels each way: inversion 0 -> 3, decoding 3 -> 0, each reported of 3.
+    REQUIRE_FALSE(seen.empty());
+    for (const auto& [step, total] : seen) CHECK(total == 3);
+    CHECK(seen.front().first == "invert 0");
+    CHECK(seen.back().first == "decode 3");
+    const auto whole = run(999, nullptr);
+    const bool partial_differs = partial.local_rotation != whole.local_rotation;
+    CHECK(partial_differs);
+    const bool same_again = run(599, nullptr).local_rotation == partial.local_rotation;
+    CHECK(same_again);
+    options.invert_time = 0;
+    CHECK_FALSE(options.validate().ok());
+    options.invert_time = 1000;
+    CHECK_FALSE(options.validate().ok());
+}
+
 TEST_CASE("transfer: renoising before the inversion is seeded, bounded, and off at 0",
           "[diffusion]") {
     const auto skeleton = test::test_skeleton();

@@ -82,6 +82,12 @@ TEST_CASE("protocol: every request kind round-trips", "[net][protocol]") {
     REQUIRE(guided.ok());
     CHECK(std::get<TransferRequest>(guided->body).path_guidance == 1.25);
     transfer.path_guidance.reset();
+    CHECK_FALSE(got.invert_time.has_value());
+    transfer.invert_time = 999;
+    auto full = round_trip({13, transfer, "HIERARCHY\n"});
+    REQUIRE(full.ok());
+    CHECK(std::get<TransferRequest>(full->body).invert_time == 999);
+    transfer.invert_time.reset();
 
     // Pinned versions and every transfer method travel too.
     transfer.from_version = 3;
@@ -110,6 +116,11 @@ TEST_CASE("protocol: transfer options out of range are refused with the field's 
     CHECK_THAT(status(ok_rest + R"(,"keyframes":5,"path_guidance":4.5})").message(),
                Catch::Contains("path_guidance"));
     CHECK(status(ok_rest + R"(,"keyframes":5,"path_guidance":0})").ok());
+    for (const char* bad : {"0", "1000", "400.5", "\"400\""}) {
+        CHECK_THAT(status(ok_rest + R"(,"keyframes":5,"invert_time":)" + bad + "}").message(),
+                   Catch::Contains("invert_time"));
+    }
+    CHECK(status(ok_rest + R"(,"keyframes":5,"invert_time":1})").ok());
     CHECK_THAT(status(ok_rest + R"(,"keyframes":5,"from_version":0})").message(),
                Catch::Contains("from_version"));
     CHECK_THAT(

@@ -57,6 +57,7 @@ TEST_CASE("transfer flags: the help shows the defaults of TransferOptions", "[co
         {"--blend", std::to_string(defaults.blend_frames)},
         {"--keyframe-restyle", json_number(defaults.keyframe_restyle)},
         {"--renoise", std::to_string(defaults.renoise_time)},
+        {"--invert-to", std::to_string(defaults.invert_time)},
         {"--path-guidance", json_number(defaults.path_guidance)},
         {"--noise", std::string(diffusion::measurement_noise_name(defaults.measurement_noise))},
         {"--seed", std::to_string(defaults.seed)},
@@ -81,6 +82,7 @@ TEST_CASE("transfer flags: given flags set their fields, the others keep the def
     const diffusion::TransferOptions defaults;
     CHECK(options.keyframes == defaults.keyframes);
     CHECK(options.renoise_time == defaults.renoise_time);
+    CHECK(options.invert_time == defaults.invert_time);
     CHECK(options.keyframe_restyle == defaults.keyframe_restyle);
     // Ranges and parsing are the flags' own: a usage error names the flag.
     CHECK_THAT(command.parse({"--steps", "0"}).message(), Catch::Contains("--steps"));
@@ -98,7 +100,7 @@ TEST_CASE("transfer flags: coordinator transfer and transfer --batch print the s
     const std::string single = stdout_of(transfer_command, {"--help"});
     const std::string batch = stdout_of(transfer_command, {"--batch", "m.csv", "--help"});
     for (const char* flag : {"--steps", "--keyframes", "--alpha", "--blend", "--keyframe-restyle",
-                             "--renoise", "--path-guidance", "--seed"}) {
+                             "--renoise", "--invert-to", "--path-guidance", "--seed"}) {
         INFO(flag);
         REQUIRE_FALSE(help_line(reference, flag).empty());
         CHECK(help_line(single, flag) == help_line(reference, flag));
