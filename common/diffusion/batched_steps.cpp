@@ -52,18 +52,20 @@ class BatchedWindowDenoiser;
 // The stacked graph of one forward with gradient (KMCG), kept until every member transfer has
 // sent the cotangent of its rows (or dropped out), then one backward serves them all.
 struct Graph {
-    at::Tensor input;   // [R, W, F] the stacked iterates, a leaf that requires grad
-    at::Tensor output;  // [R, W, F] the decoder's x0 over them
+    at::Tensor input;   // [U, W, F] the stacked iterates, a leaf that requires grad
+    at::Tensor output;  // [R, W, F] the decoder's x0 over them (R >= U: guided pairs)
     struct Member {
-        int64_t offset = 0;    // first row
-        int64_t rows = 0;      // N of this transfer
-        at::Tensor cotangent;  // [N, W, F]; undefined: dropped out (zeros)
+        int64_t offset = 0;        // first output row
+        int64_t rows = 0;          // output rows of this transfer (2N guided, else N)
+        int64_t input_offset = 0;  // first input row
+        int64_t input_rows = 0;    // N
+        at::Tensor cotangent;      // [rows, W, F]; undefined: dropped out (zeros)
         bool sent = false;
     };
     std::vector<Member> members;
     int unsent = 0;       // members that have not sent yet
     bool done = false;    // the backward ran (or failed)
-    at::Tensor gradient;  // [R, W, F] d(sum of cotangent . output) / d input
+    at::Tensor gradient;  // [U, W, F] d(sum of cotangent . output) / d input
     std::exception_ptr error;
 };
 
@@ -71,6 +73,7 @@ struct Graph {
 struct Call {
     BatchedWindowDenoiser* client = nullptr;
     at::Tensor x;       // [N, W, F]
+    at::Tensor rows;    // [R] int64: output row r from x[rows[r]]; undefined: R = N, in order
     size_t step = 0;    // index into the grid (the client's cache)
     bool grad = false;  // with gradient: keep the graph for a backward
     Clock::time_point queued_at;
@@ -79,6 +82,8 @@ struct Call {
     std::shared_ptr<Graph> graph;  // with gradient: the graph and this call's member in it
     size_t member = 0;
     std::exception_ptr error;
+
+    int64_t output_rows() const { return rows.defined() ? rows.size(0) : x.size(0); }
 };
 
 }  // namespace
@@ -110,8 +115,8 @@ struct StepBatcher::State {
         --clients;
         wake.notify_one();  // the rest may all be waiting now
     }
-    at::Tensor forward(BatchedWindowDenoiser& client, const at::Tensor& x, size_t step, bool grad,
-                       std::shared_ptr<Graph>* graph, size_t* member);
+    at::Tensor forward(BatchedWindowDenoiser& client, const at::Tensor& x, const at::Tensor& rows,
+                       size_t step, bool grad, std::shared_ptr<Graph>* graph, size_t* member);
     at::Tensor backward(const std::shared_ptr<Graph>& graph, size_t member,
                         const at::Tensor& cotangent);
     void drop(const std::shared_ptr<Graph>& graph, size_t member);
@@ -129,8 +134,9 @@ namespace {
 // its condition on its own thread (as CachedModelDenoiser) and queues each call.
 class BatchedWindowDenoiser final : public X0Denoiser {
 public:
-    // guidance as CachedModelDenoiser: g != 1 runs [x; x] over [condition; null condition]
-    // (2N rows per call) and returns x0_null + g (x0_cond - x0_null), the same operations.
+    // guidance as CachedModelDenoiser: g != 1 runs x over [condition; null condition] (2N
+    // rows per call from N inputs, guided_rows) and returns x0_null + g (x0_cond - x0_null),
+    // the same operations.
     BatchedWindowDenoiser(StepBatcher::State& batcher, model::Denoiser denoiser,
                           const at::Tensor& condition, const DdimGrid& grid, double guidance)
         : batcher_(batcher),
@@ -149,6 +155,7 @@ public:
                 const at::Tensor keep =
                     torch::cat({torch::ones({n}, torch::kBool), torch::zeros({n}, torch::kBool)});
                 cache_ = denoiser_->prepare(torch::cat({condition, condition}), timesteps_, keep);
+                guided_rows_ = guided_rows(n);
             }
         }
         batcher_.add_client();
@@ -164,12 +171,13 @@ public:
     at::Tensor predict_x0(const at::Tensor& x_t, int64_t t) override;
 
     // For BatchedStep: the forward keeps the graph's ticket, the backward spends it.
+    // x_t: [N, W, F] -> [2N, W, F] guided (conditioned rows, then null rows), else [N, W, F].
     at::Tensor forward_with_graph(const at::Tensor& x_t, size_t step) {
         if (graph_) {  // a forward with gradient that never saw its backward
             batcher_.drop(graph_, member_);
             graph_.reset();
         }
-        return batcher_.forward(*this, x_t, step, /*grad=*/true, &graph_, &member_);
+        return batcher_.forward(*this, x_t, guided_rows_, step, /*grad=*/true, &graph_, &member_);
     }
     at::Tensor backward(const at::Tensor& cotangent) {
         TORCH_CHECK(graph_, "batched KMCG step: a second backward through one model call");
@@ -186,6 +194,7 @@ private:
     model::Denoiser denoiser_;
     model::DenoiserCache cache_;  // guided: over [condition; null condition], 2N rows
     double guidance_ = 1.0;
+    at::Tensor guided_rows_;  // guided: guided_rows(N); else undefined
     std::vector<int64_t> timesteps_;
     std::shared_ptr<Graph> graph_;  // of the last forward with gradient, until its backward
     size_t member_ = 0;
@@ -221,11 +230,10 @@ at::Tensor BatchedWindowDenoiser::predict_x0(const at::Tensor& x_t, int64_t t) {
                 "batched denoiser: expected x_t [", condition_rows, ", ", cache_.condition.frames,
                 ", F], got ", x_t.sizes());
     const auto step = static_cast<size_t>(it - timesteps_.begin());
-    const at::Tensor rows = guided ? torch::cat({x_t, x_t}) : x_t;
     const at::Tensor x0 =
         at::GradMode::is_enabled() && x_t.requires_grad()
-            ? BatchedStep::apply(rows, this, static_cast<int64_t>(step))
-            : batcher_.forward(*this, rows, step, /*grad=*/false, nullptr, nullptr);
+            ? BatchedStep::apply(x_t, this, static_cast<int64_t>(step))
+            : batcher_.forward(*this, x_t, guided_rows_, step, /*grad=*/false, nullptr, nullptr);
     if (!guided) return x0;
     const int64_t n = x_t.size(0);
     const at::Tensor conditional = x0.narrow(0, 0, n);
@@ -263,7 +271,8 @@ void stack_states(const std::vector<Call*>& calls, model::ConditionState& condit
     parts.reserve(calls.size());
     auto stack = [&](auto&& piece) {
         parts.clear();
-        for (const Call* call : calls) parts.push_back(with_rows(piece(*call), call->x.size(0)));
+        for (const Call* call : calls)
+            parts.push_back(with_rows(piece(*call), call->output_rows()));
         return at::cat(parts, /*dim=*/0);
     };
     auto step_state = [](const Call& call) -> const model::TimeState& {
@@ -286,14 +295,34 @@ void stack_states(const std::vector<Call*>& calls, model::ConditionState& condit
     }
 }
 
+// The calls' inputs stacked row-wise, in call order ([U, W, F], detached), and the decoder's
+// rows over them ([R] int64, each call's rows offset by its first input; undefined when every
+// call takes its inputs in order, one row each).
+void stack_inputs(const std::vector<Call*>& calls, at::Tensor& x, at::Tensor& rows) {
+    std::vector<at::Tensor> xs, indices;
+    bool in_order = true;
+    int64_t offset = 0;
+    for (const Call* call : calls) {
+        xs.push_back(call->x.detach());
+        in_order = in_order && !call->rows.defined();
+        indices.push_back(call->rows.defined() ? call->rows + offset
+                                               : at::arange(offset, offset + call->x.size(0),
+                                                            at::TensorOptions(at::kLong)));
+        offset += call->x.size(0);
+    }
+    x = at::cat(xs, /*dim=*/0);
+    rows = in_order ? at::Tensor() : at::cat(indices, /*dim=*/0);
+}
+
 }  // namespace
 
 at::Tensor StepBatcher::State::forward(BatchedWindowDenoiser& client, const at::Tensor& x,
-                                       size_t step, bool grad, std::shared_ptr<Graph>* graph,
-                                       size_t* member) {
+                                       const at::Tensor& rows, size_t step, bool grad,
+                                       std::shared_ptr<Graph>* graph, size_t* member) {
     Call call;
     call.client = &client;
     call.x = x;
+    call.rows = rows;
     call.step = step;
     call.grad = grad;
     {
@@ -328,7 +357,7 @@ at::Tensor StepBatcher::State::backward(const std::shared_ptr<Graph>& graph, siz
         self = &m;
     }
     if (graph->error) std::rethrow_exception(graph->error);
-    return graph->gradient.narrow(0, self->offset, self->rows).clone();
+    return graph->gradient.narrow(0, self->input_offset, self->input_rows).clone();
 }
 
 void StepBatcher::State::drop(const std::shared_ptr<Graph>& graph, size_t member) {
@@ -379,7 +408,7 @@ void StepBatcher::State::run() {
             int64_t rows = 0, group_rows = 0;
             for (Call* call : queue) {
                 if (!same_group(*call, oldest)) continue;
-                const int64_t n = call->x.size(0);
+                const int64_t n = call->output_rows();
                 group_rows += n;
                 if (batch.empty() || rows + n <= options.max_batch) {
                     batch.push_back(call);
@@ -444,7 +473,8 @@ void StepBatcher::State::run_forward(std::vector<Call*>& calls) {
             if (calls.size() == 1) {
                 // Alone: exactly the unbatched call.
                 Call& call = *calls.front();
-                call.x0 = denoiser->forward_cached(call.x, call.step, call.client->cache());
+                call.x0 =
+                    denoiser->forward_cached(call.x, call.step, call.client->cache(), call.rows);
                 return;
             }
             at::Tensor x0;
@@ -454,25 +484,26 @@ void StepBatcher::State::run_forward(std::vector<Call*>& calls) {
                 model::TimeState time;
                 const double stack_start = thread_cpu_s();
                 stack_states(calls, condition, time);
-                std::vector<at::Tensor> xs;
-                for (const Call* call : calls) xs.push_back(call->x);
-                const at::Tensor x = at::cat(xs, /*dim=*/0);  // [R, W, F]
+                at::Tensor x, rows;
+                stack_inputs(calls, x, rows);
                 stack_cpu_s += thread_cpu_s() - stack_start;
-                x0 = denoiser->decode(x, condition, time);
+                x0 = denoiser->decode(x, condition, time, rows);
             }
             int64_t offset = 0;
             for (Call* call : calls) {
-                const int64_t n = call->x.size(0);
+                const int64_t n = call->output_rows();
                 call->x0 = x0.narrow(0, offset, n).clone();  // a normal tensor, as forward_cached
                 offset += n;
             }
             return;
         }
         auto graph = std::make_shared<Graph>();
-        {
-            std::vector<at::Tensor> xs;
-            for (const Call* call : calls) xs.push_back(call->x.detach());
-            graph->input = calls.size() == 1 ? xs.front() : at::cat(xs, /*dim=*/0);
+        at::Tensor rows;
+        if (calls.size() == 1) {
+            graph->input = first.x.detach();
+            rows = first.rows;
+        } else {
+            stack_inputs(calls, graph->input, rows);
         }
         graph->input.requires_grad_(true);
         {
@@ -480,25 +511,27 @@ void StepBatcher::State::run_forward(std::vector<Call*>& calls) {
             if (calls.size() == 1) {
                 const model::DenoiserCache& cache = first.client->cache();
                 graph->output =
-                    denoiser->decode(graph->input, cache.condition, cache.steps[first.step]);
+                    denoiser->decode(graph->input, cache.condition, cache.steps[first.step], rows);
             } else {
                 model::ConditionState condition;
                 model::TimeState time;
                 const double stack_start = thread_cpu_s();
                 stack_states(calls, condition, time);  // no gradient: the caches need none
                 stack_cpu_s += thread_cpu_s() - stack_start;
-                graph->output = denoiser->decode(graph->input, condition, time);
+                graph->output = denoiser->decode(graph->input, condition, time, rows);
             }
         }
-        int64_t offset = 0;
+        int64_t offset = 0, input_offset = 0;
         for (size_t i = 0; i < calls.size(); ++i) {
             Call& call = *calls[i];
-            const int64_t n = call.x.size(0);
-            graph->members.push_back({offset, n, {}, false});
+            const int64_t n = call.output_rows();
+            const int64_t inputs = call.x.size(0);
+            graph->members.push_back({offset, n, input_offset, inputs, {}, false});
             call.x0 = graph->output.narrow(0, offset, n).detach().clone();
             call.graph = graph;
             call.member = i;
             offset += n;
+            input_offset += inputs;
         }
         graph->unsent = static_cast<int>(calls.size());
     } catch (...) {

@@ -6,6 +6,12 @@
 #include <cmath>
 
 namespace sb::diffusion {
+
+at::Tensor guided_rows(int64_t windows) {
+    const at::Tensor window = torch::arange(windows, torch::kLong);
+    return torch::cat({window, window});
+}
+
 namespace {
 
 at::Tensor vector_tensor(const std::vector<float>& values) {
@@ -31,6 +37,7 @@ CachedModelDenoiser::CachedModelDenoiser(model::Denoiser denoiser, const at::Ten
     const at::Tensor keep =
         torch::cat({torch::ones({n}, torch::kBool), torch::zeros({n}, torch::kBool)});
     cache_ = denoiser_->prepare(torch::cat({condition, condition}), timesteps_, keep);
+    guided_rows_ = guided_rows(n);
 }
 
 at::Tensor CachedModelDenoiser::predict_x0(const at::Tensor& x_t, int64_t t) {
@@ -41,7 +48,9 @@ at::Tensor CachedModelDenoiser::predict_x0(const at::Tensor& x_t, int64_t t) {
     const auto step = static_cast<size_t>(it - timesteps_.begin());
     if (guidance_ == 1.0) return denoiser_->forward_cached(x_t, step, cache_);
     const int64_t n = x_t.size(0);
-    const at::Tensor both = denoiser_->forward_cached(torch::cat({x_t, x_t}), step, cache_);
+    TORCH_CHECK(n == guided_rows_.size(0) / 2, "guided denoiser: expected x_t of ",
+                guided_rows_.size(0) / 2, " windows, got ", x_t.sizes());
+    const at::Tensor both = denoiser_->forward_cached(x_t, step, cache_, guided_rows_);
     const at::Tensor conditional = both.narrow(0, 0, n);
     const at::Tensor null = both.narrow(0, n, n);
     return null + guidance_ * (conditional - null);

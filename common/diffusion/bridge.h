@@ -56,7 +56,13 @@ private:
     model::DenoiserCache cache_;  // guided: over [condition; null condition], 2N rows
     double guidance_ = 1.0;
     std::vector<int64_t> timesteps_;
+    at::Tensor guided_rows_;  // guided: guided_rows(N)
 };
+
+// The rows of a guided forward over N windows: [0 .. N-1, 0 .. N-1] ([2N] int64), the
+// conditioned and then the null-condition row of each window, both from the window's one x_t
+// (model::DenoiserImpl::decode's `rows`).
+at::Tensor guided_rows(int64_t windows);
 
 // Makes the per-window x0-predictor a StyleSampler steps with, from the model, its windowed
 // condition [N, W, C] (standardized, this model's units), `grid` and the guidance of the

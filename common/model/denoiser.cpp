@@ -235,12 +235,15 @@ LayerFilm DecoderLayerImpl::film(const at::Tensor& film_input) {
 
 at::Tensor DecoderLayerImpl::forward(const at::Tensor& x, const AttentionMemory& condition_memory,
                                      const AttentionMemory& time_memory, const LayerFilm& film,
-                                     const RotaryEmbedding& rotary) {
+                                     const RotaryEmbedding& rotary, const at::Tensor& rows) {
     auto modulated = [&](const at::Tensor& residual, const at::Tensor& sublayer, int i) {
         return at::addcmul(residual + film.shift[i],
                            byte_dropout(sublayer, options_.dropout, is_training()), film.scale[i]);
     };
-    at::Tensor y = modulated(x, self_attn(apply_norm(*norm1, x), rotary), 0);
+    at::Tensor attended = self_attn(apply_norm(*norm1, x), rotary);
+    at::Tensor y = rows.defined()
+                       ? modulated(x.index_select(0, rows), attended.index_select(0, rows), 0)
+                       : modulated(x, attended, 0);
     y = modulated(y, cross_attn(apply_norm(*norm2, y), condition_memory, time_memory, rotary), 1);
     return modulated(y, ff(apply_norm(*norm3, y)), 2);
 }
@@ -329,16 +332,21 @@ TimeState DenoiserImpl::encode_time(const at::Tensor& t, const ConditionState& c
 }
 
 at::Tensor DenoiserImpl::decode(const at::Tensor& x_t, const ConditionState& condition,
-                                const TimeState& time) {
+                                const TimeState& time, const at::Tensor& rows) {
     TORCH_CHECK(x_t.dim() == 3 && x_t.size(2) == config_.feature_dim, "expected x_t [B, T, ",
                 config_.feature_dim, "], got ", x_t.sizes());
     TORCH_CHECK(x_t.size(1) == condition.frames, "x_t has ", x_t.size(1),
                 " frames but the condition has ", condition.frames);
     TORCH_CHECK(time.film.size() == decoder_layers_.size(), "time state of ", time.film.size(),
                 " layers for a model of ", decoder_layers_.size());
+    TORCH_CHECK(!rows.defined() || (rows.dim() == 1 && rows.scalar_type() == at::kLong),
+                "expected rows [B'] int64, got ", rows.sizes());
+    // Every layer mixes the rows' own states after its first sublayer, so only the input
+    // projection and the first self-attention can run on the distinct inputs.
     at::Tensor x = apply_linear(*input_projection, x_t);
     for (size_t i = 0; i < decoder_layers_.size(); ++i) {
-        x = decoder_layers_[i](x, condition.memory[i], time.memory[i], time.film[i], rotary_);
+        x = decoder_layers_[i](x, condition.memory[i], time.memory[i], time.film[i], rotary_,
+                               i == 0 ? rows : at::Tensor());
     }
     return apply_linear(*output_projection, x);
 }
@@ -394,17 +402,19 @@ DenoiserCache DenoiserImpl::prepare(const at::Tensor& cond, const std::vector<in
 }
 
 at::Tensor DenoiserImpl::forward_cached(const at::Tensor& x_t, size_t step_index,
-                                        const DenoiserCache& cache) {
+                                        const DenoiserCache& cache, const at::Tensor& rows) {
     TORCH_CHECK(step_index < cache.steps.size(), "step ", step_index, " outside the cache's ",
                 cache.steps.size(), " steps");
-    if (at::GradMode::is_enabled()) return decode(x_t, cache.condition, cache.steps[step_index]);
+    if (at::GradMode::is_enabled()) {
+        return decode(x_t, cache.condition, cache.steps[step_index], rows);
+    }
     // No autograd wanted (DDIM inversion, vanilla decoding): inference mode also skips the
     // autograd dispatch and version counters (~2 % of a batch-1 step here). The result is
     // cloned out of it so callers get a normal tensor (in-place updates, requires_grad allowed).
     at::Tensor x0;
     {
         c10::InferenceMode inference;
-        x0 = decode(x_t, cache.condition, cache.steps[step_index]);
+        x0 = decode(x_t, cache.condition, cache.steps[step_index], rows);
     }
     return x0.clone();
 }

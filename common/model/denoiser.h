@@ -171,10 +171,13 @@ public:
     explicit DecoderLayerImpl(const LayerOptions& options);
     // film_input: [B, d], Mish already applied (shared by all layers) -> this layer's FiLM.
     LayerFilm film(const at::Tensor& film_input);
-    // x: [B, T, d]; memory parts as for CrossAttention.
+    // x: [B, T, d]; memory parts as for CrossAttention. With `rows` ([B'] int64 in [0, B)), x
+    // holds distinct inputs and output row r continues from input rows[r]: the self-attention
+    // sublayer (everything before its FiLM) runs once per distinct input, the rest per row
+    // (FiLM, memory). Returns [B', T, d] then, equal to forward(x.index_select(0, rows), ...).
     at::Tensor forward(const at::Tensor& x, const AttentionMemory& condition_memory,
                        const AttentionMemory& time_memory, const LayerFilm& film,
-                       const RotaryEmbedding& rotary);
+                       const RotaryEmbedding& rotary, const at::Tensor& rows = {});
 
     torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr}, norm3{nullptr};
     SelfAttention self_attn{nullptr};
@@ -225,8 +228,13 @@ public:
     ConditionState encode_condition(const at::Tensor& cond, const at::Tensor& keep_condition = {});
     // t: [B] int64, or [1] to broadcast over the condition's batch.
     TimeState encode_time(const at::Tensor& t, const ConditionState& condition);
-    at::Tensor decode(const at::Tensor& x_t, const ConditionState& condition,
-                      const TimeState& time);
+    // x_t: [B, T, F] -> x0 [B, T, F]. With `rows` ([B'] int64 in [0, B)): x_t holds distinct
+    // inputs, output row r takes input rows[r] under the states' row r, and the result is
+    // [B', T, F], equal to decode(x_t.index_select(0, rows), ...) within GEMM rounding; the
+    // input projection and the first layer's self-attention run once per distinct input
+    // (classifier-free guidance feeds one x_t to a conditioned and a null row).
+    at::Tensor decode(const at::Tensor& x_t, const ConditionState& condition, const TimeState& time,
+                      const at::Tensor& rows = {});
 
     // Condition and time states for every timestep of `timesteps` (cond: [B, T, C]); the time
     // states of all steps are computed in one batch (equal to encode_time per step within
@@ -234,8 +242,10 @@ public:
     DenoiserCache prepare(const at::Tensor& cond, const std::vector<int64_t>& timesteps,
                           const at::Tensor& keep_condition = {});
     // x_t: [B, T, F] with the cache's B (or cache batch 1); step_index into cache.timesteps.
-    // Without grad mode it runs in c10::InferenceMode (the result is a normal tensor).
-    at::Tensor forward_cached(const at::Tensor& x_t, size_t step_index, const DenoiserCache& cache);
+    // rows as for decode (then the cache's B is rows' length). Without grad mode it runs in
+    // c10::InferenceMode (the result is a normal tensor).
+    at::Tensor forward_cached(const at::Tensor& x_t, size_t step_index, const DenoiserCache& cache,
+                              const at::Tensor& rows = {});
 
     const DenoiserConfig& config() const { return config_; }
 

@@ -97,6 +97,50 @@ TEST_CASE("denoiser: the cached forward equals the uncached forward", "[model]")
     }
 }
 
+TEST_CASE(
+    "denoiser: decoding distinct inputs through rows equals decoding the repeated inputs, "
+    "values and gradients",
+    "[model]") {
+    torch::manual_seed(3);
+    auto config = tiny_config();
+    sb::model::Denoiser model(config);
+    model->eval();
+    sb::model::freeze(*model);
+    // Two windows, each decoded under its condition and under the null condition (the
+    // guided pair), plus a third row reusing window 0 (any gather is allowed).
+    auto in = random_inputs(config, 2, 40);
+    const at::Tensor rows = torch::tensor({0, 1, 0, 1, 0}, torch::kLong);
+    const at::Tensor keep = torch::tensor({true, true, false, false, true});
+    sb::model::DenoiserCache cache;
+    {
+        torch::NoGradGuard no_grad;
+        cache = model->prepare(in.cond.index_select(0, rows), {700, 20}, keep);
+    }
+    for (size_t step : {size_t{0}, size_t{1}}) {
+        INFO("step " << step);
+        const at::Tensor distinct = in.x_t.clone().requires_grad_(true);
+        const at::Tensor repeated = in.x_t.index_select(0, rows).detach().requires_grad_(true);
+        const at::Tensor shared = model->forward_cached(distinct, step, cache, rows);
+        const at::Tensor reference = model->forward_cached(repeated, step, cache);
+        REQUIRE(shared.sizes() == reference.sizes());
+        const double scale = reference.abs().max().item<double>();
+        CHECK((shared - reference).abs().max().item<double>() <= 1e-5 * scale);
+        // The gradient through a shared input is the sum over the rows that took it.
+        const at::Tensor cotangent = torch::randn_like(reference);
+        const at::Tensor shared_grad = torch::autograd::grad({shared}, {distinct}, {cotangent})[0];
+        const at::Tensor repeated_grad =
+            torch::autograd::grad({reference}, {repeated}, {cotangent})[0];
+        const at::Tensor summed = torch::zeros_like(in.x_t).index_add_(0, rows, repeated_grad);
+        const double grad_scale = summed.abs().max().item<double>();
+        REQUIRE(grad_scale > 0);
+        CHECK((shared_grad - summed).abs().max().item<double>() <= 1e-5 * grad_scale);
+        // Without gradients (inference mode inside) the same values.
+        torch::NoGradGuard no_grad;
+        CHECK(torch::allclose(model->forward_cached(in.x_t, step, cache, rows), shared.detach(),
+                              1e-6, 1e-6));
+    }
+}
+
 TEST_CASE("denoiser: with the condition dropped the output does not depend on it", "[model]") {
     torch::manual_seed(2);
     auto config = tiny_config();
