@@ -190,27 +190,40 @@ double epsilon_for(double sample_rate, double noise_multiplier, int64_t steps, d
     return accountant.spent(delta).epsilon;
 }
 
+double epsilon_for(const std::vector<AccountedPhase>& phases, double delta) {
+    RdpAccountant accountant;
+    for (const AccountedPhase& phase : phases)
+        accountant.step(phase.sample_rate, phase.noise_multiplier, phase.steps);
+    return accountant.spent(delta).epsilon;
+}
+
 Result<double> noise_multiplier_for(double target_epsilon, double delta, double sample_rate,
-                                    int64_t steps, double max_noise_multiplier) {
+                                    int64_t steps, double max_noise_multiplier,
+                                    const std::vector<AccountedPhase>& before) {
     auto describe = [&] {
         std::ostringstream out;
         out << "epsilon " << target_epsilon << " at delta " << delta << " over " << steps
             << " steps at sample rate " << sample_rate;
+        if (!before.empty()) out << " after the statistics' " << before.size() << " phase(s)";
         return out.str();
+    };
+    auto epsilon_with = [&](double sigma) {
+        std::vector<AccountedPhase> phases = before;
+        phases.push_back({sample_rate, sigma, steps});
+        return epsilon_for(phases, delta);
     };
     if (!(target_epsilon > 0) || !(delta > 0 && delta < 1) ||
         !(sample_rate > 0 && sample_rate <= 1) || steps < 1) {
         return Status::invalid_argument("cannot search a noise multiplier for " + describe() +
                                         ": epsilon, delta, sample rate and steps must be positive");
     }
-    auto meets = [&](double sigma) {
-        return epsilon_for(sample_rate, sigma, steps, delta) <= target_epsilon;
-    };
+    auto meets = [&](double sigma) { return epsilon_with(sigma) <= target_epsilon; };
     if (!meets(max_noise_multiplier)) {
         std::ostringstream out;
         out << describe() << " cannot be met: even noise multiplier " << max_noise_multiplier
-            << " spends epsilon " << epsilon_for(sample_rate, max_noise_multiplier, steps, delta)
-            << " (ask for a larger epsilon, fewer --steps or a smaller --batch)";
+            << " spends epsilon " << epsilon_with(max_noise_multiplier);
+        if (!before.empty()) out << " (the statistics alone: " << epsilon_for(before, delta) << ")";
+        out << " (ask for a larger epsilon, fewer --steps or a smaller --batch)";
         return Status::invalid_argument(out.str());
     }
     // Bracket then bisect: epsilon falls as sigma grows.

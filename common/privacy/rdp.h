@@ -71,12 +71,17 @@ private:
 
 // epsilon of `steps` steps at (q, sigma) and delta.
 double epsilon_for(double sample_rate, double noise_multiplier, int64_t steps, double delta);
+// epsilon of the composition of `phases` (in any order: RDP adds) at delta; 0 for no steps.
+double epsilon_for(const std::vector<AccountedPhase>& phases, double delta);
 
 // The smallest noise multiplier (to a relative 1e-4, rounded up) whose epsilon over `steps`
 // steps at sample rate q and `delta` is at most `target_epsilon`. Fails, with the reason, when
 // no sigma up to `max_noise_multiplier` meets it (the target is below what the order grid can
-// certify, or would need more noise than that).
+// certify, or would need more noise than that). `before`: mechanisms already run on the same
+// units (e.g. the DP standardization statistics), composed with the steps, so the target covers
+// them too; the search fails when they alone spend the target.
 Result<double> noise_multiplier_for(double target_epsilon, double delta, double sample_rate,
-                                    int64_t steps, double max_noise_multiplier = 1000.0);
+                                    int64_t steps, double max_noise_multiplier = 1000.0,
+                                    const std::vector<AccountedPhase>& before = {});
 
 }  // namespace sb::privacy
