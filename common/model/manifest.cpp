@@ -102,6 +102,18 @@ Status validate(const PrivacyRecord& r) {
     if (r.noise_draws < 1 || r.noise_draws > 64) return bad("noise_draws must be in [1, 64]");
     if (!(r.epsilon >= 0 && r.epsilon <= 1e6)) return bad("epsilon must be a number in [0, 1e6]");
     if (!(r.delta > 0 && r.delta < 1)) return bad("delta must be in (0, 1)");
+    if (r.statistics) {
+        const StatisticsPrivacyRecord& st = *r.statistics;
+        if (st.mechanism != "gaussian") return bad("statistics.mechanism must be gaussian");
+        if (!(st.noise_multiplier > 0 && st.noise_multiplier <= 1e4)) {
+            return bad("statistics.noise_multiplier must be in (0, 1e4]");
+        }
+        if (st.releases != 2) return bad("statistics.releases must be 2");
+        if (!(st.mean_clip > 0 && st.mean_clip <= 1e3) ||
+            !(st.spread_clip > 0 && st.spread_clip <= 1e3)) {
+            return bad("statistics clip norms must be in (0, 1e3]");
+        }
+    }
     return {};
 }
 
@@ -117,6 +129,15 @@ json::Value to_json(const PrivacyRecord& r) {
     o["noise_draws"] = r.noise_draws;
     o["epsilon"] = r.epsilon;
     o["delta"] = r.delta;
+    if (r.statistics) {
+        json::Object st;
+        st["mechanism"] = r.statistics->mechanism;
+        st["noise_multiplier"] = r.statistics->noise_multiplier;
+        st["releases"] = r.statistics->releases;
+        st["mean_clip"] = r.statistics->mean_clip;
+        st["spread_clip"] = r.statistics->spread_clip;
+        o["statistics"] = st;
+    }
     return o;
 }
 
@@ -126,7 +147,7 @@ Result<PrivacyRecord> privacy_record_from_json(const json::Value& value) {
     SB_RETURN_IF_ERROR(
         json::only_keys(o,
                         {"unit", "mechanism", "accountant", "sample_rate", "noise_multiplier",
-                         "clip_norm", "steps", "noise_draws", "epsilon", "delta"},
+                         "clip_norm", "steps", "noise_draws", "epsilon", "delta", "statistics"},
                         "privacy"));
     PrivacyRecord r;
     SB_ASSIGN_OR_RETURN(r.unit, json::get_string(o, "unit", 16));
@@ -139,6 +160,21 @@ Result<PrivacyRecord> privacy_record_from_json(const json::Value& value) {
     SB_ASSIGN_OR_RETURN(r.noise_draws, json::get_int(o, "noise_draws", 1, 64));
     SB_ASSIGN_OR_RETURN(r.epsilon, json::get_double(o, "epsilon"));
     SB_ASSIGN_OR_RETURN(r.delta, json::get_double(o, "delta"));
+    if (o.count("statistics")) {
+        const json::Value& v = o.at("statistics");
+        if (!v.is_object()) return invalid("privacy.statistics must be an object");
+        const json::Object& so = v.as_object();
+        SB_RETURN_IF_ERROR(json::only_keys(
+            so, {"mechanism", "noise_multiplier", "releases", "mean_clip", "spread_clip"},
+            "privacy.statistics"));
+        StatisticsPrivacyRecord st;
+        SB_ASSIGN_OR_RETURN(st.mechanism, json::get_string(so, "mechanism", 32));
+        SB_ASSIGN_OR_RETURN(st.noise_multiplier, json::get_double(so, "noise_multiplier"));
+        SB_ASSIGN_OR_RETURN(st.releases, json::get_int(so, "releases", 0, 64));
+        SB_ASSIGN_OR_RETURN(st.mean_clip, json::get_double(so, "mean_clip"));
+        SB_ASSIGN_OR_RETURN(st.spread_clip, json::get_double(so, "spread_clip"));
+        r.statistics = st;
+    }
     SB_RETURN_IF_ERROR(validate(r));
     return r;
 }

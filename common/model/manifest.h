@@ -53,9 +53,24 @@ struct TrainingSummary {
     bool operator==(const TrainingSummary&) const = default;
 };
 
+// How the standardization statistics of a DP bundle were released (site_trainer/
+// dp_statistics.h): `releases` Gaussian mechanisms on the same units as DP-SGD, each of
+// sensitivity one clip norm, composed into the record's epsilon as the accountant's phase
+// (q = 1, noise_multiplier, releases).
+struct StatisticsPrivacyRecord {
+    std::string mechanism = "gaussian";  // per-unit clipped sums of scaled values, Gaussian noise
+    double noise_multiplier = 0;         // sigma of each release
+    int64_t releases = 2;                // the means, then the spreads about them
+    double mean_clip = 0;                // L2 bound of a unit's scaled mean vector
+    double spread_clip = 0;              // L2 bound of a unit's scaled spread vector
+
+    bool operator==(const StatisticsPrivacyRecord&) const = default;
+};
+
 // The differential-privacy guarantee of DP-SGD weights (site_trainer/trainer.h): enough to
 // recompute epsilon with the same accountant (common/privacy/rdp.h). Signed with the manifest.
-// It covers the weights only: the standardization statistics and the training summary are
+// It covers the weights, and the standardization statistics when `statistics` is present
+// (then epsilon is of both, composed); the training summary and the reference skeleton are
 // computed from the data without noise (README, privacy model).
 struct PrivacyRecord {
     std::string unit;                            // "file" (a recording session) or "clip"
@@ -68,6 +83,8 @@ struct PrivacyRecord {
     int64_t noise_draws = 1;                     // K: diffusion times per unit and step
     double epsilon = 0;                          // spent, per unit, at delta
     double delta = 0;
+    // The statistics' release; absent: they are exact (bundles before it, or --dp-exact-stats).
+    std::optional<StatisticsPrivacyRecord> statistics;
 
     bool operator==(const PrivacyRecord&) const = default;
 };
