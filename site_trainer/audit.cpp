@@ -183,12 +183,21 @@ Status check_disjoint(const ClipSet& training, const ClipSet& holdout,
     return {};
 }
 
-// The training data must be the model's: the standardization it gives is the manifest's.
+// The training data must be the model's: the standardization it gives is the manifest's. A DP
+// bundle's statistics are noisy (dp_statistics.h), so there only the clip count can be checked.
 Status check_training_data(const ClipSet& training, const model::LoadedModel& model,
                            const AuditOptions& options) {
+    const int64_t clips = static_cast<int64_t>(training.dataset.clips.size());
+    if (model.manifest.privacy && model.manifest.privacy->statistics) {
+        if (clips == model.manifest.training.clips) return {};
+        return Status::invalid_argument(
+            "--data " + options.training_dir.string() + " gives " + std::to_string(clips) +
+            " clips (stride " + std::to_string(options.stride) + "), the model was trained on " +
+            std::to_string(model.manifest.training.clips) +
+            ": pass the training directory and train's --stride");
+    }
     SB_ASSIGN_OR_RETURN(motion::Standardization recomputed,
                         motion::compute_standardization(training.dataset.clips, model.layout));
-    const int64_t clips = static_cast<int64_t>(training.dataset.clips.size());
     if (!(recomputed == model.standardization)) {
         return Status::invalid_argument(
             "--data " + options.training_dir.string() +

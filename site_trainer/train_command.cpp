@@ -44,6 +44,7 @@ struct TrainConfig {
     double dp_clip = 1.0;
     std::string dp_unit = "file";  // file | clip
     int64_t dp_noise_draws = 1;
+    DpStatisticsOptions dp_stats;  // the standardization's release under DP
     bool dp_requested = false;
 
     Status validate() const {
@@ -59,6 +60,7 @@ struct TrainConfig {
                     "DP-SGD needs --dp-epsilon E (the noise is derived) or --dp-noise SIGMA");
             }
         }
+        if (dp_requested) SB_RETURN_IF_ERROR(dp_stats.validate());
         TrainerOptions checked = trainer;
         checked.dp.noise_multiplier = 1;  // resolved after the data are read
         return checked.validate();
@@ -75,6 +77,7 @@ Status resolve_dp(TrainConfig& config, const TrainingSet& set) {
     dp.delta = config.dp_delta;
     dp.max_epsilon = config.dp_epsilon;
     dp.noise_draws = config.dp_noise_draws;
+    dp.prior = statistics_phases(config.dp_stats);
     std::set<int64_t> files(set.clip_files.begin(), set.clip_files.end());
     const int64_t units =
         dp.unit_is_file ? static_cast<int64_t>(files.size()) : set.features.size(0);
@@ -91,29 +94,37 @@ Status resolve_dp(TrainConfig& config, const TrainingSet& set) {
     if (config.dp_noise > 0) {
         dp.noise_multiplier = config.dp_noise;
         if (config.dp_epsilon > 0) {
-            const double planned =
-                privacy::epsilon_for(q, dp.noise_multiplier, config.steps, dp.delta);
+            std::vector<privacy::AccountedPhase> phases = dp.prior;
+            phases.push_back({q, dp.noise_multiplier, config.steps});
+            const double planned = privacy::epsilon_for(phases, dp.delta);
             if (planned > config.dp_epsilon) {
                 char reason[320];
                 std::snprintf(reason, sizeof(reason),
-                              "DP budget: %lld steps at noise %.4g and sample rate %.4g spend "
-                              "epsilon %.4g > --dp-epsilon %.4g (delta %.3g): lower --steps or "
-                              "--batch, raise --dp-noise, or drop --dp-noise to derive it",
+                              "DP budget: %lld steps at noise %.4g and sample rate %.4g, with the "
+                              "statistics, spend epsilon %.4g > --dp-epsilon %.4g (delta %.3g): "
+                              "lower --steps or --batch, raise --dp-noise, or drop --dp-noise",
                               static_cast<long long>(config.steps), dp.noise_multiplier, q, planned,
                               config.dp_epsilon, dp.delta);
                 return Status::invalid_argument(reason);
             }
         }
     } else {
-        auto sigma = privacy::noise_multiplier_for(config.dp_epsilon, dp.delta, q, config.steps);
+        auto sigma = privacy::noise_multiplier_for(config.dp_epsilon, dp.delta, q, config.steps,
+                                                   /*max_noise_multiplier=*/1000.0, dp.prior);
         if (!sigma.ok()) return sigma.status().with_prefix("DP budget");
         dp.noise_multiplier = *sigma;
     }
+    std::vector<privacy::AccountedPhase> phases = dp.prior;
+    phases.push_back({q, dp.noise_multiplier, config.steps});
     spdlog::info(
         "train: DP-SGD per {} ({} units, sample rate {:.4g}), clip {:.4g}, noise "
-        "multiplier {:.4g}, K = {}; {} steps spend epsilon {:.4g} at delta {:.3g}",
-        config.dp_unit, units, q, dp.clip_norm, dp.noise_multiplier, dp.noise_draws, config.steps,
-        privacy::epsilon_for(q, dp.noise_multiplier, config.steps, dp.delta), dp.delta);
+        "multiplier {:.4g}, K = {}; statistics: noise {:.4g} ({} / {} units clipped); {} steps "
+        "and the statistics spend epsilon {:.4g} at delta {:.3g} (the steps alone {:.4g})",
+        config.dp_unit, units, q, dp.clip_norm, dp.noise_multiplier, dp.noise_draws,
+        config.dp_stats.noise_multiplier, set.dp_statistics ? set.dp_statistics->mean_clipped : 0,
+        set.dp_statistics ? set.dp_statistics->spread_clipped : 0, config.steps,
+        privacy::epsilon_for(phases, dp.delta), dp.delta,
+        privacy::epsilon_for(q, dp.noise_multiplier, config.steps, dp.delta));
     return {};
 }
 
@@ -145,6 +156,12 @@ Status write_model(const std::filesystem::path& out, const TrainConfig& config,
         record.noise_draws = dp.noise_draws;
         record.epsilon = trainer.privacy_spent().epsilon;
         record.delta = dp.delta;
+        model::StatisticsPrivacyRecord statistics;
+        statistics.noise_multiplier = config.dp_stats.noise_multiplier;
+        statistics.releases = statistics_phases(config.dp_stats).front().steps;
+        statistics.mean_clip = config.dp_stats.mean_clip;
+        statistics.spread_clip = config.dp_stats.spread_clip;
+        record.statistics = statistics;
         manifest.privacy = record;
     }
     return model::save_model_dir(out, manifest, trainer.ema_weights());
@@ -171,8 +188,16 @@ Status run_train(TrainConfig config) {
                         model::preset_config(config.preset, 1, 1));
     spdlog::info("train: reading {} (clips of {} frames, stride {})", config.data_dir,
                  shape_only.frames, config.stride);
+    std::optional<DpStatisticsRequest> dp_statistics;
+    if (config.dp_requested) {
+        // The statistics' noise comes from a secret seed kept beside the checkpoint.
+        SB_ASSIGN_OR_RETURN(uint64_t noise_seed, load_or_create_noise_seed(out));
+        dp_statistics = DpStatisticsRequest{config.dp_stats, config.dp_unit == "file", noise_seed};
+        config.trainer.dp.noise_seed = noise_seed;  // and DP-SGD's noise
+    }
     SB_ASSIGN_OR_RETURN(TrainingSet set,
-                        load_training_set(config.data_dir, shape_only.frames, config.stride));
+                        load_training_set(config.data_dir, shape_only.frames, config.stride,
+                                          dp_statistics ? &*dp_statistics : nullptr));
     SB_ASSIGN_OR_RETURN(
         model::DenoiserConfig architecture,
         model::preset_config(config.preset, set.layout.feature_dim(), set.layout.condition_dim()));
@@ -315,13 +340,18 @@ int train_command(const std::vector<std::string>& args) {
         .add_int("--dp-noise-draws", "K",
                  "DP-SGD: diffusion times per unit, averaged before clipping (default 1)",
                  &config.dp_noise_draws, int64_t{1}, int64_t{64})
+        .add_double("--dp-stats-noise", "SIGMA",
+                    "DP: noise multiplier of the standardization statistics' two releases "
+                    "(default 4; their cost is in epsilon)",
+                    &config.dp_stats.noise_multiplier, 1e-3, 1e4)
         .add_flag("--json", "print the summary as JSON", &config.json);
     return cli::run(
         "site_trainer", command, args,
         [&] {
-            config.dp_requested = config.dp_epsilon > 0 || config.dp_noise > 0 ||
-                                  command.given("--dp-clip") || command.given("--dp-unit") ||
-                                  command.given("--dp-delta") || command.given("--dp-noise-draws");
+            config.dp_requested =
+                config.dp_epsilon > 0 || config.dp_noise > 0 || command.given("--dp-clip") ||
+                command.given("--dp-unit") || command.given("--dp-delta") ||
+                command.given("--dp-noise-draws") || command.given("--dp-stats-noise");
             return config.validate();
         },
         [&] { return run_train(config); });

@@ -64,6 +64,16 @@ json::Value options_to_json(const TrainerOptions& o) {
         dp["max_epsilon"] = o.dp.max_epsilon;
         dp["unit"] = std::string(o.dp.unit_is_file ? "file" : "clip");
         dp["noise_draws"] = o.dp.noise_draws;
+        dp["secret_noise"] = o.dp.noise_seed.has_value();
+        if (!o.dp.prior.empty()) {
+            json::Array prior;
+            for (const privacy::AccountedPhase& phase : o.dp.prior) {
+                prior.emplace_back(json::Array{json::Value(phase.sample_rate),
+                                               json::Value(phase.noise_multiplier),
+                                               json::Value(phase.steps)});
+            }
+            dp["prior"] = prior;
+        }
         j["dp"] = dp;
     }
     return j;
@@ -135,6 +145,12 @@ Status DpOptions::validate() const {
     if (!(max_epsilon >= 0)) return Status::invalid_argument("--dp-epsilon must be positive");
     if (noise_draws < 1 || noise_draws > 64)
         return Status::invalid_argument("--dp-noise-draws must be in [1, 64]");
+    for (const privacy::AccountedPhase& phase : prior) {
+        if (!(phase.sample_rate > 0 && phase.sample_rate <= 1) || !(phase.noise_multiplier > 0) ||
+            phase.steps < 0) {
+            return Status::invalid_argument("DP: a prior mechanism's phase is out of range");
+        }
+    }
     return {};
 }
 
@@ -211,6 +227,13 @@ Trainer::Trainer(const model::DenoiserConfig& config, const TrainerOptions& opti
         for (auto& [unit, members] : units) unit_clips_.push_back(std::move(members));
         sample_rate_ = std::min(
             1.0, static_cast<double>(options.batch) / static_cast<double>(unit_clips_.size()));
+        for (const privacy::AccountedPhase& phase : options.dp.prior)
+            accountant_.step(phase.sample_rate, phase.noise_multiplier, phase.steps);
+        if (options.dp.noise_seed) {
+            // Not the statistics' stream (dp_statistics.cpp uses the seed itself).
+            noise_generator_ =
+                at::make_generator<at::CPUGeneratorImpl>(*options.dp.noise_seed ^ 0x5DEECE66Dull);
+        }
     }
 }
 
@@ -341,7 +364,10 @@ StepLoss Trainer::dp_step() {
         const double expected_batch = sample_rate_ * static_cast<double>(unit_clips_.size());
         for (at::Tensor& p : params) {
             at::Tensor sum = p.grad().defined() ? p.grad() : torch::zeros_like(p);
-            at::Tensor noisy = sum + torch::randn_like(p) * (dp.noise_multiplier * dp.clip_norm);
+            at::Tensor draw = noise_generator_
+                                  ? at::randn(p.sizes(), *noise_generator_, p.options())
+                                  : torch::randn_like(p);
+            at::Tensor noisy = sum + draw * (dp.noise_multiplier * dp.clip_norm);
             p.mutable_grad() = noisy / expected_batch;
         }
     }
@@ -398,6 +424,10 @@ bundle::TensorMap Trainer::checkpoint_tensors() const {
     at::Generator generator = at::detail::getDefaultCPUGenerator();
     std::lock_guard<std::mutex> lock(generator.mutex());
     tensors.emplace("rng.state", generator.get_state());
+    if (noise_generator_) {
+        std::lock_guard<std::mutex> noise_lock(noise_generator_->mutex());
+        tensors.emplace("rng.dp_noise", noise_generator_->get_state());
+    }
     return tensors;
 }
 
@@ -461,10 +491,13 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
     if (options_.dp.enabled) {
         SB_ASSIGN_OR_RETURN(auto history, history_from_json(s));
         SB_RETURN_IF_ERROR(accountant.set_history(std::move(history)));
-        if (accountant.steps() != steps_done) {
+        int64_t prior_steps = 0;
+        for (const privacy::AccountedPhase& phase : options_.dp.prior) prior_steps += phase.steps;
+        if (accountant.steps() != steps_done + prior_steps) {
             return Status::corrupt("checkpoint: the privacy accountant holds " +
                                    std::to_string(accountant.steps()) + " steps, the run " +
-                                   std::to_string(steps_done));
+                                   std::to_string(steps_done) + " and its statistics " +
+                                   std::to_string(prior_steps));
         }
     }
 
@@ -485,7 +518,12 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
 
     // Every tensor must be one of these: model and EMA weights of each parameter, Adam moments
     // of each parameter the optimizer has stepped, the generator state.
-    size_t recognised = 1;
+    auto noise_rng = tensors.find("rng.dp_noise");
+    if (noise_generator_ &&
+        (noise_rng == tensors.end() || noise_rng->second.scalar_type() != at::kByte)) {
+        return Status::corrupt("checkpoint: missing DP noise generator state 'rng.dp_noise'");
+    }
+    size_t recognised = noise_generator_ ? 2 : 1;
     for (const auto& [name, p] : parameters_) {
         recognised += 2 + 2 * tensors.count("adam." + name + ".exp_avg");
     }
@@ -519,6 +557,10 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
     {
         std::lock_guard<std::mutex> lock(generator.mutex());
         generator.set_state(rng->second);
+    }
+    if (noise_generator_) {
+        std::lock_guard<std::mutex> lock(noise_generator_->mutex());
+        noise_generator_->set_state(noise_rng->second);
     }
     steps_done_ = steps_done;
     epoch_ = epoch;
@@ -554,10 +596,27 @@ Status read_checkpoint(const std::filesystem::path& path, Trainer& trainer) {
     return trainer.restore(*tensors, *state).with_prefix(path.string());
 }
 
-Result<TrainingSet> make_training_set(const motion::Dataset& dataset) {
+Result<TrainingSet> make_training_set(const motion::Dataset& dataset,
+                                      const DpStatisticsRequest* dp) {
     if (dataset.clips.empty()) return Status::invalid_argument("no training clips");
-    SB_ASSIGN_OR_RETURN(motion::Standardization standardization,
-                        motion::compute_standardization(dataset.clips, dataset.layout));
+    std::map<std::string, int64_t> file_index;
+    std::vector<int64_t> clip_files;
+    for (const motion::Clip& clip : dataset.clips) {
+        auto [it, added] = file_index.emplace(clip.file, static_cast<int64_t>(file_index.size()));
+        clip_files.push_back(it->second);
+    }
+    motion::Standardization standardization;
+    std::optional<DpStatistics> dp_statistics;
+    if (dp) {
+        std::vector<int64_t> units = clip_files;
+        if (!dp->unit_is_file) std::iota(units.begin(), units.end(), int64_t{0});
+        SB_ASSIGN_OR_RETURN(dp_statistics, dp_standardization(dataset.clips, units, dataset.layout,
+                                                              dp->options, dp->noise_seed));
+        standardization = dp_statistics->standardization;
+    } else {
+        SB_ASSIGN_OR_RETURN(standardization,
+                            motion::compute_standardization(dataset.clips, dataset.layout));
+    }
     const int64_t clips = static_cast<int64_t>(dataset.clips.size());
     const int64_t f = dataset.layout.feature_dim(), c = dataset.layout.condition_dim();
     const int64_t frames = static_cast<int64_t>(dataset.clips[0].features.size()) / f;
@@ -580,22 +639,19 @@ Result<TrainingSet> make_training_set(const motion::Dataset& dataset) {
     }
     set.layout = dataset.layout;
     set.standardization = std::move(standardization);
+    set.dp_statistics = std::move(dp_statistics);
     for (const auto& file : dataset.files) set.files += file.clips > 0 ? 1 : 0;
-    std::map<std::string, int64_t> file_index;
-    for (const motion::Clip& clip : dataset.clips) {
-        auto [it, added] = file_index.emplace(clip.file, static_cast<int64_t>(file_index.size()));
-        set.clip_files.push_back(it->second);
-    }
+    set.clip_files = std::move(clip_files);
     return set;
 }
 
 Result<TrainingSet> load_training_set(const std::filesystem::path& data_dir, int64_t frames,
-                                      int64_t stride) {
+                                      int64_t stride, const DpStatisticsRequest* dp) {
     motion::ClipOptions options;
     options.frames = static_cast<int>(frames);
     options.stride = static_cast<int>(stride);
     SB_ASSIGN_OR_RETURN(motion::Dataset dataset, motion::load_clips(data_dir, options));
-    return make_training_set(dataset);
+    return make_training_set(dataset, dp);
 }
 
 }  // namespace sb::site

@@ -19,6 +19,7 @@
 #include "common/privacy/rdp.h"
 #include "common/util/json.h"
 #include "common/util/status.h"
+#include "site_trainer/dp_statistics.h"
 
 // Training of one style's denoiser on standardized clips: the loop that `site_trainer train`
 // runs, with exact checkpoints.
@@ -50,6 +51,13 @@ struct DpOptions {
     double max_epsilon = 0;       // > 0: no step may take the run's epsilon above it
     bool unit_is_file = true;     // the privacy unit: a file (recording session) or a clip
     int64_t noise_draws = 1;      // K: diffusion times and noises per unit, averaged (DPDM)
+    // Mechanisms already run on the same units before training (the DP standardization,
+    // dp_statistics.h): the accountant starts with them, so epsilon and the budget cover them.
+    std::vector<privacy::AccountedPhase> prior;
+    // Seed of the Gaussian noise's own generator, which must be secret: whoever can replay the
+    // noise can subtract it (train: load_or_create_noise_seed). nullopt: the noise comes from
+    // LibTorch's default generator, seeded by the published `seed` (tests and benches only).
+    std::optional<uint64_t> noise_seed;
 
     Status validate() const;
 };
@@ -146,25 +154,35 @@ private:
     std::vector<std::vector<int64_t>> unit_clips_;  // DP: the clips of each privacy unit
     double sample_rate_ = 0;                        // DP: q
     privacy::RdpAccountant accountant_;             // DP: the steps taken, composed
+    mutable std::optional<at::Generator> noise_generator_;  // DP: of dp.noise_seed (locked to read)
+};
+
+// The standardization of a DP run: released under DP (dp_statistics.h) on the run's units.
+struct DpStatisticsRequest {
+    DpStatisticsOptions options;
+    bool unit_is_file = true;  // the units: files, or clips
+    uint64_t noise_seed = 0;   // secret (load_or_create_noise_seed)
 };
 
 // A site's clips ready for training: standardized tensors plus what the manifest records.
 struct TrainingSet {
     motion::FeatureLayout layout;
     motion::Standardization standardization;
-    at::Tensor features;              // [N, T, F] float32, standardized
-    at::Tensor condition;             // [N, T, C] float32, standardized
-    int64_t files = 0;                // BVH files the clips come from
-    std::vector<int64_t> clip_files;  // [N]: index of the file each clip comes from
+    std::optional<DpStatistics> dp_statistics;  // set when the statistics were released by DP
+    at::Tensor features;                        // [N, T, F] float32, standardized
+    at::Tensor condition;                       // [N, T, C] float32, standardized
+    int64_t files = 0;                          // BVH files the clips come from
+    std::vector<int64_t> clip_files;            // [N]: index of the file each clip comes from
 };
 
 // Loads every BVH of `data_dir` (load_clips: any broken file is an error naming it), cuts clips
 // of `frames` frames every `stride` frames at 30 fps, computes the standardization over them
-// and applies it.
+// (exactly, or under DP with `dp`) and applies it.
 Result<TrainingSet> load_training_set(const std::filesystem::path& data_dir, int64_t frames,
-                                      int64_t stride);
+                                      int64_t stride, const DpStatisticsRequest* dp = nullptr);
 // The same from clips already in memory.
-Result<TrainingSet> make_training_set(const motion::Dataset& dataset);
+Result<TrainingSet> make_training_set(const motion::Dataset& dataset,
+                                      const DpStatisticsRequest* dp = nullptr);
 
 // A checkpoint file: one safetensors file whose "__metadata__" holds {"state": <json>} (see
 // Trainer::checkpoint_state). Local to the site; never sent to anyone.

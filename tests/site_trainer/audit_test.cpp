@@ -81,7 +81,7 @@ TEST_CASE("audit: a model trained to memorize two files fails, a DP-SGD model pa
     train(dir, "two", "memorizer", {"--steps", "300", "--batch", "8"});
     train(dir, "even", "dp",
           {"--steps", "200", "--batch", "4", "--dp-unit", "file", "--dp-epsilon", "1", "--dp-delta",
-           "1e-3"});
+           "1e-3", "--dp-stats-noise", "20"});
 
     auto memorizer = sb::site::run_audit(quick_options(dir, "memorizer", "two", "odd"));
     REQUIRE(memorizer.ok());
