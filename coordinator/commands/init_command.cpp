@@ -38,7 +38,10 @@ int init_command(const std::vector<std::string>& args) {
             "refuse bundles whose DP epsilon exceeds E, or that have no DP (default: no limit)",
             &options.config.publish.max_epsilon, 1e-6, 1e6)
         .add_flag("--require-dp", "refuse bundles trained without DP-SGD",
-                  &options.config.publish.require_dp);
+                  &options.config.publish.require_dp)
+        .add_flag("--require-audit",
+                  "refuse bundles without a passing signed audit summary (publish --audit)",
+                  &options.config.publish.require_audit);
     return cli::run("coordinator", command, args, nullptr, [&]() -> Status {
         options.store = store;
         SB_ASSIGN_OR_RETURN(InitReport report, run_init(options));

@@ -18,6 +18,7 @@ BundleValidator make_bundle_validator(PublishPolicy policy) {
         facts.weights_sha256 = checked.weights_sha256;
         facts.weights_bytes = static_cast<int64_t>(checked.weights_bytes);
         facts.privacy = describe_privacy(checked.manifest);
+        facts.audit = describe_audit(checked.manifest);
         return facts;
     };
 }

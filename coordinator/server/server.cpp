@@ -780,6 +780,7 @@ struct Server::Impl {
         detail["weights_sha256"] = facts->weights_sha256;
         detail["published_at"] = facts->published_at;
         detail["dp_epsilon"] = facts->privacy.empty() ? std::string("none") : facts->privacy;
+        detail["audit"] = facts->audit.empty() ? std::string("none") : facts->audit;
         PublicationCandidate candidate{
             job.peer,           staged->plan.declared.style, facts->style,
             facts->site,        facts->manifest_sha256,      facts->weights_sha256,

@@ -73,6 +73,7 @@ struct BundleFacts {
     std::string weights_sha256;
     int64_t weights_bytes = 0;
     std::string privacy;  // the DP guarantee as publish_policy.h describes it ("none": no DP)
+    std::string audit;    // the signed audit summary's verdict, as publish_policy.h describes it
 };
 using BundleValidator = std::function<Result<BundleFacts>(
     const std::filesystem::path& bundle_dir, const std::string& site,

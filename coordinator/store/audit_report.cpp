@@ -83,6 +83,8 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
                 item["weights_sha256"] = detail_string(r, "weights_sha256");
                 const std::string epsilon = detail_string(r, "dp_epsilon");
                 item["dp_epsilon"] = epsilon.empty() ? std::string("none") : epsilon;
+                const std::string audit_verdict = detail_string(r, "audit");
+                item["audit"] = audit_verdict.empty() ? std::string("none") : audit_verdict;
                 s["accepted"].as_array().push_back(std::move(item));
             } else {
                 item["reason"] = e.reason;
@@ -221,7 +223,8 @@ std::string audit_report_text(const json::Value& report) {
                 << o.at("version").as_string() << " (record " << o.at("seq").as_int() << ", "
                 << o.at("time").as_string() << ", weights "
                 << o.at("weights_sha256").as_string().substr(0, 16) << "..., DP epsilon "
-                << o.at("dp_epsilon").as_string() << ")\n";
+                << o.at("dp_epsilon").as_string() << ", audit " << o.at("audit").as_string()
+                << ")\n";
         }
         for (const json::Value& a : s.at("refused").as_array()) {
             const json::Object& o = a.as_object();

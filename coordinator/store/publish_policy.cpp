@@ -26,11 +26,22 @@ Status PublishPolicy::validate() const {
 }
 
 double recomputed_epsilon(const model::PrivacyRecord& record) {
-    return privacy::epsilon_for(record.sample_rate, record.noise_multiplier, record.steps,
-                                record.delta);
+    std::vector<privacy::AccountedPhase> phases = {
+        {record.sample_rate, record.noise_multiplier, record.steps}};
+    if (record.statistics) {
+        phases.push_back({1.0, record.statistics->noise_multiplier, record.statistics->releases});
+    }
+    return privacy::epsilon_for(phases, record.delta);
 }
 
 Status check_publish_policy(const PublishPolicy& policy, const model::Manifest& manifest) {
+    if (policy.require_audit && (!manifest.audit || manifest.audit->verdict != "pass")) {
+        return Status::permission_denied(
+            std::string(manifest.audit ? "the bundle's signed audit summary failed"
+                                       : "the bundle has no signed audit summary") +
+            " and this coordinator requires a passing one (run `site_trainer audit --out FILE` "
+            "and `site_trainer publish --audit FILE`)");
+    }
     const bool limited = policy.max_epsilon > 0;
     if (!manifest.privacy) {
         if (policy.require_dp || limited) {
@@ -52,6 +63,14 @@ Status check_publish_policy(const PublishPolicy& policy, const model::Manifest& 
             number(policy.max_epsilon) + " (train with a smaller --dp-epsilon)");
     }
     return {};
+}
+
+std::string describe_audit(const model::Manifest& manifest) {
+    if (!manifest.audit) return "none";
+    const model::AuditRecord& a = *manifest.audit;
+    return a.verdict + " (AUC " + number(a.auc) + ", TPR " + number(a.tpr) + " at FPR " +
+           number(a.fpr) + ", " + std::to_string(a.nn_flagged) + "/" + std::to_string(a.samples) +
+           " flagged)";
 }
 
 std::string describe_privacy(const model::Manifest& manifest) {

@@ -6,13 +6,17 @@
 #include "common/util/status.h"
 
 // What a coordinator requires of a bundle's privacy before it accepts it (coordinator.json:
-// "max_epsilon", "require_dp"; set by `coordinator init`). Checked once per publication, after
-// the bundle's signature and format (bundle_validation.cpp).
+// "max_epsilon", "require_dp", "require_audit"; set by `coordinator init`). Checked once per
+// publication, after the bundle's signature and format (bundle_validation.cpp).
 namespace sb::coord {
 
 struct PublishPolicy {
     double max_epsilon = 0;   // > 0: refuse bundles whose DP epsilon exceeds it (or that have none)
     bool require_dp = false;  // refuse bundles without a DP record
+    // refuse bundles without a passing signed audit summary (`site_trainer audit --out F`, then
+    // `publish --audit F`; bundle_check has already verified it is of these weights and that its
+    // verdict follows from its own numbers)
+    bool require_audit = false;
 
     Status validate() const;
 };
@@ -22,10 +26,14 @@ struct PublishPolicy {
 // parameters give under this build's accountant, so a record cannot understate it.
 Status check_publish_policy(const PublishPolicy& policy, const model::Manifest& manifest);
 
-// The epsilon the record's own parameters give (common/privacy/rdp.h).
+// The epsilon the record's own parameters give (common/privacy/rdp.h): the DP-SGD steps and,
+// when the record has them, the statistics' releases, composed.
 double recomputed_epsilon(const model::PrivacyRecord& record);
 
 // "none" for a bundle without DP, else "<epsilon> per <unit> (delta <delta>)".
 std::string describe_privacy(const model::Manifest& manifest);
+// "none" for a bundle without an audit summary, else "<verdict> (AUC <auc>, TPR <tpr> at FPR
+// <fpr>, <flagged>/<samples> flagged)".
+std::string describe_audit(const model::Manifest& manifest);
 
 }  // namespace sb::coord

@@ -24,6 +24,7 @@ json::Value config_to_json(const StoreConfig& config) {
     o["transfer_batch_delay_ms"] = config.transfer_batch_delay_ms;
     o["max_epsilon"] = config.publish.max_epsilon;
     o["require_dp"] = config.publish.require_dp;
+    o["require_audit"] = config.publish.require_audit;
     return o;
 }
 
@@ -97,11 +98,12 @@ Result<StoreConfig> read_config(const StorePaths& store) {
     }
     const json::Object& o = value->as_object();
     auto prefixed = [&](Status s) { return s.with_prefix(store.config().string()); };
-    Status keys = json::only_keys(
-        o,
-        {"format", "version", "workers", "model_cache", "transfer_queue", "upload_max_age_hours",
-         "torch_threads", "transfer_batch", "transfer_batch_delay_ms", "max_epsilon", "require_dp"},
-        "config");
+    Status keys =
+        json::only_keys(o,
+                        {"format", "version", "workers", "model_cache", "transfer_queue",
+                         "upload_max_age_hours", "torch_threads", "transfer_batch",
+                         "transfer_batch_delay_ms", "max_epsilon", "require_dp", "require_audit"},
+                        "config");
     if (!keys.ok()) return prefixed(keys);
     Result<std::string> format = json::get_string(o, "format", 64);
     if (!format.ok() || *format != kConfigFormat) {
@@ -133,11 +135,14 @@ Result<StoreConfig> read_config(const StorePaths& store) {
         if (!v.ok()) return prefixed(v.status());
         config.publish.max_epsilon = *v;
     }
-    if (o.find("require_dp") != o.end()) {
-        if (!o.at("require_dp").is_bool()) {
-            return prefixed(Status::invalid_argument("'require_dp' must be true or false"));
+    for (auto [key, out] : {std::pair{"require_dp", &config.publish.require_dp},
+                            std::pair{"require_audit", &config.publish.require_audit}}) {
+        if (o.find(key) == o.end()) continue;
+        if (!o.at(key).is_bool()) {
+            return prefixed(
+                Status::invalid_argument("'" + std::string(key) + "' must be true or false"));
         }
-        config.publish.require_dp = o.at("require_dp").as_bool();
+        *out = o.at(key).as_bool();
     }
     Status valid = config.validate();
     if (!valid.ok()) return prefixed(valid);

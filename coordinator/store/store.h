@@ -50,7 +50,7 @@ struct StoreConfig {
     // worker thread; above 1 the workers' transfers step together on one batching thread).
     int transfer_batch = 1;
     int transfer_batch_delay_ms = 2;  // longest a transfer step waits for others to reach theirs
-    PublishPolicy publish;            // privacy a bundle must have ("max_epsilon", "require_dp")
+    PublishPolicy publish;            // "max_epsilon", "require_dp", "require_audit"
 
     Status validate() const;
 };

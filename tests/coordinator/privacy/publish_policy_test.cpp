@@ -149,3 +149,100 @@ TEST_CASE("publish policy: coordinator.json keeps max_epsilon and require_dp fro
     config.publish.max_epsilon = -1;
     CHECK_FALSE(coord::init_store(dir / "other", config).ok());
 }
+
+namespace {
+
+// A passing audit summary of the manifest's weights, as `publish --audit` attaches it.
+void attach_passing_audit(model::Manifest& m) {
+    model::AuditRecord a;
+    a.verdict = "pass";
+    a.weights_sha256 = m.weights_sha256;
+    a.seed = 3;
+    a.samples = 16;
+    a.training_clips = 40;
+    a.training_files = 4;
+    a.holdout_clips = 30;
+    a.holdout_files = 3;
+    a.median_training_cm = 9.5;
+    a.median_holdout_cm = 9.7;
+    a.nn_threshold = 0.4;
+    a.nn_flagged = 0;
+    a.auc = 0.52;
+    a.auc_low = 0.41;
+    a.auc_high = 0.63;
+    a.tpr = 0.02;
+    a.tpr_high = 0.08;
+    a.max_auc = 0.6;
+    a.max_tpr = 0.1;
+    a.max_flagged_share = 0.05;
+    REQUIRE(model::audit_verdict(a) == "pass");
+    m.audit = a;
+    m.format_version = model::kManifestFormatVersion;
+}
+
+}  // namespace
+
+TEST_CASE("publish policy: require_audit refuses a bundle without a passing audit summary",
+          "[coordinator][privacy]") {
+    test::TempDir dir;
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-b", coord::Role::kSite);
+    coord::PublishPolicy policy;
+    policy.require_audit = true;
+    server.start(coord::make_bundle_validator(policy));
+
+    require_refused(
+        server, test::publish_bundle(server, site, make_bundle(dir, site, "sway", 1, std::nullopt)),
+        "no signed audit summary and this coordinator requires a passing one", 0);
+
+    const model::PrivacyRecord dp = record(/*sigma=*/1.5, /*steps=*/200);
+    auto audited = test::make_signed_bundle(dir, site, "sway", 2, [&](model::Manifest& m) {
+        m.privacy = dp;
+        attach_passing_audit(m);
+    });
+    auto accepted = test::publish_bundle(server, site, audited);
+    INFO((accepted.ok() ? "" : accepted.status().message()));
+    REQUIRE(accepted.ok());
+    CHECK(model_count(server) == 1);
+
+    // audit report: the accepted bundle's audit verdict beside its epsilon.
+    json::Value report = coord::audit_report(records(server));
+    const json::Object& clinic =
+        report.as_object().at("sites").as_object().at("clinic-b").as_object();
+    const json::Array& list = clinic.at("accepted").as_array();
+    REQUIRE(list.size() == 1);
+    CHECK_THAT(list[0].as_object().at("audit").as_string(),
+               Catch::StartsWith("pass (AUC 0.52, TPR 0.02 at FPR 0.01, 0/16 flagged)"));
+    char expected[32];
+    std::snprintf(expected, sizeof(expected), "%.4g per file", dp.epsilon);
+    CHECK_THAT(list[0].as_object().at("dp_epsilon").as_string(), Catch::StartsWith(expected));
+    CHECK(clinic.at("refused").as_array().size() == 1);
+    const std::string text = coord::audit_report_text(report);
+    CHECK_THAT(text, Catch::Contains("audit pass (AUC 0.52"));
+}
+
+TEST_CASE("publish policy: the statistics' releases count in the recomputed epsilon",
+          "[coordinator][privacy]") {
+    model::PrivacyRecord r = record(/*sigma=*/1.5, /*steps=*/200);
+    const double steps_only = coord::recomputed_epsilon(r);
+    model::StatisticsPrivacyRecord statistics;
+    statistics.noise_multiplier = 4;
+    statistics.mean_clip = 2;
+    statistics.spread_clip = 0.5;
+    r.statistics = statistics;
+    const double with_statistics = coord::recomputed_epsilon(r);
+    CHECK(with_statistics > steps_only);
+    CHECK(with_statistics ==
+          Approx(privacy::epsilon_for({{0.05, 1.5, 200}, {1.0, 4.0, 2}}, r.delta)));
+
+    // A record that claims the steps' epsilon alone is judged by both.
+    r.epsilon = steps_only;
+    coord::PublishPolicy policy;
+    policy.max_epsilon = (steps_only + with_statistics) / 2;
+    model::Manifest m;
+    m.privacy = r;
+    const Status refused = coord::check_publish_policy(policy, m);
+    CHECK(refused.code() == StatusCode::kPermissionDenied);
+    policy.max_epsilon = with_statistics * 1.01;
+    CHECK(coord::check_publish_policy(policy, m).ok());
+}
