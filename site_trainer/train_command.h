@@ -6,6 +6,7 @@
 #include <string>
 
 #include "common/util/status.h"
+#include "site_trainer/dp_statistics.h"
 #include "site_trainer/trainer.h"
 
 // `site_trainer train` as a library call: run_train reads a site's BVH files, trains (progress on
@@ -32,6 +33,7 @@ struct TrainOptions {
     double dp_clip = 1.0;          // per-unit gradient L2 bound
     std::string dp_unit = "file";  // privacy unit: file | clip
     int64_t dp_noise_draws = 1;    // diffusion times per unit, averaged before clipping
+    DpStatisticsOptions dp_stats;  // the standardization statistics' release under DP
     bool dp_requested = false;     // a DP option was given: train with DP-SGD
 
     // The usage checks of train (exit 2 there): style name, preset, DP options, trainer options.
