@@ -181,8 +181,8 @@ Result<TrainReport> run_train(const TrainOptions& options) {
     }
     SB_ASSIGN_OR_RETURN(
         TrainingSet set,
-        load_training_set(config.data_dir, shape_only.frames, config.stride, config.mirror,
-                          dp_statistics ? &*dp_statistics : nullptr));
+        load_training_set(config.data_dir, shape_only.frames, config.stride,
+                          dp_statistics ? &*dp_statistics : nullptr, config.mirror));
     SB_ASSIGN_OR_RETURN(
         model::DenoiserConfig architecture,
         model::preset_config(config.preset, set.layout.feature_dim(), set.layout.condition_dim()));

@@ -646,7 +646,7 @@ Result<TrainingSet> make_training_set(const motion::Dataset& dataset,
 }
 
 Result<TrainingSet> load_training_set(const std::filesystem::path& data_dir, int64_t frames,
-                                      int64_t stride, bool mirror, const DpStatisticsRequest* dp) {
+                                      int64_t stride, const DpStatisticsRequest* dp, bool mirror) {
     motion::ClipOptions options;
     options.frames = static_cast<int>(frames);
     options.stride = static_cast<int>(stride);

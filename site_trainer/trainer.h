@@ -180,8 +180,8 @@ struct TrainingSet {
 // left-right mirror image, in the file's privacy unit), computes the standardization over them
 // (exactly, or under DP with `dp`) and applies it.
 Result<TrainingSet> load_training_set(const std::filesystem::path& data_dir, int64_t frames,
-                                      int64_t stride, bool mirror = false,
-                                      const DpStatisticsRequest* dp = nullptr);
+                                      int64_t stride, const DpStatisticsRequest* dp = nullptr,
+                                      bool mirror = false);
 // The same from clips already in memory.
 Result<TrainingSet> make_training_set(const motion::Dataset& dataset,
                                       const DpStatisticsRequest* dp = nullptr);
