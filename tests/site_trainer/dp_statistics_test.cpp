@@ -92,8 +92,11 @@ TEST_CASE(
     REQUIRE(scale.ok());
 
     sb::site::DpStatisticsOptions options;
-    options.noise_multiplier = 0.02;  // small enough that most channels keep their own spread
-    options.mean_clip = 40;           // no unit is clipped: the error is the noise alone
+    // No unit is clipped (checked below), so each error is the noise alone. The synthetic
+    // clips' spreads on the public scale are 1e-5 .. 3e-2, so the spread's noise
+    // (sigma spread_clip / n, ~6e-5 here) must be small for most channels to rise above it.
+    options.noise_multiplier = 5e-5;
+    options.mean_clip = 40;
     options.spread_clip = 40;
     auto released = sb::site::dp_standardization(data.clips, units, data.layout, options, 77);
     REQUIRE(released.ok());
@@ -117,8 +120,11 @@ TEST_CASE(
     }
     check_standard_normal(mean_errors);
 
-    // Spreads about the released mean: var_z = exact + N(0, (sigma spread_clip / n)^2), where
-    // neither the noise floor nor min_std decided the std.
+    // Spreads about the released mean: var_z = exact + N(0, (sigma spread_clip / n)^2). The
+    // channels are chosen by their exact spread, never by the released one: keeping only
+    // releases above the noise floor would keep the channels whose noise came out positive,
+    // and their errors would not be N(0, 1). Where the exact spread is 5 noise stds above the
+    // floor, neither the floor (P ~ 3e-7 per channel) nor min_std decides the std.
     const std::vector<double> exact_spread = unit_weighted(data, *scale, [&](size_t k, double z) {
         return (z - released_z[k]) * (z - released_z[k]);
     });
@@ -126,8 +132,10 @@ TEST_CASE(
         options.noise_multiplier * options.spread_clip / static_cast<double>(n);
     std::vector<double> spread_errors;
     for (size_t k = 0; k < d; ++k) {
+        if (exact_spread[k] < 6 * spread_noise) continue;
         const double var_z = std::pow(std_of(k) / scale->scale[k], 2.0);
-        if (var_z <= spread_noise * 1.001 || std_of(k) <= options.min_std * 1.001) continue;
+        CHECK(var_z > spread_noise);
+        CHECK(std_of(k) > options.min_std);
         spread_errors.push_back((var_z - exact_spread[k]) / spread_noise);
     }
     check_standard_normal(spread_errors);
@@ -174,13 +182,14 @@ TEST_CASE("dp statistics: their cost is in the accountant, so epsilon with them 
     with_statistics.dp.prior = sb::site::statistics_phases(request.options);
     with_statistics.dp.noise_seed = request.noise_seed;
 
+    // One run after the other: a Trainer seeds LibTorch's default generator when it is built
+    // and draws its diffusion times and noises from it, so runs stepped in turn would take each
+    // other's draws and none would be an uninterrupted run.
     sb::site::Trainer plain_dp(*config, options, set->features, set->condition, set->clip_files);
+    for (int i = 0; i < 6; ++i) plain_dp.step();
     sb::site::Trainer straight(*config, with_statistics, set->features, set->condition,
                                set->clip_files);
-    for (int i = 0; i < 6; ++i) {
-        plain_dp.step();
-        straight.step();
-    }
+    for (int i = 0; i < 6; ++i) straight.step();
     const double q = straight.sample_rate();
     CHECK(plain_dp.privacy_spent().epsilon ==
           Approx(sb::privacy::epsilon_for(q, 1.1, 6, options.dp.delta)));
