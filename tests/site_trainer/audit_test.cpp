@@ -13,6 +13,7 @@
 #include "common/bundle/bundle_check.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
+#include "site_trainer/dp_statistics.h"
 #include "tests/test_support.h"
 
 namespace {
@@ -79,24 +80,34 @@ TEST_CASE("audit: a model trained to memorize two files fails, a DP-SGD model pa
         std::filesystem::rename(dir / "all" / name, dir / (i % 2 == 0 ? "even" : "odd") / name);
     }
     train(dir, "two", "memorizer", {"--steps", "300", "--batch", "8"});
+    // The DP noise comes from the secret seed train keeps in MODEL_DIR/dp-noise.seed, drawn from
+    // std::random_device when the file is absent: every run of the test would train another DP
+    // model, and 12 against 12 files leave the AUC's sampling spread wide enough that some of
+    // them fail. Written beforehand, the seed makes this DP model, and the test, repeatable.
+    REQUIRE(sb::util::ensure_directory(dir / "dp").ok());
+    REQUIRE(
+        sb::util::write_file_atomic(dir / "dp" / sb::site::kNoiseSeedFileName, "1\n", 0600).ok());
     train(dir, "even", "dp",
           {"--steps", "200", "--batch", "4", "--dp-unit", "file", "--dp-epsilon", "1", "--dp-delta",
            "1e-3", "--dp-stats-noise", "20"});
 
-    auto memorizer = sb::site::run_audit(quick_options(dir, "memorizer", "two", "odd"));
-    REQUIRE(memorizer.ok());
-    INFO(sb::site::format_audit_report(*memorizer));
-    CHECK(memorizer->record.verdict == "fail");
-    CHECK(memorizer->membership.auc > 0.95);
-    CHECK(memorizer->membership.tpr > 0.5);
-    // Near-copies: chance flags 1 % of samples (the held-out calibration); >= 3 of 16 alone fails
-    // the verdict's 5 %.
-    CHECK(memorizer->record.nn_flagged >= 3);
-    CHECK(memorizer->closer_to_training_share > 0.9);
-    CHECK(memorizer->record.median_training_cm < memorizer->record.median_holdout_cm);
-    CHECK(memorizer->training_files == 2);
-    CHECK(memorizer->holdout_files == 12);
-    CHECK(memorizer->body_parts.size() >= 5);  // legs, arms, spine (and head)
+    {
+        // Scoped: a failure below must print the DP model's report, not this one too.
+        auto memorizer = sb::site::run_audit(quick_options(dir, "memorizer", "two", "odd"));
+        REQUIRE(memorizer.ok());
+        INFO(sb::site::format_audit_report(*memorizer));
+        CHECK(memorizer->record.verdict == "fail");
+        CHECK(memorizer->membership.auc > 0.95);
+        CHECK(memorizer->membership.tpr > 0.5);
+        // Near-copies: chance flags 1 % of samples (the held-out calibration); >= 3 of 16 alone
+        // fails the verdict's 5 %.
+        CHECK(memorizer->record.nn_flagged >= 3);
+        CHECK(memorizer->closer_to_training_share > 0.9);
+        CHECK(memorizer->record.median_training_cm < memorizer->record.median_holdout_cm);
+        CHECK(memorizer->training_files == 2);
+        CHECK(memorizer->holdout_files == 12);
+        CHECK(memorizer->body_parts.size() >= 5);  // legs, arms, spine (and head)
+    }
 
     auto dp = sb::site::run_audit(quick_options(dir, "dp", "even", "odd"));
     REQUIRE(dp.ok());
