@@ -310,7 +310,12 @@ void Trainer::record_loss(const StepLoss& result) {
 StepLoss Trainer::dp_step() {
     const DpOptions& dp = options_.dp;
     // Poisson sampling of the units, then one clip per unit, from a generator of (seed, step).
-    std::mt19937_64 rng(options_.seed * 0xD1B54A32D192ED03ull + static_cast<uint64_t>(steps_done_) +
+    // With a secret noise seed the sample comes from it, not from the published --seed: the
+    // accountant's amplification by sampling holds only if nobody can tell which units a step
+    // used. Stateless per step, so --resume draws the same samples.
+    const uint64_t sampling_seed =
+        dp.noise_seed ? (*dp.noise_seed ^ 0x9E3779B97F4A7C15ull) : options_.seed;
+    std::mt19937_64 rng(sampling_seed * 0xD1B54A32D192ED03ull + static_cast<uint64_t>(steps_done_) +
                         1);
     std::vector<int64_t> chosen;
     for (const std::vector<int64_t>& clips : unit_clips_) {

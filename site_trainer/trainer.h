@@ -54,9 +54,11 @@ struct DpOptions {
     // Mechanisms already run on the same units before training (the DP standardization,
     // dp_statistics.h): the accountant starts with them, so epsilon and the budget cover them.
     std::vector<privacy::AccountedPhase> prior;
-    // Seed of the Gaussian noise's own generator, which must be secret: whoever can replay the
-    // noise can subtract it (train: load_or_create_noise_seed). nullopt: the noise comes from
-    // LibTorch's default generator, seeded by the published `seed` (tests and benches only).
+    // Seed of the Gaussian noise's own generator and of the Poisson sampling of units, which
+    // must be secret: whoever can replay the noise can subtract it, and whoever knows which
+    // units a step sampled voids the amplification by sampling (train:
+    // load_or_create_noise_seed). nullopt: both come from the published `seed` (tests and
+    // benches only).
     std::optional<uint64_t> noise_seed;
 
     Status validate() const;

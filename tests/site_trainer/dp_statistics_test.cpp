@@ -233,6 +233,37 @@ TEST_CASE("dp statistics: their cost is in the accountant, so epsilon with them 
     CHECK(differs);
 }
 
+TEST_CASE("dp: with a secret noise seed the Poisson sample is the secret's, not --seed's",
+          "[site][dp]") {
+    TempDir dir;
+    synthesize(dir, "happy", 2);
+    auto set = sb::site::load_training_set(dir / "data", 60, 8);
+    REQUIRE(set.ok());
+    auto config =
+        sb::model::preset_config("tiny", set->layout.feature_dim(), set->layout.condition_dim());
+    REQUIRE(config.ok());
+    sb::site::TrainerOptions options;
+    options.batch = 4;
+    options.seed = 11;
+    options.dp.enabled = true;
+    options.dp.noise_multiplier = 1.1;
+    options.dp.unit_is_file = false;
+    // The first step's loss is taken before any noise is added: with the same --seed (the same
+    // initialization and diffusion draws) it tells which units the step sampled.
+    auto first_loss = [&](std::optional<uint64_t> secret) {
+        sb::site::TrainerOptions o = options;
+        o.dp.noise_seed = secret;
+        sb::site::Trainer trainer(*config, o, set->features, set->condition, set->clip_files);
+        return trainer.step().total;
+    };
+    const double public_sample = first_loss(std::nullopt);
+    const double secret_a = first_loss(1), secret_a_again = first_loss(1), secret_b = first_loss(2);
+    CHECK(secret_a == secret_a_again);
+    CHECK(secret_a != public_sample);
+    CHECK(secret_a != secret_b);
+    CHECK(public_sample == first_loss(std::nullopt));
+}
+
 TEST_CASE("dp statistics: train releases them under DP, and a non-DP train is unchanged",
           "[site][dp]") {
     TempDir dir;
