@@ -12,6 +12,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "common/motion/motion_size.h"
 #include "common/util/fs.h"
 
 namespace sb::motion {
@@ -92,6 +93,13 @@ std::string size_text(uint64_t bytes) {
         std::snprintf(buffer, sizeof(buffer), "%llu bytes", static_cast<unsigned long long>(bytes));
     }
     return buffer;
+}
+
+// 1 / frame_time, snapped to the nearest integer when within kFpsSnapTolerance of it.
+double fps_of_frame_time(double frame_time) {
+    double fps = 1 / frame_time;
+    double nearest = std::round(fps);
+    return std::fabs(fps - nearest) <= kFpsSnapTolerance * fps ? nearest : fps;
 }
 
 // ---- line sources: the parser reads one line at a time, from memory or streamed from a file --
@@ -230,6 +238,8 @@ public:
           info_(info != nullptr ? info : &own_info_) {}
 
     Result<Motion> parse();
+    // The hierarchy and the MOTION header as parse() checks them, then the frame lines counted.
+    Result<BvhHeader> parse_header();
 
 private:
     Status error_at(int64_t line, const std::string& cause) const {
@@ -260,6 +270,8 @@ private:
     Status parse_channels(ParsedJoint& joint);
     Status parse_end_site(int64_t line);
     Status parse_motion();
+    Status parse_motion_header();                    // channel counts, 'Frames:' and 'Frame Time:'
+    Status check_frame_count(int64_t frames) const;  // refuses fewer frames than declared
     Status parse_frame(std::string_view line);
     Result<Motion> build();
 
@@ -598,7 +610,7 @@ Status Parser::parse_frame(std::string_view line) {
     return {};
 }
 
-Status Parser::parse_motion() {
+Status Parser::parse_motion_header() {
     for (const ParsedJoint& j : joints_) {
         channel_count_ += static_cast<int>(j.joint.channels.size());
         if (j.joint.parent >= 0) {
@@ -647,20 +659,31 @@ Status Parser::parse_motion() {
             " fps, outside the plausible 1..2000 fps (expected seconds per frame, e.g. "
             "0.0333333 for 30 fps)");
     }
+    return {};
+}
+
+Status Parser::check_frame_count(int64_t frames) const {
+    if (frames < frames_declared_) {
+        return error_here("file ends after " + std::to_string(frames) + " of the " +
+                          std::to_string(frames_declared_) +
+                          " frames 'Frames:' declares (truncated file?)");
+    }
+    return {};
+}
+
+Status Parser::parse_motion() {
+    SB_RETURN_IF_ERROR(parse_motion_header());
     // The frames, one per line; blank lines are skipped. Lines beyond the declared count are
     // read too (Rokoko Studio declares one frame less than it writes); each must be a whole frame.
     int64_t frames = 0;
+    std::string_view line;
     while (lines_.next(line)) {
         if (trim(line).empty()) continue;
         SB_RETURN_IF_ERROR(parse_frame(line));
         ++frames;
     }
     if (!lines_.error().ok()) return source_error();
-    if (frames < frames_declared_) {
-        return error_here("file ends after " + std::to_string(frames) + " of the " +
-                          std::to_string(frames_declared_) +
-                          " frames 'Frames:' declares (truncated file?)");
-    }
+    SB_RETURN_IF_ERROR(check_frame_count(frames));
     info_->frames_declared = frames_declared_;
     if (frames > frames_declared_) {
         info_->notes.push_back(std::to_string(frames) + " frame lines where 'Frames:' declares " +
@@ -774,9 +797,7 @@ Result<Motion> Parser::build() {
     double scale = metres_per_unit(unit);
 
     Motion motion;
-    motion.fps = 1 / frame_time_;
-    double nearest = std::round(motion.fps);
-    if (std::fabs(motion.fps - nearest) <= kFpsSnapTolerance * motion.fps) motion.fps = nearest;
+    motion.fps = fps_of_frame_time(frame_time_);
     motion.skeleton.file_unit_in_metres = scale;
     for (ParsedJoint& j : joints_) {
         j.joint.offset = j.joint.offset * scale;
@@ -890,6 +911,24 @@ Result<Motion> Parser::parse() {
     SB_RETURN_IF_ERROR(parse_hierarchy());
     SB_RETURN_IF_ERROR(parse_motion());
     return build();
+}
+
+Result<BvhHeader> Parser::parse_header() {
+    SB_RETURN_IF_ERROR(parse_hierarchy());
+    SB_RETURN_IF_ERROR(parse_motion_header());
+    BvhHeader header;
+    header.joints = static_cast<int>(joints_.size());
+    header.channels = channel_count_;
+    header.frames_declared = frames_declared_;
+    header.fps = fps_of_frame_time(frame_time_);
+    // The lines parse_motion() would read as frames: every non-blank one.
+    std::string_view line;
+    while (lines_.next(line)) {
+        if (!trim(line).empty()) ++header.frame_lines;
+    }
+    if (!lines_.error().ok()) return source_error();
+    SB_RETURN_IF_ERROR(check_frame_count(header.frame_lines));
+    return header;
 }
 
 // ---- the writer ----------------------------------------------------------------------------
@@ -1261,6 +1300,19 @@ Result<Motion> parse_bvh(std::string_view text, std::string_view name_for_errors
     TextLines lines(text, options.max_line_bytes);
     Parser parser(lines, name_for_errors, options, info);
     return parser.parse();
+}
+
+Result<BvhHeader> read_bvh_header(std::string_view text, std::string_view name_for_errors,
+                                  const BvhReadOptions& options) {
+    if (text.size() > options.max_bytes) {
+        return Status::invalid_argument(
+            std::string(name_for_errors) + ": " + size_text(text.size()) + " is more than the " +
+            size_text(options.max_bytes) +
+            " limit for a BVH file (split the take into shorter files)");
+    }
+    TextLines lines(text, options.max_line_bytes);
+    Parser parser(lines, name_for_errors, options, nullptr);
+    return parser.parse_header();
 }
 
 Result<Motion> read_bvh(const std::filesystem::path& path, const BvhReadOptions& options,

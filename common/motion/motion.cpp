@@ -4,6 +4,8 @@
 #include <cmath>
 #include <string>
 
+#include "common/motion/motion_size.h"
+
 namespace sb::motion {
 
 Vec3 Motion::translation(int frame, int joint) const {
@@ -144,6 +146,14 @@ void make_sign_continuous(Motion& motion) {
     }
 }
 
+int64_t resampled_frame_count(int64_t frames, double fps_in, double fps_out) {
+    if (frames <= 0) return 0;
+    // Every output instant k / fps_out that lies inside [0, duration]; the epsilon keeps the last
+    // source instant when the durations match exactly (120 -> 30 fps: frame 4k -> frame k).
+    const double duration = static_cast<double>(frames - 1) / fps_in;
+    return static_cast<int64_t>(std::floor(duration * fps_out + 1e-6)) + 1;
+}
+
 Result<Motion> resample(const Motion& motion, double fps) {
     if (!(fps > 0) || !std::isfinite(fps)) {
         return Status::invalid_argument("resample: target fps must be positive, got " +
@@ -155,10 +165,7 @@ Result<Motion> resample(const Motion& motion, double fps) {
     out.fps = fps;
     int frames_in = motion.frames();
     if (frames_in == 0) return out;
-    // Every output instant k / fps that lies inside [0, duration]; the epsilon keeps the last
-    // source instant when the durations match exactly (120 -> 30 fps: frame 4k -> frame k).
-    double duration = motion.duration_s();
-    int frames_out = static_cast<int>(std::floor(duration * fps + 1e-6)) + 1;
+    int frames_out = static_cast<int>(resampled_frame_count(frames_in, motion.fps, fps));
     size_t j = static_cast<size_t>(motion.joints());
     bool translated = !motion.local_translation.empty();
     out.root_position.reserve(static_cast<size_t>(frames_out));

@@ -6,6 +6,7 @@
 #include <map>
 #include <sstream>
 
+#include "common/motion/motion_size.h"
 #include "tests/common/motion/procedural.h"
 #include "tests/test_support.h"
 
@@ -559,4 +560,71 @@ TEST_CASE("bvh: the writer formats any finite value (found by fuzzing)",
     REQUIRE_FALSE(back.ok());
     CHECK_THAT(back.status().message(), Catch::Contains("huge.bvh:10: value 1"));
     CHECK_THAT(back.status().message(), Catch::Contains("is implausibly large"));
+}
+
+TEST_CASE("bvh: the header reader agrees with the parser on every valid and broken file",
+          "[motion][bvh][header]") {
+    int valid = 0;
+    for (const char* kind : {"valid", "broken"}) {
+        for (const auto& entry :
+             std::filesystem::directory_iterator(sb::test::data_dir() / "bvh" / kind)) {
+            if (entry.path().extension() != ".bvh") continue;
+            INFO(entry.path().filename().string());
+            std::ifstream in(entry.path(), std::ios::binary);
+            std::stringstream text;
+            text << in.rdbuf();
+            auto header = sb::motion::read_bvh_header(text.str(), "f.bvh");
+            auto parsed = parse_bvh(text.str(), "f.bvh");
+            if (parsed.ok()) {
+                // What the parser read, without parsing a frame line.
+                REQUIRE(header.ok());
+                CHECK(header->frame_lines == parsed->frames());
+                CHECK(header->fps == parsed->fps);
+                CHECK(header->seconds() == Approx(parsed->frames() / parsed->fps));
+                ++valid;
+            } else if (!header.ok()) {
+                // A header error is the parser's error, word for word.
+                CHECK(header.status().message() == parsed.status().message());
+            }
+            // (A file broken only in a frame line has a good header.)
+        }
+    }
+    CHECK(valid >= 4);
+}
+
+TEST_CASE("bvh: the header reader counts frame lines without parsing them",
+          "[motion][bvh][header]") {
+    const std::string head =
+        "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Xposition Yposition Zposition\n"
+        "  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\nMOTION\nFrames: 3\nFrame Time: 0.025\n";
+    // Blank lines are not frames; the lines are not looked into.
+    auto header = sb::motion::read_bvh_header(head + "x\n\n  \ny\r\nz", "f.bvh");
+    REQUIRE(header.ok());
+    CHECK(header->frame_lines == 3);
+    CHECK(header->frames_declared == 3);
+    CHECK(header->channels == 3);
+    CHECK(header->fps == 40.0);
+    CHECK(header->seconds() == Approx(0.075));
+    // Fewer lines than declared: the parser's "truncated" error.
+    auto truncated = sb::motion::read_bvh_header(head + "x\n", "f.bvh");
+    REQUIRE_FALSE(truncated.ok());
+    CHECK_THAT(truncated.status().message(), Catch::Contains("of the 3 frames"));
+}
+
+TEST_CASE("motion: resampled_frame_count is the frame count resample produces",
+          "[motion][resample]") {
+    for (int frames : {1, 2, 7, 120, 121, 1000}) {
+        for (double fps_in : {24.0, 30.0, 40.0, 120.0, 29.97}) {
+            sb::test::WalkOptions walk;
+            walk.frames = frames;
+            walk.fps = fps_in;
+            sb::motion::Motion m = sb::test::procedural_walk(walk);
+            for (double fps_out : {30.0, 60.0, 25.0}) {
+                INFO(frames << " frames at " << fps_in << " -> " << fps_out);
+                auto r = resample(m, fps_out);
+                REQUIRE(r.ok());
+                CHECK(sb::motion::resampled_frame_count(frames, fps_in, fps_out) == r->frames());
+            }
+        }
+    }
 }
