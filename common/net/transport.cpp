@@ -127,12 +127,12 @@ void ZapHandler::run() {
             }
         }
         bool allow = decision.allow && !decision.user_id.empty();
-        std::vector<std::string> reply = {"1.0",
-                                          request_id,
-                                          allow ? "200" : "400",
-                                          allow ? "OK" : "key not allowed",
-                                          allow ? decision.user_id : "",
-                                          ""};
+        const char* status = allow ? "200" : decision.temporary ? "300" : "400";
+        const char* text = allow                ? "OK"
+                           : decision.temporary ? "too many connections of this key"
+                                                : "key not allowed";
+        std::vector<std::string> reply = {
+            "1.0", request_id, status, text, allow ? decision.user_id : "", ""};
         try {
             (void)zmq::send_multipart(socket_, frame_buffers(reply));
         } catch (const zmq::error_t& e) {
@@ -336,6 +336,13 @@ std::optional<Client::LinkChange> Client::read_event(uint32_t& value) {
 }
 
 Status Client::key_refused(uint32_t zap_status) const {
+    if (zap_status == kZapStatusTemporary) {
+        return Status::unavailable(
+            "coordinator at " + options_.endpoint +
+            " refused this connection for now (ZAP status 300): this key already has as many "
+            "connections open as the coordinator allows (max_connections_per_key); close one "
+            "and try again");
+    }
     return Status::permission_denied(
         "coordinator at " + options_.endpoint + " refused this key (ZAP status " +
         std::to_string(zap_status) +

@@ -51,8 +51,12 @@ struct ZapRequest {
 struct ZapDecision {
     bool allow = false;
     std::string user_id;  // becomes the "User-Id" of every message on that connection
-    std::string reason;   // for logs when refused (the client only sees status 400)
+    std::string reason;   // for logs when refused (the client only sees the status)
+    // Refused for now, not for the key (ZAP status 300 instead of 400): a registered key at its
+    // connection limit. The client sees the status in its HANDSHAKE_FAILED_AUTH event.
+    bool temporary = false;
 };
+constexpr uint32_t kZapStatusTemporary = 300;  // what a client sees for ZapDecision::temporary
 
 // Answers ZAP requests on kZapEndpoint in its own thread with `policy`, which must be
 // thread-safe (it runs on the ZAP thread). Anything but a well-formed CURVE request is refused.

@@ -1,8 +1,42 @@
 #include "coordinator/server/limits.h"
 
+#include <cstdio>
 #include <string>
 
 namespace sb::coord {
+
+namespace {
+
+std::string one_decimal(double value) {
+    char text[32];
+    std::snprintf(text, sizeof(text), "%.1f", value);
+    return text;
+}
+
+}  // namespace
+
+Status check_motion_limits(const motion::BvhHeader& header, double model_fps,
+                           double max_motion_seconds, int64_t max_transfer_frames) {
+    const std::string what =
+        std::to_string(header.frame_lines) + " frames at " + one_decimal(header.fps) + " fps";
+    if (header.seconds() > max_motion_seconds) {
+        return Status::invalid_argument(
+            "the motion sent lasts " + one_decimal(header.seconds()) + " s (" + what +
+            "), over the coordinator's limit max_motion_seconds = " +
+            one_decimal(max_motion_seconds) + " s; send a shorter motion");
+    }
+    if (model_fps <= 0) return {};
+    const int64_t resampled =
+        motion::resampled_frame_count(header.frame_lines, header.fps, model_fps);
+    if (resampled > max_transfer_frames) {
+        return Status::invalid_argument(
+            "the motion sent is " + std::to_string(resampled) + " frames at the models' " +
+            one_decimal(model_fps) + " fps (" + what +
+            "), over the coordinator's limit max_transfer_frames = " +
+            std::to_string(max_transfer_frames) + "; send a shorter motion");
+    }
+    return {};
+}
 
 Status ServerLimits::validate() const {
     if (max_message_bytes < net::kMaxHeaderBytes || max_message_bytes > net::kMaxMessageBytes) {
@@ -20,6 +54,9 @@ Status ServerLimits::validate() const {
     }
     if (max_connections_per_key < 1) {
         return Status::invalid_argument("max_connections_per_key must be >= 1");
+    }
+    if (first_message_timeout.count() < 1) {
+        return Status::invalid_argument("first_message_timeout must be >= 1 ms");
     }
     if (refusal_summary_interval.count() < 1) {
         return Status::invalid_argument("refusal_summary_interval must be >= 1 ms");

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <functional>
 
+#include "common/motion/motion_size.h"
 #include "common/net/protocol.h"
 #include "common/util/status.h"
 
@@ -28,20 +29,26 @@ struct ServerLimits {
     // connection is shut down before the rest of its message arrives. Room for one whole
     // message being read and one arriving.
     uint64_t max_unread_bytes = 2 * net::kMaxMessageBytes;  // bytes
-    // The same over all connections together (a key may open connections that have not sent a
-    // whole message yet, which max_connections_per_key cannot count): beyond it the connections
-    // holding the most are shut down until the rest fit.
+    // The same over all connections together (strangers' connections in their handshake count
+    // too): beyond it the connections holding the most are shut down until the rest fit.
     uint64_t max_unread_bytes_total = 256ull << 20;  // bytes (256 MiB)
-    // Open connections one key may have that have sent a message; a further connection's
-    // message is refused and that connection shut down.
+    // Open connections one key may have, counted from the moment ZAP admits the handshake
+    // (connection_ledger.h): a further handshake of that key is refused for now (ZAP status
+    // 300; the client says max_connections_per_key).
     int max_connections_per_key = 4;  // connections
+    // An accepted connection that has delivered no whole message this long after it was
+    // accepted is shut down (so a handshake that never sends stops counting against its key).
+    std::chrono::milliseconds first_message_timeout{60000};  // ms
     // Handshakes refused by ZAP are counted in memory and written as one audit record per interval.
     std::chrono::milliseconds refusal_summary_interval{60000};  // ms
 
     // ---- transfers ----
-    // Length of the motion sent, from its frame count and frame time, checked right after parsing.
+    // Both checked on the server's loop from the BVH header and a count of its frame lines
+    // (motion::read_bvh_header; check_motion_limits), before the request is queued, its motion
+    // parsed or any model loaded; a worker checks again before it parses.
+    // Length of the motion sent: its frame lines times its frame time.
     double max_motion_seconds = 300.0;  // seconds
-    // Frames after resampling to the models' frame rate, checked before any model runs (an 8 MiB
+    // Frames after resampling to the models' frame rate (the source model's manifest; an 8 MiB
     // BVH at 1 fps would otherwise become ~1.8 M frames at 30 fps).
     int64_t max_transfer_frames = 9000;  // frames (5 min at 30 fps)
     // Wall-clock time one transfer may run on a worker; checked at every diffusion step.
@@ -63,6 +70,13 @@ struct ServerLimits {
 // What the server asks of a running transfer: the limits to refuse a motion by before any model
 // runs, and `interrupted`, to call at every diffusion step - once it returns an error (the client
 // disconnected: kCancelled; the deadline passed: kTimeout) the transfer stops with that error.
+// Refuses a motion over max_motion_seconds or, once resampled to `model_fps` (the source model's
+// frame rate; 0 = not known yet, that check is skipped), over max_transfer_frames, from what
+// motion::read_bvh_header read: nothing of it parsed, no model loaded. InvalidArgument naming
+// the limit, with numbers only (the message may be recorded: no text of the client's motion).
+Status check_motion_limits(const motion::BvhHeader& header, double model_fps,
+                           double max_motion_seconds, int64_t max_transfer_frames);
+
 struct TransferControl {
     double max_motion_seconds = ServerLimits{}.max_motion_seconds;     // seconds
     int64_t max_transfer_frames = ServerLimits{}.max_transfer_frames;  // frames after resampling

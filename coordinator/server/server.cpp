@@ -25,12 +25,15 @@
 #include <zmq_addon.hpp>
 
 #include "common/audit/audit_log.h"
+#include "common/motion/motion_size.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "coordinator/server/broker.h"
+#include "coordinator/server/connection_ledger.h"
 #include "coordinator/server/receipts.h"
 #include "coordinator/server/refusal_tally.h"
+#include "coordinator/store/model_store.h"
 #include "coordinator/store/publication.h"
 #include "coordinator/store/sites.h"
 #include "coordinator/store/uploads.h"
@@ -113,9 +116,18 @@ struct Server::Impl {
     // given twice, even when a recorded commit never became visible. Guarded by index_mutex.
     std::map<std::string, int64_t> last_version;
 
-    // Connections that sent messages, by descriptor and by key (the loop thread's own).
-    std::map<int, std::string> connection_peer;
-    std::map<std::string, std::set<int>> peer_connections;
+    // The frame rate of each model version's motions (model_fps; the loop thread's own).
+    std::map<std::pair<std::string, int64_t>, double> model_fps_by_version;
+
+    // Every registered key's connections, from its handshake on (max_connections_per_key;
+    // shared by the ZAP thread and the loop thread, connection_ledger.h).
+    ConnectionLedger ledger;
+    // Accepted connections that have delivered no message yet, by descriptor: no earlier than
+    // when they were accepted (and so than their ZAP admission; see read_monitor). Closed
+    // first_message_timeout after it (the loop thread's own).
+    std::map<int, std::chrono::steady_clock::time_point> silent_since;
+    // When the router's monitor was last found empty: every event read later was sent after it.
+    std::chrono::steady_clock::time_point monitor_drained_at = std::chrono::steady_clock::now();
     // Bytes every accepted connection has had handed over as whole messages (frames and their
     // CURVE framing), by descriptor, to tell how much of a message still arriving libzmq holds
     // (ServerLimits::max_unread_bytes). From the ACCEPTED event to the DISCONNECTED one.
@@ -151,7 +163,8 @@ struct Server::Impl {
           styles(store.styles(), &read_style_assignments),
           withdrawals(withdrawals_path(store), &read_withdrawals),
           registry(store.models()),
-          uploads(store.uploads()) {}
+          uploads(store.uploads()),
+          ledger(opts.limits.max_connections_per_key) {}
 
     ~Impl() {
         if (lock_fd >= 0) ::close(lock_fd);
@@ -226,6 +239,21 @@ struct Server::Impl {
         return best;
     }
 
+    // The frame rate of `entry`'s motions, from its manifest, read once per version (loop
+    // thread); 0 when it cannot be read (the transfer service checks again once it has the model).
+    double model_fps(const RegistryEntry& entry) {
+        const auto key = std::make_pair(entry.style, entry.version);
+        auto known = model_fps_by_version.find(key);
+        if (known != model_fps_by_version.end()) return known->second;
+        Result<double> fps = model_frame_rate(registry.version_dir(entry.style, entry.version));
+        if (!fps.ok()) {
+            spdlog::warn("{}", fps.status().message());
+            return 0.0;
+        }
+        model_fps_by_version.emplace(key, *fps);
+        return *fps;
+    }
+
     std::optional<std::string> assigned_owner(const std::string& style) {
         Result<StyleAssignments> assigned = styles.get();
         if (!assigned.ok()) return std::nullopt;
@@ -262,6 +290,10 @@ struct Server::Impl {
             decision.reason = "key is not registered";
         } else if (entry->revoked) {
             decision.reason = "key is revoked";
+        } else if (!ledger.admit(entry->name, std::chrono::steady_clock::now())) {
+            // Counted from the handshake on, so connections that never send count too.
+            decision.temporary = true;
+            decision.reason = "max_connections_per_key";
         } else {
             decision.allow = true;
             decision.user_id = entry->name;
@@ -302,42 +334,24 @@ struct Server::Impl {
         pending_drops.emplace(fd, std::chrono::steady_clock::now() + after);
     }
 
-    // Counts `fd` among `peer`'s connections; refuses (and drops) one beyond the limit.
+    // Counts `fd` among `peer`'s connections (matching its handshake's admission); refuses
+    // (and drops) one beyond the limit.
     Status admit_connection(const std::string& peer, int fd) {
         if (fd < 0) return {};
-        auto known = connection_peer.find(fd);
-        if (known != connection_peer.end()) {
-            if (known->second == peer) return {};
-            forget_connection(fd);  // a descriptor reused before its disconnect event arrived
-        }
-        std::set<int>& mine = peer_connections[peer];
-        if (static_cast<int>(mine.size()) >= options.limits.max_connections_per_key) {
+        Status counted = ledger.delivered(peer, fd);
+        if (!counted.ok()) {
             schedule_drop(fd);
-            return Status::unavailable("'" + peer + "' already has " + std::to_string(mine.size()) +
-                                       " open connections (max_connections_per_key = " +
-                                       std::to_string(options.limits.max_connections_per_key) +
-                                       "); this one is closed: close another and try again");
+            return counted;
         }
-        mine.insert(fd);
-        connection_peer[fd] = peer;
+        silent_since.erase(fd);
         return {};
-    }
-
-    void forget_connection(int fd) {
-        auto known = connection_peer.find(fd);
-        if (known == connection_peer.end()) return;
-        auto mine = peer_connections.find(known->second);
-        if (mine != peer_connections.end()) {
-            mine->second.erase(fd);
-            if (mine->second.empty()) peer_connections.erase(mine);
-        }
-        connection_peer.erase(known);
     }
 
     // A connection went away: forget it and cancel its client's transfers (a running one stops
     // at its next diffusion step, a queued one never starts).
     void connection_closed(int fd) {
-        forget_connection(fd);
+        ledger.closed(fd);
+        silent_since.erase(fd);
         delivered_bytes.erase(fd);
         pending_drops.erase(fd);
         broker->connection_closed(fd);
@@ -391,7 +405,7 @@ struct Server::Impl {
             total -= unread;
             net::drop_connection(fd);
             delivered_bytes.erase(fd);  // not looked at again until the descriptor is reused
-            auto peer = connection_peer.find(fd);
+            const std::optional<std::string> peer = ledger.key_of(fd);
             const std::string reason =
                 std::to_string(unread) + " bytes received that are no whole message, over " +
                 (over_one ? "max_unread_bytes = " + std::to_string(options.limits.max_unread_bytes)
@@ -399,19 +413,15 @@ struct Server::Impl {
                                 std::to_string(options.limits.max_unread_bytes_total) +
                                 " with the other connections") +
                 "; the connection is closed before the rest arrives";
-            spdlog::warn("{}: {}",
-                         peer != connection_peer.end() ? "'" + peer->second + "'"
-                                                       : std::string("a connection"),
-                         reason);
+            spdlog::warn("{}: {}", peer ? "'" + *peer + "'" : std::string("a connection"), reason);
             // Recorded for a registered peer known on this connection; a connection that never
             // sent a whole message costs no record (it may be anyone who passed the handshake).
-            if (peer != connection_peer.end()) {
-                (void)record(peer->second, "connection", unread, "", "refused", reason);
-            }
+            if (peer) (void)record(*peer, "connection", unread, "", "refused", reason);
         }
     }
 
-    // Shuts down connections whose time came, and every connection of a key revoked since.
+    // Shuts down connections whose time came, connections that delivered no message within
+    // first_message_timeout, and every connection of a key revoked since.
     void sweep_connections() {
         auto now = std::chrono::steady_clock::now();
         for (auto it = pending_drops.begin(); it != pending_drops.end();) {
@@ -424,9 +434,26 @@ struct Server::Impl {
         }
         if (now - last_revocation_sweep < std::chrono::milliseconds(500)) return;
         last_revocation_sweep = now;
+        // Every connection accepted before `instant` that is still silent goes; then no
+        // admission older than `instant` can belong to an open connection that is not known by
+        // its descriptor (ConnectionLedger).
+        const auto instant = now - options.limits.first_message_timeout;
+        for (auto it = silent_since.begin(); it != silent_since.end();) {
+            if (it->second >= instant) {
+                ++it;
+                continue;
+            }
+            spdlog::info(
+                "a connection delivered no message within first_message_timeout = {} ms "
+                "of being accepted; closed",
+                options.limits.first_message_timeout.count());
+            net::drop_connection(it->first);
+            it = silent_since.erase(it);
+        }
+        ledger.expire_admissions(instant);
         Result<SiteList> list = sites.get();
         if (!list.ok()) return;
-        for (const auto& [peer, fds] : peer_connections) {
+        for (const auto& [peer, fds] : ledger.known_connections()) {
             const SiteEntry* entry = list->find_name(peer);
             if (entry != nullptr && !entry->revoked) continue;
             // A message it sent before the revocation is still answered (refused) first.
@@ -723,6 +750,27 @@ struct Server::Impl {
                        "model " + entry->style + "/" + std::to_string(entry->version) + " is " +
                        (withdrawn.rfind("withdrawn", 0) == 0 ? "" : "unavailable: ") + withdrawn),
                    detail);
+            return;
+        }
+        // The motion's size before anything is queued, from its BVH header and a count of its
+        // frame lines: nothing of it parsed, no model loaded, no worker waited for.
+        Result<motion::BvhHeader> header =
+            motion::read_bvh_header(request.payload, "the motion sent");
+        if (!header.ok()) {
+            // The parser's message quotes the motion (joint names): the client hears it, the
+            // log keeps a fixed code.
+            detail["error"] = std::string(status_code_name(header.status().code()));
+            (void)record(peer, kind, message.total_bytes, message.sha256, "refused",
+                         "the motion sent is not a valid BVH file", detail);
+            net::send_to(router, message.routing_id, error_frames(request.id, header.status()));
+            return;
+        }
+        detail["motion_frames"] = header->frame_lines;
+        if (Status fits =
+                check_motion_limits(*header, model_fps(*from), options.limits.max_motion_seconds,
+                                    options.limits.max_transfer_frames);
+            !fits.ok()) {
+            refuse(kind, fits, detail);
             return;
         }
         std::unique_lock guard(jobs_mutex);
@@ -1191,10 +1239,18 @@ Status Server::run(const std::function<bool()>& should_stop,
     zmq::socket_t monitor(context, zmq::socket_type::pair);
     monitor.set(zmq::sockopt::linger, 0);
     monitor.connect(monitor_endpoint);
+    // Read at every turn of the loop, so monitor_drained_at stays recent.
     auto read_monitor = [&] {
+        // Every event read now was sent after the monitor was last found empty; a connection's
+        // ACCEPTED event is sent before its handshake starts, so before ZAP admits it.
+        const auto sent_after = s.monitor_drained_at;
         while (true) {
             zmq::message_t event_frame;
-            if (!monitor.recv(event_frame, zmq::recv_flags::dontwait)) return;
+            const auto looked_at = std::chrono::steady_clock::now();
+            if (!monitor.recv(event_frame, zmq::recv_flags::dontwait)) {
+                s.monitor_drained_at = looked_at;
+                return;
+            }
             if (event_frame.more()) {
                 zmq::message_t address_frame;
                 (void)monitor.recv(address_frame, zmq::recv_flags::dontwait);
@@ -1208,7 +1264,10 @@ Status Server::run(const std::function<bool()>& should_stop,
             if (event == ZMQ_EVENT_ACCEPTED || event == ZMQ_EVENT_DISCONNECTED) {
                 s.connection_closed(static_cast<int>(fd));
             }
-            if (event == ZMQ_EVENT_ACCEPTED) s.delivered_bytes[static_cast<int>(fd)] = 0;
+            if (event == ZMQ_EVENT_ACCEPTED) {
+                s.delivered_bytes[static_cast<int>(fd)] = 0;
+                s.silent_since[static_cast<int>(fd)] = sent_after;
+            }
         }
     };
     zmq::socket_t replies(context, zmq::socket_type::pull);
@@ -1288,7 +1347,7 @@ Status Server::run(const std::function<bool()>& should_stop,
         try {
             // Connection events first, so a message is judged against what is known of its
             // connection.
-            if (items[2].revents & ZMQ_POLLIN) read_monitor();
+            read_monitor();
             s.sweep_connections();
             if (items[1].revents & ZMQ_POLLIN) forward_replies();
             if (items[0].revents & ZMQ_POLLIN) {
@@ -1298,6 +1357,11 @@ Status Server::run(const std::function<bool()>& should_stop,
                     net::InboundMessage message = net::receive_message(
                         router, s.options.limits.max_message_bytes, net::mdp::kMaxFrames);
                     if (message.frame_count == 0 && message.routing_id.empty()) break;
+                    // A connection's ACCEPTED event was sent long before its first message could
+                    // be; read it now if it came after the look above.
+                    if (message.source_fd >= 0 && s.delivered_bytes.count(message.source_fd) == 0) {
+                        read_monitor();
+                    }
                     s.count_delivered(message);
                     s.handle(router, message);
                 }

@@ -6,11 +6,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <optional>
 
 #include "common/diffusion/transfer.h"
 #include "common/motion/bvh.h"
+#include "common/motion/motion_size.h"
+#include "coordinator/store/model_store.h"
 
 namespace sb::coord {
 
@@ -52,6 +53,20 @@ Result<std::shared_ptr<const model::LoadedModel>> ModelCache::get(const Registry
     return shared;
 }
 
+Result<double> ModelCache::frame_rate(const RegistryEntry& entry) const {
+    {
+        std::lock_guard guard(mutex_);
+        auto it = slots_.find(Key{entry.style, entry.version});
+        if (it != slots_.end() && it->second.model) return it->second.model->layout.fps;
+    }
+    Result<double> fps = model_frame_rate(registry_.version_dir(entry.style, entry.version));
+    if (!fps.ok()) {
+        return fps.status().with_prefix("model " + entry.style + "/" +
+                                        std::to_string(entry.version));
+    }
+    return *fps;
+}
+
 size_t ModelCache::size() const {
     std::lock_guard guard(mutex_);
     return recent_.size();
@@ -64,34 +79,6 @@ namespace {
 struct TransferInterrupted {
     Status why;
 };
-
-// The length a BVH text declares ("Frames: N" times "Frame Time: T" after MOTION), read without
-// parsing the rest, so a motion over the limit is refused before its megabytes are parsed.
-// nullopt when the header is not there or not numbers (the parser then says what is wrong).
-std::optional<double> declared_seconds(std::string_view bvh) {
-    size_t motion = bvh.find("MOTION");
-    if (motion == std::string_view::npos) return std::nullopt;
-    std::string_view rest = bvh.substr(motion, 512);
-    auto number_after = [&](std::string_view label) -> std::optional<double> {
-        size_t at = rest.find(label);
-        if (at == std::string_view::npos) return std::nullopt;
-        std::string text(rest.substr(at + label.size(), 32));
-        char* end = nullptr;
-        double value = std::strtod(text.c_str(), &end);
-        if (end == text.c_str() || !std::isfinite(value) || value < 0) return std::nullopt;
-        return value;
-    };
-    std::optional<double> frames = number_after("Frames:");
-    std::optional<double> frame_time = number_after("Frame Time:");
-    if (!frames || !frame_time) return std::nullopt;
-    return *frames * *frame_time;
-}
-
-std::string seconds_text(double seconds) {
-    char text[32];
-    std::snprintf(text, sizeof(text), "%.1f", seconds);
-    return text;
-}
 
 }  // namespace
 
@@ -125,33 +112,16 @@ Result<std::string> TransferService::run(const net::TransferRequest& request, st
     if (request.renoise_time) options.renoise_time = *request.renoise_time;
     SB_RETURN_IF_ERROR(options.validate());
 
-    if (std::optional<double> declared = declared_seconds(bvh);
-        declared && *declared > control.max_motion_seconds) {
-        return Status::invalid_argument("the motion sent declares " + seconds_text(*declared) +
-                                        " s, over the coordinator's limit max_motion_seconds = " +
-                                        seconds_text(control.max_motion_seconds) +
-                                        " s; send a shorter motion");
-    }
+    // The limits first, from the header and a count of the frame lines: a motion over them is
+    // refused before it is parsed and before any model loads (the server's loop has checked the
+    // same already; a remote worker gets here first).
+    SB_ASSIGN_OR_RETURN(motion::BvhHeader header, motion::read_bvh_header(bvh, "the motion sent"));
+    SB_ASSIGN_OR_RETURN(double model_fps, cache_.frame_rate(from));
+    SB_RETURN_IF_ERROR(check_motion_limits(header, model_fps, control.max_motion_seconds,
+                                           control.max_transfer_frames));
     SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, "the motion sent"));
-    const double seconds = input.fps > 0 ? input.frames() / input.fps : 0.0;
-    if (seconds > control.max_motion_seconds) {
-        return Status::invalid_argument(
-            "the motion sent lasts " + seconds_text(seconds) + " s (" +
-            std::to_string(input.frames()) + " frames at " + seconds_text(input.fps) +
-            " fps), over the coordinator's limit max_motion_seconds = " +
-            seconds_text(control.max_motion_seconds) + " s; send a shorter motion");
-    }
     SB_ASSIGN_OR_RETURN(std::shared_ptr<const model::LoadedModel> source, cache_.get(from));
     SB_ASSIGN_OR_RETURN(std::shared_ptr<const model::LoadedModel> target, cache_.get(to));
-    const double model_fps = source->layout.fps;
-    const double resampled = std::ceil(seconds * model_fps);
-    if (resampled > static_cast<double>(control.max_transfer_frames)) {
-        return Status::invalid_argument(
-            "the motion sent is " + std::to_string(static_cast<int64_t>(resampled)) +
-            " frames at the models' " + seconds_text(model_fps) +
-            " fps, over the coordinator's limit max_transfer_frames = " +
-            std::to_string(control.max_transfer_frames) + "; send a shorter motion");
-    }
     diffusion::StyleModel source_model{from.style, source->denoiser, &source->layout,
                                        &source->standardization};
     diffusion::StyleModel target_model{to.style, target->denoiser, &target->layout,

@@ -28,6 +28,9 @@ public:
         : registry_(registry), capacity_(capacity) {}
 
     Result<std::shared_ptr<const model::LoadedModel>> get(const RegistryEntry& entry);
+    // The frame rate of `entry`'s motions: the loaded model's, or read from its manifest
+    // without loading it (model_frame_rate).
+    Result<double> frame_rate(const RegistryEntry& entry) const;
     size_t size() const;
 
 private:
@@ -52,9 +55,10 @@ public:
     TransferService(const Registry& registry, size_t cache_capacity,
                     const std::optional<diffusion::BatchOptions>& batching = std::nullopt);
 
-    // The server's TransferHandler: parses the BVH, refuses a motion longer than
-    // control.max_motion_seconds, loads (or reuses) both models, refuses one over
-    // control.max_transfer_frames after resampling to the models' rate, then runs
+    // The server's TransferHandler: refuses a motion over control.max_motion_seconds or (once
+    // resampled to the source model's rate) control.max_transfer_frames from its BVH header and
+    // a count of its frame lines (check_motion_limits), before parsing it or loading a model;
+    // then parses it, loads (or reuses) both models and runs
     // diffusion::transfer_motion, calling control.interrupted at every diffusion step, and
     // returns the BVH text of the result. Thread-safe; with batching the calling thread waits
     // for the batching thread at each model call (so run as many callers as transfers to batch).

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <system_error>
 
+#include "common/model/manifest.h"
+#include "common/util/fs.h"
 #include "common/util/names.h"
 
 namespace sb::coord {
@@ -108,6 +110,15 @@ Result<StoredModel> find_model(const fs::path& store, std::string_view style, in
                                  ")");
     }
     return StoredModel{name, version, style_dir / std::to_string(version)};
+}
+
+Result<double> model_frame_rate(const fs::path& model_dir) {
+    SB_ASSIGN_OR_RETURN(std::string text,
+                        util::read_file(model_dir / "manifest.json", model::kMaxManifestBytes));
+    Result<model::Manifest> manifest = model::parse_manifest(text);
+    if (!manifest.ok())
+        return manifest.status().with_prefix((model_dir / "manifest.json").string());
+    return manifest->layout.fps;
 }
 
 }  // namespace sb::coord

@@ -48,4 +48,10 @@ Result<std::vector<StoredModel>> list_models(const std::filesystem::path& store)
 Result<StoredModel> find_model(const std::filesystem::path& store, std::string_view style,
                                int64_t version = 0);
 
+// The frame rate of a model's motions (its manifest's layout fps), read from
+// `model_dir`/manifest.json without loading the model. A transfer resamples the motion sent to
+// it, so it bounds the transfer's work before any model loads. NotFound / IoError for the file,
+// InvalidArgument for a manifest that does not parse.
+Result<double> model_frame_rate(const std::filesystem::path& model_dir);
+
 }  // namespace sb::coord

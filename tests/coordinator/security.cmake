@@ -3,9 +3,12 @@
 set(_sb_sec_dir ${CMAKE_CURRENT_LIST_DIR}/security)
 sb_add_test(test_coordinator_publication SOURCES ${_sb_sec_dir}/publication_test.cpp
             LIBS sb_coord_store LABELS unit coordinator)
-set_source_files_properties(${_sb_sec_dir}/publication_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+set_source_files_properties(${_sb_sec_dir}/publication_test.cpp
+                            ${_sb_sec_dir}/connection_ledger_test.cpp
+                            PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 sb_add_test(test_coordinator_security
             SOURCES ${_sb_sec_dir}/server_security_test.cpp
+                    ${_sb_sec_dir}/connection_ledger_test.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/server_fixture.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/walk_models.cpp
                     ${PROJECT_SOURCE_DIR}/tests/common/diffusion/bridge_fixture.cpp

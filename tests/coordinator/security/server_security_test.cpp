@@ -1,9 +1,13 @@
 // The coordinator under attack, over real CURVE sockets on 127.0.0.1 with a real store, real
 // bundles and the real transfer service: the audit log fails closed, and what the log keeps of a
 // client's failed transfer is a fixed code, never the client's bytes.
+#include <arpa/inet.h>
 #include <fcntl.h>
 #include <linux/fs.h>
+#include <netinet/in.h>
+#include <poll.h>
 #include <sys/ioctl.h>
+#include <sys/socket.h>
 #include <torch/torch.h>
 #include <unistd.h>
 #include <zmq.h>
@@ -197,21 +201,38 @@ TEST_CASE("security: a failed transfer is recorded with a fixed code, not the cl
     // The client hears the parser's message, which quotes its motion; the log must not keep it.
     CHECK_THAT(reply.status().message(),
                Catch::Contains("Diagnosis") || Catch::Contains("Patient"));
+    // A hierarchy the header check already refuses (on the server's loop, before any worker):
+    // the same for the log.
+    const std::string bad_header =
+        "HIERARCHY\nROOT Patient_John_Roe\n{\n  OFFSET 0 0 0\n"
+        "  CHANNELS 3 Xposition Yposition Diagnosis_\xfe\x80\n}\nMOTION\nFrames: 1\n"
+        "Frame Time: 0.0333333\n1 2 3\n";
+    auto refused = server.client(viewer).call(transfer, bad_header, 30s, false);
+    REQUIRE_FALSE(refused.ok());
+    CHECK(refused.status().code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(refused.status().message(), Catch::Contains("Patient_John_Roe"));
     REQUIRE(server.stop().ok());
 
     auto text = util::read_file(coord::StorePaths{server.store()}.audit_log(), 1 << 24);
     REQUIRE(text.ok());
     CHECK(text->find("Patient") == std::string::npos);
     CHECK(text->find("Diagnosis") == std::string::npos);
-    bool found = false;
+    int failed = 0;
+    int refused_requests = 0;
     for (const audit::Record& r : records(server)) {
+        if (r.entry.kind == "transfer" && r.entry.decision == "refused") {
+            ++refused_requests;
+            CHECK(r.entry.reason == "the motion sent is not a valid BVH file");
+            CHECK(r.entry.detail.at("error").as_string() == "invalid_argument");
+        }
         if (r.entry.kind != "transfer-reply") continue;
-        found = true;
+        ++failed;
         CHECK(r.entry.decision == "failed");
         CHECK(r.entry.reason == "transfer failed: invalid_argument");
         CHECK(r.entry.detail.at("error").as_string() == "invalid_argument");
     }
-    CHECK(found);
+    CHECK(failed == 1);
+    CHECK(refused_requests == 1);
 }
 
 TEST_CASE("security: a flood of unregistered keys costs one audit record while peers keep working",
@@ -299,26 +320,32 @@ struct RawPeer {
     zmq::context_t context{1};
     zmq::socket_t socket{context, zmq::socket_type::dealer};
     zmq::socket_t monitor{context, zmq::socket_type::pair};
-    RawPeer(const test::Peer& peer, const test::ServerFixture& server) {
+    // Connects to the server, or to `via` (a relay in front of it) when given; without
+    // `reconnect`, a connection the server closes is not replaced.
+    RawPeer(const test::Peer& peer, const test::ServerFixture& server, std::string via = "",
+            bool reconnect = true) {
         static std::atomic<int> counter{0};
         std::string endpoint = "inproc://raw-peer-monitor-" + std::to_string(counter++);
         socket.set(zmq::sockopt::linger, 0);
         socket.set(zmq::sockopt::curve_serverkey, server.coordinator_key().curve_public);
         socket.set(zmq::sockopt::curve_publickey, peer.identity.public_identity.curve_public);
         socket.set(zmq::sockopt::curve_secretkey, peer.identity.curve_secret);
+        if (!reconnect) socket.set(zmq::sockopt::reconnect_ivl, -1);
         REQUIRE(zmq_socket_monitor(socket.handle(), endpoint.c_str(),
-                                   ZMQ_EVENT_HANDSHAKE_SUCCEEDED | ZMQ_EVENT_DISCONNECTED) == 0);
+                                   ZMQ_EVENT_HANDSHAKE_SUCCEEDED | ZMQ_EVENT_HANDSHAKE_FAILED_AUTH |
+                                       ZMQ_EVENT_DISCONNECTED) == 0);
         monitor.set(zmq::sockopt::linger, 0);
         monitor.connect(endpoint);
-        socket.connect(server.endpoint());
+        socket.connect(via.empty() ? server.endpoint() : via);
     }
     void send(const std::vector<std::string>& frames) {
         std::vector<zmq::const_buffer> parts;
         for (const std::string& frame : frames) parts.push_back(zmq::buffer(frame));
         (void)zmq::send_multipart(socket, parts);
     }
-    // Waits for the monitor event `wanted` (ZMQ_EVENT_*), up to `timeout`.
-    bool wait_event(uint16_t wanted, std::chrono::milliseconds timeout) {
+    // Waits for the monitor event `wanted` (ZMQ_EVENT_*), up to `timeout`; `value` gets its
+    // value (the ZAP status of a HANDSHAKE_FAILED_AUTH).
+    bool wait_event(uint16_t wanted, std::chrono::milliseconds timeout, uint32_t* value = nullptr) {
         auto deadline = std::chrono::steady_clock::now() + timeout;
         while (std::chrono::steady_clock::now() < deadline) {
             zmq::pollitem_t item{monitor.handle(), 0, ZMQ_POLLIN, 0};
@@ -332,6 +359,7 @@ struct RawPeer {
             }
             uint16_t id = 0;
             std::memcpy(&id, event.data(), 2);
+            if (value != nullptr) std::memcpy(value, static_cast<const char*>(event.data()) + 2, 4);
             if (id == wanted) return true;
         }
         return false;
@@ -352,6 +380,119 @@ struct RawPeer {
         return *reply;
     }
 };
+
+// A TCP relay on 127.0.0.1 in front of the server that passes at most `budget` bytes from its
+// one peer on (replies pass unbounded): what the peer sends beyond never reaches the server. It
+// ends when either side closes; server_closed() says whether the server did.
+class CappedRelay {
+public:
+    CappedRelay(const std::string& server_endpoint, uint64_t budget) : budget_(budget) {
+        listener_ = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+        REQUIRE(listener_ >= 0);
+        sockaddr_in address{};
+        address.sin_family = AF_INET;
+        address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+        REQUIRE(::bind(listener_, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0);
+        REQUIRE(::listen(listener_, 1) == 0);
+        socklen_t length = sizeof(address);
+        REQUIRE(::getsockname(listener_, reinterpret_cast<sockaddr*>(&address), &length) == 0);
+        endpoint_ = "tcp://127.0.0.1:" + std::to_string(ntohs(address.sin_port));
+        server_port_ = static_cast<uint16_t>(
+            std::stoi(server_endpoint.substr(server_endpoint.rfind(':') + 1)));
+        thread_ = std::thread([this] { run(); });
+    }
+    ~CappedRelay() {
+        stop_ = true;
+        thread_.join();
+        ::close(listener_);
+    }
+    const std::string& endpoint() const { return endpoint_; }
+    // Waits (up to `guard`) until the relay has ended.
+    bool wait_done(std::chrono::milliseconds guard) {
+        std::unique_lock lock(mutex_);
+        return done_cv_.wait_for(lock, guard, [&] { return done_; });
+    }
+    bool server_closed() const { return server_closed_; }
+    uint64_t forwarded() const { return forwarded_; }
+
+private:
+    void run() {
+        int peer = -1;
+        while (!stop_ && peer < 0) {
+            pollfd item{listener_, POLLIN, 0};
+            if (::poll(&item, 1, 50) > 0)
+                peer = ::accept4(listener_, nullptr, nullptr, SOCK_CLOEXEC);
+        }
+        int server = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+        sockaddr_in address{};
+        address.sin_family = AF_INET;
+        address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+        address.sin_port = htons(server_port_);
+        bool open = peer >= 0 && server >= 0 &&
+                    ::connect(server, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0;
+        std::vector<char> buffer(1 << 16);
+        while (open && !stop_) {
+            // Past the budget the peer is not read any more: its bytes wait in its own buffers.
+            pollfd items[2] = {{server, POLLIN, 0},
+                               {peer, static_cast<short>(forwarded_ < budget_ ? POLLIN : 0), 0}};
+            if (::poll(items, 2, 50) <= 0) continue;
+            if (items[0].revents != 0) {
+                ssize_t n = ::recv(server, buffer.data(), buffer.size(), 0);
+                if (n <= 0) {
+                    server_closed_ = true;
+                    break;
+                }
+                open = send_all(peer, buffer.data(), static_cast<size_t>(n));
+            }
+            if (open && items[1].revents != 0) {
+                const size_t room =
+                    static_cast<size_t>(std::min<uint64_t>(buffer.size(), budget_ - forwarded_));
+                ssize_t n = ::recv(peer, buffer.data(), room, 0);
+                if (n <= 0) break;
+                forwarded_ += static_cast<uint64_t>(n);
+                if (!send_all(server, buffer.data(), static_cast<size_t>(n))) {
+                    server_closed_ = true;
+                    break;
+                }
+            }
+        }
+        if (server >= 0) ::close(server);
+        if (peer >= 0) ::close(peer);
+        std::lock_guard lock(mutex_);
+        done_ = true;
+        done_cv_.notify_all();
+    }
+    static bool send_all(int fd, const char* data, size_t size) {
+        while (size > 0) {
+            ssize_t n = ::send(fd, data, size, MSG_NOSIGNAL);
+            if (n <= 0) return false;
+            data += n;
+            size -= static_cast<size_t>(n);
+        }
+        return true;
+    }
+
+    const uint64_t budget_;
+    int listener_ = -1;
+    uint16_t server_port_ = 0;
+    std::string endpoint_;
+    std::thread thread_;
+    std::atomic<bool> stop_{false};
+    std::atomic<bool> server_closed_{false};
+    std::atomic<uint64_t> forwarded_{0};
+    std::mutex mutex_;
+    std::condition_variable done_cv_;
+    bool done_ = false;
+};
+
+// A ping on `raw`'s connection, so the server knows whose it is.
+void ping_on(RawPeer& raw) {
+    raw.send(net::encode_request({1, net::PingRequest{}, {}}));
+    std::vector<std::string> storage;
+    auto pong = raw.receive(storage);
+    REQUIRE(pong.has_value());
+    REQUIRE(std::holds_alternative<net::PongReply>(pong->body));
+}
 
 Result<net::UploadResult> publish_model(test::ServerFixture& server, const test::Peer& peer,
                                         const std::filesystem::path& model_dir) {
@@ -384,6 +525,7 @@ struct TransferServer {
     test::Peer viewer = server.add_peer("viewer", coord::Role::kClient);
     coord::Registry registry{coord::StorePaths{server.store()}.models()};
     coord::TransferService transfers{registry, 2};
+    std::atomic<int> transfers_started{0};  // calls of the server's TransferHandler
     // A latch in the transfer's step check (TransferControl::interrupted runs after every
     // diffusion step), for a test that hangs up mid-transfer. When the check numbered `pause_at`
     // comes, the transfer waits there until the server has cancelled it (the client's
@@ -434,6 +576,7 @@ struct TransferServer {
                 latched.interrupted = [this, inner = control.interrupted]() {
                     return step_check(inner);
                 };
+                ++transfers_started;
                 return transfers.run(request, bvh, from, to, latched);
             },
             /*workers=*/1, /*transfer_queue=*/4);
@@ -478,11 +621,68 @@ TEST_CASE("security: a motion over the frame or duration limit is refused naming
     auto fine = client.call(stomp_to_stomp(2), test::walk_bvh(150), 60s, false);
     REQUIRE(fine.ok());
     REQUIRE(t.server.stop().ok());
+    // The two over the limits were refused as requests; only the third became a transfer.
     auto replies = transfer_replies(t.server);
-    REQUIRE(replies.size() == 3);
-    CHECK(replies[0].entry.detail.at("error").as_string() == "invalid_argument");
-    CHECK(replies[1].entry.detail.at("error").as_string() == "invalid_argument");
-    CHECK(replies[2].entry.decision == "sent");
+    REQUIRE(replies.size() == 1);
+    CHECK(replies[0].entry.decision == "sent");
+}
+
+namespace {
+
+// A BVH text with the header of a `header_frames`-frame walk and `lines` frame lines that are
+// not numbers: parsing it fails at its first frame, reading its header and counting its lines
+// does not.
+std::string unparsable_frames(int header_frames, int lines) {
+    std::string text = test::walk_bvh(header_frames);
+    const size_t at = text.find("Frame Time:");
+    REQUIRE(at != std::string::npos);
+    text.resize(text.find('\n', at) + 1);
+    for (int i = 0; i < lines; ++i) text += "not a frame\n";
+    return text;
+}
+
+}  // namespace
+
+TEST_CASE("security: a motion over a limit is refused before it is parsed, queued or run",
+          "[coordinator][security][limits]") {
+    TransferServer t([](coord::ServerOptions& options) {
+        options.limits.max_transfer_frames = 200;
+        options.limits.max_motion_seconds = 60;
+    });
+    auto client = t.server.client(t.viewer);
+    // Refused naming the limit, not the first frame line the parser would have choked on.
+    auto frames = client.call(stomp_to_stomp(2), unparsable_frames(150, 300), 30s, false);
+    REQUIRE_FALSE(frames.ok());
+    CHECK(frames.status().code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(frames.status().message(), Catch::Contains("max_transfer_frames = 200") &&
+                                              Catch::Contains("300 frames at 30.0 fps"));
+    auto seconds = client.call(stomp_to_stomp(2), unparsable_frames(150, 2000), 30s, false);
+    REQUIRE_FALSE(seconds.ok());
+    CHECK_THAT(seconds.status().message(), Catch::Contains("max_motion_seconds = 60.0 s"));
+    // On the server's loop: no transfer was handed to a worker, no model loaded.
+    CHECK(t.transfers_started == 0);
+    CHECK(t.transfers.cache().size() == 0);
+    // The service itself (what a remote worker runs) refuses it before parsing or loading too.
+    auto entries = t.registry.scan();
+    REQUIRE(entries.ok());
+    REQUIRE(entries->size() == 1);
+    coord::TransferControl control;
+    control.max_transfer_frames = 200;
+    auto direct = t.transfers.run(stomp_to_stomp(2), unparsable_frames(150, 300), entries->at(0),
+                                  entries->at(0), control);
+    REQUIRE_FALSE(direct.ok());
+    CHECK_THAT(direct.status().message(), Catch::Contains("max_transfer_frames = 200"));
+    CHECK(t.transfers.cache().size() == 0);
+    REQUIRE(t.server.stop().ok());
+    int refused = 0;
+    for (const audit::Record& r : records(t.server)) {
+        CHECK(r.entry.kind != "transfer-reply");
+        if (r.entry.kind != "transfer") continue;
+        CHECK(r.entry.decision == "refused");
+        CHECK_THAT(r.entry.reason, Catch::Contains("max_"));
+        ++refused;
+    }
+    CHECK(refused == 2);
 }
 
 TEST_CASE("security: a transfer past its deadline stops with a timeout naming the limit",
@@ -567,7 +767,7 @@ TEST_CASE("security: a message over the byte cap is refused and its connection d
     REQUIRE(server.stop().ok());
 }
 
-TEST_CASE("security: connections beyond the per-key limit are refused and closed",
+TEST_CASE("security: a key's connections count from the handshake, silent ones too",
           "[coordinator][security][limits]") {
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
@@ -575,27 +775,68 @@ TEST_CASE("security: connections beyond the per-key limit are refused and closed
         options.limits.max_connections_per_key = 2;
     };
     server.start();
-    std::vector<std::unique_ptr<RawPeer>> peers;
-    std::vector<std::string> storage;
-    for (int i = 0; i < 3; ++i) {
-        peers.push_back(std::make_unique<RawPeer>(site, server));
-        peers.back()->send(
-            net::encode_request({static_cast<uint64_t>(i + 1), net::PingRequest{}, {}}));
-        auto reply = peers.back()->receive(storage);
-        REQUIRE(reply.has_value());
-        if (i < 2) {
-            CHECK(std::holds_alternative<net::PongReply>(reply->body));
-        } else {
-            const auto* error = std::get_if<net::ErrorReply>(&reply->body);
-            REQUIRE(error != nullptr);
-            CHECK_THAT(error->message, Catch::Contains("max_connections_per_key = 2"));
-            CHECK(peers.back()->wait_event(ZMQ_EVENT_DISCONNECTED, 10s));
-        }
+    // Two connections that finish their handshake and never send a message.
+    std::vector<std::unique_ptr<RawPeer>> silent;
+    for (int i = 0; i < 2; ++i) {
+        silent.push_back(std::make_unique<RawPeer>(site, server));
+        REQUIRE(silent.back()->wait_event(ZMQ_EVENT_HANDSHAKE_SUCCEEDED, 30s));
     }
-    // Once one of the two hangs up, another connection is admitted.
-    peers[0].reset();
-    std::this_thread::sleep_for(300ms);  // the server learns of it from its monitor
-    REQUIRE(server.client(site).ping().ok());
+    // The third handshake of the key is refused for now (ZAP 300), before it can send anything.
+    auto third = std::make_unique<RawPeer>(site, server);
+    uint32_t zap_status = 0;
+    REQUIRE(third->wait_event(ZMQ_EVENT_HANDSHAKE_FAILED_AUTH, 30s, &zap_status));
+    CHECK(zap_status == 300);
+    // The protocol client says which limit it met.
+    auto refused = server.client(site).ping();
+    REQUIRE_FALSE(refused.ok());
+    CHECK(refused.status().code() == StatusCode::kUnavailable);
+    CHECK_THAT(refused.status().message(), Catch::Contains("max_connections_per_key"));
+    // The two work.
+    std::vector<std::string> storage;
+    for (size_t i = 0; i < silent.size(); ++i) {
+        silent[i]->send(net::encode_request({i + 1, net::PingRequest{}, {}}));
+        auto pong = silent[i]->receive(storage);
+        REQUIRE(pong.has_value());
+        CHECK(std::holds_alternative<net::PongReply>(pong->body));
+    }
+    // Once one hangs up, the third (libzmq retries its handshake) gets in.
+    silent[0].reset();
+    REQUIRE(third->wait_event(ZMQ_EVENT_HANDSHAKE_SUCCEEDED, 30s));
+    third->send(net::encode_request({9, net::PingRequest{}, {}}));
+    auto pong = third->receive(storage);
+    REQUIRE(pong.has_value());
+    CHECK(std::holds_alternative<net::PongReply>(pong->body));
+    third.reset();
+    silent.clear();
+    REQUIRE(server.stop().ok());
+    // The refused handshakes cost no record each: they are in the summary, by reason.
+    bool summarized = false;
+    for (const audit::Record& r : records(server)) {
+        if (r.entry.kind != "connect") continue;
+        const json::Object& reasons = r.entry.detail.at("reasons").as_object();
+        summarized |= reasons.find("max_connections_per_key") != reasons.end();
+    }
+    CHECK(summarized);
+}
+
+TEST_CASE("security: a connection that delivers no message is closed and stops counting",
+          "[coordinator][security][limits]") {
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    server.start_options = [](coord::ServerOptions& options) {
+        options.limits.max_connections_per_key = 1;
+        options.limits.first_message_timeout = std::chrono::milliseconds(200);
+    };
+    server.start();
+    RawPeer silent(site, server, "", /*reconnect=*/false);
+    REQUIRE(silent.wait_event(ZMQ_EVENT_HANDSHAKE_SUCCEEDED, 30s));
+    // Closed by the server: this side never closes it.
+    REQUIRE(silent.wait_event(ZMQ_EVENT_DISCONNECTED, 30s));
+    // Its admission went with it, so the key's one connection may be another (refused while
+    // the admission still counts, libzmq retries the handshake until it does not).
+    RawPeer next(site, server);
+    REQUIRE(next.wait_event(ZMQ_EVENT_HANDSHAKE_SUCCEEDED, 30s));
+    ping_on(next);
     REQUIRE(server.stop().ok());
 }
 
@@ -807,15 +1048,6 @@ const std::string& send_64_frames_of_8_mib(RawPeer& raw) {
     return kFrame;
 }
 
-// A ping on `raw`'s connection, so the server knows whose it is.
-void ping_on(RawPeer& raw) {
-    raw.send(net::encode_request({1, net::PingRequest{}, {}}));
-    std::vector<std::string> storage;
-    auto pong = raw.receive(storage);
-    REQUIRE(pong.has_value());
-    REQUIRE(std::holds_alternative<net::PongReply>(pong->body));
-}
-
 }  // namespace
 
 TEST_CASE(
@@ -856,17 +1088,23 @@ TEST_CASE("security: a message larger than max_unread_bytes is cut off before it
         options.limits.max_unread_bytes = 1u << 20;
     };
     server.start();
-    RawPeer raw(site, server);
+    // The 512 MiB message goes through a relay that passes 32 MiB of it: it can never be whole
+    // at the server, which cannot refuse it as a whole message; only the bound on unread bytes
+    // can end the connection, at whatever turn of the server's loop looks first (no race: the
+    // server has all the time it needs, nothing more arrives).
+    constexpr uint64_t kPassed = 32u << 20;
+    CappedRelay relay(server.endpoint(), kPassed);
+    RawPeer raw(site, server, relay.endpoint(), /*reconnect=*/false);
     ping_on(raw);
     send_64_frames_of_8_mib(raw);
-    CHECK(raw.wait_event(ZMQ_EVENT_DISCONNECTED, 120s));
+    REQUIRE(relay.wait_done(120s));  // a guard: only a server that never cuts gets there
+    CHECK(relay.server_closed());
+    CHECK(relay.forwarded() <= kPassed);
+    CHECK(raw.wait_event(ZMQ_EVENT_DISCONNECTED, 30s));
     // Whole messages up to the bound still pass on a new connection.
     auto client = server.client(site);
     REQUIRE(client.ping().ok());
     REQUIRE(server.stop().ok());
-    // Cut at 1 MiB and one look of the loop (at most 10 ms while a message arrives): of its
-    // 512 MiB, the server never had the whole (libzmq would have handed it over, refused as
-    // "malformed"). Holds unless the loop thread sat unscheduled while 511 MiB arrived.
     bool cut = false;
     bool refused_whole = false;
     for (const audit::Record& r : records(server)) {
@@ -874,7 +1112,9 @@ TEST_CASE("security: a message larger than max_unread_bytes is cut off before it
             r.entry.peer == "clinic-a") {
             cut = true;
             CHECK_THAT(r.entry.reason, Catch::Contains("max_unread_bytes = 1048576"));
-            CHECK(r.entry.size < (256ull << 20));
+            // Unread bytes as the server counted them: more than the bound, at most what passed.
+            CHECK(r.entry.size > (1u << 20));
+            CHECK(r.entry.size <= kPassed);
         }
         refused_whole |= r.entry.kind == "malformed";
     }
