@@ -137,20 +137,45 @@ public:
         std::chrono::milliseconds delay = options_.reconnect_initial;
         while (!should_stop_()) {
             connect();
-            const bool heard = serve();  // until the link is dead or we stop
-            abandon_job();
+            const Link link = serve();  // until the link is dead, the broker ends it, or we stop
+            const std::optional<std::string> abandoned = abandon_job();
             close_socket();
             if (should_stop_()) break;
-            if (heard) delay = options_.reconnect_initial;
-            spdlog::warn(
-                "worker: no word from the coordinator at {} for {} heartbeats; "
-                "reconnecting in {} ms",
-                options_.endpoint, options_.liveness, delay.count());
+            if (link.told_to_disconnect && link.heard_before) {
+                // The broker ended a connection that worked (it cancelled our job: its client
+                // went away; or it lost track of us): say READY again at once.
+                if (abandoned) {
+                    spdlog::info(
+                        "worker: the coordinator said DISCONNECT while job {} ran (how MDP cancels "
+                        "a job: its client went away, or the coordinator is stopping); job "
+                        "abandoned, connecting again now",
+                        *abandoned);
+                } else {
+                    spdlog::info(
+                        "worker: the coordinator said DISCONNECT (it no longer counts this "
+                        "worker as ready); connecting again now");
+                }
+                delay = options_.reconnect_initial;
+                continue;
+            }
+            if (link.told_to_disconnect) {
+                // DISCONNECT as the only answer to READY: the broker refuses us; back off.
+                spdlog::warn(
+                    "worker: the coordinator at {} answered READY with DISCONNECT (is this key "
+                    "registered with --role worker? see its audit log); reconnecting in {} ms",
+                    options_.endpoint, delay.count());
+            } else {
+                if (link.heard_before) delay = options_.reconnect_initial;
+                spdlog::warn(
+                    "worker: no word from the coordinator at {} for {} heartbeats; "
+                    "reconnecting in {} ms",
+                    options_.endpoint, options_.liveness, delay.count());
+            }
             for (auto waited = std::chrono::milliseconds(0); waited < delay && !should_stop_();
                  waited += std::chrono::milliseconds(50)) {
                 std::this_thread::sleep_for(std::chrono::milliseconds(50));
             }
-            if (!heard) delay = std::min(delay * 2, options_.reconnect_max);
+            if (!link.heard_before) delay = std::min(delay * 2, options_.reconnect_max);
         }
         return {};
     }
@@ -205,8 +230,15 @@ private:
         return frames;
     }
 
-    // Serves one connection. Returns whether anything was heard on it.
-    bool serve() {
+    // How a connection ended.
+    struct Link {
+        bool heard_before = false;        // something came before its end (a job, a heartbeat)
+        bool told_to_disconnect = false;  // the broker said DISCONNECT (else: silence or stop)
+    };
+
+    // Serves one connection until the broker says DISCONNECT, goes silent, or we stop.
+    Link serve() {
+        Link link;
         bool heard = false;
         auto last_heard = Clock::now();
         heartbeat_at_ = Clock::now() + options_.heartbeat_interval;
@@ -221,9 +253,13 @@ private:
             }
             if (items[0].revents & ZMQ_POLLIN) {
                 while (std::optional<std::vector<zmq::message_t>> frames = receive()) {
-                    heard = true;
                     last_heard = Clock::now();
-                    if (!handle(*frames)) return heard;
+                    if (!handle(*frames)) {
+                        link.heard_before = heard || job_ != nullptr;
+                        link.told_to_disconnect = true;
+                        return link;
+                    }
+                    heard = true;
                 }
             }
             if (job_ && job_->result.valid() &&
@@ -232,12 +268,16 @@ private:
                 finish(body);
             }
             const auto now = Clock::now();
-            if (now - last_heard > silence) return heard;
+            if (now - last_heard > silence) {
+                link.heard_before = heard;
+                return link;
+            }
             if (now >= heartbeat_at_) send_command(mdp::Command::kHeartbeat);
         }
-        abandon_job();
+        (void)abandon_job();
         send_command(mdp::Command::kDisconnect);
-        return heard;
+        link.heard_before = heard;
+        return link;
     }
 
     // False when the connection must be replaced (DISCONNECT).
@@ -262,8 +302,7 @@ private:
                 on_request(message);
                 return true;
             case mdp::Command::kDisconnect:
-                spdlog::info("worker: the coordinator said DISCONNECT");
-                return false;
+                return false;  // run() says what it means
             case mdp::Command::kHeartbeat:
                 return true;
             default:
@@ -417,13 +456,16 @@ private:
         job_.reset();
     }
 
-    // The coordinator is gone (or we stop): the job is its to re-queue; ours stops at its next
-    // diffusion step and its result is dropped.
-    void abandon_job() {
-        if (!job_) return;
+    // The coordinator is gone, told us to go, or we stop: the job is its to re-queue or answer;
+    // ours stops at its next diffusion step and its result is dropped. Returns the abandoned
+    // job's token, if there was one.
+    std::optional<std::string> abandon_job() {
+        if (!job_) return std::nullopt;
         job_->abandon->store(true);
         if (job_->result.valid()) job_->result.wait();
+        std::string token = job_->token;
         job_.reset();
+        return token;
     }
 
     const WorkerOptions& options_;

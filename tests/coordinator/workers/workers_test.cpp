@@ -3,20 +3,29 @@
 // `kill -9` of a worker mid-transfer still returns the local transfer's bytes, unregistered and
 // revoked worker keys never get a job, and a model whose digest does not match is refused.
 #include <signal.h>
+#include <spdlog/sinks/ringbuffer_sink.h>
+#include <spdlog/spdlog.h>
 
+#include <algorithm>
+#include <atomic>
 #include <catch2/catch.hpp>
 #include <future>
 #include <thread>
+#include <zmq.hpp>
 
 #include "common/audit/audit_log.h"
 #include "common/bundle/bundle_check.h"
 #include "common/net/identity.h"
+#include "common/net/transport.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
+#include "coordinator/server/bundle_validation.h"
 #include "coordinator/store/store.h"
 #include "coordinator/worker/worker.h"
 #include "tests/coordinator/federation/process.h"
+#include "tests/coordinator/federation/server_fixture.h"
+#include "tests/coordinator/federation/signed_bundles.h"
 #include "tests/coordinator/federation/walk_models.h"
 #include "tests/test_support.h"
 
@@ -482,4 +491,139 @@ TEST_CASE("workers: the model cache keeps only a bundle whose digest and signatu
     CHECK(coord::is_cached(cache, wanted));
     CHECK_FALSE(coord::is_cached(cache, elsewhere));
     CHECK(read_text(cache / "glide" / "1" / "weights.safetensors") == *weights);
+}
+
+namespace {
+
+// The default logger's lines at info and above while this lives (the worker's and the
+// server's, all in this process). Made before any thread logs, gone after they stopped.
+class CapturedLog {
+public:
+    CapturedLog()
+        : sink_(std::make_shared<spdlog::sinks::ringbuffer_sink_mt>(4096)),
+          level_(spdlog::default_logger()->level()) {
+        spdlog::default_logger()->sinks().push_back(sink_);
+        spdlog::default_logger()->set_level(spdlog::level::info);
+    }
+    ~CapturedLog() {
+        auto& sinks = spdlog::default_logger()->sinks();
+        sinks.erase(std::remove(sinks.begin(), sinks.end(), sink_), sinks.end());
+        spdlog::default_logger()->set_level(level_);
+    }
+    CapturedLog(const CapturedLog&) = delete;
+    CapturedLog& operator=(const CapturedLog&) = delete;
+    std::string text() const {
+        std::string out;
+        for (const std::string& line : sink_->last_formatted()) out += line;
+        return out;
+    }
+
+private:
+    std::shared_ptr<spdlog::sinks::ringbuffer_sink_mt> sink_;
+    spdlog::level::level_enum level_;
+};
+
+std::vector<audit::Record> store_records(const test::ServerFixture& server) {
+    auto report = audit::verify_log(coord::StorePaths{server.store()}.audit_log(), true);
+    REQUIRE(report.ok());
+    return report->parsed;
+}
+
+// The first record after `after_seq` that `match` accepts, waiting up to 60 s (a guard: what
+// is waited for comes within seconds).
+std::optional<audit::Record> wait_for(const test::ServerFixture& server, int64_t after_seq,
+                                      const std::function<bool(const audit::Record&)>& match) {
+    for (auto guard = std::chrono::steady_clock::now() + 60s;
+         std::chrono::steady_clock::now() < guard; std::this_thread::sleep_for(20ms)) {
+        for (const audit::Record& r : store_records(server)) {
+            if (r.seq > after_seq && match(r)) return r;
+        }
+    }
+    return std::nullopt;
+}
+
+}  // namespace
+
+TEST_CASE("workers: told DISCONNECT for a cancelled job, a worker rejoins at once and says why",
+          "[coordinator][workers]") {
+    test::TempDir dir;
+    CapturedLog log;
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    auto viewer = server.add_peer("viewer", coord::Role::kClient);
+    auto w1 = server.add_peer("w1", coord::Role::kWorker);
+    server.start(coord::make_bundle_validator());
+    test::write_walk_model(dir / "stomp", "stomp", 1);
+    {
+        auto manifest = util::read_file(dir / "stomp" / "manifest.json", 1 << 20);
+        auto weights = util::read_file(dir / "stomp" / "weights.safetensors", 1 << 30);
+        REQUIRE(manifest.ok());
+        REQUIRE(weights.ok());
+        auto b = bundle::sign_bundle(*manifest, *weights, site.identity.signing_secret,
+                                     site.identity.public_identity.signing_key, site.name,
+                                     test::g_next_published_at += 1000);
+        REQUIRE(b.ok());
+        REQUIRE(
+            test::publish_bundle(
+                server, site, test::SignedBundle{b->style, b->manifest, b->signature, b->weights})
+                .ok());
+    }
+
+    // A worker whose reconnect delay is an hour: it can only be back in time if it rejoins at
+    // once.
+    coord::WorkerOptions options;
+    options.endpoint = server.endpoint();
+    options.identity = w1.identity;
+    options.coordinator_curve_public = server.coordinator_key().curve_public;
+    options.cache = dir / "cache";
+    options.reconnect_initial = std::chrono::hours(1);
+    options.reconnect_max = std::chrono::hours(1);
+    std::atomic<bool> stop{false};
+    std::thread worker([&] { (void)coord::run_worker(options, [&] { return stop.load(); }); });
+    auto is_ready = [](const audit::Record& r) {
+        return r.entry.kind == "worker-ready" && r.entry.peer == "w1";
+    };
+    auto ready = wait_for(server, 0, is_ready);
+    REQUIRE(ready.has_value());
+
+    // A client asks for a long transfer and hangs up once the worker has it.
+    {
+        zmq::context_t context(1);
+        zmq::socket_t dealer(context, zmq::socket_type::dealer);
+        net::ClientOptions client;
+        client.endpoint = server.endpoint();
+        client.identity = viewer.identity;
+        client.coordinator_curve_public = server.coordinator_key().curve_public;
+        net::configure_dealer(dealer, client);
+        dealer.set(zmq::sockopt::immediate, 0);  // queue the request until connected
+        dealer.set(zmq::sockopt::linger, 0);
+        dealer.connect(server.endpoint());
+        net::TransferRequest request;
+        request.from_style = "stomp";
+        request.to_style = "stomp";
+        request.method = "vanilla";
+        request.steps = 1000;
+        std::vector<std::string> frames = net::encode_request({1, request, test::walk_bvh(300)});
+        for (size_t i = 0; i < frames.size(); ++i) {
+            dealer.send(zmq::buffer(frames[i]),
+                        i + 1 < frames.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
+        }
+        auto handed = wait_for(server, ready->seq, [](const audit::Record& r) {
+            return r.entry.kind == "worker-request" && r.entry.peer == "w1";
+        });
+        REQUIRE(handed.has_value());
+        ready = handed;
+    }  // the client's connection closes here
+
+    // The broker cancels the job and says DISCONNECT; the worker abandons it and is READY again.
+    auto ready_again = wait_for(server, ready->seq, is_ready);
+    CHECK(ready_again.has_value());
+    stop = true;
+    worker.join();
+    REQUIRE(server.stop().ok());
+    const std::string text = log.text();
+    INFO(text);
+    CHECK_THAT(text, Catch::Contains("said DISCONNECT while job") &&
+                         Catch::Contains("connecting again now"));
+    CHECK_THAT(text, !Catch::Contains("no word from the coordinator"));
 }
