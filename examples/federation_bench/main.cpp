@@ -21,6 +21,7 @@
 #include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <torch/torch.h>
 #include <zmq.h>
@@ -29,6 +30,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -44,6 +46,7 @@
 #include "common/motion/dataset.h"
 #include "common/net/uploader.h"
 #include "common/util/cli.h"
+#include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "common/util/log.h"
@@ -211,6 +214,22 @@ struct RawDealer {
         return std::string();
     }
 };
+
+// CPU time this process has used so far (user + system, all threads), ms.
+double process_cpu_ms() {
+    struct rusage usage {};
+    ::getrusage(RUSAGE_SELF, &usage);
+    auto ms = [](const timeval& t) {
+        return static_cast<double>(t.tv_sec) * 1000.0 + static_cast<double>(t.tv_usec) / 1000.0;
+    };
+    return ms(usage.ru_utime) + ms(usage.ru_stime);
+}
+
+// The machine's 1-minute load average (the bench shares its cores).
+double load_average() {
+    double load[1] = {0.0};
+    return ::getloadavg(load, 1) == 1 ? load[0] : -1.0;
+}
 
 double median(std::vector<double> values) {
     std::sort(values.begin(), values.end());
@@ -408,6 +427,8 @@ Status run(const Config& config) {
     options.store = store_dir;
     options.bind = "tcp://127.0.0.1:0";
     options.config.workers = config.workers >= 0 ? config.threads : 1;
+    // --attack's "many_frames" motion is over this and within max_motion_seconds.
+    if (config.attack) options.limits.max_transfer_frames = 4500;
     coord::Registry registry(store.models());
     coord::TransferService transfers(registry, 4);
     SB_ASSIGN_OR_RETURN(
@@ -553,23 +574,55 @@ Status run(const Config& config) {
         request.from_style = "neutral";
         request.to_style = "proud";
         request.method = "vanilla";
-        // ---- a motion over the length limit ----
-        {
+        // ---- motions over the length and the frame limit ----
+        // Each on a connection that is up (its handshake is timed apart), so the round trip is
+        // the upload and the refusal; CPU time is this process's (client and server).
+        auto over_limit = [&](const std::string& name, int frames, double fps,
+                              const net::TransferRequest& asked) -> Status {
             synth::WalkOptions walk_options;
             walk_options.seed = 9;
-            walk_options.frames = 9600;  // 320 s at 30 fps
+            walk_options.frames = frames;
+            walk_options.fps = fps;
             SB_ASSIGN_OR_RETURN(synth::Walk walk, synth::generate_walk(walk_options));
             SB_ASSIGN_OR_RETURN(std::string bvh, motion::format_bvh(walk.motion));
+            json::Object o;
+            o["frames"] = frames;
+            o["fps"] = fps;
+            o["bvh_bytes"] = static_cast<int64_t>(bvh.size());
+            {
+                auto start = Clock::now();
+                SB_ASSIGN_OR_RETURN(motion::Motion parsed, motion::parse_bvh(bvh, "walk"));
+                o["local_parse_ms"] = seconds_since(start) * 1000.0;
+                start = Clock::now();
+                SB_RETURN_IF_ERROR(motion::resample(parsed, 30.0).status());
+                o["local_resample_ms"] = seconds_since(start) * 1000.0;
+                start = Clock::now();
+                (void)util::sha256_hex(bvh);
+                o["local_sha256_ms"] = seconds_since(start) * 1000.0;
+            }
             net::Client client(client_for(viewer));
             auto start = Clock::now();
-            auto reply = client.call(request, bvh, std::chrono::seconds(30), false);
-            json::Object o;
-            o["frames"] = walk_options.frames;
-            o["bvh_bytes"] = static_cast<int64_t>(bvh.size());
-            o["refusal"] = reply.ok() ? std::string("(accepted)") : reply.status().message();
+            SB_RETURN_IF_ERROR(client.ping().status());
+            o["connect_and_ping_ms"] = seconds_since(start) * 1000.0;
+            const double cpu_before = process_cpu_ms();
+            start = Clock::now();
+            auto reply = client.call(asked, bvh, std::chrono::seconds(30), false);
             o["round_trip_ms"] = seconds_since(start) * 1000.0;
-            report["long_motion"] = std::move(o);
-        }
+            o["round_trip_cpu_ms"] = process_cpu_ms() - cpu_before;
+            o["refusal"] = reply.ok() ? std::string("(accepted)") : reply.status().message();
+            o["load_average_1min"] = load_average();
+            report[name] = std::move(o);
+            return {};
+        };
+        // The floor: the same upload refused before its motion is looked at (no such style).
+        net::TransferRequest unknown = request;
+        unknown.to_style = "no-such-style";
+        SB_RETURN_IF_ERROR(over_limit("unknown_style", 9600, 30.0, unknown));
+        // 320 s at 30 fps: over max_motion_seconds (300 s).
+        SB_RETURN_IF_ERROR(over_limit("long_motion", 9600, 30.0, request));
+        // 175 s at 40 fps: within max_motion_seconds, 5250 frames once resampled to the models'
+        // 30 fps; over max_transfer_frames, which this bench's server sets to 4500.
+        SB_RETURN_IF_ERROR(over_limit("many_frames", 7000, 40.0, request));
         // ---- a client that disconnects mid-transfer ----
         {
             synth::WalkOptions walk_options;
