@@ -127,7 +127,7 @@ void ZapHandler::run() {
             }
         }
         bool allow = decision.allow && !decision.user_id.empty();
-        const char* status = allow ? "200" : decision.temporary ? "300" : "400";
+        const char* status = allow ? "200" : decision.temporary ? "500" : "400";
         const char* text = allow                ? "OK"
                            : decision.temporary ? "too many connections of this key"
                                                 : "key not allowed";
@@ -336,10 +336,10 @@ std::optional<Client::LinkChange> Client::read_event(uint32_t& value) {
 }
 
 Status Client::key_refused(uint32_t zap_status) const {
-    if (zap_status == kZapStatusTemporary) {
+    if (zap_status == kZapStatusBusy) {
         return Status::unavailable(
             "coordinator at " + options_.endpoint +
-            " refused this connection for now (ZAP status 300): this key already has as many "
+            " refused this connection for now (ZAP status 500): this key already has as many "
             "connections open as the coordinator allows (max_connections_per_key); close one "
             "and try again");
     }

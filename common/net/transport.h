@@ -52,11 +52,12 @@ struct ZapDecision {
     bool allow = false;
     std::string user_id;  // becomes the "User-Id" of every message on that connection
     std::string reason;   // for logs when refused (the client only sees the status)
-    // Refused for now, not for the key (ZAP status 300 instead of 400): a registered key at its
-    // connection limit. The client sees the status in its HANDSHAKE_FAILED_AUTH event.
+    // Refused for now, not for the key: a registered key at its connection limit. Sent as ZAP
+    // status 500, not RFC 27's 300 (temporary): for 300 libzmq closes the connection without an
+    // ERROR, so the client could not tell why; for 500 its HANDSHAKE_FAILED_AUTH event says 500.
     bool temporary = false;
 };
-constexpr uint32_t kZapStatusTemporary = 300;  // what a client sees for ZapDecision::temporary
+constexpr uint32_t kZapStatusBusy = 500;  // what a client sees for ZapDecision::temporary
 
 // Answers ZAP requests on kZapEndpoint in its own thread with `policy`, which must be
 // thread-safe (it runs on the ZAP thread). Anything but a well-formed CURVE request is refused.

@@ -34,7 +34,7 @@ struct ServerLimits {
     uint64_t max_unread_bytes_total = 256ull << 20;  // bytes (256 MiB)
     // Open connections one key may have, counted from the moment ZAP admits the handshake
     // (connection_ledger.h): a further handshake of that key is refused for now (ZAP status
-    // 300; the client says max_connections_per_key).
+    // 500; the client says max_connections_per_key).
     int max_connections_per_key = 4;  // connections
     // An accepted connection that has delivered no whole message this long after it was
     // accepted is shut down (so a handshake that never sends stops counting against its key).

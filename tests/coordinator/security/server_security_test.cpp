@@ -781,11 +781,11 @@ TEST_CASE("security: a key's connections count from the handshake, silent ones t
         silent.push_back(std::make_unique<RawPeer>(site, server));
         REQUIRE(silent.back()->wait_event(ZMQ_EVENT_HANDSHAKE_SUCCEEDED, 30s));
     }
-    // The third handshake of the key is refused for now (ZAP 300), before it can send anything.
+    // The third handshake of the key is refused for now (ZAP 500), before it can send anything.
     auto third = std::make_unique<RawPeer>(site, server);
     uint32_t zap_status = 0;
     REQUIRE(third->wait_event(ZMQ_EVENT_HANDSHAKE_FAILED_AUTH, 30s, &zap_status));
-    CHECK(zap_status == 300);
+    CHECK(zap_status == 500);
     // The protocol client says which limit it met.
     auto refused = server.client(site).ping();
     REQUIRE_FALSE(refused.ok());
