@@ -799,14 +799,18 @@ TEST_CASE("security: a key's connections count from the handshake, silent ones t
         REQUIRE(pong.has_value());
         CHECK(std::holds_alternative<net::PongReply>(pong->body));
     }
-    // Once one hangs up, the third (libzmq retries its handshake) gets in.
-    silent[0].reset();
-    REQUIRE(third->wait_event(ZMQ_EVENT_HANDSHAKE_SUCCEEDED, 30s));
-    third->send(net::encode_request({9, net::PingRequest{}, {}}));
-    auto pong = third->receive(storage);
-    REQUIRE(pong.has_value());
-    CHECK(std::holds_alternative<net::PongReply>(pong->body));
+    // Once one hangs up, a new connection of the key gets in. (libzmq 4.3 does not retry a
+    // handshake the server refused with an ERROR command, so the refused peer stays out; a
+    // client connects anew. The server may see the hang-up after the next handshake: retry.)
     third.reset();
+    silent[0].reset();
+    bool admitted = false;
+    const auto deadline = std::chrono::steady_clock::now() + 30s;
+    while (!admitted && std::chrono::steady_clock::now() < deadline) {
+        admitted = server.client(site).ping().ok();
+        if (!admitted) std::this_thread::sleep_for(50ms);
+    }
+    CHECK(admitted);
     silent.clear();
     REQUIRE(server.stop().ok());
     // The refused handshakes cost no record each: they are in the summary, by reason.
