@@ -1289,14 +1289,22 @@ Result<LengthUnit> parse_length_unit(std::string_view text) {
                                     "1/0.45 inch)");
 }
 
+namespace {
+
+// The whole text's bound, before any line is read.
+Status check_bvh_size(std::string_view text, std::string_view name_for_errors,
+                      const BvhReadOptions& options) {
+    if (text.size() <= options.max_bytes) return {};
+    return Status::invalid_argument(std::string(name_for_errors) + ": " + size_text(text.size()) +
+                                    " is more than the " + size_text(options.max_bytes) +
+                                    " limit for a BVH file (split the take into shorter files)");
+}
+
+}  // namespace
+
 Result<Motion> parse_bvh(std::string_view text, std::string_view name_for_errors,
                          const BvhReadOptions& options, BvhReadInfo* info) {
-    if (text.size() > options.max_bytes) {
-        return Status::invalid_argument(
-            std::string(name_for_errors) + ": " + size_text(text.size()) + " is more than the " +
-            size_text(options.max_bytes) +
-            " limit for a BVH file (split the take into shorter files)");
-    }
+    SB_RETURN_IF_ERROR(check_bvh_size(text, name_for_errors, options));
     TextLines lines(text, options.max_line_bytes);
     Parser parser(lines, name_for_errors, options, info);
     return parser.parse();
@@ -1304,12 +1312,7 @@ Result<Motion> parse_bvh(std::string_view text, std::string_view name_for_errors
 
 Result<BvhHeader> read_bvh_header(std::string_view text, std::string_view name_for_errors,
                                   const BvhReadOptions& options) {
-    if (text.size() > options.max_bytes) {
-        return Status::invalid_argument(
-            std::string(name_for_errors) + ": " + size_text(text.size()) + " is more than the " +
-            size_text(options.max_bytes) +
-            " limit for a BVH file (split the take into shorter files)");
-    }
+    SB_RETURN_IF_ERROR(check_bvh_size(text, name_for_errors, options));
     TextLines lines(text, options.max_line_bytes);
     Parser parser(lines, name_for_errors, options, nullptr);
     return parser.parse_header();
