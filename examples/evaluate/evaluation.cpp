@@ -363,6 +363,14 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
     SB_ASSIGN_OR_RETURN(pair.fmd_body_untransferred,
                         frechet(a.source_body, b.reference_body, 2 * (joints - 1),
                                 "body FMD of untransferred sources"));
+    {
+        const auto& from = classifier.centroids[classifier.index_of(a.stored.style)];
+        const auto& to = classifier.centroids[classifier.index_of(b.stored.style)];
+        std::vector<double> zero(from.size(), 0.0), shift(from.size());
+        for (size_t k = 0; k < from.size(); ++k) shift[k] = to[k] - from[k];
+        pair.posture_shift_cm = 100.0 * mean_joint_distance(shift, zero, joints - 1) *
+                                static_cast<double>(joints - 1) / static_cast<double>(joints);
+    }
     const int64_t n = a.features.size(0);
     std::map<std::string, std::vector<at::Tensor>> transferred;
     std::map<std::string, double> cycle_total;
@@ -785,6 +793,10 @@ json::Value to_json(const EvaluationResult& r) {
     protocol["pose_error_cm"] =
         "paired hip-centred joint distance between each transfer and its source at the "
         "source's salient frames away from KMCG's keyframes, mean over joints and frames";
+    protocol["posture_shift_cm"] =
+        "per pair, the mean joint distance (root included at 0) between the source's and the "
+        "target's reference centroids of the posture classifier: the pose error of a transfer "
+        "that changed nothing but the mean posture to the target's";
     protocol["latent"] =
         "per feature channel over the source model's inverted sources: mean, standard "
         "deviation, lag-1 autocorrelation over frames (white N(0, I): 0, 1, 0)";
@@ -828,6 +840,7 @@ json::Value to_json(const EvaluationResult& r) {
         po["to"] = p.to;
         po["fmd_untransferred"] = p.fmd_untransferred;
         po["fmd_body_untransferred"] = p.fmd_body_untransferred;
+        po["posture_shift_cm"] = p.posture_shift_cm;
         po["latent"] = latent_json(p.latent);
         json::Object methods;
         for (const auto& [name, m] : p.methods) methods[name] = metrics_json(m, r.frames);
@@ -931,6 +944,12 @@ std::string format_checks(const EvaluationResult& r) {
             << verdict(k.mean_accel <= 1.1 * v.mean_accel) << "\n"
             << "  KMCG FPD / vanilla FPD (information): " << fixed(k.fpd / v.fpd, 0, 3)
             << "; unpinned " << fixed(k.fpd_unpinned / v.fpd_unpinned, 0, 3) << "\n";
+        double shift = 0.0;
+        for (const auto& p : r.pairs) shift += p.posture_shift_cm;
+        if (!r.pairs.empty()) shift /= static_cast<double>(r.pairs.size());
+        out << "  pose error of a change of nothing but the mean posture to the target's "
+               "(information): "
+            << fixed(shift, 0, 2) << " cm, mean over pairs\n";
     }
     return out.str();
 }
@@ -1038,7 +1057,8 @@ std::string format_report(const EvaluationResult& r) {
     for (const auto& p : r.pairs) {
         out << "  " << p.from << " -> " << p.to << " (untransferred FMD->target "
             << fixed(p.fmd_untransferred, 0, 2) << ", body "
-            << fixed(p.fmd_body_untransferred, 0, 2) << ")\n";
+            << fixed(p.fmd_body_untransferred, 0, 2) << "; posture shift "
+            << fixed(p.posture_shift_cm, 0, 2) << " cm)\n";
         for (const auto& [name, m] : p.methods) {
             auto closer = [](double t, double s) { return t < s ? "target" : "SOURCE"; };
             char line[320];

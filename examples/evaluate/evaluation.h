@@ -103,6 +103,10 @@ struct PairResult {
     std::string to;
     double fmd_untransferred = 0;  // FMD of the untouched sources to the target's references
     double fmd_body_untransferred = 0;
+    // Mean joint distance (cm, over all joints, the root at 0 as in the pose error) between the
+    // source's and the target's reference mean body-frame postures: the pose error a transfer
+    // that changed nothing but the mean posture to the target's would score.
+    double posture_shift_cm = 0;
     LatentStats latent;                            // of the source model's inversion
     std::map<std::string, MethodMetrics> methods;  // by row name (methods, source, generated)
 };

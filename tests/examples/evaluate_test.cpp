@@ -209,6 +209,14 @@ TEST_CASE(
         CHECK(share >= 0.0);
         CHECK(share <= 1.0);
     }
+    // A pure change of mean posture costs the same each way, and styles that differ in posture
+    // (the synthetic happy walker is upright, the tired one stooped) cost more than nothing.
+    const auto& pairs = root.find("pairs")->as_array();
+    REQUIRE(pairs.size() == 2);
+    const double there = pairs[0].find("posture_shift_cm")->as_double();
+    const double back = pairs[1].find("posture_shift_cm")->as_double();
+    CHECK(there > 0.5);
+    CHECK(back == Approx(there).epsilon(1e-9));
 }
 
 TEST_CASE("evaluate: --steps-sweep reruns every pair at each step count", "[examples]") {
