@@ -27,7 +27,13 @@ Result<MeasurementNoise> parse_measurement_noise(std::string_view name);
 // The defaults of every transfer (the commands' help shows them).
 struct TransferOptions {
     TransferMethod method = TransferMethod::kKmcg;
-    int steps = 50;          // DDIM steps, one grid for inversion and decoding
+    // DDIM steps of the whole grid (one grid for inversion and decoding; with invert_time 400
+    // the transfer runs the 40 % of its levels at or below t = 400 each way). The bridge
+    // converges with finer steps: measured on real walks (docs/transfer-quality.md, tuning
+    // split) FMD to the target 79 / 65 / 61 (vanilla) at 20 / 50 / 100 steps, KMCG 87 / 70 /
+    // 65, posture and pose error alike, joint acceleration 5.50 / 5.28 / 5.20; at 100 steps
+    // (40 levels each way) a transfer costs what the paper's 50-step DDIB to pure noise did.
+    int steps = 100;
     double keyframes = 5.0;  // KMCG keyframes per 150 frames
     int min_gap = 15;        // minimum frames between two keyframes
     double alpha = 0.1;      // KMCG step (alpha / ||r||) grad ||r||^2 at 50 DDIM steps (scaled

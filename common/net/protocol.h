@@ -101,7 +101,7 @@ struct TransferRequest {
     std::string from_style;
     std::string to_style;
     std::string method = "kmcg";  // "vanilla" | "projection" | "kmcg"
-    int64_t steps = 50;           // DDIM steps, [1, 1000]
+    int64_t steps = 100;          // DDIM steps, [1, 1000]; = diffusion::TransferOptions{}.steps
     double keyframes = 5;         // per 150 frames, [0, 1000]
     double alpha = 0.1;           // KMCG step, [0, 1000]; = diffusion::TransferOptions{}.alpha
     int64_t seed = 0;             // >= 0
