@@ -23,6 +23,7 @@
 #include "common/util/json.h"
 #include "site_trainer/commands.h"
 #include "site_trainer/text_format.h"
+#include "site_trainer/train_command.h"
 #include "site_trainer/trainer.h"
 
 namespace sb::site {
@@ -207,9 +208,17 @@ Result<BenchReport> run_bench(const BenchOptions& config) {
     const int64_t clips = config.batch * 2;
     auto features = torch::randn({clips, architecture.frames, architecture.feature_dim});
     auto condition = torch::randn({clips, architecture.frames, architecture.condition_dim});
-    TrainerOptions options;
+    // What `train` runs: its default losses, the position loss's forward kinematics on the
+    // bench skeleton with identity statistics (the random features are its standardized units).
+    TrainerOptions options = train_defaults();
     options.batch = config.batch;
-    Trainer trainer(architecture, options, features, condition);
+    motion::Standardization identity;
+    identity.feature_mean.assign(static_cast<size_t>(layout.feature_dim()), 0.0f);
+    identity.feature_std.assign(static_cast<size_t>(layout.feature_dim()), 1.0f);
+    identity.condition_mean.assign(static_cast<size_t>(layout.condition_dim()), 0.0f);
+    identity.condition_std.assign(static_cast<size_t>(layout.condition_dim()), 1.0f);
+    SB_ASSIGN_OR_RETURN(BodyPositions positions, BodyPositions::make(layout, identity));
+    Trainer trainer(architecture, options, features, condition, {}, positions);
     trainer.step();  // warm-up: allocations, OpenBLAS buffers
     trainer.step();
     const double rss_after_warmup = current_rss_mb();
@@ -233,6 +242,7 @@ Result<BenchReport> run_bench(const BenchOptions& config) {
         dp_options.dp.enabled = true;
         dp_options.dp.noise_multiplier = 1.0;
         dp_options.dp.unit_is_file = false;
+        dp_options.position_weight = 0;  // as train with DP-SGD
         Trainer dp_trainer(architecture, dp_options, features.narrow(0, 0, config.batch),
                            condition.narrow(0, 0, config.batch));
         dp_trainer.step();

@@ -130,6 +130,12 @@ Status write_model(const std::filesystem::path& out, const TrainOptions& config,
 
 }  // namespace
 
+TrainerOptions train_defaults() {
+    TrainerOptions options;
+    options.position_weight = 1.0;
+    return options;
+}
+
 Status TrainOptions::validate() const {
     SB_RETURN_IF_ERROR(model::check_name(style, "--style"));
     SB_RETURN_IF_ERROR(model::preset_config(preset, 1, 1).status());
@@ -143,6 +149,11 @@ Status TrainOptions::validate() const {
                 "DP-SGD needs --dp-epsilon E (the noise is derived) or --dp-noise SIGMA");
         }
         SB_RETURN_IF_ERROR(dp_stats.validate());
+        if (trainer.position_weight > 0) {
+            return Status::invalid_argument(
+                "--position-weight is not available with DP-SGD (its per-unit gradients cover "
+                "the feature loss only)");
+        }
     }
     TrainerOptions checked = trainer;
     checked.dp.noise_multiplier = 1;  // resolved after the data are read
@@ -191,7 +202,12 @@ Result<TrainReport> run_train(const TrainOptions& options) {
                  architecture.condition_dim, config.preset, model::parameter_count(architecture));
 
     if (config.dp_requested) SB_RETURN_IF_ERROR(resolve_dp(config, set));
-    Trainer trainer(architecture, config.trainer, set.features, set.condition, set.clip_files);
+    std::optional<BodyPositions> positions;
+    if (config.trainer.position_weight > 0) {
+        SB_ASSIGN_OR_RETURN(positions, BodyPositions::make(set.layout, set.standardization));
+    }
+    Trainer trainer(architecture, config.trainer, set.features, set.condition, set.clip_files,
+                    std::move(positions));
     SB_RETURN_IF_ERROR(util::ensure_directory(out));
     if (config.resume) {
         SB_RETURN_IF_ERROR(read_checkpoint(checkpoint, trainer));
@@ -329,6 +345,11 @@ int train_command(const std::vector<std::string>& args) {
                     1.0)
         .add_double("--cond-dropout", "P", "condition dropout probability (default 0.25)",
                     &config.trainer.cond_dropout, 0.0, 1.0)
+        .add_double("--position-weight", "W",
+                    "weight of a loss on the predicted body-frame joint positions and their "
+                    "frame-to-frame motion, by forward kinematics, 0 = off (default 1; 0 with "
+                    "DP-SGD, which does not offer it)",
+                    &config.trainer.position_weight, 0.0, 100.0)
         .add_double("--dp-epsilon", "E",
                     "DP-SGD: the (epsilon, delta) budget; without --dp-noise the noise is derived "
                     "to spend it over --steps",
@@ -358,6 +379,9 @@ int train_command(const std::vector<std::string>& args) {
                 config.dp_epsilon > 0 || config.dp_noise > 0 || command.given("--dp-clip") ||
                 command.given("--dp-unit") || command.given("--dp-delta") ||
                 command.given("--dp-noise-draws") || command.given("--dp-stats-noise");
+            if (config.dp_requested && !command.given("--position-weight")) {
+                config.trainer.position_weight = 0;
+            }
             return config.validate();
         },
         [&]() -> Status {

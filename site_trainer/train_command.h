@@ -14,6 +14,11 @@
 // the summary as text or one line of JSON.
 namespace sb::site {
 
+// The trainer options `site_trainer train` starts from: the library's, with the position loss
+// at weight 1 (TrainerOptions::position_weight; measured on real walks, the transfers' FMD to the
+// target fell by a sixth: docs/transfer-quality.md). DP-SGD runs train without it.
+TrainerOptions train_defaults();
+
 struct TrainOptions {
     std::string data_dir;            // directory of the site's .bvh files
     std::string style;               // style name (the name rule)
@@ -25,7 +30,7 @@ struct TrainOptions {
     bool mirror = false;             // also train on each file's left-right mirror image
     int threads = 1;                 // LibTorch intra-op threads
     bool resume = false;             // continue from out_dir's checkpoint
-    TrainerOptions trainer;          // batch, seed, learning rate, condition dropout
+    TrainerOptions trainer = train_defaults();  // batch, seed, learning rate, losses
     // DP-SGD (any of these turns it on); the noise comes from dp_noise or from dp_epsilon.
     double dp_epsilon = 0;         // target / budget; 0 = none
     double dp_noise = 0;           // sigma; 0 = derive from dp_epsilon

@@ -54,6 +54,8 @@ json::Value options_to_json(const TrainerOptions& o) {
     j["ema_decay"] = o.ema_decay;
     j["cond_dropout"] = o.cond_dropout;
     j["velocity_weight"] = o.velocity_weight;
+    // Written only when on, so checkpoints of runs without it read as before.
+    if (o.position_weight > 0) j["position_weight"] = o.position_weight;
     j["seed"] = static_cast<int64_t>(o.seed);
     j["loss_window"] = o.loss_window;
     if (o.dp.enabled) {
@@ -167,6 +169,14 @@ Status TrainerOptions::validate() const {
         return Status::invalid_argument("condition dropout must be in [0, 1]");
     }
     if (!(velocity_weight >= 0)) return Status::invalid_argument("velocity weight must be >= 0");
+    if (!(position_weight >= 0 && position_weight <= 100)) {
+        return Status::invalid_argument("position weight must be in [0, 100]");
+    }
+    if (position_weight > 0 && dp.enabled) {
+        return Status::invalid_argument(
+            "the position loss is not available with DP-SGD (its per-unit gradients cover the "
+            "feature loss only): drop --position-weight or the --dp-* options");
+    }
     if (loss_window < 1 || loss_window > 1000)
         return Status::invalid_argument("loss window must be in [1, 1000]");
     if (seed > (uint64_t{1} << 53)) return Status::invalid_argument("--seed must be at most 2^53");
@@ -178,13 +188,17 @@ at::Tensor condition_keep_mask(int64_t batch, double drop_probability) {
 }
 
 Trainer::Trainer(const model::DenoiserConfig& config, const TrainerOptions& options,
-                 at::Tensor features, at::Tensor condition, std::vector<int64_t> clip_units)
+                 at::Tensor features, at::Tensor condition, std::vector<int64_t> clip_units,
+                 std::optional<BodyPositions> positions)
     : config_(config),
       options_(options),
       features_(std::move(features)),
-      condition_(std::move(condition)) {
+      condition_(std::move(condition)),
+      positions_(std::move(positions)) {
     Status valid = options.validate();
     TORCH_CHECK(valid.ok(), valid.message());
+    TORCH_CHECK(options.position_weight == 0 || positions_.has_value(),
+                "a position weight needs the training set's BodyPositions");
     TORCH_CHECK(features_.dim() == 3 && features_.size(1) == config.frames &&
                     features_.size(2) == config.feature_dim && features_.size(0) >= 1,
                 "training features must be [N, ", config.frames, ", ", config.feature_dim,
@@ -283,6 +297,18 @@ StepLoss Trainer::step() {
     auto velocity = [](const at::Tensor& x) { return x.slice(1, 1) - x.slice(1, 0, -1); };
     at::Tensor velocity_loss = torch::mse_loss(velocity(predicted), velocity(x0));
     at::Tensor loss = x0_loss + options_.velocity_weight * velocity_loss;
+    at::Tensor position_loss;
+    if (options_.position_weight > 0) {
+        at::Tensor target;
+        {
+            torch::NoGradGuard no_grad;
+            target = (*positions_)(x0) / kPositionLossUnit;
+        }
+        const at::Tensor body = (*positions_)(predicted) / kPositionLossUnit;
+        position_loss =
+            torch::mse_loss(body, target) + torch::mse_loss(velocity(body), velocity(target));
+        loss = loss + options_.position_weight * position_loss;
+    }
 
     optimizer_->zero_grad();
     loss.backward();
@@ -294,7 +320,8 @@ StepLoss Trainer::step() {
     update_ema();
     ++steps_done_;
 
-    StepLoss result{loss.item<double>(), x0_loss.item<double>(), velocity_loss.item<double>()};
+    StepLoss result{loss.item<double>(), x0_loss.item<double>(), velocity_loss.item<double>(),
+                    position_loss.defined() ? position_loss.item<double>() : 0.0};
     record_loss(result);
     return result;
 }

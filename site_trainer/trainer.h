@@ -19,6 +19,7 @@
 #include "common/privacy/rdp.h"
 #include "common/util/json.h"
 #include "common/util/status.h"
+#include "site_trainer/body_positions.h"
 #include "site_trainer/dp_statistics.h"
 
 // Training of one style's denoiser on standardized clips: the loop that `site_trainer train`
@@ -72,9 +73,14 @@ struct TrainerOptions {
     double ema_decay = 0.999;      // EMA of the weights: decay after warm-up
     double cond_dropout = 0.25;    // probability a clip trains with the null condition
     double velocity_weight = 1.0;  // weight of the velocity MSE
-    uint64_t seed = 0;             // every random choice of the run
-    int loss_window = 20;          // steps averaged for first_loss / final_loss
-    DpOptions dp;                  // DP-SGD; off by default
+    // Weight of a loss on the predicted motion's body-frame joint positions and their
+    // frame-to-frame motion (BodyPositions: forward kinematics of the prediction and of the
+    // clean clip, MSE in units of kPositionLossUnit); 0: off. Needs the Trainer's BodyPositions;
+    // not with DP-SGD.
+    double position_weight = 0.0;
+    uint64_t seed = 0;     // every random choice of the run
+    int loss_window = 20;  // steps averaged for first_loss / final_loss
+    DpOptions dp;          // DP-SGD; off by default
 
     Status validate() const;
 };
@@ -83,7 +89,12 @@ struct StepLoss {
     double total = 0;
     double x0 = 0;
     double velocity = 0;
+    double position = 0;  // positions plus their frame-to-frame motion, before position_weight
 };
+
+// The unit of the position loss: errors are measured in tenths of a metre, so that a weight of
+// 1 puts it on the scale of the feature loss.
+constexpr double kPositionLossUnit = 0.1;
 
 // clips [B] of keep flags: true with probability 1 - p (p = 1 drops every condition).
 at::Tensor condition_keep_mask(int64_t batch, double drop_probability);
@@ -94,8 +105,11 @@ public:
     // T == config.frames. Seeds the generator and builds the model.
     // clip_units: [N] the privacy unit (file index) of each clip, for options.dp with unit
     // "file"; empty: every clip is its own unit.
+    // positions: the forward kinematics of the training set's features, needed when
+    // options.position_weight > 0.
     Trainer(const model::DenoiserConfig& config, const TrainerOptions& options, at::Tensor features,
-            at::Tensor condition, std::vector<int64_t> clip_units = {});
+            at::Tensor condition, std::vector<int64_t> clip_units = {},
+            std::optional<BodyPositions> positions = std::nullopt);
 
     // One optimizer step on the next batch (a DP-SGD step with options.dp).
     StepLoss step();
@@ -156,6 +170,7 @@ private:
     std::vector<std::vector<int64_t>> unit_clips_;  // DP: the clips of each privacy unit
     double sample_rate_ = 0;                        // DP: q
     privacy::RdpAccountant accountant_;             // DP: the steps taken, composed
+    std::optional<BodyPositions> positions_;        // with options_.position_weight > 0
     mutable std::optional<at::Generator> noise_generator_;  // DP: of dp.noise_seed (locked to read)
 };
 

@@ -109,6 +109,28 @@ TEST_CASE("train: a tiny model's loss on synthetic clips falls by at least half"
     CHECK(std::isfinite(trainer.final_loss()));
 }
 
+TEST_CASE("train: with the position loss the predicted joints' positions are learned too",
+          "[site][train]") {
+    TempDir dir;
+    auto set = synthetic_set(dir, "sneaky", 3);
+    sb::site::TrainerOptions options;
+    options.batch = 16;
+    options.seed = 1;
+    options.position_weight = 1;
+    const auto positions = sb::site::BodyPositions::make(set.layout, set.standardization).value();
+    sb::site::Trainer trainer(tiny_for(set), options, set.features, set.condition, {}, positions);
+    double first = 0, last = 0;
+    for (int i = 0; i < 300; ++i) {
+        const sb::site::StepLoss loss = trainer.step();
+        if (i < 20) first += loss.position / 20;
+        if (i >= 280) last += loss.position / 20;
+        REQUIRE(loss.total == Approx(loss.x0 + loss.velocity + loss.position).epsilon(1e-4));
+    }
+    INFO("position loss first " << first << " last " << last);
+    CHECK(first > 0);
+    CHECK(last < 0.5 * first);
+}
+
 TEST_CASE("train: interrupted and resumed training equals uninterrupted training",
           "[site][train]") {
     TempDir dir;
@@ -116,19 +138,25 @@ TEST_CASE("train: interrupted and resumed training equals uninterrupted training
     sb::site::TrainerOptions options;
     options.batch = 8;
     options.seed = 9;
+    // Without and with the position loss (train's default).
+    options.position_weight = GENERATE(0.0, 1.0);
+    const auto positions = sb::site::BodyPositions::make(set.layout, set.standardization).value();
     const auto config = tiny_for(set);
+    auto make = [&] {
+        return sb::site::Trainer(config, options, set.features, set.condition, {}, positions);
+    };
 
-    sb::site::Trainer straight(config, options, set.features, set.condition);
+    sb::site::Trainer straight = make();
     for (int i = 0; i < 14; ++i) straight.step();  // crosses an epoch boundary (24 clips)
 
     {
-        sb::site::Trainer first(config, options, set.features, set.condition);
+        sb::site::Trainer first = make();
         for (int i = 0; i < 5; ++i) first.step();
         REQUIRE(sb::site::write_checkpoint(dir / "ckpt.safetensors", first).ok());
         // Work after the checkpoint is lost, as when a run is killed.
         first.step();
     }
-    sb::site::Trainer resumed(config, options, set.features, set.condition);
+    sb::site::Trainer resumed = make();
     REQUIRE(sb::site::read_checkpoint(dir / "ckpt.safetensors", resumed).ok());
     CHECK(resumed.steps_done() == 5);
     for (int i = 0; i < 9; ++i) resumed.step();
