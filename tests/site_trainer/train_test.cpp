@@ -96,39 +96,37 @@ TEST_CASE("train: condition dropout with p = 1 makes the output independent of t
     CHECK(torch::equal(model(x, t, cond_a, drop_all), model(x, t, cond_b, drop_all)));
 }
 
-TEST_CASE("train: a tiny model's loss on synthetic clips falls by at least half", "[site][train]") {
+TEST_CASE(
+    "train: a tiny model's loss on synthetic clips falls by at least half, the position "
+    "loss's too",
+    "[site][train]") {
     TempDir dir;
     auto set = synthetic_set(dir, "sneaky", 3);
     sb::site::TrainerOptions options;
     options.batch = 16;
     options.seed = 1;
-    sb::site::Trainer trainer(tiny_for(set), options, set.features, set.condition);
-    for (int i = 0; i < 300; ++i) trainer.step();
-    INFO("first " << trainer.first_loss() << " final " << trainer.final_loss());
-    CHECK(trainer.final_loss() < 0.5 * trainer.first_loss());
-    CHECK(std::isfinite(trainer.final_loss()));
-}
-
-TEST_CASE("train: with the position loss the predicted joints' positions are learned too",
-          "[site][train]") {
-    TempDir dir;
-    auto set = synthetic_set(dir, "sneaky", 3);
-    sb::site::TrainerOptions options;
-    options.batch = 16;
-    options.seed = 1;
-    options.position_weight = 1;
+    options.position_weight = GENERATE(0.0, 1.0);
     const auto positions = sb::site::BodyPositions::make(set.layout, set.standardization).value();
     sb::site::Trainer trainer(tiny_for(set), options, set.features, set.condition, {}, positions);
-    double first = 0, last = 0;
+    double first = 0, last = 0;  // of the position loss
     for (int i = 0; i < 300; ++i) {
         const sb::site::StepLoss loss = trainer.step();
         if (i < 20) first += loss.position / 20;
         if (i >= 280) last += loss.position / 20;
-        REQUIRE(loss.total == Approx(loss.x0 + loss.velocity + loss.position).epsilon(1e-4));
+        REQUIRE(loss.total ==
+                Approx(loss.x0 + loss.velocity + options.position_weight * loss.position)
+                    .epsilon(1e-4));
     }
-    INFO("position loss first " << first << " last " << last);
-    CHECK(first > 0);
-    CHECK(last < 0.5 * first);
+    INFO("first " << trainer.first_loss() << " final " << trainer.final_loss() << "; position "
+                  << first << " -> " << last);
+    CHECK(trainer.final_loss() < 0.5 * trainer.first_loss());
+    CHECK(std::isfinite(trainer.final_loss()));
+    if (options.position_weight > 0) {
+        CHECK(first > 0);
+        CHECK(last < 0.5 * first);
+    } else {
+        CHECK(first == 0);  // off: not computed
+    }
 }
 
 TEST_CASE("train: interrupted and resumed training equals uninterrupted training",
