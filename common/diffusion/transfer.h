@@ -64,9 +64,11 @@ struct TransferOptions {
     // style's own body motion weigh more than what its model learned to do on such a path.
     // Measured on real walks (docs/transfer-quality.md): a slow style's model on a fast
     // source's path makes a faster style's posture (the elderly model sampled on normal and
-    // exhausted paths: 11-22 % classified elderly); at 0.75 vanilla's transfers are classified
-    // as the target in 93 % (81 % at 1), KMCG's 100 %, FMD unchanged.
-    double path_guidance = 0.75;
+    // exhausted paths: 11-22 % classified elderly). With models trained with the position
+    // loss, 0.4 is the largest guidance at which every pair's transfers are classified as the
+    // target in at least 90 % (tuning split: normal -> elderly vanilla 75 / 83 / 83 / 100 % at
+    // 0.75 / 0.6 / 0.5 / 0.4), FMD to the target 51.0 -> 47.1 (vanilla).
+    double path_guidance = 0.4;
     // Diffusion time (1..999) the source is inverted to and the target model decodes from: the
     // grid's levels at or below it (999: the whole grid to pure noise, the paper's DDIB). From
     // pure noise the target model re-makes what the source's latent no longer pins down; from

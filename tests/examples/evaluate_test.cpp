@@ -67,7 +67,7 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
     CHECK(protocol.find("keyframe_restyle")->as_double() == Approx(0.75));
     CHECK(protocol.find("renoise_time")->as_int() == 200);
     CHECK(protocol.find("invert_time")->as_int() == 400);
-    CHECK(protocol.find("path_guidance")->as_double() == 0.75);
+    CHECK(protocol.find("path_guidance")->as_double() == 0.4);
     REQUIRE(root.find("styles")->as_array().size() == 3);
     for (const auto& s : root.find("styles")->as_array())
         CHECK(s.find("heldout_clips")->as_int() == 6);
