@@ -334,7 +334,7 @@ TEST_CASE("bridge: path guidance combines the conditioned and the null-condition
     }
     CHECK_THROWS(CachedModelDenoiser(style.denoiser, two_cond, grid, -0.5));
     TransferOptions options;
-    CHECK(options.path_guidance == 0.75);
+    CHECK(options.path_guidance == 0.4);
     options.path_guidance = 4.5;
     CHECK_FALSE(options.validate().ok());
     options.path_guidance = -0.1;
