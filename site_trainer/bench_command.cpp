@@ -126,6 +126,15 @@ motion::Motion bench_walk(const motion::Skeleton& skeleton, int frames, double p
     return m;
 }
 
+// Identity statistics for a layout: the bench's random features are their own standardized units.
+motion::Standardization identity_standardization(const motion::FeatureLayout& layout) {
+    motion::Standardization s;
+    s.feature_mean.assign(static_cast<size_t>(layout.feature_dim()), 0.0f);
+    s.feature_std.assign(static_cast<size_t>(layout.feature_dim()), 1.0f);
+    s.condition_mean.assign(static_cast<size_t>(layout.condition_dim()), 0.0f);
+    s.condition_std.assign(static_cast<size_t>(layout.condition_dim()), 1.0f);
+    return s;
+}
 }  // namespace
 
 Status BenchOptions::validate() const {
@@ -144,11 +153,7 @@ Result<TransferBatchBenchReport> run_transfer_batch_bench(const BenchOptions& co
         model::DenoiserConfig architecture,
         model::preset_config(config.preset, layout.feature_dim(), layout.condition_dim()));
     // Identity standardization: the random models see the raw features as they are.
-    motion::Standardization standardization;
-    standardization.feature_mean.assign(static_cast<size_t>(layout.feature_dim()), 0.0f);
-    standardization.feature_std.assign(static_cast<size_t>(layout.feature_dim()), 1.0f);
-    standardization.condition_mean.assign(static_cast<size_t>(layout.condition_dim()), 0.0f);
-    standardization.condition_std.assign(static_cast<size_t>(layout.condition_dim()), 1.0f);
+    const motion::Standardization standardization = identity_standardization(layout);
     std::vector<model::Denoiser> models;
     for (uint64_t seed : {1, 2}) {
         torch::manual_seed(seed);
@@ -212,12 +217,8 @@ Result<BenchReport> run_bench(const BenchOptions& config) {
     // bench skeleton with identity statistics (the random features are its standardized units).
     TrainerOptions options = train_defaults();
     options.batch = config.batch;
-    motion::Standardization identity;
-    identity.feature_mean.assign(static_cast<size_t>(layout.feature_dim()), 0.0f);
-    identity.feature_std.assign(static_cast<size_t>(layout.feature_dim()), 1.0f);
-    identity.condition_mean.assign(static_cast<size_t>(layout.condition_dim()), 0.0f);
-    identity.condition_std.assign(static_cast<size_t>(layout.condition_dim()), 1.0f);
-    SB_ASSIGN_OR_RETURN(BodyPositions positions, BodyPositions::make(layout, identity));
+    SB_ASSIGN_OR_RETURN(BodyPositions positions,
+                        BodyPositions::make(layout, identity_standardization(layout)));
     Trainer trainer(architecture, options, features, condition, {}, positions);
     trainer.step();  // warm-up: allocations, OpenBLAS buffers
     trainer.step();

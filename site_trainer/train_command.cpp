@@ -149,14 +149,10 @@ Status TrainOptions::validate() const {
                 "DP-SGD needs --dp-epsilon E (the noise is derived) or --dp-noise SIGMA");
         }
         SB_RETURN_IF_ERROR(dp_stats.validate());
-        if (trainer.position_weight > 0) {
-            return Status::invalid_argument(
-                "--position-weight is not available with DP-SGD (its per-unit gradients cover "
-                "the feature loss only)");
-        }
     }
     TrainerOptions checked = trainer;
-    checked.dp.noise_multiplier = 1;  // resolved after the data are read
+    checked.dp.enabled = dp_requested;  // resolve_dp turns it on after the data are read
+    checked.dp.noise_multiplier = 1;    // resolved then too
     return checked.validate();
 }
 

@@ -363,14 +363,12 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
     SB_ASSIGN_OR_RETURN(pair.fmd_body_untransferred,
                         frechet(a.source_body, b.reference_body, 2 * (joints - 1),
                                 "body FMD of untransferred sources"));
-    {
-        const auto& from = classifier.centroids[classifier.index_of(a.stored.style)];
-        const auto& to = classifier.centroids[classifier.index_of(b.stored.style)];
-        std::vector<double> zero(from.size(), 0.0), shift(from.size());
-        for (size_t k = 0; k < from.size(); ++k) shift[k] = to[k] - from[k];
-        pair.posture_shift_cm = 100.0 * mean_joint_distance(shift, zero, joints - 1) *
-                                static_cast<double>(joints - 1) / static_cast<double>(joints);
-    }
+    // The centroids hold the J - 1 joints but the root; the pose error's mean counts the root's 0.
+    pair.posture_shift_cm =
+        100.0 *
+        mean_joint_distance(classifier.centroids[classifier.index_of(b.stored.style)],
+                            classifier.centroids[classifier.index_of(a.stored.style)], joints - 1) *
+        static_cast<double>(joints - 1) / static_cast<double>(joints);
     const int64_t n = a.features.size(0);
     std::map<std::string, std::vector<at::Tensor>> transferred;
     std::map<std::string, double> cycle_total;
