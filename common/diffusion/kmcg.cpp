@@ -100,10 +100,16 @@ at::Tensor kmcg_decode(X0Denoiser& denoiser, const at::Tensor& latent, const Ddi
     TORCH_CHECK(options.alpha >= 0.0, "KMCG: alpha must be >= 0, got ", options.alpha);
     TORCH_CHECK(options.blend_frames >= 0, "KMCG: blend frames must be >= 0, got ",
                 options.blend_frames);
+    TORCH_CHECK(options.content >= 0.0 && options.content <= 1.0,
+                "KMCG: content weight must be in [0, 1], got ", options.content);
     torch::NoGradGuard no_grad;
     at::Generator generator = at::detail::createCPUGenerator(options.seed);
     const at::Tensor measured = measurement.mask > 0;
     const BlendedProjection project(latent, measured, options.blend_frames);
+    // [B or 1, 1, F]: c on every channel some keyframe measures.
+    const at::Tensor content = options.content > 0.0
+                                   ? measurement.mask.amax(1, /*keepdim=*/true) * options.content
+                                   : at::Tensor();
     at::Tensor x = latent;
     for (int i = grid.steps(); i >= 1; --i) {
         const int64_t t = grid.timesteps[static_cast<size_t>(i - 1)];
@@ -117,6 +123,7 @@ at::Tensor kmcg_decode(X0Denoiser& denoiser, const at::Tensor& latent, const Ddi
         } else {
             x0_hat = denoiser.predict_x0(x, t);
         }
+        if (content.defined()) x0_hat = x0_hat + (measurement.values - x0_hat) * content;
         at::Tensor next = ddim_decode_step(x, x0_hat, grid, i);
         if (correction.defined()) next = next - correction;
         if (options.project) {

@@ -44,12 +44,21 @@ struct KmcgOptions {
     int blend_frames = 0;
     MeasurementNoise noise = MeasurementNoise::kFresh;
     uint64_t seed = 0;  // of the projection noise (kFresh)
+    // Content weight c in [0, 1]: at every step, before the DDIM step, x0_hat moves that share
+    // of the way to y at every frame (not only the keyframes), on the channels the keyframes
+    // measure: x0_hat <- x0_hat + c C (y - x0_hat), C = 1 on a channel measured at any keyframe.
+    // 0: the paper's KMCG (y is read at the keyframes only). Not in the paper: on real walks
+    // the target model rewrites the pose between keyframes in the last tenth of the noise
+    // range, so sparse keyframes keep nothing of the source's content there (measured:
+    // docs/transfer-quality.md, "KMCG's content weight").
+    double content = 0.0;
 };
 
 // The keyframe measurement in the denoiser's (standardized) feature space.
 struct KeyframeMeasurement {
-    at::Tensor values;  // [B, T, F] y at the masked entries (other entries are ignored)
-    at::Tensor mask;    // [B or 1, T, F] 1 where measured, 0 elsewhere; same dtype as values
+    at::Tensor
+        values;  // [B, T, F] y: pinned at the masked entries, pulled to by KmcgOptions::content
+    at::Tensor mask;  // [B or 1, T, F] 1 where measured, 0 elsewhere; same dtype as values
 };
 
 // The data-consistency gradient at one iterate, for tests and tools.

@@ -54,6 +54,7 @@ KmcgOptions kmcg_options(TransferMethod method, const TransferOptions& options) 
     kmcg.blend_frames = options.blend_frames;
     kmcg.noise = options.measurement_noise;
     kmcg.seed = options.seed;
+    kmcg.content = method == TransferMethod::kVanilla ? 0.0 : options.content;
     return kmcg;
 }
 
@@ -101,6 +102,10 @@ Status TransferOptions::validate() const {
     }
     if (!(keyframe_restyle >= 0.0 && keyframe_restyle <= 1.0)) {
         return Status::invalid_argument("keyframe restyle " + std::to_string(keyframe_restyle) +
+                                        " outside [0, 1]");
+    }
+    if (!(content >= 0.0 && content <= 1.0)) {
+        return Status::invalid_argument("content weight " + std::to_string(content) +
                                         " outside [0, 1]");
     }
     if (renoise_time < 0 || renoise_time > 999) {

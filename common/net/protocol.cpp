@@ -192,8 +192,8 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
         SB_RETURN_IF_ERROR(json::only_keys(
             h,
             {"v", "kind", "id", "from", "to", "method", "steps", "keyframes", "alpha", "seed",
-             "from_version", "to_version", "blend_frames", "keyframe_restyle", "renoise_time",
-             "invert_time", "path_guidance", "receipt"},
+             "from_version", "to_version", "blend_frames", "keyframe_restyle", "content",
+             "renoise_time", "invert_time", "path_guidance", "receipt"},
             kind));
         SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
         if (frames[1].empty()) return invalid("transfer needs a BVH motion as its payload");
@@ -231,6 +231,13 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
                 return invalid("field 'keyframe_restyle' must be in [0, 1]");
             }
             r.keyframe_restyle = w;
+        }
+        if (h.contains("content")) {
+            SB_ASSIGN_OR_RETURN(const double c, json::get_double(h, "content"));
+            if (!std::isfinite(c) || c < 0 || c > 1) {
+                return invalid("field 'content' must be in [0, 1]");
+            }
+            r.content = c;
         }
         if (h.contains("renoise_time")) {
             SB_ASSIGN_OR_RETURN(r.renoise_time, json::get_int(h, "renoise_time", 0, 999));
@@ -427,6 +434,7 @@ std::vector<std::string> encode_request(const Request& request) {
                        if (r.to_version != 0) h["to_version"] = r.to_version;
                        if (r.blend_frames) h["blend_frames"] = *r.blend_frames;
                        if (r.keyframe_restyle) h["keyframe_restyle"] = *r.keyframe_restyle;
+                       if (r.content) h["content"] = *r.content;
                        if (r.path_guidance) h["path_guidance"] = *r.path_guidance;
                        if (r.renoise_time) h["renoise_time"] = *r.renoise_time;
                        if (r.invert_time) h["invert_time"] = *r.invert_time;

@@ -112,6 +112,7 @@ struct TransferRequest {
     // with TransferOptions::validate.
     std::optional<int64_t> blend_frames;     // [0, 1000]
     std::optional<double> keyframe_restyle;  // [0, 1]
+    std::optional<double> content;           // [0, 1], KMCG's content weight
     std::optional<double> path_guidance;     // [0, 4]
     std::optional<int64_t> renoise_time;     // [0, 999]
     std::optional<int64_t> invert_time;      // [1, 999]

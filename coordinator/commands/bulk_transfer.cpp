@@ -155,6 +155,7 @@ json::Value job_json(const std::string& input_sha256, const ResolvedModel& from,
     o["alpha"] = options.alpha;
     o["blend_frames"] = options.blend_frames;
     o["keyframe_restyle"] = options.keyframe_restyle;
+    o["content"] = options.content;
     o["renoise_time"] = options.renoise_time;
     o["invert_time"] = options.invert_time;
     o["path_guidance"] = options.path_guidance;

@@ -4,7 +4,8 @@
 //   coordinator transfer --connect tcp://HOST:PORT --key FILE --coordinator-key FILE
 //       --from A --to B --motion IN.bvh --out OUT.bvh
 //       [--method vanilla|projection|kmcg] [--steps S] [--keyframes K] [--alpha A]
-//       [--blend B] [--keyframe-restyle W] [--renoise T] [--invert-to T] [--path-guidance G]
+//       [--blend B] [--keyframe-restyle W] [--content C] [--renoise T] [--invert-to T]
+//       [--path-guidance G]
 //       [--seed S]
 //       [--version V | --from-version V --to-version V] [--threads T] [--timeout S] [--json]
 //
@@ -18,8 +19,9 @@
 // The output is BVH on the input's skeleton at 30 fps, as long as the input, replaced atomically
 // (a failure leaves an existing OUT.bvh as it was). --json prints one object on stdout:
 //   {"from": {"style", "version"}, "to": {"style", "version"}, "method", "steps", "keyframes",
-//    "alpha", "blend_frames", "keyframe_restyle", "renoise_time", "invert_time" and "path_guidance"
-//    (local), "seed", "frames_in", "fps_in", "frames_out", "fps_out", "seconds", "output"}
+//    "alpha", "blend_frames", "keyframe_restyle", "content", "renoise_time", "invert_time" and
+//    "path_guidance" (local), "seed", "frames_in", "fps_in", "frames_out", "fps_out", "seconds",
+//    "output"}
 // and, for a remote transfer, "coordinator" (the endpoint) and "audit_seq" (the coordinator's
 // audit record of the request).
 #include "coordinator/commands/transfer_command.h"
@@ -193,6 +195,7 @@ Result<TransferReport> run_remote_transfer(const TransferCommandOptions& config)
     // Sent only when given, so that otherwise the coordinator's defaults apply.
     if (config.blend_given) request.blend_frames = config.options.blend_frames;
     if (config.restyle_given) request.keyframe_restyle = config.options.keyframe_restyle;
+    if (config.content_given) request.content = config.options.content;
     if (config.renoise_given) request.renoise_time = config.options.renoise_time;
     if (config.invert_given) request.invert_time = config.options.invert_time;
     if (config.guidance_given) request.path_guidance = config.options.path_guidance;
@@ -251,6 +254,7 @@ void print(const TransferReport& report, bool json, std::ostream& out) {
         if (!report.remote) {
             o["blend_frames"] = options.blend_frames;
             o["keyframe_restyle"] = options.keyframe_restyle;
+            o["content"] = options.content;
             o["renoise_time"] = options.renoise_time;
             o["invert_time"] = options.invert_time;
             o["path_guidance"] = options.path_guidance;
@@ -335,6 +339,7 @@ int transfer_command(const std::vector<std::string>& args) {
             config.threads_given = command.given("--threads");
             config.blend_given = command.given("--blend");
             config.restyle_given = command.given("--keyframe-restyle");
+            config.content_given = command.given("--content");
             config.renoise_given = command.given("--renoise");
             config.invert_given = command.given("--invert-to");
             config.guidance_given = command.given("--path-guidance");

@@ -22,6 +22,7 @@ struct TransferCommandOptions {
     bool threads_given = false;   // --threads was on the command line
     bool blend_given = false;     // --blend was on the command line (sent only then)
     bool restyle_given = false;   // --keyframe-restyle was on the command line
+    bool content_given = false;   // --content was on the command line
     bool renoise_given = false;   // --renoise was on the command line
     bool invert_given = false;    // --invert-to was on the command line
     bool guidance_given = false;  // --path-guidance was on the command line

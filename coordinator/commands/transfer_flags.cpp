@@ -39,11 +39,15 @@ void add_transfer_flags(cli::Command& command, diffusion::TransferOptions* optio
                      default_text(int64_t{defaults.blend_frames}),
                  &options->blend_frames, 0, 1000)
         .add_double("--keyframe-restyle", "W",
-                    "how far keyframe poses move from the source's own towards their offset from "
-                    "the source style's mean re-expressed in the target style's statistics: 0 = "
-                    "the paper's KMCG, 1 = fully " +
+                    "how far keyframe poses move from the source's own by the difference of the "
+                    "two styles' mean features: 0 = the paper's KMCG, 1 = the whole difference " +
                         default_text(defaults.keyframe_restyle),
                     &options->keyframe_restyle, 0.0, 1.0)
+        .add_double("--content", "C",
+                    "KMCG's content weight: each decoding step's clean estimate moves this share "
+                    "of the way to the restyled source at every frame, 0 = the paper's KMCG " +
+                        default_text(defaults.content),
+                    &options->content, 0.0, 1.0)
         .add_int("--renoise", "T",
                  "noise each motion to diffusion time T before the deterministic inversion, 0 = "
                  "DDIB from the clean motion " +

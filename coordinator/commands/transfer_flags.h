@@ -18,7 +18,7 @@ struct TransferFlagChoice {
     bool noise = false;    // --noise fresh|predicted (what projected keyframes are noised with)
 };
 
-// Registers --steps, --keyframes, --alpha, --blend, --keyframe-restyle, --renoise,
+// Registers --steps, --keyframes, --alpha, --blend, --keyframe-restyle, --content, --renoise,
 // --path-guidance and --seed (and the chosen optional flags) on `command`. Each one writes its
 // field of *options as it is parsed, so fields whose flag is not given keep their value, and each
 // help line ends with "(default X)", X the field's value in TransferOptions{}. `options` must

@@ -108,6 +108,7 @@ Result<std::string> TransferService::run(const net::TransferRequest& request, st
     options.seed = static_cast<uint64_t>(request.seed);
     if (request.blend_frames) options.blend_frames = static_cast<int>(*request.blend_frames);
     if (request.keyframe_restyle) options.keyframe_restyle = *request.keyframe_restyle;
+    if (request.content) options.content = *request.content;
     if (request.path_guidance) options.path_guidance = *request.path_guidance;
     if (request.renoise_time) options.renoise_time = *request.renoise_time;
     if (request.invert_time) options.invert_time = *request.invert_time;

@@ -36,6 +36,7 @@ std::vector<std::string> row_names(const EvaluationOptions& options) {
     std::vector<std::string> names = {kSourceRow};
     for (TransferMethod method : options.methods) names.push_back(method_name(method));
     if (options.generated) names.emplace_back(kGeneratedRow);
+    if (options.restyled) names.emplace_back(kRestyledRow);
     return names;
 }
 
@@ -55,6 +56,7 @@ struct StyleData {
     std::vector<double> source_poses;           // FPD rows of the sources
     std::vector<std::vector<int>> unpinned;     // per source: salient frames KMCG does not pin
     std::vector<double> source_unpinned_poses;  // FPD (unpinned) rows of the sources
+    std::vector<double> source_keyframe_poses;  // hip-centred poses at the KMCG keyframes
     std::vector<std::vector<double>> reference_postures;  // posture vector of each reference
     double source_skating = 0;
 
@@ -307,6 +309,7 @@ Result<StyleData> load_style(const EvaluationOptions& options, const std::string
     data.keyframes = keyframes_of(source_positions, layout, options.transfer);
     data.unpinned = unpinned_frames_of(source_positions, data.keyframes, layout, options);
     data.source_unpinned_poses = poses_at(source_positions, data.unpinned, layout);
+    data.source_keyframe_poses = poses_at(source_positions, data.keyframes, layout);
     return data;
 }
 
@@ -434,6 +437,20 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
                                         "): non-finite transferred features");
             }
         }
+        if (options.restyled) {
+            std::vector<std::vector<int>> every_frame(static_cast<size_t>(count));
+            for (auto& frames : every_frame) {
+                for (int t = 0; t < features.size(1); ++t) frames.push_back(t);
+            }
+            const auto measurement = diffusion::keyframe_measurement(
+                target.standardizer(), layout, features, every_frame, &source.standardizer(),
+                options.transfer.keyframe_restyle);
+            const at::Tensor model_features =
+                torch::where(measurement.mask > 0, measurement.values,
+                             target.standardizer().features_to_model(features));
+            transferred[kRestyledRow].push_back(
+                target.standardizer().features_to_raw(model_features));
+        }
         if (options.generated) {
             // B's model sampled from fresh noise on the sources' paths: nothing of the source
             // motion but its condition. One seeded generator per batch: same seed, same rows.
@@ -471,6 +488,9 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
         std::tie(m.mean_speed, m.mean_accel) = mean_dynamics(rows.dynamics, joints);
         m.pose_error_cm = 100.0 * mean_joint_distance(poses_at(positions, a.unpinned, layout),
                                                       a.source_unpinned_poses, joints);
+        m.pose_error_keyframes_cm =
+            100.0 * mean_joint_distance(poses_at(positions, a.keyframes, layout),
+                                        a.source_keyframe_poses, joints);
         const size_t target_index = classifier.index_of(b.stored.style);
         int labelled_target = 0;
         for (const auto& posture : rows.postures) {
@@ -482,13 +502,14 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
         m.seconds = seconds[name];
         pair.methods[name] = m;
         if (log) {
-            char line[256];
+            char line[320];
             std::snprintf(line, sizeof line,
                           "%s -> %s %-10s FMD->target %.4f FMD->source %.4f FPD %.4f cycle %.4f "
-                          "accel %.3f pose error %.2f cm target posture %.0f%% (%.1f s)",
+                          "accel %.3f pose error %.2f cm (keyframes %.2f) target posture %.0f%% "
+                          "(%.1f s)",
                           pair.from.c_str(), pair.to.c_str(), name.c_str(), m.fmd_target,
                           m.fmd_source, m.fpd, m.cycle_l2, m.mean_accel, m.pose_error_cm,
-                          100.0 * m.target_share, m.seconds);
+                          m.pose_error_keyframes_cm, 100.0 * m.target_share, m.seconds);
             log(line);
         }
     }
@@ -651,6 +672,7 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
         at_steps.transfer.steps = steps;
         at_steps.cycle = false;
         at_steps.generated = false;
+        at_steps.restyled = false;
         SB_ASSIGN_OR_RETURN(auto sweep_grid,
                             diffusion::make_ddim_grid(schedule.alpha_bars(), steps));
         std::vector<PairResult> sweep_pairs;
@@ -692,6 +714,7 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
             mean.mean_speed += m.mean_speed;
             mean.mean_accel += m.mean_accel;
             mean.pose_error_cm += m.pose_error_cm;
+            mean.pose_error_keyframes_cm += m.pose_error_keyframes_cm;
             mean.target_share += m.target_share;
             mean.seconds += m.seconds;
         }
@@ -707,6 +730,7 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
         mean.mean_speed /= k;
         mean.mean_accel /= k;
         mean.pose_error_cm /= k;
+        mean.pose_error_keyframes_cm /= k;
         mean.target_share /= k;
         mean.seconds /= k;
         result.mean[name] = mean;
@@ -730,6 +754,7 @@ json::Value metrics_json(const MethodMetrics& m, int frames) {
     o["mean_joint_speed_m_per_s"] = m.mean_speed;
     o["mean_joint_accel_m_per_s2"] = m.mean_accel;
     o["pose_error_cm"] = m.pose_error_cm;
+    o["pose_error_keyframes_cm"] = m.pose_error_keyframes_cm;
     o["target_posture_share"] = m.target_share;
     o["seconds"] = m.seconds;
     return o;
@@ -772,6 +797,7 @@ json::Value to_json(const EvaluationResult& r) {
     protocol["alpha"] = o.transfer.alpha;
     protocol["blend_frames"] = o.transfer.blend_frames;
     protocol["keyframe_restyle"] = o.transfer.keyframe_restyle;
+    protocol["content"] = o.transfer.content;
     protocol["measurement_noise"] =
         std::string(diffusion::measurement_noise_name(o.transfer.measurement_noise));
     protocol["seed"] = static_cast<int64_t>(o.transfer.seed);
@@ -781,6 +807,7 @@ json::Value to_json(const EvaluationResult& r) {
     protocol["fpd_poses_per_150_frames"] = o.fpd_poses;
     protocol["cycle"] = o.cycle;
     protocol["generated"] = o.generated;
+    protocol["restyled"] = o.restyled;
     json::Array sweep_steps;
     for (int steps : o.steps_sweep) sweep_steps.push_back(steps);
     protocol["steps_sweep"] = sweep_steps;
@@ -963,8 +990,8 @@ std::string format_report(const EvaluationResult& r) {
         << "  DDIM " << o.transfer.steps << " steps (one grid both ways); KMCG "
         << o.transfer.keyframes << " keyframes / 150 frames, gap " << o.transfer.min_gap
         << ", alpha " << o.transfer.alpha << ", blend " << o.transfer.blend_frames << " frames, "
-        << "keyframe restyle " << o.transfer.keyframe_restyle << ", "
-        << diffusion::measurement_noise_name(o.transfer.measurement_noise)
+        << "keyframe restyle " << o.transfer.keyframe_restyle << ", content " << o.transfer.content
+        << ", " << diffusion::measurement_noise_name(o.transfer.measurement_noise)
         << " measurement noise, seed " << o.transfer.seed
         << ", renoise to t = " << o.transfer.renoise_time
         << ", inverted to t = " << o.transfer.invert_time << ", path guidance "
@@ -983,6 +1010,10 @@ std::string format_report(const EvaluationResult& r) {
         << (o.generated ? "  generated: the target model sampled from noise on each source's path "
                           "(no inversion, no keyframes): what the path alone gives\n"
                         : "")
+        << (o.restyled ? "  restyled: every source frame moved by the styles' mean difference "
+                         "as KMCG's keyframes are (keyframe restyle), no diffusion: what keeping "
+                         "all of the source's content would score\n"
+                       : "")
         << "\n";
     out << "Styles (speed, accel: mean joint speed and acceleration of the references)\n"
            "  style        version  train clips  held-out clips  FMD real/real  body FMD  "
@@ -1018,7 +1049,9 @@ std::string format_report(const EvaluationResult& r) {
     if (o.cycle) {
         out << "  method        cycle L2   L2 / frames\n";
         for (const auto& [name, m] : r.mean) {
-            if (name == kGeneratedRow || name == kSourceRow) continue;  // nothing bridged back
+            if (name == kGeneratedRow || name == kSourceRow || name == kRestyledRow) {
+                continue;  // nothing bridged back
+            }
             out << "  " << name << std::string(12 - std::min<size_t>(12, name.size()), ' ')
                 << fixed(m.cycle_l2, 10) << fixed(m.cycle_l2 / r.frames, 14, 6) << "\n";
         }

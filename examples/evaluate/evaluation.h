@@ -50,6 +50,10 @@ struct EvaluationOptions {
     // Also a "generated" row: the target model sampled from noise on each source's path (no
     // inversion, no keyframes), what the path alone gives: the reference for FMD and FPD.
     bool generated = false;
+    // Also a "restyled" row: every frame of each source moved the way KMCG's keyframes are
+    // (keyframe_measurement at transfer.keyframe_restyle), no diffusion: what a transfer that
+    // kept all of the source's content, with the target style's mean posture, would score.
+    bool restyled = false;
     double fpd_poses = 5.0;               // salient poses per 150 frames for FPD
     diffusion::TransferOptions transfer;  // steps, keyframes, gap, alpha, seed (method ignored)
     // Also rerun every pair (no cycle, no generated row) at each of these DDIM step counts and
@@ -62,6 +66,8 @@ struct EvaluationOptions {
 
 // Name of the optional reference row (EvaluationOptions::generated) beside the methods.
 inline constexpr const char* kGeneratedRow = "generated";
+// Name of the optional row of statistics-only restyles (EvaluationOptions::restyled).
+inline constexpr const char* kRestyledRow = "restyled";
 // Name of the row of the untransferred sources themselves: the floor every transfer is judged
 // against (its FMD to the target is how far the input already was).
 inline constexpr const char* kSourceRow = "source";
@@ -94,6 +100,8 @@ struct MethodMetrics {
     // Paired hip-centred pose error (cm): mean joint distance between each transfer and its
     // source at the source's salient frames away from KMCG's keyframes (content not pinned).
     double pose_error_cm = 0;
+    // The same at KMCG's keyframes themselves (what KMCG pins; information, not a check).
+    double pose_error_keyframes_cm = 0;
     double target_share = 0;  // share of the motions the posture classifier labels the target
     double seconds = 0;       // wall time of this method's transfers (and cycles)
 };

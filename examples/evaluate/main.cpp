@@ -3,7 +3,7 @@
 //
 //   evaluate --data ROOT --store DIR [--styles a,b,...] [--methods vanilla,kmcg]
 //            [--sources N] [--references M] [--batch B] [--steps S] [--keyframes K]
-//            [--alpha A] [--blend B] [--keyframe-restyle W]
+//            [--alpha A] [--blend B] [--keyframe-restyle W] [--content C]
 //            [--seed S] [--fpd-poses P] [--no-cycle] [--generated] [--steps-sweep S,...]
 //            [--threads T]
 //            [--json | --json-out FILE]
@@ -70,6 +70,10 @@ int main(int argc, char** argv) {
                   "add a 'generated' row: the target model sampled from noise on each source's "
                   "path (no inversion, no keyframes), what the path alone gives",
                   &options.generated)
+        .add_flag("--restyled",
+                  "add a 'restyled' row: every source frame moved by the styles' mean "
+                  "difference as KMCG's keyframes are (--keyframe-restyle), no diffusion",
+                  &options.restyled)
         .add_string("--steps-sweep", "S,...",
                     "also rerun every pair at these DDIM step counts (e.g. 10,20,50,100) and "
                     "print FMD to the target and joint acceleration per count",

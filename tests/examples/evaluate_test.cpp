@@ -64,7 +64,8 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
     CHECK(protocol.find("references")->as_int() == 3);
     CHECK(protocol.find("steps")->as_int() == 3);
     CHECK(protocol.find("measurement_noise")->as_string() == "fresh");
-    CHECK(protocol.find("keyframe_restyle")->as_double() == Approx(0.75));
+    CHECK(protocol.find("keyframe_restyle")->as_double() == 1.0);
+    CHECK(protocol.find("content")->as_double() == Approx(0.3));
     CHECK(protocol.find("renoise_time")->as_int() == 200);
     CHECK(protocol.find("invert_time")->as_int() == 400);
     CHECK(protocol.find("path_guidance")->as_double() == 0.4);
@@ -111,7 +112,7 @@ TEST_CASE(
          {"Protocol", "Table 1", "Table 2", "happy -> tired", "tired -> happy",
           "of the transferred motions to the TARGET and to the SOURCE", "body FMD", "Checks",
           "(not run)", "not run (--no-cycle)", "Posture classifier", "Inverted latents",
-          "keyframe restyle 0.75", "renoise to t = 200", "inverted to t = 400"}) {
+          "keyframe restyle 1, content 0.3", "renoise to t = 200", "inverted to t = 400"}) {
         CHECK(r.out.find(text) != std::string::npos);
     }
     const auto root = sb::json::parse(sb::util::read_file(numbers, 1u << 24).value()).value();
@@ -173,6 +174,41 @@ TEST_CASE(
     REQUIRE(text.exit_code == 0);
     CHECK(text.out.find("generated: the target model sampled from noise") != std::string::npos);
     CHECK(text.out.find("  generated ") != std::string::npos);
+}
+
+TEST_CASE(
+    "evaluate: --restyled scores the sources moved by the mean difference alone and at restyle 0 "
+    "the source itself",
+    "[examples]") {
+    auto args = fixture().command();
+    for (const char* a : {"--restyled", "--no-cycle", "--styles", "happy,tired", "--methods",
+                          "vanilla", "--json"}) {
+        args.push_back(a);
+    }
+    auto run = [&](const std::vector<std::string>& extra) {
+        auto full = args;
+        full.insert(full.end(), extra.begin(), extra.end());
+        const auto r = run_process(full);
+        INFO(r.err);
+        REQUIRE(r.exit_code == 0);
+        return sb::json::parse(r.out).value();
+    };
+    const auto moved = run({});
+    const auto kept = run({"--keyframe-restyle", "0"});
+    CHECK(moved.find("protocol")->find("restyled")->as_bool());
+    for (size_t i = 0; i < 2; ++i) {
+        const auto& pair = moved.find("pairs")->as_array()[i];
+        const auto* restyled = pair.find("methods")->find("restyled");
+        const auto* source = pair.find("methods")->find("source");
+        REQUIRE(restyled != nullptr);
+        // The styles' means differ, so the whole difference moves the poses.
+        CHECK(restyled->find("pose_error_cm")->as_double() > 0.1);
+        CHECK(restyled->find("pose_error_keyframes_cm")->as_double() > 0.1);
+        const auto* unmoved = kept.find("pairs")->as_array()[i].find("methods")->find("restyled");
+        CHECK(unmoved->find("pose_error_cm")->as_double() < 1e-3);
+        CHECK(unmoved->find("fmd_target")->as_double() ==
+              Approx(source->find("fmd_target")->as_double()).epsilon(1e-3));
+    }
 }
 
 TEST_CASE(

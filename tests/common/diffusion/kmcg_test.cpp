@@ -141,6 +141,50 @@ TEST_CASE(
     CHECK(jerkiness(soft) < 0.4 * jerkiness(hard));
 }
 
+TEST_CASE("kmcg: the content weight pulls every frame's measured channels to the measurement",
+          "[diffusion]") {
+    const auto ab = sb::test::cosine_alpha_bar();
+    TinyNet net(ab, 6, torch::kFloat);
+    const DdimGrid grid = make_ddim_grid(ab, 8).value();
+    const auto measurement = make_measurement(2, torch::kFloat);
+    const at::Tensor latent = torch::randn({2, 20, 6});
+    auto decode = [&](double content) {
+        KmcgOptions options{.alpha = 0.5, .blend_frames = 3};
+        options.content = content;
+        return kmcg_decode(net, latent, grid, measurement, options);
+    };
+    using torch::indexing::Slice;
+    // Frames away from both keyframes (3, 12) and their blends, on the measured channels 0-3.
+    std::vector<int64_t> free_frames;
+    for (int64_t t = 0; t < 20; ++t) {
+        if (std::abs(t - 3) > 3 && std::abs(t - 12) > 3) free_frames.push_back(t);
+    }
+    const at::Tensor frames = torch::tensor(free_frames);
+    auto distance = [&](const at::Tensor& x) {
+        return (x - measurement.values)
+            .index_select(1, frames)
+            .index({Slice(), Slice(), Slice(0, 4)})
+            .abs()
+            .mean()
+            .item<double>();
+    };
+    const double paper = distance(decode(0.0));
+    const double half = distance(decode(0.5));
+    const at::Tensor full = decode(1.0);
+    INFO("mean distance to y between keyframes: content 0 " << paper << ", 0.5 " << half);
+    CHECK(paper > 0.3);  // the paper's KMCG reads y at the keyframes only
+    CHECK(half < 0.75 * paper);
+    // The whole way: every frame is y on the measured channels, but for the last gradient step.
+    CHECK(distance(full) < 0.01 * paper);
+    // The contact channels (never measured) are the model's own.
+    CHECK((full - measurement.values)
+              .index({Slice(), Slice(), Slice(4, 6)})
+              .abs()
+              .mean()
+              .item<double>() > 0.1);
+    for (double bad : {-0.5, 1.5}) CHECK_THROWS(decode(bad));
+}
+
 TEST_CASE("kmcg: overlapping blends average their keyframes' displacements, never add them",
           "[diffusion]") {
     // Keyframes 3 and 12 with a blend of 12 frames: frames 0 .. 15 lie under both kernels. The

@@ -82,6 +82,12 @@ TEST_CASE("protocol: every request kind round-trips", "[net][protocol]") {
     REQUIRE(guided.ok());
     CHECK(std::get<TransferRequest>(guided->body).path_guidance == 1.25);
     transfer.path_guidance.reset();
+    CHECK_FALSE(got.content.has_value());
+    transfer.content = 0.6;
+    auto content = round_trip({14, transfer, "HIERARCHY\n"});
+    REQUIRE(content.ok());
+    CHECK(std::get<TransferRequest>(content->body).content == 0.6);
+    transfer.content.reset();
     CHECK_FALSE(got.invert_time.has_value());
     transfer.invert_time = 999;
     auto full = round_trip({13, transfer, "HIERARCHY\n"});
@@ -116,6 +122,11 @@ TEST_CASE("protocol: transfer options out of range are refused with the field's 
     CHECK_THAT(status(ok_rest + R"(,"keyframes":5,"path_guidance":4.5})").message(),
                Catch::Contains("path_guidance"));
     CHECK(status(ok_rest + R"(,"keyframes":5,"path_guidance":0})").ok());
+    CHECK_THAT(status(ok_rest + R"(,"keyframes":5,"content":1.5})").message(),
+               Catch::Contains("content"));
+    CHECK_THAT(status(ok_rest + R"(,"keyframes":5,"content":-0.1})").message(),
+               Catch::Contains("content"));
+    CHECK(status(ok_rest + R"(,"keyframes":5,"content":0})").ok());
     for (const char* bad : {"0", "1000", "400.5", "\"400\""}) {
         CHECK_THAT(status(ok_rest + R"(,"keyframes":5,"invert_time":)" + bad + "}").message(),
                    Catch::Contains("invert_time"));

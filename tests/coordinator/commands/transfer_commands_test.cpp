@@ -56,6 +56,7 @@ TEST_CASE("transfer flags: the help shows the defaults of TransferOptions", "[co
         {"--alpha", json_number(defaults.alpha)},
         {"--blend", std::to_string(defaults.blend_frames)},
         {"--keyframe-restyle", json_number(defaults.keyframe_restyle)},
+        {"--content", json_number(defaults.content)},
         {"--renoise", std::to_string(defaults.renoise_time)},
         {"--invert-to", std::to_string(defaults.invert_time)},
         {"--path-guidance", json_number(defaults.path_guidance)},
@@ -84,6 +85,7 @@ TEST_CASE("transfer flags: given flags set their fields, the others keep the def
     CHECK(options.renoise_time == defaults.renoise_time);
     CHECK(options.invert_time == defaults.invert_time);
     CHECK(options.keyframe_restyle == defaults.keyframe_restyle);
+    CHECK(options.content == defaults.content);
     // Ranges and parsing are the flags' own: a usage error names the flag.
     CHECK_THAT(command.parse({"--steps", "0"}).message(), Catch::Contains("--steps"));
     CHECK_FALSE(command.parse({"--noise", "loud"}).ok());
@@ -99,8 +101,9 @@ TEST_CASE("transfer flags: coordinator transfer and transfer --batch print the s
     const std::string reference = shared.help();
     const std::string single = stdout_of(transfer_command, {"--help"});
     const std::string batch = stdout_of(transfer_command, {"--batch", "m.csv", "--help"});
-    for (const char* flag : {"--steps", "--keyframes", "--alpha", "--blend", "--keyframe-restyle",
-                             "--renoise", "--invert-to", "--path-guidance", "--seed"}) {
+    for (const char* flag :
+         {"--steps", "--keyframes", "--alpha", "--blend", "--keyframe-restyle", "--content",
+          "--renoise", "--invert-to", "--path-guidance", "--seed"}) {
         INFO(flag);
         REQUIRE_FALSE(help_line(reference, flag).empty());
         CHECK(help_line(single, flag) == help_line(reference, flag));

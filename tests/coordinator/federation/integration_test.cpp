@@ -662,9 +662,9 @@ TEST_CASE("federation: coordinator transfer --connect writes what --store writes
     CHECK(read(out) == remote_bvh);
 
     // Every option of a local transfer travels: the remote bytes equal the local ones.
-    const std::vector<std::string> tuned = {"--blend",         "3",   "--keyframe-restyle", "0",
-                                            "--renoise",       "400", "--invert-to",        "999",
-                                            "--path-guidance", "1.5"};
+    const std::vector<std::string> tuned = {"--blend",     "3",   "--keyframe-restyle", "0",
+                                            "--content",   "0.8", "--renoise",          "400",
+                                            "--invert-to", "999", "--path-guidance",    "1.5"};
     auto remote_tuned = transfer(d.dir() / "remote-tuned.bvh", remote, tuned);
     INFO(remote_tuned.err);
     REQUIRE(remote_tuned.exit_code == 0);
