@@ -158,9 +158,12 @@ KeyframeMeasurement keyframe_measurement(const Standardizer& target,
             mask[b][frame].copy_(motion_channels);
         }
     }
-    if (restyle == 0.0) return {target.features_to_model(source_features_raw), mask};
-    const at::Tensor shift = (target.feature_mean - source->feature_mean) * restyle;
-    return {target.features_to_model(source_features_raw + shift), mask};
+    at::Tensor values = target.features_to_model(source_features_raw);
+    if (restyle > 0.0) {
+        values =
+            values * (1.0 - restyle) + source->features_to_model(source_features_raw) * restyle;
+    }
+    return {values, mask};
 }
 
 std::vector<double> joint_positions(const motion::Motion& motion) {

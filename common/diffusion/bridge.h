@@ -123,17 +123,15 @@ private:
 };
 
 // The keyframe measurement for decoding with `target`: the motion channels (not the contact
-// flags) of `keyframes[b]` frames of each source motion, in the target model's units; values
-// at every frame (KmcgOptions::content reads them all).
+// flags) of `keyframes[b]` frames of each source motion, in the target model's units; values at
+// every frame (KmcgOptions::content reads them all).
 //   source_features_raw: [B, T, F] raw; keyframes: B lists of frames in [0, T).
 // With `source` (the source model's standardization) and restyle w in [0, 1], the measured
-// values are T(raw + w (mean_target - mean_source)), T standardizing with the target's
-// statistics: w = 0 keeps the source's poses exactly (the paper's KMCG); w = 1 moves every
-// frame by the difference of the two styles' mean features, so a style's typical posture (a
-// crouch, a lean) is not pinned onto the other style while the source's frame-to-frame motion
-// is kept as it was. Both means travel in the published bundles. (Re-expressing each offset in
-// units of the target's spread as well moved the poses further from the source's than vanilla
-// transfers do: docs/transfer-quality.md.)
+// values are (1 - w) T(raw) + w S(raw), where T and S standardize with the target's and the
+// source's statistics: w = 0 keeps the source's poses exactly (the paper's KMCG); w = 1 keeps
+// each keyframe's offset from the source style's mean in units of its spread, re-expressed
+// around the target style's mean, so a style's typical posture (a crouch, a lean) is not pinned
+// onto the other style. Both sets of statistics travel in the published bundles.
 KeyframeMeasurement keyframe_measurement(const Standardizer& target,
                                          const motion::FeatureLayout& layout,
                                          const at::Tensor& source_features_raw,

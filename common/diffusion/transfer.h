@@ -40,23 +40,22 @@ struct TransferOptions {
                              // by 50 / steps, see kmcg_options); 1 at first, measured
                              // 0.1 (examples/evaluate: >= 0.3 breaks the FMD bar)
     int blend_frames = 14;   // frames a keyframe's projection fades over (0: hard)
-    // How far the keyframe poses move from the source's raw poses by the difference of the two
-    // styles' mean features (keyframe_measurement): 0 is the paper's KMCG (the source's poses
-    // exactly), 1 the whole difference. The paper has no such knob; measured on real walks
-    // (docs/transfer-quality.md): the source's own poses pin the source's posture (at 0 and 0.5
-    // 39 % and 82 % of transfers classified as the target); with the mean moved the whole way
-    // and the content weight below, 100 % on the tuning split (at 0.75: 90 %).
-    double keyframe_restyle = 1.0;
+    // How far the keyframe poses move from the source's raw poses towards their offsets from
+    // the source style's statistics re-expressed in the target's (keyframe_measurement): 0 is
+    // the paper's KMCG (the source's poses exactly), 1 the full restyle. The paper has no such
+    // knob; measured on real walks (docs/transfer-quality.md): at 0 and 0.5 the pinned keyframes
+    // carry the source's posture (posture classified as the target in 39 % and 82 % of
+    // transfers), at 0.75 and 1 in 100 %, with FMD and pose error alike.
+    double keyframe_restyle = 0.75;
     // KMCG's content weight (KmcgOptions::content): each decoding step's clean estimate moves
     // this share of the way to the restyled source at every frame, not only at the keyframes.
     // 0 is the paper's KMCG. Measured on real walks (docs/transfer-quality.md, tuning split):
-    // the target model rewrites the pose between keyframes in the last tenth of the noise
-    // range, so without it KMCG's pose error between keyframes is vanilla's (4.20 vs 4.19 cm);
-    // at 0.15 / 0.2 / 0.3 it is 0.89 / 0.86 / 0.80 of vanilla's, FMD to the target 55.2 / 54.8
-    // / 54.7 (vanilla 47.1), posture classified as the target 100 %. It trades style for
-    // content: the transfers' dynamics move towards the source style's (FMD to the source 96
-    // at 0, 52 at 0.3).
-    double content = 0.3;
+    // the target model rewrites the pose between keyframes in the last steps of decoding, so
+    // without it KMCG's pose error between keyframes is vanilla's (4.16 vs 4.19 cm); at 0.3 /
+    // 0.4 / 0.45 it is 0.87 / 0.85 / 0.84 of vanilla's, FMD to the target 47.4 / 48.4 / 49.5
+    // (vanilla 47.1), posture classified as the target 98.6 / 94.4 / 91.7 %. 0.4 is the smallest
+    // tenth within the 0.85 bound; it trades some of the target's posture for the source's poses.
+    double content = 0.4;
     // What the projected keyframe entries are noised with (kFresh: MCG's fresh noise).
     MeasurementNoise measurement_noise = MeasurementNoise::kFresh;
     // Diffusion time (0..999) up to which the source motion is noised with seeded fresh noise

@@ -39,8 +39,9 @@ void add_transfer_flags(cli::Command& command, diffusion::TransferOptions* optio
                      default_text(int64_t{defaults.blend_frames}),
                  &options->blend_frames, 0, 1000)
         .add_double("--keyframe-restyle", "W",
-                    "how far keyframe poses move from the source's own by the difference of the "
-                    "two styles' mean features: 0 = the paper's KMCG, 1 = the whole difference " +
+                    "how far keyframe poses move from the source's own towards their offset from "
+                    "the source style's mean re-expressed in the target style's statistics: 0 = "
+                    "the paper's KMCG, 1 = fully " +
                         default_text(defaults.keyframe_restyle),
                     &options->keyframe_restyle, 0.0, 1.0)
         .add_double("--content", "C",

@@ -1010,9 +1010,9 @@ std::string format_report(const EvaluationResult& r) {
         << (o.generated ? "  generated: the target model sampled from noise on each source's path "
                           "(no inversion, no keyframes): what the path alone gives\n"
                         : "")
-        << (o.restyled ? "  restyled: every source frame moved by the styles' mean difference "
-                         "as KMCG's keyframes are (keyframe restyle), no diffusion: what keeping "
-                         "all of the source's content would score\n"
+        << (o.restyled ? "  restyled: every source frame restyled as KMCG's measurement is "
+                         "(keyframe restyle), no diffusion: what keeping all of the source's "
+                         "content in the target's statistics would score\n"
                        : "")
         << "\n";
     out << "Styles (speed, accel: mean joint speed and acceleration of the references)\n"

@@ -50,9 +50,9 @@ struct EvaluationOptions {
     // Also a "generated" row: the target model sampled from noise on each source's path (no
     // inversion, no keyframes), what the path alone gives: the reference for FMD and FPD.
     bool generated = false;
-    // Also a "restyled" row: every frame of each source moved the way KMCG's keyframes are
+    // Also a "restyled" row: every frame of each source restyled as KMCG's measurement is
     // (keyframe_measurement at transfer.keyframe_restyle), no diffusion: what a transfer that
-    // kept all of the source's content, with the target style's mean posture, would score.
+    // kept all of the source's content in the target's statistics would score.
     bool restyled = false;
     double fpd_poses = 5.0;               // salient poses per 150 frames for FPD
     diffusion::TransferOptions transfer;  // steps, keyframes, gap, alpha, seed (method ignored)

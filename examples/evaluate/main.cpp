@@ -71,8 +71,8 @@ int main(int argc, char** argv) {
                   "path (no inversion, no keyframes), what the path alone gives",
                   &options.generated)
         .add_flag("--restyled",
-                  "add a 'restyled' row: every source frame moved by the styles' mean "
-                  "difference as KMCG's keyframes are (--keyframe-restyle), no diffusion",
+                  "add a 'restyled' row: every source frame restyled as KMCG's measurement is "
+                  "(--keyframe-restyle), no diffusion",
                   &options.restyled)
         .add_string("--steps-sweep", "S,...",
                     "also rerun every pair at these DDIM step counts (e.g. 10,20,50,100) and "

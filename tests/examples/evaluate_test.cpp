@@ -64,8 +64,8 @@ TEST_CASE("evaluate: every ordered pair and method gets finite numbers, with the
     CHECK(protocol.find("references")->as_int() == 3);
     CHECK(protocol.find("steps")->as_int() == 3);
     CHECK(protocol.find("measurement_noise")->as_string() == "fresh");
-    CHECK(protocol.find("keyframe_restyle")->as_double() == 1.0);
-    CHECK(protocol.find("content")->as_double() == Approx(0.3));
+    CHECK(protocol.find("keyframe_restyle")->as_double() == Approx(0.75));
+    CHECK(protocol.find("content")->as_double() == Approx(0.4));
     CHECK(protocol.find("renoise_time")->as_int() == 200);
     CHECK(protocol.find("invert_time")->as_int() == 400);
     CHECK(protocol.find("path_guidance")->as_double() == 0.4);
@@ -112,7 +112,7 @@ TEST_CASE(
          {"Protocol", "Table 1", "Table 2", "happy -> tired", "tired -> happy",
           "of the transferred motions to the TARGET and to the SOURCE", "body FMD", "Checks",
           "(not run)", "not run (--no-cycle)", "Posture classifier", "Inverted latents",
-          "keyframe restyle 1, content 0.3", "renoise to t = 200", "inverted to t = 400"}) {
+          "keyframe restyle 0.75, content 0.4", "renoise to t = 200", "inverted to t = 400"}) {
         CHECK(r.out.find(text) != std::string::npos);
     }
     const auto root = sb::json::parse(sb::util::read_file(numbers, 1u << 24).value()).value();
@@ -177,8 +177,8 @@ TEST_CASE(
 }
 
 TEST_CASE(
-    "evaluate: --restyled scores the sources moved by the mean difference alone and at restyle 0 "
-    "the source itself",
+    "evaluate: --restyled scores the sources restyled without diffusion and at restyle 0 the "
+    "source itself",
     "[examples]") {
     auto args = fixture().command();
     for (const char* a : {"--restyled", "--no-cycle", "--styles", "happy,tired", "--methods",
@@ -201,7 +201,7 @@ TEST_CASE(
         const auto* restyled = pair.find("methods")->find("restyled");
         const auto* source = pair.find("methods")->find("source");
         REQUIRE(restyled != nullptr);
-        // The styles' means differ, so the whole difference moves the poses.
+        // The styles' statistics differ, so restyling moves the poses.
         CHECK(restyled->find("pose_error_cm")->as_double() > 0.1);
         CHECK(restyled->find("pose_error_keyframes_cm")->as_double() > 0.1);
         const auto* unmoved = kept.find("pairs")->as_array()[i].find("methods")->find("restyled");
