@@ -56,9 +56,8 @@ struct KmcgOptions {
 
 // The keyframe measurement in the denoiser's (standardized) feature space.
 struct KeyframeMeasurement {
-    at::Tensor
-        values;  // [B, T, F] y: pinned at the masked entries, pulled to by KmcgOptions::content
-    at::Tensor mask;  // [B or 1, T, F] 1 where measured, 0 elsewhere; same dtype as values
+    at::Tensor values;  // [B, T, F] y (the masked entries pinned, every frame read by content)
+    at::Tensor mask;    // [B or 1, T, F] 1 where measured, 0 elsewhere; same dtype as values
 };
 
 // The data-consistency gradient at one iterate, for tests and tools.

@@ -397,6 +397,10 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
         latents.push_back(latent);
         const double shared_inversion =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        // The sources restyled into the target's units: KMCG's measurement, and the restyled row.
+        const auto measurement = diffusion::keyframe_measurement(
+            target.standardizer(), layout, features, keys, &source.standardizer(),
+            options.transfer.keyframe_restyle);
         for (TransferMethod method : options.methods) {
             const std::string name = method_name(method);
             start = std::chrono::steady_clock::now();
@@ -405,9 +409,6 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
             if (method == TransferMethod::kVanilla) {
                 out = target.decode(latent);
             } else {
-                const auto measurement = diffusion::keyframe_measurement(
-                    target.standardizer(), layout, features, keys, &source.standardizer(),
-                    options.transfer.keyframe_restyle);
                 out = target.decode(latent, &measurement, kmcg);
             }
             transferred[name].push_back(out);
@@ -420,11 +421,11 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
                 if (method == TransferMethod::kVanilla) {
                     back = source.decode(back_latent);
                 } else {
-                    const auto measurement = diffusion::keyframe_measurement(
+                    const auto back_measurement = diffusion::keyframe_measurement(
                         source.standardizer(), layout, out,
                         keyframes_of(positions, layout, options.transfer), &target.standardizer(),
                         options.transfer.keyframe_restyle);
-                    back = source.decode(back_latent, &measurement, kmcg);
+                    back = source.decode(back_latent, &back_measurement, kmcg);
                 }
                 cycle_total[name] +=
                     cycle_l2(source.standardizer(), features, back) * static_cast<double>(count);
@@ -438,16 +439,10 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
             }
         }
         if (options.restyled) {
-            std::vector<std::vector<int>> every_frame(static_cast<size_t>(count));
-            for (auto& frames : every_frame) {
-                for (int t = 0; t < features.size(1); ++t) frames.push_back(t);
-            }
-            const auto measurement = diffusion::keyframe_measurement(
-                target.standardizer(), layout, features, every_frame, &source.standardizer(),
-                options.transfer.keyframe_restyle);
-            const at::Tensor model_features =
-                torch::where(measurement.mask > 0, measurement.values,
-                             target.standardizer().features_to_model(features));
+            // Every frame's measured channels (those of any keyframe; not the contact flags).
+            const at::Tensor channels = measurement.mask.amax(1, /*keepdim=*/true) > 0;
+            const at::Tensor model_features = torch::where(
+                channels, measurement.values, target.standardizer().features_to_model(features));
             transferred[kRestyledRow].push_back(
                 target.standardizer().features_to_raw(model_features));
         }

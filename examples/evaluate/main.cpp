@@ -4,7 +4,8 @@
 //   evaluate --data ROOT --store DIR [--styles a,b,...] [--methods vanilla,kmcg]
 //            [--sources N] [--references M] [--batch B] [--steps S] [--keyframes K]
 //            [--alpha A] [--blend B] [--keyframe-restyle W] [--content C]
-//            [--seed S] [--fpd-poses P] [--no-cycle] [--generated] [--steps-sweep S,...]
+//            [--seed S] [--fpd-poses P] [--no-cycle] [--generated] [--restyled]
+//            [--steps-sweep S,...]
 //            [--threads T]
 //            [--json | --json-out FILE]
 #include <ATen/Parallel.h>
