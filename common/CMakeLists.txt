@@ -1,6 +1,6 @@
 # The shared code, one static library per role folder. Each library links only the libraries it
 # may use and exposes only its own headers (sb_expose_headers), so an include against the
-# arrows fails to compile (tests/layering checks it). README "Architecture" explains the layers.
+# arrows fails to compile (tests/layering checks it). docs/architecture.md explains the layers.
 #
 #   layer 4   sb_diffusion* -> sb_model, sb_motion
 #             sb_bundle     -> sb_crypto, sb_model_spec (PRIVATE sb_io)

@@ -16,7 +16,7 @@
 
 // The memorization audit a site runs before it publishes (`site_trainer audit`): does the model
 // reproduce its training recordings, and can its losses tell them from recordings it never saw?
-// An empirical check, a lower bound on what the weights leak (README, privacy model); DP-SGD's
+// An empirical check, a lower bound on what the weights leak (docs/privacy.md); DP-SGD's
 // epsilon is the bound.
 //
 // 1. Copies (Carlini et al., "Extracting Training Data from Diffusion Models", USENIX Security

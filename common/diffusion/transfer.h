@@ -24,68 +24,40 @@ std::string_view transfer_method_name(TransferMethod method);  // "vanilla", "pr
 Result<TransferMethod> parse_transfer_method(std::string_view name);
 std::string_view measurement_noise_name(MeasurementNoise noise);  // "fresh", "predicted"
 Result<MeasurementNoise> parse_measurement_noise(std::string_view name);
-// The defaults of every transfer (the commands' help shows them).
+// The options of a transfer. The defaults are what docs/transfer.md lists and what every
+// command's help shows; the measurements each was chosen on are in docs/transfer-quality.md.
 struct TransferOptions {
     TransferMethod method = TransferMethod::kKmcg;
-    // DDIM steps of the whole grid (one grid for inversion and decoding; with invert_time 400
-    // the transfer runs the 40 % of its levels at or below t = 400 each way). The bridge
-    // converges with finer steps: measured on real walks (docs/transfer-quality.md, tuning
-    // split) FMD to the target 79 / 65 / 61 (vanilla) at 20 / 50 / 100 steps, KMCG 87 / 70 /
-    // 65, posture and pose error alike, joint acceleration 5.50 / 5.28 / 5.20; at 100 steps
-    // (40 levels each way) a transfer costs what the paper's 50-step DDIB to pure noise did.
+    // DDIM steps of the whole grid: one grid for inversion and decoding, of which
+    // the levels at or below invert_time run each way.
     int steps = 100;
     double keyframes = 5.0;  // KMCG keyframes per 150 frames
     int min_gap = 15;        // minimum frames between two keyframes
-    double alpha = 0.1;      // KMCG step (alpha / ||r||) grad ||r||^2 at 50 DDIM steps (scaled
-                             // by 50 / steps, see kmcg_options); 1 at first, measured
-                             // 0.1 (examples/evaluate: >= 0.3 breaks the FMD bar)
-    int blend_frames = 14;   // frames a keyframe's projection fades over (0: hard)
+    // KMCG's step (alpha / ||r||) grad ||r||^2 at kAlphaReferenceSteps DDIM steps (each of S
+    // steps takes alpha * kAlphaReferenceSteps / S, see kmcg_options).
+    double alpha = 0.1;
+    int blend_frames = 14;  // frames a keyframe's projection fades over (0: hard)
     // How far the keyframe poses move from the source's raw poses towards their offsets from
-    // the source style's statistics re-expressed in the target's (keyframe_measurement): 0 is
-    // the paper's KMCG (the source's poses exactly), 1 the full restyle. The paper has no such
-    // knob; measured on real walks (docs/transfer-quality.md): at 0 and 0.5 the pinned keyframes
-    // carry the source's posture (posture classified as the target in 39 % and 82 % of
-    // transfers), at 0.75 and 1 in 100 %, with FMD and pose error alike.
+    // the source style's statistics re-expressed in the target's (keyframe_measurement): 0
+    // is the paper's KMCG (the source's poses exactly), 1 the full restyle.
     double keyframe_restyle = 0.75;
-    // KMCG's content weight (KmcgOptions::content): each decoding step's clean estimate moves
-    // this share of the way to the restyled source at every frame, not only at the keyframes.
-    // 0 is the paper's KMCG. Measured on real walks (docs/transfer-quality.md, tuning split):
-    // the target model rewrites the pose between keyframes in the last steps of decoding, so
-    // without it KMCG's pose error between keyframes is vanilla's (4.16 vs 4.19 cm); at 0.3 /
-    // 0.4 / 0.45 it is 0.87 / 0.85 / 0.84 of vanilla's, FMD to the target 47.4 / 48.4 / 49.5
-    // (vanilla 47.1), posture classified as the target 98.6 / 94.4 / 91.7 %. 0.4 is the smallest
-    // tenth within the 0.85 bound; it trades some of the target's posture for the source's poses.
+    // KMCG's content weight (KmcgOptions::content): each decoding step's clean estimate
+    // moves this share of the way to the restyled source at every frame, not only at the
+    // keyframes. 0 is the paper's KMCG.
     double content = 0.4;
     // What the projected keyframe entries are noised with (kFresh: MCG's fresh noise).
     MeasurementNoise measurement_noise = MeasurementNoise::kFresh;
-    // Diffusion time (0..999) up to which the source motion is noised with seeded fresh noise
+    // Diffusion time up to which the source motion is noised with seeded fresh noise
     // before the deterministic DDIM inversion continues from the grid level at or below it.
-    // 0: the paper's DDIB (deterministic from the clean motion). Deterministic inversion from
-    // t = 0 divides each model's error on the clean motion by sqrt(1 - ab) of the first grid
-    // time, so the latent grows with the step count (measured on real walks: per-channel std
-    // 1.3 at 10 steps, 4.6 at 50, 7.8 at 100, lag-1 autocorrelation 0.8) and another model
-    // decodes it into jitter; from t = 200 the latent is near white (std 1.03, lag-1 0.2).
+    // 0: the paper's DDIB (deterministic from the clean motion).
     int64_t renoise_time = 200;
-    // Classifier-free guidance of the target model's decoding on the path (the condition), in
-    // [0, 4]: x0 = x0_null + g (x0_path - x0_null), with the null condition every model learns
+    // Classifier-free guidance of the target model's decoding on the path (the condition):
+    // x0 = x0_null + g (x0_path - x0_null), with the null condition every model learns
     // by condition dropout. 1: the path-conditioned model alone (the paper). The output's path
-    // is the source's either way (it is the condition, not a feature); g < 1 lets the target
-    // style's own body motion weigh more than what its model learned to do on such a path.
-    // Measured on real walks (docs/transfer-quality.md): a slow style's model on a fast
-    // source's path makes a faster style's posture (the elderly model sampled on normal and
-    // exhausted paths: 11-22 % classified elderly). With models trained with the position
-    // loss, 0.4 is the largest guidance at which every pair's transfers are classified as the
-    // target in at least 90 % (tuning split: normal -> elderly vanilla 75 / 83 / 83 / 100 % at
-    // 0.75 / 0.6 / 0.5 / 0.4), FMD to the target 51.0 -> 47.1 (vanilla).
+    // is the source's whatever g is (it is the condition, not a feature).
     double path_guidance = 0.4;
-    // Diffusion time (1..999) the source is inverted to and the target model decodes from: the
-    // grid's levels at or below it (999: the whole grid to pure noise, the paper's DDIB). From
-    // pure noise the target model re-makes what the source's latent no longer pins down; from
-    // t = 400 (noise std 0.6 of the standardized features) its decoding still moves posture and
-    // dynamics to the target style but starts from more of the source. Measured on real walks
-    // (docs/transfer-quality.md, tuning split): FMD to the target 102 / 88 (vanilla / KMCG) at
-    // 999, 74 / 78 at 800, 69 / 72 at 400, posture classified as the target 97 / 100 % alike;
-    // 40 % of the steps run.
+    // Diffusion time the source is inverted to and the target model decodes from:
+    // the grid's levels at or below it (999: the whole grid to pure noise, the paper's DDIB).
     int64_t invert_time = 400;
     uint64_t seed = 0;           // of the projection and renoise noise; same seed, same output
     int64_t window_overlap = 0;  // frames shared by neighbouring windows (0: a third of a clip)

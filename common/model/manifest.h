@@ -71,7 +71,7 @@ struct StatisticsPrivacyRecord {
 // recompute epsilon with the same accountant (common/privacy/rdp.h). Signed with the manifest.
 // It covers the weights, and the standardization statistics when `statistics` is present
 // (then epsilon is of both, composed); the training summary and the reference skeleton are
-// computed from the data without noise (README, privacy model).
+// computed from the data without noise (docs/privacy.md).
 struct PrivacyRecord {
     std::string unit;                            // "file" (a recording session) or "clip"
     std::string mechanism = "sampled_gaussian";  // DP-SGD, Poisson sampling, Gaussian noise

@@ -9,7 +9,7 @@
 #include "common/util/status.h"
 
 // Every bound `coordinator serve` enforces on what peers send, in one place, each with its unit
-// and default (the README's security section lists the same). The wire protocol's own limits
+// and default (docs/security.md lists the same). The wire protocol's own limits
 // (header and payload bytes, name lengths) are in common/net/protocol.h; these are the server's.
 // Each limit, when hit, gets a refusal that names it.
 namespace sb::coord {

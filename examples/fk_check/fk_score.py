@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """An independent scorer of BVH motions: forward kinematics that shares no code with StyleBridge.
 
-Checks a written transfer the way a user's own tools would read it (issue 13: whole takes
-through `coordinator transfer`, scored apart from `examples/evaluate`). Pure Python 3, no
-third-party modules.
+Checks a written transfer the way a user's own tools would read it (whole takes through
+`coordinator transfer`, scored apart from `examples/evaluate`). Pure Python 3, no third-party
+modules.
 
     fk_score.py [--json] FILE.bvh...   per file: frames, frame time, mean joint speed (m/s),
                                        mean joint acceleration magnitude (m/s^2), the hips'
