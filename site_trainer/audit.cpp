@@ -134,6 +134,13 @@ Result<ClipSet> read_clips(const std::filesystem::path& dir, const model::Loaded
     clip_options.fps = model.layout.fps;
     clip_options.frames = static_cast<int>(model.manifest.architecture.frames);
     clip_options.stride = options.stride;
+    if (model.manifest.kind == model::ModelKind::kAdapter) {
+        // An adapter's data are encoded with its base's layout (train --base).
+        clip_options.layout = model.layout;
+        clip_options.features.contact_joints = model.layout.contact_joints;
+        clip_options.features.contact_speed = model.layout.contact_speed;
+        clip_options.features.contact_height = model.layout.contact_height;
+    }
     auto dataset = motion::load_clips(dir, clip_options);
     if (!dataset.ok()) return dataset.status().with_prefix(flag + " " + dir.string());
     const std::string difference = motion::describe_difference(
@@ -188,6 +195,16 @@ Status check_disjoint(const ClipSet& training, const ClipSet& holdout,
 Status check_training_data(const ClipSet& training, const model::LoadedModel& model,
                            const AuditOptions& options) {
     const int64_t clips = static_cast<int64_t>(training.dataset.clips.size());
+    if (model.manifest.kind == model::ModelKind::kAdapter) {
+        // Standardized with the base's statistics: only the clip count (twice it, when the
+        // adapter also trained on the files' mirror images) says these are its data.
+        const int64_t trained = model.manifest.training.clips;
+        if (clips == trained || 2 * clips == trained) return {};
+        return Status::invalid_argument(
+            "--data " + options.training_dir.string() + " gives " + std::to_string(clips) +
+            " clips (stride " + std::to_string(options.stride) + "), the adapter was trained on " +
+            std::to_string(trained) + ": pass the training directory and train's --stride");
+    }
     if (model.manifest.privacy && model.manifest.privacy->statistics) {
         if (clips == model.manifest.training.clips) return {};
         return Status::invalid_argument(
@@ -308,7 +325,18 @@ at::Tensor generate_samples(const model::LoadedModel& model, const at::Tensor& c
 
 // The denoiser of the manifest's architecture as train initialized it (the manifest's seed,
 // before any step): what the model was before it saw data, the reference of the calibrated score.
+// For an adapter: its base bound to the public style the adapter started from.
 model::Denoiser initial_denoiser(const model::LoadedModel& model) {
+    if (model.manifest.kind == model::ModelKind::kAdapter && model.base) {
+        const auto& styles = model.base->base_styles;
+        const auto row = std::find(styles.begin(), styles.end(), model.manifest.adapter->init_style) -
+                         styles.begin();
+        auto reference = model::make_frozen_denoiser(model.manifest.architecture,
+                                                     model::parameter_tensors(*model.denoiser));
+        TORCH_CHECK(reference.ok(), reference.status().message());
+        (*reference)->set_style((*reference)->table_style(1 + row));
+        return *reference;
+    }
     torch::manual_seed(static_cast<uint64_t>(model.manifest.training.seed));
     model::Denoiser reference(model.manifest.architecture);
     reference->eval();
@@ -392,7 +420,11 @@ Result<AuditReport> run_audit(const AuditOptions& options,
         if (log) log(line);
     };
     SB_RETURN_IF_ERROR(options.validate());
-    SB_ASSIGN_OR_RETURN(model::LoadedModel model, model::load_model_dir(options.model_dir));
+    SB_ASSIGN_OR_RETURN(model::LoadedModel model,
+                        model::load_model_dir(options.model_dir,
+                                              options.base_dir.empty()
+                                                  ? model::BaseLocator{}
+                                                  : model::fixed_base_locator(options.base_dir)));
     const auto& architecture = model.manifest.architecture;
     SB_ASSIGN_OR_RETURN(ClipSet training,
                         read_clips(options.training_dir, model, options, "--data"));
@@ -404,7 +436,11 @@ Result<AuditReport> run_audit(const AuditOptions& options,
     AuditReport report;
     report.options = options;
     report.style = model.manifest.style;
-    report.parameters = model::parameter_count(architecture);
+    report.parameters = model.manifest.kind == model::ModelKind::kAdapter
+                            ? model::adapter_parameter_count(
+                                  architecture,
+                                  model::parse_adapter_kind(model.manifest.adapter->kind).value())
+                            : model::parameter_count(architecture);
     report.privacy = model.manifest.privacy;
     report.frames = static_cast<int>(architecture.frames);
     report.training_clips = static_cast<int64_t>(training.dataset.clips.size());

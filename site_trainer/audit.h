@@ -50,6 +50,7 @@ struct AuditOptions {
     std::filesystem::path model_dir;     // a model directory written by train
     std::filesystem::path training_dir;  // the .bvh files the model was trained on
     std::filesystem::path holdout_dir;   // .bvh files of the same style it was NOT trained on
+    std::filesystem::path base_dir;      // an adapter's base (empty: the adapter's base.json)
     int stride = 8;                      // frames between clip starts: train's --stride
     int samples = 64;                    // generated motions
     int ddim_steps = 50;                 // DDIM steps per sample (eta = 0)

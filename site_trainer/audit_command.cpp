@@ -68,7 +68,7 @@ Status audit_verdict(const AuditReport& report) {
 int audit_command(const std::vector<std::string>& args) {
     AuditCommandOptions command_options;
     AuditOptions& options = command_options.audit;
-    std::string model_dir, data_dir, holdout_dir, loss_times = "20,100,250";
+    std::string model_dir, data_dir, holdout_dir, base_dir, loss_times = "20,100,250";
     bool json = false;
     const AuditOptions defaults;
     cli::Command command(
@@ -86,6 +86,8 @@ int audit_command(const std::vector<std::string>& args) {
                     true)
         .add_string("--holdout", "HELD_DIR", "held-out .bvh files of the same style", &holdout_dir,
                     true)
+        .add_string("--base", "BASE_DIR",
+                    "an adapter's base model (default: the one its base.json names)", &base_dir)
         .add_int("--stride", "N", "frames between clip starts, as train's --stride (default 8)",
                  &options.stride, 1, 10000)
         .add_int("--samples", "N", "generated motions (default 64)", &options.samples, 2, 100000)
@@ -127,6 +129,7 @@ int audit_command(const std::vector<std::string>& args) {
             options.model_dir = model_dir;
             options.training_dir = data_dir;
             options.holdout_dir = holdout_dir;
+            options.base_dir = base_dir;
             return options.validate();
         },
         [&]() -> Status {

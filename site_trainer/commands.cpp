@@ -2,6 +2,7 @@
 
 #include "common/util/cli.h"
 #include "common/util/log.h"
+#include "site_trainer/pretrain_command.h"
 
 namespace sb::site {
 
@@ -14,6 +15,9 @@ int main(int argc, char** argv) {
         {"keygen", "create this site's signing and transport keys", keygen_command},
         {"train", "train the site's style model on its BVH files (checkpoints, --resume)",
          train_command},
+        {"pretrain",
+         "train a base model on public motion capture of several styles (sites adapt it)",
+         pretrain_command},
         {"sample", "generate motions in the model's style as BVH (a local sanity check)",
          sample_command},
         {"bench", "training timings of a preset on random data (--json: one JSON object)",

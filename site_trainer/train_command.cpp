@@ -138,6 +138,11 @@ TrainerOptions train_defaults() {
 
 Status TrainOptions::validate() const {
     SB_RETURN_IF_ERROR(model::check_name(style, "--style"));
+    SB_RETURN_IF_ERROR(model::parse_adapter_kind(adapter).status().with_prefix("--adapter"));
+    if (base_dir.empty() && (adapter != "film" || dp_unit_clips != 2)) {
+        return Status::invalid_argument("--adapter and --dp-unit-clips need --base");
+    }
+    if (!base_dir.empty() && steps < 0) return Status::invalid_argument("--steps must be >= 0");
     SB_RETURN_IF_ERROR(model::preset_config(preset, 1, 1).status());
     if (dp_requested) {
         if (dp_unit != "file" && dp_unit != "clip") {
@@ -153,11 +158,14 @@ Status TrainOptions::validate() const {
     TrainerOptions checked = trainer;
     checked.dp.enabled = dp_requested;  // resolve_dp turns it on after the data are read
     checked.dp.noise_multiplier = 1;    // resolved then too
+    // An adapter's per-row gradients cover the position loss under DP (adapter_trainer.h).
+    if (!base_dir.empty()) checked.position_weight = 0;
     return checked.validate();
 }
 
 Result<TrainReport> run_train(const TrainOptions& options) {
     SB_RETURN_IF_ERROR(options.validate());
+    if (!options.base_dir.empty()) return run_train_adapter(options);
     TrainOptions config = options;  // resolve_dp fills in the DP options
     at::set_num_threads(config.threads);
     const std::filesystem::path out(config.out_dir);
@@ -260,6 +268,7 @@ Result<TrainReport> run_train(const TrainOptions& options) {
     report.first_loss = trainer.first_loss();
     report.final_loss = trainer.final_loss();
     report.seconds = progress.elapsed_seconds();
+    report.parameters = model::parameter_count(architecture);
     if (trainer.options().dp.enabled) {
         const DpOptions& dp = trainer.options().dp;
         report.privacy =
@@ -280,6 +289,11 @@ void print(const TrainReport& report, bool json, std::ostream& out) {
         summary["first_loss"] = report.first_loss;
         summary["final_loss"] = report.final_loss;
         summary["seconds"] = report.seconds;
+        summary["parameters"] = report.parameters;
+        if (!report.base.empty()) {
+            summary["base"] = report.base;
+            summary["init_style"] = report.init_style;
+        }
         if (report.privacy) {
             summary["dp_epsilon"] = report.privacy->epsilon;
             summary["dp_delta"] = report.privacy->delta;
@@ -319,8 +333,10 @@ int train_command(const std::vector<std::string>& args) {
                     true)
         .add_string("--out", "MODEL_DIR", "model directory to write", &config.out_dir, true)
         .add_string("--preset", "P", "tiny | small | paper (default small)", &config.preset)
-        .add_int("--steps", "N", "optimizer steps in total (default 2000)", &config.steps,
-                 int64_t{1}, int64_t{1'000'000'000})
+        .add_int("--steps", "N",
+                 "optimizer steps in total (default 2000; with --base 600, and 0 keeps the "
+                 "starting public style)",
+                 &config.steps, int64_t{0}, int64_t{1'000'000'000})
         .add_int("--batch", "B", "clips per step (default 32)", &config.trainer.batch, int64_t{1},
                  int64_t{4096})
         .add_int("--seed", "S", "seed of every random choice (default 0)", &config.trainer.seed,
@@ -337,8 +353,25 @@ int train_command(const std::vector<std::string>& args) {
                   "also train on each file's left-right mirror image (a symmetric rig with "
                   "Left/Right or _L/_R joint names; the image is in its file's privacy unit)",
                   &config.mirror)
-        .add_double("--lr", "X", "AdamW learning rate (default 4e-4)", &config.trainer.lr, 1e-8,
-                    1.0)
+        .add_double("--lr", "X", "AdamW learning rate (default 4e-4; with --base 2e-3)",
+                    &config.trainer.lr, 1e-8, 1.0)
+        .add_string("--base", "BASE_DIR",
+                    "train an adapter of this base model (site_trainer pretrain) instead of a "
+                    "model of its own: only the adapter trains, the data are standardized with "
+                    "the base's statistics",
+                    &config.base_dir)
+        .add_string("--adapter", "KIND",
+                    "with --base: embedding (the style vector) or film (and every layer's FiLM "
+                    "offsets; default)",
+                    &config.adapter)
+        .add_int("--dp-unit-clips", "N",
+                 "with --base and DP: clips a sampled file contributes per step, each with its "
+                 "mirror image under --mirror (default 2)",
+                 &config.dp_unit_clips, int64_t{1}, int64_t{64})
+        .add_double("--dp-choice-noise", "SIGMA",
+                    "with --base and DP: noise multiplier of the vote that picks the starting "
+                    "public style (default 4; its cost is in epsilon)",
+                    &config.dp_choice_noise, 1e-3, 1e4)
         .add_double("--cond-dropout", "P", "condition dropout probability (default 0.25)",
                     &config.trainer.cond_dropout, 0.0, 1.0)
         .add_double("--position-weight", "W",
@@ -375,7 +408,15 @@ int train_command(const std::vector<std::string>& args) {
                 config.dp_epsilon > 0 || config.dp_noise > 0 || command.given("--dp-clip") ||
                 command.given("--dp-unit") || command.given("--dp-delta") ||
                 command.given("--dp-noise-draws") || command.given("--dp-stats-noise");
-            if (config.dp_requested && !command.given("--position-weight")) {
+            const bool adapter = !config.base_dir.empty();
+            config.lr_given = command.given("--lr");
+            if (adapter && !command.given("--steps")) config.steps = 600;
+            if (!adapter && config.steps < 1) {
+                return Status::invalid_argument("--steps must be >= 1 (0 only with --base)");
+            }
+            // DP-SGD of a model of its own has no per-unit gradients of the position loss; an
+            // adapter's per-row gradients cover it.
+            if (config.dp_requested && !adapter && !command.given("--position-weight")) {
                 config.trainer.position_weight = 0;
             }
             return config.validate();

@@ -40,6 +40,13 @@ struct TrainOptions {
     int64_t dp_noise_draws = 1;    // diffusion times per unit, averaged before clipping
     DpStatisticsOptions dp_stats;  // the standardization statistics' release under DP
     bool dp_requested = false;     // a DP option was given: train with DP-SGD
+    // An adapter of a base (pretrain) instead of a model from scratch: only the adapter trains,
+    // the data are standardized with the base's statistics (none of the data's are published).
+    std::string base_dir;              // the base's model directory; empty: a model of its own
+    std::string adapter = "film";      // embedding | film (model/config.h AdapterKind)
+    int64_t dp_unit_clips = 2;         // adapter DP: clips per joining unit per step
+    double dp_choice_noise = 4.0;      // adapter DP: noise of the starting style's vote counts
+    bool lr_given = false;             // --lr given (else the adapter's own default)
 
     // The usage checks of train (exit 2 there): style name, preset, DP options, trainer options.
     Status validate() const;
@@ -58,6 +65,9 @@ struct TrainPrivacy {
 struct TrainReport {
     std::string model;  // the model directory written
     std::string style;
+    std::string base;        // an adapter's base (name), empty for a model of its own
+    std::string init_style;  // an adapter's starting public style
+    int64_t parameters = 0;  // trained parameters (the adapter's, for an adapter)
     std::string preset;
     int64_t steps = 0;  // optimizer steps done in total
     int64_t clips = 0;  // training clips
@@ -74,6 +84,10 @@ struct TrainReport {
 // the run cannot keep; a non-finite loss; Cancelled when the DP budget ended the run early (the
 // model of the last step is written then).
 Result<TrainReport> run_train(const TrainOptions& options);
+// The adapter half of run_train (options.base_dir set): adapter_command.cpp.
+Result<TrainReport> run_train_adapter(const TrainOptions& options);
+// The adapter's learning rate when --lr is not given.
+inline constexpr double kAdapterDefaultLr = 2e-3;
 // JSON: one object on one line (model, style, preset, steps, clips, first_loss, final_loss,
 // seconds, and dp_epsilon, dp_delta, dp_noise_multiplier, dp_sample_rate for DP-SGD runs).
 void print(const TrainReport& report, bool json, std::ostream& out = std::cout);

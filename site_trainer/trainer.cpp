@@ -11,6 +11,7 @@
 #include <mutex>
 #include <numeric>
 #include <random>
+#include <tuple>
 
 #include "common/util/digest.h"
 #include "common/util/fs.h"
@@ -45,8 +46,10 @@ std::string fingerprint_of(const at::Tensor& features, const at::Tensor& conditi
     return util::to_hex(digest);
 }
 
-json::Value options_to_json(const TrainerOptions& o) {
+json::Value options_to_json(const TrainerOptions& o, bool styled) {
     json::Object j;
+    // Written only for style-conditioned models, so checkpoints of other runs read as before.
+    if (styled) j["style_dropout"] = o.style_dropout;
     j["batch"] = o.batch;
     j["lr"] = o.lr;
     j["weight_decay"] = o.weight_decay;
@@ -179,6 +182,9 @@ Status TrainerOptions::validate() const {
     }
     if (loss_window < 1 || loss_window > 1000)
         return Status::invalid_argument("loss window must be in [1, 1000]");
+    if (!(style_dropout >= 0 && style_dropout <= 1)) {
+        return Status::invalid_argument("style dropout must be in [0, 1]");
+    }
     if (seed > (uint64_t{1} << 53)) return Status::invalid_argument("--seed must be at most 2^53");
     return dp.validate();
 }
@@ -189,7 +195,7 @@ at::Tensor condition_keep_mask(int64_t batch, double drop_probability) {
 
 Trainer::Trainer(const model::DenoiserConfig& config, const TrainerOptions& options,
                  at::Tensor features, at::Tensor condition, std::vector<int64_t> clip_units,
-                 std::optional<BodyPositions> positions)
+                 std::optional<BodyPositions> positions, std::vector<int64_t> clip_styles)
     : config_(config),
       options_(options),
       features_(std::move(features)),
@@ -210,7 +216,28 @@ Trainer::Trainer(const model::DenoiserConfig& config, const TrainerOptions& opti
                 config.condition_dim, "], got ", condition_.sizes());
     features_ = features_.to(torch::kFloat).contiguous();
     condition_ = condition_.to(torch::kFloat).contiguous();
+    TORCH_CHECK((config.styles > 0) == !clip_styles.empty(),
+                "a style-conditioned model needs each clip's style, and only it");
+    if (!clip_styles.empty()) {
+        TORCH_CHECK(static_cast<int64_t>(clip_styles.size()) == features_.size(0), "clip_styles holds ",
+                    clip_styles.size(), " entries for ", features_.size(0), " clips");
+        for (int64_t s : clip_styles) {
+            TORCH_CHECK(s >= 1 && s <= config.styles, "clip style ", s, " outside 1..",
+                        config.styles);
+        }
+        TORCH_CHECK(!options.dp.enabled,
+                    "DP-SGD trains models of one style or adapters, not a base (public data)");
+        clip_styles_ = torch::tensor(clip_styles, torch::kLong);
+    }
     fingerprint_ = fingerprint_of(features_, condition_);
+    if (clip_styles_.defined()) {
+        // The labels are training data too: resume refuses other labels.
+        util::Sha256 sha;
+        sha.update(fingerprint_);
+        sha.update(std::string_view(static_cast<const char*>(clip_styles_.data_ptr()),
+                                    clip_styles_.nbytes()));
+        fingerprint_ = util::to_hex(sha.finish());
+    }
 
     torch::manual_seed(options.seed);
     model_ = model::Denoiser(config);
@@ -292,7 +319,17 @@ StepLoss Trainer::step() {
     at::Tensor x_t = diffusion::q_sample(schedule_, x0, t, noise);
     at::Tensor keep = condition_keep_mask(batch, options_.cond_dropout);
 
-    at::Tensor predicted = model_(x_t, t, cond, keep);
+    at::Tensor predicted;
+    if (clip_styles_.defined()) {
+        // Each clip's style row, the null style (row 0) with probability style_dropout.
+        at::Tensor rows = clip_styles_.index_select(0, indices);
+        rows = torch::where(torch::rand({batch}) < options_.style_dropout,
+                            torch::zeros_like(rows), rows);
+        model::StyleCondition style{model_->style_embeddings.index_select(0, rows), {}, {}};
+        predicted = model_->forward_styled(x_t, t, cond, keep, style);
+    } else {
+        predicted = model_(x_t, t, cond, keep);
+    }
     at::Tensor x0_loss = torch::mse_loss(predicted, x0);
     auto velocity = [](const at::Tensor& x) { return x.slice(1, 1) - x.slice(1, 0, -1); };
     at::Tensor velocity_loss = torch::mse_loss(velocity(predicted), velocity(x0));
@@ -467,7 +504,7 @@ json::Value Trainer::checkpoint_state() const {
     json::Object s;
     s["version"] = kCheckpointVersion;
     s["architecture"] = model::to_json(config_);
-    s["options"] = options_to_json(options_);
+    s["options"] = options_to_json(options_, clip_styles_.defined());
     s["data_fingerprint"] = fingerprint_;
     s["clips"] = features_.size(0);
     s["steps_done"] = steps_done_;
@@ -501,10 +538,10 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
                                         " (use the same --preset, or a new --out)");
     }
     SB_ASSIGN_OR_RETURN(const json::Value* options, json::member(s, "options"));
-    if (!(*options == options_to_json(options_))) {
+    if (!(*options == options_to_json(options_, clip_styles_.defined()))) {
         return Status::invalid_argument("checkpoint was trained with options " +
                                         json::dump(*options) + ", this run has " +
-                                        json::dump(options_to_json(options_)) +
+                                        json::dump(options_to_json(options_, clip_styles_.defined())) +
                                         " (resume with the same --batch, --seed and --lr)");
     }
     SB_ASSIGN_OR_RETURN(std::string fingerprint, json::get_string(s, "data_fingerprint", 64));
@@ -628,6 +665,45 @@ Status read_checkpoint(const std::filesystem::path& path, Trainer& trainer) {
     return trainer.restore(*tensors, *state).with_prefix(path.string());
 }
 
+namespace {
+
+Result<TrainingSet> standardized_set(const motion::Dataset& dataset,
+                                     motion::Standardization standardization);
+
+std::vector<int64_t> mirror_partners(const std::vector<motion::Clip>& clips) {
+    std::map<std::tuple<std::string, int, bool>, int64_t> index;
+    for (size_t i = 0; i < clips.size(); ++i) {
+        index[{clips[i].file, clips[i].start_frame, clips[i].mirrored}] = static_cast<int64_t>(i);
+    }
+    std::vector<int64_t> partners(clips.size(), -1);
+    for (size_t i = 0; i < clips.size(); ++i) {
+        auto it = index.find({clips[i].file, clips[i].start_frame, !clips[i].mirrored});
+        if (it != index.end()) partners[i] = it->second;
+    }
+    return partners;
+}
+
+}  // namespace
+
+Result<TrainingSet> load_training_set_for_base(const std::filesystem::path& data_dir,
+                                               const motion::FeatureLayout& layout,
+                                               const motion::Standardization& standardization,
+                                               int64_t frames, int64_t stride, bool mirror) {
+    motion::ClipOptions options;
+    options.fps = layout.fps;
+    options.frames = static_cast<int>(frames);
+    options.stride = static_cast<int>(stride);
+    options.mirror = mirror;
+    options.features.contact_joints = layout.contact_joints;
+    options.features.contact_speed = layout.contact_speed;
+    options.features.contact_height = layout.contact_height;
+    options.layout = layout;
+    SB_ASSIGN_OR_RETURN(motion::Dataset dataset, motion::load_clips(data_dir, options));
+    SB_ASSIGN_OR_RETURN(TrainingSet set, standardized_set(dataset, standardization));
+    set.fixed_standardization = true;
+    return set;
+}
+
 Result<TrainingSet> make_training_set(const motion::Dataset& dataset,
                                       const DpStatisticsRequest* dp) {
     if (dataset.clips.empty()) return Status::invalid_argument("no training clips");
@@ -648,6 +724,22 @@ Result<TrainingSet> make_training_set(const motion::Dataset& dataset,
     } else {
         SB_ASSIGN_OR_RETURN(standardization,
                             motion::compute_standardization(dataset.clips, dataset.layout));
+    }
+    SB_ASSIGN_OR_RETURN(TrainingSet set, standardized_set(dataset, std::move(standardization)));
+    set.dp_statistics = std::move(dp_statistics);
+    return set;
+}
+
+namespace {
+
+Result<TrainingSet> standardized_set(const motion::Dataset& dataset,
+                                     motion::Standardization standardization) {
+    if (dataset.clips.empty()) return Status::invalid_argument("no training clips");
+    std::map<std::string, int64_t> file_index;
+    std::vector<int64_t> clip_files;
+    for (const motion::Clip& clip : dataset.clips) {
+        auto [it, added] = file_index.emplace(clip.file, static_cast<int64_t>(file_index.size()));
+        clip_files.push_back(it->second);
     }
     const int64_t clips = static_cast<int64_t>(dataset.clips.size());
     const int64_t f = dataset.layout.feature_dim(), c = dataset.layout.condition_dim();
@@ -671,11 +763,13 @@ Result<TrainingSet> make_training_set(const motion::Dataset& dataset,
     }
     set.layout = dataset.layout;
     set.standardization = std::move(standardization);
-    set.dp_statistics = std::move(dp_statistics);
     for (const auto& file : dataset.files) set.files += file.clips > 0 ? 1 : 0;
     set.clip_files = std::move(clip_files);
+    set.clip_partners = mirror_partners(dataset.clips);
     return set;
 }
+
+}  // namespace
 
 Result<TrainingSet> load_training_set(const std::filesystem::path& data_dir, int64_t frames,
                                       int64_t stride, const DpStatisticsRequest* dp, bool mirror) {

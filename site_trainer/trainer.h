@@ -80,7 +80,10 @@ struct TrainerOptions {
     double position_weight = 0.0;
     uint64_t seed = 0;     // every random choice of the run
     int loss_window = 20;  // steps averaged for first_loss / final_loss
-    DpOptions dp;          // DP-SGD; off by default
+    // A style-conditioned model (pretrain): probability a clip trains with the null style, so
+    // that the base also learns walking of no particular style.
+    double style_dropout = 0.1;
+    DpOptions dp;  // DP-SGD; off by default
 
     Status validate() const;
 };
@@ -107,9 +110,12 @@ public:
     // "file"; empty: every clip is its own unit.
     // positions: the forward kinematics of the training set's features, needed when
     // options.position_weight > 0.
+    // clip_styles: [N] each clip's style row (1..config.styles) for a style-conditioned model
+    // (config.styles > 0, no DP), empty otherwise.
     Trainer(const model::DenoiserConfig& config, const TrainerOptions& options, at::Tensor features,
             at::Tensor condition, std::vector<int64_t> clip_units = {},
-            std::optional<BodyPositions> positions = std::nullopt);
+            std::optional<BodyPositions> positions = std::nullopt,
+            std::vector<int64_t> clip_styles = {});
 
     // One optimizer step on the next batch (a DP-SGD step with options.dp).
     StepLoss step();
@@ -155,6 +161,7 @@ private:
     TrainerOptions options_;
     at::Tensor features_;
     at::Tensor condition_;
+    at::Tensor clip_styles_;  // [N] int64 style rows, or undefined
     std::string fingerprint_;
     diffusion::CosineSchedule schedule_;
     model::Denoiser model_{nullptr};
@@ -190,6 +197,9 @@ struct TrainingSet {
     at::Tensor condition;                       // [N, T, C] float32, standardized
     int64_t files = 0;                          // BVH files the clips come from
     std::vector<int64_t> clip_files;            // [N]: index of the file each clip comes from
+    // [N]: index of each clip's left-right mirror image (same file and frames), -1 without one.
+    std::vector<int64_t> clip_partners;
+    bool fixed_standardization = false;  // the statistics are a base's, not the data's
 };
 
 // Loads every BVH of `data_dir` (load_clips: any broken file is an error naming it), cuts clips
@@ -202,6 +212,14 @@ Result<TrainingSet> load_training_set(const std::filesystem::path& data_dir, int
 // The same from clips already in memory.
 Result<TrainingSet> make_training_set(const motion::Dataset& dataset,
                                       const DpStatisticsRequest* dp = nullptr);
+
+// A site's clips for an adapter of a base: encoded with the base's layout (every file's skeleton
+// must match the base's) and standardized with the base's statistics, so that nothing computed
+// from the data is published. `frames` is the base's clip length.
+Result<TrainingSet> load_training_set_for_base(const std::filesystem::path& data_dir,
+                                               const motion::FeatureLayout& layout,
+                                               const motion::Standardization& standardization,
+                                               int64_t frames, int64_t stride, bool mirror);
 
 // A checkpoint file: one safetensors file whose "__metadata__" holds {"state": <json>} (see
 // Trainer::checkpoint_state). Local to the site; never sent to anyone.

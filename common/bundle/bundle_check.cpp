@@ -32,6 +32,12 @@ Status check_finite(std::string_view weights, const SafetensorsHeader& header) {
 
 }  // namespace
 
+Status check_adapter_base(const model::Manifest& adapter, const model::Manifest& base) {
+    std::string difference = model::describe_base_mismatch(adapter, base);
+    if (!difference.empty()) return refuse(difference);
+    return {};
+}
+
 Result<CheckedBundle> check_bundle_contents(std::string_view manifest_bytes,
                                             std::string_view weights_bytes) {
     if (manifest_bytes.size() > kMaxBundleManifestBytes) {
@@ -73,7 +79,7 @@ Result<CheckedBundle> check_bundle_contents(std::string_view manifest_bytes,
                       std::to_string(header->metadata.size()) +
                       " entries); free text is not accepted in a bundle");
     }
-    SB_RETURN_IF_ERROR(model::check_weights(*header, manifest->architecture));
+    SB_RETURN_IF_ERROR(model::check_weights(*header, *manifest));
     SB_RETURN_IF_ERROR(check_finite(weights_bytes, *header));
     checked.manifest = std::move(*manifest);
     return checked;

@@ -24,8 +24,11 @@
 //     or number-format channel), it names the publishing site and carries published_at;
 //   - the weights' SHA-256 is the manifest's weights_sha256;
 //   - the safetensors header is valid (offsets in range, no overlap, dtype x shape = bytes), has no
-//     __metadata__ (free text), and its tensors are exactly expected_tensors(architecture) as F32;
+//     __metadata__ (free text), and its tensors are exactly those the manifest's kind implies as
+//     F32 (expected_tensors(architecture) for a style model or a base, adapter_tensors for an
+//     adapter);
 //   - every weight is finite.
+// An adapter also needs its base (check_adapter_base), which the store, not the bundle, holds.
 namespace sb::bundle {
 
 inline constexpr const char* kManifestFile = "manifest.json";
@@ -35,6 +38,12 @@ inline constexpr const char* kWeightsFile = "weights.safetensors";
 constexpr uint64_t kMaxBundleManifestBytes = bundle_limits::kMaxManifestBytes;
 constexpr uint64_t kBundleSignatureBytes = bundle_limits::kSignatureBytes;
 constexpr uint64_t kMaxBundleWeightsBytes = bundle_limits::kMaxWeightsBytes;
+
+// Ok when `adapter` (a checked adapter bundle's manifest) belongs to `base` (a registered base's
+// manifest): its record names the base by name and content digest, and its architecture,
+// layout and standardization are the base's (so its tensors' shapes fit that base and no
+// statistic of the site's data rides along). InvalidArgument naming the difference otherwise.
+Status check_adapter_base(const model::Manifest& adapter, const model::Manifest& base);
 
 struct CheckedBundle {
     model::Manifest manifest;

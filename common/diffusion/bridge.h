@@ -34,6 +34,9 @@ struct StyleModel {
     model::Denoiser denoiser;  // eval mode, parameters frozen
     const motion::FeatureLayout* layout = nullptr;
     const motion::Standardization* standardization = nullptr;
+    // A base model is no style of its own (it is bound to the null style): check_bridgeable
+    // refuses it. Its adapters (and its public styles, bound) are styles.
+    bool is_base = false;
 };
 
 // The x0-predictor of one model for a fixed batch of (windowed) conditions over a fixed grid.

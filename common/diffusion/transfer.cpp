@@ -78,7 +78,43 @@ at::Tensor source_latent(StyleSampler& source, const at::Tensor& features_raw, c
 }
 
 StyleModel style_model(const model::LoadedModel& loaded) {
-    return {loaded.manifest.style, loaded.denoiser, &loaded.layout, &loaded.standardization};
+    const bool bound = loaded.denoiser->config().styles > 0 && loaded.denoiser->style().embedding.defined();
+    return {loaded.manifest.style, loaded.denoiser, &loaded.layout, &loaded.standardization,
+            loaded.manifest.kind == model::ModelKind::kBase && !bound};
+}
+
+at::Tensor model_mean_motion(const StyleModel& model, const at::Tensor& condition_raw,
+                             bool on_path, int64_t window_overlap) {
+    torch::NoGradGuard no_grad;
+    const CosineSchedule schedule;
+    auto one_step = make_ddim_grid(schedule.alpha_bars(), 1);
+    TORCH_CHECK(one_step.ok(), one_step.status().message());
+    // Guidance 0 is the null-condition prediction alone.
+    StyleSampler sampler(model, condition_raw, *one_step, window_overlap,
+                         /*guidance=*/on_path ? 1.0 : 0.0);
+    const at::Tensor zeros = torch::zeros(
+        {condition_raw.size(0), condition_raw.size(1), model.layout->feature_dim()});
+    return sampler.decode(zeros);
+}
+
+KeyframeMeasurement transfer_measurement(const StyleModel& source, const StyleModel& target,
+                                         const at::Tensor& features_raw,
+                                         const at::Tensor& condition_raw,
+                                         const std::vector<std::vector<int>>& keyframes,
+                                         const TransferOptions& options) {
+    const Standardizer target_standardizer(*target.standardization);
+    const Standardizer source_standardizer(*source.standardization);
+    if (!(*source.standardization == *target.standardization) || options.keyframe_restyle == 0) {
+        return keyframe_measurement(target_standardizer, *target.layout, features_raw, keyframes,
+                                    &source_standardizer, options.keyframe_restyle);
+    }
+    // [B, 1, F]: the two models' mean posture difference on this path, per channel.
+    const at::Tensor offset =
+        (model_mean_motion(target, condition_raw, /*on_path=*/false, options.window_overlap) -
+         model_mean_motion(source, condition_raw, /*on_path=*/false, options.window_overlap))
+            .mean(/*dim=*/1, /*keepdim=*/true);
+    return keyframe_measurement(target_standardizer, *target.layout,
+                                features_raw + options.keyframe_restyle * offset, keyframes);
 }
 
 Status TransferOptions::validate() const {
@@ -130,6 +166,14 @@ Status TransferOptions::validate() const {
 Status check_bridgeable(const StyleModel& source, const StyleModel& target) {
     const std::string in_source = "source model '" + source.style + "'";
     const std::string in_target = "target model '" + target.style + "'";
+    for (const StyleModel* side : {&source, &target}) {
+        if (side->is_base) {
+            return Status::invalid_argument(
+                "'" + side->style +
+                "' is a base model, not a style: transfer between the styles sites trained as "
+                "its adapters (site_trainer train --base)");
+        }
+    }
     const std::string difference =
         motion::describe_difference(*source.layout, *target.layout, in_source, in_target);
     if (!difference.empty()) {
@@ -213,10 +257,8 @@ Result<motion::Motion> transfer_motion(const StyleModel& source, const StyleMode
     } else {
         const std::vector<int> keyframes =
             motion_keyframes(resampled, options.keyframes, options.min_gap);
-        const Standardizer source_standardizer(*source.standardization);
         const KeyframeMeasurement measurement =
-            keyframe_measurement(target_sampler.standardizer(), layout, features, {keyframes},
-                                 &source_standardizer, options.keyframe_restyle);
+            transfer_measurement(source, target, features, condition, {keyframes}, options);
         out = target_sampler.decode(latent, &measurement, kmcg_options(options.method, options),
                                     decode_observer);
     }

@@ -92,6 +92,27 @@ at::Tensor source_latent(StyleSampler& source, const at::Tensor& features_raw, c
 // The bridge's view of a loaded model directory (which must outlive the view).
 StyleModel style_model(const model::LoadedModel& loaded);
 
+// A model's mean motion: its clean prediction from pure noise at the last diffusion time
+// (x_T = 0, t = T - 1), the model's estimate of E[x0 | style] in raw units; with `on_path`, of
+// E[x0 | path, style] on the path of condition_raw, else with the learned null condition (the
+// style's motion over all the paths it was trained on). condition_raw: [B, T, C] -> [B, T, F].
+at::Tensor model_mean_motion(const StyleModel& model, const at::Tensor& condition_raw,
+                             bool on_path, int64_t window_overlap = 0);
+
+// The keyframe measurement of a transfer from `source` to `target` (keyframe_measurement, in the
+// target's units, restyled by options.keyframe_restyle). Two models with the same
+// standardization (adapters of one base) cannot be told apart by their statistics, so there the
+// restyle moves the source's raw features by keyframe_restyle times the difference of the two
+// models' own mean motions (model_mean_motion, null condition), averaged over frames per
+// channel: the target style's mean posture less the source style's, as the models learned them
+// from their data (the statistics of that data are not published).
+//   features_raw: [B, T, F], condition_raw: [B, T, C]; keyframes: B lists of frames.
+KeyframeMeasurement transfer_measurement(const StyleModel& source, const StyleModel& target,
+                                         const at::Tensor& features_raw,
+                                         const at::Tensor& condition_raw,
+                                         const std::vector<std::vector<int>>& keyframes,
+                                         const TransferOptions& options);
+
 // Empty-message ok when the two models can be bridged: identical skeleton (joint names and
 // parents, compatible offsets) and feature layout; otherwise InvalidArgument naming the first
 // difference ("source 'happy' and target 'sad' differ: joint 7 is ...").

@@ -37,6 +37,7 @@ Status DenoiserConfig::validate() const {
     SB_RETURN_IF_ERROR(check("heads", heads, 1, L::kMaxHeads));
     SB_RETURN_IF_ERROR(check("cond_layers", cond_layers, 0, L::kMaxCondLayers));
     SB_RETURN_IF_ERROR(check("frames", frames, L::kMinFrames, L::kMaxFrames));
+    SB_RETURN_IF_ERROR(check("styles", styles, 0, L::kMaxStyles));
     if (d_model % heads != 0 || (d_model / heads) % 2 != 0) {
         return Status::invalid_argument("denoiser config: d_model = " + std::to_string(d_model) +
                                         " must split into " + std::to_string(heads) +
@@ -89,6 +90,7 @@ json::Value to_json(const DenoiserConfig& c) {
     o["cond_layers"] = c.cond_layers;
     o["frames"] = c.frames;
     o["dropout"] = c.dropout;
+    if (c.styles > 0) o["styles"] = c.styles;
     return o;
 }
 
@@ -101,7 +103,7 @@ Result<DenoiserConfig> denoiser_config_from_json(const json::Value& value) {
     auto prefixed = [](const Status& s) { return s.with_prefix("denoiser config"); };
     if (Status s = json::only_keys(o,
                                    {"feature_dim", "condition_dim", "d_model", "ff_dim", "layers",
-                                    "heads", "cond_layers", "frames", "dropout"},
+                                    "heads", "cond_layers", "frames", "dropout", "styles"},
                                    "denoiser config");
         !s.ok()) {
         return s;
@@ -131,6 +133,12 @@ Result<DenoiserConfig> denoiser_config_from_json(const json::Value& value) {
     auto dropout = json::get_double(o, "dropout");
     if (!dropout.ok()) return prefixed(dropout.status());
     c.dropout = *dropout;
+    if (o.count("styles")) {
+        // Written only when above 0: an explicit 0 is not what this build writes.
+        auto styles = json::get_int(o, "styles", 1, L::kMaxStyles);
+        if (!styles.ok()) return prefixed(styles.status());
+        c.styles = *styles;
+    }
     SB_RETURN_IF_ERROR(c.validate());
     return c;
 }
@@ -183,17 +191,52 @@ std::map<std::string, std::vector<int64_t>> expected_tensors(const DenoiserConfi
         add_linear(t, p + ".film3", d, 2 * d);
     }
     add_linear(t, "output_projection", d, c.feature_dim);
+    if (c.styles > 0) t["style_embeddings"] = {c.styles + 1, d};
     return t;
 }
 
-int64_t parameter_count(const DenoiserConfig& config) {
+namespace {
+
+int64_t element_count(const std::map<std::string, std::vector<int64_t>>& tensors) {
     int64_t total = 0;
-    for (const auto& [name, shape] : expected_tensors(config)) {
+    for (const auto& [name, shape] : tensors) {
         int64_t n = 1;
         for (int64_t s : shape) n *= s;
         total += n;
     }
     return total;
+}
+
+}  // namespace
+
+int64_t parameter_count(const DenoiserConfig& config) {
+    return element_count(expected_tensors(config));
+}
+
+std::string_view adapter_kind_name(AdapterKind kind) {
+    return kind == AdapterKind::kFilm ? "film" : "embedding";
+}
+
+Result<AdapterKind> parse_adapter_kind(std::string_view name) {
+    if (name == "embedding") return AdapterKind::kEmbedding;
+    if (name == "film") return AdapterKind::kFilm;
+    return Status::invalid_argument("unknown adapter kind '" + std::string(name) +
+                                    "' (use embedding or film)");
+}
+
+std::map<std::string, std::vector<int64_t>> adapter_tensors(const DenoiserConfig& c,
+                                                            AdapterKind kind) {
+    std::map<std::string, std::vector<int64_t>> t;
+    t["style_embedding"] = {c.d_model};
+    if (kind == AdapterKind::kFilm) {
+        t["film_scale"] = {c.layers, 3, c.d_model};
+        t["film_shift"] = {c.layers, 3, c.d_model};
+    }
+    return t;
+}
+
+int64_t adapter_parameter_count(const DenoiserConfig& config, AdapterKind kind) {
+    return element_count(adapter_tensors(config, kind));
 }
 
 }  // namespace sb::model

@@ -25,6 +25,10 @@ struct DenoiserConfig {
     int64_t cond_layers = 1;    // encoder layers over the condition tokens
     int64_t frames = 150;       // clip length T the model is trained on (null condition length)
     double dropout = 0.1;       // dropout in attention and feed-forward outputs during training
+    // Public styles of a base model's style table (pretrain): a learned d-vector per style, plus
+    // row 0, the null style that style dropout trains, added to the FiLM input of every layer.
+    // 0: a model of one style with no style input (train without --base).
+    int64_t styles = 0;
 
     Status validate() const;
     bool operator==(const DenoiserConfig&) const = default;
@@ -42,6 +46,7 @@ struct DenoiserConfigLimits {
     static constexpr int64_t kMinFrames = 8;
     static constexpr int64_t kMaxFrames = 1024;
     static constexpr int64_t kMaxParameters = 200'000'000;
+    static constexpr int64_t kMaxStyles = 256;
 };
 
 // Preset names: "tiny", "small", "paper" (the paper's size), with F and C from the data's layout.
@@ -49,15 +54,29 @@ std::vector<std::string> preset_names();
 Result<DenoiserConfig> preset_config(std::string_view preset, int64_t feature_dim,
                                      int64_t condition_dim);
 
-// JSON object with exactly the fields above; from_json refuses unknown or missing fields,
-// wrong types and out-of-range values.
+// JSON object with exactly the fields above ("styles" only when above 0, so models of one style
+// read and write as before); from_json refuses unknown or missing fields, wrong types and
+// out-of-range values.
 json::Value to_json(const DenoiserConfig& config);
 Result<DenoiserConfig> denoiser_config_from_json(const json::Value& value);
 
 // Name -> shape of every parameter the denoiser built from `config` holds, without building it.
-// The names are those of Denoiser::named_parameters() and of the weights file.
+// The names are those of Denoiser::named_parameters() and of the weights file. With styles > 0
+// also "style_embeddings": [styles + 1, d] (row 0 the null style).
 std::map<std::string, std::vector<int64_t>> expected_tensors(const DenoiserConfig& config);
 // Number of scalar parameters (the sum of the products of expected_tensors' shapes).
 int64_t parameter_count(const DenoiserConfig& config);
+
+// What a site adapter of a style-conditioned base trains (the base's weights stay frozen):
+//   kEmbedding: its own style vector, "style_embedding" [d];
+//   kFilm:      that plus offsets of every decoder layer's FiLM vectors, "film_scale" and
+//               "film_shift" [layers, 3, d] (self-attention, cross-attention, feed-forward).
+enum class AdapterKind { kEmbedding, kFilm };
+std::string_view adapter_kind_name(AdapterKind kind);  // "embedding", "film"
+Result<AdapterKind> parse_adapter_kind(std::string_view name);
+// Name -> shape of an adapter's tensors for a base of `config` (config.styles > 0).
+std::map<std::string, std::vector<int64_t>> adapter_tensors(const DenoiserConfig& config,
+                                                            AdapterKind kind);
+int64_t adapter_parameter_count(const DenoiserConfig& config, AdapterKind kind);
 
 }  // namespace sb::model

@@ -278,14 +278,54 @@ DenoiserImpl::DenoiserImpl(const DenoiserConfig& config) : config_(config) {
         decoder_layers_.push_back(decoder_layer);
     }
     output_projection = make_linear(*this, "output_projection", d, config.feature_dim);
+    if (config.styles > 0) {
+        // Small at first: the base starts as a model of every style at once.
+        style_embeddings =
+            register_parameter("style_embeddings", torch::randn({config.styles + 1, d}) * 0.02);
+    }
     // Memory positions: condition tokens 0..T-1, then the two time tokens. Queries are scaled
     // by 1 / sqrt(hd) in the rotation (SelfAttention, CrossAttention).
     rotary_ = RotaryEmbedding(d, config.frames + 2, /*base=*/10000.0,
                               1.0 / std::sqrt(static_cast<double>(d / config.heads)));
 }
 
+StyleCondition DenoiserImpl::table_style(int64_t index) const {
+    TORCH_CHECK(config_.styles > 0, "this model has no style table");
+    TORCH_CHECK(index >= 0 && index <= config_.styles, "style row ", index, " outside 0..",
+                config_.styles);
+    return {style_embeddings.narrow(0, index, 1), {}, {}};
+}
+
+void DenoiserImpl::set_style(const StyleCondition& style) {
+    TORCH_CHECK(config_.styles > 0, "set_style on a model without style input");
+    const int64_t d = config_.d_model, layers = config_.layers;
+    TORCH_CHECK(style.embedding.defined() && style.embedding.dim() == 2 &&
+                    style.embedding.size(0) == 1 && style.embedding.size(1) == d,
+                "expected a style embedding [1, ", d, "], got ", style.embedding.sizes());
+    for (const at::Tensor* film : {&style.film_scale, &style.film_shift}) {
+        TORCH_CHECK(!film->defined() || film->sizes() == at::IntArrayRef({1, layers, 3, d}),
+                    "expected style FiLM offsets [1, ", layers, ", 3, ", d, "], got ",
+                    film->sizes());
+    }
+    TORCH_CHECK(style.film_scale.defined() == style.film_shift.defined(),
+                "style FiLM offsets need both scale and shift");
+    style_ = style;
+}
+
+void DenoiserImpl::add_style_film(LayerFilm& film, const ConditionState& condition,
+                                  size_t layer) const {
+    if (!condition.film_scale.defined()) return;
+    const auto l = static_cast<int64_t>(layer);
+    for (int j = 0; j < 3; ++j) {
+        // [B or 1, L, 3, d] -> [B or 1, 1, d], broadcast against [B, 1, d].
+        film.scale[j] = film.scale[j] + condition.film_scale.select(1, l).select(1, j).unsqueeze(1);
+        film.shift[j] = film.shift[j] + condition.film_shift.select(1, l).select(1, j).unsqueeze(1);
+    }
+}
+
 ConditionState DenoiserImpl::encode_condition(const at::Tensor& cond,
-                                              const at::Tensor& keep_condition) {
+                                              const at::Tensor& keep_condition,
+                                              const StyleCondition* style) {
     TORCH_CHECK(cond.dim() == 3 && cond.size(2) == config_.condition_dim, "expected cond [B, T, ",
                 config_.condition_dim, "], got ", cond.sizes());
     const int64_t batch = cond.size(0), frames = cond.size(1);
@@ -303,6 +343,20 @@ ConditionState DenoiserImpl::encode_condition(const at::Tensor& cond,
         summary = select_parameter(keep_condition, summary, null_cond_hidden);
     }
     ConditionState state;
+    if (config_.styles > 0) {
+        // After the null condition's selection: dropping the path keeps the style.
+        const StyleCondition& chosen =
+            style ? *style : (style_.embedding.defined() ? style_ : table_style(0));
+        TORCH_CHECK(chosen.embedding.dim() == 2 && chosen.embedding.size(1) == config_.d_model &&
+                        (chosen.embedding.size(0) == 1 || chosen.embedding.size(0) == batch),
+                    "expected a style embedding [1 or ", batch, ", ", config_.d_model, "], got ",
+                    chosen.embedding.sizes());
+        summary = summary + chosen.embedding;
+        state.film_scale = chosen.film_scale;
+        state.film_shift = chosen.film_shift;
+    } else {
+        TORCH_CHECK(style == nullptr, "a style given to a model without style input");
+    }
     state.frames = frames;
     state.summary = summary;
     at::Tensor memory = apply_norm(*memory_norm, tokens);
@@ -324,8 +378,10 @@ TimeState DenoiserImpl::encode_time(const at::Tensor& t, const ConditionState& c
     at::Tensor tokens =
         apply_norm(*memory_norm, apply_linear(*time_tokens, hidden).view({t.size(0), 2, d}));
     TimeState state;
-    for (auto& layer : decoder_layers_) {
+    for (size_t i = 0; i < decoder_layers_.size(); ++i) {
+        auto& layer = decoder_layers_[i];
         state.film.push_back(layer->film(film_input));
+        add_style_film(state.film.back(), condition, i);
         state.memory.push_back(layer->cross_attn->memory(tokens, condition.frames, rotary_));
     }
     return state;
@@ -363,6 +419,19 @@ at::Tensor DenoiserImpl::forward(const at::Tensor& x_t, const at::Tensor& t, con
     return decode(x_t, condition, encode_time(t, condition));
 }
 
+at::Tensor DenoiserImpl::forward_styled(const at::Tensor& x_t, const at::Tensor& t,
+                                        const at::Tensor& cond, const at::Tensor& keep_condition,
+                                        const StyleCondition& style) {
+    TORCH_CHECK(x_t.dim() == 3 && cond.dim() == 3 && x_t.size(0) == cond.size(0) &&
+                    x_t.size(1) == cond.size(1),
+                "expected x_t [B, T, F] and cond [B, T, C], got ", x_t.sizes(), " and ",
+                cond.sizes());
+    TORCH_CHECK(t.dim() == 1 && t.size(0) == x_t.size(0), "expected t [", x_t.size(0), "], got ",
+                t.sizes());
+    ConditionState condition = encode_condition(cond, keep_condition, &style);
+    return decode(x_t, condition, encode_time(t, condition));
+}
+
 DenoiserCache DenoiserImpl::prepare(const at::Tensor& cond, const std::vector<int64_t>& timesteps,
                                     const at::Tensor& keep_condition) {
     DenoiserCache cache;
@@ -383,7 +452,8 @@ DenoiserCache DenoiserImpl::prepare(const at::Tensor& cond, const std::vector<in
             .view({steps * batch, d});
     at::Tensor tokens = memory_norm(time_tokens(hidden).view({steps, 2, d}));  // [S, 2, d]
     cache.steps.resize(timesteps.size());
-    for (auto& layer : decoder_layers_) {
+    for (size_t l = 0; l < decoder_layers_.size(); ++l) {
+        auto& layer = decoder_layers_[l];
         const LayerFilm film = layer->film(film_input);  // [S * B, 1, d]
         const AttentionMemory memory =
             layer->cross_attn->memory(tokens, condition.frames, rotary_);  // [S, 2, h, hd]
@@ -394,6 +464,7 @@ DenoiserCache DenoiserImpl::prepare(const at::Tensor& cond, const std::vector<in
                 step_film.scale[j] = film.scale[j].narrow(0, i * batch, batch);  // [B, 1, d]
                 step_film.shift[j] = film.shift[j].narrow(0, i * batch, batch);
             }
+            add_style_film(step_film, condition, l);
             state.film.push_back(step_film);
             state.memory.push_back({memory.keys.narrow(0, i, 1), memory.values.narrow(0, i, 1)});
         }

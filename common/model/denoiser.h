@@ -190,12 +190,24 @@ private:
 };
 TORCH_MODULE(DecoderLayer);
 
-// Everything that depends only on the condition signal: computed once per training batch, or
-// once per transfer.
+// A style's input to a style-conditioned model (DenoiserConfig::styles > 0): a vector added to
+// the FiLM input of every decoder layer (with the pooled condition and the time), and optional
+// offsets of every layer's FiLM vectors (a site adapter's "film" part). Rows broadcast: batch 1
+// serves any batch; a batch of B gives each row its own style (training, per-row gradients).
+struct StyleCondition {
+    at::Tensor embedding;   // [B or 1, d] float32
+    at::Tensor film_scale;  // [B or 1, L, 3, d] float32, added to each sublayer's 1 + s; or none
+    at::Tensor film_shift;  // [B or 1, L, 3, d] float32, added to each sublayer's b; or none
+};
+
+// Everything that depends only on the condition signal (and the style): computed once per
+// training batch, or once per transfer.
 struct ConditionState {
     int64_t frames = 0;                   // T of the condition
-    at::Tensor summary;                   // [B, d]: pooled condition, part of the FiLM input
+    at::Tensor summary;                   // [B, d]: pooled condition (+ style), FiLM input part
     std::vector<AttentionMemory> memory;  // per decoder layer: condition tokens' keys/values
+    at::Tensor film_scale;                // [B or 1, L, 3, d]: the style's FiLM offsets, or none
+    at::Tensor film_shift;                // [B or 1, L, 3, d]
 };
 
 // Everything that depends on the diffusion time (given a condition): per decoder layer, the
@@ -224,8 +236,15 @@ public:
     at::Tensor forward(const at::Tensor& x_t, const at::Tensor& t, const at::Tensor& cond,
                        const at::Tensor& keep_condition = {});
 
-    // The pieces of forward(), for callers that reuse work across diffusion steps.
-    ConditionState encode_condition(const at::Tensor& cond, const at::Tensor& keep_condition = {});
+    // forward() with an explicit style (a style-conditioned model only; rows as StyleCondition).
+    // Not an overload of forward: torch::nn::ModuleHolder's call operator needs one forward.
+    at::Tensor forward_styled(const at::Tensor& x_t, const at::Tensor& t, const at::Tensor& cond,
+                              const at::Tensor& keep_condition, const StyleCondition& style);
+
+    // The pieces of forward(), for callers that reuse work across diffusion steps. `style`
+    // null: the model's own style (set_style), else the null style.
+    ConditionState encode_condition(const at::Tensor& cond, const at::Tensor& keep_condition = {},
+                                    const StyleCondition* style = nullptr);
     // t: [B] int64, or [1] to broadcast over the condition's batch.
     TimeState encode_time(const at::Tensor& t, const ConditionState& condition);
     // x_t: [B, T, F] -> x0 [B, T, F]. With `rows` ([B'] int64 in [0, B)): x_t holds distinct
@@ -249,6 +268,14 @@ public:
 
     const DenoiserConfig& config() const { return config_; }
 
+    // Style-conditioned models (config.styles > 0): the style every call without an explicit
+    // one uses, so that a base model bound to one style (a public style's row, or a site's
+    // adapter) is a model of that style for sampling and transfer. Checks the shapes.
+    void set_style(const StyleCondition& style);
+    const StyleCondition& style() const { return style_; }
+    // Row `index` of the style table (0: the null style; 1..styles the public styles).
+    StyleCondition table_style(int64_t index) const;
+
     torch::nn::Linear input_projection{nullptr};
     torch::nn::Linear cond_projection{nullptr};
     torch::nn::ModuleList cond_encoder{nullptr};
@@ -261,9 +288,14 @@ public:
     torch::nn::LayerNorm memory_norm{nullptr};
     torch::nn::ModuleList decoder{nullptr};
     torch::nn::Linear output_projection{nullptr};
+    at::Tensor style_embeddings;  // [styles + 1, d] when config.styles > 0 (row 0: null style)
 
 private:
+    // Adds the condition state's FiLM offsets of `layer` to `film` (rows as the state's).
+    void add_style_film(LayerFilm& film, const ConditionState& condition, size_t layer) const;
+
     DenoiserConfig config_;
+    StyleCondition style_;  // set_style; undefined: the null style
     RotaryEmbedding rotary_;
     std::vector<DecoderLayer> decoder_layers_;
     std::vector<EncoderLayer> encoder_layers_;

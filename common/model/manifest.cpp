@@ -1,7 +1,10 @@
 #include "common/model/manifest.h"
 
+#include <algorithm>
 #include <cmath>
 #include <set>
+
+#include "common/util/digest.h"
 
 namespace sb::model {
 
@@ -114,7 +117,22 @@ Status validate(const PrivacyRecord& r) {
             return bad("statistics clip norms must be in (0, 1e3]");
         }
     }
+    if (r.selection) {
+        if (r.selection->mechanism != "gaussian_votes") {
+            return bad("selection.mechanism must be gaussian_votes");
+        }
+        if (!(r.selection->noise_multiplier > 0 && r.selection->noise_multiplier <= 1e4)) {
+            return bad("selection.noise_multiplier must be in (0, 1e4]");
+        }
+    }
     return {};
+}
+
+std::vector<std::pair<double, int64_t>> release_phases(const PrivacyRecord& r) {
+    std::vector<std::pair<double, int64_t>> phases;
+    if (r.statistics) phases.emplace_back(r.statistics->noise_multiplier, r.statistics->releases);
+    if (r.selection) phases.emplace_back(r.selection->noise_multiplier, 1);
+    return phases;
 }
 
 json::Value to_json(const PrivacyRecord& r) {
@@ -138,6 +156,12 @@ json::Value to_json(const PrivacyRecord& r) {
         st["spread_clip"] = r.statistics->spread_clip;
         o["statistics"] = st;
     }
+    if (r.selection) {
+        json::Object sel;
+        sel["mechanism"] = r.selection->mechanism;
+        sel["noise_multiplier"] = r.selection->noise_multiplier;
+        o["selection"] = sel;
+    }
     return o;
 }
 
@@ -147,7 +171,8 @@ Result<PrivacyRecord> privacy_record_from_json(const json::Value& value) {
     SB_RETURN_IF_ERROR(
         json::only_keys(o,
                         {"unit", "mechanism", "accountant", "sample_rate", "noise_multiplier",
-                         "clip_norm", "steps", "noise_draws", "epsilon", "delta", "statistics"},
+                         "clip_norm", "steps", "noise_draws", "epsilon", "delta", "statistics",
+                         "selection"},
                         "privacy"));
     PrivacyRecord r;
     SB_ASSIGN_OR_RETURN(r.unit, json::get_string(o, "unit", 16));
@@ -174,6 +199,17 @@ Result<PrivacyRecord> privacy_record_from_json(const json::Value& value) {
         SB_ASSIGN_OR_RETURN(st.mean_clip, json::get_double(so, "mean_clip"));
         SB_ASSIGN_OR_RETURN(st.spread_clip, json::get_double(so, "spread_clip"));
         r.statistics = st;
+    }
+    if (o.count("selection")) {
+        const json::Value& v = o.at("selection");
+        if (!v.is_object()) return invalid("privacy.selection must be an object");
+        const json::Object& so = v.as_object();
+        SB_RETURN_IF_ERROR(
+            json::only_keys(so, {"mechanism", "noise_multiplier"}, "privacy.selection"));
+        SelectionPrivacyRecord sel;
+        SB_ASSIGN_OR_RETURN(sel.mechanism, json::get_string(so, "mechanism", 32));
+        SB_ASSIGN_OR_RETURN(sel.noise_multiplier, json::get_double(so, "noise_multiplier"));
+        r.selection = sel;
     }
     SB_RETURN_IF_ERROR(validate(r));
     return r;
@@ -310,8 +346,139 @@ Result<AuditRecord> audit_record_from_json(const json::Value& value) {
     return r;
 }
 
+std::string_view model_kind_name(ModelKind kind) {
+    switch (kind) {
+        case ModelKind::kBase:
+            return "base";
+        case ModelKind::kAdapter:
+            return "adapter";
+        case ModelKind::kStyle:
+            break;
+    }
+    return "style";
+}
+
+namespace {
+
+Status validate_kind(const Manifest& m) {
+    if (m.kind != ModelKind::kStyle && m.format_version < kManifestFormatVersionBaseAdapter) {
+        return invalid("a " + std::string(model_kind_name(m.kind)) + " needs format_version " +
+                       std::to_string(kManifestFormatVersionBaseAdapter));
+    }
+    if (m.kind != ModelKind::kBase && !m.base_styles.empty()) {
+        return invalid("styles belongs to a base only");
+    }
+    if (m.kind != ModelKind::kAdapter && m.adapter) {
+        return invalid("adapter belongs to an adapter only");
+    }
+    switch (m.kind) {
+        case ModelKind::kStyle:
+            if (m.architecture.styles != 0) {
+                return invalid("architecture.styles belongs to a base or an adapter");
+            }
+            return {};
+        case ModelKind::kBase: {
+            if (m.base_styles.empty() ||
+                static_cast<int64_t>(m.base_styles.size()) != m.architecture.styles) {
+                return invalid("a base lists " + std::to_string(m.base_styles.size()) +
+                               " styles but its architecture has " +
+                               std::to_string(m.architecture.styles));
+            }
+            std::set<std::string> seen;
+            for (const std::string& name : m.base_styles) {
+                SB_RETURN_IF_ERROR(check_name(name, "base style").with_prefix("manifest"));
+                if (!seen.insert(name).second) return invalid("base style '" + name + "' twice");
+            }
+            if (m.privacy) return invalid("a base is trained on public data: no privacy record");
+            return {};
+        }
+        case ModelKind::kAdapter: {
+            if (!m.adapter) return invalid("an adapter needs its adapter record");
+            if (m.architecture.styles < 1) {
+                return invalid("an adapter's architecture is its base's: styles must be >= 1");
+            }
+            const AdapterRecord& a = *m.adapter;
+            SB_RETURN_IF_ERROR(parse_adapter_kind(a.kind).status().with_prefix("manifest adapter"));
+            SB_RETURN_IF_ERROR(check_name(a.base, "adapter.base").with_prefix("manifest"));
+            SB_RETURN_IF_ERROR(
+                check_name(a.init_style, "adapter.init_style").with_prefix("manifest"));
+            if (!is_hex_digest(a.base_sha256)) {
+                return invalid("adapter.base_sha256 must be 64 lower-case hex digits");
+            }
+            return {};
+        }
+    }
+    return {};
+}
+
+json::Value adapter_to_json(const AdapterRecord& a) {
+    json::Object o;
+    o["kind"] = a.kind;
+    o["base"] = a.base;
+    o["base_sha256"] = a.base_sha256;
+    o["init_style"] = a.init_style;
+    return o;
+}
+
+Result<AdapterRecord> adapter_from_json(const json::Value& value) {
+    if (!value.is_object()) return invalid("adapter must be an object");
+    const json::Object& o = value.as_object();
+    SB_RETURN_IF_ERROR(
+        json::only_keys(o, {"kind", "base", "base_sha256", "init_style"}, "manifest adapter"));
+    AdapterRecord a;
+    SB_ASSIGN_OR_RETURN(a.kind, json::get_string(o, "kind", 16));
+    SB_ASSIGN_OR_RETURN(a.base, json::get_string(o, "base", 64));
+    SB_ASSIGN_OR_RETURN(a.base_sha256, json::get_string(o, "base_sha256", 64));
+    SB_ASSIGN_OR_RETURN(a.init_style, json::get_string(o, "init_style", 64));
+    return a;
+}
+
+}  // namespace
+
+std::string base_digest(const Manifest& base) {
+    Manifest content = base;
+    content.site.reset();
+    content.published_at.reset();
+    content.audit.reset();
+    return util::sha256_hex(serialize_manifest(content));
+}
+
+std::string describe_base_mismatch(const Manifest& adapter, const Manifest& base) {
+    if (adapter.kind != ModelKind::kAdapter || !adapter.adapter) {
+        return "'" + adapter.style + "' is not an adapter";
+    }
+    if (base.kind != ModelKind::kBase) return "'" + base.style + "' is not a base";
+    const AdapterRecord& a = *adapter.adapter;
+    if (a.base != base.style) {
+        return "adapter '" + adapter.style + "' belongs to base '" + a.base + "', not '" +
+               base.style + "'";
+    }
+    if (a.base_sha256 != base_digest(base)) {
+        return "adapter '" + adapter.style + "' was trained on base '" + a.base + "' " +
+               a.base_sha256.substr(0, 12) + ", this base '" + base.style + "' is " +
+               base_digest(base).substr(0, 12);
+    }
+    if (!(adapter.architecture == base.architecture)) {
+        return "adapter '" + adapter.style + "' declares another architecture than its base";
+    }
+    if (!(adapter.layout == base.layout)) {
+        return "adapter '" + adapter.style + "' declares another feature layout than its base";
+    }
+    if (!(adapter.standardization == base.standardization)) {
+        return "adapter '" + adapter.style +
+               "' declares other standardization statistics than its base's";
+    }
+    if (std::find(base.base_styles.begin(), base.base_styles.end(), a.init_style) ==
+        base.base_styles.end()) {
+        return "adapter '" + adapter.style + "' starts from style '" + a.init_style +
+               "', which base '" + base.style + "' does not have";
+    }
+    return {};
+}
+
 Status validate(const Manifest& m) {
     SB_RETURN_IF_ERROR(check_version(m.format_version));
+    SB_RETURN_IF_ERROR(validate_kind(m));
     if (m.privacy) {
         if (m.format_version < 2) return invalid("privacy needs format_version 2");
         SB_RETURN_IF_ERROR(validate(*m.privacy));
@@ -376,6 +543,13 @@ json::Value to_json(const Manifest& m) {
     o["weights_sha256"] = m.weights_sha256;
     if (m.privacy) o["privacy"] = to_json(*m.privacy);
     if (m.audit) o["audit"] = to_json(*m.audit);
+    if (m.kind != ModelKind::kStyle) o["kind"] = std::string(model_kind_name(m.kind));
+    if (m.kind == ModelKind::kBase) {
+        json::Array styles;
+        for (const std::string& name : m.base_styles) styles.emplace_back(name);
+        o["styles"] = styles;
+    }
+    if (m.adapter) o["adapter"] = adapter_to_json(*m.adapter);
     return o;
 }
 
@@ -390,7 +564,8 @@ Result<Manifest> manifest_from_json(const json::Value& value) {
     if (Status s = json::only_keys(
             o,
             {"format_version", "style", "site", "published_at", "architecture", "layout",
-             "standardization", "training", "weights_sha256", "privacy", "audit"},
+             "standardization", "training", "weights_sha256", "privacy", "audit", "kind",
+             "styles", "adapter"},
             "manifest");
         !s.ok()) {
         return s;
@@ -451,6 +626,32 @@ Result<Manifest> manifest_from_json(const json::Value& value) {
         if (!record.ok()) return record.status();
         m.audit = std::move(*record);
     }
+    if (o.count("kind")) {
+        auto kind = json::get_string(o, "kind", 16);
+        if (!kind.ok()) return fail(kind.status());
+        if (*kind == "base") {
+            m.kind = ModelKind::kBase;
+        } else if (*kind == "adapter") {
+            m.kind = ModelKind::kAdapter;
+        } else {
+            return invalid("kind must be base or adapter (absent for a style model)");
+        }
+    }
+    if (o.count("styles")) {
+        auto styles = json::get_array(o, "styles", DenoiserConfigLimits::kMaxStyles);
+        if (!styles.ok()) return fail(styles.status());
+        for (const json::Value& v : **styles) {
+            if (!v.is_string() || v.as_string().size() > 64) {
+                return invalid("styles must be an array of style names");
+            }
+            m.base_styles.push_back(v.as_string());
+        }
+    }
+    if (o.count("adapter")) {
+        auto record = adapter_from_json(o.at("adapter"));
+        if (!record.ok()) return record.status();
+        m.adapter = std::move(*record);
+    }
     SB_RETURN_IF_ERROR(validate(m));
     return m;
 }
@@ -465,8 +666,10 @@ Result<Manifest> parse_manifest(std::string_view bytes) {
     return manifest_from_json(*document);
 }
 
-Status check_weights(const bundle::SafetensorsHeader& weights, const DenoiserConfig& architecture) {
-    const auto expected = expected_tensors(architecture);
+namespace {
+
+Status check_weights_against(const bundle::SafetensorsHeader& weights,
+                             const std::map<std::string, std::vector<int64_t>>& expected) {
     for (const bundle::TensorInfo& t : weights.tensors) {
         auto it = expected.find(t.name);
         if (it == expected.end()) {
@@ -491,6 +694,24 @@ Status check_weights(const bundle::SafetensorsHeader& weights, const DenoiserCon
         }
     }
     return {};
+}
+
+}  // namespace
+
+std::map<std::string, std::vector<int64_t>> expected_weights(const Manifest& manifest) {
+    if (manifest.kind == ModelKind::kAdapter && manifest.adapter) {
+        auto kind = parse_adapter_kind(manifest.adapter->kind);
+        if (kind.ok()) return adapter_tensors(manifest.architecture, *kind);
+    }
+    return expected_tensors(manifest.architecture);
+}
+
+Status check_weights(const bundle::SafetensorsHeader& weights, const DenoiserConfig& architecture) {
+    return check_weights_against(weights, expected_tensors(architecture));
+}
+
+Status check_weights(const bundle::SafetensorsHeader& weights, const Manifest& manifest) {
+    return check_weights_against(weights, expected_weights(manifest));
 }
 
 }  // namespace sb::model

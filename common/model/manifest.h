@@ -30,10 +30,24 @@
 //   "weights_sha256": lower-case hex SHA-256 of weights.safetensors
 //   "privacy":        PrivacyRecord JSON (optional: only a DP-SGD model has one; absent = no DP)
 //   "audit":          AuditRecord JSON (optional: attached by `publish --audit`; version >= 3)
+//   "kind":           "base" or "adapter" (version >= 4; absent: a model of one style)
+//   "styles":         a base's public styles, names in style-table order (kind "base" only)
+//   "adapter":        AdapterRecord JSON (kind "adapter" only)
 // Nothing else: in particular no motion data and no free text.
+//
+// Kinds. A style model (no "kind") is a denoiser of one style trained from scratch. A base
+// (`site_trainer pretrain`) is one style-conditioned denoiser (architecture.styles > 0) trained
+// on public motion capture of several styles, with the standardization of that public data. An
+// adapter (`train --base`) is a site's style for one base: its weights file holds only the
+// adapter's tensors (config.h adapter_tensors), the base's stay frozen; its architecture, layout
+// and standardization are the base's own (so no statistic of the private data is published),
+// and "adapter" names the base by its content digest (base_digest).
 namespace sb::model {
 
-constexpr int64_t kManifestFormatVersion = 3;  // the newest this build reads and writes
+constexpr int64_t kManifestFormatVersion = 4;  // the newest this build reads and writes
+// Bases and adapters are written as version 4 (older readers refuse them); style models keep
+// 2 or 3, so their bytes are what older builds wrote.
+constexpr int64_t kManifestFormatVersionBaseAdapter = 4;
 // What a manifest without an audit record is written as, so that coordinators that read only
 // up to version 2 keep accepting it; publish --audit writes kManifestFormatVersion.
 constexpr int64_t kManifestFormatVersionWithoutAudit = 2;
@@ -67,6 +81,16 @@ struct StatisticsPrivacyRecord {
     bool operator==(const StatisticsPrivacyRecord&) const = default;
 };
 
+// How an adapter's starting style was chosen under DP (site_trainer/adapter_trainer.h
+// choose_initial_style): one Gaussian mechanism on the units' votes (sensitivity 1), composed into
+// the record's epsilon as a phase (q = 1, noise_multiplier, 1 release).
+struct SelectionPrivacyRecord {
+    std::string mechanism = "gaussian_votes";  // one vote per unit, Gaussian noise on the counts
+    double noise_multiplier = 0;               // sigma of the counts' noise
+
+    bool operator==(const SelectionPrivacyRecord&) const = default;
+};
+
 // The differential-privacy guarantee of DP-SGD weights (site_trainer/trainer.h): enough to
 // recompute epsilon with the same accountant (common/privacy/rdp.h). Signed with the manifest.
 // It covers the weights, and the standardization statistics when `statistics` is present
@@ -83,13 +107,19 @@ struct PrivacyRecord {
     int64_t noise_draws = 1;                     // K: diffusion times per unit and step
     double epsilon = 0;                          // spent, per unit, at delta
     double delta = 0;
-    // The statistics' release; absent: they are exact (bundles before it, or --dp-exact-stats).
+    // The statistics' release; absent: they are exact (bundles before it, or --dp-exact-stats),
+    // or, for an adapter, its base's (public data: nothing of the site's is released).
     std::optional<StatisticsPrivacyRecord> statistics;
+    // An adapter's choice of its starting style; absent: none made under DP.
+    std::optional<SelectionPrivacyRecord> selection;
 
     bool operator==(const PrivacyRecord&) const = default;
 };
 
 Status validate(const PrivacyRecord& record);
+// The phases of the mechanisms a record describes besides DP-SGD's steps (statistics, selection),
+// as (q = 1, sigma, releases), for an accountant to compose with the steps.
+std::vector<std::pair<double, int64_t>> release_phases(const PrivacyRecord& record);
 json::Value to_json(const PrivacyRecord& record);
 Result<PrivacyRecord> privacy_record_from_json(const json::Value& value);
 
@@ -132,8 +162,22 @@ std::string audit_verdict(const AuditRecord& record);
 json::Value to_json(const AuditRecord& record);
 Result<AuditRecord> audit_record_from_json(const json::Value& value);
 
+enum class ModelKind { kStyle, kBase, kAdapter };
+std::string_view model_kind_name(ModelKind kind);  // "style", "base", "adapter"
+
+// Which base an adapter belongs to and how it was made. Names and digests only.
+struct AdapterRecord {
+    std::string kind;         // "embedding" or "film" (config.h AdapterKind)
+    std::string base;         // the base's style field (its name)
+    std::string base_sha256;  // base_digest(base manifest): 64 lower-case hex digits
+    std::string init_style;   // the public style of the base the adapter started from
+
+    bool operator==(const AdapterRecord&) const = default;
+};
+
 struct Manifest {
     int64_t format_version = kManifestFormatVersionWithoutAudit;
+    ModelKind kind = ModelKind::kStyle;
     std::string style;
     std::optional<std::string> site;      // set by publish
     std::optional<int64_t> published_at;  // set by publish, ms since the Unix epoch (UTC)
@@ -144,9 +188,21 @@ struct Manifest {
     std::string weights_sha256;            // 64 lower-case hex digits
     std::optional<PrivacyRecord> privacy;  // DP-SGD models only (format version >= 2)
     std::optional<AuditRecord> audit;      // attached by publish (format version >= 3)
+    std::vector<std::string> base_styles;  // kind base: the public styles (table rows 1..S)
+    std::optional<AdapterRecord> adapter;  // kind adapter
 
     bool operator==(const Manifest&) const = default;
 };
+
+// The identity of a base that adapters name: SHA-256 (hex) of its canonical manifest without
+// what publishing adds (site, published_at, audit), so a base keeps its digest when published.
+// It covers the weights (weights_sha256), architecture, layout, standardization and styles.
+std::string base_digest(const Manifest& base);
+
+// Empty when `adapter` (kind adapter) belongs to `base` (kind base): the record's name and
+// digest are the base's, and the architecture, layout and standardization are the base's own;
+// otherwise the first difference in words.
+std::string describe_base_mismatch(const Manifest& adapter, const Manifest& base);
 
 // Style and site names follow the one name rule (common/util/names.h); `what` names the field
 // in the error ("style").
@@ -170,5 +226,10 @@ Result<Manifest> parse_manifest(std::string_view bytes);
 // name present as F32 with the expected shape, nothing else. The error names the first
 // extra, missing, mistyped or reshaped tensor.
 Status check_weights(const bundle::SafetensorsHeader& weights, const DenoiserConfig& architecture);
+// The same against what the manifest's kind implies: the architecture's tensors for a style
+// model or a base, the adapter's tensors (adapter_tensors) for an adapter.
+Status check_weights(const bundle::SafetensorsHeader& weights, const Manifest& manifest);
+// Name -> shape of the tensors a manifest's weights file holds.
+std::map<std::string, std::vector<int64_t>> expected_weights(const Manifest& manifest);
 
 }  // namespace sb::model

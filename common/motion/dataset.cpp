@@ -163,6 +163,11 @@ Result<Dataset> scan_clips(const std::filesystem::path& dir, const ClipOptions& 
     std::optional<MirrorMap> mirror_map;  // made from the first good file
     bool have_layout = false;
     std::string layout_file;
+    if (options.layout) {
+        dataset.layout = *options.layout;
+        layout_file = "the given layout";
+        have_layout = true;
+    }
     for (const std::filesystem::path& path : paths) {
         FileReport report;
         report.path = path;

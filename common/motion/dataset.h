@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -29,6 +30,9 @@ struct ClipOptions {
     // file's own name, so a file and its image stay one privacy unit. Fails on a rig without
     // left/right joint pairs or one that is not symmetric.
     bool mirror = false;
+    // Set: every file is encoded with this layout (a base model's) and must have a compatible
+    // skeleton, and it is the dataset's layout; unset: the first good file's.
+    std::optional<FeatureLayout> layout;
     Status validate() const;
 };
 

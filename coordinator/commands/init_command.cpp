@@ -22,7 +22,7 @@ void print(const InitReport& report, std::ostream& out) {
 }
 
 int init_command(const std::vector<std::string>& args) {
-    std::string store;
+    std::string store, base_sites;
     InitOptions options;
     cli::Command command(
         "coordinator init --store DIR",
@@ -41,9 +41,19 @@ int init_command(const std::vector<std::string>& args) {
                   &options.config.publish.require_dp)
         .add_flag("--require-audit",
                   "refuse bundles without a passing signed audit summary (publish --audit)",
-                  &options.config.publish.require_audit);
+                  &options.config.publish.require_audit)
+        .add_string("--base-sites", "A,B,...",
+                    "sites whose base models (public data, no DP record) are accepted under "
+                    "--require-dp, --max-epsilon or --require-audit",
+                    &base_sites);
     return cli::run("coordinator", command, args, nullptr, [&]() -> Status {
         options.store = store;
+        for (size_t begin = 0; begin < base_sites.size();) {
+            size_t end = base_sites.find(',', begin);
+            if (end == std::string::npos) end = base_sites.size();
+            if (end > begin) options.config.publish.base_sites.push_back(base_sites.substr(begin, end - begin));
+            begin = end + 1;
+        }
         SB_ASSIGN_OR_RETURN(InitReport report, run_init(options));
         print(report);
         return {};

@@ -50,7 +50,7 @@ Status run_serve(const ServeOptions& serve, const std::function<bool()>& stop_re
     TransferService transfers(registry, static_cast<size_t>(options.config.model_cache), batching);
     SB_ASSIGN_OR_RETURN(
         std::unique_ptr<Server> server,
-        Server::open(options, make_bundle_validator(options.config.publish),
+        Server::open(options, make_bundle_validator(options.config.publish, options.store),
                      [&transfers](const net::TransferRequest& request, std::string_view bvh,
                                   const RegistryEntry& from, const RegistryEntry& to,
                                   const TransferControl& control) {

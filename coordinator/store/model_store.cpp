@@ -121,4 +121,30 @@ Result<double> model_frame_rate(const fs::path& model_dir) {
     return manifest->layout.fps;
 }
 
+fs::path models_dir_of(const fs::path& model_dir) {
+    return model_dir.lexically_normal().parent_path().parent_path();
+}
+
+Result<fs::path> find_base_dir(const fs::path& models_dir, std::string_view base,
+                               std::string_view base_sha256) {
+    SB_RETURN_IF_ERROR(check_style_name(base));
+    const fs::path style_dir = models_dir / std::string(base);
+    auto versions = scan_versions(style_dir);
+    if (versions.ok()) {
+        for (auto it = versions->rbegin(); it != versions->rend(); ++it) {
+            const fs::path dir = style_dir / std::to_string(*it);
+            auto text = util::read_file(dir / "manifest.json", model::kMaxManifestBytes);
+            if (!text.ok()) continue;
+            auto manifest = model::parse_manifest(*text);
+            if (manifest.ok() && manifest->kind == model::ModelKind::kBase &&
+                model::base_digest(*manifest) == base_sha256) {
+                return dir;
+            }
+        }
+    }
+    return Status::not_found("base '" + std::string(base) + "' " +
+                             std::string(base_sha256.substr(0, 12)) + " is not in " +
+                             models_dir.string() + " (publish the base before its adapters)");
+}
+
 }  // namespace sb::coord

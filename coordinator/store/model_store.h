@@ -54,4 +54,13 @@ Result<StoredModel> find_model(const std::filesystem::path& store, std::string_v
 // InvalidArgument for a manifest that does not parse.
 Result<double> model_frame_rate(const std::filesystem::path& model_dir);
 
+// The directory of the base an adapter names (model/manifest.h AdapterRecord): the version of
+// style `base` under `models_dir` (a store's models/, or a worker's cache: <style>/<version>)
+// whose manifest is a base with content digest `base_sha256` (model::base_digest). NotFound
+// naming the base and digest when there is no such base.
+Result<std::filesystem::path> find_base_dir(const std::filesystem::path& models_dir,
+                                            std::string_view base, std::string_view base_sha256);
+// The models directory a model directory (<models>/<style>/<version>) is in.
+std::filesystem::path models_dir_of(const std::filesystem::path& model_dir);
+
 }  // namespace sb::coord

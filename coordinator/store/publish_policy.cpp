@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "common/privacy/rdp.h"
+#include "common/util/names.h"
 
 namespace sb::coord {
 
@@ -22,19 +23,35 @@ Status PublishPolicy::validate() const {
     if (!(max_epsilon >= 0 && max_epsilon <= 1e6)) {
         return Status::invalid_argument("max_epsilon must be in [0, 1e6] (0: no limit)");
     }
+    for (const std::string& site : base_sites) {
+        SB_RETURN_IF_ERROR(util::check_name(site, "base site"));
+    }
     return {};
 }
 
 double recomputed_epsilon(const model::PrivacyRecord& record) {
     std::vector<privacy::AccountedPhase> phases = {
         {record.sample_rate, record.noise_multiplier, record.steps}};
-    if (record.statistics) {
-        phases.push_back({1.0, record.statistics->noise_multiplier, record.statistics->releases});
+    for (const auto& [sigma, releases] : model::release_phases(record)) {
+        phases.push_back({1.0, sigma, releases});
     }
     return privacy::epsilon_for(phases, record.delta);
 }
 
 Status check_publish_policy(const PublishPolicy& policy, const model::Manifest& manifest) {
+    if (manifest.kind == model::ModelKind::kBase) {
+        const bool strict = policy.require_audit || policy.require_dp || policy.max_epsilon > 0;
+        const std::string site = manifest.site.value_or("");
+        if (!strict || std::find(policy.base_sites.begin(), policy.base_sites.end(), site) !=
+                           policy.base_sites.end()) {
+            return {};
+        }
+        return Status::permission_denied(
+            "a base carries no DP record or audit, and this coordinator requires them of every "
+            "bundle except the bases of sites its operator lists as training on public data only "
+            "(site '" +
+            site + "' is not one: `coordinator init --base-site NAME`, coordinator.json base_sites)");
+    }
     if (policy.require_audit && (!manifest.audit || manifest.audit->verdict != "pass")) {
         return Status::permission_denied(
             std::string(manifest.audit ? "the bundle's signed audit summary failed"

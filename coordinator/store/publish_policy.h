@@ -1,6 +1,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "common/model/manifest.h"
 #include "common/util/status.h"
@@ -17,6 +18,12 @@ struct PublishPolicy {
     // `publish --audit F`; bundle_check has already verified it is of these weights and that its
     // verdict follows from its own numbers)
     bool require_audit = false;
+    // Sites whose bases (kind "base": trained on public motion capture, with no DP record and no
+    // audit) this coordinator accepts although it requires DP or an audit: the operator vouches
+    // that these sites train bases on public data only (coordinator.json "base_sites",
+    // `coordinator init --base-site NAME`). Without a DP or audit requirement any site may publish
+    // a base, as any model.
+    std::vector<std::string> base_sites;
 
     Status validate() const;
 };

@@ -25,6 +25,11 @@ json::Value config_to_json(const StoreConfig& config) {
     o["max_epsilon"] = config.publish.max_epsilon;
     o["require_dp"] = config.publish.require_dp;
     o["require_audit"] = config.publish.require_audit;
+    if (!config.publish.base_sites.empty()) {
+        json::Array sites;
+        for (const std::string& site : config.publish.base_sites) sites.emplace_back(site);
+        o["base_sites"] = sites;
+    }
     return o;
 }
 
@@ -102,7 +107,8 @@ Result<StoreConfig> read_config(const StorePaths& store) {
         json::only_keys(o,
                         {"format", "version", "workers", "model_cache", "transfer_queue",
                          "upload_max_age_hours", "torch_threads", "transfer_batch",
-                         "transfer_batch_delay_ms", "max_epsilon", "require_dp", "require_audit"},
+                         "transfer_batch_delay_ms", "max_epsilon", "require_dp", "require_audit",
+                         "base_sites"},
                         "config");
     if (!keys.ok()) return prefixed(keys);
     Result<std::string> format = json::get_string(o, "format", 64);
@@ -143,6 +149,16 @@ Result<StoreConfig> read_config(const StorePaths& store) {
                 Status::invalid_argument("'" + std::string(key) + "' must be true or false"));
         }
         *out = o.at(key).as_bool();
+    }
+    if (o.find("base_sites") != o.end()) {
+        Result<const json::Array*> sites = json::get_array(o, "base_sites", 256);
+        if (!sites.ok()) return prefixed(sites.status());
+        for (const json::Value& site : **sites) {
+            if (!site.is_string()) {
+                return prefixed(Status::invalid_argument("'base_sites' must list site names"));
+            }
+            config.publish.base_sites.push_back(site.as_string());
+        }
     }
     Status valid = config.validate();
     if (!valid.ok()) return prefixed(valid);

@@ -1,6 +1,6 @@
 # evaluate: the evaluation harness (Tables 1 and 2 of the paper) over a model store.
 add_library(sb_evaluate STATIC evaluation.cpp)
-target_link_libraries(sb_evaluate PUBLIC sb_coord_store sb_common)
+target_link_libraries(sb_evaluate PUBLIC sb_coord_store sb_common sb_site)
 sb_expose_headers(sb_evaluate examples/evaluate)
 sb_set_warnings(sb_evaluate)
 sb_use_torch_pch(sb_evaluate)

@@ -20,6 +20,7 @@
 #include "common/motion/dataset.h"
 #include "common/motion/rotation.h"
 #include "coordinator/store/model_store.h"
+#include "site_trainer/audit.h"
 
 namespace sb::eval {
 namespace {
@@ -261,7 +262,9 @@ at::Tensor stack_clips(const std::vector<motion::Clip>& clips, size_t begin, siz
 Result<StyleData> load_style(const EvaluationOptions& options, const std::string& style) {
     StyleData data;
     SB_ASSIGN_OR_RETURN(data.stored, coord::find_model(options.store, style));
-    SB_ASSIGN_OR_RETURN(data.model, model::load_model_dir(data.stored.dir));
+    SB_ASSIGN_OR_RETURN(data.model, model::load_model_dir(data.stored.dir, [models = coord::models_dir_of(data.stored.dir)](const model::AdapterRecord& r) {
+                            return coord::find_base_dir(models, r.base, r.base_sha256);
+                        }));
     const motion::FeatureLayout& layout = data.model.layout;
     const int frames = static_cast<int>(data.model.manifest.architecture.frames);
     motion::ClipOptions clip_options;
@@ -398,9 +401,8 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
         const double shared_inversion =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         // The sources restyled into the target's units: KMCG's measurement, and the restyled row.
-        const auto measurement = diffusion::keyframe_measurement(
-            target.standardizer(), layout, features, keys, &source.standardizer(),
-            options.transfer.keyframe_restyle);
+        const auto measurement = diffusion::transfer_measurement(
+            a.view(), b.view(), features, condition, keys, options.transfer);
         for (TransferMethod method : options.methods) {
             const std::string name = method_name(method);
             start = std::chrono::steady_clock::now();
@@ -421,10 +423,9 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
                 if (method == TransferMethod::kVanilla) {
                     back = source.decode(back_latent);
                 } else {
-                    const auto back_measurement = diffusion::keyframe_measurement(
-                        source.standardizer(), layout, out,
-                        keyframes_of(positions, layout, options.transfer), &target.standardizer(),
-                        options.transfer.keyframe_restyle);
+                    const auto back_measurement = diffusion::transfer_measurement(
+                        b.view(), a.view(), out, condition,
+                        keyframes_of(positions, layout, options.transfer), options.transfer);
                     back = source.decode(back_latent, &back_measurement, kmcg);
                 }
                 cycle_total[name] +=
@@ -510,6 +511,78 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
     }
     pair.latent = latent_stats(torch::cat(latents));
     return pair;
+}
+
+// A style's model sampled from noise on its own sources' paths, scored against its references.
+Status own_samples(const EvaluationOptions& options, const diffusion::DdimGrid& grid,
+                   const StyleData& d, const PostureClassifier& classifier, StyleSummary& summary,
+                   const std::function<void(const std::string&)>& log) {
+    const motion::FeatureLayout& layout = d.model.layout;
+    const size_t joints = static_cast<size_t>(layout.joints());
+    const int64_t n = d.features.size(0);
+    torch::NoGradGuard no_grad;
+    std::vector<at::Tensor> samples;
+    for (int64_t begin = 0; begin < n; begin += options.batch) {
+        const int64_t count = std::min<int64_t>(options.batch, n - begin);
+        const at::Tensor condition = d.condition.narrow(0, begin, count);
+        // Not the generated row's stream: own samples and transfers stay independent.
+        at::Generator generator = at::detail::createCPUGenerator(
+            options.transfer.seed * 1'000'003ULL + static_cast<uint64_t>(begin) + 0x5EED);
+        const at::Tensor noise =
+            at::randn(d.features.narrow(0, begin, count).sizes(), generator, d.features.options());
+        diffusion::StyleSampler sampler(d.view(), condition, grid);
+        samples.push_back(sampler.decode(noise));
+    }
+    const at::Tensor out = torch::cat(samples);
+    if (!torch::isfinite(out).all().item<bool>()) {
+        return Status::internal(d.stored.style + ": non-finite own samples");
+    }
+    SB_ASSIGN_OR_RETURN(const Posed posed, motion_positions(layout, out, d.condition));
+    const MotionRows rows = metric_rows(posed, layout, options);
+    SB_ASSIGN_OR_RETURN(summary.own_fmd, frechet(rows.dynamics, d.reference_dynamics, 2 * joints,
+                                                 "FMD of own samples"));
+    SB_ASSIGN_OR_RETURN(summary.own_body_fmd, frechet(rows.body, d.reference_body,
+                                                      2 * (joints - 1), "body FMD of own samples"));
+    std::tie(summary.own_mean_speed, summary.own_mean_accel) = mean_dynamics(rows.dynamics, joints);
+    const size_t own = classifier.index_of(d.stored.style);
+    int labelled = 0;
+    for (const auto& posture : rows.postures) labelled += classifier.classify(posture) == own;
+    summary.own_share = rows.postures.empty() ? 0.0
+                                              : static_cast<double>(labelled) /
+                                                    static_cast<double>(rows.postures.size());
+    summary.has_own = true;
+    if (log) {
+        char line[256];
+        std::snprintf(line, sizeof line,
+                      "%s own samples: FMD %.4f (real %.4f) accel %.3f (real %.3f) posture %.0f%%",
+                      d.stored.style.c_str(), summary.own_fmd, summary.fmd_real,
+                      summary.own_mean_accel, summary.mean_accel, 100.0 * summary.own_share);
+        log(line);
+    }
+    return {};
+}
+
+// The memorization audit of a style's model (site_trainer audit) on audit_root/<style>/{train,
+// held}.
+Status style_audit(const EvaluationOptions& options, const StyleData& d, StyleSummary& summary,
+                   const std::function<void(const std::string&)>& log) {
+    site::AuditOptions audit;
+    audit.model_dir = d.stored.dir;
+    audit.base_dir = d.model.base_dir;
+    audit.training_dir = options.audit_root / d.stored.style / "train";
+    audit.holdout_dir = options.audit_root / d.stored.style / "held";
+    audit.seed = options.transfer.seed;
+    auto report = site::run_audit(audit, log);
+    if (!report.ok()) return report.status().with_prefix("audit of '" + d.stored.style + "'");
+    summary.has_audit = true;
+    summary.audit_auc = report->record.auc;
+    summary.audit_auc_low = report->record.auc_low;
+    summary.audit_auc_high = report->record.auc_high;
+    summary.audit_tpr = report->record.tpr;
+    summary.audit_flagged_share = static_cast<double>(report->record.nn_flagged) /
+                                  static_cast<double>(report->record.samples);
+    summary.audit_verdict = report->record.verdict;
+    return {};
 }
 
 PostureClassifier make_classifier(const std::vector<StyleData>& data) {
@@ -642,10 +715,26 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
     const PostureClassifier classifier = make_classifier(data);
     for (size_t s = 0; s < data.size(); ++s) {
         result.styles[s].posture_loo = leave_one_out_accuracy(data, s, classifier);
+        const model::Manifest& m = data[s].model.manifest;
+        result.styles[s].kind = std::string(model::model_kind_name(m.kind));
+        if (m.adapter) {
+            result.styles[s].base = m.adapter->base;
+            result.styles[s].init_style = m.adapter->init_style;
+        }
     }
     const diffusion::CosineSchedule schedule;
     SB_ASSIGN_OR_RETURN(auto grid,
                         diffusion::make_ddim_grid(schedule.alpha_bars(), options.transfer.steps));
+    if (options.own) {
+        for (size_t s = 0; s < data.size(); ++s) {
+            SB_RETURN_IF_ERROR(own_samples(options, grid, data[s], classifier, result.styles[s], log));
+        }
+    }
+    if (!options.audit_root.empty()) {
+        for (size_t s = 0; s < data.size(); ++s) {
+            SB_RETURN_IF_ERROR(style_audit(options, data[s], result.styles[s], log));
+        }
+    }
     for (const StyleData& a : data) {
         for (const StyleData& b : data) {
             if (&a == &b) continue;
@@ -803,6 +892,7 @@ json::Value to_json(const EvaluationResult& r) {
     protocol["cycle"] = o.cycle;
     protocol["generated"] = o.generated;
     protocol["restyled"] = o.restyled;
+    protocol["own"] = o.own;
     json::Array sweep_steps;
     for (int steps : o.steps_sweep) sweep_steps.push_back(steps);
     protocol["steps_sweep"] = sweep_steps;
@@ -850,6 +940,30 @@ json::Value to_json(const EvaluationResult& r) {
         so["mean_joint_speed_m_per_s"] = s.mean_speed;
         so["mean_joint_accel_m_per_s2"] = s.mean_accel;
         so["posture_leave_one_out_accuracy"] = s.posture_loo;
+        so["kind"] = s.kind;
+        if (!s.base.empty()) {
+            so["base"] = s.base;
+            so["init_style"] = s.init_style;
+        }
+        if (s.has_audit) {
+            json::Object audit;
+            audit["auc"] = s.audit_auc;
+            audit["auc_low"] = s.audit_auc_low;
+            audit["auc_high"] = s.audit_auc_high;
+            audit["tpr_at_1pct_fpr"] = s.audit_tpr;
+            audit["flagged_share"] = s.audit_flagged_share;
+            audit["verdict"] = s.audit_verdict;
+            so["audit"] = audit;
+        }
+        if (s.has_own) {
+            json::Object own;
+            own["fmd_to_references"] = s.own_fmd;
+            own["fmd_body_to_references"] = s.own_body_fmd;
+            own["own_posture_share"] = s.own_share;
+            own["mean_joint_speed_m_per_s"] = s.own_mean_speed;
+            own["mean_joint_accel_m_per_s2"] = s.own_mean_accel;
+            so["own_samples"] = own;
+        }
         so["latent"] = latent_json(s.latent);
         styles.push_back(so);
     }
@@ -1021,6 +1135,34 @@ std::string format_report(const EvaluationResult& r) {
                       static_cast<long long>(s.training_clips), s.clips, s.fmd_real,
                       s.fmd_body_real, s.foot_skating, s.mean_speed, s.mean_accel);
         out << line;
+    }
+    if (!r.styles.empty() && r.styles.front().has_own) {
+        out << "\nOwn samples (each model sampled from noise on its style's source paths, "
+               "conditioned on the path alone, scored against its references)\n"
+               "  style        kind     base / started from        FMD   (real/real)  body FMD  "
+               "posture own  accel (real)\n";
+        for (const auto& s : r.styles) {
+            char line[320];
+            const std::string origin = s.base.empty() ? "-" : s.base + " / " + s.init_style;
+            std::snprintf(line, sizeof line,
+                          "  %-12s %-8s %-24s %8.3f  (%8.3f)  %8.3f  %9.1f %%  %.3f (%.3f)\n",
+                          s.style.c_str(), s.kind.c_str(), origin.c_str(), s.own_fmd, s.fmd_real,
+                          s.own_body_fmd, 100.0 * s.own_share, s.own_mean_accel, s.mean_accel);
+            out << line;
+        }
+    }
+    if (!r.styles.empty() && r.styles.front().has_audit) {
+        out << "\nMemorization audit (site_trainer audit on " << r.options.audit_root.string()
+            << "/<style>/{train,held}): membership AUC [95 % interval over files], TPR at 1 % "
+               "FPR, samples flagged as copies\n";
+        for (const auto& s : r.styles) {
+            char line[240];
+            std::snprintf(line, sizeof line,
+                          "  %-12s AUC %.3f [%.3f, %.3f]  TPR %.3f  flagged %4.1f %%  %s\n",
+                          s.style.c_str(), s.audit_auc, s.audit_auc_low, s.audit_auc_high,
+                          s.audit_tpr, 100.0 * s.audit_flagged_share, s.audit_verdict.c_str());
+            out << line;
+        }
     }
     out << "\nPosture classifier (path-free nearest centroid), leave-one-out accuracy on the "
            "references\n";

@@ -54,6 +54,14 @@ struct EvaluationOptions {
     // (keyframe_measurement at transfer.keyframe_restyle), no diffusion: what a transfer that
     // kept all of the source's content in the target's statistics would score.
     bool restyled = false;
+    // Also each style's own samples: its model sampled from noise on its sources' paths (the
+    // model conditioned on the path alone, guidance 1, the whole grid), scored against its own
+    // references: what a site's model makes of its style (FMD, posture, acceleration).
+    bool own = false;
+    // Also each style's memorization audit (site_trainer audit): the model against
+    // audit_root/<style>/train (its training files) and audit_root/<style>/held (files of the
+    // style it was not trained on), with the audit's defaults and transfer.seed. Empty: none.
+    std::filesystem::path audit_root;
     double fpd_poses = 5.0;               // salient poses per 150 frames for FPD
     diffusion::TransferOptions transfer;  // steps, keyframes, gap, alpha, seed (method ignored)
     // Also rerun every pair (no cycle, no generated row) at each of these DDIM step counts and
@@ -133,6 +141,24 @@ struct StyleSummary {
     double mean_accel = 0;    // m/s^2, mean joint acceleration magnitude of the references
     // Leave-one-out accuracy of the posture classifier on this style's references.
     double posture_loo = 0;
+    // The model's kind ("style", "adapter") and, for an adapter, its base and starting style.
+    std::string kind = "style";
+    std::string base;
+    std::string init_style;
+    // EvaluationOptions::own: the model's own samples on its sources' paths.
+    bool has_own = false;
+    double own_fmd = 0;          // FMD of the samples to this style's references
+    double own_body_fmd = 0;     // the same on body-frame dynamics
+    double own_share = 0;        // share the posture classifier labels this style
+    double own_mean_speed = 0;   // m/s
+    double own_mean_accel = 0;   // m/s^2
+    // EvaluationOptions::audit_root: the membership audit (AUC with its 95 % bootstrap interval
+    // over files, TPR at 1 % FPR) and the copy test (share of samples flagged), and its verdict.
+    bool has_audit = false;
+    double audit_auc = 0, audit_auc_low = 0, audit_auc_high = 0;
+    double audit_tpr = 0;
+    double audit_flagged_share = 0;
+    std::string audit_verdict;
     LatentStats latent;  // of this style's model inverting this style's sources
 };
 

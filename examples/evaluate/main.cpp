@@ -41,7 +41,8 @@ int main(int argc, char** argv) {
     sb::util::configure_heap_for_tensors();  // tensors reuse freed memory (heap.h)
     sb::util::init_logging();
     sb::eval::EvaluationOptions options;
-    std::string data_root, store, styles, methods = "vanilla,kmcg", json_out, steps_sweep;
+    std::string data_root, store, styles, methods = "vanilla,kmcg", json_out, steps_sweep,
+        audit_root;
     int threads = 1;
     bool no_cycle = false;
     bool json = false;
@@ -71,6 +72,14 @@ int main(int argc, char** argv) {
                   "add a 'generated' row: the target model sampled from noise on each source's "
                   "path (no inversion, no keyframes), what the path alone gives",
                   &options.generated)
+        .add_flag("--own",
+                  "add each style's own samples: its model sampled from noise on its sources' "
+                  "paths, scored against its references (FMD, posture, acceleration)",
+                  &options.own)
+        .add_string("--audit-root", "DIR",
+                    "also run each style's memorization audit against DIR/<style>/train (its "
+                    "training files) and DIR/<style>/held (files it was not trained on)",
+                    &audit_root)
         .add_flag("--restyled",
                   "add a 'restyled' row: every source frame restyled as KMCG's measurement is "
                   "(--keyframe-restyle), no diffusion",
@@ -89,6 +98,7 @@ int main(int argc, char** argv) {
         [&]() -> sb::Status {
             options.data_root = data_root;
             options.store = store;
+            options.audit_root = audit_root;
             options.styles = split_commas(styles);
             options.methods.clear();
             for (const std::string& name : split_commas(methods)) {

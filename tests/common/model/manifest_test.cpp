@@ -44,8 +44,8 @@ TEST_CASE("manifest: the strict reader refuses anything outside the format", "[m
                Catch::Contains("unexpected field 'notes'"));
     CHECK_THAT(refusal([](Object& o) { o.erase("weights_sha256"); }),
                Catch::Contains("weights_sha256"));
-    CHECK_THAT(refusal([](Object& o) { o["format_version"] = 4; }),
-               Catch::Contains("format_version 4"));
+    CHECK_THAT(refusal([](Object& o) { o["format_version"] = 5; }),
+               Catch::Contains("format_version 5"));
     CHECK_THAT(refusal([](Object& o) { o["style"] = "../etc"; }), Catch::Contains("style name"));
     CHECK_THAT(refusal([](Object& o) { o["style"] = "Walk"; }), Catch::Contains("style name"));
     CHECK_THAT(refusal([](Object& o) { o["style"] = std::string(65, 'a'); }),

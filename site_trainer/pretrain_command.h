@@ -1,0 +1,56 @@
+#pragma once
+
+#include <cstdint>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "common/util/status.h"
+#include "site_trainer/trainer.h"
+
+// `site_trainer pretrain` as a library call: one style-conditioned denoiser (a base) trained on
+// public motion capture of several styles (ROOT/<style>/*.bvh), with its own standardization
+// from those data. Sites then train small adapters of it (`train --base`).
+namespace sb::site {
+
+struct PretrainOptions {
+    std::string data_root;           // ROOT: one directory of .bvh files per public style
+    std::string out_dir;             // the base's model directory
+    std::string name = "base";       // the base's name (its manifest's style field)
+    std::vector<std::string> styles; // the style directories to use; empty: every one of ROOT
+    std::string preset = "tiny";     // tiny | small | paper
+    int64_t steps = 20000;           // optimizer steps in total
+    int64_t checkpoint_every = 1000; // steps between checkpoints; 0: only at the end / Ctrl-C
+    int64_t stride = 8;              // frames between clip starts
+    bool mirror = true;              // also train on each file's left-right mirror image
+    int threads = 1;                 // LibTorch intra-op threads
+    bool resume = false;             // continue from out_dir's checkpoint
+    TrainerOptions trainer;          // batch, seed, lr, losses, style dropout (no DP)
+
+    Status validate() const;
+};
+
+struct PretrainReport {
+    std::string model;
+    std::string name;
+    std::vector<std::string> styles;     // table order (rows 1..S)
+    std::vector<int64_t> style_clips;    // clips per style
+    int64_t steps = 0;
+    int64_t clips = 0;
+    int64_t parameters = 0;
+    double first_loss = 0;
+    double final_loss = 0;
+    double seconds = 0;
+};
+
+// The default trainer options of pretrain: train's, with the position loss at weight 1.
+TrainerOptions pretrain_defaults();
+
+// Reads every style directory (all on one skeleton), trains and writes out_dir as a base
+// (manifest kind "base"). Stops and resumes as run_train does.
+Result<PretrainReport> run_pretrain(const PretrainOptions& options);
+void print(const PretrainReport& report, bool json, std::ostream& out = std::cout);
+
+int pretrain_command(const std::vector<std::string>& args);
+
+}  // namespace sb::site
