@@ -1,17 +1,23 @@
 #!/usr/bin/env bash
-# StyleBridge end to end on one machine: three clinics, one coordinator, one client.
+# StyleBridge end to end on one machine: a public base model, three clinics' private adapters of
+# it, one coordinator, one client.
 #
 #   examples/quickstart.sh [--quick] [--out DIR] [--no-build] [--build-dir DIR]
 #
 # 1. installs what is missing and builds (unless --no-build);
-# 2. generates private walking data for three clinics, one style each (synthetic, examples/synth_motion),
-#    each clinic in its own directory that the coordinator process is never given;
-# 3. each clinic makes its keys and trains its own style model (tiny preset);
-# 4. starts a coordinator on 127.0.0.1 on a free port, registers the clinics and one client;
-# 5. each clinic publishes its signed weight bundle;
-# 6. the client transfers a held-out motion between styles, vanilla and KMCG, through the coordinator;
-# 7. an evaluator runs the evaluation harness on held-out data against the coordinator's models;
-# 8. renders the transfers to PNG, prints the audit report, stops everything it started.
+# 2. generates public walking data of three styles and private walking data for three clinics,
+#    one style each (synthetic, examples/synth_motion), each clinic in its own directory that the
+#    coordinator process is never given;
+# 3. a consortium pretrains a base model on the public data (site_trainer pretrain);
+# 4. each clinic makes its keys and trains a small adapter of the base on its data with DP-SGD
+#    (epsilon 10 per recording file); only the adapter and the base's digest are published;
+# 5. starts a coordinator on 127.0.0.1 on a free port that requires DP of every bundle (but bases
+#    from the consortium), registers the consortium, the clinics and one client;
+# 6. the consortium publishes the base, each clinic its signed adapter bundle;
+# 7. the client transfers a held-out motion between styles, vanilla and KMCG, through the coordinator;
+# 8. an evaluator runs the evaluation harness on held-out data against the coordinator's models;
+# 9. renders the transfers to PNG, prints the audit report (each adapter's base and epsilon), stops
+#    everything it started.
 #
 # --quick is the shortened pipeline the test suite runs (fewer clips and steps; same steps otherwise).
 set -euo pipefail
@@ -22,7 +28,7 @@ build="$root/build"
 do_build=1
 quick=0
 
-usage() { sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,22p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
     case "$1" in
         --quick) quick=1 ;;
@@ -39,12 +45,17 @@ build=$(realpath -m "$build")  # .ci/build runs from the repository root
 
 # ---- sizes: the full run takes a few minutes on 2 cores; --quick is for CI ---------------------
 if [ "$quick" -eq 1 ]; then
-    clips=4; train_steps=60; eval_files=1; eval_sources=2; eval_references=4; ddim_steps=10
+    clips=4; public_clips=4; base_steps=80; adapter_steps=8
+    eval_files=1; eval_sources=2; eval_references=4; ddim_steps=10
 else
-    clips=12; train_steps=1000; eval_files=10; eval_sources=16; eval_references=32; ddim_steps=50
+    clips=12; public_clips=12; base_steps=1500; adapter_steps=100
+    eval_files=10; eval_sources=16; eval_references=32; ddim_steps=50
 fi
 clinic_names=(riverside hillcrest lakeside)
 clinic_styles=(neutral sneaky happy)
+public_styles=(proud tired stiff)
+consortium=consortium
+base_name=synthetic-base
 client=physio-app
 
 # ---- every process we start is stopped on exit, also on failure or Ctrl-C ---------------------
@@ -93,7 +104,12 @@ mkdir -p "$out/logs"
 logs="$out/logs"
 store="$out/coordinator/store"
 
-# ---- 2. private data, one directory per clinic --------------------------------------------------
+# ---- 2. public data for the base, private data, one directory per clinic -------------------------
+step "generating public data: ${#public_styles[@]} styles, $public_clips walks each"
+for i in "${!public_styles[@]}"; do
+    "$synth_motion" --out "$out/$consortium/public/${public_styles[$i]}" \
+        --style "${public_styles[$i]}" --clips "$public_clips" --seed $((200 + i))
+done
 step "generating private data: ${#clinic_names[@]} clinics, $clips walks each"
 for i in "${!clinic_names[@]}"; do
     name=${clinic_names[$i]}
@@ -108,9 +124,18 @@ for style in "${clinic_styles[@]}"; do
         --clips "$eval_files" --seed 7000
 done
 
-# ---- 3. keys and training at each clinic ---------------------------------------------------------
+# ---- 3. the consortium's base model -------------------------------------------------------------
+step "consortium: pretraining the base on public data (tiny preset, $base_steps steps)"
+"$site_trainer" keygen --out "$out/$consortium/keys" > "$logs/$consortium-keygen.txt"
+"$site_trainer" pretrain --data "$out/$consortium/public" --out "$out/$consortium/base" \
+    --name "$base_name" --preset tiny --steps "$base_steps" --seed 1 --checkpoint-every 0 \
+    > "$logs/$consortium-pretrain.txt" 2> "$logs/$consortium-pretrain.log" ||
+    { tail -n 5 "$logs/$consortium-pretrain.log" >&2; exit 1; }
+tail -n 1 "$logs/$consortium-pretrain.txt"
+
+# ---- 4. keys and adapters at each clinic ----------------------------------------------------------
 # The clinics are separate machines in real life; here they train side by side (one LibTorch
-# thread each), their progress in logs/<clinic>-train.log.
+# thread each), their progress in logs/<clinic>-train.log. Each gets a copy of the public base.
 for i in "${!clinic_names[@]}"; do
     name=${clinic_names[$i]}
     dir="$out/clinics/$name"
@@ -120,13 +145,15 @@ for i in "${!clinic_names[@]}"; do
         { tail -n 5 "$logs/$name-inspect.txt" >&2; exit 1; }
     tail -n 1 "$logs/$name-inspect.txt"
 done
-step "training the clinics' models side by side (tiny preset, $train_steps steps each)"
+step "training the clinics' adapters of the base side by side (DP-SGD, epsilon 10 per file, $adapter_steps steps each)"
 train_pids=()
 for i in "${!clinic_names[@]}"; do
     name=${clinic_names[$i]}
     dir="$out/clinics/$name"
-    "$site_trainer" train --data "$dir/data" --style "${clinic_styles[$i]}" --out "$dir/model" \
-        --preset tiny --steps "$train_steps" --seed $((1 + i)) --checkpoint-every 0 \
+    "$site_trainer" train --base "$out/$consortium/base" --data "$dir/data" \
+        --style "${clinic_styles[$i]}" --out "$dir/model" --steps "$adapter_steps" --mirror \
+        --batch "$clips" --dp-epsilon 10 --dp-delta 1e-3 --dp-noise-draws 2 --dp-unit-clips 1 \
+        --seed $((1 + i)) --checkpoint-every 0 \
         > "$logs/$name-summary.txt" 2> "$logs/$name-train.log" &
     train_pids+=($!)
     pids+=($!)
@@ -146,14 +173,17 @@ for i in "${!train_pids[@]}"; do
         tail -n 5 "$logs/${clinic_names[$i]}-train.log" >&2
         exit 1
     fi
-    tail -n 1 "$logs/${clinic_names[$i]}-summary.txt"
+    tail -n 3 "$logs/${clinic_names[$i]}-summary.txt"
 done
 pids=()
 "$site_trainer" keygen --out "$out/client/keys" > "$logs/client-keygen.txt"
 
-# ---- 4. the coordinator ------------------------------------------------------------------------
-step "coordinator: init, allowlist, serve on 127.0.0.1 (free port)"
-"$coordinator" init --store "$store" | tee "$logs/coordinator-init.txt"
+# ---- 5. the coordinator ------------------------------------------------------------------------
+step "coordinator: init (DP required; the consortium's base exempt), allowlist, serve on 127.0.0.1 (free port)"
+"$coordinator" init --store "$store" --require-dp --max-epsilon 10 --base-sites "$consortium" |
+    tee "$logs/coordinator-init.txt"
+"$coordinator" sites add --store "$store" --name "$consortium" \
+    --pub "$out/$consortium/keys/site.pub" --role site
 for name in "${clinic_names[@]}"; do
     "$coordinator" sites add --store "$store" --name "$name" --pub "$out/clinics/$name/keys/site.pub" \
         --role site
@@ -172,15 +202,18 @@ endpoint=$(cat "$store/serve.endpoint")
 coordinator_pub="$store/keys/coordinator.pub"
 echo "coordinator listening at $endpoint"
 
-# ---- 5. each clinic publishes its signed bundle (weights only) --------------------------------
+# ---- 6. the base, then each clinic's signed adapter bundle (the adapter only) ------------------
+step "consortium publishes the base"
+"$site_trainer" publish --model "$out/$consortium/base" --key "$out/$consortium/keys/site.key" \
+    --coordinator "$endpoint" --coordinator-key "$coordinator_pub" | tee "$logs/$consortium-receipt.txt"
 for name in "${clinic_names[@]}"; do
-    step "clinic $name publishes its model"
+    step "clinic $name publishes its adapter"
     "$site_trainer" publish --model "$out/clinics/$name/model" --key "$out/clinics/$name/keys/site.key" \
         --coordinator "$endpoint" --coordinator-key "$coordinator_pub" | tee "$logs/$name-receipt.txt"
 done
 "$coordinator" models --store "$store"
 
-# ---- 6. the client restyles its motion through the coordinator --------------------------------
+# ---- 7. the client restyles its motion through the coordinator --------------------------------
 source_style=${clinic_styles[0]}
 motion=$(ls "$out/client/motions"/*.bvh | head -n 1)
 mkdir -p "$out/client/transfers"
@@ -194,13 +227,13 @@ for target in "${clinic_styles[@]:1}"; do
     done
 done
 
-# ---- 7. evaluation harness (held-out data, models from the coordinator's registry) ------------
-step "evaluation harness: every style pair, vanilla and KMCG"
-"$evaluate" --data "$out/evaluation/data" --store "$store" --steps "$ddim_steps" \
+# ---- 8. evaluation harness (held-out data, models from the coordinator's registry) ------------
+step "evaluation harness: every style pair, vanilla and KMCG, and each adapter's own samples"
+"$evaluate" --data "$out/evaluation/data" --store "$store" --steps "$ddim_steps" --own \
     --sources "$eval_sources" --references "$eval_references" 2> "$logs/evaluate.log" \
     | tee "$out/evaluation/metrics.txt" || { tail -n 5 "$logs/evaluate.log" >&2; exit 1; }
 
-# ---- 8. pictures --------------------------------------------------------------------------------
+# ---- 9. pictures --------------------------------------------------------------------------------
 step "rendering the transfers"
 mkdir -p "$out/pictures"
 for target in "${clinic_styles[@]:1}"; do
@@ -214,7 +247,7 @@ for target in "${clinic_styles[@]:1}"; do
         --motion "$base-kmcg.bvh" --label KMCG
 done
 
-# ---- 9. what crossed the boundary ---------------------------------------------------------------
+# ---- 10. what crossed the boundary ---------------------------------------------------------------
 step "audit: verify the hash chain and report what crossed the boundary"
 "$coordinator" audit verify --store "$store"
 "$coordinator" audit report --store "$store" | tee "$out/audit-report.txt"
@@ -227,7 +260,8 @@ pids=()
 
 step "done in $(( $(date +%s) - t0 )) s. Outputs:"
 cat <<EOF
-  clinics' private data and models  $out/clinics/<clinic>/{data,keys,model}
+  the public base (consortium)      $out/$consortium/{public,keys,base}
+  clinics' private data and adapters $out/clinics/<clinic>/{data,keys,model}
   coordinator store (registry, audit) $store
   client's motion and transfers      $out/client/motions, $out/client/transfers/*.bvh
   metrics (Table 1 and 2)            $out/evaluation/metrics.txt

@@ -69,6 +69,13 @@ Status PretrainOptions::validate() const {
     if (trainer.dp.enabled) {
         return Status::invalid_argument("a base is trained on public data: no DP options");
     }
+    if (prediction != "x0" && prediction != "v") {
+        return Status::invalid_argument("--prediction must be x0 or v, got '" + prediction + "'");
+    }
+    if (scale != "pooled" && scale != "within-style") {
+        return Status::invalid_argument("--scale must be pooled or within-style, got '" + scale +
+                                        "'");
+    }
     return trainer.validate();
 }
 
@@ -125,11 +132,44 @@ Result<PretrainReport> run_pretrain(const PretrainOptions& options) {
         }
         for (motion::FileReport& file : dataset->files) all.files.push_back(std::move(file));
     }
-    SB_ASSIGN_OR_RETURN(TrainingSet set, make_training_set(all));
+    TrainingSet set;
+    if (options.scale == "within-style") {
+        SB_ASSIGN_OR_RETURN(motion::Standardization pooled,
+                            motion::compute_standardization(all.clips, all.layout));
+        // Each style's variance about its own mean, averaged with equal weights.
+        std::vector<double> feature_var(pooled.feature_std.size(), 0.0);
+        std::vector<double> condition_var(pooled.condition_std.size(), 0.0);
+        size_t begin = 0;
+        for (size_t s = 0; s < styles.size(); ++s) {
+            const size_t end = begin + static_cast<size_t>(report.style_clips[s]);
+            std::vector<motion::Clip> own(all.clips.begin() + static_cast<std::ptrdiff_t>(begin),
+                                          all.clips.begin() + static_cast<std::ptrdiff_t>(end));
+            SB_ASSIGN_OR_RETURN(motion::Standardization one,
+                                motion::compute_standardization(own, all.layout, /*min_std=*/1e-9));
+            for (size_t i = 0; i < feature_var.size(); ++i)
+                feature_var[i] += static_cast<double>(one.feature_std[i]) * one.feature_std[i];
+            for (size_t i = 0; i < condition_var.size(); ++i)
+                condition_var[i] += static_cast<double>(one.condition_std[i]) * one.condition_std[i];
+            begin = end;
+        }
+        const double count = static_cast<double>(styles.size());
+        for (size_t i = 0; i < feature_var.size(); ++i) {
+            pooled.feature_std[i] = static_cast<float>(
+                std::max(motion::kDefaultMinStd, std::sqrt(feature_var[i] / count)));
+        }
+        for (size_t i = 0; i < condition_var.size(); ++i) {
+            pooled.condition_std[i] = static_cast<float>(
+                std::max(motion::kDefaultMinStd, std::sqrt(condition_var[i] / count)));
+        }
+        SB_ASSIGN_OR_RETURN(set, make_training_set(all, pooled));
+    } else {
+        SB_ASSIGN_OR_RETURN(set, make_training_set(all));
+    }
     SB_ASSIGN_OR_RETURN(model::DenoiserConfig architecture,
                         model::preset_config(options.preset, set.layout.feature_dim(),
                                              set.layout.condition_dim()));
     architecture.styles = static_cast<int64_t>(styles.size());
+    architecture.prediction = options.prediction;
     SB_RETURN_IF_ERROR(architecture.validate());
     spdlog::info("pretrain: {} clips of {} styles; preset {} ({} parameters)",
                  set.features.size(0), styles.size(), options.preset,
@@ -138,7 +178,9 @@ Result<PretrainReport> run_pretrain(const PretrainOptions& options) {
     if (options.trainer.position_weight > 0) {
         SB_ASSIGN_OR_RETURN(positions, BodyPositions::make(set.layout, set.standardization));
     }
-    Trainer trainer(architecture, options.trainer, set.features, set.condition, set.clip_files,
+    TrainerOptions trainer_options = options.trainer;
+    if (options.lr_decay) trainer_options.lr_decay_steps = options.steps;
+    Trainer trainer(architecture, trainer_options, set.features, set.condition, set.clip_files,
                     std::move(positions), clip_styles);
     SB_RETURN_IF_ERROR(util::ensure_directory(out));
     if (options.resume) {
@@ -265,6 +307,17 @@ int pretrain_command(const std::vector<std::string>& args) {
                  int64_t{1}, int64_t{10'000})
         .add_flag("--no-mirror", "do not also train on each file's left-right mirror image",
                   &no_mirror)
+        .add_string("--scale", "S",
+                    "the standardization's spread: pooled (all clips together) or within-style "
+                    "(about each style's own mean, averaged over styles; default pooled)",
+                    &config.scale)
+        .add_string("--prediction", "P",
+                    "what the network predicts: x0 (the clean motion) or v (x0 through a skip "
+                    "from the noisy input; default x0)",
+                    &config.prediction)
+        .add_flag("--lr-decay",
+                  "let the learning rate fall along a half cosine to a tenth over --steps",
+                  &config.lr_decay)
         .add_double("--lr", "X", "AdamW learning rate (default 4e-4)", &config.trainer.lr, 1e-8,
                     1.0)
         .add_double("--cond-dropout", "P", "condition dropout probability (default 0.25)",

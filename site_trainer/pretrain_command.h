@@ -25,6 +25,14 @@ struct PretrainOptions {
     bool mirror = true;              // also train on each file's left-right mirror image
     int threads = 1;                 // LibTorch intra-op threads
     bool resume = false;             // continue from out_dir's checkpoint
+    bool lr_decay = false;           // cosine learning-rate decay over `steps` (to a tenth)
+    // The standardization's spread: "pooled" (every clip's frames together, as train) or
+    // "within-style" (each channel's standard deviation about each style's own mean, averaged
+    // over the styles with equal weight), which leaves out how far the styles' means lie apart,
+    // so a style's own motion fills the standardized range the noise schedule is made for.
+    std::string scale = "pooled";
+    // What the network predicts (model/config.h DenoiserConfig::prediction): "x0" or "v".
+    std::string prediction = "x0";
     TrainerOptions trainer;          // batch, seed, lr, losses, style dropout (no DP)
 
     Status validate() const;

@@ -143,6 +143,11 @@ Status TrainOptions::validate() const {
         return Status::invalid_argument("--adapter and --dp-unit-clips need --base");
     }
     if (!base_dir.empty() && steps < 0) return Status::invalid_argument("--steps must be >= 0");
+    if (!statistics_from.empty() && (dp_requested || !base_dir.empty())) {
+        return Status::invalid_argument(
+            "--statistics-from trains a model of its own without DP (an adapter always uses its "
+            "base's statistics; DP releases its own)");
+    }
     SB_RETURN_IF_ERROR(model::preset_config(preset, 1, 1).status());
     if (dp_requested) {
         if (dp_unit != "file" && dp_unit != "clip") {
@@ -194,10 +199,18 @@ Result<TrainReport> run_train(const TrainOptions& options) {
         dp_statistics = DpStatisticsRequest{config.dp_stats, config.dp_unit == "file", noise_seed};
         config.trainer.dp.noise_seed = noise_seed;  // and DP-SGD's noise
     }
-    SB_ASSIGN_OR_RETURN(
-        TrainingSet set,
-        load_training_set(config.data_dir, shape_only.frames, config.stride,
-                          dp_statistics ? &*dp_statistics : nullptr, config.mirror));
+    TrainingSet set;
+    if (!config.statistics_from.empty()) {
+        auto source = model::load_model_dir(config.statistics_from);
+        if (!source.ok()) return source.status().with_prefix("--statistics-from");
+        SB_ASSIGN_OR_RETURN(set, load_training_set_for_base(
+                                     config.data_dir, source->layout, source->standardization,
+                                     shape_only.frames, config.stride, config.mirror));
+    } else {
+        SB_ASSIGN_OR_RETURN(
+            set, load_training_set(config.data_dir, shape_only.frames, config.stride,
+                                   dp_statistics ? &*dp_statistics : nullptr, config.mirror));
+    }
     SB_ASSIGN_OR_RETURN(
         model::DenoiserConfig architecture,
         model::preset_config(config.preset, set.layout.feature_dim(), set.layout.condition_dim()));
@@ -360,6 +373,10 @@ int train_command(const std::vector<std::string>& args) {
                     "model of its own: only the adapter trains, the data are standardized with "
                     "the base's statistics",
                     &config.base_dir)
+        .add_string("--statistics-from", "MODEL_DIR",
+                    "standardize with this model's statistics and layout (a base's: public data) "
+                    "instead of the data's, so none of the data's statistics is published",
+                    &config.statistics_from)
         .add_string("--adapter", "KIND",
                     "with --base: embedding (the style vector) or film (and every layer's FiLM "
                     "offsets; default)",

@@ -47,6 +47,9 @@ struct TrainOptions {
     int64_t dp_unit_clips = 2;         // adapter DP: clips per joining unit per step
     double dp_choice_noise = 4.0;      // adapter DP: noise of the starting style's vote counts
     bool lr_given = false;             // --lr given (else the adapter's own default)
+    // A model of its own standardized with another model's statistics and layout (a base's:
+    // public data), so that no statistic of this site's data is published. Empty: the data's.
+    std::string statistics_from;
 
     // The usage checks of train (exit 2 there): style name, preset, DP options, trainer options.
     Status validate() const;

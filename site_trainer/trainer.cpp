@@ -50,6 +50,7 @@ json::Value options_to_json(const TrainerOptions& o, bool styled) {
     json::Object j;
     // Written only for style-conditioned models, so checkpoints of other runs read as before.
     if (styled) j["style_dropout"] = o.style_dropout;
+    if (o.lr_decay_steps > 0) j["lr_decay_steps"] = o.lr_decay_steps;
     j["batch"] = o.batch;
     j["lr"] = o.lr;
     j["weight_decay"] = o.weight_decay;
@@ -182,6 +183,7 @@ Status TrainerOptions::validate() const {
     }
     if (loss_window < 1 || loss_window > 1000)
         return Status::invalid_argument("loss window must be in [1, 1000]");
+    if (lr_decay_steps < 0) return Status::invalid_argument("lr decay steps must be >= 0");
     if (!(style_dropout >= 0 && style_dropout <= 1)) {
         return Status::invalid_argument("style dropout must be in [0, 1]");
     }
@@ -278,6 +280,17 @@ Trainer::Trainer(const model::DenoiserConfig& config, const TrainerOptions& opti
     }
 }
 
+void Trainer::set_learning_rate() {
+    if (options_.lr_decay_steps <= 0) return;
+    constexpr double kPi = 3.14159265358979323846;
+    const double progress = std::min(1.0, static_cast<double>(steps_done_) /
+                                              static_cast<double>(options_.lr_decay_steps));
+    const double lr = options_.lr * (0.1 + 0.9 * 0.5 * (1.0 + std::cos(kPi * progress)));
+    for (auto& group : optimizer_->param_groups()) {
+        static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
+    }
+}
+
 std::optional<std::string> Trainer::budget_exhausted() const {
     if (!options_.dp.enabled || options_.dp.max_epsilon <= 0) return std::nullopt;
     const double next =
@@ -353,6 +366,7 @@ StepLoss Trainer::step() {
     params.reserve(parameters_.size());
     for (const auto& [name, p] : parameters_) params.push_back(p);
     torch::nn::utils::clip_grad_norm_(params, options_.grad_clip);
+    set_learning_rate();
     optimizer_->step();
     update_ema();
     ++steps_done_;
@@ -684,6 +698,13 @@ std::vector<int64_t> mirror_partners(const std::vector<motion::Clip>& clips) {
 }
 
 }  // namespace
+
+Result<TrainingSet> make_training_set(const motion::Dataset& dataset,
+                                      const motion::Standardization& standardization) {
+    SB_ASSIGN_OR_RETURN(TrainingSet set, standardized_set(dataset, standardization));
+    set.fixed_standardization = true;
+    return set;
+}
 
 Result<TrainingSet> load_training_set_for_base(const std::filesystem::path& data_dir,
                                                const motion::FeatureLayout& layout,

@@ -83,6 +83,9 @@ struct TrainerOptions {
     // A style-conditioned model (pretrain): probability a clip trains with the null style, so
     // that the base also learns walking of no particular style.
     double style_dropout = 0.1;
+    // > 0: the learning rate falls from lr along a half cosine to lr / 10 over this many steps
+    // (and stays there); 0: constant. Pretrain sets it to its --steps.
+    int64_t lr_decay_steps = 0;
     DpOptions dp;  // DP-SGD; off by default
 
     Status validate() const;
@@ -153,6 +156,7 @@ public:
 
 private:
     at::Tensor next_batch_indices();
+    void set_learning_rate();  // the schedule's rate for the next step (lr_decay_steps)
     StepLoss dp_step();
     void record_loss(const StepLoss& loss);
     void update_ema();
@@ -212,6 +216,10 @@ Result<TrainingSet> load_training_set(const std::filesystem::path& data_dir, int
 // The same from clips already in memory.
 Result<TrainingSet> make_training_set(const motion::Dataset& dataset,
                                       const DpStatisticsRequest* dp = nullptr);
+
+// The same with a standardization given (not computed from the clips).
+Result<TrainingSet> make_training_set(const motion::Dataset& dataset,
+                                      const motion::Standardization& standardization);
 
 // A site's clips for an adapter of a base: encoded with the base's layout (every file's skeleton
 // must match the base's) and standardized with the base's statistics, so that nothing computed

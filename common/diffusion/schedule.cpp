@@ -6,6 +6,8 @@
 #include <numbers>
 #include <stdexcept>
 
+#include "common/model/noise_levels.h"
+
 namespace sb::diffusion {
 
 CosineSchedule::CosineSchedule(const CosineScheduleOptions& options) {
@@ -15,20 +17,11 @@ CosineSchedule::CosineSchedule(const CosineScheduleOptions& options) {
             "CosineSchedule: need timesteps >= 1, offset > 0 and "
             "0 < max_beta < 1");
     }
-    const double T = static_cast<double>(options.timesteps);
-    const double s = options.offset;
-    auto f = [&](double u) {
-        double c = std::cos((u / T + s) / (1.0 + s) * std::numbers::pi / 2.0);
-        return c * c;
-    };
-    double alpha_bar = 1.0;
-    for (int64_t t = 0; t < options.timesteps; ++t) {
-        const double u = static_cast<double>(t);
-        double beta = std::min(1.0 - f(u + 1.0) / f(u), options.max_beta);
-        alpha_bar *= 1.0 - beta;
-        betas_.push_back(beta);
-        alpha_bars_.push_back(alpha_bar);
-    }
+    // The model layer's levels (a v-predicting denoiser needs them too).
+    model::NoiseLevels levels =
+        model::cosine_noise_levels(options.timesteps, options.offset, options.max_beta);
+    betas_ = std::move(levels.betas);
+    alpha_bars_ = std::move(levels.alpha_bars);
 }
 
 namespace {

@@ -1,7 +1,8 @@
 # The model: its torch-free description (sb_model_spec: architecture config and manifest, which
 # parse peer bytes at the coordinator and build in the fuzz build) and the denoiser with its
 # model directory (sb_model, LibTorch).
-sb_add_library(sb_model_spec SOURCES config.cpp manifest.cpp HEADERS config.h manifest.h
+sb_add_library(sb_model_spec SOURCES config.cpp manifest.cpp noise_levels.cpp
+               HEADERS config.h manifest.h noise_levels.h
                PUBLIC sb_io sb_motion)
 if(SB_FUZZ)
     return()

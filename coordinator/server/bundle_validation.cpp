@@ -50,7 +50,10 @@ BundleValidator make_bundle_validator(PublishPolicy policy, std::filesystem::pat
         facts.audit = describe_audit(checked.manifest);
         facts.kind = std::string(model::model_kind_name(checked.manifest.kind));
         if (checked.manifest.adapter) {
-            facts.base = checked.manifest.adapter->base + " " + checked.manifest.adapter->base_sha256;
+            facts.base = checked.manifest.adapter->base;
+            facts.base_sha256 = checked.manifest.adapter->base_sha256;
+        } else if (checked.manifest.kind == model::ModelKind::kBase) {
+            facts.base_sha256 = model::base_digest(checked.manifest);
         }
         return facts;
     };

@@ -911,6 +911,11 @@ struct Server::Impl {
         detail["published_at"] = facts->published_at;
         detail["dp_epsilon"] = facts->privacy.empty() ? std::string("none") : facts->privacy;
         detail["audit"] = facts->audit.empty() ? std::string("none") : facts->audit;
+        if (facts->kind != "style") {
+            detail["kind"] = facts->kind;
+            detail["base_sha256"] = facts->base_sha256;
+            if (!facts->base.empty()) detail["base"] = facts->base;
+        }
         PublicationCandidate candidate{
             job.peer,           staged->plan.declared.style, facts->style,
             facts->site,        facts->manifest_sha256,      facts->weights_sha256,
@@ -941,6 +946,9 @@ struct Server::Impl {
         entry.published_at = facts->published_at;
         entry.accepted_at = audit::utc_now();
         entry.upload = job.upload;
+        entry.kind = facts->kind;
+        entry.base = facts->base;
+        entry.base_sha256 = facts->base_sha256;
         detail["version"] = entry.version;
         detail["site"] = job.peer;
         // The record precedes visibility: a version the log does not show never appears. A crash

@@ -75,7 +75,8 @@ struct BundleFacts {
     std::string privacy;  // the DP guarantee as publish_policy.h describes it ("none": no DP)
     std::string audit;    // the signed audit summary's verdict, as publish_policy.h describes it
     std::string kind = "style";  // "style", "base" or "adapter" (model/manifest.h ModelKind)
-    std::string base;            // an adapter's base: "<name> <content digest>", else empty
+    std::string base;            // an adapter's base (its name), else empty
+    std::string base_sha256;     // an adapter's base's content digest; a base's own; else empty
 };
 using BundleValidator = std::function<Result<BundleFacts>(
     const std::filesystem::path& bundle_dir, const std::string& site,

@@ -85,6 +85,13 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
                 item["dp_epsilon"] = epsilon.empty() ? std::string("none") : epsilon;
                 const std::string audit_verdict = detail_string(r, "audit");
                 item["audit"] = audit_verdict.empty() ? std::string("none") : audit_verdict;
+                // Bases and adapters: which base an adapter belongs to, by content digest.
+                const std::string kind = detail_string(r, "kind");
+                item["kind"] = kind.empty() ? std::string("style") : kind;
+                if (!kind.empty()) {
+                    item["base_sha256"] = detail_string(r, "base_sha256");
+                    if (kind == "adapter") item["base"] = detail_string(r, "base");
+                }
                 s["accepted"].as_array().push_back(std::move(item));
             } else {
                 item["reason"] = e.reason;
@@ -219,9 +226,16 @@ std::string audit_report_text(const json::Value& report) {
             << " upload bytes in " << s.at("messages").as_int() << " publish messages\n";
         for (const json::Value& a : s.at("accepted").as_array()) {
             const json::Object& o = a.as_object();
+            std::string kind;
+            if (o.count("kind") && o.at("kind").as_string() == "base") {
+                kind = "base " + o.at("base_sha256").as_string().substr(0, 16) + "..., ";
+            } else if (o.count("kind") && o.at("kind").as_string() == "adapter") {
+                kind = "adapter of base " + o.at("base").as_string() + " " +
+                       o.at("base_sha256").as_string().substr(0, 16) + "..., ";
+            }
             out << "    accepted " << o.at("style").as_string() << "/"
-                << o.at("version").as_string() << " (record " << o.at("seq").as_int() << ", "
-                << o.at("time").as_string() << ", weights "
+                << o.at("version").as_string() << " (" << kind << "record "
+                << o.at("seq").as_int() << ", " << o.at("time").as_string() << ", weights "
                 << o.at("weights_sha256").as_string().substr(0, 16) << "..., DP epsilon "
                 << o.at("dp_epsilon").as_string() << ", audit " << o.at("audit").as_string()
                 << ")\n";

@@ -36,6 +36,12 @@ std::string entry_to_json(const RegistryEntry& e) {
     o["published_at"] = e.published_at;
     o["accepted_at"] = e.accepted_at;
     o["upload"] = e.upload;
+    // Only for bases and adapters, so the entries of style models read and write as before.
+    if (e.kind != "style") {
+        o["kind"] = e.kind;
+        o["base_sha256"] = e.base_sha256;
+        if (!e.base.empty()) o["base"] = e.base;
+    }
     return json::dump_pretty(o);
 }
 
@@ -46,7 +52,7 @@ Result<RegistryEntry> entry_from_json(std::string_view text) {
     SB_RETURN_IF_ERROR(json::only_keys(
         o,
         {"format", "v", "style", "version", "site", "manifest_sha256", "weights_sha256",
-         "weights_bytes", "published_at", "accepted_at", "upload"},
+         "weights_bytes", "published_at", "accepted_at", "upload", "kind", "base", "base_sha256"},
         "entry.json"));
     SB_ASSIGN_OR_RETURN(std::string format, json::get_string(o, "format", 64));
     if (format != kEntryFormat) return Status::corrupt("entry.json: wrong format");
@@ -62,6 +68,16 @@ Result<RegistryEntry> entry_from_json(std::string_view text) {
     SB_ASSIGN_OR_RETURN(e.published_at, json::get_int(o, "published_at", 0, INT64_MAX));
     SB_ASSIGN_OR_RETURN(e.accepted_at, json::get_string(o, "accepted_at", 32));
     SB_ASSIGN_OR_RETURN(e.upload, json::get_string(o, "upload", 64));
+    if (o.count("kind")) {
+        SB_ASSIGN_OR_RETURN(e.kind, json::get_string(o, "kind", 16));
+        if (e.kind != "base" && e.kind != "adapter") {
+            return Status::corrupt("entry.json: kind must be base or adapter");
+        }
+        SB_ASSIGN_OR_RETURN(e.base_sha256, json::get_string(o, "base_sha256", 64));
+        if (e.kind == "adapter") {
+            SB_ASSIGN_OR_RETURN(e.base, json::get_string(o, "base", net::kMaxNameLength));
+        }
+    }
     return e;
 }
 

@@ -33,6 +33,12 @@ struct RegistryEntry {
     int64_t published_at = 0;  // ms since the epoch, from the signed manifest
     std::string accepted_at;   // UTC time of the commit
     std::string upload;        // upload id it came from
+    // "style" (a model of its own), "base" or "adapter" (model/manifest.h ModelKind).
+    std::string kind = "style";
+    // A base: its own content digest (model::base_digest), which its adapters name. An adapter:
+    // its base's name and content digest. Empty for a style model.
+    std::string base;
+    std::string base_sha256;
 
     net::ModelInfo info() const;
 };

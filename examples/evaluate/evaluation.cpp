@@ -566,6 +566,11 @@ Status own_samples(const EvaluationOptions& options, const diffusion::DdimGrid& 
 // held}.
 Status style_audit(const EvaluationOptions& options, const StyleData& d, StyleSummary& summary,
                    const std::function<void(const std::string&)>& log) {
+    std::error_code ec;
+    if (!std::filesystem::is_directory(options.audit_root / d.stored.style / "train", ec)) {
+        if (log) log(d.stored.style + ": no audit data in " + options.audit_root.string());
+        return {};
+    }
     site::AuditOptions audit;
     audit.model_dir = d.stored.dir;
     audit.base_dir = d.model.base_dir;
@@ -1151,11 +1156,13 @@ std::string format_report(const EvaluationResult& r) {
             out << line;
         }
     }
-    if (!r.styles.empty() && r.styles.front().has_audit) {
+    if (std::any_of(r.styles.begin(), r.styles.end(),
+                    [](const StyleSummary& s) { return s.has_audit; })) {
         out << "\nMemorization audit (site_trainer audit on " << r.options.audit_root.string()
             << "/<style>/{train,held}): membership AUC [95 % interval over files], TPR at 1 % "
                "FPR, samples flagged as copies\n";
         for (const auto& s : r.styles) {
+            if (!s.has_audit) continue;
             char line[240];
             std::snprintf(line, sizeof line,
                           "  %-12s AUC %.3f [%.3f, %.3f]  TPR %.3f  flagged %4.1f %%  %s\n",

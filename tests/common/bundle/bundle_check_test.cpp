@@ -233,3 +233,82 @@ TEST_CASE("bundle: sign_bundle refuses a model the coordinator would refuse",
     REQUIRE_FALSE(signed_bundle.ok());
     CHECK_THAT(signed_bundle.status().message(), Catch::Contains("would be refused"));
 }
+
+namespace {
+
+// A base (random weights of a style-conditioned tiny model) and an adapter of it, as model
+// directories.
+struct BaseAndAdapter {
+    model::Manifest base;
+    std::string adapter_manifest;
+    std::string adapter_weights;
+};
+
+BaseAndAdapter base_and_adapter(const test::TempDir& dir) {
+    model::Manifest base = test::legged_manifest();
+    base.format_version = model::kManifestFormatVersionBaseAdapter;
+    base.kind = model::ModelKind::kBase;
+    base.style = "public-walks";
+    base.base_styles = {"brisk", "stroll"};
+    base.architecture.styles = 2;
+    auto saved = model::save_model_dir(dir / "base", base, test::random_weights(base.architecture, 3));
+    REQUIRE(saved.ok());
+    auto base_bytes = util::read_file(dir / "base" / "manifest.json", 1 << 20);
+    REQUIRE(base_bytes.ok());
+    auto stored_base = model::parse_manifest(*base_bytes);
+    REQUIRE(stored_base.ok());
+    model::Manifest adapter = *stored_base;
+    adapter.kind = model::ModelKind::kAdapter;
+    adapter.style = "clinic-gait";
+    adapter.base_styles.clear();
+    adapter.adapter = model::AdapterRecord{"film", stored_base->style,
+                                           model::base_digest(*stored_base), "stroll"};
+    bundle::TensorMap tensors;
+    for (const auto& [name, shape] :
+         model::adapter_tensors(adapter.architecture, model::AdapterKind::kFilm)) {
+        tensors[name] = torch::randn(shape) * 0.05;
+    }
+    REQUIRE(model::save_model_dir(dir / "adapter", adapter, tensors).ok());
+    auto manifest = util::read_file(dir / "adapter" / "manifest.json", 1 << 20);
+    auto weights = util::read_file(dir / "adapter" / "weights.safetensors", 1 << 20);
+    REQUIRE(manifest.ok());
+    REQUIRE(weights.ok());
+    return {*stored_base, *manifest, *weights};
+}
+
+}  // namespace
+
+TEST_CASE("bundle: an adapter carries only its own tensors and must fit its base",
+          "[bundle][federation]") {
+    test::TempDir dir;
+    auto site = make_site();
+    BaseAndAdapter made = base_and_adapter(dir);
+    auto signed_bundle =
+        bundle::sign_bundle(made.adapter_manifest, made.adapter_weights, site.keys.secret,
+                            site.keys.public_key, site.name, 1700000000000);
+    REQUIRE(signed_bundle.ok());
+    auto checked = check(*signed_bundle, site);
+    REQUIRE(checked.ok());
+    CHECK(checked->manifest.kind == model::ModelKind::kAdapter);
+    // A few KiB: the adapter, not the base's weights.
+    CHECK(signed_bundle->weights.size() < 8 * 1024);
+    CHECK(bundle::check_adapter_base(checked->manifest, made.base).ok());
+
+    // The base's tensors in an adapter's bundle are refused: an adapter has exactly its own.
+    const std::string base_weights = *util::read_file(dir / "base" / "weights.safetensors", 1 << 30);
+    auto smuggled = resign(site, manifest_for(signed_bundle->manifest, base_weights), base_weights);
+    auto refused = check(smuggled, site);
+    REQUIRE_FALSE(refused.ok());
+    CHECK_THAT(refused.status().message(), Catch::Contains("unexpected tensor"));
+
+    // Its own statistics (of the site's data) in place of the base's do not fit the base.
+    model::Manifest own = checked->manifest;
+    own.standardization.feature_mean[0] += 1.0f;
+    auto mismatch = bundle::check_adapter_base(own, made.base);
+    REQUIRE_FALSE(mismatch.ok());
+    CHECK_THAT(mismatch.message(), Catch::Contains("standardization"));
+    // Nor does another base of the same name.
+    model::Manifest other_base = made.base;
+    other_base.weights_sha256 = std::string(64, 'a');
+    CHECK_FALSE(bundle::check_adapter_base(checked->manifest, other_base).ok());
+}
