@@ -134,24 +134,23 @@ Result<TrainReport> run_train_adapter(const TrainOptions& config) {
     if (!loaded_base.ok()) return loaded_base.status().with_prefix("--base");
     model::LoadedModel base = std::move(loaded_base).value();
     if (base.manifest.kind != model::ModelKind::kBase) {
-        return Status::invalid_argument(
-            "--base " + config.base_dir + " is a " +
-            std::string(model::model_kind_name(base.manifest.kind)) +
-            " model, not a base (make one with site_trainer pretrain)");
+        return Status::invalid_argument("--base " + config.base_dir + " is a " +
+                                        std::string(model::model_kind_name(base.manifest.kind)) +
+                                        " model, not a base (make one with site_trainer pretrain)");
     }
     SB_ASSIGN_OR_RETURN(model::AdapterKind kind, model::parse_adapter_kind(config.adapter));
     const model::DenoiserConfig& architecture = base.manifest.architecture;
-    spdlog::info("train: adapter ({}) of base '{}' ({} public styles); reading {} with the "
-                 "base's layout and statistics{}",
-                 config.adapter, base.manifest.style, architecture.styles, config.data_dir,
-                 config.mirror ? ", with mirror images" : "");
-    SB_ASSIGN_OR_RETURN(TrainingSet set,
-                        load_training_set_for_base(config.data_dir, base.layout,
-                                                   base.standardization, architecture.frames,
-                                                   config.stride, config.mirror));
+    spdlog::info(
+        "train: adapter ({}) of base '{}' ({} public styles); reading {} with the "
+        "base's layout and statistics{}",
+        config.adapter, base.manifest.style, architecture.styles, config.data_dir,
+        config.mirror ? ", with mirror images" : "");
+    SB_ASSIGN_OR_RETURN(TrainingSet set, load_training_set_for_base(
+                                             config.data_dir, base.layout, base.standardization,
+                                             architecture.frames, config.stride, config.mirror));
     AdapterData data{set.features, set.condition, set.clip_files, set.clip_partners};
-    const int64_t units =
-        static_cast<int64_t>(std::set<int64_t>(set.clip_files.begin(), set.clip_files.end()).size());
+    const int64_t units = static_cast<int64_t>(
+        std::set<int64_t>(set.clip_files.begin(), set.clip_files.end()).size());
     spdlog::info("train: {} clips from {} files; {} adapter parameters", set.features.size(0),
                  units, model::adapter_parameter_count(architecture, kind));
 
@@ -173,9 +172,9 @@ Result<TrainReport> run_train_adapter(const TrainOptions& config) {
         choice_options.noise_multiplier = config.dp_choice_noise;
         choice_options.noise_seed = noise_seed;
     }
-    SB_ASSIGN_OR_RETURN(StyleChoice choice, choose_initial_style(base.denoiser,
-                                                                 base.manifest.base_styles, data,
-                                                                 choice_options));
+    SB_ASSIGN_OR_RETURN(
+        StyleChoice choice,
+        choose_initial_style(base.denoiser, base.manifest.base_styles, data, choice_options));
     spdlog::info("train: starts from public style '{}' ({} of {} votes{})", choice.name,
                  format_text("%.1f", choice.votes[static_cast<size_t>(choice.row - 1)]), units,
                  config.dp_requested ? ", noisy" : "");
@@ -184,12 +183,13 @@ Result<TrainReport> run_train_adapter(const TrainOptions& config) {
         const double q =
             std::min(1.0, static_cast<double>(options.batch) / static_cast<double>(units));
         phases.push_back({q, options.dp.noise_multiplier, config.steps});
-        spdlog::info("train: DP-SGD on the adapter per file ({} units, sample rate {:.4g}), "
-                     "clip {:.4g}, noise multiplier {:.4g}, K = {}, {} clips per unit; with the "
-                     "style vote {} steps spend epsilon {:.4g} at delta {:.3g}",
-                     units, q, options.dp.clip_norm, options.dp.noise_multiplier,
-                     options.dp.noise_draws, options.unit_clips, config.steps,
-                     privacy::epsilon_for(phases, options.dp.delta), options.dp.delta);
+        spdlog::info(
+            "train: DP-SGD on the adapter per file ({} units, sample rate {:.4g}), "
+            "clip {:.4g}, noise multiplier {:.4g}, K = {}, {} clips per unit; with the "
+            "style vote {} steps spend epsilon {:.4g} at delta {:.3g}",
+            units, q, options.dp.clip_norm, options.dp.noise_multiplier, options.dp.noise_draws,
+            options.unit_clips, config.steps, privacy::epsilon_for(phases, options.dp.delta),
+            options.dp.delta);
     }
     std::optional<BodyPositions> positions;
     if (options.position_weight > 0) {

@@ -137,8 +137,8 @@ AdapterTrainer::AdapterTrainer(model::Denoiser base, const model::StyleCondition
                 "a position weight needs the training set's BodyPositions");
     TORCH_CHECK(data_.features.dim() == 3 && data_.features.size(1) == config.frames &&
                     data_.features.size(2) == config.feature_dim && data_.features.size(0) >= 1,
-                "adapter features must be [N, ", config.frames, ", ", config.feature_dim,
-                "], got ", data_.features.sizes());
+                "adapter features must be [N, ", config.frames, ", ", config.feature_dim, "], got ",
+                data_.features.sizes());
     const int64_t clips = data_.features.size(0);
     TORCH_CHECK(data_.condition.dim() == 3 && data_.condition.size(0) == clips &&
                     data_.condition.size(1) == config.frames &&
@@ -154,9 +154,9 @@ AdapterTrainer::AdapterTrainer(model::Denoiser base, const model::StyleCondition
     base_->eval();
     model::freeze(*base_);
 
-    TORCH_CHECK(init.embedding.defined() && init.embedding.sizes() ==
-                                                at::IntArrayRef({1, config.d_model}),
-                "adapter init: expected a style embedding [1, ", config.d_model, "]");
+    TORCH_CHECK(
+        init.embedding.defined() && init.embedding.sizes() == at::IntArrayRef({1, config.d_model}),
+        "adapter init: expected a style embedding [1, ", config.d_model, "]");
     embedding_ = init.embedding.detach().clone().set_requires_grad(true);
     std::vector<at::Tensor> params = {embedding_};
     if (options.kind == model::AdapterKind::kFilm) {
@@ -470,24 +470,22 @@ json::Value AdapterTrainer::checkpoint_state() const {
 Status AdapterTrainer::restore(const bundle::TensorMap& tensors, const json::Value& state) {
     if (!state.is_object()) return Status::corrupt("checkpoint: state is not a JSON object");
     const json::Object& s = state.as_object();
-    SB_RETURN_IF_ERROR(json::only_keys(s,
-                                       {"version", "kind", "options", "data_fingerprint",
-                                        "steps_done", "epoch", "position", "first_losses",
-                                        "last_losses", "privacy"},
-                                       "adapter checkpoint state"));
+    SB_RETURN_IF_ERROR(
+        json::only_keys(s,
+                        {"version", "kind", "options", "data_fingerprint", "steps_done", "epoch",
+                         "position", "first_losses", "last_losses", "privacy"},
+                        "adapter checkpoint state"));
     SB_ASSIGN_OR_RETURN(int64_t version, json::get_int(s, "version", 0, 1000));
     SB_ASSIGN_OR_RETURN(std::string kind, json::get_string(s, "kind", 16));
     if (version != kAdapterCheckpointVersion || kind != "adapter") {
-        return Status::invalid_argument(
-            "not an adapter checkpoint of this build (version " + std::to_string(version) +
-            "): start a new --out");
+        return Status::invalid_argument("not an adapter checkpoint of this build (version " +
+                                        std::to_string(version) + "): start a new --out");
     }
     SB_ASSIGN_OR_RETURN(const json::Value* options, json::member(s, "options"));
     if (!(*options == options_to_json(options_))) {
-        return Status::invalid_argument("checkpoint was trained with options " +
-                                        json::dump(*options) + ", this run has " +
-                                        json::dump(options_to_json(options_)) +
-                                        " (resume with the same options)");
+        return Status::invalid_argument(
+            "checkpoint was trained with options " + json::dump(*options) + ", this run has " +
+            json::dump(options_to_json(options_)) + " (resume with the same options)");
     }
     SB_ASSIGN_OR_RETURN(std::string fingerprint, json::get_string(s, "data_fingerprint", 64));
     if (fingerprint != fingerprint_) {
@@ -497,8 +495,7 @@ Status AdapterTrainer::restore(const bundle::TensorMap& tensors, const json::Val
     }
     SB_ASSIGN_OR_RETURN(int64_t steps_done, json::get_int(s, "steps_done", 0, int64_t{1} << 40));
     SB_ASSIGN_OR_RETURN(int64_t epoch, json::get_int(s, "epoch", 0, int64_t{1} << 40));
-    SB_ASSIGN_OR_RETURN(int64_t position,
-                        json::get_int(s, "position", 0, data_.features.size(0)));
+    SB_ASSIGN_OR_RETURN(int64_t position, json::get_int(s, "position", 0, data_.features.size(0)));
     auto doubles = [&](std::string_view key) -> Result<std::vector<double>> {
         SB_ASSIGN_OR_RETURN(const json::Array* a,
                             json::get_array(s, key, static_cast<size_t>(options_.loss_window)));
@@ -518,8 +515,8 @@ Status AdapterTrainer::restore(const bundle::TensorMap& tensors, const json::Val
             !v.as_array()[1].is_number() || !v.as_array()[2].is_int()) {
             return Status::corrupt("checkpoint: a privacy phase is not [q, sigma, steps]");
         }
-        history.push_back({v.as_array()[0].as_double(), v.as_array()[1].as_double(),
-                           v.as_array()[2].as_int()});
+        history.push_back(
+            {v.as_array()[0].as_double(), v.as_array()[1].as_double(), v.as_array()[2].as_int()});
     }
     privacy::RdpAccountant accountant;
     SB_RETURN_IF_ERROR(accountant.set_history(std::move(history)));
@@ -562,7 +559,8 @@ Status AdapterTrainer::restore(const bundle::TensorMap& tensors, const json::Val
         params[i].copy_(value);
         ema_[i].copy_(ema);
         if (tensors.count("adam." + name + ".exp_avg")) {
-            SB_ASSIGN_OR_RETURN(at::Tensor m, tensor("adam." + name + ".exp_avg", params[i].sizes()));
+            SB_ASSIGN_OR_RETURN(at::Tensor m,
+                                tensor("adam." + name + ".exp_avg", params[i].sizes()));
             SB_ASSIGN_OR_RETURN(at::Tensor v,
                                 tensor("adam." + name + ".exp_avg_sq", params[i].sizes()));
             auto adam = std::make_unique<torch::optim::AdamParamState>();
@@ -617,9 +615,8 @@ Result<StyleChoice> choose_initial_style(model::Denoiser& base,
                                          const StyleChoiceOptions& options) {
     const int64_t styles = base->config().styles;
     if (styles < 1 || static_cast<int64_t>(style_names.size()) != styles) {
-        return Status::invalid_argument("the base has " + std::to_string(styles) +
-                                        " styles but " + std::to_string(style_names.size()) +
-                                        " names");
+        return Status::invalid_argument("the base has " + std::to_string(styles) + " styles but " +
+                                        std::to_string(style_names.size()) + " names");
     }
     if (options.times.empty()) return Status::invalid_argument("style choice needs times");
     // Each unit's first clips (originals: mirror images are their partners' content).
@@ -664,14 +661,13 @@ Result<StyleChoice> choose_initial_style(model::Denoiser& base,
         const model::StyleCondition style = base->table_style(1 + s);
         for (int64_t begin = 0; begin < n; begin += kChunk) {
             const int64_t size = std::min(kChunk, n - begin);
-            at::Tensor predicted =
-                base->forward_styled(x_t.narrow(0, begin, size), t.narrow(0, begin, size),
-                              cond.narrow(0, begin, size), keep.narrow(0, begin, size), style);
+            at::Tensor predicted = base->forward_styled(
+                x_t.narrow(0, begin, size), t.narrow(0, begin, size), cond.narrow(0, begin, size),
+                keep.narrow(0, begin, size), style);
             at::Tensor truth = x0.narrow(0, begin, size);
-            at::Tensor loss = (predicted - truth).pow(2).mean(std::vector<int64_t>{1, 2}) +
-                              (velocity(predicted) - velocity(truth))
-                                  .pow(2)
-                                  .mean(std::vector<int64_t>{1, 2});
+            at::Tensor loss =
+                (predicted - truth).pow(2).mean(std::vector<int64_t>{1, 2}) +
+                (velocity(predicted) - velocity(truth)).pow(2).mean(std::vector<int64_t>{1, 2});
             unit_loss[s].index_add_(0, owner.narrow(0, begin, size), loss.to(torch::kDouble));
         }
     }

@@ -133,9 +133,9 @@ private:
     std::optional<BodyPositions> positions_;
     diffusion::CosineSchedule schedule_;
     std::string fingerprint_;
-    at::Tensor embedding_;                  // [1, d], requires grad
-    at::Tensor film_scale_, film_shift_;    // [1, L, 3, d], requires grad (kFilm)
-    std::vector<at::Tensor> ema_;           // parameters() order
+    at::Tensor embedding_;                // [1, d], requires grad
+    at::Tensor film_scale_, film_shift_;  // [1, L, 3, d], requires grad (kFilm)
+    std::vector<at::Tensor> ema_;         // parameters() order
     std::unique_ptr<torch::optim::Adam> optimizer_;
     int64_t steps_done_ = 0;
     int64_t epoch_ = 0;
@@ -175,6 +175,7 @@ struct StyleChoice {
 };
 Result<StyleChoice> choose_initial_style(model::Denoiser& base,
                                          const std::vector<std::string>& style_names,
-                                         const AdapterData& data, const StyleChoiceOptions& options);
+                                         const AdapterData& data,
+                                         const StyleChoiceOptions& options);
 
 }  // namespace sb::site

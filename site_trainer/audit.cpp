@@ -329,8 +329,9 @@ at::Tensor generate_samples(const model::LoadedModel& model, const at::Tensor& c
 model::Denoiser initial_denoiser(const model::LoadedModel& model) {
     if (model.manifest.kind == model::ModelKind::kAdapter && model.base) {
         const auto& styles = model.base->base_styles;
-        const auto row = std::find(styles.begin(), styles.end(), model.manifest.adapter->init_style) -
-                         styles.begin();
+        const auto row =
+            std::find(styles.begin(), styles.end(), model.manifest.adapter->init_style) -
+            styles.begin();
         auto reference = model::make_frozen_denoiser(model.manifest.architecture,
                                                      model::parameter_tensors(*model.denoiser));
         TORCH_CHECK(reference.ok(), reference.status().message());
@@ -436,11 +437,11 @@ Result<AuditReport> run_audit(const AuditOptions& options,
     AuditReport report;
     report.options = options;
     report.style = model.manifest.style;
-    report.parameters = model.manifest.kind == model::ModelKind::kAdapter
-                            ? model::adapter_parameter_count(
-                                  architecture,
-                                  model::parse_adapter_kind(model.manifest.adapter->kind).value())
-                            : model::parameter_count(architecture);
+    report.parameters =
+        model.manifest.kind == model::ModelKind::kAdapter
+            ? model::adapter_parameter_count(
+                  architecture, model::parse_adapter_kind(model.manifest.adapter->kind).value())
+            : model::parameter_count(architecture);
     report.privacy = model.manifest.privacy;
     report.frames = static_cast<int>(architecture.frames);
     report.training_clips = static_cast<int64_t>(training.dataset.clips.size());

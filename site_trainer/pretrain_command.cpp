@@ -102,7 +102,8 @@ Result<PretrainReport> run_pretrain(const PretrainOptions& options) {
                                         std::to_string(model::DenoiserConfigLimits::kMaxStyles) +
                                         " styles, ROOT has " + std::to_string(styles.size()));
     }
-    SB_ASSIGN_OR_RETURN(model::DenoiserConfig shape_only, model::preset_config(options.preset, 1, 1));
+    SB_ASSIGN_OR_RETURN(model::DenoiserConfig shape_only,
+                        model::preset_config(options.preset, 1, 1));
 
     // Every style on one layout: the first style's first file's.
     motion::Dataset all;
@@ -149,7 +150,8 @@ Result<PretrainReport> run_pretrain(const PretrainOptions& options) {
             for (size_t i = 0; i < feature_var.size(); ++i)
                 feature_var[i] += static_cast<double>(one.feature_std[i]) * one.feature_std[i];
             for (size_t i = 0; i < condition_var.size(); ++i)
-                condition_var[i] += static_cast<double>(one.condition_std[i]) * one.condition_std[i];
+                condition_var[i] +=
+                    static_cast<double>(one.condition_std[i]) * one.condition_std[i];
             begin = end;
         }
         const double count = static_cast<double>(styles.size());
@@ -165,15 +167,14 @@ Result<PretrainReport> run_pretrain(const PretrainOptions& options) {
     } else {
         SB_ASSIGN_OR_RETURN(set, make_training_set(all));
     }
-    SB_ASSIGN_OR_RETURN(model::DenoiserConfig architecture,
-                        model::preset_config(options.preset, set.layout.feature_dim(),
-                                             set.layout.condition_dim()));
+    SB_ASSIGN_OR_RETURN(
+        model::DenoiserConfig architecture,
+        model::preset_config(options.preset, set.layout.feature_dim(), set.layout.condition_dim()));
     architecture.styles = static_cast<int64_t>(styles.size());
     architecture.prediction = options.prediction;
     SB_RETURN_IF_ERROR(architecture.validate());
-    spdlog::info("pretrain: {} clips of {} styles; preset {} ({} parameters)",
-                 set.features.size(0), styles.size(), options.preset,
-                 model::parameter_count(architecture));
+    spdlog::info("pretrain: {} clips of {} styles; preset {} ({} parameters)", set.features.size(0),
+                 styles.size(), options.preset, model::parameter_count(architecture));
     std::optional<BodyPositions> positions;
     if (options.trainer.position_weight > 0) {
         SB_ASSIGN_OR_RETURN(positions, BodyPositions::make(set.layout, set.standardization));
@@ -266,12 +267,12 @@ void print(const PretrainReport& report, bool json, std::ostream& out) {
         out << json::dump(o) << "\n";
         return;
     }
-    out << format_text("trained base '%s' (%zu styles, %lld parameters) for %lld steps on %lld "
-                       "clips: loss %.4f -> %.4f; base in %s\n",
-                       report.name.c_str(), report.styles.size(),
-                       static_cast<long long>(report.parameters),
-                       static_cast<long long>(report.steps), static_cast<long long>(report.clips),
-                       report.first_loss, report.final_loss, report.model.c_str());
+    out << format_text(
+        "trained base '%s' (%zu styles, %lld parameters) for %lld steps on %lld "
+        "clips: loss %.4f -> %.4f; base in %s\n",
+        report.name.c_str(), report.styles.size(), static_cast<long long>(report.parameters),
+        static_cast<long long>(report.steps), static_cast<long long>(report.clips),
+        report.first_loss, report.final_loss, report.model.c_str());
 }
 
 int pretrain_command(const std::vector<std::string>& args) {
@@ -286,8 +287,9 @@ int pretrain_command(const std::vector<std::string>& args) {
         "skeleton): one denoiser conditioned on a learned embedding per style, with a null style "
         "(style dropout), standardized with these data's statistics. Sites train adapters of it "
         "with `site_trainer train --base BASE_DIR`. Checkpoints and --resume as train.");
-    command.add_string("--data", "ROOT", "one directory of .bvh files per public style",
-                       &config.data_root, true)
+    command
+        .add_string("--data", "ROOT", "one directory of .bvh files per public style",
+                    &config.data_root, true)
         .add_string("--out", "BASE_DIR", "model directory to write", &config.out_dir, true)
         .add_string("--name", "NAME", "the base's name (default base)", &config.name)
         .add_string("--styles", "A,B,...", "style directories of ROOT to use (default: all)",

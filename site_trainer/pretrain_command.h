@@ -14,18 +14,18 @@
 namespace sb::site {
 
 struct PretrainOptions {
-    std::string data_root;           // ROOT: one directory of .bvh files per public style
-    std::string out_dir;             // the base's model directory
-    std::string name = "base";       // the base's name (its manifest's style field)
-    std::vector<std::string> styles; // the style directories to use; empty: every one of ROOT
-    std::string preset = "tiny";     // tiny | small | paper
-    int64_t steps = 20000;           // optimizer steps in total
-    int64_t checkpoint_every = 1000; // steps between checkpoints; 0: only at the end / Ctrl-C
-    int64_t stride = 8;              // frames between clip starts
-    bool mirror = true;              // also train on each file's left-right mirror image
-    int threads = 1;                 // LibTorch intra-op threads
-    bool resume = false;             // continue from out_dir's checkpoint
-    bool lr_decay = false;           // cosine learning-rate decay over `steps` (to a tenth)
+    std::string data_root;            // ROOT: one directory of .bvh files per public style
+    std::string out_dir;              // the base's model directory
+    std::string name = "base";        // the base's name (its manifest's style field)
+    std::vector<std::string> styles;  // the style directories to use; empty: every one of ROOT
+    std::string preset = "tiny";      // tiny | small | paper
+    int64_t steps = 20000;            // optimizer steps in total
+    int64_t checkpoint_every = 1000;  // steps between checkpoints; 0: only at the end / Ctrl-C
+    int64_t stride = 8;               // frames between clip starts
+    bool mirror = true;               // also train on each file's left-right mirror image
+    int threads = 1;                  // LibTorch intra-op threads
+    bool resume = false;              // continue from out_dir's checkpoint
+    bool lr_decay = false;            // cosine learning-rate decay over `steps` (to a tenth)
     // The standardization's spread: "pooled" (every clip's frames together, as train) or
     // "within-style" (each channel's standard deviation about each style's own mean, averaged
     // over the styles with equal weight), which leaves out how far the styles' means lie apart,
@@ -33,7 +33,7 @@ struct PretrainOptions {
     std::string scale = "pooled";
     // What the network predicts (model/config.h DenoiserConfig::prediction): "x0" or "v".
     std::string prediction = "x0";
-    TrainerOptions trainer;          // batch, seed, lr, losses, style dropout (no DP)
+    TrainerOptions trainer;  // batch, seed, lr, losses, style dropout (no DP)
 
     Status validate() const;
 };
@@ -41,8 +41,8 @@ struct PretrainOptions {
 struct PretrainReport {
     std::string model;
     std::string name;
-    std::vector<std::string> styles;     // table order (rows 1..S)
-    std::vector<int64_t> style_clips;    // clips per style
+    std::vector<std::string> styles;   // table order (rows 1..S)
+    std::vector<int64_t> style_clips;  // clips per style
     int64_t steps = 0;
     int64_t clips = 0;
     int64_t parameters = 0;

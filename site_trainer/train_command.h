@@ -42,11 +42,11 @@ struct TrainOptions {
     bool dp_requested = false;     // a DP option was given: train with DP-SGD
     // An adapter of a base (pretrain) instead of a model from scratch: only the adapter trains,
     // the data are standardized with the base's statistics (none of the data's are published).
-    std::string base_dir;              // the base's model directory; empty: a model of its own
-    std::string adapter = "film";      // embedding | film (model/config.h AdapterKind)
-    int64_t dp_unit_clips = 2;         // adapter DP: clips per joining unit per step
-    double dp_choice_noise = 4.0;      // adapter DP: noise of the starting style's vote counts
-    bool lr_given = false;             // --lr given (else the adapter's own default)
+    std::string base_dir;          // the base's model directory; empty: a model of its own
+    std::string adapter = "film";  // embedding | film (model/config.h AdapterKind)
+    int64_t dp_unit_clips = 2;     // adapter DP: clips per joining unit per step
+    double dp_choice_noise = 4.0;  // adapter DP: noise of the starting style's vote counts
+    bool lr_given = false;         // --lr given (else the adapter's own default)
     // A model of its own standardized with another model's statistics and layout (a base's:
     // public data), so that no statistic of this site's data is published. Empty: the data's.
     std::string statistics_from;

@@ -221,8 +221,9 @@ Trainer::Trainer(const model::DenoiserConfig& config, const TrainerOptions& opti
     TORCH_CHECK((config.styles > 0) == !clip_styles.empty(),
                 "a style-conditioned model needs each clip's style, and only it");
     if (!clip_styles.empty()) {
-        TORCH_CHECK(static_cast<int64_t>(clip_styles.size()) == features_.size(0), "clip_styles holds ",
-                    clip_styles.size(), " entries for ", features_.size(0), " clips");
+        TORCH_CHECK(static_cast<int64_t>(clip_styles.size()) == features_.size(0),
+                    "clip_styles holds ", clip_styles.size(), " entries for ", features_.size(0),
+                    " clips");
         for (int64_t s : clip_styles) {
             TORCH_CHECK(s >= 1 && s <= config.styles, "clip style ", s, " outside 1..",
                         config.styles);
@@ -283,8 +284,8 @@ Trainer::Trainer(const model::DenoiserConfig& config, const TrainerOptions& opti
 void Trainer::set_learning_rate() {
     if (options_.lr_decay_steps <= 0) return;
     constexpr double kPi = 3.14159265358979323846;
-    const double progress = std::min(1.0, static_cast<double>(steps_done_) /
-                                              static_cast<double>(options_.lr_decay_steps));
+    const double progress = std::min(
+        1.0, static_cast<double>(steps_done_) / static_cast<double>(options_.lr_decay_steps));
     const double lr = options_.lr * (0.1 + 0.9 * 0.5 * (1.0 + std::cos(kPi * progress)));
     for (auto& group : optimizer_->param_groups()) {
         static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
@@ -336,8 +337,8 @@ StepLoss Trainer::step() {
     if (clip_styles_.defined()) {
         // Each clip's style row, the null style (row 0) with probability style_dropout.
         at::Tensor rows = clip_styles_.index_select(0, indices);
-        rows = torch::where(torch::rand({batch}) < options_.style_dropout,
-                            torch::zeros_like(rows), rows);
+        rows = torch::where(torch::rand({batch}) < options_.style_dropout, torch::zeros_like(rows),
+                            rows);
         model::StyleCondition style{model_->style_embeddings.index_select(0, rows), {}, {}};
         predicted = model_->forward_styled(x_t, t, cond, keep, style);
     } else {
@@ -553,10 +554,10 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
     }
     SB_ASSIGN_OR_RETURN(const json::Value* options, json::member(s, "options"));
     if (!(*options == options_to_json(options_, clip_styles_.defined()))) {
-        return Status::invalid_argument("checkpoint was trained with options " +
-                                        json::dump(*options) + ", this run has " +
-                                        json::dump(options_to_json(options_, clip_styles_.defined())) +
-                                        " (resume with the same --batch, --seed and --lr)");
+        return Status::invalid_argument(
+            "checkpoint was trained with options " + json::dump(*options) + ", this run has " +
+            json::dump(options_to_json(options_, clip_styles_.defined())) +
+            " (resume with the same --batch, --seed and --lr)");
     }
     SB_ASSIGN_OR_RETURN(std::string fingerprint, json::get_string(s, "data_fingerprint", 64));
     if (fingerprint != fingerprint_) {

@@ -78,13 +78,14 @@ at::Tensor source_latent(StyleSampler& source, const at::Tensor& features_raw, c
 }
 
 StyleModel style_model(const model::LoadedModel& loaded) {
-    const bool bound = loaded.denoiser->config().styles > 0 && loaded.denoiser->style().embedding.defined();
+    const bool bound =
+        loaded.denoiser->config().styles > 0 && loaded.denoiser->style().embedding.defined();
     return {loaded.manifest.style, loaded.denoiser, &loaded.layout, &loaded.standardization,
             loaded.manifest.kind == model::ModelKind::kBase && !bound};
 }
 
-at::Tensor model_mean_motion(const StyleModel& model, const at::Tensor& condition_raw,
-                             bool on_path, int64_t window_overlap) {
+at::Tensor model_mean_motion(const StyleModel& model, const at::Tensor& condition_raw, bool on_path,
+                             int64_t window_overlap) {
     torch::NoGradGuard no_grad;
     const CosineSchedule schedule;
     auto one_step = make_ddim_grid(schedule.alpha_bars(), 1);
@@ -92,8 +93,8 @@ at::Tensor model_mean_motion(const StyleModel& model, const at::Tensor& conditio
     // Guidance 0 is the null-condition prediction alone.
     StyleSampler sampler(model, condition_raw, *one_step, window_overlap,
                          /*guidance=*/on_path ? 1.0 : 0.0);
-    const at::Tensor zeros = torch::zeros(
-        {condition_raw.size(0), condition_raw.size(1), model.layout->feature_dim()});
+    const at::Tensor zeros =
+        torch::zeros({condition_raw.size(0), condition_raw.size(1), model.layout->feature_dim()});
     return sampler.decode(zeros);
 }
 

@@ -96,8 +96,8 @@ StyleModel style_model(const model::LoadedModel& loaded);
 // (x_T = 0, t = T - 1), the model's estimate of E[x0 | style] in raw units; with `on_path`, of
 // E[x0 | path, style] on the path of condition_raw, else with the learned null condition (the
 // style's motion over all the paths it was trained on). condition_raw: [B, T, C] -> [B, T, F].
-at::Tensor model_mean_motion(const StyleModel& model, const at::Tensor& condition_raw,
-                             bool on_path, int64_t window_overlap = 0);
+at::Tensor model_mean_motion(const StyleModel& model, const at::Tensor& condition_raw, bool on_path,
+                             int64_t window_overlap = 0);
 
 // The keyframe measurement of a transfer from `source` to `target` (keyframe_measurement, in the
 // target's units, restyled by options.keyframe_restyle). Two models with the same

@@ -106,11 +106,11 @@ Result<DenoiserConfig> denoiser_config_from_json(const json::Value& value) {
     }
     const json::Object& o = value.as_object();
     auto prefixed = [](const Status& s) { return s.with_prefix("denoiser config"); };
-    if (Status s = json::only_keys(o,
-                                   {"feature_dim", "condition_dim", "d_model", "ff_dim", "layers",
-                                    "heads", "cond_layers", "frames", "dropout", "styles",
-                                    "prediction"},
-                                   "denoiser config");
+    if (Status s =
+            json::only_keys(o,
+                            {"feature_dim", "condition_dim", "d_model", "ff_dim", "layers", "heads",
+                             "cond_layers", "frames", "dropout", "styles", "prediction"},
+                            "denoiser config");
         !s.ok()) {
         return s;
     }

@@ -60,8 +60,8 @@ Result<DenoiserConfig> preset_config(std::string_view preset, int64_t feature_di
                                      int64_t condition_dim);
 
 // JSON object with exactly the fields above ("styles" only when above 0, "prediction" only when
-// "v", so the models before them read and write as before); from_json refuses unknown or missing fields, wrong types and
-// out-of-range values.
+// "v", so the models before them read and write as before); from_json refuses unknown or missing
+// fields, wrong types and out-of-range values.
 json::Value to_json(const DenoiserConfig& config);
 Result<DenoiserConfig> denoiser_config_from_json(const json::Value& value);
 

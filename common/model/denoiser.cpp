@@ -297,8 +297,8 @@ void DenoiserImpl::set_output_scales(TimeState& state, const at::Tensor& t) cons
     const int64_t* data = steps.data_ptr<int64_t>();
     std::vector<float> skip, out_scale;
     for (int64_t i = 0; i < steps.size(0); ++i) {
-        TORCH_CHECK(data[i] >= 0 && data[i] < static_cast<int64_t>(alpha_bars_.size()),
-                    "timestep ", data[i], " outside the schedule");
+        TORCH_CHECK(data[i] >= 0 && data[i] < static_cast<int64_t>(alpha_bars_.size()), "timestep ",
+                    data[i], " outside the schedule");
         const double ab = alpha_bars_[static_cast<size_t>(data[i])];
         skip.push_back(static_cast<float>(std::sqrt(ab)));
         out_scale.push_back(static_cast<float>(std::sqrt(1.0 - ab)));

@@ -302,7 +302,7 @@ private:
     void set_output_scales(TimeState& state, const at::Tensor& t) const;
 
     DenoiserConfig config_;
-    StyleCondition style_;  // set_style; undefined: the null style
+    StyleCondition style_;            // set_style; undefined: the null style
     std::vector<double> alpha_bars_;  // prediction "v": the cosine schedule's levels
     RotaryEmbedding rotary_;
     std::vector<DecoderLayer> decoder_layers_;

@@ -168,12 +168,11 @@ json::Value to_json(const PrivacyRecord& r) {
 Result<PrivacyRecord> privacy_record_from_json(const json::Value& value) {
     if (!value.is_object()) return invalid("privacy must be an object");
     const json::Object& o = value.as_object();
-    SB_RETURN_IF_ERROR(
-        json::only_keys(o,
-                        {"unit", "mechanism", "accountant", "sample_rate", "noise_multiplier",
-                         "clip_norm", "steps", "noise_draws", "epsilon", "delta", "statistics",
-                         "selection"},
-                        "privacy"));
+    SB_RETURN_IF_ERROR(json::only_keys(
+        o,
+        {"unit", "mechanism", "accountant", "sample_rate", "noise_multiplier", "clip_norm", "steps",
+         "noise_draws", "epsilon", "delta", "statistics", "selection"},
+        "privacy"));
     PrivacyRecord r;
     SB_ASSIGN_OR_RETURN(r.unit, json::get_string(o, "unit", 16));
     SB_ASSIGN_OR_RETURN(r.mechanism, json::get_string(o, "mechanism", 32));
@@ -561,12 +560,12 @@ Result<Manifest> manifest_from_json(const json::Value& value) {
     if (!value.is_object()) return invalid("expected a JSON object");
     const json::Object& o = value.as_object();
     auto fail = [](const Status& s) { return s.with_prefix("manifest"); };
-    if (Status s = json::only_keys(
-            o,
-            {"format_version", "style", "site", "published_at", "architecture", "layout",
-             "standardization", "training", "weights_sha256", "privacy", "audit", "kind",
-             "styles", "adapter"},
-            "manifest");
+    if (Status s =
+            json::only_keys(o,
+                            {"format_version", "style", "site", "published_at", "architecture",
+                             "layout", "standardization", "training", "weights_sha256", "privacy",
+                             "audit", "kind", "styles", "adapter"},
+                            "manifest");
         !s.ok()) {
         return s;
     }

@@ -147,8 +147,7 @@ Result<LoadedModel> bind_base_style(const LoadedModel& base, const std::string& 
     const auto& styles = base.manifest.base_styles;
     auto it = std::find(styles.begin(), styles.end(), style);
     if (it == styles.end()) {
-        return Status::not_found("base '" + base.manifest.style + "' has no style '" + style +
-                                 "'");
+        return Status::not_found("base '" + base.manifest.style + "' has no style '" + style + "'");
     }
     SB_ASSIGN_OR_RETURN(Denoiser denoiser, make_frozen_denoiser(base.manifest.architecture,
                                                                 parameter_tensors(*base.denoiser)));

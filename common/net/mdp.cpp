@@ -209,6 +209,11 @@ std::string encode_job_header(const JobHeader& header) {
     o["max_motion_seconds"] = header.max_motion_seconds;
     o["max_transfer_frames"] = header.max_transfer_frames;
     o["request_seq"] = header.request_seq;
+    if (!header.bases.empty()) {
+        json::Array bases;
+        for (const ModelRef& base : header.bases) bases.push_back(model_ref_object(base));
+        o["bases"] = std::move(bases);
+    }
     return json::dump(o);
 }
 
@@ -216,7 +221,7 @@ Result<JobHeader> decode_job_header(std::string_view bytes) {
     SB_ASSIGN_OR_RETURN(json::Object o, parse_body_header(bytes, "job header"));
     SB_RETURN_IF_ERROR(json::only_keys(o,
                                        {"v", "from", "to", "deadline_ms", "max_motion_seconds",
-                                        "max_transfer_frames", "request_seq"},
+                                        "max_transfer_frames", "request_seq", "bases"},
                                        "job header"));
     JobHeader header;
     SB_ASSIGN_OR_RETURN(header.from, model_ref_from(o, "from"));
@@ -230,6 +235,16 @@ Result<JobHeader> decode_job_header(std::string_view bytes) {
     SB_ASSIGN_OR_RETURN(header.max_transfer_frames,
                         json::get_int(o, "max_transfer_frames", 1, 100'000'000));
     SB_ASSIGN_OR_RETURN(header.request_seq, json::get_int(o, "request_seq", 1, INT64_MAX));
+    if (o.count("bases") != 0) {
+        SB_ASSIGN_OR_RETURN(const json::Array* bases, json::get_array(o, "bases", kMaxJobBases));
+        for (const json::Value& value : *bases) {
+            if (!value.is_object()) return invalid("field 'bases' must hold model objects");
+            json::Object holder;
+            holder["base"] = value;
+            SB_ASSIGN_OR_RETURN(ModelRef ref, model_ref_from(holder, "base"));
+            header.bases.push_back(std::move(ref));
+        }
+    }
     return header;
 }
 

@@ -102,7 +102,11 @@ struct JobHeader {
     int64_t max_transfer_frames = 0;  // frames after resampling
     int64_t request_seq = 0;          // the audit record of the client's request (the worker's
                                       // transfer-result echoes it as audit_seq)
+    // The base models the two styles are adapters of (none for independent models; one when both
+    // adapt the same base). A worker fetches and caches them before the adapters.
+    std::vector<ModelRef> bases;
 };
+inline constexpr size_t kMaxJobBases = 2;
 std::string encode_job_header(const JobHeader& header);
 Result<JobHeader> decode_job_header(std::string_view bytes);
 

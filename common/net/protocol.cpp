@@ -727,16 +727,22 @@ json::Value model_info_to_json(const ModelInfo& info) {
     o["weights_sha256"] = info.weights_sha256;
     o["weights_bytes"] = info.weights_bytes;
     o["published_at"] = info.published_at;
+    if (info.kind != "style") {
+        o["kind"] = info.kind;
+        if (!info.base.empty()) o["base"] = info.base;
+        o["base_sha256"] = info.base_sha256;
+    }
     return o;
 }
 
 Result<ModelInfo> model_info_from_json(const json::Value& value) {
     if (!value.is_object()) return invalid("a model entry must be a JSON object");
     const json::Object& o = value.as_object();
-    SB_RETURN_IF_ERROR(json::only_keys(o,
-                                       {"style", "version", "site", "manifest_sha256",
-                                        "weights_sha256", "weights_bytes", "published_at"},
-                                       "model entry"));
+    SB_RETURN_IF_ERROR(
+        json::only_keys(o,
+                        {"style", "version", "site", "manifest_sha256", "weights_sha256",
+                         "weights_bytes", "published_at", "kind", "base", "base_sha256"},
+                        "model entry"));
     ModelInfo info;
     SB_ASSIGN_OR_RETURN(info.style, get_name(o, "style"));
     SB_ASSIGN_OR_RETURN(info.version, json::get_int(o, "version", 1, INT64_MAX));
@@ -745,6 +751,16 @@ Result<ModelInfo> model_info_from_json(const json::Value& value) {
     SB_ASSIGN_OR_RETURN(info.weights_sha256, get_hex(o, "weights_sha256", 64));
     SB_ASSIGN_OR_RETURN(info.weights_bytes, json::get_int(o, "weights_bytes", 0, INT64_MAX));
     SB_ASSIGN_OR_RETURN(info.published_at, json::get_int(o, "published_at", 0, INT64_MAX));
+    if (o.count("kind") != 0) {
+        SB_ASSIGN_OR_RETURN(info.kind, json::get_string(o, "kind", 16));
+        if (info.kind != "base" && info.kind != "adapter") {
+            return invalid("field 'kind' of a model entry must be base or adapter");
+        }
+        if (info.kind == "adapter") {
+            SB_ASSIGN_OR_RETURN(info.base, get_name(o, "base"));
+        }
+        SB_ASSIGN_OR_RETURN(info.base_sha256, get_hex(o, "base_sha256", 64));
+    }
     return info;
 }
 

@@ -146,6 +146,11 @@ struct ModelInfo {
     std::string weights_sha256;
     int64_t weights_bytes = 0;
     int64_t published_at = 0;  // ms since the Unix epoch, from the signed manifest
+    // "style", "base" or "adapter"; a base's own content digest, or an adapter's base and its
+    // digest (on the wire only for bases and adapters).
+    std::string kind = "style";
+    std::string base;
+    std::string base_sha256;
 };
 struct ModelsReply {
     std::vector<ModelInfo> models;  // travels as the payload

@@ -114,9 +114,12 @@ public:
 private:
     static Result<std::shared_ptr<const model::LoadedModel>> load(const ResolvedModel& resolved) {
         const StoredModel& stored = resolved.stored;
-        SB_ASSIGN_OR_RETURN(model::LoadedModel loaded, model::load_model_dir(stored.dir, [models = coord::models_dir_of(stored.dir)](const model::AdapterRecord& r) {
-                            return coord::find_base_dir(models, r.base, r.base_sha256);
-                        }));
+        SB_ASSIGN_OR_RETURN(
+            model::LoadedModel loaded,
+            model::load_model_dir(stored.dir, [models = coord::models_dir_of(stored.dir)](
+                                                  const model::AdapterRecord& r) {
+                return coord::find_base_dir(models, r.base, r.base_sha256);
+            }));
         if (loaded.manifest.style != stored.style) {
             return Status::corrupt(stored.dir.string() + ": manifest says style '" +
                                    loaded.manifest.style + "', but the store files it under '" +

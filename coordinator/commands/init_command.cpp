@@ -51,7 +51,8 @@ int init_command(const std::vector<std::string>& args) {
         for (size_t begin = 0; begin < base_sites.size();) {
             size_t end = base_sites.find(',', begin);
             if (end == std::string::npos) end = base_sites.size();
-            if (end > begin) options.config.publish.base_sites.push_back(base_sites.substr(begin, end - begin));
+            if (end > begin)
+                options.config.publish.base_sites.push_back(base_sites.substr(begin, end - begin));
             begin = end + 1;
         }
         SB_ASSIGN_OR_RETURN(InitReport report, run_init(options));

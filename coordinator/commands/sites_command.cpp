@@ -244,7 +244,13 @@ void print(const ModelsReport& report, bool json, std::ostream& out) {
     if (report.entries.empty()) out << "no models in " << report.models_dir.string() << "\n";
     for (const RegistryEntry& e : report.entries) {
         out << e.style << "/" << e.version << "  from " << e.site << "  accepted " << e.accepted_at
-            << "  weights " << e.weights_bytes << " bytes sha256 " << e.weights_sha256 << "\n";
+            << "  weights " << e.weights_bytes << " bytes sha256 " << e.weights_sha256;
+        if (e.kind == "base") out << "  base (digest " << e.base_sha256.substr(0, 16) << ")";
+        if (e.kind == "adapter") {
+            out << "  adapter of base " << e.base << " (digest " << e.base_sha256.substr(0, 16)
+                << ")";
+        }
+        out << "\n";
     }
 }
 

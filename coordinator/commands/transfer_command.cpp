@@ -104,9 +104,12 @@ struct LoadedStyle {
 Result<LoadedStyle> load_style(const std::string& store, const std::string& style,
                                int64_t version) {
     SB_ASSIGN_OR_RETURN(StoredModel stored, find_model(store, style, version));
-    SB_ASSIGN_OR_RETURN(model::LoadedModel loaded, model::load_model_dir(stored.dir, [models = coord::models_dir_of(stored.dir)](const model::AdapterRecord& r) {
-                            return coord::find_base_dir(models, r.base, r.base_sha256);
-                        }));
+    SB_ASSIGN_OR_RETURN(
+        model::LoadedModel loaded,
+        model::load_model_dir(
+            stored.dir, [models = coord::models_dir_of(stored.dir)](const model::AdapterRecord& r) {
+                return coord::find_base_dir(models, r.base, r.base_sha256);
+            }));
     if (loaded.manifest.style != style) {
         return Status::corrupt(stored.dir.string() + ": manifest says style '" +
                                loaded.manifest.style + "', but the store files it under '" + style +

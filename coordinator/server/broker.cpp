@@ -153,6 +153,8 @@ void Broker::dispatch() {
         mdp::JobHeader header;
         header.from = model_ref(job.transfer.from);
         header.to = model_ref(job.transfer.to);
+        for (const RegistryEntry& base : job.transfer.bases)
+            header.bases.push_back(model_ref(base));
         header.deadline_ms =
             std::chrono::duration_cast<std::chrono::milliseconds>(job.transfer.deadline - now)
                 .count();
@@ -465,12 +467,16 @@ void Broker::serve_model(const Worker* worker, const net::InboundMessage& messag
         refuse_fetch(fetch.status());
         return;
     }
-    // Least privilege: the two models of the job the worker holds, by digest, nothing else.
+    // Least privilege: the models of the job the worker holds (its two styles and the bases they
+    // adapt), by digest, nothing else.
     const RegistryEntry* entry = nullptr;
     if (worker->job) {
         const TransferJob& job = jobs_.at(*worker->job).transfer;
         if (same_model(fetch->model, job.from)) entry = &job.from;
         if (same_model(fetch->model, job.to)) entry = &job.to;
+        for (const RegistryEntry& base : job.bases) {
+            if (same_model(fetch->model, base)) entry = &base;
+        }
     }
     if (entry == nullptr) {
         refuse_fetch(

@@ -823,7 +823,9 @@ struct Server::Impl {
                         *to,
                         receipt->seq,
                         message.source_fd,
-                        cancelled};
+                        cancelled,
+                        {},
+                        {}};
         if (message.source_fd >= 0) connection_jobs.emplace(message.source_fd, cancelled);
         ++mine;
         if (remote) {

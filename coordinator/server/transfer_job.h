@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "common/net/protocol.h"
 #include "coordinator/store/registry.h"
@@ -27,6 +28,9 @@ struct TransferJob {
     // When it must be done by; unset: transfer_deadline from when a thread starts it. A job the
     // broker hands back (its worker died) keeps the deadline it had.
     std::chrono::steady_clock::time_point deadline{};
+    // The bases `from` and `to` adapt (none for independent models, one for a shared base): a
+    // worker may fetch them too.
+    std::vector<RegistryEntry> bases;
 };
 
 }  // namespace sb::coord

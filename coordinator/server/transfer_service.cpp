@@ -30,12 +30,12 @@ Result<std::shared_ptr<const model::LoadedModel>> ModelCache::get(const Registry
     }
     slots_[key].loading = true;
     guard.unlock();
-    Result<model::LoadedModel> loaded =
-        model::load_model_dir(registry_.version_dir(entry.style, entry.version),
-                              [models = models_dir_of(registry_.version_dir(
-                                   entry.style, entry.version))](const model::AdapterRecord& r) {
-                                  return find_base_dir(models, r.base, r.base_sha256);
-                              });
+    Result<model::LoadedModel> loaded = model::load_model_dir(
+        registry_.version_dir(entry.style, entry.version),
+        [models = models_dir_of(registry_.version_dir(entry.style, entry.version))](
+            const model::AdapterRecord& r) {
+            return find_base_dir(models, r.base, r.base_sha256);
+        });
     guard.lock();
     if (!loaded.ok()) {
         slots_.erase(key);

@@ -234,8 +234,8 @@ std::string audit_report_text(const json::Value& report) {
                        o.at("base_sha256").as_string().substr(0, 16) + "..., ";
             }
             out << "    accepted " << o.at("style").as_string() << "/"
-                << o.at("version").as_string() << " (" << kind << "record "
-                << o.at("seq").as_int() << ", " << o.at("time").as_string() << ", weights "
+                << o.at("version").as_string() << " (" << kind << "record " << o.at("seq").as_int()
+                << ", " << o.at("time").as_string() << ", weights "
                 << o.at("weights_sha256").as_string().substr(0, 16) << "..., DP epsilon "
                 << o.at("dp_epsilon").as_string() << ", audit " << o.at("audit").as_string()
                 << ")\n";

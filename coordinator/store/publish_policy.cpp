@@ -50,7 +50,8 @@ Status check_publish_policy(const PublishPolicy& policy, const model::Manifest& 
             "a base carries no DP record or audit, and this coordinator requires them of every "
             "bundle except the bases of sites its operator lists as training on public data only "
             "(site '" +
-            site + "' is not one: `coordinator init --base-site NAME`, coordinator.json base_sites)");
+            site +
+            "' is not one: `coordinator init --base-site NAME`, coordinator.json base_sites)");
     }
     if (policy.require_audit && (!manifest.audit || manifest.audit->verdict != "pass")) {
         return Status::permission_denied(

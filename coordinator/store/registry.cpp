@@ -19,8 +19,9 @@ constexpr const char* kBundleFiles[] = {"manifest.json", "manifest.sig", "weight
 }  // namespace
 
 net::ModelInfo RegistryEntry::info() const {
-    return net::ModelInfo{style,          version,       site,        manifest_sha256,
-                          weights_sha256, weights_bytes, published_at};
+    return net::ModelInfo{style,          version,       site,         manifest_sha256,
+                          weights_sha256, weights_bytes, published_at, kind,
+                          base,           base_sha256};
 }
 
 std::string entry_to_json(const RegistryEntry& e) {
@@ -144,6 +145,21 @@ Result<RegistryEntry> Registry::publish(RegistryEntry entry,
     SB_RETURN_IF_ERROR(util::fsync_directory(style_dir));
     SB_RETURN_IF_ERROR(util::fsync_directory(bundle_dir.parent_path()));
     return entry;
+}
+
+const RegistryEntry* find_base_entry(const std::vector<RegistryEntry>& entries,
+                                     const RegistryEntry& adapter) {
+    if (adapter.kind != "adapter") return nullptr;
+    const RegistryEntry* found = nullptr;
+    for (const RegistryEntry& entry : entries) {
+        if (entry.kind != "base" || entry.style != adapter.base ||
+            entry.base_sha256 != adapter.base_sha256) {
+            continue;
+        }
+        // The same content republished: the newest version serves.
+        if (found == nullptr || entry.version > found->version) found = &entry;
+    }
+    return found;
 }
 
 }  // namespace sb::coord

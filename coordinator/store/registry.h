@@ -68,4 +68,10 @@ private:
 std::string entry_to_json(const RegistryEntry& entry);
 Result<RegistryEntry> entry_from_json(std::string_view text);
 
+// The base `adapter` was trained on, among `entries`: kind base, named adapter.base, with the
+// content digest adapter.base_sha256 (a base republished with other weights is another base).
+// Null when `adapter` is not an adapter or its base is not among them.
+const RegistryEntry* find_base_entry(const std::vector<RegistryEntry>& entries,
+                                     const RegistryEntry& adapter);
+
 }  // namespace sb::coord

@@ -103,13 +103,12 @@ Result<StoreConfig> read_config(const StorePaths& store) {
     }
     const json::Object& o = value->as_object();
     auto prefixed = [&](Status s) { return s.with_prefix(store.config().string()); };
-    Status keys =
-        json::only_keys(o,
-                        {"format", "version", "workers", "model_cache", "transfer_queue",
-                         "upload_max_age_hours", "torch_threads", "transfer_batch",
-                         "transfer_batch_delay_ms", "max_epsilon", "require_dp", "require_audit",
-                         "base_sites"},
-                        "config");
+    Status keys = json::only_keys(
+        o,
+        {"format", "version", "workers", "model_cache", "transfer_queue", "upload_max_age_hours",
+         "torch_threads", "transfer_batch", "transfer_batch_delay_ms", "max_epsilon", "require_dp",
+         "require_audit", "base_sites"},
+        "config");
     if (!keys.ok()) return prefixed(keys);
     Result<std::string> format = json::get_string(o, "format", 64);
     if (!format.ok() || *format != kConfigFormat) {

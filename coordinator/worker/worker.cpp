@@ -350,9 +350,14 @@ private:
         next_step();
     }
 
-    // Fetches the next model the job lacks, or starts the transfer when it has both.
+    // Fetches the next model the job lacks, or starts the transfer when it has them all. Bases
+    // come first: an adapter is checked against its base in the cache.
     void next_step() {
-        for (const mdp::ModelRef* model : {&job_->header.from, &job_->header.to}) {
+        std::vector<const mdp::ModelRef*> models;
+        for (const mdp::ModelRef& base : job_->header.bases) models.push_back(&base);
+        models.push_back(&job_->header.from);
+        models.push_back(&job_->header.to);
+        for (const mdp::ModelRef* model : models) {
             if (is_cached(options_.cache, *model)) continue;
             job_->fetching = *model;
             job_->facts.reset();

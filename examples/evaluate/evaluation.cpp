@@ -262,9 +262,12 @@ at::Tensor stack_clips(const std::vector<motion::Clip>& clips, size_t begin, siz
 Result<StyleData> load_style(const EvaluationOptions& options, const std::string& style) {
     StyleData data;
     SB_ASSIGN_OR_RETURN(data.stored, coord::find_model(options.store, style));
-    SB_ASSIGN_OR_RETURN(data.model, model::load_model_dir(data.stored.dir, [models = coord::models_dir_of(data.stored.dir)](const model::AdapterRecord& r) {
-                            return coord::find_base_dir(models, r.base, r.base_sha256);
-                        }));
+    SB_ASSIGN_OR_RETURN(
+        data.model,
+        model::load_model_dir(data.stored.dir, [models = coord::models_dir_of(data.stored.dir)](
+                                                   const model::AdapterRecord& r) {
+            return coord::find_base_dir(models, r.base, r.base_sha256);
+        }));
     const motion::FeatureLayout& layout = data.model.layout;
     const int frames = static_cast<int>(data.model.manifest.architecture.frames);
     motion::ClipOptions clip_options;
@@ -401,8 +404,8 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
         const double shared_inversion =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         // The sources restyled into the target's units: KMCG's measurement, and the restyled row.
-        const auto measurement = diffusion::transfer_measurement(
-            a.view(), b.view(), features, condition, keys, options.transfer);
+        const auto measurement = diffusion::transfer_measurement(a.view(), b.view(), features,
+                                                                 condition, keys, options.transfer);
         for (TransferMethod method : options.methods) {
             const std::string name = method_name(method);
             start = std::chrono::steady_clock::now();
@@ -541,8 +544,8 @@ Status own_samples(const EvaluationOptions& options, const diffusion::DdimGrid& 
     const MotionRows rows = metric_rows(posed, layout, options);
     SB_ASSIGN_OR_RETURN(summary.own_fmd, frechet(rows.dynamics, d.reference_dynamics, 2 * joints,
                                                  "FMD of own samples"));
-    SB_ASSIGN_OR_RETURN(summary.own_body_fmd, frechet(rows.body, d.reference_body,
-                                                      2 * (joints - 1), "body FMD of own samples"));
+    SB_ASSIGN_OR_RETURN(summary.own_body_fmd, frechet(rows.body, d.reference_body, 2 * (joints - 1),
+                                                      "body FMD of own samples"));
     std::tie(summary.own_mean_speed, summary.own_mean_accel) = mean_dynamics(rows.dynamics, joints);
     const size_t own = classifier.index_of(d.stored.style);
     int labelled = 0;
@@ -732,7 +735,8 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
                         diffusion::make_ddim_grid(schedule.alpha_bars(), options.transfer.steps));
     if (options.own) {
         for (size_t s = 0; s < data.size(); ++s) {
-            SB_RETURN_IF_ERROR(own_samples(options, grid, data[s], classifier, result.styles[s], log));
+            SB_RETURN_IF_ERROR(
+                own_samples(options, grid, data[s], classifier, result.styles[s], log));
         }
     }
     if (!options.audit_root.empty()) {

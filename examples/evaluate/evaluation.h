@@ -147,11 +147,11 @@ struct StyleSummary {
     std::string init_style;
     // EvaluationOptions::own: the model's own samples on its sources' paths.
     bool has_own = false;
-    double own_fmd = 0;          // FMD of the samples to this style's references
-    double own_body_fmd = 0;     // the same on body-frame dynamics
-    double own_share = 0;        // share the posture classifier labels this style
-    double own_mean_speed = 0;   // m/s
-    double own_mean_accel = 0;   // m/s^2
+    double own_fmd = 0;         // FMD of the samples to this style's references
+    double own_body_fmd = 0;    // the same on body-frame dynamics
+    double own_share = 0;       // share the posture classifier labels this style
+    double own_mean_speed = 0;  // m/s
+    double own_mean_accel = 0;  // m/s^2
     // EvaluationOptions::audit_root: the membership audit (AUC with its 95 % bootstrap interval
     // over files, TPR at 1 % FPR) and the copy test (share of samples flagged), and its verdict.
     bool has_audit = false;

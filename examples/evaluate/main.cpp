@@ -42,7 +42,7 @@ int main(int argc, char** argv) {
     sb::util::init_logging();
     sb::eval::EvaluationOptions options;
     std::string data_root, store, styles, methods = "vanilla,kmcg", json_out, steps_sweep,
-        audit_root;
+                                          audit_root;
     int threads = 1;
     bool no_cycle = false;
     bool json = false;

@@ -1,6 +1,7 @@
 // The README's main job, shortened (--quick): examples/quickstart.sh must run to the end, leave
 // no process behind and write what it says it writes, and its audit report must show that only
-// signed weight bundles came from the clinics.
+// signed bundles crossed the boundary: the consortium's public base, and from each clinic one DP
+// adapter of that base (its base digest and epsilon named).
 #include <fcntl.h>
 #include <sys/file.h>
 #include <sys/wait.h>
@@ -43,7 +44,7 @@ bool serve_lock_free(const fs::path& lock) {
 
 }  // namespace
 
-TEST_CASE("quickstart --quick runs three clinics, a coordinator and a client end to end",
+TEST_CASE("quickstart --quick runs a base, three clinics' adapters, a coordinator and a client",
           "[e2e][quickstart]") {
     test::TempDir dir("sbquick");
     const fs::path out = dir / "out";
@@ -58,11 +59,14 @@ TEST_CASE("quickstart --quick runs three clinics, a coordinator and a client end
     CHECK(serve_lock_free(store / "serve.lock"));
     CHECK_FALSE(fs::exists(store / "serve.endpoint"));
 
-    // Three verified models in the registry, one per clinic's style.
-    for (const char* style : {"neutral", "sneaky", "happy"}) {
+    // The base and three verified adapters in the registry, one per clinic's style.
+    for (const char* style : {"synthetic-base", "neutral", "sneaky", "happy"}) {
         CHECK(fs::exists(store / "models" / style / "1" / "weights.safetensors"));
         CHECK(fs::exists(store / "models" / style / "1" / "manifest.sig"));
     }
+    // An adapter's weights are its few tensors, not a model: a small fraction of the base's.
+    CHECK(fs::file_size(store / "models/neutral/1/weights.safetensors") * 50 <
+          fs::file_size(store / "models/synthetic-base/1/weights.safetensors"));
 
     // The client's transfers are BVH of the source's length on the source skeleton.
     auto source = motion::read_bvh(*fs::directory_iterator(out / "client/motions"));
@@ -96,11 +100,26 @@ TEST_CASE("quickstart --quick runs three clinics, a coordinator and a client end
     const json::Object& r = report.value().as_object();
     CHECK(r.at("chain_ok").as_bool());
     const json::Object& sites = r.at("sites").as_object();
-    REQUIRE(sites.size() == 3);
+    REQUIRE(sites.size() == 4);
+    REQUIRE(sites.count("consortium") == 1);
+    const json::Array& base_bundles = sites.at("consortium").as_object().at("accepted").as_array();
+    REQUIRE(base_bundles.size() == 1);
+    const json::Object& base = base_bundles.front().as_object();
+    CHECK(base.at("kind").as_string() == "base");
+    CHECK(base.at("dp_epsilon").as_string() == "none");  // public data: exempt by the operator
+    const std::string base_digest = base.at("base_sha256").as_string();
+    CHECK(base_digest.size() == 64);
     for (const char* clinic : {"riverside", "hillcrest", "lakeside"}) {
         INFO(clinic);
         REQUIRE(sites.count(clinic) == 1);
-        CHECK(sites.at(clinic).as_object().at("accepted").as_array().size() == 1);
+        const json::Array& accepted = sites.at(clinic).as_object().at("accepted").as_array();
+        REQUIRE(accepted.size() == 1);
+        const json::Object& adapter = accepted.front().as_object();
+        CHECK(adapter.at("kind").as_string() == "adapter");
+        CHECK(adapter.at("base").as_string() == "synthetic-base");
+        CHECK(adapter.at("base_sha256").as_string() == base_digest);
+        // The DP guarantee the coordinator checked (it requires epsilon <= 10).
+        CHECK_THAT(adapter.at("dp_epsilon").as_string(), Catch::Contains("per file"));
         CHECK(sites.at(clinic).as_object().at("refused").as_array().empty());
         // Besides its publish messages, a clinic only says hello (publish pings first).
         for (const auto& [key, count] : r.at("other").as_object()) {
@@ -109,6 +128,11 @@ TEST_CASE("quickstart --quick runs three clinics, a coordinator and a client end
             }
         }
     }
+    // The text report names each adapter's base.
+    auto text = util::read_file(out / "audit-report.txt", 1 << 20);
+    REQUIRE(text.ok());
+    CHECK(text.value().find("adapter of base synthetic-base " + base_digest.substr(0, 16)) !=
+          std::string::npos);
     CHECK(r.at("malformed").as_object().empty());
     CHECK(r.at("refused_connections").as_array().empty());
     CHECK(r.at("clients")

@@ -8,6 +8,7 @@
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "site_trainer/adapter_trainer.h"
+#include "site_trainer/dp_statistics.h"
 #include "site_trainer/pretrain_command.h"
 #include "site_trainer/train_command.h"
 #include "tests/test_support.h"
@@ -18,10 +19,9 @@ using sb::test::TempDir;
 
 void write_synthetic(const std::filesystem::path& dir, const std::string& style, int clips,
                      int seed) {
-    auto result = sb::test::run_process({sb::test::executable("synth_motion").string(), "--out",
-                                         dir.string(), "--style", style, "--clips",
-                                         std::to_string(clips), "--seed", std::to_string(seed),
-                                         "--frames", "150"});
+    auto result = sb::test::run_process(
+        {sb::test::executable("synth_motion").string(), "--out", dir.string(), "--style", style,
+         "--clips", std::to_string(clips), "--seed", std::to_string(seed), "--frames", "150"});
     INFO(result.err);
     REQUIRE(result.exit_code == 0);
 }
@@ -95,15 +95,16 @@ TEST_CASE("adapter: one backward pass gives each unit's own gradient", "[site][a
     write_synthetic(dir / "site", "proud", 3, 21);
     auto base = sb::model::load_model_dir(shared_base());
     REQUIRE(base.ok());
-    auto set = sb::site::load_training_set_for_base(dir / "site", base->layout,
-                                                    base->standardization,
-                                                    base->manifest.architecture.frames, 8, true);
+    auto set =
+        sb::site::load_training_set_for_base(dir / "site", base->layout, base->standardization,
+                                             base->manifest.architecture.frames, 8, true);
     REQUIRE(set.ok());
     sb::site::AdapterData data{set->features, set->condition, set->clip_files, set->clip_partners};
     sb::site::AdapterTrainerOptions options;
     options.kind = sb::model::AdapterKind::kFilm;
-    sb::site::AdapterTrainer trainer(base->denoiser, base->denoiser->table_style(1), options,
-                                     data, std::nullopt);
+    options.position_weight = 0;  // no forward kinematics here: the loss is the feature loss
+    sb::site::AdapterTrainer trainer(base->denoiser, base->denoiser->table_style(1), options, data,
+                                     std::nullopt);
     // Move the FiLM offsets off zero so that every part of the gradient is exercised.
     {
         torch::NoGradGuard no_grad;
@@ -114,8 +115,8 @@ TEST_CASE("adapter: one backward pass gives each unit's own gradient", "[site][a
     const at::Tensor indices =
         torch::randint(0, set->features.size(0), {units * per_unit}, torch::kLong);
     const at::Tensor t = torch::randint(0, 1000, {units * per_unit}, torch::kLong);
-    const at::Tensor noise = torch::randn(
-        {units * per_unit, set->features.size(1), set->features.size(2)});
+    const at::Tensor noise =
+        torch::randn({units * per_unit, set->features.size(1), set->features.size(2)});
     const at::Tensor keep = torch::rand({units * per_unit}) > 0.3;
     const at::Tensor batched = trainer.unit_gradients(indices, t, noise, keep, units);
     REQUIRE(batched.size(0) == units);
@@ -134,7 +135,8 @@ TEST_CASE("adapter: one backward pass gives each unit's own gradient", "[site][a
 TEST_CASE("train --base: the adapter trains only its tensors, on the base's statistics",
           "[site][adapter]") {
     TempDir dir;
-    write_synthetic(dir / "site", "sneaky", 3, 31);
+    // The public sneaky files themselves: their nearest public style is sneaky.
+    write_synthetic(dir / "site", "sneaky", 3, 12);
     auto report = sb::site::run_train(adapter_options(dir / "site", dir / "model", 60));
     INFO((report.ok() ? "" : report.status().message()));
     REQUIRE(report.ok());
@@ -198,9 +200,13 @@ TEST_CASE("train --base with DP: the record covers the vote and resume continues
     CHECK(record.epsilon > steps_only);
     CHECK(model->manifest.training.final_loss == 0);  // DP bundles withhold the losses
 
-    // Interrupted after 3 steps and resumed: the same adapter, byte for byte.
+    // Interrupted after 3 steps and resumed: the same adapter, byte for byte (with the same
+    // secret noise seed, which each model directory keeps for itself).
     sb::site::TrainOptions first = options;
     first.out_dir = (dir / "resumed").string();
+    std::filesystem::create_directories(dir / "resumed");
+    std::filesystem::copy_file(dir / "straight" / sb::site::kNoiseSeedFileName,
+                               dir / "resumed" / sb::site::kNoiseSeedFileName);
     first.steps = 3;
     REQUIRE(sb::site::run_train(first).ok());
     std::filesystem::remove(dir / "resumed" / "manifest.json");

@@ -251,7 +251,8 @@ BaseAndAdapter base_and_adapter(const test::TempDir& dir) {
     base.style = "public-walks";
     base.base_styles = {"brisk", "stroll"};
     base.architecture.styles = 2;
-    auto saved = model::save_model_dir(dir / "base", base, test::random_weights(base.architecture, 3));
+    auto saved =
+        model::save_model_dir(dir / "base", base, test::random_weights(base.architecture, 3));
     REQUIRE(saved.ok());
     auto base_bytes = util::read_file(dir / "base" / "manifest.json", 1 << 20);
     REQUIRE(base_bytes.ok());
@@ -295,7 +296,8 @@ TEST_CASE("bundle: an adapter carries only its own tensors and must fit its base
     CHECK(bundle::check_adapter_base(checked->manifest, made.base).ok());
 
     // The base's tensors in an adapter's bundle are refused: an adapter has exactly its own.
-    const std::string base_weights = *util::read_file(dir / "base" / "weights.safetensors", 1 << 30);
+    const std::string base_weights =
+        *util::read_file(dir / "base" / "weights.safetensors", 1 << 30);
     auto smuggled = resign(site, manifest_for(signed_bundle->manifest, base_weights), base_weights);
     auto refused = check(smuggled, site);
     REQUIRE_FALSE(refused.ok());

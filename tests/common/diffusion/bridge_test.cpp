@@ -7,6 +7,7 @@
 
 #include "common/diffusion/schedule.h"
 #include "common/diffusion/transfer.h"
+#include "common/model/model_dir.h"
 #include "tests/common/diffusion/bridge_fixture.h"
 
 using namespace sb;
@@ -445,4 +446,104 @@ TEST_CASE("transfer: renoising before the inversion is seeded, bounded, and off 
     CHECK_FALSE(options.validate().ok());
     options.renoise_time = -1;
     CHECK_FALSE(options.validate().ok());
+}
+
+namespace {
+
+// Two styles of one untrained style-conditioned base: one network, two bound styles, one
+// standardization (as two adapters of one base are).
+struct SharedBase {
+    test::TinyStyle a, b;
+};
+
+SharedBase shared_base(uint64_t seed) {
+    SharedBase shared;
+    shared.a = test::make_tiny_style(test::test_skeleton(), seed);
+    model::DenoiserConfig config = shared.a.denoiser->config();
+    config.styles = 2;
+    torch::manual_seed(seed);
+    model::Denoiser base(config);
+    base->eval();
+    model::freeze(*base);
+    {
+        torch::NoGradGuard no_grad;
+        base->style_embeddings.normal_(0.0, 1.0);  // two clearly different styles
+    }
+    auto first = model::make_frozen_denoiser(config, model::parameter_tensors(*base));
+    auto second = model::make_frozen_denoiser(config, model::parameter_tensors(*base));
+    REQUIRE(first.ok());
+    REQUIRE(second.ok());
+    (*first)->set_style((*first)->table_style(1));
+    (*second)->set_style((*second)->table_style(2));
+    shared.b = shared.a;
+    shared.a.denoiser = *first;
+    shared.b.denoiser = *second;
+    return shared;
+}
+
+}  // namespace
+
+TEST_CASE("bridge: between styles of one base, KMCG's keyframes move by the models' mean postures",
+          "[diffusion]") {
+    const SharedBase shared = shared_base(21);
+    const auto source = shared.a.view("brisk");
+    const auto target = shared.b.view("stroll");
+    auto walk = test::procedural_walk(test::test_skeleton(), 60, 30.0);
+    auto encoded = motion::encode_motion(shared.a.layout, walk);
+    REQUIRE(encoded.ok());
+    const int64_t f = shared.a.layout.feature_dim(), c = shared.a.layout.condition_dim();
+    const at::Tensor features = torch::tensor(encoded->features).view({1, 60, f});
+    const at::Tensor condition = torch::tensor(encoded->condition).view({1, 60, c});
+    const std::vector<std::vector<int>> keyframes = {{10, 40}};
+    diffusion::TransferOptions options;
+    options.keyframe_restyle = 1.0;
+    const auto restyled =
+        diffusion::transfer_measurement(source, target, features, condition, keyframes, options);
+    // The offset: the target's mean motion less the source's (null condition), per channel.
+    const at::Tensor offset = (diffusion::model_mean_motion(target, condition, /*on_path=*/false) -
+                               diffusion::model_mean_motion(source, condition, /*on_path=*/false))
+                                  .mean(1, true);
+    CHECK(offset.abs().max().item<double>() > 1e-3);  // the styles differ
+    const diffusion::Standardizer standardizer(shared.a.standardization);
+    const auto expected = diffusion::keyframe_measurement(standardizer, shared.a.layout,
+                                                          features + offset, keyframes);
+    CHECK(torch::allclose(restyled.values, expected.values, 1e-5, 1e-5));
+    CHECK(torch::equal(restyled.mask, expected.mask));
+    // Half the restyle moves half the way; none keeps the source's poses exactly.
+    options.keyframe_restyle = 0.5;
+    const auto half =
+        diffusion::transfer_measurement(source, target, features, condition, keyframes, options);
+    const at::Tensor at_source = standardizer.features_to_model(features);
+    CHECK(
+        torch::allclose(half.values - at_source, 0.5 * (restyled.values - at_source), 1e-4, 1e-5));
+    options.keyframe_restyle = 0.0;
+    const auto none =
+        diffusion::transfer_measurement(source, target, features, condition, keyframes, options);
+    CHECK(torch::allclose(none.values, at_source, 1e-6, 1e-6));
+
+    // A base itself (bound to no style) is no transfer's source or target.
+    auto transferred = diffusion::transfer_motion(
+        {"base", shared.a.denoiser, &shared.a.layout, &shared.a.standardization, true}, target,
+        walk, options);
+    REQUIRE_FALSE(transferred.ok());
+    CHECK_THAT(transferred.status().message(), Catch::Contains("is a base model"));
+}
+
+TEST_CASE("bridge: models of their own keep the statistics' restyle", "[diffusion]") {
+    const auto a = test::make_tiny_style(test::test_skeleton(), 5);
+    auto b = test::make_tiny_style(test::test_skeleton(), 6);
+    for (float& m : b.standardization.feature_mean) m += 0.2f;  // another style's statistics
+    auto walk = test::procedural_walk(test::test_skeleton(), 60, 30.0);
+    auto encoded = motion::encode_motion(a.layout, walk);
+    REQUIRE(encoded.ok());
+    const int64_t f = a.layout.feature_dim(), c = a.layout.condition_dim();
+    const at::Tensor features = torch::tensor(encoded->features).view({1, 60, f});
+    const at::Tensor condition = torch::tensor(encoded->condition).view({1, 60, c});
+    diffusion::TransferOptions options;
+    const auto measured = diffusion::transfer_measurement(a.view("a"), b.view("b"), features,
+                                                          condition, {{20}}, options);
+    const diffusion::Standardizer source_stats(a.standardization), target_stats(b.standardization);
+    const auto expected = diffusion::keyframe_measurement(target_stats, a.layout, features, {{20}},
+                                                          &source_stats, options.keyframe_restyle);
+    CHECK(torch::equal(measured.values, expected.values));
 }

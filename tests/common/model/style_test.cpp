@@ -83,7 +83,8 @@ TEST_CASE("style denoiser: the style changes the prediction, and a bound style i
     CHECK(torch::allclose(rows[1], with_b[1], 1e-5, 1e-5));
     // Dropping the path keeps the style.
     const at::Tensor dropped = torch::zeros({2}, torch::kBool);
-    CHECK((model->forward_styled(x, t, cond, dropped, a) - model->forward_styled(x, t, cond, dropped, b))
+    CHECK((model->forward_styled(x, t, cond, dropped, a) -
+           model->forward_styled(x, t, cond, dropped, b))
               .abs()
               .max()
               .item<double>() > 1e-3);
@@ -123,11 +124,12 @@ TEST_CASE("style denoiser: wrong style shapes are refused, and a model of one st
     sb::model::Denoiser one_style(plain);
     CHECK_THROWS(one_style->set_style({torch::randn({1, config.d_model}), {}, {}}));
     const at::Tensor x = torch::randn({1, 10, config.feature_dim});
-    CHECK_THROWS_WITH(one_style->forward_styled(x, torch::zeros({1}, torch::kLong),
-                                         torch::randn({1, 10, config.condition_dim}),
-                                         torch::ones({1}, torch::kBool),
-                                         StyleCondition{torch::randn({1, config.d_model}), {}, {}}),
-                      Catch::Contains("without style input"));
+    CHECK_THROWS_WITH(
+        one_style->forward_styled(x, torch::zeros({1}, torch::kLong),
+                                  torch::randn({1, 10, config.condition_dim}),
+                                  torch::ones({1}, torch::kBool),
+                                  StyleCondition{torch::randn({1, config.d_model}), {}, {}}),
+        Catch::Contains("without style input"));
 }
 
 TEST_CASE("config: styles is written only when above 0 and read back bounded", "[model]") {
@@ -163,8 +165,8 @@ sb::model::Manifest adapter_of(const sb::model::Manifest& base) {
     m.kind = sb::model::ModelKind::kAdapter;
     m.style = "clinic-gait";
     m.base_styles.clear();
-    m.adapter = sb::model::AdapterRecord{"film", base.style, sb::model::base_digest(base),
-                                         "shuffle"};
+    m.adapter =
+        sb::model::AdapterRecord{"film", base.style, sb::model::base_digest(base), "shuffle"};
     return m;
 }
 
@@ -176,7 +178,7 @@ std::string manifest_refusal(const sb::model::Manifest& m) {
 
 }  // namespace
 
-TEST_CASE("manifest: bases and adapters round trip as format 4; style models stay as they were",
+TEST_CASE("manifest: bases and adapters round trip as format 4, and style models stay as they were",
           "[model]") {
     const sb::model::Manifest base = base_manifest();
     const sb::model::Manifest adapter = adapter_of(base);
@@ -243,6 +245,5 @@ TEST_CASE("manifest: an adapter fits only the base it names, by content digest",
                Catch::Contains("standardization"));
     sb::model::Manifest unknown_start = adapter;
     unknown_start.adapter->init_style = "march";
-    CHECK_THAT(sb::model::describe_base_mismatch(unknown_start, base),
-               Catch::Contains("'march'"));
+    CHECK_THAT(sb::model::describe_base_mismatch(unknown_start, base), Catch::Contains("'march'"));
 }

@@ -116,6 +116,20 @@ TEST_CASE("mdp: job headers, model fetches and chunks round-trip and are parsed 
     CHECK(decoded->deadline_ms == 119000);
     CHECK(decoded->max_transfer_frames == 9000);
     CHECK(decoded->request_seq == 17);
+    CHECK(decoded->bases.empty());
+
+    // A job between adapters names the base they need; at most two bases, each a valid model.
+    JobHeader adapters = header;
+    adapters.bases = {{"mocap-base", 1, kDigestA}};
+    auto with_base = decode_job_header(encode_job_header(adapters));
+    REQUIRE(with_base.ok());
+    REQUIRE(with_base->bases.size() == 1);
+    CHECK(with_base->bases[0].style == "mocap-base");
+    CHECK(with_base->bases[0].manifest_sha256 == kDigestA);
+    adapters.bases.assign(3, {"mocap-base", 1, kDigestA});
+    CHECK_FALSE(decode_job_header(encode_job_header(adapters)).ok());
+    adapters.bases = {{"../base", 1, kDigestA}};
+    CHECK_FALSE(decode_job_header(encode_job_header(adapters)).ok());
 
     // Unknown fields, a bad digest, a wrong version and bad limits are refused.
     std::string text = encode_job_header(header);

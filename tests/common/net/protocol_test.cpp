@@ -141,8 +141,20 @@ TEST_CASE("protocol: transfer options out of range are refused with the field's 
 
 TEST_CASE("protocol: every reply kind round-trips", "[net][protocol]") {
     ModelsReply models;
-    models.models.push_back(
-        {"walk", 2, "clinic-a", std::string(64, '1'), std::string(64, '2'), 123456, 1700000000000});
+    ModelInfo walk;
+    walk.style = "walk";
+    walk.version = 2;
+    walk.site = "clinic-a";
+    walk.manifest_sha256 = std::string(64, '1');
+    walk.weights_sha256 = std::string(64, '2');
+    walk.weights_bytes = 123456;
+    walk.published_at = 1700000000000;
+    ModelInfo adapter = walk;
+    adapter.style = "elderly";
+    adapter.kind = "adapter";
+    adapter.base = "mocap-base";
+    adapter.base_sha256 = std::string(64, '7');
+    models.models = {walk, adapter};
     ReceiptReply receipt{"walk",
                          2,
                          "clinic-a",
@@ -174,9 +186,15 @@ TEST_CASE("protocol: every reply kind round-trips", "[net][protocol]") {
     auto decoded = decode_reply(v);
     REQUIRE(decoded.ok());
     const auto& list = std::get<ModelsReply>(decoded->body).models;
-    REQUIRE(list.size() == 1);
+    REQUIRE(list.size() == 2);
     CHECK(list[0].site == "clinic-a");
     CHECK(list[0].published_at == 1700000000000);
+    CHECK(list[0].kind == "style");
+    CHECK(list[0].base.empty());
+    // An adapter's listing names the base it needs and that base's digest.
+    CHECK(list[1].kind == "adapter");
+    CHECK(list[1].base == "mocap-base");
+    CHECK(list[1].base_sha256 == std::string(64, '7'));
 
     frames = encode_reply(replies[3]);
     v = views(frames);
