@@ -69,9 +69,6 @@ Status PretrainOptions::validate() const {
     if (trainer.dp.enabled) {
         return Status::invalid_argument("a base is trained on public data: no DP options");
     }
-    if (prediction != "x0" && prediction != "v") {
-        return Status::invalid_argument("--prediction must be x0 or v, got '" + prediction + "'");
-    }
     if (scale != "pooled" && scale != "within-style") {
         return Status::invalid_argument("--scale must be pooled or within-style, got '" + scale +
                                         "'");
@@ -171,7 +168,6 @@ Result<PretrainReport> run_pretrain(const PretrainOptions& options) {
         model::DenoiserConfig architecture,
         model::preset_config(options.preset, set.layout.feature_dim(), set.layout.condition_dim()));
     architecture.styles = static_cast<int64_t>(styles.size());
-    architecture.prediction = options.prediction;
     SB_RETURN_IF_ERROR(architecture.validate());
     spdlog::info("pretrain: {} clips of {} styles; preset {} ({} parameters)", set.features.size(0),
                  styles.size(), options.preset, model::parameter_count(architecture));
@@ -313,10 +309,6 @@ int pretrain_command(const std::vector<std::string>& args) {
                     "the standardization's spread: pooled (all clips together) or within-style "
                     "(about each style's own mean, averaged over styles; default pooled)",
                     &config.scale)
-        .add_string("--prediction", "P",
-                    "what the network predicts: x0 (the clean motion) or v (x0 through a skip "
-                    "from the noisy input; default x0)",
-                    &config.prediction)
         .add_flag("--lr-decay",
                   "let the learning rate fall along a half cosine to a tenth over --steps",
                   &config.lr_decay)

@@ -31,8 +31,6 @@ struct PretrainOptions {
     // over the styles with equal weight), which leaves out how far the styles' means lie apart,
     // so a style's own motion fills the standardized range the noise schedule is made for.
     std::string scale = "pooled";
-    // What the network predicts (model/config.h DenoiserConfig::prediction): "x0" or "v".
-    std::string prediction = "x0";
     TrainerOptions trainer;  // batch, seed, lr, losses, style dropout (no DP)
 
     Status validate() const;

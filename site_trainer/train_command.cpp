@@ -347,11 +347,13 @@ int train_command(const std::vector<std::string>& args) {
         .add_string("--out", "MODEL_DIR", "model directory to write", &config.out_dir, true)
         .add_string("--preset", "P", "tiny | small | paper (default small)", &config.preset)
         .add_int("--steps", "N",
-                 "optimizer steps in total (default 2000; with --base 600, and 0 keeps the "
-                 "starting public style)",
+                 "optimizer steps in total (default 2000; with --base 600, with --base and DP "
+                 "100, and 0 keeps the starting public style)",
                  &config.steps, int64_t{0}, int64_t{1'000'000'000})
-        .add_int("--batch", "B", "clips per step (default 32)", &config.trainer.batch, int64_t{1},
-                 int64_t{4096})
+        .add_int("--batch", "B",
+                 "clips per step (default 32; with --base and DP 64 files, each sampled with "
+                 "probability min(1, 64 / files))",
+                 &config.trainer.batch, int64_t{1}, int64_t{4096})
         .add_int("--seed", "S", "seed of every random choice (default 0)", &config.trainer.seed,
                  uint64_t{0}, uint64_t{1} << 53)
         .add_int("--threads", "T", "LibTorch threads (default 1: fastest on 2 cores)",
@@ -366,7 +368,8 @@ int train_command(const std::vector<std::string>& args) {
                   "also train on each file's left-right mirror image (a symmetric rig with "
                   "Left/Right or _L/_R joint names; the image is in its file's privacy unit)",
                   &config.mirror)
-        .add_double("--lr", "X", "AdamW learning rate (default 4e-4; with --base 2e-3)",
+        .add_double("--lr", "X",
+                    "AdamW learning rate (default 4e-4; with --base 2e-3, with --base and DP 5e-3)",
                     &config.trainer.lr, 1e-8, 1.0)
         .add_string("--base", "BASE_DIR",
                     "train an adapter of this base model (site_trainer pretrain) instead of a "
@@ -383,7 +386,7 @@ int train_command(const std::vector<std::string>& args) {
                     &config.adapter)
         .add_int("--dp-unit-clips", "N",
                  "with --base and DP: clips a sampled file contributes per step, each with its "
-                 "mirror image under --mirror (default 2)",
+                 "mirror image under --mirror (default 1)",
                  &config.dp_unit_clips, int64_t{1}, int64_t{64})
         .add_double("--dp-choice-noise", "SIGMA",
                     "with --base and DP: noise multiplier of the vote that picks the starting "
@@ -404,15 +407,17 @@ int train_command(const std::vector<std::string>& args) {
                     &config.dp_delta, 1e-15, 0.5)
         .add_double("--dp-noise", "SIGMA", "DP-SGD: noise multiplier (noise std / clip norm)",
                     &config.dp_noise, 1e-3, 1e4)
-        .add_double("--dp-clip", "C", "DP-SGD: per-unit gradient L2 bound (default 1)",
+        .add_double("--dp-clip", "C",
+                    "DP-SGD: per-unit gradient L2 bound (default 1; with --base 0.1)",
                     &config.dp_clip, 1e-6, 1e6)
         .add_string("--dp-unit", "U",
                     "DP-SGD privacy unit: file (a recording session: one patient visit; default) "
                     "or clip",
                     &config.dp_unit)
-        .add_int("--dp-noise-draws", "K",
-                 "DP-SGD: diffusion times per unit, averaged before clipping (default 1)",
-                 &config.dp_noise_draws, int64_t{1}, int64_t{64})
+        .add_int(
+            "--dp-noise-draws", "K",
+            "DP-SGD: diffusion times per unit, averaged before clipping (default 1; with --base 2)",
+            &config.dp_noise_draws, int64_t{1}, int64_t{64})
         .add_double("--dp-stats-noise", "SIGMA",
                     "DP: noise multiplier of the standardization statistics' two releases "
                     "(default 4; their cost is in epsilon)",
@@ -427,7 +432,20 @@ int train_command(const std::vector<std::string>& args) {
                 command.given("--dp-noise-draws") || command.given("--dp-stats-noise");
             const bool adapter = !config.base_dir.empty();
             config.lr_given = command.given("--lr");
-            if (adapter && !command.given("--steps")) config.steps = 600;
+            if (adapter && !command.given("--steps"))
+                config.steps = config.dp_requested ? 100 : 600;
+            // An adapter's DP settings, chosen on a public style standing in for a clinic
+            // (docs/adapters.md): its unit gradients are about 0.05-0.1 long, so clip 0.1 keeps
+            // most of their signal; fewer, larger steps spend the budget better.
+            if (adapter && config.dp_requested) {
+                if (!command.given("--lr")) {
+                    config.trainer.lr = kAdapterDpDefaultLr;
+                    config.lr_given = true;
+                }
+                if (!command.given("--dp-clip")) config.dp_clip = 0.1;
+                if (!command.given("--batch")) config.trainer.batch = 64;
+                if (!command.given("--dp-noise-draws")) config.dp_noise_draws = 2;
+            }
             if (!adapter && config.steps < 1) {
                 return Status::invalid_argument("--steps must be >= 1 (0 only with --base)");
             }

@@ -44,7 +44,7 @@ struct TrainOptions {
     // the data are standardized with the base's statistics (none of the data's are published).
     std::string base_dir;          // the base's model directory; empty: a model of its own
     std::string adapter = "film";  // embedding | film (model/config.h AdapterKind)
-    int64_t dp_unit_clips = 2;     // adapter DP: clips per joining unit per step
+    int64_t dp_unit_clips = 1;     // adapter DP: clips per joining unit per step
     double dp_choice_noise = 4.0;  // adapter DP: noise of the starting style's vote counts
     bool lr_given = false;         // --lr given (else the adapter's own default)
     // A model of its own standardized with another model's statistics and layout (a base's:
@@ -91,6 +91,8 @@ Result<TrainReport> run_train(const TrainOptions& options);
 Result<TrainReport> run_train_adapter(const TrainOptions& options);
 // The adapter's learning rate when --lr is not given.
 inline constexpr double kAdapterDefaultLr = 2e-3;
+// ... and with DP-SGD.
+inline constexpr double kAdapterDpDefaultLr = 5e-3;
 // JSON: one object on one line (model, style, preset, steps, clips, first_loss, final_loss,
 // seconds, and dp_epsilon, dp_delta, dp_noise_multiplier, dp_sample_rate for DP-SGD runs).
 void print(const TrainReport& report, bool json, std::ostream& out = std::cout);

@@ -293,10 +293,6 @@ void stack_states(const std::vector<Call*>& calls, model::ConditionState& condit
         time.memory[l].values =
             stack([&](const Call& c) { return step_state(c).memory[l].values; });
     }
-    if (step_state(*calls.front()).skip.defined()) {  // a v-predicting model
-        time.skip = stack([&](const Call& c) { return step_state(c).skip; });
-        time.out_scale = stack([&](const Call& c) { return step_state(c).out_scale; });
-    }
 }
 
 // The calls' inputs stacked row-wise, in call order ([U, W, F], detached), and the decoder's

@@ -38,10 +38,6 @@ Status DenoiserConfig::validate() const {
     SB_RETURN_IF_ERROR(check("cond_layers", cond_layers, 0, L::kMaxCondLayers));
     SB_RETURN_IF_ERROR(check("frames", frames, L::kMinFrames, L::kMaxFrames));
     SB_RETURN_IF_ERROR(check("styles", styles, 0, L::kMaxStyles));
-    if (prediction != "x0" && prediction != "v") {
-        return Status::invalid_argument("denoiser config: prediction must be x0 or v, got '" +
-                                        prediction + "'");
-    }
     if (d_model % heads != 0 || (d_model / heads) % 2 != 0) {
         return Status::invalid_argument("denoiser config: d_model = " + std::to_string(d_model) +
                                         " must split into " + std::to_string(heads) +
@@ -95,7 +91,6 @@ json::Value to_json(const DenoiserConfig& c) {
     o["frames"] = c.frames;
     o["dropout"] = c.dropout;
     if (c.styles > 0) o["styles"] = c.styles;
-    if (c.prediction != "x0") o["prediction"] = c.prediction;
     return o;
 }
 
@@ -106,11 +101,10 @@ Result<DenoiserConfig> denoiser_config_from_json(const json::Value& value) {
     }
     const json::Object& o = value.as_object();
     auto prefixed = [](const Status& s) { return s.with_prefix("denoiser config"); };
-    if (Status s =
-            json::only_keys(o,
-                            {"feature_dim", "condition_dim", "d_model", "ff_dim", "layers", "heads",
-                             "cond_layers", "frames", "dropout", "styles", "prediction"},
-                            "denoiser config");
+    if (Status s = json::only_keys(o,
+                                   {"feature_dim", "condition_dim", "d_model", "ff_dim", "layers",
+                                    "heads", "cond_layers", "frames", "dropout", "styles"},
+                                   "denoiser config");
         !s.ok()) {
         return s;
     }
@@ -144,15 +138,6 @@ Result<DenoiserConfig> denoiser_config_from_json(const json::Value& value) {
         auto styles = json::get_int(o, "styles", 1, L::kMaxStyles);
         if (!styles.ok()) return prefixed(styles.status());
         c.styles = *styles;
-    }
-    if (o.count("prediction")) {
-        // Written only for "v".
-        auto prediction = json::get_string(o, "prediction", 8);
-        if (!prediction.ok()) return prefixed(prediction.status());
-        if (*prediction != "v") {
-            return Status::invalid_argument("denoiser config: prediction must be v when given");
-        }
-        c.prediction = *prediction;
     }
     SB_RETURN_IF_ERROR(c.validate());
     return c;

@@ -29,11 +29,6 @@ struct DenoiserConfig {
     // row 0, the null style that style dropout trains, added to the FiLM input of every layer.
     // 0: a model of one style with no style input (train without --base).
     int64_t styles = 0;
-    // What the network's output is: "x0" (the clean motion, EDGE's) or "v" (Salimans & Ho 2022:
-    // v = sqrt(ab) eps - sqrt(1 - ab) x0, so x0 = sqrt(ab) x_t - sqrt(1 - ab) v). With "v" the
-    // noisy input reaches the clean estimate through a skip, so at low noise the network need not
-    // carry all F features through its d-wide tokens; every caller still sees x0.
-    std::string prediction = "x0";
 
     Status validate() const;
     bool operator==(const DenoiserConfig&) const = default;
@@ -59,7 +54,7 @@ std::vector<std::string> preset_names();
 Result<DenoiserConfig> preset_config(std::string_view preset, int64_t feature_dim,
                                      int64_t condition_dim);
 
-// JSON object with exactly the fields above ("styles" only when above 0, "prediction" only when
+// JSON object with exactly the fields above ("styles" only when above 0
 // "v", so the models before them read and write as before); from_json refuses unknown or missing
 // fields, wrong types and out-of-range values.
 json::Value to_json(const DenoiserConfig& config);

@@ -6,7 +6,6 @@
 
 #include "common/model/attention.h"
 #include "common/model/capture.h"
-#include "common/model/noise_levels.h"
 
 namespace sb::model {
 
@@ -284,29 +283,10 @@ DenoiserImpl::DenoiserImpl(const DenoiserConfig& config) : config_(config) {
         style_embeddings =
             register_parameter("style_embeddings", torch::randn({config.styles + 1, d}) * 0.02);
     }
-    if (config.prediction == "v") alpha_bars_ = cosine_noise_levels().alpha_bars;
     // Memory positions: condition tokens 0..T-1, then the two time tokens. Queries are scaled
     // by 1 / sqrt(hd) in the rotation (SelfAttention, CrossAttention).
     rotary_ = RotaryEmbedding(d, config.frames + 2, /*base=*/10000.0,
                               1.0 / std::sqrt(static_cast<double>(d / config.heads)));
-}
-
-void DenoiserImpl::set_output_scales(TimeState& state, const at::Tensor& t) const {
-    if (alpha_bars_.empty()) return;
-    at::Tensor steps = t.to(at::kCPU).contiguous();
-    const int64_t* data = steps.data_ptr<int64_t>();
-    std::vector<float> skip, out_scale;
-    for (int64_t i = 0; i < steps.size(0); ++i) {
-        TORCH_CHECK(data[i] >= 0 && data[i] < static_cast<int64_t>(alpha_bars_.size()), "timestep ",
-                    data[i], " outside the schedule");
-        const double ab = alpha_bars_[static_cast<size_t>(data[i])];
-        skip.push_back(static_cast<float>(std::sqrt(ab)));
-        out_scale.push_back(static_cast<float>(std::sqrt(1.0 - ab)));
-    }
-    const int64_t n = steps.size(0);
-    state.skip = torch::tensor(skip).view({n, 1, 1}).to(output_projection->weight.scalar_type());
-    state.out_scale =
-        torch::tensor(out_scale).view({n, 1, 1}).to(output_projection->weight.scalar_type());
 }
 
 StyleCondition DenoiserImpl::table_style(int64_t index) const {
@@ -404,7 +384,6 @@ TimeState DenoiserImpl::encode_time(const at::Tensor& t, const ConditionState& c
         add_style_film(state.film.back(), condition, i);
         state.memory.push_back(layer->cross_attn->memory(tokens, condition.frames, rotary_));
     }
-    set_output_scales(state, t);
     return state;
 }
 
@@ -425,11 +404,7 @@ at::Tensor DenoiserImpl::decode(const at::Tensor& x_t, const ConditionState& con
         x = decoder_layers_[i](x, condition.memory[i], time.memory[i], time.film[i], rotary_,
                                i == 0 ? rows : at::Tensor());
     }
-    at::Tensor out = apply_linear(*output_projection, x);
-    if (!time.skip.defined()) return out;
-    // v prediction: x0 = sqrt(ab) x_t - sqrt(1 - ab) v, row by row.
-    const at::Tensor input = rows.defined() ? x_t.index_select(0, rows) : x_t;
-    return time.skip * input - time.out_scale * out;
+    return apply_linear(*output_projection, x);
 }
 
 at::Tensor DenoiserImpl::forward(const at::Tensor& x_t, const at::Tensor& t, const at::Tensor& cond,
@@ -491,7 +466,6 @@ DenoiserCache DenoiserImpl::prepare(const at::Tensor& cond, const std::vector<in
             }
             add_style_film(step_film, condition, l);
             state.film.push_back(step_film);
-            if (l == 0) set_output_scales(state, t.narrow(0, i, 1));
             state.memory.push_back({memory.keys.narrow(0, i, 1), memory.values.narrow(0, i, 1)});
         }
     }

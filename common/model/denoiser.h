@@ -215,10 +215,6 @@ struct ConditionState {
 struct TimeState {
     std::vector<LayerFilm> film;
     std::vector<AttentionMemory> memory;
-    // A v-predicting model (config.prediction "v"): x0 = skip x_t - out_scale v, per row
-    // [B or 1, 1, 1]: sqrt(ab_t) and sqrt(1 - ab_t). Undefined for x0 prediction.
-    at::Tensor skip;
-    at::Tensor out_scale;
 };
 
 // The step-independent work of one transfer: the condition once, the time for each step of a
@@ -298,12 +294,8 @@ private:
     // Adds the condition state's FiLM offsets of `layer` to `film` (rows as the state's).
     void add_style_film(LayerFilm& film, const ConditionState& condition, size_t layer) const;
 
-    // The skip and output scales of a v-predicting model for times t ([B] int64), [B, 1, 1].
-    void set_output_scales(TimeState& state, const at::Tensor& t) const;
-
     DenoiserConfig config_;
     StyleCondition style_;            // set_style; undefined: the null style
-    std::vector<double> alpha_bars_;  // prediction "v": the cosine schedule's levels
     RotaryEmbedding rotary_;
     std::vector<DecoderLayer> decoder_layers_;
     std::vector<EncoderLayer> encoder_layers_;

@@ -239,6 +239,34 @@ struct Server::Impl {
         return best;
     }
 
+    // The bases a transfer between `from` and `to` needs (none for models of their own): each
+    // adapter's base, available (not withdrawn, its site not revoked). A base is not a style.
+    Result<std::vector<RegistryEntry>> transfer_bases(const RegistryEntry& from,
+                                                      const RegistryEntry& to) {
+        std::vector<RegistryEntry> bases;
+        const std::vector<RegistryEntry> available = available_entries();
+        for (const RegistryEntry* entry : {&from, &to}) {
+            const std::string name = entry->style + "/" + std::to_string(entry->version);
+            if (entry->kind == "base") {
+                return Status::invalid_argument(
+                    "model " + name +
+                    " is a base model, not a style: transfer between its adapters' styles");
+            }
+            if (entry->kind != "adapter") continue;
+            const RegistryEntry* base = find_base_entry(available, *entry);
+            if (base == nullptr) {
+                return Status::not_found("the base '" + entry->base + "' (digest " +
+                                         entry->base_sha256.substr(0, 16) + ") of adapter " + name +
+                                         " is not in the registry or is withdrawn");
+            }
+            const bool known = std::any_of(bases.begin(), bases.end(), [&](const RegistryEntry& b) {
+                return b.style == base->style && b.version == base->version;
+            });
+            if (!known) bases.push_back(*base);
+        }
+        return bases;
+    }
+
     // The frame rate of `entry`'s motions, from its manifest, read once per version (loop
     // thread); 0 when it cannot be read (the transfer service checks again once it has the model).
     double model_fps(const RegistryEntry& entry) {
@@ -752,6 +780,11 @@ struct Server::Impl {
                    detail);
             return;
         }
+        Result<std::vector<RegistryEntry>> bases = transfer_bases(*from, *to);
+        if (!bases.ok()) {
+            refuse(kind, bases.status(), detail);
+            return;
+        }
         // The motion's size before anything is queued, from its BVH header and a count of its
         // frame lines: nothing of it parsed, no model loaded, no worker waited for.
         Result<motion::BvhHeader> header =
@@ -825,7 +858,7 @@ struct Server::Impl {
                         message.source_fd,
                         cancelled,
                         {},
-                        {}};
+                        std::move(*bases)};
         if (message.source_fd >= 0) connection_jobs.emplace(message.source_fd, cancelled);
         ++mine;
         if (remote) {

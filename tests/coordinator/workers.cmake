@@ -8,4 +8,4 @@ sb_add_test(test_coordinator_workers
                     ${CMAKE_CURRENT_LIST_DIR}/federation/walk_models.cpp
                     ${PROJECT_SOURCE_DIR}/tests/common/diffusion/bridge_fixture.cpp
             LIBS sb_coord_commands
-            LABELS coordinator workers integration DEPENDS coordinator site_trainer)
+            LABELS coordinator workers integration DEPENDS coordinator site_trainer synth_motion)

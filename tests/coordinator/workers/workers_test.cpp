@@ -627,3 +627,99 @@ TEST_CASE("workers: told DISCONNECT for a cancelled job, a worker rejoins at onc
                          Catch::Contains("connecting again now"));
     CHECK_THAT(text, !Catch::Contains("no word from the coordinator"));
 }
+
+TEST_CASE(
+    "workers: a transfer between two adapters of one base runs on a worker, which "
+    "fetches the base first",
+    "[coordinator][workers][integration][adapter]") {
+    Federation f;
+    f.add("consortium", "site");
+    f.add("clinic-a", "site");
+    f.add("clinic-b", "site");
+    f.add("viewer", "client");
+    f.add("w1", "worker");
+    f.serve();
+    // A base of two public synthetic styles (briefly trained: this tests the path, not quality),
+    // and one adapter per clinic.
+    auto synth = [&](const std::filesystem::path& out, const std::string& style, int seed) {
+        auto made = run("synth_motion", {"--out", out.string(), "--style", style, "--clips", "3",
+                                         "--seed", std::to_string(seed), "--frames", "120"});
+        INFO(made.err);
+        REQUIRE(made.exit_code == 0);
+    };
+    synth(f.dir() / "public" / "proud", "proud", 1);
+    synth(f.dir() / "public" / "sneaky", "sneaky", 2);
+    synth(f.dir() / "data-a", "tired", 3);
+    synth(f.dir() / "data-b", "stiff", 4);
+    const auto base = f.dir() / "base";
+    auto pretrained = run("site_trainer", {"pretrain", "--data", (f.dir() / "public").string(),
+                                           "--out", base.string(), "--name", "mocap-base",
+                                           "--steps", "20", "--batch", "8", "--seed", "1"});
+    INFO(pretrained.err);
+    REQUIRE(pretrained.exit_code == 0);
+    auto publish = [&](const std::filesystem::path& model, const std::string& site) {
+        auto published = run("site_trainer", {"publish", "--model", model.string(), "--key",
+                                              (f.keys(site) / "site.key").string(), "--coordinator",
+                                              f.endpoint(), "--coordinator-key", f.pub()});
+        INFO(published.err);
+        REQUIRE(published.exit_code == 0);
+    };
+    publish(base, "consortium");
+    for (const auto& [style, site, data] : {std::make_tuple("tired", "clinic-a", "data-a"),
+                                            std::make_tuple("stiff", "clinic-b", "data-b")}) {
+        const auto model = f.dir() / ("adapter-" + std::string(style));
+        auto trained = run("site_trainer",
+                           {"train", "--base", base.string(), "--data", (f.dir() / data).string(),
+                            "--style", style, "--out", model.string(), "--steps", "4", "--batch",
+                            "8", "--checkpoint-every", "0"});
+        INFO(trained.err);
+        REQUIRE(trained.exit_code == 0);
+        publish(model, site);
+    }
+    // The listing names each adapter's base.
+    auto models = run("coordinator", {"models", "--store", f.store().string()});
+    CHECK_THAT(models.out,
+               Catch::Contains("tired/1") && Catch::Contains("adapter of base mocap-base"));
+
+    const auto motion = f.dir() / "data-a" / "tired_000.bvh";
+    REQUIRE(std::filesystem::exists(motion));
+    auto transfer = [&](const std::string& from, const std::string& to,
+                        const std::filesystem::path& out, bool remote) {
+        std::vector<std::string> args = {
+            "transfer", "--from",     from,      "--to", to,       "--motion", motion.string(),
+            "--out",    out.string(), "--steps", "4",    "--seed", "3"};
+        if (remote) {
+            for (const std::string& a :
+                 {std::string("--connect"), f.endpoint(), std::string("--key"),
+                  (f.keys("viewer") / "site.key").string(), std::string("--coordinator-key"),
+                  f.pub()}) {
+                args.push_back(a);
+            }
+        } else {
+            args.push_back("--store");
+            args.push_back(f.store().string());
+        }
+        return run("coordinator", args);
+    };
+    auto local = transfer("tired", "stiff", f.dir() / "local.bvh", false);
+    INFO(local.err);
+    REQUIRE(local.exit_code == 0);
+
+    f.start_worker("w1");
+    f.wait_ready("w1");
+    auto remote = transfer("tired", "stiff", f.dir() / "remote.bvh", true);
+    INFO(remote.err);
+    REQUIRE(remote.exit_code == 0);
+    // The worker's bytes are the local transfer's: one model, the same bridge.
+    CHECK(read_text(f.dir() / "remote.bvh") == read_text(f.dir() / "local.bvh"));
+    std::map<std::string, int> by_place;
+    for (const auto& [request, place] : ran_on(f.report())) ++by_place[place];
+    CHECK(by_place["worker w1"] == 1);
+    CHECK(std::filesystem::exists(f.cache("w1") / "mocap-base" / "1" / "weights.safetensors"));
+    CHECK(std::filesystem::exists(f.cache("w1") / "tired" / "1" / "manifest.sig"));
+
+    // A base is not a style: refused with the reason, before any work.
+    auto as_style = transfer("mocap-base", "stiff", f.dir() / "refused.bvh", true);
+    CHECK(as_style.exit_code != 0);
+    CHECK_THAT(as_style.err, Catch::Contains("is a base model, not a style"));
+}
