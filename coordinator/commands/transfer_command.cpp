@@ -21,7 +21,7 @@
 //   {"from": {"style", "version"}, "to": {"style", "version"}, "method", "steps", "keyframes",
 //    "alpha", "blend_frames", "keyframe_restyle", "content", "renoise_time", "invert_time" and
 //    "path_guidance" (local), "seed", "frames_in", "fps_in", "frames_out", "fps_out", "seconds",
-//    "output"}
+//    "output", "keyframe_frames" (the output's frames projection and KMCG pinned; [] for vanilla)}
 // and, for a remote transfer, "coordinator" (the endpoint) and "audit_seq" (the coordinator's
 // audit record of the request).
 #include "coordinator/commands/transfer_command.h"
@@ -30,6 +30,7 @@
 #include <spdlog/spdlog.h>
 
 #include <chrono>
+#include <cmath>
 #include <iostream>
 #include <optional>
 
@@ -113,6 +114,20 @@ Result<LoadedStyle> load_style(const std::string& store, const std::string& styl
     return LoadedStyle{std::move(stored), std::move(loaded)};
 }
 
+// The frames a transfer pins (projection, KMCG): the keyframes transfer_motion picks on the
+// input at the output's frame rate, so they are frames of the output. Vanilla pins none.
+Result<std::vector<int>> pinned_keyframes(const motion::Motion& input, double fps,
+                                          const std::string& method,
+                                          const diffusion::TransferOptions& options) {
+    SB_ASSIGN_OR_RETURN(diffusion::TransferMethod parsed, diffusion::parse_transfer_method(method));
+    if (parsed == diffusion::TransferMethod::kVanilla) return std::vector<int>{};
+    motion::Motion at_rate = input;
+    if (std::abs(input.fps - fps) > 1e-9) {
+        SB_ASSIGN_OR_RETURN(at_rate, motion::resample(input, fps));
+    }
+    return diffusion::motion_keyframes(at_rate, options.keyframes, options.min_gap);
+}
+
 json::Value model_json(const std::string& style, int64_t version) {
     json::Object o;
     o["style"] = style;
@@ -164,6 +179,8 @@ Result<TransferReport> run_local_transfer(const TransferCommandOptions& config) 
     report.fps_out = output.fps;
     report.seconds = seconds;
     report.output = config.out_path;
+    SB_ASSIGN_OR_RETURN(report.keyframe_frames,
+                        pinned_keyframes(input, output.fps, report.method, options));
     return report;
 }
 
@@ -228,6 +245,9 @@ Result<TransferReport> run_remote_transfer(const TransferCommandOptions& config)
     report.fps_out = output.fps;
     report.seconds = seconds;
     report.output = config.out_path;
+    // The coordinator picks them with the request's keyframe rate and the default gap.
+    SB_ASSIGN_OR_RETURN(report.keyframe_frames,
+                        pinned_keyframes(input, output.fps, report.method, config.options));
     report.remote = true;
     report.coordinator = config.connect;
     report.audit_seq = result.audit_seq;
@@ -266,6 +286,9 @@ void print(const TransferReport& report, bool json, std::ostream& out) {
         o["fps_out"] = report.fps_out;
         o["seconds"] = report.seconds;
         o["output"] = report.output;
+        json::Array keyframes;
+        for (int frame : report.keyframe_frames) keyframes.push_back(frame);
+        o["keyframe_frames"] = std::move(keyframes);
         if (report.remote) {
             o["coordinator"] = report.coordinator;
             o["audit_seq"] = report.audit_seq;

@@ -3,6 +3,7 @@
 #include <cstdint>
 #include <iostream>
 #include <string>
+#include <vector>
 
 #include "common/diffusion/transfer.h"
 #include "common/util/status.h"
@@ -56,6 +57,9 @@ struct TransferReport {
     double fps_out = 0;
     double seconds = 0;  // wall time of the transfer itself
     std::string output;  // the file written
+    // The frames of the output that projection and KMCG pinned to the source's poses (the
+    // keyframes transfer_motion picks); empty for vanilla, which pins none.
+    std::vector<int> keyframe_frames;
     bool remote = false;
     std::string coordinator;  // remote: the endpoint
     int64_t audit_seq = 0;    // remote: the coordinator's audit record of the request

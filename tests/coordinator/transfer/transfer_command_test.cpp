@@ -1,7 +1,10 @@
+#include <algorithm>
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <filesystem>
 
 #include "common/motion/bvh.h"
+#include "common/motion/features.h"
 #include "common/util/json.h"
 #include "tests/coordinator/transfer/model_fixture.h"
 #include "tests/test_support.h"
@@ -91,7 +94,56 @@ TEST_CASE("coordinator transfer: vanilla and a pinned version work too", "[coord
     const auto summary = sb::json::parse(result.out).value();
     CHECK(summary.find("from")->find("version")->as_int() == 1);
     CHECK(summary.find("method")->as_string() == "vanilla");
+    CHECK(summary.find("keyframe_frames")->as_array().empty());  // vanilla pins no frame
     CHECK(fs::exists(out));
+}
+
+TEST_CASE("coordinator transfer --json names the frames KMCG pinned to the source's poses",
+          "[coordinator]") {
+    auto& f = fixture();
+    const fs::path out = f.dir / "pinned.bvh";
+    auto args = f.command(out);
+    // The paper's KMCG with a hard projection: the keyframes get the source's poses exactly and
+    // nothing else is pulled towards the source.
+    for (const char* extra :
+         {"--keyframe-restyle", "0", "--content", "0", "--blend", "0", "--json"}) {
+        args.push_back(extra);
+    }
+    const auto result = run_process(args);
+    INFO(result.err);
+    REQUIRE(result.exit_code == 0);
+    const auto summary = sb::json::parse(result.out).value();
+    std::vector<int> keys;
+    for (const auto& v : summary.find("keyframe_frames")->as_array()) {
+        keys.push_back(static_cast<int>(v.as_int()));
+    }
+    REQUIRE(keys.size() == 2);  // 5 per 150 frames of 50
+
+    // The input at the output's rate (100 frames at 60 fps: 50 at 30) and the output, in the
+    // features a model sees; the motion channels (not the contact flags) are compared.
+    const auto input = sb::motion::resample(sb::motion::read_bvh(f.input).value(), 30).value();
+    const auto output = sb::motion::read_bvh(out).value();
+    REQUIRE(output.frames() == input.frames());
+    const auto layout = sb::motion::make_layout(input.skeleton).value();
+    const auto before = sb::motion::encode_motion(layout, input).value();
+    const auto after = sb::motion::encode_motion(layout, output).value();
+    const auto contact = layout.contact_mask();
+    const size_t features = static_cast<size_t>(layout.feature_dim());
+    for (int t = 0; t < input.frames(); ++t) {
+        double worst = 0.0;
+        for (size_t c = 0; c < features; ++c) {
+            if (contact[c]) continue;
+            const size_t i = static_cast<size_t>(t) * features + c;
+            worst = std::max(worst,
+                             static_cast<double>(std::abs(before.features[i] - after.features[i])));
+        }
+        INFO("frame " << t << ": motion channels differ by up to " << worst);
+        if (std::find(keys.begin(), keys.end(), t) != keys.end()) {
+            CHECK(worst < 1e-3);  // BVH text and float rounding only
+        } else {
+            CHECK(worst > 1e-2);  // made by the (untrained) target model
+        }
+    }
 }
 
 TEST_CASE("coordinator transfer: refuses what it cannot do, naming the cause, writing nothing",
