@@ -6,5 +6,5 @@ sb_expose_headers(sb_render examples/render)
 sb_set_warnings(sb_render)
 
 add_executable(render main.cpp)
-target_link_libraries(render PRIVATE sb_render)
+target_link_libraries(render PRIVATE sb_render sb_viewer)
 sb_set_warnings(render)

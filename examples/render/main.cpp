@@ -1,7 +1,11 @@
 // render: draws motions to PNG. `strip` puts stick figures of one or more motions side by side
 // (rows share frames, keyframes highlighted); `paths` overlays their root paths seen from above.
-// Thin: the drawing is in sb_render (figure.h, canvas.h).
+// `html` writes a page that plays motions in a browser (three.js); `audit` writes the auditor's
+// page of a coordinator store. Thin: the drawing is in sb_render (figure.h, canvas.h), the pages
+// in sb_viewer (examples/viewer).
+#include <algorithm>
 #include <charconv>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <string>
@@ -9,8 +13,11 @@
 
 #include "common/motion/bvh.h"
 #include "common/util/cli.h"
+#include "common/util/fs.h"
 #include "common/util/log.h"
 #include "examples/render/figure.h"
+#include "examples/viewer/audit_page.h"
+#include "examples/viewer/motion_page.h"
 
 namespace {
 
@@ -163,6 +170,121 @@ int paths_command(const std::vector<std::string>& args) {
         });
 }
 
+// The transfer JSON whose output is `path` (the same file), or nullptr.
+const sb::viewer::TransferKeyframes* transfer_of(
+    const std::vector<sb::viewer::TransferKeyframes>& transfers, const std::string& path) {
+    for (const auto& t : transfers) {
+        std::error_code error;
+        if (std::filesystem::equivalent(t.output, path, error)) return &t;
+    }
+    return nullptr;
+}
+
+int html_command(const std::vector<std::string>& args) {
+    Inputs in;
+    std::vector<std::string> transfer_paths;
+    sb::viewer::MotionPageOptions options;
+    sb::cli::Command command(
+        "render html --out F.html --motion A.bvh [--motion B.bvh ...] [--label L ...] "
+        "[--transfer T.json ...] [--title TEXT]",
+        "A web page that plays the motions in lock-step in a browser (three.js, embedded: the\n"
+        "page fetches nothing, open it from disk): side by side or overlaid, play, speed, a\n"
+        "frame slider, the camera following the root, and per motion a timeline of its mean\n"
+        "joint acceleration, foot contacts and the keyframes a transfer pinned. Motions are\n"
+        "brought to the first one's frame rate. --transfer takes the JSON that `coordinator\n"
+        "transfer --json` printed; its keyframe_frames are marked on the motion it wrote.");
+    command.add_string("--out", "FILE.html", "the page to write", &in.out, /*required=*/true)
+        .add_string_list("--motion", "FILE.bvh", "a motion to play", &in.motion_paths)
+        .add_string_list("--label", "TEXT", "label of the motion of the same position", &in.labels)
+        .add_string_list("--transfer", "FILE.json",
+                         "`coordinator transfer --json` output of one of the motions",
+                         &transfer_paths)
+        .add_string("--title", "TEXT", "the page's heading", &options.title);
+    return sb::cli::run(
+        "render html", command, args, [&]() -> sb::Status { return check_inputs(in); },
+        [&]() -> sb::Status {
+            std::vector<sb::viewer::TransferKeyframes> transfers;
+            for (const std::string& path : transfer_paths) {
+                SB_ASSIGN_OR_RETURN(auto t, sb::viewer::read_transfer_keyframes(path));
+                transfers.push_back(std::move(t));
+            }
+            std::vector<sb::viewer::PageMotion> motions;
+            for (size_t i = 0; i < in.motion_paths.size(); ++i) {
+                const std::string& path = in.motion_paths[i];
+                sb::viewer::PageMotion pm;
+                SB_ASSIGN_OR_RETURN(pm.motion, sb::motion::read_bvh(path));
+                pm.file = path;
+                pm.label = i < in.labels.size() ? in.labels[i]
+                                                : std::filesystem::path(path).stem().string();
+                pm.source_fps = pm.motion.fps;
+                pm.source_frames = pm.motion.frames();
+                if (!motions.empty() &&
+                    std::abs(pm.motion.fps - motions.front().motion.fps) > 1e-6) {
+                    SB_ASSIGN_OR_RETURN(
+                        pm.motion, sb::motion::resample(pm.motion, motions.front().motion.fps));
+                }
+                if (const auto* t = transfer_of(transfers, path)) {
+                    pm.keyframes = sb::viewer::rescale_frames(t->frames, t->fps, pm.motion.fps,
+                                                              pm.motion.frames());
+                    pm.keyframes_from = transfer_paths[static_cast<size_t>(t - transfers.data())];
+                }
+                motions.push_back(std::move(pm));
+            }
+            for (size_t i = 0; i < transfers.size(); ++i) {
+                const bool shown = std::any_of(motions.begin(), motions.end(), [&](const auto& m) {
+                    return m.keyframes_from == transfer_paths[i];
+                });
+                if (!shown) {
+                    return sb::Status::invalid_argument(transfer_paths[i] + ": its output '" +
+                                                        transfers[i].output +
+                                                        "' is none of the --motion files (give the "
+                                                        "transfer's output as a --motion)");
+                }
+            }
+            const auto& first = motions.front().motion;
+            options.subtitle = std::to_string(motions.size()) + " motion(s) at " +
+                               sb::json::dump(sb::json::Value(first.fps)) +
+                               " fps. Drag to turn the view, scroll to zoom, space to play.";
+            SB_ASSIGN_OR_RETURN(std::string page, sb::viewer::motion_page_html(motions, options));
+            SB_RETURN_IF_ERROR(sb::util::write_file_atomic(in.out, page));
+            std::cout << in.out << " (" << motions.size() << " motions, " << page.size()
+                      << " bytes)\n";
+            return {};
+        });
+}
+
+int audit_command(const std::vector<std::string>& args) {
+    std::string store;
+    std::string out;
+    std::string title = "StyleBridge: audit";
+    std::vector<std::string> receipts;
+    sb::cli::Command command(
+        "render audit --store DIR --out F.html [--receipt FILE ...] [--title TEXT]",
+        "The auditor's page of a coordinator store (a web page, open it from disk): the hash\n"
+        "chain's verification and head hash, the sites and their bundles (DP epsilon, audit\n"
+        "verdict, base), the transfers per client, the refusals, and every other record of\n"
+        "`coordinator audit report --json`, which it is made from. --receipt checks a receipt\n"
+        "a peer kept (`coordinator transfer --receipt`, `site_trainer publish --json`, "
+        "`coordinator\n"
+        "audit head`) against the log and shows the verdict beside its record. A broken chain\n"
+        "is shown on the page (exit 0), as `coordinator audit report` does.");
+    command.add_string("--store", "DIR", "coordinator store", &store, /*required=*/true)
+        .add_string("--out", "FILE.html", "the page to write", &out, /*required=*/true)
+        .add_string_list("--receipt", "FILE", "a receipt to check against the log", &receipts)
+        .add_string("--title", "TEXT", "the page's heading", &title);
+    return sb::cli::run("render audit", command, args, nullptr, [&]() -> sb::Status {
+        SB_ASSIGN_OR_RETURN(sb::viewer::AuditPageData audit,
+                            sb::viewer::read_audit(store, receipts));
+        SB_ASSIGN_OR_RETURN(std::string page, sb::viewer::audit_page_html(audit, title));
+        SB_RETURN_IF_ERROR(sb::util::write_file_atomic(out, page));
+        std::cout << out << " (" << audit.records << " records, chain "
+                  << (audit.chain_ok ? "verified, head " + audit.head_hash
+                                     : "BROKEN at line " + std::to_string(audit.bad_line))
+                  << ")\n";
+        return {};
+    });
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -171,7 +293,9 @@ int main(int argc, char** argv) {
         {"strip", "stick-figure strips of motions, one row each, frames side by side",
          strip_command},
         {"paths", "root paths of motions seen from above", paths_command},
+        {"html", "a web page playing motions in lock-step (three.js)", html_command},
+        {"audit", "the auditor's web page of a coordinator store", audit_command},
     };
-    return sb::cli::dispatch("render", "Draws motions (BVH) as PNG pictures.", argc, argv,
-                             subcommands);
+    return sb::cli::dispatch("render", "Draws motions (BVH) as PNG pictures and web pages.", argc,
+                             argv, subcommands);
 }
