@@ -11,7 +11,8 @@
 # 5. each clinic publishes its signed weight bundle;
 # 6. the client transfers a held-out motion between styles, vanilla and KMCG, through the coordinator;
 # 7. an evaluator runs the evaluation harness on held-out data against the coordinator's models;
-# 8. renders the transfers to PNG, prints the audit report, stops everything it started.
+# 8. renders the transfers to PNG strips and to web pages that play them (render html), prints
+#    the audit report and writes the auditor's page (render audit), stops everything it started.
 #
 # --quick is the shortened pipeline the test suite runs (fewer clips and steps; same steps otherwise).
 set -euo pipefail
@@ -183,14 +184,19 @@ done
 # ---- 6. the client restyles its motion through the coordinator --------------------------------
 source_style=${clinic_styles[0]}
 motion=$(ls "$out/client/motions"/*.bvh | head -n 1)
-mkdir -p "$out/client/transfers"
+mkdir -p "$out/client/transfers" "$out/client/reports" "$out/client/receipts"
 for target in "${clinic_styles[@]:1}"; do
     for method in vanilla kmcg; do
         step "client: $source_style -> $target ($method) through the coordinator"
+        name="${source_style}-to-${target}-${method}"
+        # The JSON report names the keyframes KMCG pinned (the motion page marks them); the
+        # receipt is the coordinator's signed word for the transfer (the auditor's page checks it).
         "$coordinator" transfer --connect "$endpoint" --key "$out/client/keys/site.key" \
             --coordinator-key "$coordinator_pub" --from "$source_style" --to "$target" \
-            --motion "$motion" --out "$out/client/transfers/${source_style}-to-${target}-${method}.bvh" \
-            --method "$method" --steps "$ddim_steps"
+            --motion "$motion" --out "$out/client/transfers/$name.bvh" \
+            --method "$method" --steps "$ddim_steps" --receipt "$out/client/receipts/$name.json" \
+            --json > "$out/client/reports/$name.json"
+        echo "wrote $out/client/transfers/$name.bvh (report client/reports/$name.json, receipt client/receipts/$name.json)"
     done
 done
 
@@ -213,12 +219,37 @@ for target in "${clinic_styles[@]:1}"; do
         --motion "$motion" --label source --motion "$base-vanilla.bvh" --label vanilla \
         --motion "$base-kmcg.bvh" --label KMCG
 done
+# The same motions playing in a browser. A render built before .ci/install fetched three.js
+# has no motion page: say so and go on (the rest of the quickstart does not need it).
+mkdir -p "$out/pages"
+motion_pages=()
+for target in "${clinic_styles[@]:1}"; do
+    name="${source_style}-to-${target}"
+    reports="$out/client/reports/$name"
+    if "$render" html --out "$out/pages/$name.html" --title "StyleBridge: $source_style -> $target" \
+        --motion "$motion" --label "source ($source_style)" \
+        --motion "$out/client/transfers/$name-vanilla.bvh" --label "vanilla -> $target" \
+        --motion "$out/client/transfers/$name-kmcg.bvh" --label "KMCG -> $target" \
+        --transfer "$reports-vanilla.json" --transfer "$reports-kmcg.json" 2> "$logs/render-html.log"; then
+        motion_pages+=("$out/pages/$name.html")
+    elif grep -q "built without the motion page" "$logs/render-html.log"; then
+        echo "quickstart: no motion pages: $(cat "$logs/render-html.log")" >&2
+        break
+    else
+        cat "$logs/render-html.log" >&2
+        exit 1
+    fi
+done
 
 # ---- 9. what crossed the boundary ---------------------------------------------------------------
 step "audit: verify the hash chain and report what crossed the boundary"
 "$coordinator" audit verify --store "$store"
 "$coordinator" audit report --store "$store" | tee "$out/audit-report.txt"
 "$coordinator" audit report --store "$store" --json > "$out/audit-report.json"
+receipts=()
+for receipt in "$out/client/receipts"/*.json; do receipts+=(--receipt "$receipt"); done
+"$render" audit --store "$store" --out "$out/pages/audit.html" \
+    --title "StyleBridge: audit of the quickstart" "${receipts[@]}"
 
 # ---- stop the coordinator cleanly ---------------------------------------------------------------
 kill -TERM "${pids[0]}"
@@ -232,6 +263,8 @@ cat <<EOF
   client's motion and transfers      $out/client/motions, $out/client/transfers/*.bvh
   metrics (Table 1 and 2)            $out/evaluation/metrics.txt
   pictures                            $out/pictures/*.png
+  pages (open in a browser)           ${motion_pages[*]:-(no motion pages: run .ci/install and .ci/build)}
+  auditor's page (open in a browser)  $out/pages/audit.html
   audit report                        $out/audit-report.txt, audit-report.json
   logs                                $logs
 EOF

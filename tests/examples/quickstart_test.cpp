@@ -8,9 +8,11 @@
 
 #include <catch2/catch.hpp>
 #include <csignal>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include "common/motion/bvh.h"
 #include "common/util/fs.h"
@@ -83,6 +85,27 @@ TEST_CASE("quickstart --quick runs three clinics, a coordinator and a client end
         ++pictures;
     }
     CHECK(pictures == 4);
+
+    // The web pages, listed in what it prints: the auditor's page, and a motion page per target
+    // style when this build embeds three.js (CI, SB_REQUIRE_BROWSER=1, requires it). What they
+    // show is tested in a browser (tests/examples/viewer).
+    const fs::path pages = out / "pages";
+    std::vector<fs::path> expected_pages = {pages / "audit.html"};
+    const char* require_browser = std::getenv("SB_REQUIRE_BROWSER");
+    if ((require_browser != nullptr && std::string(require_browser) == "1") ||
+        fs::exists(pages / "neutral-to-sneaky.html")) {
+        expected_pages.push_back(pages / "neutral-to-sneaky.html");
+        expected_pages.push_back(pages / "neutral-to-happy.html");
+    }
+    for (const fs::path& page : expected_pages) {
+        INFO(page);
+        auto html = util::read_file(page, 8 << 20);
+        REQUIRE(html.ok());
+        CHECK(html.value().rfind("<!doctype html>", 0) == 0);
+        CHECK(html.value().find("<script type=\"application/json\" id=\"sb-data\">{") !=
+              std::string::npos);
+        CHECK(run.out.find(page.string()) != std::string::npos);
+    }
 
     auto metrics = util::read_file(out / "evaluation/metrics.txt", 1 << 20);
     REQUIRE(metrics.ok());
