@@ -139,7 +139,7 @@ TrainerOptions train_defaults() {
 Status TrainOptions::validate() const {
     SB_RETURN_IF_ERROR(model::check_name(style, "--style"));
     SB_RETURN_IF_ERROR(model::parse_adapter_kind(adapter).status().with_prefix("--adapter"));
-    if (base_dir.empty() && (adapter != "film" || dp_unit_clips != 2)) {
+    if (base_dir.empty() && (adapter != "film" || dp_unit_clips != TrainOptions{}.dp_unit_clips)) {
         return Status::invalid_argument("--adapter and --dp-unit-clips need --base");
     }
     if (!base_dir.empty() && steps < 0) return Status::invalid_argument("--steps must be >= 0");
