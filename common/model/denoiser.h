@@ -295,7 +295,7 @@ private:
     void add_style_film(LayerFilm& film, const ConditionState& condition, size_t layer) const;
 
     DenoiserConfig config_;
-    StyleCondition style_;            // set_style; undefined: the null style
+    StyleCondition style_;  // set_style; undefined: the null style
     RotaryEmbedding rotary_;
     std::vector<DecoderLayer> decoder_layers_;
     std::vector<EncoderLayer> encoder_layers_;
