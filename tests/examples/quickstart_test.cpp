@@ -44,6 +44,22 @@ bool serve_lock_free(const fs::path& lock) {
     return free;
 }
 
+// The auditor's page shows exactly the records of `audit report --json` (`report`) for the store.
+void check_audit_page(const fs::path& page_file, const json::Value& report) {
+    auto page = util::read_file(page_file, 8 << 20);
+    REQUIRE(page.ok());
+    const std::string open = "<script type=\"application/json\" id=\"sb-data\">";
+    const size_t begin = page.value().find(open);
+    REQUIRE(begin != std::string::npos);
+    const size_t end = page.value().find("</script>", begin);
+    REQUIRE(end != std::string::npos);
+    auto data = json::parse(page.value().substr(begin + open.size(), end - begin - open.size()));
+    REQUIRE(data.ok());
+    const json::Value* shown = data.value().find("report");
+    REQUIRE(shown != nullptr);
+    CHECK(*shown == report);
+}
+
 }  // namespace
 
 TEST_CASE("quickstart --quick runs a base, three clinics' adapters, a coordinator and a client",
@@ -122,6 +138,8 @@ TEST_CASE("quickstart --quick runs a base, three clinics' adapters, a coordinato
     REQUIRE(report.ok());
     const json::Object& r = report.value().as_object();
     CHECK(r.at("chain_ok").as_bool());
+
+    check_audit_page(pages / "audit.html", report.value());
     const json::Object& sites = r.at("sites").as_object();
     REQUIRE(sites.size() == 4);
     REQUIRE(sites.count("consortium") == 1);
