@@ -19,8 +19,6 @@ namespace sb::site {
 
 namespace {
 
-constexpr const char* kCheckpointFileName = "checkpoint.safetensors";
-
 // The DP options of an adapter run once the units are known: sample rate, the vote's release
 // as a prior phase, the noise multiplier that spends --dp-epsilon over --steps.
 Result<DpOptions> adapter_dp(const TrainOptions& config, int64_t units, uint64_t noise_seed) {
@@ -116,19 +114,8 @@ Status write_adapter(const std::filesystem::path& out, const TrainOptions& confi
 Result<TrainReport> run_train_adapter(const TrainOptions& config) {
     at::set_num_threads(config.threads);
     const std::filesystem::path out(config.out_dir);
-    const std::filesystem::path checkpoint = out / kCheckpointFileName;
-    std::error_code ec;
-    const bool has_checkpoint = std::filesystem::exists(checkpoint, ec);
-    if (config.resume && !has_checkpoint) {
-        return Status::not_found(checkpoint.string() +
-                                 ": no checkpoint to resume (drop --resume to start a new run)");
-    }
-    if (!config.resume &&
-        (has_checkpoint || std::filesystem::exists(out / model::kManifestFileName, ec))) {
-        return Status::already_exists(out.string() +
-                                      " already holds a model or checkpoint: pass --resume to "
-                                      "continue it, or choose another --out");
-    }
+    SB_ASSIGN_OR_RETURN(const std::filesystem::path checkpoint,
+                        checkpoint_for_run(out, config.resume));
     const std::filesystem::path base_dir(config.base_dir);
     auto loaded_base = model::load_model_dir(base_dir);
     if (!loaded_base.ok()) return loaded_base.status().with_prefix("--base");

@@ -586,27 +586,12 @@ Status AdapterTrainer::restore(const bundle::TensorMap& tensors, const json::Val
 }
 
 Status write_adapter_checkpoint(const std::filesystem::path& path, const AdapterTrainer& trainer) {
-    std::map<std::string, std::string> metadata = {
-        {"state", json::dump(trainer.checkpoint_state())}};
-    return bundle::save_tensors(path, trainer.checkpoint_tensors(), metadata);
+    return write_checkpoint_file(path, trainer.checkpoint_tensors(), trainer.checkpoint_state());
 }
 
 Status read_adapter_checkpoint(const std::filesystem::path& path, AdapterTrainer& trainer) {
-    bundle::SafetensorsLimits limits;
-    limits.max_metadata_value_bytes = 1u << 16;
-    SB_ASSIGN_OR_RETURN(std::string bytes,
-                        util::read_file(path, 8 + limits.max_header_bytes + limits.max_data_bytes));
-    auto header = bundle::parse_safetensors(bytes, limits);
-    if (!header.ok()) return header.status().with_prefix(path.string());
-    auto state_text = header->metadata.find("state");
-    if (state_text == header->metadata.end()) {
-        return Status::corrupt(path.string() + ": not a training checkpoint (no state)");
-    }
-    auto state = json::parse(state_text->second);
-    if (!state.ok()) return state.status().with_prefix(path.string());
-    auto tensors = bundle::deserialize_tensors(bytes, limits);
-    if (!tensors.ok()) return tensors.status().with_prefix(path.string());
-    return trainer.restore(*tensors, *state).with_prefix(path.string());
+    SB_ASSIGN_OR_RETURN(CheckpointFile file, read_checkpoint_file(path));
+    return trainer.restore(file.tensors, file.state).with_prefix(path.string());
 }
 
 Result<StyleChoice> choose_initial_style(model::Denoiser& base,

@@ -23,8 +23,6 @@ namespace sb::site {
 
 namespace {
 
-constexpr const char* kCheckpointFileName = "checkpoint.safetensors";
-
 Result<std::vector<std::string>> style_directories(const PretrainOptions& options) {
     if (!options.styles.empty()) return options.styles;
     std::vector<std::string> styles;
@@ -80,19 +78,8 @@ Result<PretrainReport> run_pretrain(const PretrainOptions& options) {
     SB_RETURN_IF_ERROR(options.validate());
     at::set_num_threads(options.threads);
     const std::filesystem::path out(options.out_dir);
-    const std::filesystem::path checkpoint = out / kCheckpointFileName;
-    std::error_code ec;
-    const bool has_checkpoint = std::filesystem::exists(checkpoint, ec);
-    if (options.resume && !has_checkpoint) {
-        return Status::not_found(checkpoint.string() +
-                                 ": no checkpoint to resume (drop --resume to start a new run)");
-    }
-    if (!options.resume &&
-        (has_checkpoint || std::filesystem::exists(out / model::kManifestFileName, ec))) {
-        return Status::already_exists(out.string() +
-                                      " already holds a model or checkpoint: pass --resume to "
-                                      "continue it, or choose another --out");
-    }
+    SB_ASSIGN_OR_RETURN(const std::filesystem::path checkpoint,
+                        checkpoint_for_run(out, options.resume));
     SB_ASSIGN_OR_RETURN(std::vector<std::string> styles, style_directories(options));
     if (static_cast<int64_t>(styles.size()) > model::DenoiserConfigLimits::kMaxStyles) {
         return Status::invalid_argument("a base holds at most " +

@@ -26,8 +26,6 @@ namespace sb::site {
 
 namespace {
 
-constexpr const char* kCheckpointFileName = "checkpoint.safetensors";
-
 // Resolves the DP options once the number of units is known: the sample rate, the noise
 // multiplier for --dp-epsilon, and the checks that refuse a run that cannot keep its budget.
 Status resolve_dp(TrainOptions& config, const TrainingSet& set) {
@@ -174,19 +172,8 @@ Result<TrainReport> run_train(const TrainOptions& options) {
     TrainOptions config = options;  // resolve_dp fills in the DP options
     at::set_num_threads(config.threads);
     const std::filesystem::path out(config.out_dir);
-    const std::filesystem::path checkpoint = out / kCheckpointFileName;
-    std::error_code ec;
-    const bool has_checkpoint = std::filesystem::exists(checkpoint, ec);
-    if (config.resume && !has_checkpoint) {
-        return Status::not_found(checkpoint.string() +
-                                 ": no checkpoint to resume (drop --resume to start a new run)");
-    }
-    if (!config.resume &&
-        (has_checkpoint || std::filesystem::exists(out / model::kManifestFileName, ec))) {
-        return Status::already_exists(out.string() +
-                                      " already holds a model or checkpoint: pass --resume to "
-                                      "continue it, or choose another --out");
-    }
+    SB_ASSIGN_OR_RETURN(const std::filesystem::path checkpoint,
+                        checkpoint_for_run(out, config.resume));
 
     SB_ASSIGN_OR_RETURN(model::DenoiserConfig shape_only,
                         model::preset_config(config.preset, 1, 1));

@@ -13,6 +13,7 @@
 #include <random>
 #include <tuple>
 
+#include "common/model/model_dir.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "site_trainer/dp_sgd.h"
@@ -656,13 +657,30 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
     return {};
 }
 
-Status write_checkpoint(const std::filesystem::path& path, const Trainer& trainer) {
-    std::map<std::string, std::string> metadata = {
-        {"state", json::dump(trainer.checkpoint_state())}};
-    return bundle::save_tensors(path, trainer.checkpoint_tensors(), metadata);
+Result<std::filesystem::path> checkpoint_for_run(const std::filesystem::path& out, bool resume) {
+    const std::filesystem::path checkpoint = out / kCheckpointFileName;
+    std::error_code ec;
+    const bool has_checkpoint = std::filesystem::exists(checkpoint, ec);
+    if (resume && !has_checkpoint) {
+        return Status::not_found(checkpoint.string() +
+                                 ": no checkpoint to resume (drop --resume to start a new run)");
+    }
+    if (!resume &&
+        (has_checkpoint || std::filesystem::exists(out / model::kManifestFileName, ec))) {
+        return Status::already_exists(out.string() +
+                                      " already holds a model or checkpoint: pass --resume to "
+                                      "continue it, or choose another --out");
+    }
+    return checkpoint;
 }
 
-Status read_checkpoint(const std::filesystem::path& path, Trainer& trainer) {
+Status write_checkpoint_file(const std::filesystem::path& path, const bundle::TensorMap& tensors,
+                             const json::Value& state) {
+    std::map<std::string, std::string> metadata = {{"state", json::dump(state)}};
+    return bundle::save_tensors(path, tensors, metadata);
+}
+
+Result<CheckpointFile> read_checkpoint_file(const std::filesystem::path& path) {
     bundle::SafetensorsLimits limits;
     limits.max_metadata_value_bytes = 1u << 16;
     SB_ASSIGN_OR_RETURN(std::string bytes,
@@ -677,7 +695,16 @@ Status read_checkpoint(const std::filesystem::path& path, Trainer& trainer) {
     if (!state.ok()) return state.status().with_prefix(path.string());
     auto tensors = bundle::deserialize_tensors(bytes, limits);
     if (!tensors.ok()) return tensors.status().with_prefix(path.string());
-    return trainer.restore(*tensors, *state).with_prefix(path.string());
+    return CheckpointFile{std::move(*tensors), std::move(*state)};
+}
+
+Status write_checkpoint(const std::filesystem::path& path, const Trainer& trainer) {
+    return write_checkpoint_file(path, trainer.checkpoint_tensors(), trainer.checkpoint_state());
+}
+
+Status read_checkpoint(const std::filesystem::path& path, Trainer& trainer) {
+    SB_ASSIGN_OR_RETURN(CheckpointFile file, read_checkpoint_file(path));
+    return trainer.restore(file.tensors, file.state).with_prefix(path.string());
 }
 
 namespace {

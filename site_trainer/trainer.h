@@ -234,4 +234,18 @@ Result<TrainingSet> load_training_set_for_base(const std::filesystem::path& data
 Status write_checkpoint(const std::filesystem::path& path, const Trainer& trainer);
 Status read_checkpoint(const std::filesystem::path& path, Trainer& trainer);
 
+// The checkpoint file of a model directory (the site's own: never published).
+inline constexpr const char* kCheckpointFileName = "checkpoint.safetensors";
+// `out`'s checkpoint path under the rule every training command keeps: --resume needs a
+// checkpoint there, and a new run needs `out` to hold neither a checkpoint nor a model.
+Result<std::filesystem::path> checkpoint_for_run(const std::filesystem::path& out, bool resume);
+// A checkpoint file's tensors and its JSON state (the "state" metadata), bounded on read.
+struct CheckpointFile {
+    bundle::TensorMap tensors;
+    json::Value state;
+};
+Status write_checkpoint_file(const std::filesystem::path& path, const bundle::TensorMap& tensors,
+                             const json::Value& state);
+Result<CheckpointFile> read_checkpoint_file(const std::filesystem::path& path);
+
 }  // namespace sb::site
