@@ -1,2 +1,2 @@
 # Motion metrics and the Frechet distance: plain C++ in double precision, no LibTorch.
-sb_add_library(sb_metrics SOURCES frechet.cpp motion_metrics.cpp PUBLIC sb_util)
+sb_add_library(sb_metrics SOURCES frechet.cpp motion_metrics.cpp posture.cpp PUBLIC sb_util)

@@ -142,4 +142,33 @@ double foot_skating(std::span<const double> positions, size_t frames, size_t joi
     return total / static_cast<double>((frames - 1) * foot_joints.size());
 }
 
+MeanDynamics mean_dynamics(std::span<const double> rows, size_t joints) {
+    const size_t width = 2 * joints;
+    if (joints == 0 || rows.size() < width) return {};
+    MeanDynamics mean;
+    size_t count = 0;
+    for (size_t r = 0; r + width <= rows.size(); r += width) {
+        for (size_t j = 0; j < joints; ++j) {
+            mean.speed += rows[r + j];
+            mean.acceleration += rows[r + joints + j];
+        }
+        count += joints;
+    }
+    mean.speed /= static_cast<double>(count);
+    mean.acceleration /= static_cast<double>(count);
+    return mean;
+}
+
+double mean_point_distance(std::span<const double> a, std::span<const double> b) {
+    const size_t points = std::min(a.size(), b.size()) / 3;
+    if (points == 0) return 0.0;
+    double total = 0.0;
+    for (size_t k = 0; k < points; ++k) {
+        const double dx = a[3 * k] - b[3 * k], dy = a[3 * k + 1] - b[3 * k + 1],
+                     dz = a[3 * k + 2] - b[3 * k + 2];
+        total += std::sqrt(dx * dx + dy * dy + dz * dz);
+    }
+    return total / static_cast<double>(points);
+}
+
 }  // namespace sb::metrics

@@ -32,6 +32,19 @@ std::vector<double> body_frame_positions(std::span<const double> positions, size
 std::vector<double> hip_centred_poses(std::span<const double> positions, size_t frames,
                                       size_t joints, std::span<const int> frames_of_interest);
 
+// The mean joint speed (m/s) and acceleration magnitude (m/s^2) over dynamics_features rows
+// of 2J values (J speeds, then J accelerations): what tells a motion that is too slow from one
+// that jitters. Zeros when there is no whole row.
+struct MeanDynamics {
+    double speed = 0;
+    double acceleration = 0;
+};
+MeanDynamics mean_dynamics(std::span<const double> rows, size_t joints);
+
+// The mean Euclidean distance between paired 3-D points (rows of x, y, z; the shorter input's
+// points), in their unit: the evaluation's pose error between paired poses. 0 for no point.
+double mean_point_distance(std::span<const double> a, std::span<const double> b);
+
 // Mean per-frame L2 distance between two motions in the same standardized feature space:
 // mean over frames t of ||a(t) - b(t)||_2, each [T*F]. The paper's cycle-consistency number is
 // this divided by the clip length T (see CycleConsistency).

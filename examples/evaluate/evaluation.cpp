@@ -8,7 +8,6 @@
 #include <cstdio>
 #include <set>
 #include <sstream>
-#include <tuple>
 #include <utility>
 
 #include "common/diffusion/bridge.h"
@@ -16,6 +15,7 @@
 #include "common/diffusion/schedule.h"
 #include "common/metrics/frechet.h"
 #include "common/metrics/motion_metrics.h"
+#include "common/metrics/posture.h"
 #include "common/model/model_dir.h"
 #include "common/motion/dataset.h"
 #include "common/motion/rotation.h"
@@ -103,70 +103,15 @@ struct MotionRows {
     double skating = 0;                         // mean over motions
 };
 
-// A motion's posture for the path-free classifier: its mean body-frame pose (every non-root
-// joint relative to the root with the heading removed, metres), [(J-1) * 3].
-std::vector<double> mean_posture(const std::vector<double>& body, size_t frames, size_t joints) {
-    const size_t width = (joints - 1) * 3;
-    std::vector<double> posture(width, 0.0);
-    if (frames == 0) return posture;
-    for (size_t t = 0; t < frames; ++t) {
-        for (size_t k = 0; k < width; ++k) posture[k] += body[t * width + k];
-    }
-    for (double& v : posture) v /= static_cast<double>(frames);
-    return posture;
-}
-
-double squared_distance(const std::vector<double>& a, const std::vector<double>& b) {
-    double d = 0.0;
-    for (size_t k = 0; k < a.size(); ++k) d += (a[k] - b[k]) * (a[k] - b[k]);
-    return d;
-}
-
-// Nearest-centroid classifier over the styles' reference postures.
+// The path-free posture classifier over the styles' reference postures (metrics/posture.h).
 struct PostureClassifier {
     std::vector<std::string> styles;
-    std::vector<std::vector<double>> centroids;  // per style, (J-1)*3
-
-    static std::vector<double> centroid(const std::vector<std::vector<double>>& postures) {
-        std::vector<double> c(postures.front().size(), 0.0);
-        for (const auto& p : postures) {
-            for (size_t k = 0; k < c.size(); ++k) c[k] += p[k];
-        }
-        for (double& v : c) v /= static_cast<double>(postures.size());
-        return c;
-    }
-
-    // Index of the style whose centroid is nearest.
-    size_t classify(const std::vector<double>& posture) const {
-        size_t best = 0;
-        double best_d = squared_distance(posture, centroids[0]);
-        for (size_t s = 1; s < centroids.size(); ++s) {
-            const double d = squared_distance(posture, centroids[s]);
-            if (d < best_d) best = s, best_d = d;
-        }
-        return best;
-    }
+    metrics::NearestCentroid centroids;
 
     size_t index_of(const std::string& style) const {
         return static_cast<size_t>(std::find(styles.begin(), styles.end(), style) - styles.begin());
     }
 };
-
-// Mean joint speed and acceleration magnitude over FMD rows of 2J values (J speeds, J
-// accelerations): what tells a motion that is too slow from one that jitters.
-std::pair<double, double> mean_dynamics(const std::vector<double>& rows, size_t joints) {
-    const size_t width = 2 * joints;
-    if (rows.size() < width) return {0.0, 0.0};
-    double speed = 0.0, accel = 0.0;
-    for (size_t r = 0; r + width <= rows.size(); r += width) {
-        for (size_t j = 0; j < joints; ++j) {
-            speed += rows[r + j];
-            accel += rows[r + joints + j];
-        }
-    }
-    const double count = static_cast<double>(rows.size() / 2);
-    return {speed / count, accel / count};
-}
 
 MotionRows metric_rows(const Posed& posed, const motion::FeatureLayout& layout,
                        const EvaluationOptions& options) {
@@ -183,8 +128,9 @@ MotionRows metric_rows(const Posed& posed, const motion::FeatureLayout& layout,
             metrics::body_frame_positions(p, frames, joints, posed.headings[i]), frames, joints - 1,
             layout.fps);
         rows.body.insert(rows.body.end(), body.begin(), body.end());
-        rows.postures.push_back(mean_posture(
-            metrics::body_frame_positions(p, frames, joints, posed.headings[i]), frames, joints));
+        rows.postures.push_back(
+            metrics::mean_pose(metrics::body_frame_positions(p, frames, joints, posed.headings[i]),
+                               frames, (joints - 1) * 3));
         const auto saliency = diffusion::summed_joint_acceleration(p, frames, joints, layout.fps);
         const auto salient = diffusion::select_keyframes(
             saliency, {.per_150_frames = options.fpd_poses, .min_gap = options.transfer.min_gap});
@@ -343,20 +289,6 @@ double cycle_l2(const diffusion::Standardizer& standardizer, const at::Tensor& a
     return total / static_cast<double>(n);
 }
 
-// Mean joint distance (metres) between paired pose rows of 3J values each.
-double mean_joint_distance(const std::vector<double>& a, const std::vector<double>& b,
-                           size_t joints) {
-    const size_t points = std::min(a.size(), b.size()) / 3;
-    if (points == 0 || joints == 0) return 0.0;
-    double total = 0.0;
-    for (size_t k = 0; k < points; ++k) {
-        const double dx = a[3 * k] - b[3 * k], dy = a[3 * k + 1] - b[3 * k + 1],
-                     dz = a[3 * k + 2] - b[3 * k + 2];
-        total += std::sqrt(dx * dx + dy * dy + dz * dz);
-    }
-    return total / static_cast<double>(points);
-}
-
 Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusion::DdimGrid& grid,
                                  const StyleData& a, const StyleData& b,
                                  const PostureClassifier& classifier,
@@ -375,8 +307,9 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
     // The centroids hold the J - 1 joints but the root; the pose error's mean counts the root's 0.
     pair.posture_shift_cm =
         100.0 *
-        mean_joint_distance(classifier.centroids[classifier.index_of(b.stored.style)],
-                            classifier.centroids[classifier.index_of(a.stored.style)], joints - 1) *
+        metrics::mean_point_distance(
+            classifier.centroids.centroid(classifier.index_of(b.stored.style)),
+            classifier.centroids.centroid(classifier.index_of(a.stored.style))) *
         static_cast<double>(joints - 1) / static_cast<double>(joints);
     const int64_t n = a.features.size(0);
     std::map<std::string, std::vector<at::Tensor>> transferred;
@@ -484,16 +417,19 @@ Result<PairResult> evaluate_pair(const EvaluationOptions& options, const diffusi
                                     a.source_unpinned_poses, 3 * joints, "FPD (unpinned)"));
         m.cycle_l2 = options.cycle ? cycle_total[name] / static_cast<double>(n) : 0.0;
         m.foot_skating = rows.skating;
-        std::tie(m.mean_speed, m.mean_accel) = mean_dynamics(rows.dynamics, joints);
-        m.pose_error_cm = 100.0 * mean_joint_distance(poses_at(positions, a.unpinned, layout),
-                                                      a.source_unpinned_poses, joints);
+        const metrics::MeanDynamics dynamics = metrics::mean_dynamics(rows.dynamics, joints);
+        m.mean_speed = dynamics.speed;
+        m.mean_accel = dynamics.acceleration;
+        m.pose_error_cm =
+            100.0 * metrics::mean_point_distance(poses_at(positions, a.unpinned, layout),
+                                                 a.source_unpinned_poses);
         m.pose_error_keyframes_cm =
-            100.0 * mean_joint_distance(poses_at(positions, a.keyframes, layout),
-                                        a.source_keyframe_poses, joints);
+            100.0 * metrics::mean_point_distance(poses_at(positions, a.keyframes, layout),
+                                                 a.source_keyframe_poses);
         const size_t target_index = classifier.index_of(b.stored.style);
         int labelled_target = 0;
         for (const auto& posture : rows.postures) {
-            labelled_target += classifier.classify(posture) == target_index;
+            labelled_target += classifier.centroids.classify(posture) == target_index;
         }
         m.target_share = rows.postures.empty() ? 0.0
                                                : static_cast<double>(labelled_target) /
@@ -546,10 +482,14 @@ Status own_samples(const EvaluationOptions& options, const diffusion::DdimGrid& 
                                                  "FMD of own samples"));
     SB_ASSIGN_OR_RETURN(summary.own_body_fmd, frechet(rows.body, d.reference_body, 2 * (joints - 1),
                                                       "body FMD of own samples"));
-    std::tie(summary.own_mean_speed, summary.own_mean_accel) = mean_dynamics(rows.dynamics, joints);
+    const metrics::MeanDynamics dynamics = metrics::mean_dynamics(rows.dynamics, joints);
+    summary.own_mean_speed = dynamics.speed;
+    summary.own_mean_accel = dynamics.acceleration;
     const size_t own = classifier.index_of(d.stored.style);
     int labelled = 0;
-    for (const auto& posture : rows.postures) labelled += classifier.classify(posture) == own;
+    for (const auto& posture : rows.postures) {
+        labelled += classifier.centroids.classify(posture) == own;
+    }
     summary.own_share = rows.postures.empty() ? 0.0
                                               : static_cast<double>(labelled) /
                                                     static_cast<double>(rows.postures.size());
@@ -595,29 +535,13 @@ Status style_audit(const EvaluationOptions& options, const StyleData& d, StyleSu
 
 PostureClassifier make_classifier(const std::vector<StyleData>& data) {
     PostureClassifier classifier;
+    std::vector<std::vector<std::vector<double>>> samples;
     for (const StyleData& d : data) {
         classifier.styles.push_back(d.stored.style);
-        classifier.centroids.push_back(PostureClassifier::centroid(d.reference_postures));
+        samples.push_back(d.reference_postures);
     }
+    classifier.centroids = metrics::NearestCentroid(std::move(samples));
     return classifier;
-}
-
-// Leave-one-out accuracy on style `s`'s references: each reference classified against the
-// centroids with itself removed from its own style's.
-double leave_one_out_accuracy(const std::vector<StyleData>& data, size_t s,
-                              const PostureClassifier& classifier) {
-    const auto& own = data[s].reference_postures;
-    if (own.size() < 2) return 0.0;
-    int correct = 0;
-    for (const auto& posture : own) {
-        PostureClassifier held = classifier;
-        const double n = static_cast<double>(own.size());
-        for (size_t k = 0; k < posture.size(); ++k) {
-            held.centroids[s][k] = (classifier.centroids[s][k] * n - posture[k]) / (n - 1.0);
-        }
-        correct += held.classify(posture) == s;
-    }
-    return static_cast<double>(correct) / static_cast<double>(own.size());
 }
 
 }  // namespace
@@ -717,12 +641,14 @@ Result<EvaluationResult> evaluate(const EvaluationOptions& options,
         SB_ASSIGN_OR_RETURN(s.fmd_body_real, frechet(d.source_body, d.reference_body,
                                                      2 * (joints - 1), "body FMD real vs real"));
         s.foot_skating = d.source_skating;
-        std::tie(s.mean_speed, s.mean_accel) = mean_dynamics(d.reference_dynamics, joints);
+        const metrics::MeanDynamics dynamics = metrics::mean_dynamics(d.reference_dynamics, joints);
+        s.mean_speed = dynamics.speed;
+        s.mean_accel = dynamics.acceleration;
         result.styles.push_back(s);
     }
     const PostureClassifier classifier = make_classifier(data);
     for (size_t s = 0; s < data.size(); ++s) {
-        result.styles[s].posture_loo = leave_one_out_accuracy(data, s, classifier);
+        result.styles[s].posture_loo = classifier.centroids.leave_one_out_accuracy(s);
         const model::Manifest& m = data[s].model.manifest;
         result.styles[s].kind = std::string(model::model_kind_name(m.kind));
         if (m.adapter) {

@@ -1,4 +1,4 @@
-sb_add_test(test_metrics SOURCES frechet_test.cpp motion_metrics_test.cpp LIBS sb_metrics sb_motion TORCH_FREE
+set(_sb_metrics_tests frechet_test.cpp motion_metrics_test.cpp known_answer_test.cpp)
+sb_add_test(test_metrics SOURCES ${_sb_metrics_tests} LIBS sb_metrics sb_motion TORCH_FREE
             LABELS unit metrics)
-set_source_files_properties(frechet_test.cpp motion_metrics_test.cpp
-                            PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+set_source_files_properties(${_sb_metrics_tests} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
