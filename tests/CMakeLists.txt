@@ -44,7 +44,9 @@ function(sb_add_test name)
                    RUN_SERIAL ${T_RUN_SERIAL}
                    # A TEST_CASE name with ';' is split in two by CTest and each half "passes"
                    # with this message while nothing ran: make that a failure.
-                   FAIL_REGULAR_EXPRESSION "No test cases matched")
+                   FAIL_REGULAR_EXPRESSION "No test cases matched"
+                   # test::skip (test_skip.h): a test whose data is absent is "skipped".
+                   SKIP_REGULAR_EXPRESSION "SB_SKIPPED: ")
 endfunction()
 
 # Every folder under tests/ with a CMakeLists.txt is added (tests/ mirrors the source tree). A

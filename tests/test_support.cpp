@@ -4,12 +4,16 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <catch2/catch.hpp>
 #include <csignal>
 #include <cstdlib>
 #include <fstream>
+#include <iostream>
 #include <random>
 #include <sstream>
 #include <stdexcept>
+
+#include "tests/test_skip.h"
 
 namespace sb::test {
 
@@ -25,6 +29,11 @@ TempDir::TempDir(const std::string& prefix) {
         }
     }
     throw std::runtime_error("cannot create a temporary directory");
+}
+
+void skip(const std::string& why) {
+    std::cout << "SB_SKIPPED: " << why << std::endl;
+    WARN("skipped: " << why);
 }
 
 TempDir::~TempDir() {

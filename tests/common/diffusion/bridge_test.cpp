@@ -339,8 +339,9 @@ TEST_CASE("bridge: path guidance combines the conditioned and the null-condition
         }
     }
     CHECK_THROWS(CachedModelDenoiser(style.denoiser, two_cond, grid, -0.5));
+    // The default is a tuned setting (docs/transfer.md), not a rule: only its validity is.
     TransferOptions options;
-    CHECK(options.path_guidance == 0.4);
+    CHECK(options.validate().ok());
     options.path_guidance = 4.5;
     CHECK_FALSE(options.validate().ok());
     options.path_guidance = -0.1;

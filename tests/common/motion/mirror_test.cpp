@@ -13,6 +13,7 @@
 #include "common/motion/bvh.h"
 #include "common/motion/dataset.h"
 #include "tests/common/motion/procedural.h"
+#include "tests/test_skip.h"
 #include "tests/test_support.h"
 
 using namespace sb::motion;
@@ -213,7 +214,7 @@ TEST_CASE("mirror: every real take under SB_REAL_DATA mirrors untwisted",
           "[motion][mirror][real]") {
     const char* root = std::getenv("SB_REAL_DATA");
     if (root == nullptr || *root == '\0') {
-        WARN("SB_REAL_DATA is not set: the real-data check did not run");
+        sb::test::skip("SB_REAL_DATA is not set: the real-data check did not run");
         return;
     }
     std::vector<std::filesystem::path> files;
