@@ -174,7 +174,8 @@ Result<uint64_t> load_or_create_noise_seed(const std::filesystem::path& model_di
     std::random_device device;
     const uint64_t seed = (static_cast<uint64_t>(device()) << 32) ^ device();
     SB_RETURN_IF_ERROR(util::ensure_directory(model_dir));
-    SB_RETURN_IF_ERROR(util::write_file_atomic(path, std::to_string(seed) + "\n", 0600));
+    SB_RETURN_IF_ERROR(
+        util::write_file_atomic(path, std::to_string(seed) + "\n", util::FileAccess::kOwnerOnly));
     return seed;
 }
 

@@ -308,7 +308,7 @@ Result<bool> repair_torn_tail(const std::filesystem::path& path) {
         }
         std::filesystem::path side = path;
         side += ".torn-" + std::to_string(report.bad_seq);
-        Status saved = util::write_file_atomic(side, torn, 0644);
+        Status saved = util::write_file_atomic(side, torn);
         if (!saved.ok()) {
             ::close(fd);
             return saved;

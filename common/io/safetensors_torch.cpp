@@ -106,9 +106,9 @@ Result<TensorMap> deserialize_tensors(std::string_view file_bytes,
 }
 
 Status save_tensors(const std::filesystem::path& path, const TensorMap& tensors,
-                    const std::map<std::string, std::string>& metadata) {
+                    const std::map<std::string, std::string>& metadata, util::FileAccess access) {
     SB_ASSIGN_OR_RETURN(std::string bytes, serialize_tensors(tensors, metadata));
-    return util::write_file_atomic(path, bytes);
+    return util::write_file_atomic(path, bytes, access);
 }
 
 Result<TensorMap> load_tensors(const std::filesystem::path& path, const SafetensorsLimits& limits) {

@@ -8,6 +8,7 @@
 #include <string_view>
 
 #include "common/io/safetensors.h"
+#include "common/util/fs.h"
 #include "common/util/status.h"
 
 // LibTorch side of the safetensors format: tensors <-> bytes. The parsing and every check of
@@ -29,9 +30,11 @@ Result<TensorMap> deserialize_tensors(std::string_view file_bytes,
 // The torch dtype of a safetensors dtype.
 at::ScalarType to_scalar_type(DType dtype);
 
-// Writes `tensors` to `path` atomically (temporary file, fsync, rename).
+// Writes `tensors` to `path` atomically (temporary file, fsync, rename), readable as `access`
+// says (a model's weights as the umask allows, a training checkpoint by its owner alone).
 Status save_tensors(const std::filesystem::path& path, const TensorMap& tensors,
-                    const std::map<std::string, std::string>& metadata = {});
+                    const std::map<std::string, std::string>& metadata = {},
+                    util::FileAccess access = util::FileAccess::kUmask);
 // Reads and validates a file of at most limits.max_header_bytes + limits.max_data_bytes + 8.
 Result<TensorMap> load_tensors(const std::filesystem::path& path,
                                const SafetensorsLimits& limits = {});

@@ -1358,10 +1358,10 @@ Result<std::string> format_bvh(const Motion& motion) {
     return out;
 }
 
-Status write_bvh(const std::filesystem::path& path, const Motion& motion) {
+Status write_bvh(const std::filesystem::path& path, const Motion& motion, util::FileAccess access) {
     auto text = format_bvh(motion);
     if (!text.ok()) return text.status().with_prefix(path.string());
-    return util::write_file_atomic(path, *text);
+    return util::write_file_atomic(path, *text, access);
 }
 
 }  // namespace sb::motion

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "common/motion/motion.h"
+#include "common/util/fs.h"
 #include "common/util/status.h"
 
 // BVH (Biovision Hierarchy) in and out, for the files real motion-capture exports produce.
@@ -84,8 +85,10 @@ Result<Motion> parse_bvh(std::string_view text, std::string_view name_for_errors
 // roots are written back above the root. A joint whose channels cannot hold its motion (a root
 // without position channels that moves, a joint with fewer than three rotation channels that
 // turns about a missing axis) gets the missing channels added. Values have 6 decimals (1e-6 degree,
-// 1e-6 file units). Atomic: a crash leaves the old file or the new one.
-Status write_bvh(const std::filesystem::path& path, const Motion& motion);
+// 1e-6 file units). Atomic: a crash leaves the old file or the new one. A motion is someone's:
+// the file is the owner's alone unless `access` says otherwise (synthetic data).
+Status write_bvh(const std::filesystem::path& path, const Motion& motion,
+                 util::FileAccess access = util::FileAccess::kOwnerOnly);
 // The BVH text write_bvh writes.
 Result<std::string> format_bvh(const Motion& motion);
 

@@ -188,9 +188,9 @@ Status write_identity(const std::filesystem::path& dir, std::string_view stem,
         }
     }
     SB_RETURN_IF_ERROR(util::ensure_directory(dir));
-    SB_RETURN_IF_ERROR(util::write_file_atomic(key_path, secret_identity_to_json(identity), 0600));
-    return util::write_file_atomic(pub_path, public_identity_to_json(identity.public_identity),
-                                   0644);
+    SB_RETURN_IF_ERROR(util::write_file_atomic(key_path, secret_identity_to_json(identity),
+                                               util::FileAccess::kOwnerOnly));
+    return util::write_file_atomic(pub_path, public_identity_to_json(identity.public_identity));
 }
 
 Result<PublicIdentity> read_public_identity(const std::filesystem::path& path) {

@@ -37,16 +37,24 @@ std::filesystem::path temporary_sibling(const std::filesystem::path& path) {
     return tmp;
 }
 
-Status write_file_atomic(const std::filesystem::path& path, std::string_view bytes, unsigned mode) {
+Status write_file_atomic(const std::filesystem::path& path, std::string_view bytes,
+                         FileAccess access) {
     std::filesystem::path tmp = temporary_sibling(path);
-    int fd =
-        ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, static_cast<mode_t>(mode));
+    const bool owner_only = access == FileAccess::kOwnerOnly;
+    // The kernel applies the umask to the mode given here; nothing widens it afterwards.
+    int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC,
+                    static_cast<mode_t>(owner_only ? 0600 : 0666));
     if (fd < 0) {
         return Status::io_error(tmp.string() + ": cannot create: " + errno_text() +
                                 " (is the directory writable?)");
     }
-    // The umask may have narrowed the mode; secrets must be exactly `mode`, others at most.
-    ::fchmod(fd, static_cast<mode_t>(mode));
+    // An owner-only file is exactly 0600, even under a umask that takes the owner's bits.
+    if (owner_only && ::fchmod(fd, 0600) != 0) {
+        std::string why = errno_text();
+        ::close(fd);
+        ::unlink(tmp.c_str());
+        return Status::io_error(path.string() + ": cannot set mode 0600: " + why);
+    }
     size_t written = 0;
     while (written < bytes.size()) {
         ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);

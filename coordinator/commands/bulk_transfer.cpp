@@ -256,7 +256,8 @@ Status transfer_row(const PlannedRow& plan, const BulkTransferConfig& config, Mo
     // The single transfer's writer (motion::write_bvh) is format_bvh + write_file_atomic.
     auto text = motion::format_bvh(output);
     if (!text.ok()) return text.status().with_prefix(output_path.string());
-    SB_RETURN_IF_ERROR(util::write_file_atomic(output_path, *text));
+    // Restyled motions, and markers naming their inputs: the owner's alone, on shared storage too.
+    SB_RETURN_IF_ERROR(util::write_file_atomic(output_path, *text, util::FileAccess::kOwnerOnly));
 
     json::Object marker;
     marker["format"] = kMarkerFormat;
@@ -266,7 +267,8 @@ Status transfer_row(const PlannedRow& plan, const BulkTransferConfig& config, Mo
     marker["input"] = plan.row->input_text;
     marker["job"] = plan.job;
     // The marker comes after the output: a kill between the two costs one transfer again.
-    return util::write_file_atomic(marker_path(output_path), json::dump_pretty(marker) + "\n");
+    return util::write_file_atomic(marker_path(output_path), json::dump_pretty(marker) + "\n",
+                                   util::FileAccess::kOwnerOnly);
 }
 
 std::string shard_text(const Shard& shard) {

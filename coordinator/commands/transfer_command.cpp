@@ -231,7 +231,8 @@ Result<TransferReport> run_remote_transfer(const TransferCommandOptions& config)
     // Never write what is not a motion, whoever sent it.
     SB_ASSIGN_OR_RETURN(motion::Motion output,
                         motion::parse_bvh(result.bvh, "the coordinator's reply"));
-    SB_RETURN_IF_ERROR(util::write_file_atomic(config.out_path, result.bvh));
+    SB_RETURN_IF_ERROR(
+        util::write_file_atomic(config.out_path, result.bvh, util::FileAccess::kOwnerOnly));
     if (!config.receipt_path.empty()) {
         SB_RETURN_IF_ERROR(util::write_file_atomic(
             config.receipt_path, json::dump_pretty(net::transfer_receipt_to_json(result.receipt))));

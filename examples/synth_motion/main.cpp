@@ -41,7 +41,7 @@ sb::Status generate(const Config& config) {
         SB_ASSIGN_OR_RETURN(sb::synth::Walk walk, sb::synth::generate_walk(options));
         std::filesystem::path path = std::filesystem::path(config.out) /
                                      sb::synth::clip_file_name(config.style, options.clip_index);
-        sb::Status written = sb::motion::write_bvh(path, walk.motion);
+        sb::Status written = sb::motion::write_bvh(path, walk.motion, sb::util::FileAccess::kUmask);
         if (!written.ok()) return written.with_prefix(path.string());
         total_frames += walk.motion.frames();
         spdlog::debug("wrote {} ({} frames)", path.string(), walk.motion.frames());

@@ -85,8 +85,9 @@ TEST_CASE("audit: a model trained to memorize two files fails, a DP-SGD model pa
     // model, and 12 against 12 files leave the AUC's sampling spread wide enough that some of
     // them fail. Written beforehand, the seed makes this DP model, and the test, repeatable.
     REQUIRE(sb::util::ensure_directory(dir / "dp").ok());
-    REQUIRE(
-        sb::util::write_file_atomic(dir / "dp" / sb::site::kNoiseSeedFileName, "1\n", 0600).ok());
+    REQUIRE(sb::util::write_file_atomic(dir / "dp" / sb::site::kNoiseSeedFileName, "1\n",
+                                        sb::util::FileAccess::kOwnerOnly)
+                .ok());
     train(dir, "even", "dp",
           {"--steps", "200", "--batch", "4", "--dp-unit", "file", "--dp-epsilon", "1", "--dp-delta",
            "1e-3", "--dp-stats-noise", "20"});
