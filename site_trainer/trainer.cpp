@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -34,6 +35,26 @@ std::vector<int64_t> epoch_permutation(uint64_t seed, int64_t epoch, int64_t cli
         std::swap(order[i - 1], order[static_cast<size_t>(rng() % i)]);
     }
     return order;
+}
+
+// The seed of the DP noise of step `step`: the first 8 bytes of SHA-256 over a label, the secret
+// seed and the step. The noise generator is seeded afresh with it before each step's draws, so a
+// checkpoint needs only the step count to continue the noise bit for bit, and holds nothing of
+// the secret: a CPU generator's saved state starts with its seed (and the rest replays every
+// later draw), so saving it put the secret seed into every checkpoint.
+uint64_t dp_noise_seed(uint64_t secret, int64_t step) {
+    util::Sha256 sha;
+    sha.update(std::string_view("stylebridge dp-noise v1"));
+    std::array<uint8_t, 16> bytes{};
+    for (size_t i = 0; i < 8; ++i) {
+        bytes[i] = static_cast<uint8_t>(secret >> (8 * i));
+        bytes[8 + i] = static_cast<uint8_t>(static_cast<uint64_t>(step) >> (8 * i));
+    }
+    sha.update(bytes);
+    const std::array<uint8_t, 32> digest = sha.finish();
+    uint64_t seed = 0;
+    for (size_t i = 0; i < 8; ++i) seed |= static_cast<uint64_t>(digest[i]) << (8 * i);
+    return seed;
 }
 
 std::string fingerprint_of(const at::Tensor& features, const at::Tensor& condition) {
@@ -274,11 +295,9 @@ Trainer::Trainer(const model::DenoiserConfig& config, const TrainerOptions& opti
             1.0, static_cast<double>(options.batch) / static_cast<double>(unit_clips_.size()));
         for (const privacy::AccountedPhase& phase : options.dp.prior)
             accountant_.step(phase.sample_rate, phase.noise_multiplier, phase.steps);
-        if (options.dp.noise_seed) {
-            // Not the statistics' stream (dp_statistics.cpp uses the seed itself).
-            noise_generator_ =
-                at::make_generator<at::CPUGeneratorImpl>(*options.dp.noise_seed ^ 0x5DEECE66Dull);
-        }
+        // Seeded at each step (dp_noise_seed), never from the statistics' stream
+        // (dp_statistics.cpp uses the seed itself).
+        if (options.dp.noise_seed) noise_generator_ = at::make_generator<at::CPUGeneratorImpl>();
     }
 }
 
@@ -444,6 +463,10 @@ StepLoss Trainer::dp_step() {
         result = {unit_loss.mean().item<double>(), x0_rows.mean().item<double>(),
                   velocity_rows.mean().item<double>()};
     }
+    if (noise_generator_) {
+        std::lock_guard<std::mutex> lock(noise_generator_->mutex());
+        noise_generator_->set_current_seed(dp_noise_seed(*dp.noise_seed, steps_done_));
+    }
     {
         torch::NoGradGuard no_grad;
         const double expected_batch = sample_rate_ * static_cast<double>(unit_clips_.size());
@@ -509,10 +532,7 @@ bundle::TensorMap Trainer::checkpoint_tensors() const {
     at::Generator generator = at::detail::getDefaultCPUGenerator();
     std::lock_guard<std::mutex> lock(generator.mutex());
     tensors.emplace("rng.state", generator.get_state());
-    if (noise_generator_) {
-        std::lock_guard<std::mutex> noise_lock(noise_generator_->mutex());
-        tensors.emplace("rng.dp_noise", noise_generator_->get_state());
-    }
+    // Not the DP noise generator's: it is re-seeded from the secret seed and the step count.
     return tensors;
 }
 
@@ -602,13 +622,10 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
     }
 
     // Every tensor must be one of these: model and EMA weights of each parameter, Adam moments
-    // of each parameter the optimizer has stepped, the generator state.
-    auto noise_rng = tensors.find("rng.dp_noise");
-    if (noise_generator_ &&
-        (noise_rng == tensors.end() || noise_rng->second.scalar_type() != at::kByte)) {
-        return Status::corrupt("checkpoint: missing DP noise generator state 'rng.dp_noise'");
-    }
-    size_t recognised = noise_generator_ ? 2 : 1;
+    // of each parameter the optimizer has stepped, the generator state; and, in a checkpoint of
+    // an older build, the DP noise generator's state, ignored (its noise now comes from the step's
+    // seed; the next checkpoint written no longer holds it).
+    size_t recognised = 1 + (noise_generator_ ? tensors.count("rng.dp_noise") : 0);
     for (const auto& [name, p] : parameters_) {
         recognised += 2 + 2 * tensors.count("adam." + name + ".exp_avg");
     }
@@ -643,10 +660,6 @@ Status Trainer::restore(const bundle::TensorMap& tensors, const json::Value& sta
         std::lock_guard<std::mutex> lock(generator.mutex());
         generator.set_state(rng->second);
     }
-    if (noise_generator_) {
-        std::lock_guard<std::mutex> lock(noise_generator_->mutex());
-        noise_generator_->set_state(noise_rng->second);
-    }
     steps_done_ = steps_done;
     epoch_ = epoch;
     position_ = position;
@@ -677,7 +690,8 @@ Result<std::filesystem::path> checkpoint_for_run(const std::filesystem::path& ou
 Status write_checkpoint_file(const std::filesystem::path& path, const bundle::TensorMap& tensors,
                              const json::Value& state) {
     std::map<std::string, std::string> metadata = {{"state", json::dump(state)}};
-    return bundle::save_tensors(path, tensors, metadata);
+    // Weights, optimizer moments and generator state of a run on private data: the owner's.
+    return bundle::save_tensors(path, tensors, metadata, util::FileAccess::kOwnerOnly);
 }
 
 Result<CheckpointFile> read_checkpoint_file(const std::filesystem::path& path) {

@@ -182,7 +182,7 @@ private:
     double sample_rate_ = 0;                        // DP: q
     privacy::RdpAccountant accountant_;             // DP: the steps taken, composed
     std::optional<BodyPositions> positions_;        // with options_.position_weight > 0
-    mutable std::optional<at::Generator> noise_generator_;  // DP: of dp.noise_seed (locked to read)
+    std::optional<at::Generator> noise_generator_;  // DP: seeded at each step from dp.noise_seed
 };
 
 // The standardization of a DP run: released under DP (dp_statistics.h) on the run's units.
@@ -239,7 +239,8 @@ inline constexpr const char* kCheckpointFileName = "checkpoint.safetensors";
 // `out`'s checkpoint path under the rule every training command keeps: --resume needs a
 // checkpoint there, and a new run needs `out` to hold neither a checkpoint nor a model.
 Result<std::filesystem::path> checkpoint_for_run(const std::filesystem::path& out, bool resume);
-// A checkpoint file's tensors and its JSON state (the "state" metadata), bounded on read.
+// A checkpoint file's tensors and its JSON state (the "state" metadata), bounded on read; the
+// file is written 0600 (the owner's: weights and optimizer state of a run on private data).
 struct CheckpointFile {
     bundle::TensorMap tensors;
     json::Value state;

@@ -220,7 +220,7 @@ TEST_CASE("dp statistics: their cost is in the accountant, so epsilon with them 
     CHECK(resumed.checkpoint_state() == straight.checkpoint_state());
     const auto a = resumed.checkpoint_tensors(), b = straight.checkpoint_tensors();
     REQUIRE(a.size() == b.size());
-    CHECK(a.count("rng.dp_noise") == 1);
+    CHECK(a.count("rng.dp_noise") == 0);
     for (const auto& [name, tensor] : a) {
         INFO(name);
         CHECK(torch::equal(tensor, b.at(name)));
@@ -331,4 +331,65 @@ TEST_CASE("dp statistics: train releases them under DP, and a non-DP train is un
         train("dp-again", {"--dp-noise", "1.1", "--dp-unit", "clip", "--dp-stats-noise", "3"});
     CHECK_FALSE(dp_again.manifest.standardization == dp.manifest.standardization);
     CHECK(bytes("dp/weights.safetensors") != bytes("dp-again/weights.safetensors"));
+}
+
+TEST_CASE("dp: a checkpoint and the seed file are the owner's, the checkpoint holds no seed",
+          "[site][dp][files]") {
+    TempDir dir;
+    synthesize(dir, "tired", 2);
+    auto set = sb::site::load_training_set(dir / "data", 60, 8);
+    REQUIRE(set.ok());
+    auto config =
+        sb::model::preset_config("tiny", set->layout.feature_dim(), set->layout.condition_dim());
+    REQUIRE(config.ok());
+    const mode_t old_mask = ::umask(022);
+    const auto seed = sb::site::load_or_create_noise_seed(dir.path());
+    REQUIRE(seed.ok());
+    sb::site::TrainerOptions options;
+    options.batch = 4;
+    options.seed = 11;
+    options.dp.enabled = true;
+    options.dp.noise_multiplier = 1.1;
+    options.dp.unit_is_file = false;
+    options.dp.noise_seed = *seed;
+
+    sb::site::Trainer straight(*config, options, set->features, set->condition, set->clip_files);
+    for (int i = 0; i < 4; ++i) straight.step();
+    {
+        sb::site::Trainer first(*config, options, set->features, set->condition, set->clip_files);
+        for (int i = 0; i < 2; ++i) first.step();
+        REQUIRE(sb::site::write_checkpoint(dir / "checkpoint.safetensors", first).ok());
+    }
+    ::umask(old_mask);
+    // Neither file is readable by anyone but its owner under umask 022.
+    for (const char* name : {"checkpoint.safetensors", sb::site::kNoiseSeedFileName}) {
+        INFO(name);
+        struct stat st {};
+        REQUIRE(::stat((dir / name).c_str(), &st) == 0);
+        CHECK((st.st_mode & 0777) == 0600);
+    }
+    // The secret is in no byte order, neither as is nor as the old generator state held it (the
+    // seed xor 0x5DEECE66D, first in a CPU generator's state).
+    auto bytes = sb::util::read_file(dir / "checkpoint.safetensors", 1u << 30);
+    REQUIRE(bytes.ok());
+    for (const uint64_t value : {*seed, *seed ^ uint64_t{0x5DEECE66D}}) {
+        std::string little(8, '\0'), big(8, '\0');
+        for (size_t i = 0; i < 8; ++i) {
+            little[i] = static_cast<char>(value >> (8 * i));
+            big[7 - i] = little[i];
+        }
+        CHECK(bytes->find(little) == std::string::npos);
+        CHECK(bytes->find(big) == std::string::npos);
+    }
+    // And a resume still continues bit for bit: the noise comes back from the seed file.
+    sb::site::Trainer resumed(*config, options, set->features, set->condition, set->clip_files);
+    REQUIRE(sb::site::read_checkpoint(dir / "checkpoint.safetensors", resumed).ok());
+    for (int i = 0; i < 2; ++i) resumed.step();
+    CHECK(resumed.checkpoint_state() == straight.checkpoint_state());
+    const auto a = resumed.checkpoint_tensors(), b = straight.checkpoint_tensors();
+    REQUIRE(a.size() == b.size());
+    for (const auto& [name, tensor] : a) {
+        INFO(name);
+        CHECK(torch::equal(tensor, b.at(name)));
+    }
 }
