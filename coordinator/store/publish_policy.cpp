@@ -38,6 +38,10 @@ double recomputed_epsilon(const model::PrivacyRecord& record) {
     return privacy::epsilon_for(phases, record.delta);
 }
 
+double effective_epsilon(const model::PrivacyRecord& record) {
+    return std::max(record.epsilon, recomputed_epsilon(record));
+}
+
 Status check_publish_policy(const PublishPolicy& policy, const model::Manifest& manifest) {
     if (manifest.kind == model::ModelKind::kBase) {
         const bool strict = policy.require_audit || policy.require_dp || policy.max_epsilon > 0;
@@ -61,8 +65,9 @@ Status check_publish_policy(const PublishPolicy& policy, const model::Manifest& 
             "and `site_trainer publish --audit FILE`)");
     }
     const bool limited = policy.max_epsilon > 0;
+    const bool asks_dp = policy.require_dp || limited;
     if (!manifest.privacy) {
-        if (policy.require_dp || limited) {
+        if (asks_dp) {
             return Status::permission_denied(
                 "the bundle has no differential-privacy record and this coordinator requires "
                 "DP" +
@@ -71,9 +76,28 @@ Status check_publish_policy(const PublishPolicy& policy, const model::Manifest& 
         }
         return {};
     }
-    if (!limited) return {};
+    if (!asks_dp) return {};
     const model::PrivacyRecord& record = *manifest.privacy;
-    const double epsilon = std::max(record.epsilon, recomputed_epsilon(record));
+    if (!record.statistics) {
+        return Status::permission_denied(
+            "the bundle's standardization statistics are not covered by its differential-privacy "
+            "record (no 'statistics' member: they were computed exactly, so its epsilon " +
+            number(record.epsilon) +
+            " is of the weights alone) and this coordinator requires DP (train again with "
+            "`site_trainer train --dp-epsilon E`, which releases them under DP)");
+    }
+    const double recomputed = recomputed_epsilon(record);
+    if (record.epsilon < recomputed * (1 - kEpsilonTolerance)) {
+        return Status::permission_denied(
+            "the bundle's privacy record understates its epsilon: it says " +
+            number(record.epsilon) + " per " + record.unit +
+            ", its own parameters (steps, "
+            "sampling rate, noise, statistics' releases) give " +
+            number(recomputed) + " (delta " + number(record.delta) +
+            "), and this coordinator requires DP (publish the record train wrote)");
+    }
+    if (!limited) return {};
+    const double epsilon = std::max(record.epsilon, recomputed);
     if (epsilon > policy.max_epsilon) {
         return Status::permission_denied(
             "the bundle's epsilon " + number(epsilon) + " per " + record.unit + " (delta " +
@@ -94,7 +118,8 @@ std::string describe_audit(const model::Manifest& manifest) {
 std::string describe_privacy(const model::Manifest& manifest) {
     if (!manifest.privacy) return "none";
     const model::PrivacyRecord& r = *manifest.privacy;
-    return number(r.epsilon) + " per " + r.unit + " (delta " + number(r.delta) + ")";
+    return number(effective_epsilon(r)) + " per " + r.unit + " (delta " + number(r.delta) + ")" +
+           (r.statistics ? "" : ", statistics not covered");
 }
 
 }  // namespace sb::coord

@@ -31,8 +31,10 @@ test::SignedBundle make_bundle(const test::TempDir& dir, const test::Peer& peer,
                                     [&](model::Manifest& m) { m.privacy = privacy; });
 }
 
-// A record whose epsilon is what its parameters give (or `claimed`, to understate it).
-model::PrivacyRecord record(double sigma, int64_t steps, std::optional<double> claimed = {}) {
+// A record whose epsilon is what its parameters give (or `claimed`, to understate it), with the
+// statistics' two releases at sigma 4 as train writes them (or without: statistics not covered).
+model::PrivacyRecord record(double sigma, int64_t steps, std::optional<double> claimed = {},
+                            bool statistics = true) {
     model::PrivacyRecord r;
     r.unit = "file";
     r.sample_rate = 0.05;
@@ -40,7 +42,16 @@ model::PrivacyRecord record(double sigma, int64_t steps, std::optional<double> c
     r.clip_norm = 1.0;
     r.steps = steps;
     r.delta = 1e-5;
-    r.epsilon = claimed ? *claimed : privacy::epsilon_for(r.sample_rate, sigma, steps, r.delta);
+    std::vector<privacy::AccountedPhase> phases = {{r.sample_rate, sigma, steps}};
+    if (statistics) {
+        model::StatisticsPrivacyRecord released;
+        released.noise_multiplier = 4;
+        released.mean_clip = 2;
+        released.spread_clip = 0.5;
+        r.statistics = released;
+        phases.push_back({1.0, 4.0, 2});
+    }
+    r.epsilon = claimed ? *claimed : privacy::epsilon_for(phases, r.delta);
     return r;
 }
 
@@ -92,11 +103,11 @@ TEST_CASE("publish policy: bundles above max_epsilon or without DP are refused a
     require_refused(server,
                     test::publish_bundle(server, site, make_bundle(dir, site, "stomp", 2, above)),
                     "exceeds this coordinator's max_epsilon 5", 0);
-    // A record that understates its epsilon is judged by what its parameters give.
+    // A record that understates its epsilon is refused for it.
     require_refused(server,
                     test::publish_bundle(
                         server, site, make_bundle(dir, site, "stomp", 3, record(0.8, 2000, 1.0))),
-                    "exceeds this coordinator's max_epsilon 5", 0);
+                    "understates its epsilon", 0);
 
     auto accepted = test::publish_bundle(server, site, make_bundle(dir, site, "stomp", 4, within));
     INFO((accepted.ok() ? "" : accepted.status().message()));
@@ -223,7 +234,7 @@ TEST_CASE("publish policy: require_audit refuses a bundle without a passing audi
 
 TEST_CASE("publish policy: the statistics' releases count in the recomputed epsilon",
           "[coordinator][privacy]") {
-    model::PrivacyRecord r = record(/*sigma=*/1.5, /*steps=*/200);
+    model::PrivacyRecord r = record(/*sigma=*/1.5, /*steps=*/200, std::nullopt, false);
     const double steps_only = coord::recomputed_epsilon(r);
     model::StatisticsPrivacyRecord statistics;
     statistics.noise_multiplier = 4;
@@ -235,14 +246,82 @@ TEST_CASE("publish policy: the statistics' releases count in the recomputed epsi
     CHECK(with_statistics ==
           Approx(privacy::epsilon_for({{0.05, 1.5, 200}, {1.0, 4.0, 2}}, r.delta)));
 
-    // A record that claims the steps' epsilon alone is judged by both.
+    // A record that claims the steps' epsilon alone understates it: refused whatever the limit.
     r.epsilon = steps_only;
     coord::PublishPolicy policy;
-    policy.max_epsilon = (steps_only + with_statistics) / 2;
+    policy.max_epsilon = with_statistics * 1.01;
     model::Manifest m;
     m.privacy = r;
     const Status refused = coord::check_publish_policy(policy, m);
     CHECK(refused.code() == StatusCode::kPermissionDenied);
-    policy.max_epsilon = with_statistics * 1.01;
+    CHECK_THAT(refused.message(), Catch::Contains("understates its epsilon"));
+    m.privacy->epsilon = with_statistics;
     CHECK(coord::check_publish_policy(policy, m).ok());
+    policy.max_epsilon = (steps_only + with_statistics) / 2;
+    CHECK_THAT(coord::check_publish_policy(policy, m).message(),
+               Catch::Contains("exceeds this coordinator's max_epsilon"));
+}
+
+TEST_CASE(
+    "publish policy: require_dp alone refuses an understated epsilon and uncovered "
+    "statistics",
+    "[coordinator][privacy]") {
+    test::TempDir dir;
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-c", coord::Role::kSite);
+    coord::PublishPolicy policy;
+    policy.require_dp = true;
+    server.start(coord::make_bundle_validator(policy));
+
+    const model::PrivacyRecord honest = record(/*sigma=*/0.8, /*steps=*/2000);
+    REQUIRE(honest.epsilon > 5);
+    require_refused(
+        server,
+        test::publish_bundle(server, site,
+                             make_bundle(dir, site, "lilt", 1, record(0.8, 2000, /*claimed=*/1.0))),
+        "the bundle's privacy record understates its epsilon: it says 1 per file", 0);
+    require_refused(
+        server,
+        test::publish_bundle(server, site,
+                             make_bundle(dir, site, "lilt", 2,
+                                         record(0.8, 2000, std::nullopt, /*statistics=*/false))),
+        "standardization statistics are not covered by its differential-privacy record", 0);
+    // Within the tolerance of another accountant's rounding, and above: accepted.
+    auto rounded = honest;
+    rounded.epsilon = honest.epsilon * (1 - coord::kEpsilonTolerance / 2);
+    REQUIRE(test::publish_bundle(server, site, make_bundle(dir, site, "lilt", 3, rounded)).ok());
+    CHECK(model_count(server) == 1);
+}
+
+TEST_CASE(
+    "publish policy: without a DP requirement a record is accepted and listed with the "
+    "larger epsilon",
+    "[coordinator][privacy]") {
+    test::TempDir dir;
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-d", coord::Role::kSite);
+    server.start(coord::make_bundle_validator(coord::PublishPolicy{}));
+    const model::PrivacyRecord honest = record(/*sigma=*/0.8, /*steps=*/2000);
+    REQUIRE(
+        test::publish_bundle(server, site, make_bundle(dir, site, "hop", 1, record(0.8, 2000, 1.0)))
+            .ok());
+    REQUIRE(
+        test::publish_bundle(
+            server, site, make_bundle(dir, site, "hop", 2, record(0.8, 2000, std::nullopt, false)))
+            .ok());
+    json::Value report = coord::audit_report(records(server));
+    const json::Array& list = report.as_object()
+                                  .at("sites")
+                                  .as_object()
+                                  .at("clinic-d")
+                                  .as_object()
+                                  .at("accepted")
+                                  .as_array();
+    REQUIRE(list.size() == 2);
+    // The understated record is listed with what its parameters give, not its claim.
+    char expected[32];
+    std::snprintf(expected, sizeof(expected), "%.4g per file", honest.epsilon);
+    CHECK_THAT(list[0].as_object().at("dp_epsilon").as_string(), Catch::StartsWith(expected));
+    CHECK_THAT(list[1].as_object().at("dp_epsilon").as_string(),
+               Catch::EndsWith("statistics not covered"));
 }
