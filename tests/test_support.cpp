@@ -60,6 +60,18 @@ std::filesystem::path executable(const std::string& name) {
 
 std::filesystem::path data_dir() { return SB_TEST_DATA_DIR; }
 
+std::string bvh_memory_bomb(int joints, int64_t frames, int64_t declared) {
+    std::string text = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n";
+    for (int j = 1; j < joints; ++j) {
+        text += "JOINT j" + std::to_string(j) + "\n{\nOFFSET 0 0 0\nCHANNELS 0\n}\n";
+    }
+    text += "}\nMOTION\nFrames: " + std::to_string(declared >= 0 ? declared : frames) +
+            "\nFrame Time: 0.0005\n";
+    text.reserve(text.size() + 2 * static_cast<size_t>(frames));
+    for (int64_t t = 0; t < frames; ++t) text += "0\n";
+    return text;
+}
+
 namespace {
 std::string slurp(const std::filesystem::path& p) {
     std::ifstream in(p, std::ios::binary);

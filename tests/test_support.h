@@ -2,6 +2,7 @@
 
 #include <sys/types.h>
 
+#include <cstdint>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -29,6 +30,12 @@ private:
 std::filesystem::path executable(const std::string& name);
 // Directory of checked-in test data (tests/data).
 std::filesystem::path data_dir();
+
+// The BVH memory bomb of issue 26 (1.4 MB at the defaults): a ROOT with one channel above
+// `joints` - 1 joints with CHANNELS 0, 'Frames: <frames>' (`declared`, when >= 0, replaces the
+// count it declares), 'Frame Time: 0.0005', then `frames` lines of "0". Parsed without bounds it
+// needs 32 bytes per joint and frame line (80 GB at the defaults).
+std::string bvh_memory_bomb(int joints = 4096, int64_t frames = 600000, int64_t declared = -1);
 
 struct ProcessResult {
     int exit_code = -1;  // exit status, or 128 + signal number

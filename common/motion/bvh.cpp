@@ -106,11 +106,21 @@ double fps_of_frame_time(double frame_time) {
 
 class LineSource {
 public:
-    explicit LineSource(size_t max_line_bytes) : max_line_bytes_(max_line_bytes) {}
+    LineSource(size_t max_line_bytes, const std::function<Status()>& interrupted)
+        : max_line_bytes_(max_line_bytes), interrupted_(interrupted) {}
     virtual ~LineSource() = default;
     // The next line without its line end; false at the end of the input or on an error (then
-    // error() is set).
+    // error() is set), an interruption included (BvhReadOptions::interrupted, every
+    // bvh_limits::kInterruptLines lines).
     bool next(std::string_view& line) {
+        if (interrupted_ && line_number_ % bvh_limits::kInterruptLines == 0 && line_number_ > 0) {
+            Status stop = interrupted_();
+            if (!stop.ok()) {
+                error_ = Status(stop.code(), "stopped after " + std::to_string(line_number_) +
+                                                 " lines: " + stop.message());
+                return false;
+            }
+        }
         if (!read_line(line)) return false;
         ++line_number_;
         if (line_number_ == 1 && line.substr(0, 3) == "\xEF\xBB\xBF") line.remove_prefix(3);
@@ -135,14 +145,15 @@ public:
 
 protected:
     size_t max_line_bytes_;
+    const std::function<Status()>& interrupted_;
     Status error_;
     int64_t line_number_ = 0;
 };
 
 class TextLines : public LineSource {
 public:
-    TextLines(std::string_view text, size_t max_line_bytes)
-        : LineSource(max_line_bytes), text_(text) {}
+    TextLines(std::string_view text, const BvhReadOptions& options)
+        : LineSource(options.max_line_bytes, options.interrupted), text_(text) {}
 
 protected:
     bool read_line(std::string_view& line) override {
@@ -165,8 +176,10 @@ private:
 
 class FileLines : public LineSource {
 public:
-    FileLines(std::FILE* file, size_t max_line_bytes)
-        : LineSource(max_line_bytes), file_(file), buffer_(size_t{1} << 20) {}
+    FileLines(std::FILE* file, const BvhReadOptions& options)
+        : LineSource(options.max_line_bytes, options.interrupted),
+          file_(file),
+          buffer_(size_t{1} << 20) {}
 
 protected:
     bool read_line(std::string_view& line) override {
@@ -249,11 +262,13 @@ private:
         return error_at(lines_.line_number(), cause);
     }
     Status source_error() const {
-        if (lines_.error().code() == StatusCode::kIoError) {
-            return Status::io_error(name_ + ": " + lines_.error().message());
+        const Status& error = lines_.error();
+        if (error.code() != StatusCode::kInvalidArgument) {
+            // An I/O error, or an interruption: its code is the caller's (kCancelled, kTimeout).
+            return Status(error.code(), name_ + ": " + error.message());
         }
-        if (lines_.error_line() > 0) return error_at(lines_.error_line(), lines_.error().message());
-        return Status::invalid_argument(name_ + ": " + lines_.error().message());
+        if (lines_.error_line() > 0) return error_at(lines_.error_line(), error.message());
+        return Status::invalid_argument(name_ + ": " + error.message());
     }
     Status end_of_file(const std::string& what) const {
         if (!lines_.error().ok()) return source_error();
@@ -272,6 +287,9 @@ private:
     Status parse_motion();
     Status parse_motion_header();                    // channel counts, 'Frames:' and 'Frame Time:'
     Status check_frame_count(int64_t frames) const;  // refuses fewer frames than declared
+    // Refuses the frame line `frames` (1-based) when it passes max_frame_lines or, with the
+    // hierarchy's joints, max_joint_frames.
+    Status check_frame_line(int64_t frames) const;
     Status parse_frame(std::string_view line);
     Result<Motion> build();
 
@@ -400,7 +418,9 @@ Status Parser::parse_joint_header(bool is_root, int64_t line) {
                                            : "JOINT before ROOT");
     }
     if (static_cast<int>(joints_.size()) >= options_.max_joints) {
-        return error_at(line, "more than " + std::to_string(options_.max_joints) + " joints");
+        return error_at(line, "more than " + std::to_string(options_.max_joints) +
+                                  " joints, the reader's limit max_joints (real rigs have 20 to "
+                                  "150; remove the joints that carry no motion)");
     }
     // The name is the rest of the line up to '{' (names may contain spaces).
     std::string name;
@@ -635,6 +655,20 @@ Status Parser::parse_motion_header() {
                           "' is not a whole number");
     }
     if (frames_declared_ == 0) return error_here("'Frames: 0': the file holds no motion");
+    if (frames_declared_ > options_.max_frame_lines) {
+        return error_here("'Frames: " + std::to_string(frames_declared_) + "' is more than " +
+                          std::to_string(options_.max_frame_lines) +
+                          " frames, the reader's limit max_frame_lines (split the take into "
+                          "shorter files)");
+    }
+    const int64_t joints = static_cast<int64_t>(joints_.size());
+    if (frames_declared_ > options_.max_joint_frames / joints) {
+        return error_here(std::to_string(joints) +
+                          " joints x 'Frames: " + std::to_string(frames_declared_) +
+                          "' is more than " + std::to_string(options_.max_joint_frames) +
+                          " joint-frames, the reader's limit max_joint_frames (split the take "
+                          "into shorter files, or remove joints that carry no motion)");
+    }
     // Frame Time: seconds
     do {
         if (!lines_.next(line)) return end_of_file("before 'Frame Time:'");
@@ -671,6 +705,26 @@ Status Parser::check_frame_count(int64_t frames) const {
     return {};
 }
 
+Status Parser::check_frame_line(int64_t frames) const {
+    if (frames > options_.max_frame_lines) {
+        return error_here("more than " + std::to_string(options_.max_frame_lines) +
+                          " frame lines (the reader's limit max_frame_lines), though 'Frames:' "
+                          "declares " +
+                          std::to_string(frames_declared_) +
+                          " (split the take into shorter files)");
+    }
+    const int64_t joints = static_cast<int64_t>(joints_.size());
+    if (frames > options_.max_joint_frames / joints) {
+        return error_here(std::to_string(joints) + " joints x " + std::to_string(frames) +
+                          " frame lines is more than " + std::to_string(options_.max_joint_frames) +
+                          " joint-frames (the reader's limit max_joint_frames), though 'Frames:' "
+                          "declares " +
+                          std::to_string(frames_declared_) +
+                          " (split the take into shorter files)");
+    }
+    return {};
+}
+
 Status Parser::parse_motion() {
     SB_RETURN_IF_ERROR(parse_motion_header());
     // The frames, one per line; blank lines are skipped. Lines beyond the declared count are
@@ -679,6 +733,7 @@ Status Parser::parse_motion() {
     std::string_view line;
     while (lines_.next(line)) {
         if (trim(line).empty()) continue;
+        SB_RETURN_IF_ERROR(check_frame_line(frames + 1));
         SB_RETURN_IF_ERROR(parse_frame(line));
         ++frames;
     }
@@ -918,13 +973,19 @@ Result<BvhHeader> Parser::parse_header() {
     SB_RETURN_IF_ERROR(parse_motion_header());
     BvhHeader header;
     header.joints = static_cast<int>(joints_.size());
+    for (const ParsedJoint& j : joints_) {
+        header.joint_names.push_back(j.joint.name);
+        header.joint_parents.push_back(j.joint.parent);
+    }
     header.channels = channel_count_;
     header.frames_declared = frames_declared_;
     header.fps = fps_of_frame_time(frame_time_);
     // The lines parse_motion() would read as frames: every non-blank one.
     std::string_view line;
     while (lines_.next(line)) {
-        if (!trim(line).empty()) ++header.frame_lines;
+        if (trim(line).empty()) continue;
+        SB_RETURN_IF_ERROR(check_frame_line(header.frame_lines + 1));
+        ++header.frame_lines;
     }
     if (!lines_.error().ok()) return source_error();
     SB_RETURN_IF_ERROR(check_frame_count(header.frame_lines));
@@ -1305,7 +1366,7 @@ Status check_bvh_size(std::string_view text, std::string_view name_for_errors,
 Result<Motion> parse_bvh(std::string_view text, std::string_view name_for_errors,
                          const BvhReadOptions& options, BvhReadInfo* info) {
     SB_RETURN_IF_ERROR(check_bvh_size(text, name_for_errors, options));
-    TextLines lines(text, options.max_line_bytes);
+    TextLines lines(text, options);
     Parser parser(lines, name_for_errors, options, info);
     return parser.parse();
 }
@@ -1313,13 +1374,17 @@ Result<Motion> parse_bvh(std::string_view text, std::string_view name_for_errors
 Result<BvhHeader> read_bvh_header(std::string_view text, std::string_view name_for_errors,
                                   const BvhReadOptions& options) {
     SB_RETURN_IF_ERROR(check_bvh_size(text, name_for_errors, options));
-    TextLines lines(text, options.max_line_bytes);
+    TextLines lines(text, options);
     Parser parser(lines, name_for_errors, options, nullptr);
     return parser.parse_header();
 }
 
-Result<Motion> read_bvh(const std::filesystem::path& path, const BvhReadOptions& options,
-                        BvhReadInfo* info) {
+namespace {
+
+using File = std::unique_ptr<std::FILE, int (*)(std::FILE*)>;
+
+// The file, open for reading, once it is a regular file within options.max_bytes.
+Result<File> open_bvh_file(const std::filesystem::path& path, const BvhReadOptions& options) {
     std::string name = path.string();
     std::error_code ec;
     auto status = std::filesystem::status(path, ec);
@@ -1334,12 +1399,86 @@ Result<Motion> read_bvh(const std::filesystem::path& path, const BvhReadOptions&
             name + ": " + size_text(size) + " is more than the " + size_text(options.max_bytes) +
             " limit for a BVH file (split the take into shorter files)");
     }
-    std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"),
-                                                         &std::fclose);
+    File file(std::fopen(path.c_str(), "rb"), &std::fclose);
     if (!file) return Status::io_error(name + ": cannot open: " + std::strerror(errno));
-    FileLines lines(file.get(), options.max_line_bytes);
-    Parser parser(lines, name, options, info);
+    return file;
+}
+
+}  // namespace
+
+Result<Motion> read_bvh(const std::filesystem::path& path, const BvhReadOptions& options,
+                        BvhReadInfo* info) {
+    SB_ASSIGN_OR_RETURN(File file, open_bvh_file(path, options));
+    FileLines lines(file.get(), options);
+    Parser parser(lines, path.string(), options, info);
     return parser.parse();
+}
+
+Result<BvhHeader> read_bvh_header(const std::filesystem::path& path,
+                                  const BvhReadOptions& options) {
+    SB_ASSIGN_OR_RETURN(File file, open_bvh_file(path, options));
+    FileLines lines(file.get(), options);
+    Parser parser(lines, path.string(), options, nullptr);
+    return parser.parse_header();
+}
+
+Status check_header_skeleton(const BvhHeader& header, const Skeleton& skeleton,
+                             std::string_view in_model) {
+    const std::string model(in_model);
+    const int joints = skeleton.size();
+    const int extra = header.joints - joints;
+    if (header.joint_names.size() != static_cast<size_t>(header.joints) ||
+        header.joint_parents.size() != static_cast<size_t>(header.joints)) {
+        return Status::internal("check_header_skeleton: a header without its joints");
+    }
+    if (extra < 0) {
+        return Status::invalid_argument("the motion has " + std::to_string(header.joints) +
+                                        " joints, " + model + " " + std::to_string(joints) +
+                                        " (the motion must be on the model's skeleton)");
+    }
+    // The joints above the model's root must be a chain the parser can fold: each the only child
+    // of the one before, with only the next joint as its child.
+    for (int i = 0; i < extra; ++i) {
+        int children = 0;
+        for (int j = 0; j < header.joints; ++j) {
+            if (header.joint_parents[static_cast<size_t>(j)] == i) ++children;
+        }
+        if (header.joint_parents[static_cast<size_t>(i)] != i - 1 || children != 1) {
+            return Status::invalid_argument(
+                "the motion has " + std::to_string(header.joints) + " joints, " + model + " " +
+                std::to_string(joints) + " (joint '" + header.joint_names[static_cast<size_t>(i)] +
+                "' is not a constant root above the model's skeleton; the motion must be on the "
+                "model's skeleton)");
+        }
+    }
+    for (int k = 0; k < joints; ++k) {
+        const size_t h = static_cast<size_t>(k + extra);
+        const Joint& joint = skeleton.joints[static_cast<size_t>(k)];
+        const std::string& name = header.joint_names[h];
+        if (name != joint.name) {
+            return Status::invalid_argument("joint " + std::to_string(k) + " of the motion is '" +
+                                            name + "', of " + model + " '" + joint.name +
+                                            "' (the motion must be on the model's skeleton)");
+        }
+        const int parent = header.joint_parents[h] < extra ? -1 : header.joint_parents[h] - extra;
+        if (parent != joint.parent) {
+            auto parent_name = [](int p, const std::string& text) {
+                return p < 0 ? std::string("none (the root)") : "'" + text + "'";
+            };
+            return Status::invalid_argument(
+                "joint '" + name + "' of the motion has parent " +
+                parent_name(parent, parent < 0
+                                        ? ""
+                                        : header.joint_names[static_cast<size_t>(parent + extra)]) +
+                ", in " + model + " " +
+                parent_name(joint.parent,
+                            joint.parent < 0
+                                ? ""
+                                : skeleton.joints[static_cast<size_t>(joint.parent)].name) +
+                " (the motion must be on the model's skeleton)");
+        }
+    }
+    return {};
 }
 
 Result<std::string> format_bvh(const Motion& motion) {

@@ -2,10 +2,12 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include "common/motion/bvh_limits.h"
 #include "common/motion/motion.h"
 #include "common/util/fs.h"
 #include "common/util/status.h"
@@ -38,8 +40,10 @@
 //   change over the file (a "Reference" node above Hips), it is folded into that child and kept
 //   in Skeleton::static_roots; the writer puts it back.
 // Errors name the file, the line and the cause ("walk.bvh:212: expected 69 channel values,
-// found 66 (truncated frame?)"). Memory is bounded by the file's real content: nothing is sized
-// from the declared frame count, lines are streamed, and the file size is capped.
+// found 66 (truncated frame?)"). Memory is bounded by the file's real content and by the limits
+// of BvhReadOptions (bvh_limits.h): nothing is sized from the declared frame count, lines are
+// streamed, and the file size, the joints, the frame lines and joints x frame lines are capped,
+// a declared count over them refused before any frame line is read.
 namespace sb::motion {
 
 enum class LengthUnit { kAuto, kMetres, kCentimetres, kMillimetres, kInches, kCmu };
@@ -56,10 +60,17 @@ Result<LengthUnit> parse_length_unit(std::string_view text);
 struct BvhReadOptions {
     LengthUnit unit = LengthUnit::kAuto;  // unit of the file's lengths; kAuto guesses (see above)
     UpAxis up = UpAxis::kAuto;            // the file's up axis; kAuto finds it (see above)
-    uint64_t max_bytes = uint64_t{1} << 30;   // refuse larger files (1 GiB)
-    size_t max_line_bytes = size_t{4} << 20;  // refuse longer lines (4 MiB: not a BVH file)
-    int max_joints = 4096;                    // refuse larger hierarchies
-    bool fold_static_roots = true;            // fold constant roots into their only child
+    uint64_t max_bytes = bvh_limits::kMaxBytes;            // refuse larger files (bytes)
+    size_t max_line_bytes = bvh_limits::kMaxLineBytes;     // refuse longer lines (bytes)
+    int max_joints = bvh_limits::kMaxJoints;               // refuse larger hierarchies (joints)
+    int64_t max_frame_lines = bvh_limits::kMaxFrameLines;  // refuse longer motions (frame lines)
+    // Refuse files whose joints x frame lines (what a parse stores) pass this (joint-frames).
+    int64_t max_joint_frames = bvh_limits::kMaxJointFrames;
+    bool fold_static_roots = true;  // fold constant roots into their only child
+    // Called every bvh_limits::kInterruptLines lines while a file is read (empty: never); once it
+    // returns an error (kCancelled: the client hung up; kTimeout: a deadline passed) the read
+    // stops and returns that error, its code kept.
+    std::function<Status()> interrupted;
 };
 
 // What the reader decided about a file, for reports (site_trainer inspect).

@@ -121,11 +121,16 @@ Result<std::string> TransferService::run(const net::TransferRequest& request, st
     // The limits first, from the header and a count of the frame lines: a motion over them is
     // refused before it is parsed and before any model loads (the server's loop has checked the
     // same already; a remote worker gets here first).
-    SB_ASSIGN_OR_RETURN(motion::BvhHeader header, motion::read_bvh_header(bvh, "the motion sent"));
+    // Both reads stop at the control's interruption (a deadline, the client gone) as the
+    // diffusion steps do.
+    motion::BvhReadOptions read;
+    read.interrupted = control.interrupted;
+    SB_ASSIGN_OR_RETURN(motion::BvhHeader header,
+                        motion::read_bvh_header(bvh, "the motion sent", read));
     SB_ASSIGN_OR_RETURN(double model_fps, cache_.frame_rate(from));
     SB_RETURN_IF_ERROR(check_motion_limits(header, model_fps, control.max_motion_seconds,
                                            control.max_transfer_frames));
-    SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, "the motion sent"));
+    SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, "the motion sent", read));
     SB_ASSIGN_OR_RETURN(std::shared_ptr<const model::LoadedModel> source, cache_.get(from));
     SB_ASSIGN_OR_RETURN(std::shared_ptr<const model::LoadedModel> target, cache_.get(to));
     diffusion::StyleModel source_model{from.style, source->denoiser, &source->layout,

@@ -204,17 +204,24 @@ TEST_CASE("bvh: size limits refuse huge input before reading it", "[motion][bvh]
     many += "}\nMOTION\nFrames: 1\nFrame Time: 0.03\n\n";
     auto big = parse_bvh(many, "many.bvh");
     REQUIRE_FALSE(big.ok());
-    CHECK_THAT(big.status().message(), Catch::Contains("more than 4096 joints"));
+    CHECK_THAT(
+        big.status().message(),
+        Catch::Contains("many.bvh:2561: more than 512 joints, the reader's limit max_joints"));
 
-    // The declared frame count is never trusted for memory: a huge count with one frame line
-    // is a quick truncation error, not an allocation.
+    // The declared frame count is never trusted for memory: a huge count is refused by the
+    // bound, one within it with one frame line is a quick truncation error, not an allocation.
     std::string lying =
         "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n}\nMOTION\n"
         "Frames: 9000000000000000000\nFrame Time: 0.03\n1\n";
     auto lie = parse_bvh(lying, "lying.bvh");
     REQUIRE_FALSE(lie.ok());
     CHECK_THAT(lie.status().message(),
-               Catch::Contains("file ends after 1 of the 9000000000000000000 frames"));
+               Catch::Contains("lying.bvh:8: 'Frames: 9000000000000000000' is more than 216000 "
+                               "frames, the reader's limit max_frame_lines"));
+    std::string short_lie = lying;
+    short_lie.replace(short_lie.find("9000000000000000000"), 19, "200000");
+    CHECK_THAT(parse_bvh(short_lie, "lying.bvh").status().message(),
+               Catch::Contains("file ends after 1 of the 200000 frames"));
 }
 
 TEST_CASE("bvh: a deep chain of joints parses without recursion", "[motion][bvh][bad-input]") {
@@ -229,14 +236,17 @@ TEST_CASE("bvh: a deep chain of joints parses without recursion", "[motion][bvh]
     text += "MOTION\nFrames: 1\nFrame Time: 0.0333333\n";
     for (int i = 0; i < depth; ++i) text += "0 1 0 ";
     text += "\n";
-    auto motion = parse_bvh(text, "deep.bvh");
+    // Beyond max_joints (real rigs are not this deep): raised for the test.
+    BvhReadOptions options;
+    options.max_joints = depth;
+    auto motion = parse_bvh(text, "deep.bvh", options);
     REQUIRE(motion.ok());
     CHECK(motion->joints() == depth);
     // 3 m chain: metres.
     CHECK(motion->skeleton.file_unit_in_metres == 1.0);
     auto text_out = format_bvh(*motion);
     REQUIRE(text_out.ok());
-    auto again = parse_bvh(*text_out, "deep-again.bvh");
+    auto again = parse_bvh(*text_out, "deep-again.bvh", options);
     REQUIRE(again.ok());
     CHECK(max_position_error(*motion, *again) < 1e-5);
 }
@@ -626,5 +636,186 @@ TEST_CASE("motion: resampled_frame_count is the frame count resample produces",
                 CHECK(sb::motion::resampled_frame_count(frames, fps_in, fps_out) == r->frames());
             }
         }
+    }
+}
+
+TEST_CASE("bvh: the memory bomb is refused by its joint count before any frame line",
+          "[motion][bvh][bounds]") {
+    // 4096 joints, 600000 frame lines: 80 GB of rotations if parsed.
+    const std::string bomb = sb::test::bvh_memory_bomb();
+    auto parsed = parse_bvh(bomb, "bomb.bvh");
+    REQUIRE_FALSE(parsed.ok());
+    CHECK(parsed.status().code() == sb::StatusCode::kInvalidArgument);
+    CHECK_THAT(parsed.status().message(), Catch::StartsWith("bomb.bvh:"));
+    CHECK_THAT(parsed.status().message(),
+               Catch::Contains("more than 512 joints, the reader's limit max_joints"));
+    auto header = read_bvh_header(bomb, "bomb.bvh");
+    REQUIRE_FALSE(header.ok());
+    CHECK(header.status().message() == parsed.status().message());
+}
+
+TEST_CASE("bvh: frame lines and joints x frame lines are bounded, declared or not",
+          "[motion][bvh][bounds]") {
+    auto refused = [](const std::string& text, const std::string& bound) {
+        for (bool header_only : {false, true}) {
+            INFO((header_only ? "read_bvh_header" : "parse_bvh"));
+            sb::Status status = header_only ? read_bvh_header(text, "f.bvh").status()
+                                            : parse_bvh(text, "f.bvh").status();
+            REQUIRE_FALSE(status.ok());
+            CHECK(status.code() == sb::StatusCode::kInvalidArgument);
+            CHECK_THAT(status.message(), Catch::Contains(bound));
+        }
+    };
+    // The bomb's shape within max_joints: its declared 600000 frames pass max_frame_lines.
+    refused(sb::test::bvh_memory_bomb(/*joints=*/400),
+            "is more than 216000 frames, the reader's limit max_frame_lines");
+    // 200 joints x 30000 frames = 6 M joint-frames.
+    refused(sb::test::bvh_memory_bomb(200, 30000),
+            "200 joints x 'Frames: 30000' is more than 4000000 joint-frames, the reader's limit "
+            "max_joint_frames");
+    // A count that understates the lines is no way round: the lines are counted as they come.
+    refused(sb::test::bvh_memory_bomb(1, 216001, /*declared=*/1),
+            "more than 216000 frame lines (the reader's limit max_frame_lines)");
+    refused(sb::test::bvh_memory_bomb(200, 30000, /*declared=*/1),
+            "200 joints x 20001 frame lines is more than 4000000 joint-frames");
+
+    // At the bounds the file is read.
+    auto at_frames = parse_bvh(sb::test::bvh_memory_bomb(1, 216000), "f.bvh");
+    REQUIRE(at_frames.ok());
+    CHECK(at_frames->frames() == 216000);
+    auto at_product = read_bvh_header(sb::test::bvh_memory_bomb(200, 20000), "f.bvh");
+    REQUIRE(at_product.ok());
+    CHECK(at_product->frame_lines == 20000);
+    CHECK(at_product->joints == 200);
+
+    // The options lower (or raise) them.
+    BvhReadOptions small;
+    small.max_frame_lines = 10;
+    auto lowered = parse_bvh(sb::test::bvh_memory_bomb(2, 11), "f.bvh", small);
+    REQUIRE_FALSE(lowered.ok());
+    CHECK_THAT(lowered.status().message(), Catch::Contains("more than 10 frames"));
+    small.max_frame_lines = 216000;
+    small.max_joint_frames = 21;
+    CHECK_THAT(parse_bvh(sb::test::bvh_memory_bomb(2, 11), "f.bvh", small).status().message(),
+               Catch::Contains("2 joints x 'Frames: 11' is more than 21 joint-frames"));
+}
+
+TEST_CASE("bvh: a read stops when its interruption says so, keeping the caller's code",
+          "[motion][bvh][bounds]") {
+    const std::string text = sb::test::bvh_memory_bomb(2, 20000);
+    int calls = 0;
+    BvhReadOptions options;
+    options.interrupted = [&]() -> sb::Status {
+        return ++calls < 3 ? sb::Status{} : sb::Status::timeout("the deadline passed");
+    };
+    auto parsed = parse_bvh(text, "f.bvh", options);
+    REQUIRE_FALSE(parsed.ok());
+    CHECK(parsed.status().code() == sb::StatusCode::kTimeout);
+    CHECK_THAT(parsed.status().message(),
+               Catch::StartsWith("f.bvh: stopped after 12288 lines: the deadline passed"));
+    CHECK(calls == 3);
+
+    calls = 0;
+    options.interrupted = [&]() -> sb::Status {
+        ++calls;
+        return sb::Status::cancelled("the client disconnected");
+    };
+    auto header = read_bvh_header(text, "f.bvh", options);
+    REQUIRE_FALSE(header.ok());
+    CHECK(header.status().code() == sb::StatusCode::kCancelled);
+    CHECK(calls == 1);
+
+    sb::test::TempDir dir;
+    {
+        std::ofstream out(dir / "long.bvh", std::ios::binary);
+        out << text;
+    }
+    CHECK(read_bvh(dir / "long.bvh", options).status().code() == sb::StatusCode::kCancelled);
+    CHECK(read_bvh_header(dir / "long.bvh", options).status().code() == sb::StatusCode::kCancelled);
+    // Never interrupted: the whole file.
+    options.interrupted = [] { return sb::Status{}; };
+    auto whole = read_bvh_header(dir / "long.bvh", options);
+    REQUIRE(whole.ok());
+    CHECK(whole->frame_lines == 20000);
+}
+
+TEST_CASE("bvh: a header is checked against a model's skeleton before its frames are parsed",
+          "[motion][bvh][header]") {
+    // A file with a constant "Reference" root above Hips: the parser folds it, the header has it.
+    std::ifstream in(valid_file("reference_root_wraparound.bvh"), std::ios::binary);
+    std::stringstream text;
+    text << in.rdbuf();
+    auto motion = parse_bvh(text.str(), "ref.bvh");
+    REQUIRE(motion.ok());
+    REQUIRE(motion->skeleton.static_roots.size() == 1);
+    auto header = read_bvh_header(text.str(), "ref.bvh");
+    REQUIRE(header.ok());
+    REQUIRE(header->joints == motion->joints() + 1);
+    CHECK(header->joint_names.front() == "Reference");
+    CHECK(header->joint_parents.front() == -1);
+    CHECK(check_header_skeleton(*header, motion->skeleton, "model 'walk' v1").ok());
+
+    // Another rig: named, with the model.
+    auto other = read_bvh(sb::test::data_dir() / "bvh" / "real_like" / "lafan1.bvh");
+    REQUIRE(other.ok());
+    sb::Status differs = check_header_skeleton(*header, other->skeleton, "model 'walk' v1");
+    REQUIRE_FALSE(differs.ok());
+    CHECK(differs.code() == sb::StatusCode::kInvalidArgument);
+    CHECK_THAT(differs.message(), Catch::Contains("model 'walk' v1 22"));
+    // Same count, other names or parents.
+    Skeleton renamed = motion->skeleton;
+    renamed.joints[1].name = "LeftAnkle";
+    CHECK_THAT(check_header_skeleton(*header, renamed, "model 'walk' v1").message(),
+               Catch::Contains("joint 1 of the motion is 'LeftFoot', of model 'walk' v1 "
+                               "'LeftAnkle'"));
+    Skeleton reparented = motion->skeleton;
+    reparented.joints[3].parent = 2;
+    CHECK_THAT(check_header_skeleton(*header, reparented, "m").message(),
+               Catch::Contains("joint 'Head' of the motion has parent 'Hips', in m 'RightFoot'"));
+    // The bomb against a small rig: refused on its joint count alone.
+    auto bomb = read_bvh_header(sb::test::bvh_memory_bomb(300, 100), "bomb.bvh");
+    REQUIRE(bomb.ok());
+    CHECK_THAT(check_header_skeleton(*bomb, motion->skeleton, "m").message(),
+               Catch::Contains("the motion has 300 joints, m 4"));
+}
+
+TEST_CASE("bvh: docs/security.md lists every bound of the reader with its default",
+          "[motion][bvh][docs]") {
+    std::ifstream in(std::filesystem::path(SB_SOURCE_DIR) / "docs" / "security.md");
+    std::stringstream text;
+    text << in.rdbuf();
+    REQUIRE_FALSE(text.str().empty());
+    // 216000 as the table writes it: 216,000.
+    auto grouped = [](int64_t value) {
+        std::string digits = std::to_string(value), out;
+        for (size_t i = 0; i < digits.size(); ++i) {
+            if (i > 0 && (digits.size() - i) % 3 == 0) out += ',';
+            out += digits[i];
+        }
+        return out;
+    };
+    REQUIRE(bvh_limits::kMaxBytes % (uint64_t{1} << 30) == 0);
+    REQUIRE(bvh_limits::kMaxLineBytes % (size_t{1} << 20) == 0);
+    const std::vector<std::pair<std::string, std::string>> bounds = {
+        {"(`max_joints`)", std::to_string(bvh_limits::kMaxJoints)},
+        {"(`max_frame_lines`)", grouped(bvh_limits::kMaxFrameLines)},
+        {"(`max_joint_frames`)", grouped(bvh_limits::kMaxJointFrames)},
+        {"(`max_bytes`, `max_line_bytes`)", std::to_string(bvh_limits::kMaxBytes >> 30) + " GiB, " +
+                                                std::to_string(bvh_limits::kMaxLineBytes >> 20) +
+                                                " MiB"},
+        {"(`BvhReadOptions::interrupted`)",
+         "asked every " + grouped(bvh_limits::kInterruptLines) + " lines"},
+    };
+    for (const auto& [key, value] : bounds) {
+        INFO(key);
+        std::istringstream lines(text.str());
+        std::string line, row;
+        while (std::getline(lines, line)) {
+            if (line.rfind("| ", 0) == 0 && line.find(key) != std::string::npos) row = line;
+        }
+        REQUIRE_FALSE(row.empty());
+        // The second column is the default.
+        const size_t start = row.find(" | ") + 3;
+        CHECK_THAT(row.substr(start, row.find(" |", start) - start), Catch::StartsWith(value));
     }
 }
