@@ -15,7 +15,9 @@
 //               "reconstruction": null or {"output": PATH, "joint_error_mm_mean": x,
 //                  "joint_error_mm_max": x, "root_error_cm_mean": x, "root_error_cm_max": x}}],
 //    "summary": {"files": N, "ok": N, "failed": N, "clips": N, "joints": J or null,
-//                "feature_dim": F or null, "condition_dim": C or null, "contact_joints": [...]}}
+//                "feature_dim": F or null, "condition_dim": C or null, "contact_joints": [...],
+//                "published_joint_names": [...]: the names a bundle trained on these files
+//                publishes, in skeleton order (joint_names.h; empty when no file was good)}}
 // Exit status: 0 when every file is good, 1 when any failed, 2 on a usage error.
 #include "site_trainer/inspect_command.h"
 
@@ -244,6 +246,11 @@ json::Value report_json(const InspectReport& report) {
         for (const std::string& c : layout->contact_joints) contacts.emplace_back(c);
     }
     summary["contact_joints"] = std::move(contacts);
+    json::Array names;
+    if (layout) {
+        for (const motion::Joint& joint : layout->skeleton.joints) names.emplace_back(joint.name);
+    }
+    summary["published_joint_names"] = std::move(names);
     json::Object out;
     out["data"] = config.data_dir;
     out["fps"] = config.fps;
@@ -311,6 +318,11 @@ void print(const InspectReport& report, bool json, std::ostream& out) {
         text << "; " << report.layout->joints() << " joints, F = " << report.layout->feature_dim()
              << ", C = " << report.layout->condition_dim() << ", contacts:";
         for (const std::string& c : report.layout->contact_joints) text << " " << c;
+        // What a bundle trained on these files sends to the coordinator, which lists it to
+        // every client: the site should read it.
+        text << "\njoint names a bundle publishes (manifest layout):";
+        const auto& joints = report.layout->skeleton.joints;
+        for (size_t j = 0; j < joints.size(); ++j) text << (j == 0 ? " " : ", ") << joints[j].name;
     }
     text << "\n";
     if (!config.reconstruct_dir.empty()) {

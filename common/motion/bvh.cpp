@@ -12,6 +12,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "common/motion/joint_names.h"
 #include "common/motion/motion_size.h"
 #include "common/util/fs.h"
 
@@ -1455,7 +1456,7 @@ Status check_header_skeleton(const BvhHeader& header, const Skeleton& skeleton,
         const size_t h = static_cast<size_t>(k + extra);
         const Joint& joint = skeleton.joints[static_cast<size_t>(k)];
         const std::string& name = header.joint_names[h];
-        if (name != joint.name) {
+        if (!same_joint_name(name, joint.name)) {
             return Status::invalid_argument("joint " + std::to_string(k) + " of the motion is '" +
                                             name + "', of " + model + " '" + joint.name +
                                             "' (the motion must be on the model's skeleton)");

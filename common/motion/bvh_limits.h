@@ -26,6 +26,9 @@ constexpr int64_t kMaxFrameLines = 216000;  // frame lines
 // Joints times frame lines: what a parse stores (300 s at 120 fps of a 100-joint rig is 3.6 M;
 // 30 minutes at 120 fps of the 22-joint Bandai-Namco rig is 4.75 M: split such a take).
 constexpr int64_t kMaxJointFrames = 4000000;  // joint-frames (128 MB of rotations)
+// Bytes of a joint name as a model publishes it (joint_names.h: exporters' namespaces stripped,
+// letters, digits, '_', '-', '.' and single spaces; real rigs' longest: "RightHandMiddle3", 16).
+constexpr size_t kMaxJointNameBytes = 32;  // bytes
 // Lines read between two calls of BvhReadOptions::interrupted.
 constexpr int64_t kInterruptLines = 4096;  // lines
 

@@ -4,6 +4,9 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <map>
+
+#include "common/motion/joint_names.h"
 
 namespace sb::motion {
 
@@ -115,7 +118,7 @@ std::string topology_difference(const Skeleton& a, const Skeleton& b, const std:
                                 const std::string& in_b) {
     size_t n = std::min(a.joints.size(), b.joints.size());
     for (size_t i = 0; i < n; ++i) {
-        if (a.joints[i].name != b.joints[i].name) {
+        if (!same_joint_name(a.joints[i].name, b.joints[i].name)) {
             return "joint " + std::to_string(i) + " is '" + a.joints[i].name + "' in " + in_a +
                    " and '" + b.joints[i].name + "' in " + in_b;
         }
@@ -328,6 +331,7 @@ Result<FeatureLayout> FeatureLayout::from_json(const json::Value& value) {
             json::only_keys(jo, {"name", "parent", "offset", "channels", "end_site"}, where));
         Joint joint;
         SB_ASSIGN_OR_RETURN(joint.name, json::get_string(jo, "name", 256));
+        SB_RETURN_IF_ERROR(check_joint_name(joint.name).with_prefix(where));
         SB_ASSIGN_OR_RETURN(int64_t parent, json::get_int(jo, "parent", -1, kMaxJoints));
         joint.parent = static_cast<int>(parent);
         SB_ASSIGN_OR_RETURN(joint.offset, vec_from_json(jo, "offset", where));
@@ -427,7 +431,11 @@ std::string describe_difference(const FeatureLayout& a, const FeatureLayout& b,
     }
     std::string skeleton = describe_skeleton_difference(a.skeleton, b.skeleton, in_a, in_b);
     if (!skeleton.empty()) return "skeleton: " + skeleton;
-    if (a.contact_joints != b.contact_joints) {
+    bool same_contacts = a.contact_joints.size() == b.contact_joints.size();
+    for (size_t k = 0; same_contacts && k < a.contact_joints.size(); ++k) {
+        same_contacts = same_joint_name(a.contact_joints[k], b.contact_joints[k]);
+    }
+    if (!same_contacts) {
         auto list = [](const std::vector<std::string>& names) {
             std::string out;
             for (const std::string& n : names) out += (out.empty() ? "'" : ", '") + n + "'";
@@ -516,19 +524,34 @@ Result<FeatureLayout> make_layout(const Skeleton& skeleton, const FeatureOptions
     layout.fps = options.fps;
     layout.skeleton = skeleton;
     layout.skeleton.static_roots.clear();
+    // The names the model will publish (joint_names.h): each checked, none twice.
+    std::map<std::string, std::string> published;  // published name -> the file's
+    for (Joint& joint : layout.skeleton.joints) {
+        std::string name = published_joint_name(joint.name);
+        SB_RETURN_IF_ERROR(check_joint_name(name));
+        auto [other, added] = published.emplace(name, joint.name);
+        if (!added) {
+            return Status::invalid_argument("joints '" + other->second + "' and '" + joint.name +
+                                            "' would both be published as '" + name +
+                                            "' (rename one of them in every training file)");
+        }
+        joint.name = std::move(name);
+    }
     layout.contact_speed = options.contact_speed;
     layout.contact_height = options.contact_height;
     if (options.contact_joints.empty()) {
         SB_ASSIGN_OR_RETURN(std::vector<int> contacts, find_contact_joints(skeleton));
         for (int c : contacts)
-            layout.contact_joints.push_back(skeleton.joints[static_cast<size_t>(c)].name);
+            layout.contact_joints.push_back(layout.skeleton.joints[static_cast<size_t>(c)].name);
     } else {
         for (const std::string& name : options.contact_joints) {
-            if (skeleton.find(name) < 0) {
+            const int found = layout.skeleton.find(published_joint_name(name));
+            if (found < 0) {
                 return Status::invalid_argument("contact joint '" + name +
                                                 "' is not in the skeleton");
             }
-            layout.contact_joints.push_back(name);
+            layout.contact_joints.push_back(
+                layout.skeleton.joints[static_cast<size_t>(found)].name);
         }
     }
     make_ranges(skeleton.size(), static_cast<int>(layout.contact_joints.size()), layout.features,

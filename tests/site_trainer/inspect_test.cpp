@@ -3,6 +3,7 @@
 #include <map>
 
 #include "common/motion/bvh.h"
+#include "common/util/fs.h"
 #include "common/util/json.h"
 #include "tests/common/motion/procedural.h"
 #include "tests/test_support.h"
@@ -235,9 +236,8 @@ TEST_CASE(
     // Files on other skeletons than the first are reported, but add no clips to the dataset.
     CHECK_THAT(by_name.at("mixamo.bvh")->at("note").as_string(),
                Catch::Contains("own skeleton, clips not in the dataset"));
-    CHECK(
-        by_name.at("mixamo.bvh")->at("contact_fraction").as_object().count("mixamorig:LeftFoot") ==
-        1);
+    // Keyed by the contact joints' published names: the namespace is not published.
+    CHECK(by_name.at("mixamo.bvh")->at("contact_fraction").as_object().count("LeftFoot") == 1);
     // A reconstruction is written in the file's own axes: the Z-up one reads back Z up.
     motion::BvhReadInfo info;
     auto z_up = motion::read_bvh(
@@ -300,4 +300,37 @@ TEST_CASE("inspect --json on a binary file still prints valid UTF-8 JSON naming 
         CHECK(file.at("error").is_string());
     }
     CHECK(found);
+}
+
+TEST_CASE("inspect: the memory bomb is refused naming the bound, the other files still inspected",
+          "[site][inspect][bad-input]") {
+    test::TempDir dir;
+    write_site(dir);
+    // Generated here, not committed: 4096 joints, 600000 frame lines (80 GB if parsed).
+    REQUIRE(util::write_file_atomic(dir / "bomb.bvh", test::bvh_memory_bomb()).ok());
+    auto r = inspect({"--data", dir.path().string()});
+    CHECK(r.exit_code == 1);
+    CHECK_THAT(r.out, Catch::Contains("bomb.bvh:") &&
+                          Catch::Contains("more than 512 joints, the reader's limit max_joints"));
+    CHECK_THAT(r.out, Catch::Contains("4 files, 3 ok, 1 failed; 14 clips"));
+}
+
+TEST_CASE("inspect: lists the joint names a bundle publishes, exporters' namespaces stripped",
+          "[site][inspect]") {
+    test::TempDir dir;
+    std::filesystem::copy_file(test::data_dir() / "bvh" / "real_like" / "mixamo.bvh",
+                               dir / "mixamo.bvh");
+    auto r = inspect({"--data", dir.path().string(), "--json"});
+    INFO(r.out << r.err);
+    REQUIRE(r.exit_code == 0);
+    auto report = json::parse(r.out);
+    REQUIRE(report.ok());
+    const auto& names = report->find("summary")->find("published_joint_names")->as_array();
+    REQUIRE(names.size() == 55);
+    CHECK(names[0].as_string() == "Hips");
+    CHECK(names[54].as_string() == "LeftToeBase");
+    for (const auto& name : names) CHECK(name.as_string().find(':') == std::string::npos);
+    auto text = inspect({"--data", dir.path().string()});
+    CHECK_THAT(text.out, Catch::Contains("joint names a bundle publishes (manifest layout): Hips, "
+                                         "Spine, Spine1, Spine2, Neck, Head, HeadTop_End"));
 }

@@ -1,5 +1,6 @@
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <torch/torch.h>
 #include <unistd.h>
@@ -8,9 +9,12 @@
 #include <chrono>
 #include <regex>
 #include <thread>
+#include <tuple>
 
 #include "common/model/model_dir.h"
+#include "common/motion/bvh.h"
 #include "common/util/fs.h"
+#include "common/util/json.h"
 #include "site_trainer/trainer.h"
 #include "tests/test_support.h"
 
@@ -335,4 +339,70 @@ TEST_CASE("train: bad input is refused with the cause and nothing is lost", "[si
     CHECK(other_seed.exit_code == 1);
     CHECK_THAT(other_seed.err, Catch::Contains("same --batch, --seed"));
     CHECK(slurp(dir / "m" / "weights.safetensors") == weights);
+}
+
+TEST_CASE(
+    "train: joint names are published stripped of namespaces, one it cannot publish is "
+    "refused with how to rename it",
+    "[site][train][files]") {
+    TempDir dir;
+    write_synthetic(dir / "synth", "stiff", 1);
+    const std::filesystem::path synth = *std::filesystem::directory_iterator(dir / "synth");
+    auto motion = sb::motion::read_bvh(synth);
+    REQUIRE(motion.ok());
+    auto site_trainer = sb::test::executable("site_trainer").string();
+
+    // An exporter's namespace ("mixamorig:") is not published: the manifest has the bare names.
+    sb::motion::Motion namespaced = *motion;
+    for (auto& joint : namespaced.skeleton.joints) joint.name = "mixamorig:" + joint.name;
+    std::filesystem::create_directories(dir / "mixamo");
+    REQUIRE(sb::motion::write_bvh(dir / "mixamo" / "walk.bvh", namespaced).ok());
+    // Under umask 022 the checkpoint (weights and optimizer state of a run on private data) is
+    // the owner's alone; the model's weights and manifest, made to be published, follow the umask.
+    const mode_t old_mask = ::umask(022);
+    auto trained = sb::test::run_process(
+        {site_trainer, "train", "--data", (dir / "mixamo").string(), "--style", "stiff", "--out",
+         (dir / "m").string(), "--preset", "tiny", "--steps", "2", "--batch", "4"});
+    ::umask(old_mask);
+    INFO(trained.err);
+    REQUIRE(trained.exit_code == 0);
+    auto manifest = sb::json::parse(slurp(dir / "m" / "manifest.json"));
+    REQUIRE(manifest.ok());
+    const auto& joints = manifest->find("layout")->find("skeleton")->find("joints")->as_array();
+    REQUIRE(joints.size() == motion->skeleton.joints.size());
+    for (size_t j = 0; j < joints.size(); ++j) {
+        CHECK(joints[j].find("name")->as_string() == motion->skeleton.joints[j].name);
+    }
+    auto mode = [](const std::filesystem::path& path) {
+        struct stat st {};
+        REQUIRE(::stat(path.c_str(), &st) == 0);
+        return st.st_mode & 0777;
+    };
+    CHECK(mode(dir / "m" / "checkpoint.safetensors") == 0600);
+    CHECK(mode(dir / "m" / "weights.safetensors") == 0644);
+    CHECK(mode(dir / "m" / "manifest.json") == 0644);
+
+    // A name outside the set, or longer than 32 bytes: refused before any training, with the
+    // rule and a name that would do.
+    for (const auto& [name, cause, suggestion] :
+         std::vector<std::tuple<std::string, std::string, std::string>>{
+             {"Jane Doe, MRN 0012345", "holds a character other than letters, digits",
+              "'Jane Doe_ MRN 0012345'"},
+             {"LeftUpLeg_of_patient_born_1960_01_01", "is 36 bytes, more than 32",
+              "'LeftUpLeg_of_patient_born_1960_0'"}}) {
+        INFO(name);
+        sb::motion::Motion renamed = *motion;
+        renamed.skeleton.joints[3].name = name;
+        const std::filesystem::path data = dir / ("bad" + std::to_string(name.size()));
+        std::filesystem::create_directories(data);
+        REQUIRE(sb::motion::write_bvh(data / "walk.bvh", renamed).ok());
+        auto refused = sb::test::run_process({site_trainer, "train", "--data", data.string(),
+                                              "--style", "stiff", "--out", (dir / "never").string(),
+                                              "--preset", "tiny", "--steps", "2", "--batch", "4"});
+        CHECK(refused.exit_code == 1);
+        CHECK_THAT(refused.err, Catch::Contains("joint name '" + name + "' " + cause));
+        CHECK_THAT(refused.err,
+                   Catch::Contains("rename it in every training file, e.g. to " + suggestion));
+        CHECK_FALSE(std::filesystem::exists(dir / "never" / "weights.safetensors"));
+    }
 }

@@ -805,6 +805,7 @@ TEST_CASE("bvh: docs/security.md lists every bound of the reader with its defaul
                                                 " MiB"},
         {"(`BvhReadOptions::interrupted`)",
          "asked every " + grouped(bvh_limits::kInterruptLines) + " lines"},
+        {"(`kMaxJointNameBytes`)", std::to_string(bvh_limits::kMaxJointNameBytes) + " bytes"},
     };
     for (const auto& [key, value] : bounds) {
         INFO(key);
