@@ -40,7 +40,8 @@
 // seeded with the public `seed`; the units' sampling, the clips a unit contributes and the
 // Gaussian noise from per-step generators of the secret dp.noise_seed, so nothing about them
 // needs saving and a resumed run draws the same. A checkpoint holds the adapter, its EMA, Adam's
-// moments, the default generator's state and the position in the data.
+// moments, the default generator's state (of the public seed) and the position in the data:
+// nothing of the secret seed, and it is written 0600 (write_checkpoint_file).
 namespace sb::site {
 
 struct AdapterTrainerOptions {

@@ -1,5 +1,6 @@
 // A base model of several public styles (site_trainer pretrain) and a site's adapter of it
 // (train --base), in process, on clips of the synthetic generator.
+#include <sys/stat.h>
 #include <torch/torch.h>
 
 #include <catch2/catch.hpp>
@@ -208,7 +209,27 @@ TEST_CASE("train --base with DP: the record covers the vote and resume continues
     std::filesystem::copy_file(dir / "straight" / sb::site::kNoiseSeedFileName,
                                dir / "resumed" / sb::site::kNoiseSeedFileName);
     first.steps = 3;
-    REQUIRE(sb::site::run_train(first).ok());
+    const mode_t old_mask = ::umask(022);
+    const bool first_ok = sb::site::run_train(first).ok();
+    ::umask(old_mask);
+    REQUIRE(first_ok);
+    // The checkpoint is the owner's under umask 022, and holds nothing of the secret seed: the
+    // per-step generators are re-made from it, never saved.
+    const std::filesystem::path checkpoint = dir / "resumed" / sb::site::kCheckpointFileName;
+    struct stat st {};
+    REQUIRE(::stat(checkpoint.c_str(), &st) == 0);
+    CHECK((st.st_mode & 0777) == 0600);
+    auto seed = sb::site::load_or_create_noise_seed(dir / "straight");
+    REQUIRE(seed.ok());
+    const std::string checkpoint_bytes = slurp(checkpoint);
+    std::string little(8, '\0'), big(8, '\0');
+    for (size_t i = 0; i < 8; ++i) {
+        little[i] = static_cast<char>(*seed >> (8 * i));
+        big[7 - i] = little[i];
+    }
+    CHECK(checkpoint_bytes.find(little) == std::string::npos);
+    CHECK(checkpoint_bytes.find(big) == std::string::npos);
+    CHECK(checkpoint_bytes.find(std::to_string(*seed)) == std::string::npos);
     std::filesystem::remove(dir / "resumed" / "manifest.json");
     sb::site::TrainOptions second = first;
     second.steps = 6;
