@@ -8,6 +8,7 @@
 
 #include "common/bundle/bundle_check.h"
 #include "common/util/digest.h"
+#include "coordinator/server/replies.h"
 
 namespace sb::coord {
 
@@ -15,13 +16,6 @@ namespace mdp = net::mdp;
 using Clock = std::chrono::steady_clock;
 
 namespace {
-
-std::vector<std::string> error_frames(uint64_t id, const Status& status) {
-    net::Reply reply;
-    reply.id = id;
-    reply.body = net::ErrorReply{net::error_code_for(status), net::safe_message(status.message())};
-    return net::encode_reply(reply);
-}
 
 std::string model_name(const RegistryEntry& entry) {
     return entry.style + "/" + std::to_string(entry.version);

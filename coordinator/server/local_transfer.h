@@ -1,0 +1,33 @@
+#pragma once
+
+#include "common/net/identity.h"
+#include "coordinator/server/audit_recorder.h"
+#include "coordinator/server/limits.h"
+#include "coordinator/server/replies.h"
+#include "coordinator/server/server.h"
+#include "coordinator/server/transfer_job.h"
+
+// A transfer thread's work (job_queue.h): runs one accepted transfer on the coordinator itself
+// through the TransferHandler, stopping it at a diffusion step when its client disconnected or
+// its deadline (transfer_deadline from when it starts, unless the broker fixed one) passed;
+// records the outcome ("transfer-reply": sent, or failed with a fixed code) and builds the
+// reply, with a signed receipt when the client asked for one.
+namespace sb::coord {
+
+class LocalTransferRunner {
+public:
+    // References must outlive the runner; `identity` signs the receipts.
+    LocalTransferRunner(const ServerLimits& limits, TransferHandler run_transfer,
+                        AuditRecorder& audit, const net::SecretIdentity& identity);
+
+    // Runs `job`; the reply to send to its client. Called from several threads at once.
+    Outgoing run(const TransferJob& job) const;
+
+private:
+    const ServerLimits& limits_;
+    TransferHandler run_transfer_;
+    AuditRecorder& audit_;
+    const net::SecretIdentity& identity_;
+};
+
+}  // namespace sb::coord

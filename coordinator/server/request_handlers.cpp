@@ -1,0 +1,335 @@
+#include "coordinator/server/request_handlers.h"
+
+#include <atomic>
+#include <memory>
+#include <optional>
+#include <tuple>
+#include <variant>
+#include <vector>
+
+#include "common/motion/motion_size.h"
+#include "coordinator/server/receipts.h"
+#include "coordinator/server/replies.h"
+
+namespace sb::coord {
+
+namespace {
+
+constexpr const char* kServerName = "stylebridge-coordinator 0.1.0";
+
+// The role a request kind needs ("" when every role may send it).
+std::string role_required(const net::RequestBody& body) {
+    if (std::holds_alternative<net::PublishBeginRequest>(body) ||
+        std::holds_alternative<net::PublishChunkRequest>(body) ||
+        std::holds_alternative<net::PublishCommitRequest>(body)) {
+        return "site";
+    }
+    if (std::holds_alternative<net::TransferRequest>(body)) return "client";
+    return "";
+}
+
+}  // namespace
+
+void RequestHandlers::send(const Call& call, const std::vector<std::string>& frames) {
+    net::send_to(call.router, call.message.routing_id, frames);
+}
+
+void RequestHandlers::refuse(const Call& call, const Status& why, json::Object detail) {
+    std::string decision_reason = why.message();
+    (void)p_.audit.record(call.peer, call.kind, call.message.total_bytes, call.message.sha256,
+                          "refused", decision_reason, std::move(detail));
+    send(call, error_frames(call.id, why));
+}
+
+bool RequestHandlers::accept(const Call& call, const std::string& reason, json::Object detail) {
+    if (p_.audit
+            .record(call.peer, call.kind, call.message.total_bytes, call.message.sha256, "accepted",
+                    reason, std::move(detail))
+            .ok()) {
+        return true;
+    }
+    refuse(call, AuditRecorder::unavailable());
+    return false;
+}
+
+void RequestHandlers::handle(zmq::socket_t& router, const net::InboundMessage& message) {
+    std::vector<std::string_view> views = message.views();
+    Call call{router, message, views.empty() ? 0 : net::peek_request_id(views[0]),
+              message.user_id.value_or(""), ""};
+    const ServerLimits& limits = p_.options.limits;
+    // Decode first (bounded), so the record names what was asked for.
+    Result<net::Request> request = Status::invalid_argument("");
+    if (message.frame_count > net::kMaxFrames || message.total_bytes > limits.max_message_bytes) {
+        // Over the byte cap its connection goes too: libzmq had to buffer all of it.
+        bool too_big = message.total_bytes > limits.max_message_bytes;
+        if (too_big) p_.connections.schedule_drop(message.source_fd);
+        request = Status::invalid_argument(
+            "message of " + std::to_string(message.frame_count) + " frames and " +
+            std::to_string(message.total_bytes) + " bytes is over the limits (" +
+            std::to_string(net::kMaxFrames) +
+            " frames, max_message_bytes = " + std::to_string(limits.max_message_bytes) + " bytes)" +
+            (too_big ? "; the connection is closed" : ""));
+    } else {
+        request = net::decode_request(views);
+    }
+    call.kind = request.ok() ? std::string(net::request_kind(request->body)) : "malformed";
+    if (call.peer.empty()) {
+        // Cannot happen with the ZAP handler in place; fail closed if it ever does.
+        refuse(call, Status::permission_denied("connection has no authenticated identity"));
+        return;
+    }
+    Result<SiteList> list = p_.sites.get();
+    if (!list.ok()) {
+        refuse(call, Status::internal("the coordinator's allowlist is unreadable"));
+        return;
+    }
+    const SiteEntry* me = list->find_name(call.peer);
+    if (me == nullptr || me->revoked) {
+        p_.connections.schedule_drop(message.source_fd);
+        refuse(call, Status::permission_denied("'" + call.peer + "' is " +
+                                               (me == nullptr
+                                                    ? std::string("no longer registered")
+                                                    : "revoked (since " + me->revoked_at + ")")));
+        return;
+    }
+    if (Status admitted = p_.connections.admit_connection(call.peer, message.source_fd);
+        !admitted.ok()) {
+        refuse(call, admitted);
+        return;
+    }
+    if (me->role == Role::kWorker) {
+        p_.broker.on_message(message, call.peer);  // MDP (common/net/mdp.h), audited there
+        return;
+    }
+    if (!request.ok()) {
+        refuse(call, request.status());
+        return;
+    }
+    std::string role = role_required(request->body);
+    if (!role.empty() && role != role_name(me->role)) {
+        refuse(call, Status::permission_denied("'" + call.peer + "' is registered as a " +
+                                               std::string(role_name(me->role)) + "; " + call.kind +
+                                               " needs the role " + role));
+        return;
+    }
+    std::visit([&](const auto& body) { on(call, *request, body); }, request->body);
+}
+
+void RequestHandlers::on(const Call& call, const net::Request& request, const net::PingRequest&) {
+    const SiteEntry* me = nullptr;
+    Result<SiteList> list = p_.sites.get();
+    if (list.ok()) me = list->find_name(call.peer);
+    std::string role = me ? std::string(role_name(me->role)) : "";
+    if (!accept(call)) return;
+    send(call, reply_frames(request.id, net::PongReply{call.peer, role, kServerName}));
+}
+
+// The head is the record of this request itself, so it covers everything answered before.
+void RequestHandlers::on(const Call& call, const net::Request& request,
+                         const net::AuditHeadRequest&) {
+    Result<audit::Receipt> recorded = p_.audit.record(
+        call.peer, call.kind, call.message.total_bytes, call.message.sha256, "accepted", "");
+    if (!recorded.ok()) {
+        refuse(call, AuditRecorder::unavailable());
+        return;
+    }
+    Result<net::AuditHead> head = make_audit_head(p_.identity, *recorded);
+    if (!head.ok()) {
+        send(call, error_frames(request.id, head.status()));
+        return;
+    }
+    send(call, reply_frames(request.id, net::AuditHeadReply{std::move(*head)}));
+}
+
+void RequestHandlers::on(const Call& call, const net::Request& request,
+                         const net::ListModelsRequest&) {
+    net::ModelsReply models;
+    for (const RegistryEntry& e : p_.index.available()) models.models.push_back(e.info());
+    json::Object detail;
+    detail["models"] = static_cast<int64_t>(models.models.size());
+    if (!accept(call, "", detail)) return;
+    send(call, reply_frames(request.id, std::move(models)));
+}
+
+void RequestHandlers::on(const Call& call, const net::Request& request,
+                         const net::PublishBeginRequest& begin) {
+    json::Object detail;
+    detail["style"] = begin.style;
+    detail["total_bytes"] = static_cast<int64_t>(begin.total_bytes());
+    detail["sha256"] = begin.sha256;
+    if (Status owned = p_.index.check_owner(begin.style, call.peer); !owned.ok()) {
+        refuse(call, owned, detail);
+        return;
+    }
+    Result<net::UploadReply> reply = p_.uploads.begin(call.peer, begin);
+    if (!reply.ok()) {
+        refuse(call, reply.status(), detail);
+        return;
+    }
+    detail["upload"] = reply->upload;
+    detail["received"] = static_cast<int64_t>(reply->received);
+    if (!p_.audit
+             .record(call.peer, call.kind, call.message.total_bytes, call.message.sha256,
+                     "accepted", reply->received > 0 ? "resuming a staged upload" : "", detail)
+             .ok()) {
+        // A new staging area the log does not show is removed; a resumed one stays staged.
+        if (reply->received == 0) p_.uploads.discard(reply->upload);
+        refuse(call, AuditRecorder::unavailable());
+        return;
+    }
+    send(call, reply_frames(request.id, *reply));
+}
+
+void RequestHandlers::on(const Call& call, const net::Request& request,
+                         const net::PublishChunkRequest& chunk) {
+    json::Object detail;
+    detail["upload"] = chunk.upload;
+    detail["offset"] = static_cast<int64_t>(chunk.offset);
+    detail["bytes"] = static_cast<int64_t>(request.payload.size());
+    if (p_.jobs.committing(chunk.upload)) {
+        refuse(call,
+               Status::invalid_argument("upload " + chunk.upload +
+                                        " is being committed; no more chunks"),
+               detail);
+        return;
+    }
+    Result<net::UploadReply> reply = p_.uploads.write_chunk(call.peer, chunk, request.payload);
+    if (!reply.ok()) {
+        refuse(call, reply.status(), detail);
+        return;
+    }
+    // On a failed record the staged bytes are not visible anywhere; the peer resends after the
+    // refusal and publish-begin tells it where the staged bytes end.
+    if (!accept(call, "", detail)) return;
+    send(call, reply_frames(request.id, *reply));
+}
+
+void RequestHandlers::on(const Call& call, const net::Request& request,
+                         const net::PublishCommitRequest& commit) {
+    Status queued = p_.jobs.queue_commit(CommitJob{call.message.routing_id, request.id, call.peer,
+                                                   commit.upload, call.message.total_bytes,
+                                                   call.message.sha256});
+    if (!queued.ok()) refuse(call, queued);
+}
+
+void RequestHandlers::on(const Call& call, const net::Request& request,
+                         const net::TransferRequest& transfer) {
+    const ServerLimits& limits = p_.options.limits;
+    json::Object detail;
+    detail["from"] = transfer.from_style;
+    detail["to"] = transfer.to_style;
+    detail["method"] = transfer.method;
+    detail["steps"] = transfer.steps;
+    detail["motion_bytes"] = static_cast<int64_t>(request.payload.size());
+    std::optional<RegistryEntry> from = p_.index.find(transfer.from_style, transfer.from_version);
+    std::optional<RegistryEntry> to = p_.index.find(transfer.to_style, transfer.to_version);
+    for (const auto& [style, version, entry] :
+         {std::make_tuple(transfer.from_style, transfer.from_version, from),
+          std::make_tuple(transfer.to_style, transfer.to_version, to)}) {
+        if (entry) continue;
+        if (version == 0) {
+            refuse(call,
+                   Status::not_found("no model of style '" + style +
+                                     "' in the registry, or all its versions are "
+                                     "withdrawn (see list-models)"),
+                   detail);
+        } else {
+            refuse(call,
+                   Status::not_found("no version " + std::to_string(version) + " of style '" +
+                                     style + "' in the registry (see list-models)"),
+                   detail);
+        }
+        return;
+    }
+    detail["from_version"] = from->version;
+    detail["to_version"] = to->version;
+    for (const RegistryEntry* entry : {&*from, &*to}) {
+        std::string withdrawn = p_.index.withdrawn_reason(*entry);
+        if (withdrawn.empty()) continue;
+        refuse(call,
+               Status::not_found(
+                   "model " + entry->style + "/" + std::to_string(entry->version) + " is " +
+                   (withdrawn.rfind("withdrawn", 0) == 0 ? "" : "unavailable: ") + withdrawn),
+               detail);
+        return;
+    }
+    Result<std::vector<RegistryEntry>> bases = p_.index.transfer_bases(*from, *to);
+    if (!bases.ok()) {
+        refuse(call, bases.status(), detail);
+        return;
+    }
+    // The motion's size before anything is queued, from its BVH header and a count of its
+    // frame lines: nothing of it parsed, no model loaded, no worker waited for.
+    Result<motion::BvhHeader> header = motion::read_bvh_header(request.payload, "the motion sent");
+    if (!header.ok()) {
+        // The parser's message quotes the motion (joint names): the client hears it, the log
+        // keeps a fixed code.
+        detail["error"] = std::string(status_code_name(header.status().code()));
+        (void)p_.audit.record(call.peer, call.kind, call.message.total_bytes, call.message.sha256,
+                              "refused", "the motion sent is not a valid BVH file", detail);
+        send(call, error_frames(request.id, header.status()));
+        return;
+    }
+    detail["motion_frames"] = header->frame_lines;
+    if (Status fits = check_motion_limits(*header, p_.index.model_fps(*from),
+                                          limits.max_motion_seconds, limits.max_transfer_frames);
+        !fits.ok()) {
+        refuse(call, fits, detail);
+        return;
+    }
+    // Only this thread queues work, so what load() reads holds until the job is queued below.
+    const JobQueues::TransferLoad load = p_.jobs.load(call.peer);
+    if (load.stopping) {
+        refuse(call, Status::unavailable("the coordinator is shutting down; try again later"),
+               detail);
+        return;
+    }
+    if (load.client_share >= limits.max_transfers_per_client) {
+        refuse(call,
+               Status::unavailable(
+                   "'" + call.peer + "' already has " + std::to_string(load.client_share) +
+                   " transfers running or waiting (max_transfers_per_client = " +
+                   std::to_string(limits.max_transfers_per_client) + "); wait for one to finish"),
+               detail);
+        return;
+    }
+    // With workers connected the broker's queue is the one that counts.
+    const int workers = p_.options.config.workers;
+    const bool remote = p_.broker.has_workers();
+    const int waiting = remote ? p_.broker.waiting() : load.waiting;
+    const int free_workers = remote ? p_.broker.idle_workers() : workers - load.running;
+    if (waiting - free_workers >= p_.options.config.transfer_queue) {
+        refuse(call,
+               Status::unavailable("all " + std::to_string(workers) +
+                                   " transfer workers are busy and " + std::to_string(waiting) +
+                                   " transfers wait; try again later"),
+               detail);
+        return;
+    }
+    Result<audit::Receipt> receipt = p_.audit.record(call.peer, call.kind, call.message.total_bytes,
+                                                     call.message.sha256, "accepted", "", detail);
+    if (!receipt.ok()) {
+        send(call, error_frames(request.id, AuditRecorder::unavailable()));
+        return;
+    }
+    TransferJob job{call.message.routing_id,
+                    request.id,
+                    call.peer,
+                    transfer,
+                    std::string(request.payload),
+                    *from,
+                    *to,
+                    receipt->seq,
+                    call.message.source_fd,
+                    std::make_shared<std::atomic<bool>>(false),
+                    {},
+                    std::move(*bases)};
+    p_.jobs.accept_transfer(job);
+    if (remote) {
+        p_.broker.submit(std::move(job));
+    } else {
+        p_.jobs.queue_transfer(std::move(job));
+    }
+}
+
+}  // namespace sb::coord
