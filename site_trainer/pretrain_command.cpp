@@ -155,6 +155,7 @@ Result<PretrainReport> run_pretrain(const PretrainOptions& options) {
         model::DenoiserConfig architecture,
         model::preset_config(options.preset, set.layout.feature_dim(), set.layout.condition_dim()));
     architecture.styles = static_cast<int64_t>(styles.size());
+    if (options.dropout >= 0) architecture.dropout = options.dropout;
     SB_RETURN_IF_ERROR(architecture.validate());
     spdlog::info("pretrain: {} clips of {} styles; preset {} ({} parameters)", set.features.size(0),
                  styles.size(), options.preset, model::parameter_count(architecture));
@@ -301,6 +302,10 @@ int pretrain_command(const std::vector<std::string>& args) {
                   &config.lr_decay)
         .add_double("--lr", "X", "AdamW learning rate (default 4e-4)", &config.trainer.lr, 1e-8,
                     1.0)
+        .add_double("--dropout", "P",
+                    "dropout of the denoiser's attention and feed-forward outputs while it "
+                    "trains (default: the preset's, 0.1)",
+                    &config.dropout, 0.0, 0.9)
         .add_double("--cond-dropout", "P", "condition dropout probability (default 0.25)",
                     &config.trainer.cond_dropout, 0.0, 1.0)
         .add_double("--style-dropout", "P", "style dropout probability (default 0.1)",

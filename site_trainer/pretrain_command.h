@@ -26,6 +26,10 @@ struct PretrainOptions {
     int threads = 1;                  // LibTorch intra-op threads
     bool resume = false;              // continue from out_dir's checkpoint
     bool lr_decay = false;            // cosine learning-rate decay over `steps` (to a tenth)
+    // Dropout of the denoiser's attention and feed-forward outputs while it trains (negative:
+    // the preset's). A base sees far more clips than it has parameters, so it underfits rather
+    // than overfits, and dropout only costs it fit.
+    double dropout = -1.0;
     // The standardization's spread: "pooled" (every clip's frames together, as train) or
     // "within-style" (each channel's standard deviation about each style's own mean, averaged
     // over the styles with equal weight), which leaves out how far the styles' means lie apart,

@@ -40,6 +40,7 @@ const std::filesystem::path& shared_base() {
         options.name = "synthetic";
         options.steps = 250;
         options.checkpoint_every = 0;
+        options.dropout = 0.0;  // --dropout 0 (the preset's is 0.1)
         options.trainer = sb::site::pretrain_defaults();
         options.trainer.batch = 16;
         options.trainer.seed = 5;
@@ -82,6 +83,7 @@ TEST_CASE("pretrain: a base lists its public styles and holds their style table"
     CHECK(base->manifest.base_styles == std::vector<std::string>{"proud", "sneaky"});
     CHECK(base->manifest.architecture.styles == 2);
     CHECK(base->manifest.format_version == 4);
+    CHECK(base->manifest.architecture.dropout == 0.0);
     // The table's rows moved apart from their common start: the styles are told apart.
     const at::Tensor rows = base->denoiser->style_embeddings;
     CHECK((rows[1] - rows[2]).norm().item<double>() > 0.05);
