@@ -13,7 +13,7 @@
 namespace sb::coord {
 
 namespace mdp = net::mdp;
-using Clock = std::chrono::steady_clock;
+using Clock = util::Clock;
 
 namespace {
 
@@ -56,8 +56,9 @@ Result<std::string> read_stream(const std::filesystem::path& dir, const uint64_t
 
 }  // namespace
 
-Broker::Broker(BrokerOptions options, const Registry& registry, Hooks hooks)
-    : options_(options), registry_(registry), hooks_(std::move(hooks)) {}
+Broker::Broker(BrokerOptions options, const Registry& registry, Hooks hooks,
+               const util::Clock& clock)
+    : options_(options), registry_(registry), hooks_(std::move(hooks)), clock_(clock) {}
 
 void Broker::send(const std::string& routing_id, const std::vector<std::string>& frames) {
     net::send_to(*router_, routing_id, frames);
@@ -78,7 +79,7 @@ json::Object Broker::job_detail(const Job& job) const {
 
 void Broker::submit(TransferJob job) {
     if (job.deadline == Clock::time_point{})
-        job.deadline = Clock::now() + options_.transfer_deadline;
+        job.deadline = clock_.now() + options_.transfer_deadline;
     const uint64_t ticket = next_ticket_++;
     Job queued;
     queued.transfer = std::move(job);
@@ -135,7 +136,7 @@ void Broker::dispatch() {
         }
         const uint64_t ticket = queue_.front();
         Job& job = jobs_.at(ticket);
-        const auto now = Clock::now();
+        const auto now = clock_.now();
         if (job.transfer.deadline <= now) {
             queue_.pop_front();
             idle_.push_front(routing_id);
@@ -212,7 +213,7 @@ void Broker::worker_lost(const std::string& routing_id, const std::string& why, 
                                   " workers and each was lost; try again later"),
                  worker.name);
             forget(ticket);
-        } else if (job.transfer.deadline <= Clock::now()) {
+        } else if (job.transfer.deadline <= clock_.now()) {
             outcome = "its job is past its deadline";
             fail(job, Status::timeout("the transfer ran past its deadline (its worker was lost)"),
                  worker.name);
@@ -240,7 +241,7 @@ void Broker::connection_closed(int fd) {
 }
 
 void Broker::on_message(const net::InboundMessage& message, const std::string& peer) {
-    const auto now = Clock::now();
+    const auto now = clock_.now();
     auto known = workers_.find(message.routing_id);
     if (message.truncated()) {
         refuse(message, peer, "malformed",
@@ -530,7 +531,7 @@ void Broker::serve_model(const Worker* worker, const net::InboundMessage& messag
 }
 
 void Broker::tick() {
-    const auto now = Clock::now();
+    const auto now = clock_.now();
     std::vector<std::pair<std::string, std::string>> lost;  // routing id, why
     for (auto& [routing_id, worker] : workers_) {
         if (now > worker.expiry) {

@@ -13,6 +13,7 @@
 #include "common/crypto/ed25519.h"
 #include "common/net/mdp.h"
 #include "common/net/transport.h"
+#include "common/util/clock.h"
 #include "common/util/json.h"
 #include "coordinator/server/transfer_job.h"
 #include "coordinator/store/registry.h"
@@ -71,7 +72,8 @@ public:
             receipt;
     };
 
-    Broker(BrokerOptions options, const Registry& registry, Hooks hooks);
+    // Heartbeats, liveness and deadlines are read from `clock`, which must outlive the broker.
+    Broker(BrokerOptions options, const Registry& registry, Hooks hooks, const util::Clock& clock);
 
     // The ROUTER every message goes out on; set before any other call.
     void attach(zmq::socket_t* router) { router_ = router; }
@@ -125,6 +127,7 @@ private:
     BrokerOptions options_;
     const Registry& registry_;
     Hooks hooks_;
+    const util::Clock& clock_;
     zmq::socket_t* router_ = nullptr;
     uint64_t next_ticket_ = 1;
     std::map<std::string, Worker> workers_;  // by routing id

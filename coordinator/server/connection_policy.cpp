@@ -25,11 +25,13 @@ constexpr const char* kMonitorEndpoint = "inproc://sb-server-router-monitor";
 }  // namespace
 
 ConnectionPolicy::ConnectionPolicy(const ServerLimits& limits, ReloadingFile<SiteList>& sites,
-                                   AuditRecorder& audit, std::function<void(int fd)> on_closed)
+                                   AuditRecorder& audit, std::function<void(int fd)> on_closed,
+                                   const util::Clock& clock)
     : limits_(limits),
       sites_(sites),
       audit_(audit),
       on_closed_(std::move(on_closed)),
+      clock_(clock),
       ledger_(limits.max_connections_per_key) {}
 
 net::ZapDecision ConnectionPolicy::admit(const net::ZapRequest& request) {
@@ -42,7 +44,7 @@ net::ZapDecision ConnectionPolicy::admit(const net::ZapRequest& request) {
         decision.reason = "key is not registered";
     } else if (entry->revoked) {
         decision.reason = "key is revoked";
-    } else if (!ledger_.admit(entry->name, std::chrono::steady_clock::now())) {
+    } else if (!ledger_.admit(entry->name, clock_.now())) {
         // Counted from the handshake on, so connections that never send count too.
         decision.temporary = true;
         decision.reason = "max_connections_per_key";
@@ -58,7 +60,7 @@ net::ZapDecision ConnectionPolicy::admit(const net::ZapRequest& request) {
 }
 
 void ConnectionPolicy::summarize_refusals(bool final_summary) {
-    auto now = std::chrono::steady_clock::now();
+    auto now = clock_.now();
     if (!final_summary && now - last_refusal_summary_ < limits_.refusal_summary_interval) {
         return;
     }
@@ -100,7 +102,7 @@ void ConnectionPolicy::read_events() {
     const auto sent_after = monitor_drained_at_;
     while (true) {
         zmq::message_t event_frame;
-        const auto looked_at = std::chrono::steady_clock::now();
+        const auto looked_at = clock_.now();
         if (!monitor_.recv(event_frame, zmq::recv_flags::dontwait)) {
             monitor_drained_at_ = looked_at;
             return;
@@ -127,7 +129,7 @@ void ConnectionPolicy::read_events() {
 
 void ConnectionPolicy::schedule_drop(int fd, std::chrono::milliseconds after) {
     if (fd < 0) return;
-    pending_drops_.emplace(fd, std::chrono::steady_clock::now() + after);
+    pending_drops_.emplace(fd, clock_.now() + after);
 }
 
 Status ConnectionPolicy::admit_connection(const std::string& peer, int fd) {
@@ -209,7 +211,7 @@ void ConnectionPolicy::bound_unread() {
 }
 
 void ConnectionPolicy::sweep() {
-    auto now = std::chrono::steady_clock::now();
+    auto now = clock_.now();
     for (auto it = pending_drops_.begin(); it != pending_drops_.end();) {
         if (it->second > now) {
             ++it;

@@ -7,6 +7,7 @@
 #include <zmq.hpp>
 
 #include "common/net/transport.h"
+#include "common/util/clock.h"
 #include "common/util/status.h"
 #include "coordinator/server/audit_recorder.h"
 #include "coordinator/server/connection_ledger.h"
@@ -29,9 +30,11 @@ namespace sb::coord {
 class ConnectionPolicy {
 public:
     // `on_closed(fd)` is called on the loop thread when connection `fd` went away (or its
-    // descriptor was reused), so the server can cancel what ran for it.
+    // descriptor was reused), so the server can cancel what ran for it. Every interval and
+    // timeout is read from `clock`.
     ConnectionPolicy(const ServerLimits& limits, ReloadingFile<SiteList>& sites,
-                     AuditRecorder& audit, std::function<void(int fd)> on_closed);
+                     AuditRecorder& audit, std::function<void(int fd)> on_closed,
+                     const util::Clock& clock);
 
     // ---- the ZAP thread ----
     // Admits a registered, non-revoked key under max_connections_per_key; counts a refusal.
@@ -82,20 +85,21 @@ private:
     ReloadingFile<SiteList>& sites_;
     AuditRecorder& audit_;
     std::function<void(int fd)> on_closed_;
+    const util::Clock& clock_;
     zmq::socket_t monitor_;
 
     // Every registered key's connections, from its handshake on (max_connections_per_key;
     // shared by the ZAP thread and the loop thread, connection_ledger.h).
     ConnectionLedger ledger_;
     RefusalTally refusals_;  // refused handshakes since the last summary record
-    std::chrono::steady_clock::time_point last_refusal_summary_ = std::chrono::steady_clock::now();
+    util::Clock::time_point last_refusal_summary_ = clock_.now();
 
     // Accepted connections that have delivered no message yet, by descriptor: no earlier than
     // when they were accepted (and so than their ZAP admission; see read_events). Closed
     // first_message_timeout after it.
-    std::map<int, std::chrono::steady_clock::time_point> silent_since_;
+    std::map<int, util::Clock::time_point> silent_since_;
     // When the monitor was last found empty: every event read later was sent after it.
-    std::chrono::steady_clock::time_point monitor_drained_at_ = std::chrono::steady_clock::now();
+    util::Clock::time_point monitor_drained_at_ = clock_.now();
     // Bytes every accepted connection has had handed over as whole messages (frames and their
     // CURVE framing), by descriptor, to tell how much of a message still arriving libzmq holds
     // (ServerLimits::max_unread_bytes). From the ACCEPTED event to the DISCONNECTED one.
@@ -103,8 +107,8 @@ private:
     bool message_arriving_ = false;     // a connection had part of a message buffered at last look
     bool unread_unmeasurable_ = false;  // a message without its descriptor: the bound is off
     // Connections to shut down once their refusal had time to go out: fd -> when.
-    std::map<int, std::chrono::steady_clock::time_point> pending_drops_;
-    std::chrono::steady_clock::time_point last_revocation_sweep_;
+    std::map<int, util::Clock::time_point> pending_drops_;
+    util::Clock::time_point last_revocation_sweep_;
 };
 
 }  // namespace sb::coord

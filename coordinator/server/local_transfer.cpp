@@ -10,8 +10,13 @@
 namespace sb::coord {
 
 LocalTransferRunner::LocalTransferRunner(const ServerLimits& limits, TransferHandler run_transfer,
-                                         AuditRecorder& audit, const net::SecretIdentity& identity)
-    : limits_(limits), run_transfer_(std::move(run_transfer)), audit_(audit), identity_(identity) {}
+                                         AuditRecorder& audit, const net::SecretIdentity& identity,
+                                         const util::Clock& clock)
+    : limits_(limits),
+      run_transfer_(std::move(run_transfer)),
+      audit_(audit),
+      identity_(identity),
+      clock_(clock) {}
 
 Outgoing LocalTransferRunner::run(const TransferJob& job) const {
     json::Object detail;
@@ -19,9 +24,9 @@ Outgoing LocalTransferRunner::run(const TransferJob& job) const {
     detail["to"] = job.to.style + "/" + std::to_string(job.to.version);
     detail["request_seq"] = job.audit_seq;
     Result<std::string> out = Status::internal("transfer did not run");
-    auto deadline = job.deadline != std::chrono::steady_clock::time_point{}
+    auto deadline = job.deadline != util::Clock::time_point{}
                         ? job.deadline
-                        : std::chrono::steady_clock::now() + limits_.transfer_deadline;
+                        : clock_.now() + limits_.transfer_deadline;
     TransferControl control;
     control.max_motion_seconds = limits_.max_motion_seconds;
     control.max_transfer_frames = limits_.max_transfer_frames;
@@ -29,7 +34,7 @@ Outgoing LocalTransferRunner::run(const TransferJob& job) const {
         if (job.cancelled && job.cancelled->load()) {
             return Status::cancelled("the client disconnected; transfer cancelled");
         }
-        if (std::chrono::steady_clock::now() > deadline) {
+        if (clock_.now() > deadline) {
             char limit[32];
             std::snprintf(limit, sizeof(limit), "%.1f",
                           static_cast<double>(limits_.transfer_deadline.count()) / 1000.0);

@@ -1,6 +1,7 @@
 #pragma once
 
 #include "common/net/identity.h"
+#include "common/util/clock.h"
 #include "coordinator/server/audit_recorder.h"
 #include "coordinator/server/limits.h"
 #include "coordinator/server/replies.h"
@@ -16,9 +17,11 @@ namespace sb::coord {
 
 class LocalTransferRunner {
 public:
-    // References must outlive the runner; `identity` signs the receipts.
+    // References must outlive the runner; `identity` signs the receipts; deadlines are read
+    // from `clock`.
     LocalTransferRunner(const ServerLimits& limits, TransferHandler run_transfer,
-                        AuditRecorder& audit, const net::SecretIdentity& identity);
+                        AuditRecorder& audit, const net::SecretIdentity& identity,
+                        const util::Clock& clock);
 
     // Runs `job`; the reply to send to its client. Called from several threads at once.
     Outgoing run(const TransferJob& job) const;
@@ -28,6 +31,7 @@ private:
     TransferHandler run_transfer_;
     AuditRecorder& audit_;
     const net::SecretIdentity& identity_;
+    const util::Clock& clock_;
 };
 
 }  // namespace sb::coord

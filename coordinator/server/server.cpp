@@ -79,6 +79,7 @@ Status ServerOptions::validate() const {
     if (bind.rfind("tcp://", 0) != 0) {
         return Status::invalid_argument("--bind must be tcp://HOST:PORT, got '" + bind + "'");
     }
+    if (clock == nullptr) return Status::invalid_argument("ServerOptions::clock is not set");
     SB_RETURN_IF_ERROR(limits.validate());
     return config.validate();
 }
@@ -100,7 +101,7 @@ struct Server::Impl {
     PublishCommitter committer;
     LocalTransferRunner transfers;
     RequestHandlers handlers;
-    std::chrono::steady_clock::time_point last_upload_sweep = std::chrono::steady_clock::now();
+    util::Clock::time_point last_upload_sweep = options.clock->now();
 
     Impl(const ServerOptions& opts, StorePaths paths, ServeLock serve_lock,
          net::SecretIdentity secret, std::unique_ptr<audit::AuditLog> log,
@@ -114,15 +115,17 @@ struct Server::Impl {
           registry(store.models()),
           uploads(store.uploads()),
           index(store, registry, sites),
-          broker(broker_options(options), registry, broker_hooks()),
-          connections(options.limits, sites, audit,
-                      [this](int fd) {
-                          broker.connection_closed(fd);
-                          jobs.cancel_connection(fd);
-                      }),
+          broker(broker_options(options), registry, broker_hooks(), *options.clock),
+          connections(
+              options.limits, sites, audit,
+              [this](int fd) {
+                  broker.connection_closed(fd);
+                  jobs.cancel_connection(fd);
+              },
+              *options.clock),
           committer(uploads, sites, index, registry, audit, identity, std::move(validate_bundle),
                     options.max_clock_skew),
-          transfers(options.limits, std::move(run_transfer), audit, identity),
+          transfers(options.limits, std::move(run_transfer), audit, identity, *options.clock),
           handlers({options, sites, index, uploads, connections, jobs, broker, audit, identity}) {
         uploads.set_max_total_bytes(options.limits.max_staging_bytes);
     }
@@ -163,7 +166,7 @@ struct Server::Impl {
     // Removes abandoned uploads on a timer, not only at start (none while a commit runs: the
     // registry thread owns an upload being committed).
     void sweep_uploads() {
-        auto now = std::chrono::steady_clock::now();
+        auto now = options.clock->now();
         if (now - last_upload_sweep < options.limits.upload_sweep_interval) return;
         last_upload_sweep = now;
         if (jobs.any_committing()) return;

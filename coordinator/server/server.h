@@ -9,6 +9,7 @@
 #include "common/crypto/ed25519.h"
 #include "common/net/protocol.h"
 #include "common/net/transport.h"
+#include "common/util/clock.h"
 #include "common/util/status.h"
 #include "coordinator/server/broker.h"
 #include "coordinator/server/limits.h"
@@ -52,6 +53,9 @@ struct ServerOptions {
     std::chrono::seconds max_clock_skew{600};  // a manifest signed further in the future is refused
     ServerLimits limits;                       // every bound on what peers send
     BrokerOptions broker;                      // transfer workers: heartbeat, liveness
+    // Where every rule that depends on time reads it (deadlines, heartbeats, expiry, summaries,
+    // drops); must outlive the server. Tests pass a util::ManualClock and step it.
+    const util::Clock* clock = &util::Clock::real();
 
     Status validate() const;
 };

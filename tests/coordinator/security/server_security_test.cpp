@@ -26,6 +26,7 @@
 #include "common/audit/audit_log.h"
 #include "common/bundle/bundle_check.h"
 #include "common/net/uploader.h"
+#include "common/util/clock.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "coordinator/server/bundle_validation.h"
@@ -289,27 +290,41 @@ TEST_CASE("security: a flood of unregistered keys costs one audit record while p
 
 TEST_CASE("security: refused handshakes are summarized once per interval",
           "[coordinator][security][zap]") {
+    util::ManualClock clock;
     test::ServerFixture server;
-    server.start_options = [](coord::ServerOptions& options) {
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    server.start_options = [&clock](coord::ServerOptions& options) {
         options.limits.refusal_summary_interval = std::chrono::milliseconds(200);
+        options.clock = &clock;
     };
     server.start();
     auto stranger = server.stranger();
     REQUIRE_FALSE(server.client(stranger).ping().ok());
-    // Wait for the summary of that refusal to be written (the loop writes it after 200 ms).
-    auto deadline = std::chrono::steady_clock::now() + 10s;
-    auto connects = [&] {
-        int n = 0;
-        for (const audit::Record& r : records(server)) n += r.entry.kind == "connect" ? 1 : 0;
-        return n;
+    std::vector<audit::Record> connects;
+    auto read_connects = [&] {
+        connects.clear();
+        for (const audit::Record& r : records(server)) {
+            if (r.entry.kind == "connect") connects.push_back(r);
+        }
+        return connects.size();
     };
-    while (connects() == 0 && std::chrono::steady_clock::now() < deadline) {
+    // The refusal is counted; a ping answered after it means the loop has looked at the
+    // interval since, and before it has passed there is no summary.
+    REQUIRE(server.client(site).ping().ok());
+    CHECK(read_connects() == 0);
+    // Once it has passed the loop writes one, at its next turn (waited for, not slept on).
+    clock.advance(std::chrono::milliseconds(200));
+    const auto guard = std::chrono::steady_clock::now() + 30s;
+    while (read_connects() == 0 && std::chrono::steady_clock::now() < guard) {
         std::this_thread::sleep_for(50ms);
     }
-    CHECK(connects() == 1);
+    REQUIRE(connects.size() == 1);
+    const json::Object& detail = connects[0].entry.detail;
+    CHECK(detail.at("interval_s").as_double() == 0.2);  // the clock's step, not the machine's
+    CHECK(detail.at("reasons").as_object().count("key is not registered") == 1);
     REQUIRE_FALSE(server.client(server.stranger()).ping().ok());
     REQUIRE(server.stop().ok());
-    CHECK(connects() >= 2);  // the second refusal: in a later summary or the shutdown one
+    CHECK(read_connects() == 2);  // the second refusal: in the shutdown summary
 }
 
 namespace {
@@ -539,10 +554,21 @@ struct TransferServer {
     std::optional<StatusCode> cancel_seen;  // what the server's check said while it waited
     int checks_after_cancel = 0;            // checks after it was cancelled
     std::optional<StatusCode> stopped_by;   // the first of those that stopped the transfer
+    // Called with each step check's number (every transfer's, from 1) before the server's own
+    // check runs, for a test that steps a util::ManualClock at a chosen diffusion step.
+    std::function<void(int check)> before_check;
+    int checks_seen = 0;               // step checks of every transfer so far
+    std::optional<int> first_stop_at;  // the first of them at which the server's check said stop
 
     Status step_check(const std::function<Status()>& inner) {
         std::unique_lock lock(latch_mutex);
-        if (stopped_by || pause_at < 0) return inner ? inner() : Status();
+        ++checks_seen;
+        if (before_check) before_check(checks_seen);
+        if (stopped_by || pause_at < 0) {
+            Status stop = inner ? inner() : Status();
+            if (!stop.ok() && !first_stop_at) first_stop_at = checks_seen;
+            return stop;
+        }
         if (cancel_seen) {
             ++checks_after_cancel;
             Status stop = inner ? inner() : Status();
@@ -687,14 +713,28 @@ TEST_CASE("security: a motion over a limit is refused before it is parsed, queue
 
 TEST_CASE("security: a transfer past its deadline stops with a timeout naming the limit",
           "[coordinator][security][limits]") {
-    TransferServer t([](coord::ServerOptions& options) {
+    // The server's time stands still while the transfer runs, until the third step check (the
+    // start, then two diffusion steps) moves it just past the deadline: that check, and no
+    // earlier one, stops the transfer, however fast or loaded the machine is.
+    util::ManualClock clock;
+    TransferServer t([&clock](coord::ServerOptions& options) {
         options.limits.transfer_deadline = std::chrono::milliseconds(300);
+        options.clock = &clock;
     });
+    t.before_check = [&clock](int check) {
+        if (check == 3) clock.advance(std::chrono::milliseconds(301));
+    };
     auto reply =
         t.server.client(t.viewer).call(stomp_to_stomp(1000), test::walk_bvh(600), 120s, false);
     REQUIRE_FALSE(reply.ok());
     CHECK(reply.status().code() == StatusCode::kUnavailable);  // "busy": try again smaller
     CHECK_THAT(reply.status().message(), Catch::Contains("transfer_deadline = 0.3 s"));
+    {
+        std::lock_guard lock(t.latch_mutex);
+        REQUIRE(t.first_stop_at.has_value());
+        CHECK(*t.first_stop_at == 3);
+        CHECK(t.checks_seen == 3);  // the stop ended it: no diffusion step ran after it
+    }
     REQUIRE(t.server.stop().ok());
     auto replies = transfer_replies(t.server);
     REQUIRE(replies.size() == 1);
@@ -825,16 +865,28 @@ TEST_CASE("security: a key's connections count from the handshake, silent ones t
 
 TEST_CASE("security: a connection that delivers no message is closed and stops counting",
           "[coordinator][security][limits]") {
+    util::ManualClock clock;
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
-    server.start_options = [](coord::ServerOptions& options) {
+    server.start_options = [&clock](coord::ServerOptions& options) {
         options.limits.max_connections_per_key = 1;
         options.limits.first_message_timeout = std::chrono::milliseconds(200);
+        options.clock = &clock;
     };
     server.start();
     RawPeer silent(site, server, "", /*reconnect=*/false);
     REQUIRE(silent.wait_event(ZMQ_EVENT_HANDSHAKE_SUCCEEDED, 30s));
-    // Closed by the server: this side never closes it.
+    // While the server's time stands still the silent connection stays and counts: the key's
+    // one connection is taken, so another handshake is refused for now (ZAP 500).
+    {
+        RawPeer early(site, server, "", /*reconnect=*/false);
+        uint32_t zap_status = 0;
+        REQUIRE(early.wait_event(ZMQ_EVENT_HANDSHAKE_FAILED_AUTH, 30s, &zap_status));
+        CHECK(zap_status == 500);
+    }
+    // Past first_message_timeout (and the 500 ms between the loop's sweeps) the server closes
+    // it: this side never closes it.
+    clock.advance(std::chrono::milliseconds(200 + 500 + 1));
     REQUIRE(silent.wait_event(ZMQ_EVENT_DISCONNECTED, 30s));
     // Its admission went with it, so the key's one connection may be another (refused while
     // the admission still counts, libzmq retries the handshake until it does not).
