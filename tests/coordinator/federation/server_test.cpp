@@ -222,14 +222,14 @@ TEST_CASE("server: a burst of malformed or oversized messages leaves it serving"
         }
         raw.send(frames);
         // Keep at most 16 replies outstanding (half the high-water mark of 32): a peer that does
-        // not read its replies loses them
-        // (the server never blocks on a slow reader).
-        while (raw.receive(storage, i - answered >= 16 ? 2000ms : 0ms)) ++answered;
+        // not read its replies loses them (the server never blocks on a slow reader). So wait
+        // for replies, however slow the machine, until fewer are outstanding; the minute is
+        // only a guard against a server that stopped answering.
+        while (raw.receive(storage, i + 1 - answered >= 16 ? 60000ms : 0ms)) ++answered;
     }
     // Every malformed message gets an error reply.
-    auto deadline = std::chrono::steady_clock::now() + 20s;
-    while (answered < total && std::chrono::steady_clock::now() < deadline) {
-        auto reply = raw.receive(storage, 2000ms);
+    while (answered < total) {
+        auto reply = raw.receive(storage, 60000ms);
         if (!reply) break;
         CHECK(std::holds_alternative<net::ErrorReply>(reply->body));
         ++answered;
