@@ -25,6 +25,7 @@
 #include "common/util/signals.h"
 #include "coordinator/commands/transfer_flags.h"
 #include "coordinator/store/model_store.h"
+#include "coordinator/store/withdrawals.h"
 
 namespace sb::coord {
 namespace fs = std::filesystem;
@@ -71,7 +72,10 @@ public:
 
 private:
     Result<ResolvedModel> lookup(const std::string& style, int64_t version) const {
-        SB_ASSIGN_OR_RETURN(StoredModel stored, find_model(store_, style, version));
+        // Withdrawn versions and those of revoked sites are not used (as `serve` and a single
+        // transfer): "latest" is the latest that may be, and a job's marker names it, so a row
+        // done with a version withdrawn since is transferred again with the one now used.
+        SB_ASSIGN_OR_RETURN(StoredModel stored, find_available_model(store_, style, version));
         SB_ASSIGN_OR_RETURN(std::string digest,
                             util::sha256_file_hex(stored.dir / "manifest.json"));
         return ResolvedModel{std::move(stored), std::move(digest)};
@@ -243,6 +247,8 @@ struct PlannedRow {
 
 Status transfer_row(const PlannedRow& plan, const BulkTransferConfig& config, ModelLru* models,
                     const fs::path& out_dir) {
+    // The input's bounds and skeleton from its header, before its frame lines or any weights.
+    SB_RETURN_IF_ERROR(read_transfer_header(plan.row->input, plan.from.stored).status());
     SB_ASSIGN_OR_RETURN(auto source, models->get(plan.from));
     SB_ASSIGN_OR_RETURN(auto target, models->get(plan.to));
     SB_ASSIGN_OR_RETURN(motion::Motion input, motion::read_bvh(plan.row->input));

@@ -10,8 +10,11 @@
 //       [--version V | --from-version V --to-version V] [--threads T] [--timeout S] [--json]
 //
 // Local (--store): the models are read from DIR/models/<style>/<version>/
-// (coordinator/model_store.h) and the transfer runs in this process (diffusion::transfer_motion,
-// the function the server runs for remote requests).
+// (coordinator/model_store.h), under the rule `serve` applies (withdrawn versions and those of
+// revoked sites are not used: coordinator/store/withdrawals.h), the motion's header is checked
+// against the reader's bounds and the source model's skeleton before anything else is read, and
+// the transfer runs in this process (diffusion::transfer_motion, the function the server runs
+// for remote requests).
 // Remote (--connect): the motion goes to a running `coordinator serve` over CURVE with this
 // client's key (registered with --role client), which runs the same function on its registry's
 // models (coordinator/remote_transfer.h); the result is the local transfer's, byte for byte, when
@@ -31,12 +34,14 @@
 
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <iostream>
 #include <optional>
 
 #include "common/diffusion/transfer.h"
 #include "common/model/model_dir.h"
 #include "common/motion/bvh.h"
+#include "common/motion/motion_size.h"
 #include "common/net/protocol.h"
 #include "common/util/cli.h"
 #include "common/util/fs.h"
@@ -47,6 +52,7 @@
 #include "coordinator/commands/commands.h"
 #include "coordinator/commands/transfer_flags.h"
 #include "coordinator/store/model_store.h"
+#include "coordinator/store/withdrawals.h"
 
 namespace sb::coord {
 
@@ -102,9 +108,8 @@ struct LoadedStyle {
     model::LoadedModel model;
 };
 
-Result<LoadedStyle> load_style(const std::string& store, const std::string& style,
-                               int64_t version) {
-    SB_ASSIGN_OR_RETURN(StoredModel stored, find_model(store, style, version));
+Result<LoadedStyle> load_style(StoredModel stored) {
+    const std::string& style = stored.style;
     SB_ASSIGN_OR_RETURN(
         model::LoadedModel loaded,
         model::load_model_dir(
@@ -148,9 +153,16 @@ Result<TransferReport> run_local_transfer(const TransferCommandOptions& config) 
     options.method = method;
     const int64_t from_version = config.from_version != 0 ? config.from_version : config.version;
     const int64_t to_version = config.to_version != 0 ? config.to_version : config.version;
-    SB_ASSIGN_OR_RETURN(LoadedStyle source,
-                        load_style(config.store, config.from_style, from_version));
-    SB_ASSIGN_OR_RETURN(LoadedStyle target, load_style(config.store, config.to_style, to_version));
+    // Withdrawn versions and those of revoked sites are not used, as `serve` refuses them.
+    SB_ASSIGN_OR_RETURN(StoredModel from,
+                        find_available_model(config.store, config.from_style, from_version));
+    SB_ASSIGN_OR_RETURN(StoredModel to,
+                        find_available_model(config.store, config.to_style, to_version));
+    // The motion's bounds and skeleton from its header, before its frame lines are parsed or any
+    // weights load.
+    SB_RETURN_IF_ERROR(read_transfer_header(config.motion_path, from).status());
+    SB_ASSIGN_OR_RETURN(LoadedStyle source, load_style(std::move(from)));
+    SB_ASSIGN_OR_RETURN(LoadedStyle target, load_style(std::move(to)));
     SB_ASSIGN_OR_RETURN(motion::Motion input, motion::read_bvh(config.motion_path));
 
     const auto start = std::chrono::steady_clock::now();
@@ -190,15 +202,21 @@ Result<TransferReport> run_local_transfer(const TransferCommandOptions& config) 
 }
 
 Result<TransferReport> run_remote_transfer(const TransferCommandOptions& config) {
-    SB_ASSIGN_OR_RETURN(std::string bvh, util::read_file(config.motion_path, uint64_t{1} << 30));
-    // Checked here so that a bad file is named with its line, before anything is sent.
-    SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, config.motion_path));
-    if (bvh.size() > net::kMaxPayloadBytes) {
-        return Status::invalid_argument(config.motion_path + ": " + std::to_string(bvh.size()) +
+    // The reader's bounds from the header, streamed from the file before it is read whole: a file
+    // over them is refused here, not by the coordinator after the upload.
+    SB_RETURN_IF_ERROR(motion::read_bvh_header(std::filesystem::path(config.motion_path)).status());
+    std::error_code ec;
+    const uint64_t bytes = std::filesystem::file_size(config.motion_path, ec);
+    if (!ec && bytes > net::kMaxPayloadBytes) {
+        return Status::invalid_argument(config.motion_path + ": " + std::to_string(bytes) +
                                         " bytes; a remote transfer takes at most " +
                                         std::to_string(net::kMaxPayloadBytes) +
                                         " (split the motion, or transfer locally with --store)");
     }
+    SB_ASSIGN_OR_RETURN(std::string bvh,
+                        util::read_file(config.motion_path, net::kMaxPayloadBytes));
+    // Checked here so that a bad file is named with its line, before anything is sent.
+    SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, config.motion_path));
     RemoteTransferOptions remote;
     remote.endpoint = config.connect;
     remote.key = config.key;

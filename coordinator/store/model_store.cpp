@@ -112,13 +112,27 @@ Result<StoredModel> find_model(const fs::path& store, std::string_view style, in
     return StoredModel{name, version, style_dir / std::to_string(version)};
 }
 
-Result<double> model_frame_rate(const fs::path& model_dir) {
+Result<motion::FeatureLayout> model_layout(const fs::path& model_dir) {
     SB_ASSIGN_OR_RETURN(std::string text,
                         util::read_file(model_dir / "manifest.json", model::kMaxManifestBytes));
     Result<model::Manifest> manifest = model::parse_manifest(text);
     if (!manifest.ok())
         return manifest.status().with_prefix((model_dir / "manifest.json").string());
-    return manifest->layout.fps;
+    return std::move(manifest->layout);
+}
+
+Result<double> model_frame_rate(const fs::path& model_dir) {
+    SB_ASSIGN_OR_RETURN(motion::FeatureLayout layout, model_layout(model_dir));
+    return layout.fps;
+}
+
+Result<motion::BvhHeader> read_transfer_header(const fs::path& motion, const StoredModel& source) {
+    SB_ASSIGN_OR_RETURN(motion::BvhHeader header, motion::read_bvh_header(motion));
+    SB_ASSIGN_OR_RETURN(motion::FeatureLayout layout, model_layout(source.dir));
+    const std::string model = "model '" + source.style + "' v" + std::to_string(source.version);
+    SB_RETURN_IF_ERROR(
+        motion::check_header_skeleton(header, layout.skeleton, model).with_prefix(motion.string()));
+    return header;
 }
 
 fs::path models_dir_of(const fs::path& model_dir) {

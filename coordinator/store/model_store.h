@@ -7,6 +7,8 @@
 #include <string_view>
 #include <vector>
 
+#include "common/motion/features.h"
+#include "common/motion/motion_size.h"
 #include "common/util/status.h"
 
 // Read-only lookup of trained models in a coordinator store (the publishing side is
@@ -53,6 +55,17 @@ Result<StoredModel> find_model(const std::filesystem::path& store, std::string_v
 // it, so it bounds the transfer's work before any model loads. NotFound / IoError for the file,
 // InvalidArgument for a manifest that does not parse.
 Result<double> model_frame_rate(const std::filesystem::path& model_dir);
+// The model's feature layout (its manifest's `layout`: skeleton, frame rate, channels), read the
+// same way: what a transfer's motion is checked against (motion::check_header_skeleton) before
+// its frame lines are parsed or the weights load.
+Result<motion::FeatureLayout> model_layout(const std::filesystem::path& model_dir);
+
+// The header of the BVH file `motion` (read within the reader's bounds: motion::read_bvh_header),
+// checked against the skeleton of `source`, the model the motion would be inverted with
+// (motion::check_header_skeleton): for transfers from a store, before the frame lines are parsed
+// or any weights load. The errors of both, the skeleton's prefixed with the file's name.
+Result<motion::BvhHeader> read_transfer_header(const std::filesystem::path& motion,
+                                               const StoredModel& source);
 
 // The directory of the base an adapter names (model/manifest.h AdapterRecord): the version of
 // style `base` under `models_dir` (a store's models/, or a worker's cache: <style>/<version>)

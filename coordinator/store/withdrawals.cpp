@@ -126,6 +126,82 @@ Result<Withdrawal> withdraw_model(const StorePaths& store, const std::string& st
     return w;
 }
 
+std::string unavailable_reason(const Withdrawals& withdrawals, const SiteList* sites,
+                               const std::string& style, int64_t version, const std::string& site) {
+    if (const Withdrawal* w = withdrawals.find(style, version)) {
+        return "withdrawn by the operator at " + w->time + ": " + w->reason;
+    }
+    if (sites == nullptr) return "";
+    const SiteEntry* entry = sites->find_name(site);
+    if (entry == nullptr || entry->revoked) {
+        return "withdrawn: its site '" + site + "' was revoked" +
+               (entry != nullptr ? " at " + entry->revoked_at
+                                 : std::string(" (not on the allowlist)"));
+    }
+    return "";
+}
+
+namespace {
+
+// Why `model` may not be used, from the store's files ("" when it may).
+Result<std::string> stored_model_unavailable(const StoredModel& model,
+                                             const Withdrawals& withdrawals,
+                                             const std::optional<SiteList>& sites) {
+    std::string site;
+    if (sites) {
+        const std::filesystem::path entry_path = model.dir / "entry.json";
+        Result<std::string> text = util::read_file(entry_path, 1 << 16);
+        Result<RegistryEntry> entry =
+            text.ok() ? entry_from_json(*text) : Result<RegistryEntry>(text.status());
+        if (!entry.ok()) {
+            return "its registry entry is unreadable, so its site cannot be checked (" +
+                   entry.status().message() + ")";
+        }
+        site = entry->site;
+    }
+    return unavailable_reason(withdrawals, sites ? &*sites : nullptr, model.style, model.version,
+                              site);
+}
+
+std::string model_name(const std::string& style, int64_t version) {
+    return "model " + style + "/" + std::to_string(version);
+}
+
+}  // namespace
+
+Result<StoredModel> find_available_model(const std::filesystem::path& store,
+                                         const std::string& style, int64_t version) {
+    SB_ASSIGN_OR_RETURN(StoredModel latest, find_model(store, style, version));
+    const StorePaths paths{store};
+    SB_ASSIGN_OR_RETURN(Withdrawals withdrawals, read_withdrawals(withdrawals_path(paths)));
+    std::optional<SiteList> sites;
+    std::error_code ec;
+    if (std::filesystem::exists(paths.sites(), ec)) {
+        SB_ASSIGN_OR_RETURN(sites, read_site_list(paths.sites()));
+    }
+    SB_ASSIGN_OR_RETURN(std::string reason, stored_model_unavailable(latest, withdrawals, sites));
+    if (reason.empty()) return latest;
+    if (version != 0) {
+        return Status::not_found(model_name(style, version) + " is " +
+                                 (reason.rfind("withdrawn", 0) == 0 ? "" : "unavailable: ") +
+                                 reason);
+    }
+    // The latest may not be used: the one before it, and so on.
+    SB_ASSIGN_OR_RETURN(std::vector<int64_t> versions, scan_versions(latest.dir.parent_path()));
+    std::string skipped = "v" + std::to_string(latest.version) + ": " + reason;
+    for (auto it = versions.rbegin(); it != versions.rend(); ++it) {
+        if (*it >= latest.version) continue;
+        const StoredModel candidate{latest.style, *it,
+                                    latest.dir.parent_path() / std::to_string(*it)};
+        SB_ASSIGN_OR_RETURN(std::string why,
+                            stored_model_unavailable(candidate, withdrawals, sites));
+        if (why.empty()) return candidate;
+        if (skipped.size() < 600) skipped += "; v" + std::to_string(*it) + ": " + why;
+    }
+    return Status::not_found("no version of style '" + style + "' in store " + store.string() +
+                             " may be used: " + skipped);
+}
+
 Result<FileLock> FileLock::acquire(const std::filesystem::path& path) {
     const std::string lock_path = path.string() + ".lock";
     int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);

@@ -7,5 +7,6 @@ sb_add_test(test_coordinator_bulk_manifest
 sb_add_test(test_coordinator_bulk
             SOURCES ${CMAKE_CURRENT_LIST_DIR}/bulk/bulk_transfer_test.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/transfer/model_fixture.cpp
+            LIBS sb_coord_store
             LABELS integration coordinator
             DEPENDS coordinator synth_motion)

@@ -1,4 +1,5 @@
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -14,6 +15,7 @@
 
 #include "common/motion/bvh.h"
 #include "common/util/json.h"
+#include "coordinator/store/withdrawals.h"
 #include "tests/coordinator/transfer/model_fixture.h"
 #include "tests/test_support.h"
 
@@ -403,4 +405,85 @@ TEST_CASE("bulk transfer: a malformed manifest is refused line by line and nothi
                      manifest.string(), "--out", out.string(), "--from", "happy"});
     CHECK(with_from.exit_code == 2);
     CHECK(with_from.err.find("manifest's 'from' column") != std::string::npos);
+}
+
+TEST_CASE("bulk transfer: withdrawn versions are not used, outputs and markers are the owner's",
+          "[coordinator][bulk][files]") {
+    sb::test::TempDir dir("sbbulkwd");
+    const fs::path store = dir / "store";
+    sb::test::write_synth_walks(dir / "train_happy", "happy", 2, 1);
+    sb::test::write_synth_walks(dir / "train_tired", "tired", 2, 1);
+    sb::test::add_store_model(store, "happy", 1, dir / "train_happy", 1);
+    sb::test::add_store_model(store, "happy", 2, dir / "train_happy", 3);
+    sb::test::add_store_model(store, "tired", 1, dir / "train_tired", 2);
+    sb::test::write_synth_walks(dir / "jobs", "tired", 2, 5, 40);
+    const fs::path manifest = dir / "jobs" / "manifest.csv";
+    std::ofstream(manifest)
+        << "input,from,to\ntired_000.bvh,tired,happy\ntired_001.bvh,tired,happy\n";
+    const fs::path out = dir / "out";
+    std::vector<std::string> args = {executable("coordinator").string(),
+                                     "transfer",
+                                     "--store",
+                                     store.string(),
+                                     "--batch",
+                                     manifest.string(),
+                                     "--out",
+                                     out.string(),
+                                     "--json",
+                                     "--steps",
+                                     "2"};
+    auto target_version = [&](const std::string& output) {
+        auto marker = sb::json::parse(slurp(out / (output + ".done")));
+        REQUIRE(marker.ok());
+        return marker->find("job")->find("to")->find("version")->as_int();
+    };
+    const std::vector<std::string> outputs = {"tired_000.tired-to-happy.bvh",
+                                              "tired_001.tired-to-happy.bvh"};
+
+    // Under umask 022 (the child inherits it) the restyled motions and their markers, which
+    // name the inputs, are still readable by their owner alone.
+    const mode_t old_mask = ::umask(022);
+    const auto first = run_process(args);
+    ::umask(old_mask);
+    INFO(first.err);
+    REQUIRE(first.exit_code == 0);
+    CHECK(count_of(parse_summary(first), "transferred") == 2);
+    for (const auto& output : outputs) {
+        CHECK(target_version(output) == 2);  // the latest
+        for (const fs::path& file : {out / output, out / (output + ".done")}) {
+            INFO(file);
+            CHECK((fs::status(file).permissions() & fs::perms::all) ==
+                  (fs::perms::owner_read | fs::perms::owner_write));
+        }
+    }
+
+    // happy 2 withdrawn: the rows done with it are transferred again with happy 1, and their
+    // markers say so.
+    sb::coord::Withdrawals withdrawals;
+    withdrawals.withdrawn.push_back({"happy", 2, "trained on the wrong clinic's files", "t"});
+    REQUIRE(sb::coord::write_withdrawals(store / "withdrawn.json", withdrawals).ok());
+    const auto again = run_process(args);
+    INFO(again.err);
+    REQUIRE(again.exit_code == 0);
+    CHECK(count_of(parse_summary(again), "transferred") == 2);
+    for (const auto& output : outputs) CHECK(target_version(output) == 1);
+
+    // Asked for by number, the withdrawn version fails every row with the operator's reason.
+    auto pinned = args;
+    pinned.insert(pinned.end(), {"--to-version", "2"});
+    const auto refused = run_process(pinned);
+    CHECK(refused.exit_code == 1);
+    const auto summary = parse_summary(refused);
+    CHECK(count_of(summary, "failed") == 2);
+    CHECK_THAT(summary.find("results")->as_array().front().find("reason")->as_string(),
+               Catch::Contains("model happy/2 is withdrawn by the operator at t: trained on the "
+                               "wrong clinic's files"));
+
+    // Every version withdrawn: nothing left to use.
+    withdrawals.withdrawn.push_back({"happy", 1, "recalled", "t"});
+    REQUIRE(sb::coord::write_withdrawals(store / "withdrawn.json", withdrawals).ok());
+    const auto none = run_process(args);
+    CHECK(none.exit_code == 1);
+    CHECK_THAT(parse_summary(none).find("results")->as_array().front().find("reason")->as_string(),
+               Catch::Contains("no version of style 'happy' in store"));
 }

@@ -1,5 +1,7 @@
 // `coordinator transfer` in process (run_transfer), and the one definition of the transfer
 // options' flags (transfer_flags.h) that it, `transfer --batch` and `evaluate` share.
+#include <sys/stat.h>
+
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <iostream>
@@ -7,11 +9,18 @@
 
 #include "common/diffusion/transfer.h"
 #include "common/motion/bvh.h"
+#include "common/net/identity.h"
 #include "common/util/cli.h"
+#include "common/util/digest.h"
+#include "common/util/fs.h"
 #include "common/util/json.h"
 #include "coordinator/commands/commands.h"
 #include "coordinator/commands/transfer_command.h"
 #include "coordinator/commands/transfer_flags.h"
+#include "coordinator/store/registry.h"
+#include "coordinator/store/sites.h"
+#include "coordinator/store/store.h"
+#include "coordinator/store/withdrawals.h"
 #include "tests/coordinator/transfer/model_fixture.h"
 #include "tests/test_support.h"
 
@@ -155,4 +164,167 @@ TEST_CASE("coordinator transfer in process: the report says what was written", "
     options.to_style = "../tired";
     CHECK(run_transfer(options).status().code() == StatusCode::kInvalidArgument);
     CHECK_FALSE(fs::exists(dir / "never.bvh"));
+}
+
+namespace {
+
+unsigned mode_of(const fs::path& path) {
+    struct stat st {};
+    REQUIRE(::stat(path.c_str(), &st) == 0);
+    return st.st_mode & 0777;
+}
+
+// A coordinator store (init_store: allowlist, audit log) with models as `serve` files them:
+// happy v1, v2 by clinic-a, tired v1, v2 by clinic-b, each with its entry.json.
+struct CoordinatorStore {
+    test::TempDir dir{"sbrule"};
+    fs::path store = dir / "store";
+    fs::path input = dir / "input" / "happy_000.bvh";
+
+    CoordinatorStore() {
+        REQUIRE(init_store(store).ok());
+        for (const char* site : {"clinic-a", "clinic-b"}) {
+            auto identity = net::generate_identity();
+            REQUIRE(identity.ok());
+            REQUIRE(
+                add_site(StorePaths{store}.sites(), site, Role::kSite, identity->public_identity)
+                    .ok());
+        }
+        test::write_synth_walks(dir / "train_happy", "happy", 2, 1);
+        test::write_synth_walks(dir / "train_tired", "tired", 2, 1);
+        for (int version : {1, 2}) {
+            add("happy", version, "clinic-a", dir / "train_happy", 10 + version);
+            add("tired", version, "clinic-b", dir / "train_tired", 20 + version);
+        }
+        test::write_synth_walks(dir / "input", "happy", 1, 7, 40, 30);
+    }
+
+    void add(const std::string& style, int version, const std::string& site, const fs::path& data,
+             uint64_t seed) {
+        const fs::path model = test::add_store_model(store, style, version, data, seed);
+        RegistryEntry entry;
+        entry.style = style;
+        entry.version = version;
+        entry.site = site;
+        entry.manifest_sha256 = util::sha256_file_hex(model / "manifest.json").value();
+        entry.weights_sha256 = util::sha256_file_hex(model / "weights.safetensors").value();
+        entry.weights_bytes = static_cast<int64_t>(fs::file_size(model / "weights.safetensors"));
+        entry.published_at = version;
+        entry.accepted_at = "2025-01-01T00:00:00Z";
+        entry.upload = "u" + std::to_string(version);
+        REQUIRE(util::write_file_atomic(model / "entry.json", entry_to_json(entry)).ok());
+    }
+
+    TransferCommandOptions options(const std::string& out) const {
+        TransferCommandOptions o;
+        o.store = store.string();
+        o.from_style = "happy";
+        o.to_style = "tired";
+        o.motion_path = input.string();
+        o.out_path = (dir / out).string();
+        o.options.steps = 2;
+        return o;
+    }
+};
+
+}  // namespace
+
+TEST_CASE(
+    "coordinator transfer in process: withdrawn versions and revoked sites' models are not "
+    "used, as serve refuses them",
+    "[coordinator][withdrawal]") {
+    CoordinatorStore s;
+    const StorePaths paths{s.store};
+    const TransferReport latest = run_transfer(s.options("latest.bvh")).value();
+    CHECK(latest.from_version == 2);
+    CHECK(latest.to_version == 2);
+
+    // The latest happy withdrawn: "latest" is the one before it; asked for, it is refused.
+    REQUIRE(withdraw_model(paths, "happy", 2, "trained on the wrong files").ok());
+    const TransferReport fallback = run_transfer(s.options("fallback.bvh")).value();
+    CHECK(fallback.from_version == 1);
+    auto pinned = s.options("never.bvh");
+    pinned.from_version = 2;
+    const auto refused = run_transfer(pinned);
+    REQUIRE_FALSE(refused.ok());
+    CHECK(refused.status().code() == StatusCode::kNotFound);
+    CHECK_THAT(refused.status().message(),
+               Catch::Contains("model happy/2 is withdrawn by the operator at") &&
+                   Catch::Contains("trained on the wrong files"));
+
+    // clinic-b revoked: none of its versions is used.
+    REQUIRE(revoke_site(paths.sites(), "clinic-b").ok());
+    const auto revoked = run_transfer(s.options("never.bvh"));
+    REQUIRE_FALSE(revoked.ok());
+    CHECK_THAT(revoked.status().message(),
+               Catch::Contains("no version of style 'tired'") &&
+                   Catch::Contains("v2: withdrawn: its site 'clinic-b' was revoked at") &&
+                   Catch::Contains("v1: withdrawn: its site 'clinic-b' was revoked at"));
+    CHECK_FALSE(fs::exists(s.dir / "never.bvh"));
+}
+
+TEST_CASE(
+    "coordinator transfer in process: a motion over the reader's bounds or on another rig "
+    "is refused from its header, before any weights load",
+    "[coordinator][bounds]") {
+    CoordinatorStore s;
+    // The memory bomb of issue 26, generated here (1.4 MB).
+    const fs::path bomb = s.dir / "bomb.bvh";
+    REQUIRE(util::write_file_atomic(bomb, test::bvh_memory_bomb()).ok());
+    // A model's weights gone: a refusal from the header comes before they would be read.
+    fs::remove(s.store / "models" / "happy" / "2" / "weights.safetensors");
+
+    auto local = s.options("never.bvh");
+    local.motion_path = bomb.string();
+    const auto refused = run_transfer(local);
+    REQUIRE_FALSE(refused.ok());
+    CHECK(refused.status().code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(refused.status().message(),
+               Catch::StartsWith(bomb.string() + ":") &&
+                   Catch::Contains("more than 512 joints, the reader's limit max_joints"));
+
+    // A motion on another rig: named against the source model.
+    auto other_rig = s.options("never.bvh");
+    other_rig.motion_path = (test::data_dir() / "bvh" / "real_like" / "cmu_cgspeed.bvh").string();
+    const auto rig = run_transfer(other_rig);
+    REQUIRE_FALSE(rig.ok());
+    CHECK_THAT(rig.status().message(),
+               Catch::Contains("the motion has 31 joints, model 'happy' v2"));
+
+    // The client checks the same bounds before it reads the file or connects (nothing listens
+    // on port 1): the bomb, then its shape within max_joints, refused on its 'Frames:'.
+    test::TempDir keys{"sbkeys"};
+    auto client = net::generate_identity();
+    auto coordinator = net::generate_identity();
+    REQUIRE(client.ok());
+    REQUIRE(coordinator.ok());
+    REQUIRE(net::write_identity(keys.path(), "site", *client).ok());
+    REQUIRE(net::write_identity(keys.path(), "coordinator", *coordinator).ok());
+    auto remote = s.options("never.bvh");
+    remote.store.clear();
+    remote.connect = "tcp://127.0.0.1:1";
+    remote.key = (keys / "site.key").string();
+    remote.coordinator_key = (keys / "coordinator.pub").string();
+    remote.timeout_s = 1;
+    remote.motion_path = bomb.string();
+    const auto sent = run_transfer(remote);
+    REQUIRE_FALSE(sent.ok());
+    CHECK(sent.status().code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(sent.status().message(),
+               Catch::Contains("more than 512 joints, the reader's limit max_joints"));
+    REQUIRE(util::write_file_atomic(bomb, test::bvh_memory_bomb(/*joints=*/400)).ok());
+    CHECK_THAT(run_transfer(remote).status().message(),
+               Catch::Contains("'Frames: 600000' is more than 216000 frames, the reader's limit "
+                               "max_frame_lines"));
+    CHECK_FALSE(fs::exists(s.dir / "never.bvh"));
+}
+
+TEST_CASE("coordinator transfer in process: the restyled motion is its owner's under umask 022",
+          "[coordinator][files]") {
+    CoordinatorStore s;
+    const mode_t old_mask = ::umask(022);
+    const auto report = run_transfer(s.options("out.bvh"));
+    ::umask(old_mask);
+    REQUIRE(report.ok());
+    CHECK(mode_of(s.dir / "out.bvh") == 0600);
 }
