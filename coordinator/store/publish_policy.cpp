@@ -78,7 +78,11 @@ Status check_publish_policy(const PublishPolicy& policy, const model::Manifest& 
     }
     if (!asks_dp) return {};
     const model::PrivacyRecord& record = *manifest.privacy;
-    if (!record.statistics) {
+    // An adapter publishes no statistics of its own: it carries its base's, computed from public
+    // data, and the validator refuses one whose statistics differ from its base's
+    // (model::describe_base_mismatch). Its record covers the whole published update.
+    const bool own_statistics = manifest.kind != model::ModelKind::kAdapter;
+    if (own_statistics && !record.statistics) {
         return Status::permission_denied(
             "the bundle's standardization statistics are not covered by its differential-privacy "
             "record (no 'statistics' member: they were computed exactly, so its epsilon " +
@@ -119,7 +123,9 @@ std::string describe_privacy(const model::Manifest& manifest) {
     if (!manifest.privacy) return "none";
     const model::PrivacyRecord& r = *manifest.privacy;
     return number(effective_epsilon(r)) + " per " + r.unit + " (delta " + number(r.delta) + ")" +
-           (r.statistics ? "" : ", statistics not covered");
+           (r.statistics || manifest.kind == model::ModelKind::kAdapter
+                ? ""
+                : ", statistics not covered");
 }
 
 }  // namespace sb::coord

@@ -293,6 +293,25 @@ TEST_CASE(
     CHECK(model_count(server) == 1);
 }
 
+TEST_CASE("publish policy: an adapter's record needs no statistics, its base's are public",
+          "[coordinator][privacy]") {
+    coord::PublishPolicy policy;
+    policy.require_dp = true;
+    model::Manifest m;
+    m.privacy = record(0.8, 2000, std::nullopt, /*statistics=*/false);
+    m.kind = model::ModelKind::kStyle;
+    CHECK_THAT(coord::check_publish_policy(policy, m).message(),
+               Catch::Contains("statistics are not covered"));
+    CHECK_THAT(coord::describe_privacy(m), Catch::EndsWith("statistics not covered"));
+    m.kind = model::ModelKind::kAdapter;
+    CHECK(coord::check_publish_policy(policy, m).ok());
+    CHECK_THAT(coord::describe_privacy(m), Catch::EndsWith("per file (delta 1e-05)"));
+    // The epsilon rules still hold for it.
+    m.privacy->epsilon = 1.0;
+    CHECK_THAT(coord::check_publish_policy(policy, m).message(),
+               Catch::Contains("understates its epsilon"));
+}
+
 TEST_CASE(
     "publish policy: without a DP requirement a record is accepted and listed with the "
     "larger epsilon",
