@@ -7,6 +7,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
+#include <string>
 #include <string_view>
 
 #include "common/motion/bvh.h"
@@ -26,6 +27,16 @@ sb::motion::Skeleton fixed_rig() {
     return rig;
 }
 
+// The line number of a "fuzz.bvh:N: ..." message; -1 without one.
+long error_line(std::string_view message) {
+    constexpr std::string_view prefix = "fuzz.bvh:";
+    if (message.rfind(prefix, 0) != 0) return -1;
+    char* end = nullptr;
+    const std::string digits(message.substr(prefix.size(), 20));
+    const long line = std::strtol(digits.c_str(), &end, 10);
+    return end != digits.c_str() && *end == ':' ? line : -1;
+}
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
@@ -39,8 +50,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     auto parsed = sb::motion::parse_bvh(text, "fuzz.bvh", options);
     if (!header.ok()) {
         if (header.status().message().rfind("fuzz.bvh", 0) != 0) std::abort();
-        // A header error is the parser's, word for word.
-        if (parsed.ok() || parsed.status().message() != header.status().message()) std::abort();
+        // What the header refuses the parser refuses too: with the same words, or at the same or
+        // an earlier line (the parser reads each frame line's values, which the header reader
+        // only counts, so a bad value can stop it first).
+        if (parsed.ok()) std::abort();
+        if (parsed.status().message() != header.status().message() &&
+            !(error_line(parsed.status().message()) <= error_line(header.status().message()))) {
+            std::abort();
+        }
         return 0;
     }
     const sb::motion::BvhHeader& h = *header;
