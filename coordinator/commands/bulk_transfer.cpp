@@ -3,60 +3,38 @@
 #include <ATen/Parallel.h>
 #include <spdlog/spdlog.h>
 
-#include <charconv>
 #include <chrono>
 #include <cstdint>
-#include <cstdlib>
-#include <iostream>
 #include <list>
 #include <map>
 #include <memory>
-#include <optional>
 #include <set>
 #include <utility>
 
 #include "common/model/model_dir.h"
 #include "common/motion/bvh.h"
-#include "common/util/cli.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "common/util/progress.h"
 #include "common/util/signals.h"
-#include "coordinator/commands/transfer_flags.h"
+#include "coordinator/commands/bulk_done_marker.h"
 #include "coordinator/store/model_store.h"
 #include "coordinator/store/withdrawals.h"
 
+// Running a shard: plan its rows (done before, failing before any load, to transfer), then
+// transfer them one by one with a cache of loaded models. The done-markers are in
+// bulk_done_marker.cpp, the command line and the report in bulk_transfer_command.cpp.
 namespace sb::coord {
 namespace fs = std::filesystem;
 namespace {
 
-constexpr int64_t kMarkerFormat = 1;
-constexpr int64_t kMaxShards = 1000000;
-constexpr uint64_t kMaxMarkerBytes = uint64_t{1} << 20;
-constexpr std::string_view kMarkerSuffix = ".done";
-
+using bulk::ResolvedModel;
 using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point start) {
     return std::chrono::duration<double>(Clock::now() - start).count();
 }
-
-Result<int64_t> parse_int(std::string_view text, std::string_view what) {
-    int64_t value = 0;
-    const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
-    if (text.empty() || ec != std::errc() || ptr != text.data() + text.size()) {
-        return Status::invalid_argument(std::string(what) + ": expected an integer, got '" +
-                                        std::string(text) + "'");
-    }
-    return value;
-}
-
-// A model of the store as a row's job names it: where it is and which exact bundle it is.
-struct ResolvedModel {
-    StoredModel stored;
-    std::string manifest_sha256;  // of manifest.json, which holds the weights' SHA-256
-};
 
 // find_model once per (style, requested version): a shard's rows share a few styles.
 class ModelResolver {
@@ -139,102 +117,6 @@ private:
     int loads_ = 0;
 };
 
-json::Value model_json(const ResolvedModel& m) {
-    json::Object o;
-    o["style"] = m.stored.style;
-    o["version"] = m.stored.version;
-    o["manifest_sha256"] = m.manifest_sha256;
-    return o;
-}
-
-// Everything the bytes of a row's output depend on (given the code): what the done-marker keeps
-// and a rerun compares.
-json::Value job_json(const std::string& input_sha256, const ResolvedModel& from,
-                     const ResolvedModel& to, diffusion::TransferMethod method,
-                     const BulkTransferConfig& config) {
-    const diffusion::TransferOptions& options = config.options;
-    json::Object o;
-    o["input_sha256"] = input_sha256;
-    o["from"] = model_json(from);
-    o["to"] = model_json(to);
-    o["method"] = std::string(diffusion::transfer_method_name(method));
-    o["steps"] = options.steps;
-    o["keyframes"] = options.keyframes;
-    o["min_gap"] = options.min_gap;
-    o["alpha"] = options.alpha;
-    o["blend_frames"] = options.blend_frames;
-    o["keyframe_restyle"] = options.keyframe_restyle;
-    o["content"] = options.content;
-    o["renoise_time"] = options.renoise_time;
-    o["invert_time"] = options.invert_time;
-    o["path_guidance"] = options.path_guidance;
-    o["measurement_noise"] =
-        std::string(diffusion::measurement_noise_name(options.measurement_noise));
-    o["seed"] = static_cast<int64_t>(options.seed);
-    o["window_overlap"] = options.window_overlap;
-    o["threads"] = config.threads;
-    return o;
-}
-
-fs::path marker_path(const fs::path& output) {
-    fs::path marker = output;
-    marker += kMarkerSuffix;
-    return marker;
-}
-
-// Why the row's output is not done yet, or nullopt when it is (marker of the same job, output of
-// the marker's size and digest). The reason is for the log.
-std::optional<std::string> not_done_reason(const fs::path& output, const json::Value& job) {
-    const fs::path marker = marker_path(output);
-    std::error_code ec;
-    if (!fs::exists(marker, ec)) return "no done-marker";
-    auto text = util::read_file(marker, kMaxMarkerBytes);
-    if (!text.ok()) return text.status().message();
-    auto parsed = json::parse(*text);
-    if (!parsed.ok() || !parsed->is_object()) return marker.string() + ": not a done-marker";
-    const json::Object& o = parsed->as_object();
-    const auto format = json::get_int(o, "format", 1, INT32_MAX);
-    if (!format.ok() || *format != kMarkerFormat) return marker.string() + ": another format";
-    const json::Value* recorded = parsed->find("job");
-    if (recorded == nullptr || *recorded != job) {
-        return "done before for another input, model or option";
-    }
-    const auto bytes = json::get_int(o, "bytes", 0, INT64_MAX);
-    const auto digest = json::get_string(o, "sha256", 64);
-    if (!bytes.ok() || !digest.ok()) return marker.string() + ": no bytes or sha256";
-    const auto size = fs::file_size(output, ec);
-    if (ec) return output.string() + ": missing";
-    if (static_cast<int64_t>(size) != *bytes) return output.string() + ": size differs from marker";
-    const auto actual = util::sha256_file_hex(output);
-    if (!actual.ok() || *actual != *digest)
-        return output.string() + ": SHA-256 differs from marker";
-    return std::nullopt;
-}
-
-// Removes temporary files (util::temporary_sibling: "<name>.tmp.<pid>.<n>") of this shard's
-// outputs and markers that a killed run left. Other shards' files are never touched.
-void remove_stale_temporaries(const fs::path& out_dir, const std::set<std::string>& own_names) {
-    std::error_code ec;
-    for (fs::directory_iterator it(out_dir, ec), end; !ec && it != end; it.increment(ec)) {
-        const std::string name = it->path().filename().string();
-        const size_t tmp = name.rfind(".tmp.");
-        if (tmp == std::string::npos) continue;
-        const std::string base = name.substr(0, tmp);
-        const bool own = own_names.contains(base) ||
-                         (base.ends_with(kMarkerSuffix) &&
-                          own_names.contains(base.substr(0, base.size() - kMarkerSuffix.size())));
-        if (!own) continue;
-        std::error_code remove_ec;
-        fs::remove(it->path(), remove_ec);
-        if (remove_ec) {
-            spdlog::warn("{}: cannot remove a killed run's temporary file: {}", it->path().string(),
-                         remove_ec.message());
-        } else {
-            spdlog::info("removed {} (left by a killed run)", it->path().string());
-        }
-    }
-}
-
 // A row of this shard between planning and running.
 struct PlannedRow {
     const ManifestRow* row = nullptr;
@@ -265,68 +147,15 @@ Status transfer_row(const PlannedRow& plan, const BulkTransferConfig& config, Mo
     // Restyled motions, and markers naming their inputs: the owner's alone, on shared storage too.
     SB_RETURN_IF_ERROR(util::write_file_atomic(output_path, *text, util::FileAccess::kOwnerOnly));
 
-    json::Object marker;
-    marker["format"] = kMarkerFormat;
-    marker["output"] = plan.row->output;
-    marker["bytes"] = static_cast<int64_t>(text->size());
-    marker["sha256"] = util::sha256_hex(*text);
-    marker["input"] = plan.row->input_text;
-    marker["job"] = plan.job;
     // The marker comes after the output: a kill between the two costs one transfer again.
-    return util::write_file_atomic(marker_path(output_path), json::dump_pretty(marker) + "\n",
-                                   util::FileAccess::kOwnerOnly);
-}
-
-std::string shard_text(const Shard& shard) {
-    return std::to_string(shard.index) + "/" + std::to_string(shard.count);
+    return bulk::write_done_marker(output_path, plan.row->output, *text, plan.row->input_text,
+                                   plan.job);
 }
 
 }  // namespace
 
-Result<Shard> parse_shard(std::string_view text) {
-    const size_t slash = text.find('/');
-    const auto usage = [&](const std::string& cause) {
-        return Status::invalid_argument("--shard '" + std::string(text) + "': " + cause +
-                                        " (I/N, 0-based: --shard 0/4 .. --shard 3/4)");
-    };
-    if (slash == std::string_view::npos) return usage("no '/'");
-    auto index = parse_int(text.substr(0, slash), "shard index");
-    auto count = parse_int(text.substr(slash + 1), "shard count");
-    if (!index.ok()) return usage(index.status().message());
-    if (!count.ok()) return usage(count.status().message());
-    if (*count < 1 || *count > kMaxShards) {
-        return usage("the count must be 1.." + std::to_string(kMaxShards));
-    }
-    if (*index < 0 || *index >= *count) {
-        return usage("the index must be 0.." + std::to_string(*count - 1));
-    }
-    return Shard{*index, *count};
-}
-
-Result<std::optional<Shard>> shard_from_slurm_environment() {
-    const char* id_text = std::getenv("SLURM_ARRAY_TASK_ID");
-    if (id_text == nullptr) return std::optional<Shard>{};
-    const char* count_text = std::getenv("SLURM_ARRAY_TASK_COUNT");
-    const char* min_text = std::getenv("SLURM_ARRAY_TASK_MIN");
-    if (count_text == nullptr) {
-        return Status::invalid_argument(
-            "SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not (an old Slurm?): give "
-            "--shard $SLURM_ARRAY_TASK_ID/N");
-    }
-    SB_ASSIGN_OR_RETURN(int64_t id, parse_int(id_text, "SLURM_ARRAY_TASK_ID"));
-    SB_ASSIGN_OR_RETURN(int64_t count, parse_int(count_text, "SLURM_ARRAY_TASK_COUNT"));
-    int64_t min = 0;
-    if (min_text != nullptr) {
-        SB_ASSIGN_OR_RETURN(min, parse_int(min_text, "SLURM_ARRAY_TASK_MIN"));
-    }
-    const int64_t index = id - min;
-    if (count < 1 || count > kMaxShards || index < 0 || index >= count) {
-        return Status::invalid_argument(
-            "SLURM_ARRAY_TASK_ID=" + std::string(id_text) + " with SLURM_ARRAY_TASK_MIN=" +
-            std::to_string(min) + " and SLURM_ARRAY_TASK_COUNT=" + std::string(count_text) +
-            " is not shard 0..COUNT-1 (use --array=0-N without a step, or give --shard I/N)");
-    }
-    return std::optional<Shard>(Shard{index, count});
+std::string shard_text(const Shard& shard) {
+    return std::to_string(shard.index) + "/" + std::to_string(shard.count);
 }
 
 Status BulkTransferConfig::validate() const {
@@ -434,8 +263,8 @@ Result<BulkSummary> run_bulk_transfer(const BulkTransferConfig& config,
             fail(!from.ok() ? from.status() : to.status());
             continue;
         }
-        json::Value job = job_json(*input_digest, *from, *to, *method, config);
-        const auto not_done = not_done_reason(out_dir / row.output, job);
+        json::Value job = bulk::job_json(*input_digest, *from, *to, *method, config);
+        const auto not_done = bulk::not_done_reason(out_dir / row.output, job);
         if (!not_done) {
             result.outcome = RowOutcome::kSkipped;
             continue;
@@ -444,7 +273,7 @@ Result<BulkSummary> run_bulk_transfer(const BulkTransferConfig& config,
                       *not_done);
         to_run.push_back(PlannedRow{&row, &result, *method, *from, *to, std::move(job)});
     }
-    remove_stale_temporaries(out_dir, own_names);
+    bulk::remove_stale_temporaries(out_dir, own_names);
 
     const std::string label = "shard " + shard_text(config.shard);
     spdlog::info(
@@ -482,18 +311,13 @@ Result<BulkSummary> run_bulk_transfer(const BulkTransferConfig& config,
                          plan.row->index, plan.row->input_text, status.message());
         }
         ++processed;
-        meter.update(processed, failed > 0 ? "(" + std::to_string(failed) + " failed)" : "");
+        // fmt rather than "(" + std::to_string(failed) + ...: GCC 12 -O3 takes that for an
+        // overflowing memcpy here (-Wstringop-overflow, a false positive).
+        meter.update(processed, failed > 0 ? fmt::format("({} failed)", failed) : std::string());
     }
     summary.models_loaded = models.loads();
     summary.seconds = seconds_since(start);
     return summary;
-}
-
-bool is_bulk_transfer(const std::vector<std::string>& args) {
-    for (const auto& arg : args) {
-        if (arg == "--batch" || arg.starts_with("--batch=")) return true;
-    }
-    return false;
 }
 
 Result<BulkTransferReport> run_bulk_transfer(const BulkTransferOptions& options) {
@@ -506,164 +330,6 @@ Result<BulkTransferReport> run_bulk_transfer(const BulkTransferOptions& options)
     if (!report.manifest_errors.empty()) return report;
     SB_ASSIGN_OR_RETURN(report.summary, run_bulk_transfer(options.config, manifest));
     return report;
-}
-
-Status BulkTransferReport::verdict() const {
-    if (!manifest_errors.empty()) {
-        return Status::invalid_argument(manifest_path + ": " +
-                                        std::to_string(manifest_errors.size()) +
-                                        " malformed line(s), listed above; fix them and rerun "
-                                        "(nothing was transferred)");
-    }
-    if (summary.stopped) {
-        return Status::cancelled("shard " + shard_text(summary.shard) +
-                                 ": stopped by a signal with " +
-                                 std::to_string(summary.count(RowOutcome::kNotRun)) +
-                                 " rows not run; rerun the shard to finish them");
-    }
-    const int64_t failed = summary.count(RowOutcome::kFailed);
-    if (failed > 0) {
-        return Status::invalid_argument(
-            "shard " + shard_text(summary.shard) + ": " + std::to_string(failed) + " of " +
-            std::to_string(summary.rows.size()) +
-            " rows failed (see the summary); fix them and rerun the shard: its done rows are "
-            "skipped");
-    }
-    return {};
-}
-
-void print(const BulkTransferReport& report, bool json, std::ostream& out) {
-    const BulkSummary& summary = report.summary;
-    if (json) {
-        json::Object o;
-        o["manifest"] = report.manifest_name;
-        o["out"] = report.out_dir;
-        o["shard"] = summary.shard.index;
-        o["shards"] = summary.shard.count;
-        o["rows"] = summary.manifest_rows;
-        o["shard_rows"] = static_cast<int64_t>(summary.rows.size());
-        for (RowOutcome outcome : {RowOutcome::kTransferred, RowOutcome::kSkipped,
-                                   RowOutcome::kFailed, RowOutcome::kNotRun}) {
-            o[std::string(row_outcome_name(outcome))] = summary.count(outcome);
-        }
-        o["models_loaded"] = summary.models_loaded;
-        o["seconds"] = summary.seconds;
-        o["stopped"] = summary.stopped;
-        json::Array results;
-        for (const auto& row : summary.rows) {
-            json::Object r;
-            r["row"] = row.index;
-            r["line"] = row.line;
-            r["input"] = row.input;
-            r["output"] = row.output;
-            r["status"] = std::string(row_outcome_name(row.outcome));
-            if (!row.reason.empty()) r["reason"] = row.reason;
-            if (row.outcome == RowOutcome::kTransferred) r["seconds"] = row.seconds;
-            results.push_back(std::move(r));
-        }
-        o["results"] = std::move(results);
-        out << json::dump(o) << "\n";
-        return;
-    }
-    out << "shard " << shard_text(summary.shard) << " of " << report.manifest_name << ": "
-        << summary.rows.size() << " of " << summary.manifest_rows
-        << " rows: " << summary.count(RowOutcome::kTransferred) << " transferred, "
-        << summary.count(RowOutcome::kSkipped) << " skipped (done before), "
-        << summary.count(RowOutcome::kFailed) << " failed";
-    if (summary.stopped) out << ", " << summary.count(RowOutcome::kNotRun) << " not run";
-    out << " in " << util::format_duration(summary.seconds) << " (" << summary.models_loaded
-        << " models loaded)\n";
-    for (const auto& row : summary.rows) {
-        if (row.outcome != RowOutcome::kFailed) continue;
-        out << "failed: " << report.manifest_name << ":" << row.line << " (row " << row.index
-            << ", " << row.input << "): " << row.reason << "\n";
-    }
-}
-
-int bulk_transfer_command(const std::vector<std::string>& args) {
-    BulkTransferOptions options;
-    BulkTransferConfig& config = options.config;
-    std::string shard_text_arg;
-    std::string from_style, to_style, motion_path, connect;
-    bool json_output = false;
-    Shard shard;
-    cli::Command command(
-        "coordinator transfer --store DIR --batch MANIFEST.csv --out DIR [--shard I/N] [options]",
-        "Restyles every motion a CSV manifest lists (header: input,from,to[,method][,output]; "
-        "relative inputs are relative to the manifest) with the store's models, resumably: each "
-        "row's output DIR/<output> is written atomically with a done-marker DIR/<output>.done, "
-        "and a rerun skips the rows that are done. Shard I of N (0-based) runs the rows whose "
-        "index % N == I; without --shard, SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT say "
-        "(else every row). A row's output is the single transfer's, byte for byte, with the same "
-        "options. Exit 1 when a row failed (the others still run).");
-    command
-        .add_string("--store", "DIR", "model store (DIR/models/<style>/<version>/)", &config.store,
-                    true)
-        .add_string("--batch", "MANIFEST.csv", "the rows to transfer", &options.manifest_path, true)
-        .add_string("--out", "DIR", "outputs and done-markers (created when missing)",
-                    &config.out_dir, true)
-        .add_string("--shard", "I/N",
-                    "run shard I of N, 0-based (default: Slurm's array task, "
-                    "else 0/1)",
-                    &shard_text_arg)
-        .add_string("--from", "STYLE", "(per row: the manifest's from column)", &from_style)
-        .add_string("--to", "STYLE", "(per row: the manifest's to column)", &to_style)
-        .add_string("--motion", "IN.bvh", "(per row: the manifest's input column)", &motion_path)
-        .add_string("--connect", "tcp://HOST:PORT", "(not with --batch: bulk runs here)", &connect)
-        .add_string("--method", "M",
-                    "vanilla, projection or kmcg for rows without a method "
-                    "(default " +
-                        config.method + ")",
-                    &config.method);
-    add_transfer_flags(command, &config.options);
-    command
-        .add_int("--version", "V", "model version of both styles (default: latest)",
-                 &config.version, int64_t{1})
-        .add_int("--from-version", "V", "model version of every row's source style",
-                 &config.from_version, int64_t{1})
-        .add_int("--to-version", "V", "model version of every row's target style",
-                 &config.to_version, int64_t{1})
-        .add_int("--threads", "T", "LibTorch threads (default 1: run one shard per core)",
-                 &config.threads, 1, 64)
-        .add_int("--max-models", "M", "loaded models kept at once (default 8)", &config.max_models,
-                 2, 1000)
-        .add_flag("--json", "print the shard's summary as one JSON object", &json_output);
-    return cli::run(
-        "coordinator", command, args,
-        [&]() -> Status {
-            const std::pair<const char*, const char*> per_row[] = {
-                {"--from", "from"}, {"--to", "to"}, {"--motion", "input"}};
-            for (const auto& [given, column] : per_row) {
-                if (command.given(given)) {
-                    return Status::invalid_argument(std::string(given) +
-                                                    " is per row with --batch: the manifest's '" +
-                                                    column + "' column gives it");
-                }
-            }
-            if (command.given("--connect")) {
-                return Status::invalid_argument(
-                    "--batch runs the transfers here with --store DIR; it does not take "
-                    "--connect (run one shard per machine that holds a copy of the store)");
-            }
-            if (command.given("--shard")) {
-                SB_ASSIGN_OR_RETURN(shard, parse_shard(shard_text_arg));
-            } else {
-                SB_ASSIGN_OR_RETURN(auto slurm, shard_from_slurm_environment());
-                if (slurm) shard = *slurm;
-            }
-            config.shard = shard;
-            return config.validate();
-        },
-        [&]() -> Status {
-            util::install_stop_handlers();
-            SB_ASSIGN_OR_RETURN(BulkTransferReport report, run_bulk_transfer(options));
-            for (const auto& error : report.manifest_errors) {
-                std::cerr << "coordinator: error: " << error << "\n";
-            }
-            if (report.manifest_errors.empty()) print(report, json_output);
-            std::cout.flush();
-            return report.verdict();
-        });
 }
 
 }  // namespace sb::coord

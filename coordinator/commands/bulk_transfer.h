@@ -42,6 +42,8 @@ struct Shard {
 
 // "I/N" with 0 <= I < N <= 1000000; InvalidArgument naming the text otherwise.
 Result<Shard> parse_shard(std::string_view text);
+// "I/N", as parse_shard reads it.
+std::string shard_text(const Shard& shard);
 
 // The shard of a Slurm array task from the environment (see above); nullopt when
 // SLURM_ARRAY_TASK_ID is unset; InvalidArgument when the variables do not make a shard.
