@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <optional>
 #include <utility>
@@ -22,6 +23,13 @@ constexpr uint64_t kArrivingBytes = 1u << 20;
 
 constexpr const char* kMonitorEndpoint = "inproc://sb-server-router-monitor";
 
+// A limit as written in its field: "100", "0.5".
+std::string limit_text(double value) {
+    char text[32];
+    std::snprintf(text, sizeof(text), "%g", value);
+    return text;
+}
+
 }  // namespace
 
 ConnectionPolicy::ConnectionPolicy(const ServerLimits& limits, ReloadingFile<SiteList>& sites,
@@ -32,7 +40,8 @@ ConnectionPolicy::ConnectionPolicy(const ServerLimits& limits, ReloadingFile<Sit
       audit_(audit),
       on_closed_(std::move(on_closed)),
       clock_(clock),
-      ledger_(limits.max_connections_per_key) {}
+      ledger_(limits.max_connections_per_key),
+      rates_(limits.rate_limit_per_second, limits.rate_limit_burst) {}
 
 net::ZapDecision ConnectionPolicy::admit(const net::ZapRequest& request) {
     std::string key = net::curve_key_z85(request.curve_public);
@@ -130,6 +139,16 @@ void ConnectionPolicy::read_events() {
 void ConnectionPolicy::schedule_drop(int fd, std::chrono::milliseconds after) {
     if (fd < 0) return;
     pending_drops_.emplace(fd, clock_.now() + after);
+}
+
+Status ConnectionPolicy::admit_message(const std::string& peer) {
+    const auto now = clock_.now();
+    if (rates_.take(peer, now)) return {};
+    return Status::unavailable(
+        "rate limited: '" + peer + "' sent more than rate_limit_burst = " +
+        std::to_string(limits_.rate_limit_burst) + " messages at once or rate_limit_per_second = " +
+        limit_text(limits_.rate_limit_per_second) + " on average; retry in " +
+        std::to_string(std::max<int64_t>(1, rates_.wait(peer, now).count())) + " ms");
 }
 
 Status ConnectionPolicy::admit_connection(const std::string& peer, int fd) {

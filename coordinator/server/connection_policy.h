@@ -12,6 +12,7 @@
 #include "coordinator/server/audit_recorder.h"
 #include "coordinator/server/connection_ledger.h"
 #include "coordinator/server/limits.h"
+#include "coordinator/server/rate_limiter.h"
 #include "coordinator/server/refusal_tally.h"
 #include "coordinator/store/sites.h"
 
@@ -21,7 +22,8 @@
 // ROUTER's monitor events), and which connections go: a refusal's connection once the refusal
 // had time to leave, a connection silent past first_message_timeout, one holding more than
 // max_unread_bytes of a message still arriving (or all together over max_unread_bytes_total),
-// and every connection of a key revoked since.
+// and every connection of a key revoked since; and how fast a key may send (its token bucket,
+// rate_limit_per_second and rate_limit_burst).
 //
 // A new per-peer or per-connection rule goes here. Threading: admit() runs on the ZAP thread,
 // everything else on the server's loop thread.
@@ -58,6 +60,9 @@ public:
     // Counts connection `fd` among `peer`'s (matching its handshake's admission); refuses, and
     // drops, one beyond max_connections_per_key.
     Status admit_connection(const std::string& peer, int fd);
+    // Takes one message from `peer`'s token bucket; Unavailable ("rate limited", naming the
+    // limits and when to retry) when it is empty. Transfer workers are not asked.
+    Status admit_message(const std::string& peer);
     // Shuts connection `fd` down `after` from now (`after` is long enough for a refusal queued
     // just before to leave, short enough to matter).
     void schedule_drop(int fd, std::chrono::milliseconds after = std::chrono::milliseconds(200));
@@ -92,6 +97,7 @@ private:
     // shared by the ZAP thread and the loop thread, connection_ledger.h).
     ConnectionLedger ledger_;
     RefusalTally refusals_;  // refused handshakes since the last summary record
+    KeyRateLimiter rates_;   // every key's token bucket
     util::Clock::time_point last_refusal_summary_ = clock_.now();
 
     // Accepted connections that have delivered no message yet, by descriptor: no earlier than

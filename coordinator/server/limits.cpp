@@ -61,6 +61,13 @@ Status ServerLimits::validate() const {
     if (refusal_summary_interval.count() < 1) {
         return Status::invalid_argument("refusal_summary_interval must be >= 1 ms");
     }
+    if (!(rate_limit_per_second > 0) || rate_limit_per_second > 1e6) {
+        return Status::invalid_argument("rate_limit_per_second must be in (0, 1000000]");
+    }
+    if (rate_limit_burst < 1) return Status::invalid_argument("rate_limit_burst must be >= 1");
+    if (request_summary_interval.count() < 1) {
+        return Status::invalid_argument("request_summary_interval must be >= 1 ms");
+    }
     if (!(max_motion_seconds > 0))
         return Status::invalid_argument("max_motion_seconds must be > 0");
     if (max_transfer_frames < 1)

@@ -42,6 +42,18 @@ struct ServerLimits {
     // Handshakes refused by ZAP are counted in memory and written as one audit record per interval.
     std::chrono::milliseconds refusal_summary_interval{60000};  // ms
 
+    // ---- requests ----
+    // Each registered key (all its connections together) has a token bucket: it holds at most
+    // rate_limit_burst messages and refills at rate_limit_per_second. A message that finds it
+    // empty is refused "rate limited" before anything else is done for it (no record of its
+    // own: it is counted in the key's summary). Transfer workers' messages are not counted.
+    double rate_limit_per_second = 100.0;  // messages per second, per key
+    int rate_limit_burst = 1000;           // messages
+    // Pings, listings, malformed messages and rate-limited ones (requests that change nothing)
+    // are counted in memory per key and written as one "requests" audit record per key per
+    // interval (and at shutdown), not one fsynced record each.
+    std::chrono::milliseconds request_summary_interval{60000};  // ms
+
     // ---- transfers ----
     // Both checked on the server's loop from the BVH header and a count of its frame lines
     // (motion::read_bvh_header; check_motion_limits), before the request is queued, its motion

@@ -1,6 +1,7 @@
 #include "coordinator/server/request_handlers.h"
 
 #include <atomic>
+#include <cmath>
 #include <memory>
 #include <optional>
 #include <tuple>
@@ -101,8 +102,21 @@ void RequestHandlers::handle(zmq::socket_t& router, const net::InboundMessage& m
         p_.broker.on_message(message, call.peer);  // MDP (common/net/mdp.h), audited there
         return;
     }
+    if (Status within = p_.connections.admit_message(call.peer); !within.ok()) {
+        tally_.add(call.peer, call.kind, RequestTally::Outcome::kRateLimited);
+        send(call, error_frames(call.id, within));
+        return;
+    }
     if (!request.ok()) {
-        refuse(call, request.status());
+        // A message over the size limits keeps its own record (its size is the evidence); one
+        // that does not decode is counted.
+        if (message.frame_count > net::kMaxFrames ||
+            message.total_bytes > limits.max_message_bytes) {
+            refuse(call, request.status());
+        } else {
+            tally_.add(call.peer, call.kind, RequestTally::Outcome::kRefused);
+            send(call, error_frames(call.id, request.status()));
+        }
         return;
     }
     std::string role = role_required(request->body);
@@ -115,12 +129,30 @@ void RequestHandlers::handle(zmq::socket_t& router, const net::InboundMessage& m
     std::visit([&](const auto& body) { on(call, *request, body); }, request->body);
 }
 
+void RequestHandlers::summarize(bool final_summary) {
+    const auto now = p_.options.clock->now();
+    if (!final_summary && now - last_summary_ < p_.options.limits.request_summary_interval) return;
+    const double seconds = std::chrono::duration<double>(now - last_summary_).count();
+    last_summary_ = now;
+    std::vector<std::string> written;
+    for (const auto& [peer, counts] : tally_.counts()) {
+        json::Object detail = counts.to_detail();
+        detail["interval_s"] = std::round(seconds * 10.0) / 10.0;
+        if (!p_.audit.record(peer, "requests", 0, "", "recorded", counts.to_reason(), detail)
+                 .ok()) {
+            break;  // the log is unavailable: every count waits for the next summary
+        }
+        written.push_back(peer);
+    }
+    for (const std::string& peer : written) tally_.forget(peer);
+}
+
 void RequestHandlers::on(const Call& call, const net::Request& request, const net::PingRequest&) {
     const SiteEntry* me = nullptr;
     Result<SiteList> list = p_.sites.get();
     if (list.ok()) me = list->find_name(call.peer);
     std::string role = me ? std::string(role_name(me->role)) : "";
-    if (!accept(call)) return;
+    tally_.add(call.peer, call.kind, RequestTally::Outcome::kAccepted);
     send(call, reply_frames(request.id, net::PongReply{call.peer, role, kServerName}));
 }
 
@@ -145,9 +177,7 @@ void RequestHandlers::on(const Call& call, const net::Request& request,
                          const net::ListModelsRequest&) {
     net::ModelsReply models;
     for (const RegistryEntry& e : p_.index.available()) models.models.push_back(e.info());
-    json::Object detail;
-    detail["models"] = static_cast<int64_t>(models.models.size());
-    if (!accept(call, "", detail)) return;
+    tally_.add(call.peer, call.kind, RequestTally::Outcome::kAccepted);
     send(call, reply_frames(request.id, std::move(models)));
 }
 

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <string>
 #include <zmq.hpp>
@@ -7,12 +8,14 @@
 #include "common/net/identity.h"
 #include "common/net/protocol.h"
 #include "common/net/transport.h"
+#include "common/util/clock.h"
 #include "common/util/json.h"
 #include "coordinator/server/audit_recorder.h"
 #include "coordinator/server/broker.h"
 #include "coordinator/server/connection_policy.h"
 #include "coordinator/server/job_queue.h"
 #include "coordinator/server/registry_index.h"
+#include "coordinator/server/request_tally.h"
 #include "coordinator/server/server.h"
 #include "coordinator/store/sites.h"
 #include "coordinator/store/uploads.h"
@@ -22,7 +25,12 @@
 // request kind needs), then answers it (ping, list-models, audit-head, publish-begin and
 // -chunk: fast, bounded work) or hands it on (publish-commit to the registry thread, a transfer
 // to the broker or the coordinator's own threads). A worker's messages go to the broker.
-// Every message gets one audit record, accepted or refused with the reason.
+// A key over its rate (ConnectionPolicy::admit_message) is refused "rate limited" before the
+// message is looked at further. Every message that may change something or carries evidence
+// (publish, transfer, audit-head, a refusal of a registered peer's request, a message over the
+// size limits) gets one audit record, accepted or refused with the reason; requests that change
+// nothing (ping, list-models, malformed, rate limited) are counted (RequestTally) and written as
+// one "requests" record per key per request_summary_interval by summarize().
 //
 // A new request kind gets one `on` overload here (and its role in role_required). Loop thread
 // only.
@@ -46,6 +54,10 @@ public:
 
     // Handles one message that arrived on `router`.
     void handle(zmq::socket_t& router, const net::InboundMessage& message);
+    // Writes one "requests" record per key with counted requests when request_summary_interval
+    // has passed since the last summary (or `final_summary`, at shutdown). A key whose record
+    // cannot be written keeps its counts for the next summary.
+    void summarize(bool final_summary);
 
 private:
     // One message being handled: where it came from, its request id and kind, its peer.
@@ -72,6 +84,8 @@ private:
     void on(const Call& call, const net::Request& request, const net::TransferRequest& transfer);
 
     Parts p_;
+    RequestTally tally_;  // requests that change nothing, since each key's last summary
+    util::Clock::time_point last_summary_ = p_.options.clock->now();  // options.clock
 };
 
 }  // namespace sb::coord

@@ -283,6 +283,7 @@ Status Server::run(const std::function<bool()>& should_stop,
         }
         if (stop && s.jobs.threads_alive() == 0) break;
         s.connections.summarize_refusals(/*final_summary=*/false);
+        s.handlers.summarize(/*final_summary=*/false);
         s.sweep_uploads();
         if (!stop) s.broker.tick();
         zmq::pollitem_t items[3] = {{router.handle(), 0, ZMQ_POLLIN, 0},
@@ -327,6 +328,7 @@ Status Server::run(const std::function<bool()>& should_stop,
     }
     s.jobs.join();
     forward_outgoing(replies, router);
+    s.handlers.summarize(/*final_summary=*/true);
     std::error_code ec;
     std::filesystem::remove(s.store.serve_endpoint(), ec);
     s.connections.unwatch(router);

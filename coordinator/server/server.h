@@ -33,10 +33,13 @@
 // connection, never a field of the payload; the allowlist is re-read when it changes, so a
 // revocation applies to the next message even on an open connection.
 //
-// Every inbound message gets one audit record (accepted or refused, with the reason); a transfer
-// result that goes out gets a "transfer-reply" record; handshakes refused by ZAP are counted in
-// memory and summarized in one "connect" record per limits.refusal_summary_interval (and at
-// shutdown).
+// Every inbound message that may change something gets one audit record (accepted or refused,
+// with the reason); a transfer result that goes out gets a "transfer-reply" record; handshakes
+// refused by ZAP are counted in memory and summarized in one "connect" record per
+// limits.refusal_summary_interval (and at shutdown); pings, listings, malformed messages and
+// those refused as rate limited (each key has a token bucket, limits.rate_limit_per_second) are
+// counted per key and summarized in one "requests" record per key per
+// limits.request_summary_interval (and at shutdown).
 // The audit log fails closed: a request whose record cannot be written is refused as busy
 // ("audit log unavailable") and has no effect; a publish commit is recorded before its version
 // becomes visible. A failed transfer is recorded with a fixed code, never the parser's message. The

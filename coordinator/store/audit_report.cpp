@@ -180,6 +180,25 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
             json::Value& v = malformed[e.peer];
             if (!v.is_int()) v = int64_t{0};
             v = v.as_int() + 1;
+        } else if (e.kind == "requests") {
+            // A key's requests counted over an interval (server/request_tally.h): malformed ones
+            // join the malformed, the rest count under "other" as records one by one would.
+            for (const auto& [outcome, decision] :
+                 {std::make_pair("accepted", "accepted"), std::make_pair("refused", "refused"),
+                  std::make_pair("rate_limited", "rate-limited")}) {
+                auto counts = e.detail.find(outcome);
+                if (counts == e.detail.end() || !counts->second.is_object()) continue;
+                for (const auto& [kind, count] : counts->second.as_object()) {
+                    if (!count.is_int()) continue;
+                    if (kind == "malformed") {
+                        json::Value& v = malformed[e.peer];
+                        if (!v.is_int()) v = int64_t{0};
+                        v = v.as_int() + count.as_int();
+                    } else {
+                        other[e.peer + " " + kind + " " + decision] += count.as_int();
+                    }
+                }
+            }
         } else if (e.peer == "operator" || e.kind == "audit-repair" ||
                    e.kind == "registry-recovered") {
             json::Object item;

@@ -8,12 +8,17 @@
 //     fresh unregistered keys while a registered client pings, one message of 64 frames of 8 MiB
 //     from a registered key, a motion over the length limit, and a client that disconnects
 //     mid-transfer.
+//   - with --ping-flood N instead: N pings from one registered key, sent evenly over
+//     --flood-seconds S with at most 16 outstanding, while another registered client pings every
+//     20 ms: the audit records the flood left, how many were answered or rate limited, and the
+//     other client's ping latency (p50, p99, max).
 //   - with --workers W instead: transfers per second and p50/p95 latency of C
 //     concurrent clients (--concurrency C) when W `coordinator worker` processes run the transfers
 //     (W = 0: the coordinator's own --threads).
 // Usage: federation_bench [--upload-preset paper] [--transfer-preset small] [--steps 50]
 //        [--frames 150] [--repeats 3] [--method kmcg] [--work DIR]
 //        federation_bench --attack [--handshakes 5000]
+//        federation_bench --ping-flood 100000 [--flood-seconds 60]
 //        federation_bench --workers W --concurrency C [--threads N] [--transfer-preset P]
 //        [--steps S] [--frames T] [--repeats R] [--coordinator PATH]
 // Prints one JSON object. Both sides run in this process and share its cores.
@@ -83,6 +88,8 @@ struct Config {
     std::string work;
     bool attack = false;      // run the attack measurements instead
     int handshakes = 5000;    // unregistered handshakes of the flood
+    int ping_flood = 0;       // > 0: the ping flood measurement with this many pings
+    int flood_seconds = 60;   // over this long
     int workers = -1;         // >= 0: the scale-out measurement with this many worker processes
     int concurrency = 1;      // clients transferring at once (scale-out)
     int threads = 1;          // the coordinator's own transfer threads (scale-out)
@@ -241,6 +248,87 @@ double percentile(std::vector<double> values, double p) {
     std::sort(values.begin(), values.end());
     const size_t rank = static_cast<size_t>(std::ceil(p * static_cast<double>(values.size())));
     return values[std::min(values.size() - 1, rank == 0 ? 0 : rank - 1)];
+}
+
+int64_t audit_records(const coord::StorePaths& store) {
+    Result<audit::VerifyReport> report = audit::verify_log(store.audit_log(), true);
+    return report.ok() ? static_cast<int64_t>(report->parsed.size()) : -1;
+}
+
+// --ping-flood: `config.ping_flood` pings from `flooder` spread evenly over flood_seconds (at
+// most 16 outstanding), while `other` pings every 20 ms and times each answer.
+json::Value measure_ping_flood(const Config& config, const coord::StorePaths& store,
+                               const std::string& endpoint, const std::string& server_key,
+                               const net::SecretIdentity& flooder,
+                               const net::ClientOptions& other) {
+    const int64_t records_before = audit_records(store);
+    std::atomic<bool> flooding{true};
+    std::vector<double> other_ms;
+    int other_failures = 0;
+    std::thread pings([&] {
+        net::Client pinger(other);
+        while (flooding) {
+            auto sent = Clock::now();
+            auto pong = pinger.call(net::PingRequest{}, {}, std::chrono::seconds(5), true);
+            if (pong.ok()) {
+                other_ms.push_back(seconds_since(sent) * 1000.0);
+            } else {
+                ++other_failures;
+            }
+            std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        }
+    });
+    RawDealer raw(flooder, server_key, endpoint);
+    const std::string ping = net::encode_request({1, net::PingRequest{}, {}})[0];
+    int64_t answered = 0;
+    int64_t pongs = 0;
+    int64_t rate_limited = 0;
+    auto take = [&](std::chrono::milliseconds wait) {
+        std::optional<std::string> error = raw.reply_error(wait);
+        if (!error) return false;
+        ++answered;
+        if (error->empty()) {
+            ++pongs;
+        } else if (error->find("rate limited") != std::string::npos) {
+            ++rate_limited;
+        }
+        return true;
+    };
+    const auto start = Clock::now();
+    const double interval_s = config.flood_seconds / static_cast<double>(config.ping_flood);
+    for (int64_t i = 0; i < config.ping_flood; ++i) {
+        const auto due =
+            start + std::chrono::duration_cast<Clock::duration>(
+                        std::chrono::duration<double>(interval_s * static_cast<double>(i)));
+        while (Clock::now() < due) {
+            if (!take(std::chrono::milliseconds(0))) std::this_thread::yield();
+        }
+        raw.socket.send(zmq::buffer(ping));
+        while (take(i - answered >= 16 ? std::chrono::milliseconds(5000)
+                                       : std::chrono::milliseconds(0))) {
+        }
+    }
+    while (answered < config.ping_flood && take(std::chrono::milliseconds(5000))) {
+    }
+    const double flood_s = seconds_since(start);
+    flooding = false;
+    pings.join();
+    json::Object o;
+    o["pings"] = config.ping_flood;
+    o["seconds"] = flood_s;
+    o["answered"] = answered;
+    o["pongs"] = pongs;
+    o["rate_limited"] = rate_limited;
+    o["audit_records_while_running"] = audit_records(store) - records_before;
+    o["other_pings"] = static_cast<int64_t>(other_ms.size());
+    o["other_ping_failures"] = other_failures;
+    o["other_ping_p50_ms"] = percentile(other_ms, 0.50);
+    o["other_ping_p99_ms"] = percentile(other_ms, 0.99);
+    o["other_ping_max_ms"] =
+        other_ms.empty() ? 0.0 : *std::max_element(other_ms.begin(), other_ms.end());
+    o["load_average"] = load_average();
+    o["audit_records_before"] = records_before;
+    return json::Value(std::move(o));
 }
 
 // A `coordinator worker` process, stopped (SIGTERM, then waited for) when this goes away.
@@ -685,6 +773,12 @@ Status run(const Config& config) {
             report["disconnect"] = std::move(o);
         }
     }
+    const bool flood = config.ping_flood > 0;
+    if (flood) {
+        report["ping_flood"] =
+            measure_ping_flood(config, store, endpoint, coordinator_key.curve_public,
+                               site_a.identity, client_for(viewer));
+    }
     const bool scale_out = config.workers >= 0;
     if (scale_out) {
         SB_ASSIGN_OR_RETURN(report["scale_out"],
@@ -692,7 +786,7 @@ Status run(const Config& config) {
                                               coordinator_key, client_for));
     }
     // ---- upload throughput ----
-    if (!config.attack && !scale_out) {
+    if (!config.attack && !scale_out && !flood) {
         auto dir = work / ("upload-" + config.upload_preset);
         auto start = Clock::now();
         SB_RETURN_IF_ERROR(write_model(dir, "stomp", config.upload_preset, 1));
@@ -728,7 +822,7 @@ Status run(const Config& config) {
         report["upload"] = std::move(o);
     }
     // ---- transfer latency ----
-    if (!config.attack && !scale_out) {
+    if (!config.attack && !scale_out && !flood) {
         SB_RETURN_IF_ERROR(write_model(work / "t-source", "neutral", config.transfer_preset, 2));
         SB_RETURN_IF_ERROR(write_model(work / "t-target", "proud", config.transfer_preset, 3));
         for (const auto& [dir, peer] : {std::make_pair(work / "t-source", &site_a),
@@ -805,6 +899,11 @@ Status run(const Config& config) {
     stop = true;
     thread.join();
     SB_RETURN_IF_ERROR(served);
+    if (flood) {
+        // The summaries are written at shutdown (the interval, 60 s, may not have passed).
+        json::Object& o = report["ping_flood"].as_object();
+        o["audit_records_after_stop"] = audit_records(store) - o["audit_records_before"].as_int();
+    }
     if (config.attack) {
         // The flood's summary is written at shutdown (the interval, 60 s, did not pass).
         report["flood"].as_object()["connect_records_after_stop"] =
@@ -840,6 +939,11 @@ int main(int argc, char** argv) {
         .add_flag("--attack", "measure the coordinator under attack instead", &config.attack)
         .add_int("--handshakes", "N", "unregistered handshakes of --attack's flood (default 5000)",
                  &config.handshakes, 1, 1000000)
+        .add_int("--ping-flood", "N",
+                 "measure N pings from one registered key instead, while another pings",
+                 &config.ping_flood, 0, 10000000)
+        .add_int("--flood-seconds", "S", "spread --ping-flood's pings over S seconds (default 60)",
+                 &config.flood_seconds, 1, 3600)
         .add_int("--workers", "W",
                  "measure scale-out instead: W `coordinator worker` "
                  "processes (0: the coordinator's own threads)",

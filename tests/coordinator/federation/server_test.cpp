@@ -73,11 +73,14 @@ TEST_CASE("server: a registered site is admitted and learns its identity from th
     CHECK(pong->peer == "clinic-a");
     CHECK(pong->role == "site");
     REQUIRE(server.stop().ok());
+    // A ping changes nothing: it is counted, and the count written in one "requests" record
+    // (at shutdown, the interval not having passed).
     auto records = audit_records(server.store());
     REQUIRE(!records.empty());
-    CHECK(records.back().entry.kind == "ping");
+    CHECK(records.back().entry.kind == "requests");
     CHECK(records.back().entry.peer == "clinic-a");
-    CHECK(records.back().entry.decision == "accepted");
+    CHECK(records.back().entry.decision == "recorded");
+    CHECK(records.back().entry.detail.at("accepted").as_object().at("ping").as_int() == 1);
 }
 
 TEST_CASE("server: an unregistered key never reaches the application",
@@ -242,9 +245,18 @@ TEST_CASE("server: a burst of malformed or oversized messages leaves it serving"
     CHECK(pong->peer == "clinic-a");
     REQUIRE(server.stop().ok());
 
-    int refused = 0;
+    // Each refusal is on record: those over the size limits and the commit one by one, the
+    // malformed (and any refused as rate limited) counted in the site's "requests" summary.
+    int64_t refused = 0;
     for (const auto& r : audit_records(server.store())) {
-        if (r.entry.decision == "refused" && r.entry.peer == "clinic-a") ++refused;
+        if (r.entry.peer != "clinic-a") continue;
+        if (r.entry.decision == "refused") ++refused;
+        if (r.entry.kind != "requests") continue;
+        for (const char* outcome : {"refused", "rate_limited"}) {
+            for (const auto& [kind, count] : r.entry.detail.at(outcome).as_object()) {
+                refused += count.as_int();
+            }
+        }
     }
     CHECK(refused == total);
     // Nothing was stored.

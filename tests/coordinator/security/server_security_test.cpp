@@ -99,8 +99,10 @@ void require_audit_unavailable(const Result<net::ClientReply>& reply, const std:
 
 }  // namespace
 
-TEST_CASE("security: with the audit log unwritable, ping, list, publish and transfer are refused",
-          "[coordinator][security][audit][fault]") {
+TEST_CASE(
+    "security: with the audit log unwritable, publish and transfer are refused while pings and "
+    "listings are answered and counted",
+    "[coordinator][security][audit][fault]") {
     test::TempDir dir;
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
@@ -108,6 +110,9 @@ TEST_CASE("security: with the audit log unwritable, ping, list, publish and tran
     coord::Registry registry(coord::StorePaths{server.store()}.models());
     coord::TransferService transfers(registry, 2);
     std::atomic<int> transfers_run{0};
+    server.start_options = [](coord::ServerOptions& options) {
+        options.limits.request_summary_interval = std::chrono::hours(24);  // at shutdown only
+    };
     server.start(coord::make_bundle_validator(),
                  [&](const net::TransferRequest& request, std::string_view bvh,
                      const coord::RegistryEntry& from, const coord::RegistryEntry& to,
@@ -138,10 +143,10 @@ TEST_CASE("security: with the audit log unwritable, ping, list, publish and tran
         ImmutableFile frozen(audit_path);
         REQUIRE(frozen.ok());
         auto viewer_client = server.client(viewer);
-        require_audit_unavailable(server.client(site).call(net::PingRequest{}, {}, 5s, true),
-                                  "ping");
-        require_audit_unavailable(viewer_client.call(net::ListModelsRequest{}, {}, 5s, true),
-                                  "list-models");
+        // Pings and listings change nothing: they are answered and counted; their summary
+        // is written once the log takes writes again (below).
+        REQUIRE(server.client(site).call(net::PingRequest{}, {}, 5s, true).ok());
+        REQUIRE(viewer_client.call(net::ListModelsRequest{}, {}, 5s, true).ok());
         require_audit_unavailable(uploader.call(net::PublishCommitRequest{upload}, {}, 60s, false),
                                   "publish-commit");
         net::TransferRequest transfer;
@@ -165,7 +170,18 @@ TEST_CASE("security: with the audit log unwritable, ping, list, publish and tran
     REQUIRE(listed.ok());
     CHECK(std::get<net::ModelsReply>(listed->body).models.size() == 1);
     REQUIRE(server.stop().ok());
-    CHECK(records(server).size() == records_before + 2);
+    // One summary per key at shutdown, counting what was answered while the log was unwritable.
+    const std::vector<audit::Record> after = records(server);
+    REQUIRE(after.size() == records_before + 2);
+    CHECK(after[records_before].entry.peer == "clinic-a");
+    CHECK(after[records_before].entry.kind == "requests");
+    CHECK(after[records_before].entry.detail.at("accepted").as_object().at("ping").as_int() == 2);
+    CHECK(after[records_before + 1].entry.peer == "viewer");
+    CHECK(after[records_before + 1]
+              .entry.detail.at("accepted")
+              .as_object()
+              .at("list-models")
+              .as_int() == 2);
 }
 
 TEST_CASE("security: a failed transfer is recorded with a fixed code, not the client's bytes",
