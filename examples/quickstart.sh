@@ -16,9 +16,9 @@
 # 6. the consortium publishes the base, each clinic its signed adapter bundle;
 # 7. the client transfers a held-out motion between styles, vanilla and KMCG, through the coordinator;
 # 8. an evaluator runs the evaluation harness on held-out data against the coordinator's models;
-# 9. renders the transfers to PNG strips and to web pages that play them (render html), prints
-#    the audit report (each adapter's base and epsilon) and writes the auditor's page (render
-#    audit), stops everything it started.
+# 9. renders the transfers to PNG strips and to web pages that play them (render html), stops
+#    the coordinator, prints the audit report (each adapter's base and epsilon, what else each
+#    peer sent) and writes the auditor's page (render audit).
 #
 # --quick is the shortened pipeline the test suite runs (fewer clips and steps; same steps otherwise).
 set -euo pipefail
@@ -274,6 +274,13 @@ for target in "${clinic_styles[@]:1}"; do
     fi
 done
 
+# ---- stop the coordinator cleanly ---------------------------------------------------------------
+# Before the audit: pings and listings are counted in memory and written as one "requests" record
+# per key at shutdown (or every request_summary_interval), so the log is complete once it stops.
+kill -TERM "${pids[0]}"
+wait "${pids[0]}"
+pids=()
+
 # ---- 10. what crossed the boundary ---------------------------------------------------------------
 step "audit: verify the hash chain and report what crossed the boundary"
 "$coordinator" audit verify --store "$store"
@@ -283,11 +290,6 @@ receipts=()
 for receipt in "$out/client/receipts"/*.json; do receipts+=(--receipt "$receipt"); done
 "$render" audit --store "$store" --out "$out/pages/audit.html" \
     --title "StyleBridge: audit of the quickstart" "${receipts[@]}"
-
-# ---- stop the coordinator cleanly ---------------------------------------------------------------
-kill -TERM "${pids[0]}"
-wait "${pids[0]}"
-pids=()
 
 step "done in $(( $(date +%s) - t0 )) s. Outputs:"
 cat <<EOF

@@ -162,11 +162,15 @@ TEST_CASE("quickstart --quick runs a base, three clinics' adapters, a coordinato
         // The DP guarantee the coordinator checked (it requires epsilon <= 10).
         CHECK_THAT(adapter.at("dp_epsilon").as_string(), Catch::Contains("per file"));
         CHECK(sites.at(clinic).as_object().at("refused").as_array().empty());
-        // Besides its publish messages, a clinic only says hello (publish pings first).
-        for (const auto& [key, count] : r.at("other").as_object()) {
-            if (key.rfind(std::string(clinic) + " ", 0) == 0) {
-                CHECK(key == std::string(clinic) + " ping accepted");
-            }
+        // Besides its publish messages, a clinic only says hello (publish pings first): its
+        // pings are on record, counted in its "requests" summary, written when the coordinator
+        // stopped (before the report).
+        const json::Object& other = r.at("other").as_object();
+        const std::string hello = std::string(clinic) + " ping accepted";
+        REQUIRE(other.count(hello) == 1);
+        CHECK(other.at(hello).as_int() >= 1);
+        for (const auto& [key, count] : other) {
+            if (key.rfind(std::string(clinic) + " ", 0) == 0) CHECK(key == hello);
         }
     }
     // The text report names each adapter's base.

@@ -430,7 +430,6 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
     CHECK(clients.at("viewer").find("transfers_accepted")->as_int() == 2 - 1);
     CHECK(clients.at("viewer").find("motions_sent")->as_int() == 1);
     CHECK(clients.at("viewer").find("transfers_refused")->as_array().size() == 1);
-    CHECK(report->find("malformed")->find("clinic-a")->as_int() >= 600);
 
     // SIGTERM: a clean stop, the endpoint file removed.
     d.process().signal(SIGTERM);
@@ -448,6 +447,9 @@ TEST_CASE("federation: three sites publish, a client transfers remotely, every f
     const auto& refused_connections = final_report->find("refused_connections")->as_array();
     REQUIRE(refused_connections.size() == 1);
     CHECK(refused_connections[0].find("refused")->as_int() >= 2);
+    // So are the malformed messages: those over the frame limit have a record each, the others
+    // are counted in clinic-a's "requests" summary.
+    CHECK(final_report->find("malformed")->find("clinic-a")->as_int() >= 600);
 }
 
 TEST_CASE("federation: kill -9 of the coordinator during an upload loses nothing",

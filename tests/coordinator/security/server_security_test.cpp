@@ -260,6 +260,10 @@ TEST_CASE("security: a flood of unregistered keys costs one audit record while p
         // Only the shutdown summary, however long the flood takes on a loaded machine (it took
         // 87 s beside four builds on two cores, past the default 60 s interval).
         options.limits.refusal_summary_interval = std::chrono::hours(24);
+        // The registered client pings back to back for as long as the flood lasts, far past
+        // its own token bucket (request_bounds_test tests that): here it must never be limited.
+        options.limits.rate_limit_per_second = 1e6;
+        options.limits.rate_limit_burst = 1000000;
     };
     server.start();
     constexpr int kStrangers = 5000;
