@@ -20,6 +20,28 @@ namespace sb::site {
 
 namespace {
 
+// The adapter's tensors in training order (model::adapter_tensors names): each kind's tensors
+// are a prefix of this list.
+const char* const kParameterNames[] = {"style_embedding", "film_scale", "film_shift", "ff_down",
+                                       "ff_up",           "out_down",   "out_up"};
+
+// The style that tensors in kParameterNames' order give the base.
+model::StyleCondition style_of(const std::vector<at::Tensor>& t) {
+    model::StyleCondition style;
+    style.embedding = t.at(0);
+    if (t.size() >= 3) {
+        style.film_scale = t[1];
+        style.film_shift = t[2];
+    }
+    if (t.size() >= 7) {
+        style.ff_down = t[3];
+        style.ff_up = t[4];
+        style.out_down = t[5];
+        style.out_up = t[6];
+    }
+    return style;
+}
+
 constexpr int64_t kAdapterCheckpointVersion = 1;
 
 // A uniform double in [0, 1) from 53 random bits.
@@ -157,18 +179,29 @@ AdapterTrainer::AdapterTrainer(model::Denoiser base, const model::StyleCondition
     TORCH_CHECK(
         init.embedding.defined() && init.embedding.sizes() == at::IntArrayRef({1, config.d_model}),
         "adapter init: expected a style embedding [1, ", config.d_model, "]");
-    embedding_ = init.embedding.detach().clone().set_requires_grad(true);
-    std::vector<at::Tensor> params = {embedding_};
-    if (options.kind == model::AdapterKind::kFilm) {
-        film_scale_ = torch::zeros({1, config.layers, 3, config.d_model}).set_requires_grad(true);
-        film_shift_ = torch::zeros({1, config.layers, 3, config.d_model}).set_requires_grad(true);
-        params.push_back(film_scale_);
-        params.push_back(film_shift_);
-    }
-    for (const at::Tensor& p : params) ema_.push_back(p.detach().clone());
-    optimizer_ =
-        std::make_unique<torch::optim::Adam>(params, torch::optim::AdamOptions(options.lr));
     torch::manual_seed(options.seed);
+    const auto shapes = model::adapter_tensors(config, options.kind);
+    for (const char* name : kParameterNames) {
+        auto it = shapes.find(name);
+        if (it == shapes.end()) break;
+        std::vector<int64_t> shape = it->second;
+        shape.insert(shape.begin(), 1);
+        at::Tensor value;
+        if (std::strcmp(name, "style_embedding") == 0) {
+            value = init.embedding.detach().clone();
+        } else if (std::strcmp(name, "ff_down") == 0 || std::strcmp(name, "out_down") == 0) {
+            // LoRA's start: "down" random at the scale of a unit-variance input's projection,
+            // "up" 0, so the update starts at 0 and both factors get gradients after one step.
+            value = torch::randn(shape) / std::sqrt(static_cast<double>(shape.back()));
+        } else {
+            value = torch::zeros(shape);
+        }
+        params_.push_back(value.set_requires_grad(true));
+    }
+    TORCH_CHECK(params_.size() == shapes.size(), "adapter: tensors out of kParameterNames' order");
+    for (const at::Tensor& p : params_) ema_.push_back(p.detach().clone());
+    optimizer_ =
+        std::make_unique<torch::optim::Adam>(params_, torch::optim::AdamOptions(options.lr));
     permutation_ = epoch_permutation(options.seed, epoch_, clips);
 
     if (options.dp.enabled) {
@@ -187,14 +220,7 @@ AdapterTrainer::AdapterTrainer(model::Denoiser base, const model::StyleCondition
     }
 }
 
-std::vector<at::Tensor> AdapterTrainer::parameters() const {
-    std::vector<at::Tensor> params = {embedding_};
-    if (film_scale_.defined()) {
-        params.push_back(film_scale_);
-        params.push_back(film_shift_);
-    }
-    return params;
-}
+std::vector<at::Tensor> AdapterTrainer::parameters() const { return params_; }
 
 std::optional<std::string> AdapterTrainer::budget_exhausted() const {
     if (!options_.dp.enabled || options_.dp.max_epsilon <= 0) return std::nullopt;
@@ -263,7 +289,7 @@ StepLoss AdapterTrainer::plain_step() {
     at::Tensor t = torch::randint(0, schedule_.timesteps(), {rows}, torch::kLong);
     at::Tensor noise = torch::randn({rows, data_.features.size(1), data_.features.size(2)});
     at::Tensor keep = condition_keep_mask(rows, options_.cond_dropout);
-    model::StyleCondition style{embedding_, film_scale_, film_shift_};
+    const model::StyleCondition style = style_of(params_);
     at::Tensor loss =
         row_losses(torch::tensor(indices, torch::kLong), t, noise, keep, style, result).mean();
     optimizer_->zero_grad();
@@ -354,11 +380,7 @@ at::Tensor AdapterTrainer::unit_gradients(const at::Tensor& indices, const at::T
         shape[0] = n;
         copies.push_back(p.detach().expand(shape).clone().set_requires_grad(true));
     }
-    model::StyleCondition style{copies[0], {}, {}};
-    if (copies.size() == 3) {
-        style.film_scale = copies[1];
-        style.film_shift = copies[2];
-    }
+    const model::StyleCondition style = style_of(copies);
     StepLoss local;
     at::Tensor row_loss = row_losses(indices, t, noise, keep, style, local);
     at::Tensor unit_loss = row_loss.view({units, per_unit}).mean(1);  // [U]
@@ -377,7 +399,7 @@ at::Tensor AdapterTrainer::unit_gradients(const at::Tensor& indices, const at::T
 at::Tensor AdapterTrainer::mean_loss(const at::Tensor& indices, const at::Tensor& t,
                                      const at::Tensor& noise, const at::Tensor& keep) {
     StepLoss summary;
-    model::StyleCondition style{embedding_, film_scale_, film_shift_};
+    const model::StyleCondition style = style_of(params_);
     return row_losses(indices, t, noise, keep, style, summary).mean();
 }
 
@@ -404,23 +426,16 @@ double AdapterTrainer::final_loss() const {
 }
 
 model::StyleCondition AdapterTrainer::ema_style() const {
-    model::StyleCondition style{ema_[0].clone(), {}, {}};
-    if (ema_.size() == 3) {
-        style.film_scale = ema_[1].clone();
-        style.film_shift = ema_[2].clone();
-    }
-    return style;
+    std::vector<at::Tensor> copies;
+    for (const at::Tensor& e : ema_) copies.push_back(e.clone());
+    return style_of(copies);
 }
 
 bundle::TensorMap AdapterTrainer::ema_tensors() const {
     return model::adapter_tensor_map(ema_style());
 }
 
-namespace {
-
-const char* const kParameterNames[] = {"style_embedding", "film_scale", "film_shift"};
-
-}  // namespace
+namespace {}  // namespace
 
 bundle::TensorMap AdapterTrainer::checkpoint_tensors() const {
     bundle::TensorMap tensors;

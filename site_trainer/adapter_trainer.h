@@ -71,7 +71,8 @@ struct AdapterData {
 class AdapterTrainer {
 public:
     // base: the frozen base (eval mode, parameters not requiring grad; config.styles > 0).
-    // init: the style the adapter starts from (a row of the base's table), its FiLM offsets 0.
+    // init: the style the adapter starts from (a row of the base's table), its FiLM offsets 0,
+    // its low-rank updates 0 (each "up" 0, each "down" random from the public seed).
     // positions: needed when options.position_weight > 0.
     AdapterTrainer(model::Denoiser base, const model::StyleCondition& init,
                    const AdapterTrainerOptions& options, AdapterData data,
@@ -82,8 +83,8 @@ public:
     // Each unit's gradient of its mean loss with respect to the adapter, at the adapter's current
     // values: the rows `indices` ([R] int64 clips of the data) are unit-major in `units` groups
     // of equal size, with diffusion times t [R] int64, noises [R, T, F] and condition keep flags
-    // [R] bool. Returns [units, P] float32, P the adapter's parameters flattened in the order
-    // style_embedding, film_scale, film_shift. One backward pass (the class comment).
+    // [R] bool. Returns [units, P] float32, P the adapter's parameters flattened in
+    // parameters()' order. One backward pass (the class comment).
     at::Tensor unit_gradients(const at::Tensor& indices, const at::Tensor& t,
                               const at::Tensor& noise, const at::Tensor& keep, int64_t units,
                               StepLoss* summary = nullptr);
@@ -91,7 +92,8 @@ public:
     // unit_gradients), differentiable in the adapter: what unit_gradients differentiates per unit.
     at::Tensor mean_loss(const at::Tensor& indices, const at::Tensor& t, const at::Tensor& noise,
                          const at::Tensor& keep);
-    // The adapter's trainable tensors (style_embedding, then film_scale and film_shift).
+    // The adapter's trainable tensors: style_embedding, then film_scale and film_shift (kFilm,
+    // kLowRank), then ff_down, ff_up, out_down and out_up (kLowRank).
     std::vector<at::Tensor> parameters() const;
 
     int64_t steps_done() const { return steps_done_; }
@@ -134,9 +136,10 @@ private:
     std::optional<BodyPositions> positions_;
     diffusion::CosineSchedule schedule_;
     std::string fingerprint_;
-    at::Tensor embedding_;                // [1, d], requires grad
-    at::Tensor film_scale_, film_shift_;  // [1, L, 3, d], requires grad (kFilm)
-    std::vector<at::Tensor> ema_;         // parameters() order
+    // The trainable tensors in kParameterNames' order ([1, ...], requires grad): the style
+    // embedding, with kFilm and kLowRank the FiLM offsets, with kLowRank the low-rank updates.
+    std::vector<at::Tensor> params_;
+    std::vector<at::Tensor> ema_;  // parameters() order
     std::unique_ptr<torch::optim::Adam> optimizer_;
     int64_t steps_done_ = 0;
     int64_t epoch_ = 0;

@@ -368,8 +368,9 @@ int train_command(const std::vector<std::string>& args) {
                     "instead of the data's, so none of the data's statistics is published",
                     &config.statistics_from)
         .add_string("--adapter", "KIND",
-                    "with --base: embedding (the style vector) or film (and every layer's FiLM "
-                    "offsets; default)",
+                    "with --base: embedding (the style vector), film (and every layer's FiLM "
+                    "offsets; default) or lowrank (and rank-4 updates of every feed-forward "
+                    "output and of the output projection)",
                     &config.adapter)
         .add_int("--dp-unit-clips", "N",
                  "with --base and DP: clips a sampled file contributes per step, each with its "

@@ -43,7 +43,7 @@ struct TrainOptions {
     // An adapter of a base (pretrain) instead of a model from scratch: only the adapter trains,
     // the data are standardized with the base's statistics (none of the data's are published).
     std::string base_dir;          // the base's model directory; empty: a model of its own
-    std::string adapter = "film";  // embedding | film (model/config.h AdapterKind)
+    std::string adapter = "film";  // embedding | film | lowrank (model/config.h AdapterKind)
     int64_t dp_unit_clips = 1;     // adapter DP: clips per joining unit per step
     double dp_choice_noise = 4.0;  // adapter DP: noise of the starting style's vote counts
     bool lr_given = false;         // --lr given (else the adapter's own default)

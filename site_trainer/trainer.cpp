@@ -359,7 +359,8 @@ StepLoss Trainer::step() {
         at::Tensor rows = clip_styles_.index_select(0, indices);
         rows = torch::where(torch::rand({batch}) < options_.style_dropout, torch::zeros_like(rows),
                             rows);
-        model::StyleCondition style{model_->style_embeddings.index_select(0, rows), {}, {}};
+        model::StyleCondition style;
+        style.embedding = model_->style_embeddings.index_select(0, rows);
         predicted = model_->forward_styled(x_t, t, cond, keep, style);
     } else {
         predicted = model_(x_t, t, cond, keep);

@@ -214,23 +214,38 @@ int64_t parameter_count(const DenoiserConfig& config) {
 }
 
 std::string_view adapter_kind_name(AdapterKind kind) {
-    return kind == AdapterKind::kFilm ? "film" : "embedding";
+    switch (kind) {
+        case AdapterKind::kEmbedding:
+            return "embedding";
+        case AdapterKind::kFilm:
+            return "film";
+        case AdapterKind::kLowRank:
+            return "lowrank";
+    }
+    return "embedding";
 }
 
 Result<AdapterKind> parse_adapter_kind(std::string_view name) {
     if (name == "embedding") return AdapterKind::kEmbedding;
     if (name == "film") return AdapterKind::kFilm;
+    if (name == "lowrank") return AdapterKind::kLowRank;
     return Status::invalid_argument("unknown adapter kind '" + std::string(name) +
-                                    "' (use embedding or film)");
+                                    "' (use embedding, film or lowrank)");
 }
 
 std::map<std::string, std::vector<int64_t>> adapter_tensors(const DenoiserConfig& c,
                                                             AdapterKind kind) {
     std::map<std::string, std::vector<int64_t>> t;
     t["style_embedding"] = {c.d_model};
-    if (kind == AdapterKind::kFilm) {
+    if (kind == AdapterKind::kFilm || kind == AdapterKind::kLowRank) {
         t["film_scale"] = {c.layers, 3, c.d_model};
         t["film_shift"] = {c.layers, 3, c.d_model};
+    }
+    if (kind == AdapterKind::kLowRank) {
+        t["ff_down"] = {c.layers, kAdapterRank, c.ff_dim};
+        t["ff_up"] = {c.layers, c.d_model, kAdapterRank};
+        t["out_down"] = {kAdapterRank, c.d_model};
+        t["out_up"] = {c.feature_dim, kAdapterRank};
     }
     return t;
 }

@@ -70,9 +70,14 @@ int64_t parameter_count(const DenoiserConfig& config);
 // What a site adapter of a style-conditioned base trains (the base's weights stay frozen):
 //   kEmbedding: its own style vector, "style_embedding" [d];
 //   kFilm:      that plus offsets of every decoder layer's FiLM vectors, "film_scale" and
-//               "film_shift" [layers, 3, d] (self-attention, cross-attention, feed-forward).
-enum class AdapterKind { kEmbedding, kFilm };
-std::string_view adapter_kind_name(AdapterKind kind);  // "embedding", "film"
+//               "film_shift" [layers, 3, d] (self-attention, cross-attention, feed-forward);
+//   kLowRank:   kFilm's tensors plus rank-kAdapterRank updates (LoRA: W + up * down) of every
+//               decoder layer's feed-forward output, "ff_down" [layers, r, ff_dim] and "ff_up"
+//               [layers, d, r], and of the output projection, "out_down" [r, d] and "out_up"
+//               [F, r]: what the FiLM offsets cannot reach, the map from features to motion.
+enum class AdapterKind { kEmbedding, kFilm, kLowRank };
+inline constexpr int64_t kAdapterRank = 4;             // r of a kLowRank adapter
+std::string_view adapter_kind_name(AdapterKind kind);  // "embedding", "film", "lowrank"
 Result<AdapterKind> parse_adapter_kind(std::string_view name);
 // Name -> shape of an adapter's tensors for a base of `config` (config.styles > 0).
 std::map<std::string, std::vector<int64_t>> adapter_tensors(const DenoiserConfig& config,

@@ -175,10 +175,16 @@ FeedForwardImpl::FeedForwardImpl(const FeedForwardOptions& options) : options_(o
     linear2 = make_linear(*this, "linear2", options.ff_dim, options.d_model);
 }
 
-at::Tensor FeedForwardImpl::forward(const at::Tensor& x) {
+at::Tensor LowRankUpdate::apply(const at::Tensor& x) const {
+    // [B, T, in] x [B or 1, in, r] -> [B, T, r], then x [B or 1, r, out] -> [B, T, out].
+    return at::matmul(at::matmul(x, down.transpose(1, 2)), up.transpose(1, 2));
+}
+
+at::Tensor FeedForwardImpl::forward(const at::Tensor& x, const LowRankUpdate& update) {
     at::Tensor hidden = at::gelu(apply_linear(*linear1, x));
     hidden = byte_dropout(hidden, options_.dropout, is_training());
-    return apply_linear(*linear2, hidden);
+    at::Tensor out = apply_linear(*linear2, hidden);
+    return update.defined() ? out + update.apply(hidden) : out;
 }
 
 EncoderLayerImpl::EncoderLayerImpl(const LayerOptions& options) : options_(options) {
@@ -235,7 +241,8 @@ LayerFilm DecoderLayerImpl::film(const at::Tensor& film_input) {
 
 at::Tensor DecoderLayerImpl::forward(const at::Tensor& x, const AttentionMemory& condition_memory,
                                      const AttentionMemory& time_memory, const LayerFilm& film,
-                                     const RotaryEmbedding& rotary, const at::Tensor& rows) {
+                                     const RotaryEmbedding& rotary, const at::Tensor& rows,
+                                     const LowRankUpdate& ff_update) {
     auto modulated = [&](const at::Tensor& residual, const at::Tensor& sublayer, int i) {
         return at::addcmul(residual + film.shift[i],
                            byte_dropout(sublayer, options_.dropout, is_training()), film.scale[i]);
@@ -245,7 +252,7 @@ at::Tensor DecoderLayerImpl::forward(const at::Tensor& x, const AttentionMemory&
                        ? modulated(x.index_select(0, rows), attended.index_select(0, rows), 0)
                        : modulated(x, attended, 0);
     y = modulated(y, cross_attn(apply_norm(*norm2, y), condition_memory, time_memory, rotary), 1);
-    return modulated(y, ff(apply_norm(*norm3, y)), 2);
+    return modulated(y, ff(apply_norm(*norm3, y), ff_update), 2);
 }
 
 // ---- Denoiser ----------------------------------------------------------------------------
@@ -293,7 +300,9 @@ StyleCondition DenoiserImpl::table_style(int64_t index) const {
     TORCH_CHECK(config_.styles > 0, "this model has no style table");
     TORCH_CHECK(index >= 0 && index <= config_.styles, "style row ", index, " outside 0..",
                 config_.styles);
-    return {style_embeddings.narrow(0, index, 1), {}, {}};
+    StyleCondition style;
+    style.embedding = style_embeddings.narrow(0, index, 1);
+    return style;
 }
 
 void DenoiserImpl::set_style(const StyleCondition& style) {
@@ -309,6 +318,21 @@ void DenoiserImpl::set_style(const StyleCondition& style) {
     }
     TORCH_CHECK(style.film_scale.defined() == style.film_shift.defined(),
                 "style FiLM offsets need both scale and shift");
+    const int64_t r = kAdapterRank, ff = config_.ff_dim, features = config_.feature_dim;
+    const std::pair<const at::Tensor*, std::vector<int64_t>> updates[] = {
+        {&style.ff_down, {1, layers, r, ff}},
+        {&style.ff_up, {1, layers, d, r}},
+        {&style.out_down, {1, r, d}},
+        {&style.out_up, {1, features, r}}};
+    for (const auto& [tensor, shape] : updates) {
+        TORCH_CHECK(tensor->defined() == style.ff_down.defined(),
+                    "a style's low-rank updates come all four or none");
+        TORCH_CHECK(!tensor->defined() || tensor->sizes() == at::IntArrayRef(shape),
+                    "expected a style low-rank update ", at::IntArrayRef(shape), ", got ",
+                    tensor->sizes());
+    }
+    TORCH_CHECK(!style.ff_down.defined() || style.film_scale.defined(),
+                "a style's low-rank updates need its FiLM offsets");
     style_ = style;
 }
 
@@ -354,6 +378,12 @@ ConditionState DenoiserImpl::encode_condition(const at::Tensor& cond,
         summary = summary + chosen.embedding;
         state.film_scale = chosen.film_scale;
         state.film_shift = chosen.film_shift;
+        if (chosen.ff_down.defined()) {
+            for (int64_t l = 0; l < config_.layers; ++l) {
+                state.ff_update.push_back({chosen.ff_down.select(1, l), chosen.ff_up.select(1, l)});
+            }
+            state.out_update = {chosen.out_down, chosen.out_up};
+        }
     } else {
         TORCH_CHECK(style == nullptr, "a style given to a model without style input");
     }
@@ -400,11 +430,14 @@ at::Tensor DenoiserImpl::decode(const at::Tensor& x_t, const ConditionState& con
     // Every layer mixes the rows' own states after its first sublayer, so only the input
     // projection and the first self-attention can run on the distinct inputs.
     at::Tensor x = apply_linear(*input_projection, x_t);
+    const bool updated = !condition.ff_update.empty();
     for (size_t i = 0; i < decoder_layers_.size(); ++i) {
         x = decoder_layers_[i](x, condition.memory[i], time.memory[i], time.film[i], rotary_,
-                               i == 0 ? rows : at::Tensor());
+                               i == 0 ? rows : at::Tensor(),
+                               updated ? condition.ff_update[i] : LowRankUpdate{});
     }
-    return apply_linear(*output_projection, x);
+    at::Tensor out = apply_linear(*output_projection, x);
+    return condition.out_update.defined() ? out + condition.out_update.apply(x) : out;
 }
 
 at::Tensor DenoiserImpl::forward(const at::Tensor& x_t, const at::Tensor& t, const at::Tensor& cond,

@@ -110,11 +110,21 @@ struct FeedForwardOptions {
     double dropout = 0.1;   // on the hidden layer, in training
 };
 
-// linear2(dropout(gelu(linear1(x)))).
+// A rank-r update of a linear map W (LoRA, Hu et al. 2022): y = W x + up (down x), per row.
+struct LowRankUpdate {
+    at::Tensor down;  // [B or 1, r, in] float32
+    at::Tensor up;    // [B or 1, out, r] float32
+    bool defined() const { return down.defined(); }
+    // x: [B, T, in] -> up (down x): [B, T, out].
+    at::Tensor apply(const at::Tensor& x) const;
+};
+
+// linear2(dropout(gelu(linear1(x)))), plus `update` of linear2 when given.
 class FeedForwardImpl : public torch::nn::Module {
 public:
     explicit FeedForwardImpl(const FeedForwardOptions& options);
-    at::Tensor forward(const at::Tensor& x);  // [B, T, d] -> [B, T, d]
+    at::Tensor forward(const at::Tensor& x,
+                       const LowRankUpdate& update = {});  // [B, T, d] -> [B, T, d]
 
     torch::nn::Linear linear1{nullptr};
     torch::nn::Linear linear2{nullptr};
@@ -175,9 +185,11 @@ public:
     // holds distinct inputs and output row r continues from input rows[r]: the self-attention
     // sublayer (everything before its FiLM) runs once per distinct input, the rest per row
     // (FiLM, memory). Returns [B', T, d] then, equal to forward(x.index_select(0, rows), ...).
+    // ff_update: a style's low-rank update of the feed-forward output (rows as the states').
     at::Tensor forward(const at::Tensor& x, const AttentionMemory& condition_memory,
                        const AttentionMemory& time_memory, const LayerFilm& film,
-                       const RotaryEmbedding& rotary, const at::Tensor& rows = {});
+                       const RotaryEmbedding& rotary, const at::Tensor& rows = {},
+                       const LowRankUpdate& ff_update = {});
 
     torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr}, norm3{nullptr};
     SelfAttention self_attn{nullptr};
@@ -191,23 +203,31 @@ private:
 TORCH_MODULE(DecoderLayer);
 
 // A style's input to a style-conditioned model (DenoiserConfig::styles > 0): a vector added to
-// the FiLM input of every decoder layer (with the pooled condition and the time), and optional
-// offsets of every layer's FiLM vectors (a site adapter's "film" part). Rows broadcast: batch 1
-// serves any batch; a batch of B gives each row its own style (training, per-row gradients).
+// the FiLM input of every decoder layer (with the pooled condition and the time), optional
+// offsets of every layer's FiLM vectors (a site adapter's "film" part), and optional low-rank
+// updates of every layer's feed-forward output and of the output projection (config.h
+// kLowRank). Rows broadcast: batch 1 serves any batch; a batch of B gives each row its own
+// style (training, per-row gradients).
 struct StyleCondition {
     at::Tensor embedding;   // [B or 1, d] float32
     at::Tensor film_scale;  // [B or 1, L, 3, d] float32, added to each sublayer's 1 + s; or none
     at::Tensor film_shift;  // [B or 1, L, 3, d] float32, added to each sublayer's b; or none
+    at::Tensor ff_down;     // [B or 1, L, r, ff_dim] float32; or none
+    at::Tensor ff_up;       // [B or 1, L, d, r] float32; or none
+    at::Tensor out_down;    // [B or 1, r, d] float32; or none
+    at::Tensor out_up;      // [B or 1, F, r] float32; or none
 };
 
 // Everything that depends only on the condition signal (and the style): computed once per
 // training batch, or once per transfer.
 struct ConditionState {
-    int64_t frames = 0;                   // T of the condition
-    at::Tensor summary;                   // [B, d]: pooled condition (+ style), FiLM input part
-    std::vector<AttentionMemory> memory;  // per decoder layer: condition tokens' keys/values
-    at::Tensor film_scale;                // [B or 1, L, 3, d]: the style's FiLM offsets, or none
-    at::Tensor film_shift;                // [B or 1, L, 3, d]
+    int64_t frames = 0;                    // T of the condition
+    at::Tensor summary;                    // [B, d]: pooled condition (+ style), FiLM input part
+    std::vector<AttentionMemory> memory;   // per decoder layer: condition tokens' keys/values
+    at::Tensor film_scale;                 // [B or 1, L, 3, d]: the style's FiLM offsets, or none
+    at::Tensor film_shift;                 // [B or 1, L, 3, d]
+    std::vector<LowRankUpdate> ff_update;  // per decoder layer: the style's, or empty
+    LowRankUpdate out_update;              // of the output projection, or none
 };
 
 // Everything that depends on the diffusion time (given a condition): per decoder layer, the

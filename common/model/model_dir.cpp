@@ -123,9 +123,15 @@ Result<StyleCondition> adapter_style(const bundle::TensorMap& tensors,
     }
     StyleCondition style;
     style.embedding = tensors.at("style_embedding").unsqueeze(0);  // [1, d]
-    if (kind == AdapterKind::kFilm) {
+    if (kind == AdapterKind::kFilm || kind == AdapterKind::kLowRank) {
         style.film_scale = tensors.at("film_scale").unsqueeze(0);  // [1, L, 3, d]
         style.film_shift = tensors.at("film_shift").unsqueeze(0);
+    }
+    if (kind == AdapterKind::kLowRank) {
+        style.ff_down = tensors.at("ff_down").unsqueeze(0);    // [1, L, r, ff]
+        style.ff_up = tensors.at("ff_up").unsqueeze(0);        // [1, L, d, r]
+        style.out_down = tensors.at("out_down").unsqueeze(0);  // [1, r, d]
+        style.out_up = tensors.at("out_up").unsqueeze(0);      // [1, F, r]
     }
     return style;
 }
@@ -136,6 +142,12 @@ bundle::TensorMap adapter_tensor_map(const StyleCondition& style) {
     if (style.film_scale.defined()) {
         tensors.emplace("film_scale", style.film_scale.detach().squeeze(0).contiguous());
         tensors.emplace("film_shift", style.film_shift.detach().squeeze(0).contiguous());
+    }
+    if (style.ff_down.defined()) {
+        tensors.emplace("ff_down", style.ff_down.detach().squeeze(0).contiguous());
+        tensors.emplace("ff_up", style.ff_up.detach().squeeze(0).contiguous());
+        tensors.emplace("out_down", style.out_down.detach().squeeze(0).contiguous());
+        tensors.emplace("out_up", style.out_up.detach().squeeze(0).contiguous());
     }
     return tensors;
 }

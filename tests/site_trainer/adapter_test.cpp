@@ -104,7 +104,8 @@ TEST_CASE("adapter: one backward pass gives each unit's own gradient", "[site][a
     REQUIRE(set.ok());
     sb::site::AdapterData data{set->features, set->condition, set->clip_files, set->clip_partners};
     sb::site::AdapterTrainerOptions options;
-    options.kind = sb::model::AdapterKind::kFilm;
+    options.kind = GENERATE(sb::model::AdapterKind::kFilm, sb::model::AdapterKind::kLowRank);
+    INFO("adapter " << sb::model::adapter_kind_name(options.kind));
     options.position_weight = 0;  // no forward kinematics here: the loss is the feature loss
     sb::site::AdapterTrainer trainer(base->denoiser, base->denoiser->table_style(1), options, data,
                                      std::nullopt);

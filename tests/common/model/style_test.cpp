@@ -23,11 +23,33 @@ DenoiserConfig styled_config(int64_t styles = 3) {
     return *config;
 }
 
-StyleCondition random_style(const DenoiserConfig& c, int64_t rows, bool film) {
-    StyleCondition style{torch::randn({rows, c.d_model}), {}, {}};
+StyleCondition embedding_only(const at::Tensor& embedding) {
+    StyleCondition style;
+    style.embedding = embedding;
+    return style;
+}
+
+StyleCondition film_style(const at::Tensor& embedding, const at::Tensor& scale,
+                          const at::Tensor& shift) {
+    StyleCondition style = embedding_only(embedding);
+    style.film_scale = scale;
+    style.film_shift = shift;
+    return style;
+}
+
+StyleCondition random_style(const DenoiserConfig& c, int64_t rows, bool film,
+                            bool low_rank = false) {
+    StyleCondition style = embedding_only(torch::randn({rows, c.d_model}));
     if (film) {
         style.film_scale = 0.3 * torch::randn({rows, c.layers, 3, c.d_model});
         style.film_shift = 0.3 * torch::randn({rows, c.layers, 3, c.d_model});
+    }
+    if (low_rank) {
+        const int64_t r = sb::model::kAdapterRank;
+        style.ff_down = 0.3 * torch::randn({rows, c.layers, r, c.ff_dim});
+        style.ff_up = 0.3 * torch::randn({rows, c.layers, c.d_model, r});
+        style.out_down = 0.3 * torch::randn({rows, r, c.d_model});
+        style.out_up = 0.3 * torch::randn({rows, c.feature_dim, r});
     }
     return style;
 }
@@ -51,6 +73,13 @@ TEST_CASE("style denoiser: a base's parameters are the expected tensors, with it
           config.d_model);
     CHECK(sb::model::adapter_parameter_count(config, sb::model::AdapterKind::kFilm) ==
           config.d_model + 2 * config.layers * 3 * config.d_model);
+    // Low-rank: rank-4 factors of every feed-forward output (ff_dim -> d) and of the output
+    // projection (d -> F) on top of the FiLM offsets: 64 + 768 + 2 (1024 + 256) + 256 + 80.
+    CHECK(sb::model::adapter_parameter_count(config, sb::model::AdapterKind::kLowRank) ==
+          config.d_model + 2 * config.layers * 3 * config.d_model +
+              config.layers * 4 * (config.ff_dim + config.d_model) +
+              4 * (config.d_model + config.feature_dim));
+    CHECK(sb::model::adapter_parameter_count(config, sb::model::AdapterKind::kLowRank) == 3728);
 }
 
 TEST_CASE("style denoiser: the style changes the prediction, and a bound style is the default",
@@ -75,9 +104,10 @@ TEST_CASE("style denoiser: the style changes the prediction, and a bound style i
     model->set_style(a);
     CHECK(torch::allclose(model(x, t, cond, keep), with_a, 1e-6, 1e-6));
     // One style per row: the rows of a batch of styles are the single-style predictions.
-    StyleCondition both{torch::cat({a.embedding, b.embedding}),
-                        torch::cat({a.film_scale, torch::zeros_like(a.film_scale)}),
-                        torch::cat({a.film_shift, torch::zeros_like(a.film_shift)})};
+    const StyleCondition both =
+        film_style(torch::cat({a.embedding, b.embedding}),
+                   torch::cat({a.film_scale, torch::zeros_like(a.film_scale)}),
+                   torch::cat({a.film_shift, torch::zeros_like(a.film_shift)}));
     const at::Tensor rows = model->forward_styled(x, t, cond, keep, both);
     CHECK(torch::allclose(rows[0], with_a[0], 1e-5, 1e-5));
     CHECK(torch::allclose(rows[1], with_b[1], 1e-5, 1e-5));
@@ -92,10 +122,12 @@ TEST_CASE("style denoiser: the style changes the prediction, and a bound style i
 
 TEST_CASE("style denoiser: the cached forward of a bound style equals its forward", "[model]") {
     torch::manual_seed(4);
+    const bool low_rank = GENERATE(false, true);
+    INFO("low-rank updates: " << low_rank);
     const DenoiserConfig config = styled_config();
     sb::model::Denoiser model(config);
     model->eval();
-    model->set_style(random_style(config, 1, /*film=*/true));
+    model->set_style(random_style(config, 1, /*film=*/true, low_rank));
     torch::NoGradGuard no_grad;
     const at::Tensor cond = torch::randn({3, 30, config.condition_dim});
     const std::vector<int64_t> grid = {0, 100, 400, 999};
@@ -108,28 +140,76 @@ TEST_CASE("style denoiser: the cached forward of a bound style equals its forwar
     }
 }
 
+TEST_CASE("style denoiser: low-rank updates change the prediction, per row, and round trip",
+          "[model]") {
+    torch::manual_seed(5);
+    const DenoiserConfig config = styled_config();
+    sb::model::Denoiser model(config);
+    model->eval();
+    torch::NoGradGuard no_grad;
+    const at::Tensor x = torch::randn({2, 24, config.feature_dim});
+    const at::Tensor t = torch::tensor({50, 600}, torch::kLong);
+    const at::Tensor cond = torch::randn({2, 24, config.condition_dim});
+    const at::Tensor keep = torch::ones({2}, torch::kBool);
+    const StyleCondition a = random_style(config, 1, /*film=*/true, /*low_rank=*/true);
+    StyleCondition zero = a;  // the same style with its updates at 0: the FiLM adapter
+    zero.ff_up = torch::zeros_like(a.ff_up);
+    zero.out_up = torch::zeros_like(a.out_up);
+    const StyleCondition film_only = film_style(a.embedding, a.film_scale, a.film_shift);
+    const at::Tensor with_a = model->forward_styled(x, t, cond, keep, a);
+    CHECK((with_a - model->forward_styled(x, t, cond, keep, film_only)).abs().max().item<double>() >
+          1e-3);
+    CHECK(torch::allclose(model->forward_styled(x, t, cond, keep, zero),
+                          model->forward_styled(x, t, cond, keep, film_only), 1e-6, 1e-6));
+    // One style per row, as for the FiLM offsets: row 0 is a's, row 1 the zero update's.
+    StyleCondition both =
+        film_style(torch::cat({a.embedding, a.embedding}), torch::cat({a.film_scale, a.film_scale}),
+                   torch::cat({a.film_shift, a.film_shift}));
+    both.ff_down = torch::cat({a.ff_down, zero.ff_down});
+    both.ff_up = torch::cat({a.ff_up, zero.ff_up});
+    both.out_down = torch::cat({a.out_down, zero.out_down});
+    both.out_up = torch::cat({a.out_up, zero.out_up});
+    const at::Tensor rows = model->forward_styled(x, t, cond, keep, both);
+    CHECK(torch::allclose(rows[0], with_a[0], 1e-5, 1e-5));
+    CHECK(torch::allclose(rows[1], model->forward_styled(x, t, cond, keep, film_only)[1], 1e-5,
+                          1e-5));
+    // Published as seven tensors, and read back as the same style.
+    const sb::bundle::TensorMap tensors = sb::model::adapter_tensor_map(a);
+    CHECK(tensors.size() == 7);
+    auto back = sb::model::adapter_style(tensors, config, sb::model::AdapterKind::kLowRank);
+    REQUIRE(back.ok());
+    CHECK(torch::equal(model->forward_styled(x, t, cond, keep, *back), with_a));
+    // A FiLM adapter's three tensors are not a low-rank adapter.
+    auto short_of = sb::model::adapter_style(sb::model::adapter_tensor_map(film_only), config,
+                                             sb::model::AdapterKind::kLowRank);
+    CHECK_FALSE(short_of.ok());
+    // Partial updates are refused.
+    StyleCondition partial = a;
+    partial.out_up = {};
+    CHECK_THROWS_WITH(model->set_style(partial), Catch::Contains("all four"));
+}
+
 TEST_CASE("style denoiser: wrong style shapes are refused, and a model of one style takes none",
           "[model]") {
     const DenoiserConfig config = styled_config();
     sb::model::Denoiser model(config);
-    CHECK_THROWS_WITH(model->set_style({torch::randn({1, config.d_model + 1}), {}, {}}),
+    CHECK_THROWS_WITH(model->set_style(embedding_only(torch::randn({1, config.d_model + 1}))),
                       Catch::Contains("[1, 64]"));
-    CHECK_THROWS_WITH(model->set_style({torch::randn({1, config.d_model}),
-                                        torch::randn({1, config.layers, 3, config.d_model}),
-                                        {}}),
-                      Catch::Contains("both"));
+    CHECK_THROWS_WITH(
+        model->set_style(film_style(torch::randn({1, config.d_model}),
+                                    torch::randn({1, config.layers, 3, config.d_model}), {})),
+        Catch::Contains("both"));
     CHECK_THROWS_WITH(model->table_style(config.styles + 1), Catch::Contains("outside"));
     DenoiserConfig plain = config;
     plain.styles = 0;
     sb::model::Denoiser one_style(plain);
-    CHECK_THROWS(one_style->set_style({torch::randn({1, config.d_model}), {}, {}}));
+    CHECK_THROWS(one_style->set_style(embedding_only(torch::randn({1, config.d_model}))));
     const at::Tensor x = torch::randn({1, 10, config.feature_dim});
-    CHECK_THROWS_WITH(
-        one_style->forward_styled(x, torch::zeros({1}, torch::kLong),
-                                  torch::randn({1, 10, config.condition_dim}),
-                                  torch::ones({1}, torch::kBool),
-                                  StyleCondition{torch::randn({1, config.d_model}), {}, {}}),
-        Catch::Contains("without style input"));
+    CHECK_THROWS_WITH(one_style->forward_styled(x, torch::zeros({1}, torch::kLong),
+                                                torch::randn({1, 10, config.condition_dim}),
+                                                torch::ones({1}, torch::kBool),
+                                                embedding_only(torch::randn({1, config.d_model}))),
+                      Catch::Contains("without style input"));
 }
 
 TEST_CASE("config: styles is written only when above 0 and read back bounded", "[model]") {
