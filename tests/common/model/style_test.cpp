@@ -185,7 +185,7 @@ TEST_CASE("style denoiser: low-rank updates change the prediction, per row, and 
     CHECK_FALSE(short_of.ok());
     // Partial updates are refused.
     StyleCondition partial = a;
-    partial.out_up = {};
+    partial.out_up = at::Tensor();
     CHECK_THROWS_WITH(model->set_style(partial), Catch::Contains("all four"));
 }
 
