@@ -175,6 +175,28 @@ TEST_CASE("train --base: the adapter trains only its tensors, on the base's stat
     REQUIRE(base_again.ok());
     CHECK(torch::equal(base_again->denoiser->output_projection->weight,
                        base->denoiser->output_projection->weight));
+
+    // --adapter lowrank: the FiLM adapter's tensors and four low-rank factors, published and
+    // loaded as one style; its updates have moved off their zero start.
+    sb::site::TrainOptions low_rank = adapter_options(dir / "site", dir / "lowrank", 30);
+    low_rank.adapter = "lowrank";
+    auto low_rank_report = sb::site::run_train(low_rank);
+    INFO((low_rank_report.ok() ? "" : low_rank_report.status().message()));
+    REQUIRE(low_rank_report.ok());
+    CHECK(low_rank_report->parameters ==
+          sb::model::adapter_parameter_count(m.architecture, sb::model::AdapterKind::kLowRank));
+    CHECK(low_rank_report->parameters > report->parameters + 2000);
+    auto low_rank_header =
+        sb::bundle::parse_safetensors(slurp(dir / "lowrank" / "weights.safetensors"));
+    REQUIRE(low_rank_header.ok());
+    CHECK(low_rank_header->tensors.size() == 7);
+    auto loaded = sb::model::load_model_dir(dir / "lowrank");
+    REQUIRE(loaded.ok());
+    CHECK(loaded->manifest.adapter->kind == "lowrank");
+    const sb::model::StyleCondition& style = loaded->denoiser->style();
+    REQUIRE(style.ff_up.defined());
+    CHECK(style.ff_up.abs().max().item<double>() > 1e-4);
+    CHECK(style.out_up.abs().max().item<double>() > 1e-4);
 }
 
 TEST_CASE("train --base with DP: the record covers the vote and resume continues exactly",

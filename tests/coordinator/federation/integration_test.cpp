@@ -638,14 +638,21 @@ TEST_CASE("federation: coordinator transfer --connect writes what --store writes
     CHECK_THAT(as_site.err, Catch::Contains("--role client"));
     const auto garbage = d.dir() / "garbage.bvh";
     REQUIRE(util::write_file_atomic(garbage, "HIERARCHY\nROOT Hips\n{\n").ok());
-    const size_t records_before = d.records().size();
+    // The records of requests, not the interval's counts of pings and listings ("requests"
+    // records), which a slow run may reach the end of at any moment.
+    auto request_records = [&d] {
+        size_t count = 0;
+        for (const audit::Record& r : d.records()) count += r.entry.kind != "requests";
+        return count;
+    };
+    const size_t records_before = request_records();
     auto bad_motion =
         run("coordinator", {"transfer", "--from", "stomp", "--to", "glide", "--motion",
                             garbage.string(), "--out", out.string(), "--connect", d.endpoint(),
                             "--key", (viewer / "site.key").string(), "--coordinator-key", pub});
     CHECK(bad_motion.exit_code == 1);
     CHECK_THAT(bad_motion.err, Catch::Contains("garbage.bvh"));
-    CHECK(d.records().size() == records_before);  // refused before anything was sent
+    CHECK(request_records() == records_before);  // refused before anything was sent
     CHECK(read(out) == remote_bvh);
 
     // Usage errors (exit 2): one of --store / --connect, and what --connect needs.
@@ -834,8 +841,20 @@ TEST_CASE(
     std::filesystem::create_directories(copy);
     std::filesystem::copy(d.store(), copy / "store", std::filesystem::copy_options::recursive);
     const auto copied_log = coord::StorePaths{copy / "store"}.audit_log();
+    // Keep the records before the head's (later ones, such as an interval's "requests" counts,
+    // may follow it in the log).
+    auto signed_head = net::audit_head_from_json(*head_json);
+    REQUIRE(signed_head.ok());
+    size_t kept_records = 0;
+    for (const audit::Record& r : d.records()) {
+        if (r.seq == signed_head->seq) break;
+        ++kept_records;
+    }
     std::string log_text = read(copied_log);
-    log_text.resize(log_text.rfind('\n', log_text.size() - 2) + 1);  // drop the last record
+    size_t cut_at = 0;
+    for (size_t i = 0; i < kept_records; ++i) cut_at = log_text.find('\n', cut_at) + 1;
+    REQUIRE(cut_at > 0);
+    log_text.resize(cut_at);
     write(copied_log, log_text);
     auto cut = run("coordinator", {"audit", "verify", "--store", (copy / "store").string(),
                                    "--expect", head.string()});
