@@ -2,7 +2,10 @@
 
 #include <catch2/catch.hpp>
 #include <chrono>
+#include <iterator>
 #include <stdexcept>
+#include <string_view>
+#include <zmq_addon.hpp>
 
 #include "coordinator/store/store.h"
 
@@ -78,6 +81,42 @@ net::Client ServerFixture::client(const Peer& peer,
     options.coordinator_curve_public = coordinator_key_.curve_public;
     options.connect_timeout = connect_timeout;
     return net::Client(options);
+}
+
+RawPeer::RawPeer(const Peer& peer, const ServerFixture& server) {
+    socket.set(zmq::sockopt::linger, 0);
+    socket.set(zmq::sockopt::curve_serverkey, server.coordinator_key().curve_public);
+    socket.set(zmq::sockopt::curve_publickey, peer.identity.public_identity.curve_public);
+    socket.set(zmq::sockopt::curve_secretkey, peer.identity.curve_secret);
+    socket.connect(server.endpoint());
+}
+
+void RawPeer::send(const std::vector<std::string>& frames) {
+    std::vector<zmq::const_buffer> parts;
+    for (const std::string& frame : frames) parts.push_back(zmq::buffer(frame));
+    (void)zmq::send_multipart(socket, parts);
+}
+
+std::optional<net::Reply> RawPeer::receive(std::vector<std::string>& storage,
+                                           std::chrono::milliseconds timeout) {
+    zmq::pollitem_t item{socket.handle(), 0, ZMQ_POLLIN, 0};
+    zmq::poll(&item, 1, timeout);
+    if ((item.revents & ZMQ_POLLIN) == 0) return std::nullopt;
+    std::vector<zmq::message_t> parts;
+    (void)zmq::recv_multipart(socket, std::back_inserter(parts));
+    storage.clear();
+    for (const zmq::message_t& part : parts) storage.push_back(part.to_string());
+    std::vector<std::string_view> views(storage.begin(), storage.end());
+    auto reply = net::decode_reply(views);
+    REQUIRE(reply.ok());
+    return *reply;
+}
+
+std::vector<audit::Record> audit_records(const std::filesystem::path& store) {
+    auto report = audit::verify_log(coord::StorePaths{store}.audit_log(), true);
+    REQUIRE(report.ok());
+    REQUIRE(report->ok);
+    return report->parsed;
 }
 
 }  // namespace sb::test

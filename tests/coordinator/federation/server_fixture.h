@@ -1,13 +1,19 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <filesystem>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <thread>
+#include <vector>
+#include <zmq.hpp>
 
+#include "common/audit/audit_log.h"
 #include "common/net/identity.h"
+#include "common/net/protocol.h"
 #include "common/net/transport.h"
 #include "coordinator/server/server.h"
 #include "coordinator/store/sites.h"
@@ -59,5 +65,20 @@ private:
     std::string endpoint_;
     Status result_;
 };
+
+// A raw CURVE DEALER of `peer`, connected to `server`: for bytes the protocol encoder would never
+// produce, and for requests sent without waiting for each reply.
+struct RawPeer {
+    zmq::context_t context{1};
+    zmq::socket_t socket{context, zmq::socket_type::dealer};
+    RawPeer(const Peer& peer, const ServerFixture& server);
+    void send(const std::vector<std::string>& frames);
+    // The next reply (its frames kept in `storage`), or nothing within `timeout`.
+    std::optional<net::Reply> receive(std::vector<std::string>& storage,
+                                      std::chrono::milliseconds timeout = std::chrono::seconds(5));
+};
+
+// The records of a store's audit log, which must verify.
+std::vector<audit::Record> audit_records(const std::filesystem::path& store);
 
 }  // namespace sb::test

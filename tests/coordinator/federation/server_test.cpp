@@ -18,50 +18,6 @@
 using namespace sb;
 using namespace std::chrono_literals;
 
-namespace {
-
-std::vector<audit::Record> audit_records(const std::filesystem::path& store) {
-    auto report = audit::verify_log(coord::StorePaths{store}.audit_log(), true);
-    REQUIRE(report.ok());
-    REQUIRE(report->ok);
-    return report->parsed;
-}
-
-// A raw CURVE DEALER for sending bytes the protocol encoder would never produce.
-struct RawPeer {
-    zmq::context_t context{1};
-    zmq::socket_t socket{context, zmq::socket_type::dealer};
-    RawPeer(const test::Peer& peer, const test::ServerFixture& server) {
-        socket.set(zmq::sockopt::linger, 0);
-        socket.set(zmq::sockopt::curve_serverkey, server.coordinator_key().curve_public);
-        socket.set(zmq::sockopt::curve_publickey, peer.identity.public_identity.curve_public);
-        socket.set(zmq::sockopt::curve_secretkey, peer.identity.curve_secret);
-        socket.connect(server.endpoint());
-    }
-    void send(const std::vector<std::string>& frames) {
-        std::vector<zmq::const_buffer> parts;
-        for (const std::string& frame : frames) parts.push_back(zmq::buffer(frame));
-        (void)zmq::send_multipart(socket, parts);
-    }
-    // The next reply, or nothing within `timeout`.
-    std::optional<net::Reply> receive(std::vector<std::string>& storage,
-                                      std::chrono::milliseconds timeout = 5000ms) {
-        zmq::pollitem_t item{socket.handle(), 0, ZMQ_POLLIN, 0};
-        zmq::poll(&item, 1, timeout);
-        if ((item.revents & ZMQ_POLLIN) == 0) return std::nullopt;
-        std::vector<zmq::message_t> parts;
-        (void)zmq::recv_multipart(socket, std::back_inserter(parts));
-        storage.clear();
-        for (const zmq::message_t& part : parts) storage.push_back(part.to_string());
-        std::vector<std::string_view> views(storage.begin(), storage.end());
-        auto reply = net::decode_reply(views);
-        REQUIRE(reply.ok());
-        return *reply;
-    }
-};
-
-}  // namespace
-
 TEST_CASE("server: a registered site is admitted and learns its identity from the coordinator",
           "[coordinator][federation][net]") {
     test::ServerFixture server;
@@ -75,7 +31,7 @@ TEST_CASE("server: a registered site is admitted and learns its identity from th
     REQUIRE(server.stop().ok());
     // A ping changes nothing: it is counted, and the count written in one "requests" record
     // (at shutdown, the interval not having passed).
-    auto records = audit_records(server.store());
+    auto records = test::audit_records(server.store());
     REQUIRE(!records.empty());
     CHECK(records.back().entry.kind == "requests");
     CHECK(records.back().entry.peer == "clinic-a");
@@ -96,7 +52,7 @@ TEST_CASE("server: an unregistered key never reaches the application",
     CHECK_THAT(pong.status().message(), Catch::Contains("refused this key"));
 
     // A raw socket that keeps sending gets no reply at all: its messages are never delivered.
-    RawPeer raw(stranger, server);
+    test::RawPeer raw(stranger, server);
     raw.send(net::encode_request({1, net::PingRequest{}, {}}));
     std::vector<std::string> storage;
     CHECK_FALSE(raw.receive(storage, 1000ms).has_value());
@@ -109,7 +65,7 @@ TEST_CASE("server: an unregistered key never reaches the application",
     // The only trace of the stranger is the refused connection: no message record.
     std::string stranger_key = stranger.identity.public_identity.curve_public;
     int connects = 0;
-    for (const auto& r : audit_records(server.store())) {
+    for (const auto& r : test::audit_records(server.store())) {
         if (r.entry.kind == "connect") {
             ++connects;
             CHECK(r.entry.decision == "refused");
@@ -146,7 +102,7 @@ TEST_CASE("server: a revoked site is refused on its open connection and cannot r
     CHECK(fresh.status().code() == StatusCode::kPermissionDenied);
     REQUIRE(server.stop().ok());
 
-    auto records = audit_records(server.store());
+    auto records = test::audit_records(server.store());
     bool refused_listing = false;
     for (const auto& r : records) {
         if (r.entry.kind == "list-models" && r.entry.decision == "refused") {
@@ -193,7 +149,7 @@ TEST_CASE("server: a burst of malformed or oversized messages leaves it serving"
     test::ServerFixture server;
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start();
-    RawPeer raw(site, server);
+    test::RawPeer raw(site, server);
     std::mt19937 rng(7);
     std::string ping = net::encode_request({1, net::PingRequest{}, {}})[0];
     std::vector<std::vector<std::string>> shapes = {
@@ -248,7 +204,7 @@ TEST_CASE("server: a burst of malformed or oversized messages leaves it serving"
     // Each refusal is on record: those over the size limits and the commit one by one, the
     // malformed (and any refused as rate limited) counted in the site's "requests" summary.
     int64_t refused = 0;
-    for (const auto& r : audit_records(server.store())) {
+    for (const auto& r : test::audit_records(server.store())) {
         if (r.entry.peer != "clinic-a") continue;
         if (r.entry.decision == "refused") ++refused;
         if (r.entry.kind != "requests") continue;
@@ -270,7 +226,7 @@ TEST_CASE("server: a frame over ZMQ_MAXMSGSIZE drops only that connection",
     auto site = server.add_peer("clinic-a", coord::Role::kSite);
     server.start();
     {
-        RawPeer raw(site, server);
+        test::RawPeer raw(site, server);
         raw.send({net::encode_request({1, net::PingRequest{}, {}})[0],
                   std::string(net::kSocketMaxMessageSize + 1, 'x')});
         std::vector<std::string> storage;

@@ -20,46 +20,6 @@ using namespace std::chrono_literals;
 
 namespace {
 
-std::vector<audit::Record> records(const test::ServerFixture& server) {
-    auto report = audit::verify_log(coord::StorePaths{server.store()}.audit_log(), true);
-    REQUIRE(report.ok());
-    REQUIRE(report->ok);
-    return report->parsed;
-}
-
-// A raw CURVE DEALER that sends requests without waiting for each reply.
-struct RawPeer {
-    zmq::context_t context{1};
-    zmq::socket_t socket{context, zmq::socket_type::dealer};
-    RawPeer(const test::Peer& peer, const test::ServerFixture& server) {
-        socket.set(zmq::sockopt::linger, 0);
-        socket.set(zmq::sockopt::curve_serverkey, server.coordinator_key().curve_public);
-        socket.set(zmq::sockopt::curve_publickey, peer.identity.public_identity.curve_public);
-        socket.set(zmq::sockopt::curve_secretkey, peer.identity.curve_secret);
-        socket.connect(server.endpoint());
-    }
-    void send(const std::vector<std::string>& frames) {
-        std::vector<zmq::const_buffer> parts;
-        for (const std::string& frame : frames) parts.push_back(zmq::buffer(frame));
-        (void)zmq::send_multipart(socket, parts);
-    }
-    // The next reply, or nothing within `timeout`.
-    std::optional<net::Reply> receive(std::chrono::milliseconds timeout) {
-        zmq::pollitem_t item{socket.handle(), 0, ZMQ_POLLIN, 0};
-        zmq::poll(&item, 1, timeout);
-        if ((item.revents & ZMQ_POLLIN) == 0) return std::nullopt;
-        std::vector<zmq::message_t> parts;
-        (void)zmq::recv_multipart(socket, std::back_inserter(parts));
-        storage.clear();
-        for (const zmq::message_t& part : parts) storage.push_back(part.to_string());
-        std::vector<std::string_view> views(storage.begin(), storage.end());
-        auto reply = net::decode_reply(views);
-        REQUIRE(reply.ok());
-        return *reply;
-    }
-    std::vector<std::string> storage;
-};
-
 int64_t count_of(const audit::Record& r, const char* outcome, const char* kind) {
     const json::Object& counts = r.entry.detail.at(outcome).as_object();
     auto it = counts.find(kind);
@@ -116,9 +76,10 @@ TEST_CASE(
         options.limits.rate_limit_burst = kBurst;
     };
     server.start();
-    const size_t records_before = records(server).size();
+    const size_t records_before = test::audit_records(server.store()).size();
 
-    RawPeer raw(flooder, server);
+    test::RawPeer raw(flooder, server);
+    std::vector<std::string> storage;
     auto other = server.client(viewer);
     const std::string ping = net::encode_request({1, net::PingRequest{}, {}})[0];
     constexpr int kPings = 6000;
@@ -128,7 +89,7 @@ TEST_CASE(
     int other_pings = 0;
     std::string limited_message;
     auto take_reply = [&](std::chrono::milliseconds wait) {
-        std::optional<net::Reply> reply = raw.receive(wait);
+        std::optional<net::Reply> reply = raw.receive(storage, wait);
         if (!reply) return false;
         ++answered;
         if (std::holds_alternative<net::PongReply>(reply->body)) {
@@ -174,7 +135,7 @@ TEST_CASE(
     int64_t counted_pongs = 0;
     int64_t counted_limited = 0;
     int64_t counted_other = 0;
-    const std::vector<audit::Record> after = records(server);
+    const std::vector<audit::Record> after = test::audit_records(server.store());
     for (size_t i = records_before; i < after.size(); ++i) {
         const audit::Record& r = after[i];
         REQUIRE(r.entry.kind == "requests");
