@@ -13,9 +13,15 @@ Status JobQueues::queue_commit(CommitJob job) {
     if (stopping_) {
         return Status::unavailable("the coordinator is shutting down; commit again later");
     }
-    if (!committing_.insert(job.upload).second) {
+    if (committing_.count(job.upload) != 0) {
         return Status::invalid_argument("upload " + job.upload + " is already being committed");
     }
+    if (commits_.size() >= static_cast<size_t>(max_queued_commits_)) {
+        return Status::unavailable(std::to_string(commits_.size()) +
+                                   " publish commits wait for the registry (max_queued_commits = " +
+                                   std::to_string(max_queued_commits_) + "); commit again later");
+    }
+    committing_.insert(job.upload);
     commits_.push_back(std::move(job));
     cv_.notify_all();
     return {};

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <atomic>
+#include <climits>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -52,9 +53,12 @@ public:
     JobQueues& operator=(const JobQueues&) = delete;
 
     // ---- commits ----
-    // Queues `job` for the registry thread: Unavailable once stopping, InvalidArgument when its
-    // upload is already queued or being committed.
+    // Queues `job` for the registry thread: Unavailable once stopping or when
+    // max_queued_commits wait already, InvalidArgument when its upload is already queued or
+    // being committed.
     Status queue_commit(CommitJob job);
+    // The bound on commits waiting (ServerLimits::max_queued_commits); unbounded unless set.
+    void set_max_queued_commits(int commits) { max_queued_commits_ = commits; }
     // `upload` is queued or being committed (no more chunks for it).
     bool committing(const std::string& upload) const;
     // Some upload is (the staging area is not swept meanwhile).
@@ -106,6 +110,7 @@ private:
     std::deque<CommitJob> commits_;
     std::deque<TransferJob> transfers_;
     std::set<std::string> committing_;  // uploads queued or being committed
+    int max_queued_commits_ = INT_MAX;  // commits waiting (not the one being committed)
     int transfers_running_ = 0;
     std::map<std::string, int> client_transfers_;  // running or queued, per client
     // The cancellation flag of every queued or running transfer, by its client's connection.

@@ -38,6 +38,26 @@ Status check_motion_limits(const motion::BvhHeader& header, double model_fps,
     return {};
 }
 
+Status check_site_quota(const std::string& site, const SiteUsage& usage, uint64_t adding_bytes,
+                        const ServerLimits& limits) {
+    if (usage.versions >= limits.max_versions_per_site) {
+        return Status::permission_denied(
+            "site '" + site + "' has " + std::to_string(usage.versions) +
+            " versions in the registry, its quota max_versions_per_site = " +
+            std::to_string(limits.max_versions_per_site) +
+            "; ask the coordinator's operator to remove old versions or raise the quota");
+    }
+    if (adding_bytes > limits.max_bytes_per_site ||
+        usage.weights_bytes > limits.max_bytes_per_site - adding_bytes) {
+        return Status::permission_denied(
+            "site '" + site + "' has " + std::to_string(usage.weights_bytes) +
+            " weights bytes in the registry and this bundle adds " + std::to_string(adding_bytes) +
+            ", over its quota max_bytes_per_site = " + std::to_string(limits.max_bytes_per_site) +
+            "; ask the coordinator's operator to remove old versions or raise the quota");
+    }
+    return {};
+}
+
 Status ServerLimits::validate() const {
     if (max_message_bytes < net::kMaxHeaderBytes || max_message_bytes > net::kMaxMessageBytes) {
         return Status::invalid_argument("max_message_bytes must be in [" +
@@ -79,6 +99,11 @@ Status ServerLimits::validate() const {
         return Status::invalid_argument("upload_sweep_interval must be >= 1 ms");
     }
     if (max_staging_bytes < 1) return Status::invalid_argument("max_staging_bytes must be >= 1");
+    if (max_queued_commits < 1) return Status::invalid_argument("max_queued_commits must be >= 1");
+    if (max_versions_per_site < 1) {
+        return Status::invalid_argument("max_versions_per_site must be >= 1");
+    }
+    if (max_bytes_per_site < 1) return Status::invalid_argument("max_bytes_per_site must be >= 1");
     if (max_transfers_per_client < 1) {
         return Status::invalid_argument("max_transfers_per_client must be >= 1");
     }

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <string>
 
 #include "common/motion/motion_size.h"
 #include "common/net/protocol.h"
@@ -75,6 +76,19 @@ struct ServerLimits {
     // Declared bytes of all unfinished uploads together (every site's); a publish-begin that
     // would pass it is refused as busy until others finish or expire.
     uint64_t max_staging_bytes = 8ull << 30;  // bytes (8 GiB)
+    // Publish commits waiting for the registry thread. A commit is queued only once its upload
+    // is staged complete (else it is refused on the loop, naming the upload); beyond this bound
+    // it is refused as busy.
+    int max_queued_commits = 16;  // commits
+
+    // ---- registry ----
+    // Versions one site may have in the registry (withdrawn ones count: they stay on disk);
+    // beyond it its publish-begin (and a commit) is refused naming max_versions_per_site.
+    int max_versions_per_site = 1000;  // versions
+    // Weights bytes of all one site's versions in the registry (withdrawn ones count) together
+    // with the upload's; beyond it the publish-begin (and a commit) is refused naming
+    // max_bytes_per_site.
+    uint64_t max_bytes_per_site = 64ull << 30;  // bytes (64 GiB)
 
     Status validate() const;
 };
@@ -88,6 +102,16 @@ struct ServerLimits {
 // the limit, with numbers only (the message may be recorded: no text of the client's motion).
 Status check_motion_limits(const motion::BvhHeader& header, double model_fps,
                            double max_motion_seconds, int64_t max_transfer_frames);
+
+// What one site holds in the registry (RegistryIndex::site_usage).
+struct SiteUsage {
+    int64_t versions = 0;  // withdrawn ones included
+    uint64_t weights_bytes = 0;
+};
+// Refuses one more version of `adding_bytes` weights bytes from `site` when it would pass
+// max_versions_per_site or max_bytes_per_site: PermissionDenied naming the quota.
+Status check_site_quota(const std::string& site, const SiteUsage& usage, uint64_t adding_bytes,
+                        const ServerLimits& limits);
 
 struct TransferControl {
     double max_motion_seconds = ServerLimits{}.max_motion_seconds;     // seconds

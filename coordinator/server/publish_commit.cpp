@@ -24,7 +24,7 @@ PublishCommitter::PublishCommitter(UploadArea& uploads, ReloadingFile<SiteList>&
                                    RegistryIndex& index, Registry& registry, AuditRecorder& audit,
                                    const net::SecretIdentity& identity,
                                    BundleValidator validate_bundle,
-                                   std::chrono::seconds max_clock_skew)
+                                   std::chrono::seconds max_clock_skew, const ServerLimits& limits)
     : uploads_(uploads),
       sites_(sites),
       index_(index),
@@ -32,7 +32,8 @@ PublishCommitter::PublishCommitter(UploadArea& uploads, ReloadingFile<SiteList>&
       audit_(audit),
       identity_(identity),
       validate_bundle_(std::move(validate_bundle)),
-      max_clock_skew_(max_clock_skew) {}
+      max_clock_skew_(max_clock_skew),
+      limits_(limits) {}
 
 Outgoing PublishCommitter::commit(const CommitJob& job) {
     json::Object detail;
@@ -55,6 +56,12 @@ Outgoing PublishCommitter::commit(const CommitJob& job) {
     const SiteEntry* me = list->find_name(job.peer);
     if (me == nullptr || me->revoked) {
         return discard_and_refuse(Status::permission_denied("'" + job.peer + "' is revoked"));
+    }
+    // The quotas again: the limits may have changed since the upload began.
+    if (Status quota = check_site_quota(job.peer, index_.site_usage(job.peer),
+                                        staged->plan.declared.weights_bytes, limits_);
+        !quota.ok()) {
+        return discard_and_refuse(quota);
     }
     Result<BundleFacts> facts =
         validate_bundle_(staged->bundle_dir, job.peer, me->keys.signing_key);

@@ -5,6 +5,7 @@
 #include "common/net/identity.h"
 #include "coordinator/server/audit_recorder.h"
 #include "coordinator/server/job_queue.h"
+#include "coordinator/server/limits.h"
 #include "coordinator/server/registry_index.h"
 #include "coordinator/server/replies.h"
 #include "coordinator/server/server.h"
@@ -24,7 +25,8 @@ public:
     // References must outlive the committer; `identity` signs the receipts.
     PublishCommitter(UploadArea& uploads, ReloadingFile<SiteList>& sites, RegistryIndex& index,
                      Registry& registry, AuditRecorder& audit, const net::SecretIdentity& identity,
-                     BundleValidator validate_bundle, std::chrono::seconds max_clock_skew);
+                     BundleValidator validate_bundle, std::chrono::seconds max_clock_skew,
+                     const ServerLimits& limits);
 
     // Commits `job`'s upload; the reply to send to its peer. Registry thread only.
     Outgoing commit(const CommitJob& job);
@@ -38,6 +40,7 @@ private:
     const net::SecretIdentity& identity_;
     BundleValidator validate_bundle_;
     std::chrono::seconds max_clock_skew_;
+    const ServerLimits& limits_;  // the per-site quotas
 };
 
 }  // namespace sb::coord

@@ -192,4 +192,15 @@ void RegistryIndex::add(const RegistryEntry& entry) {
     entries_.push_back(entry);
 }
 
+SiteUsage RegistryIndex::site_usage(const std::string& site) {
+    std::lock_guard guard(mutex_);
+    SiteUsage usage;
+    for (const RegistryEntry& e : entries_) {
+        if (e.site != site) continue;
+        ++usage.versions;
+        usage.weights_bytes += static_cast<uint64_t>(std::max<int64_t>(0, e.weights_bytes));
+    }
+    return usage;
+}
+
 }  // namespace sb::coord

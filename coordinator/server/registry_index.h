@@ -11,6 +11,7 @@
 #include "common/audit/audit_log.h"
 #include "common/util/status.h"
 #include "coordinator/server/audit_recorder.h"
+#include "coordinator/server/limits.h"
 #include "coordinator/store/publication.h"
 #include "coordinator/store/registry.h"
 #include "coordinator/store/sites.h"
@@ -68,6 +69,8 @@ public:
     void reserve_version(const std::string& style, int64_t version);
     // A published version becomes visible.
     void add(const RegistryEntry& entry);
+    // What `site` holds in the registry: its versions (withdrawn ones too) and their weights.
+    SiteUsage site_usage(const std::string& site);
 
 private:
     std::optional<std::string> assigned_owner(const std::string& style);

@@ -191,6 +191,12 @@ void RequestHandlers::on(const Call& call, const net::Request& request,
         refuse(call, owned, detail);
         return;
     }
+    if (Status quota = check_site_quota(call.peer, p_.index.site_usage(call.peer),
+                                        begin.weights_bytes, p_.options.limits);
+        !quota.ok()) {
+        refuse(call, quota, detail);
+        return;
+    }
     Result<net::UploadReply> reply = p_.uploads.begin(call.peer, begin);
     if (!reply.ok()) {
         refuse(call, reply.status(), detail);
@@ -236,10 +242,18 @@ void RequestHandlers::on(const Call& call, const net::Request& request,
 
 void RequestHandlers::on(const Call& call, const net::Request& request,
                          const net::PublishCommitRequest& commit) {
+    json::Object detail;
+    detail["upload"] = commit.upload;
+    // Only an upload staged complete is queued, so what waits is bounded by the sites with one
+    // (one upload per site) and by max_queued_commits; the registry thread checks it again.
+    if (Status complete = p_.uploads.check_complete(call.peer, commit.upload); !complete.ok()) {
+        refuse(call, complete, detail);
+        return;
+    }
     Status queued = p_.jobs.queue_commit(CommitJob{call.message.routing_id, request.id, call.peer,
                                                    commit.upload, call.message.total_bytes,
                                                    call.message.sha256});
-    if (!queued.ok()) refuse(call, queued);
+    if (!queued.ok()) refuse(call, queued, detail);
 }
 
 void RequestHandlers::on(const Call& call, const net::Request& request,

@@ -124,10 +124,11 @@ struct Server::Impl {
               },
               *options.clock),
           committer(uploads, sites, index, registry, audit, identity, std::move(validate_bundle),
-                    options.max_clock_skew),
+                    options.max_clock_skew, options.limits),
           transfers(options.limits, std::move(run_transfer), audit, identity, *options.clock),
           handlers({options, sites, index, uploads, connections, jobs, broker, audit, identity}) {
         uploads.set_max_total_bytes(options.limits.max_staging_bytes);
+        jobs.set_max_queued_commits(options.limits.max_queued_commits);
     }
 
     // What the broker needs of the server (each called on the loop thread).

@@ -227,7 +227,7 @@ Result<net::UploadReply> UploadArea::write_chunk(const std::string& peer,
     return reply_for(plan, chunk.offset + bytes.size());
 }
 
-Result<StagedBundle> UploadArea::finish(const std::string& peer, const std::string& upload) {
+Status UploadArea::check_complete(const std::string& peer, const std::string& upload) const {
     SB_ASSIGN_OR_RETURN(UploadPlan plan, load_plan(peer, upload));
     uint64_t have = received(plan);
     if (have != plan.declared.total_bytes()) {
@@ -236,6 +236,12 @@ Result<StagedBundle> UploadArea::finish(const std::string& peer, const std::stri
                                         std::to_string(plan.declared.total_bytes()) +
                                         " bytes staged; send the rest before committing");
     }
+    return {};
+}
+
+Result<StagedBundle> UploadArea::finish(const std::string& peer, const std::string& upload) {
+    SB_RETURN_IF_ERROR(check_complete(peer, upload));
+    SB_ASSIGN_OR_RETURN(UploadPlan plan, load_plan(peer, upload));
     util::Sha256 hash;
     std::vector<char> buffer(1 << 20);
     auto bundle_dir = upload_dir(upload) / "bundle";

@@ -59,6 +59,9 @@ public:
     // A complete upload whose SHA-256 matches the declaration. On a mismatch the upload is
     // discarded (its bytes cannot become right) and the error says to publish again.
     Result<StagedBundle> finish(const std::string& peer, const std::string& upload);
+    // Whether `upload` is `peer`'s and staged complete, from its plan and file sizes (no digest
+    // read): what finish() checks first, cheap enough for the server's loop. The same errors.
+    Status check_complete(const std::string& peer, const std::string& upload) const;
     void discard(const std::string& upload);
 
     // Bytes staged so far for `plan`, contiguous from 0.

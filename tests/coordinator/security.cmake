@@ -19,3 +19,8 @@ sb_add_test(test_coordinator_request_bounds
             SOURCES ${_sb_sec_dir}/request_bounds_test.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/server_fixture.cpp
             LIBS sb_coord_server LABELS coordinator security TORCH_FREE)
+# The publish-commit queue and the per-site quotas, with real signed bundles.
+sb_add_test(test_coordinator_publish_bounds
+            SOURCES ${_sb_sec_dir}/publish_bounds_test.cpp
+                    ${CMAKE_CURRENT_LIST_DIR}/federation/server_fixture.cpp
+            LIBS sb_coord_server LABELS coordinator security)
