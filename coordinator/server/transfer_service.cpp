@@ -57,18 +57,19 @@ Result<std::shared_ptr<const model::LoadedModel>> ModelCache::get(const Registry
     return shared;
 }
 
-Result<double> ModelCache::frame_rate(const RegistryEntry& entry) const {
+Result<motion::FeatureLayout> ModelCache::layout(const RegistryEntry& entry) const {
     {
         std::lock_guard guard(mutex_);
         auto it = slots_.find(Key{entry.style, entry.version});
-        if (it != slots_.end() && it->second.model) return it->second.model->layout.fps;
+        if (it != slots_.end() && it->second.model) return it->second.model->layout;
     }
-    Result<double> fps = model_frame_rate(registry_.version_dir(entry.style, entry.version));
-    if (!fps.ok()) {
-        return fps.status().with_prefix("model " + entry.style + "/" +
-                                        std::to_string(entry.version));
+    Result<motion::FeatureLayout> layout =
+        model_layout(registry_.version_dir(entry.style, entry.version));
+    if (!layout.ok()) {
+        return layout.status().with_prefix("model " + entry.style + "/" +
+                                           std::to_string(entry.version));
     }
-    return *fps;
+    return layout;
 }
 
 size_t ModelCache::size() const {
@@ -127,9 +128,15 @@ Result<std::string> TransferService::run(const net::TransferRequest& request, st
     read.interrupted = control.interrupted;
     SB_ASSIGN_OR_RETURN(motion::BvhHeader header,
                         motion::read_bvh_header(bvh, "the motion sent", read));
-    SB_ASSIGN_OR_RETURN(double model_fps, cache_.frame_rate(from));
-    SB_RETURN_IF_ERROR(check_motion_limits(header, model_fps, control.max_motion_seconds,
+    SB_ASSIGN_OR_RETURN(motion::FeatureLayout layout, cache_.layout(from));
+    SB_RETURN_IF_ERROR(check_motion_limits(header, layout.fps, control.max_motion_seconds,
                                            control.max_transfer_frames));
+    // On the source model's skeleton, or refused here: before the frame lines are parsed (a
+    // parse of a large rig's motion costs what its joints do) and before any weights load.
+    SB_RETURN_IF_ERROR(
+        motion::check_header_skeleton(header, layout.skeleton,
+                                      "model '" + from.style + "' v" + std::to_string(from.version))
+            .with_prefix("the motion sent"));
     SB_ASSIGN_OR_RETURN(motion::Motion input, motion::parse_bvh(bvh, "the motion sent", read));
     SB_ASSIGN_OR_RETURN(std::shared_ptr<const model::LoadedModel> source, cache_.get(from));
     SB_ASSIGN_OR_RETURN(std::shared_ptr<const model::LoadedModel> target, cache_.get(to));

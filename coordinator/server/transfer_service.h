@@ -11,6 +11,7 @@
 
 #include "common/diffusion/batched_steps.h"
 #include "common/model/model_dir.h"
+#include "common/motion/features.h"
 #include "common/net/protocol.h"
 #include "common/util/status.h"
 #include "coordinator/server/limits.h"
@@ -28,9 +29,9 @@ public:
         : registry_(registry), capacity_(capacity) {}
 
     Result<std::shared_ptr<const model::LoadedModel>> get(const RegistryEntry& entry);
-    // The frame rate of `entry`'s motions: the loaded model's, or read from its manifest
-    // without loading it (model_frame_rate).
-    Result<double> frame_rate(const RegistryEntry& entry) const;
+    // The feature layout of `entry` (skeleton, frame rate): the loaded model's, or read from its
+    // manifest without loading its weights (model_layout).
+    Result<motion::FeatureLayout> layout(const RegistryEntry& entry) const;
     size_t size() const;
 
 private:
@@ -57,8 +58,9 @@ public:
 
     // The server's TransferHandler: refuses a motion over control.max_motion_seconds or (once
     // resampled to the source model's rate) control.max_transfer_frames from its BVH header and
-    // a count of its frame lines (check_motion_limits), before parsing it or loading a model;
-    // then parses it, loads (or reuses) both models and runs
+    // a count of its frame lines (check_motion_limits), and a motion whose hierarchy is not the
+    // source model's skeleton (motion::check_header_skeleton), before parsing it or loading a
+    // model's weights; then parses it, loads (or reuses) both models and runs
     // diffusion::transfer_motion, calling control.interrupted at every diffusion step, and
     // returns the BVH text of the result. Thread-safe; with batching the calling thread waits
     // for the batching thread at each model call (so run as many callers as transfers to batch).

@@ -201,13 +201,25 @@ TEST_CASE("security: a failed transfer is recorded with a fixed code, not the cl
     REQUIRE(
         test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
 
-    // A motion whose parse error quotes a joint name and a frame value, with bytes that are not
-    // UTF-8 in both.
-    const std::string motion =
-        "HIERARCHY\nROOT Patient_Jane_Doe\xff\n{\n  OFFSET 0 0 0\n"
-        "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
-        "  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\nMOTION\nFrames: 1\nFrame Time: 0.0333333\n"
-        "1 2 3 4 5 Diagnosis_\xfe\x80\n";
+    // A motion on the model's rig (test::legged_skeleton), so that it passes the header checks
+    // and fails in its frame lines, with a parse error that quotes a joint name and a frame
+    // value, both holding bytes that are not UTF-8: the root's name carries an exporter's
+    // namespace (dropped when compared with the model's "Hips"), its frame line a word where a
+    // number belongs.
+    const std::string rotations = "CHANNELS 3 Zrotation Xrotation Yrotation\n";
+    auto leg = [&](const std::string& side, const std::string& x) {
+        return "JOINT " + side + "UpLeg\n{\nOFFSET " + x + " -0.05 0\n" + rotations + "JOINT " +
+               side + "Foot\n{\nOFFSET 0 -0.8 0\n" + rotations + "JOINT " + side +
+               "Toe\n{\nOFFSET 0 -0.05 0.12\n" + rotations +
+               "End Site\n{\nOFFSET 0 0 0.05\n}\n}\n}\n}\n";
+    };
+    std::string motion =
+        "HIERARCHY\nROOT Patient_Jane_Doe\xff:Hips\n{\nOFFSET 0 0.9 0\n"
+        "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n" +
+        leg("Left", "0.1") + leg("Right", "-0.1") +
+        "}\nMOTION\nFrames: 1\nFrame Time: 0.0333333\n0 0.9 0 0 Diagnosis_\xfe\x80";
+    for (int i = 0; i < 19; ++i) motion += " 0";  // the root's Yrotation, six joints' three
+    motion += "\n";
     net::TransferRequest transfer;
     transfer.from_style = "stomp";
     transfer.to_style = "stomp";
@@ -215,7 +227,9 @@ TEST_CASE("security: a failed transfer is recorded with a fixed code, not the cl
     auto reply = server.client(viewer).call(transfer, motion, 30s, false);
     REQUIRE_FALSE(reply.ok());
     CHECK(reply.status().code() == StatusCode::kInvalidArgument);
-    // The client hears the parser's message, which quotes its motion; the log must not keep it.
+    // The client hears the parser's message (its frame line, not the skeleton check), which
+    // quotes its motion; the log must not keep it.
+    CHECK_THAT(reply.status().message(), Catch::Contains("is not a number"));
     CHECK_THAT(reply.status().message(),
                Catch::Contains("Diagnosis") || Catch::Contains("Patient"));
     // A hierarchy the header check already refuses (on the server's loop, before any worker):
@@ -250,6 +264,55 @@ TEST_CASE("security: a failed transfer is recorded with a fixed code, not the cl
     }
     CHECK(failed == 1);
     CHECK(refused_requests == 1);
+}
+
+TEST_CASE("security: the memory bomb and a motion on another rig are refused from the header",
+          "[coordinator][security][bounds]") {
+    test::TempDir dir;
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    auto viewer = server.add_peer("viewer", coord::Role::kClient);
+    coord::Registry registry(coord::StorePaths{server.store()}.models());
+    coord::TransferService transfers(registry, 2);
+    std::atomic<int> transfers_run{0};
+    server.start(coord::make_bundle_validator(),
+                 [&](const net::TransferRequest& request, std::string_view bvh,
+                     const coord::RegistryEntry& from, const coord::RegistryEntry& to,
+                     const coord::TransferControl& control) {
+                     ++transfers_run;
+                     return transfers.run(request, bvh, from, to, control);
+                 });
+    REQUIRE(
+        test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
+    net::TransferRequest transfer;
+    transfer.from_style = "stomp";
+    transfer.to_style = "stomp";
+    transfer.steps = 2;
+    auto client = server.client(viewer);
+
+    // The bomb of issue 26 (4096 joints, 600000 frame lines: 80 GB if parsed), sent raw: refused
+    // on the loop at its 513th joint, before any worker or model.
+    auto bomb = client.call(transfer, test::bvh_memory_bomb(), 30s, false);
+    REQUIRE_FALSE(bomb.ok());
+    CHECK(bomb.status().code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(bomb.status().message(),
+               Catch::Contains("more than 512 joints, the reader's limit max_joints"));
+    CHECK(transfers_run == 0);
+    REQUIRE(server.client(site).ping().ok());
+
+    // A motion on another rig (CMU's 31 joints): refused from its header against the source
+    // model's manifest, before its frames are parsed or any weights load. The weights are gone,
+    // so reaching them would fail otherwise.
+    std::filesystem::remove(registry.version_dir("stomp", 1) / "weights.safetensors");
+    auto cmu = util::read_file(test::data_dir() / "bvh" / "real_like" / "cmu_cgspeed.bvh", 1 << 24);
+    REQUIRE(cmu.ok());
+    auto rig = client.call(transfer, *cmu, 30s, false);
+    REQUIRE_FALSE(rig.ok());
+    CHECK(rig.status().code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(rig.status().message(),
+               Catch::Contains("the motion sent: the motion has 31 joints, model 'stomp' v1"));
+    CHECK(transfers_run == 1);
+    REQUIRE(server.stop().ok());
 }
 
 TEST_CASE("security: a flood of unregistered keys costs one audit record while peers keep working",
