@@ -7,12 +7,11 @@
 #include <condition_variable>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <string>
 #include <variant>
 #include <vector>
-#include <zmq.hpp>
-#include <zmq_addon.hpp>
 
 #include "common/audit/audit_log.h"
 #include "common/net/protocol.h"
@@ -44,38 +43,18 @@ std::string stage(const test::ServerFixture& server, const test::Peer& site,
     return upload;
 }
 
-// A raw CURVE DEALER: sends a request and reads its reply later.
-struct RawPeer {
-    zmq::context_t context{1};
-    zmq::socket_t socket{context, zmq::socket_type::dealer};
+// Sends `request` on `peer` without waiting for its reply.
+void send(test::RawPeer& peer, const net::Request& request) {
+    peer.send(net::encode_request(request));
+}
+
+// The next reply on `peer`, which must come within a minute.
+net::Reply receive(test::RawPeer& peer) {
     std::vector<std::string> storage;
-    RawPeer(const test::Peer& peer, const test::ServerFixture& server) {
-        socket.set(zmq::sockopt::linger, 0);
-        socket.set(zmq::sockopt::curve_serverkey, server.coordinator_key().curve_public);
-        socket.set(zmq::sockopt::curve_publickey, peer.identity.public_identity.curve_public);
-        socket.set(zmq::sockopt::curve_secretkey, peer.identity.curve_secret);
-        socket.connect(server.endpoint());
-    }
-    void send(const net::Request& request) {
-        std::vector<zmq::const_buffer> parts;
-        std::vector<std::string> frames = net::encode_request(request);
-        for (const std::string& frame : frames) parts.push_back(zmq::buffer(frame));
-        (void)zmq::send_multipart(socket, parts);
-    }
-    net::Reply receive(std::chrono::milliseconds timeout = 60000ms) {
-        zmq::pollitem_t item{socket.handle(), 0, ZMQ_POLLIN, 0};
-        zmq::poll(&item, 1, timeout);
-        REQUIRE((item.revents & ZMQ_POLLIN) != 0);
-        std::vector<zmq::message_t> parts;
-        (void)zmq::recv_multipart(socket, std::back_inserter(parts));
-        storage.clear();
-        for (const zmq::message_t& part : parts) storage.push_back(part.to_string());
-        std::vector<std::string_view> views(storage.begin(), storage.end());
-        auto reply = net::decode_reply(views);
-        REQUIRE(reply.ok());
-        return *reply;
-    }
-};
+    std::optional<net::Reply> reply = peer.receive(storage, 60s);
+    REQUIRE(reply.has_value());
+    return *reply;
+}
 
 // Holds the registry thread in bundle validation until opened (also when the test fails, so the
 // server can stop); then the real validation runs.
@@ -182,13 +161,13 @@ TEST_CASE(
     // clinic-a's commit holds the registry thread; clinic-b's waits in the queue (its ping,
     // answered after it on the same connection, says it was handled: the commit's own reply
     // comes only once committed).
-    RawPeer a(sites[0], server);
-    a.send({1, net::PublishCommitRequest{uploads[0]}, {}});
+    test::RawPeer a(sites[0], server);
+    send(a, {1, net::PublishCommitRequest{uploads[0]}, {}});
     gate->wait_entered(1);
-    RawPeer b(sites[1], server);
-    b.send({2, net::PublishCommitRequest{uploads[1]}, {}});
-    b.send({3, net::PingRequest{}, {}});
-    REQUIRE(std::holds_alternative<net::PongReply>(b.receive().body));
+    test::RawPeer b(sites[1], server);
+    send(b, {2, net::PublishCommitRequest{uploads[1]}, {}});
+    send(b, {3, net::PingRequest{}, {}});
+    REQUIRE(std::holds_alternative<net::PongReply>(receive(b).body));
     // The queue is full: clinic-c is refused with the bound's name, and its upload stays staged.
     auto c = server.client(sites[2]);
     auto busy = c.call(net::PublishCommitRequest{uploads[2]}, {}, 10s, false);
@@ -197,8 +176,8 @@ TEST_CASE(
     CHECK_THAT(busy.status().message(), Catch::Contains("max_queued_commits = 1"));
     // Once the registry thread moves on, both queued commits are accepted.
     gate->release();
-    CHECK(std::holds_alternative<net::ReceiptReply>(a.receive().body));
-    CHECK(std::holds_alternative<net::ReceiptReply>(b.receive().body));
+    CHECK(std::holds_alternative<net::ReceiptReply>(receive(a).body));
+    CHECK(std::holds_alternative<net::ReceiptReply>(receive(b).body));
     auto committed = c.call(net::PublishCommitRequest{uploads[2]}, {}, 60s, false);
     REQUIRE(committed.ok());
     CHECK(std::holds_alternative<net::ReceiptReply>(committed->body));
