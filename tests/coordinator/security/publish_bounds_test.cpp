@@ -95,7 +95,7 @@ coord::BundleValidator gated_validator(std::shared_ptr<Gate> gate) {
 }  // namespace
 
 TEST_CASE(
-    "security: commits with random upload ids are refused on the loop and never queued; a "
+    "security: commits with random upload ids are refused on the loop and never queued, and a "
     "staged upload still commits",
     "[coordinator][security][limits]") {
     test::TempDir dir;
