@@ -7,6 +7,7 @@
 
 #include "common/diffusion/keyframes.h"
 #include "common/diffusion/schedule.h"
+#include "common/util/transfer_limits.h"
 
 namespace sb::diffusion {
 
@@ -119,43 +120,34 @@ KeyframeMeasurement transfer_measurement(const StyleModel& source, const StyleMo
 }
 
 Status TransferOptions::validate() const {
-    if (steps < 1 || steps > 1000) {
-        return Status::invalid_argument("steps " + std::to_string(steps) + " outside [1, 1000]");
-    }
-    if (!(keyframes > 0.0 && keyframes <= 150.0)) {
-        return Status::invalid_argument("keyframes " + std::to_string(keyframes) +
-                                        " per 150 frames outside (0, 150]");
-    }
-    if (min_gap < 1) {
-        return Status::invalid_argument("keyframe gap " + std::to_string(min_gap) + " below 1");
-    }
-    if (!(alpha >= 0.0 && std::isfinite(alpha))) {
-        return Status::invalid_argument("alpha " + std::to_string(alpha) +
-                                        " must be a finite number >= 0");
-    }
-    if (blend_frames < 0 || blend_frames > 1000) {
-        return Status::invalid_argument("blend frames " + std::to_string(blend_frames) +
-                                        " outside [0, 1000]");
-    }
-    if (!(keyframe_restyle >= 0.0 && keyframe_restyle <= 1.0)) {
-        return Status::invalid_argument("keyframe restyle " + std::to_string(keyframe_restyle) +
-                                        " outside [0, 1]");
-    }
-    if (!(content >= 0.0 && content <= 1.0)) {
-        return Status::invalid_argument("content weight " + std::to_string(content) +
-                                        " outside [0, 1]");
-    }
-    if (renoise_time < 0 || renoise_time > 999) {
-        return Status::invalid_argument("renoise time " + std::to_string(renoise_time) +
-                                        " outside [0, 999]");
-    }
-    if (invert_time < 1 || invert_time > 999) {
-        return Status::invalid_argument("inversion time " + std::to_string(invert_time) +
-                                        " outside [1, 999]");
-    }
-    if (!(path_guidance >= 0.0 && path_guidance <= 4.0)) {
-        return Status::invalid_argument("path guidance " + std::to_string(path_guidance) +
-                                        " outside [0, 4]");
+    namespace limits = transfer_limits;
+    // Each option against its range (util/transfer_limits.h), by its field's name.
+    auto check = [](const auto& range, auto value) -> Status {
+        using T = decltype(range.min);
+        if (range.contains(static_cast<T>(value))) return {};
+        std::string message = range.field;
+        message += " ";
+        message += range.format(static_cast<T>(value));
+        message += " is outside ";
+        message += range.text();
+        return Status::invalid_argument(message);
+    };
+    SB_RETURN_IF_ERROR(check(limits::kSteps, steps));
+    SB_RETURN_IF_ERROR(check(limits::kKeyframes, keyframes));
+    SB_RETURN_IF_ERROR(check(limits::kMinGap, min_gap));
+    SB_RETURN_IF_ERROR(check(limits::kAlpha, alpha));
+    SB_RETURN_IF_ERROR(check(limits::kBlendFrames, blend_frames));
+    SB_RETURN_IF_ERROR(check(limits::kKeyframeRestyle, keyframe_restyle));
+    SB_RETURN_IF_ERROR(check(limits::kContent, content));
+    SB_RETURN_IF_ERROR(check(limits::kRenoiseTime, renoise_time));
+    SB_RETURN_IF_ERROR(check(limits::kInvertTime, invert_time));
+    SB_RETURN_IF_ERROR(check(limits::kPathGuidance, path_guidance));
+    if (seed > static_cast<uint64_t>(limits::kSeed.max)) {
+        std::string message = "seed ";
+        message += std::to_string(seed);
+        message += " is outside ";
+        message += limits::kSeed.text();
+        return Status::invalid_argument(message);
     }
     if (window_overlap < 0) {
         return Status::invalid_argument("window overlap " + std::to_string(window_overlap) +

@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "common/util/transfer_limits.h"
 #include "common/util/utf8.h"
 
 namespace sb::net {
@@ -16,6 +17,22 @@ template <class... Ts>
 Overloaded(Ts...) -> Overloaded<Ts...>;
 
 Status invalid(std::string message) { return Status::invalid_argument(std::move(message)); }
+
+// A transfer option's field, within its range (util/transfer_limits.h).
+Result<int64_t> get_option(const json::Object& h, const transfer_limits::IntRange& range) {
+    return json::get_int(h, range.field, range.min, range.max);
+}
+Result<double> get_option(const json::Object& h, const transfer_limits::RealRange& range) {
+    SB_ASSIGN_OR_RETURN(const double value, json::get_double(h, range.field));
+    if (!range.contains(value)) {
+        std::string message = "field '";
+        message += range.field;
+        message += "' must be in ";
+        message += range.text();
+        return invalid(std::move(message));
+    }
+    return value;
+}
 
 bool is_hex(std::string_view text, size_t length) {
     if (text.size() != length) return false;
@@ -205,16 +222,11 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
             return invalid("field 'method' must be \"vanilla\", \"projection\" or \"kmcg\", got " +
                            quote_untrusted(r.method));
         }
-        SB_ASSIGN_OR_RETURN(r.steps, json::get_int(h, "steps", 1, 1000));
-        SB_ASSIGN_OR_RETURN(r.keyframes, json::get_double(h, "keyframes"));
-        if (!std::isfinite(r.keyframes) || r.keyframes < 0 || r.keyframes > 1000) {
-            return invalid("field 'keyframes' must be in [0, 1000]");
-        }
-        SB_ASSIGN_OR_RETURN(r.alpha, json::get_double(h, "alpha"));
-        if (!std::isfinite(r.alpha) || r.alpha < 0 || r.alpha > 1000) {
-            return invalid("field 'alpha' must be in [0, 1000]");
-        }
-        SB_ASSIGN_OR_RETURN(r.seed, json::get_int(h, "seed", 0, INT64_MAX));
+        namespace limits = transfer_limits;
+        SB_ASSIGN_OR_RETURN(r.steps, get_option(h, limits::kSteps));
+        SB_ASSIGN_OR_RETURN(r.keyframes, get_option(h, limits::kKeyframes));
+        SB_ASSIGN_OR_RETURN(r.alpha, get_option(h, limits::kAlpha));
+        SB_ASSIGN_OR_RETURN(r.seed, get_option(h, limits::kSeed));
         // Optional: absent means the latest version.
         for (auto [key, out] : {std::make_pair("from_version", &r.from_version),
                                 std::make_pair("to_version", &r.to_version)}) {
@@ -222,36 +234,18 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
                 SB_ASSIGN_OR_RETURN(*out, json::get_int(h, key, 1, INT64_MAX));
             }
         }
-        if (h.contains("blend_frames")) {
-            SB_ASSIGN_OR_RETURN(r.blend_frames, json::get_int(h, "blend_frames", 0, 1000));
-        }
-        if (h.contains("keyframe_restyle")) {
-            SB_ASSIGN_OR_RETURN(const double w, json::get_double(h, "keyframe_restyle"));
-            if (!std::isfinite(w) || w < 0 || w > 1) {
-                return invalid("field 'keyframe_restyle' must be in [0, 1]");
-            }
-            r.keyframe_restyle = w;
-        }
-        if (h.contains("content")) {
-            SB_ASSIGN_OR_RETURN(const double c, json::get_double(h, "content"));
-            if (!std::isfinite(c) || c < 0 || c > 1) {
-                return invalid("field 'content' must be in [0, 1]");
-            }
-            r.content = c;
-        }
-        if (h.contains("renoise_time")) {
-            SB_ASSIGN_OR_RETURN(r.renoise_time, json::get_int(h, "renoise_time", 0, 999));
-        }
-        if (h.contains("invert_time")) {
-            SB_ASSIGN_OR_RETURN(r.invert_time, json::get_int(h, "invert_time", 1, 999));
-        }
-        if (h.contains("path_guidance")) {
-            SB_ASSIGN_OR_RETURN(const double g, json::get_double(h, "path_guidance"));
-            if (!std::isfinite(g) || g < 0 || g > 4) {
-                return invalid("field 'path_guidance' must be in [0, 4]");
-            }
-            r.path_guidance = g;
-        }
+        // Optional: absent means the coordinator's default.
+        auto optional = [&h](auto& out, const auto& range) -> Status {
+            if (!h.contains(range.field)) return {};
+            SB_ASSIGN_OR_RETURN(out, get_option(h, range));
+            return {};
+        };
+        SB_RETURN_IF_ERROR(optional(r.blend_frames, limits::kBlendFrames));
+        SB_RETURN_IF_ERROR(optional(r.keyframe_restyle, limits::kKeyframeRestyle));
+        SB_RETURN_IF_ERROR(optional(r.content, limits::kContent));
+        SB_RETURN_IF_ERROR(optional(r.renoise_time, limits::kRenoiseTime));
+        SB_RETURN_IF_ERROR(optional(r.invert_time, limits::kInvertTime));
+        SB_RETURN_IF_ERROR(optional(r.path_guidance, limits::kPathGuidance));
         if (h.contains("receipt")) {
             SB_ASSIGN_OR_RETURN(r.want_receipt, json::get_bool(h, "receipt"));
         }

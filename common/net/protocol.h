@@ -101,21 +101,23 @@ struct TransferRequest {
     std::string from_style;
     std::string to_style;
     std::string method = "kmcg";  // "vanilla" | "projection" | "kmcg"
-    int64_t steps = 100;          // DDIM steps, [1, 1000]; = diffusion::TransferOptions{}.steps
-    double keyframes = 5;         // per 150 frames, [0, 1000]
-    double alpha = 0.1;           // KMCG step, [0, 1000]; = diffusion::TransferOptions{}.alpha
-    int64_t seed = 0;             // >= 0
-    int64_t from_version = 0;     // model version of each style; 0 (or absent) = the latest
+    // Every option's range is util/transfer_limits.h's, as for the flags and
+    // TransferOptions::validate.
+    int64_t steps = 100;       // DDIM steps; = diffusion::TransferOptions{}.steps
+    double keyframes = 5;      // per 150 frames
+    double alpha = 0.1;        // KMCG step; = diffusion::TransferOptions{}.alpha
+    int64_t seed = 0;          // >= 0
+    int64_t from_version = 0;  // model version of each style; 0 (or absent) = the latest
     int64_t to_version = 0;
     // Optional on the wire (absent: the coordinator's defaults, diffusion::TransferOptions{}),
     // so a remote transfer takes every option a local one does; the coordinator checks them
     // with TransferOptions::validate.
-    std::optional<int64_t> blend_frames;     // [0, 1000]
-    std::optional<double> keyframe_restyle;  // [0, 1]
-    std::optional<double> content;           // [0, 1], KMCG's content weight
-    std::optional<double> path_guidance;     // [0, 4]
-    std::optional<int64_t> renoise_time;     // [0, 999]
-    std::optional<int64_t> invert_time;      // [1, 999]
+    std::optional<int64_t> blend_frames;
+    std::optional<double> keyframe_restyle;
+    std::optional<double> content;  // KMCG's content weight
+    std::optional<double> path_guidance;
+    std::optional<int64_t> renoise_time;
+    std::optional<int64_t> invert_time;
     // Ask for a signed TransferReceipt in the reply (optional on the wire, sent only when true).
     bool want_receipt = false;
 };
