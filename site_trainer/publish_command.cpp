@@ -9,6 +9,7 @@
 #include "common/net/transport.h"
 #include "common/net/uploader.h"
 #include "common/util/cli.h"
+#include "common/util/clock.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "common/util/progress.h"
@@ -17,15 +18,7 @@
 
 namespace sb::site {
 
-namespace {
-
-int64_t now_ms() {
-    return std::chrono::duration_cast<std::chrono::milliseconds>(
-               std::chrono::system_clock::now().time_since_epoch())
-        .count();
-}
-
-}  // namespace
+namespace {}  // namespace
 
 Status PublishOptions::validate() const {
     if (coordinator.rfind("tcp://", 0) != 0) {
@@ -66,10 +59,10 @@ Result<PublishReport> run_publish(const PublishOptions& options) {
                                          "'; publishing needs a key registered with "
                                          "--role site");
     }
-    SB_ASSIGN_OR_RETURN(
-        bundle::SignedBundle bundle,
-        bundle::sign_bundle(manifest, std::move(weights), identity.signing_secret,
-                            identity.public_identity.signing_key, pong.peer, now_ms()));
+    SB_ASSIGN_OR_RETURN(bundle::SignedBundle bundle,
+                        bundle::sign_bundle(manifest, std::move(weights), identity.signing_secret,
+                                            identity.public_identity.signing_key, pong.peer,
+                                            util::unix_ms(util::Clock::real().wall_now())));
     const uint64_t total = bundle.manifest.size() + bundle.signature.size() + bundle.weights.size();
     util::ProgressMeter meter("publish " + bundle.style, static_cast<int64_t>(total), "bytes");
     net::UploadOptions upload;

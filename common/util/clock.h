@@ -1,6 +1,7 @@
 #pragma once
 
 #include <chrono>
+#include <cstdint>
 #include <mutex>
 
 // Where code whose rules depend on time reads it: deadlines, heartbeats, expiry, summaries and
@@ -27,6 +28,12 @@ public:
     // std::chrono::steady_clock and std::chrono::system_clock. Lives for the whole process.
     static const Clock& real();
 };
+
+// Milliseconds since the Unix epoch of a calendar time: what manifests, receipts and the audit
+// log record ("published_at_ms", a manifest's signing time).
+inline int64_t unix_ms(Clock::wall_time_point t) {
+    return std::chrono::duration_cast<std::chrono::milliseconds>(t.time_since_epoch()).count();
+}
 
 // A clock that moves only when advance() is called. Starts far from the epoch (an hour of
 // steady time in), so a default-constructed time_point, which code uses for "none", never equals

@@ -10,21 +10,12 @@
 
 namespace sb::coord {
 
-namespace {
-
-int64_t now_ms() {
-    return std::chrono::duration_cast<std::chrono::milliseconds>(
-               std::chrono::system_clock::now().time_since_epoch())
-        .count();
-}
-
-}  // namespace
-
 PublishCommitter::PublishCommitter(UploadArea& uploads, ReloadingFile<SiteList>& sites,
                                    RegistryIndex& index, Registry& registry, AuditRecorder& audit,
                                    const net::SecretIdentity& identity,
                                    BundleValidator validate_bundle,
-                                   std::chrono::seconds max_clock_skew, const ServerLimits& limits)
+                                   std::chrono::seconds max_clock_skew, const ServerLimits& limits,
+                                   const util::Clock& clock)
     : uploads_(uploads),
       sites_(sites),
       index_(index),
@@ -33,7 +24,8 @@ PublishCommitter::PublishCommitter(UploadArea& uploads, ReloadingFile<SiteList>&
       identity_(identity),
       validate_bundle_(std::move(validate_bundle)),
       max_clock_skew_(max_clock_skew),
-      limits_(limits) {}
+      limits_(limits),
+      clock_(clock) {}
 
 Outgoing PublishCommitter::commit(const CommitJob& job) {
     json::Object detail;
@@ -83,7 +75,7 @@ Outgoing PublishCommitter::commit(const CommitJob& job) {
         facts->published_at};
     std::vector<RegistryEntry> accepted;
     PublicationContext context = index_.publication_context(staged->plan.declared.style, accepted);
-    context.now_ms = now_ms();
+    context.now_ms = util::unix_ms(clock_.wall_now());
     context.max_clock_skew_ms =
         std::chrono::duration_cast<std::chrono::milliseconds>(max_clock_skew_).count();
     Result<PublicationDecision> decided = decide_publication(candidate, context);

@@ -3,6 +3,7 @@
 #include <chrono>
 
 #include "common/net/identity.h"
+#include "common/util/clock.h"
 #include "coordinator/server/audit_recorder.h"
 #include "coordinator/server/job_queue.h"
 #include "coordinator/server/limits.h"
@@ -26,7 +27,7 @@ public:
     PublishCommitter(UploadArea& uploads, ReloadingFile<SiteList>& sites, RegistryIndex& index,
                      Registry& registry, AuditRecorder& audit, const net::SecretIdentity& identity,
                      BundleValidator validate_bundle, std::chrono::seconds max_clock_skew,
-                     const ServerLimits& limits);
+                     const ServerLimits& limits, const util::Clock& clock);
 
     // Commits `job`'s upload; the reply to send to its peer. Registry thread only.
     Outgoing commit(const CommitJob& job);
@@ -41,6 +42,7 @@ private:
     BundleValidator validate_bundle_;
     std::chrono::seconds max_clock_skew_;
     const ServerLimits& limits_;  // the per-site quotas
+    const util::Clock& clock_;    // the calendar time a manifest's signing time is checked against
 };
 
 }  // namespace sb::coord

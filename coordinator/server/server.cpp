@@ -124,7 +124,7 @@ struct Server::Impl {
               },
               *options.clock),
           committer(uploads, sites, index, registry, audit, identity, std::move(validate_bundle),
-                    options.max_clock_skew, options.limits),
+                    options.max_clock_skew, options.limits, *options.clock),
           transfers(options.limits, std::move(run_transfer), audit, identity, *options.clock),
           handlers({options, sites, index, uploads, connections, jobs, broker, audit, identity}) {
         uploads.set_max_total_bytes(options.limits.max_staging_bytes);

@@ -51,6 +51,7 @@
 #include "common/motion/dataset.h"
 #include "common/net/uploader.h"
 #include "common/util/cli.h"
+#include "common/util/clock.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
@@ -70,12 +71,6 @@ namespace {
 
 double seconds_since(Clock::time_point start) {
     return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
-int64_t now_ms() {
-    return std::chrono::duration_cast<std::chrono::milliseconds>(
-               std::chrono::system_clock::now().time_since_epoch())
-        .count();
 }
 
 struct Config {
@@ -149,7 +144,8 @@ Result<bundle::SignedBundle> sign(const std::filesystem::path& dir, const Peer& 
     SB_ASSIGN_OR_RETURN(std::string weights,
                         util::read_file(dir / bundle::kWeightsFile, 4ull << 30));
     return bundle::sign_bundle(manifest, std::move(weights), peer.identity.signing_secret,
-                               peer.identity.public_identity.signing_key, peer.name, now_ms());
+                               peer.identity.public_identity.signing_key, peer.name,
+                               util::unix_ms(util::Clock::real().wall_now()));
 }
 
 // This process's resident set now and at its peak (VmRSS, VmHWM), MiB.

@@ -7,6 +7,7 @@
 
 #include "common/bundle/bundle_check.h"
 #include "common/net/uploader.h"
+#include "common/util/clock.h"
 #include "common/util/fs.h"
 #include "coordinator/server/bundle_validation.h"
 #include "coordinator/server/transfer_service.h"
@@ -19,12 +20,6 @@ using namespace sb;
 using namespace std::chrono_literals;
 
 namespace {
-
-int64_t now_ms() {
-    return std::chrono::duration_cast<std::chrono::milliseconds>(
-               std::chrono::system_clock::now().time_since_epoch())
-        .count();
-}
 
 // A one-shot latch: wait() returns once open() was called (by any thread, any number of times).
 class Gate {
@@ -56,7 +51,8 @@ Result<net::UploadResult> publish_model(test::ServerFixture& server, const test:
     REQUIRE(manifest.ok());
     REQUIRE(weights.ok());
     auto b = bundle::sign_bundle(*manifest, *weights, peer.identity.signing_secret,
-                                 peer.identity.public_identity.signing_key, peer.name, now_ms());
+                                 peer.identity.public_identity.signing_key, peer.name,
+                                 util::unix_ms(util::Clock::real().wall_now()));
     REQUIRE(b.ok());
     auto client = server.client(peer);
     return net::upload_bundle(client, b->style, b->manifest, b->signature, b->weights,

@@ -8,6 +8,7 @@
 #include "common/audit/audit_log.h"
 #include "common/bundle/bundle_check.h"
 #include "common/net/uploader.h"
+#include "common/util/clock.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "coordinator/server/bundle_validation.h"
@@ -253,6 +254,31 @@ TEST_CASE("publish: a replayed or old bundle is refused",
     edit_manifest(future, site, [&](model::Manifest& m) { m.published_at = 4102444800000; });
     require_refused(server, test::publish_bundle(server, site, future), "publish-commit",
                     "in the future", 2);
+    REQUIRE(server.stop().ok());
+}
+
+TEST_CASE("publish: a bundle's signing time is compared with the coordinator's clock",
+          "[coordinator][federation][publish][fault]") {
+    test::TempDir dir;
+    // The coordinator's calendar at 2030-01-01, a bundle signed an hour later.
+    const std::chrono::system_clock::time_point start(std::chrono::seconds(1893456000));
+    util::ManualClock clock(start);
+    test::ServerFixture server;
+    auto site = server.add_peer("clinic-a", coord::Role::kSite);
+    server.start_options = [&clock](coord::ServerOptions& options) { options.clock = &clock; };
+    server.start(coord::make_bundle_validator());
+    auto bundle = test::make_signed_bundle(dir, site, "stomp", 1);
+    edit_manifest(bundle, site, [&](model::Manifest& m) {
+        m.published_at = util::unix_ms(start + std::chrono::hours(1));
+    });
+    auto early = test::publish_bundle(server, site, bundle);
+    REQUIRE_FALSE(early.ok());
+    CHECK_THAT(early.status().message(), Catch::Contains("in the future"));
+    // Once the coordinator's clock has caught up, the same bundle is accepted.
+    clock.advance(std::chrono::hours(1));
+    auto caught_up = test::publish_bundle(server, site, bundle);
+    INFO(caught_up.status().message());
+    CHECK(caught_up.ok());
     REQUIRE(server.stop().ok());
 }
 
