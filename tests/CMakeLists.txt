@@ -14,16 +14,16 @@ target_compile_definitions(sb_test_main PUBLIC
 sb_set_warnings(sb_test_main)
 
 # sb_add_test(<name> SOURCES a.cpp ... [LIBS sb_site ...] [LABELS unit ...] [DEPENDS target ...]
-#             [RUN_SERIAL] [TORCH_FREE])
+#             [TORCH_FREE])
 # One executable; each TEST_CASE becomes a CTest test carrying LABELS. It links sb_common (every
 # library of common/) and LIBS, with the precompiled torch header; TORCH_FREE: only LIBS (say
 # sb_util), without LibTorch, so it compiles against those libraries' headers alone. DEPENDS names the
 # executables a test runs (site_trainer, coordinator, synth_motion), so they are built first.
-# RUN_SERIAL: its tests run with nothing else beside them (timing-sensitive process tests).
+# No test runs serially: a test waits for conditions, never for time, so it passes beside others.
 # TEST_CASE names must not contain ";" or an unmatched "[" or "]" (CMake splits or joins them
 # into names that match nothing; such a test fails loudly).
 function(sb_add_test name)
-    cmake_parse_arguments(T "RUN_SERIAL;TORCH_FREE" "" "SOURCES;LIBS;LABELS;DEPENDS" ${ARGN})
+    cmake_parse_arguments(T "TORCH_FREE" "" "SOURCES;LIBS;LABELS;DEPENDS" ${ARGN})
     add_executable(${name} ${T_SOURCES})
     target_link_libraries(${name} PRIVATE sb_test_main ${T_LIBS})
     sb_set_warnings(${name})
@@ -41,7 +41,6 @@ function(sb_add_test name)
         WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
         DISCOVERY_TIMEOUT 60
         PROPERTIES LABELS "${_labels}" TIMEOUT 900 ENVIRONMENT "OMP_NUM_THREADS=1"
-                   RUN_SERIAL ${T_RUN_SERIAL}
                    # A TEST_CASE name with ';' is split in two by CTest and each half "passes"
                    # with this message while nothing ran: make that a failure.
                    FAIL_REGULAR_EXPRESSION "No test cases matched"

@@ -12,6 +12,5 @@ sb_add_test(test_federation_integration
             LIBS sb_coord_commands
             LABELS coordinator federation integration DEPENDS coordinator site_trainer)
 sb_add_test(test_federation SOURCES ${_sb_fed_sources} ${_sb_fed_torch_sources} LIBS sb_coord_commands
-            LABELS coordinator federation DEPENDS coordinator site_trainer
-            RUN_SERIAL)  # the malformed-burst test lost replies under load beside other tests
+            LABELS coordinator federation DEPENDS coordinator site_trainer)
 set_source_files_properties(${_sb_fed_sources} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)

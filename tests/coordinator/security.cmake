@@ -12,8 +12,7 @@ sb_add_test(test_coordinator_security
                     ${CMAKE_CURRENT_LIST_DIR}/federation/server_fixture.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/walk_models.cpp
                     ${PROJECT_SOURCE_DIR}/tests/common/diffusion/bridge_fixture.cpp
-            LIBS sb_coord_commands LABELS coordinator federation security DEPENDS coordinator
-            RUN_SERIAL)
+            LIBS sb_coord_commands LABELS coordinator federation security DEPENDS coordinator)
 # Rate limits and counted requests over real sockets, in-process (no LibTorch model needed).
 sb_add_test(test_coordinator_request_bounds
             SOURCES ${_sb_sec_dir}/request_bounds_test.cpp

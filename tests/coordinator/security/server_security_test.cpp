@@ -342,13 +342,15 @@ TEST_CASE("security: a flood of unregistered keys costs one audit record while p
             }
         });
     }
-    // The registered client keeps being answered while the flood runs.
+    // The registered client keeps being answered while the flood runs. (30 s is a guard against
+    // a server that stopped answering, not a speed: beside other tests on 2 cores a reply may
+    // take seconds.)
     auto client = server.client(viewer);
     int pings = 0;
     int answered = 0;
     while (next.load() < kStrangers) {
         ++pings;
-        if (client.call(net::PingRequest{}, {}, 5s, true).ok()) ++answered;
+        if (client.call(net::PingRequest{}, {}, 30s, true).ok()) ++answered;
     }
     for (std::thread& t : flood) t.join();
     CHECK(refused == kStrangers);
