@@ -48,6 +48,17 @@ function(sb_add_test name)
                    SKIP_REGULAR_EXPRESSION "SB_SKIPPED: ")
 endfunction()
 
+# sb_add_test_program(<name> SOURCES a.cpp ... LIBS ...): a program that tests run as a process
+# (test::executable finds it in tests/programs/), never installed or shipped with the project.
+function(sb_add_test_program name)
+    cmake_parse_arguments(P "" "" "SOURCES;LIBS" ${ARGN})
+    add_executable(${name} ${P_SOURCES})
+    target_link_libraries(${name} PRIVATE ${P_LIBS})
+    sb_set_warnings(${name})
+    set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY
+                                             ${PROJECT_BINARY_DIR}/tests/programs)
+endfunction()
+
 # Every folder under tests/ with a CMakeLists.txt is added (tests/ mirrors the source tree). A
 # folder shared by several owners (tests/site_trainer, tests/coordinator) may instead hold one
 # <topic>.cmake fragment per owner; those are included too.

@@ -43,8 +43,9 @@ TempDir::~TempDir() {
     std::filesystem::remove_all(path_, ec);
 }
 
+// Also a program of the tests (sb_add_test_program, build/tests/programs/<name>).
 std::filesystem::path executable(const std::string& name) {
-    for (const char* sub : {"site_trainer", "coordinator", "examples"}) {
+    for (const char* sub : {"site_trainer", "coordinator", "examples", "tests/programs"}) {
         std::filesystem::path p = std::filesystem::path(SB_BINARY_DIR) / sub / name;
         if (std::filesystem::is_regular_file(p)) return p;
     }

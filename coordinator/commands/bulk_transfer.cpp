@@ -314,6 +314,7 @@ Result<BulkSummary> run_bulk_transfer(const BulkTransferConfig& config,
         // fmt rather than "(" + std::to_string(failed) + ...: GCC 12 -O3 takes that for an
         // overflowing memcpy here (-Wstringop-overflow, a false positive).
         meter.update(processed, failed > 0 ? fmt::format("({} failed)", failed) : std::string());
+        if (config.after_row) config.after_row(processed);
     }
     summary.models_loaded = models.loads();
     summary.seconds = seconds_since(start);

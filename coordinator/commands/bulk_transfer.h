@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <iostream>
 #include <optional>
 #include <string>
@@ -62,6 +63,9 @@ struct BulkTransferConfig {
                                // may depend on it)
     int max_models = 8;        // loaded models kept at once, >= 2
     diffusion::TransferOptions options;  // steps, keyframes, alpha, ...; method comes from above
+    // Called on the shard's thread after each row it ran (transferred or failed, its output and
+    // marker written), with the number run so far. Empty: nothing.
+    std::function<void(int64_t rows_run)> after_row;
 
     Status validate() const;
 };
@@ -135,7 +139,10 @@ bool is_bulk_transfer(const std::vector<std::string>& args);
 // `coordinator transfer --batch ...`: parses the arguments, runs the shard, prints the summary
 // (text, or one JSON object with --json) on stdout. Exit 0 when every row of the shard is done,
 // 1 when a row failed or the manifest is malformed (every bad line named as file:line), 2 on a
-// usage error.
-int bulk_transfer_command(const std::vector<std::string>& args);
+// usage error. `after_row` becomes BulkTransferConfig::after_row: a program that embeds the
+// command learns of each row there (the kill test's shard, tests/coordinator/bulk/
+// pausing_shard_main.cpp, stops itself at a known row).
+int bulk_transfer_command(const std::vector<std::string>& args,
+                          std::function<void(int64_t rows_run)> after_row = {});
 
 }  // namespace sb::coord

@@ -156,9 +156,11 @@ void print(const BulkTransferReport& report, bool json, std::ostream& out) {
     }
 }
 
-int bulk_transfer_command(const std::vector<std::string>& args) {
+int bulk_transfer_command(const std::vector<std::string>& args,
+                          std::function<void(int64_t rows_run)> after_row) {
     BulkTransferOptions options;
     BulkTransferConfig& config = options.config;
+    config.after_row = std::move(after_row);
     std::string shard_text_arg;
     std::string from_style, to_style, motion_path, connect;
     bool json_output = false;

@@ -50,6 +50,9 @@ int transfer_command(const std::vector<std::string>& args);
 // worker --connect tcp://HOST:PORT --key FILE --coordinator-key FILE: runs transfers for a
 // coordinator.
 int worker_command(const std::vector<std::string>& args);
+// The same command with WorkerCommandOptions::on_job set, for a program that embeds the worker
+// (the kill test's worker, tests/coordinator/workers/pausing_worker_main.cpp, stops itself there).
+int worker_command_with(const std::vector<std::string>& args, std::function<void()> on_job);
 
 // ---- init ------------------------------------------------------------------------------------
 struct InitOptions {
@@ -230,6 +233,7 @@ struct WorkerCommandOptions {
     int threads = 1;                                // LibTorch intra-op threads per transfer
     std::chrono::milliseconds heartbeat_interval =  // must match the coordinator's
         WorkerOptions{}.heartbeat_interval;
+    std::function<void()> on_job;  // WorkerOptions::on_job: a job accepted, not yet worked on
 
     // The usage checks of worker (WorkerOptions::validate without the keys).
     Status validate() const;

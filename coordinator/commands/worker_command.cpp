@@ -2,6 +2,7 @@
 #include <spdlog/spdlog.h>
 
 #include <iostream>
+#include <utility>
 
 #include "common/net/identity.h"
 #include "common/util/cli.h"
@@ -29,12 +30,16 @@ Status run_worker(const WorkerCommandOptions& options, const std::function<bool(
     SB_ASSIGN_OR_RETURN(net::PublicIdentity coordinator,
                         net::read_public_identity(options.coordinator_key));
     worker.coordinator_curve_public = coordinator.curve_public;
+    worker.on_job = options.on_job;
     at::set_num_threads(options.threads);
     return run_worker(worker, should_stop);
 }
 
-int worker_command(const std::vector<std::string>& args) {
+int worker_command(const std::vector<std::string>& args) { return worker_command_with(args, {}); }
+
+int worker_command_with(const std::vector<std::string>& args, std::function<void()> on_job) {
     WorkerCommandOptions options;
+    options.on_job = std::move(on_job);
     std::string key;
     std::string coordinator_key;
     std::string cache = options.cache.string();

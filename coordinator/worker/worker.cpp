@@ -347,6 +347,7 @@ private:
         spdlog::info("worker: job {} ({}/{} -> {}/{}, {} steps)", job->token, header->from.style,
                      header->from.version, header->to.style, header->to.version, transfer->steps);
         job_ = std::move(job);
+        if (options_.on_job) options_.on_job();
         next_step();
     }
 

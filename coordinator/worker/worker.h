@@ -35,6 +35,9 @@ struct WorkerOptions {
     std::chrono::milliseconds reconnect_initial{1000};   // first reconnect delay, doubling ...
     std::chrono::milliseconds reconnect_max{32000};      // ... up to this
     net::SocketOptions socket;
+    // Called on the worker's thread when it has accepted a transfer job, before it fetches a
+    // model or starts the transfer (so a caller knows this worker holds a job). Empty: nothing.
+    std::function<void()> on_job;
 
     Status validate() const;
 };

@@ -4,14 +4,12 @@
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
-#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <set>
 #include <sstream>
-#include <thread>
 
 #include "common/motion/bvh.h"
 #include "common/util/json.h"
@@ -53,6 +51,15 @@ struct Background {
         result.out = slurp(out);
         result.err = slurp(err);
         return result;
+    }
+
+    // Waits until the process has stopped itself (sb_test_pausing_shard); false when it ended
+    // instead.
+    bool wait_stopped() const {
+        int status = 0;
+        while (::waitpid(pid, &status, WUNTRACED) < 0) {
+        }
+        return WIFSTOPPED(status);
     }
 };
 
@@ -141,6 +148,15 @@ struct BulkFixture {
         return args;
     }
 
+    // The same shard run by sb_test_pausing_shard, which stops itself (SIGSTOP) after
+    // `pause_after` rows.
+    std::vector<std::string> pausing_shard_command(int shard, int pause_after) const {
+        std::vector<std::string> args = shard_command(shard);
+        args[0] = executable("sb_test_pausing_shard").string();
+        args.insert(args.begin() + 1, std::to_string(pause_after));
+        return args;
+    }
+
     Background spawn(const std::vector<std::string>& args, const std::string& tag) const {
         Background b{-1, dir / (tag + ".out"), dir / (tag + ".err")};
         b.pid = sb::test::spawn_process(args, b.out, b.err);
@@ -174,29 +190,22 @@ TEST_CASE("bulk transfer: 4 shards, one killed and rerun, give each single trans
           "[coordinator][bulk]") {
     BulkFixture f;
 
-    // Shard 1 runs alone and is killed with SIGKILL once its first row is done.
+    // Shard 1 runs alone and is killed with SIGKILL after its second row: it stops itself there
+    // (sb_test_pausing_shard), so the kill strikes at a known row, not wherever it got to.
     std::set<std::string> shard1_outputs;
     for (int i = 1; i < kRows; i += kShards) shard1_outputs.insert(f.rows[i].output);
-    const Background killed = f.spawn(f.shard_command(1), "killed");
-    size_t done_at_kill = 0;
-    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-    while (done_at_kill == 0 && std::chrono::steady_clock::now() < give_up) {
-        std::error_code ec;
-        for (fs::directory_iterator it(f.out, ec), end; !ec && it != end; it.increment(ec)) {
-            if (it->path().extension() == ".done") ++done_at_kill;
-        }
-        if (done_at_kill == 0) std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    }
+    const Background killed = f.spawn(f.pausing_shard_command(1, 2), "killed");
+    REQUIRE(killed.wait_stopped());
     ::kill(killed.pid, SIGKILL);
     const auto killed_result = killed.wait();
     INFO(killed_result.err);
-    // Killed mid-run: by the signal, after some of its rows and before all of them.
     REQUIRE(killed_result.exit_code == 128 + SIGKILL);
+    // Killed mid-run: its first two rows are done, the other eight are not.
     std::set<std::string> done_before;
     for (const auto& name : files_in(f.out)) {
         if (name.ends_with(".done")) done_before.insert(name.substr(0, name.size() - 5));
     }
-    REQUIRE(!done_before.empty());
+    REQUIRE(done_before == std::set<std::string>{f.rows[1].output, f.rows[1 + kShards].output});
     REQUIRE(done_before.size() < shard1_outputs.size());
     // Whatever it left under an output's name is a whole motion (temporary files aside).
     for (const auto& name : files_in(f.out)) {
@@ -327,15 +336,14 @@ TEST_CASE("bulk transfer: a row that fails is reported and the others still run,
               "style 'jazz' not in store") != std::string::npos);
 
     // SIGTERM (Slurm's time limit) stops a shard after the row it is on; the rest is not run.
-    auto shard2 = f.shard_command(2);
+    // The shard stops itself after its first row (sb_test_pausing_shard); SIGTERM arrives
+    // while it stands there and takes effect when it continues, before the second row.
+    auto shard2 = f.pausing_shard_command(2, 1);
     shard2[shard2.size() - 3] = "2";
     const Background stopped = f.spawn(shard2, "stopped");
-    const fs::path first_marker = f.out / (f.rows[2].output + ".done");
-    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-    while (!fs::exists(first_marker) && std::chrono::steady_clock::now() < give_up) {
-        std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    }
+    REQUIRE(stopped.wait_stopped());
     ::kill(stopped.pid, SIGTERM);
+    ::kill(stopped.pid, SIGCONT);
     const auto stopped_result = stopped.wait();
     INFO(stopped_result.err);
     CHECK(stopped_result.exit_code == 1);
@@ -343,8 +351,8 @@ TEST_CASE("bulk transfer: a row that fails is reported and the others still run,
     const auto stopped_summary = parse_summary(stopped_result);
     CHECK(stopped_summary.find("stopped")->as_bool());
     const int64_t not_run = count_of(stopped_summary, "not_run");
-    CHECK(not_run >= 1);
-    CHECK(count_of(stopped_summary, "transferred") + not_run == kRows / kShards);
+    CHECK(count_of(stopped_summary, "transferred") == 1);
+    CHECK(not_run == kRows / kShards - 1);
     for (const auto& row : stopped_summary.find("results")->as_array()) {
         if (row.find("status")->as_string() != "not_run") continue;
         CHECK_FALSE(fs::exists(f.out / row.find("output")->as_string()));

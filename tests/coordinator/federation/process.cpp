@@ -63,6 +63,15 @@ std::optional<int> BackgroundProcess::wait(std::chrono::milliseconds timeout) {
     }
 }
 
+bool BackgroundProcess::stopped() {
+    if (pid_ <= 0 || exit_code_) return false;
+    int status = 0;
+    if (::waitpid(pid_, &status, WNOHANG | WUNTRACED) != pid_) return false;
+    if (WIFSTOPPED(status)) return true;
+    exit_code_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    return false;
+}
+
 std::string BackgroundProcess::out() const { return slurp(out_path_); }
 std::string BackgroundProcess::err() const { return slurp(err_path_); }
 

@@ -23,6 +23,8 @@ public:
     void signal(int sig) const;
     // The exit code (128 + signal when killed) once it exits within `timeout`.
     std::optional<int> wait(std::chrono::milliseconds timeout);
+    // Whether it has stopped (SIGSTOP) since the last look; does not wait. Each stop is seen once.
+    bool stopped();
     std::string out() const;
     std::string err() const;
 

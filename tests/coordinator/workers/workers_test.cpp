@@ -96,14 +96,24 @@ public:
         endpoint_ = *endpoint;
     }
 
-    // Starts `coordinator worker` with the key of `name` (registered or not).
-    test::BackgroundProcess& start_worker(const std::string& name) {
-        workers_[name] = std::make_unique<test::BackgroundProcess>(
-            std::vector<std::string>{
-                test::executable("coordinator").string(), "worker", "--connect", endpoint_, "--key",
-                (keys(name) / "site.key").string(), "--coordinator-key", pub(), "--cache",
-                cache(name).string(), "--heartbeat-ms", kHeartbeatMs},
-            dir_.path());
+    // Starts `coordinator worker` with the key of `name` (registered or not). With `pause_claim`:
+    // sb_test_pausing_worker instead, which stops itself on accepting a job while that file
+    // exists (and claims the file, so only one worker does).
+    test::BackgroundProcess& start_worker(const std::string& name,
+                                          const std::filesystem::path& pause_claim = {}) {
+        std::vector<std::string> args = {test::executable("coordinator").string(), "worker"};
+        if (!pause_claim.empty()) {
+            args = {test::executable("sb_test_pausing_worker").string(), pause_claim.string(),
+                    "worker"};
+        }
+        for (const std::string& a :
+             {std::string("--connect"), endpoint_, std::string("--key"),
+              (keys(name) / "site.key").string(), std::string("--coordinator-key"), pub(),
+              std::string("--cache"), cache(name).string(), std::string("--heartbeat-ms"),
+              std::string(kHeartbeatMs)}) {
+            args.push_back(a);
+        }
+        workers_[name] = std::make_unique<test::BackgroundProcess>(args, dir_.path());
         return *workers_[name];
     }
     test::BackgroundProcess& worker(const std::string& name) { return *workers_.at(name); }
@@ -235,8 +245,10 @@ TEST_CASE(
     REQUIRE(own.exit_code == 0);
     CHECK(read_text(f.dir() / "own.bvh") == local);
 
-    f.start_worker("w1");
-    f.start_worker("w2");
+    // The worker that accepts a job while `claim` exists stops itself before working on it.
+    const auto claim = f.dir() / "pause-claim";
+    f.start_worker("w1", claim);
+    f.start_worker("w2", claim);
     f.wait_ready("w1");
     f.wait_ready("w2");
     for (int i = 0; i < 4; ++i) {
@@ -258,21 +270,32 @@ TEST_CASE(
         CHECK(std::filesystem::exists(f.cache(w) / "glide" / "1" / "manifest.sig"));
     }
 
-    // A long transfer; the worker that gets it is killed as soon as the job is handed over.
+    // A long transfer; the worker that gets it stops itself on accepting the job and is killed
+    // there, holding it (so it cannot have finished the transfer before the kill).
     const auto long_motion = f.dir() / "long.bvh";
     REQUIRE(util::write_file_atomic(long_motion, test::walk_bvh(300)).ok());
     REQUIRE(f.local_transfer(long_motion, f.dir() / "local-long.bvh", 30).exit_code == 0);
     const size_t records_before = f.records().size();
+    REQUIRE(util::write_file_atomic(claim, "").ok());
     auto pending = std::async(std::launch::async, [&] {
         return f.remote_transfer("viewer", long_motion, f.dir() / "remote-long.bvh", 30);
     });
-    auto handed = f.wait_for_record([&](const audit::Record& r) {
-        return static_cast<size_t>(r.seq) > records_before && r.entry.kind == "worker-request";
-    });
-    REQUIRE(handed.has_value());
-    const std::string victim = handed->entry.peer;
+    std::string victim;
+    for (auto guard = std::chrono::steady_clock::now() + 60s;
+         victim.empty() && std::chrono::steady_clock::now() < guard;
+         std::this_thread::sleep_for(20ms)) {
+        for (const char* w : {"w1", "w2"}) {
+            if (f.worker(w).stopped()) victim = w;
+        }
+    }
+    REQUIRE(!victim.empty());
     const std::string survivor = victim == "w1" ? "w2" : "w1";
     f.worker(victim).signal(SIGKILL);
+    auto handed = f.wait_for_record([&](const audit::Record& r) {
+        return static_cast<size_t>(r.seq) > records_before && r.entry.kind == "worker-request" &&
+               r.entry.peer == victim;
+    });
+    REQUIRE(handed.has_value());
     auto remote = pending.get();
     INFO(remote.err);
     REQUIRE(remote.exit_code == 0);
