@@ -64,11 +64,17 @@ TransferOptions options_for(TransferMethod method, uint64_t seed) {
     return options;
 }
 
-// Waits (without a clock deciding anything) until `ready` holds; a hang fails the test by its
-// CTest timeout.
+// Waits until `ready` holds; false if it did not within 60 s. The 60 s is a guard against a
+// batcher that never gets there (what is waited for comes within milliseconds), not a timing:
+// the caller fails the test on false.
 template <typename F>
-void wait_for(F&& ready) {
-    while (!ready()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+bool wait_for(F&& ready) {
+    const auto guard = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (!ready()) {
+        if (std::chrono::steady_clock::now() >= guard) return false;
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    return true;
 }
 
 // Runs every job's batched transfer on its own thread, as `coordinator serve` does.
@@ -120,12 +126,15 @@ TEST_CASE(
     StepBatcher batcher(options);
     // All first calls queue before any runs, so they start together and share calls.
     batcher.hold();
+    // (Released also when the guard ends the wait, so that the transfers finish; the test fails.)
+    bool all_queued = false;
     std::thread release([&] {
-        wait_for([&] { return batcher.queued() == static_cast<int>(jobs.size()); });
+        all_queued = wait_for([&] { return batcher.queued() == static_cast<int>(jobs.size()); });
         batcher.release();
     });
     run_batched(batcher, jobs, source, target);
     release.join();
+    REQUIRE(all_queued);
 
     const BatchStats stats = batcher.stats();
     INFO("forward calls " << stats.forward_calls << ", shared " << stats.shared_calls
@@ -196,10 +205,11 @@ TEST_CASE(
             transfer_motion(source, target, second_input, options, {}, batcher.window_denoisers())
                 .value();
     });
-    wait_for([&] { return batcher.clients() == 2; });
+    const bool both_in = wait_for([&] { return batcher.clients() == 2; });
     second_joined.set_value();
     first.join();
     second.join();
+    REQUIRE(both_in);
 
     const BatchStats stats = batcher.stats();
     INFO("forward calls " << stats.forward_calls << ", shared " << stats.shared_calls);
@@ -246,12 +256,14 @@ TEST_CASE(
     options.queue_delay_ms = 1000;
     StepBatcher batcher(options);
     batcher.hold();
+    bool all_queued = false;
     std::thread release([&] {
-        wait_for([&] { return batcher.queued() == static_cast<int>(jobs.size()); });
+        all_queued = wait_for([&] { return batcher.queued() == static_cast<int>(jobs.size()); });
         batcher.release();
     });
     run_batched(batcher, jobs, model, model);
     release.join();
+    REQUIRE(all_queued);
 
     const BatchStats stats = batcher.stats();
     INFO("forward calls " << stats.forward_calls << ", most rows " << stats.max_rows
