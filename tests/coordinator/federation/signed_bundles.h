@@ -13,6 +13,7 @@
 #include "common/bundle/bundle_check.h"
 #include "common/model/manifest.h"
 #include "common/net/uploader.h"
+#include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "tests/common/bundle/bundle_fixtures.h"
 #include "tests/coordinator/federation/server_fixture.h"
@@ -73,6 +74,25 @@ inline Result<net::UploadResult> publish_bundle(ServerFixture& server, const Pee
     options.commit_timeout = 60s;
     return net::upload_bundle(client, b.style, b.manifest, b.signature, b.weights,
                               server.coordinator_key().signing_key, options);
+}
+
+// Stages `b` completely as `site` (publish-begin and every chunk) without committing it; the
+// upload's id, for a publish-commit the test sends itself.
+inline std::string stage_upload(const ServerFixture& server, const Peer& site,
+                                const SignedBundle& b) {
+    using namespace std::chrono_literals;
+    const std::string stream = b.manifest + b.signature + b.weights;
+    auto uploader = server.client(site);
+    net::PublishBeginRequest begin{b.style, b.manifest.size(), b.signature.size(), b.weights.size(),
+                                   util::sha256_hex(stream)};
+    auto began = uploader.call(begin, {}, 10s, true);
+    REQUIRE(began.ok());
+    const std::string upload = std::get<net::UploadReply>(began->body).upload;
+    for (uint64_t offset = 0; offset < stream.size(); offset += net::kChunkBytes) {
+        std::string_view chunk = std::string_view(stream).substr(offset, net::kChunkBytes);
+        REQUIRE(uploader.call(net::PublishChunkRequest{upload, offset}, chunk, 10s, true).ok());
+    }
+    return upload;
 }
 
 }  // namespace sb::test

@@ -26,23 +26,6 @@ using namespace std::chrono_literals;
 
 namespace {
 
-// Begins `b`'s upload as `site` and sends all of it, without committing; returns the upload id.
-std::string stage(const test::ServerFixture& server, const test::Peer& site,
-                  const test::SignedBundle& b) {
-    const std::string stream = b.manifest + b.signature + b.weights;
-    auto uploader = server.client(site);
-    net::PublishBeginRequest begin{b.style, b.manifest.size(), b.signature.size(), b.weights.size(),
-                                   util::sha256_hex(stream)};
-    auto began = uploader.call(begin, {}, 10s, true);
-    REQUIRE(began.ok());
-    const std::string upload = std::get<net::UploadReply>(began->body).upload;
-    for (uint64_t offset = 0; offset < stream.size(); offset += net::kChunkBytes) {
-        std::string_view chunk = std::string_view(stream).substr(offset, net::kChunkBytes);
-        REQUIRE(uploader.call(net::PublishChunkRequest{upload, offset}, chunk, 10s, true).ok());
-    }
-    return upload;
-}
-
 // Sends `request` on `peer` without waiting for its reply.
 void send(test::RawPeer& peer, const net::Request& request) {
     peer.send(net::encode_request(request));
@@ -154,9 +137,9 @@ TEST_CASE(
     GateOpener opener{gate};
     std::vector<std::string> uploads;
     for (size_t i = 0; i < sites.size(); ++i) {
-        uploads.push_back(
-            stage(server, sites[i],
-                  test::make_signed_bundle(dir, sites[i], "style-" + std::to_string(i), i + 1)));
+        uploads.push_back(test::stage_upload(
+            server, sites[i],
+            test::make_signed_bundle(dir, sites[i], "style-" + std::to_string(i), i + 1)));
     }
     // clinic-a's commit holds the registry thread; clinic-b's waits in the queue (its ping,
     // answered after it on the same connection, says it was handled: the commit's own reply

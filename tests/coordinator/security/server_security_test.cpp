@@ -97,6 +97,20 @@ void require_audit_unavailable(const Result<net::ClientReply>& reply, const std:
     CHECK_THAT(reply.status().message(), Catch::Contains("audit log unavailable"));
 }
 
+// Starts `server` with the bundle validator and `transfers` running its transfers, each counted
+// in `runs`.
+void start_with_transfers(test::ServerFixture& server, coord::TransferService& transfers,
+                          std::atomic<int>& runs) {
+    server.start(
+        coord::make_bundle_validator(),
+        [&transfers, &runs](const net::TransferRequest& request, std::string_view bvh,
+                            const coord::RegistryEntry& from, const coord::RegistryEntry& to,
+                            const coord::TransferControl& control) {
+            ++runs;
+            return transfers.run(request, bvh, from, to, control);
+        });
+}
+
 }  // namespace
 
 TEST_CASE(
@@ -113,29 +127,18 @@ TEST_CASE(
     server.start_options = [](coord::ServerOptions& options) {
         options.limits.request_summary_interval = std::chrono::hours(24);  // at shutdown only
     };
-    server.start(coord::make_bundle_validator(),
-                 [&](const net::TransferRequest& request, std::string_view bvh,
-                     const coord::RegistryEntry& from, const coord::RegistryEntry& to,
-                     const coord::TransferControl& control) {
-                     ++transfers_run;
-                     return transfers.run(request, bvh, from, to, control);
-                 });
+    start_with_transfers(server, transfers, transfers_run);
     REQUIRE(
         test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
 
     // A second bundle, staged completely but not committed yet.
     test::SignedBundle second = test::make_signed_bundle(dir, site, "stomp", 2);
-    std::string stream = second.manifest + second.signature + second.weights;
+    const std::string upload = test::stage_upload(server, site, second);
     auto uploader = server.client(site);
-    net::PublishBeginRequest begin{"stomp", second.manifest.size(), second.signature.size(),
-                                   second.weights.size(), util::sha256_hex(stream)};
-    auto began = uploader.call(begin, {}, 10s, true);
-    REQUIRE(began.ok());
-    const std::string upload = std::get<net::UploadReply>(began->body).upload;
-    for (uint64_t offset = 0; offset < stream.size(); offset += net::kChunkBytes) {
-        std::string_view chunk = std::string_view(stream).substr(offset, net::kChunkBytes);
-        REQUIRE(uploader.call(net::PublishChunkRequest{upload, offset}, chunk, 10s, true).ok());
-    }
+    // The same bundle's publish-begin, sent again below while the log is unwritable.
+    const net::PublishBeginRequest begin{
+        "stomp", second.manifest.size(), second.signature.size(), second.weights.size(),
+        util::sha256_hex(second.manifest + second.signature + second.weights)};
     const auto audit_path = coord::StorePaths{server.store()}.audit_log();
     const size_t records_before = records(server).size();
 
@@ -275,13 +278,7 @@ TEST_CASE("security: the memory bomb and a motion on another rig are refused fro
     coord::Registry registry(coord::StorePaths{server.store()}.models());
     coord::TransferService transfers(registry, 2);
     std::atomic<int> transfers_run{0};
-    server.start(coord::make_bundle_validator(),
-                 [&](const net::TransferRequest& request, std::string_view bvh,
-                     const coord::RegistryEntry& from, const coord::RegistryEntry& to,
-                     const coord::TransferControl& control) {
-                     ++transfers_run;
-                     return transfers.run(request, bvh, from, to, control);
-                 });
+    start_with_transfers(server, transfers, transfers_run);
     REQUIRE(
         test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
     net::TransferRequest transfer;
