@@ -1,6 +1,7 @@
 // docs/security.md's table of bounds (the README's Security section points to it) states each
 // bound's default. This test holds every such statement to the code's value, so that a default
-// changed in code, or a new field of ServerLimits, fails here until the table says so.
+// changed in code, or a new field of ServerLimits, fails here until the table says so (the BVH
+// reader's rows are bvh_test.cpp's).
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cstdint>
@@ -10,7 +11,6 @@
 #include <string_view>
 #include <vector>
 
-#include "common/motion/bvh.h"
 #include "common/net/protocol.h"
 #include "common/net/transport.h"
 #include "common/util/fs.h"
@@ -107,7 +107,6 @@ TEST_CASE("security table: every bound's default is the code's", "[coordinator][
     // added to `expected` below, and so to the table.
     [[maybe_unused]] const auto& [l1, l2, l3, l4, l5, l6, l7, l8, l9, l10, l11, l12, l13, l14, l15,
                                   l16, l17, l18] = limits;
-    const motion::BvhReadOptions bvh;
     const net::SocketOptions socket;
     auto count = [](auto n) { return count_text(static_cast<int64_t>(n)); };
     // {name in the table, its default as the table writes it}
@@ -131,14 +130,7 @@ TEST_CASE("security table: every bound's default is the code's", "[coordinator][
         {"max_queued_commits", count(limits.max_queued_commits)},
         {"max_versions_per_site", count(limits.max_versions_per_site)},
         {"max_bytes_per_site", bytes_text(limits.max_bytes_per_site)},
-        // The BVH reader's.
-        {"max_joints", count(bvh.max_joints)},
-        {"max_frame_lines", count(bvh.max_frame_lines)},
-        {"max_joint_frames", count(bvh.max_joint_frames)},
-        {"max_bytes", bytes_text(bvh.max_bytes)},
-        {"max_line_bytes", bytes_text(bvh.max_line_bytes)},
-        {"kMaxJointNameBytes", bytes_text(motion::bvh_limits::kMaxJointNameBytes)},
-        {"kInterruptLines", count_text(motion::bvh_limits::kInterruptLines) + " lines"},
+        // The BVH reader's rows: bvh_test.cpp ("docs/security.md lists every bound of the reader").
         // The transport's and the protocol's.
         {"SocketOptions::handshake_ms",
          duration_text(std::chrono::milliseconds(socket.handshake_ms))},
