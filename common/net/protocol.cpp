@@ -210,7 +210,7 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
             h,
             {"v", "kind", "id", "from", "to", "method", "steps", "keyframes", "alpha", "seed",
              "from_version", "to_version", "blend_frames", "keyframe_restyle", "content",
-             "renoise_time", "invert_time", "path_guidance", "receipt"},
+             "renoise_time", "invert_time", "path_guidance", "receipt", "coordinator_only"},
             kind));
         SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
         if (frames[1].empty()) return invalid("transfer needs a BVH motion as its payload");
@@ -248,6 +248,9 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
         SB_RETURN_IF_ERROR(optional(r.path_guidance, limits::kPathGuidance));
         if (h.contains("receipt")) {
             SB_ASSIGN_OR_RETURN(r.want_receipt, json::get_bool(h, "receipt"));
+        }
+        if (h.contains("coordinator_only")) {
+            SB_ASSIGN_OR_RETURN(r.coordinator_only, json::get_bool(h, "coordinator_only"));
         }
         return RequestBody(std::move(r));
     }
@@ -433,6 +436,7 @@ std::vector<std::string> encode_request(const Request& request) {
                        if (r.renoise_time) h["renoise_time"] = *r.renoise_time;
                        if (r.invert_time) h["invert_time"] = *r.invert_time;
                        if (r.want_receipt) h["receipt"] = true;
+                       if (r.coordinator_only) h["coordinator_only"] = true;
                        payload = true;
                    },
                },

@@ -40,8 +40,9 @@
 //   transfer {from, to, method, steps,    | transfer-result {from_version, to_version,
 //     keyframes, alpha, seed,             |   audit_seq, [receipt]} [payload: BVH text]
 //     [from_version, to_version,          |   (receipt: a TransferReceipt object, sent only
-//      receipt: true]}                    |   when the request asked for one, so clients
-//     [payload: BVH text]                 |   older than receipts never see the field)
+//      receipt: true,                     |   when the request asked for one, so clients
+//      coordinator_only: true]}           |   older than receipts never see the field)
+//     [payload: BVH text]                 |
 //   audit-head                            | audit-head {head: an AuditHead object}
 // Any request may instead get: error {code, message}.
 //
@@ -120,6 +121,9 @@ struct TransferRequest {
     std::optional<int64_t> invert_time;
     // Ask for a signed TransferReceipt in the reply (optional on the wire, sent only when true).
     bool want_receipt = false;
+    // Run it on the coordinator's own threads, never on a transfer worker (broker.h), which
+    // would see the motion (optional on the wire, sent only when true).
+    bool coordinator_only = false;
 };
 
 using RequestBody =

@@ -94,6 +94,9 @@ Status TransferCommandOptions::validate() const {
         return Status::invalid_argument(
             "--key, --coordinator-key and --receipt are for --connect; a --store transfer "
             "needs no keys and gets no receipt");
+    } else if (coordinator_only) {
+        return Status::invalid_argument(
+            "--coordinator-only is for --connect; a --store transfer runs here, on no worker");
     }
     SB_RETURN_IF_ERROR(check_style_name(from_style).with_prefix("--from"));
     SB_RETURN_IF_ERROR(check_style_name(to_style).with_prefix("--to"));
@@ -232,6 +235,7 @@ Result<TransferReport> run_remote_transfer(const TransferCommandOptions& config)
     request.seed = static_cast<int64_t>(config.options.seed);
     request.from_version = config.from_version != 0 ? config.from_version : config.version;
     request.to_version = config.to_version != 0 ? config.to_version : config.version;
+    request.coordinator_only = config.coordinator_only;
     // Sent only when given, so that otherwise the coordinator's defaults apply.
     if (config.blend_given) request.blend_frames = config.options.blend_frames;
     if (config.restyle_given) request.keyframe_restyle = config.options.keyframe_restyle;
@@ -361,6 +365,10 @@ int transfer_command(const std::vector<std::string>& args) {
                     &config.receipt_path)
         .add_int("--timeout", "S", "with --connect: seconds to wait for the result (default 600)",
                  &config.timeout_s, 1, 86400)
+        .add_flag("--coordinator-only",
+                  "with --connect: run on the coordinator's own threads, never on a transfer "
+                  "worker (which would see the motion)",
+                  &config.coordinator_only)
         .add_string("--from", "STYLE", "style of the input motion", &config.from_style, true)
         .add_string("--to", "STYLE", "style to transfer to", &config.to_style, true)
         .add_string("--motion", "IN.bvh", "input motion", &config.motion_path, true)

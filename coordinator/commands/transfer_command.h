@@ -20,6 +20,7 @@ struct TransferCommandOptions {
     std::string coordinator_key;  // the coordinator's public key file, pinned (remote)
     std::string receipt_path;     // where to save the coordinator's signed receipt (remote)
     int timeout_s = 600;          // how long a remote transfer may take, seconds
+    bool coordinator_only = false;  // remote: the coordinator's own threads, never a worker
     bool threads_given = false;   // --threads was on the command line
     bool blend_given = false;     // --blend was on the command line (sent only then)
     bool restyle_given = false;   // --keyframe-restyle was on the command line

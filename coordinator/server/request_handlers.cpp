@@ -265,6 +265,7 @@ void RequestHandlers::on(const Call& call, const net::Request& request,
     detail["method"] = transfer.method;
     detail["steps"] = transfer.steps;
     detail["motion_bytes"] = static_cast<int64_t>(request.payload.size());
+    if (transfer.coordinator_only) detail["coordinator_only"] = true;
     std::optional<RegistryEntry> from = p_.index.find(transfer.from_style, transfer.from_version);
     std::optional<RegistryEntry> to = p_.index.find(transfer.to_style, transfer.to_version);
     for (const auto& [style, version, entry] :
@@ -337,9 +338,10 @@ void RequestHandlers::on(const Call& call, const net::Request& request,
                detail);
         return;
     }
-    // With workers connected the broker's queue is the one that counts.
+    // With workers connected the broker's queue is the one that counts, unless the client asked
+    // that no worker see its motion: then the coordinator's own threads run it.
     const int workers = p_.options.config.workers;
-    const bool remote = p_.broker.has_workers();
+    const bool remote = p_.broker.has_workers() && !transfer.coordinator_only;
     const int waiting = remote ? p_.broker.waiting() : load.waiting;
     const int free_workers = remote ? p_.broker.idle_workers() : workers - load.running;
     if (waiting - free_workers >= p_.options.config.transfer_queue) {

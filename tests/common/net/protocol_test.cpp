@@ -94,6 +94,15 @@ TEST_CASE("protocol: every request kind round-trips", "[net][protocol]") {
     REQUIRE(full.ok());
     CHECK(std::get<TransferRequest>(full->body).invert_time == 999);
     transfer.invert_time.reset();
+    // Coordinator-only execution: absent (and false) unless asked, then on the wire.
+    CHECK_FALSE(got.coordinator_only);
+    CHECK(encode_request({15, transfer, "HIERARCHY\n"})[0].find("coordinator_only") ==
+          std::string::npos);
+    transfer.coordinator_only = true;
+    auto own = round_trip({15, transfer, "HIERARCHY\n"});
+    REQUIRE(own.ok());
+    CHECK(std::get<TransferRequest>(own->body).coordinator_only);
+    transfer.coordinator_only = false;
 
     // Pinned versions and every transfer method travel too.
     transfer.from_version = 3;

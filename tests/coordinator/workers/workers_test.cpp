@@ -10,6 +10,7 @@
 #include <atomic>
 #include <catch2/catch.hpp>
 #include <future>
+#include <optional>
 #include <thread>
 #include <zmq.hpp>
 
@@ -21,6 +22,7 @@
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "coordinator/server/bundle_validation.h"
+#include "coordinator/server/transfer_service.h"
 #include "coordinator/store/store.h"
 #include "coordinator/worker/worker.h"
 #include "tests/coordinator/federation/process.h"
@@ -565,6 +567,108 @@ std::optional<audit::Record> wait_for(const test::ServerFixture& server, int64_t
     return std::nullopt;
 }
 
+// Publishes a walk model of `style` (test::write_walk_model, which test::walk_bvh motions fit)
+// signed by `site`.
+void publish_walk_model(test::ServerFixture& server, const test::TempDir& dir,
+                        const test::Peer& site, const std::string& style, uint64_t seed) {
+    test::write_walk_model(dir / style, style, seed);
+    auto manifest = util::read_file(dir / style / "manifest.json", 1 << 20);
+    auto weights = util::read_file(dir / style / "weights.safetensors", 1 << 30);
+    REQUIRE(manifest.ok());
+    REQUIRE(weights.ok());
+    auto b = bundle::sign_bundle(*manifest, *weights, site.identity.signing_secret,
+                                 site.identity.public_identity.signing_key, site.name,
+                                 test::g_next_published_at += 1000);
+    REQUIRE(b.ok());
+    REQUIRE(test::publish_bundle(
+                server, site, test::SignedBundle{b->style, b->manifest, b->signature, b->weights})
+                .ok());
+}
+
+// An in-process coordinator whose own threads run transfers on a real TransferService (counted),
+// with two published walk models (stomp by clinic-a, glide by clinic-b), a client "viewer" and a
+// worker key "w1" whose `coordinator worker` runs in a thread of this process once started.
+class InProcessFederation {
+public:
+    InProcessFederation()
+        : site_a(server.add_peer("clinic-a", coord::Role::kSite)),
+          site_b(server.add_peer("clinic-b", coord::Role::kSite)),
+          viewer(server.add_peer("viewer", coord::Role::kClient)),
+          w1(server.add_peer("w1", coord::Role::kWorker)),
+          registry_(coord::StorePaths{server.store()}.models()),
+          transfers_(registry_, 4) {
+        server.start(coord::make_bundle_validator(),
+                     [this](const net::TransferRequest& request, std::string_view bvh,
+                            const coord::RegistryEntry& from, const coord::RegistryEntry& to,
+                            const coord::TransferControl& control) {
+                         ++coordinator_runs;
+                         return transfers_.run(request, bvh, from, to, control);
+                     });
+        publish_walk_model(server, dir, site_a, "stomp", 1);
+        publish_walk_model(server, dir, site_b, "glide", 2);
+    }
+    ~InProcessFederation() {
+        stop_ = true;
+        if (worker_.joinable()) worker_.join();
+        (void)server.stop();
+    }
+
+    // Starts w1's worker and waits for its READY; returns that record's seq.
+    int64_t start_worker() {
+        coord::WorkerOptions options;
+        options.endpoint = server.endpoint();
+        options.identity = w1.identity;
+        options.coordinator_curve_public = server.coordinator_key().curve_public;
+        options.cache = dir / "cache-w1";
+        worker_ = std::thread([this, options] {
+            (void)coord::run_worker(options, [this] { return stop_.load(); });
+        });
+        auto ready = wait_for(server, 0, [](const audit::Record& r) {
+            return r.entry.kind == "worker-ready" && r.entry.peer == "w1" &&
+                   r.entry.decision == "accepted";
+        });
+        REQUIRE(ready.has_value());
+        return ready->seq;
+    }
+
+    // A 4-step transfer stomp -> glide of a 90-frame walk, with a receipt, as `viewer`.
+    net::TransferRequest request() const {
+        net::TransferRequest r;
+        r.from_style = "stomp";
+        r.to_style = "glide";
+        r.steps = 4;
+        r.seed = 5;
+        r.want_receipt = true;
+        return r;
+    }
+    Result<net::ClientReply> transfer(const net::TransferRequest& r) {
+        return server.client(viewer).call(r, motion, 120s, false);
+    }
+
+    test::TempDir dir;
+    test::ServerFixture server;
+    test::Peer site_a, site_b, viewer, w1;
+    const std::string motion = test::walk_bvh(90);
+    std::atomic<int> coordinator_runs{0};  // transfers run by the coordinator's own threads
+
+private:
+    coord::Registry registry_;
+    coord::TransferService transfers_;
+    std::atomic<bool> stop_{false};
+    std::thread worker_;
+};
+
+// The records of `kind` whose detail names request `request_seq`.
+std::vector<audit::Record> records_of(const test::ServerFixture& server, const std::string& kind,
+                                      int64_t request_seq) {
+    std::vector<audit::Record> out;
+    for (const audit::Record& r : store_records(server)) {
+        if (r.entry.kind == kind && record_detail(r, "request_seq") == std::to_string(request_seq))
+            out.push_back(r);
+    }
+    return out;
+}
+
 }  // namespace
 
 TEST_CASE("workers: told DISCONNECT for a cancelled job, a worker rejoins at once and says why",
@@ -745,4 +849,45 @@ TEST_CASE(
     auto as_style = transfer("mocap-base", "stiff", f.dir() / "refused.bvh", true);
     CHECK(as_style.exit_code != 0);
     CHECK_THAT(as_style.err, Catch::Contains("is a base model, not a style"));
+}
+
+TEST_CASE("workers: a transfer that asks for coordinator-only execution never reaches a worker",
+          "[coordinator][workers][privacy]") {
+    InProcessFederation f;
+    const int64_t ready_seq = f.start_worker();
+
+    // Asked without it, the transfer goes to the idle worker: the coordinator runs nothing.
+    auto on_worker = f.transfer(f.request());
+    REQUIRE(on_worker.ok());
+    const auto& worker_result = std::get<net::TransferReply>(on_worker->body);
+    CHECK(f.coordinator_runs == 0);
+    CHECK(records_of(f.server, "worker-request", worker_result.audit_seq).size() == 1);
+
+    // Asked with it, while the same worker is connected and idle again: the coordinator's own
+    // thread runs it, the worker is sent nothing and fetches nothing, and the bytes are the same.
+    net::TransferRequest own = f.request();
+    own.coordinator_only = true;
+    auto on_coordinator = f.transfer(own);
+    REQUIRE(on_coordinator.ok());
+    const auto& own_result = std::get<net::TransferReply>(on_coordinator->body);
+    CHECK(f.coordinator_runs == 1);
+    CHECK(on_coordinator->payload == on_worker->payload);
+    CHECK(records_of(f.server, "worker-request", own_result.audit_seq).empty());
+    int64_t requests_to_worker = 0;
+    int64_t fetches_after = 0;
+    std::optional<audit::Record> asked;
+    for (const audit::Record& r : store_records(f.server)) {
+        if (r.seq == own_result.audit_seq) asked = r;
+        if (r.entry.kind == "worker-request") ++requests_to_worker;
+        if (r.entry.kind == "model-fetch" && r.seq > own_result.audit_seq) ++fetches_after;
+        if (r.entry.kind == "transfer-reply" &&
+            record_detail(r, "request_seq") == std::to_string(own_result.audit_seq)) {
+            CHECK(record_detail(r, "worker").empty());
+        }
+    }
+    CHECK(requests_to_worker == 1);  // the first transfer's
+    CHECK(fetches_after == 0);
+    REQUIRE(asked.has_value());  // the request's record says what was asked
+    CHECK(record_detail(*asked, "coordinator_only") == "true");
+    CHECK(asked->seq > ready_seq);
 }
