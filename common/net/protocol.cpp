@@ -206,12 +206,28 @@ Result<RequestBody> decode_request_body(const Envelope& envelope, const json::Ob
         return RequestBody(std::move(r));
     }
     if (kind == "transfer") {
-        SB_RETURN_IF_ERROR(json::only_keys(
-            h,
-            {"v", "kind", "id", "from", "to", "method", "steps", "keyframes", "alpha", "seed",
-             "from_version", "to_version", "blend_frames", "keyframe_restyle", "content",
-             "renoise_time", "invert_time", "path_guidance", "receipt", "coordinator_only"},
-            kind));
+        SB_RETURN_IF_ERROR(json::only_keys(h,
+                                           {"v",
+                                            "kind",
+                                            "id",
+                                            "from",
+                                            "to",
+                                            "method",
+                                            "steps",
+                                            "keyframes",
+                                            "alpha",
+                                            "seed",
+                                            "from_version",
+                                            "to_version",
+                                            "blend_frames",
+                                            "keyframe_restyle",
+                                            "content",
+                                            "renoise_time",
+                                            "invert_time",
+                                            "path_guidance",
+                                            "receipt",
+                                            "coordinator_only"},
+                                           kind));
         SB_RETURN_IF_ERROR(check_payload(frames, true, kind));
         if (frames[1].empty()) return invalid("transfer needs a BVH motion as its payload");
         TransferRequest r;
@@ -567,6 +583,10 @@ json::Object transfer_receipt_unsigned(const TransferReceipt& r) {
     o["time"] = r.time;
     o["output_sha256"] = r.output_sha256;
     o["output_bytes"] = r.output_bytes;
+    if (!r.worker.empty()) {
+        o["worker"] = r.worker;
+        o["worker_key"] = r.worker_key;
+    }
     return o;
 }
 
@@ -590,12 +610,12 @@ json::Object transfer_receipt_to_json(const TransferReceipt& receipt) {
 Result<TransferReceipt> transfer_receipt_from_json(const json::Value& value) {
     if (!value.is_object()) return invalid("a transfer receipt must be a JSON object");
     const json::Object& o = value.as_object();
-    SB_RETURN_IF_ERROR(
-        json::only_keys(o,
-                        {"format", "v", "coordinator_key", "client", "from", "from_version", "to",
-                         "to_version", "request_seq", "motion_sha256", "audit_seq", "audit_hash",
-                         "time", "output_sha256", "output_bytes", "signature"},
-                        "transfer receipt"));
+    SB_RETURN_IF_ERROR(json::only_keys(
+        o,
+        {"format", "v", "coordinator_key", "client", "from", "from_version", "to", "to_version",
+         "request_seq", "motion_sha256", "audit_seq", "audit_hash", "time", "output_sha256",
+         "output_bytes", "worker", "worker_key", "signature"},
+        "transfer receipt"));
     SB_RETURN_IF_ERROR(check_statement_format(o, kTransferReceiptFormat));
     TransferReceipt r;
     SB_ASSIGN_OR_RETURN(r.coordinator_key, get_hex(o, "coordinator_key", 64));
@@ -616,6 +636,10 @@ Result<TransferReceipt> transfer_receipt_from_json(const json::Value& value) {
     SB_ASSIGN_OR_RETURN(r.output_sha256, get_hex(o, "output_sha256", 64));
     SB_ASSIGN_OR_RETURN(r.output_bytes, json::get_int(o, "output_bytes", 1,
                                                       static_cast<int64_t>(kMaxPayloadBytes)));
+    if (o.contains("worker") || o.contains("worker_key")) {
+        SB_ASSIGN_OR_RETURN(r.worker, get_name(o, "worker"));
+        SB_ASSIGN_OR_RETURN(r.worker_key, get_hex(o, "worker_key", 64));
+    }
     SB_ASSIGN_OR_RETURN(r.signature, get_hex(o, "signature", 128));
     return r;
 }

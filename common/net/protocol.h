@@ -198,8 +198,9 @@ constexpr const char* kAuditHeadFormat = "stylebridge-audit-head";
 constexpr size_t kMaxStatementBytes = 4u << 10;  // a statement file or header object
 
 // A transfer the coordinator answered: what was asked (client, styles and versions, the record
-// of the request and the SHA-256 of the BVH sent) and what it returned (the record of the reply,
-// its hash, and the SHA-256 and length of the BVH returned).
+// of the request and the SHA-256 of the BVH sent), who ran it (a transfer worker, by name and
+// Ed25519 key, or the coordinator itself) and what it returned (the record of the reply, its
+// hash, and the SHA-256 and length of the BVH returned).
 struct TransferReceipt {
     std::string coordinator_key;  // hex (64), the Ed25519 public key that signed
     std::string client;           // the client's registered name
@@ -214,6 +215,11 @@ struct TransferReceipt {
     std::string time;           // that record's time (UTC)
     std::string output_sha256;  // SHA-256 of the BVH bytes returned
     int64_t output_bytes = 0;
+    // The transfer worker that ran it: its registered name and Ed25519 key (hex, 64). Both empty
+    // (and absent from the JSON, so the signed bytes are those of receipts older than the field)
+    // when the coordinator's own threads ran it.
+    std::string worker;
+    std::string worker_key;
     std::string signature;  // hex (128)
 };
 

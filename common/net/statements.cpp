@@ -73,6 +73,10 @@ Status check_transfer_receipt(const TransferReceipt& receipt, const bundle::Ed25
         (asked.to_version != 0 && receipt.to_version != asked.to_version)) {
         return mismatch("is for another client, style or version than asked");
     }
+    if (asked.coordinator_only && !receipt.worker.empty()) {
+        return mismatch("says worker '" + receipt.worker +
+                        "' ran a transfer asked for the coordinator only");
+    }
     return {};
 }
 

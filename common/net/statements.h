@@ -26,8 +26,8 @@ bool audit_head_signature_valid(const AuditHead& head, const bundle::Ed25519Publ
 
 // What a client checks before it keeps a transfer's output: the receipt is signed by the pinned
 // coordinator key, names that key, and its output digest and length are those of `bvh`; its
-// request is `client`'s, for the styles asked and the motion sent. kCorrupt with the first
-// mismatch otherwise.
+// request is `client`'s, for the styles asked and the motion sent, and no worker ran it when
+// `asked` was coordinator-only. kCorrupt with the first mismatch otherwise.
 Status check_transfer_receipt(const TransferReceipt& receipt, const bundle::Ed25519PublicKey& key,
                               std::string_view motion_sent, std::string_view bvh_returned,
                               const TransferRequest& asked, const std::string& client);

@@ -279,6 +279,7 @@ Result<TransferReport> run_remote_transfer(const TransferCommandOptions& config)
     report.remote = true;
     report.coordinator = config.connect;
     report.audit_seq = result.audit_seq;
+    report.worker = result.receipt.worker;
     return report;
 }
 
@@ -320,6 +321,8 @@ void print(const TransferReport& report, bool json, std::ostream& out) {
         if (report.remote) {
             o["coordinator"] = report.coordinator;
             o["audit_seq"] = report.audit_seq;
+            o["ran_on"] =
+                report.worker.empty() ? std::string("coordinator") : "worker " + report.worker;
         }
         out << json::dump(o) << "\n";
         return;
@@ -329,8 +332,9 @@ void print(const TransferReport& report, bool json, std::ostream& out) {
         << " v" << report.to_version << ", " << report.method << ", " << options.steps << " steps, "
         << util::format_duration(report.seconds);
     if (report.remote) {
-        out << " (coordinator " << report.coordinator << ", audit record " << report.audit_seq
-            << ")";
+        out << " (coordinator " << report.coordinator << ", audit record " << report.audit_seq;
+        if (!report.worker.empty()) out << ", ran on worker " << report.worker;
+        out << ")";
     }
     out << "\n";
 }

@@ -14,24 +14,24 @@
 namespace sb::coord {
 
 struct TransferCommandOptions {
-    std::string store;            // model store root (holds models/); local transfers
-    std::string connect;          // tcp://HOST:PORT of a coordinator; remote transfers
-    std::string key;              // this client's secret key file (remote)
-    std::string coordinator_key;  // the coordinator's public key file, pinned (remote)
-    std::string receipt_path;     // where to save the coordinator's signed receipt (remote)
-    int timeout_s = 600;          // how long a remote transfer may take, seconds
+    std::string store;              // model store root (holds models/); local transfers
+    std::string connect;            // tcp://HOST:PORT of a coordinator; remote transfers
+    std::string key;                // this client's secret key file (remote)
+    std::string coordinator_key;    // the coordinator's public key file, pinned (remote)
+    std::string receipt_path;       // where to save the coordinator's signed receipt (remote)
+    int timeout_s = 600;            // how long a remote transfer may take, seconds
     bool coordinator_only = false;  // remote: the coordinator's own threads, never a worker
-    bool threads_given = false;   // --threads was on the command line
-    bool blend_given = false;     // --blend was on the command line (sent only then)
-    bool restyle_given = false;   // --keyframe-restyle was on the command line
-    bool content_given = false;   // --content was on the command line
-    bool renoise_given = false;   // --renoise was on the command line
-    bool invert_given = false;    // --invert-to was on the command line
-    bool guidance_given = false;  // --path-guidance was on the command line
-    std::string from_style;       // style of the input motion
-    std::string to_style;         // style to transfer to
-    std::string motion_path;      // input BVH
-    std::string out_path;         // output BVH (replaced atomically)
+    bool threads_given = false;     // --threads was on the command line
+    bool blend_given = false;       // --blend was on the command line (sent only then)
+    bool restyle_given = false;     // --keyframe-restyle was on the command line
+    bool content_given = false;     // --content was on the command line
+    bool renoise_given = false;     // --renoise was on the command line
+    bool invert_given = false;      // --invert-to was on the command line
+    bool guidance_given = false;    // --path-guidance was on the command line
+    std::string from_style;         // style of the input motion
+    std::string to_style;           // style to transfer to
+    std::string motion_path;        // input BVH
+    std::string out_path;           // output BVH (replaced atomically)
     std::string method{diffusion::transfer_method_name(diffusion::TransferOptions{}.method)};
     int64_t version = 0;                 // both models' version; 0 = latest
     int64_t from_version = 0;            // overrides version for the source model
@@ -64,6 +64,7 @@ struct TransferReport {
     bool remote = false;
     std::string coordinator;  // remote: the endpoint
     int64_t audit_seq = 0;    // remote: the coordinator's audit record of the request
+    std::string worker;       // remote: the transfer worker that ran it (its receipt says)
 };
 
 // Validates `options`, transfers, writes options.out_path. Errors: the usage errors of validate(),

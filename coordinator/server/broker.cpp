@@ -414,7 +414,7 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
     net::TransferReply result_reply{job.transfer.from.version, job.transfer.to.version,
                                     job.transfer.audit_seq, std::nullopt};
     if (job.transfer.request.want_receipt) {
-        Result<net::TransferReceipt> receipt = hooks_.receipt(job.transfer, *sent, bvh);
+        Result<net::TransferReceipt> receipt = hooks_.receipt(job.transfer, *sent, bvh, name);
         if (!receipt.ok()) {
             fail(job, receipt.status(), name);
             forget(*ticket);

@@ -66,9 +66,11 @@ public:
         // The registered Ed25519 key of `site`, to send with its model.
         std::function<std::optional<bundle::Ed25519PublicKey>(const std::string& site)> site_key;
         // The coordinator's signed receipt of `job`'s result (receipts.h), for a client that
-        // asked for one; `reply_record` is the result's transfer-reply record.
+        // asked for one; `reply_record` is the result's transfer-reply record, `worker` the
+        // worker that ran it (named in the receipt with its registered key).
         std::function<Result<net::TransferReceipt>(
-            const TransferJob& job, const audit::Receipt& reply_record, std::string_view output)>
+            const TransferJob& job, const audit::Receipt& reply_record, std::string_view output,
+            const std::string& worker)>
             receipt;
     };
 

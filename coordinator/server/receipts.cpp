@@ -8,7 +8,7 @@ namespace sb::coord {
 Result<net::TransferReceipt> make_transfer_receipt(
     const net::SecretIdentity& coordinator, const std::string& client, const RegistryEntry& from,
     const RegistryEntry& to, int64_t request_seq, std::string_view motion,
-    const audit::Receipt& reply_record, std::string_view output) {
+    const audit::Receipt& reply_record, std::string_view output, const TransferRunner& runner) {
     net::TransferReceipt receipt;
     receipt.coordinator_key = net::signing_key_hex(coordinator.public_identity.signing_key);
     receipt.client = client;
@@ -23,6 +23,10 @@ Result<net::TransferReceipt> make_transfer_receipt(
     receipt.time = reply_record.time;
     receipt.output_sha256 = util::sha256_hex(output);
     receipt.output_bytes = static_cast<int64_t>(output.size());
+    if (!runner.worker.empty()) {
+        receipt.worker = runner.worker;
+        receipt.worker_key = net::signing_key_hex(runner.worker_key);
+    }
     SB_RETURN_IF_ERROR(net::sign_transfer_receipt(receipt, coordinator.signing_secret));
     return receipt;
 }

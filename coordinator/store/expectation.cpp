@@ -102,7 +102,8 @@ Status check_transfer(const net::TransferReceipt& r, const Expectation& e,
     if (reply->entry.kind != "transfer-reply" || reply->entry.decision != "sent" ||
         reply->entry.peer != r.client || reply->entry.sha256 != r.output_sha256 ||
         reply->entry.size != static_cast<uint64_t>(r.output_bytes) || reply->time != r.time ||
-        detail_int(*reply, "request_seq") != r.request_seq) {
+        detail_int(*reply, "request_seq") != r.request_seq ||
+        detail_string(*reply, "worker") != r.worker) {
         return problem(e, "record " + std::to_string(r.audit_seq) +
                               " is not the transfer reply the receipt describes");
     }

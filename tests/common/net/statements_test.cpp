@@ -122,6 +122,53 @@ TEST_CASE("statements: a receipt that was edited, is another's or does not match
                Catch::Contains("another client"));
 }
 
+TEST_CASE("statements: a receipt names the worker that ran the transfer, under its signature",
+          "[net][protocol][receipt]") {
+    auto coordinator = generate_identity();
+    auto worker = generate_identity();
+    REQUIRE(coordinator.ok());
+    REQUIRE(worker.ok());
+    const auto& key = coordinator->public_identity.signing_key;
+    TransferRequest asked;
+    asked.from_style = "walk";
+    asked.to_style = "stomp";
+
+    // The coordinator's own run: no worker members, the bytes signed before the field existed.
+    const TransferReceipt own = signed_receipt(*coordinator);
+    CHECK(transfer_receipt_to_json(own).count("worker") == 0);
+    CHECK(transfer_receipt_signed_bytes(own).find("worker") == std::string::npos);
+
+    TransferReceipt ran = signed_receipt(*coordinator);
+    ran.worker = "w1";
+    ran.worker_key = signing_key_hex(worker->public_identity.signing_key);
+    REQUIRE(sign_transfer_receipt(ran, coordinator->signing_secret).ok());
+    auto decoded = through_the_wire({5, TransferReply{1, 3, 11, ran}, kOutput});
+    REQUIRE(decoded.ok());
+    const TransferReceipt& got = *std::get<TransferReply>(decoded->body).receipt;
+    CHECK(got.worker == "w1");
+    CHECK(got.worker_key == ran.worker_key);
+    CHECK(check_transfer_receipt(got, key, kMotion, kOutput, asked, "viewer").ok());
+    // The signature covers who ran it: another worker's name, or none, does not verify.
+    TransferReceipt renamed = got;
+    renamed.worker = "w2";
+    CHECK_FALSE(transfer_receipt_signature_valid(renamed, key));
+    TransferReceipt hidden = got;
+    hidden.worker.clear();
+    hidden.worker_key.clear();
+    CHECK_FALSE(transfer_receipt_signature_valid(hidden, key));
+    // A name without its key (or a key without its name) is malformed.
+    json::Object half = transfer_receipt_to_json(got);
+    half.erase("worker_key");
+    CHECK_THAT(decode_with_receipt(half).message(), Catch::Contains("'worker_key'"));
+    // A client that asked for the coordinator only refuses a receipt naming a worker.
+    asked.coordinator_only = true;
+    CHECK(check_transfer_receipt(own, key, kMotion, kOutput, asked, "viewer").ok());
+    auto refused = check_transfer_receipt(got, key, kMotion, kOutput, asked, "viewer");
+    CHECK(refused.code() == StatusCode::kCorrupt);
+    CHECK_THAT(refused.message(), Catch::Contains("worker 'w1' ran a transfer asked for the "
+                                                  "coordinator only"));
+}
+
 TEST_CASE("statements: a receipt in a reply is checked field by field and bounded",
           "[net][protocol][receipt]") {
     auto coordinator = generate_identity();

@@ -17,12 +17,14 @@
 #include "common/audit/audit_log.h"
 #include "common/bundle/bundle_check.h"
 #include "common/net/identity.h"
+#include "common/net/statements.h"
 #include "common/net/transport.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "coordinator/server/bundle_validation.h"
 #include "coordinator/server/transfer_service.h"
+#include "coordinator/store/expectation.h"
 #include "coordinator/store/store.h"
 #include "coordinator/worker/worker.h"
 #include "tests/coordinator/federation/process.h"
@@ -620,9 +622,8 @@ public:
         options.identity = w1.identity;
         options.coordinator_curve_public = server.coordinator_key().curve_public;
         options.cache = dir / "cache-w1";
-        worker_ = std::thread([this, options] {
-            (void)coord::run_worker(options, [this] { return stop_.load(); });
-        });
+        worker_ = std::thread(
+            [this, options] { (void)coord::run_worker(options, [this] { return stop_.load(); }); });
         auto ready = wait_for(server, 0, [](const audit::Record& r) {
             return r.entry.kind == "worker-ready" && r.entry.peer == "w1" &&
                    r.entry.decision == "accepted";
@@ -890,4 +891,53 @@ TEST_CASE("workers: a transfer that asks for coordinator-only execution never re
     REQUIRE(asked.has_value());  // the request's record says what was asked
     CHECK(record_detail(*asked, "coordinator_only") == "true");
     CHECK(asked->seq > ready_seq);
+}
+
+TEST_CASE("workers: the receipt of a worker-run transfer names the worker and verifies",
+          "[coordinator][workers][receipt]") {
+    InProcessFederation f;
+    f.start_worker();
+    const net::TransferRequest asked = f.request();
+    auto reply = f.transfer(asked);
+    REQUIRE(reply.ok());
+    const auto& result = std::get<net::TransferReply>(reply->body);
+    REQUIRE(result.receipt.has_value());
+    const net::TransferReceipt& receipt = *result.receipt;
+    CHECK(f.coordinator_runs == 0);  // the worker ran it
+    CHECK(receipt.worker == "w1");
+    CHECK(receipt.worker_key == net::signing_key_hex(f.w1.identity.public_identity.signing_key));
+    // The client's check (the pinned coordinator key, the bytes sent and received) passes ...
+    const auto& coordinator_key = f.server.coordinator_key().signing_key;
+    CHECK(net::check_transfer_receipt(receipt, coordinator_key, f.motion, reply->payload, asked,
+                                      "viewer")
+              .ok());
+    // ... and so does an auditor's against the log (`coordinator audit verify --expect`), whose
+    // reply record names the same worker; a receipt naming another does not.
+    const std::vector<audit::Record> records = store_records(f.server);
+    CHECK(coord::check_expectation(receipt, records, coordinator_key).ok());
+    net::TransferReceipt other = receipt;
+    other.worker = "w2";
+    CHECK_FALSE(net::transfer_receipt_signature_valid(other, coordinator_key));
+    // Even signed with the coordinator's own key, a receipt naming another worker is not what
+    // the log says.
+    auto secret = net::read_secret_identity(coord::StorePaths{f.server.store()}.secret_key());
+    REQUIRE(secret.ok());
+    REQUIRE(net::sign_transfer_receipt(other, secret->signing_secret).ok());
+    REQUIRE(net::transfer_receipt_signature_valid(other, coordinator_key));
+    Status mismatch = coord::check_expectation(other, records, coordinator_key);
+    CHECK(mismatch.code() == StatusCode::kCorrupt);
+    CHECK_THAT(mismatch.message(), Catch::Contains("is not the transfer reply the receipt"));
+
+    // The coordinator's own run names no worker, and verifies the same way.
+    net::TransferRequest own = asked;
+    own.coordinator_only = true;
+    auto local = f.transfer(own);
+    REQUIRE(local.ok());
+    const net::TransferReceipt& local_receipt = *std::get<net::TransferReply>(local->body).receipt;
+    CHECK(local_receipt.worker.empty());
+    CHECK(local_receipt.worker_key.empty());
+    CHECK(net::check_transfer_receipt(local_receipt, coordinator_key, f.motion, local->payload, own,
+                                      "viewer")
+              .ok());
+    CHECK(coord::check_expectation(local_receipt, store_records(f.server), coordinator_key).ok());
 }
