@@ -229,6 +229,36 @@ void Broker::worker_lost(const std::string& routing_id, const std::string& why, 
     dispatch();
 }
 
+void Broker::take_back(const std::string& routing_id) {
+    auto found = workers_.find(routing_id);
+    if (found == workers_.end() || !found->second.job) return;
+    const Worker worker = found->second;
+    workers_.erase(found);
+    idle_.erase(std::remove(idle_.begin(), idle_.end(), routing_id), idle_.end());
+    send_command(routing_id, mdp::Command::kDisconnect);
+    const uint64_t ticket = *worker.job;
+    Job& job = jobs_.at(ticket);
+    const int64_t strikes = ++strikes_[worker.name];
+    json::Object detail = job_detail(job);
+    detail["worker"] = worker.name;
+    detail["strikes"] = strikes;
+    detail["taken_back"] = true;
+    const std::string grace = std::to_string(options_.worker_grace.count());
+    (void)hooks_.record(worker.name, "worker-lost", 0, "", "failed",
+                        "no reply by its job's deadline (strike " + std::to_string(strikes) +
+                            "); the job runs on the coordinator with worker_grace = " + grace +
+                            " ms more",
+                        detail);
+    spdlog::warn(
+        "broker: worker '{}' did not answer request {} by its deadline (strike {}); "
+        "running it here with {} ms more",
+        worker.name, job.transfer.audit_seq, strikes, grace);
+    TransferJob transfer = std::move(job.transfer);
+    transfer.deadline += options_.worker_grace;
+    jobs_.erase(ticket);
+    hooks_.run_locally(std::move(transfer));
+}
+
 void Broker::connection_closed(int fd) {
     if (fd < 0) return;
     std::vector<std::string> gone;
@@ -551,6 +581,19 @@ void Broker::tick() {
     for (const std::string& routing_id : revoked) {
         worker_lost(routing_id, "its key is no longer registered as a worker (revoked?)", true);
     }
+    // A worker still holding a job past its deadline loses it to the coordinator's threads.
+    std::vector<std::string> hung;
+    if (options_.worker_grace.count() > 0) {
+        for (const auto& [ticket, job] : jobs_) {
+            const bool cancelled = job.transfer.cancelled && job.transfer.cancelled->load();
+            if (!job.answered && !cancelled && !job.worker_routing_id.empty() &&
+                now > job.transfer.deadline) {
+                hung.push_back(job.worker_routing_id);
+            }
+        }
+    }
+    for (const std::string& routing_id : hung) take_back(routing_id);
+    if (!hung.empty()) dispatch();
     std::vector<uint64_t> done;
     std::vector<std::string> stop;  // workers running a job whose client disconnected
     for (auto& [ticket, job] : jobs_) {

@@ -32,9 +32,12 @@
 // A worker that stops heartbeating for `liveness` intervals, whose connection closes, or whose
 // key is revoked is dropped, and its job goes back to the front of the queue (a transfer is
 // deterministic: a retry gives the same bytes) while the job's deadline, fixed when it was
-// accepted, has not passed. A job past its deadline, or whose client disconnected, is answered
-// (or dropped) at once; a late reply is discarded. The worker of a job whose client disconnected
-// is told DISCONNECT, so it abandons the job at its next diffusion step and connects again.
+// accepted, has not passed. A worker that has not answered its job by the job's deadline (it
+// heartbeats but never replies, or runs too slowly) is dropped with a strike, and the job runs on
+// the coordinator's own threads with `worker_grace` more time. A job past its deadline otherwise,
+// or whose client disconnected, is answered (or dropped) at once; a late reply is discarded. The
+// worker of a job whose client disconnected is told DISCONNECT, so it abandons the job at its next
+// diffusion step and connects again.
 //
 // Threading: every method runs on the server's loop thread, the owner of the ROUTER.
 namespace sb::coord {
@@ -43,6 +46,7 @@ struct BrokerOptions {
     std::chrono::milliseconds heartbeat_interval{1000};  // ms between heartbeats each way
     int liveness = 3;                                    // silent intervals before a worker is dead
     std::chrono::milliseconds transfer_deadline{120000};  // ms from acceptance (limits.h)
+    std::chrono::milliseconds worker_grace{30000};        // ms more for a job taken back (limits.h)
     double max_motion_seconds = 300.0;                    // passed on to the worker (limits.h)
     int64_t max_transfer_frames = 9000;
     int max_attempts = 3;  // workers a job may be handed to
@@ -116,6 +120,9 @@ private:
     void send(const std::string& routing_id, const std::vector<std::string>& frames);
     void send_command(const std::string& routing_id, net::mdp::Command command);
     void worker_lost(const std::string& routing_id, const std::string& why, bool disconnect);
+    // Drops the worker `routing_id`, whose job is past its deadline, with a strike, and hands the
+    // job to the coordinator's own threads with worker_grace more time.
+    void take_back(const std::string& routing_id);
     void on_reply(Worker& worker, const net::mdp::WorkerMessage& reply);
     void serve_model(const Worker* worker, const net::InboundMessage& message,
                      const std::string& peer, const net::mdp::ClientMessage& request);
@@ -132,10 +139,11 @@ private:
     const util::Clock& clock_;
     zmq::socket_t* router_ = nullptr;
     uint64_t next_ticket_ = 1;
-    std::map<std::string, Worker> workers_;  // by routing id
-    std::deque<std::string> idle_;           // routing ids, longest waiting first
-    std::deque<uint64_t> queue_;             // tickets waiting for a worker
-    std::map<uint64_t, Job> jobs_;           // queued, running or answered-but-running
+    std::map<std::string, Worker> workers_;   // by routing id
+    std::deque<std::string> idle_;            // routing ids, longest waiting first
+    std::deque<uint64_t> queue_;              // tickets waiting for a worker
+    std::map<uint64_t, Job> jobs_;            // queued, running or answered-but-running
+    std::map<std::string, int64_t> strikes_;  // jobs taken back, by worker name
 };
 
 }  // namespace sb::coord

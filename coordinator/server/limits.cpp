@@ -104,6 +104,7 @@ Status ServerLimits::validate() const {
         return Status::invalid_argument("max_versions_per_site must be >= 1");
     }
     if (max_bytes_per_site < 1) return Status::invalid_argument("max_bytes_per_site must be >= 1");
+    if (worker_grace.count() < 0) return Status::invalid_argument("worker_grace must be >= 0 ms");
     if (max_transfers_per_client < 1) {
         return Status::invalid_argument("max_transfers_per_client must be >= 1");
     }

@@ -66,6 +66,10 @@ struct ServerLimits {
     int64_t max_transfer_frames = 9000;  // frames (5 min at 30 fps)
     // Wall-clock time one transfer may run on a worker; checked at every diffusion step.
     std::chrono::milliseconds transfer_deadline{120000};  // ms
+    // A job a transfer worker has not answered by its deadline is taken back (the worker is
+    // dropped with a strike) and runs on the coordinator's own threads with this much more time,
+    // so a worker that heartbeats but never replies cannot hold it; 0: it fails at the deadline.
+    std::chrono::milliseconds worker_grace{30000};  // ms
     // Transfers of one client running or waiting at once (its share of workers and queue).
     int max_transfers_per_client = 2;  // transfers
 

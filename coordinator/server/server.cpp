@@ -68,6 +68,7 @@ private:
 BrokerOptions broker_options(const ServerOptions& options) {
     BrokerOptions broker = options.broker;
     broker.transfer_deadline = options.limits.transfer_deadline;
+    broker.worker_grace = options.limits.worker_grace;
     broker.max_motion_seconds = options.limits.max_motion_seconds;
     broker.max_transfer_frames = options.limits.max_transfer_frames;
     return broker;

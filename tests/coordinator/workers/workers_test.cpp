@@ -13,12 +13,15 @@
 #include <optional>
 #include <thread>
 #include <zmq.hpp>
+#include <zmq_addon.hpp>
 
 #include "common/audit/audit_log.h"
 #include "common/bundle/bundle_check.h"
 #include "common/net/identity.h"
+#include "common/net/mdp.h"
 #include "common/net/statements.h"
 #include "common/net/transport.h"
+#include "common/util/clock.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "common/util/json.h"
@@ -592,18 +595,21 @@ void publish_walk_model(test::ServerFixture& server, const test::TempDir& dir,
 // worker key "w1" whose `coordinator worker` runs in a thread of this process once started.
 class InProcessFederation {
 public:
-    InProcessFederation()
+    // `configure` (if given) changes the server's options before it starts.
+    explicit InProcessFederation(std::function<void(coord::ServerOptions&)> configure = {})
         : site_a(server.add_peer("clinic-a", coord::Role::kSite)),
           site_b(server.add_peer("clinic-b", coord::Role::kSite)),
           viewer(server.add_peer("viewer", coord::Role::kClient)),
           w1(server.add_peer("w1", coord::Role::kWorker)),
           registry_(coord::StorePaths{server.store()}.models()),
           transfers_(registry_, 4) {
+        server.start_options = std::move(configure);
         server.start(coord::make_bundle_validator(),
                      [this](const net::TransferRequest& request, std::string_view bvh,
                             const coord::RegistryEntry& from, const coord::RegistryEntry& to,
                             const coord::TransferControl& control) {
                          ++coordinator_runs;
+                         if (before_coordinator_run) before_coordinator_run();
                          return transfers_.run(request, bvh, from, to, control);
                      });
         publish_walk_model(server, dir, site_a, "stomp", 1);
@@ -651,6 +657,8 @@ public:
     test::Peer site_a, site_b, viewer, w1;
     const std::string motion = test::walk_bvh(90);
     std::atomic<int> coordinator_runs{0};  // transfers run by the coordinator's own threads
+    // Called on the coordinator's thread as each of its transfers starts (set before any runs).
+    std::function<void()> before_coordinator_run;
 
 private:
     coord::Registry registry_;
@@ -940,4 +948,113 @@ TEST_CASE("workers: the receipt of a worker-run transfer names the worker and ve
                                       "viewer")
               .ok());
     CHECK(coord::check_expectation(local_receipt, store_records(f.server), coordinator_key).ok());
+}
+
+namespace {
+
+// A worker that says READY, heartbeats whenever asked and never answers its job: a raw CURVE
+// DEALER speaking MDP (common/net/mdp.h) with a registered worker key.
+class HungWorker {
+public:
+    HungWorker(const test::Peer& key, const test::ServerFixture& server) : raw_(key, server) {
+        send(net::mdp::WorkerMessage{
+            net::mdp::Command::kReady, std::string(net::mdp::kTransferService), "", {}});
+    }
+    void heartbeat() { send(net::mdp::WorkerMessage{net::mdp::Command::kHeartbeat, "", "", {}}); }
+    // Waits (up to a minute: a guard, what is waited for comes within seconds) for the next
+    // message from the broker of `command`, skipping others; false if none came.
+    bool wait_for(net::mdp::Command command) {
+        for (auto guard = std::chrono::steady_clock::now() + 60s;
+             std::chrono::steady_clock::now() < guard;) {
+            zmq::pollitem_t item{raw_.socket.handle(), 0, ZMQ_POLLIN, 0};
+            zmq::poll(&item, 1, 100ms);
+            if ((item.revents & ZMQ_POLLIN) == 0) continue;
+            std::vector<zmq::message_t> parts;
+            (void)zmq::recv_multipart(raw_.socket, std::back_inserter(parts));
+            std::vector<std::string> frames;
+            for (const zmq::message_t& part : parts) frames.push_back(part.to_string());
+            std::vector<std::string_view> views(frames.begin(), frames.end());
+            auto decoded = net::mdp::decode(views);
+            REQUIRE(decoded.ok());
+            const auto* message = std::get_if<net::mdp::WorkerMessage>(&*decoded);
+            if (message != nullptr && message->command == command) return true;
+        }
+        return false;
+    }
+
+private:
+    void send(const net::mdp::WorkerMessage& message) { raw_.send(net::mdp::encode(message)); }
+    test::RawPeer raw_;
+};
+
+}  // namespace
+
+TEST_CASE(
+    "workers: a hung worker's job is taken back and completes on the coordinator within "
+    "its deadline plus grace",
+    "[coordinator][workers][limits]") {
+    // The server's clock moves only when the test steps it, so "within the deadline plus grace"
+    // is a reading of that clock, not of how fast the machine is.
+    util::ManualClock clock;
+    constexpr auto kDeadline = std::chrono::seconds(10);
+    constexpr auto kGrace = std::chrono::seconds(30);
+    InProcessFederation f([&clock, kDeadline, kGrace](coord::ServerOptions& options) {
+        options.clock = &clock;
+        options.limits.transfer_deadline = kDeadline;
+        options.limits.worker_grace = kGrace;
+    });
+    HungWorker hung(f.w1, f.server);
+    auto ready = wait_for(f.server, 0, [](const audit::Record& r) {
+        return r.entry.kind == "worker-ready" && r.entry.peer == "w1";
+    });
+    REQUIRE(ready.has_value());
+
+    auto pending = std::async(std::launch::async, [&] { return f.transfer(f.request()); });
+    REQUIRE(hung.wait_for(net::mdp::Command::kRequest));  // the job is the hung worker's
+    // Up to its deadline the worker keeps its job: it heartbeats every second of the server's
+    // clock and answers nothing. Each step waits for the broker's own heartbeat at the new time.
+    for (int second = 1; second <= 10; ++second) {
+        hung.heartbeat();
+        clock.advance(std::chrono::seconds(1));
+        REQUIRE(hung.wait_for(net::mdp::Command::kHeartbeat));
+    }
+    CHECK(f.coordinator_runs == 0);
+    // Just past its deadline the broker takes the job back and drops the worker, and the
+    // coordinator's thread runs it with the grace on top: as it starts, the clock jumps to a
+    // second before the deadline plus grace, and the transfer still completes.
+    f.before_coordinator_run = [&clock, kGrace] {
+        clock.advance(kGrace - std::chrono::seconds(1) - std::chrono::milliseconds(1));
+    };
+    clock.advance(std::chrono::milliseconds(1));
+    CHECK(hung.wait_for(net::mdp::Command::kDisconnect));
+    auto reply = pending.get();
+    REQUIRE(reply.ok());
+    CHECK(f.coordinator_runs == 1);
+    const auto& result = std::get<net::TransferReply>(reply->body);
+    REQUIRE(result.receipt.has_value());
+    CHECK(result.receipt->worker.empty());  // the coordinator ran it
+
+    // The same bytes as the coordinator's own run of the same request.
+    f.before_coordinator_run = {};
+    net::TransferRequest own = f.request();
+    own.coordinator_only = true;
+    auto again = f.transfer(own);
+    REQUIRE(again.ok());
+    CHECK(again->payload == reply->payload);
+
+    // The log: the worker lost its job with a strike; the coordinator sent the reply.
+    std::optional<audit::Record> lost, sent;
+    for (const audit::Record& r : store_records(f.server)) {
+        if (r.entry.kind == "worker-lost" && r.entry.peer == "w1") lost = r;
+        if (r.entry.kind == "transfer-reply" && r.entry.decision == "sent" &&
+            record_detail(r, "request_seq") == std::to_string(result.audit_seq)) {
+            sent = r;
+        }
+    }
+    REQUIRE(lost.has_value());
+    CHECK(record_detail(*lost, "taken_back") == "true");
+    CHECK(record_detail(*lost, "strikes") == "1");
+    CHECK_THAT(lost->entry.reason, Catch::Contains("no reply by its job's deadline"));
+    REQUIRE(sent.has_value());
+    CHECK(record_detail(*sent, "worker").empty());
 }
