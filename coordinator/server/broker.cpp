@@ -430,6 +430,25 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
     }
     std::string_view bvh = decoded->payload;
     const std::string sha = util::sha256_hex(bvh);
+    const bool recheck = options_.worker_recheck_share > 0 &&
+                         std::bernoulli_distribution(options_.worker_recheck_share)(recheck_rng_);
+    const std::optional<bundle::Ed25519PublicKey> worker_key =
+        recheck ? hooks_.site_key(name) : std::nullopt;
+    if (worker_key) {
+        // The coordinator's re-run answers the client; the worker's bytes are only compared.
+        detail["recheck"] = true;
+        (void)hooks_.record(name, "worker-reply", bvh.size(), sha, "accepted",
+                            "re-run on the coordinator to check it", detail);
+        TransferJob transfer = std::move(job.transfer);
+        transfer.check_worker = name;
+        transfer.check_worker_key = *worker_key;
+        transfer.check_sha256 = sha;
+        transfer.deadline += options_.worker_grace;
+        forget(*ticket);
+        hooks_.run_locally(std::move(transfer));
+        dispatch();
+        return;
+    }
     Result<audit::Receipt> sent = Status::unavailable("audit log unavailable");
     if (hooks_.record(name, "worker-reply", bvh.size(), sha, "accepted", "", detail).ok()) {
         sent =

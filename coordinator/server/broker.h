@@ -6,6 +6,7 @@
 #include <functional>
 #include <map>
 #include <optional>
+#include <random>
 #include <string>
 #include <zmq.hpp>
 
@@ -39,6 +40,10 @@
 // worker of a job whose client disconnected is told DISCONNECT, so it abandons the job at its next
 // diffusion step and connects again.
 //
+// A random `worker_recheck_share` of the results workers return is not sent: the job runs again
+// on the coordinator's own threads (with worker_grace more time), which send their bytes to the
+// client and compare them with the worker's (local_transfer.h); a mismatch revokes the worker.
+//
 // Threading: every method runs on the server's loop thread, the owner of the ROUTER.
 namespace sb::coord {
 
@@ -47,7 +52,8 @@ struct BrokerOptions {
     int liveness = 3;                                    // silent intervals before a worker is dead
     std::chrono::milliseconds transfer_deadline{120000};  // ms from acceptance (limits.h)
     std::chrono::milliseconds worker_grace{30000};        // ms more for a job taken back (limits.h)
-    double max_motion_seconds = 300.0;                    // passed on to the worker (limits.h)
+    double worker_recheck_share = 0.1;  // worker results re-run on the coordinator (limits.h)
+    double max_motion_seconds = 300.0;  // passed on to the worker (limits.h)
     int64_t max_transfer_frames = 9000;
     int max_attempts = 3;  // workers a job may be handed to
 };
@@ -144,6 +150,7 @@ private:
     std::deque<uint64_t> queue_;              // tickets waiting for a worker
     std::map<uint64_t, Job> jobs_;            // queued, running or answered-but-running
     std::map<std::string, int64_t> strikes_;  // jobs taken back, by worker name
+    std::mt19937_64 recheck_rng_{std::random_device{}()};  // which results are re-run
 };
 
 }  // namespace sb::coord

@@ -105,6 +105,9 @@ Status ServerLimits::validate() const {
     }
     if (max_bytes_per_site < 1) return Status::invalid_argument("max_bytes_per_site must be >= 1");
     if (worker_grace.count() < 0) return Status::invalid_argument("worker_grace must be >= 0 ms");
+    if (!(worker_recheck_share >= 0.0 && worker_recheck_share <= 1.0)) {
+        return Status::invalid_argument("worker_recheck_share must be in [0, 1]");
+    }
     if (max_transfers_per_client < 1) {
         return Status::invalid_argument("max_transfers_per_client must be >= 1");
     }

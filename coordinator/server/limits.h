@@ -70,6 +70,11 @@ struct ServerLimits {
     // dropped with a strike) and runs on the coordinator's own threads with this much more time,
     // so a worker that heartbeats but never replies cannot hold it; 0: it fails at the deadline.
     std::chrono::milliseconds worker_grace{30000};  // ms
+    // Share of transfer workers' results the coordinator re-runs on its own threads before
+    // answering (chosen at random, so a worker cannot tell which): a transfer is deterministic,
+    // so the bytes must be the worker's exactly; if not, the client gets the coordinator's, the
+    // mismatch is recorded ("worker-check") and the worker's key revoked. In [0, 1].
+    double worker_recheck_share = 0.1;  // share of worker results
     // Transfers of one client running or waiting at once (its share of workers and queue).
     int max_transfers_per_client = 2;  // transfers
 

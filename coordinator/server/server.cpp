@@ -69,6 +69,7 @@ BrokerOptions broker_options(const ServerOptions& options) {
     BrokerOptions broker = options.broker;
     broker.transfer_deadline = options.limits.transfer_deadline;
     broker.worker_grace = options.limits.worker_grace;
+    broker.worker_recheck_share = options.limits.worker_recheck_share;
     broker.max_motion_seconds = options.limits.max_motion_seconds;
     broker.max_transfer_frames = options.limits.max_transfer_frames;
     return broker;
@@ -126,7 +127,8 @@ struct Server::Impl {
               *options.clock),
           committer(uploads, sites, index, registry, audit, identity, std::move(validate_bundle),
                     options.max_clock_skew, options.limits, *options.clock),
-          transfers(options.limits, std::move(run_transfer), audit, identity, *options.clock),
+          transfers(options.limits, std::move(run_transfer), audit, identity, *options.clock,
+                    [this](const std::string& worker) { return revoke_worker(worker); }),
           handlers({options, sites, index, uploads, connections, jobs, broker, audit, identity}) {
         uploads.set_max_total_bytes(options.limits.max_staging_bytes);
         jobs.set_max_queued_commits(options.limits.max_queued_commits);
@@ -171,6 +173,20 @@ struct Server::Impl {
                                          TransferRunner{worker, entry->keys.signing_key});
         };
         return hooks;
+    }
+
+    // Revokes the key of a worker whose result failed its check, as `coordinator sites revoke`
+    // would: the broker drops it at its next turn (worker_allowed) and its connections close.
+    Status revoke_worker(const std::string& worker) {
+        SB_ASSIGN_OR_RETURN(SiteEntry entry, revoke_site(store.sites(), worker));
+        json::Object detail;
+        detail["name"] = worker;
+        detail["fingerprint"] = net::fingerprint(entry.keys);
+        return audit
+            .record("coordinator", "sites-revoke", 0, "", "recorded",
+                    "revoked worker '" + worker + "': its result failed the coordinator's re-run",
+                    detail)
+            .status();
     }
 
     // Removes abandoned uploads on a timer, not only at start (none while a commit runs: the

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "common/crypto/ed25519.h"
 #include "common/net/protocol.h"
 #include "coordinator/store/registry.h"
 
@@ -31,6 +32,13 @@ struct TransferJob {
     // The bases `from` and `to` adapt (none for independent models, one for a shared base): a
     // worker may fetch them too.
     std::vector<RegistryEntry> bases;
+    // Set when the coordinator re-runs a worker's result to check it (broker.h): the worker that
+    // returned it, its registered key and the SHA-256 of its bytes. The client gets the
+    // coordinator's bytes, named as the worker's result when they are the same; a mismatch
+    // revokes the worker.
+    std::string check_worker{};
+    bundle::Ed25519PublicKey check_worker_key{};
+    std::string check_sha256{};
 };
 
 }  // namespace sb::coord

@@ -126,7 +126,8 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
                 c["transfers_refused"].as_array().push_back(std::move(item));
             }
         } else if (e.kind == "worker-ready" || e.kind == "worker-request" ||
-                   e.kind == "worker-reply" || e.kind == "worker-lost" || e.kind == "model-fetch") {
+                   e.kind == "worker-reply" || e.kind == "worker-lost" || e.kind == "model-fetch" ||
+                   e.kind == "worker-check") {
             json::Object& w = worker_object(e.peer);
             if (e.decision == "refused") {
                 bump(w, "refused", 1);
@@ -138,6 +139,8 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
                 bump(w, "replies", 1);
             } else if (e.kind == "worker-lost") {
                 bump(w, "lost", 1);
+            } else if (e.kind == "worker-check") {
+                bump(w, e.decision == "accepted" ? "checks_passed" : "checks_failed", 1);
             } else {
                 bump(w, "model_chunks", 1);
                 bump(w, "model_bytes", static_cast<int64_t>(e.size));

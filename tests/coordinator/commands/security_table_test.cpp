@@ -103,10 +103,10 @@ TEST_CASE("security table: every bound's default is the code's", "[coordinator][
     const auto rows = table_rows();
     REQUIRE(rows.size() > 20);
     const coord::ServerLimits limits;
-    // ServerLimits has exactly these 19 fields: a new one stops this from compiling until it is
+    // ServerLimits has exactly these 20 fields: a new one stops this from compiling until it is
     // added to `expected` below, and so to the table.
     [[maybe_unused]] const auto& [l1, l2, l3, l4, l5, l6, l7, l8, l9, l10, l11, l12, l13, l14, l15,
-                                  l16, l17, l18, l19] = limits;
+                                  l16, l17, l18, l19, l20] = limits;
     const net::SocketOptions socket;
     auto count = [](auto n) { return count_text(static_cast<int64_t>(n)); };
     // {name in the table, its default as the table writes it}
@@ -125,6 +125,7 @@ TEST_CASE("security table: every bound's default is the code's", "[coordinator][
         {"max_transfer_frames", count(limits.max_transfer_frames)},
         {"transfer_deadline", duration_text(limits.transfer_deadline)},
         {"worker_grace", duration_text(limits.worker_grace)},
+        {"worker_recheck_share", "0.1"},
         {"max_transfers_per_client", count(limits.max_transfers_per_client)},
         {"upload_sweep_interval", duration_text(limits.upload_sweep_interval)},
         {"max_staging_bytes", bytes_text(limits.max_staging_bytes)},

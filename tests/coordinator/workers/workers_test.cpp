@@ -603,7 +603,11 @@ public:
           w1(server.add_peer("w1", coord::Role::kWorker)),
           registry_(coord::StorePaths{server.store()}.models()),
           transfers_(registry_, 4) {
-        server.start_options = std::move(configure);
+        // No result re-run unless a test asks (which results are is random).
+        server.start_options = [configure = std::move(configure)](coord::ServerOptions& options) {
+            options.limits.worker_recheck_share = 0.0;
+            if (configure) configure(options);
+        };
         server.start(coord::make_bundle_validator(),
                      [this](const net::TransferRequest& request, std::string_view bvh,
                             const coord::RegistryEntry& from, const coord::RegistryEntry& to,
@@ -952,17 +956,19 @@ TEST_CASE("workers: the receipt of a worker-run transfer names the worker and ve
 
 namespace {
 
-// A worker that says READY, heartbeats whenever asked and never answers its job: a raw CURVE
-// DEALER speaking MDP (common/net/mdp.h) with a registered worker key.
-class HungWorker {
+// A worker of the test's own making: a raw CURVE DEALER speaking MDP (common/net/mdp.h) with a
+// registered worker key, which says READY, heartbeats when told to and answers a job only when
+// told what to answer (a hung worker, or one that lies).
+class RawWorker {
 public:
-    HungWorker(const test::Peer& key, const test::ServerFixture& server) : raw_(key, server) {
+    RawWorker(const test::Peer& key, const test::ServerFixture& server) : raw_(key, server) {
         send(net::mdp::WorkerMessage{
             net::mdp::Command::kReady, std::string(net::mdp::kTransferService), "", {}});
     }
     void heartbeat() { send(net::mdp::WorkerMessage{net::mdp::Command::kHeartbeat, "", "", {}}); }
     // Waits (up to a minute: a guard, what is waited for comes within seconds) for the next
-    // message from the broker of `command`, skipping others; false if none came.
+    // message from the broker of `command`, skipping others; false if none came. A REQUEST's job
+    // token and header are kept for reply().
     bool wait_for(net::mdp::Command command) {
         for (auto guard = std::chrono::steady_clock::now() + 60s;
              std::chrono::steady_clock::now() < guard;) {
@@ -977,14 +983,35 @@ public:
             auto decoded = net::mdp::decode(views);
             REQUIRE(decoded.ok());
             const auto* message = std::get_if<net::mdp::WorkerMessage>(&*decoded);
-            if (message != nullptr && message->command == command) return true;
+            if (message == nullptr || message->command != command) continue;
+            if (command == net::mdp::Command::kRequest) {
+                REQUIRE(message->body.size() == 3);
+                job_ = message->job;
+                auto header = net::mdp::decode_job_header(message->body[0]);
+                REQUIRE(header.ok());
+                header_ = *header;
+            }
+            return true;
         }
         return false;
+    }
+    // Answers the job last received with a transfer result that echoes its record and model
+    // versions, carrying `bvh` whatever it is.
+    void reply(const std::string& bvh) {
+        std::vector<std::string> inner =
+            net::encode_reply({1,
+                               net::TransferReply{header_.from.version, header_.to.version,
+                                                  header_.request_seq, std::nullopt},
+                               bvh});
+        REQUIRE(inner.size() == 2);
+        send(net::mdp::WorkerMessage{net::mdp::Command::kReply, "", job_, {inner[0], inner[1]}});
     }
 
 private:
     void send(const net::mdp::WorkerMessage& message) { raw_.send(net::mdp::encode(message)); }
     test::RawPeer raw_;
+    std::string job_;
+    net::mdp::JobHeader header_;
 };
 
 }  // namespace
@@ -1003,7 +1030,7 @@ TEST_CASE(
         options.limits.transfer_deadline = kDeadline;
         options.limits.worker_grace = kGrace;
     });
-    HungWorker hung(f.w1, f.server);
+    RawWorker hung(f.w1, f.server);
     auto ready = wait_for(f.server, 0, [](const audit::Record& r) {
         return r.entry.kind == "worker-ready" && r.entry.peer == "w1";
     });
@@ -1057,4 +1084,98 @@ TEST_CASE(
     CHECK_THAT(lost->entry.reason, Catch::Contains("no reply by its job's deadline"));
     REQUIRE(sent.has_value());
     CHECK(record_detail(*sent, "worker").empty());
+}
+
+TEST_CASE(
+    "workers: a worker returning another job's bytes is caught by the re-run check and "
+    "revoked",
+    "[coordinator][workers][integrity]") {
+    InProcessFederation f([](coord::ServerOptions& options) {
+        options.limits.worker_recheck_share = 1.0;  // every result is checked
+    });
+    // Another job (the same length of walk, in another phase), run by the coordinator: the bytes
+    // the worker will hand back.
+    net::TransferRequest other = f.request();
+    other.coordinator_only = true;
+    auto earlier = f.server.client(f.viewer).call(other, test::walk_bvh(90, 0.5), 120s, false);
+    REQUIRE(earlier.ok());
+    const std::string stolen = earlier->payload;
+
+    RawWorker liar(f.w1, f.server);
+    auto ready = wait_for(f.server, 0, [](const audit::Record& r) {
+        return r.entry.kind == "worker-ready" && r.entry.peer == "w1";
+    });
+    REQUIRE(ready.has_value());
+    const net::TransferRequest asked = f.request();
+    auto pending = std::async(std::launch::async, [&] { return f.transfer(asked); });
+    REQUIRE(liar.wait_for(net::mdp::Command::kRequest));
+    liar.reply(stolen);  // the right record and versions, another job's motion
+
+    // The client gets the coordinator's own bytes of its request, not the stolen ones.
+    auto reply = pending.get();
+    REQUIRE(reply.ok());
+    CHECK(reply->payload != stolen);
+    net::TransferRequest own = asked;
+    own.coordinator_only = true;
+    auto reference = f.transfer(own);
+    REQUIRE(reference.ok());
+    CHECK(reply->payload == reference->payload);
+    const auto& result = std::get<net::TransferReply>(reply->body);
+    REQUIRE(result.receipt.has_value());
+    CHECK(result.receipt->worker.empty());  // the coordinator's run is what the client got
+    CHECK(f.coordinator_runs == 3);         // the other job, the re-run, the reference
+
+    // The worker is revoked on the allowlist (before the client had its answer) and dropped.
+    auto sites = coord::read_site_list(coord::StorePaths{f.server.store()}.sites());
+    REQUIRE(sites.ok());
+    const coord::SiteEntry* w1 = sites->find_name("w1");
+    REQUIRE(w1 != nullptr);
+    CHECK(w1->revoked);
+    // The log says why: the check failed with both digests, then the revocation.
+    std::optional<audit::Record> check, revoke;
+    for (const audit::Record& r : store_records(f.server)) {
+        if (r.entry.kind == "worker-check") check = r;
+        if (r.entry.kind == "sites-revoke") revoke = r;
+    }
+    REQUIRE(check.has_value());
+    CHECK(check->entry.peer == "w1");
+    CHECK(check->entry.decision == "failed");
+    CHECK(record_detail(*check, "request_seq") == std::to_string(result.audit_seq));
+    CHECK(record_detail(*check, "worker_sha256") == util::sha256_hex(stolen));
+    CHECK(check->entry.sha256 == util::sha256_hex(reply->payload));
+    REQUIRE(revoke.has_value());
+    CHECK(revoke->seq > check->seq);
+    CHECK(record_detail(*revoke, "name") == "w1");
+    auto dropped = wait_for(f.server, check->seq, [](const audit::Record& r) {
+        return r.entry.kind == "worker-lost" && r.entry.peer == "w1";
+    });
+    // (Whichever sees the revocation first, the broker or the server closing the key's
+    // connections, and possibly before the revocation's own record.)
+    CHECK(dropped.has_value());
+}
+
+TEST_CASE("workers: a worker result that passes the re-run check is the worker's in the receipt",
+          "[coordinator][workers][integrity]") {
+    InProcessFederation f(
+        [](coord::ServerOptions& options) { options.limits.worker_recheck_share = 1.0; });
+    f.start_worker();
+    const net::TransferRequest asked = f.request();
+    auto reply = f.transfer(asked);
+    REQUIRE(reply.ok());
+    CHECK(f.coordinator_runs == 1);  // the re-run
+    const auto& result = std::get<net::TransferReply>(reply->body);
+    REQUIRE(result.receipt.has_value());
+    CHECK(result.receipt->worker == "w1");
+    CHECK(coord::check_expectation(*result.receipt, store_records(f.server),
+                                   f.server.coordinator_key().signing_key)
+              .ok());
+    std::optional<audit::Record> check;
+    for (const audit::Record& r : store_records(f.server)) {
+        if (r.entry.kind == "worker-check") check = r;
+    }
+    REQUIRE(check.has_value());
+    CHECK(check->entry.decision == "accepted");
+    auto sites = coord::read_site_list(coord::StorePaths{f.server.store()}.sites());
+    REQUIRE(sites.ok());
+    CHECK_FALSE(sites->find_name("w1")->revoked);
 }
