@@ -259,12 +259,23 @@ void print(const PretrainReport& report, bool json, std::ostream& out) {
         report.first_loss, report.final_loss, report.model.c_str());
 }
 
-int pretrain_command(const std::vector<std::string>& args) {
-    PretrainOptions config;
-    config.trainer = pretrain_defaults();
-    std::string styles;
-    bool json = false;
-    bool no_mirror = false;
+PretrainArgs::PretrainArgs() { options.trainer = pretrain_defaults(); }
+
+void PretrainArgs::finish() {
+    options.mirror = !no_mirror;
+    options.styles.clear();
+    size_t begin = 0;
+    while (!styles.empty() && begin <= styles.size()) {
+        size_t end = styles.find(',', begin);
+        if (end == std::string::npos) end = styles.size();
+        if (end > begin) options.styles.push_back(styles.substr(begin, end - begin));
+        begin = end + 1;
+    }
+}
+
+cli::Command pretrain_command_line(PretrainArgs& words) {
+    PretrainOptions& config = words.options;
+    std::string& styles = words.styles;
     cli::Command command(
         "site_trainer pretrain --data ROOT --out BASE_DIR [options]",
         "Trains a base model on public motion capture of several styles (ROOT/<style>/*.bvh, one "
@@ -292,7 +303,7 @@ int pretrain_command(const std::vector<std::string>& args) {
         .add_int("--stride", "N", "frames between clip starts (default 8)", &config.stride,
                  int64_t{1}, int64_t{10'000})
         .add_flag("--no-mirror", "do not also train on each file's left-right mirror image",
-                  &no_mirror)
+                  &words.no_mirror)
         .add_string("--scale", "S",
                     "the standardization's spread: pooled (all clips together) or within-style "
                     "(about each style's own mean, averaged over styles; default pooled)",
@@ -313,24 +324,22 @@ int pretrain_command(const std::vector<std::string>& args) {
         .add_double("--position-weight", "W",
                     "weight of the body-frame joint position loss, 0 = off (default 1)",
                     &config.trainer.position_weight, 0.0, 100.0)
-        .add_flag("--json", "print the summary as JSON", &json);
+        .add_flag("--json", "print the summary as JSON", &words.json);
+    return command;
+}
+
+int pretrain_command(const std::vector<std::string>& args) {
+    PretrainArgs words;
+    cli::Command command = pretrain_command_line(words);
     return cli::run(
         "site_trainer", command, args,
         [&] {
-            config.mirror = !no_mirror;
-            config.styles.clear();
-            size_t begin = 0;
-            while (!styles.empty() && begin <= styles.size()) {
-                size_t end = styles.find(',', begin);
-                if (end == std::string::npos) end = styles.size();
-                if (end > begin) config.styles.push_back(styles.substr(begin, end - begin));
-                begin = end + 1;
-            }
-            return config.validate();
+            words.finish();
+            return words.options.validate();
         },
         [&]() -> Status {
-            SB_ASSIGN_OR_RETURN(PretrainReport report, run_pretrain(config));
-            print(report, json);
+            SB_ASSIGN_OR_RETURN(PretrainReport report, run_pretrain(words.options));
+            print(report, words.json);
             return {};
         });
 }

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "common/util/cli.h"
 #include "common/util/status.h"
 #include "site_trainer/trainer.h"
 
@@ -60,6 +61,21 @@ TrainerOptions pretrain_defaults();
 // (manifest kind "base"). Stops and resumes as run_train does.
 Result<PretrainReport> run_pretrain(const PretrainOptions& options);
 void print(const PretrainReport& report, bool json, std::ostream& out = std::cout);
+
+// The command line of `site_trainer pretrain` before it becomes PretrainOptions: the options
+// start at pretrain's defaults, and finish() turns --styles and --no-mirror into them.
+struct PretrainArgs {
+    PretrainOptions options;
+    std::string styles;  // --styles A,B,...
+    bool no_mirror = false;
+    bool json = false;
+
+    PretrainArgs();
+    void finish();
+};
+// The flags of `site_trainer pretrain`, written into `words` as they are parsed; each option's
+// starting value is its default (cli::Command::declared).
+cli::Command pretrain_command_line(PretrainArgs& words);
 
 int pretrain_command(const std::vector<std::string>& args);
 

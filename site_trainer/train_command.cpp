@@ -318,9 +318,7 @@ void print(const TrainReport& report, bool json, std::ostream& out) {
     }
 }
 
-int train_command(const std::vector<std::string>& args) {
-    TrainOptions config;
-    bool json = false;
+cli::Command train_command_line(TrainOptions& config, bool& json) {
     cli::Command command(
         "site_trainer train --data DIR --style NAME --out MODEL_DIR [options]",
         "Trains the style model of a directory of BVH files. Checkpoints atomically to "
@@ -396,51 +394,64 @@ int train_command(const std::vector<std::string>& args) {
         .add_double("--dp-noise", "SIGMA", "DP-SGD: noise multiplier (noise std / clip norm)",
                     &config.dp_noise, 1e-3, 1e4)
         .add_double("--dp-clip", "C",
-                    "DP-SGD: per-unit gradient L2 bound (default 1; with --base 0.1)",
+                    "DP-SGD: per-unit gradient L2 bound (default 1; with --base and DP 0.1)",
                     &config.dp_clip, 1e-6, 1e6)
         .add_string("--dp-unit", "U",
                     "DP-SGD privacy unit: file (a recording session: one patient visit; default) "
                     "or clip",
                     &config.dp_unit)
-        .add_int(
-            "--dp-noise-draws", "K",
-            "DP-SGD: diffusion times per unit, averaged before clipping (default 1; with --base 2)",
-            &config.dp_noise_draws, int64_t{1}, int64_t{64})
+        .add_int("--dp-noise-draws", "K",
+                 "DP-SGD: diffusion times per unit, averaged before clipping (default 1; with "
+                 "--base and DP 2)",
+                 &config.dp_noise_draws, int64_t{1}, int64_t{64})
         .add_double("--dp-stats-noise", "SIGMA",
                     "DP: noise multiplier of the standardization statistics' two releases "
                     "(default 4; their cost is in epsilon)",
                     &config.dp_stats.noise_multiplier, 1e-3, 1e4)
         .add_flag("--json", "print the summary as JSON", &json);
+    return command;
+}
+
+void resolve_train_defaults(const cli::Command& command, TrainOptions& config) {
+    config.dp_requested = config.dp_epsilon > 0 || config.dp_noise > 0 ||
+                          command.given("--dp-clip") || command.given("--dp-unit") ||
+                          command.given("--dp-delta") || command.given("--dp-noise-draws") ||
+                          command.given("--dp-stats-noise");
+    const bool adapter = !config.base_dir.empty();
+    config.lr_given = command.given("--lr");
+    if (!adapter) {
+        // DP-SGD of a model of its own has no per-unit gradients of the position loss; an
+        // adapter's per-row gradients cover it.
+        if (config.dp_requested && !command.given("--position-weight")) {
+            config.trainer.position_weight = 0;
+        }
+        return;
+    }
+    if (!command.given("--steps")) config.steps = config.dp_requested ? 100 : 600;
+    if (!config.lr_given) {
+        config.trainer.lr = config.dp_requested ? kAdapterDpDefaultLr : kAdapterDefaultLr;
+        config.lr_given = true;
+    }
+    // An adapter's DP settings, chosen on a public style standing in for a clinic
+    // (docs/adapters.md): its unit gradients are about 0.05-0.1 long, so clip 0.1 keeps most of
+    // their signal; fewer, larger steps spend the budget better.
+    if (config.dp_requested) {
+        if (!command.given("--dp-clip")) config.dp_clip = 0.1;
+        if (!command.given("--batch")) config.trainer.batch = 64;
+        if (!command.given("--dp-noise-draws")) config.dp_noise_draws = 2;
+    }
+}
+
+int train_command(const std::vector<std::string>& args) {
+    TrainOptions config;
+    bool json = false;
+    cli::Command command = train_command_line(config, json);
     return cli::run(
         "site_trainer", command, args,
         [&] {
-            config.dp_requested =
-                config.dp_epsilon > 0 || config.dp_noise > 0 || command.given("--dp-clip") ||
-                command.given("--dp-unit") || command.given("--dp-delta") ||
-                command.given("--dp-noise-draws") || command.given("--dp-stats-noise");
-            const bool adapter = !config.base_dir.empty();
-            config.lr_given = command.given("--lr");
-            if (adapter && !command.given("--steps"))
-                config.steps = config.dp_requested ? 100 : 600;
-            // An adapter's DP settings, chosen on a public style standing in for a clinic
-            // (docs/adapters.md): its unit gradients are about 0.05-0.1 long, so clip 0.1 keeps
-            // most of their signal; fewer, larger steps spend the budget better.
-            if (adapter && config.dp_requested) {
-                if (!command.given("--lr")) {
-                    config.trainer.lr = kAdapterDpDefaultLr;
-                    config.lr_given = true;
-                }
-                if (!command.given("--dp-clip")) config.dp_clip = 0.1;
-                if (!command.given("--batch")) config.trainer.batch = 64;
-                if (!command.given("--dp-noise-draws")) config.dp_noise_draws = 2;
-            }
-            if (!adapter && config.steps < 1) {
+            resolve_train_defaults(command, config);
+            if (config.base_dir.empty() && config.steps < 1) {
                 return Status::invalid_argument("--steps must be >= 1 (0 only with --base)");
-            }
-            // DP-SGD of a model of its own has no per-unit gradients of the position loss; an
-            // adapter's per-row gradients cover it.
-            if (config.dp_requested && !adapter && !command.given("--position-weight")) {
-                config.trainer.position_weight = 0;
             }
             return config.validate();
         },

@@ -5,6 +5,7 @@
 #include <optional>
 #include <string>
 
+#include "common/util/cli.h"
 #include "common/util/status.h"
 #include "site_trainer/dp_statistics.h"
 #include "site_trainer/trainer.h"
@@ -93,6 +94,14 @@ Result<TrainReport> run_train_adapter(const TrainOptions& options);
 inline constexpr double kAdapterDefaultLr = 2e-3;
 // ... and with DP-SGD.
 inline constexpr double kAdapterDpDefaultLr = 5e-3;
+// The flags of `site_trainer train`, written into `config` (and `json`) as they are parsed; each
+// option's starting value is its default (cli::Command::declared).
+cli::Command train_command_line(TrainOptions& config, bool& json);
+// After a parse: the defaults that depend on other options. With --base: an adapter's steps
+// (600; with DP 100) and learning rate (kAdapterDefaultLr; with DP kAdapterDpDefaultLr), and
+// under DP its clip (0.1), batch (64) and noise draws (2). Without: DP-SGD's position weight 0.
+// A flag given on the command line is kept.
+void resolve_train_defaults(const cli::Command& command, TrainOptions& config);
 // JSON: one object on one line (model, style, preset, steps, clips, first_loss, final_loss,
 // seconds, and dp_epsilon, dp_delta, dp_noise_multiplier, dp_sample_rate for DP-SGD runs).
 void print(const TrainReport& report, bool json, std::ostream& out = std::cout);

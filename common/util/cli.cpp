@@ -1,20 +1,39 @@
 #include "common/util/cli.h"
 
+#include <charconv>
 #include <cstdio>
 #include <exception>
 #include <iostream>
 
 namespace sb::cli {
 
+namespace {
+
+// The shortest text that reads back as `value`: "0.0004", "1e-05", "20000".
+std::string shortest(double value) {
+    char buffer[32];
+    const auto [end, error] = std::to_chars(buffer, buffer + sizeof buffer, value);
+    return error == std::errc() ? std::string(buffer, end) : std::string();
+}
+
+}  // namespace
+
 void Command::add_option(std::string flag, std::string metavar, std::string help, bool required,
-                         std::function<Status(std::string_view)> set) {
-    options_.push_back(Option{std::move(flag), std::move(metavar), std::move(help), required, false,
-                              std::move(set)});
+                         std::string initial, std::function<Status(std::string_view)> set) {
+    options_.push_back(Option{std::move(flag), std::move(metavar), std::move(help), required,
+                              std::move(initial), false, std::move(set)});
+}
+
+std::vector<Command::Declared> Command::declared() const {
+    std::vector<Declared> out;
+    out.reserve(options_.size());
+    for (const Option& o : options_) out.push_back({o.flag, o.help, o.initial});
+    return out;
 }
 
 Command& Command::add_string(std::string flag, std::string metavar, std::string help,
                              std::string* out, bool required) {
-    add_option(std::move(flag), std::move(metavar), std::move(help), required,
+    add_option(std::move(flag), std::move(metavar), std::move(help), required, *out,
                [out](std::string_view text) -> Status {
                    *out = std::string(text);
                    return {};
@@ -24,7 +43,7 @@ Command& Command::add_string(std::string flag, std::string metavar, std::string 
 
 Command& Command::add_string_list(std::string flag, std::string metavar, std::string help,
                                   std::vector<std::string>* out) {
-    add_option(std::move(flag), std::move(metavar), std::move(help) + " (repeatable)", false,
+    add_option(std::move(flag), std::move(metavar), std::move(help) + " (repeatable)", false, "",
                [out](std::string_view text) -> Status {
                    out->emplace_back(text);
                    return {};
@@ -34,22 +53,23 @@ Command& Command::add_string_list(std::string flag, std::string metavar, std::st
 
 Command& Command::add_value(std::string flag, std::string metavar, std::string help,
                             std::function<Status(std::string_view)> set) {
-    add_option(std::move(flag), std::move(metavar), std::move(help), false, std::move(set));
+    add_option(std::move(flag), std::move(metavar), std::move(help), false, "", std::move(set));
     return *this;
 }
 
 Command& Command::add_flag(std::string flag, std::string help, bool* out) {
-    add_option(std::move(flag), "", std::move(help), false, [out](std::string_view) -> Status {
-        *out = true;
-        return {};
-    });
+    add_option(std::move(flag), "", std::move(help), false, *out ? "on" : "off",
+               [out](std::string_view) -> Status {
+                   *out = true;
+                   return {};
+               });
     return *this;
 }
 
 Command& Command::add_double(std::string flag, std::string metavar, std::string help, double* out,
                              double min, double max) {
     std::string name = flag;
-    add_option(std::move(flag), std::move(metavar), std::move(help), false,
+    add_option(std::move(flag), std::move(metavar), std::move(help), false, shortest(*out),
                [out, min, max, name](std::string_view text) -> Status {
                    double value = 0;
                    auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), value);

@@ -47,7 +47,7 @@ public:
                                                     I max = std::numeric_limits<I>::max()) {
         std::string name = flag;
         add_option(std::move(flag), std::move(metavar), std::move(help), false,
-                   [out, min, max, name](std::string_view text) -> Status {
+                   std::to_string(*out), [out, min, max, name](std::string_view text) -> Status {
                        I value{};
                        auto [ptr, ec] =
                            std::from_chars(text.data(), text.data() + text.size(), value);
@@ -74,17 +74,28 @@ public:
     bool given(std::string_view flag) const;
     std::string help() const;
 
+    // An option as it was added: its flag, its help, and the value its target held then, which
+    // is its default ("off" for a flag, a number in its shortest form, a string as is; empty for
+    // add_value and a list). Tests hold the defaults that help texts and docs state to these.
+    struct Declared {
+        std::string flag;
+        std::string help;
+        std::string initial;
+    };
+    std::vector<Declared> declared() const;
+
 private:
     struct Option {
         std::string flag;
         std::string metavar;  // empty for boolean flags
         std::string help;
         bool required = false;
+        std::string initial;  // the target's value when the option was added
         bool given = false;
         std::function<Status(std::string_view)> set;
     };
     void add_option(std::string flag, std::string metavar, std::string help, bool required,
-                    std::function<Status(std::string_view)> set);
+                    std::string initial, std::function<Status(std::string_view)> set);
 
     std::string usage_line_;
     std::string summary_;
