@@ -1,7 +1,9 @@
 #include "tests/coordinator/federation/server_fixture.h"
 
+#include <atomic>
 #include <catch2/catch.hpp>
 #include <chrono>
+#include <cstring>
 #include <iterator>
 #include <stdexcept>
 #include <string_view>
@@ -83,12 +85,40 @@ net::Client ServerFixture::client(const Peer& peer,
     return net::Client(options);
 }
 
-RawPeer::RawPeer(const Peer& peer, const ServerFixture& server) {
+RawPeer::RawPeer(const Peer& peer, const ServerFixture& server, std::string via, bool reconnect) {
+    static std::atomic<int> counter{0};
+    const std::string endpoint = "inproc://raw-peer-monitor-" + std::to_string(counter++);
     socket.set(zmq::sockopt::linger, 0);
     socket.set(zmq::sockopt::curve_serverkey, server.coordinator_key().curve_public);
     socket.set(zmq::sockopt::curve_publickey, peer.identity.public_identity.curve_public);
     socket.set(zmq::sockopt::curve_secretkey, peer.identity.curve_secret);
-    socket.connect(server.endpoint());
+    if (!reconnect) socket.set(zmq::sockopt::reconnect_ivl, -1);
+    REQUIRE(zmq_socket_monitor(socket.handle(), endpoint.c_str(),
+                               ZMQ_EVENT_HANDSHAKE_SUCCEEDED | ZMQ_EVENT_HANDSHAKE_FAILED_AUTH |
+                                   ZMQ_EVENT_DISCONNECTED) == 0);
+    monitor.set(zmq::sockopt::linger, 0);
+    monitor.connect(endpoint);
+    socket.connect(via.empty() ? server.endpoint() : via);
+}
+
+bool RawPeer::wait_event(uint16_t wanted, std::chrono::milliseconds timeout, uint32_t* value) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < deadline) {
+        zmq::pollitem_t item{monitor.handle(), 0, ZMQ_POLLIN, 0};
+        zmq::poll(&item, 1, std::chrono::milliseconds(50));
+        if ((item.revents & ZMQ_POLLIN) == 0) continue;
+        zmq::message_t event;
+        (void)monitor.recv(event);
+        if (event.more()) {
+            zmq::message_t address;
+            (void)monitor.recv(address);
+        }
+        uint16_t id = 0;
+        std::memcpy(&id, event.data(), 2);
+        if (value != nullptr) std::memcpy(value, static_cast<const char*>(event.data()) + 2, 4);
+        if (id == wanted) return true;
+    }
+    return false;
 }
 
 void RawPeer::send(const std::vector<std::string>& frames) {

@@ -2,6 +2,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <memory>
@@ -68,14 +69,23 @@ private:
 
 // A raw CURVE DEALER of `peer`, connected to `server`: for bytes the protocol encoder would never
 // produce, and for requests sent without waiting for each reply.
+// A raw CURVE DEALER of a registered peer, for messages the protocol encoder would not produce
+// and for watching its connection (a monitor of its handshakes and disconnects).
 struct RawPeer {
     zmq::context_t context{1};
     zmq::socket_t socket{context, zmq::socket_type::dealer};
-    RawPeer(const Peer& peer, const ServerFixture& server);
+    zmq::socket_t monitor{context, zmq::socket_type::pair};
+    // Connects to the server, or to `via` (a relay in front of it) when given; without
+    // `reconnect`, a connection the server closes is not replaced.
+    RawPeer(const Peer& peer, const ServerFixture& server, std::string via = "",
+            bool reconnect = true);
     void send(const std::vector<std::string>& frames);
+    // Waits for the monitor event `wanted` (ZMQ_EVENT_*), up to `timeout`; `value` gets its
+    // value (the ZAP status of a HANDSHAKE_FAILED_AUTH).
+    bool wait_event(uint16_t wanted, std::chrono::milliseconds timeout, uint32_t* value = nullptr);
     // The next reply (its frames kept in `storage`), or nothing within `timeout`.
     std::optional<net::Reply> receive(std::vector<std::string>& storage,
-                                      std::chrono::milliseconds timeout = std::chrono::seconds(5));
+                                      std::chrono::milliseconds timeout = std::chrono::seconds(10));
 };
 
 // The records of a store's audit log, which must verify.

@@ -411,72 +411,7 @@ TEST_CASE("security: refused handshakes are summarized once per interval",
 
 namespace {
 
-// A raw CURVE DEALER of a registered peer, for messages the protocol encoder would not produce
-// and for watching its connection (a monitor).
-struct RawPeer {
-    zmq::context_t context{1};
-    zmq::socket_t socket{context, zmq::socket_type::dealer};
-    zmq::socket_t monitor{context, zmq::socket_type::pair};
-    // Connects to the server, or to `via` (a relay in front of it) when given; without
-    // `reconnect`, a connection the server closes is not replaced.
-    RawPeer(const test::Peer& peer, const test::ServerFixture& server, std::string via = "",
-            bool reconnect = true) {
-        static std::atomic<int> counter{0};
-        std::string endpoint = "inproc://raw-peer-monitor-" + std::to_string(counter++);
-        socket.set(zmq::sockopt::linger, 0);
-        socket.set(zmq::sockopt::curve_serverkey, server.coordinator_key().curve_public);
-        socket.set(zmq::sockopt::curve_publickey, peer.identity.public_identity.curve_public);
-        socket.set(zmq::sockopt::curve_secretkey, peer.identity.curve_secret);
-        if (!reconnect) socket.set(zmq::sockopt::reconnect_ivl, -1);
-        REQUIRE(zmq_socket_monitor(socket.handle(), endpoint.c_str(),
-                                   ZMQ_EVENT_HANDSHAKE_SUCCEEDED | ZMQ_EVENT_HANDSHAKE_FAILED_AUTH |
-                                       ZMQ_EVENT_DISCONNECTED) == 0);
-        monitor.set(zmq::sockopt::linger, 0);
-        monitor.connect(endpoint);
-        socket.connect(via.empty() ? server.endpoint() : via);
-    }
-    void send(const std::vector<std::string>& frames) {
-        std::vector<zmq::const_buffer> parts;
-        for (const std::string& frame : frames) parts.push_back(zmq::buffer(frame));
-        (void)zmq::send_multipart(socket, parts);
-    }
-    // Waits for the monitor event `wanted` (ZMQ_EVENT_*), up to `timeout`; `value` gets its
-    // value (the ZAP status of a HANDSHAKE_FAILED_AUTH).
-    bool wait_event(uint16_t wanted, std::chrono::milliseconds timeout, uint32_t* value = nullptr) {
-        auto deadline = std::chrono::steady_clock::now() + timeout;
-        while (std::chrono::steady_clock::now() < deadline) {
-            zmq::pollitem_t item{monitor.handle(), 0, ZMQ_POLLIN, 0};
-            zmq::poll(&item, 1, 50ms);
-            if ((item.revents & ZMQ_POLLIN) == 0) continue;
-            zmq::message_t event;
-            (void)monitor.recv(event);
-            if (event.more()) {
-                zmq::message_t address;
-                (void)monitor.recv(address);
-            }
-            uint16_t id = 0;
-            std::memcpy(&id, event.data(), 2);
-            if (value != nullptr) std::memcpy(value, static_cast<const char*>(event.data()) + 2, 4);
-            if (id == wanted) return true;
-        }
-        return false;
-    }
-    // The next reply, or nothing within `timeout`.
-    std::optional<net::Reply> receive(std::vector<std::string>& storage,
-                                      std::chrono::milliseconds timeout = 10000ms) {
-        zmq::pollitem_t item{socket.handle(), 0, ZMQ_POLLIN, 0};
-        zmq::poll(&item, 1, timeout);
-        if ((item.revents & ZMQ_POLLIN) == 0) return std::nullopt;
-        std::vector<zmq::message_t> parts;
-        (void)zmq::recv_multipart(socket, std::back_inserter(parts));
-        storage.clear();
-        for (const zmq::message_t& part : parts) storage.push_back(part.to_string());
-        std::vector<std::string_view> views(storage.begin(), storage.end());
-        auto reply = net::decode_reply(views);
-        REQUIRE(reply.ok());
-        return *reply;
-    }
-};
+using test::RawPeer;
 
 // A TCP relay on 127.0.0.1 in front of the server that passes at most `budget` bytes from its
 // one peer on (replies pass unbounded): what the peer sends beyond never reaches the server. It
