@@ -213,6 +213,10 @@ struct ServeOptions {
     int transfer_batch = 0;                   // windows per batched model call; 0: json's
     std::chrono::milliseconds heartbeat_interval =  // with transfer workers
         BrokerOptions{}.heartbeat_interval;
+    // Share of worker results re-run on the coordinator and compared (ServerLimits').
+    double worker_recheck_share = ServerLimits{}.worker_recheck_share;
+    // Time a job taken back from a hung worker gets on the coordinator (ServerLimits').
+    std::chrono::milliseconds worker_grace = ServerLimits{}.worker_grace;
 
     // The usage check of serve: --bind is tcp://HOST:PORT.
     Status validate() const;

@@ -34,6 +34,8 @@ Status run_serve(const ServeOptions& serve, const std::function<bool()>& stop_re
     options.store = serve.store;
     options.bind = serve.bind;
     options.broker.heartbeat_interval = serve.heartbeat_interval;
+    options.limits.worker_recheck_share = serve.worker_recheck_share;
+    options.limits.worker_grace = serve.worker_grace;
     SB_RETURN_IF_ERROR(options.validate());
     at::set_num_threads(options.config.torch_threads);
 
@@ -63,10 +65,11 @@ int serve_command(const std::vector<std::string>& args) {
     std::string store;
     ServeOptions options;
     int heartbeat_ms = static_cast<int>(options.heartbeat_interval.count());
+    int64_t worker_grace_s = options.worker_grace.count() / 1000;
     cli::Command command(
         "coordinator serve --store DIR [--bind tcp://127.0.0.1:5555] [--workers N] "
         "[--model-cache N] [--transfer-queue N] [--torch-threads T] [--heartbeat-ms MS] "
-        "[--transfer-batch B]",
+        "[--transfer-batch B] [--worker-recheck-share X] [--worker-grace-s S]",
         "Accepts model bundles from registered sites and transfer requests from registered "
         "clients over ZeroMQ (CURVE encryption, ZAP allowlist: unregistered or revoked keys never "
         "reach the application). Writes DIR/serve.endpoint once it accepts. Stops cleanly on "
@@ -99,12 +102,21 @@ int serve_command(const std::vector<std::string>& args) {
                  "windows of concurrent transfers stacked into one model "
                  "call (default from coordinator.json: 1, off; batches "
                  "hold at most --workers transfers)",
-                 &options.transfer_batch, 1, 256);
+                 &options.transfer_batch, 1, 256)
+        .add_double("--worker-recheck-share", "X",
+                    "share of transfer workers' results run again on the coordinator and "
+                    "compared byte for byte; a worker whose bytes differ is revoked (default 0.1)",
+                    &options.worker_recheck_share, 0.0, 1.0)
+        .add_int("--worker-grace-s", "S",
+                 "seconds a job taken back from a worker that holds it past its deadline gets "
+                 "on the coordinator (default 30)",
+                 &worker_grace_s, int64_t{1}, int64_t{3600});
     return cli::run(
         "coordinator", command, args, [&]() { return options.validate(); },
         [&]() -> Status {
             options.store = store;
             options.heartbeat_interval = std::chrono::milliseconds(heartbeat_ms);
+            options.worker_grace = std::chrono::seconds(worker_grace_s);
             util::install_stop_handlers();
             return run_serve(
                 options, [] { return util::stop_requested(); },

@@ -59,7 +59,7 @@ json::Value audit_report(const std::vector<audit::Record>& records) {
         if (!v.is_object()) {
             json::Object o;
             for (const char* key : {"ready", "jobs_sent", "replies", "lost", "model_chunks",
-                                    "model_bytes", "refused"}) {
+                                    "model_bytes", "refused", "checks_passed", "checks_failed"}) {
                 o[key] = int64_t{0};
             }
             v = std::move(o);
@@ -294,7 +294,9 @@ std::string audit_report_text(const json::Value& report) {
             << w.at("jobs_sent").as_int() << " job(s) sent, " << w.at("replies").as_int()
             << " repl(ies), lost " << w.at("lost").as_int() << " time(s), "
             << w.at("model_chunks").as_int() << " model chunk(s) (" << w.at("model_bytes").as_int()
-            << " bytes), " << w.at("refused").as_int() << " refused\n";
+            << " bytes), " << w.at("refused").as_int() << " refused, re-run checks "
+            << w.at("checks_passed").as_int() << " passed, " << w.at("checks_failed").as_int()
+            << " failed\n";
     }
     out << "\ntransfers (who ran each): " << r.at("transfers").as_array().size() << "\n";
     for (const json::Value& a : r.at("transfers").as_array()) {

@@ -91,11 +91,14 @@ public:
         return dir;
     }
 
-    void serve() {
+    // Serves with one transfer thread. The re-run check is off (a random share of results would
+    // run on the coordinator, and these tests count where each ran) unless `recheck_share` says.
+    void serve(const std::string& recheck_share = "0") {
         serve_ = std::make_unique<test::BackgroundProcess>(
             std::vector<std::string>{test::executable("coordinator").string(), "serve", "--store",
                                      store_.string(), "--bind", "tcp://127.0.0.1:0", "--workers",
-                                     "1", "--heartbeat-ms", kHeartbeatMs},
+                                     "1", "--heartbeat-ms", kHeartbeatMs, "--worker-recheck-share",
+                                     recheck_share},
             dir_.path());
         auto endpoint = test::wait_for_line(coord::StorePaths{store_}.serve_endpoint(), 60s);
         INFO(serve_->err());
@@ -198,6 +201,7 @@ public:
     }
     json::Value report() const {
         auto result = run("coordinator", {"audit", "report", "--store", store_.string(), "--json"});
+        INFO(result.err);
         REQUIRE(result.exit_code == 0);
         auto parsed = json::parse(result.out);
         REQUIRE(parsed.ok());
@@ -317,6 +321,43 @@ TEST_CASE(
     }
     CHECK(requeued);
     CHECK(ran_on(f.report())[request_seq] == "worker " + survivor);
+}
+
+TEST_CASE(
+    "workers: serve --worker-recheck-share 1 re-runs every worker result, and audit report "
+    "counts the checks",
+    "[coordinator][workers][integrity]") {
+    Federation f;
+    f.add("clinic-a", "site");
+    f.add("clinic-b", "site");
+    f.add("viewer", "client");
+    f.add("w1", "worker");
+    f.serve("1");
+    f.publish("stomp", "clinic-a", 1);
+    f.publish("glide", "clinic-b", 2);
+    const auto motion = f.dir() / "walk.bvh";
+    REQUIRE(util::write_file_atomic(motion, test::walk_bvh(90)).ok());
+    REQUIRE(f.local_transfer(motion, f.dir() / "local.bvh", 4).exit_code == 0);
+    f.start_worker("w1");
+    f.wait_ready("w1");
+    for (int i = 0; i < 2; ++i) {
+        const auto out = f.dir() / ("remote-" + std::to_string(i) + ".bvh");
+        auto remote = f.remote_transfer("viewer", motion, out, 4);
+        INFO(remote.err);
+        REQUIRE(remote.exit_code == 0);
+        CHECK(read_text(out) == read_text(f.dir() / "local.bvh"));
+    }
+    // Both results were the worker's (it ran them) and both were checked against a re-run.
+    const json::Value report = f.report();
+    const json::Value* w1 = report.find("workers")->find("w1");
+    REQUIRE(w1 != nullptr);
+    CHECK(w1->find("replies")->as_int() == 2);
+    CHECK(w1->find("checks_passed")->as_int() == 2);
+    CHECK(w1->find("checks_failed")->as_int() == 0);
+    for (const auto& [request, place] : ran_on(report)) CHECK(place == "worker w1");
+    auto text = run("coordinator", {"audit", "report", "--store", f.store().string()});
+    REQUIRE(text.exit_code == 0);
+    CHECK_THAT(text.out, Catch::Contains("re-run checks 2 passed, 0 failed"));
 }
 
 TEST_CASE("workers: a worker whose job's client disconnects abandons the job and is free again",
