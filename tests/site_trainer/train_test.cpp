@@ -260,6 +260,15 @@ TEST_CASE("train: Ctrl-C checkpoints, and --resume then gives the uninterrupted 
            std::chrono::steady_clock::now() < deadline) {
         std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
+    // Without a checkpoint by the guard the run is stopped and the test fails here: a Ctrl-C then
+    // would still write one, and the checks below would pass on a run that never checkpointed.
+    const bool checkpointed = std::filesystem::exists(interrupted / "checkpoint.safetensors");
+    if (!checkpointed) {
+        ::kill(pid, SIGKILL);
+        (void)wait_exit(pid);
+    }
+    INFO("no checkpoint within 5 minutes (--checkpoint-every 3)");
+    REQUIRE(checkpointed);
     ::kill(pid, SIGINT);
     int code = wait_exit(pid);
     std::string err = slurp(dir / "logs" / "stderr");

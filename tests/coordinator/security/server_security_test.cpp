@@ -195,12 +195,8 @@ TEST_CASE("security: a failed transfer is recorded with a fixed code, not the cl
     auto viewer = server.add_peer("viewer", coord::Role::kClient);
     coord::Registry registry(coord::StorePaths{server.store()}.models());
     coord::TransferService transfers(registry, 2);
-    server.start(coord::make_bundle_validator(),
-                 [&](const net::TransferRequest& request, std::string_view bvh,
-                     const coord::RegistryEntry& from, const coord::RegistryEntry& to,
-                     const coord::TransferControl& control) {
-                     return transfers.run(request, bvh, from, to, control);
-                 });
+    std::atomic<int> transfers_run{0};
+    start_with_transfers(server, transfers, transfers_run);
     REQUIRE(
         test::publish_bundle(server, site, test::make_signed_bundle(dir, site, "stomp", 1)).ok());
 
