@@ -2,7 +2,7 @@
 # attack over real CURVE sockets on 127.0.0.1 (fail-closed audit, floods, bounds, withdrawal).
 set(_sb_sec_dir ${CMAKE_CURRENT_LIST_DIR}/security)
 sb_add_test(test_coordinator_publication SOURCES ${_sb_sec_dir}/publication_test.cpp
-            LIBS sb_coord_store LABELS unit coordinator)
+            LIBS sb_coord_store TORCH_FREE LABELS unit coordinator)
 set_source_files_properties(${_sb_sec_dir}/publication_test.cpp
                             ${_sb_sec_dir}/connection_ledger_test.cpp
                             PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
