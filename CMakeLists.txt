@@ -101,6 +101,12 @@ if(SB_SANITIZE)
         add_compile_options(-fsanitize=${_s} -fno-omit-frame-pointer)
         add_link_options(-fsanitize=${_s})
     endforeach()
+    # GCC 12's instrumented code trips -Wmaybe-uninitialized where the plain build does not
+    # (moving a json::Value in mdp.cpp): a false positive of the instrumentation. The plain
+    # build still checks it.
+    if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+        add_compile_options(-Wno-maybe-uninitialized)
+    endif()
 endif()
 
 add_subdirectory(common)
