@@ -6,6 +6,8 @@
 #include <cstdlib>
 #include <vector>
 
+#include "tests/test_skip.h"
+
 namespace {
 
 long minor_faults() {
@@ -33,6 +35,11 @@ TEST_CASE(
     "heap: after configure_heap_for_tensors, freed tensor-sized blocks are reused without "
     "page faults",
     "[util]") {
+#if defined(__SANITIZE_ADDRESS__)
+    // AddressSanitizer's allocator replaces glibc's malloc, so mallopt has nothing to tune.
+    sb::test::skip("under AddressSanitizer (.ci/sanitize): glibc's malloc is not the allocator");
+    return;
+#endif
     REQUIRE(sb::util::configure_heap_for_tensors());
     constexpr int kBlocks = 16;
     constexpr size_t kBytes = 1 << 20;     // 16 x 1 MiB = 4096 pages per round
