@@ -1,6 +1,7 @@
 # The daemon (`coordinator serve`): sockets, ZAP, its bounds, bundle checks and the transfer workers.
 sb_add_library(sb_coord_server
-    SOURCES audit_recorder.cpp broker.cpp bundle_validation.cpp connection_ledger.cpp
+    SOURCES audit_recorder.cpp broker.cpp broker_model_service.cpp broker_results.cpp
+            bundle_validation.cpp connection_ledger.cpp
             connection_policy.cpp job_queue.cpp limits.cpp local_transfer.cpp publish_commit.cpp
             rate_limiter.cpp receipts.cpp refusal_tally.cpp registry_index.cpp replies.cpp
             request_handlers.cpp request_tally.cpp server.cpp transfer_service.cpp
@@ -8,7 +9,8 @@ sb_add_library(sb_coord_server
     PRIVATE spdlog::spdlog
     TORCH)
 # Sources that do not touch LibTorch skip the precompiled header (6 s -> <1 s each).
-set_source_files_properties(audit_recorder.cpp broker.cpp bundle_validation.cpp
+set_source_files_properties(audit_recorder.cpp broker.cpp broker_model_service.cpp
+                            broker_results.cpp bundle_validation.cpp
                             connection_ledger.cpp connection_policy.cpp job_queue.cpp limits.cpp
                             local_transfer.cpp publish_commit.cpp rate_limiter.cpp receipts.cpp
                             refusal_tally.cpp registry_index.cpp replies.cpp request_handlers.cpp

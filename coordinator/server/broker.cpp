@@ -3,10 +3,8 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
-#include <fstream>
 #include <vector>
 
-#include "common/bundle/bundle_check.h"
 #include "common/util/digest.h"
 #include "coordinator/server/replies.h"
 
@@ -17,44 +15,15 @@ using Clock = util::Clock;
 
 namespace {
 
-std::string model_name(const RegistryEntry& entry) {
-    return entry.style + "/" + std::to_string(entry.version);
-}
-
-bool same_model(const mdp::ModelRef& ref, const RegistryEntry& entry) {
-    return ref.style == entry.style && ref.version == entry.version &&
-           ref.manifest_sha256 == entry.manifest_sha256;
-}
-
 mdp::ModelRef model_ref(const RegistryEntry& entry) {
     return mdp::ModelRef{entry.style, entry.version, entry.manifest_sha256};
 }
 
-// `length` bytes at `offset` of the stream manifest.json || manifest.sig || weights.safetensors.
-Result<std::string> read_stream(const std::filesystem::path& dir, const uint64_t sizes[3],
-                                uint64_t offset, uint64_t length) {
-    const char* files[3] = {bundle::kManifestFile, bundle::kSignatureFile, bundle::kWeightsFile};
-    std::string out;
-    out.reserve(length);
-    uint64_t start = 0;
-    for (int i = 0; i < 3 && out.size() < length; ++i) {
-        const uint64_t end = start + sizes[i];
-        if (offset + out.size() < end) {
-            const uint64_t at = offset + out.size() - start;
-            const uint64_t take = std::min<uint64_t>(length - out.size(), sizes[i] - at);
-            std::ifstream in(dir / files[i], std::ios::binary);
-            in.seekg(static_cast<std::streamoff>(at));
-            std::string part(take, '\0');
-            in.read(part.data(), static_cast<std::streamsize>(take));
-            if (!in) return Status::internal("cannot read " + (dir / files[i]).string());
-            out += part;
-        }
-        start = end;
-    }
-    return out;
-}
-
 }  // namespace
+
+std::string Broker::model_name(const RegistryEntry& entry) {
+    return entry.style + "/" + std::to_string(entry.version);
+}
 
 Broker::Broker(BrokerOptions options, const Registry& registry, Hooks hooks,
                const util::Clock& clock)
@@ -365,218 +334,6 @@ void Broker::on_message(const net::InboundMessage& message, const std::string& p
             }
             return;
     }
-}
-
-void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
-    const std::string routing_id = worker.routing_id;
-    const std::string name = worker.name;
-    std::optional<uint64_t> ticket;
-    if (worker.job && reply.job == std::to_string(*worker.job)) ticket = worker.job;
-    const std::string payload_sha = reply.body.size() == 2 ? util::sha256_hex(reply.body[1]) : "";
-    const uint64_t payload_size = reply.body.size() == 2 ? reply.body[1].size() : 0;
-    if (!ticket) {
-        (void)hooks_.record(name, "worker-reply", payload_size, payload_sha, "refused",
-                            "a reply to a job it does not hold", {});
-        return;
-    }
-    worker.job.reset();
-    idle_.push_back(routing_id);
-    Job& job = jobs_.at(*ticket);
-    job.worker_routing_id.clear();
-    json::Object detail = job_detail(job);
-    detail["worker"] = name;
-    if (job.answered) {
-        (void)hooks_.record(name, "worker-reply", payload_size, payload_sha, "refused",
-                            "late: the job was already answered (deadline passed or client gone)",
-                            detail);
-        forget(*ticket);
-        dispatch();
-        return;
-    }
-    Result<net::Reply> decoded = net::decode_reply(reply.body);
-    // A result must answer this job: the request's record echoed, the job's model versions.
-    const auto* answer = decoded.ok() ? std::get_if<net::TransferReply>(&decoded->body) : nullptr;
-    const bool result = answer != nullptr && !decoded->payload.empty() &&
-                        answer->audit_seq == job.transfer.audit_seq &&
-                        answer->from_version == job.transfer.from.version &&
-                        answer->to_version == job.transfer.to.version;
-    const bool error = decoded.ok() && std::holds_alternative<net::ErrorReply>(decoded->body);
-    if (!result && !error) {
-        (void)hooks_.record(name, "worker-reply", payload_size, payload_sha, "refused",
-                            decoded.ok() ? "neither this job's transfer result nor an error"
-                                         : decoded.status().message(),
-                            detail);
-        fail(job, Status::internal("worker '" + name + "' sent a malformed reply"), name);
-        forget(*ticket);
-        dispatch();
-        return;
-    }
-    if (error) {
-        const net::ErrorReply& why = std::get<net::ErrorReply>(decoded->body);
-        detail["error"] = why.code;
-        (void)hooks_.record(name, "worker-reply", 0, "", "accepted", "transfer failed: " + why.code,
-                            detail);
-        job.answered = true;
-        (void)hooks_.record(job.transfer.peer, "transfer-reply", 0, "", "failed",
-                            "transfer failed: " + why.code, detail);
-        net::Reply to_client;
-        to_client.id = job.transfer.request_id;
-        to_client.body = why;
-        send(job.transfer.routing_id, net::encode_reply(to_client));
-        hooks_.finished(job.transfer);
-        forget(*ticket);
-        dispatch();
-        return;
-    }
-    std::string_view bvh = decoded->payload;
-    const std::string sha = util::sha256_hex(bvh);
-    const bool recheck = options_.worker_recheck_share > 0 &&
-                         std::bernoulli_distribution(options_.worker_recheck_share)(recheck_rng_);
-    const std::optional<bundle::Ed25519PublicKey> worker_key =
-        recheck ? hooks_.site_key(name) : std::nullopt;
-    if (worker_key) {
-        // The coordinator's re-run answers the client; the worker's bytes are only compared.
-        detail["recheck"] = true;
-        (void)hooks_.record(name, "worker-reply", bvh.size(), sha, "accepted",
-                            "re-run on the coordinator to check it", detail);
-        TransferJob transfer = std::move(job.transfer);
-        transfer.check_worker = name;
-        transfer.check_worker_key = *worker_key;
-        transfer.check_sha256 = sha;
-        transfer.deadline += options_.worker_grace;
-        forget(*ticket);
-        hooks_.run_locally(std::move(transfer));
-        dispatch();
-        return;
-    }
-    Result<audit::Receipt> sent = Status::unavailable("audit log unavailable");
-    if (hooks_.record(name, "worker-reply", bvh.size(), sha, "accepted", "", detail).ok()) {
-        sent =
-            hooks_.record(job.transfer.peer, "transfer-reply", bvh.size(), sha, "sent", "", detail);
-    }
-    if (!sent.ok()) {
-        fail(job, Status::unavailable("audit log unavailable"), name);
-        forget(*ticket);
-        dispatch();
-        return;
-    }
-    net::TransferReply result_reply{job.transfer.from.version, job.transfer.to.version,
-                                    job.transfer.audit_seq, std::nullopt};
-    if (job.transfer.request.want_receipt) {
-        Result<net::TransferReceipt> receipt = hooks_.receipt(job.transfer, *sent, bvh, name);
-        if (!receipt.ok()) {
-            fail(job, receipt.status(), name);
-            forget(*ticket);
-            dispatch();
-            return;
-        }
-        result_reply.receipt = std::move(*receipt);
-    }
-    job.answered = true;
-    net::Reply to_client;
-    to_client.id = job.transfer.request_id;
-    to_client.body = std::move(result_reply);
-    to_client.payload = bvh;
-    send(job.transfer.routing_id, net::encode_reply(to_client));
-    hooks_.finished(job.transfer);
-    forget(*ticket);
-    dispatch();
-}
-
-void Broker::serve_model(const Worker* worker, const net::InboundMessage& message,
-                         const std::string& peer, const mdp::ClientMessage& request) {
-    auto answer = [&](std::vector<std::string_view> body) {
-        send(message.routing_id, mdp::encode(mdp::ClientMessage{request.service, std::move(body)}));
-    };
-    auto refuse_fetch = [&](const Status& why) {
-        refuse(message, peer, "model-fetch", why);
-        const std::string error = mdp::encode_model_error(why);
-        answer({error});
-    };
-    if (request.service != mdp::kModelService) {
-        refuse_fetch(Status::not_found("no service " + net::quote_untrusted(request.service)));
-        return;
-    }
-    if (worker == nullptr) {
-        refuse_fetch(
-            Status::permission_denied("only a ready worker may fetch models (send READY)"));
-        return;
-    }
-    if (request.body.size() != 1) {
-        refuse_fetch(Status::invalid_argument("a model fetch is one frame"));
-        return;
-    }
-    Result<mdp::ModelFetch> fetch = mdp::decode_model_fetch(request.body[0]);
-    if (!fetch.ok()) {
-        refuse_fetch(fetch.status());
-        return;
-    }
-    // Least privilege: the models of the job the worker holds (its two styles and the bases they
-    // adapt), by digest, nothing else.
-    const RegistryEntry* entry = nullptr;
-    if (worker->job) {
-        const TransferJob& job = jobs_.at(*worker->job).transfer;
-        if (same_model(fetch->model, job.from)) entry = &job.from;
-        if (same_model(fetch->model, job.to)) entry = &job.to;
-        for (const RegistryEntry& base : job.bases) {
-            if (same_model(fetch->model, base)) entry = &base;
-        }
-    }
-    if (entry == nullptr) {
-        refuse_fetch(
-            Status::permission_denied("a worker may fetch only the models of the job it "
-                                      "holds, by their digest"));
-        return;
-    }
-    std::optional<bundle::Ed25519PublicKey> site_key = hooks_.site_key(entry->site);
-    if (!site_key) {
-        refuse_fetch(Status::not_found("the site of " + model_name(*entry) + " is not registered"));
-        return;
-    }
-    const std::filesystem::path dir = registry_.version_dir(entry->style, entry->version);
-    uint64_t sizes[3] = {0, 0, 0};
-    const char* files[3] = {bundle::kManifestFile, bundle::kSignatureFile, bundle::kWeightsFile};
-    for (int i = 0; i < 3; ++i) {
-        std::error_code ec;
-        sizes[i] = std::filesystem::file_size(dir / files[i], ec);
-        if (ec) {
-            refuse_fetch(Status::internal("model " + model_name(*entry) + " is unreadable"));
-            return;
-        }
-    }
-    mdp::ModelChunk chunk;
-    chunk.model = fetch->model;
-    chunk.site = entry->site;
-    chunk.site_key = util::to_hex(*site_key);
-    chunk.manifest_bytes = sizes[0];
-    chunk.signature_bytes = sizes[1];
-    chunk.weights_bytes = sizes[2];
-    chunk.offset = fetch->offset;
-    if (fetch->offset >= chunk.total()) {
-        refuse_fetch(Status::invalid_argument("offset past the end of the model"));
-        return;
-    }
-    const uint64_t length = std::min<uint64_t>(net::kChunkBytes, chunk.total() - fetch->offset);
-    Result<std::string> bytes = read_stream(dir, sizes, fetch->offset, length);
-    if (!bytes.ok()) {
-        refuse_fetch(bytes.status());
-        return;
-    }
-    json::Object detail;
-    detail["model"] = model_name(*entry);
-    detail["manifest_sha256"] = entry->manifest_sha256;
-    detail["offset"] = static_cast<int64_t>(fetch->offset);
-    if (!hooks_
-             .record(peer, "model-fetch", bytes->size(), util::sha256_hex(*bytes), "sent", "",
-                     detail)
-             .ok()) {
-        const std::string error =
-            mdp::encode_model_error(Status::unavailable("audit log unavailable"));
-        answer({error});
-        return;
-    }
-    const std::string header = mdp::encode_model_chunk(chunk);
-    answer({header, *bytes});
 }
 
 void Broker::tick() {

@@ -44,6 +44,9 @@
 // on the coordinator's own threads (with worker_grace more time), which send their bytes to the
 // client and compare them with the worker's (local_transfer.h); a mismatch revokes the worker.
 //
+// Sources: broker.cpp (workers, dispatch, deadlines), broker_results.cpp (a worker's answer),
+// broker_model_service.cpp (the models a worker fetches).
+//
 // Threading: every method runs on the server's loop thread, the owner of the ROUTER.
 namespace sb::coord {
 
@@ -138,6 +141,7 @@ private:
                 const std::string& kind, const Status& why);
     void forget(uint64_t ticket);
     json::Object job_detail(const Job& job) const;
+    static std::string model_name(const RegistryEntry& entry);  // "style/version"
 
     BrokerOptions options_;
     const Registry& registry_;

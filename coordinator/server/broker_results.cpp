@@ -1,0 +1,126 @@
+#include "common/util/digest.h"
+#include "coordinator/server/broker.h"
+
+// What the broker does with a worker's answer to its job: an error passed on, a result checked
+// against the job, sent on with its receipt, or re-run on the coordinator to check it.
+namespace sb::coord {
+
+namespace mdp = net::mdp;
+
+void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
+    const std::string routing_id = worker.routing_id;
+    const std::string name = worker.name;
+    std::optional<uint64_t> ticket;
+    if (worker.job && reply.job == std::to_string(*worker.job)) ticket = worker.job;
+    const std::string payload_sha = reply.body.size() == 2 ? util::sha256_hex(reply.body[1]) : "";
+    const uint64_t payload_size = reply.body.size() == 2 ? reply.body[1].size() : 0;
+    if (!ticket) {
+        (void)hooks_.record(name, "worker-reply", payload_size, payload_sha, "refused",
+                            "a reply to a job it does not hold", {});
+        return;
+    }
+    worker.job.reset();
+    idle_.push_back(routing_id);
+    Job& job = jobs_.at(*ticket);
+    job.worker_routing_id.clear();
+    json::Object detail = job_detail(job);
+    detail["worker"] = name;
+    if (job.answered) {
+        (void)hooks_.record(name, "worker-reply", payload_size, payload_sha, "refused",
+                            "late: the job was already answered (deadline passed or client gone)",
+                            detail);
+        forget(*ticket);
+        dispatch();
+        return;
+    }
+    Result<net::Reply> decoded = net::decode_reply(reply.body);
+    // A result must answer this job: the request's record echoed, the job's model versions.
+    const auto* answer = decoded.ok() ? std::get_if<net::TransferReply>(&decoded->body) : nullptr;
+    const bool result = answer != nullptr && !decoded->payload.empty() &&
+                        answer->audit_seq == job.transfer.audit_seq &&
+                        answer->from_version == job.transfer.from.version &&
+                        answer->to_version == job.transfer.to.version;
+    const bool error = decoded.ok() && std::holds_alternative<net::ErrorReply>(decoded->body);
+    if (!result && !error) {
+        (void)hooks_.record(name, "worker-reply", payload_size, payload_sha, "refused",
+                            decoded.ok() ? "neither this job's transfer result nor an error"
+                                         : decoded.status().message(),
+                            detail);
+        fail(job, Status::internal("worker '" + name + "' sent a malformed reply"), name);
+        forget(*ticket);
+        dispatch();
+        return;
+    }
+    if (error) {
+        const net::ErrorReply& why = std::get<net::ErrorReply>(decoded->body);
+        detail["error"] = why.code;
+        (void)hooks_.record(name, "worker-reply", 0, "", "accepted", "transfer failed: " + why.code,
+                            detail);
+        job.answered = true;
+        (void)hooks_.record(job.transfer.peer, "transfer-reply", 0, "", "failed",
+                            "transfer failed: " + why.code, detail);
+        net::Reply to_client;
+        to_client.id = job.transfer.request_id;
+        to_client.body = why;
+        send(job.transfer.routing_id, net::encode_reply(to_client));
+        hooks_.finished(job.transfer);
+        forget(*ticket);
+        dispatch();
+        return;
+    }
+    std::string_view bvh = decoded->payload;
+    const std::string sha = util::sha256_hex(bvh);
+    const bool recheck = options_.worker_recheck_share > 0 &&
+                         std::bernoulli_distribution(options_.worker_recheck_share)(recheck_rng_);
+    const std::optional<bundle::Ed25519PublicKey> worker_key =
+        recheck ? hooks_.site_key(name) : std::nullopt;
+    if (worker_key) {
+        // The coordinator's re-run answers the client; the worker's bytes are only compared.
+        detail["recheck"] = true;
+        (void)hooks_.record(name, "worker-reply", bvh.size(), sha, "accepted",
+                            "re-run on the coordinator to check it", detail);
+        TransferJob transfer = std::move(job.transfer);
+        transfer.check_worker = name;
+        transfer.check_worker_key = *worker_key;
+        transfer.check_sha256 = sha;
+        transfer.deadline += options_.worker_grace;
+        forget(*ticket);
+        hooks_.run_locally(std::move(transfer));
+        dispatch();
+        return;
+    }
+    Result<audit::Receipt> sent = Status::unavailable("audit log unavailable");
+    if (hooks_.record(name, "worker-reply", bvh.size(), sha, "accepted", "", detail).ok()) {
+        sent =
+            hooks_.record(job.transfer.peer, "transfer-reply", bvh.size(), sha, "sent", "", detail);
+    }
+    if (!sent.ok()) {
+        fail(job, Status::unavailable("audit log unavailable"), name);
+        forget(*ticket);
+        dispatch();
+        return;
+    }
+    net::TransferReply result_reply{job.transfer.from.version, job.transfer.to.version,
+                                    job.transfer.audit_seq, std::nullopt};
+    if (job.transfer.request.want_receipt) {
+        Result<net::TransferReceipt> receipt = hooks_.receipt(job.transfer, *sent, bvh, name);
+        if (!receipt.ok()) {
+            fail(job, receipt.status(), name);
+            forget(*ticket);
+            dispatch();
+            return;
+        }
+        result_reply.receipt = std::move(*receipt);
+    }
+    job.answered = true;
+    net::Reply to_client;
+    to_client.id = job.transfer.request_id;
+    to_client.body = std::move(result_reply);
+    to_client.payload = bvh;
+    send(job.transfer.routing_id, net::encode_reply(to_client));
+    hooks_.finished(job.transfer);
+    forget(*ticket);
+    dispatch();
+}
+
+}  // namespace sb::coord
