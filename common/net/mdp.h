@@ -30,7 +30,9 @@
 //
 // Bodies (each frame bounded; JSON parsed strictly like protocol.h's headers):
 //   REQUEST  [job header JSON] [transfer request header (protocol.h)] [BVH text]
-//   REPLY    [reply header (protocol.h): transfer-result or error] [BVH text, with transfer-result]
+//   REPLY    [reply header (protocol.h): transfer-result or error] then, for a transfer-result,
+//            [BVH text] [the worker's Ed25519 signature of the result, 128 hex digits:
+//            net::sign_worker_result in statements.h]
 //   model    request [fetch JSON]; reply [chunk JSON] [bytes], or [error JSON]
 // A model is fetched by digest as the stream manifest.json || manifest.sig || weights.safetensors
 // in chunks of at most kChunkBytes; the worker checks the digest, the weights' SHA-256 and the
@@ -50,7 +52,8 @@ constexpr int kBodyVersion = 1;
 // ---- limits (checked before anything is copied) ---------------------------------------------
 constexpr size_t kMaxServiceBytes = 64;
 constexpr size_t kMaxJobBytes = 32;   // the job token
-constexpr size_t kMaxBodyFrames = 3;  // REQUEST: job header, transfer header, BVH
+constexpr size_t kMaxBodyFrames = 3;  // REQUEST: job header, transfer header, BVH; REPLY: ...,
+                                      // result header, BVH, signature
 constexpr size_t kMaxFrames = 5 + kMaxBodyFrames;
 constexpr size_t kMaxBodyHeaderBytes = 4096;     // job header, fetch and chunk JSON
 constexpr size_t kMaxBodyFrameBytes = 8u << 20;  // = protocol.h's kMaxPayloadBytes

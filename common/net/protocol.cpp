@@ -586,6 +586,7 @@ json::Object transfer_receipt_unsigned(const TransferReceipt& r) {
     if (!r.worker.empty()) {
         o["worker"] = r.worker;
         o["worker_key"] = r.worker_key;
+        o["worker_signature"] = r.worker_signature;
     }
     return o;
 }
@@ -614,7 +615,7 @@ Result<TransferReceipt> transfer_receipt_from_json(const json::Value& value) {
         o,
         {"format", "v", "coordinator_key", "client", "from", "from_version", "to", "to_version",
          "request_seq", "motion_sha256", "audit_seq", "audit_hash", "time", "output_sha256",
-         "output_bytes", "worker", "worker_key", "signature"},
+         "output_bytes", "worker", "worker_key", "worker_signature", "signature"},
         "transfer receipt"));
     SB_RETURN_IF_ERROR(check_statement_format(o, kTransferReceiptFormat));
     TransferReceipt r;
@@ -636,9 +637,10 @@ Result<TransferReceipt> transfer_receipt_from_json(const json::Value& value) {
     SB_ASSIGN_OR_RETURN(r.output_sha256, get_hex(o, "output_sha256", 64));
     SB_ASSIGN_OR_RETURN(r.output_bytes, json::get_int(o, "output_bytes", 1,
                                                       static_cast<int64_t>(kMaxPayloadBytes)));
-    if (o.contains("worker") || o.contains("worker_key")) {
+    if (o.contains("worker") || o.contains("worker_key") || o.contains("worker_signature")) {
         SB_ASSIGN_OR_RETURN(r.worker, get_name(o, "worker"));
         SB_ASSIGN_OR_RETURN(r.worker_key, get_hex(o, "worker_key", 64));
+        SB_ASSIGN_OR_RETURN(r.worker_signature, get_hex(o, "worker_signature", 128));
     }
     SB_ASSIGN_OR_RETURN(r.signature, get_hex(o, "signature", 128));
     return r;

@@ -215,11 +215,15 @@ struct TransferReceipt {
     std::string time;           // that record's time (UTC)
     std::string output_sha256;  // SHA-256 of the BVH bytes returned
     int64_t output_bytes = 0;
-    // The transfer worker that ran it: its registered name and Ed25519 key (hex, 64). Both empty
-    // (and absent from the JSON, so the signed bytes are those of receipts older than the field)
-    // when the coordinator's own threads ran it.
+    // The transfer worker that ran it: its registered name and Ed25519 key (hex, 64), and the
+    // worker's own signature (hex, 128) over its result (statements.h, worker_result_signed_bytes:
+    // the request's record and motion digest, the styles and versions, the output's digest and
+    // length), which the coordinator checked before it accepted the result. All three empty (and
+    // absent from the JSON, so the signed bytes are those of receipts older than the fields) when
+    // the coordinator's own threads ran it.
     std::string worker;
     std::string worker_key;
+    std::string worker_signature;
     std::string signature;  // hex (128)
 };
 

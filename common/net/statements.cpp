@@ -3,6 +3,7 @@
 #include <cstring>
 
 #include "common/util/digest.h"
+#include "common/util/json.h"
 
 namespace sb::net {
 
@@ -46,6 +47,46 @@ bool audit_head_signature_valid(const AuditHead& head, const bundle::Ed25519Publ
     return signature_valid(audit_head_signed_bytes(head), head.signature, key);
 }
 
+std::string worker_result_signed_bytes(const WorkerResult& result) {
+    json::Object o;
+    o["format"] = std::string(kWorkerResultFormat);
+    o["v"] = kStatementFormatVersion;
+    o["request_seq"] = result.request_seq;
+    o["motion_sha256"] = result.motion_sha256;
+    o["from"] = result.from_style;
+    o["from_version"] = result.from_version;
+    o["to"] = result.to_style;
+    o["to_version"] = result.to_version;
+    o["output_sha256"] = result.output_sha256;
+    o["output_bytes"] = result.output_bytes;
+    return json::dump(o);
+}
+
+WorkerResult worker_result_of(const TransferReceipt& receipt) {
+    return WorkerResult{receipt.request_seq,   receipt.motion_sha256, receipt.from_style,
+                        receipt.from_version,  receipt.to_style,      receipt.to_version,
+                        receipt.output_sha256, receipt.output_bytes};
+}
+
+Result<std::string> sign_worker_result(const WorkerResult& result,
+                                       const bundle::Ed25519SecretKey& secret) {
+    return sign_hex(worker_result_signed_bytes(result), secret);
+}
+
+bool worker_result_signature_valid(const WorkerResult& result, const std::string& signature_hex,
+                                   const bundle::Ed25519PublicKey& key) {
+    return signature_valid(worker_result_signed_bytes(result), signature_hex, key);
+}
+
+bool receipt_worker_signature_valid(const TransferReceipt& receipt) {
+    if (receipt.worker.empty()) return true;
+    Result<std::string> raw = util::from_hex(receipt.worker_key);
+    if (!raw.ok() || raw->size() != 32) return false;
+    bundle::Ed25519PublicKey key{};
+    std::memcpy(key.data(), raw->data(), key.size());
+    return worker_result_signature_valid(worker_result_of(receipt), receipt.worker_signature, key);
+}
+
 Status check_transfer_receipt(const TransferReceipt& receipt, const bundle::Ed25519PublicKey& key,
                               std::string_view motion_sent, std::string_view bvh_returned,
                               const TransferRequest& asked, const std::string& client) {
@@ -76,6 +117,10 @@ Status check_transfer_receipt(const TransferReceipt& receipt, const bundle::Ed25
     if (asked.coordinator_only && !receipt.worker.empty()) {
         return mismatch("says worker '" + receipt.worker +
                         "' ran a transfer asked for the coordinator only");
+    }
+    if (!receipt_worker_signature_valid(receipt)) {
+        return mismatch("names worker '" + receipt.worker +
+                        "' but carries no valid signature of that worker over the result");
     }
     return {};
 }

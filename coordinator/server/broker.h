@@ -40,6 +40,12 @@
 // worker of a job whose client disconnected is told DISCONNECT, so it abandons the job at its next
 // diffusion step and connects again.
 //
+// Every result a worker returns must carry the worker's Ed25519 signature over it (net::
+// WorkerResult in statements.h: the job's request record and motion digest, styles, versions
+// and the output's digest), checked with the worker's registered key; the receipt carries it.
+// A result without one, or with one that does not verify, is refused: the worker is dropped with
+// a strike and the job runs on the coordinator's own threads with worker_grace more time.
+//
 // A random `worker_recheck_share` of the results workers return is not sent: the job runs again
 // on the coordinator's own threads (with worker_grace more time), which send their bytes to the
 // client and compare them with the worker's (local_transfer.h); a mismatch revokes the worker.
@@ -80,10 +86,11 @@ public:
         std::function<std::optional<bundle::Ed25519PublicKey>(const std::string& site)> site_key;
         // The coordinator's signed receipt of `job`'s result (receipts.h), for a client that
         // asked for one; `reply_record` is the result's transfer-reply record, `worker` the
-        // worker that ran it (named in the receipt with its registered key).
+        // worker that ran it (named in the receipt with its registered key and
+        // `worker_signature`, its signature of the result).
         std::function<Result<net::TransferReceipt>(
             const TransferJob& job, const audit::Receipt& reply_record, std::string_view output,
-            const std::string& worker)>
+            const std::string& worker, const std::string& worker_signature)>
             receipt;
     };
 
@@ -133,6 +140,11 @@ private:
     // job to the coordinator's own threads with worker_grace more time.
     void take_back(const std::string& routing_id);
     void on_reply(Worker& worker, const net::mdp::WorkerMessage& reply);
+    // Refuses the result (`size` bytes, `sha256`) the worker `routing_id` returned for `ticket`
+    // for `why`: the worker is dropped with a strike and the job runs on the coordinator's own
+    // threads with worker_grace more time.
+    void reject_result(const std::string& routing_id, uint64_t ticket, uint64_t size,
+                       const std::string& sha256, const std::string& why);
     void serve_model(const Worker* worker, const net::InboundMessage& message,
                      const std::string& peer, const net::mdp::ClientMessage& request);
     // Answers the client of `job` with an error (recorded as a failed transfer-reply).

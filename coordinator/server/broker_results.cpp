@@ -1,3 +1,9 @@
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <span>
+
+#include "common/net/statements.h"
 #include "common/util/digest.h"
 #include "coordinator/server/broker.h"
 
@@ -12,8 +18,11 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
     const std::string name = worker.name;
     std::optional<uint64_t> ticket;
     if (worker.job && reply.job == std::to_string(*worker.job)) ticket = worker.job;
-    const std::string payload_sha = reply.body.size() == 2 ? util::sha256_hex(reply.body[1]) : "";
-    const uint64_t payload_size = reply.body.size() == 2 ? reply.body[1].size() : 0;
+    // A result is [reply header] [BVH] [the worker's signature of the result]; an error is
+    // [reply header] alone.
+    const bool has_payload = reply.body.size() >= 2;
+    const std::string payload_sha = has_payload ? util::sha256_hex(reply.body[1]) : "";
+    const uint64_t payload_size = has_payload ? reply.body[1].size() : 0;
     if (!ticket) {
         (void)hooks_.record(name, "worker-reply", payload_size, payload_sha, "refused",
                             "a reply to a job it does not hold", {});
@@ -33,7 +42,9 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
         dispatch();
         return;
     }
-    Result<net::Reply> decoded = net::decode_reply(reply.body);
+    const std::span<const std::string_view> reply_frames(reply.body.data(),
+                                                         std::min<size_t>(reply.body.size(), 2));
+    Result<net::Reply> decoded = net::decode_reply(reply_frames);
     // A result must answer this job: the request's record echoed, the job's model versions.
     const auto* answer = decoded.ok() ? std::get_if<net::TransferReply>(&decoded->body) : nullptr;
     const bool result = answer != nullptr && !decoded->payload.empty() &&
@@ -70,6 +81,30 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
     }
     std::string_view bvh = decoded->payload;
     const std::string sha = util::sha256_hex(bvh);
+    // The worker's Ed25519 signature over exactly this job's result, by its registered key.
+    const std::string signature = reply.body.size() == 3 && reply.body[2].size() == 128
+                                      ? std::string(reply.body[2])
+                                      : std::string();
+    {
+        const net::WorkerResult signed_result{job.transfer.audit_seq,
+                                              util::sha256_hex(job.transfer.bvh),
+                                              job.transfer.from.style,
+                                              job.transfer.from.version,
+                                              job.transfer.to.style,
+                                              job.transfer.to.version,
+                                              sha,
+                                              static_cast<int64_t>(bvh.size())};
+        const std::optional<bundle::Ed25519PublicKey> key = hooks_.site_key(name);
+        if (signature.empty() || !key ||
+            !net::worker_result_signature_valid(signed_result, signature, *key)) {
+            reject_result(routing_id, *ticket, bvh.size(), sha,
+                          signature.empty()
+                              ? "its result carries no signature"
+                              : "its result's signature does not verify with its registered key");
+            return;
+        }
+    }
+    detail["worker_signature"] = signature;
     const bool recheck = options_.worker_recheck_share > 0 &&
                          std::bernoulli_distribution(options_.worker_recheck_share)(recheck_rng_);
     const std::optional<bundle::Ed25519PublicKey> worker_key =
@@ -83,6 +118,7 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
         transfer.check_worker = name;
         transfer.check_worker_key = *worker_key;
         transfer.check_sha256 = sha;
+        transfer.check_worker_signature = signature;
         transfer.deadline += options_.worker_grace;
         forget(*ticket);
         hooks_.run_locally(std::move(transfer));
@@ -103,7 +139,8 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
     net::TransferReply result_reply{job.transfer.from.version, job.transfer.to.version,
                                     job.transfer.audit_seq, std::nullopt};
     if (job.transfer.request.want_receipt) {
-        Result<net::TransferReceipt> receipt = hooks_.receipt(job.transfer, *sent, bvh, name);
+        Result<net::TransferReceipt> receipt =
+            hooks_.receipt(job.transfer, *sent, bvh, name, signature);
         if (!receipt.ok()) {
             fail(job, receipt.status(), name);
             forget(*ticket);
@@ -120,6 +157,35 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
     send(job.transfer.routing_id, net::encode_reply(to_client));
     hooks_.finished(job.transfer);
     forget(*ticket);
+    dispatch();
+}
+
+void Broker::reject_result(const std::string& routing_id, uint64_t ticket, uint64_t size,
+                           const std::string& sha256, const std::string& why) {
+    auto found = workers_.find(routing_id);
+    if (found == workers_.end()) return;
+    const std::string name = found->second.name;
+    workers_.erase(found);
+    idle_.erase(std::remove(idle_.begin(), idle_.end(), routing_id), idle_.end());
+    send_command(routing_id, mdp::Command::kDisconnect);
+    Job& job = jobs_.at(ticket);
+    const int64_t strikes = ++strikes_[name];
+    json::Object detail = job_detail(job);
+    detail["worker"] = name;
+    detail["strikes"] = strikes;
+    const std::string grace = std::to_string(options_.worker_grace.count());
+    (void)hooks_.record(name, "worker-reply", size, sha256, "refused",
+                        why + " (strike " + std::to_string(strikes) +
+                            "); the worker is dropped and the job runs on the coordinator with "
+                            "worker_grace = " +
+                            grace + " ms more",
+                        detail);
+    spdlog::warn("broker: worker '{}' refused for request {}: {} (strike {}); running it here",
+                 name, job.transfer.audit_seq, why, strikes);
+    TransferJob transfer = std::move(job.transfer);
+    transfer.deadline += options_.worker_grace;
+    jobs_.erase(ticket);
+    hooks_.run_locally(std::move(transfer));
     dispatch();
 }
 

@@ -92,8 +92,9 @@ Outgoing LocalTransferRunner::run(const TransferJob& job) const {
     // A checked worker result that matched is the worker's: its reply and receipt name it.
     TransferRunner runner;
     if (out.ok() && !job.check_worker.empty() && check_worker_result(job, *out)) {
-        runner = TransferRunner{job.check_worker, job.check_worker_key};
+        runner = TransferRunner{job.check_worker, job.check_worker_key, job.check_worker_signature};
         detail["worker"] = job.check_worker;
+        detail["worker_signature"] = job.check_worker_signature;
         detail["checked"] = true;
     }
     if (!out.ok()) {

@@ -26,6 +26,7 @@ Result<net::TransferReceipt> make_transfer_receipt(
     if (!runner.worker.empty()) {
         receipt.worker = runner.worker;
         receipt.worker_key = net::signing_key_hex(runner.worker_key);
+        receipt.worker_signature = runner.worker_signature;
     }
     SB_RETURN_IF_ERROR(net::sign_transfer_receipt(receipt, coordinator.signing_secret));
     return receipt;

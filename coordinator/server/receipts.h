@@ -19,6 +19,7 @@ namespace sb::coord {
 struct TransferRunner {
     std::string worker;
     bundle::Ed25519PublicKey worker_key{};
+    std::string worker_signature{};  // the worker's signature of the result (hex, 128)
 };
 
 // The signed receipt of a transfer: `client` sent `motion` (its request recorded as

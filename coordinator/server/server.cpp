@@ -159,18 +159,19 @@ struct Server::Impl {
             if (entry == nullptr || entry->revoked) return std::nullopt;
             return entry->keys.signing_key;
         };
-        hooks.receipt = [this](const TransferJob& job, const audit::Receipt& reply_record,
-                               std::string_view output,
-                               const std::string& worker) -> Result<net::TransferReceipt> {
+        hooks.receipt = [this](
+                            const TransferJob& job, const audit::Receipt& reply_record,
+                            std::string_view output, const std::string& worker,
+                            const std::string& worker_signature) -> Result<net::TransferReceipt> {
             SB_ASSIGN_OR_RETURN(SiteList list, sites.get());
             const SiteEntry* entry = list.find_name(worker);
             if (entry == nullptr || entry->revoked || entry->role != Role::kWorker) {
                 return Status::unavailable("worker '" + worker +
                                            "' is no longer registered; try again");
             }
-            return make_transfer_receipt(identity, job.peer, job.from, job.to, job.audit_seq,
-                                         job.bvh, reply_record, output,
-                                         TransferRunner{worker, entry->keys.signing_key});
+            return make_transfer_receipt(
+                identity, job.peer, job.from, job.to, job.audit_seq, job.bvh, reply_record, output,
+                TransferRunner{worker, entry->keys.signing_key, worker_signature});
         };
         return hooks;
     }

@@ -39,6 +39,7 @@ struct TransferJob {
     std::string check_worker{};
     bundle::Ed25519PublicKey check_worker_key{};
     std::string check_sha256{};
+    std::string check_worker_signature{};  // its signature of the result (statements.h)
 };
 
 }  // namespace sb::coord

@@ -103,9 +103,16 @@ Status check_transfer(const net::TransferReceipt& r, const Expectation& e,
         reply->entry.peer != r.client || reply->entry.sha256 != r.output_sha256 ||
         reply->entry.size != static_cast<uint64_t>(r.output_bytes) || reply->time != r.time ||
         detail_int(*reply, "request_seq") != r.request_seq ||
-        detail_string(*reply, "worker") != r.worker) {
+        detail_string(*reply, "worker") != r.worker ||
+        detail_string(*reply, "worker_signature") != r.worker_signature) {
         return problem(e, "record " + std::to_string(r.audit_seq) +
                               " is not the transfer reply the receipt describes");
+    }
+    // A worker-run transfer: the worker's own signature of the result, under its key.
+    if (!net::receipt_worker_signature_valid(r)) {
+        return problem(e, "names worker '" + r.worker +
+                              "' but its worker_signature does not verify with worker_key over "
+                              "the result the receipt describes");
     }
     const audit::Record& request = records[static_cast<size_t>(r.request_seq - 1)];
     if (request.entry.kind != "transfer" || request.entry.decision != "accepted" ||

@@ -13,6 +13,7 @@
 #include <zmq_addon.hpp>
 
 #include "common/bundle/bundle_check.h"
+#include "common/net/statements.h"
 #include "common/util/digest.h"
 #include "common/util/fs.h"
 #include "coordinator/server/transfer_service.h"
@@ -422,7 +423,8 @@ private:
             std::launch::async,
             [service, request = job.request, bvh = std::string_view(job.bvh),
              from = entry(job.header.from), to = entry(job.header.to), header = job.header,
-             deadline = job.deadline, abandon = job.abandon, id = job.request_id]() {
+             deadline = job.deadline, abandon = job.abandon, id = job.request_id,
+             secret = options_.identity.signing_secret]() {
                 TransferControl control;
                 control.max_motion_seconds = header.max_motion_seconds;
                 control.max_transfer_frames = header.max_transfer_frames;
@@ -442,12 +444,26 @@ private:
                         Status::internal(std::string("transfer failed on the worker: ") + e.what());
                 }
                 if (!out.ok()) return reply_error(id, out.status());
+                // Signed with this worker's key, so the coordinator and the client's receipt
+                // can tell its result from any other bytes.
+                const net::WorkerResult signed_result{header.request_seq,
+                                                      util::sha256_hex(bvh),
+                                                      from.style,
+                                                      from.version,
+                                                      to.style,
+                                                      to.version,
+                                                      util::sha256_hex(*out),
+                                                      static_cast<int64_t>(out->size())};
+                Result<std::string> signature = net::sign_worker_result(signed_result, secret);
+                if (!signature.ok()) return reply_error(id, signature.status());
                 net::Reply reply;
                 reply.id = id;
                 reply.body =
                     net::TransferReply{from.version, to.version, header.request_seq, std::nullopt};
                 reply.payload = *out;
-                return net::encode_reply(reply);
+                std::vector<std::string> frames = net::encode_reply(reply);
+                frames.push_back(std::move(*signature));
+                return frames;
             });
     }
 

@@ -141,13 +141,35 @@ TEST_CASE("statements: a receipt names the worker that ran the transfer, under i
     TransferReceipt ran = signed_receipt(*coordinator);
     ran.worker = "w1";
     ran.worker_key = signing_key_hex(worker->public_identity.signing_key);
+    auto worker_signature = sign_worker_result(worker_result_of(ran), worker->signing_secret);
+    REQUIRE(worker_signature.ok());
+    ran.worker_signature = *worker_signature;
     REQUIRE(sign_transfer_receipt(ran, coordinator->signing_secret).ok());
     auto decoded = through_the_wire({5, TransferReply{1, 3, 11, ran}, kOutput});
     REQUIRE(decoded.ok());
     const TransferReceipt& got = *std::get<TransferReply>(decoded->body).receipt;
     CHECK(got.worker == "w1");
     CHECK(got.worker_key == ran.worker_key);
+    CHECK(got.worker_signature == ran.worker_signature);
     CHECK(check_transfer_receipt(got, key, kMotion, kOutput, asked, "viewer").ok());
+    // The worker's signature is over the result itself: a receipt the coordinator signed over
+    // another output (or with the signature of another key) names a worker that never said so.
+    TransferReceipt forged = got;
+    forged.output_sha256 = util::sha256_hex(kOutput + "x");
+    forged.output_bytes += 1;
+    REQUIRE(sign_transfer_receipt(forged, coordinator->signing_secret).ok());
+    auto unsigned_by_worker =
+        check_transfer_receipt(forged, key, kMotion, kOutput + "x", asked, "viewer");
+    CHECK(unsigned_by_worker.code() == StatusCode::kCorrupt);
+    CHECK_THAT(unsigned_by_worker.message(),
+               Catch::Contains("carries no valid signature of that worker"));
+    TransferReceipt other_key = got;
+    auto by_coordinator = sign_worker_result(worker_result_of(got), coordinator->signing_secret);
+    REQUIRE(by_coordinator.ok());
+    other_key.worker_signature = *by_coordinator;
+    REQUIRE(sign_transfer_receipt(other_key, coordinator->signing_secret).ok());
+    CHECK_FALSE(receipt_worker_signature_valid(other_key));
+    CHECK(receipt_worker_signature_valid(got));
     // The signature covers who ran it: another worker's name, or none, does not verify.
     TransferReceipt renamed = got;
     renamed.worker = "w2";
@@ -155,11 +177,15 @@ TEST_CASE("statements: a receipt names the worker that ran the transfer, under i
     TransferReceipt hidden = got;
     hidden.worker.clear();
     hidden.worker_key.clear();
+    hidden.worker_signature.clear();
     CHECK_FALSE(transfer_receipt_signature_valid(hidden, key));
     // A name without its key (or a key without its name) is malformed.
     json::Object half = transfer_receipt_to_json(got);
     half.erase("worker_key");
     CHECK_THAT(decode_with_receipt(half).message(), Catch::Contains("'worker_key'"));
+    json::Object no_signature = transfer_receipt_to_json(got);
+    no_signature.erase("worker_signature");
+    CHECK_THAT(decode_with_receipt(no_signature).message(), Catch::Contains("'worker_signature'"));
     // A client that asked for the coordinator only refuses a receipt naming a worker.
     asked.coordinator_only = true;
     CHECK(check_transfer_receipt(own, key, kMotion, kOutput, asked, "viewer").ok());

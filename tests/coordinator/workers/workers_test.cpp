@@ -959,6 +959,12 @@ TEST_CASE("workers: the receipt of a worker-run transfer names the worker and ve
     CHECK(f.coordinator_runs == 0);  // the worker ran it
     CHECK(receipt.worker == "w1");
     CHECK(receipt.worker_key == net::signing_key_hex(f.w1.identity.public_identity.signing_key));
+    // ... and carries w1's own signature of the result: the motion sent, the styles, the bytes.
+    CHECK(net::worker_result_signature_valid(net::worker_result_of(receipt),
+                                             receipt.worker_signature,
+                                             f.w1.identity.public_identity.signing_key));
+    CHECK(receipt.motion_sha256 == util::sha256_hex(f.motion));
+    CHECK(receipt.output_sha256 == util::sha256_hex(reply->payload));
     // The client's check (the pinned coordinator key, the bytes sent and received) passes ...
     const auto& coordinator_key = f.server.coordinator_key().signing_key;
     CHECK(net::check_transfer_receipt(receipt, coordinator_key, f.motion, reply->payload, asked,
@@ -980,6 +986,19 @@ TEST_CASE("workers: the receipt of a worker-run transfer names the worker and ve
     Status mismatch = coord::check_expectation(other, records, coordinator_key);
     CHECK(mismatch.code() == StatusCode::kCorrupt);
     CHECK_THAT(mismatch.message(), Catch::Contains("is not the transfer reply the receipt"));
+    // Nor is one whose worker signature is not w1's over this result, even under the
+    // coordinator's signature: an auditor tells a coordinator that swapped the bytes.
+    net::TransferReceipt swapped = receipt;
+    auto by_coordinator =
+        net::sign_worker_result(net::worker_result_of(swapped), secret->signing_secret);
+    REQUIRE(by_coordinator.ok());
+    swapped.worker_signature = *by_coordinator;
+    REQUIRE(net::sign_transfer_receipt(swapped, secret->signing_secret).ok());
+    CHECK(coord::check_expectation(swapped, records, coordinator_key).code() ==
+          StatusCode::kCorrupt);
+    CHECK(net::check_transfer_receipt(swapped, coordinator_key, f.motion, reply->payload, asked,
+                                      "viewer")
+              .code() == StatusCode::kCorrupt);
 
     // The coordinator's own run names no worker, and verifies the same way.
     net::TransferRequest own = asked;
@@ -1002,7 +1021,8 @@ namespace {
 // told what to answer (a hung worker, or one that lies).
 class RawWorker {
 public:
-    RawWorker(const test::Peer& key, const test::ServerFixture& server) : raw_(key, server) {
+    RawWorker(const test::Peer& key, const test::ServerFixture& server)
+        : raw_(key, server), secret_(key.identity.signing_secret) {
         send(net::mdp::WorkerMessage{
             net::mdp::Command::kReady, std::string(net::mdp::kTransferService), "", {}});
     }
@@ -1031,28 +1051,44 @@ public:
                 auto header = net::mdp::decode_job_header(message->body[0]);
                 REQUIRE(header.ok());
                 header_ = *header;
+                motion_sha256_ = util::sha256_hex(message->body[2]);
             }
             return true;
         }
         return false;
     }
     // Answers the job last received with a transfer result that echoes its record and model
-    // versions, carrying `bvh` whatever it is.
-    void reply(const std::string& bvh) {
+    // versions, carrying `bvh` whatever it is, signed as a worker signs it (with this worker's
+    // key, or with `signer`'s).
+    void reply(const std::string& bvh, const bundle::Ed25519SecretKey* signer = nullptr) {
+        auto signature = net::sign_worker_result(
+            net::WorkerResult{header_.request_seq, motion_sha256_, header_.from.style,
+                              header_.from.version, header_.to.style, header_.to.version,
+                              util::sha256_hex(bvh), static_cast<int64_t>(bvh.size())},
+            signer != nullptr ? *signer : secret_);
+        REQUIRE(signature.ok());
+        reply_with(bvh, *signature);
+    }
+    // The same result with `signature` as its last frame (none when empty).
+    void reply_with(const std::string& bvh, const std::string& signature) {
         std::vector<std::string> inner =
             net::encode_reply({1,
                                net::TransferReply{header_.from.version, header_.to.version,
                                                   header_.request_seq, std::nullopt},
                                bvh});
         REQUIRE(inner.size() == 2);
-        send(net::mdp::WorkerMessage{net::mdp::Command::kReply, "", job_, {inner[0], inner[1]}});
+        std::vector<std::string_view> body{inner[0], inner[1]};
+        if (!signature.empty()) body.emplace_back(signature);
+        send(net::mdp::WorkerMessage{net::mdp::Command::kReply, "", job_, body});
     }
 
 private:
     void send(const net::mdp::WorkerMessage& message) { raw_.send(net::mdp::encode(message)); }
     test::RawPeer raw_;
+    bundle::Ed25519SecretKey secret_;
     std::string job_;
     net::mdp::JobHeader header_;
+    std::string motion_sha256_;
 };
 
 }  // namespace
@@ -1219,4 +1255,64 @@ TEST_CASE("workers: a worker result that passes the re-run check is the worker's
     auto sites = coord::read_site_list(coord::StorePaths{f.server.store()}.sites());
     REQUIRE(sites.ok());
     CHECK_FALSE(sites->find_name("w1")->revoked);
+}
+
+TEST_CASE(
+    "workers: a result without the worker's valid signature is refused, the worker struck, "
+    "and the job runs on the coordinator",
+    "[coordinator][workers][integrity]") {
+    InProcessFederation f;
+    auto stranger = net::generate_identity();
+    REQUIRE(stranger.ok());
+    // The first result carries no signature, the second one signed by another key; the bytes
+    // are those a worker would return, so only the signature is wrong.
+    net::TransferRequest own = f.request();
+    own.coordinator_only = true;
+    auto reference = f.transfer(own);
+    REQUIRE(reference.ok());
+    for (const bool unsigned_result : {true, false}) {
+        CAPTURE(unsigned_result);
+        const int runs_before = f.coordinator_runs;
+        const int64_t after = store_records(f.server).back().seq;
+        RawWorker worker(f.w1, f.server);
+        auto ready = wait_for(f.server, after, [](const audit::Record& r) {
+            return r.entry.kind == "worker-ready" && r.entry.peer == "w1";
+        });
+        REQUIRE(ready.has_value());
+        auto pending = std::async(std::launch::async, [&] { return f.transfer(f.request()); });
+        REQUIRE(worker.wait_for(net::mdp::Command::kRequest));
+        if (unsigned_result) {
+            worker.reply_with(reference->payload, "");
+        } else {
+            worker.reply(reference->payload, &stranger->signing_secret);
+        }
+        CHECK(worker.wait_for(net::mdp::Command::kDisconnect));  // dropped
+
+        // The client still gets its transfer, from the coordinator's own run, under a receipt
+        // that names no worker.
+        auto reply = pending.get();
+        REQUIRE(reply.ok());
+        CHECK(f.coordinator_runs == runs_before + 1);  // the job, taken from the worker
+        CHECK(reply->payload == reference->payload);
+        const auto& result = std::get<net::TransferReply>(reply->body);
+        REQUIRE(result.receipt.has_value());
+        CHECK(result.receipt->worker.empty());
+        CHECK(coord::check_expectation(*result.receipt, store_records(f.server),
+                                       f.server.coordinator_key().signing_key)
+                  .ok());
+        // The log: the worker's reply refused with the reason and a strike.
+        std::optional<audit::Record> refused;
+        for (const audit::Record& r : records_of(f.server, "worker-reply", result.audit_seq)) {
+            if (r.entry.decision == "refused") refused = r;
+        }
+        REQUIRE(refused.has_value());
+        CHECK(refused->entry.peer == "w1");
+        CHECK(record_detail(*refused, "strikes") == (unsigned_result ? "1" : "2"));
+        CHECK_THAT(refused->entry.reason,
+                   Catch::Contains(unsigned_result ? "carries no signature"
+                                                   : "does not verify with its registered key"));
+        for (const audit::Record& r : records_of(f.server, "transfer-reply", result.audit_seq)) {
+            CHECK(record_detail(r, "worker").empty());
+        }
+    }
 }
