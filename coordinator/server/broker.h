@@ -46,6 +46,11 @@
 // A result without one, or with one that does not verify, is refused: the worker is dropped with
 // a strike and the job runs on the coordinator's own threads with worker_grace more time.
 //
+// A signed result is then read as a BVH header before it is sent on (check_returned_motion): it
+// must be on the skeleton of the motion sent (the same joints, names and parents), have the
+// frames a transfer of that motion yields (at the source model's rate), and be no larger than
+// such a motion can be; one that is not is refused the same way.
+//
 // A random `worker_recheck_share` of the results workers return is not sent: the job runs again
 // on the coordinator's own threads (with worker_grace more time), which send their bytes to the
 // client and compare them with the worker's (local_transfer.h); a mismatch revokes the worker.
@@ -66,6 +71,12 @@ struct BrokerOptions {
     int64_t max_transfer_frames = 9000;
     int max_attempts = 3;  // workers a job may be handed to
 };
+
+// Ok when `bvh`, a worker's result for `job`, is a BVH on the skeleton of the job's motion with
+// the frames a transfer of it yields at the source model's rate (any, when that is unknown), and
+// no larger than such a motion can be written; InvalidArgument saying which (never quoting the
+// motion: the message goes into the audit log).
+Status check_returned_motion(const TransferJob& job, std::string_view bvh);
 
 class Broker {
 public:

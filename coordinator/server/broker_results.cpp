@@ -1,8 +1,11 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstdio>
 #include <span>
 
+#include "common/motion/bvh.h"
 #include "common/net/statements.h"
 #include "common/util/digest.h"
 #include "coordinator/server/broker.h"
@@ -104,6 +107,10 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
             return;
         }
     }
+    if (Status shape = check_returned_motion(job.transfer, bvh); !shape.ok()) {
+        reject_result(routing_id, *ticket, bvh.size(), sha, shape.message());
+        return;
+    }
     detail["worker_signature"] = signature;
     const bool recheck = options_.worker_recheck_share > 0 &&
                          std::bernoulli_distribution(options_.worker_recheck_share)(recheck_rng_);
@@ -158,6 +165,53 @@ void Broker::on_reply(Worker& worker, const mdp::WorkerMessage& reply) {
     hooks_.finished(job.transfer);
     forget(*ticket);
     dispatch();
+}
+
+namespace {
+
+std::string shortest(double value) {
+    char text[32];
+    std::snprintf(text, sizeof(text), "%g", value);
+    return text;
+}
+
+}  // namespace
+
+Status check_returned_motion(const TransferJob& job, std::string_view bvh) {
+    const motion::BvhHeader& sent = job.motion_header;
+    const int64_t frames =
+        job.model_fps > 0 ? motion::resampled_frame_count(sent.frame_lines, sent.fps, job.model_fps)
+                          : 0;
+    // What format_bvh writes for that motion: the hierarchy, then a line per frame of at most six
+    // channels per joint of at most kMaxValueBytes each.
+    constexpr uint64_t kMaxHierarchyBytes = 64u << 10;
+    constexpr uint64_t kMaxValueBytes = 16;
+    const uint64_t bound =
+        kMaxHierarchyBytes + static_cast<uint64_t>(std::max<int64_t>(frames, 1)) *
+                                 (static_cast<uint64_t>(sent.joints) * 6 * kMaxValueBytes + 2);
+    if (bvh.size() > bound) {
+        return Status::invalid_argument("its result is " + std::to_string(bvh.size()) +
+                                        " bytes, more than the " + std::to_string(bound) +
+                                        " a motion of that size can take");
+    }
+    motion::BvhReadOptions bounds;
+    bounds.max_bytes = bound;
+    Result<motion::BvhHeader> got = motion::read_bvh_header(bvh, "the worker's result", bounds);
+    // A fixed reason: the parser's message would quote the motion's joint names into the log.
+    if (!got.ok()) return Status::invalid_argument("its result is not a valid BVH file");
+    if (got->joint_names != sent.joint_names || got->joint_parents != sent.joint_parents) {
+        return Status::invalid_argument("its result is not on the skeleton of the motion sent (" +
+                                        std::to_string(got->joints) + " joints, sent " +
+                                        std::to_string(sent.joints) + "; or other names)");
+    }
+    if (job.model_fps > 0 &&
+        (got->frame_lines != frames || std::abs(got->fps - job.model_fps) > 1e-3 * job.model_fps)) {
+        return Status::invalid_argument("its result has " + std::to_string(got->frame_lines) +
+                                        " frames at " + shortest(got->fps) +
+                                        " fps; the motion sent makes " + std::to_string(frames) +
+                                        " at " + shortest(job.model_fps));
+    }
+    return {};
 }
 
 void Broker::reject_result(const std::string& routing_id, uint64_t ticket, uint64_t size,

@@ -316,8 +316,9 @@ void RequestHandlers::on(const Call& call, const net::Request& request,
         return;
     }
     detail["motion_frames"] = header->frame_lines;
-    if (Status fits = check_motion_limits(*header, p_.index.model_fps(*from),
-                                          limits.max_motion_seconds, limits.max_transfer_frames);
+    const double model_fps = p_.index.model_fps(*from);
+    if (Status fits = check_motion_limits(*header, model_fps, limits.max_motion_seconds,
+                                          limits.max_transfer_frames);
         !fits.ok()) {
         refuse(call, fits, detail);
         return;
@@ -370,6 +371,8 @@ void RequestHandlers::on(const Call& call, const net::Request& request,
                     std::make_shared<std::atomic<bool>>(false),
                     {},
                     std::move(*bases)};
+    job.motion_header = std::move(*header);
+    job.model_fps = model_fps;
     p_.jobs.accept_transfer(job);
     if (remote) {
         p_.broker.submit(std::move(job));

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "common/crypto/ed25519.h"
+#include "common/motion/motion_size.h"
 #include "common/net/protocol.h"
 #include "coordinator/store/registry.h"
 
@@ -32,6 +33,11 @@ struct TransferJob {
     // The bases `from` and `to` adapt (none for independent models, one for a shared base): a
     // worker may fetch them too.
     std::vector<RegistryEntry> bases;
+    // What the loop read of the motion before accepting it (motion_size.h: the hierarchy, frame
+    // lines and rate) and the source model's frame rate (0: unknown), against which a worker's
+    // result is checked (broker.h): the same joints, the frames a transfer yields.
+    motion::BvhHeader motion_header{};
+    double model_fps = 0;
     // Set when the coordinator re-runs a worker's result to check it (broker.h): the worker that
     // returned it, its registered key and the SHA-256 of its bytes. The client gets the
     // coordinator's bytes, named as the worker's result when they are the same; a mismatch

@@ -17,6 +17,7 @@
 
 #include "common/audit/audit_log.h"
 #include "common/bundle/bundle_check.h"
+#include "common/motion/motion_size.h"
 #include "common/net/identity.h"
 #include "common/net/mdp.h"
 #include "common/net/statements.h"
@@ -1314,5 +1315,67 @@ TEST_CASE(
         for (const audit::Record& r : records_of(f.server, "transfer-reply", result.audit_seq)) {
             CHECK(record_detail(r, "worker").empty());
         }
+    }
+}
+
+TEST_CASE(
+    "workers: a signed result not on the motion's skeleton, of another length or not a BVH is "
+    "refused and the job runs on the coordinator",
+    "[coordinator][workers][integrity]") {
+    InProcessFederation f;  // no re-run: the result's shape alone must catch these
+    net::TransferRequest own = f.request();
+    own.coordinator_only = true;
+    auto reference = f.transfer(own);
+    REQUIRE(reference.ok());
+    // A real transfer of another motion on the same skeleton, 30 frames longer.
+    auto longer = f.server.client(f.viewer).call(own, test::walk_bvh(120), 120s, false);
+    REQUIRE(longer.ok());
+    // The reference with one joint renamed: the same frames on another rig.
+    auto header = motion::read_bvh_header(reference->payload, "reference");
+    REQUIRE(header.ok());
+    REQUIRE(header->joints > 2);
+    std::string renamed = reference->payload;
+    const std::string joint = "JOINT " + header->joint_names[1];
+    const size_t at = renamed.find(joint);
+    REQUIRE(at != std::string::npos);
+    renamed.replace(at, joint.size(), "JOINT Renamed");
+    // The reference padded with blank lines to far more bytes than its frames take.
+    const std::string padded = reference->payload + std::string(4u << 20, '\n');
+
+    struct Case {
+        const char* what;
+        std::string bytes;
+        const char* reason;
+    };
+    const std::vector<Case> cases = {
+        {"another skeleton", renamed, "not on the skeleton of the motion sent"},
+        {"another length", longer->payload, "frames at 30 fps; the motion sent makes 90"},
+        {"not a BVH", "HIERARCHY\nnothing of the kind\n", "not a valid BVH file"},
+        {"too large", padded, "a motion of that size can take"},
+    };
+    for (const Case& c : cases) {
+        CAPTURE(c.what);
+        const int runs_before = f.coordinator_runs;
+        const int64_t after = store_records(f.server).back().seq;
+        RawWorker worker(f.w1, f.server);
+        REQUIRE(wait_for(f.server, after, [](const audit::Record& r) {
+                    return r.entry.kind == "worker-ready" && r.entry.peer == "w1";
+                }).has_value());
+        auto pending = std::async(std::launch::async, [&] { return f.transfer(f.request()); });
+        REQUIRE(worker.wait_for(net::mdp::Command::kRequest));
+        worker.reply(c.bytes);  // validly signed: only its shape is wrong
+        CHECK(worker.wait_for(net::mdp::Command::kDisconnect));
+        auto reply = pending.get();
+        REQUIRE(reply.ok());
+        CHECK(f.coordinator_runs == runs_before + 1);
+        CHECK(reply->payload == reference->payload);
+        const auto& result = std::get<net::TransferReply>(reply->body);
+        std::optional<audit::Record> refused;
+        for (const audit::Record& r : records_of(f.server, "worker-reply", result.audit_seq)) {
+            if (r.entry.decision == "refused") refused = r;
+        }
+        REQUIRE(refused.has_value());
+        CHECK_THAT(refused->entry.reason, Catch::Contains(c.reason));
+        CHECK_THAT(refused->entry.reason, Catch::Contains("runs on the coordinator"));
     }
 }
