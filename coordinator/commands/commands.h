@@ -217,6 +217,8 @@ struct ServeOptions {
     double worker_recheck_share = ServerLimits{}.worker_recheck_share;
     // Time a job taken back from a hung worker gets on the coordinator (ServerLimits').
     std::chrono::milliseconds worker_grace = ServerLimits{}.worker_grace;
+    std::vector<std::string> no_workers_for_styles;   // ServerOptions' (server.h)
+    std::vector<std::string> no_workers_for_clients;  // ServerOptions' (server.h)
 
     // The usage check of serve: --bind is tcp://HOST:PORT.
     Status validate() const;

@@ -36,6 +36,8 @@ Status run_serve(const ServeOptions& serve, const std::function<bool()>& stop_re
     options.broker.heartbeat_interval = serve.heartbeat_interval;
     options.limits.worker_recheck_share = serve.worker_recheck_share;
     options.limits.worker_grace = serve.worker_grace;
+    options.no_workers_for_styles = serve.no_workers_for_styles;
+    options.no_workers_for_clients = serve.no_workers_for_clients;
     SB_RETURN_IF_ERROR(options.validate());
     at::set_num_threads(options.config.torch_threads);
 
@@ -69,7 +71,8 @@ int serve_command(const std::vector<std::string>& args) {
     cli::Command command(
         "coordinator serve --store DIR [--bind tcp://127.0.0.1:5555] [--workers N] "
         "[--model-cache N] [--transfer-queue N] [--torch-threads T] [--heartbeat-ms MS] "
-        "[--transfer-batch B] [--worker-recheck-share X] [--worker-grace-s S]",
+        "[--transfer-batch B] [--worker-recheck-share X] [--worker-grace-s S] "
+        "[--no-workers-for-style S]... [--no-workers-for-client NAME]...",
         "Accepts model bundles from registered sites and transfer requests from registered "
         "clients over ZeroMQ (CURVE encryption, ZAP allowlist: unregistered or revoked keys never "
         "reach the application). Writes DIR/serve.endpoint once it accepts. Stops cleanly on "
@@ -110,7 +113,14 @@ int serve_command(const std::vector<std::string>& args) {
         .add_int("--worker-grace-s", "S",
                  "seconds a job taken back from a worker that holds it past its deadline gets "
                  "on the coordinator (default 30)",
-                 &worker_grace_s, int64_t{1}, int64_t{3600});
+                 &worker_grace_s, int64_t{1}, int64_t{3600})
+        .add_string_list("--no-workers-for-style", "S",
+                         "never send a transfer from, to or through style S to a transfer worker "
+                         "(repeatable; the coordinator's own threads run it)",
+                         &options.no_workers_for_styles)
+        .add_string_list("--no-workers-for-client", "NAME",
+                         "never send client NAME's transfers to a transfer worker (repeatable)",
+                         &options.no_workers_for_clients);
     return cli::run(
         "coordinator", command, args, [&]() { return options.validate(); },
         [&]() -> Status {

@@ -1,5 +1,6 @@
 #include "coordinator/server/request_handlers.h"
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <memory>
@@ -256,6 +257,24 @@ void RequestHandlers::on(const Call& call, const net::Request& request,
     if (!queued.ok()) refuse(call, queued, detail);
 }
 
+std::string RequestHandlers::workers_forbidden(const std::string& client, const RegistryEntry& from,
+                                               const RegistryEntry& to,
+                                               const std::vector<RegistryEntry>& bases) const {
+    const auto& clients = p_.options.no_workers_for_clients;
+    if (std::find(clients.begin(), clients.end(), client) != clients.end()) {
+        return "client '" + client + "' (--no-workers-for-client)";
+    }
+    const auto& styles = p_.options.no_workers_for_styles;
+    std::vector<const RegistryEntry*> models{&from, &to};
+    for (const RegistryEntry& base : bases) models.push_back(&base);
+    for (const RegistryEntry* model : models) {
+        if (std::find(styles.begin(), styles.end(), model->style) != styles.end()) {
+            return "style '" + model->style + "' (--no-workers-for-style)";
+        }
+    }
+    return "";
+}
+
 void RequestHandlers::on(const Call& call, const net::Request& request,
                          const net::TransferRequest& transfer) {
     const ServerLimits& limits = p_.options.limits;
@@ -340,9 +359,11 @@ void RequestHandlers::on(const Call& call, const net::Request& request,
         return;
     }
     // With workers connected the broker's queue is the one that counts, unless the client asked
-    // that no worker see its motion: then the coordinator's own threads run it.
+    // that no worker see its motion, or the operator forbade workers for its styles or for it:
+    // then the coordinator's own threads run it.
     const int workers = p_.options.config.workers;
-    const bool remote = p_.broker.has_workers() && !transfer.coordinator_only;
+    const std::string forbidden = workers_forbidden(call.peer, *from, *to, *bases);
+    const bool remote = p_.broker.has_workers() && !transfer.coordinator_only && forbidden.empty();
     const int waiting = remote ? p_.broker.waiting() : load.waiting;
     const int free_workers = remote ? p_.broker.idle_workers() : workers - load.running;
     if (waiting - free_workers >= p_.options.config.transfer_queue) {
@@ -353,6 +374,7 @@ void RequestHandlers::on(const Call& call, const net::Request& request,
                detail);
         return;
     }
+    if (!forbidden.empty()) detail["no_workers"] = forbidden;
     Result<audit::Receipt> receipt = p_.audit.record(call.peer, call.kind, call.message.total_bytes,
                                                      call.message.sha256, "accepted", "", detail);
     if (!receipt.ok()) {

@@ -82,6 +82,11 @@ private:
     void on(const Call& call, const net::Request& request, const net::PublishChunkRequest& chunk);
     void on(const Call& call, const net::Request& request, const net::PublishCommitRequest& commit);
     void on(const Call& call, const net::Request& request, const net::TransferRequest& transfer);
+    // Why no transfer worker may run `client`'s transfer between `from` and `to` (through
+    // `bases`): the operator's rule that forbids it, for the audit record; empty when none does.
+    std::string workers_forbidden(const std::string& client, const RegistryEntry& from,
+                                  const RegistryEntry& to,
+                                  const std::vector<RegistryEntry>& bases) const;
 
     Parts p_;
     RequestTally tally_;  // requests that change nothing, since each key's last summary

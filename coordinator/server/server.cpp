@@ -82,6 +82,17 @@ Status ServerOptions::validate() const {
         return Status::invalid_argument("--bind must be tcp://HOST:PORT, got '" + bind + "'");
     }
     if (clock == nullptr) return Status::invalid_argument("ServerOptions::clock is not set");
+    for (const auto& [flag, names] :
+         {std::pair{"--no-workers-for-style", &no_workers_for_styles},
+          std::pair{"--no-workers-for-client", &no_workers_for_clients}}) {
+        for (const std::string& name : *names) {
+            if (!net::is_valid_name(name)) {
+                return Status::invalid_argument(std::string(flag) + " " +
+                                                net::quote_untrusted(name) +
+                                                " is not a valid style or peer name");
+            }
+        }
+    }
     SB_RETURN_IF_ERROR(limits.validate());
     return config.validate();
 }

@@ -5,6 +5,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "common/crypto/ed25519.h"
 #include "common/net/protocol.h"
@@ -56,6 +57,12 @@ struct ServerOptions {
     std::chrono::seconds max_clock_skew{600};  // a manifest signed further in the future is refused
     ServerLimits limits;                       // every bound on what peers send
     BrokerOptions broker;                      // transfer workers: heartbeat, liveness
+    // Transfers no transfer worker is ever sent, whatever the request asks: those from, to or
+    // through (a base) these styles, and those of these clients (`serve --no-workers-for-style`,
+    // `--no-workers-for-client`); the coordinator's own threads run them, as if the client had
+    // asked coordinator_only.
+    std::vector<std::string> no_workers_for_styles;
+    std::vector<std::string> no_workers_for_clients;
     // Where every rule that depends on time reads it (deadlines, heartbeats, expiry, summaries,
     // drops); must outlive the server. Tests pass a util::ManualClock and step it.
     const util::Clock* clock = &util::Clock::real();

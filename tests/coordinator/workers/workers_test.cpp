@@ -947,6 +947,73 @@ TEST_CASE("workers: a transfer that asks for coordinator-only execution never re
     CHECK(asked->seq > ready_seq);
 }
 
+TEST_CASE(
+    "workers: a transfer of a style or a client the operator keeps from workers never reaches "
+    "a worker",
+    "[coordinator][workers][privacy]") {
+    InProcessFederation f([](coord::ServerOptions& options) {
+        options.no_workers_for_styles = {"glide"};
+        options.no_workers_for_clients = {"auditor"};
+    });
+    publish_walk_model(f.server, f.dir, f.site_a, "trot", 3);
+    const test::Peer auditor = f.server.add_peer("auditor", coord::Role::kClient);
+    f.start_worker();
+    // The request record of a transfer, and whether a worker was sent it.
+    auto request_record = [&f](int64_t seq) {
+        for (const audit::Record& r : store_records(f.server)) {
+            if (r.seq == seq) return r;
+        }
+        FAIL("no record " << seq);
+        return audit::Record{};
+    };
+
+    // A transfer no rule names goes to the idle worker: the worker is there and takes jobs.
+    net::TransferRequest allowed = f.request();
+    allowed.to_style = "trot";
+    auto on_worker = f.transfer(allowed);
+    REQUIRE(on_worker.ok());
+    const auto& worker_result = std::get<net::TransferReply>(on_worker->body);
+    CHECK(f.coordinator_runs == 0);
+    CHECK(records_of(f.server, "worker-request", worker_result.audit_seq).size() == 1);
+    CHECK(std::get<net::TransferReply>(on_worker->body).receipt->worker == "w1");
+
+    // To a style kept from workers: the coordinator's own thread runs it, the idle worker is
+    // sent nothing, and the request's record names the rule.
+    auto to_glide = f.transfer(f.request());
+    REQUIRE(to_glide.ok());
+    const auto& glide_result = std::get<net::TransferReply>(to_glide->body);
+    CHECK(f.coordinator_runs == 1);
+    CHECK(records_of(f.server, "worker-request", glide_result.audit_seq).empty());
+    CHECK(glide_result.receipt->worker.empty());
+    CHECK_THAT(record_detail(request_record(glide_result.audit_seq), "no_workers"),
+               Catch::Contains("style 'glide'"));
+    // From it, the same.
+    net::TransferRequest from_glide = f.request();
+    from_glide.from_style = "glide";
+    from_glide.to_style = "stomp";
+    auto back = f.transfer(from_glide);
+    REQUIRE(back.ok());
+    CHECK(f.coordinator_runs == 2);
+    CHECK(std::get<net::TransferReply>(back->body).receipt->worker.empty());
+
+    // A client kept from workers: its transfer of styles no rule names runs on the coordinator,
+    // with the bytes the worker gave the other client for the same request.
+    auto by_auditor = f.server.client(auditor).call(allowed, f.motion, 120s, false);
+    REQUIRE(by_auditor.ok());
+    const auto& auditor_result = std::get<net::TransferReply>(by_auditor->body);
+    CHECK(f.coordinator_runs == 3);
+    CHECK(records_of(f.server, "worker-request", auditor_result.audit_seq).empty());
+    CHECK(auditor_result.receipt->worker.empty());
+    CHECK(by_auditor->payload == on_worker->payload);
+    CHECK_THAT(record_detail(request_record(auditor_result.audit_seq), "no_workers"),
+               Catch::Contains("client 'auditor'"));
+    int64_t requests_to_worker = 0;
+    for (const audit::Record& r : store_records(f.server)) {
+        if (r.entry.kind == "worker-request") ++requests_to_worker;
+    }
+    CHECK(requests_to_worker == 1);
+}
+
 TEST_CASE("workers: the receipt of a worker-run transfer names the worker and verifies",
           "[coordinator][workers][receipt]") {
     InProcessFederation f;
