@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <utility>
 
 namespace sb::coord {
@@ -43,6 +44,8 @@ JobQueues::TransferLoad JobQueues::load(const std::string& client) const {
     load.stopping = stopping_;
     auto share = client_transfers_.find(client);
     load.client_share = share != client_transfers_.end() ? share->second : 0;
+    auto cost = client_cost_.find(client);
+    load.client_cost = cost != client_cost_.end() ? cost->second : 0.0;
     load.waiting = static_cast<int>(transfers_.size());
     load.running = transfers_running_;
     return load;
@@ -52,6 +55,7 @@ void JobQueues::accept_transfer(const TransferJob& job) {
     std::lock_guard guard(mutex_);
     if (job.source_fd >= 0) connection_jobs_.emplace(job.source_fd, job.cancelled);
     ++client_transfers_[job.peer];
+    client_cost_[job.peer] += job.cost;
 }
 
 void JobQueues::queue_transfer(TransferJob job) {
@@ -73,7 +77,12 @@ void JobQueues::release_transfer(const TransferJob& job) {
 
 void JobQueues::release_locked(const TransferJob& job) {
     auto share = client_transfers_.find(job.peer);
-    if (share != client_transfers_.end() && --share->second <= 0) client_transfers_.erase(share);
+    if (share != client_transfers_.end() && --share->second <= 0) {
+        client_transfers_.erase(share);
+        client_cost_.erase(job.peer);  // no rounding left behind
+    } else if (auto cost = client_cost_.find(job.peer); cost != client_cost_.end()) {
+        cost->second = std::max(0.0, cost->second - job.cost);
+    }
     auto [begin, end] = connection_jobs_.equal_range(job.source_fd);
     for (auto it = begin; it != end; ++it) {
         if (it->second == job.cancelled) {

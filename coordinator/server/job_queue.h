@@ -67,9 +67,10 @@ public:
     // ---- transfers ----
     struct TransferLoad {
         bool stopping = false;
-        int client_share = 0;  // the client's transfers running or waiting
-        int waiting = 0;       // transfers queued for the coordinator's own threads
-        int running = 0;       // transfers those threads run
+        int client_share = 0;    // the client's transfers running or waiting
+        double client_cost = 0;  // their estimated cost together (TransferJob::cost)
+        int waiting = 0;         // transfers queued for the coordinator's own threads
+        int running = 0;         // transfers those threads run
     };
     TransferLoad load(const std::string& client) const;
     // A transfer was accepted: it counts in its client's share, and its connection closing sets
@@ -113,6 +114,7 @@ private:
     int max_queued_commits_ = INT_MAX;  // commits waiting (not the one being committed)
     int transfers_running_ = 0;
     std::map<std::string, int> client_transfers_;  // running or queued, per client
+    std::map<std::string, double> client_cost_;    // their estimated cost, per client
     // The cancellation flag of every queued or running transfer, by its client's connection.
     std::multimap<int, std::shared_ptr<std::atomic<bool>>> connection_jobs_;
     bool stopping_ = false;

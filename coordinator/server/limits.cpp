@@ -111,6 +111,8 @@ Status ServerLimits::validate() const {
     if (max_transfers_per_client < 1) {
         return Status::invalid_argument("max_transfers_per_client must be >= 1");
     }
+    if (max_cost_per_client < 1)
+        return Status::invalid_argument("max_cost_per_client must be >= 1");
     return {};
 }
 

@@ -77,6 +77,12 @@ struct ServerLimits {
     double worker_recheck_share = 0.1;  // share of worker results
     // Transfers of one client running or waiting at once (its share of workers and queue).
     int max_transfers_per_client = 2;  // transfers
+    // Estimated cost (transfer_cost.h: steps x windows x rows x parameters / 1e9) of one
+    // client's transfers running or waiting at once, checked before a transfer is queued: a
+    // transfer over it alone is refused, one that fits only later is refused as busy; so a
+    // client holds about one maximum transfer (1000 steps, 9000 frames, path guidance) of two
+    // small-preset models at a time, not every thread and worker (docs/security.md).
+    int64_t max_cost_per_client = 100000;  // cost units (1e9 parameter-rows)
 
     // ---- staging ----
     // How often unfinished uploads older than upload_max_age_hours (coordinator.json, default

@@ -144,6 +144,20 @@ double RegistryIndex::model_fps(const RegistryEntry& entry) {
     return *fps;
 }
 
+int64_t RegistryIndex::model_clip_frames(const RegistryEntry& entry) {
+    const auto key = std::make_pair(entry.style, entry.version);
+    auto known = clip_by_version_.find(key);
+    if (known != clip_by_version_.end()) return known->second;
+    Result<int64_t> frames =
+        coord::model_clip_frames(registry_.version_dir(entry.style, entry.version));
+    if (!frames.ok()) {
+        spdlog::warn("{}", frames.status().message());
+        return 0;
+    }
+    clip_by_version_.emplace(key, *frames);
+    return *frames;
+}
+
 std::optional<std::string> RegistryIndex::assigned_owner(const std::string& style) {
     Result<StyleAssignments> assigned = styles_.get();
     if (!assigned.ok()) return std::nullopt;

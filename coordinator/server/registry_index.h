@@ -55,6 +55,9 @@ public:
     // The frame rate of `entry`'s motions, from its manifest, read once per version; 0 when it
     // cannot be read (the transfer service checks again once it has the model). Loop thread.
     double model_fps(const RegistryEntry& entry);
+    // The clip length `entry` was trained on (model_clip_frames), read once per version; 0 when
+    // it cannot be read. Loop thread.
+    int64_t model_clip_frames(const RegistryEntry& entry);
 
     // PermissionDenied when `style` belongs to a site other than `peer` (naming the owner and
     // why); OK when it is `peer`'s or free.
@@ -87,6 +90,7 @@ private:
     std::map<std::string, int64_t> last_version_;
     // The frame rate of each model version's motions (model_fps; the loop thread's own).
     std::map<std::pair<std::string, int64_t>, double> fps_by_version_;
+    std::map<std::pair<std::string, int64_t>, int64_t> clip_by_version_;  // the same, clips
 };
 
 }  // namespace sb::coord

@@ -12,6 +12,7 @@
 #include "common/motion/motion_size.h"
 #include "coordinator/server/receipts.h"
 #include "coordinator/server/replies.h"
+#include "coordinator/server/transfer_cost.h"
 
 namespace sb::coord {
 
@@ -358,6 +359,18 @@ void RequestHandlers::on(const Call& call, const net::Request& request,
                detail);
         return;
     }
+    // Admission by cost: the client's transfers running or waiting, this one's estimate added,
+    // within max_cost_per_client (transfer_cost.h).
+    const TransferCost cost =
+        estimate_transfer_cost(transfer, *header, model_fps, p_.index.model_clip_frames(*from),
+                               transfer_parameters(*from, *to, *bases));
+    detail["cost"] = static_cast<int64_t>(std::llround(cost.units));
+    if (Status fits = check_client_cost(call.peer, load.client_cost, cost,
+                                        static_cast<double>(limits.max_cost_per_client));
+        !fits.ok()) {
+        refuse(call, fits, detail);
+        return;
+    }
     // With workers connected the broker's queue is the one that counts, unless the client asked
     // that no worker see its motion, or the operator forbade workers for its styles or for it:
     // then the coordinator's own threads run it.
@@ -395,6 +408,7 @@ void RequestHandlers::on(const Call& call, const net::Request& request,
                     std::move(*bases)};
     job.motion_header = std::move(*header);
     job.model_fps = model_fps;
+    job.cost = cost.units;
     p_.jobs.accept_transfer(job);
     if (remote) {
         p_.broker.submit(std::move(job));

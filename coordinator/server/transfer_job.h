@@ -38,6 +38,7 @@ struct TransferJob {
     // result is checked (broker.h): the same joints, the frames a transfer yields.
     motion::BvhHeader motion_header{};
     double model_fps = 0;
+    double cost = 0;  // estimated (transfer_cost.h), counted in its client's share while it lives
     // Set when the coordinator re-runs a worker's result to check it (broker.h): the worker that
     // returned it, its registered key and the SHA-256 of its bytes. The client gets the
     // coordinator's bytes, named as the worker's result when they are the same; a mismatch

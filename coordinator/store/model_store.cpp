@@ -126,6 +126,15 @@ Result<double> model_frame_rate(const fs::path& model_dir) {
     return layout.fps;
 }
 
+Result<int64_t> model_clip_frames(const fs::path& model_dir) {
+    SB_ASSIGN_OR_RETURN(std::string text,
+                        util::read_file(model_dir / "manifest.json", model::kMaxManifestBytes));
+    Result<model::Manifest> manifest = model::parse_manifest(text);
+    if (!manifest.ok())
+        return manifest.status().with_prefix((model_dir / "manifest.json").string());
+    return manifest->architecture.frames;
+}
+
 Result<motion::BvhHeader> read_transfer_header(const fs::path& motion, const StoredModel& source) {
     SB_ASSIGN_OR_RETURN(motion::BvhHeader header, motion::read_bvh_header(motion));
     SB_ASSIGN_OR_RETURN(motion::FeatureLayout layout, model_layout(source.dir));

@@ -55,6 +55,9 @@ Result<StoredModel> find_model(const std::filesystem::path& store, std::string_v
 // it, so it bounds the transfer's work before any model loads. NotFound / IoError for the file,
 // InvalidArgument for a manifest that does not parse.
 Result<double> model_frame_rate(const std::filesystem::path& model_dir);
+// The clip length (frames) the model was trained on (its manifest's architecture.frames), read
+// the same way: the window a transfer runs the model on, for estimating its cost.
+Result<int64_t> model_clip_frames(const std::filesystem::path& model_dir);
 // The model's feature layout (its manifest's `layout`: skeleton, frame rate, channels), read the
 // same way: what a transfer's motion is checked against (motion::check_header_skeleton) before
 // its frame lines are parsed or the weights load.

@@ -9,6 +9,7 @@ set_source_files_properties(${_sb_sec_dir}/publication_test.cpp
 sb_add_test(test_coordinator_security
             SOURCES ${_sb_sec_dir}/server_security_test.cpp
                     ${_sb_sec_dir}/connection_ledger_test.cpp
+                    ${_sb_sec_dir}/transfer_cost_test.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/server_fixture.cpp
                     ${CMAKE_CURRENT_LIST_DIR}/federation/walk_models.cpp
                     ${PROJECT_SOURCE_DIR}/tests/common/diffusion/bridge_fixture.cpp

@@ -112,10 +112,10 @@ TEST_CASE("security table: every bound's default is the code's", "[coordinator][
     const auto rows = table_rows();
     REQUIRE(rows.size() > 20);
     const coord::ServerLimits limits;
-    // ServerLimits has exactly these 20 fields: a new one stops this from compiling until it is
+    // ServerLimits has exactly these 21 fields: a new one stops this from compiling until it is
     // added to `expected` below, and so to the table.
     [[maybe_unused]] const auto& [l1, l2, l3, l4, l5, l6, l7, l8, l9, l10, l11, l12, l13, l14, l15,
-                                  l16, l17, l18, l19, l20] = limits;
+                                  l16, l17, l18, l19, l20, l21] = limits;
     const net::SocketOptions socket;
     auto count = [](auto n) { return count_text(static_cast<int64_t>(n)); };
     // {name in the table, its default as the table writes it}
@@ -136,6 +136,7 @@ TEST_CASE("security table: every bound's default is the code's", "[coordinator][
         {"worker_grace", duration_text(limits.worker_grace)},
         {"worker_recheck_share", share_text(limits.worker_recheck_share)},
         {"max_transfers_per_client", count(limits.max_transfers_per_client)},
+        {"max_cost_per_client", count(limits.max_cost_per_client)},
         {"upload_sweep_interval", duration_text(limits.upload_sweep_interval)},
         {"max_staging_bytes", bytes_text(limits.max_staging_bytes)},
         {"max_queued_commits", count(limits.max_queued_commits)},

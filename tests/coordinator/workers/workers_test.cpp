@@ -11,6 +11,7 @@
 #include <catch2/catch.hpp>
 #include <future>
 #include <optional>
+#include <stdexcept>
 #include <thread>
 #include <zmq.hpp>
 #include <zmq_addon.hpp>
@@ -27,8 +28,10 @@
 #include "common/util/fs.h"
 #include "common/util/json.h"
 #include "coordinator/server/bundle_validation.h"
+#include "coordinator/server/transfer_cost.h"
 #include "coordinator/server/transfer_service.h"
 #include "coordinator/store/expectation.h"
+#include "coordinator/store/model_store.h"
 #include "coordinator/store/store.h"
 #include "coordinator/worker/worker.h"
 #include "tests/coordinator/federation/process.h"
@@ -1445,4 +1448,86 @@ TEST_CASE(
         CHECK_THAT(refused->entry.reason, Catch::Contains(c.reason));
         CHECK_THAT(refused->entry.reason, Catch::Contains("runs on the coordinator"));
     }
+}
+
+TEST_CASE("admission: one client's maximum-cost transfers cannot starve another client",
+          "[coordinator][limits]") {
+    // The estimate of one maximum transfer (1000 steps, path guidance 4, 9000 frames) between
+    // two of the test's models, from a copy of one (the same shapes, so the same weights size).
+    test::TempDir probe;
+    test::write_walk_model(probe / "m", "m", 1);
+    const Result<int64_t> clip = coord::model_clip_frames(probe / "m");
+    REQUIRE(clip.ok());
+    const auto weights_bytes =
+        static_cast<double>(std::filesystem::file_size(probe / "m" / "weights.safetensors"));
+    net::TransferRequest heaviest;
+    heaviest.from_style = "stomp";
+    heaviest.to_style = "glide";
+    heaviest.steps = 1000;
+    heaviest.path_guidance = 4.0;
+    const std::string long_walk = test::walk_bvh(9000);
+    const auto header = motion::read_bvh_header(long_walk, "the long walk");
+    REQUIRE(header.ok());
+    const double one =
+        coord::estimate_transfer_cost(heaviest, *header, 30.0, *clip, 2.0 * weights_bytes / 4.0)
+            .units;
+    REQUIRE(one > 1.0);
+    // Room for one such transfer per client, not two: what the bound is for. (The count bound,
+    // max_transfers_per_client, would let the client hold both of the coordinator's threads.)
+    const auto bound = static_cast<int64_t>(1.5 * one);
+    REQUIRE(coord::ServerLimits{}.max_transfers_per_client >= 2);
+    InProcessFederation f(
+        [bound](coord::ServerOptions& options) { options.limits.max_cost_per_client = bound; });
+    const test::Peer heavy = f.server.add_peer("heavy", coord::Role::kClient);
+
+    // The heavy client's first transfer holds one of the coordinator's two threads until the
+    // test ends it (the hook throws: the transfer fails), so its cost stays counted meanwhile.
+    std::promise<void> entered;
+    std::future<void> running = entered.get_future();
+    std::promise<void> release;
+    std::shared_future<void> released = release.get_future().share();
+    std::atomic<int> runs{0};
+    f.before_coordinator_run = [&entered, released, &runs] {
+        if (runs++ != 0) return;
+        entered.set_value();
+        (void)released.wait_for(60s);  // a guard: the test releases it within seconds
+        throw std::runtime_error("ended by the test");
+    };
+    auto first = std::async(std::launch::async, [&] {
+        net::Client connection = f.server.client(heavy);
+        return connection.call(heaviest, long_walk, 120s, false);
+    });
+    REQUIRE(running.wait_for(60s) == std::future_status::ready);
+
+    // Its second maximum transfer, on another connection, is refused naming the bound ...
+    net::Client second_connection = f.server.client(heavy);
+    auto second = second_connection.call(heaviest, long_walk, 120s, false);
+    REQUIRE_FALSE(second.ok());
+    CHECK(second.status().code() == StatusCode::kUnavailable);
+    CHECK_THAT(second.status().message(), Catch::Contains("'heavy' already has transfers"));
+    CHECK_THAT(second.status().message(),
+               Catch::Contains("max_cost_per_client = " + std::to_string(bound)));
+    // ... and the other client's transfer runs on the other thread and completes meanwhile.
+    auto other = f.transfer(f.request());
+    REQUIRE(other.ok());
+    CHECK(runs == 2);
+
+    release.set_value();
+    auto ended = first.get();
+    CHECK_FALSE(ended.ok());
+    // Once its first is answered, its cost no longer counts: the heavy client is served again.
+    auto again = second_connection.call(f.request(), f.motion, 120s, false);
+    CHECK(again.ok());
+
+    // The log: the refusal with its reason, the accepted transfers with their estimates.
+    std::optional<audit::Record> refused, accepted;
+    for (const audit::Record& r : store_records(f.server)) {
+        if (r.entry.kind != "transfer" || r.entry.peer != "heavy") continue;
+        if (r.entry.decision == "refused") refused = r;
+        if (r.entry.decision == "accepted" && !accepted) accepted = r;
+    }
+    REQUIRE(refused.has_value());
+    CHECK_THAT(refused->entry.reason, Catch::Contains("max_cost_per_client"));
+    REQUIRE(accepted.has_value());
+    CHECK(record_detail(*accepted, "cost") == std::to_string(std::llround(one)));
 }
