@@ -79,9 +79,10 @@ struct ServerLimits {
     int max_transfers_per_client = 2;  // transfers
     // Estimated cost (transfer_cost.h: steps x windows x rows x parameters / 1e9) of one
     // client's transfers running or waiting at once, checked before a transfer is queued: a
-    // transfer over it alone is refused, one that fits only later is refused as busy; so a
-    // client holds about one maximum transfer (1000 steps, 9000 frames, path guidance) of two
-    // small-preset models at a time, not every thread and worker (docs/security.md).
+    // transfer over it alone is refused, one that fits only later is refused as busy. A maximum
+    // transfer between two small-preset models (1000 steps, 9000 frames, path guidance) is about
+    // 108,000, refused alone: one thread would need about half an hour for it, far past
+    // transfer_deadline; a 100-step transfer of a 10 s motion is about 361 (docs/security.md).
     int64_t max_cost_per_client = 100000;  // cost units (1e9 parameter-rows)
 
     // ---- staging ----
