@@ -95,6 +95,20 @@ public:
         return dir;
     }
 
+    // The cast of most tests here: sites clinic-a and clinic-b, the client viewer and `workers`
+    // (keys of role worker, not started), served as serve() does, with clinic-a's stomp and
+    // clinic-b's glide published.
+    void serve_stomp_and_glide(const std::vector<std::string>& workers,
+                               const std::string& recheck_share = "0") {
+        add("clinic-a", "site");
+        add("clinic-b", "site");
+        add("viewer", "client");
+        for (const std::string& worker : workers) add(worker, "worker");
+        serve(recheck_share);
+        publish("stomp", "clinic-a", 1);
+        publish("glide", "clinic-b", 2);
+    }
+
     // Serves with one transfer thread. The re-run check is off (a random share of results would
     // run on the coordinator, and these tests count where each ran) unless `recheck_share` says.
     void serve(const std::string& recheck_share = "0") {
@@ -241,14 +255,7 @@ TEST_CASE(
     "the local bytes",
     "[coordinator][workers][integration]") {
     Federation f;
-    f.add("clinic-a", "site");
-    f.add("clinic-b", "site");
-    f.add("viewer", "client");
-    f.add("w1", "worker");
-    f.add("w2", "worker");
-    f.serve();
-    f.publish("stomp", "clinic-a", 1);
-    f.publish("glide", "clinic-b", 2);
+    f.serve_stomp_and_glide({"w1", "w2"});
     const auto motion = f.dir() / "walk.bvh";
     REQUIRE(util::write_file_atomic(motion, test::walk_bvh(90)).ok());
     REQUIRE(f.local_transfer(motion, f.dir() / "local.bvh", 4).exit_code == 0);
@@ -332,13 +339,7 @@ TEST_CASE(
     "counts the checks",
     "[coordinator][workers][integrity]") {
     Federation f;
-    f.add("clinic-a", "site");
-    f.add("clinic-b", "site");
-    f.add("viewer", "client");
-    f.add("w1", "worker");
-    f.serve("1");
-    f.publish("stomp", "clinic-a", 1);
-    f.publish("glide", "clinic-b", 2);
+    f.serve_stomp_and_glide({"w1"}, "1");
     const auto motion = f.dir() / "walk.bvh";
     REQUIRE(util::write_file_atomic(motion, test::walk_bvh(90)).ok());
     REQUIRE(f.local_transfer(motion, f.dir() / "local.bvh", 4).exit_code == 0);
@@ -367,13 +368,7 @@ TEST_CASE(
 TEST_CASE("workers: a worker whose job's client disconnects abandons the job and is free again",
           "[coordinator][workers][integration]") {
     Federation f;
-    f.add("clinic-a", "site");
-    f.add("clinic-b", "site");
-    f.add("viewer", "client");
-    f.add("w1", "worker");
-    f.serve();
-    f.publish("stomp", "clinic-a", 1);
-    f.publish("glide", "clinic-b", 2);
+    f.serve_stomp_and_glide({"w1"});
     f.start_worker("w1");
     f.wait_ready("w1");
     const auto motion = f.dir() / "long.bvh";
@@ -485,13 +480,7 @@ TEST_CASE("workers: unregistered and revoked worker keys never receive a job",
 TEST_CASE("workers: a worker offered a model whose digest does not match refuses it",
           "[coordinator][workers][integration]") {
     Federation f;
-    f.add("clinic-a", "site");
-    f.add("clinic-b", "site");
-    f.add("viewer", "client");
-    f.add("w1", "worker");
-    f.serve();
-    f.publish("stomp", "clinic-a", 1);
-    f.publish("glide", "clinic-b", 2);
+    f.serve_stomp_and_glide({"w1"});
     // The store's copy of glide changes after it was accepted (a disk fault, or an intruder):
     // the job still names the digest the coordinator accepted.
     const auto manifest = f.store() / "models" / "glide" / "1" / "manifest.json";
