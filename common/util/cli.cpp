@@ -5,18 +5,9 @@
 #include <exception>
 #include <iostream>
 
+#include "common/util/transfer_limits.h"
+
 namespace sb::cli {
-
-namespace {
-
-// The shortest text that reads back as `value`: "0.0004", "1e-05", "20000".
-std::string shortest(double value) {
-    char buffer[32];
-    const auto [end, error] = std::to_chars(buffer, buffer + sizeof buffer, value);
-    return error == std::errc() ? std::string(buffer, end) : std::string();
-}
-
-}  // namespace
 
 void Command::add_option(std::string flag, std::string metavar, std::string help, bool required,
                          std::string initial, std::function<Status(std::string_view)> set) {
@@ -69,7 +60,8 @@ Command& Command::add_flag(std::string flag, std::string help, bool* out) {
 Command& Command::add_double(std::string flag, std::string metavar, std::string help, double* out,
                              double min, double max) {
     std::string name = flag;
-    add_option(std::move(flag), std::move(metavar), std::move(help), false, shortest(*out),
+    add_option(std::move(flag), std::move(metavar), std::move(help), false,
+               transfer_limits::RealRange::format(*out),
                [out, min, max, name](std::string_view text) -> Status {
                    double value = 0;
                    auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), value);

@@ -16,6 +16,7 @@
 #include "common/model/config.h"
 #include "common/util/cli.h"
 #include "common/util/fs.h"
+#include "common/util/transfer_limits.h"
 #include "site_trainer/pretrain_command.h"
 #include "site_trainer/train_command.h"
 
@@ -53,12 +54,8 @@ bool same_value(std::string_view flag, std::string_view written, std::string_vie
     return written == code;
 }
 
-std::string number_text(double value) {
-    char buffer[32];
-    const auto [end, error] = std::to_chars(buffer, buffer + sizeof buffer, value);
-    REQUIRE(error == std::errc());
-    return std::string(buffer, end);
-}
+// A number as cli::Command records it: the shortest text that reads back the same.
+std::string number_text(double value) { return transfer_limits::RealRange::format(value); }
 
 // The word after `marker` in `text`, up to a space or one of ";),:" (a colon right after the
 // marker is skipped: "(default: all)"); empty when `marker` is absent.

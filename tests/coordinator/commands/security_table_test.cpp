@@ -3,7 +3,6 @@
 // changed in code, or a new field of ServerLimits, fails here until the table says so (the BVH
 // reader's rows are bvh_test.cpp's).
 #include <catch2/catch.hpp>
-#include <charconv>
 #include <chrono>
 #include <cstdint>
 #include <initializer_list>
@@ -15,6 +14,7 @@
 #include "common/net/protocol.h"
 #include "common/net/transport.h"
 #include "common/util/fs.h"
+#include "common/util/transfer_limits.h"
 #include "coordinator/server/limits.h"
 
 using namespace sb;
@@ -50,14 +50,6 @@ std::string bytes_text(uint64_t bytes) {
     }
     if (bytes >= kKiB && bytes % kKiB == 0) return cat({std::to_string(bytes / kKiB), " KiB"});
     return cat({std::to_string(bytes), " bytes"});
-}
-
-// A share as the table writes it: the shortest decimal that reads back as the same double, "0.1".
-std::string share_text(double share) {
-    char buffer[32];
-    const auto [end, error] = std::to_chars(buffer, buffer + sizeof buffer, share);
-    REQUIRE(error == std::errc());
-    return std::string(buffer, end);
 }
 
 // A duration as the table writes it: "5 s", "120 s", "10 min".
@@ -134,7 +126,7 @@ TEST_CASE("security table: every bound's default is the code's", "[coordinator][
         {"max_transfer_frames", count(limits.max_transfer_frames)},
         {"transfer_deadline", duration_text(limits.transfer_deadline)},
         {"worker_grace", duration_text(limits.worker_grace)},
-        {"worker_recheck_share", share_text(limits.worker_recheck_share)},
+        {"worker_recheck_share", transfer_limits::RealRange::format(limits.worker_recheck_share)},
         {"max_transfers_per_client", count(limits.max_transfers_per_client)},
         {"max_cost_per_client", count(limits.max_cost_per_client)},
         {"upload_sweep_interval", duration_text(limits.upload_sweep_interval)},
